@@ -1,0 +1,1 @@
+"""pilotbdft: biodynamic feedthrough of a helicopter pilot from a multibond-graph arm model."""

@@ -1,0 +1,217 @@
+"""Rigid bodies as multibond graphs (Newton-Euler), built only from engine elements.
+
+Translation is written in the reference (airframe) frame, where the momentum needs no
+gyroscopic term; rotation in body axes with the Euler junction structure (EJS). The
+frames meet through modulated transformers (MTF) driven by the attitude signal:
+
+    v_P = v_G + R (w_b x r_P)          (point velocity, reference frame)
+    h_b' = tau_b - w_b x h_b           (EJS: MGY with modulus [h]x / 2, wired both ways)
+    q'   = q (x) (0, w_b) / 2          (attitude quaternion, an Integrator signal state)
+
+The body frame origin may differ from the COM (e.g. at a joint centre, as in MoBL-ARMS).
+A body in the graph exposes `point(name, r)` (a 1-junction of the point's velocity) and
+`angular()` (a 1-junction of its angular velocity in the reference frame).
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..bondgraph import (GY, MTF, TF, BondGraphError, C, I, Integrator, Model, MSe, One,
+                         R, Se, Sf, Zero)
+from .rotations import axis_angle_matrix, np_matrix_to_quat, quat_rate_body, quat_to_matrix, skew
+
+
+def _check_inertia(name, mass, inertia):
+    J = np.asarray(inertia, float).reshape(3, 3)
+    if not np.isfinite(mass) or mass <= 0:
+        raise BondGraphError(f"{name}: mass must be positive, got {mass}")
+    if not np.allclose(J, J.T, atol=1e-12) or np.min(np.linalg.eigvalsh(J)) <= 0:
+        raise BondGraphError(f"{name}: inertia must be symmetric positive definite")
+    return J
+
+
+class _Frame:
+    """What a body-like object offers to joints and muscles."""
+
+    def point(self, name, r):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def angular(self):  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+    def _point_junction(self, name, zsum, r):
+        """The 0-junction sums v_G + w x r; a 1-junction behind it carries v_P so that any
+        bond attached to the point, whatever its direction, has flow v_P."""
+        jp = self.model.add(One(f"{self.name}.v_{name}", 3))
+        self.model.bond(zsum, jp)
+        self._points[name] = np.asarray(r, float)
+        return jp
+
+
+class Ground(_Frame):
+    """The (airframe) reference: fixed points and zero angular velocity as flow sources."""
+
+    def __init__(self, model: Model, name="airframe"):
+        self.model, self.name = model, name
+        self._n = 0
+
+    def point(self, name, r=None):
+        self._n += 1
+        return self.model.add(Sf(f"{self.name}.{name}", np.zeros(3), size=3))
+
+    def angular(self):
+        self._n += 1
+        return self.model.add(Sf(f"{self.name}.w{self._n}", np.zeros(3), size=3))
+
+    def rotation(self):
+        return ca.SX.eye(3)
+
+    def position(self, r):
+        return np.asarray(r, float)
+
+
+class RigidBody(_Frame):
+    """A free rigid body. `com` and points are in the body frame; `R0`, `origin0` give its
+    initial attitude and origin position in the reference frame."""
+
+    def __init__(self, model: Model, name, mass, inertia, com=(0, 0, 0), R0=np.eye(3),
+                 origin0=(0, 0, 0), gravity=None, frame_accel=None):
+        J = _check_inertia(name, mass, inertia)
+        self.model, self.name, self.mass = model, name, float(mass)
+        self.com = np.asarray(com, float)
+        self.R0 = np.asarray(R0, float)
+        self.origin0 = np.asarray(origin0, float)
+        add = model.add
+        n = lambda s: f"{name}.{s}"
+        self.jv = add(One(n("v"), 3))
+        self.jw = add(One(n("w"), 3))
+        self.m_el = add(I(n("m"), self.mass, size=3))
+        self.J_el = add(I(n("J"), J, size=3))
+        model.bond(self.jv, self.m_el)
+        model.bond(self.jw, self.J_el)
+        # Euler junction structure: net effort on jw is (X - X^T) w = h x w with X = [h]x / 2
+        ejs = add(GY(n("ejs"), lambda s: 0.5 * skew(s["h"]), 3, 3, signal_inputs=("h",)))
+        model.connect_signal(self.J_el, "x", ejs, "h")
+        model.bond(self.jw, ejs.port("p1"))
+        model.bond(ejs.port("p2"), self.jw)
+        self.att = add(Integrator(n("attitude"), 4, lambda q, s: quat_rate_body(q, s["w"]),
+                                  init=np_matrix_to_quat(self.R0), signal_inputs=("w",),
+                                  output=quat_to_matrix))
+        model.connect_signal(self.J_el, "f", self.att, "w")
+        self.pos = add(Integrator(n("position"), 3, lambda x, s: s["v"],
+                                  init=self.origin0 + self.R0 @ self.com, signal_inputs=("v",)))
+        model.connect_signal(self.m_el, "f", self.pos, "v")
+        if gravity is not None:
+            model.bond(add(Se(n("gravity"), self.mass * np.asarray(gravity, float), size=3)), self.jv)
+        if frame_accel is not None:  # d'Alembert force of the accelerating reference frame
+            dal = add(MSe(n("inertial_force"), lambda s: -self.mass * s["a"], size=3,
+                          signal_inputs=("a",)))
+            model.connect_signal(frame_accel, "u", dal, "a")
+            model.bond(dal, self.jv)
+        self._w0 = None
+        self._points = {}
+
+    # ------------------------------------------------------------------ ports
+    def rotation_signal(self, element, input_name="R"):
+        self.model.connect_signal(self.att, "x", element, input_name)
+
+    def point(self, name, r):
+        """1-junction carrying the reference-frame velocity of body-frame point r."""
+        if name in self._points:
+            raise BondGraphError(f"{self.name}: point '{name}' already defined")
+        rc = np.asarray(r, float) - self.com
+        zp = self.model.add(Zero(f"{self.name}.pt_{name}", 3))
+        tf = self.model.add(MTF(f"{self.name}.arm_{name}", lambda s: -ca.mtimes(s["R"], skew(rc)),
+                                3, 3, signal_inputs=("R",), invertible=False))
+        self.rotation_signal(tf)
+        self.model.bond(self.jv, zp)
+        self.model.bond(self.jw, tf.port("p1"))
+        self.model.bond(tf.port("p2"), zp)
+        return self._point_junction(name, zp, r)
+
+    def angular(self):
+        """1-junction carrying the angular velocity in the reference frame."""
+        if self._w0 is None:
+            tf = self.model.add(MTF(f"{self.name}.w_ref", lambda s: s["R"], 3, 3,
+                                    signal_inputs=("R",)))
+            self.rotation_signal(tf)
+            self._w0 = self.model.add(One(f"{self.name}.w0", 3))
+            self.model.bond(self.jw, tf.port("p1"))
+            self.model.bond(tf.port("p2"), self._w0)
+        return self._w0
+
+    def rotation(self):
+        return self.R0
+
+    def position(self, r):
+        """Initial reference-frame position of body point r."""
+        return self.origin0 + self.R0 @ np.asarray(r, float)
+
+
+class HingedBody(_Frame):
+    """A body that rotates about a fixed reference-frame axis through its pivot (e.g. a
+    cyclic stick). The rotational constraint is exact: one angular DOF with the body's
+    inertia about the axis through the COM; translation is free so the pivot can be held
+    rigidly or by a stiff spring (singular perturbation). A centring spring and damper act
+    on the hinge angle (its C element's state is the angle, rad)."""
+
+    def __init__(self, model: Model, name, mass, inertia, com, axis, pivot0, spring, damping,
+                 angle0=0.0, gravity=None, frame_accel=None):
+        J = _check_inertia(name, mass, inertia)
+        self.model, self.name, self.mass = model, name, float(mass)
+        self.axis = np.asarray(axis, float) / np.linalg.norm(axis)
+        self.com = np.asarray(com, float)
+        self.pivot0 = np.asarray(pivot0, float)
+        add, n = model.add, (lambda s: f"{name}.{s}")
+        self.jth = add(One(n("theta_dot"), 1))
+        self.J_el = add(I(n("J_axis"), float(self.axis @ J @ self.axis)))
+        self.spring = add(C(n("spring"), spring, init=angle0))
+        self.damper = add(R(n("damper"), damping))
+        for el in (self.J_el, self.spring, self.damper):
+            model.bond(self.jth, el)
+        self.jv = add(One(n("v"), 3))
+        self.m_el = add(I(n("m"), self.mass, size=3))
+        model.bond(self.jv, self.m_el)
+        R0 = np.array(ca.DM(axis_angle_matrix(self.axis, angle0)))
+        self.pos = add(Integrator(n("position"), 3, lambda x, s: s["v"],
+                                  init=self.pivot0 + R0 @ self.com, signal_inputs=("v",)))
+        model.connect_signal(self.m_el, "f", self.pos, "v")
+        if gravity is not None:
+            model.bond(add(Se(n("gravity"), self.mass * np.asarray(gravity, float), size=3)), self.jv)
+        if frame_accel is not None:
+            dal = add(MSe(n("inertial_force"), lambda s: -self.mass * s["a"], size=3,
+                          signal_inputs=("a",)))
+            model.connect_signal(frame_accel, "u", dal, "a")
+            model.bond(dal, self.jv)
+        self._w0 = None
+        self._points = {}
+
+    def rotation_expr(self, theta):
+        return axis_angle_matrix(self.axis, theta)
+
+    def point(self, name, r):
+        """1-junction: velocity of body point r (body frame, origin at the pivot)."""
+        rc = np.asarray(r, float) - self.com
+        a = self.axis
+        zp = self.model.add(Zero(f"{self.name}.pt_{name}", 3))
+        tf = self.model.add(MTF(f"{self.name}.arm_{name}",
+                                lambda s: ca.cross(ca.DM(a), ca.mtimes(self.rotation_expr(s["theta"]), rc)),
+                                1, 3, signal_inputs=("theta",)))
+        self.model.connect_signal(self.spring, "x", tf, "theta")
+        self.model.bond(self.jv, zp)
+        self.model.bond(self.jth, tf.port("p1"))
+        self.model.bond(tf.port("p2"), zp)
+        return self._point_junction(name, zp, r)
+
+    def angular(self):
+        if self._w0 is None:
+            tf = self.model.add(TF(f"{self.name}.w_ref", self.axis.reshape(3, 1), 1, 3))
+            self._w0 = self.model.add(One(f"{self.name}.w0", 3))
+            self.model.bond(self.jth, tf.port("p1"))
+            self.model.bond(tf.port("p2"), self._w0)
+        return self._w0
+
+    def position(self, r):
+        return self.pivot0 + np.asarray(r, float)

@@ -1,0 +1,71 @@
+"""Joints between bodies (or a body and the ground), from engine elements.
+
+Spherical joint: the two joint points share their velocity (rigid, or softened by a stiff
+C + R: singular perturbation), and a rotational spring-damper acts on the relative
+rotation, expressed in the parent body's frame:
+
+    w_rel = R_p^T (w_child - w_parent)      (0-junction, then an MTF)
+    q_dev' = (0, w_rel) (x) q_dev / 2       (MTF 3 -> 4 into a C whose state is q_dev)
+    V = 2 v^T K v, v = vector part of q_dev (= theta^T K theta / 2 for small rotations)
+
+q_dev is the rotation from the rest orientation, so V is a true potential on SO(3): the
+spring is conservative whatever the rotation's size.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..bondgraph import MTF, C, Model, One, R, Zero
+from ..bondgraph.operations import soften
+from .rotations import quat_rate_matrix_left
+
+
+def _diag(v):
+    if isinstance(v, (ca.SX, ca.MX)):
+        return ca.diag(v) if v.numel() == 3 else v * ca.SX.eye(3)
+    v = np.asarray(v, float)
+    return ca.SX(np.diag(v) if v.size == 3 else float(v) * np.eye(3))
+
+
+def rotational_spring(model: Model, name, parent, child, stiffness, damping, init=(1, 0, 0, 0)):
+    """Spring-damper on the relative rotation of child w.r.t. parent (parent-frame axes)."""
+    K = _diag(stiffness)
+    zr = model.add(Zero(f"{name}.w_rel0", 3))
+    model.bond(child.angular(), zr)
+    model.bond(zr, parent.angular())
+    jrel = model.add(One(f"{name}.w_rel", 3))
+    if hasattr(parent, "att"):  # a moving parent: express w_rel in its frame
+        to_parent = model.add(MTF(f"{name}.to_parent", lambda s: s["R"].T, 3, 3,
+                                  signal_inputs=("R",)))
+        parent.rotation_signal(to_parent)
+        model.bond(zr, to_parent.port("p1"))
+        model.bond(to_parent.port("p2"), jrel)
+    else:  # ground or hinged parent whose frame is the reference frame at rest
+        model.bond(zr, jrel)
+    model.bond(jrel, model.add(R(f"{name}.damper", _diag(damping), size=3)))
+    spring = model.add(C(f"{name}.spring", size=4, init=init,
+                         effort=lambda q, s: ca.vertcat(0, 4 * ca.mtimes(K, q[1:4])),
+                         energy=lambda q, s: 2 * ca.dot(q[1:4], ca.mtimes(K, q[1:4]))))
+    kin = model.add(MTF(f"{name}.qdot", lambda s: 0.5 * quat_rate_matrix_left(s["q"]), 3, 4,
+                        signal_inputs=("q",)))
+    model.connect_signal(spring, "x", kin, "q")
+    model.bond(jrel, kin.port("p1"))
+    model.bond(kin.port("p2"), spring)
+    return spring
+
+
+def spherical_joint(model: Model, name, parent, child, r_parent, r_child, stiffness=None,
+                    damping=None, soft=None):
+    """Spherical joint at parent point r_parent == child point r_child (body frames).
+    `soft=(k, c)` softens the translational constraint (singular perturbation)."""
+    bond = model.bond(parent.point(f"{name}", r_parent), child.point(f"{name}", r_child),
+                      name=f"{name}.constraint")
+    out = {"constraint": bond}
+    if soft is not None:
+        out["soft"] = soften(model, bond, soft[0], soft[1], name=f"{name}.soft")
+    if stiffness is not None or damping is not None:
+        out["spring"] = rotational_spring(model, name, parent, child,
+                                          0.0 if stiffness is None else stiffness,
+                                          0.0 if damping is None else damping)
+    return out

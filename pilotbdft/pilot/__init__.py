@@ -1,0 +1,1 @@
+"""Pilot arm + cyclic stick assembly, driven by data files in pilot/data/."""

@@ -1,0 +1,1 @@
+"""Independent reference models (other formalisms) used by the tests."""
