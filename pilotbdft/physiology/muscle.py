@@ -1,0 +1,81 @@
+"""A Hill-type muscle as a multibond-graph component (the chapter's Figure 3-12).
+
+Between point A (on body 1) and point B (on body 2):
+
+    B.v --> 0 --> A.v          0-junction: common force vector, v_rel = v_B - v_A
+            |
+            v
+            1 (v_rel) --> C  parallel element: state q = AB (eq. 52), e = f0 f3(|q|/l_n) q/|q| (eq. 53)
+            ^
+            MSe              contractile element: e = -f0 f1 f2 a q/|q| (eq. 48)
+
+The length comes from the C element's integrated state (eq. 52), as in the chapter; the
+pose-based length is available from the bodies' position/attitude states to check that
+the two do not drift apart. The reflex (CNS) law is a signal block reading the muscle's
+stretch and lengthening speed. Muscle work, eq. (55), is an Integrator of the power on
+the MSe and C bonds: W' = P(MSe out) + P(C in).
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..bondgraph import C, Function, Integrator, Model, MSe, One, Zero
+from .hill import VMAX, f1, f2, f3, reflex_activation
+
+
+def hill_muscle(model: Model, name, body_a, r_a, body_b, r_b, f0, l_norm, ab0,
+                a0, kp=0.0, kv=0.0, vmax=VMAX, smooth_clip=None, with_work=True):
+    """Add one muscle; returns a dict of its elements. `ab0` is the vector AB (reference
+    frame) at t = 0; `l_norm` the normalising length; a0, kp, kv numbers or parameters.
+    Bodies provide `point(name, r)` (a 1-junction of the point's velocity)."""
+    ab0 = np.asarray(ab0, float)
+    l_ref = float(np.linalg.norm(ab0))
+    zm = model.add(Zero(f"{name}.force", 3))
+    jm = model.add(One(f"{name}.lengthening", 3))
+    model.bond(body_b.point(f"{name}_B", r_b), zm)
+    model.bond(zm, body_a.point(f"{name}_A", r_a))
+    model.bond(zm, jm)
+
+    def tension_dir(q):
+        return q / ca.norm_2(q)
+
+    pe = model.add(C(f"{name}.PE", size=3, init=ab0,
+                     effort=lambda q, s: f0 * f3(ca.norm_2(q) / l_norm) * tension_dir(q)))
+    model.bond(jm, pe)
+
+    def kinematics(s):
+        q, vrel = s["q"], s["v_rel"]
+        length = ca.norm_2(q)
+        return length, ca.dot(q, vrel) / length
+
+    cns = model.add(Function(
+        f"{name}.activation",
+        lambda s: reflex_activation(a0, (kinematics(s)[0] - l_ref) / l_norm,
+                                    kinematics(s)[1] / vmax, kp, kv, smooth_clip),
+        signal_inputs=("q", "v_rel")))
+    ce = model.add(MSe(f"{name}.CE",
+                       lambda s: -f0 * f1(ca.norm_2(s["q"]) / l_norm)
+                       * f2(ca.dot(s["q"], s["v_rel"]) / ca.norm_2(s["q"]) / vmax)
+                       * s["a"] * tension_dir(s["q"]),
+                       size=3, signal_inputs=("q", "v_rel", "a")))
+    for block in (cns, ce):
+        model.connect_signal(pe, "x", block, "q")
+        model.connect_signal(pe, "f", block, "v_rel")
+    model.connect_signal(cns, "y", ce, "a")
+    model.bond(ce, jm)
+    out = {"PE": pe, "CE": ce, "activation": cns, "force": zm, "l_ref": l_ref}
+    if with_work:
+        work = model.add(Integrator(
+            f"{name}.work", 1,
+            lambda w, s: ca.dot(s["e_ce"], s["f_ce"]) + ca.dot(s["e_pe"], s["f_pe"]),
+            signal_inputs=("e_ce", "f_ce", "e_pe", "f_pe")))
+        model.connect_signal(ce, "e", work, "e_ce")
+        model.connect_signal(ce, "f", work, "f_ce")
+        model.connect_signal(pe, "e", work, "e_pe")
+        model.connect_signal(pe, "f", work, "f_pe")
+        out["work"] = work
+    model.add_output(f"{name}.tension", lambda ev, pe=pe: ca.dot(ev.e(pe.p), tension_dir(ev.x(pe))))
+    model.add_output(f"{name}.length", lambda ev, pe=pe: ca.norm_2(ev.x(pe)))
+    model.add_output(f"{name}.a", lambda ev, cns=cns: cns.signal_out("y", ev))
+    return out

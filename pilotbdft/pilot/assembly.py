@@ -1,0 +1,197 @@
+"""The pilot's right arm on the cyclic stick, assembled from mechanics and physiology parts.
+
+Bodies: humerus and forearm (free rigid bodies), the stick (hinged to the airframe, hand
+lumped in). Spherical shoulder (airframe-humerus), elbow, wrist (forearm-stick) joints with
+rotational stiffness and damping (9 DOF). The loop airframe-arm-stick-airframe is broken at
+the stick pivot: its translational constraint is a stiff C + R (singular perturbation).
+
+The airframe is the reference frame; its acceleration a(t) (input `airframe_accel`, m/s^2,
+airframe axes) enters as d'Alembert forces -m a on every body. Symbolic parameters:
+`alpha` (scales stiffness and damping of `params.alpha_joints`), `kp`, `kv` (reflex gains)
+and `a0` (one initial activation per muscle), so one compiled model serves every setting.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..bondgraph import Input, Model, generate
+from ..bondgraph.operations import soften
+from ..mechanics import Ground, HingedBody, RigidBody, rotational_spring
+from ..mechanics.rotations import np_matrix_to_quat, np_rotvec_matrix
+from ..physiology import hill_muscle
+from .params import PilotParams, load_pilot
+
+NORMALISATIONS = ("reference", "mobl")
+
+
+@dataclass
+class PilotModel:
+    """A built (not yet generated) pilot model with handles on its parts."""
+    params: PilotParams
+    model: Model
+    bodies: dict
+    joint_springs: dict
+    muscles: list
+    with_pilot: bool
+    soft_pivot: bool
+    pivot_C: object = None
+    options: dict = field(default_factory=dict)
+    _eq: object = None
+
+    @property
+    def stick_state(self) -> str:
+        return self.bodies["stick"].spring.name
+
+    @property
+    def muscle_labels(self) -> list:
+        return [m["label"] for m in self.muscles]
+
+    def equations(self):
+        if self._eq is None:
+            self._eq = generate(self.model, bond_outputs=False)
+        return self._eq
+
+    def initial_state(self, stick_angle: float = 0.0) -> dict:
+        """States of a kinematically consistent pose with the stick at `stick_angle` (rad),
+        at rest. The arm follows the stick with the least joint-spring energy."""
+        return consistent_pose(self, float(stick_angle))
+
+
+def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, soft_pivot=True,
+                      gravity=True, muscles=True, normalisation="reference",
+                      smooth_clip=None, with_work=True) -> PilotModel:
+    """Build the bond graph of the arm + stick (or the bare stick with `with_pilot=False`)."""
+    p = params if params is not None else load_pilot()
+    if normalisation not in NORMALISATIONS:
+        raise ValueError(f"normalisation must be one of {NORMALISATIONS}, got {normalisation!r}")
+    m = Model("pilot" if with_pilot else "bare_stick")
+    g = np.asarray(p.gravity, float) if gravity else None
+    accel = m.add(Input("airframe_accel", 3, unit="m/s^2"))
+    alpha = m.param("alpha", 1.0, "-", "scales stiffness and damping of " + ", ".join(p.alpha_joints))
+    ground = Ground(m)
+    st, sb = p.stick, p.bodies["stick"]
+    if not with_pilot:  # bare stick: lever only, no hand
+        mass, com, J = st.lever_mass + st.grip_mass, *_lever_inertia(st)
+    else:
+        mass, com, J = sb.mass, sb.com, sb.inertia
+    stick = HingedBody(m, "stick", mass, J, com, st.axis, st.pivot, st.spring, st.damping,
+                       gravity=g, frame_accel=accel)
+    bodies = {"airframe": ground, "stick": stick}
+    pivot = m.bond(ground.point("pivot"), stick.point("pivot", np.zeros(3)), name="pivot")
+    pivot_C = None
+    if soft_pivot:
+        pivot_C, _ = soften(m, pivot, st.pivot_stiffness, st.pivot_damping, name="pivot_soft")
+    springs, muscle_list = {}, []
+    if with_pilot:
+        post = p.posture
+        for name in ("humerus", "forearm"):
+            b = p.bodies[name]
+            R0, o0 = post.pose(name)
+            bodies[name] = RigidBody(m, name, b.mass, b.inertia, b.com, R0, o0,
+                                     gravity=g, frame_accel=accel)
+        for jname, j in p.joints.items():
+            par, chi = bodies[j.parent], bodies[j.child]
+            m.bond(par.point(jname, j.position_in_parent), chi.point(jname, j.position_in_child),
+                   name=f"{jname}.constraint")
+            scale = alpha if jname in p.alpha_joints else 1.0
+            springs[jname] = rotational_spring(m, jname, par, chi, scale * ca.DM(j.stiffness),
+                                               scale * ca.DM(j.damping))
+        if muscles:
+            muscle_list = _add_muscles(m, p, bodies, normalisation, smooth_clip, with_work)
+    return PilotModel(p, m, bodies, springs, muscle_list, with_pilot, soft_pivot, pivot_C,
+                      dict(gravity=gravity, normalisation=normalisation))
+
+
+def _lever_inertia(st):
+    """Bare stick: the lever (and grip head) without the hand, about its COM."""
+    com = np.asarray(st.lever_com, float)
+    return com, np.asarray(st.lever_inertia, float)
+
+
+def _add_muscles(m, p, bodies, normalisation, smooth_clip, with_work):
+    enabled = p.enabled_muscles
+    a0 = m.param("a0", np.zeros(len(enabled)), "-", "initial activation per muscle")
+    kp = m.param("kp", 0.0, "-", "reflex gain on stretch")
+    kv = m.param("kv", 0.0, "-", "reflex gain on lengthening speed")
+    out = []
+    for i, mu in enumerate(enabled):
+        A, B = bodies[mu.origin_body], bodies[mu.insertion_body]
+        ab0 = B.position(mu.insertion) - A.position(mu.origin)
+        l_norm = (float(np.linalg.norm(ab0)) if normalisation == "reference"
+                  else mu.l0 + mu.tendon_slack)
+        name = f"m{mu.number:02d}_{mu.label}"
+        parts = hill_muscle(m, name, A, mu.origin, B, mu.insertion, mu.f0, l_norm, ab0,
+                            a0[i], kp, kv, smooth_clip=smooth_clip, with_work=with_work)
+        parts.update(label=mu.label, number=mu.number, name=name, l_norm=l_norm, muscle=mu)
+        out.append(parts)
+    return out
+
+
+# ----------------------------------------------------------------------------- poses
+
+
+def _stick_R(axis, theta):
+    return np_rotvec_matrix(np.asarray(axis, float) * theta)
+
+
+def consistent_pose(pm: PilotModel, theta: float) -> dict:
+    """Rotate humerus and forearm (rotation vectors dh, df about the reference posture) so
+    the wrist meets the grip of a stick at angle theta, minimising joint-spring energy."""
+    from scipy.optimize import minimize
+
+    p, st = pm.params, pm.params.stick
+    x0 = {pm.stick_state: theta}
+    if not pm.with_pilot:
+        return x0
+    post = p.posture
+    Rh0, oh = post.pose("humerus")
+    Rf0, _ = post.pose("forearm")
+    Rs = _stick_R(st.axis, theta)
+    grip = st.pivot + Rs @ st.grip_in_stick
+    je, jw = p.joints["elbow"], p.joints["wrist"]
+    K = {n: np.asarray(j.stiffness, float) for n, j in p.joints.items()}
+
+    def poses(z):
+        Rh = np_rotvec_matrix(z[:3]) @ Rh0
+        Rf = np_rotvec_matrix(z[3:]) @ Rf0
+        elbow = oh + Rh @ je.position_in_parent
+        return Rh, Rf, elbow, elbow + Rf @ jw.position_in_parent
+
+    def energy(z):
+        Rh, Rf, _, _ = poses(z)
+        e = 0.0
+        for name, Rp, Rc, Rp0, Rc0 in (("shoulder", np.eye(3), Rh, np.eye(3), Rh0),
+                                       ("elbow", Rh, Rf, Rh0, Rf0),
+                                       ("wrist", Rf, Rs, Rf0, np.eye(3))):
+            v = np_matrix_to_quat(Rp.T @ Rc @ (Rp0.T @ Rc0).T)[1:]
+            e += 2 * v @ (K[name] * v)
+        return e
+
+    cons = {"type": "eq", "fun": lambda z: poses(z)[3] - grip}
+    sol = minimize(energy, np.zeros(6), constraints=[cons], method="SLSQP",
+                   options={"ftol": 1e-14, "maxiter": 200})
+    if not sol.success or np.linalg.norm(poses(sol.x)[3] - grip) > 1e-7:
+        raise ValueError(f"no arm posture reaches the grip at stick angle {theta} rad "
+                         f"({sol.message})")
+    Rh, Rf, elbow, _ = poses(sol.x)
+    R = {"humerus": Rh, "forearm": Rf, "stick": Rs, "airframe": np.eye(3)}
+    org = {"humerus": oh, "forearm": elbow, "stick": st.pivot, "airframe": np.zeros(3)}
+    for name in ("humerus", "forearm"):
+        body = pm.bodies[name]
+        x0[body.att.name] = np_matrix_to_quat(R[name])
+        x0[body.pos.name] = org[name] + R[name] @ body.com
+    x0[pm.bodies["stick"].pos.name] = st.pivot + Rs @ pm.bodies["stick"].com
+    for name, (pa, ch) in {"shoulder": ("airframe", "humerus"), "elbow": ("humerus", "forearm"),
+                           "wrist": ("forearm", "stick")}.items():
+        Rp0 = post.pose(pa)[0] if pa != "airframe" else np.eye(3)
+        Rc0 = post.pose(ch)[0] if ch != "stick" else np.eye(3)
+        x0[pm.joint_springs[name].name] = np_matrix_to_quat(R[pa].T @ R[ch] @ (Rp0.T @ Rc0).T)
+    for mu in pm.muscles:
+        spec = mu["muscle"]
+        a = org[spec.origin_body] + R[spec.origin_body] @ spec.origin
+        b = org[spec.insertion_body] + R[spec.insertion_body] @ spec.insertion
+        x0[mu["PE"].name] = b - a
+    return x0
