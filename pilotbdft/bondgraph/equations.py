@@ -259,12 +259,20 @@ def generate(model, bond_outputs: bool = True) -> Equations:
                      implicit.get("z"), implicit.get("alg"))
 
 
+def _key_label(key) -> str:
+    if key[0] in ("e", "f"):
+        return f"{key[0]}({key[1].name})"
+    return f"{key[1].name}.{key[2]}"
+
+
 def _solve_implicit(ev, rhs, outputs, x, xdot):
     """Eliminate torn loop variables z and derivative-causality xdot from everything."""
     z_syms = [v[0] for v in ev.tears.values()]
     z_exprs = [v[1] for v in ev.tears.values()]
     info = {"tears": [(k[0], k[1].name) for k in ev.tears], "dependent": [],
-            "method": "explicit"}
+            "method": "explicit",
+            # the chain of variables (e/f of bonds, or signals) each tear closes
+            "tear_loops": [[_key_label(k) for k in v[2]] for v in ev.tears.values()]}
     if not z_syms and not ev.uses_xdot:
         return rhs, outputs, info
     z = ca.vertcat(*z_syms) if z_syms else ca.SX(0, 1)

@@ -1,0 +1,143 @@
+"""Biodynamic feedthrough: stick angle over lateral airframe acceleration.
+
+For each excitation frequency f the model is driven by a(t) = A sin(2 pi f t) from its
+static equilibrium, integrated chunk by chunk (whole chunks handed to CVODES, all
+frequencies of a round batched on threads) until the response is periodic: the last
+cycle of a chunk matches its first (or, for period-doubled responses, its second-to-last)
+within `tol` of the response amplitude. The steady chunk is then least-squares fitted at f
+(gain rad/(m/s^2), phase deg, residual, share of power outside f) and Fourier analysed for
+the full response spectrum (harmonics and sub-harmonics in steps of f / cycles).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .compiled import cycle_integrator, free_integrator
+
+
+@dataclass
+class HarmonicFit:
+    gain: float          # response amplitude at f / excitation amplitude
+    phase_deg: float     # phase of the response relative to a(t) = A sin(2 pi f t)
+    offset: float        # mean of the response
+    residual_rms: float  # RMS of response minus the fitted sinusoid (+ offset)
+    outside_share: float # share of the response's AC power not at f
+
+
+def fit_harmonic(tau, y, amplitude=1.0) -> HarmonicFit:
+    """Least-squares fit y ~ c + a cos(2 pi tau) + b sin(2 pi tau), tau in cycles."""
+    tau, y = np.asarray(tau, float), np.asarray(y, float)
+    A = np.column_stack([np.ones_like(tau), np.cos(2 * np.pi * tau), np.sin(2 * np.pi * tau)])
+    (c, a, b), *_ = np.linalg.lstsq(A, y, rcond=None)
+    resid = y - A @ np.array([c, a, b])
+    ac_power = np.mean((y - np.mean(y)) ** 2)
+    fit_power = 0.5 * (a * a + b * b)
+    outside = 0.0 if ac_power <= 0 else float(np.clip(1 - fit_power / ac_power, 0, 1))
+    return HarmonicFit(float(np.hypot(a, b) / amplitude), float(np.degrees(np.arctan2(a, b))),
+                       float(c), float(np.sqrt(np.mean(resid ** 2))), outside)
+
+
+def spectrum(y, cycles: int):
+    """One-sided amplitude spectrum of a window of `cycles` excitation periods: returns
+    (orders, amplitudes) with orders = response frequency / excitation frequency."""
+    y = np.asarray(y, float) - np.mean(y)
+    n = y.size
+    X = np.fft.rfft(y) / n
+    amp = 2 * np.abs(X)
+    amp[0] = 0.0
+    return np.arange(amp.size) / cycles, amp
+
+
+@dataclass
+class SteadyState:
+    freq: float
+    tau: np.ndarray
+    theta: np.ndarray
+    cycles_used: int
+    converged: bool
+    change: float
+    x_final: np.ndarray = field(repr=False, default=None)
+
+
+def _periodic_change(theta, n):
+    """Relative cycle-to-cycle change over a chunk: last cycle vs first, and vs two
+    cycles back (period-2 responses), relative to the response's peak-to-peak."""
+    cyc = theta.reshape(-1, n)
+    scale = max(np.ptp(theta), 1e-300)
+    d1 = np.max(np.abs(cyc[-1] - cyc[0])) / scale
+    d2 = np.max(np.abs(cyc[-1] - cyc[-3])) / scale if cyc.shape[0] >= 3 else np.inf
+    return min(d1, d2), d1 <= d2
+
+
+def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cycles=400,
+                  threads=None, on_done=None, progress=None):
+    """Drive every frequency to periodic steady state; returns {freq: SteadyState}."""
+    n, k = ci.points_per_cycle, ci.cycles
+    freqs = [float(f) for f in freqs]
+    state = {f: np.array(x0, float) for f in freqs}
+    used = {f: 0 for f in freqs}
+    done = {}
+    pending = list(freqs)
+    while pending:
+        F = ci.batch(len(pending), threads)
+        X0 = np.column_stack([state[f] for f in pending])
+        P = np.repeat(np.asarray(pvec, float)[:, None], len(pending), 1)
+        out = np.array(F(X0, P, np.array(pending)[None, :],
+                         np.full((1, len(pending)), float(amplitude))))
+        nx = len(x0)
+        nxt = []
+        for j, f in enumerate(pending):
+            traj = out[:, j * n * k:(j + 1) * n * k] if len(pending) > 1 else out
+            used[f] += k
+            state[f] = traj[:, -1].copy()
+            theta = traj[stick_index]
+            change, _ = _periodic_change(theta, n)
+            if change <= tol or used[f] >= max_cycles:
+                tau = used[f] - k + np.arange(1, n * k + 1) / n
+                res = SteadyState(f, tau, theta, used[f], change <= tol, change, state[f])
+                done[f] = res
+                if on_done:
+                    on_done(res)
+            else:
+                nxt.append(f)
+        if progress is not None:
+            progress.update(len(pending) - len(nxt))
+        pending = nxt
+        assert nx == out.shape[0]
+    return done
+
+
+def equilibrium(eq, pvec, x0, t_settle=8.0, tol=1e-7):
+    """Static equilibrium by a free response until the state rates are negligible."""
+    import casadi as ca
+    F = free_integrator(eq, np.array([0.0, t_settle]))
+    x = np.array(F(x0=x0, p=pvec)["xf"]).ravel()
+    rate = np.array(eq.function()(0.0, x, np.zeros(eq.u.numel()), pvec)).ravel()
+    return x, float(np.max(np.abs(rate)))
+
+
+def parse_freqs(spec: str) -> np.ndarray:
+    """'0.8:8:20' (start:stop:count, log-spaced) or '1,2,3' (Hz)."""
+    spec = str(spec).strip()
+    try:
+        if ":" in spec:
+            a, b, n = spec.split(":")
+            a, b, n = float(a), float(b), int(n)
+            if n < 1:
+                raise ValueError("count must be >= 1")
+            if a <= 0 or b <= 0:
+                raise ValueError("frequencies must be > 0 Hz")
+            if b < a:
+                raise ValueError("stop must be >= start")
+            f = np.geomspace(a, b, n) if n > 1 else np.array([a])
+        else:
+            f = np.array([float(s) for s in spec.split(",") if s.strip()])
+    except ValueError as exc:
+        raise ValueError(f"bad frequency list '{spec}': {exc}") from None
+    if f.size == 0:
+        raise ValueError(f"bad frequency list '{spec}': empty")
+    if np.any(~np.isfinite(f)) or np.any(f <= 0):
+        raise ValueError(f"bad frequency list '{spec}': frequencies must be finite and > 0 Hz")
+    return f

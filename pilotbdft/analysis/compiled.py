@@ -1,0 +1,63 @@
+"""One compiled integrator per model, reused for every frequency and setting.
+
+Forced responses are integrated in cycle time tau = f t, so the excitation is
+a(tau) = A sin(2 pi tau) along a chosen airframe axis and the ODE is dx/dtau = f(x)/freq:
+frequency and amplitude become parameters, the output grid (N points per cycle) is fixed,
+and a single CVODES integrator serves the whole sweep. Batches (frequencies) run through
+CasADi `map` on threads, one per core.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+AXES = {"longitudinal": 0, "vertical": 1, "lateral": 2}
+
+
+@dataclass
+class CycleIntegrator:
+    """F(x0, p_model, freq, amp) -> states at tau = 1/N, 2/N, ..., cycles."""
+    eq: object
+    cycles: int
+    points_per_cycle: int
+    axis: int
+    F: ca.Function
+
+    def batch(self, n: int, threads: int | None = None) -> ca.Function:
+        threads = threads or max(1, min(n, os.cpu_count() or 1))
+        return self.F.map(n, "thread", threads) if n > 1 else self.F
+
+
+def cycle_integrator(eq, cycles=4, points_per_cycle=64, axis="lateral", rtol=1e-7,
+                     atol=1e-9) -> CycleIntegrator:
+    ax = AXES[axis] if isinstance(axis, str) else int(axis)
+    tau = ca.MX.sym("tau")
+    x = ca.MX.sym("x", eq.nx)
+    p = ca.MX.sym("p", eq.p.numel())
+    freq, amp = ca.MX.sym("freq"), ca.MX.sym("amp")
+    u = ca.MX.zeros(eq.u.numel(), 1)
+    sl = eq.input_slices["airframe_accel"]
+    u[sl.start + ax] = amp * ca.sin(2 * ca.pi * tau)
+    ode = eq.function()(tau / freq, x, u, p) / freq
+    grid = list(np.arange(1, cycles * points_per_cycle + 1) / points_per_cycle)
+    integ = ca.integrator("cycles", "cvodes",
+                          {"x": x, "p": ca.vertcat(p, freq, amp), "t": tau, "ode": ode},
+                          0.0, grid, {"abstol": atol, "reltol": rtol, "max_num_steps": 100000})
+    x0 = ca.MX.sym("x0", eq.nx)
+    out = integ(x0=x0, p=ca.vertcat(p, freq, amp))["xf"]
+    F = ca.Function("forced", [x0, p, freq, amp], [out], ["x0", "p", "freq", "amp"], ["x"])
+    return CycleIntegrator(eq, cycles, points_per_cycle, ax, F)
+
+
+def free_integrator(eq, t_grid, rtol=1e-7, atol=1e-9, quadrature=None):
+    """Free response (no excitation) on t_grid; optional quadrature q' = quadrature(x, p)."""
+    t = ca.SX.sym("t")
+    dae = {"x": eq.x, "p": eq.p, "t": t,
+           "ode": ca.substitute(eq.xdot, ca.vertcat(eq.t, eq.u), ca.vertcat(t, ca.SX.zeros(eq.u.shape)))}
+    if quadrature is not None:
+        dae["quad"] = quadrature
+    return ca.integrator("free", "cvodes", dae, float(t_grid[0]), list(t_grid[1:]),
+                         {"abstol": atol, "reltol": rtol, "max_num_steps": 200000})
