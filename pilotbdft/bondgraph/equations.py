@@ -182,7 +182,11 @@ class Equations:
             if k not in self.state_slices:
                 raise BondGraphError(f"unknown state '{k}' (known: {', '.join(self.state_names)})")
             sl = self.state_slices[k]
-            x[sl] = np.atleast_1d(np.asarray(v, dtype=float)).ravel()
+            arr = np.atleast_1d(np.asarray(v, dtype=float)).ravel()
+            if arr.size != sl.stop - sl.start:
+                raise BondGraphError(f"initial state '{k}' needs {sl.stop - sl.start} values, "
+                                     f"got {arr.size}")
+            x[sl] = arr
         return x
 
 
@@ -253,10 +257,59 @@ def generate(model, bond_outputs: bool = True) -> Equations:
         i0 += n
     p_default = np.concatenate([prm.default for prm in params]) if params else np.zeros(0)
     x0 = np.concatenate([el.init for el in states]) if states else np.zeros(0)
+    if "mass_matrix" in implicit:
+        _check_regular(implicit, t, x, u, p, x0, p_default, s_names, s_slices)
     units = {prm.name: prm.unit for prm in params}
     return Equations(model, t, x, u, p, rhs, s_names, s_slices, i_names, i_slices,
                      p_names, p_slices, p_default, x0, outputs, report, implicit, units,
                      implicit.get("z"), implicit.get("alg"))
+
+
+def _check_regular(info, t, x, u, p, x0, p_default, s_names, s_slices):
+    """The linear equations J w = b for the torn loop variables and the derivative-
+    causality rates must be solvable. A junction structure with redundant bonds (e.g. two
+    junctions joined twice) or contradicting constraints gives a J that is singular for
+    every state and parameter: symbolic solving would then silently produce inf/nan.
+    J is checked structurally, then numerically at the initial point and at a perturbed
+    point (a matrix singular at both is taken as singular everywhere)."""
+    J = info["mass_matrix"]
+    n = J.shape[0]
+    if n == 0:
+        return
+    labels = []
+    for i in info["dependent"]:
+        name = next(nm for nm in s_names if s_slices[nm].start <= i < s_slices[nm].stop)
+        k = i - s_slices[name].start
+        labels.append(f"d/dt {name}" + (f"[{k}]" if s_slices[name].stop - s_slices[name].start > 1 else ""))
+    for var, bond in info["tears"]:
+        labels.append(f"{'effort' if var == 'e' else 'flow'} of bond {bond}")
+    labels = labels[:n] + [f"unknown {i}" for i in range(len(labels), n)]
+
+    def fail(null):
+        idx = [i for i in range(n) if abs(null[i]) > 1e-8 * max(1.0, np.max(np.abs(null)))]
+        which = ", ".join(labels[i] for i in (idx or range(n)))
+        raise BondGraphError(
+            "the junction structure is singular: the loop/constraint equations do not "
+            f"determine {which}. Check for redundant bonds between junctions (two junctions "
+            "joined by more than one bond), or constraints that contradict each other")
+
+    if ca.sprank(J) < n:
+        fail(np.ones(n))
+    fn = ca.Function("J", [t, x, u, p], [J])
+    rng = np.random.default_rng(12345)
+    points = [(0.0, x0, np.zeros(u.numel()), p_default),
+              (float(rng.uniform(0.1, 1.0)), x0 + rng.uniform(-0.5, 0.5, x0.size),
+               rng.uniform(-0.5, 0.5, u.numel()), p_default * rng.uniform(0.9, 1.1, p_default.size))]
+    null = None
+    for tt, xx, uu, pp in points:
+        Jn = np.array(fn(tt, xx, uu, pp), dtype=float)
+        if not np.all(np.isfinite(Jn)):
+            return  # cannot judge here; the simulation reports non-finite values
+        sv_u, sv, sv_vt = np.linalg.svd(Jn)
+        if sv[-1] > 1e-12 * max(sv[0], 1e-300):
+            return
+        null = sv_vt[-1]
+    fail(null)
 
 
 def _key_label(key) -> str:

@@ -70,16 +70,39 @@ class Model:
 
     def bond(self, tail, head, name: str | None = None) -> Bond:
         """Connect two power ports; positive power flows tail -> head."""
-        t, h = self._resolve(tail), self._resolve(head)
-        for p in (t, h):
-            if p.bond is not None:
-                raise BondGraphError(f"port {p.label} is already bonded ({p.bond.name})")
-            if p.element.model is None:
-                self.add(p.element)
-        if t.size != h.size:
-            raise BondGraphError(f"bond {t.label} -> {h.label}: sizes differ "
-                                 f"({t.size} vs {h.size})")
-        b = Bond(t, h, name or f"b{len(self.bonds) + 1}")
+        used = {bd.name for bd in self.bonds}
+        if name is not None and name in used:
+            raise BondGraphError(f"{self.name}: duplicate bond name '{name}'")
+        created = []   # junction ports made for this bond: removed again if it fails
+        try:
+            t = self._resolve(tail)
+            if isinstance(tail, Junction):
+                created.append(t)
+            h = self._resolve(head)
+            if isinstance(head, Junction):
+                created.append(h)
+            for p in (t, h):
+                if p.bond is not None:
+                    raise BondGraphError(f"port {p.label} is already bonded ({p.bond.name})")
+            if t is h:
+                raise BondGraphError(f"bond {t.label} -> {h.label}: a port cannot be bonded "
+                                     "to itself")
+            if t.size != h.size:
+                raise BondGraphError(f"bond {t.label} -> {h.label}: sizes differ "
+                                     f"({t.size} vs {h.size})")
+            for p in (t, h):
+                if p.element.model is None:
+                    self.add(p.element)
+        except BondGraphError:
+            for p in created:
+                p.element.ports.pop(p.name, None)
+            raise
+        if name is None:   # auto names must not collide with given (or re-numbered) ones
+            n = len(self.bonds) + 1
+            while f"b{n}" in used:
+                n += 1
+            name = f"b{n}"
+        b = Bond(t, h, name)
         t.bond = h.bond = b
         self.bonds.append(b)
         return b
@@ -123,8 +146,11 @@ class Model:
             el.name = f"{prefix}.{el.name}"
             el.model = None
             self.add(el)
+        used = {bd.name for bd in self.bonds}
         for b in sub.bonds:
             b.name = f"{prefix}.{b.name}"
+            if b.name in used:
+                raise BondGraphError(f"{self.name}: duplicate bond name '{b.name}'")
         self.bonds.extend(sub.bonds)
         self.signals.extend(sub.signals)
         for pname, prm in sub.params.items():

@@ -29,16 +29,31 @@ def _input_expr(eq: Equations, inputs: dict, t):
         n = sl.stop - sl.start
         spec = inputs.get(name, 0.0)
         if callable(spec):
-            val = spec(t)
+            try:
+                val = spec(t)
+            except Exception as exc:
+                raise BondGraphError(
+                    f"input '{name}': the callable failed on a symbolic time "
+                    f"({type(exc).__name__}: {exc}); write it with CasADi functions "
+                    "(e.g. lambda t: ca.sin(2*t)), or give sampled (t, values)") from None
         elif isinstance(spec, tuple) and len(spec) == 2:
-            tt, vv = np.asarray(spec[0], float), np.asarray(spec[1], float).reshape(len(spec[0]), -1)
-            if vv.shape[1] != n or tt.ndim != 1 or np.any(np.diff(tt) <= 0):
+            try:
+                tt = np.asarray(spec[0], float)
+                vv = np.asarray(spec[1], float).reshape(len(tt), -1)
+            except (TypeError, ValueError):
+                vv = None
+            if vv is None or vv.shape[1] != n or tt.ndim != 1 or tt.size < 2 \
+                    or np.any(np.diff(tt) <= 0) or not np.all(np.isfinite(vv)):
                 raise BondGraphError(f"input '{name}': sampled data must be (t increasing, "
-                                     f"values with {n} columns)")
+                                     f"at least 2 samples, finite values with {n} columns)")
             val = ca.vertcat(*[ca.interpolant(f"{name}_{k}", "linear", [tt], vv[:, k])(t)
                                for k in range(n)])
         else:
-            val = ca.DM(np.broadcast_to(np.asarray(spec, float), (n,)))
+            try:
+                val = ca.DM(np.broadcast_to(np.asarray(spec, float), (n,)))
+            except (TypeError, ValueError):
+                raise BondGraphError(f"input '{name}': give a callable of t, sampled "
+                                     f"(t, values) or a constant of {n} values, got {spec!r}") from None
         val = ca.reshape(ca.MX(val) if not isinstance(val, ca.MX) else val, -1, 1)
         if val.numel() != n:
             raise BondGraphError(f"input '{name}' needs {n} values, got {val.numel()}")
@@ -63,6 +78,11 @@ def _select_outputs(eq: Equations, outputs) -> list:
 def build_integrator(eq: Equations, t_grid, inputs=None, method="cvodes", rtol=1e-8,
                      atol=1e-10, options=None):
     """A CasADi integrator F(x0, p) -> states on t_grid (excluding t0)."""
+    if eq.is_dae:
+        method = "idas"
+    if not isinstance(method, str) or not ca.has_integrator(method):
+        raise BondGraphError(f"unknown integration method {method!r} (use 'cvodes', 'idas', "
+                             "'rk', 'collocation', or simulate(method='scipy'))")
     t = ca.MX.sym("t")
     x = ca.MX.sym("x", eq.nx)
     p = ca.MX.sym("p", eq.p.numel())
@@ -77,7 +97,13 @@ def build_integrator(eq: Equations, t_grid, inputs=None, method="cvodes", rtol=1
     else:
         dae = {"x": x, "p": p, "t": t, "ode": eq.function()(t, x, u, p)}
     t_grid = np.asarray(t_grid, float)
-    return ca.integrator("F", method, dae, float(t_grid[0]), list(t_grid[1:]), opts)
+    try:
+        return ca.integrator("F", method, dae, float(t_grid[0]), list(t_grid[1:]), opts)
+    except RuntimeError as exc:
+        msg = [ln for ln in str(exc).splitlines() if ln.strip()]
+        raise BondGraphError(f"cannot build the '{method}' integrator (e.g. 'cvodes', "
+                             f"'idas', or simulate(method='scipy')): "
+                             f"{msg[-1] if msg else exc}") from None
 
 
 def simulate(eq: Equations, t_end=None, t_grid=None, n_out=501, x0=None, params=None,
@@ -87,34 +113,71 @@ def simulate(eq: Equations, t_end=None, t_grid=None, n_out=501, x0=None, params=
     `inputs` maps input names to callables of t (CasADi-compatible, e.g. using ca.sin)
     or sampled (t, values). `outputs` are names or glob patterns of eq.outputs."""
     if t_grid is None:
-        if t_end is None or not np.isfinite(t_end) or t_end <= 0:
-            raise BondGraphError(f"t_end must be a positive number, got {t_end}")
-        t_grid = np.linspace(0.0, float(t_end), int(n_out))
-    t_grid = np.asarray(t_grid, float)
-    if t_grid.ndim != 1 or t_grid.size < 2 or np.any(np.diff(t_grid) <= 0):
+        try:
+            t_end_f = float(t_end)
+        except (TypeError, ValueError):
+            t_end_f = float("nan")
+        if not np.isfinite(t_end_f) or t_end_f <= 0:
+            raise BondGraphError(f"t_end must be a positive number, got {t_end!r}")
+        t_grid = np.linspace(0.0, t_end_f, int(n_out))
+    try:
+        t_grid = np.asarray(t_grid, float)
+    except (TypeError, ValueError):
+        raise BondGraphError("t_grid must be an increasing 1-D array of numbers") from None
+    if t_grid.ndim != 1 or t_grid.size < 2 or np.any(np.diff(t_grid) <= 0) \
+            or not np.all(np.isfinite(t_grid)):
         raise BondGraphError("t_grid must be an increasing 1-D array with at least 2 points")
-    xv = eq.state_vector(x0) if isinstance(x0, (dict, type(None))) else np.asarray(x0, float)
-    pv = eq.param_vector(params) if isinstance(params, (dict, type(None))) else np.asarray(params, float)
+    xv = eq.state_vector(x0) if isinstance(x0, (dict, type(None))) else _vector(x0, eq.nx, "x0")
+    pv = eq.param_vector(params) if isinstance(params, (dict, type(None))) \
+        else _vector(params, eq.p.numel(), "params")
     names = _select_outputs(eq, outputs)
     tic = _time.perf_counter()
-    if method == "scipy":
+    if eq.nx == 0 and not eq.is_dae:   # nothing to integrate (e.g. a purely resistive graph)
+        X, Z = np.zeros((0, t_grid.size)), None
+    elif method == "scipy":
         X = _simulate_scipy(eq, t_grid, xv, pv, inputs or {}, rtol, atol)
         Z = None
     else:
         F = build_integrator(eq, t_grid, inputs, method, rtol, atol, options)
         args = {"x0": xv, "p": pv}
         if eq.is_dae:
-            args["z0"] = np.zeros(eq.z.numel())
+            args["z0"] = _consistent_z0(eq, t_grid[0], xv, pv, inputs or {})
         try:
             sol = F(**args)
         except RuntimeError as exc:
             raise BondGraphError(f"integration failed ({method}): {str(exc).splitlines()[-1]}") from None
         X = np.hstack([xv[:, None], np.array(sol["xf"])])
-        Z = np.hstack([np.array(sol["zf"])[:, :1], np.array(sol["zf"])]) if eq.is_dae else None
+        Z = np.hstack([np.reshape(args["z0"], (-1, 1)), np.array(sol["zf"])]) if eq.is_dae else None
     elapsed = _time.perf_counter() - tic
     if not np.all(np.isfinite(X)):
         raise BondGraphError("integration produced non-finite states (the model diverged)")
     return _dataset(eq, t_grid, X, Z, pv, inputs or {}, names, method, elapsed)
+
+
+def _consistent_z0(eq, t0, xv, pv, inputs):
+    """Algebraic variables consistent with x0 (Newton from 0): IDAS' own initial-condition
+    search, started from z = 0 with tight tolerances, often fails on nonlinear loops."""
+    nz = eq.z.numel()
+    z = ca.SX.sym("z", nz)
+    u0 = _numeric_inputs(eq, inputs)(float(t0))
+    try:
+        alg = eq.dae_function()(float(t0), xv, z, u0, pv)[1]
+        rf = ca.rootfinder("z0", "newton", ca.Function("g", [z], [alg]),
+                           {"max_iter": 100, "abstol": 1e-12, "error_on_fail": False})
+        z0 = np.array(rf(np.zeros(nz)), dtype=float).ravel()
+    except RuntimeError:
+        return np.zeros(nz)
+    return z0 if np.all(np.isfinite(z0)) else np.zeros(nz)
+
+
+def _vector(value, n, what):
+    try:
+        arr = np.asarray(value, float).ravel()
+    except (TypeError, ValueError):
+        raise BondGraphError(f"{what}: expected {n} numbers or a dict by name") from None
+    if arr.size != n:
+        raise BondGraphError(f"{what}: expected {n} values, got {arr.size}")
+    return arr
 
 
 def _simulate_scipy(eq, t_grid, xv, pv, inputs, rtol, atol):

@@ -24,8 +24,8 @@ from .rotations import quat_rate_matrix_left
 def _diag(v):
     if isinstance(v, (ca.SX, ca.MX)):
         return ca.diag(v) if v.numel() == 3 else v * ca.SX.eye(3)
-    v = np.asarray(v, float)
-    return ca.SX(np.diag(v) if v.size == 3 else float(v) * np.eye(3))
+    v = np.asarray(v, float).ravel()  # DM columns arrive as (3, 1)
+    return ca.SX(np.diag(v) if v.size == 3 else float(v[0]) * np.eye(3))
 
 
 def rotational_spring(model: Model, name, parent, child, stiffness, damping, init=(1, 0, 0, 0)):
