@@ -73,6 +73,8 @@ class CostFunction:
         dev = posture_vector(pm, x)
         integrand = q * ca.sumsqr(dev) + p * ca.sum1(work) ** 2
         F = free_integrator(eq, np.array([0.0, self.T]), rtol, atol, quadrature=integrand)
+        F_fwd = free_integrator(eq, np.array([0.0, self.T]), rtol, atol, quadrature=integrand,
+                                forward_ad=True)
         self.x0 = eq.state_vector(pm.initial_state(theta0))
         base = eq.param_vector({"kp": kp, "kv": kv, "alpha": alpha})
         sl = eq.param_slices["a0"]
@@ -82,6 +84,8 @@ class CostFunction:
         J = sol["qf"]
         self.f = ca.Function("J", [a0], [J])
         self.fg = ca.Function("J_grad", [a0], [J, ca.gradient(J, a0)])
+        J_fwd = F_fwd(x0=self.x0, p=pvec)["qf"]
+        self.fg_forward = ca.Function("J_grad_fwd", [a0], [J_fwd, ca.jacobian(J_fwd, a0).T])
         self.final = ca.Function("xT", [a0], [sol["xf"]])
         self.evaluations = 0
         self.settings = dict(kp=kp, kv=kv, alpha=alpha, theta0=theta0, T=T, q=q, p=p)
@@ -91,8 +95,13 @@ class CostFunction:
         return float(self.f(np.asarray(a0, float)))
 
     def value_and_grad(self, a0):
+        """Adjoint sensitivities; if the backward solve fails (CVODES too much work near a
+        kink of the activation clip), forward sensitivities of the same J."""
         self.evaluations += 1
-        J, g = self.fg(np.asarray(a0, float))
+        try:
+            J, g = self.fg(np.asarray(a0, float))
+        except RuntimeError:
+            J, g = self.fg_forward(np.asarray(a0, float))
         return float(J), np.array(g).ravel()
 
     def posture_error(self, a0):
@@ -101,9 +110,18 @@ class CostFunction:
 
 
 def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta0=0.02,
-                         T=6.0, starts=3, maxiter=200, seed=0, callback=None) -> OptimResult:
+                         T=6.0, starts=3, maxiter=200, seed=0, callback=None,
+                         smooth_clip=0.01) -> OptimResult:
+    """Minimise J over a0. The gradient method runs on a copy of the model whose activation
+    clip is smoothed (softplus, width `smooth_clip`) so the sensitivities exist everywhere;
+    the reported J is that of the model given (hard clip)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    pm_given = pm
+    if method == "gradient" and smooth_clip and pm.options.get("smooth_clip") is None:
+        from ..pilot.assembly import build_pilot_model
+        pm = build_pilot_model(pm.params, smooth_clip=smooth_clip, **{
+            k: v for k, v in pm.options.items() if k in ("gravity", "normalisation")})
     cost = CostFunction(pm, kp, kv, alpha, theta0, T)
     tic = time.perf_counter()
     history = []
@@ -136,8 +154,13 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
             nit += int(sol.nit)
             if sol.fun < J:
                 best, J = np.clip(sol.x, 0, 1), float(sol.fun)
+    if method == "gradient" and cost.pm is not pm_given:
+        hard = CostFunction(pm_given, kp, kv, alpha, theta0, T)
+        J, cost_final = hard(best), hard
+    else:
+        cost_final = cost
     return OptimResult([float(v) for v in best], pm.muscle_labels, J, method, nit,
-                       cost.evaluations, time.perf_counter() - tic, cost.posture_error(best),
+                       cost.evaluations, time.perf_counter() - tic, cost_final.posture_error(best),
                        cost.settings, history)
 
 

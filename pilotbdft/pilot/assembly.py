@@ -102,7 +102,7 @@ def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, sof
         if muscles:
             muscle_list = _add_muscles(m, p, bodies, normalisation, smooth_clip, with_work)
     return PilotModel(p, m, bodies, springs, muscle_list, with_pilot, soft_pivot, pivot_C,
-                      dict(gravity=gravity, normalisation=normalisation))
+                      dict(gravity=gravity, normalisation=normalisation, smooth_clip=smooth_clip))
 
 
 def _lever_inertia(st):
