@@ -72,9 +72,10 @@ def _periodic_change(theta, n):
 
 
 def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cycles=400,
-                  threads=None, on_done=None, progress=None):
+                  threads=None, on_done=None, progress=None, min_cycles=None):
     """Drive every frequency to periodic steady state; returns {freq: SteadyState}."""
     n, k = ci.points_per_cycle, ci.cycles
+    min_cycles = 2 * k if min_cycles is None else min_cycles
     freqs = [float(f) for f in freqs]
     state = {f: np.array(x0, float) for f in freqs}
     used = {f: 0 for f in freqs}
@@ -86,7 +87,6 @@ def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cyc
         P = np.repeat(np.asarray(pvec, float)[:, None], len(pending), 1)
         out = np.array(F(X0, P, np.array(pending)[None, :],
                          np.full((1, len(pending)), float(amplitude))))
-        nx = len(x0)
         nxt = []
         for j, f in enumerate(pending):
             traj = out[:, j * n * k:(j + 1) * n * k] if len(pending) > 1 else out
@@ -94,9 +94,10 @@ def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cyc
             state[f] = traj[:, -1].copy()
             theta = traj[stick_index]
             change, _ = _periodic_change(theta, n)
-            if change <= tol or used[f] >= max_cycles:
+            # the first chunk always holds the start-up transient: never analyse it
+            if (change <= tol and used[f] >= min_cycles) or used[f] >= max_cycles:
                 tau = used[f] - k + np.arange(1, n * k + 1) / n
-                res = SteadyState(f, tau, theta, used[f], change <= tol, change, state[f])
+                res = SteadyState(f, tau, theta, used[f], bool(change <= tol), change, state[f])
                 done[f] = res
                 if on_done:
                     on_done(res)
@@ -105,7 +106,6 @@ def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cyc
         if progress is not None:
             progress.update(len(pending) - len(nxt))
         pending = nxt
-        assert nx == out.shape[0]
     return done
 
 

@@ -14,8 +14,11 @@ Two methods:
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import os
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -27,6 +30,20 @@ from scipy.optimize import minimize
 from .compiled import free_integrator
 
 METHODS = ("gradient", "nelder-mead")
+
+
+@contextlib.contextmanager
+def _quiet_stderr():
+    """Silence C-level stderr (file descriptor 2) for the duration of the block."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 @dataclass
@@ -88,6 +105,7 @@ class CostFunction:
         self.fg_forward = ca.Function("J_grad_fwd", [a0], [J_fwd, ca.jacobian(J_fwd, a0).T])
         self.final = ca.Function("xT", [a0], [sol["xf"]])
         self.evaluations = 0
+        self.adjoint_failures = 0
         self.settings = dict(kp=kp, kv=kv, alpha=alpha, theta0=theta0, T=T, q=q, p=p)
 
     def __call__(self, a0):
@@ -99,8 +117,10 @@ class CostFunction:
         kink of the activation clip), forward sensitivities of the same J."""
         self.evaluations += 1
         try:
-            J, g = self.fg(np.asarray(a0, float))
+            with _quiet_stderr():  # SUNDIALS/CasADi print the failed call's inputs
+                J, g = self.fg(np.asarray(a0, float))
         except RuntimeError:
+            self.adjoint_failures += 1
             J, g = self.fg_forward(np.asarray(a0, float))
         return float(J), np.array(g).ravel()
 

@@ -6,6 +6,17 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import FuncFormatter, NullFormatter  # noqa: E402
+
+_HZ = FuncFormatter(lambda v, _: f"{v:g}")
+
+
+def _hz_axis(ax, f):
+    """Log frequency axis with plain tick labels (0.8, 1, 2, ... Hz)."""
+    ticks = [t for t in (0.5, 0.8, 1, 2, 3, 4, 5, 6, 8, 10, 15, 20) if f.min() * 0.95 <= t <= f.max() * 1.05]
+    ax.set_xticks(ticks)
+    ax.xaxis.set_major_formatter(_HZ)
+    ax.xaxis.set_minor_formatter(NullFormatter())
 
 
 def bode(datasets, path, measured=None, title="Lateral BDFT: stick angle / airframe acceleration"):
@@ -24,6 +35,8 @@ def bode(datasets, path, measured=None, title="Lateral BDFT: stick angle / airfr
         for label, grp in measured.groupby("task"):
             ax1.loglog(grp["frequency_hz"], grp["gain_rad_per_mps2"], "k^", ms=5, label=f"measured {label}")
             ax2.semilogx(grp["frequency_hz"], grp["phase_deg"], "k^", ms=5)
+    allf = np.concatenate([ds["frequency"].values for ds in datasets])
+    _hz_axis(ax2, allf)
     ax1.set_ylabel("gain [rad/(m/s²)]")
     ax2.set_ylabel("phase [deg]")
     ax2.set_xlabel("excitation frequency [Hz]")
@@ -57,6 +70,7 @@ def spectrogram(datasets, path, max_order=4.0):
         mesh = ax.pcolormesh(fedges, oedges, z, shading="flat", cmap="magma",
                              vmin=vmax - 4, vmax=vmax)
         ax.set_xscale("log")
+        _hz_axis(ax, f)
         ax.set_xlabel("excitation frequency [Hz]")
         ax.set_ylabel("response frequency / excitation frequency")
         ax.set_title(f"{ds.attrs['setting']}")
