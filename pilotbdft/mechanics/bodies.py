@@ -31,6 +31,18 @@ def _check_inertia(name, mass, inertia):
     return J
 
 
+def _translational_loads(model, name, mass, jv, gravity, frame_accel):
+    """Gravity m g and the d'Alembert force -m a(t) of the accelerating reference frame,
+    as effort sources on the body's (reference-frame) velocity junction."""
+    if gravity is not None:
+        model.bond(model.add(Se(f"{name}.gravity", mass * np.asarray(gravity, float), size=3)), jv)
+    if frame_accel is not None:
+        dal = model.add(MSe(f"{name}.inertial_force", lambda s: -mass * s["a"], size=3,
+                            signal_inputs=("a",)))
+        model.connect_signal(frame_accel, "u", dal, "a")
+        model.bond(dal, jv)
+
+
 class _Frame:
     """What a body-like object offers to joints and muscles."""
 
@@ -41,9 +53,14 @@ class _Frame:
         raise NotImplementedError
 
 
-    def _point_junction(self, name, zsum, r):
-        """The 0-junction sums v_G + w x r; a 1-junction behind it carries v_P so that any
-        bond attached to the point, whatever its direction, has flow v_P."""
+    def _point_junction(self, name, r, arm, rotation_junction):
+        """v_P = v_G + (rotation part through the MTF `arm`): a 0-junction sums the two; a
+        1-junction behind it carries v_P so that any bond attached to the point, whatever
+        its direction, has flow v_P."""
+        zsum = self.model.add(Zero(f"{self.name}.pt_{name}", 3))
+        self.model.bond(self.jv, zsum)
+        self.model.bond(rotation_junction, arm.port("p1"))
+        self.model.bond(arm.port("p2"), zsum)
         jp = self.model.add(One(f"{self.name}.v_{name}", 3))
         self.model.bond(zsum, jp)
         self._points[name] = np.asarray(r, float)
@@ -103,13 +120,7 @@ class RigidBody(_Frame):
         self.pos = add(Integrator(n("position"), 3, lambda x, s: s["v"],
                                   init=self.origin0 + self.R0 @ self.com, signal_inputs=("v",)))
         model.connect_signal(self.m_el, "f", self.pos, "v")
-        if gravity is not None:
-            model.bond(add(Se(n("gravity"), self.mass * np.asarray(gravity, float), size=3)), self.jv)
-        if frame_accel is not None:  # d'Alembert force of the accelerating reference frame
-            dal = add(MSe(n("inertial_force"), lambda s: -self.mass * s["a"], size=3,
-                          signal_inputs=("a",)))
-            model.connect_signal(frame_accel, "u", dal, "a")
-            model.bond(dal, self.jv)
+        _translational_loads(model, name, self.mass, self.jv, gravity, frame_accel)
         self._w0 = None
         self._points = {}
 
@@ -122,14 +133,10 @@ class RigidBody(_Frame):
         if name in self._points:
             raise BondGraphError(f"{self.name}: point '{name}' already defined")
         rc = np.asarray(r, float) - self.com
-        zp = self.model.add(Zero(f"{self.name}.pt_{name}", 3))
         tf = self.model.add(MTF(f"{self.name}.arm_{name}", lambda s: -ca.mtimes(s["R"], skew(rc)),
                                 3, 3, signal_inputs=("R",), invertible=False))
         self.rotation_signal(tf)
-        self.model.bond(self.jv, zp)
-        self.model.bond(self.jw, tf.port("p1"))
-        self.model.bond(tf.port("p2"), zp)
-        return self._point_junction(name, zp, r)
+        return self._point_junction(name, r, tf, self.jw)
 
     def angular(self):
         """1-junction carrying the angular velocity in the reference frame."""
@@ -178,13 +185,7 @@ class HingedBody(_Frame):
         self.pos = add(Integrator(n("position"), 3, lambda x, s: s["v"],
                                   init=self.pivot0 + R0 @ self.com, signal_inputs=("v",)))
         model.connect_signal(self.m_el, "f", self.pos, "v")
-        if gravity is not None:
-            model.bond(add(Se(n("gravity"), self.mass * np.asarray(gravity, float), size=3)), self.jv)
-        if frame_accel is not None:
-            dal = add(MSe(n("inertial_force"), lambda s: -self.mass * s["a"], size=3,
-                          signal_inputs=("a",)))
-            model.connect_signal(frame_accel, "u", dal, "a")
-            model.bond(dal, self.jv)
+        _translational_loads(model, name, self.mass, self.jv, gravity, frame_accel)
         self._w0 = None
         self._points = {}
 
@@ -195,15 +196,11 @@ class HingedBody(_Frame):
         """1-junction: velocity of body point r (body frame, origin at the pivot)."""
         rc = np.asarray(r, float) - self.com
         a = self.axis
-        zp = self.model.add(Zero(f"{self.name}.pt_{name}", 3))
         tf = self.model.add(MTF(f"{self.name}.arm_{name}",
                                 lambda s: ca.cross(ca.DM(a), ca.mtimes(self.rotation_expr(s["theta"]), rc)),
                                 1, 3, signal_inputs=("theta",)))
         self.model.connect_signal(self.spring, "x", tf, "theta")
-        self.model.bond(self.jv, zp)
-        self.model.bond(self.jth, tf.port("p1"))
-        self.model.bond(tf.port("p2"), zp)
-        return self._point_junction(name, zp, r)
+        return self._point_junction(name, r, tf, self.jth)
 
     def angular(self):
         if self._w0 is None:
