@@ -39,11 +39,8 @@ T_END = 3.0            # s
 T = np.linspace(0.0, T_END, 601)
 RTOL_BG = 1e-8
 RMS_TOL = 0.01         # 1 % of RMS(theta_ref - theta_ref(t_end))
-# Every joint through the symbolic alpha scaling (alpha = 1): avoids the DM -> _diag bug.
+# Every joint through the symbolic alpha scaling (alpha = 1), physically the same model.
 ALL_ALPHA = {"alpha_joints": ["shoulder", "elbow", "wrist"]}
-ELBOW_DIAG_BUG = ("pilotbdft bug: mechanics.joints._diag(ca.DM column) -> np.diag of a 2-D "
-                  "array = first element, so non-alpha joints (the elbow) get an isotropic "
-                  "stiffness/damping equal to their first component")
 NO_DAMPING = {"joints": {j: {"damping": [0.0, 0.0, 0.0]} for j in ("shoulder", "elbow", "wrist")},
               "stick": {"damping_ratio": 0.0, "pivot_damping": 0.0}}
 BODIES = ("humerus", "forearm", "stick")
@@ -57,8 +54,8 @@ def _merge(*dicts):
     return out
 
 
-def _bg_run(params, theta0=THETA0, outputs=None, t=T, rtol=RTOL_BG, atol=1e-10):
-    pm = build_pilot_model(params, muscles=False, gravity=True)
+def _bg_run(params, theta0=THETA0, outputs=None, t=T, rtol=RTOL_BG, atol=1e-10, soft_pivot=True):
+    pm = build_pilot_model(params, muscles=False, gravity=True, soft_pivot=soft_pivot)
     x0 = pm.initial_state(theta0)
     ds = simulate(pm.equations(), t_grid=t, x0=x0, rtol=rtol, atol=atol, outputs=outputs)
     return pm, x0, ds
@@ -279,3 +276,16 @@ def test_reference_conserves_energy_without_dampers(pose0):
     kinetic = [ref.system.kinetic_energy(y) for y in ref.y.T]
     assert max(kinetic) > 1e-4
     assert np.abs(ref.energy - ref.energy[0]).max() < 1e-6 * max(kinetic)
+
+
+def test_exact_constraint_variant_matches_reference(default_params, reference):
+    """The exact-constraint variant (pivot closed by a Lagrange multiplier in the engine,
+    acceleration-level constraint) against the reference: much closer than the 1 % goal,
+    and closer than the soft pivot; the pivot velocity violation stays near zero."""
+    _, _, ds = _bg_run(default_params, soft_pivot=False, outputs=["pivot_exact.violation"])
+    rel_exact, _ = _errors(_theta(ds), reference.theta)
+    _, _, ds_soft = _bg_run(default_params)
+    rel_soft, _ = _errors(_theta(ds_soft), reference.theta)
+    assert rel_exact < 1e-3, rel_exact
+    assert rel_exact < rel_soft, (rel_exact, rel_soft)
+    assert np.abs(ds["pivot_exact.violation"].values).max() < 1e-6

@@ -37,6 +37,7 @@ class Evaluator:
         self.tears: dict = {}          # key -> (symbol, expression or None)
         self.signal_src = {(s.dst, s.dst_input): s for s in model.signals}
         self.uses_xdot = False
+        self.multipliers: dict = {}    # Constraint element -> lambda symbol
 
     # -- public accessors used by elements
     def x(self, el):
@@ -57,6 +58,11 @@ class Evaluator:
             raise BondGraphError(f"{el.name}: signal input '{name}' is not connected")
         return self._get(("s", link.src, link.src_output),
                          lambda: link.src.signal_out(link.src_output, self))
+
+    def multiplier(self, el):
+        if el not in self.multipliers:
+            self.multipliers[el] = ca.SX.sym(f"lambda_{el.name}", el.size)
+        return self.multipliers[el]
 
     def ddt(self, expr, el):
         """Total time derivative of an expression of (t, x): J_x(expr) xdot + d/dt."""
@@ -322,6 +328,10 @@ def _solve_implicit(ev, rhs, outputs, x, xdot):
     """Eliminate torn loop variables z and derivative-causality xdot from everything."""
     z_syms = [v[0] for v in ev.tears.values()]
     z_exprs = [v[1] for v in ev.tears.values()]
+    # Lagrange multipliers: unknown lambda with residual r (written as lambda - (lambda - r))
+    for el, lam in ev.multipliers.items():
+        z_syms.append(lam)
+        z_exprs.append(lam - el.residual(ev))
     info = {"tears": [(k[0], k[1].name) for k in ev.tears], "dependent": [],
             "method": "explicit",
             # the chain of variables (e/f of bonds, or signals) each tear closes

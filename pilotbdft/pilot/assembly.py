@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from ..bondgraph import Input, Model, generate
-from ..bondgraph.operations import soften
+from ..bondgraph.operations import constrain, soften
 from ..mechanics import Ground, HingedBody, RigidBody, rotational_spring
 from ..mechanics.rotations import np_matrix_to_quat, np_rotvec_matrix
 from ..physiology import hill_muscle
@@ -82,8 +82,10 @@ def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, sof
     bodies = {"airframe": ground, "stick": stick}
     pivot = m.bond(ground.point("pivot"), stick.point("pivot", np.zeros(3)), name="pivot")
     pivot_C = None
-    if soft_pivot:
+    if soft_pivot:   # singular perturbation (the chapter's Figure 3-9)
         pivot_C, _ = soften(m, pivot, st.pivot_stiffness, st.pivot_damping, name="pivot_soft")
+    elif with_pilot:  # exact: the loop closes here, through a Lagrange multiplier
+        constrain(m, pivot, name="pivot_exact")
     springs, muscle_list = {}, []
     if with_pilot:
         post = p.posture
