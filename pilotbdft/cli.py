@@ -175,6 +175,12 @@ def cmd_model_show(args):
           f"{len(pm.model.signals)} signal links; {eq.nx} states; "
           f"{len(eq.causality.derivative)} inertias in derivative causality "
           f"({', '.join(e.name for e in eq.causality.derivative)}), {eq.implicit['method']}")
+    if pm.soft_pivot:
+        from .analysis.linear import spurious_modes
+        f, z = spurious_modes(pm)
+        print("singular-perturbation (pivot) modes at the reference posture: " +
+              ", ".join(f"{fi:.0f} Hz (zeta {zi:.2f})" for fi, zi in zip(f, z)) +
+              " (overdamped ones not listed); BDFT band ends at 8 Hz")
     print("states: " + ", ".join(eq.state_names))
     print("parameters: " + ", ".join(f"{n} [{eq.units.get(n, '')}]" for n in eq.param_names))
     print("sources: " + "; ".join(f"{k}: {v}" for k, v in list(params.sources.items())[:12]))

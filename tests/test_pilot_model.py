@@ -1,0 +1,29 @@
+"""The assembled pilot model: the modes the singular perturbation adds."""
+import numpy as np
+import pytest
+
+from pilotbdft.analysis.linear import linearize, modes, spurious_modes
+from pilotbdft.pilot.assembly import build_pilot_model
+from pilotbdft.pilot.params import load_pilot
+
+
+@pytest.fixture(scope="module")
+def passive():
+    return build_pilot_model(muscles=False)
+
+
+def test_spurious_modes_far_above_bdft_band(passive):
+    """The stiff pivot C + R adds modes; the default ones lie above 10 x 8 Hz."""
+    f, z = spurious_modes(passive)
+    assert f.size >= 1
+    assert f.min() > 80.0, f
+
+
+def test_spurious_modes_scale_with_pivot_stiffness():
+    """Pivot-mode frequency ~ sqrt(k): 100 x the stiffness gives ~10 x the frequency."""
+    lo = load_pilot(overrides={"stick": {"pivot_stiffness": 1e5, "pivot_damping": 590.0}})
+    hi = load_pilot(overrides={"stick": {"pivot_stiffness": 1e7, "pivot_damping": 5900.0}})
+    f_lo, _ = spurious_modes(build_pilot_model(lo, muscles=False))
+    f_hi, _ = spurious_modes(build_pilot_model(hi, muscles=False))
+    ratio = f_hi.max() / f_lo.max()
+    assert 7.0 < ratio < 13.0, (f_lo, f_hi)
