@@ -318,6 +318,97 @@ def cmd_optimize(args):
     return 0
 
 
+def _runner_and_a0(args, out):
+    from .analysis.sweep import SweepRunner
+    from .pilot.assembly import build_pilot_model
+    pm = build_pilot_model(_load(args))
+    runner = SweepRunner(pm, tol=getattr(args, "tol", 1e-3))
+
+    def a0_for(kp, kv, alpha):
+        return _a0_for(pm, args, kp, kv, alpha, out)[0]
+    return pm, runner, a0_for
+
+
+def cmd_study(args):
+    from .analysis.bdft import parse_freqs
+    from .analysis.plots import bode
+    from .analysis.study import run_study
+    try:
+        freqs = parse_freqs(args.freqs)
+    except ValueError as exc:
+        raise UserError(f"--freqs: {exc}") from None
+    kps, alphas = _floats(args.kp, "kp"), _floats(args.alpha, "alpha")
+    if any(a <= 0 for a in alphas):
+        raise UserError("--alpha must be > 0")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    pm, runner, a0_for = _runner_and_a0(args, out)
+    settings = [(k, a, args.kv, args.amplitude) for k in kps for a in alphas]
+    with _progress(len(settings) * len(freqs), "study") as bar:
+        combined, results, trends = run_study(runner, settings, freqs, a0_for, out, bar)
+    _write_netcdf(results, out / "study.nc")
+    bode(results, out / "study_bode.png", title="BDFT over (kp, alpha)")
+    with (out / "trends.csv").open("w") as fh:
+        fh.write("setting,kp,alpha,kv,resonance_hz,peak_gain_rad_per_mps2,low_freq_gain_rad_per_mps2\n")
+        for t in trends:
+            fh.write(f"\"{t['setting']}\",{t['kp']},{t['alpha']},{t['kv']},{t['resonance_hz']:.6g},"
+                     f"{t['peak_gain']:.6g},{t['low_freq_gain']:.6g}\n")
+    print(f"{'setting':<24} {'resonance [Hz]':>14} {'peak gain':>10} {'gain < 1 Hz':>11}")
+    for t in trends:
+        print(f"{t['setting']:<24} {t['resonance_hz']:>14.2f} {t['peak_gain']:>10.4f} {t['low_freq_gain']:>11.4f}")
+    print(f"wrote study.nc, trends.csv, study_bode.png, bdft.csv in {out}/")
+    return 0
+
+
+def cmd_fit(args):
+    from .analysis.plots import bode
+    from .analysis.study import MeasuredDataError, comparison_table, identify, read_measured
+    from .analysis.sweep import Setting
+    try:
+        meas = read_measured(args.measured)
+    except MeasuredDataError as exc:
+        raise UserError(f"--measured: {exc}") from None
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    pm, runner, a0_for = _runner_and_a0(args, out)
+    import pandas as pd
+    rows, fitted = [], []
+    for task in meas.tasks():
+        m = meas.select(task)
+        def cb(i, kp, alpha, err):
+            print(f"  [{task}] evaluation {i}: kp={kp:.3f} alpha={alpha:.3f} misfit {err:.4f} decades",
+                  file=sys.stderr)
+        kp, alpha, err, n = identify(runner, m, a0_for, kp_bounds=(args.kp_min, args.kp_max),
+                                     alpha_bounds=(args.alpha_min, args.alpha_max),
+                                     grid=(args.grid, args.grid), progress=cb)
+        ds = runner.run(Setting(kp, 0.0, alpha), np.unique(m.frequency_hz), a0_for(kp, 0.0, alpha))
+        fitted.append(ds)
+        for r in comparison_table(ds, m):
+            rows.append({"task": task, "kp": kp, "alpha": alpha, **r})
+        print(f"{task}: best kp = {kp:.3f}, alpha = {alpha:.3f}, RMS log10-gain misfit "
+              f"{err:.4f} decades ({n} settings simulated)")
+    pd.DataFrame(rows).to_csv(out / "fit.csv", index=False)
+    bode(fitted, out / "fit.png", measured=pd.DataFrame({
+        "frequency_hz": meas.frequency_hz, "gain_rad_per_mps2": meas.gain,
+        "phase_deg": meas.phase_deg, "task": meas.task}), title="Model vs measured BDFT")
+    print(f"wrote fit.csv (error per frequency) and fit.png in {out}/")
+    return 0
+
+
+def cmd_reproduce(args):
+    from .analysis.bdft import parse_freqs
+    from .analysis.report import reproduce
+    from .pilot.assembly import build_pilot_model
+    params = _load(args)
+    path = reproduce(build_pilot_model(params), build_pilot_model(params, with_pilot=False),
+                     args.out, parse_freqs(args.freqs),
+                     log=lambda s: print(s, file=sys.stderr),
+                     progress_factory=lambda n, d: _progress(n, d))
+    print(Path(path).read_text())
+    print(f"figures and report in {args.out}/")
+    return 0
+
+
 def cmd_curves(args):
     from .analysis.plots import muscle_curves
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -398,6 +489,38 @@ def build_parser():
     o.add_argument("--duration", type=float, default=6.0, help="free-response horizon T, s")
     o.add_argument("--out", default="results/optimize")
     o.set_defaults(fn=cmd_optimize)
+
+    st = sub.add_parser("study", help="BDFT for every (kp, alpha): netCDF, overlaid Bode, trends")
+    model_opt(st)
+    st.add_argument("--kp", default="0,0.5,1.25")
+    st.add_argument("--alpha", default="1,5")
+    st.add_argument("--kv", type=float, default=0.0)
+    st.add_argument("--amplitude", type=float, default=1.0)
+    st.add_argument("--freqs", default="0.8:8:20")
+    st.add_argument("--a0", help="fixed activations instead of the optimiser")
+    st.add_argument("--cache", help="activation cache directory (default OUT/cache)")
+    st.add_argument("--out", default="results/study")
+    st.set_defaults(fn=cmd_study)
+
+    ft = sub.add_parser("fit", help="compare with measured BDFT and identify kp, alpha")
+    model_opt(ft)
+    ft.add_argument("--measured", required=True,
+                    help="CSV: frequency_hz, gain_rad_per_mps2, phase_deg[, task]")
+    ft.add_argument("--kp-min", type=float, default=0.0)
+    ft.add_argument("--kp-max", type=float, default=2.0)
+    ft.add_argument("--alpha-min", type=float, default=0.5)
+    ft.add_argument("--alpha-max", type=float, default=8.0)
+    ft.add_argument("--grid", type=int, default=4, help="coarse grid points per parameter")
+    ft.add_argument("--a0", help="fixed activations instead of the optimiser (much faster)")
+    ft.add_argument("--cache", help="activation cache directory (default OUT/cache)")
+    ft.add_argument("--out", default="results/fit")
+    ft.set_defaults(fn=cmd_fit)
+
+    rp = sub.add_parser("reproduce", help="the chapter's figure analogs and a claims report")
+    model_opt(rp)
+    rp.add_argument("--freqs", default="0.8:8:20")
+    rp.add_argument("--out", default="results/reproduce")
+    rp.set_defaults(fn=cmd_reproduce)
 
     c = sub.add_parser("curves", help="Hill force-length and force-velocity curves (Fig. 3-10)")
     c.add_argument("--out", default="results/muscle_curves.png")

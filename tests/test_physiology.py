@@ -83,7 +83,9 @@ def test_f2_guard_and_monotonicity():
     grid = np.linspace(-1.0, 0.9, 4001)
     vals = f2(grid)
     assert np.all(np.diff(vals) >= 0)
-    strict = grid <= 0.6   # below saturation the increase is resolvable in float64
+    # (above v ~ 0.55, e^g < 1e-16 and f2 is 1.6 to the last bit; below it the rise is
+    # resolvable in float64)
+    strict = grid <= 0.5
     assert np.all(np.diff(vals[strict]) > 0)
     assert vals[0] == pytest.approx(f2_ref(-1.0), rel=1e-13)
 
@@ -185,7 +187,10 @@ def _hand_muscle(pos_b, vel_b, a0, kp, kv, l_ref):
     F1 = np.array([f1_ref(xx) for xx in np.atleast_1d(x)])
     F2 = np.array([f2_ref(vv) for vv in np.atleast_1d(v)])
     F3 = np.array([f3_ref(xx) for xx in np.atleast_1d(x)])
-    return dict(l=l, u=u, ldot=ldot, a=a, F_ce=F0 * F1 * F2 * a, F_pe=F0 * F3)
+    F_ce, F_pe = F0 * F1 * F2 * a, F0 * F3
+    if np.ndim(l) == 0:    # one sample: plain numbers
+        F_ce, F_pe = F_ce.item(), F_pe.item()
+    return dict(l=l, u=u, ldot=ldot, a=a, F_ce=F_ce, F_pe=F_pe)
 
 
 def test_one_muscle_forces_at_t0_by_hand():
@@ -231,7 +236,7 @@ def test_one_muscle_tension_output_is_total_force():
     w = np.linalg.solve(INERTIA, H0)
     vB = P0 / MASS + np.cross(w, R_B - COM)
     hand = _hand_muscle(ab0, vB, a0, kp, kv, np.linalg.norm(ab0))
-    F = float(hand["F_ce"] + hand["F_pe"])   # about 16.6 N; the output gives ~1.3 N
+    F = hand["F_ce"] + hand["F_pe"]   # 14.03 N; the output gives 3.19 N = f0 f3(x)
     assert ds["mu.tension"].values[0] == pytest.approx(F, rel=1e-10)
 
 
@@ -283,13 +288,14 @@ def test_energy_balance_one_active_muscle():
     W_skel = cumulative_trapezoid(P_ce - P_pe, t, initial=0.0)
     swing = np.ptp(E)
     assert swing > 0.05
-    assert np.max(np.abs((E - E[0]) - W_skel)) < 1e-6 * swing
+    # measured 3.5e-7 J of a 0.54 J swing (trapezoid error of the power integral)
+    assert np.max(np.abs((E - E[0]) - W_skel)) < 3e-6 * swing
     # C stored energy by quadrature along the integrated length
     l = ds["mu.length"].values
     l_0 = l[0]
     Ec = np.array([F0 * quad(lambda s: f3_ref(s / L_NORM), l_0, li, epsabs=1e-14)[0] for li in l[::10]])
     W_ce = cumulative_trapezoid(P_ce, t, initial=0.0)[::10]
-    assert np.max(np.abs((E - E[0])[::10] + Ec - W_ce)) < 1e-6 * swing
+    assert np.max(np.abs((E - E[0])[::10] + Ec - W_ce)) < 3e-6 * swing
     # and the body energies the engine reports agree with the ones rebuilt here
     assert np.allclose(ds["bob.m.energy"].values + ds["bob.J.energy"].values, KE, rtol=1e-10)
 

@@ -1,0 +1,138 @@
+"""Task studies over (kp, alpha), comparison with measured BDFT, and identification of the
+setting that best matches a measurement (the chapter's "iterative procedure", automated)."""
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+from scipy.optimize import minimize
+
+from .sweep import Setting, SweepRunner, trend_numbers
+
+MEASURED_COLUMNS = ("frequency_hz", "gain_rad_per_mps2", "phase_deg")
+
+
+class MeasuredDataError(ValueError):
+    pass
+
+
+@dataclass
+class Measured:
+    frequency_hz: np.ndarray
+    gain: np.ndarray
+    phase_deg: np.ndarray
+    task: np.ndarray
+
+    def tasks(self):
+        return sorted(set(self.task))
+
+    def select(self, task):
+        k = self.task == task
+        return Measured(self.frequency_hz[k], self.gain[k], self.phase_deg[k], self.task[k])
+
+
+def read_measured(path) -> Measured:
+    """CSV with columns frequency_hz, gain_rad_per_mps2, phase_deg and optionally task."""
+    path = Path(path)
+    if not path.exists():
+        raise MeasuredDataError(f"{path}: no such file")
+    with path.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        cols = reader.fieldnames or []
+        missing = [c for c in MEASURED_COLUMNS if c not in cols]
+        if missing:
+            raise MeasuredDataError(f"{path}: missing column(s) {', '.join(missing)} "
+                                    f"(has {', '.join(cols) or 'none'})")
+        f, g, ph, task = [], [], [], []
+        for i, row in enumerate(reader, start=2):
+            try:
+                vals = [float(row[c]) for c in MEASURED_COLUMNS]
+            except (TypeError, ValueError):
+                raise MeasuredDataError(f"{path}: line {i}: non-numeric value in "
+                                        f"{', '.join(MEASURED_COLUMNS)}") from None
+            if not all(np.isfinite(vals)) or vals[0] <= 0 or vals[1] < 0:
+                raise MeasuredDataError(f"{path}: line {i}: need frequency > 0 and gain >= 0")
+            f.append(vals[0]), g.append(vals[1]), ph.append(vals[2])
+            task.append(row.get("task") or "measured")
+    if not f:
+        raise MeasuredDataError(f"{path}: no data rows")
+    return Measured(np.array(f), np.array(g), np.array(ph), np.array(task))
+
+
+def misfit(ds: xr.Dataset, meas: Measured, phase_weight=0.0) -> float:
+    """RMS of log10 gain error (decades), plus optional phase error (in units of 90 deg)."""
+    g = np.interp(np.log(meas.frequency_hz), np.log(ds["frequency"].values), ds["gain"].values)
+    e = np.log10(np.maximum(g, 1e-300)) - np.log10(np.maximum(meas.gain, 1e-300))
+    err = np.mean(e ** 2)
+    if phase_weight:
+        ph = np.interp(np.log(meas.frequency_hz), np.log(ds["frequency"].values), ds["phase"].values)
+        d = (ph - meas.phase_deg + 180) % 360 - 180
+        err += phase_weight * np.mean((d / 90.0) ** 2)
+    return float(np.sqrt(err))
+
+
+def comparison_table(ds, meas: Measured):
+    g = np.interp(np.log(meas.frequency_hz), np.log(ds["frequency"].values), ds["gain"].values)
+    ph = np.interp(np.log(meas.frequency_hz), np.log(ds["frequency"].values), ds["phase"].values)
+    return [{"frequency_hz": f, "measured_gain": gm, "model_gain": gg,
+             "gain_error_pct": 100 * (gg / gm - 1) if gm else np.nan,
+             "measured_phase_deg": pm, "model_phase_deg": pp,
+             "phase_error_deg": (pp - pm + 180) % 360 - 180}
+            for f, gm, gg, pm, pp in zip(meas.frequency_hz, meas.gain, g, meas.phase_deg, ph)]
+
+
+def run_study(runner: SweepRunner, settings, freqs, a0_for, out_dir=None, progress=None):
+    """BDFT for every (kp, alpha); returns one Dataset with a `setting` dimension and a
+    list of trend rows (resonance, peak gain, gain below 1 Hz)."""
+    results, trends = [], []
+    for kp, alpha, kv, amp in settings:
+        s = Setting(kp, kv, alpha, amp, True)
+        ds = runner.run(s, freqs, a0_for(kp, kv, alpha), out_dir, progress)
+        results.append(ds)
+        trends.append({"setting": s.label, "kp": kp, "alpha": alpha, "kv": kv, **trend_numbers(ds)})
+    combined = xr.concat([r.expand_dims(setting=[r.attrs["setting"]]) for r in results],
+                         dim="setting", join="outer", combine_attrs="drop")
+    for key in ("kp", "alpha", "kv"):
+        combined = combined.assign_coords({key: ("setting", [t[key] for t in trends])})
+    return combined, results, trends
+
+
+def identify(runner: SweepRunner, meas: Measured, a0_for, kp_bounds=(0.0, 2.0),
+             alpha_bounds=(0.5, 8.0), kv=0.0, amplitude=1.0, grid=(4, 4), refine=True,
+             phase_weight=0.0, progress=None):
+    """Best (kp, alpha) for a measured BDFT: a coarse grid, then Nelder-Mead in
+    (kp, log alpha) from the best grid point. Returns (kp, alpha, misfit, evaluations)."""
+    freqs = np.unique(meas.frequency_hz)
+    cache = {}
+
+    def cost(kp, alpha):
+        key = (round(kp, 6), round(alpha, 6))
+        if key not in cache:
+            ds = runner.run(Setting(kp, kv, alpha, amplitude, True), freqs, a0_for(kp, kv, alpha))
+            cache[key] = misfit(ds, meas, phase_weight)
+            if progress:
+                progress(len(cache), kp, alpha, cache[key])
+        return cache[key]
+
+    kps = np.linspace(*kp_bounds, grid[0])
+    alphas = np.geomspace(*alpha_bounds, grid[1])
+    best = min(((cost(k, a), k, a) for k in kps for a in alphas))
+    if refine:
+        def obj(z):
+            kp = float(np.clip(z[0], *kp_bounds))
+            alpha = float(np.exp(np.clip(z[1], np.log(alpha_bounds[0]), np.log(alpha_bounds[1]))))
+            return cost(kp, alpha)
+        dk = (kp_bounds[1] - kp_bounds[0]) / max(grid[0] - 1, 1) / 2
+        da = np.log(alpha_bounds[1] / alpha_bounds[0]) / max(grid[1] - 1, 1) / 2
+        z0 = np.array([best[1], np.log(best[2])])
+        sim = np.array([z0, z0 + [dk, 0], z0 + [0, da]])
+        sol = minimize(obj, z0, method="Nelder-Mead",
+                       options={"initial_simplex": sim, "xatol": 1e-3, "fatol": 1e-5, "maxfev": 40})
+        kp = float(np.clip(sol.x[0], *kp_bounds))
+        alpha = float(np.exp(np.clip(sol.x[1], np.log(alpha_bounds[0]), np.log(alpha_bounds[1]))))
+        if cost(kp, alpha) < best[0]:
+            best = (cost(kp, alpha), kp, alpha)
+    return best[1], best[2], best[0], len(cache)
