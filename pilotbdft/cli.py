@@ -142,8 +142,11 @@ def cmd_bdft(args):
 def _write_netcdf(results, path):
     import xarray as xr
     try:
-        combined = xr.concat([r.expand_dims(setting=[r.attrs["setting"]]) for r in results],
-                             dim="setting", join="outer", combine_attrs="drop")
+        if len(results) == 1 and "setting" not in results[0].attrs:
+            combined = results[0]
+        else:
+            combined = xr.concat([r.expand_dims(setting=[r.attrs["setting"]]) for r in results],
+                                 dim="setting", join="outer", combine_attrs="drop")
         combined.to_netcdf(path)
     except Exception as exc:  # netCDF backends are optional; CSV is the primary record
         print(f"  note: netCDF not written ({exc}); CSV files hold the same data", file=sys.stderr)
@@ -257,7 +260,8 @@ def cmd_simulate(args):
     import casadi as ca
     if args.duration <= 0:
         raise UserError(f"--duration must be > 0 s, got {args.duration}")
-    pm = build_pilot_model(_load(args), with_pilot=not args.bare)
+    pm = build_pilot_model(_load(args), with_pilot=not args.bare,
+                           activation_dynamics=args.activation_dynamics)
     eq = pm.equations()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -270,18 +274,37 @@ def cmd_simulate(args):
     inputs = {"airframe_accel": (lambda t: ca.vertcat(0, 0, A * ca.sin(2 * ca.pi * f * t)))} if A else {}
     try:
         x0 = pm.initial_state(args.stick_angle0)
+        if args.activation_dynamics:  # start the activations at a0
+            for mu, a in zip(pm.muscles, params["a0"]):
+                x0[f"{mu['name']}.activation_state"] = [a]
+        wanted = ["*.rotation"] + (["pivot.deflection"] if pm.soft_pivot else [])
+        wanted += ["*.a", "*.tension"] if pm.muscles else []
         ds = simulate(eq, args.duration, n_out=int(args.duration * 200) + 1, x0=x0, params=params,
-                      inputs=inputs, outputs=["*.a", "*.tension"] if pm.muscles else [],
+                      inputs=inputs, outputs=[w for w in wanted if any(
+                          __import__("fnmatch").fnmatchcase(k, w) for k in eq.outputs)],
                       rtol=1e-7, atol=1e-9)
     except (BondGraphError, ValueError) as exc:
         raise UserError(f"simulation failed: {exc}") from None
     stick = f"state:{pm.stick_state}"
-    ds.to_dataframe().to_csv(out / "simulation.csv") if args.format == "csv" else ds.to_netcdf(out / "simulation.nc")
+    if args.format == "csv":
+        _flat_csv(ds, out / "simulation.csv")
+    else:
+        _write_netcdf([ds], out / "simulation.nc")
     time_histories(ds, out / "simulation.png", stick, "Stick angle, " + ("pilot" if pm.with_pilot else "bare stick"))
     th = ds[stick].values[:, 0]
     print(f"simulated {args.duration} s ({ds.attrs['wall_time_s']:.2f} s wall): stick angle "
           f"{th[0]:.4f} -> {th[-1]:.4f} rad; files in {out}/")
     return 0
+
+
+def _flat_csv(ds, path):
+    """One column per scalar component (name[i] for vectors), time first."""
+    cols, names = [ds["time"].values], ["time_s"]
+    for k, v in ds.data_vars.items():
+        a = v.values.reshape(len(ds["time"]), -1)
+        cols.extend(a.T)
+        names.extend([k] if a.shape[1] == 1 else [f"{k}[{i}]" for i in range(a.shape[1])])
+    np.savetxt(path, np.column_stack(cols), delimiter=",", header=",".join(names), comments="")
 
 
 def cmd_optimize(args):
@@ -476,6 +499,8 @@ def build_parser():
     s.add_argument("--kv", type=float, default=0.0)
     s.add_argument("--alpha", type=float, default=1.0)
     s.add_argument("--bare", action="store_true")
+    s.add_argument("--activation-dynamics", action="store_true",
+                   help="excitation -> activation dynamics (10 ms up, 40 ms down)")
     s.add_argument("--format", default="csv", choices=["csv", "netcdf"])
     s.add_argument("--out", default="results/simulate")
     s.set_defaults(fn=cmd_simulate)

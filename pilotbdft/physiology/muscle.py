@@ -13,7 +13,9 @@ The length comes from the C element's integrated state (eq. 52), as in the chapt
 pose-based length is available from the bodies' position/attitude states to check that
 the two do not drift apart. The reflex (CNS) law is a signal block reading the muscle's
 stretch and lengthening speed. Muscle work, eq. (55), is an Integrator of the power on
-the MSe and C bonds: W' = P(MSe out) + P(C in).
+the MSe and C bonds: W' = P(MSe out) + P(C in). Optional activation dynamics (off by
+default, as in the chapter): the reflex output is an excitation u and the activation
+follows a' = (u - a)/tau with tau = 10 ms rising, 40 ms falling.
 """
 from __future__ import annotations
 
@@ -24,8 +26,18 @@ from ..bondgraph import C, Function, Integrator, Model, MSe, One, Zero
 from .hill import VMAX, f1, f2, f3, reflex_activation
 
 
+TAU_ACT, TAU_DEACT = 0.010, 0.040   # s, activation / deactivation (Arm26, MyoArm)
+
+
+def _activation_rate(a, s, tau_act=TAU_ACT, tau_deact=TAU_DEACT):
+    """First-order excitation -> activation dynamics, faster up than down."""
+    u = s["u"]
+    return (u - a) / ca.if_else(u > a, tau_act, tau_deact)
+
+
 def hill_muscle(model: Model, name, body_a, r_a, body_b, r_b, f0, l_norm, ab0,
-                a0, kp=0.0, kv=0.0, vmax=VMAX, smooth_clip=None, with_work=True):
+                a0, kp=0.0, kv=0.0, vmax=VMAX, smooth_clip=None, with_work=True,
+                activation_dynamics=False, a_init=None):
     """Add one muscle; returns a dict of its elements. `ab0` is the vector AB (reference
     frame) at t = 0; `l_norm` the normalising length; a0, kp, kv numbers or parameters.
     Bodies provide `point(name, r)` (a 1-junction of the point's velocity)."""
@@ -62,7 +74,13 @@ def hill_muscle(model: Model, name, body_a, r_a, body_b, r_b, f0, l_norm, ab0,
     for block in (cns, ce):
         model.connect_signal(pe, "x", block, "q")
         model.connect_signal(pe, "f", block, "v_rel")
-    model.connect_signal(cns, "y", ce, "a")
+    if activation_dynamics:  # the reflex output becomes an excitation u; a lags behind it
+        act = model.add(Integrator(f"{name}.activation_state", 1, _activation_rate,
+                                   init=[0.0 if a_init is None else a_init], signal_inputs=("u",)))
+        model.connect_signal(cns, "y", act, "u")
+        model.connect_signal(act, "x", ce, "a")
+    else:
+        model.connect_signal(cns, "y", ce, "a")
     model.bond(ce, jm)
     out = {"PE": pe, "CE": ce, "activation": cns, "force": zm, "l_ref": l_ref}
     if with_work:
