@@ -260,7 +260,8 @@ def cmd_simulate(args):
     import casadi as ca
     if args.duration <= 0:
         raise UserError(f"--duration must be > 0 s, got {args.duration}")
-    pm = build_pilot_model(_load(args), with_pilot=not args.bare,
+    pm = build_pilot_model(_load(args), with_pilot=not args.bare, gravity=not args.no_gravity,
+                           soft_pivot=not args.exact_pivot,
                            activation_dynamics=args.activation_dynamics)
     eq = pm.equations()
     out = Path(args.out)
@@ -277,7 +278,7 @@ def cmd_simulate(args):
         if args.activation_dynamics:  # start the activations at a0
             for mu, a in zip(pm.muscles, params["a0"]):
                 x0[f"{mu['name']}.activation_state"] = [a]
-        wanted = ["*.rotation"] + (["pivot.deflection"] if pm.soft_pivot else [])
+        wanted = ["*.rotation"] + (["pivot.deflection"] if pm.soft_pivot else ["pivot_exact.violation"])
         wanted += ["*.a", "*.tension"] if pm.muscles else []
         ds = simulate(eq, args.duration, n_out=int(args.duration * 200) + 1, x0=x0, params=params,
                       inputs=inputs, outputs=[w for w in wanted if any(
@@ -323,7 +324,7 @@ def cmd_optimize(args):
                     bar.update(1)
                     bar.set_postfix(J=f"{J:.4g}")
                 r = optimize_activations(pm, args.method, kp=kp, kv=args.kv, alpha=alpha,
-                                         T=args.duration, callback=cb)
+                                         T=args.duration, callback=cb, criterion=args.criterion)
             results.append(r)
             tag = f"kp{kp:g}_alpha{alpha:g}_{args.method}"
             (out / f"a0_{tag}.json").write_text(r.to_json())
@@ -499,6 +500,9 @@ def build_parser():
     s.add_argument("--kv", type=float, default=0.0)
     s.add_argument("--alpha", type=float, default=1.0)
     s.add_argument("--bare", action="store_true")
+    s.add_argument("--no-gravity", action="store_true")
+    s.add_argument("--exact-pivot", action="store_true",
+                   help="close the loop exactly (Lagrange multiplier) instead of the stiff C + R")
     s.add_argument("--activation-dynamics", action="store_true",
                    help="excitation -> activation dynamics (10 ms up, 40 ms down)")
     s.add_argument("--format", default="csv", choices=["csv", "netcdf"])
@@ -512,6 +516,8 @@ def build_parser():
     o.add_argument("--kv", type=float, default=0.0)
     o.add_argument("--method", default="gradient", choices=["gradient", "nelder-mead"])
     o.add_argument("--duration", type=float, default=6.0, help="free-response horizon T, s")
+    o.add_argument("--criterion", default="work", choices=["work", "stress"],
+                   help="effort term: (sum of muscle work)^2 (eq. 59) or sum of squared muscle stress")
     o.add_argument("--out", default="results/optimize")
     o.set_defaults(fn=cmd_optimize)
 

@@ -79,7 +79,7 @@ class CostFunction:
     """J(a0) and its gradient for fixed kp, kv, alpha (one CasADi graph, reused)."""
 
     def __init__(self, pm, kp=0.0, kv=0.0, alpha=1.0, theta0=0.02, T=6.0, q=1.0, p=1.0,
-                 rtol=1e-6, atol=1e-8):
+                 rtol=1e-6, atol=1e-8, criterion="work"):
         eq = pm.equations()
         self.pm, self.eq, self.T = pm, eq, float(T)
         self.n = len(pm.muscles)
@@ -88,7 +88,14 @@ class CostFunction:
         x = eq.x
         work = ca.vertcat(*[x[eq.state_slices[mu["work"].name]] for mu in pm.muscles])
         dev = posture_vector(pm, x)
-        integrand = q * ca.sumsqr(dev) + p * ca.sum1(work) ** 2
+        if criterion == "work":      # eq. (59)
+            effort = ca.sum1(work) ** 2
+        elif criterion == "stress":  # muscle stress ~ tension / f0 (f0 ~ PCSA x specific tension)
+            effort = ca.sum1(ca.vertcat(*[(eq.outputs[f"{mu['name']}.tension"] / mu["muscle"].f0) ** 2
+                                          for mu in pm.muscles]))
+        else:
+            raise ValueError(f"criterion must be 'work' or 'stress', got {criterion!r}")
+        integrand = q * ca.sumsqr(dev) + p * effort
         F = free_integrator(eq, np.array([0.0, self.T]), rtol, atol, quadrature=integrand)
         F_fwd = free_integrator(eq, np.array([0.0, self.T]), rtol, atol, quadrature=integrand,
                                 forward_ad=True)
@@ -106,7 +113,8 @@ class CostFunction:
         self.final = ca.Function("xT", [a0], [sol["xf"]])
         self.evaluations = 0
         self.adjoint_failures = 0
-        self.settings = dict(kp=kp, kv=kv, alpha=alpha, theta0=theta0, T=T, q=q, p=p)
+        self.settings = dict(kp=kp, kv=kv, alpha=alpha, theta0=theta0, T=T, q=q, p=p,
+                             criterion=criterion)
 
     def __call__(self, a0):
         self.evaluations += 1
@@ -131,7 +139,7 @@ class CostFunction:
 
 def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta0=0.02,
                          T=6.0, starts=3, maxiter=200, seed=0, callback=None,
-                         smooth_clip=0.01) -> OptimResult:
+                         smooth_clip=0.01, criterion="work") -> OptimResult:
     """Minimise J over a0. The gradient method runs on a copy of the model whose activation
     clip is smoothed (softplus, width `smooth_clip`) so the sensitivities exist everywhere;
     the reported J is that of the model given (hard clip)."""
@@ -142,7 +150,7 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
         from ..pilot.assembly import build_pilot_model
         pm = build_pilot_model(pm.params, smooth_clip=smooth_clip, **{
             k: v for k, v in pm.options.items() if k in ("gravity", "normalisation")})
-    cost = CostFunction(pm, kp, kv, alpha, theta0, T)
+    cost = CostFunction(pm, kp, kv, alpha, theta0, T, criterion=criterion)
     tic = time.perf_counter()
     history = []
     if method == "nelder-mead":
@@ -175,7 +183,7 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
             if sol.fun < J:
                 best, J = np.clip(sol.x, 0, 1), float(sol.fun)
     if method == "gradient" and cost.pm is not pm_given:
-        hard = CostFunction(pm_given, kp, kv, alpha, theta0, T)
+        hard = CostFunction(pm_given, kp, kv, alpha, theta0, T, criterion=criterion)
         J, cost_final = hard(best), hard
     else:
         cost_final = cost

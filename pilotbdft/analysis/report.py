@@ -89,12 +89,14 @@ def _report(opts, res, bare, tr, labels):
              f"{_verdict(all(ok for ok, _ in detail))}.")
     L += [line for _, line in detail]
     # claim 2: larger kp raises gain below 1 Hz and changes the shape near resonance
-    g = [tr[(kp, 1.0)]["low_freq_gain"] for kp in (0.0, 0.5, 1.25)]
+    kps = (0.0, 0.5, 1.25)
+    g = [tr[(kp, 1.0)]["low_freq_gain"] for kp in kps]
+    res_hz = ", ".join(f"{tr[(kp, 1.0)]['resonance_hz']:.2f}" for kp in kps)
+    peaks = ", ".join(f"{tr[(kp, 1.0)]['peak_gain']:.4f}" for kp in kps)
     ok2 = g[2] > g[0]
     L.append(f"2. *Larger kp raises the gain below 1 Hz*: {_verdict(ok2)}. Mean gain below 1 Hz at "
-             f"alpha=1 for kp = 0, 0.5, 1.25: {g[0]:.4f}, {g[1]:.4f}, {g[2]:.4f}. Resonance "
-             f"{', '.join(f'{tr[(kp, 1.0)]['resonance_hz']:.2f}' for kp in (0.0, 0.5, 1.25))} Hz, peak "
-             f"{', '.join(f'{tr[(kp, 1.0)]['peak_gain']:.4f}' for kp in (0.0, 0.5, 1.25))} (shape near resonance).")
+             f"alpha=1 for kp = 0, 0.5, 1.25: {g[0]:.4f}, {g[1]:.4f}, {g[2]:.4f}. Near resonance "
+             f"(shape): resonance {res_hz} Hz, peak {peaks}.")
     # claim 3: strong harmonics at low frequency for kp = 1.25
     h = {k: _low_harmonics(v) for k, v in res.items()}
     ok3 = h[(1.25, 5.0)] > h[(0.5, 1.0)] and h[(1.25, 5.0)] > 0.01
