@@ -92,15 +92,21 @@ def part2(maxiter):
         print(f"{method:<12} J={r.J:.6g} evaluations={r.evaluations} iterations={r.iterations} "
               f"wall={r.wall_time_s:.1f} s posture error={r.posture_error_rad:.4f} rad")
     g, nm = rows
-    # time for Nelder-Mead to first reach the gradient method's J (if ever)
-    hit = next((i for i, J in enumerate(nm.history) if J <= g.J * 1.01), None)
-    per_eval = nm.wall_time_s / max(1, nm.evaluations)
-    if hit is None:
-        print(f"Nelder-Mead never reached J within 1 % of the gradient method's in {nm.evaluations} "
-              f"evaluations; time ratio >= {nm.wall_time_s / g.wall_time_s:.1f}x")
+    per_nm = nm.wall_time_s / max(1, nm.evaluations)
+    per_g = g.wall_time_s / max(1, g.evaluations)
+    # time for each method to first reach the other's final J (+1 %), from the histories
+    nm_hit = next((i for i, J in enumerate(nm.history) if J <= g.J * 1.01), None)
+    g_hit = next((i for i, J in enumerate(g.history) if J <= nm.J * 1.01), None)
+    if nm_hit is None:
+        print(f"Nelder-Mead never reached the gradient method's J (+1 %) in {nm.evaluations} "
+              f"evaluations ({nm.wall_time_s:.1f} s): ratio > {nm.wall_time_s / g.wall_time_s:.1f}x")
     else:
-        print(f"Nelder-Mead reached the gradient J (+1 %) after {hit + 1} evaluations "
-              f"(~{(hit + 1) * per_eval:.1f} s): ratio {(hit + 1) * per_eval / g.wall_time_s:.1f}x")
+        print(f"Nelder-Mead reached the gradient method's J (+1 %) after {nm_hit + 1} evaluations "
+              f"(~{(nm_hit + 1) * per_nm:.1f} s): ratio {(nm_hit + 1) * per_nm / g.wall_time_s:.1f}x")
+    if g_hit is not None:
+        print(f"the gradient method reached Nelder-Mead's final J (+1 %) after {g_hit + 1} "
+              f"evaluations (~{(g_hit + 1) * per_g:.1f} s): ratio "
+              f"{nm.wall_time_s / ((g_hit + 1) * per_g):.1f}x for the same J")
 
 
 if __name__ == "__main__":

@@ -324,7 +324,8 @@ def cmd_optimize(args):
                     bar.update(1)
                     bar.set_postfix(J=f"{J:.4g}")
                 r = optimize_activations(pm, args.method, kp=kp, kv=args.kv, alpha=alpha,
-                                         T=args.duration, callback=cb, criterion=args.criterion)
+                                         T=args.duration, callback=cb, criterion=args.criterion,
+                                         starts=max(1, args.starts))
             results.append(r)
             tag = f"kp{kp:g}_alpha{alpha:g}_{args.method}"
             (out / f"a0_{tag}.json").write_text(r.to_json())
@@ -516,6 +517,8 @@ def build_parser():
     o.add_argument("--kv", type=float, default=0.0)
     o.add_argument("--method", default="gradient", choices=["gradient", "nelder-mead"])
     o.add_argument("--duration", type=float, default=6.0, help="free-response horizon T, s")
+    o.add_argument("--starts", type=int, default=1,
+                   help="gradient method: number of starts (a0 = 0, 0.05, then random)")
     o.add_argument("--criterion", default="work", choices=["work", "stress"],
                    help="effort term: (sum of muscle work)^2 (eq. 59) or sum of squared muscle stress")
     o.add_argument("--out", default="results/optimize")

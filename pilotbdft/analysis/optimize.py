@@ -138,8 +138,8 @@ class CostFunction:
 
 
 def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta0=0.02,
-                         T=6.0, starts=3, maxiter=200, seed=0, callback=None,
-                         smooth_clip=0.01, criterion="work") -> OptimResult:
+                         T=6.0, starts=1, maxiter=200, seed=0, callback=None,
+                         smooth_clip=1e-3, criterion="work") -> OptimResult:
     """Minimise J over a0. The gradient method runs on a copy of the model whose activation
     clip is smoothed (softplus, width `smooth_clip`) so the sensitivities exist everywhere;
     the reported J is that of the model given (hard clip)."""
@@ -192,10 +192,14 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
                        cost.settings, history)
 
 
+OPTIMIZER_REVISION = 2  # bump when the optimiser's defaults change: invalidates caches
+
+
 def cache_key(pm, **settings) -> str:
     from .. import __version__
     blob = json.dumps({"model": pm.params.to_dict(), "options": pm.options,
-                       "settings": settings, "version": __version__}, sort_keys=True, default=str)
+                       "settings": settings, "version": __version__,
+                       "optimizer": OPTIMIZER_REVISION}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 

@@ -54,7 +54,10 @@ def clip(value, lo=0.0, hi=1.0, smooth: float | None = None):
     if smooth is None:
         return lib.fmin(lib.fmax(value, lo), hi) if lib is ca else np.clip(value, lo, hi)
     s = float(smooth)
-    softplus = (lambda z: s * ca.log1p(ca.exp(z / s))) if lib is ca else (lambda z: s * np.logaddexp(0, z / s))
+    if lib is ca:  # overflow-free softplus: max(z, 0) + s log(1 + exp(-|z|/s))
+        softplus = lambda z: ca.fmax(z, 0) + s * ca.log1p(ca.exp(-ca.fabs(z) / s))
+    else:
+        softplus = lambda z: s * np.logaddexp(0, z / s)
     return lo + softplus(value - lo) - softplus(value - hi)
 
 
