@@ -57,10 +57,11 @@ def _a0_for(pm, args, kp, kv, alpha, out):
         if path.exists():
             try:
                 if path.suffix == ".json":
-                    vals = json.loads(path.read_text())["a0"]
+                    data = json.loads(path.read_text())
+                    vals = [float(v) for v in (data["a0"] if isinstance(data, dict) else data)]
                 else:
                     vals = [float(line.split(",")[-1]) for line in path.read_text().splitlines()[1:] if line.strip()]
-            except (ValueError, KeyError, json.JSONDecodeError) as exc:
+            except (ValueError, KeyError, TypeError, json.JSONDecodeError) as exc:
                 raise UserError(f"--a0 {spec}: cannot read activations ({exc})") from None
         else:
             vals = _floats(spec, "a0")

@@ -226,9 +226,8 @@ def test_one_muscle_forces_at_t0_by_hand():
     assert float(vrel @ hand["u"]) == pytest.approx(float(hand["ldot"]), rel=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: '<muscle>.tension' output is the parallel-element "
-                   "force f0 f3 only; it omits the contractile force f0 f1 f2 a (eq. 39)")
 def test_one_muscle_tension_output_is_total_force():
+    """(Found in this session: the output was f0 f3 alone, 3.19 N here; fixed since.)"""
     a0, kp, kv = 0.15, 0.5, 0.2
     m, bob, parts, ab0 = _one_muscle_model(a0, kp, kv)
     eq = generate(m)
@@ -236,7 +235,7 @@ def test_one_muscle_tension_output_is_total_force():
     w = np.linalg.solve(INERTIA, H0)
     vB = P0 / MASS + np.cross(w, R_B - COM)
     hand = _hand_muscle(ab0, vB, a0, kp, kv, np.linalg.norm(ab0))
-    F = hand["F_ce"] + hand["F_pe"]   # 14.03 N; the output gives 3.19 N = f0 f3(x)
+    F = hand["F_ce"] + hand["F_pe"]   # 14.03 N, of which f0 f3(x) = 3.19 N passive
     assert ds["mu.tension"].values[0] == pytest.approx(F, rel=1e-10)
 
 
@@ -330,17 +329,21 @@ def test_smooth_clip_tends_to_hard_clip_numpy():
     assert np.allclose(np.array(gaps[:-1]) / np.array(gaps[1:]), 10.0, rtol=1e-3)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: CasADi branch of clip(smooth=s) computes "
-                   "s*log1p(exp(z/s)), which overflows for z/s > ~709: inf/nan (e.g. "
-                   "clip(ca.DM(0.8), smooth=1e-3) = inf, clip(ca.DM(10), smooth=0.01) = nan)")
 def test_smooth_clip_tends_to_hard_clip_casadi():
+    """Same bound for the CasADi branch, including z/s far beyond exp's range (found in
+    this session: s log1p(exp(z/s)) gave clip(0.8, s=1e-3) = inf; fixed since)."""
     zs = ca.SX.sym("z")
     for s in (0.1, 0.01, 0.001):
         fn = ca.Function("c", [zs], [clip(zs, smooth=s)])
-        for z in (-3.0, 0.0, 0.5, 0.8, 1.0, 4.0, 10.0):
+        dfn = ca.Function("d", [zs], [ca.jacobian(clip(zs, smooth=s), zs)])
+        for z in (-3.0, 0.0, 0.5, 0.8, 1.0, 4.0, 10.0, 1e4):
             val = float(fn(z))
             assert np.isfinite(val)
             assert abs(val - min(max(z, 0.0), 1.0)) <= s * math.log(2) * (1 + 1e-9)
+            assert val == pytest.approx(float(clip(np.float64(z), smooth=s)), abs=1e-14)
+            # slope = sigma(z/s) - sigma((z - 1)/s), sigma the logistic function
+            sig = lambda u: 0.5 * (1 + math.tanh(u / 2))
+            assert float(dfn(z)) == pytest.approx(sig(z / s) - sig((z - 1) / s), abs=1e-12)
 
 
 def test_zero_reflex_at_reference_posture():

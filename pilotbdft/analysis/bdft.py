@@ -2,9 +2,10 @@
 
 For each excitation frequency f the model is driven by a(t) = A sin(2 pi f t) from its
 static equilibrium, integrated chunk by chunk (whole chunks handed to CVODES, all
-frequencies of a round batched on threads) until the response is periodic: the last
-cycle of a chunk matches its first (or, for period-doubled responses, its second-to-last)
-within `tol` of the response amplitude. The steady chunk is then least-squares fitted at f
+frequencies of a round batched on threads) until the response is periodic: the transient
+still left, extrapolated from how fast the cycle-to-cycle changes shrink between chunks,
+is below `tol` of the response's peak-to-peak (period-doubled responses are tested on
+cycles two apart). The first chunk is never analysed. The steady chunk is then least-squares fitted at f
 (gain rad/(m/s^2), phase deg, residual, share of power outside f) and Fourier analysed for
 the full response spectrum (harmonics and sub-harmonics in steps of f / cycles).
 """
@@ -27,7 +28,8 @@ class HarmonicFit:
 
 
 def fit_harmonic(tau, y, amplitude=1.0) -> HarmonicFit:
-    """Least-squares fit y ~ c + a cos(2 pi tau) + b sin(2 pi tau), tau in cycles."""
+    """Least-squares fit y ~ c + a cos(2 pi tau) + b sin(2 pi tau), tau in cycles. (No trend
+    term: it would not be orthogonal to sub-harmonics.)"""
     tau, y = np.asarray(tau, float), np.asarray(y, float)
     A = np.column_stack([np.ones_like(tau), np.cos(2 * np.pi * tau), np.sin(2 * np.pi * tau)])
     (c, a, b), *_ = np.linalg.lstsq(A, y, rcond=None)
@@ -47,6 +49,8 @@ def spectrum(y, cycles: int):
     X = np.fft.rfft(y) / n
     amp = 2 * np.abs(X)
     amp[0] = 0.0
+    if n % 2 == 0:
+        amp[-1] /= 2  # the Nyquist bin of an even window is not mirrored
     return np.arange(amp.size) / cycles, amp
 
 
@@ -61,14 +65,39 @@ class SteadyState:
     x_final: np.ndarray = field(repr=False, default=None)
 
 
-def _periodic_change(theta, n):
-    """Relative cycle-to-cycle change over a chunk: last cycle vs first, and vs two
-    cycles back (period-2 responses), relative to the response's peak-to-peak."""
+CLEAR_DECAY = 0.8  # chunk-to-chunk ratio of the changes below which a decay is trusted
+
+
+def _cycle_changes(theta, n):
+    """Largest cycle-to-cycle change within a chunk (step 1) and between cycles two apart
+    (step 2, for period-doubled responses), relative to the peak-to-peak."""
     cyc = theta.reshape(-1, n)
+    cyc = cyc - cyc.mean(axis=1, keepdims=True)   # a slowly creeping offset is not a transient at f
     scale = max(np.ptp(theta), 1e-300)
-    d1 = np.max(np.abs(cyc[-1] - cyc[0])) / scale
-    d2 = np.max(np.abs(cyc[-1] - cyc[-3])) / scale if cyc.shape[0] >= 3 else np.inf
-    return min(d1, d2), d1 <= d2
+    step = lambda s: float(np.max(np.abs(cyc[s:] - cyc[:-s]))) / scale if cyc.shape[0] > s else np.inf
+    return np.array([step(1), step(2)])
+
+
+def _remaining(changes, previous, cycles_per_chunk):
+    """Estimated remaining transient from the decay of the changes between two chunks:
+    with a per-cycle ratio r, a geometric tail leaves about D r / (1 - r) (Aitken-style).
+    Chunk maxima are robust to beating between the transient and the forcing; comparing
+    only two cycles would miss a slow transient at the forcing frequency. A change that
+    does not decay (integrator noise, or a steady response) is taken as it is."""
+    if previous is None:
+        return np.inf
+    est = []
+    for D, P in zip(changes, previous):
+        if D == 0.0:
+            est.append(0.0)
+            continue
+        ratio = D / max(P, 1e-300)
+        if ratio < CLEAR_DECAY:   # a transient visibly decaying: extrapolate its tail
+            r = ratio ** (1.0 / cycles_per_chunk)
+            est.append(D * max(1.0, r / (1.0 - r)))
+        else:                     # a plateau (integrator noise) or a steady response
+            est.append(D)
+    return min(est)
 
 
 def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cycles=400,
@@ -79,6 +108,7 @@ def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cyc
     freqs = [float(f) for f in freqs]
     state = {f: np.array(x0, float) for f in freqs}
     used = {f: 0 for f in freqs}
+    previous = {f: None for f in freqs}
     done = {}
     pending = list(freqs)
     while pending:
@@ -93,7 +123,9 @@ def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cyc
             used[f] += k
             state[f] = traj[:, -1].copy()
             theta = traj[stick_index]
-            change, _ = _periodic_change(theta, n)
+            changes = _cycle_changes(theta, n)
+            change = _remaining(changes, previous[f], k)
+            previous[f] = changes
             # the first chunk always holds the start-up transient: never analyse it
             if (change <= tol and used[f] >= min_cycles) or used[f] >= max_cycles:
                 tau = used[f] - k + np.arange(1, n * k + 1) / n

@@ -60,7 +60,8 @@ def free_integrator(eq, t_grid, rtol=1e-7, atol=1e-9, quadrature=None, forward_a
     if quadrature is not None:
         dae["quad"] = quadrature
     # the adjoint (backward) problem of a stiff model needs many more steps than CVODES' default
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 1000000}
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 1000000,
+            "linear_solver": "csparse"}  # sparse direct: the backward solve stalls with the default
     if forward_ad:  # forward sensitivities instead of adjoint (cheaper for few parameters)
         opts["ad_weight"] = 0.0
     return ca.integrator("free", "cvodes", dae, float(t_grid[0]), list(t_grid[1:]), opts)

@@ -68,9 +68,11 @@ def _append(path: Path, columns, rows):
 class SweepRunner:
     """Holds one compiled cycle integrator per model and runs settings through it."""
 
-    def __init__(self, pm, points_per_cycle=64, cycles=4, tol=1e-3, max_cycles=400):
+    def __init__(self, pm, points_per_cycle=64, cycles=4, tol=1e-3, max_cycles=400,
+                 rtol=1e-7, atol=1e-9):
         self.pm, self.eq = pm, pm.equations()
-        self.ci = cycle_integrator(self.eq, cycles=cycles, points_per_cycle=points_per_cycle)
+        self.ci = cycle_integrator(self.eq, cycles=cycles, points_per_cycle=points_per_cycle,
+                                   rtol=rtol, atol=atol)
         self.tol, self.max_cycles = tol, max_cycles
         self.stick_index = self.eq.state_slices[pm.stick_state].start
 

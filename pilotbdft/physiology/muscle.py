@@ -93,7 +93,9 @@ def hill_muscle(model: Model, name, body_a, r_a, body_b, r_b, f0, l_norm, ab0,
         model.connect_signal(pe, "e", work, "e_pe")
         model.connect_signal(pe, "f", work, "f_pe")
         out["work"] = work
-    model.add_output(f"{name}.tension", lambda ev, pe=pe: ca.dot(ev.e(pe.p), tension_dir(ev.x(pe))))
+    # total tension, eq. (39): the 1-junction gives e_Z = e_PE - e_CE along AB
+    model.add_output(f"{name}.tension", lambda ev, pe=pe, ce=ce:
+                     ca.dot(ev.e(pe.p) - ev.e(ce.p), tension_dir(ev.x(pe))))
     model.add_output(f"{name}.length", lambda ev, pe=pe: ca.norm_2(ev.x(pe)))
     model.add_output(f"{name}.a", lambda ev, cns=cns: cns.signal_out("y", ev))
     return out
