@@ -435,6 +435,47 @@ def cmd_reproduce(args):
     return 0
 
 
+def cmd_population(args):
+    from .analysis.bdft import parse_freqs
+    from .analysis.population import Spread, envelope_plot, population_bdft
+    from .analysis.sweep import Setting
+    try:
+        freqs = parse_freqs(args.freqs)
+    except ValueError as exc:
+        raise UserError(f"--freqs: {exc}") from None
+    if args.n < 1:
+        raise UserError(f"--n must be >= 1, got {args.n}")
+    if args.alpha <= 0:
+        raise UserError("--alpha must be > 0")
+    params = _load(args)
+    a0 = None
+    if args.a0:
+        vals = _floats(args.a0, "a0")
+        n = len(params.enabled_muscles)
+        a0 = vals * n if len(vals) == 1 else vals
+        if len(a0) != n or not all(0 <= v <= 1 for v in a0):
+            raise UserError(f"--a0: need {n} activations in [0, 1]")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    from tqdm import tqdm
+    with tqdm(total=args.n, desc="pilots", unit="pilot", file=sys.stderr) as bar:
+        ds = population_bdft(params, args.n, Setting(args.kp, args.kv, args.alpha), freqs, a0,
+                             seed=args.seed, spread=Spread(args.mass_cv, args.stiffness_cv,
+                                                           args.strength_cv),
+                             workers=args.workers, on_done=lambda r: bar.update(1))
+    _write_netcdf([ds], out / "population.nc")
+    envelope_plot(ds, out / "envelope.png")
+    g = ds["gain"].values
+    rows = ["frequency_hz,gain_min,gain_median,gain_max"]
+    rows += [f"{f:.6g},{lo:.6g},{md:.6g},{hi:.6g}" for f, lo, md, hi in
+             zip(freqs, np.nanmin(g, 0), np.nanmedian(g, 0), np.nanmax(g, 0))]
+    (out / "envelope.csv").write_text("\n".join(rows) + "\n")
+    i = int(np.nanargmax(np.nanmax(g, 0)))
+    print(f"{args.n} pilots: peak gain {np.nanmin(g[:, i]):.4f}-{np.nanmax(g[:, i]):.4f} "
+          f"rad/(m/s^2) at {freqs[i]:.2f} Hz; files envelope.png, envelope.csv, population.nc in {out}/")
+    return 0
+
+
 def cmd_curves(args):
     from .analysis.plots import muscle_curves
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -556,6 +597,22 @@ def build_parser():
     rp.add_argument("--freqs", default="0.8:8:20")
     rp.add_argument("--out", default="results/reproduce")
     rp.set_defaults(fn=cmd_reproduce)
+
+    po = sub.add_parser("population", help="BDFT envelope over sampled pilots")
+    model_opt(po)
+    po.add_argument("--n", type=int, default=10, help="number of pilots")
+    po.add_argument("--kp", type=float, default=0.5)
+    po.add_argument("--kv", type=float, default=0.0)
+    po.add_argument("--alpha", type=float, default=1.0)
+    po.add_argument("--freqs", default="0.8:8:12")
+    po.add_argument("--a0", help="fixed activations for every pilot (default: optimise each)")
+    po.add_argument("--mass-cv", type=float, default=0.15, help="log-normal sigma of body mass")
+    po.add_argument("--stiffness-cv", type=float, default=0.30, help="sigma of joint stiffness/damping")
+    po.add_argument("--strength-cv", type=float, default=0.20, help="sigma of muscle strength")
+    po.add_argument("--seed", type=int, default=0)
+    po.add_argument("--workers", type=int, help="worker processes (default: one per core)")
+    po.add_argument("--out", default="results/population")
+    po.set_defaults(fn=cmd_population)
 
     c = sub.add_parser("curves", help="Hill force-length and force-velocity curves (Fig. 3-10)")
     c.add_argument("--out", default="results/muscle_curves.png")

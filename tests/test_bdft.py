@@ -159,7 +159,7 @@ def test_small_amplitude_sweep_matches_linearisation(pilot_linear):
     assert L["rate"] < 1e-6
     ev = np.linalg.eigvals(L["A"])
     assert np.sum(np.abs(ev) < 1e-6) > 50 and np.max(ev.real) < 1e-6
-    freqs = np.array([0.8, 1.5, 2.5, 4.0, 6.0])
+    freqs = np.array([0.8, 1.5, 2.5, 4.0])    # 6 and 8 Hz: next test
     ds = L["runner"].run(SET_LIN, freqs, A0_LIN)
     assert ds["converged"].values.all()
     gain_err, phase_err = _compare(ds, L["G"](freqs))
@@ -175,15 +175,17 @@ def test_small_amplitude_sweep_matches_linearisation(pilot_linear):
     assert np.all((acts > 0) & (acts < 1)) and np.allclose(acts, 0.05, rtol=0, atol=1e-15)
 
 
-def test_small_amplitude_8hz_with_tight_integration(pilot_linear):
-    """At 8 Hz the response to 0.01 m/s^2 is 1e-5 rad on a 0.014 rad static offset: with
+def test_small_amplitude_6_8hz_with_tight_integration(pilot_linear):
+    """At 6-8 Hz the response to 0.01 m/s^2 is 1e-5 rad on a 0.014 rad static offset: with
     CVODES at rtol 1e-9 / atol 1e-12 it settles in a few chunks and matches G."""
     L = pilot_linear
     runner = SweepRunner(L["pm"], rtol=1e-9, atol=1e-12, max_cycles=80)
-    ds = runner.run(SET_LIN, [8.0], A0_LIN)
-    assert bool(ds["converged"].values[0])
-    gain_err, phase_err = _compare(ds, L["G"]([8.0]))
-    assert abs(gain_err[0]) < 0.01 and abs(phase_err[0]) < 1.0, (gain_err, phase_err)
+    freqs = [6.0, 8.0]
+    ds = runner.run(SET_LIN, freqs, A0_LIN)
+    assert ds["converged"].values.all()
+    gain_err, phase_err = _compare(ds, L["G"](freqs))
+    # measured: gain 0.1 %, phase 0.02 deg
+    assert np.max(np.abs(gain_err)) < 0.01 and np.max(np.abs(phase_err)) < 1.0, (gain_err, phase_err)
 
 
 @pytest.mark.xfail(strict=True, reason="BUG/limitation: with the default integrator tolerances "

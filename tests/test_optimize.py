@@ -190,13 +190,13 @@ def test_adjoint_gradient_of_a_settled_response(antagonists):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="BUG: the gradient method optimises a surrogate whose "
-                   "softplus clip has a floor a = s ln 2 = 0.0069 at a0 = 0 (s = 0.01) and "
-                   "ranks points differently from the hard-clip J: measured gradient J = "
-                   "0.01729 (88 evaluations, 30 s) vs nelder-mead J = 0.01360 (3200 "
-                   "evaluations, 146 s); smooth J at those a0: 0.0356 vs 0.0396, hard J: "
-                   "0.0173 vs 0.0136")
 def test_both_methods_on_full_model():
+    """Both methods on the full model (kp = 0.5, T = 6 s) reach the same J within 1 %.
+    Measured: gradient J = 0.013613 (21 evaluations, 14 s), nelder-mead J = 0.013596
+    (stops at maxfev = 3200, 150-230 s). (Found in this session: with the softplus clip
+    of width 0.01 the gradient method's surrogate had an activation floor s ln 2 = 0.007
+    at a0 = 0 and ended at hard-clip J = 0.01729, 27 % above nelder-mead; the default
+    width is now 1e-3.)"""
     pm = build_pilot_model()
     grad = optimize_activations(pm, "gradient", kp=0.5)
     nm = optimize_activations(pm, "nelder-mead", kp=0.5)

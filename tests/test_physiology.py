@@ -299,6 +299,43 @@ def test_energy_balance_one_active_muscle():
     assert np.allclose(ds["bob.m.energy"].values + ds["bob.J.energy"].values, KE, rtol=1e-10)
 
 
+def _one_muscle_with_activation_dynamics(a0, a_init):
+    m = Model("one_muscle_act")
+    ground = Ground(m)
+    bob = RigidBody(m, "bob", MASS, INERTIA, com=COM, origin0=ORIGIN0, gravity=GRAV)
+    ab0 = bob.position(R_B) - ground.position(R_A)
+    parts = hill_muscle(m, "mu", ground, R_A, bob, R_B, F0, L_NORM, ab0, a0, 0.0, 0.0,
+                        activation_dynamics=True, a_init=a_init)
+    return generate(m), parts
+
+
+@pytest.mark.parametrize("a0, a_init, tau", [(0.3, 0.0, 0.010), (0.1, 0.5, 0.040)])
+def test_activation_dynamics_first_order(a0, a_init, tau):
+    """With kp = kv = 0 the excitation is the constant a0, so a' = (a0 - a)/tau has the
+    solution a0 + (a_init - a0) e^(-t/tau): tau = 10 ms rising, 40 ms falling."""
+    eq, parts = _one_muscle_with_activation_dynamics(a0, a_init)
+    ds = simulate(eq, 0.1, n_out=101, rtol=1e-11, atol=1e-13, outputs=["mu.*"])
+    t = ds.time.values
+    a = ds["state:mu.activation_state"].values[:, 0]
+    assert np.allclose(a, a0 + (a_init - a0) * np.exp(-t / tau), rtol=0, atol=1e-8)
+    # the contractile force uses this lagging activation (Newton at t = 0: a = a_init)
+    xv = eq.state_vector({})
+    xdot = np.array(eq.function()(0.0, xv, np.zeros(eq.u.numel()), eq.p_default)).ravel()
+    hand = _hand_muscle(ORIGIN0 + R_B, np.zeros(3), a_init, 0.0, 0.0, 1.0)
+    F = hand["F_pe"] + F0 * f1_ref(hand["l"] / L_NORM) * f2_ref(0.0) * a_init
+    assert np.allclose(xdot[eq.state_slices["bob.m"]], MASS * GRAV - F * hand["u"], rtol=1e-12)
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: with activation_dynamics=True the '<muscle>.a' "
+                   "output still reports the reflex excitation u (cns 'y'), not the "
+                   "activation state the contractile element uses (0.3 vs 0 at t = 0)")
+def test_activation_output_is_the_activation_with_dynamics():
+    eq, parts = _one_muscle_with_activation_dynamics(0.3, 0.0)
+    ds = simulate(eq, 0.05, n_out=6, rtol=1e-10, atol=1e-12, outputs=["mu.a"])
+    assert np.allclose(ds["mu.a"].values, ds["state:mu.activation_state"].values[:, 0],
+                       atol=1e-12)
+
+
 # ----------------------------------------------------------------------------- reflex
 
 
