@@ -163,7 +163,7 @@ def test_small_amplitude_sweep_matches_linearisation(pilot_linear):
     ds = L["runner"].run(SET_LIN, freqs, A0_LIN)
     assert ds["converged"].values.all()
     gain_err, phase_err = _compare(ds, L["G"](freqs))
-    # measured: gain <= 0.12 %, phase <= 0.03 deg
+    # measured: gain <= 0.007 %, phase <= 0.022 deg
     assert np.max(np.abs(gain_err)) < 0.01, gain_err
     assert np.max(np.abs(phase_err)) < 1.0, phase_err
     assert np.max(ds["outside_power_share"].values) < 1e-3     # linear: no harmonics
@@ -184,17 +184,14 @@ def test_small_amplitude_6_8hz_with_tight_integration(pilot_linear):
     ds = runner.run(SET_LIN, freqs, A0_LIN)
     assert ds["converged"].values.all()
     gain_err, phase_err = _compare(ds, L["G"](freqs))
-    # measured: gain 0.1 %, phase 0.02 deg
+    # measured: gain <= 0.005 %, phase <= 0.001 deg
     assert np.max(np.abs(gain_err)) < 0.01 and np.max(np.abs(phase_err)) < 1.0, (gain_err, phase_err)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG/limitation: with the default integrator tolerances "
-                   "(rtol 1e-7, atol 1e-9) the steady-state test never passes at 8 Hz for a "
-                   "0.01 m/s^2 excitation: the cycle-to-cycle change plateaus at the "
-                   "integration error (~4e-3 of the 2e-5 rad peak-to-peak, on a 0.014 rad "
-                   "offset), so the sweep runs to max_cycles and reports converged = False, "
-                   "although every mode has decayed by e^-17 within 40 cycles")
 def test_small_amplitude_high_frequency_converges(pilot_linear):
+    """0.01 m/s^2 at 8 Hz: a 1e-5 rad response on a 0.014 rad static offset settles at the
+    default tolerances, because the cycle integrator works on the scaled deviation from
+    the equilibrium (it used to plateau at the integration error and never converge)."""
     L = pilot_linear
     runner = L["runner"]
     saved = runner.max_cycles
@@ -245,7 +242,7 @@ def test_bare_stick_matches_second_order_closed_form():
     assert ds["converged"].values.all()
     gain_err = ds["gain"].values / np.abs(G) - 1
     phase_err = np.radians(_wrap_deg(ds["phase"].values - np.degrees(np.angle(G))))
-    # measured: gain <= 0.03 %, phase <= 4e-4 rad; bound 0.5 % and 0.5 % of a radian
+    # measured: gain <= 0.01 %, phase <= 3e-5 rad; bound 0.5 % and 0.5 % of a radian
     assert np.max(np.abs(gain_err)) < 5e-3, gain_err
     assert np.max(np.abs(phase_err)) < 5e-3, phase_err
     # G -> -m h / k (phase 180 deg) at low f and j m h / (c w) (90 deg) at resonance

@@ -326,9 +326,6 @@ def test_activation_dynamics_first_order(a0, a_init, tau):
     assert np.allclose(xdot[eq.state_slices["bob.m"]], MASS * GRAV - F * hand["u"], rtol=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: with activation_dynamics=True the '<muscle>.a' "
-                   "output still reports the reflex excitation u (cns 'y'), not the "
-                   "activation state the contractile element uses (0.3 vs 0 at t = 0)")
 def test_activation_output_is_the_activation_with_dynamics():
     eq, parts = _one_muscle_with_activation_dynamics(0.3, 0.0)
     ds = simulate(eq, 0.05, n_out=6, rtol=1e-10, atol=1e-12, outputs=["mu.a"])

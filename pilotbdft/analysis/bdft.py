@@ -115,8 +115,9 @@ def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cyc
         F = ci.batch(len(pending), threads)
         X0 = np.column_stack([state[f] for f in pending])
         P = np.repeat(np.asarray(pvec, float)[:, None], len(pending), 1)
+        XR = np.repeat(np.asarray(x0, float)[:, None], len(pending), 1)  # deviations from x0
         out = np.array(F(X0, P, np.array(pending)[None, :],
-                         np.full((1, len(pending)), float(amplitude))))
+                         np.full((1, len(pending)), float(amplitude)), XR))
         nxt = []
         for j, f in enumerate(pending):
             traj = out[:, j * n * k:(j + 1) * n * k] if len(pending) > 1 else out

@@ -33,22 +33,28 @@ class CycleIntegrator:
 
 def cycle_integrator(eq, cycles=4, points_per_cycle=64, axis="lateral", rtol=1e-7,
                      atol=1e-9) -> CycleIntegrator:
+    """The integrator works on the scaled deviation eta = (x - x_ref) / amp from a reference
+    state (the static equilibrium), so CVODES' tolerances apply to the response itself,
+    whatever its amplitude, and not to the large static offsets it rides on."""
     ax = AXES[axis] if isinstance(axis, str) else int(axis)
     tau = ca.MX.sym("tau")
-    x = ca.MX.sym("x", eq.nx)
+    eta = ca.MX.sym("eta", eq.nx)
     p = ca.MX.sym("p", eq.p.numel())
     freq, amp = ca.MX.sym("freq"), ca.MX.sym("amp")
+    xref = ca.MX.sym("xref", eq.nx)
     u = ca.MX.zeros(eq.u.numel(), 1)
     sl = eq.input_slices["airframe_accel"]
     u[sl.start + ax] = amp * ca.sin(2 * ca.pi * tau)
-    ode = eq.function()(tau / freq, x, u, p) / freq
+    ode = eq.function()(tau / freq, xref + amp * eta, u, p) / (freq * amp)
     grid = list(np.arange(1, cycles * points_per_cycle + 1) / points_per_cycle)
-    integ = ca.integrator("cycles", "cvodes",
-                          {"x": x, "p": ca.vertcat(p, freq, amp), "t": tau, "ode": ode},
+    pall = ca.vertcat(p, freq, amp, xref)
+    integ = ca.integrator("cycles", "cvodes", {"x": eta, "p": pall, "t": tau, "ode": ode},
                           0.0, grid, {"abstol": atol, "reltol": rtol, "max_num_steps": 100000})
     x0 = ca.MX.sym("x0", eq.nx)
-    out = integ(x0=x0, p=ca.vertcat(p, freq, amp))["xf"]
-    F = ca.Function("forced", [x0, p, freq, amp], [out], ["x0", "p", "freq", "amp"], ["x"])
+    etaf = integ(x0=(x0 - xref) / amp, p=pall)["xf"]
+    out = ca.repmat(xref, 1, len(grid)) + amp * etaf
+    F = ca.Function("forced", [x0, p, freq, amp, xref], [out],
+                    ["x0", "p", "freq", "amp", "xref"], ["x"])
     return CycleIntegrator(eq, cycles, points_per_cycle, ax, F)
 
 

@@ -97,5 +97,9 @@ def hill_muscle(model: Model, name, body_a, r_a, body_b, r_b, f0, l_norm, ab0,
     model.add_output(f"{name}.tension", lambda ev, pe=pe, ce=ce:
                      ca.dot(ev.e(pe.p) - ev.e(ce.p), tension_dir(ev.x(pe))))
     model.add_output(f"{name}.length", lambda ev, pe=pe: ca.norm_2(ev.x(pe)))
-    model.add_output(f"{name}.a", lambda ev, cns=cns: cns.signal_out("y", ev))
+    if activation_dynamics:
+        model.add_output(f"{name}.a", lambda ev, act=act: ev.x(act))
+        model.add_output(f"{name}.excitation", lambda ev, cns=cns: cns.signal_out("y", ev))
+    else:
+        model.add_output(f"{name}.a", lambda ev, cns=cns: cns.signal_out("y", ev))
     return out
