@@ -41,6 +41,14 @@ def _load(args):
         raise UserError(f"model file: {exc}") from None
 
 
+def _freqs(args):
+    from .analysis.bdft import parse_freqs
+    try:
+        return parse_freqs(args.freqs)
+    except ValueError as exc:
+        raise UserError(f"--freqs: {exc}") from None
+
+
 def _progress(total, desc):
     from tqdm import tqdm
     return tqdm(total=total, desc=desc, unit="freq", leave=True, file=sys.stderr,
@@ -83,14 +91,10 @@ def _a0_for(pm, args, kp, kv, alpha, out):
 
 
 def cmd_bdft(args):
-    from .analysis.bdft import parse_freqs
     from .analysis.plots import bode, spectrogram
     from .analysis.sweep import Setting, SweepRunner, trend_numbers
     from .pilot.assembly import build_pilot_model
-    try:
-        freqs = parse_freqs(args.freqs)
-    except ValueError as exc:
-        raise UserError(f"--freqs: {exc}") from None
+    freqs = _freqs(args)
     if args.amplitude <= 0 or not np.isfinite(args.amplitude):
         raise UserError(f"--amplitude must be > 0 m/s^2, got {args.amplitude}")
     if args.kp is None and args.alpha is None:
@@ -224,8 +228,6 @@ def cmd_muscles(args):
     from .pilot.assembly import build_pilot_model
     from .physiology import f3
     pm = build_pilot_model(_load(args))
-    eq = pm.equations()
-    x = eq.x0
     print(f"{'#':>2} {'name':<11} {'bodies':<19} {'f0 [N]':>7} {'l0 [m]':>7} {'l_ref [m]':>9} "
           f"{'l_norm':>7} {'passive [N]':>11}  moment arms at reference [m] (shoulder, elbow, wrist)")
     for mu in pm.muscles:
@@ -356,13 +358,9 @@ def _runner_and_a0(args, out):
 
 
 def cmd_study(args):
-    from .analysis.bdft import parse_freqs
     from .analysis.plots import bode
     from .analysis.study import run_study
-    try:
-        freqs = parse_freqs(args.freqs)
-    except ValueError as exc:
-        raise UserError(f"--freqs: {exc}") from None
+    freqs = _freqs(args)
     kps, alphas = _floats(args.kp, "kp"), _floats(args.alpha, "alpha")
     if any(a <= 0 for a in alphas):
         raise UserError("--alpha must be > 0")
@@ -422,12 +420,11 @@ def cmd_fit(args):
 
 
 def cmd_reproduce(args):
-    from .analysis.bdft import parse_freqs
     from .analysis.report import reproduce
     from .pilot.assembly import build_pilot_model
     params = _load(args)
     path = reproduce(build_pilot_model(params), build_pilot_model(params, with_pilot=False),
-                     args.out, parse_freqs(args.freqs),
+                     args.out, _freqs(args),
                      log=lambda s: print(s, file=sys.stderr),
                      progress_factory=lambda n, d: _progress(n, d))
     print(Path(path).read_text())
@@ -436,13 +433,9 @@ def cmd_reproduce(args):
 
 
 def cmd_population(args):
-    from .analysis.bdft import parse_freqs
     from .analysis.population import Spread, envelope_plot, population_bdft
     from .analysis.sweep import Setting
-    try:
-        freqs = parse_freqs(args.freqs)
-    except ValueError as exc:
-        raise UserError(f"--freqs: {exc}") from None
+    freqs = _freqs(args)
     if args.n < 1:
         raise UserError(f"--n must be >= 1, got {args.n}")
     if args.alpha <= 0:

@@ -1,8 +1,7 @@
 """The assembled pilot model: the modes the singular perturbation adds."""
-import numpy as np
 import pytest
 
-from pilotbdft.analysis.linear import linearize, modes, spurious_modes
+from pilotbdft.analysis.linear import spurious_modes
 from pilotbdft.pilot.assembly import build_pilot_model
 from pilotbdft.pilot.params import load_pilot
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .compiled import cycle_integrator, free_integrator
+from .compiled import free_integrator
 
 
 @dataclass
@@ -142,13 +142,18 @@ def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cyc
     return done
 
 
-def equilibrium(eq, pvec, x0, t_settle=8.0, tol=1e-7):
-    """Static equilibrium by a free response until the state rates are negligible."""
-    import casadi as ca
+def equilibrium(eq, pvec, x0, t_settle=8.0, tol=1e-6, max_rounds=4):
+    """Static equilibrium by a free response, in rounds of t_settle seconds, until the
+    largest state rate is below tol (or max_rounds are spent); returns (x, max rate)."""
     F = free_integrator(eq, np.array([0.0, t_settle]))
-    x = np.array(F(x0=x0, p=pvec)["xf"]).ravel()
-    rate = np.array(eq.function()(0.0, x, np.zeros(eq.u.numel()), pvec)).ravel()
-    return x, float(np.max(np.abs(rate)))
+    rate_fn = eq.function()
+    x = np.asarray(x0, float)
+    for _ in range(max_rounds):
+        x = np.array(F(x0=x, p=pvec)["xf"]).ravel()
+        rate = float(np.max(np.abs(np.array(rate_fn(0.0, x, np.zeros(eq.u.numel()), pvec)))))
+        if rate < tol:
+            break
+    return x, rate
 
 
 def parse_freqs(spec: str) -> np.ndarray:

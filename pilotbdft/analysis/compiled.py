@@ -31,8 +31,8 @@ class CycleIntegrator:
         return self.F.map(n, "thread", threads) if n > 1 else self.F
 
 
-def cycle_integrator(eq, cycles=4, points_per_cycle=64, axis="lateral", rtol=1e-7,
-                     atol=1e-9) -> CycleIntegrator:
+def cycle_integrator(eq, cycles=4, points_per_cycle=64, axis="lateral", rtol=1e-6,
+                     atol=1e-8) -> CycleIntegrator:
     """The integrator works on the scaled deviation eta = (x - x_ref) / amp from a reference
     state (the static equilibrium), so CVODES' tolerances apply to the response itself,
     whatever its amplitude, and not to the large static offsets it rides on."""

@@ -55,7 +55,7 @@ def _one_pilot(job):
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
     from .optimize import optimize_activations
-    from .sweep import Setting, SweepRunner
+    from .sweep import SweepRunner
     path, overrides, factors, setting, freqs, a0 = job
     params = load_pilot(path, overrides=overrides)
     pm = build_pilot_model(params)

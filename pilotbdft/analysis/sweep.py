@@ -69,7 +69,9 @@ class SweepRunner:
     """Holds one compiled cycle integrator per model and runs settings through it."""
 
     def __init__(self, pm, points_per_cycle=64, cycles=4, tol=1e-3, max_cycles=400,
-                 rtol=1e-7, atol=1e-9):
+                 rtol=1e-6, atol=1e-8):
+        # tolerances act on the response scaled by the amplitude (see cycle_integrator):
+        # 1e-6 changes the gains by ~1e-6 relative against 1e-7, at half the cost
         self.pm, self.eq = pm, pm.equations()
         self.ci = cycle_integrator(self.eq, cycles=cycles, points_per_cycle=points_per_cycle,
                                    rtol=rtol, atol=atol)

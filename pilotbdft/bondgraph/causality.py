@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ._core import BondGraphError
-from .elements import R, Storage
+from .elements import R
 
 
 @dataclass
