@@ -74,8 +74,11 @@ def _a0_for(pm, args, kp, kv, alpha, out):
         else:
             vals = _floats(spec, "a0")
             vals = vals * n if len(vals) == 1 else vals
-        if len(vals) != n or not all(0 <= v <= 1 for v in vals):
-            raise UserError(f"--a0: need {n} activations in [0, 1], got {len(vals)}")
+        if len(vals) != n:
+            raise UserError(f"--a0: need {n} activations (or one for all), got {len(vals)}")
+        bad = [v for v in vals if not 0 <= v <= 1]
+        if bad:
+            raise UserError(f"--a0: activations must lie in [0, 1], got {bad[0]:g}")
         return np.asarray(vals, float), None
     cache = Path(args.cache) if getattr(args, "cache", None) else Path(out) / "cache"
     t0 = time.perf_counter()
@@ -133,8 +136,10 @@ def cmd_bdft(args):
     dt = time.perf_counter() - t_start
     print(f"BDFT done in {dt:.1f} s for {len(results)} setting(s) x {len(freqs)} frequencies.")
     for row in summary:
+        low = row["low_freq_gain"]
+        low_txt = f", mean gain below 1 Hz {low:.4f}" if np.isfinite(low) else ""
         print(f"  {row['setting']:<22} resonance {row['resonance_hz']:.2f} Hz, peak gain "
-              f"{row['peak_gain']:.4f} rad/(m/s^2), mean gain below 1 Hz {row['low_freq_gain']:.4f}")
+              f"{row['peak_gain']:.4f} rad/(m/s^2){low_txt}")
     bad = [f"{r.attrs['setting']}" for r in results if not r["converged"].values.all()]
     if bad:
         print(f"  warning: some frequencies did not reach steady state in {', '.join(bad)} "
