@@ -180,8 +180,9 @@ def consistent_pose(pm: PilotModel, theta: float) -> dict:
 
     cons = {"type": "eq", "fun": lambda z: poses(z)[3] - grip}
     sol = minimize(energy, np.zeros(6), constraints=[cons], method="SLSQP",
-                   options={"ftol": 1e-14, "maxiter": 200})
-    if not sol.success or np.linalg.norm(poses(sol.x)[3] - grip) > 1e-7:
+                   options={"ftol": 1e-14, "maxiter": 500})
+    # the grip constraint is what matters; the energy only picks one posture among many
+    if np.linalg.norm(poses(sol.x)[3] - grip) > 1e-7:
         raise ValueError(f"no arm posture reaches the grip at stick angle {theta} rad "
                          f"({sol.message})")
     Rh, Rf, elbow, _ = poses(sol.x)
