@@ -44,14 +44,9 @@ def _translational_loads(model, name, mass, jv, gravity, frame_accel):
 
 
 class _Frame:
-    """What a body-like object offers to joints and muscles."""
-
-    def point(self, name, r):  # pragma: no cover - interface
-        raise NotImplementedError
-
-    def angular(self):  # pragma: no cover - interface
-        raise NotImplementedError
-
+    """What a body-like object offers to joints and muscles: `point(name, r)` (a junction
+    or source carrying the velocity of body point r), `angular()` (the angular velocity in
+    the reference frame) and `position(r)` (the initial position of body point r)."""
 
     def _point_junction(self, name, r, arm, rotation_junction):
         """v_P = v_G + (rotation part through the MTF `arm`): a 0-junction sums the two; a
