@@ -112,7 +112,7 @@ def cmd_bdft(args):
     out.mkdir(parents=True, exist_ok=True)
     params = _load(args)
     t_start = time.perf_counter()
-    pm = build_pilot_model(params)
+    pm = build_pilot_model(params, reflex_input=args.reflex_input)
     runner = SweepRunner(pm, tol=args.tol)
     results, summary = [], []
     for kp, alpha in settings:
@@ -504,6 +504,8 @@ def build_parser():
     b.add_argument("--method", default="gradient", choices=["gradient", "nelder-mead"])
     b.add_argument("--tol", type=float, default=1e-3, help="steady-state tolerance (relative)")
     b.add_argument("--no-bare", action="store_true", help="skip the bare-stick sweep")
+    b.add_argument("--reflex-input", default="stretch", choices=["stretch", "length"],
+                   help="x in eq. (57): stretch from the reference posture (default) or l/l_norm")
     b.add_argument("--cache", help="activation cache directory (default OUT/cache)")
     b.add_argument("--out", default="results", help="output directory")
     b.set_defaults(fn=cmd_bdft)

@@ -26,3 +26,19 @@ def test_spurious_modes_scale_with_pivot_stiffness():
     f_hi, _ = spurious_modes(build_pilot_model(hi, muscles=False))
     ratio = f_hi.max() / f_lo.max()
     assert 7.0 < ratio < 13.0, (f_lo, f_hi)
+
+
+def test_literal_reflex_input_reads_normalised_length():
+    """reflex_input="length" takes eq. (57) literally: at the reference posture x = 1, so
+    a = clip(a0 + kp); the default (stretch) gives a = a0 there."""
+    import numpy as np
+    from pilotbdft.bondgraph import simulate
+    for mode, expect in (("length", lambda a0, kp: np.clip(a0 + kp, 0, 1)),
+                         ("stretch", lambda a0, kp: a0)):
+        pm = build_pilot_model(reflex_input=mode)
+        eq = pm.equations()
+        a0 = np.linspace(0.0, 0.9, len(pm.muscles))
+        ds = simulate(eq, t_grid=[0.0, 1e-6], x0=pm.initial_state(0.0),
+                      params={"a0": a0, "kp": 0.3}, outputs=["*.a"])
+        got = np.array([ds[f"{mu['name']}.a"].values[0] for mu in pm.muscles])
+        np.testing.assert_allclose(got, expect(a0, 0.3), atol=1e-9)

@@ -36,7 +36,7 @@ def spurious_modes(pm, pvec=None, x=None, threshold_hz=None):
     x = eq.state_vector(pm.initial_state(0.0)) if x is None else x
     f_soft, z_soft = modes(linearize(eq, x, pvec)[0])
     exact = build_pilot_model(pm.params, with_pilot=pm.with_pilot, soft_pivot=False,
-                              muscles=bool(pm.muscles), **{k: pm.options[k] for k in ("gravity", "normalisation")})
+                              muscles=bool(pm.muscles), **{k: pm.options[k] for k in ("gravity", "normalisation", "reflex_input")})
     eqe = exact.equations()
     pe = eqe.param_vector({k: pvec[eq.param_slices[k]] for k in eqe.param_names})
     f_exact, _ = modes(linearize(eqe, eqe.state_vector(exact.initial_state(0.0)), pe)[0])

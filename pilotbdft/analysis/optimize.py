@@ -149,7 +149,8 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
     if method == "gradient" and smooth_clip and pm.options.get("smooth_clip") is None:
         from ..pilot.assembly import build_pilot_model
         pm = build_pilot_model(pm.params, smooth_clip=smooth_clip, **{
-            k: v for k, v in pm.options.items() if k in ("gravity", "normalisation")})
+            k: v for k, v in pm.options.items()
+            if k in ("gravity", "normalisation", "activation_dynamics", "reflex_input")})
     cost = CostFunction(pm, kp, kv, alpha, theta0, T, criterion=criterion)
     tic = time.perf_counter()
     history = []

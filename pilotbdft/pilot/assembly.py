@@ -62,7 +62,8 @@ class PilotModel:
 
 def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, soft_pivot=True,
                       gravity=True, muscles=True, normalisation="reference",
-                      smooth_clip=None, with_work=True, activation_dynamics=False) -> PilotModel:
+                      smooth_clip=None, with_work=True, activation_dynamics=False,
+                      reflex_input="stretch") -> PilotModel:
     """Build the bond graph of the arm + stick (or the bare stick with `with_pilot=False`)."""
     p = params if params is not None else load_pilot()
     if normalisation not in NORMALISATIONS:
@@ -104,12 +105,12 @@ def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, sof
                                                scale * ca.DM(j.damping))
         if muscles:
             muscle_list = _add_muscles(m, p, bodies, normalisation, smooth_clip, with_work,
-                                       activation_dynamics)
+                                       activation_dynamics, reflex_input)
         for jname, spring in springs.items():  # small-angle joint rotation vector, rad
             m.add_output(f"{jname}.rotation", lambda ev, c=spring: 2 * ev.x(c)[1:4])
     return PilotModel(p, m, bodies, springs, muscle_list, with_pilot, soft_pivot, pivot_C,
                       dict(gravity=gravity, normalisation=normalisation, smooth_clip=smooth_clip,
-                           activation_dynamics=activation_dynamics))
+                           activation_dynamics=activation_dynamics, reflex_input=reflex_input))
 
 
 def _lever_inertia(st):
@@ -118,7 +119,8 @@ def _lever_inertia(st):
     return com, np.asarray(st.lever_inertia, float)
 
 
-def _add_muscles(m, p, bodies, normalisation, smooth_clip, with_work, activation_dynamics):
+def _add_muscles(m, p, bodies, normalisation, smooth_clip, with_work, activation_dynamics,
+                 reflex_input):
     enabled = p.enabled_muscles
     a0 = m.param("a0", np.zeros(len(enabled)), "-", "initial activation per muscle")
     kp = m.param("kp", 0.0, "-", "reflex gain on stretch")
@@ -132,7 +134,7 @@ def _add_muscles(m, p, bodies, normalisation, smooth_clip, with_work, activation
         name = f"m{mu.number:02d}_{mu.label}"
         parts = hill_muscle(m, name, A, mu.origin, B, mu.insertion, mu.f0, l_norm, ab0,
                             a0[i], kp, kv, smooth_clip=smooth_clip, with_work=with_work,
-                            activation_dynamics=activation_dynamics)
+                            activation_dynamics=activation_dynamics, reflex_input=reflex_input)
         parts.update(label=mu.label, number=mu.number, name=name, l_norm=l_norm, muscle=mu)
         out.append(parts)
     return out
