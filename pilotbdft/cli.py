@@ -486,7 +486,11 @@ def cmd_curves(args):
 
 
 def build_parser():
-    p = argparse.ArgumentParser(prog="pilotbdft", description=__doc__.splitlines()[0].replace(". Thin", ""))
+    p = argparse.ArgumentParser(
+        prog="pilotbdft",
+        description="Predict the biodynamic feedthrough (BDFT) of a helicopter pilot's right arm "
+                    "on the cyclic stick from a multibond-graph neuromusculoskeletal model. "
+                    "Start with `pilotbdft bdft --out results`.")
     sub = p.add_subparsers(dest="command", required=True)
 
     def model_opt(sp):
