@@ -15,6 +15,7 @@ class BondGraphError(ValueError):
 
 @dataclass(eq=False)
 class Port:
+    """A power port of an element: size n, at most one bond."""
     element: "object"
     name: str
     size: int
@@ -42,6 +43,7 @@ class Port:
 
 @dataclass(eq=False)
 class Bond:
+    """A (multi)bond tail -> head; `effort_to` is the port that receives the effort."""
     tail: Port
     head: Port
     name: str

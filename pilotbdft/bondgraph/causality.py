@@ -16,6 +16,7 @@ from .elements import R
 
 @dataclass
 class CausalityReport:
+    """What causality assignment had to decide: dependent storages and free choices."""
     derivative: list = field(default_factory=list)   # storage elements in derivative causality
     arbitrary: list = field(default_factory=list)     # bonds whose causality was chosen freely
 
@@ -51,6 +52,7 @@ def _propagate(model, queue):
 
 
 def assign_causality(model) -> CausalityReport:
+    """Assign a causal stroke to every bond (SCAP); raise BondGraphError on conflicts."""
     model.check()
     for b in model.bonds:
         b.effort_to = None

@@ -192,6 +192,7 @@ class MSe(Se):
 
 
 class MSf(Sf):
+    """Modulated flow source: value = callable(s) of signal inputs and time."""
     kind = "MSf"
 
 
@@ -404,6 +405,7 @@ class TF(Element):
 
 
 class MTF(TF):
+    """Modulated transformer: ratio = callable(s), e.g. a rotation matrix from a signal."""
     kind = "MTF"
 
 
@@ -450,6 +452,7 @@ class GY(Element):
 
 
 class MGY(GY):
+    """Modulated gyrator: ratio = callable(s), e.g. [h]x in the Euler junction structure."""
     kind = "MGY"
 
 

@@ -15,6 +15,8 @@ from .elements import Element, Junction
 
 
 class Model:
+    """A bond graph: elements, bonds, signal links, parameters, exposed ports, outputs."""
+
     def __init__(self, name: str = "model"):
         self.name = name
         self.elements: dict[str, Element] = {}

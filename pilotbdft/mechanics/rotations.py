@@ -8,12 +8,14 @@ import numpy as np
 
 
 def skew(v):
+    """[v]x, the cross-product matrix: skew(a) b = a x b."""
     return ca.vertcat(ca.horzcat(0, -v[2], v[1]),
                       ca.horzcat(v[2], 0, -v[0]),
                       ca.horzcat(-v[1], v[0], 0))
 
 
 def quat_mul(a, b):
+    """Hamilton product a (x) b of quaternions (w, x, y, z)."""
     aw, av = a[0], a[1:4]
     bw, bv = b[0], b[1:4]
     return ca.vertcat(aw * bw - ca.dot(av, bv), aw * bv + bw * av + ca.cross(av, bv))
@@ -72,10 +74,12 @@ def np_matrix_to_quat(Rm) -> np.ndarray:
 
 
 def np_quat_to_matrix(q) -> np.ndarray:
+    """Rotation matrix of a quaternion, as a NumPy array."""
     return np.array(ca.DM(quat_to_matrix(ca.DM(np.asarray(q, float)))))
 
 
 def np_rotvec_matrix(rv) -> np.ndarray:
+    """Rotation matrix of a rotation vector (axis * angle, rad)."""
     rv = np.asarray(rv, float)
     th = np.linalg.norm(rv)
     if th < 1e-15:

@@ -25,12 +25,14 @@ def _lib(x):
 
 
 def f1(x):
+    """Active force-length curve, eq. (40)."""
     lib = _lib(x)
     d = x - 0.95
     return lib.exp(-40 * d ** 4 + d ** 2)
 
 
 def f2(v):
+    """Force-velocity curve, eq. (40), evaluated at min(v, V_CLAMP)."""
     lib = _lib(v)
     vs = lib.fmin(v, V_CLAMP) if lib is ca else np.minimum(v, V_CLAMP)
     w = 1 - vs
@@ -38,6 +40,7 @@ def f2(v):
 
 
 def f3(x):
+    """Passive force-length curve, eq. (40)."""
     lib = _lib(x)
     return 1.3 * lib.arctan(0.1 * (x - 0.22) ** 10) if lib is np else 1.3 * ca.atan(0.1 * (x - 0.22) ** 10)
 
