@@ -1,0 +1,31 @@
+"""The model's bond graph as DOT, SVG or PNG."""
+from __future__ import annotations
+
+
+from ._common import UserError, load_params, model_opt
+
+
+def run(args):
+    from ..bondgraph import BondGraphError
+    from ..bondgraph.draw import render, to_dot
+    from ..pilot.assembly import build_pilot_model
+    pm = build_pilot_model(load_params(args), with_pilot=not args.bare)
+    pm.equations()  # assigns causality so the strokes are drawn
+    if not args.out:
+        print(to_dot(pm.model))
+        return 0
+    try:
+        paths = render(pm.model, args.out)
+    except BondGraphError as exc:
+        raise UserError(str(exc)) from None
+    print("wrote " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+def register(sub):
+    """Add this command's parser."""
+    g = sub.add_parser("graph", help="the model's bond graph as DOT/SVG/PNG")
+    model_opt(g)
+    g.add_argument("--bare", action="store_true", help="the bare stick only")
+    g.add_argument("--out", help="file (.dot/.svg/.png); default: DOT on stdout")
+    g.set_defaults(fn=run)

@@ -1,0 +1,70 @@
+"""Show the model or export its data."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ._common import load_params, model_opt
+
+
+def run_show(args):
+    from ..pilot.assembly import build_pilot_model
+    params = load_params(args)
+    pm = build_pilot_model(params)
+    eq = pm.equations()
+    print(f"pilot model from {params.path}")
+    print("bodies:")
+    for name, b in params.bodies.items():
+        print(f"  {name:<8} mass {b.mass:.4f} kg, COM {np.round(b.com, 4).tolist()} m ({b.frame})")
+    print("joints (spherical, 3 rotational DOF each -> 9 DOF):")
+    for name, j in params.joints.items():
+        tag = " [scaled by alpha]" if name in params.alpha_joints else ""
+        print(f"  {name:<8} {j.parent}->{j.child} stiffness {j.stiffness.tolist()} N m/rad, "
+              f"damping {j.damping.tolist()} N m s/rad{tag}")
+    st = params.stick
+    print(f"stick: length {st.length} m, spring {st.spring:.3f} N m/rad, damping "
+          f"{st.damping:.3f} N m s/rad, pivot softened by k={st.pivot_stiffness:g} N/m, "
+          f"c={st.pivot_damping:g} N s/m")
+    print(f"muscles: {len(pm.muscles)} ({', '.join(pm.muscle_labels)})")
+    print(f"bond graph: {len(pm.model.elements)} elements, {len(pm.model.bonds)} bonds, "
+          f"{len(pm.model.signals)} signal links; {eq.nx} states; "
+          f"{len(eq.causality.derivative)} inertias in derivative causality "
+          f"({', '.join(e.name for e in eq.causality.derivative)}), {eq.implicit['method']}")
+    if pm.soft_pivot:
+        from ..analysis.linear import spurious_modes
+        f, z = spurious_modes(pm)
+        print("singular-perturbation (pivot) modes at the reference posture: " +
+              ", ".join(f"{fi:.0f} Hz (zeta {zi:.2f})" for fi, zi in zip(f, z)) +
+              " (overdamped ones not listed); BDFT band ends at 8 Hz")
+    print("states: " + ", ".join(eq.state_names))
+    print("parameters: " + ", ".join(f"{n} [{eq.units.get(n, '')}]" for n in eq.param_names))
+    print("sources: " + "; ".join(f"{k}: {v}" for k, v in list(params.sources.items())[:12]))
+    return 0
+
+
+def run_export(args):
+    params = load_params(args)
+    data = params.to_dict()
+    text = json.dumps(data, indent=2, default=lambda o: np.asarray(o).tolist())
+    if args.out:
+        Path(args.out).write_text(text)
+        print(f"wrote {args.out}")
+    else:
+        print(text)
+    return 0
+
+
+def register(sub):
+    """Add this command's parser."""
+    m = sub.add_parser("model", help="show or export the model")
+    msub = m.add_subparsers(dest="action", required=True)
+    ms = msub.add_parser("show")
+    model_opt(ms)
+    ms.set_defaults(fn=run_show)
+    me = msub.add_parser("export")
+    model_opt(me)
+    me.add_argument("--format", default="json", choices=["json"])
+    me.add_argument("--out")
+    me.set_defaults(fn=run_export)
