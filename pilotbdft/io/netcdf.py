@@ -1,0 +1,300 @@
+"""Self-describing outputs: CF-annotated netCDF-4 (h5netcdf) and CSV with units in the headers.
+
+Every variable and coordinate gets ``units`` and ``long_name`` (from ``VARIABLES`` or set by
+the producer); a write refuses a variable without units rather than writing an anonymous
+number. Global attributes carry the provenance: package version, a SHA-256 of the inputs,
+the creation date (ISO 8601, UTC) and the CF convention version.
+
+Per-setting BDFT datasets (``analysis.sweep.to_dataset``) are combined by
+``combine_settings`` into one dataset with an integer ``setting`` index and numeric
+coordinates kp, kv, alpha, amplitude and pilot along it, and activations ``a0(setting,
+muscle)`` on a numeric ``muscle`` coordinate (the Table 4 number).
+
+CSV columns are named ``<name>_<unit tag>`` (``gain_rad_per_mps2``, ``time_s``,
+``stick_angle_rad``); a column without a tag is dimensionless. ``UNIT_TAGS`` is the closed
+table of tags, so ``read_csv`` recovers every unit.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Iterable, Mapping
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+__all__ = ["VARIABLES", "UNIT_TAGS", "CONVENTIONS", "describe", "provenance", "inputs_hash",
+           "with_activations", "combine_settings", "write_netcdf", "read_netcdf",
+           "csv_column", "parse_column", "write_csv", "read_csv", "MissingUnitsError"]
+
+CONVENTIONS = "CF-1.10"
+
+# name -> (units, long_name); units are UDUNITS-style strings.
+VARIABLES: dict[str, tuple[str, str]] = {
+    "frequency": ("Hz", "excitation frequency"),
+    "order": ("1", "response frequency / excitation frequency (harmonic order)"),
+    "gain": ("rad/(m/s^2)", "lateral BDFT gain: stick angle amplitude / lateral airframe "
+                            "acceleration amplitude"),
+    "phase": ("degree", "phase of the stick angle relative to the lateral acceleration "
+                        "a(t) = A sin(2 pi f t)"),
+    "residual_rms": ("rad", "RMS of the stick angle minus its fitted sinusoid at f"),
+    "outside_power_share": ("1", "share of the stick angle's AC power not at the excitation "
+                                 "frequency"),
+    "cycles_used": ("1", "excitation cycles integrated to reach periodic steady state"),
+    "converged": ("1", "periodic steady state reached within the tolerance"),
+    "spectrum": ("rad", "one-sided amplitude spectrum of the steady stick angle"),
+    "setting": ("1", "setting index"),
+    "setting_label": ("1", "setting as a human-readable label"),
+    "kp": ("1", "reflex gain on muscle stretch (eq. 57)"),
+    "kv": ("1", "reflex gain on muscle lengthening speed (eq. 57)"),
+    "alpha": ("1", "task factor on the stiffness and damping of the alpha joints"),
+    "amplitude": ("m/s^2", "lateral airframe acceleration amplitude"),
+    "pilot": ("1", "1 = arm on the stick, 0 = bare stick"),
+    "equilibrium_max_rate": ("1", "largest state rate left at the static equilibrium "
+                                  "(state units per second)"),
+    "muscle": ("1", "muscle number (the chapter's Table 4 numbering)"),
+    "muscle_label": ("1", "muscle label (MoBL-ARMS name or merged heads)"),
+    "muscle_name": ("1", "anatomical muscle name"),
+    "a0": ("1", "initial (reference) muscle activation"),
+    "time": ("s", "time"),
+    "pilot_index": ("1", "virtual pilot index"),
+}
+_UDUNITS = {"deg": "degree", "-": "1", "": "1"}   # spellings UDUNITS does not parse
+_FLAGS = {"converged": ("0 1", "not_converged converged"),
+          "pilot": ("0 1", "bare_stick pilot")}
+
+# unit -> CSV suffix; "" (dimensionless) has no suffix.
+UNIT_TAGS: dict[str, str] = {
+    "s": "s", "Hz": "hz", "rad": "rad", "degree": "deg", "deg": "deg", "m": "m",
+    "m/s": "mps", "m/s^2": "mps2", "rad/s": "radps", "rad/(m/s^2)": "rad_per_mps2",
+    "N": "n", "N*m": "nm", "N*m/rad": "nm_per_rad", "N*m*s/rad": "nms_per_rad", "N/m": "n_per_m",
+    "N*s/m": "ns_per_m", "J": "j", "W": "w", "kg": "kg", "kg*m^2": "kgm2", "kg*m/s": "kgmps",
+    "N*m*s": "nms",
+}
+_TAG_UNIT = {"deg": "degree", **{t: u for u, t in UNIT_TAGS.items() if u != "deg"}}
+
+
+class MissingUnitsError(ValueError):
+    """A variable or coordinate has no ``units`` attribute and none is known for its name."""
+
+
+# ------------------------------------------------------------------------ annotation
+def describe(ds: xr.Dataset, extra: Mapping[str, tuple[str, str]] | None = None) -> xr.Dataset:
+    """A copy of ``ds`` with units and long names filled in from ``VARIABLES`` (and
+    ``extra``) wherever the producer did not set them; existing attributes are kept."""
+    table = {**VARIABLES, **(extra or {})}
+    out = ds.copy()
+    for name in list(out.variables):
+        attrs = out[name].attrs
+        units, long_name = table.get(str(name), (None, None))
+        if units is not None:
+            attrs.setdefault("units", units)
+        if attrs.get("units") in _UDUNITS:
+            attrs["units"] = _UDUNITS[attrs["units"]]
+        if long_name is not None:
+            attrs.setdefault("long_name", long_name)
+        attrs.setdefault("long_name", str(name).replace("_", " "))
+        if str(name) in _FLAGS and out[name].dtype.kind in "bi":
+            attrs.setdefault("flag_values", _FLAGS[str(name)][0])
+            attrs.setdefault("flag_meanings", _FLAGS[str(name)][1])
+    return out
+
+
+def _check_units(ds: xr.Dataset) -> None:
+    missing = [str(n) for n in ds.variables if "units" not in ds[n].attrs]
+    if missing:
+        raise MissingUnitsError(f"no units for {', '.join(missing)}: set attrs['units'] "
+                                "(\"1\" for dimensionless)")
+
+
+def inputs_hash(inputs) -> str:
+    """SHA-256 of a JSON-serialisable description of the inputs (keys sorted)."""
+    blob = json.dumps(inputs, sort_keys=True, default=_jsonable, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def _jsonable(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        return o.item()
+    return str(o)
+
+
+def provenance(inputs=None, **extra) -> dict:
+    """Global attributes: Conventions, package version, inputs hash, creation date."""
+    from .. import __version__
+    attrs = {"Conventions": CONVENTIONS, "source": f"pilotbdft {__version__}",
+             "pilotbdft_version": __version__,
+             "date_created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
+    if inputs is not None:
+        attrs["inputs_sha256"] = inputs_hash(inputs)
+    attrs.update({k: v for k, v in extra.items() if v is not None})
+    return attrs
+
+
+def with_activations(ds: xr.Dataset, a0, muscles) -> xr.Dataset:
+    """Add ``a0(muscle)`` on a numeric muscle coordinate. ``muscles``: a sequence of
+    ``pilot.params.Muscle`` (or objects with number, label and name), one per a0 value."""
+    muscles = list(muscles)
+    a0 = np.asarray(a0, float).ravel()
+    if a0.size != len(muscles):
+        raise ValueError(f"{a0.size} activations for {len(muscles)} muscles")
+    out = ds.assign_coords(
+        muscle=("muscle", np.array([int(m.number) for m in muscles]), dict(zip(
+            ("units", "long_name"), VARIABLES["muscle"]))),
+        muscle_label=("muscle", [str(m.label) for m in muscles], {"units": "1",
+                                                                  "long_name": VARIABLES["muscle_label"][1]}),
+        muscle_name=("muscle", [str(m.name) for m in muscles], {"units": "1",
+                                                                "long_name": VARIABLES["muscle_name"][1]}))
+    return out.assign(a0=("muscle", a0, {"units": "1", "long_name": VARIABLES["a0"][1]}))
+
+
+_SETTING_ATTRS = {"kp": "kp", "kv": "kv", "alpha": "alpha", "amplitude_mps2": "amplitude",
+                  "pilot": "pilot", "equilibrium_max_rate": "equilibrium_max_rate"}
+
+
+_MUSCLE_COORDS = ("muscle_label", "muscle_name")
+
+
+def combine_settings(datasets: Iterable[xr.Dataset]) -> xr.Dataset:
+    """One dataset from per-setting BDFT datasets: integer ``setting`` index with numeric
+    kp, kv, alpha, amplitude, pilot (and the label) as coordinates along it; attributes
+    common to all inputs are kept, per-setting attributes become those coordinates."""
+    datasets = list(datasets)
+    if not datasets:
+        raise ValueError("no datasets to combine")
+    coords = {}
+    for key, name in _SETTING_ATTRS.items():
+        vals = [d.attrs.get(key, np.nan) for d in datasets]
+        coords[name] = ("setting", np.asarray(vals, float if name != "pilot" else None))
+    coords["setting_label"] = ("setting", [str(d.attrs.get("setting", i)) for i, d in enumerate(datasets)])
+    parts, muscle_coords = [], {}
+    for i, d in enumerate(datasets):
+        d = d.copy()
+        d.attrs = {k: v for k, v in d.attrs.items() if k not in _SETTING_ATTRS and k != "setting"}
+        for name in _MUSCLE_COORDS:  # the same for every setting: attach once, after concat
+            if name in d.coords:
+                muscle_coords.setdefault(name, d[name].variable)
+                d = d.drop_vars(name)
+        parts.append(d.expand_dims(setting=[i]))
+    out = xr.concat(parts, dim="setting", join="outer", combine_attrs="drop_conflicts",
+                    coords="minimal", data_vars="all",
+                    fill_value={"converged": False} if "converged" in datasets[0] else None)
+    out = out.assign_coords({k: v for k, v in muscle_coords.items() if "muscle" in out.dims})
+    if "pilot" in coords:
+        coords["pilot"] = ("setting", np.asarray([int(d.attrs.get("pilot", 1)) for d in datasets]))
+    out = out.assign_coords(coords)
+    for name in (*coords, "setting"):
+        units, long_name = VARIABLES[name]
+        out[name].attrs.update(units=units, long_name=long_name)
+    return describe(out)
+
+
+# ----------------------------------------------------------------------------- netCDF
+def write_netcdf(ds: xr.Dataset, path, attrs: Mapping | None = None) -> Path:
+    """Write ``ds`` as netCDF-4 (h5netcdf engine) with units checked on every variable and
+    provenance merged into the global attributes; written to a temporary file in the same
+    directory and renamed, so a reader never sees a half-written file."""
+    path = Path(path)
+    ds = describe(ds)
+    ds.attrs = {**provenance(), **ds.attrs, **dict(attrs or {})}
+    _check_units(ds)
+    ds = _encodable(ds)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        ds.to_netcdf(tmp, engine="h5netcdf", invalid_netcdf=False)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _encodable(ds: xr.Dataset) -> xr.Dataset:
+    """Attribute values netCDF can hold: bools as ints, None dropped, dicts as JSON."""
+    def fix(attrs):
+        out = {}
+        for k, v in attrs.items():
+            if v is None:
+                continue
+            if isinstance(v, (bool, np.bool_)):
+                v = int(v)
+            elif isinstance(v, (dict, list, tuple)) and not all(
+                    isinstance(x, (int, float, np.number)) for x in (v if not isinstance(v, dict) else [None])):
+                v = json.dumps(v, default=_jsonable)
+            out[k] = v
+        return out
+    ds = ds.copy()
+    ds.attrs = fix(ds.attrs)
+    for n in ds.variables:
+        ds[n].attrs = fix(ds[n].attrs)
+    return ds
+
+
+def read_netcdf(path) -> xr.Dataset:
+    """Read a file written by ``write_netcdf`` fully into memory (the file is closed)."""
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
+        return ds.load()
+
+
+# -------------------------------------------------------------------------------- CSV
+def csv_column(name: str, unit: str) -> str:
+    """``name`` with its unit tag (``gain``, ``rad/(m/s^2)`` -> ``gain_rad_per_mps2``);
+    dimensionless (``1``) gets no tag. Unknown units are refused, not guessed."""
+    unit = "1" if unit in ("", "-", "1", None) else unit
+    if unit == "1":
+        return name
+    if unit not in UNIT_TAGS:
+        raise MissingUnitsError(f"{name}: no CSV tag for unit {unit!r} (known: {', '.join(UNIT_TAGS)})")
+    tag = UNIT_TAGS[unit]
+    return name if name.endswith(f"_{tag}") else f"{name}_{tag}"
+
+
+def parse_column(column: str) -> tuple[str, str]:
+    """(name, unit) of a CSV column written by ``csv_column`` (longest matching tag)."""
+    for tag in sorted(_TAG_UNIT, key=len, reverse=True):
+        if column.endswith(f"_{tag}") and len(column) > len(tag) + 1:
+            return column[: -len(tag) - 1], _TAG_UNIT[tag]
+    return column, "1"
+
+
+def write_csv(table, path, units: Mapping[str, str] | None = None) -> Path:
+    """Write a DataFrame (or a 1-D Dataset) with unit-tagged column names. ``units`` maps
+    column -> unit; a Dataset's own ``units`` attributes are used otherwise. Every column
+    must have a unit (``"1"`` for dimensionless, or a string/boolean column)."""
+    units = dict(units or {})
+    if isinstance(table, xr.Dataset):
+        ds = describe(table)
+        units = {**{str(n): ds[n].attrs.get("units") for n in ds.variables}, **units}
+        table = ds.to_dataframe().reset_index()
+    frame = pd.DataFrame(table)
+    names = {}
+    for col in frame.columns:
+        unit = units.get(col)
+        if unit is None and frame[col].dtype.kind in "OUSb":
+            unit = "1"
+        if unit is None:
+            raise MissingUnitsError(f"CSV column {col!r} has no unit")
+        names[col] = csv_column(str(col), unit)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    frame.rename(columns=names).to_csv(path, index=False)
+    return path
+
+
+def read_csv(path) -> pd.DataFrame:
+    """A CSV written by ``write_csv``: columns renamed to plain names, units in
+    ``frame.attrs['units']`` (name -> unit)."""
+    frame = pd.read_csv(path)
+    parsed = {c: parse_column(str(c)) for c in frame.columns}
+    frame = frame.rename(columns={c: n for c, (n, _) in parsed.items()})
+    frame.attrs["units"] = {n: u for n, u in parsed.values()}
+    return frame

@@ -1,0 +1,131 @@
+"""Self-describing outputs: every variable written comes back with its units, long name and
+numeric coordinates; per-setting datasets combine without losing attributes."""
+import numpy as np
+import pytest
+import xarray as xr
+
+from pilotbdft import __version__
+from pilotbdft.analysis.sweep import Setting, to_dataset
+from pilotbdft.io.netcdf import (MissingUnitsError, combine_settings, csv_column, inputs_hash,
+                                 parse_column, provenance, read_csv, read_netcdf, with_activations,
+                                 write_csv, write_netcdf)
+from pilotbdft.pilot.params import load_pilot
+
+FREQS = [0.8, 2.0, 5.0]
+
+
+def _bdft(setting, gains, n_orders=5):
+    """A BDFT dataset from the real producer (sweep.to_dataset) with made-up numbers."""
+    rows = {round(f, 9): {"gain_rad_per_mps2": g, "phase_deg": -20.0 * f, "residual_rms_rad": 1e-5,
+                          "outside_power_share": 0.01, "cycles_used": 8, "converged": "True"}
+            for f, g in zip(FREQS, gains)}
+    spectra = {round(f, 9): np.linspace(0, g, n_orders) for f, g in zip(FREQS, gains)}
+    return to_dataset(setting, FREQS, rows, spectra, cycles=4, eq_rate=1e-8)
+
+
+@pytest.fixture(scope="module")
+def combined():
+    p = load_pilot()
+    a = with_activations(_bdft(Setting(0.5, 0.0, 1.0, 1.0), [0.01, 0.03, 0.02]),
+                         np.linspace(0.0, 0.15, 16), p.enabled_muscles)
+    b = with_activations(_bdft(Setting(1.25, 0.1, 5.0, 2.0), [0.02, 0.04, 0.01]),
+                         np.linspace(0.15, 0.0, 16), p.enabled_muscles)
+    bare = _bdft(Setting(0.0, 0.0, 1.0, 1.0, False), [0.05, 0.2, 0.01], n_orders=3)
+    for d in (a, b, bare):
+        d.attrs["model"] = "default_pilot.toml"
+    return combine_settings([a, b, bare])
+
+
+def test_combined_has_numeric_setting_coordinates(combined):
+    assert combined.sizes["setting"] == 3
+    for name in ("setting", "kp", "kv", "alpha", "amplitude", "pilot", "muscle"):
+        assert combined[name].dtype.kind in "if", name
+    assert combined["kp"].values.tolist() == [0.5, 1.25, 0.0]
+    assert combined["kv"].values.tolist() == [0.0, 0.1, 0.0]
+    assert combined["alpha"].values.tolist() == [1.0, 5.0, 1.0]
+    assert combined["amplitude"].values.tolist() == [1.0, 2.0, 1.0]
+    assert combined["pilot"].values.tolist() == [1, 1, 0]
+    assert combined["muscle"].values.tolist() == list(range(1, 17))
+    assert combined["a0"].dims == ("setting", "muscle")
+    assert np.isnan(combined["a0"].sel(setting=2)).all()       # the bare stick has no muscles
+    assert combined["a0"].sel(setting=1, muscle=1) == pytest.approx(0.15)
+    # the kept common attribute, and the per-setting ones moved to coordinates
+    assert combined.attrs["model"] == "default_pilot.toml"
+    assert "kp" not in combined.attrs and "setting" not in combined.attrs
+    # select by a physical value, not by a label
+    sel = combined.where(combined.kp == 1.25, drop=True)
+    assert sel["gain"].values.ravel().tolist() == [0.02, 0.04, 0.01]
+
+
+def test_netcdf_round_trip_keeps_units_coords_and_provenance(combined, tmp_path):
+    inputs = {"model": "default", "freqs": FREQS}
+    path = write_netcdf(combined, tmp_path / "bdft.nc", provenance(inputs=inputs))
+    assert [p.name for p in tmp_path.iterdir()] == ["bdft.nc"]    # no temporary file left
+    back = read_netcdf(path)
+    for name in back.variables:
+        assert back[name].attrs.get("units"), name
+        assert back[name].attrs.get("long_name"), name
+    assert back["gain"].attrs["units"] == "rad/(m/s^2)"
+    assert back["phase"].attrs["units"] == "degree"
+    assert back["frequency"].attrs["units"] == "Hz"
+    assert back["amplitude"].attrs["units"] == "m/s^2"
+    assert back["converged"].dtype == bool
+    xr.testing.assert_equal(back, combined)
+    for name in combined.variables:
+        np.testing.assert_array_equal(back[name].values, combined[name].values)
+    assert back.attrs["Conventions"].startswith("CF-")
+    assert back.attrs["pilotbdft_version"] == __version__
+    assert back.attrs["inputs_sha256"] == inputs_hash(inputs)
+    assert back.attrs["model"] == "default_pilot.toml"
+    assert back.attrs["date_created"].endswith("+00:00")
+
+
+def test_write_refuses_a_variable_without_units(tmp_path):
+    ds = xr.Dataset({"mystery": ("x", [1.0, 2.0])}, coords={"x": ("x", [0, 1], {"units": "m"})})
+    with pytest.raises(MissingUnitsError, match="mystery"):
+        write_netcdf(ds, tmp_path / "bad.nc")
+    assert not list(tmp_path.iterdir())
+
+
+def test_failed_write_keeps_the_previous_file(combined, tmp_path):
+    path = write_netcdf(combined, tmp_path / "bdft.nc")
+    before = path.read_bytes()
+    bad = combined.assign(mystery=("setting", [1.0, 2.0, 3.0]))
+    with pytest.raises(MissingUnitsError):
+        write_netcdf(bad, path)
+    assert path.read_bytes() == before
+
+
+def test_inputs_hash_is_order_independent_and_sensitive():
+    assert inputs_hash({"a": 1, "b": [1, 2]}) == inputs_hash({"b": [1, 2], "a": 1})
+    assert inputs_hash({"a": 1}) != inputs_hash({"a": 1.0000001})
+
+
+@pytest.mark.parametrize("name, unit, column", [
+    ("gain", "rad/(m/s^2)", "gain_rad_per_mps2"), ("time", "s", "time_s"),
+    ("stick_angle", "rad", "stick_angle_rad"), ("frequency", "Hz", "frequency_hz"),
+    ("phase", "degree", "phase_deg"), ("a0", "1", "a0"), ("tension", "N", "tension_n"),
+    ("amplitude", "m/s^2", "amplitude_mps2")])
+def test_csv_columns_round_trip(name, unit, column):
+    assert csv_column(name, unit) == column
+    assert parse_column(column) == (name, unit)
+
+
+def test_csv_round_trip_from_a_dataset(combined, tmp_path):
+    one = combined.sel(setting=0)[["gain", "phase", "converged"]].drop_vars(
+        [c for c in combined.coords if c not in ("frequency",)], errors="ignore")
+    path = write_csv(one, tmp_path / "bdft.csv")
+    header = path.read_text().splitlines()[0].split(",")
+    assert header == ["frequency_hz", "gain_rad_per_mps2", "phase_deg", "converged"]
+    back = read_csv(path)
+    assert back.attrs["units"] == {"frequency": "Hz", "gain": "rad/(m/s^2)", "phase": "degree",
+                                   "converged": "1"}
+    np.testing.assert_allclose(back["gain"], one["gain"].values)
+
+
+def test_csv_refuses_unknown_units(tmp_path):
+    import pandas as pd
+    with pytest.raises(MissingUnitsError):
+        write_csv(pd.DataFrame({"x": [1.0]}), tmp_path / "x.csv")
+    with pytest.raises(MissingUnitsError):
+        write_csv(pd.DataFrame({"x": [1.0]}), tmp_path / "x.csv", units={"x": "furlong"})
