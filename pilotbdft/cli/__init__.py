@@ -39,6 +39,9 @@ def main(argv=None) -> int:
     except UserError as exc:
         print(f"pilotbdft: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into `head` and closed: not an error of ours
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         print("pilotbdft: interrupted; finished frequencies are kept, rerun to continue",
               file=sys.stderr)

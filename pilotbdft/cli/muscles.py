@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 
-import numpy as np
 
 from ._common import load_params, model_opt
 
@@ -10,12 +9,13 @@ from ._common import load_params, model_opt
 def run(args):
     from ..pilot.assembly import build_pilot_model
     from ..physiology import f3
+    from ..pilot.kinematics import moment_arms
     pm = build_pilot_model(load_params(args))
     print(f"{'#':>2} {'name':<11} {'bodies':<19} {'f0 [N]':>7} {'l0 [m]':>7} {'l_ref [m]':>9} "
           f"{'l_norm':>7} {'passive [N]':>11}  moment arms at reference [m] (shoulder, elbow, wrist)")
     for mu in pm.muscles:
         spec = mu["muscle"]
-        arms = _moment_arms(pm, mu)
+        arms = ", ".join(f"{j} {r:.4f}" for j, r in moment_arms(pm.params, mu["muscle"]).items())
         passive = spec.f0 * float(f3(mu["l_ref"] / mu["l_norm"]))
         print(f"{spec.number:>2} {spec.label:<11} {spec.origin_body + '-' + spec.insertion_body:<19} "
               f"{spec.f0:>7.1f} {spec.l0:>7.4f} {mu['l_ref']:>9.4f} {mu['l_norm']:>7.4f} "
@@ -23,20 +23,6 @@ def run(args):
     print(f"{len(pm.muscles)} muscles; normalising length: {pm.options['normalisation']} "
           "(x = l / l_norm = 1 at the reference posture)")
     return 0
-
-
-def _moment_arms(pm, mu):
-    """|r x u| about each joint centre the muscle line spans, at the reference posture."""
-    p = pm.params
-    spec = mu["muscle"]
-    a = pm.bodies[spec.origin_body].position(spec.origin)
-    b = pm.bodies[spec.insertion_body].position(spec.insertion)
-    u = (b - a) / np.linalg.norm(b - a)
-    centres = {"shoulder": p.posture.shoulder, "elbow": p.posture.elbow, "wrist": p.posture.wrist}
-    order = ["airframe", "humerus", "forearm", "stick"]
-    i0, i1 = order.index(spec.origin_body), order.index(spec.insertion_body)
-    spanned = list(centres)[i0:i1]
-    return ", ".join(f"{j} {np.linalg.norm(np.cross(centres[j] - a, u)):.4f}" for j in spanned)
 
 
 def register(sub):

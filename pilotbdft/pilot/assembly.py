@@ -22,7 +22,7 @@ from ..bondgraph.operations import constrain, soften
 from ..mechanics import Ground, HingedBody, RigidBody, rotational_spring
 from ..mechanics.rotations import np_matrix_to_quat, np_rotvec_matrix
 from ..physiology import hill_muscle
-from .params import PilotParams, load_pilot
+from .params import CHAIN, PilotParams, load_pilot
 
 NORMALISATIONS = ("reference", "mobl")
 
@@ -75,7 +75,7 @@ def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, sof
     ground = Ground(m)
     st, sb = p.stick, p.bodies["stick"]
     if not with_pilot:  # bare stick: lever only, no hand
-        mass, com, J = st.lever_mass + st.grip_mass, *_lever_inertia(st)
+        mass, com, J = st.lever_mass + st.grip_mass, *_bare_lever(st)
     else:
         mass, com, J = sb.mass, sb.com, sb.inertia
     stick = HingedBody(m, "stick", mass, J, com, st.axis, st.pivot, st.spring, st.damping,
@@ -113,7 +113,7 @@ def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, sof
                            activation_dynamics=activation_dynamics, reflex_input=reflex_input))
 
 
-def _lever_inertia(st):
+def _bare_lever(st):
     """Bare stick: the lever (and grip head) without the hand, about its COM."""
     com = np.asarray(st.lever_com, float)
     return com, np.asarray(st.lever_inertia, float)
@@ -195,8 +195,7 @@ def consistent_pose(pm: PilotModel, theta: float) -> dict:
         x0[body.att.name] = np_matrix_to_quat(R[name])
         x0[body.pos.name] = org[name] + R[name] @ body.com
     x0[pm.bodies["stick"].pos.name] = st.pivot + Rs @ pm.bodies["stick"].com
-    for name, (pa, ch) in {"shoulder": ("airframe", "humerus"), "elbow": ("humerus", "forearm"),
-                           "wrist": ("forearm", "stick")}.items():
+    for name, (pa, ch) in CHAIN.items():
         Rp0 = post.pose(pa)[0] if pa != "airframe" else np.eye(3)
         Rc0 = post.pose(ch)[0] if ch != "stick" else np.eye(3)
         x0[pm.joint_springs[name].name] = np_matrix_to_quat(R[pa].T @ R[ch] @ (Rp0.T @ Rc0).T)
