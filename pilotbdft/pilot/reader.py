@@ -7,6 +7,7 @@ untraceable sources, bad inertias and unreachable grips are reported by key path
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import re
 import tomllib
@@ -21,7 +22,7 @@ from .schema import (CHAIN, DEFAULT_PILOT_FILE, FRAMES, POSTURE_ANGLES, Body, Jo
                      PilotDataError, PilotParams, Posture, Stick, _frozen, _plain)
 from .units import KIND, si_unit, unit_factor
 
-__all__ = ["load_pilot", "deep_merge"]
+__all__ = ["load_pilot", "load_pilot_data", "deep_merge", "apply_overrides"]
 
 GRIP_TOLERANCE = 1e-3  # m, explicit pivot vs forward kinematics
 S7_OBJECTIONABLE_MASS = 2.3  # kg, lower end of the S7 objectionable stick inertia
@@ -219,9 +220,23 @@ def load_pilot(path: str | Path | None = None, overrides: Mapping | None = None)
             raw = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise PilotDataError(str(path), f"not valid TOML: {exc}") from exc
+    return load_pilot_data(raw, path, overrides)
+
+
+def load_pilot_data(data: Mapping, path: str | Path = "<data>",
+                    overrides: Mapping | None = None) -> PilotParams:
+    """``load_pilot`` for input data already parsed (the TOML file's structure, e.g. from a
+    JSON export or an OpenSim import); ``path`` names where the data came from."""
+    raw = copy.deepcopy(dict(data))
     overrides = copy.deepcopy(dict(overrides or {}))
     _apply_overrides(raw, overrides, "")
-    return _build(raw, path, overrides)
+    params = _build(raw, Path(path), overrides)
+    return dataclasses.replace(params, data=copy.deepcopy(dict(data)))
+
+
+def apply_overrides(raw: dict, overrides: Mapping) -> None:
+    """Merge SI overrides into input data in place (as ``load_pilot`` does)."""
+    _apply_overrides(raw, overrides, "")
 
 
 def _build(raw: dict, path: Path, overrides: dict) -> PilotParams:

@@ -170,6 +170,7 @@ class PilotParams:
     source_of: dict
     path: Path
     overrides: dict = field(default_factory=dict)
+    data: dict | None = field(default=None, repr=False)  # the input data, before overrides
 
     @property
     def enabled_muscles(self) -> list:
@@ -183,11 +184,21 @@ class PilotParams:
         raise KeyError(key)
 
     def with_changes(self, overrides: Mapping) -> "PilotParams":
-        """Reload the same file with further SI overrides merged on top of the current ones."""
-        from .reader import deep_merge, load_pilot  # the reader builds PilotParams
+        """Rebuild from the same input data with further SI overrides merged on top of the
+        current ones."""
+        from .reader import deep_merge, load_pilot, load_pilot_data  # the reader builds PilotParams
         merged = copy.deepcopy(self.overrides)
         deep_merge(merged, overrides)
-        return load_pilot(self.path, merged)
+        if self.data is None:
+            return load_pilot(self.path, merged)
+        return load_pilot_data(self.data, self.path, merged)
+
+    def input_data(self) -> dict:
+        """The input data (the data file's structure) with the overrides applied."""
+        from .reader import apply_overrides
+        raw = copy.deepcopy(self.data)
+        apply_overrides(raw, copy.deepcopy(self.overrides))
+        return raw
 
     def to_dict(self) -> dict:
         """Plain JSON-serialisable dict (SI units; frames named in each body/point)."""
