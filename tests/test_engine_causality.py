@@ -121,7 +121,7 @@ def test_double_pendulum_matches_lagrange(pendulum_reference, rigid_pendulum):
     eq, ds = rigid_pendulum
     # the rigid joints put both translational inertias in derivative causality
     assert sorted(el.name for el in eq.causality.derivative) == ["b1.m", "b2.m"]
-    assert eq.implicit["method"].startswith("linear")
+    assert eq.implicit.method.startswith("linear")
     ang = link_angles(ds)
     for k in range(2):
         err = np.max(np.abs(ang[k] - ref[k])) / np.max(np.abs(ref[k]))
@@ -205,8 +205,8 @@ def loop_circuit(r1=None):
 
 def test_linear_algebraic_loop_is_torn_and_solved():
     eq = generate(loop_circuit())
-    assert eq.implicit["tears"], "expected a torn loop"
-    assert eq.implicit["method"] == "linear loop solved"
+    assert eq.implicit.tears, "expected a torn loop"
+    assert eq.implicit.method == "linear loop solved"
     assert not eq.is_dae
     assert "torn" in listing(eq)
     # hand solution: i = (E - q/Cap) / (R1 + R2 R3 / (R2 + R3)), Rtot = 2 + 2 = 4
@@ -225,7 +225,7 @@ def test_linear_algebraic_loop_is_torn_and_solved():
 def test_nonlinear_algebraic_loop_becomes_a_dae():
     law = lambda f, s: 2.0 * f + 0.5 * f ** 3    # noqa: E731  (needs flow in)
     eq = generate(loop_circuit(r1=law))
-    assert eq.is_dae and eq.implicit["tears"]
+    assert eq.is_dae and eq.implicit.tears
     t = np.linspace(0.0, 4.0, 81)
     ds = simulate(eq, t_grid=t, outputs=["*.f", "Cap.q"], rtol=1e-10, atol=1e-12)
     E, Cap, Rp = 10.0, 0.5, 2.0

@@ -92,7 +92,7 @@ def test_listing_shows_torn_loops():
     m.bond(node, m.add(R("R3", 6.0)))
     eq = generate(m)
     torn = listing(eq).split("torn algebraic loops:")[1]
-    (var, bond), = eq.implicit["tears"]
+    (var, bond), = eq.implicit.tears
     assert f"of bond {bond} torn" in torn and "loop through" in torn
 
 

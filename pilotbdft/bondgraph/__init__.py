@@ -5,12 +5,12 @@ from .causality import CausalityReport, assign_causality
 from .draw import listing, render, to_dot
 from .elements import (C, GY, I, MGY, MSe, MSf, MTF, R, TF, Constraint, Function, Input, Integrator, One,
                        Se, Sf, Zero)
-from .equations import Equations, generate
+from .equations import Equations, ImplicitPart, generate
 from .model import Model
 from .simulate import build_integrator, simulate
 
 __all__ = ["Constraint", "Bond", "BondGraphError", "Param", "Port", "SignalLink", "CausalityReport",
-           "assign_causality", "C", "GY", "I", "MGY", "MSe", "MSf", "MTF", "R", "TF",
+           "assign_causality", "ImplicitPart", "C", "GY", "I", "MGY", "MSe", "MSf", "MTF", "R", "TF",
            "Function", "Input", "Integrator", "One", "Se", "Sf", "Zero", "Equations",
            "generate", "Model", "build_integrator", "simulate", "listing", "to_dot",
            "render"]

@@ -58,7 +58,7 @@ def _states(model, eq):
             el = model.elements.get(name)
             sl = eq.state_slices[name]
             kind = getattr(el, "kind", "?")
-            var = "x" if isinstance(el, Integrator) else ("q" if kind == "C" else "p")
+            var = el.state_var
             out.append((name, kind, var, sl.stop - sl.start))
         return out
     if not _causality_assigned(model):
@@ -66,7 +66,7 @@ def _states(model, eq):
     out = []
     for el in model.elements.values():
         if isinstance(el, Storage) and el.integral:
-            out.append((el.name, el.kind, "q" if el.kind == "C" else "p", el.size))
+            out.append((el.name, el.kind, el.state_var, el.size))
         elif isinstance(el, Integrator):
             out.append((el.name, el.kind, "x", el.size))
     return out
@@ -129,15 +129,15 @@ def listing(model_or_eq) -> str:
     if eq is None:
         lines.append("  (known after generate())")
     else:
-        tears = eq.implicit.get("tears", [])
-        loops = eq.implicit.get("tear_loops", [None] * len(tears))
+        tears = eq.implicit.tears
+        loops = eq.implicit.tear_loops or [None] * len(tears)
         for (var, bond), loop in zip(tears, loops):
             what = {"e": "effort", "f": "flow"}.get(var, var)
             via = f", loop through {' -> '.join(loop)}" if loop else ""
             lines.append(f"  {what} of bond {bond} torn{via}")
         if not tears:
             lines.append("  (none)")
-        lines.append(f"implicit equations: {eq.implicit.get('method', 'explicit')}")
+        lines.append(f"implicit equations: {eq.implicit.method}")
     return "\n".join(lines)
 
 

@@ -117,6 +117,24 @@ class Evaluator:
 
 
 @dataclass
+class ImplicitPart:
+    """How the generator resolved algebraic loops and derivative causality.
+
+    `method`: "explicit", "linear loop solved", "linear (mass-matrix form)" or "DAE
+    (nonlinear implicit equations)"; `tears`: the torn (variable, bond) pairs and
+    `tear_loops` the chain of variables each closes; `dependent`: indices of state
+    derivatives solved with the mass matrix; `z`, `alg`: algebraic unknowns and residuals
+    of a DAE; `mass_matrix`: the linear system's matrix when solved symbolically."""
+    tears: list = field(default_factory=list)
+    tear_loops: list = field(default_factory=list)
+    dependent: list = field(default_factory=list)
+    method: str = "explicit"
+    z: object = None
+    alg: object = None
+    mass_matrix: object = None
+
+
+@dataclass
 class Equations:
     """Generated symbolic equations of a bond graph."""
     model: object
@@ -135,7 +153,7 @@ class Equations:
     x0: np.ndarray
     outputs: dict
     causality: CausalityReport
-    implicit: dict = field(default_factory=dict)
+    implicit: "ImplicitPart" = None
     units: dict = field(default_factory=dict)
     z: ca.SX = None      # algebraic variables (only for nonlinear implicit loops)
     alg: ca.SX = None    # their residuals, alg(t, x, z, u, p) = 0
@@ -226,7 +244,7 @@ def generate(model, bond_outputs: bool = True) -> Equations:
 
     outputs = {}
     for el in states:
-        outputs[f"{el.name}.{'x' if isinstance(el, Integrator) else ('q' if el.kind == 'C' else 'p')}"] = x_of[el]
+        outputs[f"{el.name}.{el.state_var}"] = x_of[el]
     if bond_outputs:
         for b in model.bonds:
             e, f = ev.e(b.head), ev.f(b.head)
@@ -248,7 +266,7 @@ def generate(model, bond_outputs: bool = True) -> Equations:
     # parameters: every free symbol must be a declared parameter
     params = list(model.params.values())
     p = ca.vertcat(*[prm.symbol for prm in params]) if params else ca.SX(0, 1)
-    known = [t, x, u, p] + ([implicit["z"]] if "z" in implicit else [])
+    known = [t, x, u, p] + ([implicit.z] if implicit.z is not None else [])
     free = set(str(s) for s in ca.symvar(ca.vertcat(rhs, *[ca.reshape(v, -1, 1) for v in outputs.values()])))
     allowed = set(str(s) for k in known for s in ca.symvar(k)) if known else set()
     unknown = sorted(free - allowed)
@@ -263,12 +281,12 @@ def generate(model, bond_outputs: bool = True) -> Equations:
         i0 += n
     p_default = np.concatenate([prm.default for prm in params]) if params else np.zeros(0)
     x0 = np.concatenate([el.init for el in states]) if states else np.zeros(0)
-    if "mass_matrix" in implicit:
+    if implicit.mass_matrix is not None:
         _check_regular(implicit, t, x, u, p, x0, p_default, s_names, s_slices)
     units = {prm.name: prm.unit for prm in params}
     return Equations(model, t, x, u, p, rhs, s_names, s_slices, i_names, i_slices,
                      p_names, p_slices, p_default, x0, outputs, report, implicit, units,
-                     implicit.get("z"), implicit.get("alg"))
+                     implicit.z, implicit.alg)
 
 
 def _check_regular(info, t, x, u, p, x0, p_default, s_names, s_slices):
@@ -278,16 +296,16 @@ def _check_regular(info, t, x, u, p, x0, p_default, s_names, s_slices):
     every state and parameter: symbolic solving would then silently produce inf/nan.
     J is checked structurally, then numerically at the initial point and at a perturbed
     point (a matrix singular at both is taken as singular everywhere)."""
-    J = info["mass_matrix"]
+    J = info.mass_matrix
     n = J.shape[0]
     if n == 0:
         return
     labels = []
-    for i in info["dependent"]:
+    for i in info.dependent:
         name = next(nm for nm in s_names if s_slices[nm].start <= i < s_slices[nm].stop)
         k = i - s_slices[name].start
         labels.append(f"d/dt {name}" + (f"[{k}]" if s_slices[name].stop - s_slices[name].start > 1 else ""))
-    for var, bond in info["tears"]:
+    for var, bond in info.tears:
         labels.append(f"{'effort' if var == 'e' else 'flow'} of bond {bond}")
     labels = labels[:n] + [f"unknown {i}" for i in range(len(labels), n)]
 
@@ -332,10 +350,8 @@ def _solve_implicit(ev, rhs, outputs, x, xdot):
     for el, lam in ev.multipliers.items():
         z_syms.append(lam)
         z_exprs.append(lam - el.residual(ev))
-    info = {"tears": [(k[0], k[1].name) for k in ev.tears], "dependent": [],
-            "method": "explicit",
-            # the chain of variables (e/f of bonds, or signals) each tear closes
-            "tear_loops": [[_key_label(k) for k in v[2]] for v in ev.tears.values()]}
+    info = ImplicitPart(tears=[(k[0], k[1].name) for k in ev.tears],
+                        tear_loops=[[_key_label(k) for k in v[2]] for v in ev.tears.values()])
     if not z_syms and not ev.uses_xdot:
         return rhs, outputs, info
     z = ca.vertcat(*z_syms) if z_syms else ca.SX(0, 1)
@@ -344,7 +360,7 @@ def _solve_implicit(ev, rhs, outputs, x, xdot):
     if ev.uses_xdot:
         dep = [i for i in range(rhs.numel())
                if ca.depends_on(rhs[i], ca.vertcat(xdot, z))]
-        info["dependent"] = dep
+        info.dependent = dep
         sub_xdot = ca.SX(xdot)
         explicit = [i for i in range(rhs.numel()) if i not in dep]
         sub_xdot = ca.substitute(xdot, ca.vertcat(*[xdot[i] for i in explicit]),
@@ -363,12 +379,12 @@ def _solve_implicit(ev, rhs, outputs, x, xdot):
     J = ca.jacobian(res, w)
     if ca.depends_on(J, w):
         # nonlinear implicit equations: keep w as algebraic variables of a DAE (IDAS)
-        info.update(method="DAE (nonlinear implicit equations)", z=w, alg=res)
+        info.method, info.z, info.alg = "DAE (nonlinear implicit equations)", w, res
         return rhs, outputs, info
     b = -ca.substitute(res, w, ca.SX.zeros(w.shape))
     w_sol = ca.solve(J, b)
-    info["method"] = "linear (mass-matrix form)" if ev.uses_xdot else "linear loop solved"
-    info["mass_matrix"] = J
+    info.method = "linear (mass-matrix form)" if ev.uses_xdot else "linear loop solved"
+    info.mass_matrix = J
     rhs = ca.substitute(rhs, w, w_sol) if rhs.numel() else rhs
     outputs = {k: ca.substitute(v, w, w_sol) for k, v in outputs.items()}
     return rhs, outputs, info

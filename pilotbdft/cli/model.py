@@ -31,7 +31,7 @@ def run_show(args):
     print(f"bond graph: {len(pm.model.elements)} elements, {len(pm.model.bonds)} bonds, "
           f"{len(pm.model.signals)} signal links; {eq.nx} states; "
           f"{len(eq.causality.derivative)} inertias in derivative causality "
-          f"({', '.join(e.name for e in eq.causality.derivative)}), {eq.implicit['method']}")
+          f"({', '.join(e.name for e in eq.causality.derivative)}), {eq.implicit.method}")
     if pm.soft_pivot:
         from ..analysis.linear import spurious_modes
         f, z = spurious_modes(pm)

@@ -14,23 +14,16 @@ spring is conservative whatever the rotation's size.
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
 
 from ..bondgraph import MTF, C, Model, One, R, Zero
+from ..bondgraph._coerce import as_matrix
 from ..bondgraph.operations import soften
 from .rotations import quat_rate_matrix_left
 
 
-def _diag(v):
-    if isinstance(v, (ca.SX, ca.MX)):
-        return ca.diag(v) if v.numel() == 3 else v * ca.SX.eye(3)
-    v = np.asarray(v, float).ravel()  # DM columns arrive as (3, 1)
-    return ca.SX(np.diag(v) if v.size == 3 else float(v[0]) * np.eye(3))
-
-
 def rotational_spring(model: Model, name, parent, child, stiffness, damping, init=(1, 0, 0, 0)):
     """Spring-damper on the relative rotation of child w.r.t. parent (parent-frame axes)."""
-    K = _diag(stiffness)
+    K = as_matrix(stiffness, 3, what=f"{name} stiffness")
     zr = model.add(Zero(f"{name}.w_rel0", 3))
     model.bond(child.angular(), zr)
     model.bond(zr, parent.angular())
@@ -43,7 +36,7 @@ def rotational_spring(model: Model, name, parent, child, stiffness, damping, ini
         model.bond(to_parent.port("p2"), jrel)
     else:  # ground or hinged parent whose frame is the reference frame at rest
         model.bond(zr, jrel)
-    model.bond(jrel, model.add(R(f"{name}.damper", _diag(damping), size=3)))
+    model.bond(jrel, model.add(R(f"{name}.damper", as_matrix(damping, 3, what=f"{name} damping"), size=3)))
     spring = model.add(C(f"{name}.spring", size=4, init=init,
                          effort=lambda q, s: ca.vertcat(0, 4 * ca.mtimes(K, q[1:4])),
                          energy=lambda q, s: 2 * ca.dot(q[1:4], ca.mtimes(K, q[1:4]))))
