@@ -57,6 +57,22 @@ class Model:
         self.params[name] = Param(name, sym, arr, unit, description, shape)
         return sym
 
+    def nominal(self, value) -> np.ndarray | float:
+        """The number an expression of this model's parameters takes at their defaults
+        (numbers pass through unchanged): initial states and checks need numbers even
+        where a law is symbolic in a parameter."""
+        if not isinstance(value, (ca.SX, ca.MX, ca.DM)):
+            return value
+        syms = [prm.symbol for prm in self.params.values()]
+        vals = [ca.DM(prm.default) for prm in self.params.values()]
+        expr = ca.substitute([ca.SX(value)], syms, vals)[0] if syms else ca.SX(value)
+        if not expr.is_constant():
+            raise BondGraphError(f"{self.name}: expression depends on undeclared symbols")
+        out = np.array(ca.evalf(expr), dtype=float)
+        if out.size == 1:
+            return float(out[0, 0])
+        return out.ravel() if out.shape[1] == 1 else out
+
     def _resolve(self, end, what="bond end") -> Port:
         if isinstance(end, Port):
             return end

@@ -22,20 +22,48 @@ from ..bondgraph import (GY, MTF, TF, BondGraphError, C, I, Integrator, Model, M
 from .rotations import axis_angle_matrix, np_matrix_to_quat, quat_rate_body, quat_to_matrix, skew
 
 
-def _check_inertia(name, mass, inertia):
-    J = np.asarray(inertia, float).reshape(3, 3)
-    if not np.isfinite(mass) or mass <= 0:
-        raise BondGraphError(f"{name}: mass must be positive, got {mass}")
+def _is_sym(*values):
+    return any(isinstance(v, (ca.SX, ca.MX)) for v in values)
+
+
+def _vec(v):
+    """A 3-vector as numbers, or as a CasADi column when symbolic."""
+    return ca.reshape(v, 3, 1) if _is_sym(v) else np.asarray(v, float).ravel()
+
+
+def _diff(a, b):
+    """a - b for 3-vectors, numbers or CasADi."""
+    if _is_sym(a, b):
+        return ca.reshape(ca.SX(a), 3, 1) - ca.reshape(ca.SX(b), 3, 1)
+    return np.asarray(a, float) - np.asarray(b, float)
+
+
+def _affine(o, Rm, r):
+    """o + R r for numbers or CasADi expressions (a point of a body in the reference frame)."""
+    if _is_sym(o, Rm, r):
+        return ca.reshape(ca.SX(o), 3, 1) + ca.mtimes(ca.SX(Rm), ca.reshape(ca.SX(r), 3, 1))
+    return np.asarray(o, float) + np.asarray(Rm, float) @ np.asarray(r, float)
+
+
+def _check_inertia(model, name, mass, inertia):
+    """Checks the (nominal) mass and inertia; returns the inertia as a 3x3 law (symbolic
+    when the data are parameters)."""
+    J = np.asarray(model.nominal(inertia), float).reshape(3, 3)
+    mass_n = model.nominal(mass)
+    if not np.isfinite(mass_n) or mass_n <= 0:
+        raise BondGraphError(f"{name}: mass must be positive, got {mass_n}")
     if not np.allclose(J, J.T, atol=1e-12) or np.min(np.linalg.eigvalsh(J)) <= 0:
         raise BondGraphError(f"{name}: inertia must be symmetric positive definite")
-    return J
+    return ca.reshape(inertia, 3, 3) if _is_sym(inertia) else J
 
 
 def _translational_loads(model, name, mass, jv, gravity, frame_accel):
     """Gravity m g and the d'Alembert force -m a(t) of the accelerating reference frame,
     as effort sources on the body's (reference-frame) velocity junction."""
     if gravity is not None:
-        model.bond(model.add(Se(f"{name}.gravity", mass * np.asarray(gravity, float), size=3)), jv)
+        weight = (ca.SX(mass) * ca.reshape(ca.SX(gravity), 3, 1) if _is_sym(mass, gravity)
+                  else mass * np.asarray(gravity, float))
+        model.bond(model.add(Se(f"{name}.gravity", weight, size=3)), jv)
     if frame_accel is not None:
         dal = model.add(MSe(f"{name}.inertial_force", lambda s: -mass * s["a"], size=3,
                             signal_inputs=("a",)))
@@ -58,7 +86,7 @@ class _Frame:
         self.model.bond(arm.port("p2"), zsum)
         jp = self.model.add(One(f"{self.name}.v_{name}", 3))
         self.model.bond(zsum, jp)
-        self._points[name] = np.asarray(r, float)
+        self._points[name] = r
         return jp
 
 
@@ -81,25 +109,30 @@ class Ground(_Frame):
         return ca.SX.eye(3)
 
     def position(self, r):
-        return np.asarray(r, float)
+        return _vec(r)
 
 
 class RigidBody(_Frame):
     """A free rigid body. `com` and points are in the body frame; `R0`, `origin0` give its
-    initial attitude and origin position in the reference frame."""
+    initial attitude and origin position in the reference frame. Mass, inertia, COM, R0 and
+    origin0 may be CasADi expressions of model parameters; the attributes `mass`, `com`,
+    `R0`, `origin0` then hold their nominal numbers (for initial states) and the laws use
+    the expressions."""
 
     def __init__(self, model: Model, name, mass, inertia, com=(0, 0, 0), R0=np.eye(3),
                  origin0=(0, 0, 0), gravity=None, frame_accel=None):
-        J = _check_inertia(name, mass, inertia)
-        self.model, self.name, self.mass = model, name, float(mass)
-        self.com = np.asarray(com, float)
-        self.R0 = np.asarray(R0, float)
-        self.origin0 = np.asarray(origin0, float)
+        J = _check_inertia(model, name, mass, inertia)
+        self.model, self.name = model, name
+        self.mass = float(model.nominal(mass))
+        self._com, self._R0, self._origin0 = _vec(com), R0, _vec(origin0)
+        self.com = np.asarray(model.nominal(self._com), float).ravel()
+        self.R0 = np.asarray(model.nominal(R0), float).reshape(3, 3)
+        self.origin0 = np.asarray(model.nominal(self._origin0), float).ravel()
         add = model.add
         n = lambda s: f"{name}.{s}"
         self.jv = add(One(n("v"), 3))
         self.jw = add(One(n("w"), 3))
-        self.m_el = add(I(n("m"), self.mass, size=3))
+        self.m_el = add(I(n("m"), mass, size=3))
         self.J_el = add(I(n("J"), J, size=3))
         model.bond(self.jv, self.m_el)
         model.bond(self.jw, self.J_el)
@@ -115,7 +148,7 @@ class RigidBody(_Frame):
         self.pos = add(Integrator(n("position"), 3, lambda x, s: s["v"],
                                   init=self.origin0 + self.R0 @ self.com, signal_inputs=("v",)))
         model.connect_signal(self.m_el, "f", self.pos, "v")
-        _translational_loads(model, name, self.mass, self.jv, gravity, frame_accel)
+        _translational_loads(model, name, mass, self.jv, gravity, frame_accel)
         self._w0 = None
         self._points = {}
 
@@ -127,7 +160,7 @@ class RigidBody(_Frame):
         """1-junction carrying the reference-frame velocity of body-frame point r."""
         if name in self._points:
             raise BondGraphError(f"{self.name}: point '{name}' already defined")
-        rc = np.asarray(r, float) - self.com
+        rc = _diff(r, self._com)
         tf = self.model.add(MTF(f"{self.name}.arm_{name}", lambda s: -ca.mtimes(s["R"], skew(rc)),
                                 3, 3, signal_inputs=("R",), invertible=False))
         self.rotation_signal(tf)
@@ -148,8 +181,8 @@ class RigidBody(_Frame):
         return self.R0
 
     def position(self, r):
-        """Initial reference-frame position of body point r."""
-        return self.origin0 + self.R0 @ np.asarray(r, float)
+        """Reference-frame position of body point r in the initial pose (R0, origin0)."""
+        return _affine(self._origin0, self._R0, r)
 
 
 class HingedBody(_Frame):
@@ -161,26 +194,30 @@ class HingedBody(_Frame):
 
     def __init__(self, model: Model, name, mass, inertia, com, axis, pivot0, spring, damping,
                  angle0=0.0, gravity=None, frame_accel=None):
-        J = _check_inertia(name, mass, inertia)
-        self.model, self.name, self.mass = model, name, float(mass)
+        J = _check_inertia(model, name, mass, inertia)
+        self.model, self.name = model, name
+        self.mass = float(model.nominal(mass))
         self.axis = np.asarray(axis, float) / np.linalg.norm(axis)
-        self.com = np.asarray(com, float)
-        self.pivot0 = np.asarray(pivot0, float)
+        self._com, self._pivot0 = _vec(com), _vec(pivot0)
+        self.com = np.asarray(model.nominal(self._com), float).ravel()
+        self.pivot0 = np.asarray(model.nominal(self._pivot0), float).ravel()
         add, n = model.add, (lambda s: f"{name}.{s}")
         self.jth = add(One(n("theta_dot"), 1))
-        self.J_el = add(I(n("J_axis"), float(self.axis @ J @ self.axis)))
+        J_axis = (ca.mtimes([ca.DM(self.axis).T, J, ca.DM(self.axis)]) if _is_sym(J)
+                  else float(self.axis @ J @ self.axis))
+        self.J_el = add(I(n("J_axis"), J_axis))
         self.spring = add(C(n("spring"), spring, init=angle0))
         self.damper = add(R(n("damper"), damping))
         for el in (self.J_el, self.spring, self.damper):
             model.bond(self.jth, el)
         self.jv = add(One(n("v"), 3))
-        self.m_el = add(I(n("m"), self.mass, size=3))
+        self.m_el = add(I(n("m"), mass, size=3))
         model.bond(self.jv, self.m_el)
         R0 = np.array(ca.DM(axis_angle_matrix(self.axis, angle0)))
         self.pos = add(Integrator(n("position"), 3, lambda x, s: s["v"],
                                   init=self.pivot0 + R0 @ self.com, signal_inputs=("v",)))
         model.connect_signal(self.m_el, "f", self.pos, "v")
-        _translational_loads(model, name, self.mass, self.jv, gravity, frame_accel)
+        _translational_loads(model, name, mass, self.jv, gravity, frame_accel)
         self._w0 = None
         self._points = {}
 
@@ -189,7 +226,7 @@ class HingedBody(_Frame):
 
     def point(self, name, r):
         """1-junction: velocity of body point r (body frame, origin at the pivot)."""
-        rc = np.asarray(r, float) - self.com
+        rc = _diff(r, self._com)
         a = self.axis
         tf = self.model.add(MTF(f"{self.name}.arm_{name}",
                                 lambda s: ca.cross(ca.DM(a), ca.mtimes(self.rotation_expr(s["theta"]), rc)),
@@ -206,4 +243,4 @@ class HingedBody(_Frame):
         return self._w0
 
     def position(self, r):
-        return self.pivot0 + np.asarray(r, float)
+        return _affine(self._pivot0, np.eye(3), r)

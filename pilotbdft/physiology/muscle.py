@@ -44,8 +44,11 @@ def hill_muscle(model: Model, name, body_a, r_a, body_b, r_b, f0, l_norm, ab0,
     Bodies provide `point(name, r)` (a 1-junction of the point's velocity)."""
     if reflex_input not in ("stretch", "length"):
         raise ValueError(f"reflex_input must be 'stretch' or 'length', got {reflex_input!r}")
-    ab0 = np.asarray(ab0, float)
-    l_ref = float(np.linalg.norm(ab0))
+    if isinstance(ab0, (ca.SX, ca.MX)):  # data-file numbers as parameters: l_ref follows them
+        l_ref, ab0 = ca.norm_2(ab0), np.asarray(model.nominal(ab0), float).ravel()
+    else:
+        ab0 = np.asarray(ab0, float)
+        l_ref = float(np.linalg.norm(ab0))
     zm = model.add(Zero(f"{name}.force", 3))
     jm = model.add(One(f"{name}.lengthening", 3))
     model.bond(body_b.point(f"{name}_B", r_b), zm)
@@ -85,7 +88,8 @@ def hill_muscle(model: Model, name, body_a, r_a, body_b, r_b, f0, l_norm, ab0,
     else:
         model.connect_signal(cns, "y", ce, "a")
     model.bond(ce, jm)
-    out = {"PE": pe, "CE": ce, "activation": cns, "force": zm, "l_ref": l_ref}
+    out = {"PE": pe, "CE": ce, "activation": cns, "force": zm,
+           "l_ref": float(np.linalg.norm(ab0))}
     if with_work:
         work = model.add(Integrator(
             f"{name}.work", 1,

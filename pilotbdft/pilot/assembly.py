@@ -23,6 +23,7 @@ from ..mechanics import Ground, HingedBody, RigidBody, rotational_spring
 from ..mechanics.rotations import np_matrix_to_quat, np_rotvec_matrix
 from ..physiology import hill_muscle
 from .params import CHAIN, PilotParams, load_pilot
+from .symbolic import Quantities
 
 NORMALISATIONS = ("reference", "mobl")
 
@@ -63,13 +64,18 @@ class PilotModel:
 def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, soft_pivot=True,
                       gravity=True, muscles=True, normalisation="reference",
                       smooth_clip=None, with_work=True, activation_dynamics=False,
-                      reflex_input="stretch") -> PilotModel:
-    """Build the bond graph of the arm + stick (or the bare stick with `with_pilot=False`)."""
+                      reflex_input="stretch", symbolic=None) -> PilotModel:
+    """Build the bond graph of the arm + stick (or the bare stick with `with_pilot=False`).
+
+    `symbolic`: None, "all" or a list of quantity paths (or prefixes such as "joints") that
+    become CasADi parameters of the equations, named by their path, nominal values as
+    defaults (see `pilot.symbolic`); `eq.param_slices[path]` locates each."""
     p = params if params is not None else load_pilot()
     if normalisation not in NORMALISATIONS:
         raise ValueError(f"normalisation must be one of {NORMALISATIONS}, got {normalisation!r}")
     m = Model("pilot" if with_pilot else "bare_stick")
-    g = np.asarray(p.gravity, float) if gravity else None
+    q = Quantities(m, p, symbolic if with_pilot else None)
+    g = q("gravity", np.asarray(p.gravity, float)) if gravity else None
     accel = m.add(Input("airframe_accel", 3, unit="m/s^2"))
     alpha = m.param("alpha", 1.0, "-", "scales stiffness and damping of " + ", ".join(p.alpha_joints))
     ground = Ground(m)
@@ -77,40 +83,46 @@ def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, sof
     if not with_pilot:  # bare stick: lever only, no hand
         mass, com, J = st.lever_mass + st.grip_mass, *_bare_lever(st)
     else:
-        mass, com, J = sb.mass, sb.com, sb.inertia
-    stick = HingedBody(m, "stick", mass, J, com, st.axis, st.pivot, st.spring, st.damping,
+        mass, com, J = (q("bodies.stick.mass", sb.mass), q("bodies.stick.com", sb.com),
+                        q("bodies.stick.inertia", sb.inertia))
+    stick = HingedBody(m, "stick", mass, J, com, st.axis, q("stick.pivot", st.pivot),
+                       q("stick.spring", st.spring), q("stick.damping", st.damping),
                        gravity=g, frame_accel=accel)
     bodies = {"airframe": ground, "stick": stick}
     pivot = m.bond(ground.point("pivot"), stick.point("pivot", np.zeros(3)), name="pivot")
     pivot_C = None
     if soft_pivot:   # singular perturbation (the chapter's Figure 3-9)
-        pivot_C, _ = soften(m, pivot, st.pivot_stiffness, st.pivot_damping, name="pivot_soft")
+        pivot_C, _ = soften(m, pivot, q("stick.pivot_stiffness", st.pivot_stiffness),
+                            q("stick.pivot_damping", st.pivot_damping), name="pivot_soft")
         m.add_output("pivot.deflection", lambda ev: ca.norm_2(ev.x(pivot_C)))
     elif with_pilot:  # exact: the loop closes here, through a Lagrange multiplier
         constrain(m, pivot, name="pivot_exact")
     springs, muscle_list = {}, []
     if with_pilot:
-        post = p.posture
         for name in ("humerus", "forearm"):
-            b = p.bodies[name]
-            R0, o0 = post.pose(name)
-            bodies[name] = RigidBody(m, name, b.mass, b.inertia, b.com, R0, o0,
-                                     gravity=g, frame_accel=accel)
+            b, key = p.bodies[name], f"bodies.{name}"
+            R0, o0 = q.reference_pose(name)
+            bodies[name] = RigidBody(m, name, q(f"{key}.mass", b.mass), q(f"{key}.inertia", b.inertia),
+                                     q(f"{key}.com", b.com), R0, o0, gravity=g, frame_accel=accel)
         for jname, j in p.joints.items():
             par, chi = bodies[j.parent], bodies[j.child]
-            m.bond(par.point(jname, j.position_in_parent), chi.point(jname, j.position_in_child),
-                   name=f"{jname}.constraint")
+            key = f"joints.{jname}"
+            child_key = "stick.grip_in_stick" if jname == "wrist" else f"{key}.position_in_child"
+            m.bond(par.point(jname, q(f"{key}.position_in_parent", j.position_in_parent)),
+                   chi.point(jname, q(child_key, j.position_in_child)), name=f"{jname}.constraint")
             scale = alpha if jname in p.alpha_joints else 1.0
-            springs[jname] = rotational_spring(m, jname, par, chi, scale * ca.DM(j.stiffness),
-                                               scale * ca.DM(j.damping))
+            springs[jname] = rotational_spring(m, jname, par, chi,
+                                               scale * q(f"{key}.stiffness", ca.DM(j.stiffness)),
+                                               scale * q(f"{key}.damping", ca.DM(j.damping)))
         if muscles:
             muscle_list = _add_muscles(m, p, bodies, normalisation, smooth_clip, with_work,
-                                       activation_dynamics, reflex_input)
+                                       activation_dynamics, reflex_input, q)
         for jname, spring in springs.items():  # small-angle joint rotation vector, rad
             m.add_output(f"{jname}.rotation", lambda ev, c=spring: 2 * ev.x(c)[1:4])
     return PilotModel(p, m, bodies, springs, muscle_list, with_pilot, soft_pivot, pivot_C,
                       dict(gravity=gravity, normalisation=normalisation, smooth_clip=smooth_clip,
-                           activation_dynamics=activation_dynamics, reflex_input=reflex_input))
+                           activation_dynamics=activation_dynamics, reflex_input=reflex_input,
+                           symbolic=list(q.symbolic)))
 
 
 def _bare_lever(st):
@@ -120,7 +132,7 @@ def _bare_lever(st):
 
 
 def _add_muscles(m, p, bodies, normalisation, smooth_clip, with_work, activation_dynamics,
-                 reflex_input):
+                 reflex_input, q):
     enabled = p.enabled_muscles
     a0 = m.param("a0", np.zeros(len(enabled)), "-", "initial activation per muscle")
     kp = m.param("kp", 0.0, "-", "reflex gain on stretch")
@@ -128,14 +140,19 @@ def _add_muscles(m, p, bodies, normalisation, smooth_clip, with_work, activation
     out = []
     for i, mu in enumerate(enabled):
         A, B = bodies[mu.origin_body], bodies[mu.insertion_body]
-        ab0 = B.position(mu.insertion) - A.position(mu.origin)
-        l_norm = (float(np.linalg.norm(ab0)) if normalisation == "reference"
-                  else mu.l0 + mu.tendon_slack)
+        key = f"muscles.{mu.label}"
+        r_a, r_b = q(f"{key}.origin", mu.origin), q(f"{key}.insertion", mu.insertion)
+        ab0 = B.position(r_b) - A.position(r_a)
+        if normalisation == "reference":
+            l_norm = ca.norm_2(ab0) if isinstance(ab0, ca.SX) else float(np.linalg.norm(ab0))
+        else:
+            l_norm = q(f"{key}.l0", mu.l0) + q(f"{key}.tendon_slack", mu.tendon_slack)
         name = f"m{mu.number:02d}_{mu.label}"
-        parts = hill_muscle(m, name, A, mu.origin, B, mu.insertion, mu.f0, l_norm, ab0,
+        parts = hill_muscle(m, name, A, r_a, B, r_b, q(f"{key}.f0", mu.f0), l_norm, ab0,
                             a0[i], kp, kv, smooth_clip=smooth_clip, with_work=with_work,
                             activation_dynamics=activation_dynamics, reflex_input=reflex_input)
-        parts.update(label=mu.label, number=mu.number, name=name, l_norm=l_norm, muscle=mu)
+        parts.update(label=mu.label, number=mu.number, name=name, l_norm=float(m.nominal(l_norm)),
+                     muscle=mu)
         out.append(parts)
     return out
 
