@@ -125,8 +125,7 @@ def test_momentum_equals_force_impulse_benchmark_run():
 
 
 def test_bgt_equations_match_numpy_rhs():
-    """BondGraphTools (if installed) derives the same linear system."""
-    pytest.importorskip("BondGraphTools")
+    """BondGraphTools (a test dependency) derives the same linear system."""
     import sympy as sp
 
     from benchmarks.baselines import bgt_chain_equation_time

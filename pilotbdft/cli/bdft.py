@@ -12,6 +12,7 @@ from ._common import UserError, floats, load_params, freqs_of, progress, a0_for,
 
 
 def run(args):
+    """`pilotbdft bdft`: parse, run the job, report."""
     from ..analysis.plots import bode, spectrogram
     from ..analysis.sweep import Setting, SweepRunner, trend_numbers
     from ..pilot.assembly import build_pilot_model

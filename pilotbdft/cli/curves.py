@@ -6,6 +6,7 @@ from pathlib import Path
 
 
 def run(args):
+    """`pilotbdft curves`: parse, run the job, report."""
     from ..analysis.plots import muscle_curves
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     muscle_curves(args.out)

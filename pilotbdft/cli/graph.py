@@ -6,6 +6,7 @@ from ._common import UserError, load_params, model_opt
 
 
 def run(args):
+    """`pilotbdft graph`: parse, run the job, report."""
     from ..bondgraph import BondGraphError
     from ..bondgraph.draw import render, to_dot
     from ..pilot.assembly import build_pilot_model

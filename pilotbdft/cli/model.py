@@ -10,6 +10,7 @@ from ._common import load_params, model_opt
 
 
 def run_show(args):
+    """`pilotbdft model show`: bodies, joints, muscles, states, parameters."""
     from ..pilot.assembly import build_pilot_model
     params = load_params(args)
     pm = build_pilot_model(params)
@@ -45,6 +46,7 @@ def run_show(args):
 
 
 def run_export(args):
+    """`pilotbdft model export`: every parameter of the data file."""
     params = load_params(args)
     data = params.to_dict()
     text = json.dumps(data, indent=2, default=lambda o: np.asarray(o).tolist())

@@ -7,6 +7,7 @@ from ._common import load_params, model_opt
 
 
 def run(args):
+    """`pilotbdft muscles`: parse, run the job, report."""
     from ..pilot.assembly import build_pilot_model
     from ..physiology import f3
     from ..pilot.kinematics import moment_arms

@@ -10,6 +10,7 @@ from ._common import floats, load_params, model_opt
 
 
 def run(args):
+    """`pilotbdft optimize`: parse, run the job, report."""
     from ..analysis.optimize import optimize_activations
     from ..analysis.plots import activation_bars
     from ..pilot.assembly import build_pilot_model

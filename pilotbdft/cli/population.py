@@ -10,6 +10,7 @@ from ._common import UserError, floats, load_params, freqs_of, write_netcdf, mod
 
 
 def run(args):
+    """`pilotbdft population`: parse, run the job, report."""
     from ..analysis.population import Spread, envelope_plot, population_bdft
     from ..analysis.sweep import Setting
     freqs = freqs_of(args)

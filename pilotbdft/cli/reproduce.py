@@ -8,6 +8,7 @@ from ._common import load_params, freqs_of, progress, model_opt
 
 
 def run(args):
+    """`pilotbdft reproduce`: parse, run the job, report."""
     from ..analysis.report import reproduce
     from ..pilot.assembly import build_pilot_model
     params = load_params(args)

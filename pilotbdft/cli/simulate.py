@@ -9,6 +9,7 @@ from ._common import UserError, load_params, a0_for, write_netcdf, model_opt
 
 
 def run(args):
+    """`pilotbdft simulate`: parse, run the job, report."""
     from ..analysis.plots import time_histories
     from ..bondgraph import BondGraphError, simulate
     from ..pilot.assembly import build_pilot_model

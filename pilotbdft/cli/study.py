@@ -7,6 +7,7 @@ from ._common import UserError, floats, freqs_of, model_opt, progress, runner_an
 
 
 def run(args):
+    """`pilotbdft study`: parse, run the job, report."""
     from ..analysis.plots import bode
     from ..analysis.study import run_study
     freqs = freqs_of(args)
