@@ -1,0 +1,145 @@
+"""OpenSim import on the two real MoBL-ARMS 4.1 models: the unscaled one gives back the bundled
+pilot's anatomy (transcribed from that very file), the scaled one a consistent other pilot.
+
+Tolerances are half a unit in the last decimal that default_pilot.toml transcribes: f0 to
+0.1 N, l0 and tendon slack to 0.1 mm, pennation to 1 deg, attachment points to 1e-5 m, the
+merged forearm (ref 3.2) to 1e-6; humerus and hand numbers are copied in full."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pilotbdft.analysis.linear import linearize, modes
+from pilotbdft.io import load_model
+from pilotbdft.io.opensim import PHANTOM_MASS, load_opensim, read_osim
+from pilotbdft.pilot.assembly import build_pilot_model
+from pilotbdft.pilot.params import PilotDataError, load_pilot
+
+# shared/ lies beside the checkout (or beside a parent folder of it)
+REF = next((p / "shared" / "reference" / "opensim" for p in Path(__file__).resolve().parents
+            if (p / "shared" / "reference" / "opensim").is_dir()), Path("shared/reference/opensim"))
+UNSCALED, SCALED = REF / "MOBL_ARMS_41.osim", REF / "MOBL_ARMS_41_Scaled.osim"
+pytestmark = pytest.mark.skipif(not UNSCALED.is_file(), reason="reference OpenSim models not found")
+
+
+@pytest.fixture(scope="module")
+def default():
+    return load_pilot()
+
+
+@pytest.fixture(scope="module")
+def unscaled():
+    return load_model(UNSCALED)
+
+
+@pytest.fixture(scope="module")
+def scaled():
+    return load_opensim(SCALED)
+
+
+def test_unscaled_model_gives_back_the_default_anatomy(default, unscaled):
+    for name in ("humerus",):
+        a, b = default.bodies[name], unscaled.bodies[name]
+        assert b.mass == a.mass
+        np.testing.assert_allclose(b.com, a.com, atol=1e-12)
+        np.testing.assert_allclose(b.inertia, a.inertia, atol=1e-12)
+    f, g = default.bodies["forearm"], unscaled.bodies["forearm"]
+    assert g.mass == pytest.approx(f.mass, abs=5e-6)
+    np.testing.assert_allclose(g.com, f.com, atol=5e-7)
+    np.testing.assert_allclose(g.inertia, f.inertia, atol=5e-7)
+    np.testing.assert_allclose(unscaled.bodies["stick"].inertia, default.bodies["stick"].inertia, atol=1e-6)
+    for j in default.joints:
+        np.testing.assert_allclose(unscaled.joints[j].position_in_parent,
+                                   default.joints[j].position_in_parent, atol=5e-7)
+    np.testing.assert_allclose(unscaled.stick.pivot, default.stick.pivot, atol=1e-6)
+    np.testing.assert_allclose(unscaled.gravity, default.gravity, rtol=1e-12)
+    assert [m.label for m in unscaled.muscles] == [m.label for m in default.muscles]
+    for a, b in zip(default.muscles, unscaled.muscles):
+        assert b.mobl_names == a.mobl_names and b.enabled == a.enabled
+        assert b.f0 == pytest.approx(a.f0, abs=0.05), a.label
+        assert b.l0 == pytest.approx(a.l0, abs=5e-5) and b.tendon_slack == pytest.approx(a.tendon_slack, abs=5e-5)
+        assert b.pennation_deg == pytest.approx(a.pennation_deg, abs=0.5), a.label
+        np.testing.assert_allclose(b.origin, a.origin, atol=5e-6 + 1e-12, err_msg=a.label)
+        np.testing.assert_allclose(b.insertion, a.insertion, atol=5e-6 + 1e-12, err_msg=a.label)
+
+
+def test_unscaled_import_has_the_default_models_modes(default, unscaled):
+    """Second check, through the equations: the linearised arm + stick has the same modes."""
+    out = []
+    for p in (default, unscaled):
+        pm = build_pilot_model(p)
+        eq = pm.equations()
+        pv = eq.param_vector({"kp": 0.5, "a0": np.full(16, 0.05)})
+        f, z = modes(linearize(eq, eq.state_vector(pm.initial_state(0.0)), pv)[0])
+        out.append((f[f < 20], z[f < 20]))
+    (fa, za), (fb, zb) = out
+    assert fa.size == fb.size > 0
+    np.testing.assert_allclose(fb, fa, rtol=1e-4)
+    np.testing.assert_allclose(zb, za, rtol=1e-3, atol=1e-5)
+
+
+def test_import_report_states_what_was_dropped(unscaled):
+    rep = unscaled.data["meta"]["opensim_import"]
+    d = rep["dropped"]
+    assert d["bodies_frozen_into_airframe_kg"] == {"clavicle": 0.156, "scapula": 0.70396}
+    assert set(d["phantom_bodies"]) == {"clavphant", "scapphant", "humphant", "humphant1", "proximal_row"}
+    m = read_osim(UNSCALED)
+    assert len(m.muscles) == 50
+    assert len(d["muscles"]) + len(rep["kept"]["muscles"]) == 50     # 28 dropped + 22 heads
+    assert "TRI" in d["wrap_objects"]["TRIlong"] and d["via_points"]["BIClong"] == 8
+    assert d["inactive_conditional_points"]["LAT1"]                   # inactive at q = 0
+    assert any("CoordinateLimitForce" in f for f in d["other_forces"])
+    assert rep["kept"]["bodies"] == {"humerus": ["humerus"], "forearm": ["ulna", "radius"],
+                                     "hand": ["hand"]}
+    assert all(m.bodies[b][0] < PHANTOM_MASS for b in d["phantom_bodies"])
+    # every number is traced to the imported file
+    sid = next(k for k, v in unscaled.sources.items() if "read by pilotbdft.io.opensim" in v)
+    assert unscaled.source_of["bodies.humerus.mass"].startswith(sid)
+    assert unscaled.source_of["muscles[BIC].heads[BIClong].f0"].startswith(sid)
+
+
+def test_scaled_model_differs_plausibly(unscaled, scaled):
+    # OpenSim's scale tool: one mass factor for every segment, f0 unchanged, l0 and tendon
+    # slack scaled together by each path's length change, segment lengths by a few percent
+    factors = [scaled.bodies[b].mass / unscaled.bodies[b].mass for b in ("humerus", "forearm")]
+    hand = scaled.data["hand"]["mass"]["value"] / unscaled.data["hand"]["mass"]["value"]
+    assert factors[0] == pytest.approx(factors[1], rel=1e-9) == pytest.approx(hand, rel=1e-9)
+    assert 0.8 < factors[0] < 1.2 and abs(factors[0] - 1) > 1e-3
+    for a, b in zip(unscaled.muscles, scaled.muscles):
+        assert b.f0 == pytest.approx(a.f0, rel=1e-12)
+        assert b.l0 / a.l0 == pytest.approx(b.tendon_slack / a.tendon_slack, rel=2e-3), a.label
+        assert 0.9 < b.l0 / a.l0 < 1.1
+    seg = lambda p: np.array([np.linalg.norm(p.joints[j].position_in_parent) for j in ("elbow", "wrist")])
+    ratio = seg(scaled) / seg(unscaled)
+    assert np.all((0.9 < ratio) & (ratio < 1.1)) and np.any(np.abs(ratio - 1) > 0.01)
+    # the grip still meets the wrist: the pivot moves with the longer forearm
+    grip = scaled.stick.pivot + scaled.stick.grip_in_stick
+    np.testing.assert_allclose(grip, scaled.posture.wrist, atol=1e-9)
+    assert np.linalg.norm(scaled.stick.pivot - unscaled.stick.pivot) > 0.005
+
+
+def test_not_an_opensim_model(tmp_path):
+    bad = tmp_path / "x.osim"
+    bad.write_text("<OpenSimDocument><Nothing/></OpenSimDocument>")
+    with pytest.raises(PilotDataError, match="not an OpenSim 4 model"):
+        load_model(bad)
+    bad.write_text("<OpenSimDocument")
+    with pytest.raises(PilotDataError, match="not valid OpenSim XML"):
+        load_model(bad)
+
+
+def test_a_model_without_a_table4_muscle_is_refused(tmp_path):
+    text = UNSCALED.read_text().replace('<Millard2012EquilibriumMuscle name="BRA">',
+                                        '<Millard2012EquilibriumMuscle name="BRAX">')
+    path = tmp_path / "nobra.osim"
+    path.write_text(text)
+    with pytest.raises(PilotDataError, match="no muscle 'BRA'"):
+        load_model(path)
+
+
+def test_imported_model_round_trips_through_json(scaled, tmp_path):
+    from pilotbdft.io.model_json import write_model_json
+    from test_model_json import assert_same_params
+    back = load_model(write_model_json(scaled, tmp_path / "scaled.json"))
+    assert_same_params(scaled, back)
+    assert back.data["meta"]["opensim_import"]["model"] == "MoBL_ARMS_module5_scaled"
