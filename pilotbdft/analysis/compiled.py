@@ -3,7 +3,8 @@
 Forced responses are integrated in cycle time tau = f t, so the excitation is
 a(tau) = A sin(2 pi tau) along a chosen airframe axis and the ODE is dx/dtau = f(x)/freq:
 frequency and amplitude become parameters, the output grid (N points per cycle) is fixed,
-and a single CVODES integrator serves the whole sweep. Batches (frequencies) run through
+and a single CVODES integrator serves the whole sweep. The axis is any registered excitation
+axis (see `excitation`). Batches (frequencies) run through
 CasADi `map` on threads, one per core.
 """
 from __future__ import annotations
@@ -14,7 +15,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-AXES = {"longitudinal": 0, "vertical": 1, "lateral": 2}
+from .excitation import Axis, get_axis
+
 
 
 @dataclass
@@ -23,7 +25,7 @@ class CycleIntegrator:
     eq: object
     cycles: int
     points_per_cycle: int
-    axis: int
+    axis: Axis
     F: ca.Function
 
     def batch(self, n: int, threads: int | None = None) -> ca.Function:
@@ -36,7 +38,7 @@ def cycle_integrator(eq, cycles=4, points_per_cycle=64, axis="lateral", rtol=1e-
     """The integrator works on the scaled deviation eta = (x - x_ref) / amp from a reference
     state (the static equilibrium), so CVODES' tolerances apply to the response itself,
     whatever its amplitude, and not to the large static offsets it rides on."""
-    ax = AXES[axis] if isinstance(axis, str) else int(axis)
+    ax = get_axis(axis)
     tau = ca.MX.sym("tau")
     eta = ca.MX.sym("eta", eq.nx)
     p = ca.MX.sym("p", eq.p.numel())
@@ -44,7 +46,7 @@ def cycle_integrator(eq, cycles=4, points_per_cycle=64, axis="lateral", rtol=1e-
     xref = ca.MX.sym("xref", eq.nx)
     u = ca.MX.zeros(eq.u.numel(), 1)
     sl = eq.input_slices["airframe_accel"]
-    u[sl.start + ax] = amp * ca.sin(2 * ca.pi * tau)
+    u[sl.start:sl.stop] = amp * ca.sin(2 * ca.pi * tau) * ca.DM(ax.vector())
     ode = eq.function()(tau / freq, xref + amp * eta, u, p) / (freq * amp)
     grid = list(np.arange(1, cycles * points_per_cycle + 1) / points_per_cycle)
     pall = ca.vertcat(p, freq, amp, xref)
