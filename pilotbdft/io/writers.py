@@ -1,0 +1,130 @@
+"""Writers of result datasets, chosen by file suffix: a registry.
+
+`write(ds, path)` writes an xarray Dataset in the format its suffix names. A new output
+format is one `register_writer(Writer(...))` call in one module; jobs and the CLI's
+`--export` option take their choices from here. Every writer leaves either the complete
+file or no file (temporary name, then rename).
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import xarray as xr
+
+__all__ = ["Writer", "register_writer", "write", "writer_for", "suffixes", "atomic_path"]
+
+
+@dataclass(frozen=True)
+class Writer:
+    """`fn(ds, path)` writes `ds` to `path` (which ends in `suffix`); `description` is
+    shown in help texts."""
+    name: str
+    suffix: str
+    fn: Callable
+    description: str
+
+
+_WRITERS: dict[str, Writer] = {}
+
+
+def register_writer(writer: Writer) -> Writer:
+    """Add (or replace) the writer for its suffix (e.g. ".nc")."""
+    if not writer.suffix.startswith("."):
+        raise ValueError(f"writer {writer.name!r}: suffix must start with '.', got {writer.suffix!r}")
+    _WRITERS[writer.suffix.lower()] = writer
+    return writer
+
+
+def suffixes() -> list:
+    """The registered suffixes."""
+    return list(_WRITERS)
+
+
+def writer_for(path) -> Writer:
+    """The writer registered for the path's suffix."""
+    suffix = Path(path).suffix.lower()
+    try:
+        return _WRITERS[suffix]
+    except KeyError:
+        raise ValueError(f"no writer for {suffix or 'a file without suffix'!r} ({path}); "
+                         f"known: {', '.join(_WRITERS)}") from None
+
+
+def write(ds: xr.Dataset, path) -> Path:
+    """Write `ds` to `path` with the writer of its suffix; returns the path."""
+    writer = writer_for(path)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    writer.fn(ds, path)
+    return path
+
+
+class atomic_path:
+    """Context manager giving a temporary sibling of `path`, renamed onto `path` when the
+    block ends without error and removed otherwise."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+
+    def __enter__(self) -> Path:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp")
+        os.close(fd)
+        self.tmp = Path(tmp)
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            os.replace(self.tmp, self.path)
+        else:
+            self.tmp.unlink(missing_ok=True)
+        return False
+
+
+def _netcdf(ds, path):
+    from .netcdf import write_netcdf
+    write_netcdf(ds, path)
+
+
+def _csv(ds, path):
+    from .netcdf import write_csv
+    flat = ds.drop_vars([n for n in ds.data_vars if ds[n].ndim > _max_dims(ds)])
+    with atomic_path(path) as tmp:
+        write_csv(flat, tmp)
+
+
+def _max_dims(ds):
+    """CSV rows: the dimensions of the gain (setting x frequency); wider arrays such as the
+    spectrum go to netCDF/Zarr."""
+    return ds["gain"].ndim if "gain" in ds else 1
+
+
+def _json(ds, path):
+    from .netcdf import describe
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text(json.dumps(describe(ds).to_dict(data="list"), indent=1, default=str))
+
+
+def _zarr(ds, path):
+    """A Zarr store is a directory: written beside, then renamed over any old one."""
+    import shutil
+    from .netcdf import _encodable, describe
+    tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
+    try:
+        _encodable(describe(ds)).to_zarr(tmp / "z", mode="w")
+        if path.exists():
+            shutil.rmtree(path)
+        os.replace(tmp / "z", path)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+register_writer(Writer("netcdf", ".nc", _netcdf, "netCDF-4 (h5netcdf) with CF attributes and units"))
+register_writer(Writer("csv", ".csv", _csv, "CSV with unit-tagged columns (arrays up to the gain's dimensions)"))
+register_writer(Writer("zarr", ".zarr", _zarr, "Zarr store (a directory) with CF attributes"))
+register_writer(Writer("json", ".json", _json, "xarray's dict form as JSON (data, dims, attributes)"))
