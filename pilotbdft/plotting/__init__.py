@@ -1,0 +1,14 @@
+"""Figures, one module per figure. Each function returns a ``matplotlib.figure.Figure``,
+draws into ``ax=`` (or ``axes=``) when given, and saves to ``path`` when given.
+
+Nothing here selects a matplotlib backend: figures are built as ``Figure`` objects (no
+pyplot state), so importing this package leaves notebooks' inline plotting alone, and
+saving a file needs no display.
+"""
+from .activations import activation_bars
+from .bode import bode
+from .curves import muscle_curves
+from .spectrogram import spectrogram
+from .time_histories import time_histories
+
+__all__ = ["bode", "spectrogram", "activation_bars", "muscle_curves", "time_histories"]

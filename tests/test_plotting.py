@@ -1,0 +1,119 @@
+"""Figures return Figures with labelled, unit-bearing axes, draw into given axes, and never
+switch the matplotlib backend on import."""
+import os
+import subprocess
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import xarray as xr
+from matplotlib.figure import Figure
+
+from pilotbdft.analysis.sweep import Setting, to_dataset
+from pilotbdft.io.netcdf import combine_settings
+from pilotbdft.plotting import activation_bars, bode, muscle_curves, spectrogram, time_histories
+from pilotbdft.plotting.bode import DEG_PER_G
+from pilotbdft.plotting.spectrogram import relative_db
+
+FREQS = np.geomspace(0.8, 8, 7)
+
+
+def _bdft(setting, peak_hz, n_orders=17):
+    g = 0.02 / np.sqrt((1 - (FREQS / peak_hz) ** 2) ** 2 + (0.3 * FREQS / peak_hz) ** 2)
+    rows = {round(f, 9): {"gain_rad_per_mps2": gi, "phase_deg": -40 * f, "residual_rms_rad": 0,
+                          "outside_power_share": 0.0, "cycles_used": 8, "converged": "True"}
+            for f, gi in zip(FREQS, g)}
+    order = np.arange(n_orders) / 4
+    spectra = {round(f, 9): gi * np.where(order == 1, 1.0, 1e-3 * (order % 1 == 0) + 1e-5)
+               for f, gi in zip(FREQS, g)}
+    ds = to_dataset(setting, FREQS, rows, spectra, cycles=4)
+    ds.attrs["a0_origin"] = "optimised"
+    return ds
+
+
+@pytest.fixture(scope="module")
+def sets():
+    return [_bdft(Setting(0.5, 0, 1.0, 1.0), 2.0), _bdft(Setting(1.25, 0, 5.0, 1.0), 3.0),
+            _bdft(Setting(0, 0, 1.0, 1.0, False), 1.5)]
+
+
+def _labels(fig):
+    return [(a.get_xlabel(), a.get_ylabel()) for a in fig.axes]
+
+
+def test_bode_panels_units_and_ratio(sets, tmp_path):
+    fig = bode(sets, tmp_path / "bode.png")
+    assert isinstance(fig, Figure) and (tmp_path / "bode.png").stat().st_size > 10_000
+    ys = [a.get_ylabel() for a in fig.axes + fig.axes[0].child_axes]
+    assert "gain [rad/(m/s²)]" in ys and "phase [deg]" in ys and "gain [deg/g]" in ys
+    assert "pilot / bare-stick gain [-]" in ys
+    assert any(a.get_xlabel() == "excitation frequency [Hz]" for a in fig.axes)
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert legend[0].startswith("kp=0.5, α=1, A=1 m/s², a0 optimised\n")
+    assert legend[2].startswith("bare stick, A=1 m/s²\n")
+    # the ratio panel shows pilot gain / bare gain, point by point
+    ratio = fig.axes[2].get_lines()[0].get_ydata()
+    np.testing.assert_allclose(ratio, sets[0]["gain"].values / sets[2]["gain"].values)
+    # the annotated peak is the largest gain, in both units
+    k = int(np.argmax(sets[0]["gain"].values))
+    g = sets[0]["gain"].values[k]
+    assert legend[0].endswith(f"peak ▽ {g:.3g} rad/(m/s²) = {g * DEG_PER_G:.3g} deg/g at {FREQS[k]:.2f} Hz")
+
+
+def test_deg_per_g_conversion():
+    # 1 rad/(m/s^2) = (180/pi deg) / (1/9.80665 g)
+    assert DEG_PER_G == pytest.approx(180 / np.pi * 9.80665)
+
+
+def test_bode_draws_into_given_axes_and_takes_a_combined_dataset(sets):
+    fig = Figure()
+    axes = fig.subplots(3, 1)
+    assert bode(combine_settings(sets), ax=axes) is fig
+    assert len(axes[0].get_lines()) >= 3
+    without_bare = bode(sets[:2])
+    assert len([a for a in without_bare.axes if a.get_ylabel().startswith("pilot")]) == 0
+
+
+def test_spectrogram_shared_scale_relative_to_fundamental(sets):
+    fig = spectrogram(sets[:2])
+    from matplotlib.collections import QuadMesh
+    panels = [a for a in fig.axes if a.collections and isinstance(a.collections[0], QuadMesh)]
+    meshes = [a.collections[0] for a in panels]
+    assert len(meshes) == 2
+    assert len({m.get_clim() for m in meshes}) == 1            # one colour scale
+    assert meshes[0].get_clim() == (-60.0, 0.0)
+    cbar = [a for a in fig.axes if a not in panels]
+    assert len(cbar) == 1 and "dB re fundamental" in cbar[0].get_ylabel()
+    assert panels[0].get_ylabel() == "harmonic order [-]"
+    order, db = relative_db(sets[0])
+    np.testing.assert_allclose(db[order == 1.0], 0.0)
+    np.testing.assert_allclose(db[order == 2.0], 20 * np.log10(1e-3 + 1e-5))   # as made above
+
+
+def test_other_figures_return_labelled_figures(tmp_path):
+    r = SimpleNamespace(labels=["A", "B", "C"], a0=[0.1, 0.0, 0.3], settings={"kp": 0.5, "alpha": 1})
+    fig = activation_bars([r, r], tmp_path / "a.png")
+    assert isinstance(fig, Figure) and ("muscle (Table 4 number and label)", "initial activation a0 [-]") in _labels(fig)
+    fig = muscle_curves(tmp_path / "c.png")
+    assert all(x.endswith("[-]") and y.endswith("[-]") for x, y in _labels(fig))
+    ds = xr.Dataset({"state:stick.spring": (("time", "c"), np.sin(np.linspace(0, 6, 50))[:, None])},
+                    coords={"time": np.linspace(0, 1, 50)})
+    fig = time_histories(ds, tmp_path / "t.png", "state:stick.spring")
+    assert _labels(fig) == [("time [s]", "stick angle [rad]")]
+    assert all((tmp_path / n).exists() for n in ("a.png", "c.png", "t.png"))
+
+
+def test_import_does_not_switch_the_backend():
+    code = ("import matplotlib, pilotbdft.plotting, pilotbdft.analysis.plots\n"
+            "import pilotbdft.plotting.bode, pilotbdft.plotting.spectrogram\n"
+            "print(matplotlib.rcParams._get_backend_or_none())\n"
+            "print(matplotlib.get_backend())")
+    env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env=env).stdout.split()
+    assert out[0] == "None"                     # nothing chose a backend on import
+    env["MPLBACKEND"] = "svg"                   # and a user's choice survives the import
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env=env).stdout.split()
+    assert out[-1] == "svg"
