@@ -1,8 +1,14 @@
 """Linearisation of the generated equations (exact CasADi Jacobians) and modal analysis."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
 import numpy as np
+import scipy.linalg as sla
+
+__all__ = ["linearize", "modes", "spurious_modes", "ModalSplit", "modal_split",
+           "frequency_response", "linear_bdft", "linear_model"]
 
 
 def linearize(eq, x, p, u=None, t=0.0):
@@ -43,3 +49,92 @@ def spurious_modes(pm, pvec=None, x=None, threshold_hz=None):
     cut = threshold_hz if threshold_hz is not None else 1.5 * (f_exact.max() if f_exact.size else 0.0)
     extra = f_soft > cut
     return f_soft[extra], z_soft[extra]
+
+
+def _feedback_states(eq) -> np.ndarray:
+    """Indices of the states on which some rate depends (the others, such as work
+    integrals and body positions, are pure integrals that feed nothing back)."""
+    used = np.array(ca.DM(ca.jacobian_sparsity(eq.xdot, eq.x), 1)).any(axis=0)
+    return np.nonzero(used)[0]
+
+
+@dataclass
+class ModalSplit:
+    """A split into its distinct non-zero eigenvalues (eigvals, right/left eigenvectors with
+    left^H right = I) and a zero cluster that is nilpotent of index <= 2 (the redundant
+    states of a bond-graph model: conservation laws and their integrals). `left_null` is an
+    orthonormal basis of the cluster's left invariant subspace (the conserved directions)."""
+    A: np.ndarray
+    eigvals: np.ndarray
+    right: np.ndarray
+    left: np.ndarray
+    left_null: np.ndarray
+    AP: np.ndarray          # A times the projector on the zero cluster (nilpotent)
+    P: np.ndarray           # that projector, I - right left^H
+
+    def resolvent_apply(self, s, r):
+        """(s I - A)^-1 r for complex s != 0 (scalar, or one per column of r)."""
+        s = np.asarray(s, complex)
+        r = np.asarray(r, complex)
+        lam = self.eigvals[:, None] if r.ndim > 1 else self.eigvals
+        out = self.right @ ((self.left.conj().T @ r) / (s - lam))
+        return out + (self.P @ r) / s + (self.AP @ r) / s ** 2
+
+
+def modal_split(A, zero_tol=1e-9) -> ModalSplit:
+    """Split A (see ModalSplit). Eigenvalues below zero_tol * ||A|| form the zero cluster;
+    raises ValueError if that cluster is not nilpotent of index <= 2 or the non-zero
+    eigenvalues are not distinct (the split would then be ill-conditioned)."""
+    A = np.asarray(A, float)
+    n = A.shape[0]
+    lam, vl, vr = sla.eig(A, left=True, right=True)
+    norm = max(np.linalg.norm(A, 2), 1e-300)
+    keep = np.abs(lam) > zero_tol * norm
+    lam, vl, vr = lam[keep], vl[:, keep], vr[:, keep]
+    if lam.size and np.min(np.abs(lam[:, None] - lam[None, :]) + np.eye(lam.size) * norm) < 1e-10 * norm:
+        raise ValueError("repeated non-zero eigenvalues: modal split not applicable")
+    vr = vr / np.max(np.abs(vr), axis=0)
+    d = np.einsum("ij,ij->j", vl.conj(), vr)
+    vl = vl / d.conj()
+    P = np.eye(n) - vr @ vl.conj().T
+    AP = A @ P
+    if np.linalg.norm(AP @ AP) > 1e-7 * norm ** 2 * max(1.0, np.linalg.norm(P)):
+        raise ValueError("zero cluster of A is not nilpotent of index <= 2")
+    null = sla.null_space(vr.conj().T) if lam.size else np.eye(n)
+    null = np.real_if_close(null, tol=1e6)
+    if np.iscomplexobj(null):   # a real basis of the same (conjugation-invariant) subspace
+        null = sla.orth(np.hstack([null.real, null.imag]))
+    return ModalSplit(A, lam, vr, vl, null, np.real_if_close(AP, tol=1e6), np.real_if_close(P, tol=1e6))
+
+
+def frequency_response(split: ModalSplit, b, c, freqs) -> np.ndarray:
+    """c^T (jw I - A)^-1 b at every frequency (Hz), vectorised over frequencies."""
+    s = 2j * np.pi * np.asarray(freqs, float)
+    rb, lb = c @ split.right, split.left.conj().T @ b
+    out = (rb * lb) @ (1.0 / (s[None, :] - split.eigvals[:, None]))
+    return out + (c @ split.P @ b) / s + (c @ split.AP @ b) / s ** 2
+
+
+def linear_bdft(eq, x_eq, pvec, freqs, axis="lateral", output=None):
+    """Linear BDFT: gain (rad/(m/s^2)) and phase (deg) of the stick angle relative to
+    a(t) = A sin(2 pi f t) along `axis`, from the linearisation at the equilibrium x_eq
+    (the same convention as the nonlinear sweep). `output`: state name or index (default
+    the stick angle, `stick.spring`). Returns (gain, phase_deg) arrays."""
+    split, b, c = linear_model(eq, x_eq, pvec, axis, output)
+    G = frequency_response(split, b, c, freqs)
+    return np.abs(G), np.degrees(np.angle(G))
+
+
+def linear_model(eq, x_eq, pvec, axis="lateral", output=None):
+    """(ModalSplit, b, c) of the linearisation reduced to the states that feed back."""
+    from .compiled import AXES
+    ax = AXES[axis] if isinstance(axis, str) else int(axis)
+    A, B = linearize(eq, x_eq, pvec)
+    idx = _feedback_states(eq)
+    name = "stick.spring" if output is None else output
+    out = eq.state_slices[name].start if isinstance(name, str) else int(name)
+    col = eq.input_slices["airframe_accel"].start + ax if "airframe_accel" in eq.input_slices else ax
+    c = (idx == out).astype(float)
+    if not c.any():
+        raise ValueError(f"output state {name} feeds back into no rate")
+    return modal_split(A[np.ix_(idx, idx)]), B[idx, col], c

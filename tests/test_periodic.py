@@ -1,0 +1,225 @@
+"""Harmonic balance (analysis/periodic.py) and linear BDFT (analysis/linear.py), checked
+against independent references: tightly converged time integration (SciPy DOP853) of a
+Duffing oscillator and of a pendulum written with a redundant unit-vector state (a
+nonlinear conservation law, like the model's quaternions), exp(lambda T) for a linear
+oscillator, the closed-form second-order frequency response, and the pilot model's own
+time-marching sweep."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import casadi as ca
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from pilotbdft.analysis.bdft import equilibrium, fit_harmonic, spectrum
+from pilotbdft.analysis.linear import frequency_response, linear_bdft, modal_split
+from pilotbdft.analysis.periodic import PeriodicProblem, periodic_sweep
+
+
+def _toy(xdot_fn, nx, params=()):
+    """A minimal stand-in for bondgraph Equations: x' = f(t, x, u, p), one input."""
+    t, x, u = ca.SX.sym("t"), ca.SX.sym("x", nx), ca.SX.sym("u", 1)
+    p = ca.SX.sym("p", max(1, len(params)))
+    xdot = xdot_fn(x, u[0], p)
+    f = ca.Function("toy", [t, x, u, p], [xdot])
+    return SimpleNamespace(t=t, x=x, u=u, p=p, xdot=xdot, input_slices={}, state_slices={},
+                           nx=nx, function=lambda name="ode": f), np.array(params or [0.0], float)
+
+
+def _march(rhs, x0, freq, amp, cycles, n=64):
+    """Tight DOP853 integration from x0 under a = amp sin(2 pi f t); last cycle on n points."""
+    T = 1.0 / freq
+    t_eval = (cycles - 1) * T + np.arange(1, n + 1) * T / n
+    sol = solve_ivp(lambda t, y: rhs(t, y, amp * np.sin(2 * np.pi * freq * t)), (0, t_eval[-1]),
+                    x0, method="DOP853", rtol=1e-12, atol=1e-14, t_eval=t_eval)
+    return np.arange(1, n + 1) / n, sol.y
+
+
+# --------------------------------------------------------------------------- Duffing
+K, C, BETA = (2 * np.pi) ** 2, 0.6, 4000.0    # 1 Hz, zeta = 0.048, hardening cubic
+
+
+def _duffing():
+    return _toy(lambda x, a, p: ca.vertcat(x[1], -K * x[0] - C * x[1] - BETA * x[0] ** 3 + a), 2)
+
+
+def _duffing_rhs(t, y, a):
+    return [y[1], -K * y[0] - C * y[1] - BETA * y[0] ** 3 + a]
+
+
+@pytest.mark.parametrize("freq", [0.4, 0.7, 2.5])
+def test_duffing_against_time_integration(freq):
+    """At A = 2 m/s^2 the cubic term is up to ~40 % of the spring force (3rd harmonic above
+    1e-3 of the swing) away from the fold of the resonance: the first harmonic (gain, phase) and the 3rd-harmonic amplitude must
+    match a DOP853 march (rtol 1e-12, 60 periods: the transient e^{-0.3 t} is below 1e-13
+    of itself) to 1e-8 relative (harmonic balance converged to 1e-11)."""
+    eq, p = _duffing()
+    amp = 2.0
+    prob = PeriodicProblem(eq, np.zeros(2), p, amp, axis=0, output_index=0)
+    sol = prob.solve(freq, tol=1e-11, harmonic_tol=1e-10, n_max=512)
+    assert sol.converged and sol.flag == ""
+    tau, Y = _march(_duffing_rhs, [0.0, 0.0], freq, amp, cycles=int(60 * freq) + 30)
+    h_ref, h = fit_harmonic(tau, Y[0], amp), fit_harmonic(sol.tau, sol.theta, amp)
+    assert h.gain == pytest.approx(h_ref.gain, rel=1e-8)
+    assert h.phase_deg == pytest.approx(h_ref.phase_deg, abs=1e-6)
+    third_ref = spectrum(Y[0], 1)[1][3]
+    third = spectrum(sol.theta[:64], 1)[1][3]
+    if freq < 1.0:   # below the resonance the nonlinearity is visible
+        assert third_ref > 1e-3 * np.ptp(Y[0])
+    assert third == pytest.approx(third_ref, rel=1e-6)
+    assert sol.harmonics_significant >= 3                  # odd harmonics 1, 3, 5 at least
+
+
+def test_duffing_sweep_continuation_and_floquet():
+    """A sweep through the resonance converges everywhere and reports stable orbits
+    (Floquet multipliers inside the unit circle: the damped Duffing orbit below the fold)."""
+    eq, p = _duffing()
+    prob = PeriodicProblem(eq, np.zeros(2), p, 0.2, axis=0, output_index=0)
+    sols = periodic_sweep(prob, np.geomspace(0.5, 2.0, 9))
+    assert all(s.converged for s in sols.values())
+    assert all(s.stable for s in sols.values())
+
+
+# ------------------------------------------------------------- conservation-law pinning
+G_L, C_P = (2 * np.pi * 1.5) ** 2, 2.0          # pendulum, 1.5 Hz, zeta ~ 0.1
+
+
+def _pendulum():
+    """Angle as a unit vector (c, s) = (cos phi, sin phi): c' = -s w, s' = c w,
+    w' = -G_L s - C_P w + a c. c^2 + s^2 = 1 is conserved: A has a zero eigenvalue and the
+    periodic orbits form a family; the march from the equilibrium (1, 0, 0) picks one."""
+    return _toy(lambda x, a, p: ca.vertcat(-x[1] * x[2], x[0] * x[2],
+                                           -G_L * x[1] - C_P * x[2] + a * x[0]), 3)
+
+
+def _pendulum_rhs(t, y, a):
+    return [-y[1] * y[2], y[0] * y[2], -G_L * y[1] - C_P * y[2] + a * y[0]]
+
+
+@pytest.mark.parametrize("freq", [0.8, 2.5])
+def test_pinning_keeps_the_conserved_quantity(freq):
+    """Amplitude 5 m/s^2 gives |phi| <= 0.08 rad. c^2 + s^2 stays 1 on the marched orbit.
+    Pinning W^T x(0) to the equilibrium (linear) leaves an error of order phi^2 (~5e-5 in
+    the gain); the second-order pinning removes that term, leaving order phi^4 (at least
+    phi^2 ~ 6e-3 times smaller): asked for 10x smaller, and the norm kept to ~phi^4."""
+    eq, p = _pendulum()
+    amp = 5.0
+    x_eq = np.array([1.0, 0.0, 0.0])
+    tau, Y = _march(_pendulum_rhs, x_eq, freq, amp, cycles=int(8 * freq) + 20)
+    h_ref = fit_harmonic(tau, Y[1], amp)
+    errs = {}
+    for second in (True, False):
+        prob = PeriodicProblem(eq, x_eq, p, amp, axis=0, output_index=1, pin_second_order=second)
+        sol = prob.solve(freq, tol=1e-11, harmonic_tol=1e-10, n_max=256)
+        assert sol.converged
+        errs[second] = abs(fit_harmonic(sol.tau, sol.theta, amp).gain / h_ref.gain - 1)
+        X = sol.states
+        norm_err = np.max(np.abs(X[0] ** 2 + X[1] ** 2 - 1))
+        if second:
+            assert norm_err < 0.1 * np.ptp(Y[1]) ** 4
+    assert errs[False] > 1e-5                    # the effect being corrected is real
+    assert errs[True] < 0.1 * errs[False]
+
+
+# --------------------------------------------------------------------------- Floquet
+def test_floquet_of_linear_oscillator_is_exp_lambda_T():
+    w0, zeta, f = 2 * np.pi * 1.3, 0.15, 0.7
+    eq, p = _toy(lambda x, a, p: ca.vertcat(x[1], -w0 ** 2 * x[0] - 2 * zeta * w0 * x[1] + a), 2)
+    prob = PeriodicProblem(eq, np.zeros(2), p, 1.0, axis=0, output_index=0)
+    sol = prob.solve(f)
+    lam = np.linalg.eigvals(np.array([[0, 1], [-w0 ** 2, -2 * zeta * w0]]))
+    expect = np.sort_complex(np.exp(lam / f))
+    assert np.allclose(np.sort_complex(sol.floquet), expect, rtol=1e-10, atol=1e-14)
+    assert sol.stable
+
+
+def test_negative_damping_is_flagged():
+    """An undamped-and-then-some oscillator (zeta < 0) still has a periodic solution of the
+    HB equations, but it is unstable: the flag says so."""
+    w0, zeta = 2 * np.pi, -0.05
+    eq, p = _toy(lambda x, a, p: ca.vertcat(x[1], -w0 ** 2 * x[0] - 2 * zeta * w0 * x[1] + a), 2)
+    sol = PeriodicProblem(eq, np.zeros(2), p, 1.0, axis=0, output_index=0).solve(1.7)
+    assert sol.converged and not sol.stable and sol.flag == "unstable"
+
+
+# ----------------------------------------------------------------------- linear BDFT
+def test_frequency_response_second_order_closed_form():
+    w0, zeta = 2 * np.pi * 2.0, 0.2
+    A = np.array([[0.0, 1.0], [-w0 ** 2, -2 * zeta * w0]])
+    f = np.geomspace(0.1, 50, 1000)
+    w = 2 * np.pi * f
+    G = frequency_response(modal_split(A), np.array([0.0, 1.0]), np.array([1.0, 0.0]), f)
+    expect = 1.0 / (w0 ** 2 - w ** 2 + 2j * zeta * w0 * w)
+    assert np.allclose(G, expect, rtol=1e-12, atol=0)
+
+
+def test_modal_split_with_defective_zero_cluster():
+    """x1' = x2 (a position integrating a conserved rate) next to a damped oscillator:
+    the zero eigenvalue is defective (index 2); the resolvent must still be exact."""
+    A = np.zeros((4, 4))
+    A[0, 1] = 1.0
+    A[2:, 2:] = [[0.0, 1.0], [-30.0, -1.0]]
+    A[0, 3] = 0.7    # couples the oscillator into the integrator
+    sp = modal_split(A)
+    assert sp.eigvals.size == 2 and sp.left_null.shape[1] == 2
+    r = np.array([0.3, -1.0, 2.0, 0.5])
+    for s in (0.5j, 3.0j, -7j + 0.1):
+        assert np.allclose(sp.resolvent_apply(s, r), np.linalg.solve(s * np.eye(4) - A, r),
+                           rtol=1e-12, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def pilot():
+    from pilotbdft.analysis.sweep import Setting, SweepRunner
+    from pilotbdft.pilot.assembly import build_pilot_model
+    pm = build_pilot_model()
+    runner = SweepRunner(pm)
+    eq = pm.equations()
+    setting = Setting(kp=0.5, kv=0.0, alpha=1.0, amplitude=1.0)
+    pv = runner.param_vector(setting, np.full(16, 0.05))
+    x_eq, _ = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)), tol=1e-10, max_rounds=8)
+    return SimpleNamespace(pm=pm, runner=runner, eq=eq, pv=pv, x_eq=x_eq, setting=setting)
+
+
+def test_linear_bdft_equals_direct_solve_and_small_amplitude_nonlinear(pilot):
+    """linear_bdft (modal split of the 79 feedback states) against a dense complex solve
+    of the full 104-state linearisation, and against harmonic balance of the nonlinear
+    model at 1e-3 m/s^2 (nonlinear terms ~1e-3 relative smaller than at 1 m/s^2, where the
+    sweep differs from the linearisation by ~1e-3: expect ~1e-6)."""
+    from pilotbdft.analysis.linear import linearize
+    eq, f = pilot.eq, np.geomspace(0.8, 8, 7)
+    gain, phase = linear_bdft(eq, pilot.x_eq, pilot.pv, f)
+    A, B = linearize(eq, pilot.x_eq, pilot.pv)
+    i = eq.state_slices["stick.spring"].start
+    b = B[:, eq.input_slices["airframe_accel"].start + 2]
+    G = np.array([np.linalg.solve(2j * np.pi * fi * np.eye(eq.nx) - A, b)[i] for fi in f])
+    assert np.allclose(gain, np.abs(G), rtol=1e-9)
+    assert np.allclose(phase, np.degrees(np.angle(G)), atol=1e-7)
+    prob = PeriodicProblem(eq, pilot.x_eq, pilot.pv, 1e-3, output_index=i)
+    sols = periodic_sweep(prob, f, floquet_points=0)
+    hs = [fit_harmonic(s.tau, s.theta, 1e-3) for s in sols.values()]
+    assert np.allclose([h.gain for h in hs], gain, rtol=1e-5)
+    assert np.allclose([h.phase_deg for h in hs], phase, atol=1e-3)
+
+
+@pytest.mark.slow
+def test_pilot_harmonic_balance_matches_time_marching(pilot):
+    """At 1 m/s^2 (kp = 0.5, a0 = 0.05) the harmonic-balance gains and phases agree with
+    the time-marching sweep (CVODES rtol 1e-9 on the scaled response, steady to 1e-7)
+    within the issue's goals, 1e-4 relative and 0.01 deg (observed ~1e-6)."""
+    from pilotbdft.analysis.bdft import steady_states
+    from pilotbdft.analysis.compiled import cycle_integrator
+    eq, f, amp = pilot.eq, [1.2, 4.0], 1.0
+    ci = cycle_integrator(eq, rtol=1e-9, atol=1e-11)
+    i = eq.state_slices["stick.spring"].start
+    ref = steady_states(ci, pilot.x_eq, pilot.pv, f, amp, i, tol=1e-7)
+    prob = PeriodicProblem(eq, pilot.x_eq, pilot.pv, amp, output_index=i)
+    sols = periodic_sweep(prob, f)
+    for fi in f:
+        h_ref = fit_harmonic(ref[fi].tau, ref[fi].theta, amp)
+        h = fit_harmonic(sols[fi].tau, sols[fi].theta, amp)
+        assert sols[fi].converged and sols[fi].stable
+        assert h.gain == pytest.approx(h_ref.gain, rel=1e-4)
+        assert h.phase_deg == pytest.approx(h_ref.phase_deg, abs=0.01)
