@@ -8,7 +8,7 @@ import numpy as np
 import scipy.linalg as sla
 
 __all__ = ["linearize", "modes", "spurious_modes", "ModalSplit", "modal_split",
-           "frequency_response", "linear_bdft", "linear_model"]
+           "frequency_response", "linear_bdft", "linear_model", "input_direction"]
 
 
 def linearize(eq, x, p, u=None, t=0.0):
@@ -125,16 +125,26 @@ def linear_bdft(eq, x_eq, pvec, freqs, axis="lateral", output=None):
     return np.abs(G), np.degrees(np.angle(G))
 
 
+def input_direction(eq, axis="lateral") -> np.ndarray:
+    """Input vector of a unit excitation: the registered airframe axis in the
+    `airframe_accel` input, or (models without that input) the unit input number `axis`."""
+    d = np.zeros(eq.u.numel())
+    if "airframe_accel" in eq.input_slices:
+        from .excitation import get_axis
+        sl = eq.input_slices["airframe_accel"]
+        d[sl] = get_axis(axis).vector()
+    else:
+        d[int(axis)] = 1.0
+    return d
+
+
 def linear_model(eq, x_eq, pvec, axis="lateral", output=None):
     """(ModalSplit, b, c) of the linearisation reduced to the states that feed back."""
-    from .compiled import AXES
-    ax = AXES[axis] if isinstance(axis, str) else int(axis)
     A, B = linearize(eq, x_eq, pvec)
     idx = _feedback_states(eq)
     name = "stick.spring" if output is None else output
     out = eq.state_slices[name].start if isinstance(name, str) else int(name)
-    col = eq.input_slices["airframe_accel"].start + ax if "airframe_accel" in eq.input_slices else ax
     c = (idx == out).astype(float)
     if not c.any():
         raise ValueError(f"output state {name} feeds back into no rate")
-    return modal_split(A[np.ix_(idx, idx)]), B[idx, col], c
+    return modal_split(A[np.ix_(idx, idx)]), B[idx] @ input_direction(eq, axis), c

@@ -33,8 +33,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
-from .compiled import AXES
-from .linear import ModalSplit, _feedback_states, linearize, modal_split
+from .linear import ModalSplit, _feedback_states, input_direction, linearize, modal_split
 
 __all__ = ["PeriodicSolution", "PeriodicProblem", "periodic_sweep"]
 
@@ -72,9 +71,7 @@ class PeriodicProblem:
                  threads=None, pin_second_order=True):
         self.eq, self.x_eq = eq, np.asarray(x_eq, float)
         self.pvec, self.amp = np.asarray(pvec, float), float(amplitude)
-        self.axis = AXES[axis] if isinstance(axis, str) else int(axis)
-        self.u_col = eq.input_slices["airframe_accel"].start + self.axis \
-            if "airframe_accel" in eq.input_slices else self.axis
+        self.u_dir = input_direction(eq, axis)
         self.idx = _feedback_states(eq)
         out = 0 if output_index is None else int(output_index)
         hit = np.nonzero(self.idx == out)[0]
@@ -83,7 +80,7 @@ class PeriodicProblem:
         self.out = int(hit[0])
         A, B = linearize(eq, self.x_eq, self.pvec)
         self.A = A[np.ix_(self.idx, self.idx)]
-        self.b = B[self.idx, self.u_col]
+        self.b = B[self.idx] @ self.u_dir
         self.split: ModalSplit = modal_split(self.A)
         n = self.idx.size
         W = self.split.left_null
@@ -107,9 +104,7 @@ class PeriodicProblem:
         return Xf
 
     def _inputs(self, t, w):
-        U = np.zeros((self.eq.u.numel(), t.size))
-        U[self.u_col] = self.amp * np.sin(w * t)
-        return U
+        return self.u_dir[:, None] * (self.amp * np.sin(w * t))[None, :]
 
     def rates(self, X, t, w):
         """Reduced rates at the time points t of the reduced states X (n x N)."""
@@ -127,7 +122,7 @@ class PeriodicProblem:
 
     # --------------------------------------------------------- second-order pinning
     def _second_order_tables(self):
-        """K_i = W^T f_xx[v_i, .] and S_i = W^T f_xu[v_i, e_axis] for the dynamic modes v_i
+        """K_i = W^T f_xx[v_i, .] and S_i = W^T f_xu[v_i, d] for the dynamic modes v_i
         at the equilibrium, by central differences of the exact Jacobian (h^2 ~ 1e-10)."""
         sp, J = self.split, self.jacobian_fn()
         u0 = np.zeros(self.eq.u.numel())
@@ -147,7 +142,7 @@ class PeriodicProblem:
                 Jp, Bp = (np.array(m) for m in J(0.0, xp, u0, self.pvec))
                 Jm, Bm = (np.array(m) for m in J(0.0, xm, u0, self.pvec))
                 dJ = dJ + unit * (Jp - Jm)[np.ix_(self.idx, self.idx)] / (2 * h)
-                dB = dB + unit * (Bp - Bm)[self.idx, self.u_col] / (2 * h)
+                dB = dB + unit * ((Bp - Bm)[self.idx] @ self.u_dir) / (2 * h)
             K.append(self.W.T @ dJ)
             S.append(self.W.T @ dB)
         K, S = np.array(K), np.array(S)
@@ -275,8 +270,7 @@ class PeriodicProblem:
         for j in range(points):
             x = self.x_eq.copy()
             x[self.idx] = Xm[:, j]
-            u = np.zeros(self.eq.u.numel())
-            u[self.u_col] = self.amp * np.sin(2 * np.pi * tm[j])
+            u = self.u_dir * self.amp * np.sin(2 * np.pi * tm[j])
             Jj = np.array(J(tm[j] * T, x, u, self.pvec)[0])[np.ix_(self.idx, self.idx)]
             Phi = sla.expm(Wl.conj().T @ Jj @ V * (T / points)) @ Phi
         return np.linalg.eigvals(Phi)
