@@ -6,7 +6,9 @@ rotational stiffness and damping (9 DOF). The loop airframe-arm-stick-airframe i
 the stick pivot: its translational constraint is a stiff C + R (singular perturbation).
 
 The airframe is the reference frame; its acceleration a(t) (input `airframe_accel`, m/s^2,
-airframe axes) enters as d'Alembert forces -m a on every body. Symbolic parameters:
+airframe axes) enters as d'Alembert forces -m a on every body; input `grip_force` (N,
+airframe axes) is an external force on the stick at the grip, and output `grip.force` the
+force of the forearm on hand + stick at the wrist (for coupling). Symbolic parameters:
 `alpha` (scales stiffness and damping of `params.alpha_joints`), `kp`, `kv` (reflex gains)
 and `a0` (one initial activation per muscle), so one compiled model serves every setting.
 """
@@ -17,7 +19,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..bondgraph import Input, Model, generate
+from ..bondgraph import Input, Model, MSe, generate
 from ..bondgraph.operations import constrain, soften
 from ..mechanics import Ground, HingedBody, RigidBody, rotational_spring
 from ..mechanics.rotations import np_matrix_to_quat, np_rotvec_matrix
@@ -89,6 +91,7 @@ def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, sof
                        q("stick.spring", st.spring), q("stick.damping", st.damping),
                        gravity=g, frame_accel=accel)
     bodies = {"airframe": ground, "stick": stick}
+    _add_grip_force(m, stick, q("stick.grip_in_stick", st.grip_in_stick))
     pivot = m.bond(ground.point("pivot"), stick.point("pivot", np.zeros(3)), name="pivot")
     pivot_C = None
     if soft_pivot:   # singular perturbation (the chapter's Figure 3-9)
@@ -108,8 +111,11 @@ def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, sof
             par, chi = bodies[j.parent], bodies[j.child]
             key = f"joints.{jname}"
             child_key = "stick.grip_in_stick" if jname == "wrist" else f"{key}.position_in_child"
-            m.bond(par.point(jname, q(f"{key}.position_in_parent", j.position_in_parent)),
-                   chi.point(jname, q(child_key, j.position_in_child)), name=f"{jname}.constraint")
+            joint = m.bond(par.point(jname, q(f"{key}.position_in_parent", j.position_in_parent)),
+                           chi.point(jname, q(child_key, j.position_in_child)),
+                           name=f"{jname}.constraint")
+            if jname == "wrist":  # force of the forearm on hand + stick, airframe axes, N
+                m.add_output("grip.force", lambda ev, b=joint: ev.e(b.head))
             scale = alpha if jname in p.alpha_joints else 1.0
             springs[jname] = rotational_spring(m, jname, par, chi,
                                                scale * q(f"{key}.stiffness", ca.DM(j.stiffness)),
@@ -123,6 +129,15 @@ def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, sof
                       dict(gravity=gravity, normalisation=normalisation, smooth_clip=smooth_clip,
                            activation_dynamics=activation_dynamics, reflex_input=reflex_input,
                            symbolic=list(q.symbolic)))
+
+
+def _add_grip_force(m, stick, grip):
+    """Input `grip_force` (N, airframe axes): an external force on the stick at the grip
+    point, e.g. from a force-feel system or a vehicle model coupled at the stick."""
+    u = m.add(Input("grip_force", 3, unit="N"))
+    src = m.add(MSe("stick.grip_force", lambda s: s["F"], size=3, signal_inputs=("F",)))
+    m.connect_signal(u, "u", src, "F")
+    m.bond(src, stick.point("grip_load", grip))
 
 
 def _bare_lever(st):

@@ -1,0 +1,10 @@
+"""Vehicle models as data for pilot-vehicle coupling (depends on numpy/scipy/control only):
+the stick angle -> specific-force-at-the-pilot transfer of a rotorcraft, from a state-space
+file, a transfer function in TOML or a parametric hover roll-flap model."""
+from .model import OUTPUTS, Vehicle, VehicleError, example_vehicle_path, load_vehicle, vehicle_from_parameters
+from .rotorcraft import PARAMETERS, gearing_deg_per_rad, rotorcraft_roll
+from .ssfile import load_statespace, save_statespace
+
+__all__ = ["OUTPUTS", "PARAMETERS", "Vehicle", "VehicleError", "example_vehicle_path",
+           "gearing_deg_per_rad", "load_statespace", "load_vehicle", "rotorcraft_roll",
+           "save_statespace", "vehicle_from_parameters"]

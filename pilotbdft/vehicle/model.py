@@ -1,0 +1,149 @@
+"""A vehicle for pilot-vehicle coupling: the linear map from the stick angle (rad, positive =
+grip to the right) to the specific force at the pilot (m/s^2, the pilot model's airframe
+axes: `specific_force_lateral` +right, optionally `specific_force_vertical` +up), at the
+nominal control gearing. Read from data:
+
+* a state-space file (`.npz` / `.mat`: A, B, C, D, named inputs/outputs; the input named
+  `stick_angle` or the only one; outputs named as above, or the first taken as lateral);
+* a TOML file with `kind = "transfer_function"` (`num`/`den`, or `zeros`/`poles`/`gain`,
+  in s, SI units) or `kind = "rotorcraft_roll"` (the parametric model of
+  `vehicle.rotorcraft`). Every number is a table `{ value, unit, source }`; units are
+  checked against the expected ones.
+"""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import control
+import numpy as np
+
+from .rotorcraft import PARAMETERS, gearing_deg_per_rad, rotorcraft_roll
+from .ssfile import load_statespace
+
+__all__ = ["Vehicle", "VehicleError", "OUTPUTS", "load_vehicle", "example_vehicle_path",
+           "vehicle_from_parameters"]
+
+OUTPUTS = ("specific_force_lateral", "specific_force_vertical")
+
+
+class VehicleError(ValueError):
+    """A vehicle file that cannot be read or does not make sense."""
+
+
+@dataclass
+class Vehicle:
+    """`sys`: stick angle -> specific force (outputs named in OUTPUTS) at the nominal
+    gearing; `gearing`/`gearing_unit`: the nominal gearing the critical gearing is reported
+    in (1, "x nominal" when the file gives none)."""
+    name: str
+    sys: control.StateSpace
+    gearing: float = 1.0
+    gearing_unit: str = "x nominal"
+    parameters: dict = field(default_factory=dict)
+    source: str = ""
+
+    def with_parameters(self, **changes) -> "Vehicle":
+        """A parametric vehicle with some parameters changed (e.g. seat_height=0.5)."""
+        if not self.parameters:
+            raise VehicleError(f"{self.name}: not a parametric vehicle")
+        return vehicle_from_parameters({**self.parameters, **changes}, self.name, self.source)
+
+    def freqresp(self, f_hz) -> np.ndarray:
+        """Complex response per output (rows) at f_hz, (m/s^2)/rad."""
+        w = 2 * np.pi * np.atleast_1d(np.asarray(f_hz, float))
+        return np.array([[complex(np.squeeze(self.sys(1j * wi)[k])) for wi in w]
+                         for k in range(self.sys.noutputs)])
+
+
+def example_vehicle_path() -> Path:
+    """The shipped example: hover roll-flap model from public Lynx / UH-60 numbers."""
+    return Path(__file__).parent / "data" / "example_hover.toml"
+
+
+def vehicle_from_parameters(values: dict, name="rotorcraft", source="") -> Vehicle:
+    """Parametric rotorcraft from plain SI values (names as in rotorcraft.PARAMETERS)."""
+    unknown = set(values) - set(PARAMETERS)
+    if unknown:
+        raise VehicleError(f"unknown rotorcraft parameter(s) {sorted(unknown)}")
+    full = {k: (values[k] if k in values else d) for k, (_, d) in PARAMETERS.items()}
+    missing = [k for k, v in full.items() if v is None]
+    if missing:
+        raise VehicleError(f"missing rotorcraft parameter(s) {missing}")
+    sys = rotorcraft_roll(**full)
+    return Vehicle(name, sys, gearing_deg_per_rad(full["stick_gearing"], full["grip_length"]),
+                   "deg cyclic/rad stick", full, source)
+
+
+def _number(table, key, unit, where):
+    item = table.get(key)
+    if not isinstance(item, dict) or "value" not in item:
+        raise VehicleError(f"{where}: '{key}' must be a table {{ value, unit, source }}")
+    if item.get("unit") != unit:
+        raise VehicleError(f"{where}: '{key}' must be given in {unit!r}, got {item.get('unit')!r}")
+    if not item.get("source"):
+        raise VehicleError(f"{where}: '{key}' has no source (or 'assumption: why')")
+    return item["value"]
+
+
+def _from_toml(path: Path) -> Vehicle:
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise VehicleError(f"{path.name}: {exc}") from None
+    kind, name = data.get("kind"), data.get("name", path.stem)
+    pars = data.get("parameters", {})
+    where = f"{path.name} [parameters]"
+    if kind == "rotorcraft_roll":
+        vals = {k: float(_number(pars, k, PARAMETERS[k][0], where))
+                for k in PARAMETERS if k in pars or PARAMETERS[k][1] is None}
+        return vehicle_from_parameters(vals, name, str(path))
+    if kind == "transfer_function":
+        out = data.get("output", OUTPUTS[0])
+        if out not in OUTPUTS:
+            raise VehicleError(f"{path.name}: output must be one of {OUTPUTS}, got {out!r}")
+        unit = "(m/s^2)/rad"
+        if "num" in pars:
+            tf = control.tf(_number(pars, "num", unit, where), _number(pars, "den", "1", where))
+        else:
+            z = np.asarray(_number(pars, "zeros", "rad/s", where), complex)
+            p = np.asarray(_number(pars, "poles", "rad/s", where), complex)
+            k = float(_number(pars, "gain", unit, where))
+            tf = control.tf(np.real(k * np.poly(z)), np.real(np.poly(p)))
+        s = control.ss(tf)
+        sys = control.ss(s.A, s.B, s.C, s.D, inputs=["stick_angle"], outputs=[out])
+        return Vehicle(name, sys, source=str(path))
+    raise VehicleError(f"{path.name}: kind must be 'rotorcraft_roll' or 'transfer_function', "
+                       f"got {kind!r}")
+
+
+def _from_statespace(path: Path) -> Vehicle:
+    try:
+        sys = load_statespace(path)
+    except (ValueError, OSError, KeyError) as exc:
+        raise VehicleError(f"{path.name}: {exc}") from None
+    ins = list(sys.input_labels)
+    i = ins.index("stick_angle") if "stick_angle" in ins else 0 if len(ins) == 1 else None
+    if i is None:
+        raise VehicleError(f"{path.name}: no input named 'stick_angle' among {ins}")
+    outs = [o for o in sys.output_labels if o in OUTPUTS] or [sys.output_labels[0]]
+    rows = [list(sys.output_labels).index(o) for o in outs]
+    names = outs if outs[0] in OUTPUTS else [OUTPUTS[0]]
+    sub = control.ss(sys.A, sys.B[:, [i]], sys.C[rows], sys.D[np.ix_(rows, [i])],
+                     inputs=["stick_angle"], outputs=names)
+    meta = getattr(sys, "meta", {}) or {}
+    return Vehicle(meta.get("name", path.stem), sub, float(meta.get("gearing", 1.0)),
+                   meta.get("gearing_unit", "x nominal"), source=str(path))
+
+
+def load_vehicle(path=None) -> Vehicle:
+    """A vehicle from a `.toml`, `.npz` or `.mat` file (default: the shipped example)."""
+    path = Path(path) if path is not None else example_vehicle_path()
+    if not path.exists():
+        raise VehicleError(f"vehicle file not found: {path}")
+    if path.suffix == ".toml":
+        return _from_toml(path)
+    if path.suffix in (".npz", ".mat"):
+        return _from_statespace(path)
+    raise VehicleError(f"{path.name}: vehicle files are .toml, .npz or .mat")

@@ -1,0 +1,105 @@
+"""The linearised pilot as a state-space model: against a hinge in closed form, against
+python-control's own evaluation and a small-amplitude nonlinear sweep; reductions keep
+the response within their stated bounds; .npz/.mat round trips."""
+import numpy as np
+import pytest
+
+from pilotbdft.analysis.statespace import freqresp, linearize_pilot, reduce
+from pilotbdft.pilot.assembly import _bare_lever, build_pilot_model
+from pilotbdft.vehicle import load_statespace, save_statespace
+
+F = np.array([0.3, 0.8, 2.0, 5.0, 12.0])
+
+
+@pytest.fixture(scope="module")
+def bare():
+    pm = build_pilot_model(with_pilot=False)
+    eq = pm.equations()
+    return pm, linearize_pilot(pm, eq.param_vector({"alpha": 1.0}))
+
+
+@pytest.fixture(scope="module")
+def pilot():
+    pm = build_pilot_model()
+    eq = pm.equations()
+    pv = eq.param_vector({"kp": 0.5, "alpha": 1.0, "a0": np.full(len(pm.muscles), 0.02)})
+    return pm, pv, linearize_pilot(pm, pv)
+
+
+def _hinge(pm):
+    """The bare stick as a 1-DOF hinge: J_pivot th'' + c th' + (k - m g l) th = -m l a + L F."""
+    st = pm.params.stick
+    com, J = _bare_lever(st)
+    m = st.lever_mass + st.grip_mass
+    ax = np.asarray(st.axis, float)
+    r = com - ax * (ax @ com)
+    Jp = ax @ J @ ax + m * r @ r
+    g = -pm.params.gravity[1]
+    K = st.spring - m * g * com[1]
+    s = 2j * np.pi * F
+    den = Jp * s ** 2 + st.damping * s + K
+    return -m * com[1] / den, st.length / den
+
+
+def test_bare_stick_against_hinge_in_closed_form(bare):
+    pm, sys = bare
+    H = freqresp(sys, F)
+    i = sys.output_labels.index("stick_angle")
+    accel, force = _hinge(pm)
+    # the soft pivot (mode ~377 Hz) is the only difference: (f / 377)^2 < 1e-3 at 12 Hz
+    np.testing.assert_allclose(H[i, sys.input_labels.index("accel_lateral")], accel, rtol=2e-3)
+    np.testing.assert_allclose(H[i, sys.input_labels.index("grip_force_lateral")], force, rtol=2e-3)
+
+
+def test_response_equals_python_control_evaluation(pilot):
+    _, _, sys = pilot
+    H = freqresp(sys, F)
+    Hc = np.stack([sys(2j * np.pi * f) for f in F], axis=-1)
+    np.testing.assert_allclose(H, Hc, rtol=1e-9, atol=1e-12)
+    assert sys.nstates == 104 and sys.input_labels[0] == "accel_lateral"
+    assert "grip_force_lateral" in sys.output_labels and "wrist_rotation_z" in sys.output_labels
+
+
+def test_reductions_keep_the_response(pilot):
+    _, _, sys = pilot
+    siso = sys[sys.output_labels.index("stick_angle"), 0]
+    H = freqresp(siso, F)[0, 0]
+    red, info = reduce(siso, "minimal")
+    assert red.nstates == 14
+    np.testing.assert_allclose(freqresp(red, F)[0, 0], H, rtol=1e-5)
+    for order in (4, 6):
+        bal, info = reduce(siso, "balanced", order=order)
+        assert bal.nstates == order
+        err = np.max(np.abs(freqresp(bal, F)[0, 0] - H))
+        assert err <= info.error_bound * (1 + 1e-6) and info.error_measured <= info.error_bound * (1 + 1e-6)
+    modal, info = reduce(siso, "modal", max_hz=20.0)
+    # residualised fast modes keep the static gain exactly
+    dc = lambda m: (np.asarray(m.D) - m.C @ np.linalg.solve(m.A, m.B))[0, 0]
+    np.testing.assert_allclose(dc(modal), dc(red), rtol=1e-9)
+    assert modal.nstates == 6 and info.error_measured < 0.1 * np.max(np.abs(H))
+
+
+def test_linear_matches_small_amplitude_nonlinear_sweep(pilot):
+    from pilotbdft.analysis.sweep import Setting, SweepRunner
+    pm, pv, sys = pilot
+    a0 = pv[pm.equations().param_slices["a0"]]
+    ds = SweepRunner(pm).run(Setting(0.5, 0.0, 1.0, 0.01), [2.0], a0)
+    H = freqresp(sys, [2.0])[0, 0, 0]
+    assert abs(float(ds["gain"][0]) - abs(H)) / abs(H) < 1e-3
+    assert abs(float(ds["phase"][0]) - np.degrees(np.angle(H))) < 0.1
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".mat"])
+def test_file_round_trip(pilot, tmp_path, suffix):
+    pm, pv, sys = pilot
+    red = linearize_pilot(pm, pv, x_op=pm.equations().state_vector(pm.initial_state(0.0)),
+                          reduce_to="balanced", order=8, outputs=["stick_angle", "grip_force_lateral"])
+    path = save_statespace(red, tmp_path / f"pilot{suffix}", meta={"kp": 0.5})
+    back = load_statespace(path)
+    for k in "ABCD":
+        np.testing.assert_array_equal(np.asarray(getattr(back, k)), np.asarray(getattr(red, k)))
+    assert back.input_labels == red.input_labels and back.output_labels == red.output_labels
+    assert back.state_labels == red.state_labels
+    assert back.units["grip_force_lateral"] == "N" and back.meta["kp"] == 0.5
+    assert red.reduction.error_measured <= red.reduction.error_bound * (1 + 1e-6)
+    assert back.meta["reduction"]["order"] == 8
