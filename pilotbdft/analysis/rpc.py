@@ -120,9 +120,10 @@ def margins(L, f_hz=None) -> Margins:
     Lf = lambda x: loop_frequency_response(L, [x])[0]
     ol = np.linalg.eigvals(np.asarray(L.A, float))
     bounds = [(-1.0 / Lf(x).real, x) for x in _roots(lambda x: Lf(x).imag, f) if Lf(x).real < 0]
-    L0 = Lf(f[0]).real
-    if abs(Lf(f[0]).imag) < 1e-9 * max(abs(L0), 1e-300) and L0 < 0:
-        bounds.append((-1.0 / L0, 0.0))
+    if np.linalg.cond(np.asarray(L.A, float)) < 1e14:   # a real pole crossing s = 0
+        L0 = Lf(0.0).real
+        if L0 < 0:
+            bounds.append((-1.0 / L0, 0.0))
     bounds.sort()
     stable = _stable(L, 1.0)
     eps = 1e-6

@@ -6,7 +6,7 @@ nominal control gearing. Read from data:
 * a state-space file (`.npz` / `.mat`: A, B, C, D, named inputs/outputs; the input named
   `stick_angle` or the only one; outputs named as above, or the first taken as lateral);
 * a TOML file with `kind = "transfer_function"` (`num`/`den`, or `zeros`/`poles`/`gain`,
-  in s, SI units) or `kind = "rotorcraft_roll"` (the parametric model of
+  in s, SI units; roots as reals or [re, im] pairs) or `kind = "rotorcraft_roll"` (the parametric model of
   `vehicle.rotorcraft`). Every number is a table `{ value, unit, source }`; units are
   checked against the expected ones.
 """
@@ -52,9 +52,10 @@ class Vehicle:
 
     def freqresp(self, f_hz) -> np.ndarray:
         """Complex response per output (rows) at f_hz, (m/s^2)/rad."""
+        A, B, C, D = (np.asarray(M, float) for M in (self.sys.A, self.sys.B, self.sys.C, self.sys.D))
         w = 2 * np.pi * np.atleast_1d(np.asarray(f_hz, float))
-        return np.array([[complex(np.squeeze(self.sys(1j * wi)[k])) for wi in w]
-                         for k in range(self.sys.noutputs)])
+        I = np.eye(A.shape[0])
+        return np.column_stack([(C @ np.linalg.solve(1j * wi * I - A, B) + D)[:, 0] for wi in w])
 
 
 def example_vehicle_path() -> Path:
@@ -87,6 +88,14 @@ def _number(table, key, unit, where):
     return item["value"]
 
 
+def _complex_list(values):
+    """Roots as reals or [re, im] pairs (complex ones must come with their conjugates)."""
+    out = np.array([complex(v[0], v[1]) if isinstance(v, list) else complex(v) for v in values])
+    if out.size and not np.allclose(np.sort_complex(out), np.sort_complex(np.conj(out))):
+        raise VehicleError(f"complex roots must come in conjugate pairs, got {values}")
+    return out
+
+
 def _from_toml(path: Path) -> Vehicle:
     try:
         data = tomllib.loads(path.read_text())
@@ -96,8 +105,10 @@ def _from_toml(path: Path) -> Vehicle:
     pars = data.get("parameters", {})
     where = f"{path.name} [parameters]"
     if kind == "rotorcraft_roll":
-        vals = {k: float(_number(pars, k, PARAMETERS[k][0], where))
-                for k in PARAMETERS if k in pars or PARAMETERS[k][1] is None}
+        unknown = sorted(set(pars) - set(PARAMETERS))
+        if unknown:
+            raise VehicleError(f"{where}: unknown parameter(s) {unknown} (known: {list(PARAMETERS)})")
+        vals = {k: float(_number(pars, k, PARAMETERS[k][0], where)) for k in pars}
         return vehicle_from_parameters(vals, name, str(path))
     if kind == "transfer_function":
         out = data.get("output", OUTPUTS[0])
@@ -107,8 +118,8 @@ def _from_toml(path: Path) -> Vehicle:
         if "num" in pars:
             tf = control.tf(_number(pars, "num", unit, where), _number(pars, "den", "1", where))
         else:
-            z = np.asarray(_number(pars, "zeros", "rad/s", where), complex)
-            p = np.asarray(_number(pars, "poles", "rad/s", where), complex)
+            z = _complex_list(_number(pars, "zeros", "rad/s", where))
+            p = _complex_list(_number(pars, "poles", "rad/s", where))
             k = float(_number(pars, "gain", unit, where))
             tf = control.tf(np.real(k * np.poly(z)), np.real(np.poly(p)))
         s = control.ss(tf)
