@@ -103,3 +103,17 @@ def test_file_round_trip(pilot, tmp_path, suffix):
     assert back.units["grip_force_lateral"] == "N" and back.meta["kp"] == 0.5
     assert red.reduction.error_measured <= red.reduction.error_bound * (1 + 1e-6)
     assert back.meta["reduction"]["order"] == 8
+
+
+def test_equals_linear_bdft_of_analysis_linear(pilot):
+    """Two routes to the same linear BDFT: the named state-space model and
+    analysis.linear.linear_bdft (its own modal split of the same Jacobian)."""
+    from pilotbdft.analysis.bdft import equilibrium
+    from pilotbdft.analysis.linear import linear_bdft
+    pm, pv, sys = pilot
+    eq = pm.equations()
+    x_eq = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)))[0]
+    gain, phase = linear_bdft(eq, x_eq, pv, F)
+    H = freqresp(sys, F)[0, 0]
+    np.testing.assert_allclose(np.abs(H), gain, rtol=1e-6)
+    np.testing.assert_allclose(np.degrees(np.angle(H)), phase, atol=1e-4)
