@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import interrupt
 from .compiled import free_integrator
 
 
@@ -100,30 +101,72 @@ def _remaining(changes, previous, cycles_per_chunk):
     return min(est)
 
 
+class SolverError(RuntimeError):
+    """CVODES failed (error test, convergence, too many steps) in a named phase."""
+
+    def __init__(self, phase, detail, freq=None):
+        self.phase, self.detail, self.freq = phase, detail, freq
+        at = f" at {freq:g} Hz" if freq is not None else ""
+        super().__init__(f"{phase}{at}: {detail}")
+
+
+_CVODES_FLAGS = {"CV_TOO_MUCH_WORK": "the integrator's step limit was exhausted",
+                 "CV_CONV_FAILURE": "the Newton iteration did not converge",
+                 "CV_ERR_FAILURE": "the error test failed repeatedly at the minimum step",
+                 "CV_TOO_CLOSE": "the horizon is too short",
+                 "CV_MEM_FAIL": "out of memory"}
+
+
+def _solver_call(phase, fn, *args, freq=None, **kw):
+    """Call a CasADi function; a CVODES failure becomes a SolverError naming the phase.
+    (An interrupt that CasADi turned into a RuntimeError is raised as KeyboardInterrupt.)"""
+    try:
+        return fn(*args, **kw)
+    except RuntimeError as exc:
+        if interrupt.requested():
+            raise KeyboardInterrupt from None
+        text = str(exc)
+        detail = next((f"{why} ({flag})" for flag, why in _CVODES_FLAGS.items() if flag in text),
+                      text.strip().splitlines()[-1][:200] if text.strip() else "CVODES failed")
+        raise SolverError(phase, detail, freq) from None
+
+
 def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cycles=400,
-                  threads=None, on_done=None, progress=None, min_cycles=None):
-    """Drive every frequency to periodic steady state; returns {freq: SteadyState}."""
+                  threads=None, on_done=None, progress=None, min_cycles=None, batch=None,
+                  check=None):
+    """Drive every frequency to periodic steady state; returns {freq: SteadyState}.
+    At most `batch` frequencies are integrated at once (bounded memory; each frequency's
+    result does not depend on its companions); `check()` runs between chunks."""
+    if not tol > 0:
+        raise ValueError(f"steady-state tolerance must be > 0, got {tol}")
     n, k = ci.points_per_cycle, ci.cycles
     min_cycles = 2 * k if min_cycles is None else min_cycles
-    freqs = [float(f) for f in freqs]
-    state = {f: np.array(x0, float) for f in freqs}
-    used = {f: 0 for f in freqs}
-    previous = {f: None for f in freqs}
-    done = {}
-    pending = list(freqs)
-    while pending:
+    queue = [float(f) for f in freqs]
+    batch = max(1, int(batch or len(queue) or 1))
+    state, used, previous, done = {}, {}, {}, {}
+    pending = []
+    while pending or queue:
+        while queue and len(pending) < batch:
+            f = queue.pop(0)
+            state[f], used[f], previous[f] = np.array(x0, float), 0, None
+            pending.append(f)
+        if check is not None:
+            check()
         F = ci.batch(len(pending), threads)
         X0 = np.column_stack([state[f] for f in pending])
         P = np.repeat(np.asarray(pvec, float)[:, None], len(pending), 1)
         XR = np.repeat(np.asarray(x0, float)[:, None], len(pending), 1)  # deviations from x0
-        out = np.array(F(X0, P, np.array(pending)[None, :],
-                         np.full((1, len(pending)), float(amplitude)), XR))
+        out = np.array(_solver_call("sweep", F, X0, P, np.array(pending)[None, :],
+                                    np.full((1, len(pending)), float(amplitude)), XR,
+                                    freq=pending[0] if len(pending) == 1 else None))
         nxt = []
         for j, f in enumerate(pending):
             traj = out[:, j * n * k:(j + 1) * n * k] if len(pending) > 1 else out
             used[f] += k
             state[f] = traj[:, -1].copy()
             theta = traj[stick_index]
+            if not np.all(np.isfinite(theta)):
+                raise SolverError("sweep", "the response became non-finite (unstable model)", f)
             changes = _cycle_changes(theta, n)
             change = _remaining(changes, previous[f], k)
             previous[f] = changes
@@ -134,6 +177,7 @@ def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cyc
                 done[f] = res
                 if on_done:
                     on_done(res)
+                del state[f]
             else:
                 nxt.append(f)
         if progress is not None:
@@ -142,14 +186,20 @@ def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cyc
     return done
 
 
-def equilibrium(eq, pvec, x0, t_settle=8.0, tol=1e-6, max_rounds=4):
+def equilibrium(eq, pvec, x0, t_settle=8.0, tol=1e-6, max_rounds=4, check=None):
     """Static equilibrium by a free response, in rounds of t_settle seconds, until the
-    largest state rate is below tol (or max_rounds are spent); returns (x, max rate)."""
+    largest state rate is below tol (or max_rounds are spent); returns (x, max rate).
+    `check()` runs between rounds (it may raise to stop)."""
     F = free_integrator(eq, np.array([0.0, t_settle]))
     rate_fn = eq.function()
     x = np.asarray(x0, float)
+    rate = np.inf
     for _ in range(max_rounds):
-        x = np.array(F(x0=x, p=pvec)["xf"]).ravel()
+        if check is not None:
+            check()
+        x = np.array(_solver_call("equilibrium", F, x0=x, p=pvec)["xf"]).ravel()
+        if not np.all(np.isfinite(x)):
+            raise SolverError("equilibrium", "the free response became non-finite (unstable model)")
         rate = float(np.max(np.abs(np.array(rate_fn(0.0, x, np.zeros(eq.u.numel()), pvec)))))
         if rate < tol:
             break

@@ -10,7 +10,7 @@ import numpy as np
 import xarray as xr
 from scipy.optimize import minimize
 
-from .sweep import Setting, SweepRunner, trend_numbers
+from .sweep import Setting, SweepRunner
 
 MEASURED_COLUMNS = ("frequency_hz", "gain_rad_per_mps2", "phase_deg")
 
@@ -82,22 +82,6 @@ def comparison_table(ds, meas: Measured):
              "measured_phase_deg": pm, "model_phase_deg": pp,
              "phase_error_deg": (pp - pm + 180) % 360 - 180}
             for f, gm, gg, pm, pp in zip(meas.frequency_hz, meas.gain, g, meas.phase_deg, ph)]
-
-
-def run_study(runner: SweepRunner, settings, freqs, a0_for, out_dir=None, progress=None):
-    """BDFT for every (kp, alpha); returns one Dataset with a `setting` dimension and a
-    list of trend rows (resonance, peak gain, gain below 1 Hz)."""
-    results, trends = [], []
-    for kp, alpha, kv, amp in settings:
-        s = Setting(kp, kv, alpha, amp, True)
-        ds = runner.run(s, freqs, a0_for(kp, kv, alpha), out_dir, progress)
-        results.append(ds)
-        trends.append({"setting": s.label, "kp": kp, "alpha": alpha, "kv": kv, **trend_numbers(ds)})
-    combined = xr.concat([r.expand_dims(setting=[r.attrs["setting"]]) for r in results],
-                         dim="setting", join="outer", combine_attrs="drop")
-    for key in ("kp", "alpha", "kv"):
-        combined = combined.assign_coords({key: ("setting", [t[key] for t in trends])})
-    return combined, results, trends
 
 
 def identify(runner: SweepRunner, meas: Measured, a0_for, kp_bounds=(0.0, 2.0),

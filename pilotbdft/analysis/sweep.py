@@ -1,11 +1,12 @@
-"""BDFT of a setting (kp, kv, alpha, amplitude, model): activations, equilibrium, sweep.
+"""BDFT of a setting (kp, kv, alpha, amplitude, model): equilibrium, then the sweep.
 
-Results are written as frequencies complete (`bdft.csv` rows and `spectra.csv` rows), so a
-sweep interrupted part way keeps what it did, and rerunning continues where it stopped.
+The sweep writes nothing itself: every finished frequency (its fit row and its spectrum
+together, one *unit*) is handed to `on_unit`, and units already known are passed in as
+`done`; the job layer commits units to the result store and reads them back. A setting
+whose frequencies are all known is not simulated at all.
 """
 from __future__ import annotations
 
-import csv
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,13 +17,27 @@ import xarray as xr
 from .bdft import equilibrium, fit_harmonic, spectrum, steady_states
 from .compiled import cycle_integrator
 
+__all__ = ["Setting", "SweepRunner", "to_dataset", "trend_numbers", "freq_key",
+           "BDFT_COLUMNS", "NUMERICS_REVISION", "sweep_memory_bytes"]
+
+# Bump whenever a change in the numerics (integrator, tolerances' meaning, steady-state
+# test, fit, spectrum) can change a stored number: every stored unit is then recomputed.
+NUMERICS_REVISION = 1
+
 BDFT_COLUMNS = ["setting", "model", "kp", "kv", "alpha", "amplitude_mps2", "frequency_hz",
                 "gain_rad_per_mps2", "phase_deg", "residual_rms_rad", "outside_power_share",
                 "cycles_used", "converged"]
 
 
+def freq_key(f) -> float:
+    """The frequency as units are keyed and deduplicated (Hz, 9 decimals)."""
+    return round(float(f), 9)
+
+
 @dataclass(frozen=True)
 class Setting:
+    """One neuromuscular setting: reflex gains kp, kv, task factor alpha, excitation
+    amplitude (m/s^2), and whether the pilot holds the stick."""
     kp: float = 0.5
     kv: float = 0.0
     alpha: float = 1.0
@@ -31,11 +46,13 @@ class Setting:
 
     @property
     def label(self) -> str:
+        """Human-readable name of the setting."""
         if not self.pilot:
             return "bare stick"
         return f"kp={self.kp:g}, alpha={self.alpha:g}" + (f", kv={self.kv:g}" if self.kv else "")
 
     def check(self):
+        """Raise ValueError for a setting outside the model's domain."""
         for name in ("kp", "kv", "alpha", "amplitude"):
             v = getattr(self, name)
             if not np.isfinite(v):
@@ -46,98 +63,88 @@ class Setting:
             raise ValueError(f"alpha must be > 0, got {self.alpha}")
 
 
-def _read_done(path: Path, label: str) -> dict:
-    done = {}
-    if path.exists():
-        with path.open() as fh:
-            for row in csv.DictReader(fh):
-                if row.get("setting") == label:
-                    done[round(float(row["frequency_hz"]), 9)] = row
-    return done
-
-
-def _append(path: Path, columns, rows):
-    new = not path.exists()
-    with path.open("a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=columns)
-        if new:
-            w.writeheader()
-        w.writerows(rows)
+def sweep_memory_bytes(nx, n_freqs, batch, points_per_cycle=64, cycles=4) -> int:
+    """Estimated peak memory of a sweep: each frequency in a batch holds its chunk of
+    states (nx x points) in the result and about as much in CasADi's map workspace; each
+    finished frequency keeps its spectrum and row."""
+    chunk = nx * points_per_cycle * cycles * 8
+    kept = (points_per_cycle * cycles // 2 + 1 + 16) * 8 + 2000   # spectrum + row + dict
+    return int(min(n_freqs, batch) * 3 * chunk + n_freqs * kept)
 
 
 class SweepRunner:
     """Holds one compiled cycle integrator per model and runs settings through it."""
 
     def __init__(self, pm, points_per_cycle=64, cycles=4, tol=1e-3, max_cycles=400,
-                 rtol=1e-6, atol=1e-8):
+                 rtol=1e-6, atol=1e-8, batch=8):
         # tolerances act on the response scaled by the amplitude (see cycle_integrator):
         # 1e-6 changes the gains by ~1e-6 relative against 1e-7, at half the cost
         self.pm, self.eq = pm, pm.equations()
         self.ci = cycle_integrator(self.eq, cycles=cycles, points_per_cycle=points_per_cycle,
                                    rtol=rtol, atol=atol)
-        self.tol, self.max_cycles = tol, max_cycles
+        self.tol, self.max_cycles, self.batch = tol, max_cycles, batch
+        self.options = dict(points_per_cycle=points_per_cycle, cycles=cycles, tol=tol,
+                            max_cycles=max_cycles, rtol=rtol, atol=atol)
         self.stick_index = self.eq.state_slices[pm.stick_state].start
 
     def param_vector(self, setting: Setting, a0=None):
+        """The model's parameter vector for a setting and activations a0."""
         values = {"alpha": setting.alpha}
         if self.pm.muscles:
             values.update(kp=setting.kp, kv=setting.kv, a0=np.asarray(a0, float))
         return self.eq.param_vector(values)
 
-    def run(self, setting: Setting, freqs, a0=None, out_dir=None, progress=None,
-            model_name="default"):
+    def equilibrium(self, setting: Setting, a0=None, check=None):
+        """Static equilibrium of the setting: (state vector, largest remaining rate)."""
         setting.check()
         pv = self.param_vector(setting, a0)
-        x_start, rate = equilibrium(self.eq, pv, self.eq.state_vector(self.pm.initial_state(0.0)))
-        label = setting.label
-        out_dir = Path(out_dir) if out_dir else None
-        done = _read_done(out_dir / "bdft.csv", label) if out_dir else {}
-        todo = [f for f in freqs if round(float(f), 9) not in done]
+        return equilibrium(self.eq, pv, self.eq.state_vector(self.pm.initial_state(0.0)),
+                           check=check)
+
+    def run(self, setting: Setting, freqs, a0=None, progress=None, model_name="default",
+            done=None, on_unit=None, start=None, check=None) -> xr.Dataset:
+        """BDFT of one setting at every frequency (deduplicated, sorted). `done` maps
+        freq_key -> (row, spectrum) of units already computed; each new unit goes to
+        `on_unit(row, spectrum)` as soon as it is finished. `start` is the equilibrium
+        (x, rate) if known; `check()` is called between chunks (it may raise to stop)."""
+        setting.check()
+        freqs = np.unique([freq_key(f) for f in freqs])
+        rows = {k: r for k, (r, _) in (done or {}).items()}
+        spectra = {k: s for k, (_, s) in (done or {}).items()}
+        todo = [f for f in freqs if f not in rows]
         if progress is not None and len(todo) < len(freqs):
             progress.update(len(freqs) - len(todo))
-
-        def record(ss):
-            h = fit_harmonic(ss.tau, ss.theta, setting.amplitude)
-            row = {"setting": label, "model": model_name, "kp": setting.kp, "kv": setting.kv,
-                   "alpha": setting.alpha, "amplitude_mps2": setting.amplitude,
-                   "frequency_hz": ss.freq, "gain_rad_per_mps2": h.gain, "phase_deg": h.phase_deg,
-                   "residual_rms_rad": h.residual_rms, "outside_power_share": h.outside_share,
-                   "cycles_used": ss.cycles_used, "converged": ss.converged}
-            orders, amp = spectrum(ss.theta, self.ci.cycles)
-            spec = [{"setting": label, "frequency_hz": ss.freq, "order": o,
-                     "response_hz": o * ss.freq, "amplitude_rad": a}
-                    for o, a in zip(orders, amp)]
-            if out_dir:
-                _append(out_dir / "bdft.csv", BDFT_COLUMNS, [row])
-                _append(out_dir / "spectra.csv", list(spec[0]), spec)
-            done[round(ss.freq, 9)] = row
-            spectra[round(ss.freq, 9)] = amp
-
-        spectra = {}
-        if out_dir:
-            out_dir.mkdir(parents=True, exist_ok=True)
-            for r in _read_spectra(out_dir / "spectra.csv", label):
-                spectra[r[0]] = r[1]
+        rate = np.nan if start is None else start[1]
         if todo:
+            x_start, rate = start if start is not None else self.equilibrium(setting, a0, check)
+            pv = self.param_vector(setting, a0)
+
+            def record(ss):
+                row, amp = self.unit(setting, ss, model_name)
+                rows[freq_key(ss.freq)], spectra[freq_key(ss.freq)] = row, amp
+                if on_unit is not None:
+                    on_unit(row, amp)
             steady_states(self.ci, x_start, pv, todo, setting.amplitude, self.stick_index,
-                          self.tol, self.max_cycles, on_done=record, progress=progress)
-        return to_dataset(setting, freqs, done, spectra, self.ci.cycles, rate)
+                          self.tol, self.max_cycles, on_done=record, progress=progress,
+                          batch=self.batch, check=check)
+        return to_dataset(setting, freqs, rows, spectra, self.ci.cycles, rate)
 
-
-def _read_spectra(path: Path, label: str):
-    if not path.exists():
-        return []
-    acc = {}
-    with path.open() as fh:
-        for row in csv.DictReader(fh):
-            if row["setting"] == label:
-                acc.setdefault(round(float(row["frequency_hz"]), 9), []).append(float(row["amplitude_rad"]))
-    return [(k, np.array(v)) for k, v in acc.items()]
+    def unit(self, setting, ss, model_name="default"):
+        """The fit row and the spectrum of one steady state."""
+        h = fit_harmonic(ss.tau, ss.theta, setting.amplitude)
+        row = {"setting": setting.label, "model": model_name, "kp": setting.kp,
+               "kv": setting.kv, "alpha": setting.alpha, "amplitude_mps2": setting.amplitude,
+               "frequency_hz": ss.freq, "gain_rad_per_mps2": h.gain, "phase_deg": h.phase_deg,
+               "residual_rms_rad": h.residual_rms, "outside_power_share": h.outside_share,
+               "cycles_used": ss.cycles_used, "converged": bool(ss.converged)}
+        return row, spectrum(ss.theta, self.ci.cycles)[1]
 
 
 def to_dataset(setting, freqs, rows, spectra, cycles, eq_rate=np.nan) -> xr.Dataset:
+    """One setting's BDFT as a Dataset over frequency (and harmonic order for the
+    spectrum); rows and spectra are keyed by freq_key."""
     freqs = np.sort(np.asarray(freqs, float))
-    keys = [round(float(f), 9) for f in freqs]
+    keys = [freq_key(f) for f in freqs]
     get = lambda col, typ=float: np.array([typ(rows[k][col]) if k in rows else np.nan for k in keys])
     conv = np.array([str(rows[k]["converged"]) in ("True", "1", "true") if k in rows else False
                      for k in keys])
@@ -177,4 +184,5 @@ def trend_numbers(ds: xr.Dataset) -> dict:
 
 
 def save_json(path, obj):
+    """Write obj as indented JSON (numpy floats as floats)."""
     Path(path).write_text(json.dumps(obj, indent=2, default=float))

@@ -1,0 +1,25 @@
+"""User-level jobs: each owns its settings, caching and outputs, writes through the
+result store (io.store) and returns xarray data. The CLI and notebooks call these.
+
+Names are imported on first use (the table below), so adding a job is one line here and
+importing the package stays cheap.
+"""
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "run_bdft": "bdft", "sweep_setting": "bdft", "DEFAULT_SETTINGS": "bdft",
+    "run_study": "study",
+    "activations": "activations", "cached_activations": "activations", "parse_a0": "activations",
+    "JobError": "_base", "open_store": "_base", "output_dir": "_base", "atomic_path": "_base",
+    "model_identity": "_base", "check_memory": "_base",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

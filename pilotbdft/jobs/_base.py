@@ -1,0 +1,121 @@
+"""Plumbing every job shares: the output folder, its result store, atomic exports, the
+model's identity for unit keys, the memory budget, and a no-op progress bar."""
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+
+from ..io.store import STORE_NAME, Store, file_digest, inputs_hash
+
+__all__ = ["JobError", "output_dir", "open_store", "atomic_path", "atomic_text",
+           "model_identity", "check_memory", "memory_budget", "no_progress", "GiB"]
+
+GiB = 1 << 30
+
+
+class JobError(ValueError):
+    """A job cannot run as asked (bad input, unusable folder, beyond the memory budget):
+    the message is one line for the user."""
+
+
+def output_dir(path, option="--out") -> Path:
+    """The output folder, created if needed; refused (before any work) if it is a file
+    or not writable."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise JobError(f"{option} {path}: is a file, not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".write-test-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise JobError(f"{option} {path}: cannot write there ({exc.strerror or exc})") from None
+    return path
+
+
+def open_store(folder, option="--out") -> Store:
+    """The result store of a folder (a file path ending in .sqlite is used as it is)."""
+    folder = Path(folder)
+    if folder.suffix == ".sqlite":
+        output_dir(folder.parent, option)
+        return Store(folder)
+    return Store(output_dir(folder, option) / STORE_NAME)
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary name next to `path`; on success it is renamed to `path`, on any
+    error or interrupt it is removed: readers see the old file or the new, never half."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_text(path, text: str):
+    """Write text to path atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
+def model_identity(pm) -> str:
+    """Hash of everything about a built model that can change a number: the data file's
+    bytes, the resolved values (overrides, deltoid), the build options, pilot or bare."""
+    params = pm.params
+    values = {k: v for k, v in params.to_dict().items() if k not in ("path",)}
+    path = getattr(params, "path", None)
+    digest = file_digest(path) if path and Path(path).is_file() else None
+    return inputs_hash(file=digest, values=values, options=pm.options,
+                       pilot=bool(getattr(pm, "with_pilot", True)),
+                       soft_pivot=bool(getattr(pm, "soft_pivot", True)))
+
+
+def memory_budget() -> int:
+    """Bytes a job may use: PILOTBDFT_MEMORY_GB if set, else half the physical memory,
+    at most 4 GiB (the machine is shared)."""
+    env = os.environ.get("PILOTBDFT_MEMORY_GB")
+    if env:
+        return int(float(env) * GiB)
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        total = 8 * GiB
+    return int(min(4 * GiB, total / 2))
+
+
+def check_memory(estimate: int, what: str, hint: str):
+    """Refuse work whose estimated memory exceeds the budget, before it starts."""
+    budget = memory_budget()
+    if estimate > budget:
+        raise JobError(f"{what} would need about {estimate / GiB:.1f} GiB, beyond the "
+                       f"{budget / GiB:.1f} GiB budget (PILOTBDFT_MEMORY_GB); {hint}")
+
+
+class _NoBar:
+    def update(self, n=1):
+        pass
+
+    def set_postfix(self, **kw):
+        pass
+
+    def close(self):
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def no_progress(total=None, desc="", unit=""):
+    """A progress-bar factory that shows nothing (the default for library calls)."""
+    return _NoBar()

@@ -1,0 +1,138 @@
+"""Muscle activations a0 for a setting, by one of three policies:
+
+* fixed: one value for every muscle, or one per muscle (a comma list);
+* file: a JSON or CSV file; muscle names in it are matched to the model's, not taken by
+  row position (a CSV needs a `muscle` column; JSON may be a list, {"a0": [...],
+  "labels": [...]} as `optimize` writes, or {muscle: value});
+* optimised: eq. (59) minimised by the optimiser, committed to the result store under a
+  hash of the model, the setting, the method and the optimiser's revision.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..analysis import interrupt
+from ..analysis.sweep import NUMERICS_REVISION
+from ..io.store import inputs_hash
+from ._base import JobError, model_identity, no_progress
+
+__all__ = ["parse_a0", "read_a0_file", "activations", "cached_activations"]
+
+
+def _checked(vals, labels, origin):
+    n = len(labels)
+    vals = [float(v) for v in vals]
+    if len(vals) == 1 and n > 1:
+        vals = vals * n
+    if len(vals) != n:
+        raise JobError(f"{origin}: need {n} activations (or one for all), got {len(vals)}")
+    bad = [v for v in vals if not (np.isfinite(v) and 0 <= v <= 1)]
+    if bad:
+        raise JobError(f"{origin}: activations must lie in [0, 1], got {bad[0]:g}")
+    return np.asarray(vals, float)
+
+
+def _by_name(pairs, labels, origin):
+    given = dict(pairs)
+    unknown = [k for k in given if k not in labels]
+    missing = [k for k in labels if k not in given]
+    if unknown or missing:
+        parts = ([f"unknown muscle(s) {', '.join(unknown[:4])}"] if unknown else []) + \
+                ([f"missing {', '.join(missing[:4])}"] if missing else [])
+        raise JobError(f"{origin}: {'; '.join(parts)} (the model's muscles: {', '.join(labels)})")
+    return [given[k] for k in labels]
+
+
+def read_a0_file(path, labels) -> np.ndarray:
+    """Activations from a JSON or CSV file, checked against the model's muscle labels."""
+    path, origin = Path(path), f"--a0 {path}"
+    if path.is_dir():
+        raise JobError(f"{origin}: is a folder, expected a JSON or CSV file")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise JobError(f"{origin}: not a UTF-8 text file") from None
+    except OSError as exc:
+        raise JobError(f"{origin}: cannot read ({exc.strerror or exc})") from None
+    try:
+        if path.suffix.lower() == ".json":
+            data = json.loads(text)
+            if isinstance(data, dict) and "a0" in data:
+                vals = data["a0"]
+                if data.get("labels") is not None:
+                    vals = _by_name(zip(data["labels"], vals), labels, origin)
+            elif isinstance(data, dict):
+                vals = _by_name(data.items(), labels, origin)
+            else:
+                vals = data
+            if not isinstance(vals, list):
+                raise TypeError("expected a list of numbers")
+        else:
+            rows = list(csv.DictReader(io.StringIO(text)))
+            cols = set(rows[0]) if rows else set()
+            if "a0" not in cols or "muscle" not in cols:
+                raise JobError(f"{origin}: a CSV needs columns 'muscle' and 'a0' "
+                               f"(has {', '.join(sorted(c for c in cols if c)) or 'none'})")
+            vals = _by_name(((r["muscle"].strip(), r["a0"]) for r in rows), labels, origin)
+        return _checked(vals, labels, origin)
+    except (ValueError, TypeError, KeyError, json.JSONDecodeError) as exc:
+        if isinstance(exc, JobError):
+            raise
+        raise JobError(f"{origin}: cannot read activations ({exc})") from None
+
+
+def parse_a0(spec, labels):
+    """a0 from a value, a comma list or a file path; None for no spec (optimise)."""
+    if spec is None or (isinstance(spec, str) and not spec.strip()):
+        return None
+    if not isinstance(spec, str):
+        return _checked(np.atleast_1d(spec), labels, "a0")
+    if Path(spec).exists():
+        return read_a0_file(spec, labels)
+    try:
+        vals = [float(v) for v in spec.split(",") if v.strip()]
+    except ValueError:
+        raise JobError(f"--a0 {spec}: no such file, and not a number or a comma list") from None
+    return _checked(vals, labels, "--a0")
+
+
+def _key(pm, settings):
+    from ..analysis.optimize import OPTIMIZER_REVISION
+    return inputs_hash(kind="a0", model=model_identity(pm), settings=settings,
+                       optimizer=OPTIMIZER_REVISION, numerics=NUMERICS_REVISION)
+
+
+def cached_activations(pm, store, progress=no_progress, **settings):
+    """Optimised a0 for a setting (optimize_activations keywords), from the store when
+    already computed; committed to it otherwise. Ctrl-C is honoured between evaluations."""
+    from ..analysis.optimize import OptimResult, optimize_activations
+    key = _key(pm, settings)
+    hit = store.get(key)
+    if hit is not None:
+        return OptimResult(**hit.record)
+    desc = f"a0 kp={settings.get('kp', 0):g} alpha={settings.get('alpha', 1):g}"
+    with progress(None, desc, "eval") as bar:
+        def on_eval(i, J):
+            interrupt.check()
+            bar.update(1)
+            bar.set_postfix(J=f"{J:.4g}")
+        res = optimize_activations(pm, callback=on_eval, **settings)
+    if not np.all(np.isfinite(res.a0)) or not np.isfinite(res.J):
+        raise JobError(f"the optimiser found no finite activations for {desc[3:]} (J = {res.J})")
+    store.put(key, dataclasses.asdict(res), kind="a0")
+    return res
+
+
+def activations(pm, spec, store, kp, kv, alpha, method="gradient", progress=no_progress):
+    """(a0, OptimResult or None) by the policy of `spec` (see the module docstring)."""
+    fixed = parse_a0(spec, pm.muscle_labels)
+    if fixed is not None:
+        return fixed, None
+    res = cached_activations(pm, store, progress, kp=kp, kv=kv, alpha=alpha, method=method)
+    return np.asarray(res.a0, float), res

@@ -1,0 +1,168 @@
+"""The BDFT job: for every setting, activations, equilibrium and the frequency sweep,
+each finished unit committed to the output folder's result store; then the exports
+(bdft.csv, spectra.csv, bdft.nc, summary.json, bdft.png, spectrogram.png), each written to a
+temporary name and renamed.
+
+A unit (the equilibrium of a setting, or one frequency of one setting: fit row and spectrum
+together) is keyed by a hash of everything that determines it: the model (data file bytes,
+resolved values, build options), the setting (kp, kv, alpha, amplitude, pilot), a0, the
+frequency, the sweep options (tolerances, cycles, grid) and NUMERICS_REVISION. A rerun with
+the same inputs reuses every unit; any change recomputes exactly the units it touches.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+
+import numpy as np
+import xarray as xr
+
+from ..analysis import interrupt
+from ..analysis.sweep import (BDFT_COLUMNS, NUMERICS_REVISION, Setting, SweepRunner, freq_key,
+                              sweep_memory_bytes, trend_numbers)
+from ..io.store import inputs_hash
+from ._base import atomic_path, atomic_text, check_memory, model_identity, no_progress, open_store
+from .activations import activations
+
+__all__ = ["run_bdft", "sweep_setting", "check_sweep_memory", "export_tables", "export_netcdf",
+           "DEFAULT_SETTINGS"]
+
+DEFAULT_SETTINGS = ((0.5, 1.0), (1.25, 5.0))   # the chapter's (kp, alpha) pairs of Fig. 3-17
+
+
+def _unit_key(ident, setting, a0, runner, freq=None, kind="bdft"):
+    return inputs_hash(kind=kind, model=ident, setting=dataclasses.asdict(setting),
+                       a0=None if a0 is None else np.asarray(a0, float),
+                       sweep=runner.options if kind == "bdft" else None,
+                       freq=freq, numerics=NUMERICS_REVISION)
+
+
+def sweep_setting(runner, store, setting, freqs, a0=None, progress=no_progress,
+                  model_name="default"):
+    """One setting's BDFT through the store: stored units are reused, new ones committed
+    one by one as they finish (a crash loses at most the units in progress)."""
+    ident = model_identity(runner.pm)
+    freqs = np.unique([freq_key(f) for f in freqs])
+    keys = {f: _unit_key(ident, setting, a0, runner, f) for f in freqs}
+    done = {}
+    for f, k in keys.items():
+        hit = store.get(k)
+        if hit is not None:
+            row = {**hit.record, "setting": setting.label, "model": model_name}
+            done[f] = (row, hit.arrays["spectrum"])
+    start = None
+    if len(done) < len(freqs):
+        ekey = _unit_key(ident, setting, a0, runner, kind="equilibrium")
+        hit = store.get(ekey)
+        if hit is None:
+            x, rate = runner.equilibrium(setting, a0, check=interrupt.check)
+            store.put(ekey, {"max_rate": rate}, {"x": x}, kind="equilibrium")
+        else:
+            x, rate = hit.arrays["x"], hit.record["max_rate"]
+        start = (x, rate)
+    else:
+        hit = store.get(_unit_key(ident, setting, a0, runner, kind="equilibrium"))
+        start = (None, hit.record["max_rate"]) if hit is not None else None
+
+    def commit(row, amp):
+        store.put(keys[freq_key(row["frequency_hz"])], row, {"spectrum": amp}, kind="bdft")
+
+    with progress(len(freqs), setting.label, "freq") as bar:
+        return runner.run(setting, freqs, a0, bar, model_name, done=done, on_unit=commit,
+                          start=start, check=interrupt.check)
+
+
+def check_sweep_memory(runner, n_settings, n_freqs):
+    """Refuse a sweep whose estimated memory is beyond the budget (before any work): one
+    setting's sweep in flight, plus every setting's results held three times (datasets,
+    their combination, the netCDF encoding)."""
+    o = runner.options
+    held = n_settings * n_freqs * (o["points_per_cycle"] * o["cycles"] // 2 + 9) * 8 * 3
+    check_memory(sweep_memory_bytes(runner.eq.nx, n_freqs, runner.batch, o["points_per_cycle"],
+                                    o["cycles"]) + held,
+                 f"{n_settings} setting(s) x {n_freqs} frequencies",
+                 "ask for fewer frequencies or split the band over several runs")
+
+
+def export_tables(results, folder):
+    """bdft.csv (one row per setting and frequency) and spectra.csv (one row per setting,
+    frequency and harmonic order), streamed row by row, each renamed into place."""
+    with atomic_path(folder / "bdft.csv") as tmp, tmp.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(BDFT_COLUMNS)
+        for ds in results:
+            a = ds.attrs
+            for i, f in enumerate(ds["frequency"].values):
+                if not np.isfinite(ds["gain"].values[i]):
+                    continue
+                w.writerow([a["setting"], a.get("model", ""), a["kp"], a["kv"], a["alpha"],
+                            a["amplitude_mps2"], repr(float(f))] +
+                           [repr(float(ds[v].values[i])) for v in
+                            ("gain", "phase", "residual_rms", "outside_power_share")] +
+                           [int(ds["cycles_used"].values[i]), bool(ds["converged"].values[i])])
+    with atomic_path(folder / "spectra.csv") as tmp, tmp.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["setting", "frequency_hz", "order", "response_hz", "amplitude_rad"])
+        for ds in results:
+            orders = ds["order"].values
+            for i, f in enumerate(ds["frequency"].values):
+                for o, amp in zip(orders, ds["spectrum"].values[i]):
+                    if np.isfinite(amp):
+                        w.writerow([ds.attrs["setting"], repr(float(f)), repr(float(o)),
+                                    repr(float(o * f)), repr(float(amp))])
+
+
+def export_netcdf(results, path, attrs=None):
+    """The datasets combined over `setting` as CF netCDF (io.netcdf), renamed into place."""
+    from ..io.netcdf import combine_settings, write_netcdf
+    combined = combine_settings(results)
+    write_netcdf(combined, path, attrs)
+    return combined
+
+
+def _plot(fn, path, *args, **kw):
+    with atomic_path(path) as tmp:
+        fn(*args, tmp, **kw)
+
+
+def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=None,
+             params=None, reflex_input="stretch", tol=1e-3, method="gradient", bare=True,
+             cache=None, model_name="default", progress=no_progress) -> xr.Dataset:
+    """Lateral BDFT for every (kp, alpha) in `settings` (and the bare stick), resumable
+    through the result store in `out`. a0: None (optimise, cached in the store of `cache`
+    or `out`), a value, a list, or a file. Returns the settings combined (netCDF layout)."""
+    from ..analysis.plots import bode, spectrogram
+    from ..pilot.assembly import build_pilot_model
+    from ..pilot.params import load_pilot
+    params = params if params is not None else load_pilot()
+    pm = build_pilot_model(params, reflex_input=reflex_input)
+    runner = SweepRunner(pm, tol=tol)
+    freqs = np.unique([freq_key(f) for f in freqs])
+    check_sweep_memory(runner, len(settings) + bare, len(freqs))
+    store = open_store(out)
+    a0_store = open_store(cache, "--cache") if cache else store
+    results, summary = [], []
+    for kp, alpha in settings:
+        a, opt = activations(pm, a0, a0_store, kp, kv, alpha, method, progress)
+        s = Setting(kp, kv, alpha, amplitude, True)
+        ds = sweep_setting(runner, store, s, freqs, a, progress, model_name)
+        ds.attrs["model"] = model_name
+        results.append(ds)
+        summary.append({"setting": s.label, **trend_numbers(ds), "a0": a.tolist(),
+                        "J": opt.J if opt else None, "a0_source": "optimised" if opt else "given"})
+    if bare:
+        bare_runner = SweepRunner(build_pilot_model(params, with_pilot=False), tol=tol)
+        ds = sweep_setting(bare_runner, store, Setting(0.0, 0.0, 1.0, amplitude, False), freqs,
+                           None, progress, model_name)
+        ds.attrs["model"] = model_name
+        results.append(ds)
+        summary.append({"setting": ds.attrs["setting"], **trend_numbers(ds)})
+    export_tables(results, store.path.parent)
+    folder = store.path.parent
+    combined = export_netcdf(results, folder / "bdft.nc", {"model": model_name})
+    atomic_text(folder / "summary.json", json.dumps(summary, indent=2, default=float))
+    _plot(bode, folder / "bdft.png", results)
+    _plot(spectrogram, folder / "spectrogram.png", [r for r in results if int(r.attrs["pilot"])])
+    combined.attrs["summary"] = json.dumps(summary, default=float)
+    return combined
