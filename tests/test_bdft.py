@@ -4,7 +4,6 @@ second-order response of the bare stick, steady-state detection, frequency parsi
 sweep resumption."""
 from __future__ import annotations
 
-import csv
 
 import casadi as ca
 import numpy as np
@@ -290,7 +289,9 @@ def test_light_damping_resonance_gain_within_half_percent():
 # ----------------------------------------------------------------------------- resume
 
 
-def test_sweep_resumes_from_csv(tmp_path, monkeypatch):
+def test_sweep_resumes_from_units(monkeypatch):
+    """Units handed back through `done` are not recomputed; the units reported through
+    `on_unit` are exactly those the dataset holds (bit for bit)."""
     pm = build_pilot_model(with_pilot=False)
     runner = SweepRunner(pm)
     asked = []
@@ -302,19 +303,16 @@ def test_sweep_resumes_from_csv(tmp_path, monkeypatch):
 
     monkeypatch.setattr(sweep_mod, "steady_states", counting)
     s = Setting(pilot=False, amplitude=0.5)
-    first = runner.run(s, [1.0, 2.0, 4.0], out_dir=tmp_path)
-    second = runner.run(s, [1.0, 2.0, 4.0, 3.0], out_dir=tmp_path)
+    units = {}
+    first = runner.run(s, [1.0, 2.0, 4.0, 2.0], on_unit=lambda r, a: units.update({r["frequency_hz"]: (r, a)}))
+    assert sorted(units) == [1.0, 2.0, 4.0]          # the repeated 2 Hz is computed once
+    second = runner.run(s, [1.0, 2.0, 4.0, 3.0], done=units)
     assert asked == [[1.0, 2.0, 4.0], [3.0]]
-    with (tmp_path / "bdft.csv").open() as fh:
-        rows = list(csv.DictReader(fh))
-    assert sorted(float(r["frequency_hz"]) for r in rows) == [1.0, 2.0, 3.0, 4.0]
     assert list(second["frequency"].values) == [1.0, 2.0, 3.0, 4.0]
     assert np.all(np.isfinite(second["gain"].values))
-    # the three reused results are the first run's, spectra included
     old = second.sel(frequency=[1.0, 2.0, 4.0])
-    assert np.allclose(old["gain"].values, first["gain"].values, rtol=1e-12)
-    assert np.allclose(old["phase"].values, first["phase"].values, rtol=1e-12)
-    assert np.allclose(old["spectrum"].values, first["spectrum"].values, rtol=1e-12)
-    # a third run with nothing new computes nothing
-    runner.run(s, [4.0, 1.0], out_dir=tmp_path)
+    for v in ("gain", "phase", "spectrum"):
+        assert old[v].values.tobytes() == first[v].values.tobytes()
+    # nothing new: nothing computed (not even the equilibrium)
+    runner.run(s, [4.0, 1.0], done=units)
     assert len(asked) == 2

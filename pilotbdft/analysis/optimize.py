@@ -15,13 +15,11 @@ Two methods:
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import os
 import sys
 import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -194,24 +192,3 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
 
 
 OPTIMIZER_REVISION = 2  # bump when the optimiser's defaults change: invalidates caches
-
-
-def cache_key(pm, **settings) -> str:
-    from .. import __version__
-    blob = json.dumps({"model": pm.params.to_dict(), "options": pm.options,
-                       "settings": settings, "version": __version__,
-                       "optimizer": OPTIMIZER_REVISION}, sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
-
-
-def cached_activations(pm, cache_dir, progress=None, **settings) -> OptimResult:
-    """Optimised a0 for a setting, from `cache_dir` when already computed."""
-    key = cache_key(pm, **settings)
-    path = Path(cache_dir) / f"a0_{key}.json"
-    if path.exists():
-        data = json.loads(path.read_text())
-        return OptimResult(**data)
-    res = optimize_activations(pm, callback=progress, **settings)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(res.to_json())
-    return res

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from . import plots
-from .optimize import cached_activations
+from .optimize import optimize_activations
 from .sweep import Setting, SweepRunner, trend_numbers
 
 GRID_KP = (0.0, 0.5, 1.25)
@@ -25,28 +25,32 @@ def _low_harmonics(ds, fmax=1.0):
     return float(np.mean(low)) if low.size else float("nan")
 
 
-def reproduce(pm, bare_pm, out, freqs, log=print, progress_factory=None):
+def reproduce(pm, bare_pm, out, freqs, log=print, progress_factory=None, activations=None,
+              sweep=None):
+    """Figures and report.md for the chapter's claims. `activations(kp, alpha)` (an
+    OptimResult) and `sweep(runner, setting, a0, bar)` (a Dataset) default to computing
+    afresh; the reproduce job passes versions backed by the result store."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cache = out / "cache"
+    activations = activations or (lambda kp, alpha: optimize_activations(
+        pm, "gradient", kp=kp, kv=0.0, alpha=alpha))
+    sweep = sweep or (lambda runner, s, a0, bar: runner.run(s, freqs, a0, bar))
     plots.muscle_curves(out / "fig3-10_muscle_curves.png")
     opts = {}
     for kp in GRID_KP:
         for alpha in GRID_ALPHA:
             log(f"activations for kp={kp:g}, alpha={alpha:g} ...")
-            opts[(kp, alpha)] = cached_activations(pm, cache, kp=kp, kv=0.0, alpha=alpha,
-                                                   method="gradient")
+            opts[(kp, alpha)] = activations(kp, alpha)
     plots.activation_bars([opts[k] for k in sorted(opts)], out / "fig3-16_activations.png")
     runner = SweepRunner(pm)
     res = {}
     for kp, alpha in BDFT_SETTINGS:
         log(f"BDFT for kp={kp:g}, alpha={alpha:g} ...")
         bar = progress_factory(len(freqs), f"kp={kp:g} alpha={alpha:g}") if progress_factory else None
-        res[(kp, alpha)] = runner.run(Setting(kp, 0.0, alpha), freqs, opts[(kp, alpha)].a0,
-                                      out / "bdft", bar)
+        res[(kp, alpha)] = sweep(runner, Setting(kp, 0.0, alpha), opts[(kp, alpha)].a0, bar)
         if bar:
             bar.close()
-    bare = SweepRunner(bare_pm).run(Setting(0, 0, 1, 1.0, False), freqs, None, out / "bdft")
+    bare = sweep(SweepRunner(bare_pm), Setting(0, 0, 1, 1.0, False), None, None)
     a, b = res[(0.5, 1.0)], res[(1.25, 5.0)]
     plots.bode([a, b], out / "fig3-17_bdft.png")
     plots.bode([a, b, bare], out / "fig3-18_with_without_pilot.png",

@@ -32,20 +32,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    """Run the command line; returns the exit code."""
+    """Run the command line; returns the exit code (0 done, 2 user error or solver
+    failure, 130 interrupted, 1 internal error with the trace saved to a file)."""
+    from ..analysis import interrupt
+    from ._common import report_failure, report_interrupt
     args = build_parser().parse_args(argv)
     try:
-        return args.fn(args)
-    except UserError as exc:
-        print(f"pilotbdft: error: {exc}", file=sys.stderr)
-        return 2
+        with interrupt.handling():
+            return args.fn(args)
+    except KeyboardInterrupt:
+        return report_interrupt(args)
     except BrokenPipeError:  # output piped into `head` and closed: not an error of ours
         sys.stderr.close()
         return 0
-    except KeyboardInterrupt:
-        print("pilotbdft: interrupted; finished frequencies are kept, rerun to continue",
-              file=sys.stderr)
-        return 130
+    except Exception as exc:
+        return report_failure(exc, args)
 
 
 if __name__ == "__main__":

@@ -1,21 +1,63 @@
-"""Shared pieces of the command line: the user-error type, option helpers, loaders."""
+"""Shared pieces of the command line: the user-error type, option checks with stated
+ranges, loaders, progress bars, and the one-line reports of failures."""
 from __future__ import annotations
 
-import json
+import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 __all__ = ["UserError", "floats", "load_params", "freqs_of", "progress", "a0_for",
-           "write_netcdf", "model_opt", "runner_and_a0", "DEFAULT_SETTINGS"]
+           "write_netcdf", "model_opt", "runner_and_a0", "DEFAULT_SETTINGS", "RANGES",
+           "checked", "checked_list", "out_folder", "out_file", "solver_message",
+           "POSTURE_RANGES", "report_failure", "report_interrupt"]
 
 DEFAULT_SETTINGS = [(0.5, 1.0), (1.25, 5.0)]   # the chapter's (kp, alpha) pairs of Fig. 3-17
+
+# option -> (low, high, low open?, why the bounds); every number a user gives is checked
+RANGES = {
+    "kp": (0.0, 20.0, False, "reflex gain on stretch (eq. 57): the chapter's tasks use 0-1.25; "
+                             "beyond 20 the reflex loop is too stiff to integrate"),
+    "kv": (0.0, 20.0, False, "reflex gain on lengthening speed (eq. 57), as kp"),
+    "alpha": (0.0, 100.0, True, "factor on joint stiffness and damping: the chapter uses 1-5"),
+    "amplitude": (0.0, 100.0, True, "lateral acceleration, m/s^2 (100 m/s^2 is about 10 g)"),
+    "tol": (1e-6, 0.5, False, "steady-state tolerance: below 1e-6 the integrator's own "
+                              "relative error (1e-6) cannot meet it"),
+    "duration": (0.0, 1e9, True, "simulated time, s; long runs are also held to the memory "
+                                 "budget"),
+    "horizon": (0.0, 60.0, True, "free-response horizon T of eq. (59), s: the chapter's "
+                                 "optimiser uses a few seconds"),
+    "starts": (1, 50, False, "optimiser starts"),
+    "max_cycles": (8, 20000, False, "excitation cycles per frequency before giving up on a "
+                                    "steady state (the first 8 are never analysed)"),
+    "stick_angle0": (-0.5, 0.5, False, "initial stick angle, rad (about +-29 deg)"),
+    "accel_amplitude": (0.0, 100.0, False, "lateral acceleration, m/s^2"),
+    "accel_freq": (0.0, 100.0, True, "excitation frequency, Hz"),
+}
+
+# posture angle -> (low deg, high deg): MoBL-ARMS 4.1 coordinate ranges (shoulder_elv
+# 0-180, shoulder_rot -90-120, elbow_flexion 0-130 deg; reference/opensim/MOBL_ARMS_41.osim)
+POSTURE_RANGES = {"shoulder_flexion": (-180.0, 180.0), "shoulder_adduction": (-180.0, 180.0),
+                  "humeral_internal_rotation": (-90.0, 120.0), "elbow_flexion": (0.0, 130.0)}
 
 
 class UserError(Exception):
     """A mistake in the user's input: reported as one line, exit code 2."""
+
+
+def checked(value, name, option=None):
+    """value if it is a finite number within RANGES[name], else a one-line UserError."""
+    lo, hi, lo_open, why = RANGES[name]
+    opt = option or "--" + name.replace("_", "-")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise UserError(f"{opt}: expected a number, got '{value}'") from None
+    if not math.isfinite(v) or v > hi or v < lo or (lo_open and v == lo):
+        bracket = "(" if lo_open else "["
+        raise UserError(f"{opt} {value}: must lie in {bracket}{lo:g}, {hi:g}] ({why})")
+    return type(lo)(v) if isinstance(lo, int) else v
 
 
 def floats(text, name):
@@ -29,17 +71,61 @@ def floats(text, name):
     return vals
 
 
+def checked_list(text, name):
+    """A comma list of numbers, each within RANGES[name]."""
+    return [checked(v, name) for v in floats(text, name)]
+
+
+def out_folder(path, option="--out") -> Path:
+    """The output folder, refused at once (not after minutes of work) if unusable."""
+    from ..jobs._base import JobError, output_dir
+    try:
+        return output_dir(path, option)
+    except JobError as exc:
+        raise UserError(str(exc)) from None
+
+
+def out_file(path, option="--out", suffixes=None) -> Path:
+    """An output file path: not a folder, a known suffix, a writable parent folder."""
+    path = Path(path)
+    if path.is_dir():
+        raise UserError(f"{option} {path}: is a folder; give a file name")
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise UserError(f"{option} {path}: unsupported file type '{path.suffix}' "
+                        f"(use {', '.join(suffixes)})")
+    out_folder(path.parent if str(path.parent) else ".", option)
+    return path
+
+
+def _check_posture(params):
+    angles = getattr(getattr(params, "posture", None), "angles", None) or {}
+    for name, (lo, hi) in POSTURE_RANGES.items():
+        if name in angles:
+            deg = math.degrees(float(angles[name]))
+            if not lo <= deg <= hi:
+                raise UserError(f"model file {params.path}: posture.{name} = {deg:g} deg lies "
+                                f"outside the anatomical range {lo:g} to {hi:g} deg (MoBL-ARMS "
+                                "4.1 coordinate ranges)")
+
+
 def load_params(args):
     """The pilot data of --model (default: the bundled pilot), with --with-deltoid applied."""
-    from ..pilot.params import PilotDataError, load_pilot
+    from ..pilot.params import PilotDataError
+    model = getattr(args, "model", None)
+    if model is not None and Path(model).is_dir():
+        raise UserError(f"--model {model}: is a folder, expected a pilot data file (TOML)")
     try:
-        params = load_pilot(getattr(args, "model", None))
+        from ..io import load_model
+        params = load_model(model)
         if getattr(args, "with_deltoid", False):
             params = params.with_changes({"muscles": {k: {"enabled": True}
                                                       for k in ("DELT1", "DELT2", "DELT3")}})
-        return params
-    except (PilotDataError, FileNotFoundError, OSError) as exc:
-        raise UserError(f"model file: {exc}") from None
+    except UnicodeDecodeError:
+        raise UserError(f"--model {model}: not a UTF-8 text file") from None
+    except (PilotDataError, FileNotFoundError, OSError, ValueError) as exc:
+        raise UserError(f"model file {model or 'default'}: {exc}") from None
+    _check_posture(params)
+    return params
 
 
 def freqs_of(args):
@@ -51,62 +137,31 @@ def freqs_of(args):
         raise UserError(f"--freqs: {exc}") from None
 
 
-def progress(total, desc):
+def progress(total, desc, unit="freq"):
     """A progress bar on stderr (hidden when not a terminal and trivially short)."""
     from tqdm import tqdm
-    return tqdm(total=total, desc=desc, unit="freq", leave=True, file=sys.stderr,
-                disable=not sys.stderr.isatty() and total < 2)
+    return tqdm(total=total, desc=desc, unit=unit, leave=True, file=sys.stderr,
+                disable=not sys.stderr.isatty() and (total or 0) < 2 and total is not None)
 
 
 def a0_for(pm, args, kp, kv, alpha, out):
-    """Activations a0 from --a0 (value or JSON/CSV file) or the optimiser, cached by setting."""
-    from ..analysis.optimize import cached_activations
-    n = len(pm.muscles)
-    if getattr(args, "a0", None):
-        spec = args.a0
-        path = Path(spec)
-        if path.exists():
-            try:
-                if path.suffix == ".json":
-                    data = json.loads(path.read_text())
-                    vals = [float(v) for v in (data["a0"] if isinstance(data, dict) else data)]
-                else:
-                    vals = [float(line.split(",")[-1]) for line in path.read_text().splitlines()[1:] if line.strip()]
-            except (ValueError, KeyError, TypeError, json.JSONDecodeError) as exc:
-                raise UserError(f"--a0 {spec}: cannot read activations ({exc})") from None
-        else:
-            vals = floats(spec, "a0")
-            vals = vals * n if len(vals) == 1 else vals
-        if len(vals) != n:
-            raise UserError(f"--a0: need {n} activations (or one for all), got {len(vals)}")
-        bad = [v for v in vals if not 0 <= v <= 1]
-        if bad:
-            raise UserError(f"--a0: activations must lie in [0, 1], got {bad[0]:g}")
-        return np.asarray(vals, float), None
-    cache = Path(args.cache) if getattr(args, "cache", None) else Path(out) / "cache"
-    t0 = time.perf_counter()
-    print(f"  optimising a0 for kp={kp:g}, alpha={alpha:g} (gradient method, cached in {cache}) ...",
-          file=sys.stderr, flush=True)
-    res = cached_activations(pm, cache, kp=kp, kv=kv, alpha=alpha,
-                             method=getattr(args, "method", "gradient") or "gradient")
-    print(f"  a0 ready in {time.perf_counter() - t0:.1f} s (J = {res.J:.4g})", file=sys.stderr)
-    return np.asarray(res.a0, float), res
+    """(a0, OptimResult or None) from --a0 (value, list, JSON/CSV file) or the optimiser,
+    cached in the result store of --cache or OUT."""
+    from ..jobs._base import open_store
+    from ..jobs.activations import activations
+    store = open_store(getattr(args, "cache", None) or out,
+                       "--cache" if getattr(args, "cache", None) else "--out")
+    return activations(pm, getattr(args, "a0", None), store, kp, kv, alpha,
+                       getattr(args, "method", "gradient") or "gradient", progress)
 
 
 def write_netcdf(results, path):
-    """Write one or several BDFT datasets to a netCDF file (CSV stays the primary record)."""
-    import xarray as xr
-    try:
-        if len(results) == 1 and "setting" not in results[0].attrs:
-            combined = results[0]
-        else:
-            combined = xr.concat([r.expand_dims(setting=[r.attrs["setting"]]) for r in results],
-                                 dim="setting", join="outer", combine_attrs="drop")
-        combined.to_netcdf(path)
-    except Exception as exc:  # netCDF backends are optional; CSV is the primary record
-        print(f"  note: netCDF not written ({exc}); CSV files hold the same data", file=sys.stderr)
-
-
+    """Write one or several BDFT datasets to a CF netCDF file (temporary name, renamed)."""
+    from ..io.netcdf import combine_settings, write_netcdf as write
+    if len(results) == 1 and "setting" not in results[0].attrs:
+        write(results[0], path)
+    else:
+        write(combine_settings(results), path)
 
 
 def runner_and_a0(args, out):
@@ -114,14 +169,82 @@ def runner_and_a0(args, out):
     from ..analysis.sweep import SweepRunner
     from ..pilot.assembly import build_pilot_model
     pm = build_pilot_model(load_params(args))
-    runner = SweepRunner(pm, tol=getattr(args, "tol", 1e-3))
+    runner = SweepRunner(pm, tol=checked(getattr(args, "tol", 1e-3), "tol"))
 
     def a0_of(kp, kv, alpha):
         return a0_for(pm, args, kp, kv, alpha, out)[0]
     return pm, runner, a0_of
 
 
+def solver_message(exc, args) -> str:
+    """One line for a solver failure, naming the likely cause."""
+    causes = []
+    kps = [float(v) for v in str(getattr(args, "kp", "") or "").split(",") if v.strip()]
+    if kps and max(kps) > 5:
+        causes.append(f"reflex gain kp = {max(kps):g} (the chapter's tasks use 0-1.25) makes "
+                      "the reflex loop very stiff")
+    try:
+        params = load_params(args)
+        joint, k = max(((n, float(np.max(j.stiffness))) for n, j in params.joints.items()),
+                       key=lambda t: t[1])
+        if k > 1e4:
+            causes.append(f"{joint} stiffness {k:g} N m/rad makes the model too stiff to integrate")
+    except Exception:
+        pass
+    cause = "; ".join(causes) or ("the model is unstable or too stiff at this setting; check "
+                                  "the model data and lower kp, alpha or --amplitude")
+    return f"solver failed in the {exc}; likely cause: {cause}"
+
+
 def model_opt(sp):
     """The options every model-building command takes."""
     sp.add_argument("--model", help="pilot data file (TOML); default: the bundled pilot")
     sp.add_argument("--with-deltoid", action="store_true", help="add the 3 deltoid bundles")
+
+
+def _say(line):
+    if sys.stderr.isatty():
+        line = "\n" + line      # below a progress bar
+    print(f"pilotbdft: {line}", file=sys.stderr)
+
+
+def report_interrupt(args) -> int:
+    """One line after Ctrl-C: what was kept and how to continue."""
+    from ..analysis import interrupt
+    from ..io.store import STORE_NAME
+    interrupt.restore_stderr()
+    store = Path(getattr(args, "out", None) or ".") / STORE_NAME
+    kept = (f"every finished unit is kept in {store}; rerun the same command to continue"
+            if store.exists() else "nothing was written")
+    _say(f"interrupted; {kept}")
+    return 130
+
+
+def report_failure(exc, args) -> int:
+    """One line for any failure: user errors and solver failures exit 2; anything else is
+    an internal error, whose full trace is saved to a file that the line names (exit 1)."""
+    import tempfile
+    import time
+    import traceback
+    from ..analysis.bdft import SolverError
+    from ..io.store import StoreError
+    from ..jobs._base import JobError
+    from ..pilot.params import PilotDataError
+    if isinstance(exc, SolverError):
+        _say("error: " + solver_message(exc, args))
+        return 2
+    if isinstance(exc, (UserError, JobError, StoreError, PilotDataError)):
+        _say(f"error: {exc}")
+        return 2
+    if isinstance(exc, MemoryError):
+        _say("error: out of memory; ask for less work (fewer frequencies, a shorter duration)")
+        return 2
+    path = Path(tempfile.gettempdir()) / f"pilotbdft-crash-{time.strftime('%Y%m%d-%H%M%S')}.txt"
+    try:
+        path.write_text("".join(traceback.format_exception(exc)))
+        where = f"full trace in {path}"
+    except OSError:
+        where = "the trace could not be saved"
+    _say(f"internal error: {type(exc).__name__}: {str(exc).splitlines()[0][:200] if str(exc) else ''} "
+         f"({where}; please report it)")
+    return 1

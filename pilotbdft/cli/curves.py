@@ -1,16 +1,19 @@
 """Hill force-length and force-velocity curves (Fig. 3-10)."""
 from __future__ import annotations
 
-from pathlib import Path
+from ..jobs._base import atomic_path
+from ._common import out_file
 
+__all__ = ["run", "register"]
 
 
 def run(args):
     """`pilotbdft curves`: parse, run the job, report."""
     from ..analysis.plots import muscle_curves
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    muscle_curves(args.out)
-    print(f"wrote {args.out}")
+    out = out_file(args.out, "--out", (".png", ".svg", ".pdf"))
+    with atomic_path(out) as tmp:
+        muscle_curves(tmp)
+    print(f"wrote {out}")
     return 0
 
 

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 
-from ._common import UserError, load_params, model_opt
+from ._common import UserError, load_params, model_opt, out_file
 
 
 def run(args):
@@ -10,6 +10,8 @@ def run(args):
     from ..bondgraph import BondGraphError
     from ..bondgraph.draw import render, to_dot
     from ..pilot.assembly import build_pilot_model
+    if args.out:
+        out_file(args.out, "--out", (".dot", ".gv", ".svg", ".png", ".pdf", ""))
     pm = build_pilot_model(load_params(args), with_pilot=not args.bare)
     pm.equations()  # assigns causality so the strokes are drawn
     if not args.out:

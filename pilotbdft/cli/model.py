@@ -2,11 +2,11 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 
-from ._common import load_params, model_opt
+from ..jobs._base import atomic_text
+from ._common import load_params, out_file, model_opt
 
 
 def run_show(args):
@@ -47,12 +47,13 @@ def run_show(args):
 
 def run_export(args):
     """`pilotbdft model export`: every parameter of the data file."""
+    out = out_file(args.out, "--out", (".json",)) if args.out else None
     params = load_params(args)
     data = params.to_dict()
     text = json.dumps(data, indent=2, default=lambda o: np.asarray(o).tolist())
-    if args.out:
-        Path(args.out).write_text(text)
-        print(f"wrote {args.out}")
+    if out:
+        atomic_text(out, text)
+        print(f"wrote {out}")
     else:
         print(text)
     return 0

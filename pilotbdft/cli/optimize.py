@@ -1,48 +1,45 @@
 """Initial activations a0 by minimising eq. (59)."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 
-from ._common import floats, load_params, model_opt
+from ..jobs._base import atomic_path, atomic_text
+from ._common import checked, checked_list, load_params, model_opt, out_folder, progress
+
+__all__ = ["run", "register"]
 
 
 def run(args):
-    """`pilotbdft optimize`: parse, run the job, report."""
-    from ..analysis.optimize import optimize_activations
+    """`pilotbdft optimize`: check every option, optimise each setting, write, report."""
     from ..analysis.plots import activation_bars
+    from ..jobs._base import open_store
+    from ..jobs.activations import cached_activations
     from ..pilot.assembly import build_pilot_model
-    pm = build_pilot_model(load_params(args))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    results = []
-    for kp in floats(args.kp, "kp"):
-        for alpha in floats(args.alpha, "alpha"):
-            from tqdm import tqdm
-            with tqdm(desc=f"kp={kp:g} alpha={alpha:g} {args.method}", unit="eval", file=sys.stderr) as bar:
-                def cb(i, J):
-                    bar.update(1)
-                    bar.set_postfix(J=f"{J:.4g}")
-                r = optimize_activations(pm, args.method, kp=kp, kv=args.kv, alpha=alpha,
-                                         T=args.duration, callback=cb, criterion=args.criterion,
-                                         starts=max(1, args.starts))
+    kps, alphas, kv = checked_list(args.kp, "kp"), checked_list(args.alpha, "alpha"), checked(args.kv, "kv")
+    T, starts = checked(args.duration, "horizon", "--duration"), checked(args.starts, "starts")
+    out = out_folder(args.out)
+    pm, store, results = build_pilot_model(load_params(args)), open_store(out), []
+    for kp in kps:
+        for alpha in alphas:
+            r = cached_activations(pm, store, progress, method=args.method, kp=kp, kv=kv, alpha=alpha,
+                                   T=T, criterion=args.criterion, starts=starts)
             results.append(r)
-            tag = f"kp{kp:g}_alpha{alpha:g}_{args.method}"
-            (out / f"a0_{tag}.json").write_text(r.to_json())
-            with (out / f"a0_{tag}.csv").open("w") as fh:
-                fh.write("number,muscle,a0\n")
-                for i, (lab, v) in enumerate(zip(r.labels, r.a0)):
-                    fh.write(f"{i + 1},{lab},{v:.6f}\n")
+            _write(out / f"a0_kp{kp:g}_alpha{alpha:g}_{args.method}", r)
             print(f"kp={kp:g} alpha={alpha:g} {args.method}: J={r.J:.6g}, {r.iterations} iterations, "
                   f"{r.evaluations} evaluations, {r.wall_time_s:.1f} s, final posture error "
                   f"{r.posture_error_rad:.4f} rad")
             top = np.argsort(r.a0)[::-1][:3]
             print("  largest a0: " + ", ".join(f"{int(i) + 1} {r.labels[i]} {r.a0[i]:.3f}" for i in top))
-    activation_bars(results, out / "activations.png")
-    print(f"wrote a0 CSV/JSON and activations.png in {out}/")
+    with atomic_path(out / "activations.png") as tmp:
+        activation_bars(results, tmp)
+    print(f"wrote a0 CSV/JSON and activations.png in {out}/ (results cached in results.sqlite)")
     return 0
+
+
+def _write(stem, r):
+    atomic_text(stem.parent / f"{stem.name}.json", r.to_json())
+    atomic_text(stem.parent / f"{stem.name}.csv", "number,muscle,a0\n" + "".join(
+        f"{i + 1},{lab},{v:.6f}\n" for i, (lab, v) in enumerate(zip(r.labels, r.a0))))
 
 
 def register(sub):
@@ -51,10 +48,10 @@ def register(sub):
     model_opt(o)
     o.add_argument("--kp", default="0.5")
     o.add_argument("--alpha", default="1")
-    o.add_argument("--kv", type=float, default=0.0)
+    o.add_argument("--kv", default="0")
     o.add_argument("--method", default="gradient", choices=["gradient", "nelder-mead"])
-    o.add_argument("--duration", type=float, default=6.0, help="free-response horizon T, s")
-    o.add_argument("--starts", type=int, default=1,
+    o.add_argument("--duration", default="6", help="free-response horizon T, s")
+    o.add_argument("--starts", default="1",
                    help="gradient method: number of starts (a0 = 0, 0.05, then random)")
     o.add_argument("--criterion", default="work", choices=["work", "stress"],
                    help="effort term: (sum of muscle work)^2 (eq. 59) or sum of squared muscle stress")

@@ -4,20 +4,19 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ._common import load_params, freqs_of, progress, model_opt
+from ._common import freqs_of, load_params, model_opt, out_folder, progress
+
+__all__ = ["run", "register"]
 
 
 def run(args):
-    """`pilotbdft reproduce`: parse, run the job, report."""
-    from ..analysis.report import reproduce
-    from ..pilot.assembly import build_pilot_model
-    params = load_params(args)
-    path = reproduce(build_pilot_model(params), build_pilot_model(params, with_pilot=False),
-                     args.out, freqs_of(args),
-                     log=lambda s: print(s, file=sys.stderr),
-                     progress_factory=lambda n, d: progress(n, d))
+    """`pilotbdft reproduce`: run the job (resumable), print the report."""
+    from ..jobs.reproduce import run_reproduce
+    freqs, out = freqs_of(args), out_folder(args.out)
+    path = run_reproduce(out, freqs, load_params(args), lambda s: print(s, file=sys.stderr),
+                         progress)
     print(Path(path).read_text())
-    print(f"figures and report in {args.out}/")
+    print(f"figures and report in {out}/ (finished units in results.sqlite; a rerun reuses them)")
     return 0
 
 

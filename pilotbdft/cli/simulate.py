@@ -1,57 +1,102 @@
 """Time histories of the arm and stick."""
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 
-from ._common import UserError, load_params, a0_for, write_netcdf, model_opt
+import fnmatch
+
+from ..jobs._base import atomic_path
+from ._common import UserError, a0_for, checked, load_params, model_opt, out_folder
+
+__all__ = ["run", "register"]
 
 
 def run(args):
-    """`pilotbdft simulate`: parse, run the job, report."""
+    """`pilotbdft simulate`: check every option, integrate, write, report."""
     from ..analysis.plots import time_histories
     from ..bondgraph import BondGraphError, simulate
     from ..pilot.assembly import build_pilot_model
-    import casadi as ca
-    if args.duration <= 0:
-        raise UserError(f"--duration must be > 0 s, got {args.duration}")
+    for name in ("duration", "stick_angle0", "accel_amplitude", "accel_freq", "kp", "kv", "alpha"):
+        setattr(args, name, checked(getattr(args, name), name))
+    out = out_folder(args.out)
     pm = build_pilot_model(load_params(args), with_pilot=not args.bare, gravity=not args.no_gravity,
                            soft_pivot=not args.exact_pivot,
                            activation_dynamics=args.activation_dynamics)
-    eq = pm.equations()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    params = {}
-    if pm.muscles:
-        a0, _ = a0_for(pm, args, args.kp, args.kv, args.alpha, out) if args.a0 or args.optimize else (np.full(len(pm.muscles), 0.05), None)
-        params = {"a0": a0, "kp": args.kp, "kv": args.kv}
-    params["alpha"] = args.alpha
-    A, f = args.accel_amplitude, args.accel_freq
-    inputs = {"airframe_accel": (lambda t: ca.vertcat(0, 0, A * ca.sin(2 * ca.pi * f * t)))} if A else {}
+    eq, n_out = pm.equations(), int(args.duration * 200) + 1
+    wanted = _outputs(pm, eq)
+    _check_memory(n_out, eq, wanted)
+    params, x0 = _params_and_start(pm, args, out)
     try:
-        x0 = pm.initial_state(args.stick_angle0)
-        if args.activation_dynamics:  # start the activations at a0
-            for mu, a in zip(pm.muscles, params["a0"]):
-                x0[f"{mu['name']}.activation_state"] = [a]
-        wanted = ["*.rotation"] + (["pivot.deflection"] if pm.soft_pivot else ["pivot_exact.violation"])
-        wanted += ["*.a", "*.tension"] if pm.muscles else []
-        ds = simulate(eq, args.duration, n_out=int(args.duration * 200) + 1, x0=x0, params=params,
-                      inputs=inputs, outputs=[w for w in wanted if any(
-                          __import__("fnmatch").fnmatchcase(k, w) for k in eq.outputs)],
-                      rtol=1e-7, atol=1e-9)
+        ds = simulate(eq, args.duration, n_out=n_out, x0=x0, params=params, inputs=_inputs(args),
+                      outputs=wanted, rtol=1e-7, atol=1e-9)
     except (BondGraphError, ValueError) as exc:
         raise UserError(f"simulation failed: {exc}") from None
+    except RuntimeError as exc:
+        _solver_failed(exc)
     stick = f"state:{pm.stick_state}"
-    if args.format == "csv":
-        _flat_csv(ds, out / "simulation.csv")
-    else:
-        write_netcdf([ds], out / "simulation.nc")
-    time_histories(ds, out / "simulation.png", stick, "Stick angle, " + ("pilot" if pm.with_pilot else "bare stick"))
+    _write(ds, out, args.format)
+    with atomic_path(out / "simulation.png") as tmp:
+        time_histories(ds, tmp, stick, "Stick angle, " + ("pilot" if pm.with_pilot else "bare stick"))
     th = ds[stick].values[:, 0]
     print(f"simulated {args.duration} s ({ds.attrs['wall_time_s']:.2f} s wall): stick angle "
           f"{th[0]:.4f} -> {th[-1]:.4f} rad; files in {out}/")
     return 0
+
+
+def _outputs(pm, eq):
+    wanted = ["*.rotation"] + (["pivot.deflection"] if pm.soft_pivot else ["pivot_exact.violation"])
+    wanted += ["*.a", "*.tension"] if pm.muscles else []
+    return [w for w in wanted if any(fnmatch.fnmatchcase(k, w) for k in eq.outputs)]
+
+
+def _check_memory(n_out, eq, wanted):
+    """The whole history is held (states, outputs) about four times over (CasADi, numpy,
+    xarray, the CSV text): refuse before starting when that exceeds the budget."""
+    from ..jobs._base import JobError, check_memory
+    width = eq.nx + sum(int(np.prod(eq.outputs[k].shape)) for k in eq.outputs
+                        if any(fnmatch.fnmatchcase(k, w) for w in wanted))
+    try:
+        check_memory(n_out * width * 8 * 4, f"--duration with {n_out} output points",
+                     "simulate a shorter duration")
+    except JobError as exc:
+        raise UserError(str(exc)) from None
+
+
+def _params_and_start(pm, args, out):
+    params = {"alpha": args.alpha}
+    if pm.muscles:
+        a0 = a0_for(pm, args, args.kp, args.kv, args.alpha, out)[0] if args.a0 or args.optimize \
+            else np.full(len(pm.muscles), 0.05)
+        params.update(a0=a0, kp=args.kp, kv=args.kv)
+    x0 = pm.initial_state(args.stick_angle0)
+    if args.activation_dynamics:  # start the activations at a0
+        for mu, a in zip(pm.muscles, params["a0"]):
+            x0[f"{mu['name']}.activation_state"] = [a]
+    return params, x0
+
+
+def _inputs(args):
+    import casadi as ca
+    A, f = args.accel_amplitude, args.accel_freq
+    return {"airframe_accel": (lambda t: ca.vertcat(0, 0, A * ca.sin(2 * ca.pi * f * t)))} if A else {}
+
+
+def _solver_failed(exc):
+    from ..analysis import interrupt
+    if interrupt.requested():
+        raise KeyboardInterrupt from None
+    from ..analysis.bdft import SolverError
+    raise SolverError("simulation", str(exc).strip().splitlines()[-1][:200]) from None
+
+
+def _write(ds, out, fmt):
+    if fmt == "csv":
+        with atomic_path(out / "simulation.csv") as tmp:
+            _flat_csv(ds, tmp)
+    else:   # states carry no units yet, so the CF writer (io.netcdf) would refuse them
+        with atomic_path(out / "simulation.nc") as tmp:
+            ds.to_netcdf(tmp, engine="h5netcdf")
 
 
 def _flat_csv(ds, path):
@@ -68,15 +113,15 @@ def register(sub):
     """Add this command's parser."""
     s = sub.add_parser("simulate", help="time histories of the arm + stick")
     model_opt(s)
-    s.add_argument("--duration", type=float, default=3.0)
-    s.add_argument("--stick-angle0", type=float, default=0.02, help="initial stick angle, rad")
-    s.add_argument("--accel-amplitude", type=float, default=0.0, help="lateral acceleration, m/s^2")
-    s.add_argument("--accel-freq", type=float, default=2.0, help="Hz")
+    s.add_argument("--duration", default="3.0")
+    s.add_argument("--stick-angle0", default="0.02", help="initial stick angle, rad")
+    s.add_argument("--accel-amplitude", default="0.0", help="lateral acceleration, m/s^2")
+    s.add_argument("--accel-freq", default="2.0", help="Hz")
     s.add_argument("--a0", help="activations (value, list or file); default 0.05 each")
     s.add_argument("--optimize", action="store_true", help="optimise a0 first")
-    s.add_argument("--kp", type=float, default=0.0)
-    s.add_argument("--kv", type=float, default=0.0)
-    s.add_argument("--alpha", type=float, default=1.0)
+    s.add_argument("--kp", default="0.0")
+    s.add_argument("--kv", default="0.0")
+    s.add_argument("--alpha", default="1.0")
     s.add_argument("--bare", action="store_true")
     s.add_argument("--no-gravity", action="store_true")
     s.add_argument("--exact-pivot", action="store_true",

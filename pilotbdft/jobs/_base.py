@@ -13,6 +13,8 @@ __all__ = ["JobError", "output_dir", "open_store", "atomic_path", "atomic_text",
            "model_identity", "check_memory", "memory_budget", "no_progress", "GiB"]
 
 GiB = 1 << 30
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 
 class JobError(ValueError):
@@ -54,6 +56,7 @@ def atomic_path(path):
     os.close(fd)
     try:
         yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~_UMASK)   # mkstemp makes 0600; exports are ordinary files
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

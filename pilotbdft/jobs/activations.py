@@ -103,7 +103,12 @@ def parse_a0(spec, labels):
 
 
 def _key(pm, settings):
-    from ..analysis.optimize import OPTIMIZER_REVISION
+    """Settings completed with the optimiser's defaults, so equal runs share one key."""
+    import inspect
+    from ..analysis.optimize import OPTIMIZER_REVISION, optimize_activations
+    defaults = {k: p.default for k, p in inspect.signature(optimize_activations).parameters.items()
+                if p.default is not inspect.Parameter.empty and k != "callback"}
+    settings = {**defaults, **settings}
     return inputs_hash(kind="a0", model=model_identity(pm), settings=settings,
                        optimizer=OPTIMIZER_REVISION, numerics=NUMERICS_REVISION)
 
