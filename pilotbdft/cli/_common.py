@@ -156,12 +156,16 @@ def a0_for(pm, args, kp, kv, alpha, out):
 
 
 def write_netcdf(results, path):
-    """Write one or several BDFT datasets to a CF netCDF file (temporary name, renamed)."""
-    from ..io.netcdf import combine_settings, write_netcdf as write
-    if len(results) == 1 and "setting" not in results[0].attrs:
-        write(results[0], path)
-    else:
-        write(combine_settings(results), path)
+    """Write one or several BDFT datasets to a CF netCDF file (temporary name, renamed); a
+    dataset whose variables lack units is written without the CF annotation."""
+    from ..io.netcdf import MissingUnitsError, combine_settings, write_netcdf as write
+    from ..jobs._base import atomic_path
+    ds = results[0] if len(results) == 1 else combine_settings(results)
+    try:
+        write(ds, path)
+    except MissingUnitsError:
+        with atomic_path(path) as tmp:
+            ds.to_netcdf(tmp, engine="h5netcdf")
 
 
 def runner_and_a0(args, out):
