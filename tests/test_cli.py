@@ -169,7 +169,9 @@ def test_model_export_json_is_si(tmp_path, capsys):
     dest = tmp_path / "model.json"
     assert main(["model", "export", "--format", "json", "--model", str(model),
                  "--out", str(dest)]) == 0
-    data = json.loads(dest.read_text())
+    doc = json.loads(dest.read_text())
+    assert doc["schema"] == "pilotbdft/pilot-model" and doc["schema_version"] == 1
+    data = doc["resolved"]                   # the model in SI units
     assert {"bodies", "joints", "muscles"} <= set(data)
     raw = _raw_toml()
     assert data["bodies"]["humerus"]["mass"] == pytest.approx(1.99757, rel=1e-12)
@@ -183,10 +185,14 @@ def test_model_export_json_is_si(tmp_path, capsys):
     assert len([m for m in data["muscles"] if m["enabled"]]) == 16
     f0 = {m["label"]: m["f0"] for m in data["muscles"]}
     assert f0["PECM2"] == 658.3 and f0["BIC"] == pytest.approx(841.9, abs=0.05)
+    # the input part keeps the file's own units, and the export reads back through --model
+    assert doc["input"]["bodies"]["humerus"]["mass"] == {**raw["bodies"]["humerus"]["mass"],
+                                                         "value": 1997.57, "unit": "g"}
+    assert main(["muscles", "--model", str(dest)]) == 0
     # and to stdout without --out
     capsys.readouterr()
     assert main(["model", "export", "--format", "json"]) == 0
-    assert json.loads(capsys.readouterr().out)["bodies"]["humerus"]["mass"] == 1.99757
+    assert json.loads(capsys.readouterr().out)["resolved"]["bodies"]["humerus"]["mass"] == 1.99757
 
 
 def test_muscles_table(capsys):

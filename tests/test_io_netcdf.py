@@ -129,3 +129,14 @@ def test_csv_refuses_unknown_units(tmp_path):
         write_csv(pd.DataFrame({"x": [1.0]}), tmp_path / "x.csv")
     with pytest.raises(MissingUnitsError):
         write_csv(pd.DataFrame({"x": [1.0]}), tmp_path / "x.csv", units={"x": "furlong"})
+
+
+def test_attributes_that_differ_become_setting_coordinates():
+    a = _bdft(Setting(0.5, 0.0, 1.0, 1.0), [0.01, 0.03, 0.02])
+    b = _bdft(Setting(0.0, 0.0, 1.0, 1.0, False), [0.05, 0.2, 0.01])
+    a.attrs.update(a0_origin="optimised", model="m.toml")
+    b.attrs.update(model="m.toml")
+    c = combine_settings([a, b])
+    assert c["a0_origin"].values.tolist() == ["optimised", ""]
+    assert c.attrs["model"] == "m.toml" and "a0_origin" not in c.attrs
+    assert c["a0_origin"].attrs["units"] == "1"

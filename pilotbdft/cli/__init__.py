@@ -12,20 +12,74 @@ import sys
 
 from ._common import UserError
 
-__all__ = ["COMMANDS", "build_parser", "main", "UserError"]
+__all__ = ["COMMANDS", "build_parser", "main", "UserError", "OPTION_HELP"]
 
 COMMANDS = ("bdft", "study", "reproduce", "fit", "population", "optimize", "simulate",
             "model", "muscles", "graph", "curves")
 
 
+# help for the options shared by several commands, where a command gives none
+OPTION_HELP = {
+    "kp": "reflex gain(s) on muscle stretch, eq. (57) [-]; a comma list where accepted",
+    "kv": "reflex gain on muscle lengthening speed, eq. (57) [-]",
+    "alpha": "task factor(s) on the stiffness and damping of the alpha joints [-]",
+    "amplitude": "lateral airframe acceleration amplitude [m/s^2]",
+    "freqs": "excitation frequencies [Hz]: start:stop:count (log-spaced) or a comma list",
+    "out": "output directory (created if missing)",
+    "method": "activation optimiser: gradient (exact adjoint gradients) or nelder-mead",
+    "duration": "simulated time [s]",
+    "bare": "the bare stick, without the arm",
+    "no_gravity": "switch gravity off",
+    "format": "output file format",
+    "seed": "random seed of the sampled pilots",
+    "kp_min": "lower bound of kp in the search [-]", "kp_max": "upper bound of kp [-]",
+    "alpha_min": "lower bound of alpha in the search [-]", "alpha_max": "upper bound of alpha [-]",
+}
+
+EPILOG = """examples:
+  pilotbdft bdft --out results                      the main job: BDFT of the chapter's two settings
+  pilotbdft bdft --kp 0,0.5 --alpha 1 --a0 0.05     fixed activations, no optimisation
+  pilotbdft bdft --no-muscles --kp 0 --a0 0         the passive arm on the stick
+  pilotbdft model export --out pilot.json           the model as versioned JSON (schema 1)
+  pilotbdft muscles --model MOBL_ARMS_41.osim       muscles of an imported OpenSim model
+  pilotbdft simulate --accel-amplitude 1 --accel-freq 2 --out sim
+  pilotbdft <command> --help                        options of a command, with their defaults"""
+
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Shows defaults (but not empty ones) and keeps the examples' line breaks."""
+
+    def _get_help_string(self, action):
+        if (action.default is None or action.default is False or action.default == argparse.SUPPRESS
+                or "%(default)" in (action.help or "")):
+            return action.help
+        return super()._get_help_string(action)
+
+
+class _Parser(argparse.ArgumentParser):
+    """Every (sub)parser shows defaults and fills shared options' help from OPTION_HELP."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def add_argument(self, *args, **kwargs):
+        action = super().add_argument(*args, **kwargs)
+        if action.help is None and action.dest in OPTION_HELP:
+            action.help = OPTION_HELP[action.dest]
+        return action
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with one subcommand per module in COMMANDS."""
-    p = argparse.ArgumentParser(
-        prog="pilotbdft",
+    from .. import __version__
+    p = _Parser(
+        prog="pilotbdft", epilog=EPILOG,
         description="Predict the biodynamic feedthrough (BDFT) of a helicopter pilot's right arm "
                     "on the cyclic stick from a multibond-graph neuromusculoskeletal model. "
                     "Start with `pilotbdft bdft --out results`.")
-    sub = p.add_subparsers(dest="command", required=True)
+    p.add_argument("--version", action="version", version=f"pilotbdft {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in COMMANDS:
         importlib.import_module(f"{__name__}.{name}").register(sub)
     return p

@@ -11,7 +11,7 @@ import numpy as np
 __all__ = ["UserError", "floats", "load_params", "freqs_of", "progress", "a0_for",
            "write_netcdf", "model_opt", "runner_and_a0", "DEFAULT_SETTINGS", "RANGES",
            "checked", "checked_list", "out_folder", "out_file", "solver_message",
-           "POSTURE_RANGES", "report_failure", "report_interrupt"]
+           "POSTURE_RANGES", "report_failure", "report_interrupt", "muscles_opt", "muscles_of"]
 
 DEFAULT_SETTINGS = [(0.5, 1.0), (1.25, 5.0)]   # the chapter's (kp, alpha) pairs of Fig. 3-17
 
@@ -113,7 +113,7 @@ def load_params(args):
     from ..pilot.params import PilotDataError
     model = getattr(args, "model", None)
     if model is not None and Path(model).is_dir():
-        raise UserError(f"--model {model}: is a folder, expected a pilot data file (TOML)")
+        raise UserError(f"--model {model}: is a folder, expected a model file (.toml, .json or .osim)")
     try:
         from ..io import load_model
         params = load_model(model)
@@ -172,11 +172,11 @@ def runner_and_a0(args, out):
     """The pilot model, a sweep runner for it, and a0(kp, kv, alpha) by the --a0 policy."""
     from ..analysis.sweep import SweepRunner
     from ..pilot.assembly import build_pilot_model
-    pm = build_pilot_model(load_params(args))
+    pm = build_pilot_model(load_params(args), muscles=muscles_of(args))
     runner = SweepRunner(pm, tol=checked(getattr(args, "tol", 1e-3), "tol"))
 
     def a0_of(kp, kv, alpha):
-        return a0_for(pm, args, kp, kv, alpha, out)[0]
+        return a0_for(pm, args, kp, kv, alpha, out)[0] if pm.muscles else None
     return pm, runner, a0_of
 
 
@@ -202,7 +202,9 @@ def solver_message(exc, args) -> str:
 
 def model_opt(sp):
     """The options every model-building command takes."""
-    sp.add_argument("--model", help="pilot data file (TOML); default: the bundled pilot")
+    sp.add_argument("--model", metavar="FILE", help="pilot model: a pilot data file (.toml), a "
+                    "pilot-model export (.json, see `model export`) or a MoBL-ARMS-style OpenSim "
+                    "model (.osim); default: the bundled pilot")
     sp.add_argument("--with-deltoid", action="store_true", help="add the 3 deltoid bundles")
 
 
@@ -252,3 +254,14 @@ def report_failure(exc, args) -> int:
     _say(f"internal error: {type(exc).__name__}: {str(exc).splitlines()[0][:200] if str(exc) else ''} "
          f"({where}; please report it)")
     return 1
+
+
+def muscles_opt(sp):
+    """--no-muscles: the passive system (bones, joints, stick; no muscle at all)."""
+    sp.add_argument("--no-muscles", action="store_true",
+                    help="the passive system: arm and stick without muscles (no a0, kp, kv)")
+
+
+def muscles_of(args) -> bool:
+    """Whether the model is built with its muscles (not --no-muscles)."""
+    return not getattr(args, "no_muscles", False)

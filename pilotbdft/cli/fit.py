@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import UserError, model_opt, runner_and_a0
+from ._common import UserError, model_opt, muscles_opt, runner_and_a0
 
 
 def run(args):
@@ -49,6 +49,7 @@ def register(sub):
     """Add this command's parser."""
     ft = sub.add_parser("fit", help="compare with measured BDFT and identify kp, alpha")
     model_opt(ft)
+    muscles_opt(ft)
     ft.add_argument("--measured", required=True,
                     help="CSV: frequency_hz, gain_rad_per_mps2, phase_deg[, task]")
     ft.add_argument("--kp-min", type=float, default=0.0)

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 
-from ._common import UserError, load_params, model_opt, out_file
+from ._common import UserError, load_params, model_opt, muscles_opt, muscles_of, out_file
 
 
 def run(args):
@@ -12,7 +12,7 @@ def run(args):
     from ..pilot.assembly import build_pilot_model
     if args.out:
         out_file(args.out, "--out", (".dot", ".gv", ".svg", ".png", ".pdf", ""))
-    pm = build_pilot_model(load_params(args), with_pilot=not args.bare)
+    pm = build_pilot_model(load_params(args), with_pilot=not args.bare, muscles=muscles_of(args))
     pm.equations()  # assigns causality so the strokes are drawn
     if not args.out:
         print(to_dot(pm.model))
@@ -29,6 +29,7 @@ def register(sub):
     """Add this command's parser."""
     g = sub.add_parser("graph", help="the model's bond graph as DOT/SVG/PNG")
     model_opt(g)
+    muscles_opt(g)
     g.add_argument("--bare", action="store_true", help="the bare stick only")
     g.add_argument("--out", help="file (.dot/.svg/.png); default: DOT on stdout")
     g.set_defaults(fn=run)

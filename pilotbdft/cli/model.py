@@ -6,14 +6,14 @@ import json
 import numpy as np
 
 from ..jobs._base import atomic_text
-from ._common import load_params, out_file, model_opt
+from ._common import load_params, out_file, model_opt, muscles_opt, muscles_of
 
 
 def run_show(args):
     """`pilotbdft model show`: bodies, joints, muscles, states, parameters."""
     from ..pilot.assembly import build_pilot_model
     params = load_params(args)
-    pm = build_pilot_model(params)
+    pm = build_pilot_model(params, muscles=muscles_of(args))
     eq = pm.equations()
     print(f"pilot model from {params.path}")
     print("bodies:")
@@ -46,11 +46,10 @@ def run_show(args):
 
 
 def run_export(args):
-    """`pilotbdft model export`: every parameter of the data file."""
+    """`pilotbdft model export`: the model as a pilot-model JSON document (schema 1)."""
+    from ..io.model_json import export_model
     out = out_file(args.out, "--out", (".json",)) if args.out else None
-    params = load_params(args)
-    data = params.to_dict()
-    text = json.dumps(data, indent=2, default=lambda o: np.asarray(o).tolist())
+    text = json.dumps(export_model(load_params(args)), indent=1)
     if out:
         atomic_text(out, text)
         print(f"wrote {out}")
@@ -63,11 +62,14 @@ def register(sub):
     """Add this command's parser."""
     m = sub.add_parser("model", help="show or export the model")
     msub = m.add_subparsers(dest="action", required=True)
-    ms = msub.add_parser("show")
+    ms = msub.add_parser("show", help="bodies, joints, muscles, states and parameters")
     model_opt(ms)
+    muscles_opt(ms)
     ms.set_defaults(fn=run_show)
-    me = msub.add_parser("export")
+    me = msub.add_parser("export", help="the model as versioned JSON (pilot-model schema 1), "
+                         "readable by --model")
     model_opt(me)
-    me.add_argument("--format", default="json", choices=["json"])
-    me.add_argument("--out")
+    me.add_argument("--format", default="json", choices=["json"],
+                    help="json: input data, resolved model and conventions (JSON Schema packaged)")
+    me.add_argument("--out", metavar="FILE", help="output file (default: standard output)")
     me.set_defaults(fn=run_export)

@@ -7,7 +7,7 @@ import numpy as np
 import fnmatch
 
 from ..jobs._base import atomic_path
-from ._common import UserError, a0_for, checked, load_params, model_opt, out_folder
+from ._common import UserError, a0_for, checked, load_params, model_opt, muscles_of, muscles_opt, out_folder
 
 __all__ = ["run", "register"]
 
@@ -22,7 +22,7 @@ def run(args):
     out = out_folder(args.out)
     pm = build_pilot_model(load_params(args), with_pilot=not args.bare, gravity=not args.no_gravity,
                            soft_pivot=not args.exact_pivot,
-                           activation_dynamics=args.activation_dynamics)
+                           activation_dynamics=args.activation_dynamics, muscles=muscles_of(args))
     eq, n_out = pm.equations(), int(args.duration * 200) + 1
     wanted = _outputs(pm, eq)
     _check_memory(n_out, eq, wanted)
@@ -35,7 +35,7 @@ def run(args):
     except RuntimeError as exc:
         _solver_failed(exc)
     stick = f"state:{pm.stick_state}"
-    _write(ds, out, args.format)
+    _write(ds, out, args.format, stick)
     with atomic_path(out / "simulation.png") as tmp:
         time_histories(ds, tmp, stick, "Stick angle, " + ("pilot" if pm.with_pilot else "bare stick"))
     th = ds[stick].values[:, 0]
@@ -90,22 +90,51 @@ def _solver_failed(exc):
     raise SolverError("simulation", str(exc).strip().splitlines()[-1][:200]) from None
 
 
-def _write(ds, out, fmt):
+def _write(ds, out, fmt, stick):
     if fmt == "csv":
         with atomic_path(out / "simulation.csv") as tmp:
-            _flat_csv(ds, tmp)
-    else:   # states carry no units yet, so the CF writer (io.netcdf) would refuse them
-        with atomic_path(out / "simulation.nc") as tmp:
-            ds.to_netcdf(tmp, engine="h5netcdf")
+            _flat_csv(ds, tmp, stick)
+    else:
+        from ..io.netcdf import write_netcdf
+        write_netcdf(_with_units(ds, stick), out / "simulation.nc")
 
 
-def _flat_csv(ds, path):
-    """One column per scalar component (name[i] for vectors), time first."""
+# unit of a simulation variable by the last part of its name (states and outputs)
+_UNITS = {"spring": "1", "attitude": "1", "position": "m", "C": "m", "PE": "m", "J": "N*m*s",
+          "J_axis": "N*m*s", "rotation": "rad", "deflection": "m", "violation": "m/s",
+          "a": "1", "activation_state": "1", "tension": "N", "work": "J"}
+_AXES = {3: "xyz", 4: "wxyz"}   # vectors in their frame's axes; quaternions (w, x, y, z)
+
+
+def _with_units(ds, stick):
+    """The simulation dataset with units on every variable (the stick angle named)."""
+    ds = ds.copy()
+    for k in ds.data_vars:
+        base = str(k).removeprefix("state:").rsplit(".", 1)[-1]
+        ds[k].attrs["units"] = "rad" if k == stick else _UNITS.get(base, "1")
+        if k == stick:
+            ds[k].attrs["long_name"] = "stick angle about the airframe x axis"
+    ds["time"].attrs["units"] = "s"
+    for d in ds.dims:
+        if d != "time":
+            ds[d] = (d, range(ds.sizes[d]), {"units": "1", "long_name": "component index"})
+    return ds
+
+
+def _flat_csv(ds, path, stick):
+    """One column per scalar component, named with its unit (``time_s``, ``stick_angle_rad``,
+    ``humerus.position_x_m``; quaternion and activation columns are dimensionless)."""
+    from ..io.netcdf import csv_column
     cols, names = [ds["time"].values], ["time_s"]
     for k, v in ds.data_vars.items():
         a = v.values.reshape(len(ds["time"]), -1)
+        base = "stick_angle" if k == stick else str(k).removeprefix("state:")
+        unit = "rad" if k == stick else _UNITS.get(base.rsplit(".", 1)[-1])
+        if unit is None:
+            raise UserError(f"simulate: no unit known for {k!r}; use --format netcdf")
+        comps = [""] if a.shape[1] == 1 else [f"_{c}" for c in _AXES.get(a.shape[1], range(a.shape[1]))]
         cols.extend(a.T)
-        names.extend([k] if a.shape[1] == 1 else [f"{k}[{i}]" for i in range(a.shape[1])])
+        names.extend(csv_column(base + c, unit) for c in comps)
     np.savetxt(path, np.column_stack(cols), delimiter=",", header=",".join(names), comments="")
 
 
@@ -113,10 +142,12 @@ def register(sub):
     """Add this command's parser."""
     s = sub.add_parser("simulate", help="time histories of the arm + stick")
     model_opt(s)
+    muscles_opt(s)
     s.add_argument("--duration", default="3.0")
-    s.add_argument("--stick-angle0", default="0.02", help="initial stick angle, rad")
-    s.add_argument("--accel-amplitude", default="0.0", help="lateral acceleration, m/s^2")
-    s.add_argument("--accel-freq", default="2.0", help="Hz")
+    s.add_argument("--stick-angle0", default="0.02", help="initial stick angle [rad]")
+    s.add_argument("--accel-amplitude", default="0.0",
+                   help="lateral airframe acceleration amplitude [m/s^2] (0: free response)")
+    s.add_argument("--accel-freq", default="2.0", help="lateral acceleration frequency [Hz]")
     s.add_argument("--a0", help="activations (value, list or file); default 0.05 each")
     s.add_argument("--optimize", action="store_true", help="optimise a0 first")
     s.add_argument("--kp", default="0.0")

@@ -61,6 +61,7 @@ VARIABLES: dict[str, tuple[str, str]] = {
     "muscle_label": ("1", "muscle label (MoBL-ARMS name or merged heads)"),
     "muscle_name": ("1", "anatomical muscle name"),
     "a0": ("1", "initial (reference) muscle activation"),
+    "a0_origin": ("1", "where a0 came from: optimised (eq. 59), given, or none"),
     "time": ("s", "time"),
     "pilot_index": ("1", "virtual pilot index"),
 }
@@ -164,20 +165,29 @@ _MUSCLE_COORDS = ("muscle_label", "muscle_name")
 
 def combine_settings(datasets: Iterable[xr.Dataset]) -> xr.Dataset:
     """One dataset from per-setting BDFT datasets: integer ``setting`` index with numeric
-    kp, kv, alpha, amplitude, pilot (and the label) as coordinates along it; attributes
-    common to all inputs are kept, per-setting attributes become those coordinates."""
+    kp, kv, alpha, amplitude, pilot (and the label) as coordinates along it. Attributes
+    equal in all inputs stay attributes; those that differ (or are missing in some) become
+    coordinates along ``setting`` too, so nothing is dropped."""
     datasets = list(datasets)
     if not datasets:
         raise ValueError("no datasets to combine")
+    keys = list(dict.fromkeys(k for d in datasets for k in d.attrs))
+    varying = [k for k in keys if k in _SETTING_ATTRS or k == "setting" or any(
+        k not in d.attrs or not _same(d.attrs[k], datasets[0].attrs.get(k)) for d in datasets)]
     coords = {}
-    for key, name in _SETTING_ATTRS.items():
-        vals = [d.attrs.get(key, np.nan) for d in datasets]
-        coords[name] = ("setting", np.asarray(vals, float if name != "pilot" else None))
-    coords["setting_label"] = ("setting", [str(d.attrs.get("setting", i)) for i, d in enumerate(datasets)])
+    for key in varying:
+        name = _SETTING_ATTRS.get(key, "setting_label" if key == "setting" else key)
+        vals = [d.attrs.get(key) for d in datasets]
+        if all(isinstance(v, (int, float, np.number)) and not isinstance(v, bool) for v in vals):
+            coords[name] = ("setting", np.asarray(vals, int if name == "pilot" else float))
+        else:
+            coords[name] = ("setting", ["" if v is None else str(v) for v in vals])
+    for key, name in _SETTING_ATTRS.items():   # the setting's numbers, always present
+        coords.setdefault(name, ("setting", np.full(len(datasets), np.nan)))
     parts, muscle_coords = [], {}
     for i, d in enumerate(datasets):
         d = d.copy()
-        d.attrs = {k: v for k, v in d.attrs.items() if k not in _SETTING_ATTRS and k != "setting"}
+        d.attrs = {k: v for k, v in d.attrs.items() if k not in varying}
         for name in _MUSCLE_COORDS:  # the same for every setting: attach once, after concat
             if name in d.coords:
                 muscle_coords.setdefault(name, d[name].variable)
@@ -187,13 +197,22 @@ def combine_settings(datasets: Iterable[xr.Dataset]) -> xr.Dataset:
                     coords="minimal", data_vars="all",
                     fill_value={"converged": False} if "converged" in datasets[0] else None)
     out = out.assign_coords({k: v for k, v in muscle_coords.items() if "muscle" in out.dims})
-    if "pilot" in coords:
-        coords["pilot"] = ("setting", np.asarray([int(d.attrs.get("pilot", 1)) for d in datasets]))
     out = out.assign_coords(coords)
     for name in (*coords, "setting"):
-        units, long_name = VARIABLES[name]
-        out[name].attrs.update(units=units, long_name=long_name)
+        units, long_name = VARIABLES.get(name, (None, name.replace("_", " ")))
+        if units is None and out[name].dtype.kind in "OUS":
+            units = "1"
+        if units is not None:
+            out[name].attrs.update(units=units)
+        out[name].attrs.update(long_name=long_name)
     return describe(out)
+
+
+def _same(a, b) -> bool:
+    try:
+        return bool(np.all(np.asarray(a) == np.asarray(b)))
+    except (TypeError, ValueError):
+        return False
 
 
 # ----------------------------------------------------------------------------- netCDF
