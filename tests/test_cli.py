@@ -251,8 +251,8 @@ def test_simulate_csv(tmp_path, capsys):
     assert len(rows) == 101
     t = np.array([float(r["time_s"]) for r in rows])
     assert t[0] == 0.0 and t[-1] == pytest.approx(0.5)
-    th = np.array([float(r["state:stick.spring"]) for r in rows])
+    th = np.array([float(r["stick_angle_rad"]) for r in rows])
     assert th[0] == pytest.approx(0.02) and np.ptp(th) > 1e-4
     # a quaternion state is split into 4 columns whose norm stays 1
-    q = np.array([[float(r[f"state:humerus.attitude[{i}]"]) for i in range(4)] for r in rows])
+    q = np.array([[float(r[f"humerus.attitude_{c}"]) for c in "wxyz"] for r in rows])
     assert np.allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-6)

@@ -105,7 +105,7 @@ def test_other_figures_return_labelled_figures(tmp_path):
 
 
 def test_import_does_not_switch_the_backend():
-    code = ("import matplotlib, pilotbdft.plotting, pilotbdft.analysis.plots\n"
+    code = ("import matplotlib, pilotbdft, pilotbdft.plotting, pilotbdft.analysis.population\n"
             "import pilotbdft.plotting.bode, pilotbdft.plotting.spectrogram\n"
             "print(matplotlib.rcParams._get_backend_or_none())\n"
             "print(matplotlib.get_backend())")

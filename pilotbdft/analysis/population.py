@@ -100,22 +100,26 @@ def population_bdft(base, n, setting, freqs, a0=None, seed=0, spread=Spread(), w
 
 
 def envelope_plot(ds, path, nominal=None):
-    from .plots import _hz_axis, plt
+    from matplotlib.figure import Figure   # no pyplot, no backend choice
+    from matplotlib.ticker import FuncFormatter, NullFormatter
     f = ds["frequency"].values
     g = ds["gain"].values
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig = Figure(figsize=(7, 4.2), layout="constrained")
+    ax = fig.subplots()
     for row in g:
         ax.loglog(f, row, color="0.75", lw=0.8)
     ax.fill_between(f, np.nanmin(g, 0), np.nanmax(g, 0), color="C0", alpha=0.15, label="min-max envelope")
     ax.loglog(f, np.nanmedian(g, 0), "C0", lw=2, label="median")
     if nominal is not None:
         ax.loglog(nominal["frequency"].values, nominal["gain"].values, "k--", label="default pilot")
-    _hz_axis(ax, f)
+    ax.set_xticks([t for t in (0.5, 0.8, 1, 2, 3, 4, 5, 6, 8, 10, 15, 20)
+                   if f.min() * 0.95 <= t <= f.max() * 1.05])
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("excitation frequency [Hz]")
     ax.set_ylabel("gain [rad/(m/s²)]")
     ax.set_title(f"BDFT envelope over {ds.sizes['pilot']} pilots ({ds.attrs['setting']})")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return fig

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 
-from . import plots
 from .optimize import optimize_activations
 from .sweep import Setting, SweepRunner, trend_numbers
 
@@ -26,22 +25,26 @@ def _low_harmonics(ds, fmax=1.0):
 
 
 def reproduce(pm, bare_pm, out, freqs, log=print, progress_factory=None, activations=None,
-              sweep=None):
+              sweep=None, figures=None):
     """Figures and report.md for the chapter's claims. `activations(kp, alpha)` (an
     OptimResult) and `sweep(runner, setting, a0, bar)` (a Dataset) default to computing
-    afresh; the reproduce job passes versions backed by the result store."""
+    afresh; the reproduce job passes versions backed by the result store. `figures`: the
+    figure functions (``pilotbdft.plotting``, passed by the job: analysis does not draw);
+    None writes the report without figures."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     activations = activations or (lambda kp, alpha: optimize_activations(
         pm, "gradient", kp=kp, kv=0.0, alpha=alpha))
     sweep = sweep or (lambda runner, s, a0, bar: runner.run(s, freqs, a0, bar))
-    plots.muscle_curves(out / "fig3-10_muscle_curves.png")
+    if figures:
+        figures.muscle_curves(out / "fig3-10_muscle_curves.png")
     opts = {}
     for kp in GRID_KP:
         for alpha in GRID_ALPHA:
             log(f"activations for kp={kp:g}, alpha={alpha:g} ...")
             opts[(kp, alpha)] = activations(kp, alpha)
-    plots.activation_bars([opts[k] for k in sorted(opts)], out / "fig3-16_activations.png")
+    if figures:
+        figures.activation_bars([opts[k] for k in sorted(opts)], out / "fig3-16_activations.png")
     runner = SweepRunner(pm)
     res = {}
     for kp, alpha in BDFT_SETTINGS:
@@ -52,11 +55,12 @@ def reproduce(pm, bare_pm, out, freqs, log=print, progress_factory=None, activat
             bar.close()
     bare = sweep(SweepRunner(bare_pm), Setting(0, 0, 1, 1.0, False), None, None)
     a, b = res[(0.5, 1.0)], res[(1.25, 5.0)]
-    plots.bode([a, b], out / "fig3-17_bdft.png")
-    plots.bode([a, b, bare], out / "fig3-18_with_without_pilot.png",
-               title="BDFT with and without the pilot")
-    plots.bode(list(res.values()) + [bare], out / "study_bode.png", title="BDFT over (kp, alpha)")
-    plots.spectrogram([a, b], out / "fig3-20_spectrogram.png")
+    if figures:
+        figures.bode([a, b], out / "fig3-17_bdft.png")
+        figures.bode([a, b, bare], out / "fig3-18_with_without_pilot.png",
+                     title="BDFT with and without the pilot")
+        figures.bode(list(res.values()) + [bare], out / "study_bode.png", title="BDFT over (kp, alpha)")
+        figures.spectrogram([a, b], out / "fig3-20_spectrogram.png")
     trends = {k: trend_numbers(v) for k, v in res.items()}
     trends["bare"] = trend_numbers(bare)
     text = _report(opts, res, bare, trends, pm.muscle_labels)

@@ -9,7 +9,7 @@ __all__ = ["run", "register"]
 
 def run(args):
     """`pilotbdft curves`: parse, run the job, report."""
-    from ..analysis.plots import muscle_curves
+    from ..plotting import muscle_curves
     out = out_file(args.out, "--out", (".png", ".svg", ".pdf"))
     with atomic_path(out) as tmp:
         muscle_curves(tmp)

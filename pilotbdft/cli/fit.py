@@ -11,7 +11,7 @@ from ._common import UserError, model_opt, muscles_opt, runner_and_a0
 
 def run(args):
     """`pilotbdft fit`: parse, run the job, report."""
-    from ..analysis.plots import bode
+    from ..plotting import bode
     from ..analysis.study import MeasuredDataError, comparison_table, identify, read_measured
     from ..analysis.sweep import Setting
     try:

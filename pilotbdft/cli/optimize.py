@@ -11,7 +11,7 @@ __all__ = ["run", "register"]
 
 def run(args):
     """`pilotbdft optimize`: check every option, optimise each setting, write, report."""
-    from ..analysis.plots import activation_bars
+    from ..plotting import activation_bars
     from ..jobs._base import open_store
     from ..jobs.activations import cached_activations
     from ..pilot.assembly import build_pilot_model

@@ -14,7 +14,7 @@ __all__ = ["run", "register"]
 
 def run(args):
     """`pilotbdft simulate`: check every option, integrate, write, report."""
-    from ..analysis.plots import time_histories
+    from ..plotting import time_histories
     from ..bondgraph import BondGraphError, simulate
     from ..pilot.assembly import build_pilot_model
     for name in ("duration", "stick_angle0", "accel_amplitude", "accel_freq", "kp", "kv", "alpha"):

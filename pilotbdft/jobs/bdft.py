@@ -132,7 +132,7 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
     """Lateral BDFT for every (kp, alpha) in `settings` (and the bare stick), resumable
     through the result store in `out`. a0: None (optimise, cached in the store of `cache`
     or `out`), a value, a list, or a file. Returns the settings combined (netCDF layout)."""
-    from ..analysis.plots import bode, spectrogram
+    from ..plotting import bode, spectrogram
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
     params = params if params is not None else load_pilot()

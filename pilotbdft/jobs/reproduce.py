@@ -12,6 +12,7 @@ __all__ = ["run_reproduce"]
 
 def run_reproduce(out, freqs, params=None, log=print, progress=no_progress):
     """Write the figures and report.md in `out`; returns the report's path."""
+    from .. import plotting
     from ..analysis.report import reproduce
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
@@ -22,4 +23,5 @@ def run_reproduce(out, freqs, params=None, log=print, progress=no_progress):
         pm, build_pilot_model(params, with_pilot=False), store.path.parent, freqs, log,
         activations=lambda kp, alpha: cached_activations(pm, store, progress, kp=kp, kv=0.0,
                                                          alpha=alpha, method="gradient"),
-        sweep=lambda runner, s, a0, bar: sweep_setting(runner, store, s, freqs, a0, progress))
+        sweep=lambda runner, s, a0, bar: sweep_setting(runner, store, s, freqs, a0, progress),
+        figures=plotting)

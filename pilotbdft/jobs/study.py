@@ -27,7 +27,7 @@ def run_study(out, freqs, kps, alphas, kv=0.0, amplitude=1.0, a0=None, params=No
               tol=1e-3, method="gradient", cache=None, progress=no_progress) -> xr.Dataset:
     """BDFT over the grid kps x alphas; returns the settings combined (netCDF layout) with
     the trend numbers (resonance_hz, peak_gain, low_freq_gain) as variables over setting."""
-    from ..analysis.plots import bode
+    from ..plotting import bode
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
     pm = build_pilot_model(params if params is not None else load_pilot())
