@@ -7,7 +7,7 @@ import sys
 import numpy as np
 
 from ._common import (DEFAULT_SETTINGS, checked, checked_list, freqs_of, load_params,
-                      model_opt, out_folder, progress)
+                      model_opt, muscles_of, muscles_opt, out_folder, progress)
 
 __all__ = ["run", "register"]
 
@@ -21,7 +21,7 @@ def run(args):
     out, tol, cycles = out_folder(args.out), checked(args.tol, "tol"), checked(args.max_cycles, "max_cycles")
     ds = run_bdft(out, freqs, settings, kv, amp, args.a0, load_params(args), args.reflex_input, tol,
                   args.method, not args.no_bare, args.cache and out_folder(args.cache, "--cache"),
-                  str(args.model or "default"), cycles, progress)
+                  str(args.model or "default"), cycles, progress, muscles=muscles_of(args))
     print(f"BDFT for {ds.sizes['setting']} setting(s) x {ds.sizes['frequency']} frequencies.")
     for row in json.loads(ds.attrs["summary"]):
         low = f", mean gain below 1 Hz {row['low_freq_gain']:.4f}" if np.isfinite(row["low_freq_gain"]) else ""
@@ -40,6 +40,7 @@ def register(sub):
     """Add this command's parser."""
     b = sub.add_parser("bdft", help="lateral BDFT of the pilot (main job)")
     model_opt(b)
+    muscles_opt(b)
     b.add_argument("--kp", help="reflex gain(s), e.g. 0.5 or 0,0.5,1.25 (default: the chapter's two settings)")
     b.add_argument("--alpha", help="shoulder/wrist stiffness-damping factor(s)")
     b.add_argument("--kv", default="0", help="reflex gain on lengthening speed")

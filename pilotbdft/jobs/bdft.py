@@ -128,15 +128,18 @@ def _plot(fn, path, *args, **kw):
 
 def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=None,
              params=None, reflex_input="stretch", tol=1e-3, method="gradient", bare=True,
-             cache=None, model_name="default", max_cycles=400, progress=no_progress) -> xr.Dataset:
+             cache=None, model_name="default", max_cycles=400, progress=no_progress,
+             muscles=True) -> xr.Dataset:
     """Lateral BDFT for every (kp, alpha) in `settings` (and the bare stick), resumable
     through the result store in `out`. a0: None (optimise, cached in the store of `cache`
-    or `out`), a value, a list, or a file. Returns the settings combined (netCDF layout)."""
+    or `out`), a value, a list, or a file. `muscles=False`: the passive arm (no a0).
+    Returns the settings combined (netCDF layout)."""
+    from ..io.netcdf import with_activations
     from ..plotting import bode, spectrogram
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
     params = params if params is not None else load_pilot()
-    pm = build_pilot_model(params, reflex_input=reflex_input)
+    pm = build_pilot_model(params, reflex_input=reflex_input, muscles=muscles)
     runner = SweepRunner(pm, tol=tol, max_cycles=max_cycles)
     freqs = np.unique([freq_key(f) for f in freqs])
     check_sweep_memory(runner, len(settings) + bare, len(freqs))
@@ -144,13 +147,18 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
     a0_store = open_store(cache, "--cache") if cache else store
     results, summary = [], []
     for kp, alpha in settings:
-        a, opt = activations(pm, a0, a0_store, kp, kv, alpha, method, progress)
+        a, opt = (activations(pm, a0, a0_store, kp, kv, alpha, method, progress) if pm.muscles
+                  else (None, None))
         s = Setting(kp, kv, alpha, amplitude, True)
         ds = sweep_setting(runner, store, s, freqs, a, progress, model_name)
-        ds.attrs["model"] = model_name
+        source = "optimised" if opt else "given" if a is not None else "none (no muscles)"
+        ds.attrs.update(model=model_name, a0_origin=source)
+        if a is not None:
+            ds = with_activations(ds, a, pm.params.enabled_muscles)
         results.append(ds)
-        summary.append({"setting": s.label, **trend_numbers(ds), "a0": a.tolist(),
-                        "J": opt.J if opt else None, "a0_source": "optimised" if opt else "given"})
+        summary.append({"setting": s.label, **trend_numbers(ds),
+                        "a0": None if a is None else np.asarray(a).tolist(),
+                        "J": opt.J if opt else None, "a0_source": source})
     if bare:
         bare_runner = SweepRunner(build_pilot_model(params, with_pilot=False), tol=tol,
                                   max_cycles=max_cycles)
