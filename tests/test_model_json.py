@@ -157,3 +157,8 @@ def test_conventions_cover_the_documented_topics():
         assert len(CONVENTIONS[topic]) > 40, topic
     assert "lateral = airframe z" in CONVENTIONS["excitation"] and "-m a(t)" in CONVENTIONS["excitation"]
     assert "beta = 20" in CONVENTIONS["pivot"]
+
+
+def test_population_sampling_works_from_a_json_model(pilot, exported):
+    from pilotbdft.analysis.population import sample_pilots
+    assert sample_pilots(load_model(exported), 3, seed=1) == sample_pilots(pilot, 3, seed=1)

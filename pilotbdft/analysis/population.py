@@ -26,9 +26,7 @@ class Spread:
 
 def sample_pilots(base, n, seed=0, spread=Spread()):
     """n override dicts for `load_pilot(..., overrides=)`, and the factors drawn."""
-    import tomllib
-    from pathlib import Path
-    raw = tomllib.loads(Path(base.path).read_text())
+    raw = base.input_data()   # any model format, with the base's own overrides
     rng = np.random.default_rng(seed)
     val = lambda node, key: node[key]["value"]
     out = []
@@ -53,11 +51,11 @@ def sample_pilots(base, n, seed=0, spread=Spread()):
 
 def _one_pilot(job):
     from ..pilot.assembly import build_pilot_model
-    from ..pilot.params import load_pilot
+    from ..pilot.params import load_pilot_data
     from .optimize import optimize_activations
     from .sweep import SweepRunner
-    path, overrides, factors, setting, freqs, a0 = job
-    params = load_pilot(path, overrides=overrides)
+    (data, path), overrides, factors, setting, freqs, a0 = job
+    params = load_pilot_data(data, path, overrides)
     pm = build_pilot_model(params)
     if a0 is None:
         a0 = optimize_activations(pm, "gradient", kp=setting.kp, kv=setting.kv,
@@ -69,7 +67,8 @@ def _one_pilot(job):
 def population_bdft(base, n, setting, freqs, a0=None, seed=0, spread=Spread(), workers=None,
                     on_done=None) -> xr.Dataset:
     """BDFT of n sampled pilots; returns gain/phase over (pilot, frequency) plus factors."""
-    jobs = [(base.path, ov, fac, setting, np.asarray(freqs, float), a0)
+    source = (base.input_data(), str(base.path))
+    jobs = [(source, ov, fac, setting, np.asarray(freqs, float), a0)
             for ov, fac in sample_pilots(base, n, seed, spread)]
     workers = workers or min(n, os.cpu_count() or 1)
     results = []

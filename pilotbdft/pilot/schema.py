@@ -196,6 +196,8 @@ class PilotParams:
     def input_data(self) -> dict:
         """The input data (the data file's structure) with the overrides applied."""
         from .reader import apply_overrides
+        if self.data is None:
+            raise ValueError("these PilotParams were not built by a reader and carry no input data")
         raw = copy.deepcopy(self.data)
         apply_overrides(raw, copy.deepcopy(self.overrides))
         return raw
