@@ -238,23 +238,20 @@ def write_netcdf(ds: xr.Dataset, path, attrs: Mapping | None = None) -> Path:
 
 
 def _encodable(ds: xr.Dataset) -> xr.Dataset:
-    """Attribute values netCDF can hold: bools as ints, None dropped, dicts as JSON."""
-    def fix(attrs):
-        out = {}
-        for k, v in attrs.items():
-            if v is None:
-                continue
-            if isinstance(v, (bool, np.bool_)):
-                v = int(v)
-            elif isinstance(v, (dict, list, tuple)) and not all(
-                    isinstance(x, (int, float, np.number)) for x in (v if not isinstance(v, dict) else [None])):
-                v = json.dumps(v, default=_jsonable)
-            out[k] = v
-        return out
+    """Attribute values netCDF can hold: bools as ints, None dropped, tables as JSON text."""
+    def value(v):
+        if isinstance(v, (bool, np.bool_)):
+            return int(v)
+        numbers = isinstance(v, (list, tuple)) and all(
+            isinstance(x, (int, float, np.number)) and not isinstance(x, bool) for x in v)
+        if isinstance(v, (dict, list, tuple)) and not numbers:
+            return json.dumps(v, default=_jsonable)
+        return v
+
     ds = ds.copy()
-    ds.attrs = fix(ds.attrs)
+    ds.attrs = {k: value(v) for k, v in ds.attrs.items() if v is not None}
     for n in ds.variables:
-        ds[n].attrs = fix(ds[n].attrs)
+        ds[n].attrs = {k: value(v) for k, v in ds[n].attrs.items() if v is not None}
     return ds
 
 

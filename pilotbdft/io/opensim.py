@@ -247,7 +247,7 @@ class _Reduced:
         """(group, coordinates in the group's point frame) of a body-fixed point."""
         R, p = self.pose[body]
         g = self.group[body]
-        return g, R @ local + p - self.origin[_POINT_FRAME[g] if g == "hand" else g]
+        return g, R @ local + p - self.origin[_POINT_FRAME[g]]
 
     def mass_properties(self, group):
         """(mass, COM, inertia about COM) of a group's non-phantom bodies, group frame
