@@ -1,7 +1,8 @@
 """BDFT over a grid of (kp, alpha): netCDF, overlaid Bode, trends."""
 from __future__ import annotations
 
-from ._common import checked, checked_list, freqs_of, load_params, model_opt, out_folder, progress
+from ._common import (checked, checked_list, freqs_of, load_params, model_opt, muscles_of,
+                      muscles_opt, out_folder, progress)
 
 __all__ = ["run", "register"]
 
@@ -13,7 +14,8 @@ def run(args):
     kv, amp, tol = checked(args.kv, "kv"), checked(args.amplitude, "amplitude"), checked(args.tol, "tol")
     out = out_folder(args.out)
     ds = run_study(out, freqs, kps, alphas, kv, amp, args.a0, load_params(args), tol,
-                   cache=args.cache and out_folder(args.cache, "--cache"), progress=progress)
+                   cache=args.cache and out_folder(args.cache, "--cache"), progress=progress,
+                   muscles=muscles_of(args))
     print(f"{'setting':<24} {'resonance [Hz]':>14} {'peak gain':>10} {'gain < 1 Hz':>11}")
     for i, label in enumerate(ds["setting_label"].values):
         print(f"{label:<24} {ds['resonance_hz'].values[i]:>14.2f} {ds['peak_gain'].values[i]:>10.4f} "
@@ -27,6 +29,7 @@ def register(sub):
     """Add this command's parser."""
     st = sub.add_parser("study", help="BDFT for every (kp, alpha): netCDF, overlaid Bode, trends")
     model_opt(st)
+    muscles_opt(st)
     st.add_argument("--kp", default="0,0.5,1.25")
     st.add_argument("--alpha", default="1,5")
     st.add_argument("--kv", default="0")

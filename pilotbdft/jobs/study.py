@@ -24,13 +24,16 @@ TREND_COLUMNS = ["setting", "kp", "alpha", "kv", "resonance_hz", "peak_gain_rad_
 
 
 def run_study(out, freqs, kps, alphas, kv=0.0, amplitude=1.0, a0=None, params=None,
-              tol=1e-3, method="gradient", cache=None, progress=no_progress) -> xr.Dataset:
+              tol=1e-3, method="gradient", cache=None, progress=no_progress,
+              muscles=True) -> xr.Dataset:
     """BDFT over the grid kps x alphas; returns the settings combined (netCDF layout) with
-    the trend numbers (resonance_hz, peak_gain, low_freq_gain) as variables over setting."""
+    the trend numbers (resonance_hz, peak_gain, low_freq_gain) as variables over setting.
+    `muscles=False`: the passive arm (no a0)."""
+    from ..io.netcdf import with_activations
     from ..plotting import bode
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
-    pm = build_pilot_model(params if params is not None else load_pilot())
+    pm = build_pilot_model(params if params is not None else load_pilot(), muscles=muscles)
     runner = SweepRunner(pm, tol=tol)
     freqs = np.unique([freq_key(f) for f in freqs])
     grid = [(float(k), float(a)) for k in kps for a in alphas]
@@ -39,10 +42,14 @@ def run_study(out, freqs, kps, alphas, kv=0.0, amplitude=1.0, a0=None, params=No
     a0_store = open_store(cache, "--cache") if cache else store
     results, trends = [], []
     for kp, alpha in grid:
-        a, _ = activations(pm, a0, a0_store, kp, kv, alpha, method, progress)
+        a, opt = (activations(pm, a0, a0_store, kp, kv, alpha, method, progress) if pm.muscles
+                  else (None, None))
         s = Setting(kp, kv, alpha, amplitude, True)
         ds = sweep_setting(runner, store, s, freqs, a, progress)
         ds.attrs["model"] = "default" if params is None else str(params.path)
+        ds.attrs["a0_origin"] = "optimised" if opt else "given" if a is not None else "none (no muscles)"
+        if a is not None:
+            ds = with_activations(ds, a, pm.params.enabled_muscles)
         results.append(ds)
         trends.append({"setting": s.label, "kp": kp, "alpha": alpha, "kv": kv, **trend_numbers(ds)})
     folder = store.path.parent
