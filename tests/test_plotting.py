@@ -71,6 +71,8 @@ def test_bode_draws_into_given_axes_and_takes_a_combined_dataset(sets):
     axes = fig.subplots(3, 1)
     assert bode(combine_settings(sets), ax=axes) is fig
     assert len(axes[0].get_lines()) >= 3
+    legend = lambda f: [t.get_text() for t in f.axes[0].get_legend().get_texts()]
+    assert legend(fig) == legend(bode(sets))     # the same names from the combined dataset
     without_bare = bode(sets[:2])
     assert len([a for a in without_bare.axes if a.get_ylabel().startswith("pilot")]) == 0
 

@@ -56,6 +56,8 @@ def as_list(data):
                 d.attrs["amplitude_mps2"] = d["amplitude"].item()
             if "setting_label" in d.coords:
                 d.attrs["setting"] = str(d["setting_label"].item())
+            if "a0_origin" in d.coords and str(d["a0_origin"].item()):
+                d.attrs["a0_origin"] = str(d["a0_origin"].item())
             out.append(d)
         return out
     return list(data) if isinstance(data, (list, tuple)) else [data]
