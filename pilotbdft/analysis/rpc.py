@@ -48,6 +48,9 @@ class Margins:
     least_damped_pole: complex = complex("nan")
     open_loop_rhp_poles: int = 0
     boundaries: list = field(default_factory=list)   # [(k, frequency Hz)]
+    band_hz: tuple = (0.5, 30.0)
+    band_gain_margin: float = float("nan")            # the same, counting only modes in band_hz
+    band_critical_frequency_hz: float = float("nan")
 
     @property
     def growth_rate(self) -> float:
@@ -114,8 +117,32 @@ def _roots(fun, f):
     return out
 
 
-def margins(L, f_hz=None) -> Margins:
-    """Gain and phase margins, critical frequency and closed-loop poles of 1 + k L = 0."""
+def _in_band_rhp(L, k, band):
+    lam = closed_loop_poles(L, k)
+    f = np.abs(lam.imag) / (2 * np.pi)
+    return int(np.sum((lam.real > 0) & (f >= band[0]) & (f <= band[1])))
+
+
+def _band_margin(L, bounds, band, eps=1e-6):
+    """Gearing factor at which a closed-loop mode with frequency in `band` crosses into
+    the right half plane (k > 1), or, if such modes are unstable at k = 1, the factor below
+    which they are all stable again; (nan, nan) if neither happens."""
+    inside = [b for b in bounds if band[0] <= b[1] <= band[1]]
+    if _in_band_rhp(L, 1.0, band) == 0:
+        for k, f in inside:
+            if k > 1 and _in_band_rhp(L, k * (1 + eps), band) > _in_band_rhp(L, k * (1 - eps), band):
+                return k, f
+        return np.inf, np.nan
+    for k, f in reversed(inside):
+        if k < 1 and _in_band_rhp(L, k * (1 - eps), band) == 0:
+            return k, f
+    return 0.0, np.nan
+
+
+def margins(L, f_hz=None, band_hz=(0.5, 30.0)) -> Margins:
+    """Gain and phase margins, critical frequency and closed-loop poles of 1 + k L = 0;
+    `band_gain_margin` counts only closed-loop modes with frequencies in `band_hz` (the
+    PAO band, leaving out e.g. a vehicle's slow hover oscillation)."""
     f = _grid_hz(L) if f_hz is None else np.asarray(f_hz, float)
     Lf = lambda x: loop_frequency_response(L, [x])[0]
     ol = np.linalg.eigvals(np.asarray(L.A, float))
@@ -140,9 +167,10 @@ def margins(L, f_hz=None) -> Margins:
         if abs(m) < abs(pm):
             pm, fx = float(m), float(x)
     cl = closed_loop_poles(L, 1.0)
+    bgm, bfc = _band_margin(L, bounds, band_hz)
     return Margins(stable, float(gm), pm, float(fc), fx, float(low[-1][0]) if low else 0.0,
                    complex(cl[np.argmax(cl.real)]), int(np.sum(ol.real > 0)),
-                   [(float(k), float(x)) for k, x in bounds])
+                   [(float(k), float(x)) for k, x in bounds], tuple(band_hz), float(bgm), float(bfc))
 
 
 def encirclements(L, k=1.0, n=20000) -> int:

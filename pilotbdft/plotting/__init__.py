@@ -8,7 +8,9 @@ saving a file needs no display.
 from .activations import activation_bars
 from .bode import bode
 from .curves import muscle_curves
+from .rpc import loop_bode, nyquist, seat_height_margins
 from .spectrogram import spectrogram
 from .time_histories import time_histories
 
-__all__ = ["bode", "spectrogram", "activation_bars", "muscle_curves", "time_histories"]
+__all__ = ["bode", "spectrogram", "activation_bars", "muscle_curves", "time_histories",
+           "nyquist", "loop_bode", "seat_height_margins"]

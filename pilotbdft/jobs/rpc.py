@@ -1,0 +1,132 @@
+"""Job: pilot-vehicle coupling (PAO) margins per setting, from the linearised pilot and a
+vehicle model; writes margins.json / margins.csv, loop.nc, a Nyquist and a Bode plot of the
+loop transfer with the margins marked, and the margin against the seat height."""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+__all__ = ["rpc", "MARGIN_COLUMNS", "SEAT_HEIGHTS"]
+
+MARGIN_COLUMNS = ["setting", "kp", "alpha", "kv", "stable", "gain_margin", "phase_margin_deg",
+                  "critical_gearing", "gearing_unit", "nominal_gearing", "critical_frequency_hz",
+                  "crossover_frequency_hz", "growth_rate_per_s", "least_damped_frequency_hz",
+                  "band_gain_margin", "band_critical_gearing", "band_critical_frequency_hz"]
+SEAT_HEIGHTS = np.round(np.arange(-0.5, 1.0001, 0.125), 4)   # m, the reference's study range
+PILOT_INPUTS = ["accel_lateral", "accel_vertical"]
+
+
+def _row(label, kp, alpha, kv, m, vehicle):
+    pole = m.least_damped_pole
+    return {"setting": label, "kp": kp, "alpha": alpha, "kv": kv, "stable": m.stable,
+            "gain_margin": m.gain_margin, "phase_margin_deg": m.phase_margin_deg,
+            "critical_gearing": m.gain_margin * vehicle.gearing, "gearing_unit": vehicle.gearing_unit,
+            "nominal_gearing": vehicle.gearing, "critical_frequency_hz": m.critical_frequency_hz,
+            "crossover_frequency_hz": m.crossover_frequency_hz,
+            "growth_rate_per_s": pole.real, "least_damped_frequency_hz": abs(pole.imag) / (2 * np.pi),
+            "band_gain_margin": m.band_gain_margin,
+            "band_critical_gearing": m.band_gain_margin * vehicle.gearing,
+            "band_critical_frequency_hz": m.band_critical_frequency_hz}
+
+
+def rpc(params=None, *, vehicle=None, settings=((0.5, 1.0), (1.25, 5.0)), kv=0.0, a0=None,
+        out=None, store_dir=None, freqs=None, seat_heights=SEAT_HEIGHTS, progress=None,
+        plots=True) -> xr.Dataset:
+    """Margins of the pilot-vehicle loop for each (kp, alpha) setting (sign convention and
+    definitions: `analysis.rpc`). `vehicle`: a `vehicle.Vehicle` or a file (default: the
+    shipped example). For a parametric vehicle also the gain margin over `seat_heights`."""
+    from ..analysis.rpc import loop_frequency_response, loop_transfer, margins
+    from ..pilot.assembly import build_pilot_model
+    from ..vehicle import Vehicle, load_vehicle
+    from .linearize import pilot_statespace
+    veh = vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
+    freqs = np.geomspace(0.02, 30.0, 4000) if freqs is None else np.asarray(freqs, float)
+    pm = build_pilot_model(params)
+    rows, loops, info, heights = [], [], [], []
+    for kp, alpha in settings:
+        label = f"kp={kp:g}, alpha={alpha:g}" + (f", kv={kv:g}" if kv else "")
+        P, _, origin = pilot_statespace(pm, kp, alpha, kv, a0, store_dir or out, reduce_to="minimal",
+                                        inputs=PILOT_INPUTS, outputs=["stick_angle"])
+        L = loop_transfer(P, veh.sys)
+        m = margins(L)
+        rows.append(_row(label, kp, alpha, kv, m, veh))
+        info.append(dict(rows[-1], a0_origin=origin, boundaries=m.boundaries,
+                         least_damped_pole=[pole for pole in (m.least_damped_pole.real, m.least_damped_pole.imag)]))
+        loops.append(loop_frequency_response(L, freqs))
+        if veh.parameters and seat_heights is not None and len(seat_heights):
+            heights.append([margins(loop_transfer(P, veh.with_parameters(seat_height=float(h)).sys))
+                            for h in seat_heights])
+        if progress is not None:
+            progress.update(1)
+    ds = _dataset(rows, np.array(loops), freqs, heights, seat_heights, veh)
+    if out is not None:
+        _write(Path(out), rows, info, ds, veh, plots)
+    return ds
+
+
+def _dataset(rows, loops, freqs, heights, seat_heights, veh) -> xr.Dataset:
+    labels = [r["setting"] for r in rows]
+    coords = {"setting": labels, "kp": ("setting", [r["kp"] for r in rows], {"units": "1"}),
+              "alpha": ("setting", [r["alpha"] for r in rows], {"units": "1"}),
+              "frequency": ("frequency", freqs, {"units": "Hz"})}
+    var = lambda k, unit, long: ("setting", np.array([r[k] for r in rows], float),
+                                 {"units": unit, "long_name": long})
+    data = {"gain_margin": var("gain_margin", "1", "gearing factor to the stability boundary"),
+            "phase_margin": var("phase_margin_deg", "deg", "phase margin at |L| = 1"),
+            "critical_gearing": var("critical_gearing", veh.gearing_unit, "critical control gearing"),
+            "critical_frequency": var("critical_frequency_hz", "Hz", "frequency of the critical mode"),
+            "crossover_frequency": var("crossover_frequency_hz", "Hz", "frequency where |L| = 1 (phase margin)"),
+            "band_gain_margin": var("band_gain_margin", "1", "gain margin counting modes in 0.5-30 Hz only"),
+            "band_critical_frequency": var("band_critical_frequency_hz", "Hz", "critical frequency in 0.5-30 Hz"),
+            "growth_rate": var("growth_rate_per_s", "1/s", "real part of the least damped closed-loop pole"),
+            "stable": ("setting", np.array([r["stable"] for r in rows]), {"units": "1", "long_name": "closed loop stable at nominal gearing"}),
+            "loop_real": (("setting", "frequency"), loops.real, {"units": "1", "long_name": "Re L(j 2 pi f), L = -P V"}),
+            "loop_imag": (("setting", "frequency"), loops.imag, {"units": "1", "long_name": "Im L(j 2 pi f)"})}
+    if heights:
+        coords["seat_height"] = ("seat_height", np.asarray(seat_heights, float), {"units": "m"})
+        data["gain_margin_vs_seat_height"] = (("setting", "seat_height"),
+                                              np.array([[m.gain_margin for m in h] for h in heights]),
+                                              {"units": "1"})
+        data["band_gain_margin_vs_seat_height"] = (("setting", "seat_height"),
+                                                   np.array([[m.band_gain_margin for m in h] for h in heights]),
+                                                   {"units": "1"})
+        data["band_critical_frequency_vs_seat_height"] = (
+            ("setting", "seat_height"),
+            np.array([[m.band_critical_frequency_hz for m in h] for h in heights]), {"units": "Hz"})
+        data["critical_frequency_vs_seat_height"] = (("setting", "seat_height"),
+                                                     np.array([[m.critical_frequency_hz for m in h] for h in heights]),
+                                                     {"units": "Hz"})
+    ds = xr.Dataset(data, coords=coords)
+    ds.attrs.update(vehicle=veh.name, nominal_gearing=veh.gearing, gearing_unit=veh.gearing_unit,
+                    sign_convention="L = -P V; closed loop 1 + k L = 0, k = gearing / nominal")
+    return ds
+
+
+def _write(out, rows, info, ds, veh, plots):
+    from ..io.writers import atomic_path
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {"vehicle": {"name": veh.name, "source": veh.source, "nominal_gearing": veh.gearing,
+                       "gearing_unit": veh.gearing_unit, "parameters": veh.parameters},
+           "conventions": ds.attrs["sign_convention"] + "; gain_margin < 1: unstable at nominal "
+                          "gearing (the factor it must shrink by); phase margin negative: a phase "
+                          "lead of that size reaches -1",
+           "settings": info}
+    with atomic_path(out / "margins.json") as tmp:
+        tmp.write_text(json.dumps(doc, indent=2, default=float))
+    with atomic_path(out / "margins.csv") as tmp, tmp.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=MARGIN_COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    from ..io.writers import write
+    write(ds, out / "loop.nc")
+    if plots:
+        from ..plotting.rpc import loop_bode, nyquist, seat_height_margins
+        nyquist(ds, out / "nyquist.png")
+        loop_bode(ds, out / "bode.png")
+        if "seat_height" in ds.coords:
+            seat_height_margins(ds, out / "seat_height.png",
+                                nominal=veh.parameters.get("seat_height"))
