@@ -5,7 +5,7 @@ import itertools
 
 from ._common import DEFAULT_SETTINGS, checked, checked_list
 
-__all__ = ["setting_opts", "settings_of", "kv_of"]
+__all__ = ["setting_opts", "settings_of", "kv_of", "check_a0"]
 
 
 def setting_opts(sp, kp_help, alpha_help):
@@ -29,3 +29,9 @@ def settings_of(args, default=DEFAULT_SETTINGS):
 def kv_of(args):
     """--kv, checked."""
     return checked(args.kv, "kv")
+
+
+def check_a0(args, params):
+    """Refuse a bad --a0 before any work (the job parses it again, the same way)."""
+    from ..jobs.activations import parse_a0
+    parse_a0(args.a0, [mu.label for mu in params.enabled_muscles])

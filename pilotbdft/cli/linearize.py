@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 
 from ._common import UserError, load_params, model_opt, out_folder
-from ._rpc_options import kv_of, setting_opts, settings_of
+from ._rpc_options import check_a0, kv_of, setting_opts, settings_of
 
 
 def run(args):
@@ -14,9 +14,11 @@ def run(args):
     if rest:
         raise UserError("linearize takes one setting: give one --kp and one --alpha")
     out, kv = out_folder(args.out), kv_of(args)
+    params = load_params(args)
+    check_a0(args, params)
     print(f"linearising kp={kp:g}, alpha={alpha:g} ...", file=sys.stderr)
     try:
-        sys_ = linearize(load_params(args), kp=kp, alpha=alpha, kv=kv, a0=args.a0,
+        sys_ = linearize(params, kp=kp, alpha=alpha, kv=kv, a0=args.a0,
                          reduce_to=None if args.reduce == "none" else args.reduce,
                          order=args.order, max_hz=args.max_hz, out=out,
                          store_dir=args.cache and out_folder(args.cache, "--cache"))

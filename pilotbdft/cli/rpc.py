@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 
 from ._common import UserError, load_params, model_opt, out_folder
-from ._rpc_options import kv_of, setting_opts, settings_of
+from ._rpc_options import check_a0, kv_of, setting_opts, settings_of
 
 
 def run(args):
@@ -17,10 +17,12 @@ def run(args):
         raise UserError(f"--vehicle: {exc}") from None
     settings, kv = settings_of(args), kv_of(args)
     out = out_folder(args.out)
+    params = load_params(args)
+    check_a0(args, params)
     print(f"vehicle: {vehicle.name}; {len(settings)} setting(s) ...", file=sys.stderr)
     from tqdm import tqdm
     with tqdm(total=len(settings), desc="settings", unit="setting", file=sys.stderr) as bar:
-        ds = rpc(load_params(args), vehicle=vehicle, settings=settings, kv=kv, a0=args.a0,
+        ds = rpc(params, vehicle=vehicle, settings=settings, kv=kv, a0=args.a0,
                  out=out, store_dir=args.cache and out_folder(args.cache, "--cache"), progress=bar)
     for i, s in enumerate(ds["setting"].values):
         print(f"{s}: {'stable' if ds['stable'].values[i] else 'UNSTABLE'}, gain margin "
