@@ -1,124 +1,206 @@
-"""BDFT envelopes over a population of pilots (the chapter's long-term goal: envelopes for
-designers rather than one pilot's curve).
+"""BDFT over a population of pilots: one (pilot, setting) unit of work, envelopes and
+global sensitivity (the chapter's conclusion: envelopes for designers, not one pilot's curve).
 
-Each virtual pilot scales the default pilot's segment masses and inertias (body mass),
-joint stiffness and damping (one factor per joint) and muscle strength f0 by log-normal
-factors; geometry is kept (scaling segment lengths would also move the cockpit posture,
-which this version does not model). Pilots run in parallel worker processes, each with
-its own compiled model; with `optimise=True` each pilot gets its own activations.
+``run_pilot`` builds one sampled pilot (``analysis.sampling``), finds its activations (or
+takes fixed ones) and sweeps the frequencies with the existing cycle-integrator sweep; any
+failure (a pilot who cannot reach the grip, a solver error) comes back as a status and a
+message, never as an exception, so one pilot cannot stop a population. Scheduling and the
+store live in ``jobs.population``.
 """
 from __future__ import annotations
 
-import os
-from concurrent.futures import ProcessPoolExecutor
+import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
 import xarray as xr
 
+from .sampling import INPUTS, JOINTS
+from .sweep import Setting
+
+__all__ = ["STATUS", "FACTORS", "PilotTask", "run_pilot", "envelope", "sensitivity",
+           "top_feedthrough", "n_orders"]
+
+STATUS = {"pending": 0, "ok": 1, "unreachable": 2, "failed": 3}
+FACTORS = ("upper_arm_length_factor", "forearm_length_factor", "hand_length_factor",
+           "trunk_length_factor", "upper_arm_mass_factor", "forearm_mass_factor",
+           "hand_mass_factor", "strength_factor", "musculotendon_length_factor_mean",
+           "posture_shoulder_flexion_deg", "posture_shoulder_adduction_deg",
+           "posture_humeral_internal_rotation_deg", "posture_elbow_flexion_deg")
+CYCLES, POINTS_PER_CYCLE = 4, 64  # the sweep's defaults (SweepRunner)
+
+
+def n_orders() -> int:
+    """Length of the stored response spectrum (rfft of the last CYCLES cycles)."""
+    return CYCLES * POINTS_PER_CYCLE // 2 + 1
+
 
 @dataclass(frozen=True)
-class Spread:
-    mass_cv: float = 0.15       # body-mass scatter (log-normal sigma), assumption
-    stiffness_cv: float = 0.30  # passive joint stiffness/damping scatter, assumption
-    strength_cv: float = 0.20   # muscle strength scatter, assumption
+class PilotTask:
+    """One unit of work: pilot ``pilot`` (sample ``row``; None = the base pilot itself, the
+    nominal curve) at ``setting`` (its kp and alpha are multiplied by the pilot's factors)."""
+    pilot: int | None
+    setting_index: int
+    row: dict | None
+    setting: Setting
+    freqs: tuple
+    a0: tuple | None = None
+    base: str | None = None
+    strength_law: str = "mass^(2/3)"
+    threads: int = 1
 
 
-def sample_pilots(base, n, seed=0, spread=Spread()):
-    """n override dicts for `load_pilot(..., overrides=)`, and the factors drawn."""
-    raw = base.input_data()   # any model format, with the base's own overrides
-    rng = np.random.default_rng(seed)
-    val = lambda node, key: node[key]["value"]
-    out = []
-    for i in range(n):
-        fm = float(np.exp(spread.mass_cv * rng.standard_normal()))
-        fj = {j: float(np.exp(spread.stiffness_cv * rng.standard_normal())) for j in base.joints}
-        fs = float(np.exp(spread.strength_cv * rng.standard_normal()))
-        scaled = lambda node: {"mass": val(node, "mass") * fm,
-                               "inertia": [v * fm for v in val(node, "inertia")]}
-        ov = {"bodies": {b: scaled(raw["bodies"][b]) for b in ("humerus", "forearm")},
-              "hand": scaled(raw["hand"]),
-              "joints": {j: {"stiffness": (np.asarray(base.joints[j].stiffness) * f).tolist(),
-                             "damping": (np.asarray(base.joints[j].damping) * f).tolist()}
-                         for j, f in fj.items()},
-              "muscles": {m["label"]: {"heads": {h["mobl_name"]: {"f0": val(h, "f0") * fs}
-                                                 for h in m["heads"]}}
-                          for m in raw["muscles"]}}
-        out.append((ov, {"pilot": i, "mass_factor": fm, "strength_factor": fs,
-                         **{f"{j}_stiffness_factor": f for j, f in fj.items()}}))
+def _pilot_setting(task: PilotTask) -> Setting:
+    s, row = task.setting, task.row or {}
+    return Setting(kp=s.kp * float(row.get("kp_factor", 1.0)), kv=s.kv,
+                   alpha=s.alpha * float(row.get("alpha_factor", 1.0)), amplitude=s.amplitude)
+
+
+def _params(task: PilotTask):
+    from ..pilot.params import load_pilot
+    from .sampling import pilot_document
+    if task.row is None:
+        return load_pilot(task.base), {}
+    from ..pilot.params import DEFAULT_PILOT_FILE, load_pilot_data
+    raw, factors = pilot_document(task.row, task.base, task.strength_law)
+    return load_pilot_data(raw, task.base or DEFAULT_PILOT_FILE), factors
+
+
+def _factors(params, factors: dict) -> dict:
+    """All FACTORS; a pilot that was not scaled has factor 1 and the base posture."""
+    out = {}
+    for name in FACTORS:
+        if name in factors:
+            out[name] = float(factors[name])
+        elif name.startswith("posture_"):
+            out[name] = math.degrees(params.posture.angles[name[len("posture_"):-len("_deg")]])
+        else:
+            out[name] = 1.0
     return out
 
 
-def _one_pilot(job):
+def run_pilot(task: PilotTask) -> dict:
+    """BDFT of one (pilot, setting). Returns a dict with ``status`` (a STATUS key),
+    ``message`` and, when ok, gain [rad/(m/s^2)], phase [deg], converged, cycles_used and
+    spectrum over the frequencies, the activations a0, the scaling factors and the time."""
+    from ..pilot.scaling import UnreachableGrip
+    t0 = time.perf_counter()
+    out = {"pilot": task.pilot, "setting": task.setting_index, "status": "ok", "message": ""}
+    try:
+        params, factors = _params(task)
+        out["factors"] = _factors(params, factors)
+        out.update(_sweep(params, task))
+    except UnreachableGrip as exc:
+        out.update(status="unreachable", message=str(exc))
+    except Exception as exc:  # isolate: one failing pilot is reported, the others go on
+        out.update(status="failed", message=f"{type(exc).__name__}: {exc}")
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+def _sweep(params, task: PilotTask) -> dict:
     from ..pilot.assembly import build_pilot_model
-    from ..pilot.params import load_pilot_data
     from .optimize import optimize_activations
     from .sweep import SweepRunner
-    (data, path), overrides, factors, setting, freqs, a0 = job
-    params = load_pilot_data(data, path, overrides)
+    setting = _pilot_setting(task)
     pm = build_pilot_model(params)
+    a0 = task.a0
     if a0 is None:
-        a0 = optimize_activations(pm, "gradient", kp=setting.kp, kv=setting.kv,
-                                  alpha=setting.alpha).a0
-    ds = SweepRunner(pm).run(setting, freqs, np.asarray(a0, float))
-    return factors, ds["gain"].values, ds["phase"].values, ds["converged"].values, list(a0)
+        a0 = optimize_activations(pm, "gradient", kp=setting.kp, kv=setting.kv, alpha=setting.alpha).a0
+    runner = SweepRunner(pm, cycles=CYCLES, points_per_cycle=POINTS_PER_CYCLE, threads=task.threads)
+    ds = runner.run(setting, list(task.freqs), np.asarray(a0, float))
+    order = np.argsort(np.argsort(task.freqs))  # the sweep sorts; return in the task's order
+    spec = np.full((len(task.freqs), n_orders()), np.nan)
+    s = ds["spectrum"].values[order]
+    spec[:, :min(s.shape[1], n_orders())] = s[:, :n_orders()]
+    return {"gain": ds["gain"].values[order], "phase": ds["phase"].values[order],
+            "converged": ds["converged"].values[order], "cycles_used": ds["cycles_used"].values[order],
+            "spectrum": spec, "a0": np.asarray(a0, float), "kp": setting.kp, "alpha": setting.alpha}
 
 
-def population_bdft(base, n, setting, freqs, a0=None, seed=0, spread=Spread(), workers=None,
-                    on_done=None) -> xr.Dataset:
-    """BDFT of n sampled pilots; returns gain/phase over (pilot, frequency) plus factors."""
-    source = (base.input_data(), str(base.path))
-    jobs = [(source, ov, fac, setting, np.asarray(freqs, float), a0)
-            for ov, fac in sample_pilots(base, n, seed, spread)]
-    workers = workers or min(n, os.cpu_count() or 1)
-    results = []
-    if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for res in pool.map(_one_pilot, jobs):
-                results.append(res)
-                if on_done:
-                    on_done(res)
-    else:
-        for job in jobs:
-            results.append(_one_pilot(job))
-            if on_done:
-                on_done(results[-1])
-    f = np.asarray(freqs, float)
-    ds = xr.Dataset(
-        {"gain": (("pilot", "frequency"), np.array([r[1] for r in results]), {"units": "rad/(m/s^2)"}),
-         "phase": (("pilot", "frequency"), np.array([r[2] for r in results]), {"units": "deg"}),
-         "converged": (("pilot", "frequency"), np.array([r[3] for r in results])),
-         "a0": (("pilot", "muscle"), np.array([r[4] for r in results]))},
-        coords={"pilot": np.arange(n), "frequency": ("frequency", f, {"units": "Hz"})})
-    for key in results[0][0]:
-        if key != "pilot":
-            ds[key] = ("pilot", np.array([r[0][key] for r in results]))
-    ds.attrs.update(setting=setting.label, seed=seed, mass_cv=spread.mass_cv,
-                    stiffness_cv=spread.stiffness_cv, strength_cv=spread.strength_cv)
-    return ds
+# ---------------------------------------------------------------------------- statistics
+def _peaks(ds: xr.Dataset):
+    """Resonance frequency [Hz] and peak gain over the frequency grid (grid maximum)."""
+    g = ds["gain"].where(ds["status"] == STATUS["ok"])
+    ok = g.notnull().any("frequency")
+    i = g.fillna(-np.inf).argmax("frequency")
+    res = ds["frequency"][i].where(ok)
+    return res.drop_vars("frequency", errors="ignore"), g.max("frequency").where(ok)
 
 
-def envelope_plot(ds, path, nominal=None):
-    from matplotlib.figure import Figure   # no pyplot, no backend choice
-    from matplotlib.ticker import FuncFormatter, NullFormatter
-    f = ds["frequency"].values
-    g = ds["gain"].values
-    fig = Figure(figsize=(7, 4.2), layout="constrained")
-    ax = fig.subplots()
-    for row in g:
-        ax.loglog(f, row, color="0.75", lw=0.8)
-    ax.fill_between(f, np.nanmin(g, 0), np.nanmax(g, 0), color="C0", alpha=0.15, label="min-max envelope")
-    ax.loglog(f, np.nanmedian(g, 0), "C0", lw=2, label="median")
-    if nominal is not None:
-        ax.loglog(nominal["frequency"].values, nominal["gain"].values, "k--", label="default pilot")
-    ax.set_xticks([t for t in (0.5, 0.8, 1, 2, 3, 4, 5, 6, 8, 10, 15, 20)
-                   if f.min() * 0.95 <= t <= f.max() * 1.05])
-    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-    ax.xaxis.set_minor_formatter(NullFormatter())
-    ax.set_xlabel("excitation frequency [Hz]")
-    ax.set_ylabel("gain [rad/(m/s²)]")
-    ax.set_title(f"BDFT envelope over {ds.sizes['pilot']} pilots ({ds.attrs['setting']})")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.savefig(path, dpi=120)
-    return fig
+def envelope(ds: xr.Dataset, quantiles=(0.05, 0.5, 0.95)) -> xr.Dataset:
+    """Quantile bands over the pilots that finished (status ok), per setting and sex ('all'
+    too): gain, phase, resonance frequency and peak gain; plus the pilot counts."""
+    res, peak = _peaks(ds)
+    ok = ds["status"] == STATUS["ok"]
+    groups = {"all": np.ones(ds.sizes["pilot"], bool)}
+    groups.update({s: ds["sex"].values == s for s in ("f", "m")})
+    parts = []
+    for sex, sel in groups.items():
+        sub = {"gain": ds["gain"], "phase": ds["phase"], "resonance_hz": res, "peak_gain": peak}
+        sub = {k: v.where(ok).isel(pilot=np.flatnonzero(sel)) for k, v in sub.items()}
+        q = xr.Dataset({k: v.quantile(list(quantiles), dim="pilot", skipna=True) for k, v in sub.items()})
+        q["n_pilots"] = ok.isel(pilot=np.flatnonzero(sel)).sum("pilot")
+        parts.append(q.expand_dims(sex=[sex]))
+    out = xr.concat(parts, "sex")
+    for k, unit in (("gain", "rad/(m/s^2)"), ("phase", "deg"), ("resonance_hz", "Hz"), ("peak_gain", "rad/(m/s^2)")):
+        out[k].attrs["units"] = unit
+    return out
+
+
+def _varied_inputs(ds: xr.Dataset) -> list:
+    """The latent inputs that actually vary in this population (others carry no variance)."""
+    spread = {"sex": 0 < ds.attrs.get("spread_female_share", 0.5) < 1 and ds.attrs.get("spread_anthropometry", 1),
+              "stature": ds.attrs.get("spread_anthropometry", 1), "mass": ds.attrs.get("spread_anthropometry", 1),
+              **{f"{j}_stiffness": ds.attrs.get("spread_stiffness_cv", 0) > 0 for j in JOINTS},
+              "strength": ds.attrs.get("spread_strength_cv", 0) > 0,
+              "kp": ds.attrs.get("spread_kp_cv", 0) > 0, "alpha": ds.attrs.get("spread_alpha_cv", 0) > 0}
+    return [k for k in INPUTS if spread[k]]
+
+
+def sensitivity(ds: xr.Dataset, M: int = 6) -> xr.Dataset:
+    """First-order Sobol indices of resonance frequency and peak gain to the latent inputs
+    (independent uniforms: sex, stature, mass given stature, per-joint stiffness, strength,
+    kp, alpha), per setting, by RBD-FAST (SALib; Tarantola 2006, Plischke 2010), which
+    estimates them from the population's own Latin-hypercube sample. Pilots that did not
+    finish are left out (this biases the indices if many fail: count in ``n_pilots``)."""
+    from SALib.analyze import rbd_fast
+    res, peak = _peaks(ds)
+    names = _varied_inputs(ds)
+    problem = {"num_vars": len(names), "names": names, "bounds": [[0.0, 1.0]] * len(names)}
+    X_all = ds["u"].sel(input=names).values
+    S = np.full((2, ds.sizes["setting"], len(names)), np.nan)
+    n_used = np.zeros(ds.sizes["setting"], int)
+    for si in range(ds.sizes["setting"]):
+        for oi, y in enumerate((res, peak)):
+            Y = y.isel(setting=si).values
+            keep = np.isfinite(Y)
+            n_used[si] = int(keep.sum())
+            if keep.sum() > 2 * M + 1 and np.ptp(Y[keep]) > 0:
+                r = rbd_fast.analyze(problem, X_all[keep], Y[keep], M=M, print_to_console=False)
+                S[oi, si] = np.asarray(r["S1"], float)
+    return xr.Dataset({"S1": (("output", "setting", "input"), S, {"long_name": "first-order Sobol index (RBD-FAST)"}),
+                       "n_pilots": ("setting", n_used)},
+                      coords={"output": ["resonance_hz", "peak_gain"], "setting": ds["setting"].values,
+                              "input": names})
+
+
+def top_feedthrough(ds: xr.Dataset, setting: int = 0, k: int = 5):
+    """The k pilots with the highest peak gain at ``setting`` (a pandas table with their
+    sex, stature, mass and factors), and the Spearman rank correlation of peak gain with
+    each pilot variable: the answer to 'which pilots feed through most'."""
+    import pandas as pd
+    from scipy.stats import spearmanr
+    res, peak = _peaks(ds)
+    cols = ["sex", "stature", "mass", *[f"{j}_stiffness_factor" for j in JOINTS], "strength_factor",
+            "kp_factor", "alpha_factor"]
+    df = pd.DataFrame({c: ds[c].values for c in cols}, index=ds["pilot"].values)
+    df["peak_gain"] = peak.isel(setting=setting).values
+    df["resonance_hz"] = res.isel(setting=setting).values
+    ok = df.dropna(subset=["peak_gain"])
+    rho = {}
+    for c in cols:
+        x = (ok[c] == "f").astype(float) if c == "sex" else ok[c]
+        rho[c] = float(spearmanr(x, ok["peak_gain"])[0]) if len(ok) > 2 and np.ptp(x) > 0 else float("nan")
+    return ok.sort_values("peak_gain", ascending=False).head(k), pd.Series(rho, name="spearman_peak_gain")

@@ -76,37 +76,43 @@ class SweepRunner:
     """Holds one compiled cycle integrator per model and runs settings through it."""
 
     def __init__(self, pm, points_per_cycle=64, cycles=4, tol=1e-3, max_cycles=400,
-                 rtol=1e-6, atol=1e-8, batch=8):
+                 rtol=1e-6, atol=1e-8, batch=8, threads=None):
         # tolerances act on the response scaled by the amplitude (see cycle_integrator):
         # 1e-6 changes the gains by ~1e-6 relative against 1e-7, at half the cost
         self.pm, self.eq = pm, pm.equations()
         self.ci = cycle_integrator(self.eq, cycles=cycles, points_per_cycle=points_per_cycle,
                                    rtol=rtol, atol=atol)
         self.tol, self.max_cycles, self.batch = tol, max_cycles, batch
+        self.threads = threads  # CasADi map threads per batch (None: one per core)
         self.options = dict(points_per_cycle=points_per_cycle, cycles=cycles, tol=tol,
                             max_cycles=max_cycles, rtol=rtol, atol=atol)
         self.stick_index = self.eq.state_slices[pm.stick_state].start
 
-    def param_vector(self, setting: Setting, a0=None):
-        """The model's parameter vector for a setting and activations a0."""
+    def param_vector(self, setting: Setting, a0=None, extra=None):
+        """The model's parameter vector for a setting and activations a0; ``extra`` sets
+        further named parameters (e.g. another pilot's symbolic data-file quantities)."""
         values = {"alpha": setting.alpha}
         if self.pm.muscles:
             values.update(kp=setting.kp, kv=setting.kv, a0=np.asarray(a0, float))
+        values.update(extra or {})
         return self.eq.param_vector(values)
 
-    def equilibrium(self, setting: Setting, a0=None, check=None):
+    def equilibrium(self, setting: Setting, a0=None, check=None, extra=None, initial_state=None):
         """Static equilibrium of the setting: (state vector, largest remaining rate)."""
         setting.check()
-        pv = self.param_vector(setting, a0)
-        return equilibrium(self.eq, pv, self.eq.state_vector(self.pm.initial_state(0.0)),
-                           check=check)
+        pv = self.param_vector(setting, a0, extra)
+        x0 = self.pm.initial_state(0.0) if initial_state is None else initial_state
+        return equilibrium(self.eq, pv, self.eq.state_vector(x0), check=check)
 
     def run(self, setting: Setting, freqs, a0=None, progress=None, model_name="default",
-            done=None, on_unit=None, start=None, check=None) -> xr.Dataset:
+            done=None, on_unit=None, start=None, check=None, param_values=None,
+            initial_state=None) -> xr.Dataset:
         """BDFT of one setting at every frequency (deduplicated, sorted). `done` maps
         freq_key -> (row, spectrum) of units already computed; each new unit goes to
         `on_unit(row, spectrum)` as soon as it is finished. `start` is the equilibrium
-        (x, rate) if known; `check()` is called between chunks (it may raise to stop)."""
+        (x, rate) if known; `check()` is called between chunks (it may raise to stop).
+        `param_values`/`initial_state` (state dict) run another pilot through a model whose
+        data-file quantities are symbolic."""
         setting.check()
         freqs = np.unique([freq_key(f) for f in freqs])
         rows = {k: r for k, (r, _) in (done or {}).items()}
@@ -116,8 +122,9 @@ class SweepRunner:
             progress.update(len(freqs) - len(todo))
         rate = np.nan if start is None else start[1]
         if todo:
-            x_start, rate = start if start is not None else self.equilibrium(setting, a0, check)
-            pv = self.param_vector(setting, a0)
+            x_start, rate = start if start is not None else self.equilibrium(
+                setting, a0, check, param_values, initial_state)
+            pv = self.param_vector(setting, a0, param_values)
 
             def record(ss):
                 row, amp = self.unit(setting, ss, model_name)
@@ -126,7 +133,7 @@ class SweepRunner:
                     on_unit(row, amp)
             steady_states(self.ci, x_start, pv, todo, setting.amplitude, self.stick_index,
                           self.tol, self.max_cycles, on_done=record, progress=progress,
-                          batch=self.batch, check=check)
+                          batch=self.batch, check=check, threads=self.threads)
         return to_dataset(setting, freqs, rows, spectra, self.ci.cycles, rate)
 
     def unit(self, setting, ss, model_name="default"):

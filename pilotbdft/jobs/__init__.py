@@ -15,6 +15,7 @@ _EXPORTS = {
     "JobError": "_base", "open_store": "_base", "output_dir": "_base", "atomic_path": "_base",
     "model_identity": "_base", "check_memory": "_base",
     "linearize": "linearize", "pilot_statespace": "linearize", "rpc": "rpc",
+    "population_job": "population", "open_population": "population",
 }
 
 __all__ = sorted(_EXPORTS)

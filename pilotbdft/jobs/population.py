@@ -1,0 +1,237 @@
+"""Population job: one task per (pilot, setting) on Dask, results in a resumable Zarr store.
+
+The store (``population.zarr``, Zarr format 2, opens with ``xarray.open_zarr``) holds the
+sample (sex, stature, mass, scatter factors, latent uniforms, seed), and over
+pilot x setting x frequency the gain, phase, convergence, cycles and response spectra, plus
+a0, scaling factors, status and message per (pilot, setting), and the nominal (base) pilot
+per setting. Every array is chunked one (pilot, setting) per chunk; a finished task writes
+its region and then its status, so a run killed at any point leaves finished tasks complete
+and the rest pending, and a rerun computes only the pending ones. A store made with other
+inputs is refused rather than mixed.
+
+Execution: a ``dask.distributed`` LocalCluster (processes, one thread per worker, CasADi map
+threads = cores // workers, so workers x threads <= cores) unless ``scheduler`` is given: a
+scheduler address, or "inline" to run the tasks one by one in this process.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from ..analysis.population import FACTORS, STATUS, PilotTask, n_orders, run_pilot
+from ..analysis.sweep import Setting
+
+__all__ = ["population_job", "open_store", "StoreMismatch"]
+
+ZARR_FORMAT = 2
+MESSAGE_LEN = 300
+
+
+class StoreMismatch(ValueError):
+    """An existing store was made with other inputs (sample, settings, frequencies, a0, data)."""
+
+
+def _inputs_hash(sample: xr.Dataset, settings, freqs, a0, base, strength_law) -> str:
+    data = Path(base).read_bytes() if base else b"default"
+    h = hashlib.sha256(data)
+    for arr in (sample["u"].values, np.asarray(freqs, float)):
+        h.update(np.ascontiguousarray(arr).tobytes())
+    h.update(json.dumps([[asdict(s) for s in settings], None if a0 is None else list(map(float, a0)),
+                         strength_law, dict(sample.attrs)], sort_keys=True, default=str).encode())
+    return h.hexdigest()
+
+
+def _template(sample, settings, freqs, n_muscles, inputs_hash) -> xr.Dataset:
+    P, S, F, O = sample.sizes["pilot"], len(settings), len(freqs), n_orders()
+    nan = lambda *shape: np.full(shape, np.nan)
+    dims3 = ("pilot", "setting", "frequency")
+    ds = sample.copy()
+    ds["sex"] = ds["sex"].astype("<U1")
+    ds = ds.assign({
+        "gain": (dims3, nan(P, S, F), {"units": "rad/(m/s^2)"}),
+        "phase": (dims3, nan(P, S, F), {"units": "deg"}),
+        "converged": (dims3, np.zeros((P, S, F), "i1")),
+        "cycles_used": (dims3, nan(P, S, F)),
+        "spectrum": ((*dims3, "order"), nan(P, S, F, O), {"units": "rad"}),
+        "a0": (("pilot", "setting", "muscle"), nan(P, S, n_muscles), {"units": "1"}),
+        "pilot_kp": (("pilot", "setting"), nan(P, S)), "pilot_alpha": (("pilot", "setting"), nan(P, S)),
+        **{f: (("pilot", "setting"), nan(P, S)) for f in FACTORS},
+        "seconds": (("pilot", "setting"), nan(P, S), {"units": "s"}),
+        "status": (("pilot", "setting"), np.zeros((P, S), "i1"),
+                   {"flag_values": list(STATUS.values()), "flag_meanings": " ".join(STATUS)}),
+        "message": (("pilot", "setting"), np.full((P, S), "", f"<U{MESSAGE_LEN}")),
+        "nominal_gain": (("setting", "frequency"), nan(S, F), {"units": "rad/(m/s^2)"}),
+        "nominal_phase": (("setting", "frequency"), nan(S, F), {"units": "deg"}),
+        "nominal_status": ("setting", np.zeros(S, "i1")),
+        "nominal_message": ("setting", np.full(S, "", f"<U{MESSAGE_LEN}")),
+    })
+    ds = ds.assign_coords(
+        setting=np.arange(S), frequency=("frequency", np.asarray(freqs, float), {"units": "Hz"}),
+        order=("order", np.arange(O) / 4.0, {"long_name": "response / excitation frequency"}),
+        muscle=np.arange(n_muscles),
+        setting_kp=("setting", [float(s.kp) for s in settings]), setting_kv=("setting", [float(s.kv) for s in settings]),
+        setting_alpha=("setting", [float(s.alpha) for s in settings]),
+        setting_amplitude=("setting", [float(s.amplitude) for s in settings], {"units": "m/s^2"}))
+    ds.attrs.update(inputs_hash=inputs_hash, title="pilotbdft population BDFT")
+    return ds
+
+
+def _encoding(ds: xr.Dataset) -> dict:
+    enc = {}
+    for name, v in ds.data_vars.items():
+        enc[name] = {"chunks": tuple(1 if d in ("pilot", "setting") else ds.sizes[d] for d in v.dims)}
+    return enc
+
+
+def open_store(path) -> xr.Dataset:
+    """The population store as an xarray Dataset (lazy)."""
+    return xr.open_zarr(path, consolidated=False)
+
+
+def _prepare(path: Path, sample, settings, freqs, a0, base, strength_law, n_muscles):
+    key = _inputs_hash(sample, settings, freqs, a0, base, strength_law)
+    if path.exists():
+        old = open_store(path)
+        if old.attrs.get("inputs_hash") != key:
+            raise StoreMismatch(f"{path} holds a population made with other inputs (sample, settings, "
+                                "frequencies, a0 or data file); choose another --out or delete it")
+        return old
+    tmpl = _template(sample, settings, freqs, n_muscles, key)
+    tmp = path.with_name(path.name + ".creating")
+    if tmp.exists():
+        import shutil
+        shutil.rmtree(tmp)
+    tmpl.to_zarr(tmp, mode="w", compute=True, encoding=_encoding(tmpl), zarr_format=ZARR_FORMAT,
+                 consolidated=False)
+    tmp.rename(path)  # the store appears complete or not at all
+    return open_store(path)
+
+
+def _write(path: Path, res: dict) -> None:
+    """Write one finished task's region; the status goes last (it marks the region done)."""
+    p, s, status = res["pilot"], res["setting"], STATUS[res["status"]]
+    msg = np.array(res.get("message", "")[:MESSAGE_LEN], f"<U{MESSAGE_LEN}")
+    if p is None:  # the nominal pilot
+        region = {"setting": slice(s, s + 1)}
+        data = {"nominal_message": (("setting",), msg[None])}
+        if status == STATUS["ok"]:
+            data.update(nominal_gain=(("setting", "frequency"), res["gain"][None]),
+                        nominal_phase=(("setting", "frequency"), res["phase"][None]))
+        xr.Dataset(data).to_zarr(path, region=region, consolidated=False)
+        xr.Dataset({"nominal_status": (("setting",), np.array([status], "i1"))}).to_zarr(
+            path, region=region, consolidated=False)
+        return
+    region = {"pilot": slice(p, p + 1), "setting": slice(s, s + 1)}
+    two = lambda v, dt=float: np.array(v, dt).reshape(1, 1, *np.shape(v))
+    data = {"message": (("pilot", "setting"), msg[None, None]),
+            "seconds": (("pilot", "setting"), two(res["seconds"]))}
+    for f, v in res.get("factors", {}).items():
+        data[f] = (("pilot", "setting"), two(v))
+    if status == STATUS["ok"]:
+        dims3 = ("pilot", "setting", "frequency")
+        data.update(gain=(dims3, two(res["gain"])), phase=(dims3, two(res["phase"])),
+                    converged=(dims3, two(res["converged"], "i1")),
+                    cycles_used=(dims3, two(res["cycles_used"])),
+                    spectrum=((*dims3, "order"), two(res["spectrum"])),
+                    a0=(("pilot", "setting", "muscle"), two(res["a0"])),
+                    pilot_kp=(("pilot", "setting"), two(res["kp"])),
+                    pilot_alpha=(("pilot", "setting"), two(res["alpha"])))
+    xr.Dataset(data).to_zarr(path, region=region, consolidated=False)
+    xr.Dataset({"status": (("pilot", "setting"), np.array([[status]], "i1"))}).to_zarr(
+        path, region=region, consolidated=False)
+
+
+def _tasks(store: xr.Dataset, sample, settings, freqs, a0, base, strength_law, threads):
+    status = store["status"].values
+    rows = [{k: sample[k].values[i].item() for k in sample.data_vars if sample[k].dims == ("pilot",)}
+            for i in range(sample.sizes["pilot"])]
+    common = dict(freqs=tuple(float(f) for f in freqs), a0=None if a0 is None else tuple(map(float, a0)),
+                  base=None if base is None else str(base), strength_law=strength_law, threads=threads)
+    todo = [PilotTask(None, s, None, settings[s], **common)
+            for s in range(len(settings)) if store["nominal_status"].values[s] == STATUS["pending"]]
+    todo += [PilotTask(p, s, rows[p], settings[s], **common)
+             for p in range(len(rows)) for s in range(len(settings)) if status[p, s] == STATUS["pending"]]
+    return todo
+
+
+def population_job(sample: xr.Dataset, settings, freqs, out, a0=None, base=None,
+                   strength_law="mass^(2/3)", workers=None, scheduler=None, progress=True,
+                   on_result=None) -> xr.Dataset:
+    """Run (or resume) the population BDFT into ``out``/population.zarr; returns the store.
+
+    ``workers``: LocalCluster worker processes (default: one per core); ``scheduler``: a
+    Dask scheduler address, or "inline" (no Dask, this process). ``on_result(result)`` is
+    called for every finished task (after it is stored)."""
+    from ..pilot.params import load_pilot
+    settings = [s if isinstance(s, Setting) else Setting(*s) for s in settings]
+    for s in settings:
+        s.check()
+    cores = os.cpu_count() or 1
+    if workers is not None and (not isinstance(workers, int) or workers < 1):
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    n_muscles = len(load_pilot(base).enabled_muscles)
+    if a0 is not None and len(a0) != n_muscles:
+        raise ValueError(f"a0 needs {n_muscles} activations, got {len(a0)}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "population.zarr"
+    store = _prepare(path, sample, settings, freqs, a0, base, strength_law, n_muscles)
+    n_workers = workers or cores
+    threads = max(1, cores // n_workers) if scheduler in (None, "inline") else 1
+    todo = _tasks(store, sample, settings, freqs, a0, base, strength_law, threads)
+    for res in _execute(todo, scheduler, n_workers, progress):
+        _write(path, res)
+        if on_result:
+            on_result(res)
+    return open_store(path)
+
+
+def _bar(total, progress):
+    from tqdm import tqdm
+    import sys
+    return tqdm(total=total, desc="pilot x setting", unit="task", file=sys.stderr,
+                disable=not progress)
+
+
+def _execute(todo, scheduler, n_workers, progress):
+    """Yield task results as they finish (inline, on a LocalCluster, or on a scheduler)."""
+    if not todo:
+        return
+    with _bar(len(todo), progress) as bar:
+        if scheduler == "inline":
+            for task in todo:
+                yield run_pilot(task)
+                bar.update(1)
+            return
+        from dask.distributed import Client, LocalCluster, as_completed
+        cluster = None
+        if scheduler is None:
+            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=40)
+        client = Client(cluster if cluster is not None else scheduler)
+        try:
+            futures = {client.submit(run_pilot, t, pure=False,
+                                     key=f"pilot-{t.pilot}-setting-{t.setting_index}-{os.getpid()}"): t
+                       for t in todo}
+            for fut in as_completed(futures):
+                yield _result_of(fut, futures[fut])
+                bar.update(1)
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+def _result_of(fut, task: PilotTask) -> dict:
+    """A future's result, or a 'failed' record if the worker itself died."""
+    try:
+        return fut.result()
+    except Exception as exc:  # worker crash, lost task: report for this pilot only
+        return {"pilot": task.pilot, "setting": task.setting_index, "status": "failed",
+                "message": f"worker error: {type(exc).__name__}: {exc}", "seconds": float("nan")}
