@@ -1,29 +1,159 @@
-"""Population sampling: factors are applied to the data, and the envelope brackets."""
+"""Population job: failure isolation, resumable Zarr store, envelopes, Sobol indices."""
+import os
+import random
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
 import numpy as np
+import pytest
+import xarray as xr
 
-from pilotbdft.analysis.population import Spread, population_bdft, sample_pilots
+from pilotbdft.analysis.population import STATUS, envelope, sensitivity, top_feedthrough
+from pilotbdft.analysis.sampling import INPUTS, Spread, sample_population
 from pilotbdft.analysis.sweep import Setting
-from pilotbdft.pilot.params import load_pilot
+from pilotbdft.jobs.population import StoreMismatch, open_store, population_job
+
+A0 = [0.05] * 16
+SETTINGS = [Setting(0.5, 0.0, 1.0)]
 
 
-def test_sampled_overrides_scale_the_data():
-    base = load_pilot()
-    (ov, fac), = sample_pilots(base, 1, seed=3)
-    p = load_pilot(overrides=ov)
-    fm, fs = fac["mass_factor"], fac["strength_factor"]
-    assert p.bodies["humerus"].mass == np.float64(base.bodies["humerus"].mass * fm)
-    np.testing.assert_allclose(p.bodies["forearm"].inertia, base.bodies["forearm"].inertia * fm, rtol=1e-12)
-    np.testing.assert_allclose([m.f0 for m in p.muscles], [m.f0 * fs for m in base.muscles], rtol=1e-12)
-    for j in base.joints:
-        np.testing.assert_allclose(p.joints[j].stiffness,
-                                   base.joints[j].stiffness * fac[f"{j}_stiffness_factor"], rtol=1e-12)
+def _small(n=2, seed=0, unreachable=None):
+    s = sample_population(n, seed=seed, spread=Spread(stiffness_cv=0.3, strength_cv=0.2))
+    if unreachable is not None:  # a 1.30 m pilot cannot reach the default cyclic grip
+        s["stature"][unreachable] = 1.30
+        s["mass"][unreachable] = 40.0
+        s["sex"][unreachable] = "f"
+    return s
 
 
-def test_zero_spread_population_equals_the_default_pilot():
-    """With no scatter every pilot is the default pilot: identical BDFT rows."""
-    base = load_pilot()
-    ds = population_bdft(base, 2, Setting(0.5, 0.0, 1.0), [1.5, 3.0], a0=[0.05] * 16,
-                         spread=Spread(0.0, 0.0, 0.0), workers=1)
-    g = ds["gain"].values
-    np.testing.assert_allclose(g[0], g[1], rtol=1e-10)
-    assert np.all(g > 0) and ds["converged"].values.all()
+def test_a_pilot_who_cannot_reach_is_reported_and_the_others_finish(tmp_path):
+    done = []
+    ds = population_job(_small(2, unreachable=0), SETTINGS, [2.0], tmp_path, a0=A0,
+                        scheduler="inline", progress=False, on_result=done.append)
+    st = ds["status"].values[:, 0]
+    assert st[0] == STATUS["unreachable"] and "cannot reach the grip" in str(ds["message"].values[0, 0])
+    assert st[1] == STATUS["ok"] and np.isfinite(ds["gain"].values[1, 0, 0])
+    assert np.isnan(ds["gain"].values[0, 0, 0])
+    assert ds["nominal_status"].values[0] == STATUS["ok"]
+    assert len(done) == 3  # nominal + two pilots
+    env = envelope(ds)
+    assert int(env["n_pilots"].sel(sex="all").values[0]) == 1
+    # the rerun finds nothing to do
+    again = []
+    population_job(_small(2, unreachable=0), SETTINGS, [2.0], tmp_path, a0=A0,
+                   scheduler="inline", progress=False, on_result=again.append)
+    assert again == []
+
+
+def test_a_rerun_computes_only_what_is_missing(tmp_path):
+    sample = _small(2, seed=4)
+    population_job(sample, SETTINGS, [2.0], tmp_path, a0=A0, scheduler="inline", progress=False)
+    path = tmp_path / "population.zarr"
+    before = open_store(path).load()
+    # forget pilot 1 (as if killed before its status was written)
+    xr.Dataset({"status": (("pilot", "setting"), np.zeros((1, 1), "i1"))}).to_zarr(
+        path, region={"pilot": slice(1, 2), "setting": slice(0, 1)}, consolidated=False)
+    redone = []
+    after = population_job(sample, SETTINGS, [2.0], tmp_path, a0=A0, scheduler="inline",
+                           progress=False, on_result=redone.append).load()
+    assert [(r["pilot"], r["setting"]) for r in redone] == [(1, 0)]
+    xr.testing.assert_identical(before.drop_vars("seconds"), after.drop_vars("seconds"))
+    with pytest.raises(StoreMismatch, match="other inputs"):
+        population_job(sample, SETTINGS, [2.5], tmp_path, a0=A0, scheduler="inline", progress=False)
+
+
+@pytest.mark.parametrize("kw, msg", [(dict(workers=0), "workers must be an integer >= 1"),
+                                     (dict(a0=[0.1] * 3), "a0 needs 16 activations")])
+def test_bad_job_options_are_refused(tmp_path, kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        population_job(_small(1), SETTINGS, [2.0], tmp_path, **{"a0": A0, "scheduler": "inline", **kw})
+
+
+def _synthetic(n=64, seed=0):
+    """A population whose peak gain is a known linear function of the latent uniforms."""
+    s = sample_population(n, seed=seed, spread=Spread(kp_cv=0.1))
+    u = s["u"].values
+    peak = 1.0 + 3.0 * u[:, INPUTS.index("stature")] + 1.0 * u[:, INPUTS.index("strength")]
+    f = np.array([1.0, 2.0, 4.0])
+    shape = np.array([0.5, 1.0, 0.25])
+    ds = s.assign(gain=(("pilot", "setting", "frequency"), peak[:, None, None] * shape[None, None, :]),
+                  phase=(("pilot", "setting", "frequency"), np.zeros((n, 1, 3))),
+                  status=(("pilot", "setting"), np.full((n, 1), STATUS["ok"], "i1")))
+    return ds.assign_coords(frequency=f, setting=[0])
+
+
+def test_envelope_quantiles_are_the_pilots_quantiles_per_sex():
+    ds = _synthetic()
+    env = envelope(ds)
+    g = ds["gain"].values[:, 0, :]
+    for sex, sel in (("all", slice(None)), ("f", ds["sex"].values == "f"), ("m", ds["sex"].values == "m")):
+        np.testing.assert_allclose(env["gain"].sel(sex=sex, quantile=0.5).values[0], np.median(g[sel], 0))
+        np.testing.assert_allclose(env["peak_gain"].sel(sex=sex, quantile=0.95).values[0],
+                                   np.quantile(g[sel].max(1), 0.95))
+    assert (env["resonance_hz"].values == 2.0).all()
+
+
+def test_sobol_indices_of_a_linear_model_match_the_analytic_values():
+    """y = 3 u_stature + u_strength (independent uniforms): S_stature = 9/10, S_strength =
+    1/10, all others 0; RBD-FAST from 512 LHS pilots within 0.06 (its bias at M = 6 and
+    this size is a few hundredths)."""
+    S = sensitivity(_synthetic(512, seed=1))
+    s1 = S["S1"].sel(output="peak_gain", setting=0)
+    assert s1.sel(input="stature") == pytest.approx(0.9, abs=0.06)
+    assert s1.sel(input="strength") == pytest.approx(0.1, abs=0.06)
+    others = [i for i in S["input"].values if i not in ("stature", "strength")]
+    assert np.all(np.abs(s1.sel(input=others).values) < 0.06)
+    assert "kp" in S["input"].values and "alpha" not in S["input"].values  # alpha does not vary
+    top, rho = top_feedthrough(_synthetic(64), k=3)
+    assert list(top["peak_gain"]) == sorted(top["peak_gain"], reverse=True)
+    # stature (mixed with sex) ranks first, strength (monotone in its latent) second
+    assert list(rho.abs().sort_values(ascending=False).index[:2]) == ["stature", "strength_factor"]
+
+
+_CHILD = textwrap.dedent("""
+    import sys
+    from pilotbdft.analysis.sampling import Spread, sample_population
+    from pilotbdft.analysis.sweep import Setting
+    from pilotbdft.jobs.population import population_job
+    if __name__ == "__main__":
+        s = sample_population(3, seed=5, spread=Spread(stiffness_cv=0.3, strength_cv=0.2))
+        population_job(s, [Setting(0.5, 0.0, 1.0)], [1.5, 3.0], sys.argv[1], a0=[0.05] * 16,
+                       scheduler="inline", progress=False)
+""")
+
+
+@pytest.mark.slow
+def test_killed_run_resumed_equals_an_uninterrupted_run(tmp_path):
+    sample = sample_population(3, seed=5, spread=Spread(stiffness_cv=0.3, strength_cv=0.2))
+    args = (SETTINGS, [1.5, 3.0])
+    t0 = time.perf_counter()
+    full = population_job(sample, *args, tmp_path / "full", a0=A0, scheduler="inline", progress=False).load()
+    took = time.perf_counter() - t0
+    script = tmp_path / "child.py"
+    script.write_text(_CHILD)
+    env = {**os.environ, "PYTHONPATH": os.getcwd()}
+    proc = subprocess.Popen([sys.executable, str(script), str(tmp_path / "cut")], env=env)
+    store = tmp_path / "cut" / "population.zarr"
+    deadline = time.time() + 300
+    while not store.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    # after the store appears the child still compiles and runs every task (> took)
+    time.sleep(random.uniform(0.0, 0.8) * took)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    cut = open_store(store)
+    assert (cut["status"].values == STATUS["pending"]).any()  # it really was interrupted
+    resumed = population_job(sample, *args, tmp_path / "cut", a0=A0, scheduler="inline", progress=False).load()
+    xr.testing.assert_identical(full.drop_vars("seconds"), resumed.drop_vars("seconds"))
+
+
+@pytest.mark.slow
+def test_local_cluster_gives_the_inline_results(tmp_path):
+    sample = _small(2, seed=6)
+    a = population_job(sample, SETTINGS, [2.0], tmp_path / "a", a0=A0, scheduler="inline", progress=False).load()
+    b = population_job(sample, SETTINGS, [2.0], tmp_path / "b", a0=A0, workers=1, progress=False).load()
+    xr.testing.assert_allclose(a.drop_vars(["seconds", "message"]), b.drop_vars(["seconds", "message"]),
+                               rtol=1e-9)

@@ -19,8 +19,8 @@ import xarray as xr
 from .sampling import INPUTS, JOINTS
 from .sweep import Setting
 
-__all__ = ["STATUS", "FACTORS", "PilotTask", "run_pilot", "envelope", "sensitivity",
-           "top_feedthrough", "n_orders"]
+__all__ = ["STATUS", "FACTORS", "PilotTask", "run_pilot", "shared_runner", "envelope",
+           "sensitivity", "top_feedthrough", "n_orders"]
 
 STATUS = {"pending": 0, "ok": 1, "unreachable": 2, "failed": 3}
 FACTORS = ("upper_arm_length_factor", "forearm_length_factor", "hand_length_factor",
@@ -49,6 +49,7 @@ class PilotTask:
     base: str | None = None
     strength_law: str = "mass^(2/3)"
     threads: int = 1
+    shared_model: bool = True
 
 
 def _pilot_setting(task: PilotTask) -> Setting:
@@ -99,17 +100,42 @@ def run_pilot(task: PilotTask) -> dict:
     return out
 
 
+_SHARED: dict = {}  # per worker process: (base, threads) -> runner of the symbolic model
+
+
+def shared_runner(base: str | None, threads: int = 1):
+    """The sweep runner of one model whose data-file quantities are all symbolic parameters
+    (``build_pilot_model(symbolic="all")``), compiled once per process and reused for every
+    pilot: a pilot is a parameter vector, not a new model."""
+    from ..pilot.assembly import build_pilot_model
+    from ..pilot.params import load_pilot
+    from .sweep import SweepRunner
+    key = (base, threads)
+    if key not in _SHARED:
+        pm = build_pilot_model(load_pilot(base), symbolic="all")
+        _SHARED[key] = SweepRunner(pm, cycles=CYCLES, points_per_cycle=POINTS_PER_CYCLE, threads=threads)
+    return _SHARED[key]
+
+
 def _sweep(params, task: PilotTask) -> dict:
     from ..pilot.assembly import build_pilot_model
+    from ..pilot.symbolic import model_quantities
     from .optimize import optimize_activations
     from .sweep import SweepRunner
     setting = _pilot_setting(task)
-    pm = build_pilot_model(params)
+    pm = build_pilot_model(params)  # numeric: initial pose (and activations) of this pilot
     a0 = task.a0
     if a0 is None:
         a0 = optimize_activations(pm, "gradient", kp=setting.kp, kv=setting.kv, alpha=setting.alpha).a0
-    runner = SweepRunner(pm, cycles=CYCLES, points_per_cycle=POINTS_PER_CYCLE, threads=task.threads)
-    ds = runner.run(setting, list(task.freqs), np.asarray(a0, float))
+    a0 = np.asarray(a0, float)
+    runner = shared_runner(task.base, task.threads) if task.shared_model else None
+    values = model_quantities(params)
+    if runner is not None and set(values) == set(runner.pm.options["symbolic"]):
+        ds = runner.run(setting, list(task.freqs), a0, param_values=values,
+                        initial_state=pm.initial_state(0.0))
+    else:  # per-pilot model (or a pilot whose quantities differ from the shared model's)
+        runner = SweepRunner(pm, cycles=CYCLES, points_per_cycle=POINTS_PER_CYCLE, threads=task.threads)
+        ds = runner.run(setting, list(task.freqs), a0)
     order = np.argsort(np.argsort(task.freqs))  # the sweep sorts; return in the task's order
     spec = np.full((len(task.freqs), n_orders()), np.nan)
     s = ds["spectrum"].values[order]
@@ -120,6 +146,11 @@ def _sweep(params, task: PilotTask) -> dict:
 
 
 # ---------------------------------------------------------------------------- statistics
+def _loaded(ds: xr.Dataset) -> xr.Dataset:
+    """The statistics' inputs in memory (the spectra stay on disk)."""
+    return ds.drop_vars(["spectrum"], errors="ignore").load()
+
+
 def _peaks(ds: xr.Dataset):
     """Resonance frequency [Hz] and peak gain over the frequency grid (grid maximum)."""
     g = ds["gain"].where(ds["status"] == STATUS["ok"])
@@ -129,9 +160,23 @@ def _peaks(ds: xr.Dataset):
     return res.drop_vars("frequency", errors="ignore"), g.max("frequency").where(ok)
 
 
+def _quantiles(da: xr.DataArray, sel: np.ndarray, quantiles) -> xr.DataArray:
+    """NaN-skipping quantiles over the selected pilots (NaN where none finished)."""
+    import warnings
+    da = da.transpose("pilot", ...)
+    arr = da.values[sel]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns give NaN
+        q = (np.nanquantile(arr, list(quantiles), axis=0) if arr.shape[0]
+             else np.full((len(quantiles), *arr.shape[1:]), np.nan))
+    coords = {d: da[d] for d in da.dims[1:] if d in da.coords}
+    return xr.DataArray(q, dims=("quantile", *da.dims[1:]), coords={"quantile": list(quantiles), **coords})
+
+
 def envelope(ds: xr.Dataset, quantiles=(0.05, 0.5, 0.95)) -> xr.Dataset:
     """Quantile bands over the pilots that finished (status ok), per setting and sex ('all'
     too): gain, phase, resonance frequency and peak gain; plus the pilot counts."""
+    ds = _loaded(ds)
     res, peak = _peaks(ds)
     ok = ds["status"] == STATUS["ok"]
     groups = {"all": np.ones(ds.sizes["pilot"], bool)}
@@ -139,8 +184,7 @@ def envelope(ds: xr.Dataset, quantiles=(0.05, 0.5, 0.95)) -> xr.Dataset:
     parts = []
     for sex, sel in groups.items():
         sub = {"gain": ds["gain"], "phase": ds["phase"], "resonance_hz": res, "peak_gain": peak}
-        sub = {k: v.where(ok).isel(pilot=np.flatnonzero(sel)) for k, v in sub.items()}
-        q = xr.Dataset({k: v.quantile(list(quantiles), dim="pilot", skipna=True) for k, v in sub.items()})
+        q = xr.Dataset({k: _quantiles(v.where(ok), sel, quantiles) for k, v in sub.items()})
         q["n_pilots"] = ok.isel(pilot=np.flatnonzero(sel)).sum("pilot")
         parts.append(q.expand_dims(sex=[sex]))
     out = xr.concat(parts, "sex")
@@ -165,6 +209,7 @@ def sensitivity(ds: xr.Dataset, M: int = 6) -> xr.Dataset:
     kp, alpha), per setting, by RBD-FAST (SALib; Tarantola 2006, Plischke 2010), which
     estimates them from the population's own Latin-hypercube sample. Pilots that did not
     finish are left out (this biases the indices if many fail: count in ``n_pilots``)."""
+    ds = _loaded(ds)
     from SALib.analyze import rbd_fast
     res, peak = _peaks(ds)
     names = _varied_inputs(ds)
@@ -190,6 +235,7 @@ def top_feedthrough(ds: xr.Dataset, setting: int = 0, k: int = 5):
     """The k pilots with the highest peak gain at ``setting`` (a pandas table with their
     sex, stature, mass and factors), and the Spearman rank correlation of peak gain with
     each pilot variable: the answer to 'which pilots feed through most'."""
+    ds = _loaded(ds)
     import pandas as pd
     from scipy.stats import spearmanr
     res, peak = _peaks(ds)

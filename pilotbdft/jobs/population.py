@@ -147,12 +147,12 @@ def _write(path: Path, res: dict) -> None:
         path, region=region, consolidated=False)
 
 
-def _tasks(store: xr.Dataset, sample, settings, freqs, a0, base, strength_law, threads):
+def _tasks(store: xr.Dataset, sample, settings, freqs, a0, base, strength_law, threads, shared):
     status = store["status"].values
     rows = [{k: sample[k].values[i].item() for k in sample.data_vars if sample[k].dims == ("pilot",)}
             for i in range(sample.sizes["pilot"])]
     common = dict(freqs=tuple(float(f) for f in freqs), a0=None if a0 is None else tuple(map(float, a0)),
-                  base=None if base is None else str(base), strength_law=strength_law, threads=threads)
+                  base=None if base is None else str(base), strength_law=strength_law, threads=threads, shared_model=shared)
     todo = [PilotTask(None, s, None, settings[s], **common)
             for s in range(len(settings)) if store["nominal_status"].values[s] == STATUS["pending"]]
     todo += [PilotTask(p, s, rows[p], settings[s], **common)
@@ -162,12 +162,13 @@ def _tasks(store: xr.Dataset, sample, settings, freqs, a0, base, strength_law, t
 
 def population_job(sample: xr.Dataset, settings, freqs, out, a0=None, base=None,
                    strength_law="mass^(2/3)", workers=None, scheduler=None, progress=True,
-                   on_result=None) -> xr.Dataset:
+                   on_result=None, shared_model=True) -> xr.Dataset:
     """Run (or resume) the population BDFT into ``out``/population.zarr; returns the store.
 
     ``workers``: LocalCluster worker processes (default: one per core); ``scheduler``: a
     Dask scheduler address, or "inline" (no Dask, this process). ``on_result(result)`` is
-    called for every finished task (after it is stored)."""
+    called for every finished task (after it is stored). ``shared_model``: one compiled
+    model with symbolic data-file quantities per worker (else one model per pilot)."""
     from ..pilot.params import load_pilot
     settings = [s if isinstance(s, Setting) else Setting(*s) for s in settings]
     for s in settings:
@@ -184,7 +185,7 @@ def population_job(sample: xr.Dataset, settings, freqs, out, a0=None, base=None,
     store = _prepare(path, sample, settings, freqs, a0, base, strength_law, n_muscles)
     n_workers = workers or cores
     threads = max(1, cores // n_workers) if scheduler in (None, "inline") else 1
-    todo = _tasks(store, sample, settings, freqs, a0, base, strength_law, threads)
+    todo = _tasks(store, sample, settings, freqs, a0, base, strength_law, threads, shared_model)
     for res in _execute(todo, scheduler, n_workers, progress):
         _write(path, res)
         if on_result:
@@ -213,7 +214,7 @@ def _execute(todo, scheduler, n_workers, progress):
         cluster = None
         if scheduler is None:
             cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=40)
+                                   dashboard_address=":0", silence_logs=40)
         client = Client(cluster if cluster is not None else scheduler)
         try:
             futures = {client.submit(run_pilot, t, pure=False,
