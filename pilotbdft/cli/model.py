@@ -6,7 +6,7 @@ import json
 import numpy as np
 
 from ..jobs._base import atomic_text
-from ._common import load_params, out_file, model_opt, muscles_opt, muscles_of
+from ._common import UserError, load_params, out_file, model_opt, muscles_opt, muscles_of
 
 
 def run_show(args):
@@ -58,6 +58,24 @@ def run_export(args):
     return 0
 
 
+def run_scale(args):
+    """`pilotbdft model scale`: a pilot data file for a stature, body mass and sex."""
+    from ..pilot.params import PilotDataError
+    from ..pilot.scaling import Subject, scale_pilot, write_pilot
+    try:
+        subject = Subject(args.stature, args.mass, args.sex, args.upper_arm, args.forearm, args.hand)
+        sp = scale_pilot(subject, getattr(args, "model", None), strength_law=args.strength_law)
+    except (ValueError, OSError) as exc:  # PilotDataError (unreachable grip) is a ValueError
+        raise UserError(f"model scale: {exc}") from None
+    path = write_pilot(sp.raw, args.out)
+    f = sp.factors
+    print(f"wrote {path}: upper arm x{f['upper_arm_length_factor']:.3f}, forearm "
+          f"x{f['forearm_length_factor']:.3f}, hand x{f['hand_length_factor']:.3f} in length; "
+          f"f0 x{f['strength_factor']:.3f} ({args.strength_law}); elbow flexion "
+          f"{f['posture_elbow_flexion_deg']:.1f} deg to reach the grip")
+    return 0
+
+
 def register(sub):
     """Add this command's parser."""
     m = sub.add_parser("model", help="show or export the model")
@@ -73,3 +91,15 @@ def register(sub):
                     help="json: input data, resolved model and conventions (JSON Schema packaged)")
     me.add_argument("--out", metavar="FILE", help="output file (default: standard output)")
     me.set_defaults(fn=run_export)
+    sc = msub.add_parser("scale", help="pilot data file scaled to a stature, body mass and sex "
+                                       "(de Leva 1996 proportions; the cockpit stays fixed)")
+    model_opt(sc)
+    sc.add_argument("--stature", type=float, required=True, help="stature [m]")
+    sc.add_argument("--mass", type=float, required=True, help="body mass [kg]")
+    sc.add_argument("--sex", required=True, help="m or f")
+    for seg in ("upper-arm", "forearm", "hand"):
+        sc.add_argument(f"--{seg}", type=float, help=f"measured {seg} joint-centre length [m] "
+                                                     "(default: proportional to stature)")
+    sc.add_argument("--strength-law", default="mass^(2/3)", choices=["mass^(2/3)", "volume"])
+    sc.add_argument("--out", required=True, help="TOML file to write")
+    sc.set_defaults(fn=run_scale)

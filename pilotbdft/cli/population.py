@@ -1,66 +1,102 @@
-"""BDFT envelope over sampled pilots."""
+"""BDFT envelopes over a sampled pilot population (ANSUR II anthropometry + scatter), on Dask,
+into a resumable Zarr store; bands, Sobol indices and the pilots who feed through most."""
 from __future__ import annotations
 
 import sys
 from pathlib import Path
 
-import numpy as np
+from ._common import UserError, floats, freqs_of, model_opt
 
-from ._common import UserError, floats, load_params, freqs_of, write_netcdf, model_opt
+
+def _inputs(args):
+    """Validated sample, settings, frequencies and a0 from the options."""
+    from ..analysis.sampling import Spread, sample_population
+    from ..analysis.sweep import Setting
+    if args.n < 1:
+        raise UserError(f"--n must be >= 1, got {args.n}")
+    if args.workers is not None and args.workers < 1:
+        raise UserError(f"--workers must be >= 1, got {args.workers}")
+    try:
+        spread = Spread(anthropometry=not args.no_anthropometry, female_share=args.female_share,
+                        stiffness_cv=args.stiffness_cv, strength_cv=args.strength_cv,
+                        kp_cv=args.kp_cv, alpha_cv=args.alpha_cv)
+        settings = [Setting(kp, args.kv, alpha) for kp in floats(args.kp, "kp")
+                    for alpha in floats(args.alpha, "alpha")]
+        for s in settings:
+            s.check()
+    except ValueError as exc:
+        raise UserError(f"population: {exc}") from None
+    a0 = None
+    if args.a0:
+        a0 = floats(args.a0, "a0")
+        if not all(0 <= v <= 1 for v in a0):
+            raise UserError("--a0: activations must lie in [0, 1]")
+    sample = sample_population(args.n, seed=args.seed, spread=spread, method=args.sampling)
+    return sample, settings, freqs_of(args), a0
+
+
+def _report(store, out: Path):
+    """Envelope, sensitivity and top-pilot files; one summary line per setting."""
+    from ..analysis.population import STATUS, envelope, sensitivity, top_feedthrough
+    from ..plotting.envelope import envelope_figure
+    envelope(store).to_netcdf(out / "envelope.nc")
+    sens = sensitivity(store)
+    sens.to_dataframe().to_csv(out / "sensitivity.csv")
+    status = store["status"].values
+    for si in range(store.sizes["setting"]):
+        envelope_figure(store, out / f"envelope_setting{si}.png", setting=si)
+        top, rho = top_feedthrough(store, si)
+        top.to_csv(out / f"top_feedthrough_setting{si}.csv")
+        rho.to_csv(out / f"rank_correlation_setting{si}.csv")
+        ok = int((status[:, si] == STATUS["ok"]).sum())
+        first = rho.abs().idxmax() if rho.notna().any() else "n/a"
+        print(f"setting {si} (kp={float(store['setting_kp'][si]):g}, alpha={float(store['setting_alpha'][si]):g}): "
+              f"{ok}/{status.shape[0]} pilots finished; peak gain most rank-correlated with {first}")
+    bad = [(int(p), str(store["message"].values[p, s])) for p, s in zip(*((status != STATUS["ok"]).nonzero()))]
+    for p, msg in bad[:10]:
+        print(f"  pilot {p}: {msg}", file=sys.stderr)
 
 
 def run(args):
-    """`pilotbdft population`: parse, run the job, report."""
-    from ..analysis.population import Spread, envelope_plot, population_bdft
-    from ..analysis.sweep import Setting
-    freqs = freqs_of(args)
-    if args.n < 1:
-        raise UserError(f"--n must be >= 1, got {args.n}")
-    if args.alpha <= 0:
-        raise UserError("--alpha must be > 0")
-    params = load_params(args)
-    a0 = None
-    if args.a0:
-        vals = floats(args.a0, "a0")
-        n = len(params.enabled_muscles)
-        a0 = vals * n if len(vals) == 1 else vals
-        if len(a0) != n or not all(0 <= v <= 1 for v in a0):
-            raise UserError(f"--a0: need {n} activations in [0, 1]")
+    from ..jobs.population import StoreMismatch, population_job
+    sample, settings, freqs, a0 = _inputs(args)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    from tqdm import tqdm
-    with tqdm(total=args.n, desc="pilots", unit="pilot", file=sys.stderr) as bar:
-        ds = population_bdft(params, args.n, Setting(args.kp, args.kv, args.alpha), freqs, a0,
-                             seed=args.seed, spread=Spread(args.mass_cv, args.stiffness_cv,
-                                                           args.strength_cv),
-                             workers=args.workers, on_done=lambda r: bar.update(1))
-    write_netcdf([ds], out / "population.nc")
-    envelope_plot(ds, out / "envelope.png")
-    g = ds["gain"].values
-    rows = ["frequency_hz,gain_min,gain_median,gain_max"]
-    rows += [f"{f:.6g},{lo:.6g},{md:.6g},{hi:.6g}" for f, lo, md, hi in
-             zip(freqs, np.nanmin(g, 0), np.nanmedian(g, 0), np.nanmax(g, 0))]
-    (out / "envelope.csv").write_text("\n".join(rows) + "\n")
-    i = int(np.nanargmax(np.nanmax(g, 0)))
-    print(f"{args.n} pilots: peak gain {np.nanmin(g[:, i]):.4f}-{np.nanmax(g[:, i]):.4f} "
-          f"rad/(m/s^2) at {freqs[i]:.2f} Hz; files envelope.png, envelope.csv, population.nc in {out}/")
+    try:
+        store = population_job(sample, settings, freqs, out, a0=a0, base=args.model,
+                               strength_law=args.strength_law, workers=args.workers,
+                               scheduler=args.scheduler, shared_model=not args.per_pilot_model)
+    except (StoreMismatch, ValueError, OSError) as exc:
+        raise UserError(f"population: {exc}") from None
+    _report(store, out)
+    print(f"store {out / 'population.zarr'} (xarray.open_zarr), envelope_setting*.png, "
+          f"envelope.nc, sensitivity.csv, top_feedthrough_setting*.csv in {out}/")
     return 0
 
 
 def register(sub):
     """Add this command's parser."""
-    po = sub.add_parser("population", help="BDFT envelope over sampled pilots")
+    po = sub.add_parser("population", help="BDFT envelope over a sampled pilot population "
+                                           "(ANSUR II stature/mass, Dask, resumable Zarr store)")
     model_opt(po)
     po.add_argument("--n", type=int, default=10, help="number of pilots")
-    po.add_argument("--kp", type=float, default=0.5)
+    po.add_argument("--kp", default="0.5", help="reflex gain(s), comma list: one setting each")
+    po.add_argument("--alpha", default="1.0", help="joint stiffness factor(s), comma list")
     po.add_argument("--kv", type=float, default=0.0)
-    po.add_argument("--alpha", type=float, default=1.0)
     po.add_argument("--freqs", default="0.8:8:12")
     po.add_argument("--a0", help="fixed activations for every pilot (default: optimise each)")
-    po.add_argument("--mass-cv", type=float, default=0.15, help="log-normal sigma of body mass")
-    po.add_argument("--stiffness-cv", type=float, default=0.30, help="sigma of joint stiffness/damping")
-    po.add_argument("--strength-cv", type=float, default=0.20, help="sigma of muscle strength")
+    po.add_argument("--no-anthropometry", action="store_true",
+                    help="keep the base pilot's body (no ANSUR II stature/mass sampling)")
+    po.add_argument("--female-share", type=float, default=0.5)
+    po.add_argument("--stiffness-cv", type=float, default=0.30, help="log-normal sigma, joint stiffness/damping")
+    po.add_argument("--strength-cv", type=float, default=0.20, help="log-normal sigma, muscle strength")
+    po.add_argument("--kp-cv", type=float, default=0.0, help="log-normal sigma on the setting's kp")
+    po.add_argument("--alpha-cv", type=float, default=0.0, help="log-normal sigma on the setting's alpha")
+    po.add_argument("--sampling", default="lhs", choices=["lhs", "sobol", "random"])
+    po.add_argument("--strength-law", default="mass^(2/3)", choices=["mass^(2/3)", "volume"])
     po.add_argument("--seed", type=int, default=0)
-    po.add_argument("--workers", type=int, help="worker processes (default: one per core)")
+    po.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core)")
+    po.add_argument("--scheduler", help="Dask scheduler address, or 'inline' (no Dask)")
+    po.add_argument("--per-pilot-model", action="store_true",
+                    help="build and compile one model per pilot (default: one shared symbolic model)")
     po.add_argument("--out", default="results/population")
     po.set_defaults(fn=run)

@@ -8,9 +8,10 @@ saving a file needs no display.
 from .activations import activation_bars
 from .bode import bode
 from .curves import muscle_curves
+from .envelope import envelope_figure
 from .rpc import loop_bode, nyquist, seat_height_margins
 from .spectrogram import spectrogram
 from .time_histories import time_histories
 
 __all__ = ["bode", "spectrogram", "activation_bars", "muscle_curves", "time_histories",
-           "nyquist", "loop_bode", "seat_height_margins"]
+           "nyquist", "loop_bode", "seat_height_margins", "envelope_figure"]
