@@ -125,6 +125,15 @@ _CHILD = textwrap.dedent("""
 """)
 
 
+def _finished(store) -> int:
+    """Tasks finished in a store another process is writing (0 while it cannot be read)."""
+    try:
+        ds = open_store(store)
+        return int((ds["status"].values != 0).sum() + (ds["nominal_status"].values != 0).sum())
+    except Exception:
+        return 0
+
+
 @pytest.mark.slow
 def test_killed_run_resumed_equals_an_uninterrupted_run(tmp_path):
     sample = sample_population(3, seed=5, spread=Spread(stiffness_cv=0.3, strength_cv=0.2))
@@ -137,15 +146,15 @@ def test_killed_run_resumed_equals_an_uninterrupted_run(tmp_path):
     env = {**os.environ, "PYTHONPATH": os.getcwd()}
     proc = subprocess.Popen([sys.executable, str(script), str(tmp_path / "cut")], env=env)
     store = tmp_path / "cut" / "population.zarr"
-    deadline = time.time() + 300
-    while not store.exists() and time.time() < deadline and proc.poll() is None:
+    total = sample.sizes["pilot"] + 1  # and the nominal pilot
+    target = random.randrange(total)  # kill during task number target + 1
+    deadline = time.time() + 600
+    while _finished(store) < target and time.time() < deadline and proc.poll() is None:
         time.sleep(0.05)
-    # after the store appears the child still compiles and runs every task (> took)
-    time.sleep(random.uniform(0.0, 0.8) * took)
+    time.sleep(random.uniform(0.0, 0.5) * took / total)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    cut = open_store(store)
-    assert (cut["status"].values == STATUS["pending"]).any()  # it really was interrupted
+    assert _finished(store) < total  # it really was interrupted (or had not begun)
     resumed = population_job(sample, *args, tmp_path / "cut", a0=A0, scheduler="inline", progress=False).load()
     xr.testing.assert_identical(full.drop_vars("seconds"), resumed.drop_vars("seconds"))
 

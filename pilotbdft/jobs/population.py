@@ -162,13 +162,15 @@ def _tasks(store: xr.Dataset, sample, settings, freqs, a0, base, strength_law, t
 
 def population_job(sample: xr.Dataset, settings, freqs, out, a0=None, base=None,
                    strength_law="mass^(2/3)", workers=None, scheduler=None, progress=True,
-                   on_result=None, shared_model=True) -> xr.Dataset:
+                   on_result=None, shared_model=True, threads=None) -> xr.Dataset:
     """Run (or resume) the population BDFT into ``out``/population.zarr; returns the store.
 
     ``workers``: LocalCluster worker processes (default: one per core); ``scheduler``: a
     Dask scheduler address, or "inline" (no Dask, this process). ``on_result(result)`` is
     called for every finished task (after it is stored). ``shared_model``: one compiled
-    model with symbolic data-file quantities per worker (else one model per pilot)."""
+    model with symbolic data-file quantities per worker (else one model per pilot).
+    ``threads``: CasADi map threads per task over its frequencies (default: cores // workers
+    locally, 1 on a remote scheduler)."""
     from ..pilot.params import load_pilot
     settings = [s if isinstance(s, Setting) else Setting(*s) for s in settings]
     for s in settings:
@@ -184,7 +186,8 @@ def population_job(sample: xr.Dataset, settings, freqs, out, a0=None, base=None,
     path = out / "population.zarr"
     store = _prepare(path, sample, settings, freqs, a0, base, strength_law, n_muscles)
     n_workers = workers or cores
-    threads = max(1, cores // n_workers) if scheduler in (None, "inline") else 1
+    if threads is None:
+        threads = {None: max(1, cores // n_workers), "inline": cores}.get(scheduler, 1)
     todo = _tasks(store, sample, settings, freqs, a0, base, strength_law, threads, shared_model)
     for res in _execute(todo, scheduler, n_workers, progress):
         _write(path, res)
