@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ._common import UserError, floats, freqs_of, model_opt
+from ._common import UserError, floats, freqs_of, load_params, model_opt
 
 
 def _inputs(args):
@@ -31,6 +31,8 @@ def _inputs(args):
         a0 = floats(args.a0, "a0")
         if not all(0 <= v <= 1 for v in a0):
             raise UserError("--a0: activations must lie in [0, 1]")
+        if len(a0) == 1:  # one value for every muscle
+            a0 = a0 * len(load_params(args).enabled_muscles)
     sample = sample_population(args.n, seed=args.seed, spread=spread, method=args.sampling)
     return sample, settings, freqs_of(args), a0
 
@@ -58,6 +60,7 @@ def _report(store, out: Path):
 
 
 def run(args):
+    """`pilotbdft population`: sample, run (or resume) the job, write the reports."""
     from ..jobs.population import StoreMismatch, population_job
     sample, settings, freqs, a0 = _inputs(args)
     out = Path(args.out)
