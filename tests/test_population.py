@@ -14,7 +14,7 @@ import xarray as xr
 from pilotbdft.analysis.population import STATUS, envelope, sensitivity, top_feedthrough
 from pilotbdft.analysis.sampling import INPUTS, Spread, sample_population
 from pilotbdft.analysis.sweep import Setting
-from pilotbdft.jobs.population import StoreMismatch, open_store, population_job
+from pilotbdft.jobs.population import StoreMismatch, open_population, population_job
 
 A0 = [0.05] * 16
 SETTINGS = [Setting(0.5, 0.0, 1.0)]
@@ -52,7 +52,7 @@ def test_a_rerun_computes_only_what_is_missing(tmp_path):
     sample = _small(2, seed=4)
     population_job(sample, SETTINGS, [2.0], tmp_path, a0=A0, scheduler="inline", progress=False)
     path = tmp_path / "population.zarr"
-    before = open_store(path).load()
+    before = open_population(path).load()
     # forget pilot 1 (as if killed before its status was written)
     xr.Dataset({"status": (("pilot", "setting"), np.zeros((1, 1), "i1"))}).to_zarr(
         path, region={"pilot": slice(1, 2), "setting": slice(0, 1)}, consolidated=False)
@@ -128,7 +128,7 @@ _CHILD = textwrap.dedent("""
 def _finished(store) -> int:
     """Tasks finished in a store another process is writing (0 while it cannot be read)."""
     try:
-        ds = open_store(store)
+        ds = open_population(store)
         return int((ds["status"].values != 0).sum() + (ds["nominal_status"].values != 0).sum())
     except Exception:
         return 0

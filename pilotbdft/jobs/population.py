@@ -27,7 +27,7 @@ import xarray as xr
 from ..analysis.population import FACTORS, STATUS, PilotTask, n_orders, run_pilot
 from ..analysis.sweep import Setting
 
-__all__ = ["population_job", "open_store", "StoreMismatch"]
+__all__ = ["population_job", "open_population", "StoreMismatch"]
 
 ZARR_FORMAT = 2
 MESSAGE_LEN = 300
@@ -89,7 +89,7 @@ def _encoding(ds: xr.Dataset) -> dict:
     return enc
 
 
-def open_store(path) -> xr.Dataset:
+def open_population(path) -> xr.Dataset:
     """The population store as an xarray Dataset (lazy)."""
     return xr.open_zarr(path, consolidated=False)
 
@@ -97,7 +97,7 @@ def open_store(path) -> xr.Dataset:
 def _prepare(path: Path, sample, settings, freqs, a0, base, strength_law, n_muscles):
     key = _inputs_hash(sample, settings, freqs, a0, base, strength_law)
     if path.exists():
-        old = open_store(path)
+        old = open_population(path)
         if old.attrs.get("inputs_hash") != key:
             raise StoreMismatch(f"{path} holds a population made with other inputs (sample, settings, "
                                 "frequencies, a0 or data file); choose another --out or delete it")
@@ -110,7 +110,7 @@ def _prepare(path: Path, sample, settings, freqs, a0, base, strength_law, n_musc
     tmpl.to_zarr(tmp, mode="w", compute=True, encoding=_encoding(tmpl), zarr_format=ZARR_FORMAT,
                  consolidated=False)
     tmp.rename(path)  # the store appears complete or not at all
-    return open_store(path)
+    return open_population(path)
 
 
 def _write(path: Path, res: dict) -> None:
@@ -193,7 +193,7 @@ def population_job(sample: xr.Dataset, settings, freqs, out, a0=None, base=None,
         _write(path, res)
         if on_result:
             on_result(res)
-    return open_store(path)
+    return open_population(path)
 
 
 def _bar(total, progress):
