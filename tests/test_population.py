@@ -53,6 +53,8 @@ def test_a_rerun_computes_only_what_is_missing(tmp_path):
     population_job(sample, SETTINGS, [2.0], tmp_path, a0=A0, scheduler="inline", progress=False)
     path = tmp_path / "population.zarr"
     before = open_population(path).load()
+    for name in sample.data_vars:  # the sample is stored as drawn
+        np.testing.assert_array_equal(before[name].values, sample[name].values)
     # forget pilot 1 (as if killed before its status was written)
     xr.Dataset({"status": (("pilot", "setting"), np.zeros((1, 1), "i1"))}).to_zarr(
         path, region={"pilot": slice(1, 2), "setting": slice(0, 1)}, consolidated=False)

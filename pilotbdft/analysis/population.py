@@ -25,7 +25,7 @@ __all__ = ["STATUS", "FACTORS", "PilotTask", "run_pilot", "shared_runner", "enve
 STATUS = {"pending": 0, "ok": 1, "unreachable": 2, "failed": 3}
 FACTORS = ("upper_arm_length_factor", "forearm_length_factor", "hand_length_factor",
            "trunk_length_factor", "upper_arm_mass_factor", "forearm_mass_factor",
-           "hand_mass_factor", "strength_factor", "musculotendon_length_factor_mean",
+           "hand_mass_factor", "strength_law_factor", "musculotendon_length_factor_mean",
            "posture_shoulder_flexion_deg", "posture_shoulder_adduction_deg",
            "posture_humeral_internal_rotation_deg", "posture_elbow_flexion_deg")
 CYCLES, POINTS_PER_CYCLE = 4, 64  # the sweep's defaults (SweepRunner)

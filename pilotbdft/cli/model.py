@@ -71,7 +71,7 @@ def run_scale(args):
     f = sp.factors
     print(f"wrote {path}: upper arm x{f['upper_arm_length_factor']:.3f}, forearm "
           f"x{f['forearm_length_factor']:.3f}, hand x{f['hand_length_factor']:.3f} in length; "
-          f"f0 x{f['strength_factor']:.3f} ({args.strength_law}); elbow flexion "
+          f"f0 x{f['strength_law_factor']:.3f} ({args.strength_law}); elbow flexion "
           f"{f['posture_elbow_flexion_deg']:.1f} deg to reach the grip")
     return 0
 

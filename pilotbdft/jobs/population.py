@@ -53,7 +53,7 @@ def _template(sample, settings, freqs, n_muscles, inputs_hash) -> xr.Dataset:
     dims3 = ("pilot", "setting", "frequency")
     ds = sample.copy()
     ds["sex"] = ds["sex"].astype("<U1")
-    ds = ds.assign({
+    results = {
         "gain": (dims3, nan(P, S, F), {"units": "rad/(m/s^2)"}),
         "phase": (dims3, nan(P, S, F), {"units": "deg"}),
         "converged": (dims3, np.zeros((P, S, F), "i1")),
@@ -70,7 +70,11 @@ def _template(sample, settings, freqs, n_muscles, inputs_hash) -> xr.Dataset:
         "nominal_phase": (("setting", "frequency"), nan(S, F), {"units": "deg"}),
         "nominal_status": ("setting", np.zeros(S, "i1")),
         "nominal_message": ("setting", np.full(S, "", f"<U{MESSAGE_LEN}")),
-    })
+    }
+    clash = set(results) & set(ds.data_vars)
+    if clash:  # a result must never overwrite a sampled variable
+        raise ValueError(f"sample variables {sorted(clash)} clash with result names")
+    ds = ds.assign(results)
     ds = ds.assign_coords(
         setting=np.arange(S), frequency=("frequency", np.asarray(freqs, float), {"units": "Hz"}),
         order=("order", np.arange(O) / 4.0, {"long_name": "response / excitation frequency"}),

@@ -219,7 +219,7 @@ def scale_pilot(subject: Subject, base: str | Path | None = None,
     params = load_pilot_data(raw, path)
     factors = {f"{s}_length_factor": k[s] for s in DE_LEVA}
     factors.update({f"{s}_mass_factor": seg_f[s]["mass"] for s in DE_LEVA})
-    factors.update(trunk_length_factor=k["trunk"], strength_factor=strength,
+    factors.update(trunk_length_factor=k["trunk"], strength_law_factor=strength,
                    musculotendon_length_factor_mean=float(np.mean(ratios)),
                    **{f"posture_{a}_deg": math.degrees(v) for a, v in angles.items()})
     return ScaledPilot(raw, params, subject, factors)
