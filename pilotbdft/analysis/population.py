@@ -46,7 +46,7 @@ class PilotTask:
     setting: Setting
     freqs: tuple
     a0: tuple | None = None
-    base: str | None = None
+    base: tuple | str | None = None  # (input data, path), a TOML path, or None (bundled)
     strength_law: str = "mass^(2/3)"
     threads: int = 1
     shared_model: bool = True
@@ -59,13 +59,14 @@ def _pilot_setting(task: PilotTask) -> Setting:
 
 
 def _params(task: PilotTask):
-    from ..pilot.params import load_pilot
+    from ..pilot.params import load_pilot_data
+    from ..pilot.scaling import base_document
     from .sampling import pilot_document
+    raw0, path = base_document(task.base)
     if task.row is None:
-        return load_pilot(task.base), {}
-    from ..pilot.params import DEFAULT_PILOT_FILE, load_pilot_data
-    raw, factors = pilot_document(task.row, task.base, task.strength_law)
-    return load_pilot_data(raw, task.base or DEFAULT_PILOT_FILE), factors
+        return load_pilot_data(raw0, path), {}
+    raw, factors = pilot_document(task.row, (raw0, path), task.strength_law)
+    return load_pilot_data(raw, path), factors
 
 
 def _factors(params, factors: dict) -> dict:
@@ -81,11 +82,15 @@ def _factors(params, factors: dict) -> dict:
     return out
 
 
-def run_pilot(task: PilotTask) -> dict:
+def run_pilot(task: PilotTask, base=None) -> dict:
     """BDFT of one (pilot, setting). Returns a dict with ``status`` (a STATUS key),
     ``message`` and, when ok, gain [rad/(m/s^2)], phase [deg], converged, cycles_used and
-    spectrum over the frequencies, the activations a0, the scaling factors and the time."""
+    spectrum over the frequencies, the activations a0, the scaling factors and the time.
+    ``base`` replaces ``task.base`` (a scheduler ships the base document once, not per task)."""
+    from dataclasses import replace
     from ..pilot.scaling import UnreachableGrip
+    if base is not None:
+        task = replace(task, base=base)
     t0 = time.perf_counter()
     out = {"pilot": task.pilot, "setting": task.setting_index, "status": "ok", "message": ""}
     try:
@@ -103,16 +108,20 @@ def run_pilot(task: PilotTask) -> dict:
 _SHARED: dict = {}  # per worker process: (base, threads) -> runner of the symbolic model
 
 
-def shared_runner(base: str | None, threads: int = 1):
+def shared_runner(base=None, threads: int = 1):
     """The sweep runner of one model whose data-file quantities are all symbolic parameters
     (``build_pilot_model(symbolic="all")``), compiled once per process and reused for every
-    pilot: a pilot is a parameter vector, not a new model."""
+    pilot: a pilot is a parameter vector, not a new model. ``base`` as in PilotTask."""
+    import hashlib
+    import json
     from ..pilot.assembly import build_pilot_model
-    from ..pilot.params import load_pilot
+    from ..pilot.params import load_pilot_data
+    from ..pilot.scaling import base_document
     from .sweep import SweepRunner
-    key = (base, threads)
+    raw, path = base_document(base)
+    key = (hashlib.sha256(json.dumps(raw, sort_keys=True, default=str).encode()).hexdigest(), threads)
     if key not in _SHARED:
-        pm = build_pilot_model(load_pilot(base), symbolic="all")
+        pm = build_pilot_model(load_pilot_data(raw, path), symbolic="all")
         _SHARED[key] = SweepRunner(pm, cycles=CYCLES, points_per_cycle=POINTS_PER_CYCLE, threads=threads)
     return _SHARED[key]
 

@@ -17,15 +17,14 @@ from __future__ import annotations
 
 import copy
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import numpy as np
 import xarray as xr
 from scipy import stats
 from scipy.stats import qmc
 
-from ..pilot.params import DEFAULT_PILOT_FILE, PilotParams, load_pilot_data
-from ..pilot.scaling import Subject, default_subject, scale_pilot
+from ..pilot.params import PilotParams, load_pilot_data
+from ..pilot.scaling import Subject, base_document, default_subject, scale_pilot
 
 __all__ = ["ANSUR_II", "INPUTS", "METHODS", "Spread", "sample_population", "build_pilot",
            "pilot_document"]
@@ -120,20 +119,18 @@ def _scale_values(node: dict, factor: float) -> None:
     node["source"] = f"{node['source']} | population factor {factor:.6g}"
 
 
-def pilot_document(row: dict, base: str | Path | None = None, strength_law: str = "mass^(2/3)") -> tuple:
+def pilot_document(row: dict, base=None, strength_law: str = "mass^(2/3)") -> tuple:
     """(data document, scaling factors) of one sampled pilot; ``row`` has the variables of
-    ``sample_population`` for that pilot. The anthropometry goes through ``scale_pilot``
-    unless the pilot is the base subject; scatter factors multiply the document's values."""
-    import tomllib
-    path = Path(base) if base is not None else DEFAULT_PILOT_FILE
-    with open(path, "rb") as fh:
-        raw0 = tomllib.load(fh)
+    ``sample_population`` for that pilot, ``base`` is as in ``pilot.scaling.base_document``.
+    The anthropometry goes through ``scale_pilot`` unless the pilot is the base subject;
+    scatter factors multiply the document's values."""
+    raw0, path = base_document(base)
     ref = default_subject(raw0)
     subject = Subject(float(row["stature"]), float(row["mass"]), str(row["sex"]))
     if (subject.stature, subject.mass, subject.sex) == (ref.stature, ref.mass, ref.sex):
         raw, factors = copy.deepcopy(raw0), {}
     else:
-        sp = scale_pilot(subject, path, strength_law=strength_law, reference=ref)
+        sp = scale_pilot(subject, (raw0, path), strength_law=strength_law, reference=ref)
         raw, factors = sp.raw, sp.factors
     for j in JOINTS:
         f = float(row[f"{j}_stiffness_factor"])
@@ -148,7 +145,7 @@ def pilot_document(row: dict, base: str | Path | None = None, strength_law: str 
     return raw, factors
 
 
-def build_pilot(row: dict, base: str | Path | None = None, strength_law: str = "mass^(2/3)") -> PilotParams:
+def build_pilot(row: dict, base=None, strength_law: str = "mass^(2/3)") -> PilotParams:
     """The validated parameters of one sampled pilot (see ``pilot_document``)."""
     raw, _ = pilot_document(row, base, strength_law)
-    return load_pilot_data(raw, Path(base) if base is not None else DEFAULT_PILOT_FILE)
+    return load_pilot_data(raw, base_document(base)[1])

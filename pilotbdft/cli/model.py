@@ -60,11 +60,10 @@ def run_export(args):
 
 def run_scale(args):
     """`pilotbdft model scale`: a pilot data file for a stature, body mass and sex."""
-    from ..pilot.params import PilotDataError
     from ..pilot.scaling import Subject, scale_pilot, write_pilot
     try:
         subject = Subject(args.stature, args.mass, args.sex, args.upper_arm, args.forearm, args.hand)
-        sp = scale_pilot(subject, getattr(args, "model", None), strength_law=args.strength_law)
+        sp = scale_pilot(subject, load_params(args), strength_law=args.strength_law)
     except (ValueError, OSError) as exc:  # PilotDataError (unreachable grip) is a ValueError
         raise UserError(f"model scale: {exc}") from None
     path = write_pilot(sp.raw, args.out)

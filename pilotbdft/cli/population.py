@@ -65,7 +65,7 @@ def run(args):
     sample, settings, freqs, a0 = _inputs(args)
     out = Path(args.out)
     try:
-        store = population_job(sample, settings, freqs, out, a0=a0, base=args.model,
+        store = population_job(sample, settings, freqs, out, a0=a0, base=load_params(args),
                                strength_law=args.strength_law, workers=args.workers,
                                scheduler=args.scheduler, shared_model=not args.per_pilot_model)
     except (StoreMismatch, ValueError, OSError) as exc:

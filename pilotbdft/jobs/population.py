@@ -18,7 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -38,8 +38,7 @@ class StoreMismatch(ValueError):
 
 
 def _inputs_hash(sample: xr.Dataset, settings, freqs, a0, base, strength_law) -> str:
-    data = Path(base).read_bytes() if base else b"default"
-    h = hashlib.sha256(data)
+    h = hashlib.sha256(json.dumps(base[0], sort_keys=True, default=str).encode())
     for arr in (sample["u"].values, np.asarray(freqs, float)):
         h.update(np.ascontiguousarray(arr).tobytes())
     h.update(json.dumps([[asdict(s) for s in settings], None if a0 is None else list(map(float, a0)),
@@ -156,7 +155,8 @@ def _tasks(store: xr.Dataset, sample, settings, freqs, a0, base, strength_law, t
     rows = [{k: sample[k].values[i].item() for k in sample.data_vars if sample[k].dims == ("pilot",)}
             for i in range(sample.sizes["pilot"])]
     common = dict(freqs=tuple(float(f) for f in freqs), a0=None if a0 is None else tuple(map(float, a0)),
-                  base=None if base is None else str(base), strength_law=strength_law, threads=threads, shared_model=shared)
+                  base=(base[0], str(base[1])), strength_law=strength_law, threads=threads,
+                  shared_model=shared)
     todo = [PilotTask(None, s, None, settings[s], **common)
             for s in range(len(settings)) if store["nominal_status"].values[s] == STATUS["pending"]]
     todo += [PilotTask(p, s, rows[p], settings[s], **common)
@@ -169,20 +169,25 @@ def population_job(sample: xr.Dataset, settings, freqs, out, a0=None, base=None,
                    on_result=None, shared_model=True, threads=None) -> xr.Dataset:
     """Run (or resume) the population BDFT into ``out``/population.zarr; returns the store.
 
+    ``base``: the base pilot, a model file (any format ``io.load_model`` reads), a
+    ``PilotParams`` (its input data and overrides are used) or None (the bundled pilot).
     ``workers``: LocalCluster worker processes (default: one per core); ``scheduler``: a
     Dask scheduler address, or "inline" (no Dask, this process). ``on_result(result)`` is
     called for every finished task (after it is stored). ``shared_model``: one compiled
     model with symbolic data-file quantities per worker (else one model per pilot).
     ``threads``: CasADi map threads per task over its frequencies (default: cores // workers
     locally, 1 on a remote scheduler)."""
-    from ..pilot.params import load_pilot
+    from ..io import load_model
+    from ..pilot.params import PilotParams
     settings = [s if isinstance(s, Setting) else Setting(*s) for s in settings]
     for s in settings:
         s.check()
     cores = os.cpu_count() or 1
     if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    n_muscles = len(load_pilot(base).enabled_muscles)
+    params = base if isinstance(base, PilotParams) else load_model(base)
+    n_muscles = len(params.enabled_muscles)
+    base = (params.input_data(), str(params.path))
     if a0 is not None and len(a0) != n_muscles:
         raise ValueError(f"a0 needs {n_muscles} activations, got {len(a0)}")
     out = Path(out)
@@ -224,7 +229,8 @@ def _execute(todo, scheduler, n_workers, progress):
                                    dashboard_address=":0", silence_logs=40)
         client = Client(cluster if cluster is not None else scheduler)
         try:
-            futures = {client.submit(run_pilot, t, pure=False,
+            base, = client.scatter([todo[0].base], broadcast=True)  # one copy per worker
+            futures = {client.submit(run_pilot, replace(t, base=None), base, pure=False,
                                      key=f"pilot-{t.pilot}-setting-{t.setting_index}-{os.getpid()}"): t
                        for t in todo}
             for fut in as_completed(futures):

@@ -41,7 +41,7 @@ from .units import KIND, unit_factor
 
 __all__ = ["DE_LEVA", "DE_LEVA_REFERENCE", "STRENGTH_LAWS", "Subject", "SegmentProperties",
            "ScaledPilot", "UnreachableGrip", "de_leva_segment", "default_subject",
-           "scale_pilot", "write_pilot"]
+           "scale_pilot", "write_pilot", "base_document"]
 
 SEXES = ("m", "f")
 STRENGTH_LAWS = ("mass^(2/3)", "volume")
@@ -178,6 +178,19 @@ def _read(path) -> dict:
         return tomllib.load(fh)
 
 
+def base_document(base=None) -> tuple[dict, Path]:
+    """(input data, path) of a base pilot: None (the bundled pilot), a TOML path, a
+    ``PilotParams`` (its input data with its overrides: any model format), or a
+    ``(data, path)`` pair."""
+    if base is None:
+        return _read(DEFAULT_PILOT_FILE), DEFAULT_PILOT_FILE
+    if isinstance(base, PilotParams):
+        return base.input_data(), Path(base.path)
+    if isinstance(base, tuple):
+        return copy.deepcopy(base[0]), Path(base[1])
+    return _read(base), Path(base)
+
+
 def write_pilot(raw: dict, path) -> Path:
     """Write a pilot document as TOML (values in their units, with their sources)."""
     import tomli_w
@@ -190,16 +203,16 @@ def write_pilot(raw: dict, path) -> Path:
 
 
 # ------------------------------------------------------------------------------ scaling
-def scale_pilot(subject: Subject, base: str | Path | None = None,
-                strength_law: str = "mass^(2/3)", reference: Subject | None = None) -> ScaledPilot:
-    """A pilot scaled from the data file ``base`` (default pilot) to ``subject``.
+def scale_pilot(subject: Subject, base=None, strength_law: str = "mass^(2/3)",
+                reference: Subject | None = None) -> ScaledPilot:
+    """A pilot scaled from ``base`` (see ``base_document``; default: the bundled pilot) to
+    ``subject``.
 
     ``reference`` is the subject the base data stand for (default: ``default_subject``).
     Raises ``UnreachableGrip`` if the scaled arm cannot reach the fixed cyclic grip."""
     if strength_law not in STRENGTH_LAWS:
         raise ValueError(f"strength_law must be one of {STRENGTH_LAWS}, got {strength_law!r}")
-    path = Path(base) if base is not None else DEFAULT_PILOT_FILE
-    raw0 = _read(path)
+    raw0, path = base_document(base)
     ref = reference or default_subject(raw0)
     base_params = load_pilot_data(raw0, path)
     raw = copy.deepcopy(raw0)
