@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from pilotbdft.analysis.study import (MeasuredDataError, Measured, identify, misfit,
-                                      read_measured)
+from pilotbdft.analysis.identify import identify
+from pilotbdft.analysis.study import MeasuredDataError, Measured, misfit, read_measured
 from pilotbdft.analysis.sweep import Setting, SweepRunner
 from pilotbdft.pilot.assembly import build_pilot_model
 
@@ -51,8 +51,8 @@ def test_identify_recovers_known_setting_from_noisy_synthetic_data():
     rng = np.random.default_rng(1)
     meas = Measured(freqs, truth["gain"].values * (1 + 0.03 * rng.standard_normal(freqs.size)),
                     truth["phase"].values, np.array(["synthetic"] * freqs.size))
-    kp, alpha, err, n = identify(runner, meas, lambda *a: np.full(16, A0),
-                                 kp_bounds=(0.0, 1.6), alpha_bounds=(1.0, 5.0), grid=(3, 3))
-    assert abs(alpha - 2.5) / 2.5 < 0.15, (kp, alpha, err)
-    assert abs(kp - 0.8) < 0.3, (kp, alpha, err)
-    assert err < 0.03
+    res = identify(pm, meas, np.full(16, A0), kp_bounds=(0.0, 1.6), alpha_bounds=(1.0, 5.0),
+                   grid=(3, 3), gain_sigma=0.03, phase_sigma_deg=1.0, forward="linear")
+    assert abs(res.alpha - 2.5) / 2.5 < 0.15, res.summary()
+    assert abs(res.kp - 0.8) < 0.3, res.summary()
+    assert res.rms_gain_error < 0.07   # ln units: the former 0.03-decade bound

@@ -1,5 +1,6 @@
-"""Task studies over (kp, alpha), comparison with measured BDFT, and identification of the
-setting that best matches a measurement (the chapter's "iterative procedure", automated)."""
+"""Task studies over (kp, alpha) and comparison with measured BDFT. Identification of the
+setting that best matches a measurement (the chapter's "iterative procedure", automated)
+is in `analysis.identify`."""
 from __future__ import annotations
 
 import csv
@@ -8,9 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import xarray as xr
-from scipy.optimize import minimize
-
-from .sweep import Setting, SweepRunner
 
 MEASURED_COLUMNS = ("frequency_hz", "gain_rad_per_mps2", "phase_deg")
 
@@ -82,41 +80,3 @@ def comparison_table(ds, meas: Measured):
              "measured_phase_deg": pm, "model_phase_deg": pp,
              "phase_error_deg": (pp - pm + 180) % 360 - 180}
             for f, gm, gg, pm, pp in zip(meas.frequency_hz, meas.gain, g, meas.phase_deg, ph)]
-
-
-def identify(runner: SweepRunner, meas: Measured, a0_for, kp_bounds=(0.0, 2.0),
-             alpha_bounds=(0.5, 8.0), kv=0.0, amplitude=1.0, grid=(4, 4), refine=True,
-             phase_weight=0.0, progress=None):
-    """Best (kp, alpha) for a measured BDFT: a coarse grid, then Nelder-Mead in
-    (kp, log alpha) from the best grid point. Returns (kp, alpha, misfit, evaluations)."""
-    freqs = np.unique(meas.frequency_hz)
-    cache = {}
-
-    def cost(kp, alpha):
-        key = (round(kp, 6), round(alpha, 6))
-        if key not in cache:
-            ds = runner.run(Setting(kp, kv, alpha, amplitude, True), freqs, a0_for(kp, kv, alpha))
-            cache[key] = misfit(ds, meas, phase_weight)
-            if progress:
-                progress(len(cache), kp, alpha, cache[key])
-        return cache[key]
-
-    kps = np.linspace(*kp_bounds, grid[0])
-    alphas = np.geomspace(*alpha_bounds, grid[1])
-    best = min(((cost(k, a), k, a) for k in kps for a in alphas))
-    if refine:
-        def obj(z):
-            kp = float(np.clip(z[0], *kp_bounds))
-            alpha = float(np.exp(np.clip(z[1], np.log(alpha_bounds[0]), np.log(alpha_bounds[1]))))
-            return cost(kp, alpha)
-        dk = (kp_bounds[1] - kp_bounds[0]) / max(grid[0] - 1, 1) / 2
-        da = np.log(alpha_bounds[1] / alpha_bounds[0]) / max(grid[1] - 1, 1) / 2
-        z0 = np.array([best[1], np.log(best[2])])
-        sim = np.array([z0, z0 + [dk, 0], z0 + [0, da]])
-        sol = minimize(obj, z0, method="Nelder-Mead",
-                       options={"initial_simplex": sim, "xatol": 1e-3, "fatol": 1e-5, "maxfev": 40})
-        kp = float(np.clip(sol.x[0], *kp_bounds))
-        alpha = float(np.exp(np.clip(sol.x[1], np.log(alpha_bounds[0]), np.log(alpha_bounds[1]))))
-        if cost(kp, alpha) < best[0]:
-            best = (cost(kp, alpha), kp, alpha)
-    return best[1], best[2], best[0], len(cache)

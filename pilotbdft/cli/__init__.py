@@ -15,7 +15,7 @@ from ._common import UserError
 __all__ = ["COMMANDS", "build_parser", "main", "UserError", "OPTION_HELP"]
 
 COMMANDS = ("bdft", "study", "reproduce", "fit", "population", "optimize", "simulate",
-            "model", "muscles", "graph", "curves", "linearize", "rpc")
+            "model", "muscles", "graph", "curves", "linearize", "rpc", "sensitivity")
 
 
 # help for the options shared by several commands, where a command gives none

@@ -1,63 +1,65 @@
-"""Compare with measured BDFT and identify (kp, alpha)."""
+"""Identify (kp, alpha) from a measured BDFT, with 95 % intervals and warnings."""
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import numpy as np
 
-from ._common import UserError, model_opt, muscles_opt, runner_and_a0
+from ._common import UserError, floats, load_params, model_opt
+
+
+def _report(task, est):
+    print(f"{task}: " + est.summary().replace("\nwarning:", f"\n  {task} warning:"), file=sys.stderr)
 
 
 def run(args):
-    """`pilotbdft fit`: parse, run the job, report."""
-    from ..plotting import bode
-    from ..analysis.study import MeasuredDataError, comparison_table, identify, read_measured
-    from ..analysis.sweep import Setting
+    """`pilotbdft fit`: parse, run the job, report; exit 1 when a fit carries warnings."""
+    from ..analysis.study import MeasuredDataError, read_measured
+    from ..jobs.fit import DEFAULT_A0, run_fit
     try:
         meas = read_measured(args.measured)
     except MeasuredDataError as exc:
         raise UserError(f"--measured: {exc}") from None
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    pm, runner, a0_of = runner_and_a0(args, out)
-    import pandas as pd
-    rows, fitted = [], []
-    for task in meas.tasks():
-        m = meas.select(task)
-        def cb(i, kp, alpha, err):
-            print(f"  [{task}] evaluation {i}: kp={kp:.3f} alpha={alpha:.3f} misfit {err:.4f} decades",
-                  file=sys.stderr)
-        kp, alpha, err, n = identify(runner, m, a0_of, kp_bounds=(args.kp_min, args.kp_max),
-                                     alpha_bounds=(args.alpha_min, args.alpha_max),
-                                     grid=(args.grid, args.grid), progress=cb)
-        ds = runner.run(Setting(kp, 0.0, alpha), np.unique(m.frequency_hz), a0_of(kp, 0.0, alpha))
-        fitted.append(ds)
-        for r in comparison_table(ds, m):
-            rows.append({"task": task, "kp": kp, "alpha": alpha, **r})
-        print(f"{task}: best kp = {kp:.3f}, alpha = {alpha:.3f}, RMS log10-gain misfit "
-              f"{err:.4f} decades ({n} settings simulated)")
-    pd.DataFrame(rows).to_csv(out / "fit.csv", index=False)
-    bode(fitted, out / "fit.png", measured=pd.DataFrame({
-        "frequency_hz": meas.frequency_hz, "gain_rad_per_mps2": meas.gain,
-        "phase_deg": meas.phase_deg, "task": meas.task}), title="Model vs measured BDFT")
-    print(f"wrote fit.csv (error per frequency) and fit.png in {out}/")
-    return 0
+    if not (args.kp_min < args.kp_max and 0 < args.alpha_min < args.alpha_max):
+        raise UserError("need --kp-min < --kp-max and 0 < --alpha-min < --alpha-max")
+    if args.gain_sigma <= 0 or args.phase_sigma <= 0 or args.grid < 2:
+        raise UserError("--gain-sigma and --phase-sigma must be > 0, --grid >= 2")
+    a0 = "optimised" if args.optimise_a0 else floats(args.a0 or str(DEFAULT_A0), "a0")
+    ds = run_fit(meas, args.out, load_params(args), a0=a0, forward=args.forward,
+             amplitude=args.amplitude, progress=_report,
+             kp_bounds=(args.kp_min, args.kp_max), alpha_bounds=(args.alpha_min, args.alpha_max),
+             grid=(args.grid, args.grid), gain_sigma=args.gain_sigma,
+             phase_sigma_deg=args.phase_sigma, use_phase=not args.no_phase,
+             max_evaluations=args.max_evaluations)
+    for task in ds["task"].values:
+        r = ds.sel(task=task)
+        print(f"{task}: kp = {float(r.kp):.3f} [{float(r.kp_low):.3f}, {float(r.kp_high):.3f}], "
+              f"alpha = {float(r.alpha):.3f} [{float(r.alpha_low):.3f}, {float(r.alpha_high):.3f}] (95 %)")
+    print(f"wrote fit_estimates.csv, fit.csv, fit.json and fit.png in {args.out}/")
+    return 1 if any(str(w) for w in ds["warnings"].values) else 0
 
 
 def register(sub):
     """Add this command's parser."""
-    ft = sub.add_parser("fit", help="compare with measured BDFT and identify kp, alpha")
+    ft = sub.add_parser("fit", help="identify kp, alpha from a measured BDFT (with intervals)")
     model_opt(ft)
-    muscles_opt(ft)
     ft.add_argument("--measured", required=True,
                     help="CSV: frequency_hz, gain_rad_per_mps2, phase_deg[, task]")
     ft.add_argument("--kp-min", type=float, default=0.0)
     ft.add_argument("--kp-max", type=float, default=2.0)
     ft.add_argument("--alpha-min", type=float, default=0.5)
     ft.add_argument("--alpha-max", type=float, default=8.0)
-    ft.add_argument("--grid", type=int, default=4, help="coarse grid points per parameter")
-    ft.add_argument("--a0", help="fixed activations instead of the optimiser (much faster)")
-    ft.add_argument("--cache", help="activation cache directory (default OUT/cache)")
+    ft.add_argument("--grid", type=int, default=4, help="start grid points per parameter")
+    ft.add_argument("--gain-sigma", type=float, default=0.05,
+                    help="gain noise, standard deviation of ln gain (0.05 = 5 %%)")
+    ft.add_argument("--phase-sigma", type=float, default=5.0, help="phase noise, deg")
+    ft.add_argument("--no-phase", action="store_true", help="fit the gain only")
+    ft.add_argument("--forward", choices=("auto", "linear", "nonlinear"), default="auto",
+                    help="model in the fit: linearised (checked against the sweep), or sweep")
+    ft.add_argument("--amplitude", type=float, default=1.0, help="measurement amplitude, m/s^2")
+    ft.add_argument("--max-evaluations", type=int, default=60, help="cap of the refinement")
+    ft.add_argument("--a0", help="fixed activations: one value or a list (default 0.05)")
+    ft.add_argument("--optimise-a0", action="store_true",
+                    help="optimised a0 at the first estimate, then refit once")
     ft.add_argument("--out", default="results/fit")
     ft.set_defaults(fn=run)

@@ -16,6 +16,7 @@ _EXPORTS = {
     "model_identity": "_base", "check_memory": "_base",
     "linearize": "linearize", "pilot_statespace": "linearize", "rpc": "rpc",
     "population_job": "population", "open_population": "population",
+    "run_sensitivity": "sensitivity", "run_fit": "fit",
 }
 
 __all__ = sorted(_EXPORTS)

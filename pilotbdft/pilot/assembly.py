@@ -42,6 +42,7 @@ class PilotModel:
     soft_pivot: bool
     pivot_C: object = None
     options: dict = field(default_factory=dict)
+    quantities: object = None   # pilot.symbolic.Quantities: the numbers (or symbols) used
     _eq: object = None
 
     @property
@@ -128,7 +129,7 @@ def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, sof
     return PilotModel(p, m, bodies, springs, muscle_list, with_pilot, soft_pivot, pivot_C,
                       dict(gravity=gravity, normalisation=normalisation, smooth_clip=smooth_clip,
                            activation_dynamics=activation_dynamics, reflex_input=reflex_input,
-                           symbolic=list(q.symbolic)))
+                           **({"symbolic": list(q.symbolic)} if q.symbolic else {})), q)
 
 
 def _add_grip_force(m, stick, grip):

@@ -12,6 +12,8 @@ from .envelope import envelope_figure
 from .rpc import loop_bode, nyquist, seat_height_margins
 from .spectrogram import spectrogram
 from .time_histories import time_histories
+from .tornado import tornado
 
 __all__ = ["bode", "spectrogram", "activation_bars", "muscle_curves", "time_histories",
-           "nyquist", "loop_bode", "seat_height_margins", "envelope_figure"]
+           "nyquist", "loop_bode", "seat_height_margins", "envelope_figure",
+           "tornado"]

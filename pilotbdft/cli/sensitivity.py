@@ -1,0 +1,48 @@
+"""Which data-file numbers drive the BDFT: ranked elasticities and a tornado chart."""
+from __future__ import annotations
+
+import numpy as np
+
+from ._common import UserError, floats, freqs_of, load_params, model_opt, progress
+
+
+def run(args):
+    """`pilotbdft sensitivity`: parse, run the job, report the top entries."""
+    from ..jobs.sensitivity import DEFAULT_A0, run_sensitivity
+    if args.alpha <= 0 or not np.isfinite([args.kp, args.alpha]).all():
+        raise UserError("--kp must be finite and --alpha > 0")
+    a0 = "optimised" if args.optimise_a0 else floats(args.a0 or str(DEFAULT_A0), "a0")
+    if a0 != "optimised" and not all(0 <= v <= 1 for v in a0):
+        raise UserError("--a0: activations must lie in [0, 1]")
+    params = load_params(args)
+    n = len(params.enabled_muscles)
+    if a0 != "optimised" and len(a0) not in (1, n):
+        raise UserError(f"--a0: need {n} activations (or one for all), got {len(a0)}")
+    from ..analysis.sensitivity import datafile_entries
+    with progress(len(datafile_entries(params.input_data())), "data-file entries") as bar:
+        ds = run_sensitivity(args.out, params, args.kp, args.alpha, a0=a0, freqs=freqs_of(args),
+                         top=args.top, progress=lambda: bar.update(1))
+    print(f"linearised resonance {ds.attrs['resonance_hz']:.3f} Hz, peak gain "
+          f"{ds.attrs['peak_gain']:.5f} rad/(m/s^2) (a0 {ds.attrs['a0_origin']})")
+    for key in ("e_resonance", "e_peak_gain"):
+        v = ds[key].values
+        top = np.argsort(-np.abs(v))[:5]
+        print(f"  {key}: " + ", ".join(f"{ds['parameter'].values[i]} {v[i]:+.3f}" for i in top))
+    print(f"Results in {args.out}/: sensitivity.csv (ranked), sensitivity_by_frequency.csv, "
+          "sensitivity.nc, tornado.png")
+    return 0
+
+
+def register(sub):
+    """Add this command's parser."""
+    s = sub.add_parser("sensitivity", help="elasticities of BDFT to every data-file number")
+    model_opt(s)
+    s.add_argument("--kp", type=float, default=0.5, help="reflex gain of the setting")
+    s.add_argument("--alpha", type=float, default=1.0, help="stiffness-damping factor")
+    s.add_argument("--a0", help="fixed activations: one value or a comma list (default 0.05)")
+    s.add_argument("--optimise-a0", action="store_true",
+                   help="use the optimiser's a0 for the nominal pilot (held fixed)")
+    s.add_argument("--freqs", default="0.8:8:20", help="start:stop:count (log) or a list, Hz")
+    s.add_argument("--top", type=int, default=15, help="entries in the tornado chart")
+    s.add_argument("--out", default="results/sensitivity")
+    s.set_defaults(fn=run)

@@ -1,0 +1,121 @@
+"""Which data-file numbers drive the BDFT: ranked elasticities and a tornado chart.
+
+The pilot model is built with every data-file quantity symbolic, linearised at its static
+equilibrium for one setting (kp, alpha, a0), and differentiated exactly
+(`analysis.sensitivity`). Each data-file entry is scaled as a whole (a mass, a 3-vector
+of a point, a stiffness triple) and its elasticity d ln(result) / d ln(scale) reported
+for the resonance frequency, the peak gain and the gain at every frequency; phase
+sensitivities are d phase / d ln(scale) in degrees. Activations a0 are held fixed (a
+given value, 0.05 for every muscle by default, or the optimiser's a0 for the nominal
+pilot): their own dependence on the data (through the optimiser) is not included.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+from ..analysis.sensitivity import datafile_chain, response_sensitivity
+from ..io.netcdf import write_csv
+from ..io.writers import write
+from ..pilot.assembly import build_pilot_model
+from ..pilot.params import load_pilot
+
+__all__ = ["run_sensitivity", "DEFAULT_A0"]
+
+DEFAULT_A0 = 0.05   # fixed activation of every muscle unless given or optimised
+
+
+def _activations(params, a0, kp, kv, alpha, out):
+    if isinstance(a0, str) and a0 == "optimised":
+        from ..analysis.optimize import cached_activations
+        res = cached_activations(build_pilot_model(params), Path(out) / "cache",
+                                 kp=kp, kv=kv, alpha=alpha, method="gradient")
+        return np.asarray(res.a0, float), "optimised (nominal pilot)"
+    n = len(params.enabled_muscles)
+    vals = np.broadcast_to(np.asarray(a0, float), (n,)).copy()
+    return vals, f"fixed {np.unique(vals).round(4).tolist()}"
+
+
+def _setting_columns(eq, pvec, kp, alpha):
+    """Setting parameters as extra 'entries': d p / d ln kp, d p / d ln alpha."""
+    cols, names = [], []
+    for name, val in (("kp", kp), ("alpha", alpha)):
+        col = np.zeros(eq.p.numel())
+        col[eq.param_slices[name]] = val
+        cols.append(col), names.append(f"setting.{name}")
+    return names, np.column_stack(cols)
+
+
+def run_sensitivity(out, params=None, kp=0.5, alpha=1.0, kv=0.0, a0=DEFAULT_A0,
+                freqs=None, top=15, progress=None) -> xr.Dataset:
+    """Elasticities of resonance, peak gain, gain and phase to every data-file entry;
+    writes `sensitivity.csv` (ranked by the larger of |e_resonance| and |e_peak_gain|),
+    `sensitivity_by_frequency.csv`, `sensitivity.nc` and `tornado.png` in `out`.
+    `a0`: a number, one per muscle, or "optimised". Returns the Dataset."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    params = params if params is not None else load_pilot()
+    freqs = np.geomspace(0.8, 8.0, 20) if freqs is None else np.asarray(freqs, float)
+    a0v, a0_origin = _activations(params, a0, kp, kv, alpha, out)
+    pm = build_pilot_model(params, symbolic="all")
+    eq = pm.equations()
+    pvec = eq.param_vector({"kp": kp, "kv": kv, "alpha": alpha, "a0": a0v})
+    res = response_sensitivity(pm, pvec, freqs)
+    paths, T, failed = datafile_chain(params, eq, progress=progress)
+    extra, Ts = _setting_columns(eq, pvec, kp, alpha)
+    paths, T = paths + extra, np.column_stack([T, Ts])
+    ds = xr.Dataset(
+        {"e_resonance": ("parameter", res.d_log_resonance @ T, {"units": "1"}),
+         "e_peak_gain": ("parameter", res.d_log_peak @ T, {"units": "1"}),
+         "e_gain": (("parameter", "frequency"), (res.d_log_gain @ T).T, {"units": "1"}),
+         "d_phase": (("parameter", "frequency"), (res.d_phase_deg @ T).T, {"units": "deg"}),
+         "gain": ("frequency", res.gain, {"units": "rad/(m/s^2)"}),
+         "phase": ("frequency", res.phase_deg, {"units": "deg"})},
+        coords={"parameter": ("parameter", paths, {"units": "1"}),
+                "frequency": ("frequency", freqs, {"units": "Hz"})})
+    ds.attrs.update(kp=kp, kv=kv, alpha=alpha, a0_origin=a0_origin, resonance_hz=res.resonance_hz,
+                    peak_gain=res.peak_gain, equilibrium_max_rate=res.equilibrium_residual,
+                    failed_entries=", ".join(failed) or "none",
+                    method="exact AD of the linearised model at the static equilibrium "
+                           "(implicit function theorem); loader chained by central differences")
+    _write(ds, params, out, top)
+    return ds
+
+
+def _source_kind(params, path):
+    src = params.source_of.get(path, "")
+    if path.startswith("setting."):
+        return "setting"
+    return "assumption" if src.lower().startswith("assumption") else "sourced"
+
+
+def _write(ds, params, out, top):
+    from ..plotting import tornado
+    from matplotlib.figure import Figure
+    rank = np.maximum(np.abs(ds["e_resonance"].values), np.abs(ds["e_peak_gain"].values))
+    order = np.argsort(-np.nan_to_num(rank, nan=-1))
+    table = pd.DataFrame({
+        "rank": np.arange(1, order.size + 1), "parameter": ds["parameter"].values[order],
+        "source": [_source_kind(params, p) for p in ds["parameter"].values[order]],
+        "e_resonance": ds["e_resonance"].values[order], "e_peak_gain": ds["e_peak_gain"].values[order],
+        "e_gain_rms": np.sqrt(np.mean(ds["e_gain"].values ** 2, axis=1))[order],
+        "d_phase_rms": np.sqrt(np.mean(ds["d_phase"].values ** 2, axis=1))[order]})
+    write_csv(table, out / "sensitivity.csv", units={
+        "rank": "1", "e_resonance": "1", "e_peak_gain": "1", "e_gain_rms": "1", "d_phase_rms": "deg"})
+    long = ds[["e_gain", "d_phase"]].to_dataframe().reset_index()
+    write_csv(long, out / "sensitivity_by_frequency.csv",
+              units={"frequency": "Hz", "e_gain": "1", "d_phase": "deg"})
+    write(ds, out / "sensitivity.nc")
+    fig = Figure(figsize=(13, 0.32 * top + 1.8), layout="constrained")
+    axes = fig.subplots(1, 2)
+    labels = list(ds["parameter"].values)
+    tornado(labels, ds["e_resonance"].values, ax=axes[0], top=top,
+            title=f"resonance frequency ({ds.attrs['resonance_hz']:.2f} Hz)")
+    tornado(labels, ds["e_peak_gain"].values, ax=axes[1], top=top,
+            title=f"peak gain ({ds.attrs['peak_gain']:.4f} rad/(m/s²))")
+    fig.suptitle(f"BDFT elasticities to data-file entries (linearised; kp={ds.attrs['kp']:g}, "
+                 f"α={ds.attrs['alpha']:g}, a0 {ds.attrs['a0_origin']})", fontsize=11)
+    fig.savefig(out / "tornado.png", dpi=120)
