@@ -84,18 +84,18 @@ class ModalSplit:
 def modal_split(A, zero_tol=1e-9) -> ModalSplit:
     """Split A (see ModalSplit). Eigenvalues below zero_tol * ||A|| form the zero cluster;
     raises ValueError if that cluster is not nilpotent of index <= 2 or the non-zero
-    eigenvalues are not distinct (the split would then be ill-conditioned)."""
+    eigenvalues are defective (the split would then be ill-conditioned)."""
     A = np.asarray(A, float)
     n = A.shape[0]
     lam, vl, vr = sla.eig(A, left=True, right=True)
     norm = max(np.linalg.norm(A, 2), 1e-300)
     keep = np.abs(lam) > zero_tol * norm
     lam, vl, vr = lam[keep], vl[:, keep], vr[:, keep]
-    if lam.size and np.min(np.abs(lam[:, None] - lam[None, :]) + np.eye(lam.size) * norm) < 1e-10 * norm:
-        raise ValueError("repeated non-zero eigenvalues: modal split not applicable")
-    vr = vr / np.max(np.abs(vr), axis=0)
-    d = np.einsum("ij,ij->j", vl.conj(), vr)
-    vl = vl / d.conj()
+    vr = vr / np.max(np.abs(vr), axis=0) if lam.size else vr
+    # left basis with left^H right = I (also inside a repeated, semisimple eigenvalue)
+    vl = np.linalg.solve(vl.conj().T @ vr, vl.conj().T).conj().T if lam.size else vl
+    if lam.size and np.linalg.norm(vl.conj().T @ A @ vr - np.diag(lam)) > 1e-7 * norm * np.sqrt(lam.size):
+        raise ValueError("non-zero eigenvalues of A are defective: modal split not applicable")
     P = np.eye(n) - vr @ vl.conj().T
     AP = A @ P
     if np.linalg.norm(AP @ AP) > 1e-7 * norm ** 2 * max(1.0, np.linalg.norm(P)):

@@ -1,0 +1,186 @@
+"""MJCF export of the passive arm + stick, and MuJoCo's forced response as an anchor.
+
+The same bodies (mass, COM, inertia about the COM), joint centres, spring and damping
+values, stick hinge and gravity as `pilot.assembly.build_pilot_model(muscles=False)`, written
+for MuJoCo. Where the two formalisms differ, and what that does:
+
+* Spherical joints are three hinges in series (x, y, z of the parent body's frame at rest,
+  the frame our spring uses), each with its own stiffness and damping. Our spring acts on
+  the rotation vector of the relative quaternion (V = 2 v^T K v); three hinges put
+  (1/2) sum k_i phi_i^2 on Euler angles. The two agree to first order in the rotation
+  (second-order differences of ~phi^2, i.e. ~1e-4 at 0.01 rad).
+* The closed loop. Ours: an exact hinge for the stick's rotation, and a pivot translation
+  held by a stiff spring + damper (singular perturbation, k = `pivot_stiffness`). MuJoCo's:
+  the stick hinged exactly to the world (its pivot is not softened), and the arm's last link
+  (`wrist_link`, carrying `link_share` of the stick's mass and inertia about the same COM)
+  welded to the stick by a soft equality constraint (time constant `weld_timeconst`,
+  default two time steps). Rigidly welded, the split of the inertia changes nothing; the
+  weld's softness adds constraint modes near 1 / (2 pi weld_timeconst) Hz instead of our
+  pivot modes at 273-343 Hz.
+* Airframe acceleration a(t): ours, d'Alembert forces -m a on every body; MuJoCo's, the
+  same forces as `xfrc_applied` at each body's COM (an open-loop control of `rollout`).
+* Muscles are omitted: this is the passive anchor. (MuJoCo's muscle actuator has its own
+  force-length-velocity curves and takes activations as open-loop controls, so the
+  chapter's reflex loop a = clip(a0 + kp x) cannot be written as an actuator; a tendon per
+  muscle with a `muscle` actuator would give a different law, not the same model.)
+* Integration: MuJoCo steps with a fixed step (`implicitfast`: joint damping implicit);
+  our reference is CVODES or harmonic balance. Its error shrinks with the step.
+
+`with_pilot=False` writes the bare stick (one hinge body), which MuJoCo represents exactly.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import numpy as np
+
+__all__ = ["to_mjcf", "write_mjcf", "mujoco_forced_response", "STICK_JOINT"]
+
+STICK_JOINT = "stick"
+
+
+def _vec(v):
+    return " ".join(f"{float(x):.10g}" for x in np.ravel(v))
+
+
+def _quat(R):
+    from ..mechanics.rotations import np_matrix_to_quat
+    q = np_matrix_to_quat(np.asarray(R, float))
+    return _vec(q if q[0] >= 0 else -q)
+
+
+def _inertial(parent, mass, com, J):
+    J = np.asarray(J, float)
+    ET.SubElement(parent, "inertial", pos=_vec(com), mass=f"{float(mass):.10g}",
+                  fullinertia=_vec([J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[0, 2], J[1, 2]]))
+
+
+def _hinges(body, name, pos, axes, stiffness, damping):
+    """Three hinges at `pos` (child frame) about the columns of `axes` (child frame)."""
+    for i, tag in enumerate("xyz"):
+        ET.SubElement(body, "joint", name=f"{name}_{tag}", type="hinge", pos=_vec(pos),
+                      axis=_vec(axes[:, i]), stiffness=f"{float(stiffness[i]):.10g}",
+                      damping=f"{float(damping[i]):.10g}", springref="0")
+
+
+def to_mjcf(params=None, *, with_pilot=True, timestep=5e-4, integrator="implicitfast",
+            weld_timeconst=None, link_share=0.1, alpha=1.0, gravity=True) -> str:
+    """The passive arm + stick (or the bare stick) as an MJCF document (string).
+    `alpha` scales stiffness and damping of `params.alpha_joints`, as the model does;
+    `gravity=False` switches gravity off (as `build_pilot_model(gravity=False)`)."""
+    from ..pilot.params import load_pilot
+    p = params if params is not None else load_pilot()
+    st, post = p.stick, p.posture
+    root = ET.Element("mujoco", model="pilot_passive" if with_pilot else "bare_stick")
+    ET.SubElement(root, "compiler", angle="radian", autolimits="true")
+    ET.SubElement(root, "option", timestep=f"{timestep:.10g}", gravity=_vec(p.gravity if gravity else np.zeros(3)),
+                  integrator=integrator)
+    world = ET.SubElement(root, "worldbody")
+    share = float(link_share) if with_pilot else 0.0
+    if with_pilot:
+        sb = p.bodies["stick"]
+        mass, com, J = sb.mass, np.asarray(sb.com, float), np.asarray(sb.inertia, float)
+    else:
+        mass = st.lever_mass + st.grip_mass
+        com, J = np.asarray(st.lever_com, float), np.asarray(st.lever_inertia, float)
+    stick = ET.SubElement(world, "body", name="stick", pos=_vec(st.pivot), quat=_quat(post.pose("stick")[0]))
+    ET.SubElement(stick, "joint", name=STICK_JOINT, type="hinge", pos="0 0 0", axis=_vec(st.axis),
+                  stiffness=f"{st.spring:.10g}", damping=f"{st.damping:.10g}", springref="0")
+    _inertial(stick, (1 - share) * mass, com, (1 - share) * J)
+    if with_pilot:
+        _add_arm(world, p, alpha, share, mass, com, J)
+        weld = ET.SubElement(ET.SubElement(root, "equality"), "weld", name="grip",
+                             body1="wrist_link", body2="stick")
+        tc = 2 * timestep if weld_timeconst is None else float(weld_timeconst)
+        weld.set("solref", f"{tc:.10g} 1")
+        weld.set("solimp", "0.9999 0.9999 0.001 0.5 2")
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode")
+
+
+def _add_arm(world, p, alpha, share, stick_mass, stick_com, stick_J):
+    post, joints = p.posture, p.joints
+    scale = {n: (alpha if n in p.alpha_joints else 1.0) for n in joints}
+    R = {n: post.pose(n)[0] for n in ("humerus", "forearm", "stick")}
+    R["airframe"] = np.eye(3)
+    parent_el, parent = world, "airframe"
+    for name, jname in (("humerus", "shoulder"), ("forearm", "elbow")):
+        j, b = joints[jname], p.bodies[name]
+        Rp, Rc = R[j.parent], R[name]
+        origin = post.pose(name)[1]
+        pos = origin if parent == "airframe" else post.from_airframe(parent, origin)
+        el = ET.SubElement(parent_el, "body", name=name, pos=_vec(pos), quat=_quat(Rp.T @ Rc))
+        _hinges(el, jname, j.position_in_child, Rc.T @ Rp, scale[jname] * j.stiffness,
+                scale[jname] * j.damping)
+        _inertial(el, b.mass, b.com, b.inertia)
+        parent_el, parent = el, name
+    j = joints["wrist"]                       # forearm -> wrist_link, frame = stick at rest
+    Rf, Rs = R["forearm"], R["stick"]
+    link = ET.SubElement(parent_el, "body", name="wrist_link", pos=_vec(j.position_in_parent),
+                         quat=_quat(Rf.T @ Rs))
+    _hinges(link, "wrist", [0, 0, 0], Rs.T @ Rf, scale["wrist"] * j.stiffness,
+            scale["wrist"] * j.damping)
+    # the link's frame origin is the wrist point, at position_in_child of the stick frame
+    _inertial(link, share * stick_mass, np.asarray(stick_com) - np.asarray(j.position_in_child),
+              share * np.asarray(stick_J))
+
+
+def write_mjcf(path, params=None, **options) -> Path:
+    """Write `to_mjcf(params, **options)` to `path` (atomic rename); returns the path."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(to_mjcf(params, **options))
+    tmp.replace(path)
+    return path
+
+
+def mujoco_forced_response(xml, freqs, amplitude=1.0, axis="lateral", duration=10.0,
+                           fit_seconds=2.0, settle=5.0, threads=2):
+    """Gain (rad/(m/s^2)) and phase (deg) of the stick hinge angle under a(t) =
+    A sin(2 pi f t) along `axis`, by MuJoCo `rollout` of `duration` s per frequency (all
+    frequencies batched) from the static state reached after `settle` s unforced; fitted
+    on the last whole cycles within `fit_seconds`. Returns (gain, phase_deg, seconds of
+    the forced rollout)."""
+    import time
+
+    import mujoco
+    from mujoco import rollout
+
+    from ..analysis.bdft import fit_harmonic
+    from ..analysis.excitation import get_axis
+    model = mujoco.MjModel.from_xml_string(xml) if isinstance(xml, str) else xml
+    data = [mujoco.MjData(model) for _ in range(max(1, threads))]
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    d0 = data[0]
+    mujoco.mj_resetData(model, d0)
+    nset = int(round(settle / model.opt.timestep))
+    for _ in range(nset):
+        mujoco.mj_step(model, d0)
+    x0 = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, d0, x0, spec)
+    freqs = np.asarray(freqs, float)
+    dt, nstep = model.opt.timestep, int(round(duration / model.opt.timestep))
+    t = np.arange(1, nstep + 1) * dt                 # state after each step
+    force_dir = get_axis(axis).vector()
+    masses = model.body_mass.copy()
+    ctrl = np.zeros((freqs.size, nstep, model.nbody * 6))
+    # the control is held over each step: sampled at the step's midpoint, the held sine has
+    # no half-step delay (phase exact to O(dt^2), amplitude sinc(w dt / 2))
+    a = amplitude * np.sin(2 * np.pi * freqs[:, None] * (t - 0.5 * dt)[None, :])
+    for b in range(model.nbody):
+        ctrl[:, :, 6 * b:6 * b + 3] = -masses[b] * a[:, :, None] * force_dir[None, None, :]
+    t0 = time.perf_counter()
+    state, _ = rollout.rollout(model, data, np.tile(x0, (freqs.size, 1)), ctrl,
+                               control_spec=mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+    elapsed = time.perf_counter() - t0
+    qadr = model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, STICK_JOINT)]
+    theta = state[:, :, 1 + qadr]                     # state = [time, qpos, qvel, ...]
+    gains, phases = [], []
+    for i, f in enumerate(freqs):
+        k = max(1, int(np.floor(fit_seconds * f)))
+        keep = t > t[-1] - k / f + 0.5 * dt
+        h = fit_harmonic(t[keep] * f, theta[i, keep], amplitude)
+        gains.append(h.gain)
+        phases.append(h.phase_deg)
+    return np.array(gains), np.array(phases), elapsed

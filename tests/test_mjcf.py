@@ -1,0 +1,74 @@
+"""MJCF export (io/mjcf.py): the exported model loads in MuJoCo with the same masses and
+joints, and MuJoCo's forced response (a second engine and formalism) agrees with our
+linearised BDFT of the same passive model within bounds set by the physics of the
+differences: the zero-order hold of the forcing over a step, RK4's error and the weld's
+compliance."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+from pilotbdft.analysis.bdft import equilibrium  # noqa: E402
+from pilotbdft.analysis.linear import linear_bdft  # noqa: E402
+from pilotbdft.io.mjcf import STICK_JOINT, mujoco_forced_response, to_mjcf  # noqa: E402
+from pilotbdft.pilot.assembly import build_pilot_model  # noqa: E402
+from pilotbdft.pilot.params import load_pilot  # noqa: E402
+
+DT = 1e-3
+
+
+def _ours(with_pilot, gravity, freqs):
+    """Linear BDFT of our passive model with the pivot closed exactly (MuJoCo's hinge is
+    exact) at its static equilibrium."""
+    pm = build_pilot_model(with_pilot=with_pilot, muscles=False, soft_pivot=False, gravity=gravity)
+    eq = pm.equations()
+    pv = eq.param_vector({})
+    x_eq, _ = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)), tol=1e-10, max_rounds=8)
+    return linear_bdft(eq, x_eq, pv, freqs)
+
+
+def test_export_loads_with_the_same_bodies_and_joints():
+    p = load_pilot()
+    m = mujoco.MjModel.from_xml_string(to_mjcf(p))
+    assert m.nq == 10 and m.njnt == 10          # 3 x 3 hinges + the stick hinge
+    assert m.neq == 1                            # the weld closing the loop at the grip
+    total = sum(b.mass for b in p.bodies.values())
+    assert m.body_mass.sum() == pytest.approx(total, rel=1e-9)
+    stick = m.joint(STICK_JOINT)
+    assert stick.stiffness[0] == pytest.approx(p.stick.spring)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    # the reference posture closes the loop: wrist point of the arm on the stick's grip
+    grip = d.xpos[m.body("stick").id] + d.xmat[m.body("stick").id].reshape(3, 3) @ p.stick.grip_in_stick
+    assert np.allclose(d.xpos[m.body("wrist_link").id], grip, atol=1e-9)
+
+
+def test_bare_stick_gain_matches():
+    """The bare stick is one hinge in both engines. RK4 at 1 ms errs by O((w dt)^4); the
+    control held over a step (sampled at its midpoint) scales the sine by
+    sinc(w dt / 2) = 1 - (w dt)^2 / 24: bound 2 (w dt)^2 / 24 + 1e-6 relative, 0.01 deg."""
+    f = np.array([0.8, 2.5, 8.0])
+    gain, phase = _ours(False, True, f)
+    g, ph, _ = mujoco_forced_response(to_mjcf(with_pilot=False, integrator="RK4", timestep=DT),
+                                      f, 1e-3, duration=12.0)
+    bound = 2 * (2 * np.pi * f * DT) ** 2 / 24 + 1e-6
+    assert np.all(np.abs(g / gain - 1) < bound)
+    assert np.all(np.abs(ph - phase) < 0.01)
+
+
+def test_passive_arm_gain_matches_without_gravity():
+    """The passive arm + stick without gravity (posture at rest, where three hinges and our
+    quaternion spring agree to first order). MuJoCo's weld (time constant tau = 2 dt)
+    behaves like a spring at ~1/tau: its compliance changes the response by ~(w tau)^2,
+    1e-3 at 2.5 Hz; phase bound: that in radians, in deg. (With gravity the arm sags
+    ~0.1-0.3 rad and the two spring laws differ at second order: ~0.6 % in the gain, not
+    tested here; see the module docstring.)"""
+    f = np.array([0.8, 2.5])
+    gain, phase = _ours(True, False, f)
+    g, ph, _ = mujoco_forced_response(to_mjcf(integrator="RK4", timestep=DT, gravity=False),
+                                      f, 1e-3, duration=12.0)
+    bound = (2 * np.pi * f * 2 * DT) ** 2
+    assert np.all(np.abs(g / gain - 1) < bound)
+    assert np.all(np.abs(ph - phase) < np.degrees(bound))
