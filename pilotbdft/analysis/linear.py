@@ -7,16 +7,28 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["linearize", "modes", "spurious_modes", "ModalSplit", "modal_split",
+__all__ = ["linearize", "jacobian_function", "modes", "spurious_modes", "ModalSplit", "modal_split",
            "frequency_response", "linear_bdft", "linear_model", "input_direction"]
+
+
+def jacobian_function(eq) -> ca.Function:
+    """(t, x, u, p) -> (df/dx, df/du), built once per Equations object (building the
+    symbolic Jacobian of the pilot model takes ~0.3 s) and kept on it."""
+    fn = getattr(eq, "_jacobian_function", None)
+    if fn is None:
+        fn = ca.Function("lin", [eq.t, eq.x, eq.u, eq.p],
+                         [ca.jacobian(eq.xdot, eq.x), ca.jacobian(eq.xdot, eq.u)])
+        try:
+            eq._jacobian_function = fn
+        except AttributeError:   # a frozen or slotted stand-in: rebuild next time
+            pass
+    return fn
 
 
 def linearize(eq, x, p, u=None, t=0.0):
     """A = df/dx, B = df/du at (t, x, u, p)."""
     u = np.zeros(eq.u.numel()) if u is None else np.asarray(u, float)
-    J = ca.Function("lin", [eq.t, eq.x, eq.u, eq.p],
-                    [ca.jacobian(eq.xdot, eq.x), ca.jacobian(eq.xdot, eq.u)])
-    A, B = J(t, x, u, p)
+    A, B = jacobian_function(eq)(t, x, u, p)
     return np.array(A), np.array(B)
 
 

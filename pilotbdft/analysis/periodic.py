@@ -33,9 +33,10 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
-from .linear import ModalSplit, _feedback_states, input_direction, linearize, modal_split
+from .linear import (ModalSplit, _feedback_states, input_direction, jacobian_function,
+                     linearize, modal_split)
 
-__all__ = ["PeriodicSolution", "PeriodicProblem", "periodic_sweep"]
+__all__ = ["PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states"]
 
 
 @dataclass
@@ -87,7 +88,7 @@ class PeriodicProblem:
         self.W = W
         self.M0_pinv = np.linalg.pinv(np.vstack([self.A, W.T]), rcond=1e-10)
         self.threads = threads or 2
-        self._rhs, self._jac = {}, {}
+        self._rhs = {}
         self._f = eq.function()
         self.n = n
         self._pin = self._second_order_tables() if (pin_second_order and W.shape[1]) else None
@@ -114,11 +115,8 @@ class PeriodicProblem:
         return np.array(F)[self.idx]
 
     def jacobian_fn(self):
-        if "J" not in self._jac:
-            eq = self.eq
-            self._jac["J"] = ca.Function("hb_jacobian", [eq.t, eq.x, eq.u, eq.p],
-                                         [ca.jacobian(eq.xdot, eq.x), ca.jacobian(eq.xdot, eq.u)])
-        return self._jac["J"]
+        """(t, x, u, p) -> (df/dx, df/du) of the model (built once per model)."""
+        return jacobian_function(self.eq)
 
     # --------------------------------------------------------- second-order pinning
     def _second_order_tables(self):
@@ -330,4 +328,35 @@ def periodic_sweep(problem: PeriodicProblem, freqs, on_done=None, progress=None,
             on_done(sol)
         if progress is not None:
             progress.update(1)
+    return done
+
+
+def periodic_steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3,
+                           max_cycles=400, on_done=None, progress=None, batch=None, check=None,
+                           **hb_options):
+    """Drop-in for `bdft.steady_states` (same arguments and result type): harmonic balance
+    from the equilibrium x0 at every frequency; a frequency it flags (not converged,
+    unstable or period-doubling orbit) is confirmed by time marching with the cycle
+    integrator `ci`, whose result then stands. Results carry ci's output grid
+    (ci.cycles periods of ci.points_per_cycle points), so fits and spectra are unchanged."""
+    from .bdft import steady_states
+    prob = PeriodicProblem(ci.eq, x0, pvec, amplitude, axis=ci.axis, output_index=stick_index)
+    opts = dict(cycles=ci.cycles, points_per_cycle=ci.points_per_cycle, **hb_options)
+    done, flagged = {}, []
+
+    def keep(sol):
+        if check is not None:
+            check()
+        if sol.flag:
+            flagged.append(sol.freq)
+            return
+        done[sol.freq] = sol
+        if on_done:
+            on_done(sol)
+        if progress is not None:
+            progress.update(1)
+    periodic_sweep(prob, freqs, on_done=keep, **opts)
+    if flagged:
+        done.update(steady_states(ci, x0, pvec, flagged, amplitude, stick_index, tol, max_cycles,
+                                  on_done=on_done, progress=progress, batch=batch, check=check))
     return done

@@ -1,0 +1,198 @@
+"""Periodic steady state vs time marching vs MuJoCo, in one process (medians of --repeats).
+
+One setting (kp = 0.5, kv = 0, alpha = 1, a0 = 0.05 for every muscle: fixed, no optimiser),
+20 frequencies 0.8-8 Hz (log), lateral excitation. Timed, each from the static equilibrium
+(computed once, not timed):
+
+* periodic: `PeriodicProblem` setup (linearisation, modal split, second-order pinning
+  tables: once per setting) + `periodic_sweep` (harmonic balance with Floquet multipliers);
+* marching: the sweep's own time marching (`steady_states`, SweepRunner defaults: CVODES
+  rtol 1e-6, steady to 1e-3), integrator compiled before timing;
+* mujoco: `rollout` of the exported passive arm + stick, 20 x 10 s at 1 ms (implicitfast),
+  all frequencies in one batch on 2 threads;
+* linear: `frequency_response` at 1000 frequencies from the modal split (and, separately,
+  linearisation + split).
+
+Accuracy: gains and phases of the periodic solver against a tight time-marching reference
+(CVODES rtol 1e-9, steady to 1e-7) at 1 and 5 m/s^2; on the passive model (no muscles),
+our periodic solver against MuJoCo. State and stiffness economy: the same solver on the
+model with the pivot closed exactly (`soft_pivot=False`), and where the time of one
+iteration goes. Prints a table of every figure against its goal.
+
+    python benchmarks/periodic.py [--repeats 3] [--quick]
+"""
+from __future__ import annotations
+
+import os
+
+# small dense products (79 x 79) are 30x slower with OpenBLAS threads on a loaded 2-core
+# machine; one thread per process is what a library user of small models should run
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import statistics  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from pilotbdft.analysis.bdft import equilibrium, fit_harmonic, steady_states  # noqa: E402
+from pilotbdft.analysis.compiled import cycle_integrator  # noqa: E402
+from pilotbdft.analysis.linear import frequency_response, linear_model  # noqa: E402
+from pilotbdft.analysis.periodic import PeriodicProblem, periodic_sweep  # noqa: E402
+from pilotbdft.pilot.assembly import build_pilot_model  # noqa: E402
+
+FREQS = np.geomspace(0.8, 8.0, 20)
+A0, KP = 0.05, 0.5
+
+
+def timed(fn, repeats):
+    """(median seconds, last result) of `repeats` calls."""
+    times, out = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+def setting(soft_pivot=True, muscles=True):
+    pm = build_pilot_model(soft_pivot=soft_pivot, muscles=muscles)
+    eq = pm.equations()
+    values = {"alpha": 1.0}
+    if muscles:
+        values.update(kp=KP, kv=0.0, a0=np.full(len(pm.muscles), A0))
+    pv = eq.param_vector(values)
+    x_eq, _ = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)), tol=1e-10, max_rounds=8)
+    return pm, eq, pv, x_eq, eq.state_slices[pm.stick_state].start
+
+
+def periodic_run(eq, x_eq, pv, i, amp, **opts):
+    prob = PeriodicProblem(eq, x_eq, pv, amp, output_index=i)
+    return prob, periodic_sweep(prob, FREQS, **opts)
+
+
+def gains(results, amp):
+    hs = [fit_harmonic(r.tau, r.theta, amp) for r in (results[f] for f in sorted(results))]
+    return np.array([h.gain for h in hs]), np.array([h.phase_deg for h in hs])
+
+
+def marching(eq, x_eq, pv, i, amp, rtol, tol, ci=None):
+    ci = ci or cycle_integrator(eq, rtol=rtol, atol=rtol * 1e-2)
+    return steady_states(ci, x_eq, pv, FREQS, amp, i, tol=tol, max_cycles=800)
+
+
+def row(name, value, goal, ok, note=""):
+    verdict = "n/a" if ok is None else ("PASS" if ok else "FAIL")
+    print(f"| {name:<52} | {value:>16} | {goal:>14} | {verdict:>4} | {note}")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--quick", action="store_true", help="skip the 5 m/s^2 reference and MuJoCo")
+    args = ap.parse_args(argv)
+    R = max(1, args.repeats)
+    pm, eq, pv, x_eq, i = setting()
+    print(f"model: {eq.nx} states; one setting kp={KP}, a0={A0}; {FREQS.size} frequencies "
+          f"{FREQS[0]}-{FREQS[-1]} Hz; medians of {R}", flush=True)
+
+    t_hb, (prob, hb) = timed(lambda: periodic_run(eq, x_eq, pv, i, 1.0), R)
+    t_setup, _ = timed(lambda: PeriodicProblem(eq, x_eq, pv, 1.0, output_index=i), R)
+    t_nofl, _ = timed(lambda: periodic_run(eq, x_eq, pv, i, 1.0, floquet_points=0), R)
+    ci = cycle_integrator(eq)
+    t_tm, _ = timed(lambda: marching(eq, x_eq, pv, i, 1.0, 1e-6, 1e-3, ci), R)
+    print(f"periodic {t_hb:.3f} s (setup {t_setup:.3f} s, without Floquet {t_nofl:.3f} s); "
+          f"marching {t_tm:.2f} s", flush=True)
+
+    acc = {}
+    for amp in ([1.0] if args.quick else [1.0, 5.0]):
+        ref = marching(eq, x_eq, pv, i, amp, 1e-9, 1e-7)
+        _, sol = periodic_run(eq, x_eq, pv, i, amp)
+        (g, p), (gr, pr) = gains(sol, amp), gains(ref, amp)
+        acc[amp] = (np.max(np.abs(g / gr - 1)), np.max(np.abs(p - pr)),
+                    all(s.converged for s in sol.values()), sol)
+        print(f"accuracy at {amp} m/s^2: gain {acc[amp][0]:.2e}, phase {acc[amp][1]:.2e} deg",
+              flush=True)
+
+    split, b, c = linear_model(eq, x_eq, pv)
+    f1000 = np.geomspace(0.1, 20, 1000)
+    t_lin, _ = timed(lambda: frequency_response(split, b, c, f1000), max(R, 5))
+    t_lin_setup, _ = timed(lambda: linear_model(eq, x_eq, pv), R)
+
+    # state and stiffness economy: the exact pivot; and where one iteration's time goes
+    pe, eqe, pve, xe, ie = setting(soft_pivot=False)
+    t_hb_exact, (prob_e, hb_e) = timed(lambda: periodic_run(eqe, xe, pve, ie, 1.0), R)
+    t_lin_e, _ = timed(lambda: frequency_response(*linear_model(eqe, xe, pve), f1000), max(R, 5))
+    N = 16
+    X = prob._initial(2 * np.pi * 2.0, N)
+    t_rhs, _ = timed(lambda: prob.rates(X, np.arange(N) / N / 2.0, 2 * np.pi * 2.0), 20)
+    R_, F0, Xk, H, _ = prob._residual(X, 2 * np.pi * 2.0, N)
+    tgt = prob.W.T @ x_eq[prob.idx]
+    t_lin_alg, _ = timed(lambda: prob._update(R_, F0, X, 2 * np.pi * 2.0, H, tgt), 20)
+
+    mj = None
+    if not args.quick:
+        from pilotbdft.io.mjcf import mujoco_forced_response, to_mjcf
+        xml = to_mjcf(pm.params, timestep=1e-3, integrator="implicitfast")
+        mj_times = []
+        for _ in range(R):
+            g_mj, p_mj, el = mujoco_forced_response(xml, FREQS, 1.0, duration=10.0)
+            mj_times.append(el)
+        pp, eqp, pvp, xp, ip = setting(muscles=False)
+        _, hbp = periodic_run(eqp, xp, pvp, ip, 1.0)
+        gp, phpp = gains(hbp, 1.0)
+        mj = (statistics.median(mj_times), np.max(np.abs(g_mj / gp - 1)), np.max(np.abs(p_mj - phpp)))
+        xml_fine = to_mjcf(pm.params, timestep=5e-4, integrator="RK4", gravity=False)
+        g_f, p_f, _ = mujoco_forced_response(xml_fine, FREQS[::5], 1.0, duration=10.0)
+        pz = build_pilot_model(muscles=False, gravity=False)
+        eqz = pz.equations()
+        pvz = eqz.param_vector({})
+        xz, _ = equilibrium(eqz, pvz, eqz.state_vector(pz.initial_state(0.0)), tol=1e-10, max_rounds=8)
+        from pilotbdft.analysis.linear import linear_bdft
+        gz, _ = linear_bdft(eqz, xz, pvz, FREQS[::5])
+        mj_fine = np.max(np.abs(g_f / gz - 1))
+
+    print()
+    print(f"| {'figure':<52} | {'value':>16} | {'goal':>14} | {'':>4} | note")
+    print("|" + "-" * 54 + "|" + "-" * 18 + "|" + "-" * 16 + "|------|------")
+    row("periodic sweep, 20 freqs, one setting (s)", f"{t_hb:.3f}", "<= 0.2", t_hb <= 0.2,
+        f"setup {t_setup:.3f} s incl.; without Floquet {t_nofl:.3f} s")
+    row("time marching (SweepRunner defaults) (s)", f"{t_tm:.2f}", "baseline", None)
+    row("speed-up vs time marching", f"{t_tm / t_hb:.1f}x", ">= 20x", t_tm / t_hb >= 20)
+    if mj:
+        row("MuJoCo rollout, passive, 20 x 10 s at 1 ms (s)", f"{mj[0]:.3f}", "baseline", None)
+        row("speed-up vs MuJoCo", f"{mj[0] / t_hb:.1f}x", ">= 8x", mj[0] / t_hb >= 8)
+    for amp, (ge, pe_, conv, sol) in acc.items():
+        row(f"max gain error vs tight marching at {amp:g} m/s^2", f"{ge:.2e}", "<= 1e-4", ge <= 1e-4,
+            "all converged" if conv else "NOT all converged")
+        row(f"max phase error vs tight marching at {amp:g} m/s^2 (deg)", f"{pe_:.2e}", "<= 0.01",
+            pe_ <= 0.01)
+    its = [s.iterations for s in hb.values()]
+    mults = max(float(np.max(np.abs(s.floquet))) for s in hb.values())
+    row("iterations per frequency (median, max)", f"{np.median(its):.0f}, {max(its)}", "-", None)
+    row("harmonics solved / significant (max)", f"{max(s.harmonics for s in hb.values())} / "
+        f"{max(s.harmonics_significant for s in hb.values())}", "-", None)
+    row("largest Floquet multiplier modulus", f"{mults:.3f}", "< 1 (stable)", mults < 1)
+    row("linear BDFT, 1000 freqs, from the split (ms)", f"{1e3 * t_lin:.2f}", "<= 10", t_lin <= 0.01,
+        f"linearise + split {t_lin_setup:.3f} s once")
+    row("exact pivot: periodic sweep (s)", f"{t_hb_exact:.3f}", "-", None,
+        f"{eqe.nx} states, {prob_e.n} feed back, {prob_e.split.eigvals.size} modes, "
+        f"|lambda|max {np.max(np.abs(prob_e.split.eigvals)):.0f}/s vs "
+        f"{np.max(np.abs(prob.split.eigvals)):.0f}/s soft")
+    row("exact pivot: linear 1000 freqs (ms)", f"{1e3 * t_lin_e:.2f}", "-", None)
+    row("one iteration: RHS at 16 points / linear algebra (ms)",
+        f"{1e3 * t_rhs:.2f} / {1e3 * t_lin_alg:.2f}", "-", None,
+        f"{eq.nx} states, {prob.n} feed back, {prob.split.eigvals.size} dynamic modes")
+    if mj:
+        row("passive model: gain diff MuJoCo (1 ms) vs ours", f"{mj[1]:.2e}", "~1e-6", mj[1] <= 1e-5,
+            f"phase {mj[2]:.3f} deg; three hinges vs quaternion springs at the sagged posture")
+        row("passive, no gravity: MuJoCo RK4 0.5 ms vs ours", f"{mj_fine:.2e}", "~1e-6",
+            mj_fine <= 1e-5, "4 frequencies; weld compliance and step")
+
+
+if __name__ == "__main__":
+    main()
