@@ -126,7 +126,8 @@ def main(argv=None):
     # state and stiffness economy: the exact pivot; and where one iteration's time goes
     pe, eqe, pve, xe, ie = setting(soft_pivot=False)
     t_hb_exact, (prob_e, hb_e) = timed(lambda: periodic_run(eqe, xe, pve, ie, 1.0), R)
-    t_lin_e, _ = timed(lambda: frequency_response(*linear_model(eqe, xe, pve), f1000), max(R, 5))
+    split_e, be, ce = linear_model(eqe, xe, pve)
+    t_lin_e, _ = timed(lambda: frequency_response(split_e, be, ce, f1000), max(R, 5))
     N = 16
     X = prob._initial(2 * np.pi * 2.0, N)
     t_rhs, _ = timed(lambda: prob.rates(X, np.arange(N) / N / 2.0, 2 * np.pi * 2.0), 20)
@@ -152,8 +153,9 @@ def main(argv=None):
         eqz = pz.equations()
         pvz = eqz.param_vector({})
         xz, _ = equilibrium(eqz, pvz, eqz.state_vector(pz.initial_state(0.0)), tol=1e-10, max_rounds=8)
-        from pilotbdft.analysis.linear import linear_bdft
-        gz, _ = linear_bdft(eqz, xz, pvz, FREQS[::5])
+        iz = eqz.state_slices[pz.stick_state].start
+        solz = periodic_sweep(PeriodicProblem(eqz, xz, pvz, 1.0, output_index=iz), FREQS[::5])
+        gz, _ = gains(solz, 1.0)
         mj_fine = np.max(np.abs(g_f / gz - 1))
 
     print()
@@ -167,8 +169,10 @@ def main(argv=None):
         row("MuJoCo rollout, passive, 20 x 10 s at 1 ms (s)", f"{mj[0]:.3f}", "baseline", None)
         row("speed-up vs MuJoCo", f"{mj[0] / t_hb:.1f}x", ">= 8x", mj[0] / t_hb >= 8)
     for amp, (ge, pe_, conv, sol) in acc.items():
+        its_a = [s.iterations for s in sol.values()]
         row(f"max gain error vs tight marching at {amp:g} m/s^2", f"{ge:.2e}", "<= 1e-4", ge <= 1e-4,
-            "all converged" if conv else "NOT all converged")
+            ("all converged" if conv else "NOT all converged")
+            + f", iterations median {np.median(its_a):.0f}, max {max(its_a)}")
         row(f"max phase error vs tight marching at {amp:g} m/s^2 (deg)", f"{pe_:.2e}", "<= 0.01",
             pe_ <= 0.01)
     its = [s.iterations for s in hb.values()]
@@ -189,9 +193,9 @@ def main(argv=None):
         f"{eq.nx} states, {prob.n} feed back, {prob.split.eigvals.size} dynamic modes")
     if mj:
         row("passive model: gain diff MuJoCo (1 ms) vs ours", f"{mj[1]:.2e}", "~1e-6", mj[1] <= 1e-5,
-            f"phase {mj[2]:.3f} deg; three hinges vs quaternion springs at the sagged posture")
+            f"phase {mj[2]:.3f} deg; implicitfast; three hinges vs quaternion springs at the sag")
         row("passive, no gravity: MuJoCo RK4 0.5 ms vs ours", f"{mj_fine:.2e}", "~1e-6",
-            mj_fine <= 1e-5, "4 frequencies; weld compliance and step")
+            mj_fine <= 1e-5, "4 frequencies, both at 1 m/s^2 (our periodic solver)")
 
 
 if __name__ == "__main__":

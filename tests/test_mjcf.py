@@ -72,3 +72,19 @@ def test_passive_arm_gain_matches_without_gravity():
     bound = (2 * np.pi * f * 2 * DT) ** 2
     assert np.all(np.abs(g / gain - 1) < bound)
     assert np.all(np.abs(ph - phase) < np.degrees(bound))
+
+
+def test_cli_export_mjcf(tmp_path):
+    """`pilotbdft model export --format mjcf --out FILE` writes a file MuJoCo loads; a wrong
+    suffix is one error line, exit 2."""
+    import subprocess
+    import sys
+    out = tmp_path / "pilot.xml"
+    r = subprocess.run([sys.executable, "-m", "pilotbdft", "model", "export", "--format", "mjcf",
+                        "--out", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert mujoco.MjModel.from_xml_path(str(out)).nq == 10
+    bad = subprocess.run([sys.executable, "-m", "pilotbdft", "model", "export", "--format", "mjcf",
+                          "--out", str(tmp_path / "pilot.json")], capture_output=True, text=True)
+    assert bad.returncode == 2 and bad.stderr.startswith("pilotbdft: error:")
+    assert "Traceback" not in bad.stderr

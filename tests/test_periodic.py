@@ -223,3 +223,45 @@ def test_pilot_harmonic_balance_matches_time_marching(pilot):
         assert sols[fi].converged and sols[fi].stable
         assert h.gain == pytest.approx(h_ref.gain, rel=1e-4)
         assert h.phase_deg == pytest.approx(h_ref.phase_deg, abs=0.01)
+
+
+# ------------------------------------------------------------------ sweep integration
+def test_sweep_solver_option(pilot):
+    """SweepRunner(solver="periodic") hands the same results as the periodic solver called
+    directly (fit of its output grid); an unknown solver is refused."""
+    from pilotbdft.analysis.sweep import SweepRunner
+    with pytest.raises(ValueError, match="solver"):
+        SweepRunner(pilot.pm, solver="euler")
+    runner = SweepRunner(pilot.pm, solver="periodic")
+    assert runner.options["solver"] == "periodic"
+    f = [2.0, 5.0]
+    ds = runner.run(pilot.setting, f, np.full(16, 0.05), start=(pilot.x_eq, 0.0))
+    i = pilot.eq.state_slices["stick.spring"].start
+    sols = periodic_sweep(PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 1.0, output_index=i), f)
+    g = [fit_harmonic(sols[x].tau, sols[x].theta, 1.0).gain for x in f]
+    assert np.allclose(ds["gain"].values, g, rtol=1e-9)
+    assert ds["converged"].values.all()
+    assert ds["spectrum"].shape[1] == 64 * 4 // 2 + 1     # the marching grid's spectrum
+
+
+@pytest.mark.slow
+def test_default_solver_follows_the_accuracy_goal(pilot):
+    """The rule of issue 11: the sweep defaults to the periodic solver only if it meets the
+    accuracy goal against tightly converged time marching (CVODES rtol 1e-9, steady to
+    1e-7) on the default model: gains within 1e-4 relative and phases within 0.01 deg at
+    1 and 5 m/s^2. Measured here at three frequencies (low, resonance, high); the default
+    must be what the measurement says."""
+    import inspect
+
+    from pilotbdft.analysis.sweep import Setting, SweepRunner
+    f, a0 = [0.8, 2.3, 8.0], np.full(16, 0.05)
+    ok = True
+    for amp in (1.0, 5.0):
+        s = Setting(kp=0.5, kv=0.0, alpha=1.0, amplitude=amp)
+        hb = SweepRunner(pilot.pm, solver="periodic").run(s, f, a0)
+        ref = SweepRunner(pilot.pm, solver="marching", rtol=1e-9, atol=1e-11, tol=1e-7,
+                          max_cycles=800).run(s, f, a0)
+        ok &= bool(np.all(np.abs(hb["gain"].values / ref["gain"].values - 1) <= 1e-4))
+        ok &= bool(np.all(np.abs(hb["phase"].values - ref["phase"].values) <= 0.01))
+    default = inspect.signature(SweepRunner).parameters["solver"].default
+    assert default == ("periodic" if ok else "marching")

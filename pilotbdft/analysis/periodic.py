@@ -333,14 +333,15 @@ def periodic_sweep(problem: PeriodicProblem, freqs, on_done=None, progress=None,
 
 def periodic_steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3,
                            max_cycles=400, on_done=None, progress=None, batch=None, check=None,
-                           **hb_options):
+                           threads=None, **hb_options):
     """Drop-in for `bdft.steady_states` (same arguments and result type): harmonic balance
     from the equilibrium x0 at every frequency; a frequency it flags (not converged,
     unstable or period-doubling orbit) is confirmed by time marching with the cycle
     integrator `ci`, whose result then stands. Results carry ci's output grid
     (ci.cycles periods of ci.points_per_cycle points), so fits and spectra are unchanged."""
     from .bdft import steady_states
-    prob = PeriodicProblem(ci.eq, x0, pvec, amplitude, axis=ci.axis, output_index=stick_index)
+    prob = PeriodicProblem(ci.eq, x0, pvec, amplitude, axis=ci.axis, output_index=stick_index,
+                           threads=threads)
     opts = dict(cycles=ci.cycles, points_per_cycle=ci.points_per_cycle, **hb_options)
     done, flagged = {}, []
 
@@ -358,5 +359,6 @@ def periodic_steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3
     periodic_sweep(prob, freqs, on_done=keep, **opts)
     if flagged:
         done.update(steady_states(ci, x0, pvec, flagged, amplitude, stick_index, tol, max_cycles,
-                                  on_done=on_done, progress=progress, batch=batch, check=check))
+                                  threads, on_done=on_done, progress=progress, batch=batch,
+                                  check=check))
     return done

@@ -16,13 +16,15 @@ import xarray as xr
 
 from .bdft import equilibrium, fit_harmonic, spectrum, steady_states
 from .compiled import cycle_integrator
+from .periodic import periodic_steady_states
 
 __all__ = ["Setting", "SweepRunner", "to_dataset", "trend_numbers", "freq_key",
-           "BDFT_COLUMNS", "NUMERICS_REVISION", "sweep_memory_bytes"]
+           "BDFT_COLUMNS", "NUMERICS_REVISION", "SOLVERS", "sweep_memory_bytes"]
 
 # Bump whenever a change in the numerics (integrator, tolerances' meaning, steady-state
 # test, fit, spectrum) can change a stored number: every stored unit is then recomputed.
 NUMERICS_REVISION = 1
+SOLVERS = ("marching", "periodic")
 
 BDFT_COLUMNS = ["setting", "model", "kp", "kv", "alpha", "amplitude_mps2", "frequency_hz",
                 "gain_rad_per_mps2", "phase_deg", "residual_rms_rad", "outside_power_share",
@@ -76,7 +78,7 @@ class SweepRunner:
     """Holds one compiled cycle integrator per model and runs settings through it."""
 
     def __init__(self, pm, points_per_cycle=64, cycles=4, tol=1e-3, max_cycles=400,
-                 rtol=1e-6, atol=1e-8, batch=8, threads=None):
+                 rtol=1e-6, atol=1e-8, batch=8, threads=None, solver="marching"):
         # tolerances act on the response scaled by the amplitude (see cycle_integrator):
         # 1e-6 changes the gains by ~1e-6 relative against 1e-7, at half the cost
         self.pm, self.eq = pm, pm.equations()
@@ -84,8 +86,14 @@ class SweepRunner:
                                    rtol=rtol, atol=atol)
         self.tol, self.max_cycles, self.batch = tol, max_cycles, batch
         self.threads = threads  # CasADi map threads per batch (None: one per core)
+        if solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+        # "periodic": harmonic balance (analysis.periodic), flagged frequencies marched
+        self.solver = solver
         self.options = dict(points_per_cycle=points_per_cycle, cycles=cycles, tol=tol,
                             max_cycles=max_cycles, rtol=rtol, atol=atol)
+        if solver != "marching":   # keeps the store keys of marched units unchanged
+            self.options["solver"] = solver
         self.stick_index = self.eq.state_slices[pm.stick_state].start
 
     def param_vector(self, setting: Setting, a0=None, extra=None):
@@ -131,9 +139,10 @@ class SweepRunner:
                 rows[freq_key(ss.freq)], spectra[freq_key(ss.freq)] = row, amp
                 if on_unit is not None:
                     on_unit(row, amp)
-            steady_states(self.ci, x_start, pv, todo, setting.amplitude, self.stick_index,
-                          self.tol, self.max_cycles, on_done=record, progress=progress,
-                          batch=self.batch, check=check, threads=self.threads)
+            solve = periodic_steady_states if self.solver == "periodic" else steady_states
+            solve(self.ci, x_start, pv, todo, setting.amplitude, self.stick_index,
+                  self.tol, self.max_cycles, on_done=record, progress=progress,
+                  batch=self.batch, check=check, threads=self.threads)
         return to_dataset(setting, freqs, rows, spectra, self.ci.cycles, rate)
 
     def unit(self, setting, ss, model_name="default"):

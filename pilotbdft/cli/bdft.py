@@ -21,7 +21,8 @@ def run(args):
     out, tol, cycles = out_folder(args.out), checked(args.tol, "tol"), checked(args.max_cycles, "max_cycles")
     ds = run_bdft(out, freqs, settings, kv, amp, args.a0, load_params(args), args.reflex_input, tol,
                   args.method, not args.no_bare, args.cache and out_folder(args.cache, "--cache"),
-                  str(args.model or "default"), cycles, progress, muscles=muscles_of(args))
+                  str(args.model or "default"), cycles, progress, muscles=muscles_of(args),
+                  solver=args.solver)
     print(f"BDFT for {ds.sizes['setting']} setting(s) x {ds.sizes['frequency']} frequencies.")
     for row in json.loads(ds.attrs["summary"]):
         low = f", mean gain below 1 Hz {row['low_freq_gain']:.4f}" if np.isfinite(row["low_freq_gain"]) else ""
@@ -51,6 +52,9 @@ def register(sub):
     b.add_argument("--tol", default="1e-3", help="steady-state tolerance (relative)")
     b.add_argument("--max-cycles", default="400", help="cycles per frequency before giving up on a steady state")
     b.add_argument("--no-bare", action="store_true", help="skip the bare-stick sweep")
+    b.add_argument("--solver", default="marching", choices=["marching", "periodic"],
+                   help="steady state by time marching (default) or harmonic balance (periodic: "
+                   "faster; flagged frequencies are marched)")
     b.add_argument("--reflex-input", default="stretch", choices=["stretch", "length"],
                    help="x in eq. (57): stretch from the reference posture (default) or l/l_norm")
     b.add_argument("--cache", help="folder whose result store holds optimised activations (default OUT)")

@@ -46,10 +46,16 @@ def run_show(args):
 
 
 def run_export(args):
-    """`pilotbdft model export`: the model as a pilot-model JSON document (schema 1)."""
-    from ..io.model_json import export_model
-    out = out_file(args.out, "--out", (".json",)) if args.out else None
-    text = json.dumps(export_model(load_params(args)), indent=1)
+    """`pilotbdft model export`: the model as a pilot-model JSON document (schema 1), or
+    the passive arm + stick as MuJoCo MJCF (`--format mjcf`)."""
+    if args.format == "mjcf":
+        from ..io.mjcf import to_mjcf
+        out = out_file(args.out, "--out", (".xml", ".mjcf")) if args.out else None
+        text = to_mjcf(load_params(args))
+    else:
+        from ..io.model_json import export_model
+        out = out_file(args.out, "--out", (".json",)) if args.out else None
+        text = json.dumps(export_model(load_params(args)), indent=1)
     if out:
         atomic_text(out, text)
         print(f"wrote {out}")
@@ -86,8 +92,9 @@ def register(sub):
     me = msub.add_parser("export", help="the model as versioned JSON (pilot-model schema 1), "
                          "readable by --model")
     model_opt(me)
-    me.add_argument("--format", default="json", choices=["json"],
-                    help="json: input data, resolved model and conventions (JSON Schema packaged)")
+    me.add_argument("--format", default="json", choices=["json", "mjcf"],
+                    help="json: input data, resolved model and conventions (JSON Schema packaged); "
+                    "mjcf: the passive arm + stick for MuJoCo (no muscles; see io/mjcf.py)")
     me.add_argument("--out", metavar="FILE", help="output file (default: standard output)")
     me.set_defaults(fn=run_export)
     sc = msub.add_parser("scale", help="pilot data file scaled to a stature, body mass and sex "

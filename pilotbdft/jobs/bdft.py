@@ -129,10 +129,11 @@ def _plot(fn, path, *args, **kw):
 def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=None,
              params=None, reflex_input="stretch", tol=1e-3, method="gradient", bare=True,
              cache=None, model_name="default", max_cycles=400, progress=no_progress,
-             muscles=True) -> xr.Dataset:
+             muscles=True, solver="marching") -> xr.Dataset:
     """Lateral BDFT for every (kp, alpha) in `settings` (and the bare stick), resumable
     through the result store in `out`. a0: None (optimise, cached in the store of `cache`
     or `out`), a value, a list, or a file. `muscles=False`: the passive arm (no a0).
+    `solver`: steady states by "marching" or "periodic" (harmonic balance).
     Returns the settings combined (netCDF layout)."""
     from ..io.netcdf import with_activations
     from ..plotting import bode, spectrogram
@@ -140,7 +141,7 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
     from ..pilot.params import load_pilot
     params = params if params is not None else load_pilot()
     pm = build_pilot_model(params, reflex_input=reflex_input, muscles=muscles)
-    runner = SweepRunner(pm, tol=tol, max_cycles=max_cycles)
+    runner = SweepRunner(pm, tol=tol, max_cycles=max_cycles, solver=solver)
     freqs = np.unique([freq_key(f) for f in freqs])
     check_sweep_memory(runner, len(settings) + bare, len(freqs))
     store = open_store(out)
@@ -161,7 +162,7 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
                         "J": opt.J if opt else None, "a0_source": source})
     if bare:
         bare_runner = SweepRunner(build_pilot_model(params, with_pilot=False), tol=tol,
-                                  max_cycles=max_cycles)
+                                  max_cycles=max_cycles, solver=solver)
         ds = sweep_setting(bare_runner, store, Setting(0.0, 0.0, 1.0, amplitude, False), freqs,
                            None, progress, model_name)
         ds.attrs["model"] = model_name
