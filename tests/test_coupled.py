@@ -26,3 +26,25 @@ def test_coupled_nonlinear_simulation_confirms_the_linear_margin():
     for r in rows:
         assert abs(r["sigma_measured"] - r["sigma_predicted"]) < 0.05 * abs(r["sigma_predicted"])
         assert abs(r["frequency_measured_hz"] - m.critical_frequency_hz) < 0.05 * m.critical_frequency_hz
+
+
+@pytest.mark.slow
+def test_small_amplitude_describing_function_gives_the_linear_margin():
+    """Harmonic balance on nonlinear sweeps at 0.05 m/s^2 reproduces the linear gain
+    margin and critical frequency (the describing function tends to the linear BDFT)."""
+    from pilotbdft.analysis.describing import describing_function, harmonic_balance
+    from pilotbdft.analysis.rpc import loop_transfer, margins
+    from pilotbdft.analysis.statespace import linearize_pilot
+    from pilotbdft.analysis.sweep import Setting, SweepRunner
+    pm = build_pilot_model()
+    a0 = np.full(len(pm.muscles), 0.02)
+    pv = pm.equations().param_vector({"kp": 0.5, "alpha": 1.0, "a0": a0})
+    veh = load_vehicle()
+    P = linearize_pilot(pm, pv, reduce_to="minimal", inputs=["accel_lateral", "accel_vertical"],
+                        outputs=["stick_angle"])
+    m = margins(loop_transfer(P, veh.sys))
+    df = describing_function(SweepRunner(pm), Setting(0.5, 0.0, 1.0), a0,
+                             np.linspace(1.3, 1.7, 5), [0.05])
+    (fc, k), = harmonic_balance(df, lambda f: veh.freqresp(f)[0])
+    assert abs(k - m.gain_margin) < 2e-3 * m.gain_margin
+    assert abs(fc - m.critical_frequency_hz) < 2e-3 * m.critical_frequency_hz

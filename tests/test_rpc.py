@@ -122,3 +122,27 @@ def test_default_pilot_with_example_vehicle_boundary_is_real():
     crossing = hi[np.argmax(hi.real)] if m.stable else lo[np.argmax(lo.real)]
     assert abs(abs(crossing.imag) / (2 * np.pi) - m.critical_frequency_hz) < 1e-3 * m.critical_frequency_hz
     assert encirclements(L, 1.0) + m.open_loop_rhp_poles == int(np.sum(closed_loop_poles(L).real > 0))
+
+
+def test_harmonic_balance_on_a_saturating_describing_function():
+    """N(A) = N_lin / (1 + A/A0) (a softening pilot): the balance gearing is
+    k_A = k_lin (1 + A/A0), so at gearing k the limit cycle has A = A0 (k / k_lin - 1),
+    at the linear critical frequency, and it is stable (k_A grows with A)."""
+    import xarray as xr
+    from pilotbdft.analysis.describing import harmonic_balance, limit_cycles
+    L = _analytic_case()
+    k_lin, f_crit = _routh_critical()
+    f = np.linspace(0.6 * f_crit, 1.4 * f_crit, 400)
+    Pf = np.array([complex(np.squeeze(_pilot([-B], [1, 2 * Z1 * W1, W1 ** 2])(2j * np.pi * x))) for x in f])
+    V = lambda x: C / ((2j * np.pi * np.asarray(x)) ** 2 + 2 * Z2 * W2 * 2j * np.pi * np.asarray(x) + W2 ** 2)
+    A, A0 = np.geomspace(0.1, 10, 9), 2.0
+    N = Pf[None, :] / (1 + A[:, None] / A0)
+    df = xr.Dataset({"N_real": (("amplitude", "frequency"), N.real), "N_imag": (("amplitude", "frequency"), N.imag),
+                     "stick_amplitude": (("amplitude", "frequency"), np.abs(N) * A[:, None])},
+                    coords={"amplitude": A, "frequency": f})
+    bal = harmonic_balance(df, V, fine=20000)
+    for a, (fc, k) in zip(A, bal):
+        assert abs(k - k_lin * (1 + a / A0)) < 1e-4 * k and abs(fc - f_crit) < 1e-4 * f_crit
+    (lc,) = limit_cycles(df, bal, 2.5 * k_lin)
+    assert lc["stable"] and abs(lc["amplitude_mps2"] - A0 * 1.5) < 0.02 * A0 * 1.5
+    del L

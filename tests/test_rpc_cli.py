@@ -45,3 +45,12 @@ def test_rpc_writes_margins(tmp_path):
         assert col in header
     for png in ("nyquist.png", "bode.png", "seat_height.png"):
         assert (tmp_path / png).stat().st_size > 10000
+
+
+@pytest.mark.slow
+def test_margin_map_agrees_with_the_per_setting_job(tmp_path):
+    from pilotbdft.jobs.rpc import rpc, rpc_map
+    grid = rpc_map(kps=(0.5,), alphas=(1.0, 5.0), a0="0.02", out=tmp_path)
+    per = rpc(settings=((0.5, 5.0),), a0="0.02", seat_heights=None, plots=False)
+    assert float(grid["gain_margin"].sel(kp=0.5, alpha=5.0)) == pytest.approx(float(per["gain_margin"][0]), rel=1e-9)
+    assert (tmp_path / "margin_map.png").exists() and (tmp_path / "margin_map.nc").exists()

@@ -14,7 +14,7 @@ _EXPORTS = {
     "activations": "activations", "cached_activations": "activations", "parse_a0": "activations",
     "JobError": "_base", "open_store": "_base", "output_dir": "_base", "atomic_path": "_base",
     "model_identity": "_base", "check_memory": "_base",
-    "linearize": "linearize", "pilot_statespace": "linearize", "rpc": "rpc",
+    "linearize": "linearize", "pilot_statespace": "linearize", "rpc": "rpc", "rpc_map": "rpc",
     "population_job": "population", "open_population": "population",
     "run_sensitivity": "sensitivity", "run_fit": "fit",
 }

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-__all__ = ["rpc", "MARGIN_COLUMNS", "SEAT_HEIGHTS"]
+__all__ = ["rpc", "rpc_map", "MARGIN_COLUMNS", "SEAT_HEIGHTS"]
 
 MARGIN_COLUMNS = ["setting", "kp", "alpha", "kv", "stable", "gain_margin", "phase_margin_deg",
                   "critical_gearing", "gearing_unit", "nominal_gearing", "critical_frequency_hz",
@@ -130,3 +130,41 @@ def _write(out, rows, info, ds, veh, plots):
         if "seat_height" in ds.coords:
             seat_height_margins(ds, out / "seat_height.png",
                                 nominal=veh.parameters.get("seat_height"))
+
+
+def rpc_map(params=None, *, vehicle=None, kps=(0.0, 0.5, 1.25), alphas=(1.0, 3.0, 5.0), kv=0.0,
+            a0=None, out=None, store_dir=None, progress=None) -> xr.Dataset:
+    """The designer's view: gain margin (all modes and PAO band), critical gearing and
+    critical frequency over a (kp, alpha) grid; with `out`, writes margin_map.nc and
+    margin_map.png."""
+    from ..analysis.rpc import loop_transfer, margins
+    from ..pilot.assembly import build_pilot_model
+    from ..vehicle import Vehicle, load_vehicle
+    from .linearize import pilot_statespace
+    veh = vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
+    pm = build_pilot_model(params)
+    shape = (len(kps), len(alphas))
+    gm, bgm, fc = np.full(shape, np.nan), np.full(shape, np.nan), np.full(shape, np.nan)
+    for i, kp in enumerate(kps):
+        for j, alpha in enumerate(alphas):
+            P, _, _ = pilot_statespace(pm, kp, alpha, kv, a0, store_dir or out, reduce_to="minimal",
+                                       inputs=PILOT_INPUTS, outputs=["stick_angle"])
+            m = margins(loop_transfer(P, veh.sys))
+            gm[i, j], bgm[i, j], fc[i, j] = m.gain_margin, m.band_gain_margin, m.critical_frequency_hz
+            if progress is not None:
+                progress.update(1)
+    dims = ("kp", "alpha")
+    ds = xr.Dataset({"gain_margin": (dims, gm, {"units": "1"}),
+                     "band_gain_margin": (dims, bgm, {"units": "1", "long_name": "gain margin, modes in 0.5-30 Hz"}),
+                     "critical_gearing": (dims, gm * veh.gearing, {"units": veh.gearing_unit}),
+                     "critical_frequency": (dims, fc, {"units": "Hz"})},
+                    coords={"kp": ("kp", np.asarray(kps, float), {"units": "1"}),
+                            "alpha": ("alpha", np.asarray(alphas, float), {"units": "1"})})
+    ds.attrs.update(vehicle=veh.name, nominal_gearing=veh.gearing, gearing_unit=veh.gearing_unit,
+                    a0=str(a0) if a0 is not None else "optimised per setting (eq. 59)")
+    if out is not None:
+        from ..io.writers import write
+        from ..plotting.rpc import margin_map
+        write(ds, Path(out) / "margin_map.nc")
+        margin_map(ds, Path(out) / "margin_map.png")
+    return ds

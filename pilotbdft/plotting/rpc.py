@@ -6,7 +6,7 @@ import numpy as np
 
 from ._common import figure_and_axes, finish
 
-__all__ = ["nyquist", "loop_bode", "seat_height_margins"]
+__all__ = ["nyquist", "loop_bode", "seat_height_margins", "margin_map"]
 
 _COLORS = ("C0", "C3", "C2", "C1", "C4", "C5")
 
@@ -30,7 +30,7 @@ def nyquist(ds, path=None, *, ax=None, span=None):
     """Nyquist curves L(j w) (solid w > 0, dotted w < 0) per setting, the critical point -1,
     the unit circle and each gain-margin crossing -1/GM. `span`: half-width of the view
     (default: twice the farthest of -1 and the crossings)."""
-    fig, (a,) = figure_and_axes(ax, figsize=(6.4, 6.0))
+    fig, (a,) = figure_and_axes(ax, figsize=(6.4, 7.4))
     far = 1.0
     for i, label in enumerate(ds["setting"].values):
         c = _COLORS[i % len(_COLORS)]
@@ -53,7 +53,7 @@ def nyquist(ds, path=None, *, ax=None, span=None):
     a.set_xlabel("Re L(jω)")
     a.set_ylabel("Im L(jω)")
     a.set_title(f"Pilot–vehicle loop L = −P·V ({ds.attrs.get('vehicle', '')})", fontsize=9)
-    a.legend(fontsize=7, loc="lower left")
+    a.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1))
     a.grid(alpha=0.3)
     return finish(fig, path)
 
@@ -119,4 +119,32 @@ def seat_height_margins(ds, path=None, *, axes=None, nominal=None):
     ag.legend(fontsize=7)
     for a in (ag, af):
         a.grid(alpha=0.3, which="both")
+    return finish(fig, path)
+
+
+def margin_map(ds, path=None, *, ax=None):
+    """Heat map of the gain margin over (kp, alpha) (log colour scale centred on the
+    boundary GM = 1, red = unstable at nominal gearing), annotated with each cell's margin
+    and critical frequency."""
+    from matplotlib.colors import LogNorm
+    fig, (a,) = figure_and_axes(ax, figsize=(6.4, 4.8))
+    gm = ds["gain_margin"].values
+    finite = gm[np.isfinite(gm) & (gm > 0)]
+    span = max(1.0, float(np.max(np.abs(np.log10(finite))))) if finite.size else 1.0
+    norm = LogNorm(10 ** -span, 10 ** span)
+    im = a.imshow(np.where(np.isfinite(gm), gm, 10 ** span), origin="lower", cmap="RdYlGn",
+                  norm=norm, aspect="auto")
+    kp, alpha = ds["kp"].values, ds["alpha"].values
+    a.set_yticks(range(len(kp)), [f"{v:g}" for v in kp])
+    a.set_xticks(range(len(alpha)), [f"{v:g}" for v in alpha])
+    a.set_ylabel("reflex gain kp [-]")
+    a.set_xlabel("stiffness-damping factor α [-]")
+    fc = ds["critical_frequency"].values
+    for i in range(len(kp)):
+        for j in range(len(alpha)):
+            txt = "∞" if not np.isfinite(gm[i, j]) else f"{gm[i, j]:.2f}\n{fc[i, j]:.2f} Hz"
+            a.text(j, i, txt, ha="center", va="center", fontsize=8)
+    fig.colorbar(im, ax=a, label="gain margin (critical / nominal gearing)")
+    a.set_title(f"PAO gain margin over (kp, α), {ds.attrs.get('vehicle', '')}\n"
+                f"a0: {ds.attrs.get('a0', '')}", fontsize=8)
     return finish(fig, path)
