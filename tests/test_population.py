@@ -168,3 +168,17 @@ def test_local_cluster_gives_the_inline_results(tmp_path):
     b = population_job(sample, SETTINGS, [2.0], tmp_path / "b", a0=A0, workers=1, progress=False).load()
     xr.testing.assert_allclose(a.drop_vars(["seconds", "message"]), b.drop_vars(["seconds", "message"]),
                                rtol=1e-9)
+
+
+def test_shared_symbolic_model_gives_the_per_pilot_model_bdft():
+    """A scaled pilot through the one compiled symbolic model (its quantities as parameter
+    values) and through its own numeric model: the same equations (test_sensitivity shows
+    1e-12), so the gains differ only by integration error (CVODES rtol 1e-6 on the scaled
+    response); 1e-4 relative also allows one more or fewer cycles before steady state."""
+    from pilotbdft.analysis.population import PilotTask, run_pilot
+    row = {k: v.values[1].item() for k, v in _small(2, seed=9).data_vars.items() if v.dims == ("pilot",)}
+    res = {shared: run_pilot(PilotTask(1, 0, row, SETTINGS[0], (2.5,), tuple(A0), shared_model=shared))
+           for shared in (True, False)}
+    assert res[True]["status"] == res[False]["status"] == "ok"
+    np.testing.assert_allclose(res[True]["gain"], res[False]["gain"], rtol=1e-4)
+    np.testing.assert_allclose(res[True]["phase"], res[False]["phase"], atol=1e-2)

@@ -220,7 +220,7 @@ def scale_pilot(subject: Subject, base=None, strength_law: str = "mass^(2/3)",
     k, seg_f = _segment_factors(raw0, subject, ref)
     move = _Mover(k, _wrist(raw0), np.asarray(base_params.posture.shoulder))
     for seg in DE_LEVA:
-        _scale_segment(raw, seg, subject, k, seg_f[seg], move, ids["de_leva"])
+        _scale_segment(raw, seg, k, seg_f[seg], move, ids["de_leva"])
     _scale_joints(raw, k, ids["de_leva"])
     shaped = load_pilot_data(raw, path)  # scaled geometry, default posture angles
     strength = _strength_factor(subject, ref, strength_law)
@@ -311,7 +311,7 @@ def _segment_axis(raw: dict, seg: str) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
-def _scale_segment(raw, seg, s: Subject, k: dict, f: dict, move: _Mover, src: str) -> None:
+def _scale_segment(raw, seg, k: dict, f: dict, move: _Mover, src: str) -> None:
     body = _node(raw, SEGMENT_BODY[seg])
     _set(body["mass"], "mass", _si(body["mass"], "mass") * f["mass"],
          f"de Leva mass fraction x body mass ({src})")
