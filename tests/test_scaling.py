@@ -136,3 +136,22 @@ def test_a_pilot_who_cannot_reach_the_grip_is_reported():
 def test_bad_subjects_give_one_clear_message(kw, msg):
     with pytest.raises(ValueError, match=msg):
         Subject(**kw)
+
+
+def test_near_the_reach_limit_a_pilot_either_reaches_or_is_reported():
+    """Statures across the reach limit (about 1.46 m for women): every pilot either has its
+    wrist on the grip with finite angles, or raises UnreachableGrip; nothing else (an earlier
+    optimiser returned NaN angles at the limit)."""
+    base = load_pilot()
+    outcomes = []
+    for h in np.arange(1.44, 1.505, 0.01):
+        try:
+            p = scale_pilot(Subject(float(h), 50.0, "f")).params
+        except UnreachableGrip:
+            outcomes.append("unreachable")
+            continue
+        assert all(np.isfinite(v) for v in p.posture.angles.values())
+        np.testing.assert_allclose(p.posture.wrist, base.posture.wrist, rtol=0, atol=1e-9)
+        outcomes.append("reached")
+    assert outcomes[0] == "unreachable" and outcomes[-1] == "reached"
+    assert outcomes == sorted(outcomes, key=lambda o: o == "reached")  # one switch, monotone

@@ -21,9 +21,10 @@ the biobuddy (1 - x) CoM coding and the female-hand typos of section 3.3 are avo
   with ``strength_law="volume"``, with total muscle volume / fibre length (Handsfield 2014
   regression as used with Rajagopal 2016, section 4.2b; a lower-limb regression).
 
-The cockpit stays fixed: shoulder (GH) centre, stick pivot and grip. The four posture
-angles are re-solved, as close to the default angles as possible, so the wrist reaches the
-grip; a pilot whose arm cannot reach it raises ``UnreachableGrip``.
+The cockpit stays fixed: shoulder (GH) centre, stick pivot and grip. The posture is
+re-solved so the wrist reaches the grip: the elbow flexion from the GH-grip distance (the
+root nearest the default), then the smallest rotation of the humerus from its default
+orientation; a pilot whose arm cannot reach the grip raises ``UnreachableGrip``.
 """
 from __future__ import annotations
 
@@ -406,10 +407,34 @@ def _wrist_in_airframe(angles: np.ndarray, geo: dict) -> np.ndarray:
     return o_f + R_f @ geo["wr_parent"]
 
 
+def _elbow_for_reach(u: np.ndarray, w: np.ndarray, reach: float, e0: float, s: Subject) -> float:
+    """Elbow flexion in [0, 180] deg whose GH-wrist distance |u + Rz(e) w| is ``reach``,
+    the root nearest the default flexion ``e0``."""
+    from scipy.optimize import brentq
+    dist = lambda e: float(np.linalg.norm(u + rotation_z(e) @ w)) - reach
+    grid = np.linspace(0.0, math.pi, 721)
+    vals = np.array([dist(e) for e in grid])
+    roots = [brentq(dist, a, b, xtol=1e-15) for a, b, fa, fb in zip(grid, grid[1:], vals, vals[1:])
+             if fa == 0 or fa * fb < 0]
+    if not roots:
+        span = vals + reach
+        raise UnreachableGrip("posture", f"cannot reach the grip: it is {reach:.3f} m from the GH "
+                              f"centre, the arm spans {span.min():.3f}-{span.max():.3f} m over elbow "
+                              f"flexion 0-180 deg (subject {_describe(s)})")
+    return min(roots, key=lambda e: abs(e - e0))
+
+
+def _shoulder_angles(R: np.ndarray) -> tuple:
+    """(flexion, adduction, internal rotation) of R = Rx(add) Rz(flex) Ry(rot)."""
+    return (math.asin(max(-1.0, min(1.0, -R[0, 1]))), math.atan2(R[2, 1], R[1, 1]),
+            math.atan2(R[0, 2], R[0, 0]))
+
+
 def _solve_posture(raw: dict, base: PilotParams, s: Subject) -> dict:
-    """Posture angles nearest (least squares, rad) to the default ones that put the scaled
-    wrist on the default grip; written back into ``raw`` in their units."""
-    from scipy.optimize import minimize
+    """Posture angles that put the scaled wrist on the default grip, written back into
+    ``raw`` in their units. The GH-wrist distance depends on the elbow alone: its flexion
+    follows from the reach (the root nearest the default); the humerus then turns by the
+    smallest rotation that points the arm at the grip (nearest to the default posture)."""
     j = raw["joints"]
     geo = {"shoulder": _si(j["shoulder"]["position_in_parent"], "position_in_parent"),
            "sh_child": _si(j["shoulder"]["position_in_child"], "position_in_child"),
@@ -417,27 +442,38 @@ def _solve_posture(raw: dict, base: PilotParams, s: Subject) -> dict:
            "el_child": _si(j["elbow"]["position_in_child"], "position_in_child"),
            "wr_parent": _si(j["wrist"]["position_in_parent"], "position_in_parent")}
     grip = np.asarray(base.posture.wrist, float)
-    a0 = np.array([_si(raw["posture"][a], a) for a in POSTURE_ANGLES])
-    upper = np.linalg.norm(geo["el_parent"] - geo["sh_child"])
-    fore = np.linalg.norm(geo["wr_parent"] - geo["el_child"])
-    reach = np.linalg.norm(grip - geo["shoulder"])
-    if not abs(upper - fore) < reach < upper + fore:
-        raise UnreachableGrip("posture", f"cannot reach the grip: it is {reach:.3f} m from the GH "
-                              f"centre, the arm spans {abs(upper - fore):.3f}-{upper + fore:.3f} m "
-                              f"(subject {_describe(s)})")
-    miss = lambda a: _wrist_in_airframe(a, geo) - grip
-    a = a0
-    if np.linalg.norm(miss(a0)) > 1e-12:
-        sol = minimize(lambda a: float((a - a0) @ (a - a0)), a0, method="SLSQP",
-                       constraints=[{"type": "eq", "fun": miss}],
-                       options={"ftol": 1e-14, "maxiter": 500})
-        a = sol.x
-        if np.linalg.norm(miss(a)) > 1e-6:
-            raise UnreachableGrip("posture", f"no posture found that reaches the grip "
-                                  f"({sol.message}; subject {_describe(s)})")
+    a = np.array([_si(raw["posture"][n], n) for n in POSTURE_ANGLES])
+    if np.linalg.norm(_wrist_in_airframe(a, geo) - grip) > 1e-12:
+        u, w = geo["el_parent"] - geo["sh_child"], geo["wr_parent"] - geo["el_child"]
+        target = grip - geo["shoulder"]
+        elbow = _elbow_for_reach(u, w, float(np.linalg.norm(target)), a[3], s)
+        R0 = rotation_x(a[1]) @ rotation_z(a[0]) @ rotation_y(a[2])
+        v = R0 @ (u + rotation_z(elbow) @ w)
+        R = _align(v, target) @ R0
+        flex, add, rot = _shoulder_angles(R)
+        a = np.array([flex, add, rot, elbow])
+        miss = np.linalg.norm(_wrist_in_airframe(a, geo) - grip)
+        if not miss < 1e-9:
+            raise UnreachableGrip("posture", f"no posture puts the wrist on the grip (miss {miss:.2e} m; "
+                                  f"subject {_describe(s)})")
     out = {}
     for name, v in zip(POSTURE_ANGLES, a):
         if v != _si(raw["posture"][name], name):
-            _set(raw["posture"][name], name, v, "re-solved: wrist on the fixed grip, nearest to the default angles")
+            _set(raw["posture"][name], name, v, "re-solved: wrist on the fixed grip (elbow from the "
+                 "reach, smallest humerus rotation from the default)")
         out[name] = float(v)
     return out
+
+
+def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking the direction of a to that of b (Rodrigues)."""
+    a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
+    axis, c = np.cross(a, b), float(a @ b)
+    s = np.linalg.norm(axis)
+    if s < 1e-15:
+        if c > 0:
+            return np.eye(3)
+        raise ValueError("the arm points away from the grip")  # not reached: posture near default
+    k = axis / s
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + s * K + (1 - c) * K @ K
