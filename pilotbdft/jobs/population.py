@@ -46,7 +46,7 @@ def _inputs_hash(sample: xr.Dataset, settings, freqs, a0, base, strength_law) ->
     return h.hexdigest()
 
 
-def _template(sample, settings, freqs, n_muscles, inputs_hash) -> xr.Dataset:
+def _template(sample, settings, freqs, n_muscles, inputs_hash, a0) -> xr.Dataset:
     P, S, F, O = sample.sizes["pilot"], len(settings), len(freqs), n_orders()
     nan = lambda *shape: np.full(shape, np.nan)
     dims3 = ("pilot", "setting", "frequency")
@@ -81,7 +81,8 @@ def _template(sample, settings, freqs, n_muscles, inputs_hash) -> xr.Dataset:
         setting_kp=("setting", [float(s.kp) for s in settings]), setting_kv=("setting", [float(s.kv) for s in settings]),
         setting_alpha=("setting", [float(s.alpha) for s in settings]),
         setting_amplitude=("setting", [float(s.amplitude) for s in settings], {"units": "m/s^2"}))
-    ds.attrs.update(inputs_hash=inputs_hash, title="pilotbdft population BDFT")
+    ds.attrs.update(inputs_hash=inputs_hash, title="pilotbdft population BDFT",
+                    a0_origin="optimised per pilot and setting" if a0 is None else "fixed")
     return ds
 
 
@@ -105,7 +106,7 @@ def _prepare(path: Path, sample, settings, freqs, a0, base, strength_law, n_musc
             raise StoreMismatch(f"{path} holds a population made with other inputs (sample, settings, "
                                 "frequencies, a0 or data file); choose another --out or delete it")
         return old
-    tmpl = _template(sample, settings, freqs, n_muscles, key)
+    tmpl = _template(sample, settings, freqs, n_muscles, key, a0)
     tmp = path.with_name(path.name + ".creating")
     if tmp.exists():
         import shutil

@@ -44,6 +44,6 @@ def envelope_figure(store, path=None, *, ax=None, setting=0, quantiles=(0.05, 0.
     n_all = int(env["n_pilots"].sel(sex="all"))
     failed = store.sizes["pilot"] - n_all
     title = (f"BDFT envelope, {n_all} pilots (kp={float(s['setting_kp']):g}, "
-             f"α={float(s['setting_alpha']):g})")
+             f"α={float(s['setting_alpha']):g}, a0 {store.attrs.get('a0_origin', '?')})")
     axes[0].set_title(title + (f"; {failed} not finished" if failed else ""), fontsize=10)
     return finish(fig, path)
