@@ -111,6 +111,7 @@ class SolverError(RuntimeError):
 
 
 _CVODES_FLAGS = {"CV_TOO_MUCH_WORK": "the integrator's step limit was exhausted",
+                 "CV_RHSFUNC_FAIL": "the right-hand side could not be evaluated",
                  "CV_CONV_FAILURE": "the Newton iteration did not converge",
                  "CV_ERR_FAILURE": "the error test failed repeatedly at the minimum step",
                  "CV_TOO_CLOSE": "the horizon is too short",
@@ -121,7 +122,8 @@ def _solver_call(phase, fn, *args, freq=None, **kw):
     """Call a CasADi function; a CVODES failure becomes a SolverError naming the phase.
     (An interrupt that CasADi turned into a RuntimeError is raised as KeyboardInterrupt.)"""
     try:
-        return fn(*args, **kw)
+        with interrupt.quiet_c_stderr():
+            return fn(*args, **kw)
     except RuntimeError as exc:
         if interrupt.requested():
             raise KeyboardInterrupt from None
@@ -186,11 +188,16 @@ def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cyc
     return done
 
 
-def equilibrium(eq, pvec, x0, t_settle=8.0, tol=1e-6, max_rounds=4, check=None):
+EQUILIBRIUM_STEPS = 20000   # per settling round; the default pilot needs about 540
+
+
+def equilibrium(eq, pvec, x0, t_settle=8.0, tol=1e-6, max_rounds=4, check=None,
+                max_steps=EQUILIBRIUM_STEPS):
     """Static equilibrium by a free response, in rounds of t_settle seconds, until the
     largest state rate is below tol (or max_rounds are spent); returns (x, max rate).
-    `check()` runs between rounds (it may raise to stop)."""
-    F = free_integrator(eq, np.array([0.0, t_settle]))
+    `check()` runs between rounds (it may raise to stop); a round needing more than
+    `max_steps` integrator steps (a model far too stiff) ends in a SolverError."""
+    F = free_integrator(eq, np.array([0.0, t_settle]), max_num_steps=max_steps)
     rate_fn = eq.function()
     x = np.asarray(x0, float)
     rate = np.inf

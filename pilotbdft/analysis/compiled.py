@@ -60,15 +60,17 @@ def cycle_integrator(eq, cycles=4, points_per_cycle=64, axis="lateral", rtol=1e-
     return CycleIntegrator(eq, cycles, points_per_cycle, ax, F)
 
 
-def free_integrator(eq, t_grid, rtol=1e-7, atol=1e-9, quadrature=None, forward_ad=False):
-    """Free response (no excitation) on t_grid; optional quadrature q' = quadrature(x, p)."""
+def free_integrator(eq, t_grid, rtol=1e-7, atol=1e-9, quadrature=None, forward_ad=False,
+                    max_num_steps=1000000):
+    """Free response (no excitation) on t_grid; optional quadrature q' = quadrature(x, p).
+    `max_num_steps` bounds the work (and so the time) of one call."""
     t = ca.SX.sym("t")
     dae = {"x": eq.x, "p": eq.p, "t": t,
            "ode": ca.substitute(eq.xdot, ca.vertcat(eq.t, eq.u), ca.vertcat(t, ca.SX.zeros(eq.u.shape)))}
     if quadrature is not None:
         dae["quad"] = quadrature
     # the adjoint (backward) problem of a stiff model needs many more steps than CVODES' default
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 1000000,
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": int(max_num_steps),
             "linear_solver": "csparse"}  # sparse direct: the backward solve stalls with the default
     if forward_ad:  # forward sensitivities instead of adjoint (cheaper for few parameters)
         opts["ad_weight"] = 0.0

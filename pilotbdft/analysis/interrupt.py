@@ -17,7 +17,7 @@ import signal
 import sys
 import threading
 
-__all__ = ["handling", "requested", "check", "restore_stderr"]
+__all__ = ["handling", "requested", "check", "restore_stderr", "quiet_c_stderr"]
 
 _event = threading.Event()
 _saved_fd = []
@@ -35,6 +35,7 @@ def check():
 
 
 def _silence_c_stderr():
+    """Point file descriptor 2 at /dev/null, keeping the real one (idempotent)."""
     if _saved_fd:
         return
     try:
@@ -48,11 +49,24 @@ def _silence_c_stderr():
 
 
 def restore_stderr():
-    """Give file descriptor 2 back (after an interrupt silenced it)."""
+    """Give file descriptor 2 back (after an interrupt or a quiet call silenced it)."""
     if _saved_fd:
         fd = _saved_fd.pop()
         os.dup2(fd, 2)
         os.close(fd)
+
+
+@contextlib.contextmanager
+def quiet_c_stderr():
+    """Silence what C code (SUNDIALS) prints to stderr during the block; Python's own
+    messages go through the same descriptor, so keep the block to one solver call."""
+    outer = bool(_saved_fd)
+    _silence_c_stderr()
+    try:
+        yield
+    finally:
+        if not outer and not _event.is_set():   # after Ctrl-C stay quiet until the report
+            restore_stderr()
 
 
 def _handler(signum, frame):

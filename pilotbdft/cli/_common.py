@@ -138,10 +138,13 @@ def freqs_of(args):
 
 
 def progress(total, desc, unit="freq"):
-    """A progress bar on stderr (hidden when not a terminal and trivially short)."""
+    """A progress bar on stderr: shown on a terminal (or with PILOTBDFT_PROGRESS=1),
+    hidden otherwise."""
+    import os
     from tqdm import tqdm
+    show = sys.stderr.isatty() or os.environ.get("PILOTBDFT_PROGRESS") == "1"
     return tqdm(total=total, desc=desc, unit=unit, leave=True, file=sys.stderr,
-                disable=not sys.stderr.isatty() and (total or 0) < 2 and total is not None)
+                disable=not show, mininterval=0.5)
 
 
 def a0_for(pm, args, kp, kv, alpha, out):

@@ -56,7 +56,14 @@ def sweep_setting(runner, store, setting, freqs, a0=None, progress=no_progress,
         ekey = _unit_key(ident, setting, a0, runner, kind="equilibrium")
         hit = store.get(ekey)
         if hit is None:
-            x, rate = runner.equilibrium(setting, a0, check=interrupt.check)
+            with progress(4, f"equilibrium {setting.label}", "round") as bar:
+                rounds = []
+
+                def between_rounds():   # called before each settling round
+                    interrupt.check()
+                    bar.update(1 if rounds else 0)
+                    rounds.append(1)
+                x, rate = runner.equilibrium(setting, a0, check=between_rounds)
             store.put(ekey, {"max_rate": rate}, {"x": x}, kind="equilibrium")
         else:
             x, rate = hit.arrays["x"], hit.record["max_rate"]
