@@ -37,7 +37,13 @@ def read_measured(path) -> Measured:
     path = Path(path)
     if not path.exists():
         raise MeasuredDataError(f"{path}: no such file")
-    with path.open(newline="") as fh:
+    if path.is_dir():
+        raise MeasuredDataError(f"{path}: is a folder, expected a CSV file")
+    try:
+        path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise MeasuredDataError(f"{path}: not a UTF-8 text file") from None
+    with path.open(newline="", encoding="utf-8") as fh:
         reader = csv.DictReader(fh)
         cols = reader.fieldnames or []
         missing = [c for c in MEASURED_COLUMNS if c not in cols]
@@ -51,8 +57,9 @@ def read_measured(path) -> Measured:
             except (TypeError, ValueError):
                 raise MeasuredDataError(f"{path}: line {i}: non-numeric value in "
                                         f"{', '.join(MEASURED_COLUMNS)}") from None
-            if not all(np.isfinite(vals)) or vals[0] <= 0 or vals[1] < 0:
-                raise MeasuredDataError(f"{path}: line {i}: need frequency > 0 and gain >= 0")
+            if not all(np.isfinite(vals)) or vals[0] <= 0 or vals[1] <= 0:
+                raise MeasuredDataError(f"{path}: line {i}: need finite values, frequency > 0 "
+                                        "and gain > 0 (the misfit compares log gains)")
             f.append(vals[0]), g.append(vals[1]), ph.append(vals[2])
             task.append(row.get("task") or "measured")
     if not f:

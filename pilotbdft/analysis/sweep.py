@@ -18,7 +18,7 @@ from .bdft import equilibrium, fit_harmonic, spectrum, steady_states
 from .compiled import cycle_integrator
 from .periodic import periodic_steady_states
 
-__all__ = ["Setting", "SweepRunner", "to_dataset", "trend_numbers", "freq_key",
+__all__ = ["Setting", "SweepRunner", "to_dataset", "trend_numbers", "freq_key", "unique_freqs",
            "BDFT_COLUMNS", "NUMERICS_REVISION", "SOLVERS", "sweep_memory_bytes"]
 
 # Bump whenever a change in the numerics (integrator, tolerances' meaning, steady-state
@@ -34,6 +34,11 @@ BDFT_COLUMNS = ["setting", "model", "kp", "kv", "alpha", "amplitude_mps2", "freq
 def freq_key(f) -> float:
     """The frequency as units are keyed and deduplicated (Hz, 9 decimals)."""
     return round(float(f), 9)
+
+
+def unique_freqs(freqs) -> np.ndarray:
+    """Frequencies rounded as freq_key, sorted, each once."""
+    return np.unique([freq_key(f) for f in np.unique(np.asarray(freqs, float))])
 
 
 @dataclass(frozen=True)
@@ -122,7 +127,7 @@ class SweepRunner:
         `param_values`/`initial_state` (state dict) run another pilot through a model whose
         data-file quantities are symbolic."""
         setting.check()
-        freqs = np.unique([freq_key(f) for f in freqs])
+        freqs = unique_freqs(freqs)
         rows = {k: r for k, (r, _) in (done or {}).items()}
         spectra = {k: s for k, (_, s) in (done or {}).items()}
         todo = [f for f in freqs if f not in rows]

@@ -56,7 +56,8 @@ def checked(value, name, option=None):
         raise UserError(f"{opt}: expected a number, got '{value}'") from None
     if not math.isfinite(v) or v > hi or v < lo or (lo_open and v == lo):
         bracket = "(" if lo_open else "["
-        raise UserError(f"{opt} {value}: must lie in {bracket}{lo:g}, {hi:g}] ({why})")
+        shown = value if isinstance(value, str) else f"{v:g}"
+        raise UserError(f"{opt} {shown}: must lie in {bracket}{lo:g}, {hi:g}] ({why})")
     return type(lo)(v) if isinstance(lo, int) else v
 
 
@@ -212,9 +213,9 @@ def model_opt(sp):
 
 
 def _say(line):
-    if sys.stderr.isatty():
-        line = "\n" + line      # below a progress bar
-    print(f"pilotbdft: {line}", file=sys.stderr)
+    import os
+    lead = "\n" if sys.stderr.isatty() or os.environ.get("PILOTBDFT_PROGRESS") == "1" else ""
+    print(f"{lead}pilotbdft: {line}", file=sys.stderr)   # below a progress bar
 
 
 def report_interrupt(args) -> int:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -35,7 +36,26 @@ def output_dir(path, option="--out") -> Path:
         os.unlink(probe)
     except OSError as exc:
         raise JobError(f"{option} {path}: cannot write there ({exc.strerror or exc})") from None
+    _remove_orphans(path)
     return path
+
+
+_PART = re.compile(r"^\..+\.(\d+)\.[^.]+\.part(\.[^.]+)?$")
+
+
+def _remove_orphans(folder):
+    """Delete temporary exports left by a process that was killed (SIGKILL cannot clean
+    up); those of a live process, e.g. a second run into this folder, are left alone."""
+    for p in folder.glob(".*.part*"):
+        m = _PART.match(p.name)
+        if not m:
+            continue
+        try:
+            os.kill(int(m.group(1)), 0)
+        except ProcessLookupError:
+            p.unlink(missing_ok=True)
+        except (PermissionError, OverflowError):
+            pass
 
 
 def open_store(folder, option="--out") -> Store:
@@ -52,7 +72,8 @@ def atomic_path(path):
     """Yield a temporary name next to `path`; on success it is renamed to `path`, on any
     error or interrupt it is removed: readers see the old file or the new, never half."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.",
+                               suffix=f".part{path.suffix}")
     os.close(fd)
     try:
         yield Path(tmp)

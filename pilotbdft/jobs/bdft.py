@@ -20,7 +20,7 @@ import xarray as xr
 
 from ..analysis import interrupt
 from ..analysis.sweep import (BDFT_COLUMNS, NUMERICS_REVISION, Setting, SweepRunner, freq_key,
-                              sweep_memory_bytes, trend_numbers)
+                              sweep_memory_bytes, trend_numbers, unique_freqs)
 from ..io.store import inputs_hash
 from ._base import atomic_path, atomic_text, check_memory, model_identity, no_progress, open_store
 from .activations import activations
@@ -43,7 +43,7 @@ def sweep_setting(runner, store, setting, freqs, a0=None, progress=no_progress,
     """One setting's BDFT through the store: stored units are reused, new ones committed
     one by one as they finish (a crash loses at most the units in progress)."""
     ident = model_identity(runner.pm)
-    freqs = np.unique([freq_key(f) for f in freqs])
+    freqs = unique_freqs(freqs)
     keys = {f: _unit_key(ident, setting, a0, runner, f) for f in freqs}
     done = {}
     for f, k in keys.items():
@@ -80,14 +80,12 @@ def sweep_setting(runner, store, setting, freqs, a0=None, progress=no_progress,
                           start=start, check=interrupt.check)
 
 
-def check_sweep_memory(runner, n_settings, n_freqs):
+def check_sweep_memory(nx, n_settings, n_freqs, batch=8, points_per_cycle=64, cycles=4):
     """Refuse a sweep whose estimated memory is beyond the budget (before any work): one
     setting's sweep in flight, plus every setting's results held three times (datasets,
     their combination, the netCDF encoding)."""
-    o = runner.options
-    held = n_settings * n_freqs * (o["points_per_cycle"] * o["cycles"] // 2 + 9) * 8 * 3
-    check_memory(sweep_memory_bytes(runner.eq.nx, n_freqs, runner.batch, o["points_per_cycle"],
-                                    o["cycles"]) + held,
+    held = n_settings * n_freqs * (points_per_cycle * cycles // 2 + 9) * 8 * 3
+    check_memory(sweep_memory_bytes(nx, n_freqs, batch, points_per_cycle, cycles) + held,
                  f"{n_settings} setting(s) x {n_freqs} frequencies",
                  "ask for fewer frequencies or split the band over several runs")
 
@@ -148,9 +146,9 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
     from ..pilot.params import load_pilot
     params = params if params is not None else load_pilot()
     pm = build_pilot_model(params, reflex_input=reflex_input, muscles=muscles)
+    check_sweep_memory(pm.equations().nx, len(settings) + bare, np.unique(freqs).size)
+    freqs = unique_freqs(freqs)
     runner = SweepRunner(pm, tol=tol, max_cycles=max_cycles, solver=solver)
-    freqs = np.unique([freq_key(f) for f in freqs])
-    check_sweep_memory(runner, len(settings) + bare, len(freqs))
     store = open_store(out)
     a0_store = open_store(cache, "--cache") if cache else store
     results, summary = [], []

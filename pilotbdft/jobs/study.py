@@ -8,7 +8,7 @@ import csv
 import numpy as np
 import xarray as xr
 
-from ..analysis.sweep import Setting, SweepRunner, freq_key, trend_numbers
+from ..analysis.sweep import Setting, SweepRunner, trend_numbers, unique_freqs
 from ._base import atomic_path, no_progress, open_store
 from .activations import activations
 from ..io.netcdf import combine_settings, write_netcdf
@@ -34,10 +34,10 @@ def run_study(out, freqs, kps, alphas, kv=0.0, amplitude=1.0, a0=None, params=No
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
     pm = build_pilot_model(params if params is not None else load_pilot(), muscles=muscles)
-    runner = SweepRunner(pm, tol=tol)
-    freqs = np.unique([freq_key(f) for f in freqs])
     grid = [(float(k), float(a)) for k in kps for a in alphas]
-    check_sweep_memory(runner, len(grid), len(freqs))
+    check_sweep_memory(pm.equations().nx, len(grid), np.unique(freqs).size)
+    freqs = unique_freqs(freqs)
+    runner = SweepRunner(pm, tol=tol)
     store = open_store(out)
     a0_store = open_store(cache, "--cache") if cache else store
     results, trends = [], []
