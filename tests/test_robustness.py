@@ -216,11 +216,35 @@ def test_ctrl_c_in_equilibrium(tmp_path):
     _one_interrupt_line(rc, dt, err, 3.0)
 
 
-def test_ctrl_c_in_optimisation(tmp_path):
+@pytest.mark.parametrize("delay", [1.0, 5.0])
+def test_ctrl_c_in_optimisation(tmp_path, delay):
+    """Between evaluations the optimiser stops at the next check; inside CasADi's
+    construction of the adjoint integrator (seconds of C++ that never looks at signals)
+    the watchdog ends the process: either way one line within GRACE_S + 1 s."""
+    from pilotbdft.analysis.interrupt import GRACE_S
     args = ["bdft", "--kp", "0.5", "--alpha", "1", "--freqs", "2", "--no-bare"]
-    rc, dt, err = _interrupt_when(args, tmp_path, "a0 kp=0.5", delay=1.0)
-    _one_interrupt_line(rc, dt, err, 5.0)
-    assert "nothing was written" in err or "kept in" in err
+    rc, dt, err = _interrupt_when(args, tmp_path, "a0 kp=0.5", delay=delay)
+    _one_interrupt_line(130 if rc == -signal.SIGKILL else rc, dt, err, GRACE_S + 1.0)
+
+
+def test_watchdog_ends_a_process_stuck_in_c(tmp_path):
+    """A C call that holds the interpreter and never checks signals (a builtin sum over
+    a huge range here, CasADi's symbolic work in real runs): Ctrl-C still ends it within GRACE_S + 1 s
+    with the one line."""
+    from pilotbdft.analysis.interrupt import GRACE_S
+    code = ("import sys\nfrom pilotbdft.analysis import interrupt\n"
+            "with interrupt.handling('pilotbdft: interrupted; test line'):\n"
+            "    print('ready', flush=True)\n    sum(range(10 ** 12))\n")
+    p = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, env=_env(),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "ready"
+    time.sleep(0.5)
+    t0 = time.perf_counter()
+    p.send_signal(signal.SIGINT)
+    err = p.communicate(timeout=30)[1]
+    assert time.perf_counter() - t0 < GRACE_S + 1.0
+    assert p.returncode == -signal.SIGKILL
+    assert err.strip() == "pilotbdft: interrupted; test line"
 
 
 def test_ctrl_c_in_sweep_keeps_units_and_resumes(reference, tmp_path):

@@ -17,7 +17,8 @@ import signal
 import sys
 import threading
 
-__all__ = ["handling", "requested", "check", "restore_stderr", "quiet_c_stderr"]
+__all__ = ["handling", "requested", "check", "restore_stderr", "quiet_c_stderr", "reported",
+           "GRACE_S"]
 
 _event = threading.Event()
 _saved_fd = []
@@ -79,16 +80,85 @@ def _handler(signum, frame):
     raise KeyboardInterrupt
 
 
+GRACE_S = 2.0   # seconds a Ctrl-C may wait for the code to reach a check
+
+# The watchdog: a separate small process, fed by the C-level signal handler through
+# signal.set_wakeup_fd. Python runs its own handler only between bytecodes, so while a
+# long C++ call holds the interpreter (CasADi building an integrator's derivatives can
+# take tens of seconds) nothing in this process can react; the watchdog still can. If the
+# process has not reported the interrupt itself GRACE_S after Ctrl-C, the watchdog prints
+# the one line and ends it with SIGKILL, which is safe: every write is a transaction or a
+# rename.
+_WATCHDOG = """
+import os, sys, time, signal
+pid, grace, line = int(sys.argv[1]), float(sys.argv[2]), sys.argv[3]
+while True:
+    b = os.read(0, 64)
+    if not b or b"D" in b:
+        sys.exit(0)
+    t_end = time.monotonic() + grace
+    os.set_blocking(0, False)
+    while time.monotonic() < t_end:
+        try:
+            b = os.read(0, 64)
+            if not b or b"D" in b:
+                sys.exit(0)
+        except BlockingIOError:
+            pass
+        time.sleep(0.05)
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        sys.exit(0)
+    os.write(2, (line + chr(10)).encode())
+    os.kill(pid, signal.SIGKILL)
+    sys.exit(0)
+"""
+_pipe = []
+
+
+def _start_watchdog(line):
+    import subprocess
+    r, w = os.pipe()
+    try:
+        subprocess.Popen([sys.executable, "-c", _WATCHDOG, str(os.getpid()), str(GRACE_S), line],
+                         stdin=r, stdout=subprocess.DEVNULL, close_fds=True,
+                         start_new_session=True)   # a Ctrl-C of the terminal does not reach it
+    except OSError:
+        os.close(r)
+        os.close(w)
+        return None
+    os.close(r)
+    os.set_blocking(w, False)
+    _pipe.append(w)
+    return signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+
+
+def reported():
+    """Tell the watchdog that this process reports the interrupt itself."""
+    for w in _pipe:
+        try:
+            os.write(w, b"D")
+        except OSError:
+            pass
+
+
 @contextlib.contextmanager
-def handling():
-    """Install the SIGINT handler for the duration of the block (main thread only)."""
+def handling(watchdog_line=None):
+    """Install the SIGINT handler for the duration of the block (main thread only). With
+    `watchdog_line`, a watchdog process prints it and ends this process if a Ctrl-C is not
+    honoured within GRACE_S seconds (a long C++ call)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     _event.clear()
     previous = signal.signal(signal.SIGINT, _handler)
+    old_fd = _start_watchdog(watchdog_line) if watchdog_line else None
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+        if _pipe:
+            signal.set_wakeup_fd(old_fd if old_fd is not None else -1)
+            os.close(_pipe.pop())   # EOF: the watchdog ends
         restore_stderr()

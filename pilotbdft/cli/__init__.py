@@ -89,10 +89,10 @@ def main(argv=None) -> int:
     """Run the command line; returns the exit code (0 done, 2 user error or solver
     failure, 130 interrupted, 1 internal error with the trace saved to a file)."""
     from ..analysis import interrupt
-    from ._common import report_failure, report_interrupt
+    from ._common import report_failure, report_interrupt, watchdog_line
     args = build_parser().parse_args(argv)
     try:
-        with interrupt.handling():
+        with interrupt.handling(watchdog_line(args)):
             return args.fn(args)
     except KeyboardInterrupt:
         return report_interrupt(args)

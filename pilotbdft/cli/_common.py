@@ -212,21 +212,35 @@ def model_opt(sp):
     sp.add_argument("--with-deltoid", action="store_true", help="add the 3 deltoid bundles")
 
 
-def _say(line):
+def _lead():
     import os
-    lead = "\n" if sys.stderr.isatty() or os.environ.get("PILOTBDFT_PROGRESS") == "1" else ""
-    print(f"{lead}pilotbdft: {line}", file=sys.stderr)   # below a progress bar
+    return "\n" if sys.stderr.isatty() or os.environ.get("PILOTBDFT_PROGRESS") == "1" else ""
+
+
+def _say(line):
+    print(f"{_lead()}pilotbdft: {line}", file=sys.stderr)   # below a progress bar
+
+
+def interrupt_line(args, exists=None) -> str:
+    """The line that reports Ctrl-C: what was kept and how to continue."""
+    from ..io.store import STORE_NAME
+    out = getattr(args, "out", None)
+    store = Path(out or ".") / STORE_NAME
+    if (store.exists() if exists is None else exists) and out:
+        return f"interrupted; every finished unit is kept in {store}; rerun the same command to continue"
+    return "interrupted; nothing was written"
+
+
+def watchdog_line(args) -> str:
+    """The same line, for the watchdog that ends a process stuck in a long C++ call."""
+    return f"{_lead()}pilotbdft: {interrupt_line(args, exists=bool(getattr(args, 'out', None)))}"
 
 
 def report_interrupt(args) -> int:
     """One line after Ctrl-C: what was kept and how to continue."""
     from ..analysis import interrupt
-    from ..io.store import STORE_NAME
     interrupt.restore_stderr()
-    store = Path(getattr(args, "out", None) or ".") / STORE_NAME
-    kept = (f"every finished unit is kept in {store}; rerun the same command to continue"
-            if store.exists() else "nothing was written")
-    _say(f"interrupted; {kept}")
+    _say(interrupt_line(args))
     return 130
 
 
