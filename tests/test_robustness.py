@@ -357,6 +357,7 @@ def files(tmp_path_factory):
                                                   "elbow_flexion = { value = 400.0"))
     (d / "names.csv").write_text("number,muscle,a0\n" + "".join(
         f"{i + 1},M{i},0.05\n" for i in range(16)))
+    (d / "ok.csv").write_text("frequency_hz,gain_rad_per_mps2,phase_deg\n1,0.01,-10\n2,0.02,-20\n")
     (d / "gain0.csv").write_text("frequency_hz,gain_rad_per_mps2,phase_deg\n1,0.01,-10\n2,0,-20\n")
     (d / "corrupt").mkdir()
     (d / "corrupt" / "results.sqlite").write_bytes(b"garbage" * 1000)
@@ -392,8 +393,8 @@ CASES = [
     (["curves", "--out", "{d}/folder"], "is a folder"),
     (["graph", "--out", "{d}/folder"], "is a folder"),
     (["fit", "--measured", "{d}/folder"], "is a folder"),
-    (["fit", "--measured", "{d}/gain0.csv", "--grid", "0"], "--grid 0"),
-    (["fit", "--measured", "{d}/gain0.csv", "--kp-min", "2", "--kp-max", "1"], "must be below"),
+    (["fit", "--measured", "{d}/ok.csv", "--grid", "0"], "--grid >= 2"),
+    (["fit", "--measured", "{d}/ok.csv", "--kp-min", "2", "--kp-max", "1"], "--kp-min < --kp-max"),
     (["fit", "--measured", "{d}/gain0.csv", "--a0", "0.05"], "gain > 0"),
 ]
 
