@@ -106,6 +106,16 @@ def _dataset(rows, loops, freqs, heights, seat_heights, veh) -> xr.Dataset:
     return ds
 
 
+def _finite(obj):
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if np.isfinite(obj) else None
+    return obj
+
+
 def _write(out, rows, info, ds, veh, plots):
     from ..io.writers import atomic_path
     out.mkdir(parents=True, exist_ok=True)
@@ -115,8 +125,8 @@ def _write(out, rows, info, ds, veh, plots):
                           "gearing (the factor it must shrink by); phase margin negative: a phase "
                           "lead of that size reaches -1",
            "settings": info}
-    with atomic_path(out / "margins.json") as tmp:
-        tmp.write_text(json.dumps(doc, indent=2, default=float))
+    with atomic_path(out / "margins.json") as tmp:   # strict JSON: inf/nan as null
+        tmp.write_text(json.dumps(_finite(doc), indent=2, default=float, allow_nan=False))
     with atomic_path(out / "margins.csv") as tmp, tmp.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=MARGIN_COLUMNS)
         w.writeheader()
