@@ -42,8 +42,10 @@ def test_cost_is_eq59_of_a_simulation(smooth_pilot, tight_cost):
     pm = smooth_pilot
     eq = pm.equations()
     a0 = np.linspace(0.05, 0.2, 16)
+    # the reflex is measured about the operating point of a0 (the default reading)
+    l_op = tight_cost.reflex_lengths(a0)
     ds = simulate(eq, 2.0, n_out=2001, x0=pm.initial_state(0.02),
-                  params={"a0": a0, "kp": 0.5}, rtol=1e-9, atol=1e-11, outputs=[])
+                  params={"a0": a0, "kp": 0.5, "l_op": l_op}, rtol=1e-9, atol=1e-11, outputs=[])
     dev2 = sum(np.sum((2 * ds[f"state:{pm.joint_springs[j].name}"].values[:, 1:4]) ** 2, 1)
                for j in ("shoulder", "elbow", "wrist"))
     dev2 = dev2 + ds[f"state:{pm.stick_state}"].values[:, 0] ** 2

@@ -26,8 +26,11 @@ import numpy as np
 from scipy.optimize import minimize
 
 from .compiled import free_integrator
+from .operating import equilibrium_sensitivity, operating_point
 
 METHODS = ("gradient", "nelder-mead")
+COST_SCALINGS = ("si", "normalised")
+POSTURE_SCALE = np.radians(1.0)   # rad; assumption: a 1 deg posture error is "noticeable"
 
 
 @contextlib.contextmanager
@@ -56,6 +59,8 @@ class OptimResult:
     posture_error_rad: float
     settings: dict
     history: list = field(default_factory=list)
+    breakdown: dict = field(default_factory=dict)   # J_posture, J_work, posture_share
+    operating: dict = field(default_factory=dict)   # l_op, activations, share_active
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2)
@@ -73,11 +78,37 @@ def posture_vector(pm, x):
     return ca.vertcat(*parts) if isinstance(x, (ca.SX, ca.MX)) else np.concatenate(parts)
 
 
+def cost_weights(pm, cost_scaling="si", q=1.0, p=1.0, posture_scale=POSTURE_SCALE):
+    """Weights (posture, work) of J. "si": eq. (59) as printed, q and p on the SI terms.
+    "normalised": each term divided by the square of a stated scale, so that a posture
+    error of `posture_scale` (rad) costs as much as a total muscle work equal to the work
+    of lifting the arm's weight through that angle, W_s = (m_humerus + m_forearm) g
+    |shoulder-wrist| posture_scale (J)."""
+    if cost_scaling == "si":
+        return float(q), float(p)
+    if cost_scaling != "normalised":
+        raise ValueError(f"cost_scaling must be one of {COST_SCALINGS}, got {cost_scaling!r}")
+    return float(q) / posture_scale ** 2, float(p) / work_scale(pm, posture_scale) ** 2
+
+
+def work_scale(pm, posture_scale=POSTURE_SCALE) -> float:
+    """W_s (J) of the normalised cost: the arm's weight lifted through posture_scale."""
+    par = pm.params
+    mass = par.bodies["humerus"].mass + par.bodies["forearm"].mass
+    reach = float(np.linalg.norm(np.asarray(par.posture.wrist) - np.asarray(par.posture.shoulder)))
+    return mass * float(np.linalg.norm(par.gravity)) * reach * posture_scale
+
+
 class CostFunction:
-    """J(a0) and its gradient for fixed kp, kv, alpha (one CasADi graph, reused)."""
+    """J(a0) and its gradient for fixed kp, kv, alpha (one CasADi graph, reused).
+
+    With the reflex about the operating point, l_op = l(x_eq(a0)) is part of J's
+    dependence on a0: each evaluation solves the operating point (warm-started from the
+    previous one) and the gradient adds (dl_op/da0)^T dJ/dl_op, with dl_op/da0 from the
+    implicit-function theorem at the equilibrium (`operating.equilibrium_sensitivity`)."""
 
     def __init__(self, pm, kp=0.0, kv=0.0, alpha=1.0, theta0=0.02, T=6.0, q=1.0, p=1.0,
-                 rtol=1e-6, atol=1e-8, criterion="work"):
+                 rtol=1e-6, atol=1e-8, criterion="work", cost_scaling="si"):
         eq = pm.equations()
         self.pm, self.eq, self.T = pm, eq, float(T)
         self.n = len(pm.muscles)
@@ -93,54 +124,107 @@ class CostFunction:
                                           for mu in pm.muscles]))
         else:
             raise ValueError(f"criterion must be 'work' or 'stress', got {criterion!r}")
-        integrand = q * ca.sumsqr(dev) + p * effort
-        F = free_integrator(eq, np.array([0.0, self.T]), rtol, atol, quadrature=integrand)
-        F_fwd = free_integrator(eq, np.array([0.0, self.T]), rtol, atol, quadrature=integrand,
+        self.weights = np.array(cost_weights(pm, cost_scaling, q, p))
+        terms = ca.vertcat(ca.sumsqr(dev), effort)   # quadratures: posture, effort
+        F = free_integrator(eq, np.array([0.0, self.T]), rtol, atol, quadrature=terms)
+        F_fwd = free_integrator(eq, np.array([0.0, self.T]), rtol, atol, quadrature=terms,
                                 forward_ad=True)
         self.x0 = eq.state_vector(pm.initial_state(theta0))
-        base = eq.param_vector({"kp": kp, "kv": kv, "alpha": alpha})
-        sl = eq.param_slices["a0"]
-        a0 = ca.MX.sym("a0", self.n)
-        pvec = ca.vertcat(ca.DM(base[:sl.start]), a0, ca.DM(base[sl.stop:]))
+        self.base = eq.param_vector({"kp": kp, "kv": kv, "alpha": alpha})
+        sa, sl = eq.param_slices["a0"], eq.param_slices["l_op"]
+        a0, l_op = ca.MX.sym("a0", self.n), ca.MX.sym("l_op", self.n)
+        pvec = ca.MX(ca.DM(self.base))
+        pvec[sa], pvec[sl] = a0, l_op
+        w = ca.DM(self.weights)
         sol = F(x0=self.x0, p=pvec)
-        J = sol["qf"]
-        self.f = ca.Function("J", [a0], [J])
-        self.fg = ca.Function("J_grad", [a0], [J, ca.gradient(J, a0)])
-        J_fwd = F_fwd(x0=self.x0, p=pvec)["qf"]
-        self.fg_forward = ca.Function("J_grad_fwd", [a0], [J_fwd, ca.jacobian(J_fwd, a0).T])
-        self.final = ca.Function("xT", [a0], [sol["xf"]])
+        J = ca.dot(w, sol["qf"])
+        self.f = ca.Function("J", [a0, l_op], [J, sol["qf"]])
+        self.fg = ca.Function("J_grad", [a0, l_op], [J, ca.gradient(J, a0), ca.gradient(J, l_op)])
+        J_fwd = ca.dot(w, F_fwd(x0=self.x0, p=pvec)["qf"])
+        self.fg_forward = ca.Function("J_grad_fwd", [a0, l_op], [J_fwd, ca.jacobian(J_fwd, a0).T,
+                                                                 ca.jacobian(J_fwd, l_op).T])
+        self.final = ca.Function("xT", [a0, l_op], [sol["xf"]])
+        self.l_default = eq.p_default[sl].copy()
+        self._x_eq = None
         self.evaluations = 0
         self.adjoint_failures = 0
         self.settings = dict(kp=kp, kv=kv, alpha=alpha, theta0=theta0, T=T, q=q, p=p,
-                             criterion=criterion)
+                             criterion=criterion, cost_scaling=cost_scaling)
+
+    def operating_point(self, a0):
+        """The operating point for a0 (warm-started from the previous one)."""
+        p = self.base.copy()
+        p[self.eq.param_slices["a0"]] = a0
+        op = operating_point(self.pm, p, self._x_eq)
+        self._x_eq = op.x
+        return op
+
+    def reflex_lengths(self, a0):
+        """l_op for a0: the equilibrium lengths (operating-point reading) or the fixed ones."""
+        if self.pm.reflex_reference != "operating_point":
+            return self.l_default
+        return self.operating_point(a0).l_op
 
     def __call__(self, a0):
         self.evaluations += 1
-        return float(self.f(np.asarray(a0, float)))
+        a0 = np.asarray(a0, float)
+        return float(self.f(a0, self.reflex_lengths(a0))[0])
+
+    def breakdown(self, a0) -> dict:
+        """The two terms of J (weighted) and their shares."""
+        a0 = np.asarray(a0, float)
+        terms = np.array(self.f(a0, self.reflex_lengths(a0))[1]).ravel() * self.weights
+        total = float(terms.sum())
+        return {"J": total, "J_posture": float(terms[0]), "J_work": float(terms[1]),
+                "posture_share": float(terms[0] / total) if total > 0 else float("nan")}
 
     def value_and_grad(self, a0):
         """Adjoint sensitivities; if the backward solve fails (CVODES too much work near a
         kink of the activation clip), forward sensitivities of the same J."""
         self.evaluations += 1
+        a0 = np.asarray(a0, float)
+        op = self.operating_point(a0) if self.pm.reflex_reference == "operating_point" else None
+        l_op = self.l_default if op is None else op.l_op
         try:
             with _quiet_stderr():  # SUNDIALS/CasADi print the failed call's inputs
-                J, g = self.fg(np.asarray(a0, float))
+                J, g, g_l = self.fg(a0, l_op)
         except RuntimeError:
             self.adjoint_failures += 1
-            J, g = self.fg_forward(np.asarray(a0, float))
-        return float(J), np.array(g).ravel()
+            J, g, g_l = self.fg_forward(a0, l_op)
+        g = np.array(g).ravel()
+        if op is not None:   # total derivative through l_op(a0)
+            g = g + self._dl_da0(op).T @ np.array(g_l).ravel()
+        return float(J), g
+
+    def _dl_da0(self, op):
+        S = equilibrium_sensitivity(self.eq, op.x, _kp_off(self.eq, op.p), "a0")
+        rows = []
+        for mu in self.pm.muscles:
+            sl = self.eq.state_slices[mu["PE"].name]
+            q = op.x[sl]
+            rows.append(q / np.linalg.norm(q) @ S[sl])
+        return np.array(rows)
 
     def posture_error(self, a0):
-        xT = np.array(self.final(np.asarray(a0, float))).ravel()
+        a0 = np.asarray(a0, float)
+        xT = np.array(self.final(a0, self.reflex_lengths(a0))).ravel()
         return float(np.linalg.norm(posture_vector(self.pm, xT)))
+
+
+def _kp_off(eq, p):
+    p = np.array(p, float)
+    for k in ("kp", "kv"):
+        p[eq.param_slices[k]] = 0.0
+    return p
 
 
 def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta0=0.02,
                          T=6.0, starts=1, maxiter=200, seed=0, callback=None,
-                         smooth_clip=1e-3, criterion="work") -> OptimResult:
+                         smooth_clip=1e-3, criterion="work", cost_scaling="si") -> OptimResult:
     """Minimise J over a0. The gradient method runs on a copy of the model whose activation
     clip is smoothed (softplus, width `smooth_clip`) so the sensitivities exist everywhere;
-    the reported J is that of the model given (hard clip)."""
+    the reported J, its breakdown and the operating point are those of the model given
+    (hard clip)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     pm_given = pm
@@ -148,8 +232,9 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
         from ..pilot.assembly import build_pilot_model
         pm = build_pilot_model(pm.params, smooth_clip=smooth_clip, **{
             k: v for k, v in pm.options.items()
-            if k in ("gravity", "normalisation", "activation_dynamics", "reflex_input")})
-    cost = CostFunction(pm, kp, kv, alpha, theta0, T, criterion=criterion)
+            if k in ("gravity", "normalisation", "activation_dynamics", "reflex_reference")})
+    cost = CostFunction(pm, kp, kv, alpha, theta0, T, criterion=criterion,
+                        cost_scaling=cost_scaling)
     tic = time.perf_counter()
     history = []
     if method == "nelder-mead":
@@ -182,13 +267,18 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
             if sol.fun < J:
                 best, J = np.clip(sol.x, 0, 1), float(sol.fun)
     if method == "gradient" and cost.pm is not pm_given:
-        hard = CostFunction(pm_given, kp, kv, alpha, theta0, T, criterion=criterion)
-        J, cost_final = hard(best), hard
+        cost_final = CostFunction(pm_given, kp, kv, alpha, theta0, T, criterion=criterion,
+                                  cost_scaling=cost_scaling)
     else:
         cost_final = cost
-    return OptimResult([float(v) for v in best], pm.muscle_labels, J, method, nit,
+    parts = cost_final.breakdown(best)
+    op = cost_final.operating_point(best)
+    operating = {"l_op_m": op.l_op.tolist(), "activations": op.activations.tolist(),
+                 "share_active": op.share_active, "reading": op.reading,
+                 "equilibrium_max_rate": op.rate}
+    return OptimResult([float(v) for v in best], pm.muscle_labels, parts["J"], method, nit,
                        cost.evaluations, time.perf_counter() - tic, cost_final.posture_error(best),
-                       cost.settings, history)
+                       cost.settings, history, parts, operating)
 
 
-OPTIMIZER_REVISION = 2  # bump when the optimiser's defaults change: invalidates caches
+OPTIMIZER_REVISION = 3  # bump when the optimiser's defaults change: invalidates caches

@@ -16,6 +16,7 @@ import xarray as xr
 
 from .bdft import equilibrium, fit_harmonic, spectrum, steady_states
 from .compiled import cycle_integrator
+from .operating import reflex_params
 from .periodic import periodic_steady_states
 
 __all__ = ["Setting", "SweepRunner", "to_dataset", "trend_numbers", "freq_key", "unique_freqs",
@@ -108,7 +109,7 @@ class SweepRunner:
         if self.pm.muscles:
             values.update(kp=setting.kp, kv=setting.kv, a0=np.asarray(a0, float))
         values.update(extra or {})
-        return self.eq.param_vector(values)
+        return reflex_params(self.pm, self.eq.param_vector(values))  # l_op for the reading
 
     def equilibrium(self, setting: Setting, a0=None, check=None, extra=None, initial_state=None):
         """Static equilibrium of the setting: (state vector, largest remaining rate)."""

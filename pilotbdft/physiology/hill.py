@@ -65,6 +65,8 @@ def clip(value, lo=0.0, hi=1.0, smooth: float | None = None):
 
 
 def reflex_activation(a0, stretch, v, kp, kv, smooth=None):
-    """Reflex (CNS) law, eqs. (56)-(57): a = clip(a0 + kp x + kv v, 0, 1), with x read as
-    stretch from the reference posture, (l - l_ref)/l_norm (see ARCHITECTURE.md)."""
+    """Reflex (CNS) law, eqs. (56)-(57): a = clip(a0 + kp x + kv v, 0, 1). The caller
+    chooses what x is: the stretch from the held posture (l - l_op)/l_norm by default, from
+    the reference posture, or the literal normalised length l/l_norm (see
+    `pilotbdft.pilot.assembly.REFLEX_REFERENCES`)."""
     return clip(a0 + kp * stretch + kv * v, 0.0, 1.0, smooth)

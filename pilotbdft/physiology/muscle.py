@@ -12,8 +12,10 @@ Between point A (on body 1) and point B (on body 2):
 The length comes from the C element's integrated state (eq. 52), as in the chapter; the
 pose-based length is available from the bodies' position/attitude states to check that
 the two do not drift apart. The reflex (CNS) law is a signal block reading the muscle's
-stretch and lengthening speed (`reflex_input="stretch"`, x = (l - l_ref)/l_norm, the
-default; `"length"` takes eq. (57) literally, x = l/l_norm, about 1 at rest). Muscle work, eq. (55), is an Integrator of the power on
+stretch x = (l - l_op)/l_norm and lengthening speed v = l'/vmax, eq. (57). `l_op` (a number
+or a symbolic parameter) is the length the stretch is measured from: the length at the
+posture the pilot holds (the operating point), at the reference posture, or 0 (the literal
+normalised length of eq. (57), about 1 at rest). Muscle work, eq. (55), is an Integrator of the power on
 the MSe and C bonds: W' = P(MSe out) + P(C in). Optional activation dynamics (off by
 default, as in the chapter): the reflex output is an excitation u and the activation
 follows a' = (u - a)/tau with tau = 10 ms rising, 40 ms falling.
@@ -38,17 +40,22 @@ def _activation_rate(a, s, tau_act=TAU_ACT, tau_deact=TAU_DEACT):
 
 def hill_muscle(model: Model, name, body_a, r_a, body_b, r_b, f0, l_norm, ab0,
                 a0, kp=0.0, kv=0.0, vmax=VMAX, smooth_clip=None, with_work=True,
-                activation_dynamics=False, a_init=None, reflex_input="stretch"):
+                activation_dynamics=False, a_init=None, l_op=None, reflex_input=None):
     """Add one muscle; returns a dict of its elements. `ab0` is the vector AB (reference
-    frame) at t = 0; `l_norm` the normalising length; a0, kp, kv numbers or parameters.
-    Bodies provide `point(name, r)` (a 1-junction of the point's velocity)."""
-    if reflex_input not in ("stretch", "length"):
+    frame) at t = 0; `l_norm` the normalising length; a0, kp, kv, l_op numbers or
+    parameters; `l_op` (m) is the length the reflex stretch is measured from (default:
+    |ab0|, the reference posture). `reflex_input="length"` (kept for older callers) is
+    l_op = 0. Bodies provide `point(name, r)` (a 1-junction of the point's velocity)."""
+    if reflex_input not in (None, "stretch", "length"):
         raise ValueError(f"reflex_input must be 'stretch' or 'length', got {reflex_input!r}")
     if isinstance(ab0, (ca.SX, ca.MX)):  # data-file numbers as parameters: l_ref follows them
         l_ref, ab0 = ca.norm_2(ab0), np.asarray(model.nominal(ab0), float).ravel()
     else:
         ab0 = np.asarray(ab0, float)
         l_ref = float(np.linalg.norm(ab0))
+    if reflex_input == "length":
+        l_op = 0.0
+    l_op = l_ref if l_op is None else l_op
     zm = model.add(Zero(f"{name}.force", 3))
     jm = model.add(One(f"{name}.lengthening", 3))
     model.bond(body_b.point(f"{name}_B", r_b), zm)
@@ -69,7 +76,7 @@ def hill_muscle(model: Model, name, body_a, r_a, body_b, r_b, f0, l_norm, ab0,
 
     cns = model.add(Function(
         f"{name}.activation",
-        lambda s: reflex_activation(a0, (kinematics(s)[0] - (l_ref if reflex_input == "stretch" else 0.0)) / l_norm,
+        lambda s: reflex_activation(a0, (kinematics(s)[0] - l_op) / l_norm,
                                     kinematics(s)[1] / vmax, kp, kv, smooth_clip),
         signal_inputs=("q", "v_rel")))
     ce = model.add(MSe(f"{name}.CE",

@@ -9,8 +9,17 @@ The airframe is the reference frame; its acceleration a(t) (input `airframe_acce
 airframe axes) enters as d'Alembert forces -m a on every body; input `grip_force` (N,
 airframe axes) is an external force on the stick at the grip, and output `grip.force` the
 force of the forearm on hand + stick at the wrist (for coupling). Symbolic parameters:
-`alpha` (scales stiffness and damping of `params.alpha_joints`), `kp`, `kv` (reflex gains)
-and `a0` (one initial activation per muscle), so one compiled model serves every setting.
+`alpha` (scales stiffness and damping of `params.alpha_joints`), `kp`, `kv` (reflex gains),
+`a0` (one initial activation per muscle) and `l_op` (one length per muscle, m: the length
+the reflex stretch is measured from), so one compiled model serves every setting and every
+reflex reading (`REFLEX_REFERENCES`):
+
+* ``"operating_point"`` (default): x = (l - l_op)/l_norm with l_op the muscle's length at
+  the posture the pilot holds (the static equilibrium that a0 holds against gravity and the
+  stick). l_op depends on a0; `pilotbdft.analysis.operating.operating_point` solves the two
+  together. At that equilibrium the stretch is zero, so a = a0.
+* ``"reference"``: l_op = the length at the unloaded reference posture.
+* ``"length"``: l_op = 0, eq. (57) read literally (x = l/l_norm, about 1 at rest).
 """
 from __future__ import annotations
 
@@ -28,6 +37,22 @@ from .params import CHAIN, PilotParams, load_pilot
 from .symbolic import Quantities
 
 NORMALISATIONS = ("reference", "mobl")
+REFLEX_REFERENCES = ("operating_point", "reference", "length")
+
+
+def _reflex_reference(reflex_reference, reflex_input):
+    """The reading of eq. (57); `reflex_input` is the older name ("stretch" means the
+    stretch from `reflex_reference`, "length" the literal reading)."""
+    if reflex_input in REFLEX_REFERENCES:
+        reflex_reference = reflex_input
+    elif reflex_input == "length":
+        reflex_reference = "length"
+    elif reflex_input not in (None, "stretch"):
+        raise ValueError(f"reflex_input must be 'stretch' or 'length', got {reflex_input!r}")
+    if reflex_reference not in REFLEX_REFERENCES:
+        raise ValueError(f"reflex_reference must be one of {REFLEX_REFERENCES}, "
+                         f"got {reflex_reference!r}")
+    return reflex_reference
 
 
 @dataclass
@@ -58,6 +83,16 @@ class PilotModel:
             self._eq = generate(self.model, bond_outputs=False)
         return self._eq
 
+    @property
+    def reflex_reference(self) -> str:
+        return self.options.get("reflex_reference", "reference")
+
+    def muscle_lengths(self, x) -> np.ndarray:
+        """Each muscle's origin-insertion length (m) in the state vector x."""
+        eq = self.equations()
+        x = np.asarray(x, float)
+        return np.array([np.linalg.norm(x[eq.state_slices[mu["PE"].name]]) for mu in self.muscles])
+
     def initial_state(self, stick_angle: float = 0.0) -> dict:
         """States of a kinematically consistent pose with the stick at `stick_angle` (rad),
         at rest. The arm follows the stick with the least joint-spring energy."""
@@ -67,13 +102,17 @@ class PilotModel:
 def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, soft_pivot=True,
                       gravity=True, muscles=True, normalisation="reference",
                       smooth_clip=None, with_work=True, activation_dynamics=False,
-                      reflex_input="stretch", symbolic=None) -> PilotModel:
+                      reflex_reference="operating_point", reflex_input=None,
+                      symbolic=None) -> PilotModel:
     """Build the bond graph of the arm + stick (or the bare stick with `with_pilot=False`).
 
+    `reflex_reference` is the reading of the reflex stretch (see the module docstring);
+    `reflex_input` is its older alias.
     `symbolic`: None, "all" or a list of quantity paths (or prefixes such as "joints") that
     become CasADi parameters of the equations, named by their path, nominal values as
     defaults (see `pilot.symbolic`); `eq.param_slices[path]` locates each."""
     p = params if params is not None else load_pilot()
+    reflex_reference = _reflex_reference(reflex_reference, reflex_input)
     if normalisation not in NORMALISATIONS:
         raise ValueError(f"normalisation must be one of {NORMALISATIONS}, got {normalisation!r}")
     m = Model("pilot" if with_pilot else "bare_stick")
@@ -123,12 +162,13 @@ def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, sof
                                                scale * q(f"{key}.damping", ca.DM(j.damping)))
         if muscles:
             muscle_list = _add_muscles(m, p, bodies, normalisation, smooth_clip, with_work,
-                                       activation_dynamics, reflex_input, q)
+                                       activation_dynamics, reflex_reference, q)
         for jname, spring in springs.items():  # small-angle joint rotation vector, rad
             m.add_output(f"{jname}.rotation", lambda ev, c=spring: 2 * ev.x(c)[1:4])
     return PilotModel(p, m, bodies, springs, muscle_list, with_pilot, soft_pivot, pivot_C,
                       dict(gravity=gravity, normalisation=normalisation, smooth_clip=smooth_clip,
-                           activation_dynamics=activation_dynamics, reflex_input=reflex_input,
+                           activation_dynamics=activation_dynamics,
+                           reflex_reference=reflex_reference, reflex_input=reflex_reference,
                            **({"symbolic": list(q.symbolic)} if q.symbolic else {})), q)
 
 
@@ -148,17 +188,28 @@ def _bare_lever(st):
 
 
 def _add_muscles(m, p, bodies, normalisation, smooth_clip, with_work, activation_dynamics,
-                 reflex_input, q):
+                 reflex_reference, q):
     enabled = p.enabled_muscles
     a0 = m.param("a0", np.zeros(len(enabled)), "-", "initial activation per muscle")
     kp = m.param("kp", 0.0, "-", "reflex gain on stretch")
     kv = m.param("kv", 0.0, "-", "reflex gain on lengthening speed")
+    lines = []
+    for mu in enabled:
+        key = f"muscles.{mu.label}"
+        r_a, r_b = q(f"{key}.origin", mu.origin), q(f"{key}.insertion", mu.insertion)
+        lines.append((r_a, r_b, bodies[mu.insertion_body].position(r_b)
+                      - bodies[mu.origin_body].position(r_a)))
+    # default l_op: the reference lengths (0 for the literal reading); the operating-point
+    # reading overwrites them with the equilibrium lengths (analysis.operating)
+    l_ref = [np.linalg.norm(np.asarray(m.nominal(ab), float)) for _, _, ab in lines]
+    l_default = np.zeros(len(enabled)) if reflex_reference == "length" else np.array(l_ref)
+    l_op = m.param("l_op", l_default, "m", f"muscle length the reflex stretch is measured "
+                   f"from ({reflex_reference} reading)")
     out = []
     for i, mu in enumerate(enabled):
         A, B = bodies[mu.origin_body], bodies[mu.insertion_body]
+        r_a, r_b, ab0 = lines[i]
         key = f"muscles.{mu.label}"
-        r_a, r_b = q(f"{key}.origin", mu.origin), q(f"{key}.insertion", mu.insertion)
-        ab0 = B.position(r_b) - A.position(r_a)
         if normalisation == "reference":
             l_norm = ca.norm_2(ab0) if isinstance(ab0, ca.SX) else float(np.linalg.norm(ab0))
         else:
@@ -166,7 +217,7 @@ def _add_muscles(m, p, bodies, normalisation, smooth_clip, with_work, activation
         name = f"m{mu.number:02d}_{mu.label}"
         parts = hill_muscle(m, name, A, r_a, B, r_b, q(f"{key}.f0", mu.f0), l_norm, ab0,
                             a0[i], kp, kv, smooth_clip=smooth_clip, with_work=with_work,
-                            activation_dynamics=activation_dynamics, reflex_input=reflex_input)
+                            activation_dynamics=activation_dynamics, l_op=l_op[i])
         parts.update(label=mu.label, number=mu.number, name=name, l_norm=float(m.nominal(l_norm)),
                      muscle=mu)
         out.append(parts)

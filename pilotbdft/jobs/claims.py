@@ -1,0 +1,168 @@
+"""The claims job: every reading of the chapter, every finding, verdicts from data.
+
+For each reading (analysis.claims.READINGS, varied one at a time around the default) it
+optimises a0 for the settings (analysis.claims.SETTINGS), linearises at each operating
+point, and runs one nonlinear sweep at the harmonic frequency per setting. Results are
+cached in the output folder (`_cached`: one small function, keyed by a hash of all
+inputs), so a rerun or an interrupted run continues where it stopped. Writes
+`claims.json` (entries: claim, reading, verdict, rule, numbers), `claims.csv` (the same,
+numbers flattened with units in the key names), `claims.md` (table) and
+`claims_numbers.json` (every number per reading and setting).
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..analysis import claims as C
+from ..analysis.optimize import cached_activations
+from ..analysis.sweep import Setting, SweepRunner
+
+__all__ = ["run_claims", "claims_numbers", "check_linear_against_sweep", "CHECK_FREQS_HZ"]
+
+CHECK_FREQS_HZ = (0.8, 2.0, 4.0)   # the default reading's linear-vs-nonlinear check
+CACHE_REVISION = 1
+
+
+def _cached(cache_dir: Path, kind: str, inputs: dict, compute):
+    """JSON result of compute() stored under a hash of `inputs` (and the code version)."""
+    from .. import __version__
+    blob = json.dumps({"kind": kind, "inputs": inputs, "version": __version__,
+                       "revision": CACHE_REVISION}, sort_keys=True, default=_plain)
+    path = Path(cache_dir) / f"{kind}_{hashlib.sha256(blob.encode()).hexdigest()[:16]}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    value = compute()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(value, default=_plain))
+    tmp.replace(path)
+    return value
+
+
+def _plain(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    return str(o)
+
+
+def _sweep(pm, cache, kp, alpha, a0, freqs, amplitude=1.0):
+    inputs = {"params": pm.params.to_dict(), "options": pm.options, "kp": kp, "alpha": alpha,
+              "a0": list(map(float, a0)), "freqs": list(map(float, freqs)), "amplitude": amplitude}
+
+    def compute():
+        ds = SweepRunner(pm).run(Setting(kp, 0.0, alpha, amplitude), freqs, a0)
+        return C.harmonic_numbers(ds)
+    return _cached(cache, "sweep", inputs, compute)
+
+
+def claims_numbers(reading, base, bare, cache, log=print, harmonics=True) -> dict:
+    """All numbers of one reading: per setting, the bare stick, and the harmonic sweeps."""
+    pm = reading.model(base)
+    nums = {"reading": reading.name, "settings": {}, "harmonics": {}, "bare": bare}
+    for kp, alpha in C.SETTINGS:
+        key = C.setting_key(kp, alpha)
+        log(f"[{reading.name}] {key}: activations ...")
+        opt = cached_activations(pm, cache, kp=kp, kv=0.0, alpha=alpha, method="gradient",
+                                 cost_scaling=reading.cost_scaling)
+        nums["settings"][key] = _cached(cache, "setting", {
+            "params": pm.params.to_dict(), "options": pm.options, "a0": opt.a0,
+            "kp": kp, "alpha": alpha, "breakdown": opt.breakdown},
+            lambda: C.setting_numbers(pm, opt, kp, alpha))
+        if harmonics:
+            log(f"[{reading.name}] {key}: nonlinear sweep at {C.HARMONIC_FREQ_HZ:g} Hz ...")
+            nums["harmonics"][key] = _sweep(pm, cache, kp, alpha, opt.a0, [C.HARMONIC_FREQ_HZ])
+    return nums
+
+
+def check_linear_against_sweep(reading, base, nums, cache, freqs=CHECK_FREQS_HZ) -> list:
+    """Linearised gain against the nonlinear sweep's fundamental, per setting and
+    frequency (the linear frequency response is what the gain/resonance rules use)."""
+    from ..analysis.metrics import frequency_response
+    from ..analysis.operating import operating_point
+    pm = reading.model(base)
+    eq = pm.equations()
+    rows = []
+    for kp, alpha in C.SETTINGS:
+        key = C.setting_key(kp, alpha)
+        a0 = nums["settings"][key]["a0"]
+        swept = _sweep(pm, cache, kp, alpha, a0, list(freqs))
+        op = operating_point(pm, eq.param_vector({"a0": a0, "kp": kp, "alpha": alpha}))
+        g_lin, _ = frequency_response(pm, op.x, op.p, freqs)
+        for f, gl in zip(freqs, g_lin):
+            gs = swept[f"{f:g}"]["gain"]
+            rows.append({"setting": key, "frequency_hz": f, "gain_linear_rad_per_mps2": float(gl),
+                         "gain_sweep_rad_per_mps2": gs, "relative_difference": gl / gs - 1})
+    return rows
+
+
+def _flat(entry) -> dict:
+    row = {k: entry[k] for k in ("claim", "key", "reading", "verdict", "rule")}
+    row["numbers"] = json.dumps(entry["numbers"], sort_keys=True)
+    return row
+
+
+def run_claims(out, params=None, readings=None, log=print, harmonics=True,
+               check_linear=True) -> list:
+    """Run the claims study into folder `out`; returns the list of verdict entries.
+    `readings` defaults to analysis.claims.READINGS (one-at-a-time around the default)."""
+    from ..pilot.assembly import build_pilot_model
+    from ..pilot.params import load_pilot
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cache = out / "cache"
+    base = params if params is not None else load_pilot()
+    readings = C.READINGS if readings is None else readings
+    bare = _cached(cache, "bare", {"params": base.to_dict()},
+                   lambda: C.bare_numbers(build_pilot_model(base, with_pilot=False)))
+    entries, all_nums = [], {}
+    for r in readings:
+        nums = claims_numbers(r, base, bare, cache, log, harmonics)
+        all_nums[r.name] = nums
+        entries += C.verdicts(r.name, nums)
+    check = []
+    if check_linear and any(r == C.DEFAULT for r in readings):
+        log("[default] linearised BDFT against nonlinear sweeps ...")
+        check = check_linear_against_sweep(C.DEFAULT, base, all_nums["default"], cache)
+    (out / "claims.json").write_text(json.dumps(entries, indent=2, default=_plain))
+    (out / "claims_numbers.json").write_text(json.dumps(
+        {"readings": all_nums, "linear_check": check,
+         "units": {"gain": "rad/(m/s^2)", "frequency": "Hz", "J": "SI (rad^2 s + J^2 s) or "
+                   "normalised (s)", "a0": "1", "hd": "% of the fundamental"}},
+        indent=2, default=_plain))
+    with (out / "claims.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=["claim", "key", "reading", "verdict", "rule", "numbers"])
+        w.writeheader()
+        w.writerows(_flat(e) for e in entries)
+    (out / "claims.md").write_text(claims_markdown(entries, all_nums, check))
+    return entries
+
+
+def claims_markdown(entries, all_nums, check) -> str:
+    """The claims table, the rules, and the operating-point and cost numbers per reading."""
+    L = ["# The chapter's findings under each reading", "",
+         "Readings vary one choice at a time around the default (see docs/claims.md). "
+         "Verdicts are computed by the rules below from the numbers in claims.json.", "",
+         C.claims_table(entries), "## Rules (fixed before the results)", ""]
+    L += [f"- **{c.text}**: {c.rule}." for c in C.CLAIMS]
+    L += ["", "## Operating point and cost per reading and setting", "",
+          "| reading | setting | muscles with 0 < a < 1 | summed a0 | J | posture share of J | "
+          "gain at 0.8 Hz | dominant mode [Hz] | peak-to-plateau |", "|---|---|---|---|---|---|---|---|---|"]
+    for name, nums in all_nums.items():
+        for key, s in nums["settings"].items():
+            L.append(f"| {name} | {key} | {100 * s['share_active']:.0f} % | {s['sum_a0']:.3f} | "
+                     f"{s['J']:.4g} | {100 * s['posture_share']:.1f} % | {s['lin_low_freq_gain']:.4f} | "
+                     f"{s['lin_mode_hz']:.2f} | {s['lin_peak_to_plateau']:.2f} |")
+    if check:
+        L += ["", "## Linearised gain against the nonlinear sweep (default reading, 1 m/s^2)", "",
+              "| setting | f [Hz] | linear | sweep | difference |", "|---|---|---|---|---|"]
+        L += [f"| {r['setting']} | {r['frequency_hz']:g} | {r['gain_linear_rad_per_mps2']:.5f} | "
+              f"{r['gain_sweep_rad_per_mps2']:.5f} | {100 * r['relative_difference']:+.2f} % |"
+              for r in check]
+    return "\n".join(L) + "\n"
