@@ -47,12 +47,25 @@ class Reading:
                 if getattr(self, f.name) != getattr(DEFAULT, f.name)]
         return ", ".join(diff) or "default"
 
+    def effective(self, kp, alpha) -> "Reading":
+        """The same reading with the choices that cannot matter for (kp, alpha) set to the
+        default's: the reflex reference when kp = 0 (l_op then has no effect), the alpha
+        joints when alpha = 1. Equal results, shared cache entries."""
+        r = self
+        if kp == 0:
+            r = dataclasses.replace(r, reflex=DEFAULT.reflex)
+        if alpha == 1:
+            r = dataclasses.replace(r, alpha_joints=DEFAULT.alpha_joints)
+        return r
+
     def params(self, base):
         """The pilot data for this reading (alpha joints, deltoid) from `base`."""
-        changes = {"alpha_joints": list(self.alpha_joints)}
+        changes = {}
+        if tuple(self.alpha_joints) != tuple(base.alpha_joints):
+            changes["alpha_joints"] = list(self.alpha_joints)
         if self.deltoid:
             changes["muscles"] = {k: {"enabled": True} for k in ("DELT1", "DELT2", "DELT3")}
-        return base.with_changes(changes)
+        return base.with_changes(changes) if changes else base
 
     def model(self, base, **options):
         """The pilot model of this reading."""

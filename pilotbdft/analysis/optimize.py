@@ -5,7 +5,10 @@
 over a free response that starts with the stick `theta0` off centre (the arm following it
 in a consistent pose). x stacks the three joints' rotation vectors (2 vec(q_dev), rad) and
 the stick angle; x_d is the reference posture (all zero); W_i is each muscle's work,
-eq. (55), a state of the model. Weights q (posture) and p (work) as eq. (58).
+eq. (55), a state of the model. Weights q (posture) and p (work) as eq. (58), on the SI
+terms (`cost_scaling="si"`, the chapter's "weights set to 1") or on each term divided by a
+stated scale (`"normalised"`, see `cost_weights`). With the reflex about the operating
+point, l_op = l(x_eq(a0)) is solved with a0 at every evaluation (analysis.operating).
 
 Two methods:
 * ``nelder-mead``: the chapter's, derivative-free over p with a0 = |sin p|, from a0 = 0.

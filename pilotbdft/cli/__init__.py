@@ -14,7 +14,7 @@ from ._common import UserError
 
 __all__ = ["COMMANDS", "build_parser", "main", "UserError", "OPTION_HELP"]
 
-COMMANDS = ("bdft", "study", "reproduce", "fit", "population", "optimize", "simulate",
+COMMANDS = ("bdft", "study", "reproduce", "claims", "fit", "population", "optimize", "simulate",
             "model", "muscles", "graph", "curves", "linearize", "rpc", "sensitivity")
 
 

@@ -55,8 +55,12 @@ def register(sub):
     b.add_argument("--solver", default="marching", choices=["marching", "periodic"],
                    help="steady state by time marching (default) or harmonic balance (periodic: "
                    "faster; flagged frequencies are marched)")
-    b.add_argument("--reflex-input", default="stretch", choices=["stretch", "length"],
-                   help="x in eq. (57): stretch from the reference posture (default) or l/l_norm")
+    b.add_argument("--reflex-reference", "--reflex-input", dest="reflex_input",
+                   default="operating_point",
+                   choices=["operating_point", "reference", "length", "stretch"],
+                   help="x in eq. (57): stretch from the held posture (default), from the "
+                        "reference posture, or the literal l/l_norm ('length'); "
+                        "--reflex-input and 'stretch' (= the default) are the older names")
     b.add_argument("--cache", help="folder whose result store holds optimised activations (default OUT)")
     b.add_argument("--out", default="results", help="output folder (its results.sqlite holds finished units)")
     b.set_defaults(fn=run)

@@ -14,7 +14,7 @@ def run(args):
     from ..jobs.reproduce import run_reproduce
     freqs, out = freqs_of(args), out_folder(args.out)
     path = run_reproduce(out, freqs, load_params(args), lambda s: print(s, file=sys.stderr),
-                         progress)
+                         progress, claims=not args.no_claims)
     print(Path(path).read_text())
     print(f"figures and report in {out}/ (finished units in results.sqlite; a rerun reuses them)")
     return 0
@@ -25,5 +25,7 @@ def register(sub):
     rp = sub.add_parser("reproduce", help="the chapter's figure analogs and a claims report")
     model_opt(rp)
     rp.add_argument("--freqs", default="0.8:8:20")
+    rp.add_argument("--no-claims", action="store_true",
+                    help="skip the claims study (its verdicts then read 'not evaluated')")
     rp.add_argument("--out", default="results/reproduce")
     rp.set_defaults(fn=run)

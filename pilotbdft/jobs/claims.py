@@ -3,8 +3,9 @@
 For each reading (analysis.claims.READINGS, varied one at a time around the default) it
 optimises a0 for the settings (analysis.claims.SETTINGS), linearises at each operating
 point, and runs one nonlinear sweep at the harmonic frequency per setting. Results are
-cached in the output folder (`_cached`: one small function, keyed by a hash of all
-inputs), so a rerun or an interrupted run continues where it stopped. Writes
+committed to the result store (io.store, through `_cached` and
+jobs.activations.cached_activations), so a rerun or an interrupted run continues where
+it stopped. Writes
 `claims.json` (entries: claim, reading, verdict, rule, numbers), `claims.csv` (the same,
 numbers flattened with units in the key names), `claims.md` (table) and
 `claims_numbers.json` (every number per reading and setting).
@@ -12,35 +13,33 @@ numbers flattened with units in the key names), `claims.md` (table) and
 from __future__ import annotations
 
 import csv
-import hashlib
 import json
 from pathlib import Path
 
 import numpy as np
 
 from ..analysis import claims as C
-from ..analysis.optimize import cached_activations
 from ..analysis.sweep import Setting, SweepRunner
+from ..io.store import inputs_hash
+from ._base import model_identity, no_progress, open_store
+from .activations import cached_activations
 
-__all__ = ["run_claims", "claims_numbers", "check_linear_against_sweep", "CHECK_FREQS_HZ"]
+__all__ = ["run_claims", "claims_numbers", "check_linear_against_sweep", "write_claims",
+           "claims_markdown", "CHECK_FREQS_HZ"]
 
 CHECK_FREQS_HZ = (0.8, 2.0, 4.0)   # the default reading's linear-vs-nonlinear check
 CACHE_REVISION = 1
 
 
-def _cached(cache_dir: Path, kind: str, inputs: dict, compute):
-    """JSON result of compute() stored under a hash of `inputs` (and the code version)."""
-    from .. import __version__
-    blob = json.dumps({"kind": kind, "inputs": inputs, "version": __version__,
-                       "revision": CACHE_REVISION}, sort_keys=True, default=_plain)
-    path = Path(cache_dir) / f"{kind}_{hashlib.sha256(blob.encode()).hexdigest()[:16]}.json"
-    if path.exists():
-        return json.loads(path.read_text())
-    value = compute()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(value, default=_plain))
-    tmp.replace(path)
+def _cached(store, kind: str, inputs: dict, compute):
+    """compute()'s JSON-able result, committed to the result store under a hash of
+    `inputs` (the one small function all of this job's caching goes through)."""
+    key = inputs_hash(kind=f"claims-{kind}", revision=CACHE_REVISION, **inputs)
+    hit = store.get(key)
+    if hit is not None:
+        return hit.record
+    value = json.loads(json.dumps(compute(), default=_plain))
+    store.put(key, value, kind=f"claims-{kind}")
     return value
 
 
@@ -52,47 +51,52 @@ def _plain(o):
     return str(o)
 
 
-def _sweep(pm, cache, kp, alpha, a0, freqs, amplitude=1.0):
-    inputs = {"params": pm.params.to_dict(), "options": pm.options, "kp": kp, "alpha": alpha,
-              "a0": list(map(float, a0)), "freqs": list(map(float, freqs)), "amplitude": amplitude}
+def _sweep(pm, store, kp, alpha, a0, freqs, amplitude=1.0):
+    inputs = {"model": model_identity(pm), "kp": kp, "alpha": alpha,
+              "a0": [float(v) for v in a0], "freqs": [float(f) for f in freqs],
+              "amplitude": amplitude}
 
     def compute():
         ds = SweepRunner(pm).run(Setting(kp, 0.0, alpha, amplitude), freqs, a0)
         return C.harmonic_numbers(ds)
-    return _cached(cache, "sweep", inputs, compute)
+    return _cached(store, "sweep", inputs, compute)
 
 
-def claims_numbers(reading, base, bare, cache, log=print, harmonics=True) -> dict:
+def claims_numbers(reading, base, bare, store, log=print, harmonics=True,
+                   progress=no_progress) -> dict:
     """All numbers of one reading: per setting, the bare stick, and the harmonic sweeps."""
-    pm = reading.model(base)
     nums = {"reading": reading.name, "settings": {}, "harmonics": {}, "bare": bare}
+    models = {}
     for kp, alpha in C.SETTINGS:
         key = C.setting_key(kp, alpha)
+        eff = reading.effective(kp, alpha)
+        pm = models.get(eff) or models.setdefault(eff, eff.model(base))
         log(f"[{reading.name}] {key}: activations ...")
-        opt = cached_activations(pm, cache, kp=kp, kv=0.0, alpha=alpha, method="gradient",
-                                 cost_scaling=reading.cost_scaling)
-        nums["settings"][key] = _cached(cache, "setting", {
-            "params": pm.params.to_dict(), "options": pm.options, "a0": opt.a0,
-            "kp": kp, "alpha": alpha, "breakdown": opt.breakdown},
+        scaling = {} if reading.cost_scaling == "si" else {"cost_scaling": reading.cost_scaling}
+        opt = cached_activations(pm, store, progress, kp=kp, kv=0.0, alpha=alpha,
+                                 method="gradient", **scaling)   # shared with other jobs
+        nums["settings"][key] = _cached(store, "setting", {
+            "model": model_identity(pm), "a0": [float(v) for v in opt.a0], "kp": kp,
+            "alpha": alpha, "breakdown": opt.breakdown},
             lambda: C.setting_numbers(pm, opt, kp, alpha))
         if harmonics:
             log(f"[{reading.name}] {key}: nonlinear sweep at {C.HARMONIC_FREQ_HZ:g} Hz ...")
-            nums["harmonics"][key] = _sweep(pm, cache, kp, alpha, opt.a0, [C.HARMONIC_FREQ_HZ])
+            nums["harmonics"][key] = _sweep(pm, store, kp, alpha, opt.a0, [C.HARMONIC_FREQ_HZ])
     return nums
 
 
-def check_linear_against_sweep(reading, base, nums, cache, freqs=CHECK_FREQS_HZ) -> list:
+def check_linear_against_sweep(reading, base, nums, store, freqs=CHECK_FREQS_HZ) -> list:
     """Linearised gain against the nonlinear sweep's fundamental, per setting and
     frequency (the linear frequency response is what the gain/resonance rules use)."""
     from ..analysis.metrics import frequency_response
     from ..analysis.operating import operating_point
-    pm = reading.model(base)
-    eq = pm.equations()
     rows = []
     for kp, alpha in C.SETTINGS:
         key = C.setting_key(kp, alpha)
+        pm = reading.effective(kp, alpha).model(base)
+        eq = pm.equations()
         a0 = nums["settings"][key]["a0"]
-        swept = _sweep(pm, cache, kp, alpha, a0, list(freqs))
+        swept = _sweep(pm, store, kp, alpha, a0, list(freqs))
         op = operating_point(pm, eq.param_vector({"a0": a0, "kp": kp, "alpha": alpha}))
         g_lin, _ = frequency_response(pm, op.x, op.p, freqs)
         for f, gl in zip(freqs, g_lin):
@@ -109,27 +113,37 @@ def _flat(entry) -> dict:
 
 
 def run_claims(out, params=None, readings=None, log=print, harmonics=True,
-               check_linear=True) -> list:
+               check_linear=True, store=None, progress=no_progress) -> list:
     """Run the claims study into folder `out`; returns the list of verdict entries.
-    `readings` defaults to analysis.claims.READINGS (one-at-a-time around the default)."""
+    `readings` defaults to analysis.claims.READINGS (one-at-a-time around the default);
+    finished units go to `store` (default: the result store in `out`)."""
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cache = out / "cache"
+    store = open_store(out) if store is None else store
     base = params if params is not None else load_pilot()
     readings = C.READINGS if readings is None else readings
-    bare = _cached(cache, "bare", {"params": base.to_dict()},
-                   lambda: C.bare_numbers(build_pilot_model(base, with_pilot=False)))
+    bare_pm = build_pilot_model(base, with_pilot=False)
+    bare = _cached(store, "bare", {"model": model_identity(bare_pm)},
+                   lambda: C.bare_numbers(bare_pm))
     entries, all_nums = [], {}
     for r in readings:
-        nums = claims_numbers(r, base, bare, cache, log, harmonics)
+        nums = claims_numbers(r, base, bare, store, log, harmonics, progress)
         all_nums[r.name] = nums
         entries += C.verdicts(r.name, nums)
     check = []
     if check_linear and any(r == C.DEFAULT for r in readings):
         log("[default] linearised BDFT against nonlinear sweeps ...")
-        check = check_linear_against_sweep(C.DEFAULT, base, all_nums["default"], cache)
+        check = check_linear_against_sweep(C.DEFAULT, base, all_nums["default"], store)
+    write_claims(out, entries, all_nums, check)
+    return entries
+
+
+def write_claims(out, entries, all_nums, check=()) -> None:
+    """Write claims.json, claims_numbers.json, claims.csv and claims.md into `out`."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
     (out / "claims.json").write_text(json.dumps(entries, indent=2, default=_plain))
     (out / "claims_numbers.json").write_text(json.dumps(
         {"readings": all_nums, "linear_check": check,
@@ -141,7 +155,6 @@ def run_claims(out, params=None, readings=None, log=print, harmonics=True,
         w.writeheader()
         w.writerows(_flat(e) for e in entries)
     (out / "claims.md").write_text(claims_markdown(entries, all_nums, check))
-    return entries
 
 
 def claims_markdown(entries, all_nums, check) -> str:
