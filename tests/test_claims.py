@@ -91,3 +91,11 @@ def test_default_reading_end_to_end(tmp_path):
     check = json.loads((tmp_path / "claims_numbers.json").read_text())["linear_check"]
     assert len(check) == 3 * 3
     assert max(abs(r["relative_difference"]) for r in check) < 0.05
+
+
+def test_cli_rejects_an_unknown_reading(capsys):
+    """One clear line and exit code 2, before any computation."""
+    from pilotbdft.cli import main
+    assert main(["claims", "--readings", "default;no such reading", "--out", "unused"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("pilotbdft: error: --readings: unknown reading")

@@ -19,7 +19,38 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from .bdft import equilibrium
+from .compiled import free_integrator
+
+_TOOLS = {}   # id(eq) -> (eq, compiled functions): built once per model, not per call
+
+
+def _tools(eq, t_settle):
+    """Settling integrator, rate and Jacobian functions of eq (cached)."""
+    key = (id(eq), float(t_settle))
+    hit = _TOOLS.get(key)
+    if hit is None or hit[0] is not eq:
+        u = ca.SX.zeros(eq.u.numel())
+        xdot = ca.substitute(eq.xdot, eq.u, u)
+        hit = (eq, {"settle": free_integrator(eq, np.array([0.0, t_settle])),
+                    "rate": ca.Function("rate", [eq.x, eq.p], [xdot]),
+                    "jac": ca.Function("dfdx", [eq.x, eq.p], [ca.jacobian(xdot, eq.x),
+                                                             ca.jacobian(xdot, eq.p)])})
+        _TOOLS[key] = hit
+    return hit[1]
+
+
+def equilibrium(eq, p, x0, t_settle=8.0, tol=1e-6, max_rounds=4):
+    """Static equilibrium by a free response in rounds of t_settle seconds until the
+    largest state rate is below tol (as analysis.bdft.equilibrium, with the integrator
+    compiled once per model); returns (x, max rate)."""
+    tools = _tools(eq, t_settle)
+    x = np.asarray(x0, float)
+    for _ in range(max_rounds):
+        x = np.array(tools["settle"](x0=x, p=p)["xf"]).ravel()
+        rate = float(np.max(np.abs(np.array(tools["rate"](x, p)))))
+        if rate < tol:
+            break
+    return x, rate
 
 __all__ = ["OperatingPoint", "operating_point", "equilibrium_sensitivity", "activations_at",
            "reflex_params", "complete_params"]
@@ -56,9 +87,12 @@ def activations_at(pm, x, p) -> np.ndarray:
     if not pm.muscles:
         return np.zeros(0)
     eq = pm.equations()
-    expr = ca.vertcat(*[eq.outputs[f"{mu['name']}.a"] for mu in pm.muscles])
-    fn = ca.Function("a", [eq.t, eq.x, eq.u, eq.p], [expr])
-    return np.array(fn(0.0, x, np.zeros(eq.u.numel()), p)).ravel()
+    key = (id(eq), "activations")
+    hit = _TOOLS.get(key)
+    if hit is None or hit[0] is not eq:
+        expr = ca.vertcat(*[eq.outputs[f"{mu['name']}.a"] for mu in pm.muscles])
+        hit = _TOOLS[key] = (eq, ca.Function("a", [eq.t, eq.x, eq.u, eq.p], [expr]))
+    return np.array(hit[1](0.0, x, np.zeros(eq.u.numel()), p)).ravel()
 
 
 def operating_point(pm, p, x_start=None, t_settle=8.0, tol=1e-6) -> OperatingPoint:
@@ -74,7 +108,7 @@ def operating_point(pm, p, x_start=None, t_settle=8.0, tol=1e-6) -> OperatingPoi
     else:
         x, _ = equilibrium(eq, p, x0, t_settle, tol)
         p = np.array(p, float)
-    rate = float(np.max(np.abs(np.array(eq.function()(0.0, x, np.zeros(eq.u.numel()), p)))))
+    rate = float(np.max(np.abs(np.array(_tools(eq, t_settle)["rate"](x, p)))))
     lengths = pm.muscle_lengths(x) if pm.muscles else np.zeros(0)
     return OperatingPoint(x, p, lengths, activations_at(pm, x, p), rate, reading)
 
@@ -104,12 +138,9 @@ def equilibrium_sensitivity(eq, x, p, param: str, rcond=1e-9) -> np.ndarray:
     conserved quantity changes: [A; N^T] dx = [-df/dp; 0], solved in least squares (the
     remaining freedom, e.g. the work integrals, which nothing depends on, gets the
     minimum-norm value)."""
-    u = np.zeros(eq.u.numel())
     sl = eq.param_slices[param]
-    J = ca.Function("ift", [eq.t, eq.x, eq.u, eq.p],
-                    [ca.jacobian(eq.xdot, eq.x), ca.jacobian(eq.xdot, eq.p)])
-    A, Bp = (np.array(M) for M in J(0.0, x, u, p))
+    A, Bp = (np.array(M) for M in _tools(eq, 8.0)["jac"](x, p))
     N = scipy.linalg.null_space(A.T, rcond=rcond)
     M = np.vstack([A, N.T])
     rhs = np.vstack([-Bp[:, sl], np.zeros((N.shape[1], sl.stop - sl.start))])
-    return np.linalg.lstsq(M, rhs, rcond=None)[0]
+    return scipy.linalg.lstsq(M, rhs, lapack_driver="gelsy")[0]

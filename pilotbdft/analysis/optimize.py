@@ -148,6 +148,8 @@ class CostFunction:
                                                                  ca.jacobian(J_fwd, l_op).T])
         self.final = ca.Function("xT", [a0, l_op], [sol["xf"]])
         self.l_default = eq.p_default[sl].copy()
+        # with kp = kv = 0 the reflex is off and l_op has no effect: no solve needed
+        self._reflex_about_op = pm.reflex_reference == "operating_point" and (kp != 0 or kv != 0)
         self._x_eq = None
         self.evaluations = 0
         self.adjoint_failures = 0
@@ -164,7 +166,7 @@ class CostFunction:
 
     def reflex_lengths(self, a0):
         """l_op for a0: the equilibrium lengths (operating-point reading) or the fixed ones."""
-        if self.pm.reflex_reference != "operating_point":
+        if not self._reflex_about_op:
             return self.l_default
         return self.operating_point(a0).l_op
 
@@ -186,7 +188,7 @@ class CostFunction:
         kink of the activation clip), forward sensitivities of the same J."""
         self.evaluations += 1
         a0 = np.asarray(a0, float)
-        op = self.operating_point(a0) if self.pm.reflex_reference == "operating_point" else None
+        op = self.operating_point(a0) if self._reflex_about_op else None
         l_op = self.l_default if op is None else op.l_op
         try:
             with _quiet_stderr():  # SUNDIALS/CasADi print the failed call's inputs
