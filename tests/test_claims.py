@@ -99,3 +99,21 @@ def test_cli_rejects_an_unknown_reading(capsys):
     assert main(["claims", "--readings", "default;no such reading", "--out", "unused"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("pilotbdft: error: --readings: unknown reading")
+
+
+def test_report_states_missing_numbers_as_not_evaluated():
+    """The reproduce report: NaN metrics and a missing claims study read "not evaluated";
+    the J breakdown and the clipped share are reported per setting."""
+    import math
+    from types import SimpleNamespace
+    from pilotbdft.analysis.report import report_text
+    opt = SimpleNamespace(a0=[0.0, 0.2, 0.1], breakdown={"J": 2.0, "J_posture": 1.5, "J_work": 0.5,
+                                                        "posture_share": 0.75},
+                          operating={"share_active": 2 / 3})
+    row = {k: math.nan for k in ("peak_hz", "peak_gain", "phase90_hz", "peak_to_plateau",
+                                 "low_freq_gain", "lin_mode_hz", "lin_mode_damping",
+                                 "lin_low_freq_gain")}
+    text = report_text({(0.0, 1.0): opt}, {(0.0, 1.0): row}, ["A", "B", "C"], None)
+    assert "| kp=0, alpha=1 | not evaluated |" in text
+    assert "| kp=0, alpha=1 | 2 | 1.5 | 0.5 | 75.00 % | 33 % | 2 B 0.200" in text
+    assert "every finding is not evaluated" in text
