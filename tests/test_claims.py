@@ -81,16 +81,20 @@ def test_written_csv_rederives_two_verdicts(tmp_path):
 
 @pytest.mark.slow
 def test_default_reading_end_to_end(tmp_path):
-    """The default reading run for real: the written verdicts re-derived from claims.csv,
-    and the linearised gains (used by the gain rules) within 5 % of the nonlinear sweeps'
-    fundamentals at 1 m/s^2 (small amplitude: 1 deg of stick)."""
+    """The default reading run for real: the written verdicts re-derived from claims.csv;
+    without the reflex (kp = 0, no muscle on a clip kink) the linearised gain is the
+    nonlinear sweep's fundamental at 1 m/s^2 to 1 %; with it, muscles at a0 = 0 are
+    activated on lengthening only (a rectifier: its mean shifts the posture), so the two
+    differ, but the kp verdict must be the same from either."""
     run_claims(tmp_path, readings=[C.DEFAULT], log=lambda s: None)
     rows = list(csv.DictReader((tmp_path / "claims.csv").open()))
     mine = _rederive(rows)
     assert mine == {r["key"]: r["verdict"] for r in rows if r["key"] in mine}
     check = json.loads((tmp_path / "claims_numbers.json").read_text())["linear_check"]
     assert len(check) == 3 * 3
-    assert max(abs(r["relative_difference"]) for r in check) < 0.05
+    assert max(abs(r["relative_difference"]) for r in check if r["setting"].startswith("kp=0,")) < 0.01
+    n = json.loads(next(r for r in rows if r["key"] == "kp_low_gain")["numbers"])
+    assert (n["ratio"] > 1.05) == (n["sweep_ratio"] > 1.05)
 
 
 def test_cli_rejects_an_unknown_reading(capsys):

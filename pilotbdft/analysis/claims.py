@@ -181,6 +181,11 @@ def _alpha(nums):
 def _kp_low(nums):
     g0, g1 = _get(nums, (0, 1), "lin_low_freq_gain"), _get(nums, (1.25, 1), "lin_low_freq_gain")
     ev = {"gain_0.8hz_kp0": g0, "gain_0.8hz_kp1.25": g1, "ratio": _ratio(g1, g0)}
+    h = nums.get("harmonics", {})   # the nonlinear sweep's fundamental, for comparison
+    s0, s1 = (float(h.get(setting_key(*s), {}).get(f"{HARMONIC_FREQ_HZ:g}", {}).get("gain", np.nan))
+              for s in ((0, 1), (1.25, 1)))
+    ev.update({"sweep_gain_0.8hz_kp0": s0, "sweep_gain_0.8hz_kp1.25": s1,
+               "sweep_ratio": _ratio(s1, s0)})
     return (None if not np.isfinite(ev["ratio"]) else bool(ev["ratio"] > 1.05)), ev
 
 
