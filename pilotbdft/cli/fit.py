@@ -41,7 +41,9 @@ def run(args):
 
 def register(sub):
     """Add this command's parser."""
-    ft = sub.add_parser("fit", help="identify kp, alpha from a measured BDFT (with intervals)")
+    ft = sub.add_parser("fit", help="identify kp, alpha from a measured BDFT (with intervals)",
+                        description="Identify (kp, alpha) per task with 95 %% intervals; exit "
+                        "code 1 when a fit carries warnings (bound, cap, misfit).")
     model_opt(ft)
     ft.add_argument("--measured", required=True,
                     help="CSV: frequency_hz, gain_rad_per_mps2, phase_deg[, task]")

@@ -61,9 +61,10 @@ def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0
                        linear=lin, **options)
         a0_used, note = a0v, f"fixed {np.unique(a0v).round(4).tolist()}"
         if isinstance(a0, str) and a0 == "optimised":
-            from ..analysis.optimize import cached_activations
-            a0_used = np.asarray(cached_activations(pm, out / "cache", kp=est.kp, kv=0.0,
-                                                    alpha=est.alpha).a0, float)
+            from ._base import open_store
+            from .activations import cached_activations
+            a0_used = np.asarray(cached_activations(pm, open_store(out), kp=est.kp, kv=0.0,
+                                                    alpha=est.alpha, method="gradient").a0, float)
             lin = LinearBDFT(pm, a0_used)
             est = identify(pm, m, a0_used, forward=forward, amplitude=amplitude, runner=runner,
                            linear=lin, **options)

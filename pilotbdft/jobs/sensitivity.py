@@ -29,9 +29,10 @@ DEFAULT_A0 = 0.05   # fixed activation of every muscle unless given or optimised
 
 
 def _activations(params, a0, kp, kv, alpha, out):
-    if isinstance(a0, str) and a0 == "optimised":
-        from ..analysis.optimize import cached_activations
-        res = cached_activations(build_pilot_model(params), Path(out) / "cache",
+    if isinstance(a0, str) and a0 == "optimised":   # through the result store, as bdft
+        from ._base import open_store
+        from .activations import cached_activations
+        res = cached_activations(build_pilot_model(params), open_store(out),
                                  kp=kp, kv=kv, alpha=alpha, method="gradient")
         return np.asarray(res.a0, float), "optimised (nominal pilot)"
     n = len(params.enabled_muscles)
