@@ -1,5 +1,9 @@
-"""Hill-type muscles, the reflex (CNS) law and muscle work, built from bond-graph parts."""
-from .hill import VMAX, clip, f1, f2, f3, hill_force, reflex_activation
+"""Hill-type muscles, their force laws (a registry, `laws`), the reflex (CNS) law and
+muscle work, built from bond-graph parts."""
+from .hill import VMAX, clip, reflex_activation
+from .laws import MuscleLaw, get_law, law_names, register_law
+from .laws.chapter import f1, f2, f3
 from .muscle import hill_muscle
 
-__all__ = ["VMAX", "clip", "f1", "f2", "f3", "hill_force", "reflex_activation", "hill_muscle"]
+__all__ = ["VMAX", "clip", "f1", "f2", "f3", "reflex_activation", "hill_muscle", "MuscleLaw",
+           "get_law", "law_names", "register_law"]

@@ -26,7 +26,8 @@ import casadi as ca
 import numpy as np
 
 from ..bondgraph import C, Function, Integrator, Model, MSe, One, Zero
-from .hill import VMAX, f1, f2, f3, reflex_activation
+from .hill import VMAX, reflex_activation
+from .laws import get_law
 
 
 TAU_ACT, TAU_DEACT = 0.010, 0.040   # s, activation / deactivation (Arm26, MyoArm)
@@ -40,12 +41,14 @@ def _activation_rate(a, s, tau_act=TAU_ACT, tau_deact=TAU_DEACT):
 
 def hill_muscle(model: Model, name, body_a, r_a, body_b, r_b, f0, l_norm, ab0,
                 a0, kp=0.0, kv=0.0, vmax=VMAX, smooth_clip=None, with_work=True,
-                activation_dynamics=False, a_init=None, l_op=None, reflex_input=None):
+                activation_dynamics=False, a_init=None, l_op=None, reflex_input=None, law="chapter"):
     """Add one muscle; returns a dict of its elements. `ab0` is the vector AB (reference
     frame) at t = 0; `l_norm` the normalising length; a0, kp, kv, l_op numbers or
     parameters; `l_op` (m) is the length the reflex stretch is measured from (default:
     |ab0|, the reference posture). `reflex_input="length"` (kept for older callers) is
-    l_op = 0. Bodies provide `point(name, r)` (a 1-junction of the point's velocity)."""
+    l_op = 0. Bodies provide `point(name, r)` (a 1-junction of the point's velocity).
+    `law`: a registered muscle law (see `laws`) or a MuscleLaw."""
+    law = get_law(law)
     if reflex_input not in (None, "stretch", "length"):
         raise ValueError(f"reflex_input must be 'stretch' or 'length', got {reflex_input!r}")
     if isinstance(ab0, (ca.SX, ca.MX)):  # data-file numbers as parameters: l_ref follows them
@@ -66,7 +69,7 @@ def hill_muscle(model: Model, name, body_a, r_a, body_b, r_b, f0, l_norm, ab0,
         return q / ca.norm_2(q)
 
     pe = model.add(C(f"{name}.PE", size=3, init=ab0,
-                     effort=lambda q, s: f0 * f3(ca.norm_2(q) / l_norm) * tension_dir(q)))
+                     effort=lambda q, s: f0 * law.f3(ca.norm_2(q) / l_norm) * tension_dir(q)))
     model.bond(jm, pe)
 
     def kinematics(s):
@@ -80,8 +83,8 @@ def hill_muscle(model: Model, name, body_a, r_a, body_b, r_b, f0, l_norm, ab0,
                                     kinematics(s)[1] / vmax, kp, kv, smooth_clip),
         signal_inputs=("q", "v_rel")))
     ce = model.add(MSe(f"{name}.CE",
-                       lambda s: -f0 * f1(ca.norm_2(s["q"]) / l_norm)
-                       * f2(ca.dot(s["q"], s["v_rel"]) / ca.norm_2(s["q"]) / vmax)
+                       lambda s: -f0 * law.f1(ca.norm_2(s["q"]) / l_norm)
+                       * law.f2(ca.dot(s["q"], s["v_rel"]) / ca.norm_2(s["q"]) / vmax)
                        * s["a"] * tension_dir(s["q"]),
                        size=3, signal_inputs=("q", "v_rel", "a")))
     for block in (cns, ce):
