@@ -48,13 +48,11 @@ def spurious_modes(pm, pvec=None, x=None, threshold_hz=None):
     """Modes the singular perturbation adds: those of the soft-pivot model above the highest
     mode of the exact-constraint model (the same arm and stick with the loop closed by a
     multiplier). Returns (frequencies Hz, damping ratios) of the soft model's extra modes."""
-    from ..pilot.assembly import build_pilot_model
     eq = pm.equations()
     pvec = eq.param_vector(None) if pvec is None else pvec
     x = eq.state_vector(pm.initial_state(0.0)) if x is None else x
     f_soft, z_soft = modes(linearize(eq, x, pvec)[0])
-    exact = build_pilot_model(pm.params, with_pilot=pm.with_pilot, soft_pivot=False,
-                              muscles=bool(pm.muscles), **{k: pm.options[k] for k in ("gravity", "normalisation", "reflex_input")})
+    exact = pm.rebuild(soft_pivot=False)
     eqe = exact.equations()
     pe = eqe.param_vector({k: pvec[eq.param_slices[k]] for k in eqe.param_names})
     f_exact, _ = modes(linearize(eqe, eqe.state_vector(exact.initial_state(0.0)), pe)[0])

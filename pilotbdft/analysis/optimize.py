@@ -233,11 +233,8 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     pm_given = pm
-    if method == "gradient" and smooth_clip and pm.options.get("smooth_clip") is None:
-        from ..pilot.assembly import build_pilot_model
-        pm = build_pilot_model(pm.params, smooth_clip=smooth_clip, **{
-            k: v for k, v in pm.options.items()
-            if k in ("gravity", "normalisation", "activation_dynamics", "reflex_reference")})
+    if method == "gradient" and smooth_clip and pm.options.smooth_clip is None:
+        pm = pm.rebuild(smooth_clip=smooth_clip)
     cost = CostFunction(pm, kp, kv, alpha, theta0, T, criterion=criterion,
                         cost_scaling=cost_scaling)
     tic = time.perf_counter()

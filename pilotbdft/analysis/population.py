@@ -139,7 +139,7 @@ def _sweep(params, task: PilotTask) -> dict:
     a0 = np.asarray(a0, float)
     runner = shared_runner(task.base, task.threads) if task.shared_model else None
     values = model_quantities(params)
-    if runner is not None and set(values) == set(runner.pm.options["symbolic"]):
+    if runner is not None and set(values) == set(runner.pm.symbolic_paths):
         ds = runner.run(setting, list(task.freqs), a0, param_values=values,
                         initial_state=pm.initial_state(0.0))
     else:  # per-pilot model (or a pilot whose quantities differ from the shared model's)

@@ -55,7 +55,7 @@ def run(args):
         print(f"{spec.number:>2} {spec.label:<11} {spec.origin_body + '-' + spec.insertion_body:<19} "
               f"{spec.f0:>7.1f} {spec.l0:>7.4f} {mu['l_ref']:>9.4f} {mu['l_norm']:>7.4f} "
               f"{passive:>11.3f}  {arms}")
-    print(f"{len(pm.muscles)} muscles; normalising length: {pm.options['normalisation']} "
+    print(f"{len(pm.muscles)} muscles; normalising length: {pm.options.normalisation} "
           "(x = l / l_norm = 1 at the reference posture)")
     return 0
 

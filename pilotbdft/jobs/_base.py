@@ -3,6 +3,7 @@ model's identity for unit keys, the memory budget, and a no-op progress bar."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import re
 import tempfile
@@ -97,7 +98,7 @@ def model_identity(pm) -> str:
     values = {k: v for k, v in params.to_dict().items() if k not in ("path",)}
     path = getattr(params, "path", None)
     digest = file_digest(path) if path and Path(path).is_file() else None
-    return inputs_hash(file=digest, values=values, options=pm.options,
+    return inputs_hash(file=digest, values=values, options=dataclasses.asdict(pm.options),
                        pilot=bool(getattr(pm, "with_pilot", True)),
                        soft_pivot=bool(getattr(pm, "soft_pivot", True)))
 

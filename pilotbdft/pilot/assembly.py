@@ -23,7 +23,8 @@ reflex reading (`REFLEX_REFERENCES`):
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import dataclasses
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -66,7 +67,7 @@ class PilotModel:
     with_pilot: bool
     soft_pivot: bool
     pivot_C: object = None
-    options: dict = field(default_factory=dict)
+    options: "ModelOptions" = None
     quantities: object = None   # pilot.symbolic.Quantities: the numbers (or symbols) used
     _eq: object = None
 
@@ -85,7 +86,17 @@ class PilotModel:
 
     @property
     def reflex_reference(self) -> str:
-        return self.options.get("reflex_reference", "reference")
+        """The reading of the reflex stretch this model was built with."""
+        return self.options.reflex_reference
+
+    @property
+    def symbolic_paths(self) -> list:
+        """The data-file quantities that are parameters of the equations."""
+        return list(self.quantities.symbolic) if self.quantities is not None else []
+
+    def rebuild(self, **changes) -> "PilotModel":
+        """The same pilot built with some options changed (see ModelOptions)."""
+        return build_pilot_model(self.params, self.options, **changes)
 
     def muscle_lengths(self, x) -> np.ndarray:
         """Each muscle's origin-insertion length (m) in the state vector x."""
@@ -99,22 +110,64 @@ class PilotModel:
         return consistent_pose(self, float(stick_angle))
 
 
-def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, soft_pivot=True,
-                      gravity=True, muscles=True, normalisation="reference",
-                      smooth_clip=None, with_work=True, activation_dynamics=False,
-                      reflex_reference="operating_point", reflex_input=None,
-                      symbolic=None) -> PilotModel:
+@dataclass(frozen=True)
+class ModelOptions:
+    """How the arm + stick is built: the modelling choices, not the data.
+
+    `with_pilot` (False: the bare stick), `soft_pivot` (the chapter's stiff C + R at the
+    stick pivot; False: exact multiplier), `gravity`, `muscles` (False: the passive arm),
+    `normalisation` of muscle length (NORMALISATIONS), `smooth_clip` (softplus width of
+    the activation clip, None: the chapter's hard clip), `with_work` (muscle-work
+    integrators of eq. 55), `activation_dynamics` (10/40 ms), `reflex_reference` (the
+    reading of eq. 57, REFLEX_REFERENCES), `muscle_law` (a registered law,
+    `physiology.laws`), `symbolic` (data-file quantities as parameters, see
+    `pilot.symbolic`)."""
+    with_pilot: bool = True
+    soft_pivot: bool = True
+    gravity: bool = True
+    muscles: bool = True
+    normalisation: str = "reference"
+    smooth_clip: float | None = None
+    with_work: bool = True
+    activation_dynamics: bool = False
+    reflex_reference: str = "operating_point"
+    muscle_law: str = "chapter"
+    symbolic: object = None
+
+    def checked(self) -> "ModelOptions":
+        """The options, validated (ValueError naming the bad one)."""
+        from ..physiology import get_law
+        if self.normalisation not in NORMALISATIONS:
+            raise ValueError(f"normalisation must be one of {NORMALISATIONS}, got {self.normalisation!r}")
+        if self.reflex_reference not in REFLEX_REFERENCES:
+            raise ValueError(f"reflex_reference must be one of {REFLEX_REFERENCES}, "
+                             f"got {self.reflex_reference!r}")
+        get_law(self.muscle_law)
+        return self
+
+
+def build_pilot_model(params: PilotParams | None = None, options: ModelOptions | None = None,
+                      **changes) -> PilotModel:
     """Build the bond graph of the arm + stick (or the bare stick with `with_pilot=False`).
 
-    `reflex_reference` is the reading of the reflex stretch (see the module docstring);
-    `reflex_input` is its older alias.
+    `options` (ModelOptions, default ModelOptions()) with keyword `changes` on top, e.g.
+    `build_pilot_model(p, muscles=False)`; `reflex_input` is the older name of
+    `reflex_reference` ("stretch" keeps it, "length" is the literal reading).
     `symbolic`: None, "all" or a list of quantity paths (or prefixes such as "joints") that
     become CasADi parameters of the equations, named by their path, nominal values as
     defaults (see `pilot.symbolic`); `eq.param_slices[path]` locates each."""
     p = params if params is not None else load_pilot()
-    reflex_reference = _reflex_reference(reflex_reference, reflex_input)
-    if normalisation not in NORMALISATIONS:
-        raise ValueError(f"normalisation must be one of {NORMALISATIONS}, got {normalisation!r}")
+    options = options or ModelOptions()
+    if "reflex_input" in changes:
+        changes["reflex_reference"] = _reflex_reference(changes.get("reflex_reference", options.reflex_reference),
+                                                        changes.pop("reflex_input"))
+    try:
+        options = dataclasses.replace(options, **changes).checked()
+    except TypeError as exc:  # an unknown option name
+        raise ValueError(f"unknown model option: {exc}") from None
+    o = options
+    with_pilot, soft_pivot, gravity = o.with_pilot, o.soft_pivot, o.gravity
+    symbolic = o.symbolic
     m = Model("pilot" if with_pilot else "bare_stick")
     q = Quantities(m, p, symbolic if with_pilot else None)
     g = q("gravity", np.asarray(p.gravity, float)) if gravity else None
@@ -160,16 +213,12 @@ def build_pilot_model(params: PilotParams | None = None, *, with_pilot=True, sof
             springs[jname] = rotational_spring(m, jname, par, chi,
                                                scale * q(f"{key}.stiffness", ca.DM(j.stiffness)),
                                                scale * q(f"{key}.damping", ca.DM(j.damping)))
-        if muscles:
-            muscle_list = _add_muscles(m, p, bodies, normalisation, smooth_clip, with_work,
-                                       activation_dynamics, reflex_reference, q)
+        if o.muscles:
+            muscle_list = _add_muscles(m, p, bodies, o, q)
         for jname, spring in springs.items():  # small-angle joint rotation vector, rad
             m.add_output(f"{jname}.rotation", lambda ev, c=spring: 2 * ev.x(c)[1:4])
     return PilotModel(p, m, bodies, springs, muscle_list, with_pilot, soft_pivot, pivot_C,
-                      dict(gravity=gravity, normalisation=normalisation, smooth_clip=smooth_clip,
-                           activation_dynamics=activation_dynamics,
-                           reflex_reference=reflex_reference, reflex_input=reflex_reference,
-                           **({"symbolic": list(q.symbolic)} if q.symbolic else {})), q)
+                      options, q)
 
 
 def _add_grip_force(m, stick, grip):
@@ -187,8 +236,7 @@ def _bare_lever(st):
     return com, np.asarray(st.lever_inertia, float)
 
 
-def _add_muscles(m, p, bodies, normalisation, smooth_clip, with_work, activation_dynamics,
-                 reflex_reference, q):
+def _add_muscles(m, p, bodies, o: ModelOptions, q):
     enabled = p.enabled_muscles
     a0 = m.param("a0", np.zeros(len(enabled)), "-", "initial activation per muscle")
     kp = m.param("kp", 0.0, "-", "reflex gain on stretch")
@@ -202,22 +250,23 @@ def _add_muscles(m, p, bodies, normalisation, smooth_clip, with_work, activation
     # default l_op: the reference lengths (0 for the literal reading); the operating-point
     # reading overwrites them with the equilibrium lengths (analysis.operating)
     l_ref = [np.linalg.norm(np.asarray(m.nominal(ab), float)) for _, _, ab in lines]
-    l_default = np.zeros(len(enabled)) if reflex_reference == "length" else np.array(l_ref)
+    l_default = np.zeros(len(enabled)) if o.reflex_reference == "length" else np.array(l_ref)
     l_op = m.param("l_op", l_default, "m", f"muscle length the reflex stretch is measured "
-                   f"from ({reflex_reference} reading)")
+                   f"from ({o.reflex_reference} reading)")
     out = []
     for i, mu in enumerate(enabled):
         A, B = bodies[mu.origin_body], bodies[mu.insertion_body]
         r_a, r_b, ab0 = lines[i]
         key = f"muscles.{mu.label}"
-        if normalisation == "reference":
+        if o.normalisation == "reference":
             l_norm = ca.norm_2(ab0) if isinstance(ab0, ca.SX) else float(np.linalg.norm(ab0))
         else:
             l_norm = q(f"{key}.l0", mu.l0) + q(f"{key}.tendon_slack", mu.tendon_slack)
         name = f"m{mu.number:02d}_{mu.label}"
         parts = hill_muscle(m, name, A, r_a, B, r_b, q(f"{key}.f0", mu.f0), l_norm, ab0,
-                            a0[i], kp, kv, smooth_clip=smooth_clip, with_work=with_work,
-                            activation_dynamics=activation_dynamics, l_op=l_op[i])
+                            a0[i], kp, kv, smooth_clip=o.smooth_clip, with_work=o.with_work,
+                            activation_dynamics=o.activation_dynamics, l_op=l_op[i],
+                            law=o.muscle_law)
         parts.update(label=mu.label, number=mu.number, name=name, l_norm=float(m.nominal(l_norm)),
                      muscle=mu)
         out.append(parts)

@@ -67,7 +67,7 @@ def _rest(pm, frame):
 def state_map(pm) -> ca.Function:
     """x(z, p): the state at rest at configuration z (see module doc), p the model's
     parameter vector. Only the pilot model without activation dynamics."""
-    if not pm.with_pilot or not pm.soft_pivot or pm.options.get("activation_dynamics"):
+    if not pm.with_pilot or not pm.soft_pivot or pm.options.activation_dynamics:
         raise ValueError("state_map needs the pilot model with the soft pivot and no "
                          "activation dynamics")
     eq = pm.equations()
