@@ -265,3 +265,21 @@ def test_default_solver_follows_the_accuracy_goal(pilot):
         ok &= bool(np.all(np.abs(hb["phase"].values - ref["phase"].values) <= 0.01))
     default = inspect.signature(SweepRunner).parameters["solver"].default
     assert default == ("periodic" if ok else "marching")
+
+
+def test_cli_bdft_linear_preview(tmp_path, pilot):
+    """`bdft --linear` writes the linearised BDFT of the setting; its numbers are those of
+    linear_bdft at the sweep's equilibrium (same routine, default tolerance)."""
+    import csv
+    import subprocess
+    import sys
+    r = subprocess.run([sys.executable, "-m", "pilotbdft", "bdft", "--linear", "--a0", "0.05",
+                        "--kp", "0.5", "--alpha", "1", "--no-bare", "--freqs", "1,3",
+                        "--out", str(tmp_path)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    rows = list(csv.DictReader((tmp_path / "linear_bdft.csv").open()))
+    assert [row["setting"] for row in rows] == ["kp=0.5, alpha=1"] * 2
+    x_eq, _ = equilibrium(pilot.eq, pilot.pv, pilot.eq.state_vector(pilot.pm.initial_state(0.0)))
+    gain, phase = linear_bdft(pilot.eq, x_eq, pilot.pv, [1.0, 3.0])
+    assert np.allclose([float(row["gain_rad_per_mps2"]) for row in rows], gain, rtol=1e-7)
+    assert np.allclose([float(row["phase_deg"]) for row in rows], phase, atol=1e-5)

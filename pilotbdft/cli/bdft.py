@@ -19,6 +19,8 @@ def run(args):
     settings = DEFAULT_SETTINGS if args.kp is None and args.alpha is None else [
         (k, a) for k in checked_list(args.kp or "0.5", "kp") for a in checked_list(args.alpha or "1", "alpha")]
     out, tol, cycles = out_folder(args.out), checked(args.tol, "tol"), checked(args.max_cycles, "max_cycles")
+    if args.linear:
+        return _linear(args, out, freqs, settings, kv)
     ds = run_bdft(out, freqs, settings, kv, amp, args.a0, load_params(args), args.reflex_input, tol,
                   args.method, not args.no_bare, args.cache and out_folder(args.cache, "--cache"),
                   str(args.model or "default"), cycles, progress, muscles=muscles_of(args),
@@ -37,6 +39,20 @@ def run(args):
     return 0
 
 
+def _linear(args, out, freqs, settings, kv):
+    """`pilotbdft bdft --linear`: the linearised BDFT preview of the same settings."""
+    from ..jobs.linear_bdft import run_linear_bdft
+    ds = run_linear_bdft(out, freqs, settings, kv, args.a0, load_params(args), args.reflex_input,
+                         args.method, not args.no_bare, args.cache and out_folder(args.cache, "--cache"),
+                         muscles_of(args), progress)
+    for s in ds["setting"].values:
+        g = ds["gain"].sel(setting=s).values
+        i = int(np.argmax(g))
+        print(f"  {s:<22} (linear) resonance {ds['frequency'].values[i]:.2f} Hz, peak gain {g[i]:.4f} rad/(m/s^2)")
+    print(f"Linear BDFT of {ds.sizes['setting']} setting(s) x {ds.sizes['frequency']} frequencies in {out}/linear_bdft.csv")
+    return 0
+
+
 def register(sub):
     """Add this command's parser."""
     b = sub.add_parser("bdft", help="lateral BDFT of the pilot (main job)")
@@ -52,6 +68,9 @@ def register(sub):
     b.add_argument("--tol", default="1e-3", help="steady-state tolerance (relative)")
     b.add_argument("--max-cycles", default="400", help="cycles per frequency before giving up on a steady state")
     b.add_argument("--no-bare", action="store_true", help="skip the bare-stick sweep")
+    b.add_argument("--linear", action="store_true",
+                   help="preview: the linearised BDFT at the equilibrium (milliseconds per setting "
+                   "once a0 is known), written to OUT/linear_bdft.csv; no sweep")
     b.add_argument("--solver", default="marching", choices=["marching", "periodic"],
                    help="steady state by time marching (default) or harmonic balance (periodic: "
                    "faster; flagged frequencies are marched)")

@@ -10,6 +10,7 @@ import importlib
 
 _EXPORTS = {
     "run_bdft": "bdft", "sweep_setting": "bdft", "DEFAULT_SETTINGS": "bdft",
+    "run_linear_bdft": "linear_bdft",
     "run_study": "study", "run_reproduce": "reproduce", "run_claims": "claims",
     "activations": "activations", "cached_activations": "activations", "parse_a0": "activations",
     "JobError": "_base", "open_store": "_base", "output_dir": "_base", "atomic_path": "_base",
