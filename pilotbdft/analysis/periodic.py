@@ -273,13 +273,17 @@ class PeriodicProblem:
         tm = (np.arange(points) + 0.5) / points
         Xm = _trig_eval(np.fft.rfft(X, axis=1) / N, tm)
         V, Wl = self.split.right, self.split.left
-        J = self.jacobian_fn()
+        key = ("J", points)
+        if key not in self._rhs:   # one mapped call for all instants
+            self._rhs[key] = self.jacobian_fn().map(points, "thread", self.threads)
+        Xf = self._full(Xm)
+        U = self.u_dir[:, None] * (self.amp * np.sin(2 * np.pi * tm))[None, :]
+        Jall = np.array(self._rhs[key](tm[None, :] * T, Xf, U,
+                                       np.repeat(self.pvec[:, None], points, 1))[0])
+        nx = self.eq.nx
         Phi = np.eye(V.shape[1], dtype=complex)
         for j in range(points):
-            x = self.x_eq.copy()
-            x[self.idx] = Xm[:, j]
-            u = self.u_dir * self.amp * np.sin(2 * np.pi * tm[j])
-            Jj = np.array(J(tm[j] * T, x, u, self.pvec)[0])[np.ix_(self.idx, self.idx)]
+            Jj = Jall[:, j * nx:(j + 1) * nx][np.ix_(self.idx, self.idx)]
             Phi = sla.expm(Wl.conj().T @ Jj @ V * (T / points)) @ Phi
         return np.linalg.eigvals(Phi)
 
