@@ -182,7 +182,7 @@ class PeriodicProblem:
         d[:, 0] = self.M0_pinv @ np.concatenate([-Fk0.real, gap])
         return np.fft.irfft(d * X.shape[1], n=X.shape[1], axis=1)
 
-    def solve(self, freq, start=None, tol=1e-9, max_iter=80, n_points=8, n_max=256,
+    def solve(self, freq, start=None, tol=1e-9, max_iter=80, n_points=16, n_max=256,
               harmonic_tol=1e-4, anderson=6, cycles=4, points_per_cycle=64,
               floquet_points=8):
         """Periodic response at `freq` (Hz). `start`: a reduced state array on one period
@@ -190,7 +190,8 @@ class PeriodicProblem:
         the upper half of the retained harmonics holds more than `harmonic_tol` of the
         first. (On the pilot at 1 m/s^2, dropping every harmonic above the 3rd changed the
         gain by < 1e-7 and the phase by < 2e-5 deg against 7 harmonics: the default 1e-4
-        is far inside the 1e-4 gain goal.)"""
+        is far inside the 1e-4 gain goal. Starting at 8 points cost more iterations in all,
+        22 against 15 per frequency, as the 2nd and 3rd harmonics exceed 1e-4.)"""
         w = 2 * np.pi * float(freq)
         N = int(n_points)
         X = self._initial(w, N) if start is None else _resample(start, N)
@@ -330,7 +331,7 @@ def periodic_sweep(problem: PeriodicProblem, freqs, on_done=None, progress=None,
     done, corr = {}, None
     for f in sorted(float(x) for x in freqs):
         w = 2 * np.pi * f
-        N = int(opts.get("n_points", 8))
+        N = int(opts.get("n_points", 16))
         start = problem._initial(w, N)
         if corr is not None:
             start = start + _resample(corr, N)
