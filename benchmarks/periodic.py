@@ -42,6 +42,7 @@ import numpy as np  # noqa: E402
 from pilotbdft.analysis.bdft import equilibrium, fit_harmonic, steady_states  # noqa: E402
 from pilotbdft.analysis.compiled import cycle_integrator  # noqa: E402
 from pilotbdft.analysis.linear import frequency_response, linear_model  # noqa: E402
+from pilotbdft.analysis.operating import reflex_params  # noqa: E402
 from pilotbdft.analysis.periodic import PeriodicProblem, periodic_sweep  # noqa: E402
 from pilotbdft.pilot.assembly import build_pilot_model  # noqa: E402
 
@@ -65,7 +66,7 @@ def setting(soft_pivot=True, muscles=True):
     values = {"alpha": 1.0}
     if muscles:
         values.update(kp=KP, kv=0.0, a0=np.full(len(pm.muscles), A0))
-    pv = eq.param_vector(values)
+    pv = reflex_params(pm, eq.param_vector(values))      # l_op as the model's reading requires
     x_eq, _ = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)), tol=1e-10, max_rounds=8)
     return pm, eq, pv, x_eq, eq.state_slices[pm.stick_state].start
 

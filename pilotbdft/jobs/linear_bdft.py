@@ -24,6 +24,7 @@ def run_linear_bdft(out, freqs, settings, kv=0.0, a0=None, params=None, reflex_i
     Returns a Dataset over (setting, frequency)."""
     from ..analysis.bdft import equilibrium
     from ..analysis.linear import linear_bdft
+    from ..analysis.operating import reflex_params
     from ..analysis.sweep import Setting
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
@@ -42,7 +43,7 @@ def run_linear_bdft(out, freqs, settings, kv=0.0, a0=None, params=None, reflex_i
     gains, phases = [], []
     for _, model, values in cases:
         eq = model.equations()
-        pv = eq.param_vector(values)
+        pv = reflex_params(model, eq.param_vector(values))   # l_op as the reading requires
         x_eq, _ = equilibrium(eq, pv, eq.state_vector(model.initial_state(0.0)))
         g, p = linear_bdft(eq, x_eq, pv, freqs)
         gains.append(g)
