@@ -49,8 +49,8 @@ def test_rpc_writes_margins(tmp_path):
 
 @pytest.mark.slow
 def test_margin_map_agrees_with_the_per_setting_job(tmp_path):
-    from pilotbdft.jobs.rpc import rpc, rpc_map
+    from pilotbdft.jobs.rpc import rpc_map, run_rpc
     grid = rpc_map(kps=(0.5,), alphas=(1.0, 5.0), a0="0.02", out=tmp_path)
-    per = rpc(settings=((0.5, 5.0),), a0="0.02", seat_heights=None, plots=False)
+    per = run_rpc(settings=((0.5, 5.0),), a0="0.02", seat_heights=None, plots=False)
     assert float(grid["gain_margin"].sel(kp=0.5, alpha=5.0)) == pytest.approx(float(per["gain_margin"][0]), rel=1e-9)
     assert (tmp_path / "margin_map.png").exists() and (tmp_path / "margin_map.nc").exists()

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
 
 from ._common import UserError, floats, load_params, model_opt
 

@@ -9,7 +9,7 @@ from ._rpc_options import check_a0, kv_of, setting_opts, settings_of
 
 def run(args):
     """Parse, run the linearize job, report."""
-    from ..jobs.linearize import linearize
+    from ..jobs.linearize import run_linearize
     (kp, alpha), *rest = settings_of(args, [(0.5, 1.0)])
     if rest:
         raise UserError("linearize takes one setting: give one --kp and one --alpha")
@@ -18,7 +18,7 @@ def run(args):
     check_a0(args, params)
     print(f"linearising kp={kp:g}, alpha={alpha:g} ...", file=sys.stderr)
     try:
-        sys_ = linearize(params, kp=kp, alpha=alpha, kv=kv, a0=args.a0,
+        sys_ = run_linearize(params, kp=kp, alpha=alpha, kv=kv, a0=args.a0,
                          reduce_to=None if args.reduce == "none" else args.reduce,
                          order=args.order, max_hz=args.max_hz, out=out,
                          store_dir=args.cache and out_folder(args.cache, "--cache"))

@@ -9,7 +9,7 @@ from ._rpc_options import check_a0, kv_of, setting_opts, settings_of
 
 def run(args):
     """Parse, run the rpc job, report."""
-    from ..jobs.rpc import rpc
+    from ..jobs.rpc import run_rpc
     from ..vehicle import VehicleError, load_vehicle
     try:
         vehicle = load_vehicle(args.vehicle)
@@ -22,7 +22,7 @@ def run(args):
     print(f"vehicle: {vehicle.name}; {len(settings)} setting(s) ...", file=sys.stderr)
     from tqdm import tqdm
     with tqdm(total=len(settings), desc="settings", unit="setting", file=sys.stderr) as bar:
-        ds = rpc(params, vehicle=vehicle, settings=settings, kv=kv, a0=args.a0,
+        ds = run_rpc(params, vehicle=vehicle, settings=settings, kv=kv, a0=args.a0,
                  out=out, store_dir=args.cache and out_folder(args.cache, "--cache"), progress=bar)
     for i, s in enumerate(ds["setting"].values):
         print(f"{s}: {'stable' if ds['stable'].values[i] else 'UNSTABLE'}, gain margin "

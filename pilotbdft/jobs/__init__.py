@@ -12,10 +12,10 @@ _EXPORTS = {
     "run_bdft": "bdft", "sweep_setting": "bdft", "DEFAULT_SETTINGS": "bdft",
     "run_linear_bdft": "linear_bdft",
     "run_study": "study", "run_reproduce": "reproduce", "run_claims": "claims",
-    "activations": "activations", "cached_activations": "activations", "parse_a0": "activations",
+    "cached_activations": "activations", "parse_a0": "activations",
     "JobError": "_base", "open_store": "_base", "output_dir": "_base", "atomic_path": "_base",
     "model_identity": "_base", "check_memory": "_base",
-    "linearize": "linearize", "pilot_statespace": "linearize", "rpc": "rpc", "rpc_map": "rpc",
+    "run_linearize": "linearize", "pilot_statespace": "linearize", "run_rpc": "rpc", "rpc_map": "rpc",
     "population_job": "population", "open_population": "population",
     "run_sensitivity": "sensitivity", "run_fit": "fit",
 }

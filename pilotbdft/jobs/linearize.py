@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["linearize", "pilot_statespace"]
+__all__ = ["run_linearize", "pilot_statespace"]
 
 
 def pilot_statespace(pm, kp=0.5, alpha=1.0, kv=0.0, a0=None, store_dir=None, **kw):
@@ -30,7 +30,7 @@ def pilot_statespace(pm, kp=0.5, alpha=1.0, kv=0.0, a0=None, store_dir=None, **k
     return linearize_pilot(pm, eq.param_vector(values), **kw), a0v, origin
 
 
-def linearize(params=None, *, kp=0.5, alpha=1.0, kv=0.0, a0=None, reduce_to=None, order=None,
+def run_linearize(params=None, *, kp=0.5, alpha=1.0, kv=0.0, a0=None, reduce_to=None, order=None,
               max_hz=None, inputs=None, outputs=None, out=None, store_dir=None,
               model_options=None):
     """The linearised pilot (`control.StateSpace`, named states, inputs and outputs; see

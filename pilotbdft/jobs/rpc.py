@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-__all__ = ["rpc", "rpc_map", "MARGIN_COLUMNS", "SEAT_HEIGHTS"]
+__all__ = ["run_rpc", "rpc_map", "MARGIN_COLUMNS", "SEAT_HEIGHTS"]
 
 MARGIN_COLUMNS = ["setting", "kp", "alpha", "kv", "stable", "gain_margin", "phase_margin_deg",
                   "critical_gearing", "gearing_unit", "nominal_gearing", "critical_frequency_hz",
@@ -33,7 +33,7 @@ def _row(label, kp, alpha, kv, m, vehicle):
             "band_critical_frequency_hz": m.band_critical_frequency_hz}
 
 
-def rpc(params=None, *, vehicle=None, settings=((0.5, 1.0), (1.25, 5.0)), kv=0.0, a0=None,
+def run_rpc(params=None, *, vehicle=None, settings=((0.5, 1.0), (1.25, 5.0)), kv=0.0, a0=None,
         out=None, store_dir=None, freqs=None, seat_heights=SEAT_HEIGHTS, progress=None,
         plots=True) -> xr.Dataset:
     """Margins of the pilot-vehicle loop for each (kp, alpha) setting (sign convention and
