@@ -1,5 +1,49 @@
-"""pilotbdft: biodynamic feedthrough of a helicopter pilot from a multibond-graph arm model."""
+"""pilotbdft: biodynamic feedthrough of a helicopter pilot from a multibond-graph arm model.
 
-__version__ = "0.1.0"
+The Python API reads like the command line; every name is imported on first use, so
+`import pilotbdft` stays cheap::
 
-__all__ = ["__version__"]
+    import pilotbdft as pb
+    params = pb.load_pilot()                    # or a .toml / .json / .osim model file
+    pm = pb.build(params, muscles=True)         # the arm + stick bond graph (ModelOptions)
+    ds = pb.bdft("results", pb.parse_freqs("0.8:8:20"))   # the main job -> xarray.Dataset
+    sys = pb.linearize(params, kp=0.5, alpha=1.0)          # control.StateSpace
+
+Jobs: `bdft`, `study`, `reproduce`, `claims`, `fit`, `population`, `sensitivity`,
+`linearize`, `rpc`; analyses: `optimize` (activations of eq. 59), `simulate` (the
+engine's time integration of a generated model).
+"""
+import importlib
+
+__version__ = "0.2.0"
+
+_API = {
+    "load_pilot": ("pilotbdft.io", "load_model"),
+    "build": ("pilotbdft.pilot.assembly", "build_pilot_model"),
+    "ModelOptions": ("pilotbdft.pilot.assembly", "ModelOptions"),
+    "parse_freqs": ("pilotbdft.analysis.bdft", "parse_freqs"),
+    "bdft": ("pilotbdft.jobs.bdft", "run_bdft"),
+    "study": ("pilotbdft.jobs.study", "run_study"),
+    "reproduce": ("pilotbdft.jobs.reproduce", "run_reproduce"),
+    "claims": ("pilotbdft.jobs.claims", "run_claims"),
+    "fit": ("pilotbdft.jobs.fit", "run_fit"),
+    "population": ("pilotbdft.jobs.population", "population_job"),
+    "sensitivity": ("pilotbdft.jobs.sensitivity", "run_sensitivity"),
+    "linearize": ("pilotbdft.jobs.linearize", "run_linearize"),
+    "rpc": ("pilotbdft.jobs.rpc", "run_rpc"),
+    "optimize": ("pilotbdft.analysis.optimize", "optimize_activations"),
+    "simulate": ("pilotbdft.bondgraph.simulate", "simulate"),
+}
+
+__all__ = ["__version__", *_API]
+
+
+def __getattr__(name):
+    if name in _API:
+        module, attr = _API[name]
+        return getattr(importlib.import_module(module), attr)
+    raise AttributeError(f"module 'pilotbdft' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_API))

@@ -4,6 +4,8 @@ the response within their stated bounds; .npz/.mat round trips."""
 import numpy as np
 import pytest
 
+from pilotbdft.analysis.operating import reflex_params
+
 from pilotbdft.analysis.statespace import freqresp, linearize_pilot, reduce
 from pilotbdft.pilot.assembly import _bare_lever, build_pilot_model
 from pilotbdft.vehicle import load_statespace, save_statespace
@@ -23,6 +25,7 @@ def pilot():
     pm = build_pilot_model()
     eq = pm.equations()
     pv = eq.param_vector({"kp": 0.5, "alpha": 1.0, "a0": np.full(len(pm.muscles), 0.02)})
+    pv = reflex_params(pm, pv)   # l_op at the operating point, as the sweep sets it
     return pm, pv, linearize_pilot(pm, pv)
 
 

@@ -32,6 +32,7 @@ import numpy as np
 from scipy import stats
 from scipy.optimize import least_squares
 
+from .operating import reflex_params
 from .sensitivity import ResponseForms, response_sensitivity
 from .sweep import Setting, SweepRunner
 
@@ -52,7 +53,9 @@ class LinearBDFT:
         self.evaluations = 0
 
     def __call__(self, kp, alpha, freqs):
-        pv = self.eq.param_vector({"kp": kp, "kv": self.kv, "alpha": alpha, "a0": self.a0})
+        # l_op at this setting's operating point (held fixed in the Jacobian)
+        pv = reflex_params(self.pm, self.eq.param_vector({"kp": kp, "kv": self.kv,
+                                                          "alpha": alpha, "a0": self.a0}))
         here = np.array([kp, np.log(alpha)])
         z0 = min(self._done, key=lambda d: np.sum((d[0] - here) ** 2))[1] if self._done else None
         r = response_sensitivity(self.pm, pv, freqs, forms=self.forms, z0=z0, resonance=False)

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
+from ..analysis.operating import reflex_params
 from ..analysis.sensitivity import datafile_chain, response_sensitivity
 from ..io.netcdf import write_csv
 from ..io.writers import write
@@ -63,7 +64,9 @@ def run_sensitivity(out, params=None, kp=0.5, alpha=1.0, kv=0.0, a0=DEFAULT_A0,
     a0v, a0_origin = _activations(params, a0, kp, kv, alpha, out)
     pm = build_pilot_model(params, symbolic="all")
     eq = pm.equations()
-    pvec = eq.param_vector({"kp": kp, "kv": kv, "alpha": alpha, "a0": a0v})
+    # l_op at the nominal operating point (the default reading); it is held there while
+    # differentiating, so the reflex stiffness enters the equilibrium's parameter derivative
+    pvec = reflex_params(pm, eq.param_vector({"kp": kp, "kv": kv, "alpha": alpha, "a0": a0v}))
     res = response_sensitivity(pm, pvec, freqs)
     paths, T, failed = datafile_chain(params, eq, progress=progress)
     extra, Ts = _setting_columns(eq, pvec, kp, alpha)
