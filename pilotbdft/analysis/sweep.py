@@ -16,6 +16,7 @@ import xarray as xr
 
 from .bdft import equilibrium, fit_harmonic, spectrum, steady_states
 from .compiled import cycle_integrator
+from .excitation import get_axis
 from .operating import reflex_params
 from .periodic import periodic_steady_states
 
@@ -84,12 +85,14 @@ class SweepRunner:
     """Holds one compiled cycle integrator per model and runs settings through it."""
 
     def __init__(self, pm, points_per_cycle=64, cycles=4, tol=1e-3, max_cycles=400,
-                 rtol=1e-6, atol=1e-8, batch=8, threads=None, solver="marching"):
+                 rtol=1e-6, atol=1e-8, batch=8, threads=None, solver="marching",
+                 axis="lateral"):
         # tolerances act on the response scaled by the amplitude (see cycle_integrator):
         # 1e-6 changes the gains by ~1e-6 relative against 1e-7, at half the cost
         self.pm, self.eq = pm, pm.equations()
+        self.axis = get_axis(axis)   # the excitation direction (analysis.excitation)
         self.ci = cycle_integrator(self.eq, cycles=cycles, points_per_cycle=points_per_cycle,
-                                   rtol=rtol, atol=atol)
+                                   axis=self.axis, rtol=rtol, atol=atol)
         self.tol, self.max_cycles, self.batch = tol, max_cycles, batch
         self.threads = threads  # CasADi map threads per batch (None: one per core)
         if solver not in SOLVERS:
@@ -100,6 +103,8 @@ class SweepRunner:
                             max_cycles=max_cycles, rtol=rtol, atol=atol)
         if solver != "marching":   # keeps the store keys of marched units unchanged
             self.options["solver"] = solver
+        if self.axis.name != "lateral":   # likewise for the lateral axis
+            self.options["axis"] = {"name": self.axis.name, "direction": self.axis.direction}
         self.stick_index = self.eq.state_slices[pm.stick_state].start
 
     def param_vector(self, setting: Setting, a0=None, extra=None):
@@ -149,7 +154,9 @@ class SweepRunner:
             solve(self.ci, x_start, pv, todo, setting.amplitude, self.stick_index,
                   self.tol, self.max_cycles, on_done=record, progress=progress,
                   batch=self.batch, check=check, threads=self.threads)
-        return to_dataset(setting, freqs, rows, spectra, self.ci.cycles, rate)
+        ds = to_dataset(setting, freqs, rows, spectra, self.ci.cycles, rate)
+        ds.attrs.update(axis=self.axis.name, axis_title=self.axis.title)
+        return ds
 
     def unit(self, setting, ss, model_name="default"):
         """The fit row and the spectrum of one steady state."""

@@ -204,6 +204,16 @@ def solver_message(exc, args) -> str:
     return f"solver failed in the {exc}; likely cause: {cause}"
 
 
+def exports_of(path):
+    """An --export path whose suffix a writer knows (io.writers), else one line."""
+    from ..io.writers import writer_for
+    try:
+        writer_for(path)
+    except ValueError as exc:
+        raise UserError(f"--export: {exc}") from None
+    return Path(path)
+
+
 def model_opt(sp):
     """The options every model-building command takes."""
     sp.add_argument("--model", metavar="FILE", help="pilot model: a pilot data file (.toml), a "

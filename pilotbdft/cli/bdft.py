@@ -6,8 +6,8 @@ import sys
 
 import numpy as np
 
-from ._common import (DEFAULT_SETTINGS, checked, checked_list, freqs_of, load_params,
-                      model_opt, muscles_of, muscles_opt, out_folder, progress)
+from ._common import (DEFAULT_SETTINGS, checked, checked_list, exports_of, freqs_of,
+                      load_params, model_opt, muscles_of, muscles_opt, out_folder, progress)
 
 __all__ = ["run", "register"]
 
@@ -24,7 +24,8 @@ def run(args):
     ds = run_bdft(out, freqs, settings, kv, amp, args.a0, load_params(args), args.reflex_input, tol,
                   args.method, not args.no_bare, args.cache and out_folder(args.cache, "--cache"),
                   str(args.model or "default"), cycles, progress, muscles=muscles_of(args),
-                  solver=args.solver)
+                  solver=args.solver, axis=args.axis, muscle_law=args.muscle_law,
+                  exports=[exports_of(p) for p in args.export])
     print(f"BDFT for {ds.sizes['setting']} setting(s) x {ds.sizes['frequency']} frequencies.")
     for row in json.loads(ds.attrs["summary"]):
         low = f", mean gain below 1 Hz {row['low_freq_gain']:.4f}" if np.isfinite(row["low_freq_gain"]) else ""
@@ -55,6 +56,9 @@ def _linear(args, out, freqs, settings, kv):
 
 def register(sub):
     """Add this command's parser."""
+    from ..analysis.excitation import axis_names
+    from ..io.writers import suffixes
+    from ..physiology import law_names
     b = sub.add_parser("bdft", help="lateral BDFT of the pilot (main job)")
     model_opt(b)
     muscles_opt(b)
@@ -80,6 +84,13 @@ def register(sub):
                    help="x in eq. (57): stretch from the held posture (default), from the "
                         "reference posture, or the literal l/l_norm ('length'); "
                         "--reflex-input and 'stretch' (= the default) are the older names")
+    b.add_argument("--muscle-law", default="chapter", choices=law_names(),
+                   help="Hill force law of every muscle (physiology.laws; chapter: eqs. 38-40)")
+    b.add_argument("--axis", default="lateral", choices=axis_names(),
+                   help="excitation axis of the airframe acceleration (analysis.excitation)")
+    b.add_argument("--export", action="append", default=[], metavar="FILE",
+                   help="also write the combined result to FILE, format by suffix "
+                        f"({', '.join(suffixes())}); repeatable")
     b.add_argument("--cache", help="folder whose result store holds optimised activations (default OUT)")
     b.add_argument("--out", default="results", help="output folder (its results.sqlite holds finished units)")
     b.set_defaults(fn=run)

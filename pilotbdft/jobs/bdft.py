@@ -22,6 +22,7 @@ from ..analysis import interrupt
 from ..analysis.sweep import (BDFT_COLUMNS, NUMERICS_REVISION, Setting, SweepRunner, freq_key,
                               sweep_memory_bytes, trend_numbers, unique_freqs)
 from ..io.store import inputs_hash
+from ..io.writers import write
 from ._base import atomic_path, atomic_text, check_memory, model_identity, no_progress, open_store
 from .activations import activations
 
@@ -134,21 +135,25 @@ def _plot(fn, path, *args, **kw):
 def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=None,
              params=None, reflex_input="stretch", tol=1e-3, method="gradient", bare=True,
              cache=None, model_name="default", max_cycles=400, progress=no_progress,
-             muscles=True, solver="marching") -> xr.Dataset:
-    """Lateral BDFT for every (kp, alpha) in `settings` (and the bare stick), resumable
-    through the result store in `out`. a0: None (optimise, cached in the store of `cache`
-    or `out`), a value, a list, or a file. `muscles=False`: the passive arm (no a0).
-    `solver`: steady states by "marching" or "periodic" (harmonic balance).
-    Returns the settings combined (netCDF layout)."""
+             muscles=True, solver="marching", axis="lateral", muscle_law="chapter",
+             exports=()) -> xr.Dataset:
+    """BDFT for every (kp, alpha) in `settings` (and the bare stick), resumable through the
+    result store in `out`. a0: None (optimise, cached in the store of `cache` or `out`), a
+    value, a list, or a file. `muscles=False`: the passive arm (no a0). `solver`: steady
+    states by "marching" or "periodic" (harmonic balance). `axis`: a registered excitation
+    axis (`analysis.excitation`, default lateral); `muscle_law`: a registered muscle law
+    (`physiology.laws`); `exports`: further files to write the combined result to, in the
+    format of their suffix (`io.writers`). Returns the settings combined (netCDF layout)."""
     from ..io.netcdf import with_activations
     from ..plotting import bode, spectrogram
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
     params = params if params is not None else load_pilot()
-    pm = build_pilot_model(params, reflex_input=reflex_input, muscles=muscles)
+    pm = build_pilot_model(params, reflex_input=reflex_input, muscles=muscles,
+                           muscle_law=muscle_law)
     check_sweep_memory(pm.equations().nx, len(settings) + bare, np.unique(freqs).size)
     freqs = unique_freqs(freqs)
-    runner = SweepRunner(pm, tol=tol, max_cycles=max_cycles, solver=solver)
+    runner = SweepRunner(pm, tol=tol, max_cycles=max_cycles, solver=solver, axis=axis)
     store = open_store(out)
     a0_store = open_store(cache, "--cache") if cache else store
     results, summary = [], []
@@ -167,7 +172,7 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
                         "J": opt.J if opt else None, "a0_source": source})
     if bare:
         bare_runner = SweepRunner(build_pilot_model(params, with_pilot=False), tol=tol,
-                                  max_cycles=max_cycles, solver=solver)
+                                  max_cycles=max_cycles, solver=solver, axis=axis)
         ds = sweep_setting(bare_runner, store, Setting(0.0, 0.0, 1.0, amplitude, False), freqs,
                            None, progress, model_name)
         ds.attrs["model"] = model_name
@@ -180,4 +185,6 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
     _plot(bode, folder / "bdft.png", results)
     _plot(spectrogram, folder / "spectrogram.png", [r for r in results if int(r.attrs["pilot"])])
     combined.attrs["summary"] = json.dumps(summary, default=float)
+    for path in exports:
+        write(combined, path)
     return combined

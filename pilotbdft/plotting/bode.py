@@ -15,13 +15,15 @@ DEG_PER_G = np.degrees(1.0) * G0  # (deg/g) per (rad/(m/s^2))
 
 
 def bode(datasets, path=None, *, ax=None, measured=None, ratio=True, annotate=True,
-         title="Lateral BDFT: stick angle / lateral airframe acceleration"):
+         title=None):
     """Overlaid Bode plots of BDFT datasets (a list, or one dataset with a ``setting``
     dimension). Panels: gain (left axis rad/(m/s²), right axis deg/g) with each
     setting's peak annotated; phase [deg]; with ``ratio`` and a bare-stick dataset among
     the inputs, pilot gain / bare-stick gain. ``ax``: 2 or 3 axes to draw into.
     ``measured``: a DataFrame with frequency_hz, gain_rad_per_mps2, phase_deg, task."""
     data = as_list(datasets)
+    axis = data[0].attrs.get("axis_title", "Lateral") if data else "Lateral"
+    title = title or f"{axis} BDFT: stick angle / {axis.lower()} airframe acceleration"
     bare = next((d for d in data if is_bare(d)), None)
     with_ratio = ratio and bare is not None and any(not is_bare(d) for d in data)
     n = 3 if with_ratio else 2
