@@ -18,9 +18,13 @@ import numpy as np
 from . import interrupt
 from .compiled import free_integrator
 
+__all__ = ["HarmonicFit", "fit_harmonic", "spectrum", "SteadyState", "SolverError", "steady_states",
+           "equilibrium", "parse_freqs", "CLEAR_DECAY", "EQUILIBRIUM_STEPS"]
+
 
 @dataclass
 class HarmonicFit:
+    """Least-squares fit of a steady response at the excitation frequency."""
     gain: float          # response amplitude at f / excitation amplitude
     phase_deg: float     # phase of the response relative to a(t) = A sin(2 pi f t)
     offset: float        # mean of the response
@@ -57,6 +61,8 @@ def spectrum(y, cycles: int):
 
 @dataclass
 class SteadyState:
+    """The periodic steady state of one frequency: stick angle theta over cycle time tau,
+    cycles integrated, whether the steady-state test passed and the change left."""
     freq: float
     tau: np.ndarray
     theta: np.ndarray

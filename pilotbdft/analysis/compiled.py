@@ -17,6 +17,8 @@ import numpy as np
 
 from .excitation import Axis, get_axis
 
+__all__ = ["CycleIntegrator", "cycle_integrator", "free_integrator"]
+
 
 
 @dataclass

@@ -17,10 +17,7 @@ Two methods:
 """
 from __future__ import annotations
 
-import contextlib
 import json
-import os
-import sys
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -29,29 +26,21 @@ import numpy as np
 from scipy.optimize import minimize
 
 from .compiled import free_integrator
+from .interrupt import quiet_c_stderr
 from .operating import equilibrium_sensitivity, operating_point
+
+__all__ = ["METHODS", "COST_SCALINGS", "POSTURE_SCALE", "OptimResult", "posture_vector",
+           "cost_weights", "work_scale", "CostFunction", "optimize_activations", "OPTIMIZER_REVISION"]
 
 METHODS = ("gradient", "nelder-mead")
 COST_SCALINGS = ("si", "normalised")
 POSTURE_SCALE = np.radians(1.0)   # rad; assumption: a 1 deg posture error is "noticeable"
 
 
-@contextlib.contextmanager
-def _quiet_stderr():
-    """Silence C-level stderr (file descriptor 2) for the duration of the block."""
-    sys.stderr.flush()
-    saved = os.dup(2)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 2)
-            yield
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-
-
 @dataclass
 class OptimResult:
+    """Optimised activations a0 per muscle (labels), the cost J and its breakdown, and how
+    the optimiser got there (method, evaluations, history, wall time)."""
     a0: list
     labels: list
     J: float
@@ -191,7 +180,7 @@ class CostFunction:
         op = self.operating_point(a0) if self._reflex_about_op else None
         l_op = self.l_default if op is None else op.l_op
         try:
-            with _quiet_stderr():  # SUNDIALS/CasADi print the failed call's inputs
+            with quiet_c_stderr():  # SUNDIALS/CasADi print the failed call's inputs
                 J, g, g_l = self.fg(a0, l_op)
         except RuntimeError:
             self.adjoint_failures += 1

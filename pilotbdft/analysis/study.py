@@ -10,15 +10,19 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+__all__ = ["MEASURED_COLUMNS", "MeasuredDataError", "Measured", "read_measured", "misfit",
+           "comparison_table"]
+
 MEASURED_COLUMNS = ("frequency_hz", "gain_rad_per_mps2", "phase_deg")
 
 
 class MeasuredDataError(ValueError):
-    pass
+    """A measured-BDFT file that cannot be read (names the file and the problem)."""
 
 
 @dataclass
 class Measured:
+    """Measured BDFT points: frequency [Hz], gain [rad/(m/s^2)], phase [deg], task label."""
     frequency_hz: np.ndarray
     gain: np.ndarray
     phase_deg: np.ndarray
@@ -80,6 +84,8 @@ def misfit(ds: xr.Dataset, meas: Measured, phase_weight=0.0) -> float:
 
 
 def comparison_table(ds, meas: Measured):
+    """Model against measured BDFT at every measured frequency (model interpolated in
+    log-frequency): one dict per row with both gains and phases and their differences."""
     g = np.interp(np.log(meas.frequency_hz), np.log(ds["frequency"].values), ds["gain"].values)
     ph = np.interp(np.log(meas.frequency_hz), np.log(ds["frequency"].values), ds["phase"].values)
     return [{"frequency_hz": f, "measured_gain": gm, "model_gain": gg,

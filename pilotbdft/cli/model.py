@@ -16,18 +16,7 @@ def run_show(args):
     pm = build_pilot_model(params, muscles=muscles_of(args))
     eq = pm.equations()
     print(f"pilot model from {params.path}")
-    print("bodies:")
-    for name, b in params.bodies.items():
-        print(f"  {name:<8} mass {b.mass:.4f} kg, COM {np.round(b.com, 4).tolist()} m ({b.frame})")
-    print("joints (spherical, 3 rotational DOF each -> 9 DOF):")
-    for name, j in params.joints.items():
-        tag = " [scaled by alpha]" if name in params.alpha_joints else ""
-        print(f"  {name:<8} {j.parent}->{j.child} stiffness {j.stiffness.tolist()} N m/rad, "
-              f"damping {j.damping.tolist()} N m s/rad{tag}")
-    st = params.stick
-    print(f"stick: length {st.length} m, spring {st.spring:.3f} N m/rad, damping "
-          f"{st.damping:.3f} N m s/rad, pivot softened by k={st.pivot_stiffness:g} N/m, "
-          f"c={st.pivot_damping:g} N s/m")
+    _print_mechanics(params)
     print(f"muscles: {len(pm.muscles)} ({', '.join(pm.muscle_labels)})")
     print(f"bond graph: {len(pm.model.elements)} elements, {len(pm.model.bonds)} bonds, "
           f"{len(pm.model.signals)} signal links; {eq.nx} states; "
@@ -43,6 +32,22 @@ def run_show(args):
     print("parameters: " + ", ".join(f"{n} [{eq.units.get(n, '')}]" for n in eq.param_names))
     print("sources: " + "; ".join(f"{k}: {v}" for k, v in list(params.sources.items())[:12]))
     return 0
+
+
+def _print_mechanics(params):
+    """Bodies, joints and stick of the data, in SI units."""
+    print("bodies:")
+    for name, b in params.bodies.items():
+        print(f"  {name:<8} mass {b.mass:.4f} kg, COM {np.round(b.com, 4).tolist()} m ({b.frame})")
+    print("joints (spherical, 3 rotational DOF each -> 9 DOF):")
+    for name, j in params.joints.items():
+        tag = " [scaled by alpha]" if name in params.alpha_joints else ""
+        print(f"  {name:<8} {j.parent}->{j.child} stiffness {j.stiffness.tolist()} N m/rad, "
+              f"damping {j.damping.tolist()} N m s/rad{tag}")
+    st = params.stick
+    print(f"stick: length {st.length} m, spring {st.spring:.3f} N m/rad, damping "
+          f"{st.damping:.3f} N m s/rad, pivot softened by k={st.pivot_stiffness:g} N/m, "
+          f"c={st.pivot_damping:g} N s/m")
 
 
 def run_export(args):
