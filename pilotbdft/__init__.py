@@ -10,8 +10,8 @@ The Python API reads like the command line; every name is imported on first use,
     sys = pb.linearize(params, kp=0.5, alpha=1.0)          # control.StateSpace
 
 Jobs: `bdft`, `study`, `reproduce`, `claims`, `fit`, `population`, `sensitivity`,
-`linearize`, `rpc`; analyses: `optimize` (activations of eq. 59), `simulate` (the
-engine's time integration of a generated model).
+`linearize`, `rpc`, `simulate` (time histories); `optimize` finds the activations of
+eq. (59) for a built model. The engine's own `simulate` is `pilotbdft.bondgraph.simulate`.
 """
 import importlib
 
@@ -32,7 +32,7 @@ _API = {
     "linearize": ("pilotbdft.jobs.linearize", "run_linearize"),
     "rpc": ("pilotbdft.jobs.rpc", "run_rpc"),
     "optimize": ("pilotbdft.analysis.optimize", "optimize_activations"),
-    "simulate": ("pilotbdft.bondgraph.simulate", "simulate"),
+    "simulate": ("pilotbdft.jobs.simulate", "run_simulation"),
 }
 
 __all__ = ["__version__", *_API]

@@ -17,7 +17,7 @@ _EXPORTS = {
     "model_identity": "_base", "check_memory": "_base",
     "run_linearize": "linearize", "pilot_statespace": "linearize", "run_rpc": "rpc", "rpc_map": "rpc",
     "population_job": "population", "open_population": "population",
-    "run_sensitivity": "sensitivity", "run_fit": "fit",
+    "run_sensitivity": "sensitivity", "run_fit": "fit", "run_simulation": "simulate",
 }
 
 __all__ = sorted(_EXPORTS)
