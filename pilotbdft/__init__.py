@@ -13,7 +13,7 @@ Jobs: `bdft`, `study`, `reproduce`, `claims`, `fit`, `population`, `sensitivity`
 `linearize`, `rpc`, `simulate` (time histories); `optimize` finds the activations of
 eq. (59) for a built model. The engine's own `simulate` is `pilotbdft.bondgraph.simulate`.
 """
-import importlib
+from ._lazy import lazy_exports
 
 __version__ = "0.2.0"
 
@@ -35,14 +35,8 @@ _API = {
     "simulate": ("pilotbdft.jobs.simulate", "run_simulation"),
 }
 
-__all__ = ["__version__", *_API]
-
-
-def __getattr__(name):
-    if name in _API:
-        module, attr = _API[name]
-        return getattr(importlib.import_module(module), attr)
-    raise AttributeError(f"module 'pilotbdft' has no attribute {name!r}")
+__getattr__, _names = lazy_exports(__name__, _API)
+__all__ = ["__version__", *_names]
 
 
 def __dir__():

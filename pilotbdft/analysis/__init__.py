@@ -11,7 +11,7 @@ The names below are imported on first use, so `import pilotbdft.analysis` stays 
 """
 from __future__ import annotations
 
-import importlib
+from .._lazy import lazy_exports
 
 _EXPORTS = {
     "parse_freqs": "bdft", "fit_harmonic": "bdft", "spectrum": "bdft", "steady_states": "bdft",
@@ -28,10 +28,4 @@ _EXPORTS = {
     "Axis": "excitation", "register_axis": "excitation", "get_axis": "excitation",
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name):
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__, __all__ = lazy_exports(__name__, _EXPORTS)

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._registry import Registry
+
 __all__ = ["Axis", "register_axis", "get_axis", "axis_names"]
 
 
@@ -27,7 +29,7 @@ class Axis:
         return np.asarray(self.direction, float)
 
 
-_AXES: dict[str, Axis] = {}
+_AXES = Registry("excitation axis")
 
 
 def register_axis(axis: Axis) -> Axis:
@@ -35,24 +37,17 @@ def register_axis(axis: Axis) -> Axis:
     d = np.asarray(axis.direction, float).ravel()
     if d.size != 3 or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
         raise ValueError(f"axis {axis.name!r}: direction must be a non-zero 3-vector, got {axis.direction}")
-    stored = Axis(axis.name, tuple((d / np.linalg.norm(d)).tolist()), axis.title)
-    _AXES[axis.name] = stored
-    return stored
+    return _AXES.register(axis.name, Axis(axis.name, tuple((d / np.linalg.norm(d)).tolist()), axis.title))
 
 
 def get_axis(axis: str | Axis) -> Axis:
     """The registered axis of that name (an Axis passes through)."""
-    if isinstance(axis, Axis):
-        return axis
-    try:
-        return _AXES[axis]
-    except KeyError:
-        raise ValueError(f"unknown excitation axis {axis!r}; known: {', '.join(axis_names())}") from None
+    return axis if isinstance(axis, Axis) else _AXES.get(axis)
 
 
 def axis_names() -> list:
     """Names of the registered axes, in registration order."""
-    return list(_AXES)
+    return _AXES.names()
 
 
 register_axis(Axis("lateral", (0.0, 0.0, 1.0), "Lateral"))          # airframe z (right)

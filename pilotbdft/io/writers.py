@@ -16,6 +16,8 @@ from typing import Callable
 
 import xarray as xr
 
+from .._registry import Registry
+
 __all__ = ["Writer", "register_writer", "write", "writer_for", "suffixes", "atomic_path"]
 
 
@@ -29,30 +31,28 @@ class Writer:
     description: str
 
 
-_WRITERS: dict[str, Writer] = {}
+_WRITERS = Registry("writer")
 
 
 def register_writer(writer: Writer) -> Writer:
     """Add (or replace) the writer for its suffix (e.g. ".nc")."""
     if not writer.suffix.startswith("."):
         raise ValueError(f"writer {writer.name!r}: suffix must start with '.', got {writer.suffix!r}")
-    _WRITERS[writer.suffix.lower()] = writer
-    return writer
+    return _WRITERS.register(writer.suffix.lower(), writer)
 
 
 def suffixes() -> list:
     """The registered suffixes."""
-    return list(_WRITERS)
+    return _WRITERS.names()
 
 
 def writer_for(path) -> Writer:
     """The writer registered for the path's suffix."""
     suffix = Path(path).suffix.lower()
-    try:
-        return _WRITERS[suffix]
-    except KeyError:
+    if suffix not in _WRITERS:
         raise ValueError(f"no writer for {suffix or 'a file without suffix'!r} ({path}); "
-                         f"known: {', '.join(_WRITERS)}") from None
+                         f"known: {', '.join(_WRITERS.names())}")
+    return _WRITERS.get(suffix)
 
 
 def write(ds: xr.Dataset, path) -> Path:

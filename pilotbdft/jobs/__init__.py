@@ -6,7 +6,7 @@ importing the package stays cheap.
 """
 from __future__ import annotations
 
-import importlib
+from .._lazy import lazy_exports
 
 _EXPORTS = {
     "run_bdft": "bdft", "sweep_setting": "bdft", "DEFAULT_SETTINGS": "bdft",
@@ -20,10 +20,4 @@ _EXPORTS = {
     "run_sensitivity": "sensitivity", "run_fit": "fit", "run_simulation": "simulate",
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name):
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__, __all__ = lazy_exports(__name__, _EXPORTS)

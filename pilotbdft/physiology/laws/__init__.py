@@ -15,6 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+from ..._registry import Registry
+
 __all__ = ["MuscleLaw", "register_law", "get_law", "law_names"]
 
 
@@ -33,28 +35,22 @@ class MuscleLaw:
         return f0 * (self.f1(x) * self.f2(v) * a + self.f3(x))
 
 
-_LAWS: dict[str, MuscleLaw] = {}
+_LAWS = Registry("muscle law")
 
 
 def register_law(law: MuscleLaw) -> MuscleLaw:
     """Add (or replace) a law under its name."""
-    _LAWS[law.name] = law
-    return law
+    return _LAWS.register(law.name, law)
 
 
 def get_law(law: str | MuscleLaw) -> MuscleLaw:
     """The registered law of that name (a MuscleLaw passes through)."""
-    if isinstance(law, MuscleLaw):
-        return law
-    try:
-        return _LAWS[law]
-    except KeyError:
-        raise ValueError(f"unknown muscle law {law!r}; known: {', '.join(law_names())}") from None
+    return law if isinstance(law, MuscleLaw) else _LAWS.get(law)
 
 
 def law_names() -> list:
     """Names of the registered laws."""
-    return list(_LAWS)
+    return _LAWS.names()
 
 
 from . import chapter  # noqa: E402,F401  (registers the chapter's law)
