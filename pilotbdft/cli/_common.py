@@ -284,6 +284,23 @@ def report_failure(exc, args) -> int:
     return 1
 
 
+def sweep_opts(sp, kp=None, alpha=None, freqs="0.8:8:20", out="results"):
+    """The options of a BDFT sweep, one spelling and type everywhere: --kp and --alpha
+    (comma lists; a grid of settings), --kv, --freqs, --amplitude, --tol, --a0, --cache,
+    --out. `kp`/`alpha` None: the command chooses its default settings."""
+    sp.add_argument("--kp", default=kp, help="reflex gain(s), e.g. 0.5 or 0,0.5,1.25" +
+                    ("" if kp is not None else " (default: the chapter's two settings)"))
+    sp.add_argument("--alpha", default=alpha, help="shoulder/wrist stiffness-damping factor(s)")
+    sp.add_argument("--kv", default="0", help="reflex gain on lengthening speed")
+    sp.add_argument("--freqs", default=freqs, help="start:stop:count (log-spaced) or a comma list, Hz")
+    sp.add_argument("--amplitude", default="1", help="acceleration amplitude, m/s^2")
+    sp.add_argument("--tol", default="1e-3", help="steady-state tolerance (relative)")
+    sp.add_argument("--a0", help="activations: one value, a comma list, or a JSON/CSV file "
+                                 "(skips optimisation)")
+    sp.add_argument("--cache", help="folder whose result store holds optimised activations (default OUT)")
+    sp.add_argument("--out", default=out, help="output folder (its results.sqlite holds finished units)")
+
+
 def muscles_opt(sp):
     """--no-muscles: the passive system (bones, joints, stick; no muscle at all)."""
     sp.add_argument("--no-muscles", action="store_true",

@@ -7,7 +7,8 @@ import sys
 import numpy as np
 
 from ._common import (DEFAULT_SETTINGS, checked, checked_list, exports_of, freqs_of,
-                      load_params, model_opt, muscles_of, muscles_opt, out_folder, progress)
+                      load_params, model_opt, muscles_of, muscles_opt, out_folder, progress,
+                      sweep_opts)
 
 __all__ = ["run", "register"]
 
@@ -62,14 +63,8 @@ def register(sub):
     b = sub.add_parser("bdft", help="lateral BDFT of the pilot (main job)")
     model_opt(b)
     muscles_opt(b)
-    b.add_argument("--kp", help="reflex gain(s), e.g. 0.5 or 0,0.5,1.25 (default: the chapter's two settings)")
-    b.add_argument("--alpha", help="shoulder/wrist stiffness-damping factor(s)")
-    b.add_argument("--kv", default="0", help="reflex gain on lengthening speed")
-    b.add_argument("--freqs", default="0.8:8:20", help="start:stop:count (log-spaced) or a comma list, Hz")
-    b.add_argument("--amplitude", default="1", help="lateral acceleration amplitude, m/s^2")
-    b.add_argument("--a0", help="activations: one value, a comma list, or a JSON/CSV file (skips optimisation)")
+    sweep_opts(b)
     b.add_argument("--method", default="gradient", choices=["gradient", "nelder-mead"])
-    b.add_argument("--tol", default="1e-3", help="steady-state tolerance (relative)")
     b.add_argument("--max-cycles", default="400", help="cycles per frequency before giving up on a steady state")
     b.add_argument("--no-bare", action="store_true", help="skip the bare-stick sweep")
     b.add_argument("--linear", action="store_true",
@@ -91,6 +86,4 @@ def register(sub):
     b.add_argument("--export", action="append", default=[], metavar="FILE",
                    help="also write the combined result to FILE, format by suffix "
                         f"({', '.join(suffixes())}); repeatable")
-    b.add_argument("--cache", help="folder whose result store holds optimised activations (default OUT)")
-    b.add_argument("--out", default="results", help="output folder (its results.sqlite holds finished units)")
     b.set_defaults(fn=run)

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from ._common import (checked, checked_list, freqs_of, load_params, model_opt, muscles_of,
-                      muscles_opt, out_folder, progress)
+                      muscles_opt, out_folder, progress, sweep_opts)
 
 __all__ = ["run", "register"]
 
@@ -30,13 +30,5 @@ def register(sub):
     st = sub.add_parser("study", help="BDFT for every (kp, alpha): netCDF, overlaid Bode, trends")
     model_opt(st)
     muscles_opt(st)
-    st.add_argument("--kp", default="0,0.5,1.25")
-    st.add_argument("--alpha", default="1,5")
-    st.add_argument("--kv", default="0")
-    st.add_argument("--amplitude", default="1")
-    st.add_argument("--freqs", default="0.8:8:20")
-    st.add_argument("--tol", default="1e-3", help="steady-state tolerance (relative)")
-    st.add_argument("--a0", help="fixed activations instead of the optimiser")
-    st.add_argument("--cache", help="folder whose result store holds optimised activations (default OUT)")
-    st.add_argument("--out", default="results/study")
+    sweep_opts(st, kp="0,0.5,1.25", alpha="1,5", out="results/study")
     st.set_defaults(fn=run)
