@@ -67,18 +67,19 @@ def part1(sample, freqs):
 
 
 def part2(sample, freqs, workers_list):
-    walls = {}
+    walls, tasks = {}, {}
     for w in workers_list:
         out = Path(tempfile.mkdtemp(prefix=f"popbench{w}_"))
         t0 = time.perf_counter()
         ds = population_job(sample, [SETTING], freqs, out, a0=A0, workers=w, threads=1, progress=False)
         walls[w] = time.perf_counter() - t0
         sec = ds["seconds"].values[:, 0]
+        tasks[w] = sec[np.isfinite(sec)]
         ok = int((ds["status"].values == 1).sum())
         print(f"part 2: LocalCluster {w} worker(s): {walls[w]:.1f} s wall for {sample.sizes['pilot']} pilots "
               f"+ nominal ({ok} ok); task time median {np.nanmedian(sec):.1f} s")
         shutil.rmtree(out, ignore_errors=True)
-    return walls
+    return walls, tasks
 
 
 def main(argv=None):
@@ -90,20 +91,23 @@ def main(argv=None):
     args = ap.parse_args(argv)
     freqs = np.geomspace(0.8, 8.0, args.freqs)
     sample = sample_population(args.pilots, seed=0)
-    t_task = None if args.skip_part1 else part1(sample, freqs)
-    walls = part2(sample, freqs, [int(w) for w in args.workers.split(",")])
+    if not args.skip_part1:
+        part1(sample, freqs)
+    walls, tasks = part2(sample, freqs, [int(w) for w in args.workers.split(",")])
     ws = sorted(walls)
     if len(ws) > 1:
         print(f"  speed-up {ws[0]} -> {ws[-1]} workers: {walls[ws[0]] / walls[ws[-1]]:.2f} "
               f"(ideal {ws[-1] / ws[0]:.0f}; includes start-up and per-worker compilation)")
-    # per task (pilot) time on one worker, start-up = wall - tasks x per-task time
-    n_tasks = args.pilots + 1
-    per_task = t_task or walls[ws[0]] / n_tasks
-    startup = max(0.0, walls[ws[0]] - n_tasks * per_task)
-    print(f"extrapolation to 1000 pilots x {args.freqs} frequencies, one setting "
-          f"(per task {per_task:.1f} s, start-up {startup:.0f} s):")
+    # from the 1-worker run: per-pilot task time (median, the nominal pilot excluded) and the
+    # fixed cost (cluster start, imports, compilation) = wall - sum of task times
+    w1 = ws[0]
+    per_task = float(np.median(tasks[w1]))
+    fixed = max(0.0, walls[w1] - float(np.sum(tasks[w1])) - per_task)  # nominal task not in tasks
+    print(f"extrapolation to 1000 pilots x {args.freqs} frequencies, one setting, from the "
+          f"{w1}-worker run (per pilot {per_task:.1f} s, fixed cost {fixed:.0f} s), ideal scaling "
+          f"of independent tasks:")
     for w in (1, 2, 8, 32, 128):
-        t = startup + 1000 * per_task / w
+        t = fixed + 1000 * per_task / w
         print(f"  {w:4d} workers: {t / 60:7.1f} min" + ("  (this machine: 2 cores)" if w == 2 else ""))
 
 
