@@ -111,6 +111,7 @@ def register(sub):
     for seg in ("upper-arm", "forearm", "hand"):
         sc.add_argument(f"--{seg}", type=float, help=f"measured {seg} joint-centre length [m] "
                                                      "(default: proportional to stature)")
-    sc.add_argument("--strength-law", default="mass^(2/3)", choices=["mass^(2/3)", "volume"])
+    sc.add_argument("--strength-law", default="mass^(2/3)", choices=["mass^(2/3)", "volume"],
+                    help="f0 scaling with body size: (m/m0)^(2/3) or muscle volume / fibre length")
     sc.add_argument("--out", required=True, help="TOML file to write")
     sc.set_defaults(fn=run_scale)
