@@ -160,5 +160,7 @@ def test_conventions_cover_the_documented_topics():
 
 
 def test_population_sampling_works_from_a_json_model(pilot, exported):
-    from pilotbdft.analysis.population import sample_pilots
-    assert sample_pilots(load_model(exported), 3, seed=1) == sample_pilots(pilot, 3, seed=1)
+    from pilotbdft.analysis.sampling import pilot_document, sample_population
+    s = sample_population(2, seed=1)
+    row = {k: s[k].values[0].item() for k in s.data_vars if s[k].dims == ("pilot",)}
+    assert pilot_document(row, load_model(exported)) == pilot_document(row, pilot)

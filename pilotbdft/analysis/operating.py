@@ -113,12 +113,13 @@ def operating_point(pm, p, x_start=None, t_settle=8.0, tol=1e-6) -> OperatingPoi
     return OperatingPoint(x, p, lengths, activations_at(pm, x, p), rate, reading)
 
 
-def reflex_params(pm, p) -> np.ndarray:
+def reflex_params(pm, p, x_start=None) -> np.ndarray:
     """p with l_op at the operating point when the model's reading asks for it (else p
-    unchanged): the hook every consumer that builds a parameter vector calls."""
+    unchanged): the hook every consumer that builds a parameter vector calls. `x_start` as
+    in `operating_point` (another pilot's pose when p holds its symbolic quantities)."""
     if not pm.muscles or pm.reflex_reference != "operating_point":
         return np.asarray(p, float)
-    return operating_point(pm, p).p
+    return operating_point(pm, p, x_start).p
 
 
 def complete_params(pm, values: dict, x_start=None) -> tuple:

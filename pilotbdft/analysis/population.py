@@ -139,7 +139,10 @@ def _sweep(params, task: PilotTask) -> dict:
     a0 = np.asarray(a0, float)
     runner = shared_runner(task.base, task.threads) if task.shared_model else None
     values = model_quantities(params)
-    if runner is not None and set(values) == set(runner.pm.symbolic_paths):
+    # the shared model holds the base pilot's numbers wherever a quantity is not symbolic:
+    # the "reference" reflex reading's l_op defaults are such numbers, so it runs per pilot
+    shareable = runner is not None and runner.pm.reflex_reference == "operating_point"
+    if shareable and set(values) == set(runner.pm.symbolic_paths):
         ds = runner.run(setting, list(task.freqs), a0, param_values=values,
                         initial_state=pm.initial_state(0.0))
     else:  # per-pilot model (or a pilot whose quantities differ from the shared model's)

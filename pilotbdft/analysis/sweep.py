@@ -107,19 +107,21 @@ class SweepRunner:
             self.options["axis"] = {"name": self.axis.name, "direction": self.axis.direction}
         self.stick_index = self.eq.state_slices[pm.stick_state].start
 
-    def param_vector(self, setting: Setting, a0=None, extra=None):
+    def param_vector(self, setting: Setting, a0=None, extra=None, initial_state=None):
         """The model's parameter vector for a setting and activations a0; ``extra`` sets
-        further named parameters (e.g. another pilot's symbolic data-file quantities)."""
+        further named parameters (e.g. another pilot's symbolic data-file quantities), whose
+        pose ``initial_state`` (state dict) then starts the operating-point search."""
         values = {"alpha": setting.alpha}
         if self.pm.muscles:
             values.update(kp=setting.kp, kv=setting.kv, a0=np.asarray(a0, float))
         values.update(extra or {})
-        return reflex_params(self.pm, self.eq.param_vector(values))  # l_op for the reading
+        x_start = None if initial_state is None else self.eq.state_vector(initial_state)
+        return reflex_params(self.pm, self.eq.param_vector(values), x_start)  # l_op for the reading
 
     def equilibrium(self, setting: Setting, a0=None, check=None, extra=None, initial_state=None):
         """Static equilibrium of the setting: (state vector, largest remaining rate)."""
         setting.check()
-        pv = self.param_vector(setting, a0, extra)
+        pv = self.param_vector(setting, a0, extra, initial_state)
         x0 = self.pm.initial_state(0.0) if initial_state is None else initial_state
         return equilibrium(self.eq, pv, self.eq.state_vector(x0), check=check)
 
@@ -143,7 +145,7 @@ class SweepRunner:
         if todo:
             x_start, rate = start if start is not None else self.equilibrium(
                 setting, a0, check, param_values, initial_state)
-            pv = self.param_vector(setting, a0, param_values)
+            pv = self.param_vector(setting, a0, param_values, initial_state)
 
             def record(ss):
                 row, amp = self.unit(setting, ss, model_name)
