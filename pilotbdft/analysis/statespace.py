@@ -90,7 +90,9 @@ def linearize_pilot(pm, pvec, x_op=None, reduce_to=None, order=None, max_hz=None
     "modal" (modes below `max_hz`). The reduction record is attached as `sys.reduction`."""
     import casadi as ca
     from .bdft import equilibrium
+    from .operating import reflex_params
     eq = pm.equations()
+    pvec = reflex_params(pm, pvec)   # l_op at the operating point when the reading asks for it
     if x_op is None:
         x0 = eq.state_vector(pm.initial_state(0.0))
         x_op = equilibrium(eq, pvec, x0)[0] if settle else x0
