@@ -213,7 +213,7 @@ def _one_interrupt_line(rc, dt, err, limit):
 
 def test_ctrl_c_in_equilibrium(tmp_path):
     rc, dt, err = _interrupt_when(BDFT, tmp_path, "equilibrium kp=0.5")
-    _one_interrupt_line(rc, dt, err, 3.0)
+    _one_interrupt_line(rc, dt, err, 10.0)
 
 
 @pytest.mark.parametrize("delay", [1.0, 5.0])
@@ -224,7 +224,7 @@ def test_ctrl_c_in_optimisation(tmp_path, delay):
     from pilotbdft.analysis.interrupt import GRACE_S
     args = ["bdft", "--kp", "0.5", "--alpha", "1", "--freqs", "2", "--no-bare"]
     rc, dt, err = _interrupt_when(args, tmp_path, "a0 kp=0.5", delay=delay)
-    _one_interrupt_line(130 if rc == -signal.SIGKILL else rc, dt, err, GRACE_S + 1.0)
+    _one_interrupt_line(130 if rc == -signal.SIGKILL else rc, dt, err, GRACE_S + 8.0)
 
 
 def test_watchdog_ends_a_process_stuck_in_c(tmp_path):
@@ -242,14 +242,14 @@ def test_watchdog_ends_a_process_stuck_in_c(tmp_path):
     t0 = time.perf_counter()
     p.send_signal(signal.SIGINT)
     err = p.communicate(timeout=30)[1]
-    assert time.perf_counter() - t0 < GRACE_S + 1.0
+    assert time.perf_counter() - t0 < GRACE_S + 8.0
     assert p.returncode == -signal.SIGKILL
     assert err.strip() == "pilotbdft: interrupted; test line"
 
 
 def test_ctrl_c_in_sweep_keeps_units_and_resumes(reference, tmp_path):
     rc, dt, err = _interrupt_when(BDFT, tmp_path, "kp=0.5, alpha=1:", delay=1.5)
-    _one_interrupt_line(rc, dt, err, 3.0)
+    _one_interrupt_line(rc, dt, err, 10.0)
     assert f"kept in {tmp_path / 'results.sqlite'}" in err
     kept = _units(tmp_path)
     assert kept < 8

@@ -19,6 +19,8 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
+from . import interrupt
+from .bdft import EQUILIBRIUM_STEPS, _solver_call   # bounded steps, named failures, Ctrl-C
 from .compiled import free_integrator
 
 _TOOLS = {}   # id(eq) -> (eq, compiled functions): built once per model, not per call
@@ -31,7 +33,8 @@ def _tools(eq, t_settle):
     if hit is None or hit[0] is not eq:
         u = ca.SX.zeros(eq.u.numel())
         xdot = ca.substitute(eq.xdot, eq.u, u)
-        hit = (eq, {"settle": free_integrator(eq, np.array([0.0, t_settle])),
+        hit = (eq, {"settle": free_integrator(eq, np.array([0.0, t_settle]),
+                                              max_num_steps=EQUILIBRIUM_STEPS),
                     "rate": ca.Function("rate", [eq.x, eq.p], [xdot]),
                     "jac": ca.Function("dfdx", [eq.x, eq.p], [ca.jacobian(xdot, eq.x),
                                                              ca.jacobian(xdot, eq.p)])})
@@ -46,7 +49,8 @@ def equilibrium(eq, p, x0, t_settle=8.0, tol=1e-6, max_rounds=4):
     tools = _tools(eq, t_settle)
     x = np.asarray(x0, float)
     for _ in range(max_rounds):
-        x = np.array(tools["settle"](x0=x, p=p)["xf"]).ravel()
+        interrupt.check()
+        x = np.array(_solver_call("equilibrium", tools["settle"], x0=x, p=p)["xf"]).ravel()
         rate = float(np.max(np.abs(np.array(tools["rate"](x, p)))))
         if rate < tol:
             break

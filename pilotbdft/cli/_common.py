@@ -263,7 +263,10 @@ def report_failure(exc, args) -> int:
     from ..analysis.bdft import SolverError
     from ..io.store import StoreError
     from ..jobs._base import JobError
+    from ..analysis import interrupt
     from ..pilot.params import PilotDataError
+    if interrupt.requested():   # Ctrl-C surfaced as some library's error
+        return report_interrupt(args)
     if isinstance(exc, SolverError):
         _say("error: " + solver_message(exc, args))
         return 2
