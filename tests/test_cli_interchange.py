@@ -33,7 +33,7 @@ def test_every_option_has_help_and_defaults_are_shown(capsys):
     with pytest.raises(SystemExit):
         main(["bdft", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert "(default: 0.8:8:20)" in text and "(default: stretch)" in text
+    assert "(default: 0.8:8:20)" in text and "(default: operating_point)" in text
     assert "(default: None)" not in text and "(default: False)" not in text
 
 

@@ -202,16 +202,19 @@ def to_dataset(setting, freqs, rows, spectra, cycles, eq_rate=np.nan) -> xr.Data
 
 
 def trend_numbers(ds: xr.Dataset) -> dict:
-    """Resonant frequency and peak gain, and mean gain below 1 Hz."""
+    """The summary of a swept BDFT by the robust trend metrics (`analysis.metrics`):
+    resonance and peak gain of the parabolic peak in log-frequency (not the grid argmax),
+    the 90 deg phase crossing, the peak-to-plateau ratio, the gain at 0.8 Hz and the
+    largest harmonic distortion below 1 Hz (% of the fundamental); and the largest swept
+    gain itself."""
+    from .metrics import trend_metrics
+    m = trend_metrics(ds)
     g = ds["gain"].values
-    f = ds["frequency"].values
-    ok = np.isfinite(g)
-    if not ok.any():
-        return {"resonance_hz": np.nan, "peak_gain": np.nan, "low_freq_gain": np.nan}
-    i = int(np.nanargmax(g))
-    low = g[(f < 1.0) & ok]
-    return {"resonance_hz": float(f[i]), "peak_gain": float(g[i]),
-            "low_freq_gain": float(np.mean(low)) if low.size else float("nan")}
+    return {"resonance_hz": m["peak_hz"], "peak_gain": m["peak_gain"],
+            "max_swept_gain": float(np.nanmax(g)) if np.isfinite(g).any() else float("nan"),
+            "phase90_hz": m["phase90_hz"], "peak_to_plateau": m["peak_to_plateau"],
+            "low_freq_hz": m["low_freq_hz"], "low_freq_gain": m["low_freq_gain"],
+            **{k: v for k, v in m.items() if k.startswith("hd")}}
 
 
 def save_json(path, obj):

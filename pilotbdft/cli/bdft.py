@@ -29,9 +29,7 @@ def run(args):
                   exports=[exports_of(p) for p in args.export])
     print(f"BDFT for {ds.sizes['setting']} setting(s) x {ds.sizes['frequency']} frequencies.")
     for row in json.loads(ds.attrs["summary"]):
-        low = f", mean gain below 1 Hz {row['low_freq_gain']:.4f}" if np.isfinite(row["low_freq_gain"]) else ""
-        print(f"  {row['setting']:<22} resonance {row['resonance_hz']:.2f} Hz, peak gain "
-              f"{row['peak_gain']:.4f} rad/(m/s^2){low}")
+        print(f"  {row['setting']:<22} {_trend_text(row)}")
     bad = [str(s) for s, ok in zip(ds["setting_label"].values, ds["converged"].values.all(axis=1)) if not ok]
     if bad:
         print(f"  warning: some frequencies did not reach steady state in {', '.join(bad)} (red crosses "
@@ -39,6 +37,18 @@ def run(args):
     print(f"Results in {out}/: bdft.csv, spectra.csv, bdft.nc, summary.json; plots bdft.png and "
           "spectrogram.png; finished units in results.sqlite (a rerun reuses them)")
     return 0
+
+
+def _trend_text(row):
+    """Resonance, peak and low-frequency gain, or why one is not evaluated."""
+    if np.isfinite(row["resonance_hz"]):
+        text = (f"resonance {row['resonance_hz']:.2f} Hz, peak gain {row['peak_gain']:.4f} "
+                f"rad/(m/s^2), peak/plateau {row['peak_to_plateau']:.2f}")
+    else:
+        text = "resonance not evaluated (no interior gain peak on these frequencies)"
+    if np.isfinite(row["low_freq_gain"]):
+        text += f", gain at {row['low_freq_hz']:g} Hz {row['low_freq_gain']:.4f}"
+    return text
 
 
 def _linear(args, out, freqs, settings, kv):

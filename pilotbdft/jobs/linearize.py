@@ -16,7 +16,6 @@ def pilot_statespace(pm, kp=0.5, alpha=1.0, kv=0.0, a0=None, store_dir=None, **k
     value, a list, a comma list or a file (see `jobs.activations`), or None to optimise
     (committed to the result store in `store_dir`). Keywords go to
     `analysis.statespace.linearize_pilot`."""
-    from ..analysis.operating import reflex_params
     from ..analysis.statespace import linearize_pilot
     from ._base import open_store
     from .activations import activations
@@ -28,8 +27,7 @@ def pilot_statespace(pm, kp=0.5, alpha=1.0, kv=0.0, a0=None, store_dir=None, **k
         a0v, res = activations(pm, a0, store, kp, kv, alpha)
         origin = "given" if res is None else f"optimised (eq. 59, J = {res.J:.4g})"
         values.update(kp=kp, kv=kv, a0=a0v)
-    pvec = reflex_params(pm, eq.param_vector(values))   # l_op as the model's reading asks
-    return linearize_pilot(pm, pvec, **kw), a0v, origin
+    return linearize_pilot(pm, eq.param_vector(values), **kw), a0v, origin
 
 
 def run_linearize(params=None, *, kp=0.5, alpha=1.0, kv=0.0, a0=None, reduce_to=None, order=None,

@@ -16,9 +16,10 @@ from .bdft import _plot, check_sweep_memory, export_tables, sweep_setting
 
 __all__ = ["run_study", "TREND_COLUMNS", "TRENDS"]
 
-TRENDS = (("resonance_hz", "Hz", "frequency of the largest gain"),
-          ("peak_gain", "rad/(m/s^2)", "largest gain"),
-          ("low_freq_gain", "rad/(m/s^2)", "mean gain below 1 Hz"))
+TRENDS = (("resonance_hz", "Hz", "frequency of the gain peak (parabola in log-frequency)"),
+          ("peak_gain", "rad/(m/s^2)", "gain at the interpolated peak"),
+          ("low_freq_gain", "rad/(m/s^2)", "gain at 0.8 Hz (interpolated in log-frequency)"),
+          ("peak_to_plateau", "1", "peak gain over the gain at the lowest frequency"))
 TREND_COLUMNS = ["setting", "kp", "alpha", "kv", "resonance_hz", "peak_gain_rad_per_mps2",
                  "low_freq_gain_rad_per_mps2"]
 
