@@ -71,7 +71,15 @@ def bode(datasets, path=None, *, ax=None, measured=None, ratio=True, annotate=Tr
 
 
 def _mark_peak(ax, f, g, color):
-    """Mark the largest gain (the resonance); return its text for the legend."""
-    k = int(np.nanargmax(g))
-    ax.plot(f[k], g[k], marker="v", ms=9, color=color, mfc="none", mew=1.5)
-    return f"peak ▽ {g[k]:.3g} rad/(m/s²) = {g[k] * DEG_PER_G:.3g} deg/g at {f[k]:.2f} Hz"
+    """Mark the resonance as the summaries report it (parabola through the largest sample
+    and its neighbours in log-log, `analysis.metrics.interpolated_peak`; the largest sample
+    when the peak is at an end of the band); return its text for the legend."""
+    from ..analysis.metrics import interpolated_peak
+    fp, gp = interpolated_peak(f, g)
+    at_edge = not np.isfinite(fp)
+    if at_edge:
+        k = int(np.nanargmax(g))
+        fp, gp = f[k], g[k]
+    ax.plot(fp, gp, marker="v", ms=9, color=color, mfc="none", mew=1.5)
+    where = "at the band edge " if at_edge else ""
+    return f"peak ▽ {gp:.3g} rad/(m/s²) = {gp * DEG_PER_G:.3g} deg/g {where}at {fp:.2f} Hz"
