@@ -55,10 +55,14 @@ def test_bode_panels_units_and_ratio(sets, tmp_path):
     # the ratio panel shows pilot gain / bare gain, point by point
     ratio = fig.axes[2].get_lines()[0].get_ydata()
     np.testing.assert_allclose(ratio, sets[0]["gain"].values / sets[2]["gain"].values)
-    # the annotated peak is the largest gain, in both units
-    k = int(np.argmax(sets[0]["gain"].values))
-    g = sets[0]["gain"].values[k]
-    assert legend[0].endswith(f"peak ▽ {g:.3g} rad/(m/s²) = {g * DEG_PER_G:.3g} deg/g at {FREQS[k]:.2f} Hz")
+    # the annotated peak is the interpolated one the summaries report, in both units: at
+    # least the largest sample, between that sample's neighbours
+    from pilotbdft.analysis.metrics import interpolated_peak
+    gains = sets[0]["gain"].values
+    k = int(np.argmax(gains))
+    fp, gp = interpolated_peak(FREQS, gains)
+    assert gp >= gains[k] and FREQS[k - 1] < fp < FREQS[k + 1]
+    assert legend[0].endswith(f"peak ▽ {gp:.3g} rad/(m/s²) = {gp * DEG_PER_G:.3g} deg/g at {fp:.2f} Hz")
 
 
 def test_deg_per_g_conversion():
