@@ -100,7 +100,7 @@ def _kill_and_resume(reference, command, tmp_path, kills, seed):
     assert _units(out) == _units(ref)   # nothing computed twice, nothing lost
 
 
-@pytest.mark.parametrize("command", ["bdft", "study"])
+@pytest.mark.parametrize("command", ["bdft", pytest.param("study", marks=pytest.mark.slow)])
 def test_killed_and_resumed_equals_uninterrupted(reference, command, tmp_path):
     _kill_and_resume(reference, command, tmp_path, kills=3, seed=1)
 
@@ -216,7 +216,7 @@ def test_ctrl_c_in_equilibrium(tmp_path):
     _one_interrupt_line(rc, dt, err, 10.0)
 
 
-@pytest.mark.parametrize("delay", [1.0, 5.0])
+@pytest.mark.parametrize("delay", [1.0, pytest.param(5.0, marks=pytest.mark.slow)])
 def test_ctrl_c_in_optimisation(tmp_path, delay):
     """Between evaluations the optimiser stops at the next check; inside CasADi's
     construction of the adjoint integrator (seconds of C++ that never looks at signals)
