@@ -13,8 +13,23 @@ def _report(task, est):
 
 def run(args):
     """`pilotbdft fit`: parse, run the job, report; exit 1 when a fit carries warnings."""
-    from ..analysis.study import MeasuredDataError, read_measured
     from ..jobs.fit import DEFAULT_A0, run_fit
+    meas = _measured_and_checked(args)
+    a0 = "optimised" if args.optimise_a0 else floats(args.a0 or str(DEFAULT_A0), "a0")
+    ds = run_fit(meas, args.out, load_params(args), a0=a0, forward=args.forward,
+             amplitude=args.amplitude, progress=_report,
+             kp_bounds=(args.kp_min, args.kp_max), alpha_bounds=(args.alpha_min, args.alpha_max),
+             grid=(args.grid, args.grid), gain_sigma=args.gain_sigma,
+             phase_sigma_deg=args.phase_sigma, use_phase=not args.no_phase,
+             max_evaluations=args.max_evaluations)
+    _print_estimates(ds)
+    print(f"wrote fit_estimates.csv, fit.csv, fit.json and fit.png in {args.out}/")
+    return 1 if any(str(w) for w in ds["warnings"].values) else 0
+
+
+def _measured_and_checked(args):
+    """The measured BDFT of --measured, after checking the fit's bounds and noise options."""
+    from ..analysis.study import MeasuredDataError, read_measured
     try:
         meas = read_measured(args.measured)
     except MeasuredDataError as exc:
@@ -23,19 +38,15 @@ def run(args):
         raise UserError("need --kp-min < --kp-max and 0 < --alpha-min < --alpha-max")
     if args.gain_sigma <= 0 or args.phase_sigma <= 0 or args.grid < 2:
         raise UserError("--gain-sigma and --phase-sigma must be > 0, --grid >= 2")
-    a0 = "optimised" if args.optimise_a0 else floats(args.a0 or str(DEFAULT_A0), "a0")
-    ds = run_fit(meas, args.out, load_params(args), a0=a0, forward=args.forward,
-             amplitude=args.amplitude, progress=_report,
-             kp_bounds=(args.kp_min, args.kp_max), alpha_bounds=(args.alpha_min, args.alpha_max),
-             grid=(args.grid, args.grid), gain_sigma=args.gain_sigma,
-             phase_sigma_deg=args.phase_sigma, use_phase=not args.no_phase,
-             max_evaluations=args.max_evaluations)
+    return meas
+
+
+def _print_estimates(ds):
+    """kp and alpha per task with their 95 % intervals."""
     for task in ds["task"].values:
         r = ds.sel(task=task)
         print(f"{task}: kp = {float(r.kp):.3f} [{float(r.kp_low):.3f}, {float(r.kp_high):.3f}], "
               f"alpha = {float(r.alpha):.3f} [{float(r.alpha_low):.3f}, {float(r.alpha_high):.3f}] (95 %)")
-    print(f"wrote fit_estimates.csv, fit.csv, fit.json and fit.png in {args.out}/")
-    return 1 if any(str(w) for w in ds["warnings"].values) else 0
 
 
 def register(sub):
