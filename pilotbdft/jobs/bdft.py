@@ -132,6 +132,23 @@ def _plot(fn, path, *args, **kw):
         fn(*args, tmp, **kw)
 
 
+def pilot_setting(runner, store, a0_store, setting, freqs, a0, method="gradient",
+                  progress=no_progress, model_name="default"):
+    """One pilot setting: its activations (given, or optimised and cached in `a0_store`),
+    its sweep through the store, a0 and its origin recorded. Returns (ds, a0, OptimResult
+    or None)."""
+    from ..io.netcdf import with_activations
+    pm = runner.pm
+    a, opt = (activations(pm, a0, a0_store, setting.kp, setting.kv, setting.alpha, method,
+                          progress) if pm.muscles else (None, None))
+    ds = sweep_setting(runner, store, setting, freqs, a, progress, model_name)
+    ds.attrs.update(model=model_name,
+                    a0_origin="optimised" if opt else "given" if a is not None else "none (no muscles)")
+    if a is not None:
+        ds = with_activations(ds, a, pm.params.enabled_muscles)
+    return ds, a, opt
+
+
 def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=None,
              params=None, reflex_input="stretch", tol=1e-3, method="gradient", bare=True,
              cache=None, model_name="default", max_cycles=400, progress=no_progress,
@@ -144,7 +161,6 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
     axis (`analysis.excitation`, default lateral); `muscle_law`: a registered muscle law
     (`physiology.laws`); `exports`: further files to write the combined result to, in the
     format of their suffix (`io.writers`). Returns the settings combined (netCDF layout)."""
-    from ..io.netcdf import with_activations
     from ..plotting import bode, spectrogram
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
@@ -158,18 +174,13 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
     a0_store = open_store(cache, "--cache") if cache else store
     results, summary = [], []
     for kp, alpha in settings:
-        a, opt = (activations(pm, a0, a0_store, kp, kv, alpha, method, progress) if pm.muscles
-                  else (None, None))
         s = Setting(kp, kv, alpha, amplitude, True)
-        ds = sweep_setting(runner, store, s, freqs, a, progress, model_name)
-        source = "optimised" if opt else "given" if a is not None else "none (no muscles)"
-        ds.attrs.update(model=model_name, a0_origin=source)
-        if a is not None:
-            ds = with_activations(ds, a, pm.params.enabled_muscles)
+        ds, a, opt = pilot_setting(runner, store, a0_store, s, freqs, a0, method, progress,
+                                   model_name)
         results.append(ds)
         summary.append({"setting": s.label, **trend_numbers(ds),
                         "a0": None if a is None else np.asarray(a).tolist(),
-                        "J": opt.J if opt else None, "a0_source": source})
+                        "J": opt.J if opt else None, "a0_source": ds.attrs["a0_origin"]})
     if bare:
         bare_runner = SweepRunner(build_pilot_model(params, with_pilot=False), tol=tol,
                                   max_cycles=max_cycles, solver=solver, axis=axis)

@@ -10,9 +10,8 @@ import xarray as xr
 
 from ..analysis.sweep import Setting, SweepRunner, trend_numbers, unique_freqs
 from ._base import atomic_path, no_progress, open_store
-from .activations import activations
 from ..io.netcdf import combine_settings, write_netcdf
-from .bdft import _plot, check_sweep_memory, export_tables, sweep_setting
+from .bdft import _plot, check_sweep_memory, export_tables, pilot_setting
 
 __all__ = ["run_study", "TREND_COLUMNS", "TRENDS"]
 
@@ -30,7 +29,6 @@ def run_study(out, freqs, kps, alphas, kv=0.0, amplitude=1.0, a0=None, params=No
     """BDFT over the grid kps x alphas; returns the settings combined (netCDF layout) with
     the trend numbers (resonance_hz, peak_gain, low_freq_gain) as variables over setting.
     `muscles=False`: the passive arm (no a0)."""
-    from ..io.netcdf import with_activations
     from ..plotting import bode
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
@@ -43,14 +41,9 @@ def run_study(out, freqs, kps, alphas, kv=0.0, amplitude=1.0, a0=None, params=No
     a0_store = open_store(cache, "--cache") if cache else store
     results, trends = [], []
     for kp, alpha in grid:
-        a, opt = (activations(pm, a0, a0_store, kp, kv, alpha, method, progress) if pm.muscles
-                  else (None, None))
         s = Setting(kp, kv, alpha, amplitude, True)
-        ds = sweep_setting(runner, store, s, freqs, a, progress)
+        ds = pilot_setting(runner, store, a0_store, s, freqs, a0, method, progress)[0]
         ds.attrs["model"] = "default" if params is None else str(params.path)
-        ds.attrs["a0_origin"] = "optimised" if opt else "given" if a is not None else "none (no muscles)"
-        if a is not None:
-            ds = with_activations(ds, a, pm.params.enabled_muscles)
         results.append(ds)
         trends.append({"setting": s.label, "kp": kp, "alpha": alpha, "kv": kv, **trend_numbers(ds)})
     folder = store.path.parent
