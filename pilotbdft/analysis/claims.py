@@ -168,35 +168,42 @@ def _ratio(a, b):
     return a / b if np.isfinite(a) and np.isfinite(b) and b != 0 else float("nan")
 
 
+def _pair(nums, settings, key):
+    """`key` at two settings and the ratio second / first."""
+    a, b = (_get(nums, s, key) for s in settings)
+    return a, b, _ratio(b, a)
+
+
+def _decide(ev, ratios, rule):
+    """The rule's verdict on the ratios; None (not evaluated) if any ratio is missing."""
+    return (None, ev) if not np.isfinite(ratios).all() else (bool(rule(*ratios)), ev)
+
+
 def _alpha(nums):
-    f1, f5 = _get(nums, (1.25, 1), "lin_mode_hz"), _get(nums, (1.25, 5), "lin_mode_hz")
-    g1, g5 = _get(nums, (1.25, 1), "lin_band_max_gain"), _get(nums, (1.25, 5), "lin_band_max_gain")
+    f1, f5, rf = _pair(nums, ((1.25, 1), (1.25, 5)), "lin_mode_hz")
+    g1, g5, rg = _pair(nums, ((1.25, 1), (1.25, 5)), "lin_band_max_gain")
     ev = {"resonance_hz_alpha1": f1, "resonance_hz_alpha5": f5, "peak_alpha1": g1,
-          "peak_alpha5": g5, "resonance_ratio": _ratio(f5, f1), "peak_ratio": _ratio(g5, g1)}
-    if not np.isfinite([ev["resonance_ratio"], ev["peak_ratio"]]).all():
-        return None, ev
-    return bool(ev["resonance_ratio"] > 1.05 and ev["peak_ratio"] < 0.95), ev
+          "peak_alpha5": g5, "resonance_ratio": rf, "peak_ratio": rg}
+    return _decide(ev, [rf, rg], lambda rf, rg: rf > 1.05 and rg < 0.95)
 
 
 def _kp_low(nums):
-    g0, g1 = _get(nums, (0, 1), "lin_low_freq_gain"), _get(nums, (1.25, 1), "lin_low_freq_gain")
-    ev = {"gain_0.8hz_kp0": g0, "gain_0.8hz_kp1.25": g1, "ratio": _ratio(g1, g0)}
+    g0, g1, r = _pair(nums, ((0, 1), (1.25, 1)), "lin_low_freq_gain")
+    ev = {"gain_0.8hz_kp0": g0, "gain_0.8hz_kp1.25": g1, "ratio": r}
     h = nums.get("harmonics", {})   # the nonlinear sweep's fundamental, for comparison
     s0, s1 = (float(h.get(setting_key(*s), {}).get(f"{HARMONIC_FREQ_HZ:g}", {}).get("gain", np.nan))
               for s in ((0, 1), (1.25, 1)))
     ev.update({"sweep_gain_0.8hz_kp0": s0, "sweep_gain_0.8hz_kp1.25": s1,
                "sweep_ratio": _ratio(s1, s0)})
-    return (None if not np.isfinite(ev["ratio"]) else bool(ev["ratio"] > 1.05)), ev
+    return _decide(ev, [r], lambda r: r > 1.05)
 
 
 def _kp_shape(nums):
-    r0, r1 = _get(nums, (0, 1), "lin_peak_to_plateau"), _get(nums, (1.25, 1), "lin_peak_to_plateau")
-    f0, f1 = _get(nums, (0, 1), "lin_mode_hz"), _get(nums, (1.25, 1), "lin_mode_hz")
+    r0, r1, rr = _pair(nums, ((0, 1), (1.25, 1)), "lin_peak_to_plateau")
+    f0, f1, rf = _pair(nums, ((0, 1), (1.25, 1)), "lin_mode_hz")
     ev = {"peak_to_plateau_kp0": r0, "peak_to_plateau_kp1.25": r1, "resonance_hz_kp0": f0,
-          "resonance_hz_kp1.25": f1, "p2p_ratio": _ratio(r1, r0), "resonance_ratio": _ratio(f1, f0)}
-    if not np.isfinite([ev["p2p_ratio"], ev["resonance_ratio"]]).all():
-        return None, ev
-    return bool(abs(ev["p2p_ratio"] - 1) > 0.10 or abs(ev["resonance_ratio"] - 1) > 0.05), ev
+          "resonance_hz_kp1.25": f1, "p2p_ratio": rr, "resonance_ratio": rf}
+    return _decide(ev, [rr, rf], lambda rr, rf: abs(rr - 1) > 0.10 or abs(rf - 1) > 0.05)
 
 
 def _harmonics(nums):
@@ -236,19 +243,15 @@ def _dominant(nums):
     ev = {f"share_14_16_{k}": v for k, v in shares.items()}
     ev.update({f"top3_{setting_key(*s)}": "/".join(nums.get("settings", {}).get(
         setting_key(*s), {}).get("top3", [])) for s in SETTINGS})
-    vals = list(shares.values())
-    if not np.isfinite(vals).all():
-        return None, ev
-    return bool(min(vals) >= 0.5), ev
+    return _decide(ev, list(shares.values()), lambda *shares: min(shares) >= 0.5)
 
 
 def _growth(nums):
     s0, s1, s2 = (_get(nums, s, "sum_a0") for s in SETTINGS)
+    rk, ra = _ratio(s1, s0), _ratio(s2, s1)
     ev = {"sum_a0_kp0_alpha1": s0, "sum_a0_kp1.25_alpha1": s1, "sum_a0_kp1.25_alpha5": s2,
-          "kp_ratio": _ratio(s1, s0), "alpha_ratio": _ratio(s2, s1)}
-    if not np.isfinite([ev["kp_ratio"], ev["alpha_ratio"]]).all():
-        return None, ev
-    return bool(ev["kp_ratio"] > 1.05 and ev["alpha_ratio"] > 1.05), ev
+          "kp_ratio": rk, "alpha_ratio": ra}
+    return _decide(ev, [rk, ra], lambda rk, ra: rk > 1.05 and ra > 1.05)
 
 
 CLAIMS = (

@@ -11,7 +11,8 @@ import numpy as np
 __all__ = ["UserError", "floats", "load_params", "freqs_of", "progress", "a0_for",
            "write_netcdf", "model_opt", "runner_and_a0", "DEFAULT_SETTINGS", "RANGES",
            "checked", "checked_list", "out_folder", "out_file", "solver_message",
-           "POSTURE_RANGES", "report_failure", "report_interrupt", "muscles_opt", "muscles_of"]
+           "POSTURE_RANGES", "report_failure", "report_interrupt", "muscles_opt", "muscles_of",
+           "command", "wrote"]
 
 DEFAULT_SETTINGS = [(0.5, 1.0), (1.25, 5.0)]   # the chapter's (kp, alpha) pairs of Fig. 3-17
 
@@ -313,3 +314,21 @@ def muscles_opt(sp):
 def muscles_of(args) -> bool:
     """Whether the model is built with its muscles (not --no-muscles)."""
     return not getattr(args, "no_muscles", False)
+
+
+def command(sub, name, run, help, *options, **parser_kw):
+    """Add the parser of command `name` (running `run`) with the shared `options` (functions
+    that add arguments to a parser, e.g. model_opt); returns it for command-specific ones."""
+    parser = sub.add_parser(name, help=help, **parser_kw)
+    for add in options:
+        add(parser)
+    parser.set_defaults(fn=run)
+    return parser
+
+
+def wrote(folder, names, note="") -> int:
+    """The closing line of a command that wrote `names` into `folder`; exit code 0."""
+    names = list(names)
+    listed = ", ".join(names[:-1]) + " and " + names[-1] if len(names) > 1 else "".join(names)
+    print(f"wrote {listed} in {folder}/" + (f" {note}" if note else ""))
+    return 0

@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 
-from ._common import (DEFAULT_SETTINGS, checked, checked_list, exports_of, freqs_of,
+from ._common import (command, DEFAULT_SETTINGS, checked, checked_list, exports_of, freqs_of,
                       load_params, model_opt, muscles_of, muscles_opt, out_folder, progress,
                       sweep_opts)
 
@@ -70,9 +70,7 @@ def register(sub):
     from ..analysis.excitation import axis_names
     from ..io.writers import suffixes
     from ..physiology import law_names
-    b = sub.add_parser("bdft", help="lateral BDFT of the pilot (main job)")
-    model_opt(b)
-    muscles_opt(b)
+    b = command(sub, "bdft", run, "lateral BDFT of the pilot (main job)", model_opt, muscles_opt)
     sweep_opts(b)
     b.add_argument("--method", default="gradient", choices=["gradient", "nelder-mead"])
     b.add_argument("--max-cycles", default="400", help="cycles per frequency before giving up on a steady state")
@@ -96,4 +94,3 @@ def register(sub):
     b.add_argument("--export", action="append", default=[], metavar="FILE",
                    help="also write the combined result to FILE, format by suffix "
                         f"({', '.join(suffixes())}); repeatable")
-    b.set_defaults(fn=run)

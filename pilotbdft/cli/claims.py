@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ._common import UserError, load_params, out_folder, progress
+from ._common import command, UserError, load_params, out_folder, progress
 
 __all__ = ["run", "register"]
 
@@ -30,11 +30,10 @@ def run(args):
 
 def register(sub):
     """Add this command's parser."""
-    c = sub.add_parser("claims", help="verdicts on the chapter's findings under each reading")
+    c = command(sub, "claims", run, "verdicts on the chapter's findings under each reading")
     c.add_argument("--model", help="pilot data file (TOML); default: the bundled pilot")
     c.add_argument("--readings", help="';'-separated reading names (default: all), e.g. "
                    "'default;reflex=reference'")
     c.add_argument("--no-harmonics", action="store_true",
                    help="skip the nonlinear sweeps (the harmonics finding is then not evaluated)")
     c.add_argument("--out", default="results/claims", help="output directory")
-    c.set_defaults(fn=run)

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from ..jobs._base import atomic_path
-from ._common import out_file
+from ._common import command, out_file
 
 __all__ = ["run", "register"]
 
@@ -19,6 +19,5 @@ def run(args):
 
 def register(sub):
     """Add this command's parser."""
-    c = sub.add_parser("curves", help="Hill force-length and force-velocity curves (Fig. 3-10)")
+    c = command(sub, "curves", run, "Hill force-length and force-velocity curves (Fig. 3-10)")
     c.add_argument("--out", default="results/muscle_curves.png")
-    c.set_defaults(fn=run)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 
 
-from ._common import UserError, floats, load_params, model_opt
+from ._common import command, UserError, floats, load_params, model_opt
 
 
 def _report(task, est):
@@ -51,10 +51,9 @@ def _print_estimates(ds):
 
 def register(sub):
     """Add this command's parser."""
-    ft = sub.add_parser("fit", help="identify kp, alpha from a measured BDFT (with intervals)",
-                        description="Identify (kp, alpha) per task with 95 %% intervals; exit "
-                        "code 1 when a fit carries warnings (bound, cap, misfit).")
-    model_opt(ft)
+    ft = command(sub, "fit", run, "identify kp, alpha from a measured BDFT (with intervals)", model_opt,
+                 description="Identify (kp, alpha) per task with 95 %% intervals; exit code 1 "
+                             "when a fit carries warnings (bound, cap, misfit).")
     ft.add_argument("--measured", required=True,
                     help="CSV: frequency_hz, gain_rad_per_mps2, phase_deg[, task]")
     ft.add_argument("--kp-min", type=float, default=0.0)
@@ -74,4 +73,3 @@ def register(sub):
     ft.add_argument("--optimise-a0", action="store_true",
                     help="optimised a0 at the first estimate, then refit once")
     ft.add_argument("--out", default="results/fit")
-    ft.set_defaults(fn=run)

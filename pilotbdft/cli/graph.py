@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 
-from ._common import UserError, load_params, model_opt, muscles_opt, muscles_of, out_file
+from ._common import command, UserError, load_params, model_opt, muscles_opt, muscles_of, out_file
 
 
 def run(args):
@@ -27,9 +27,6 @@ def run(args):
 
 def register(sub):
     """Add this command's parser."""
-    g = sub.add_parser("graph", help="the model's bond graph as DOT/SVG/PNG")
-    model_opt(g)
-    muscles_opt(g)
+    g = command(sub, "graph", run, "the model's bond graph as DOT/SVG/PNG", model_opt, muscles_opt)
     g.add_argument("--bare", action="store_true", help="the bare stick only")
     g.add_argument("--out", help="file (.dot/.svg/.png); default: DOT on stdout")
-    g.set_defaults(fn=run)

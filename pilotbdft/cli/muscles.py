@@ -1,9 +1,7 @@
 """Table of the muscles at the reference posture."""
 from __future__ import annotations
 
-
-
-from ._common import load_params, model_opt
+from ._common import command, load_params, model_opt
 
 # The chapter's Table 4 as printed: number -> (abbreviation, name, between which bodies)
 TABLE4 = {
@@ -62,6 +60,4 @@ def run(args):
 
 def register(sub):
     """Add this command's parser."""
-    mu = sub.add_parser("muscles", help="table of the muscles at the reference posture")
-    model_opt(mu)
-    mu.set_defaults(fn=run)
+    command(sub, "muscles", run, "table of the muscles at the reference posture", model_opt)

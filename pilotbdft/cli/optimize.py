@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..jobs._base import atomic_path, atomic_text
-from ._common import checked, checked_list, load_params, model_opt, out_folder, progress
+from ._common import command, checked, checked_list, load_params, model_opt, out_folder, progress
 
 __all__ = ["run", "register"]
 
@@ -44,8 +44,7 @@ def _write(stem, r):
 
 def register(sub):
     """Add this command's parser."""
-    o = sub.add_parser("optimize", help="initial activations a0 by minimising eq. (59)")
-    model_opt(o)
+    o = command(sub, "optimize", run, "initial activations a0 by minimising eq. (59)", model_opt)
     o.add_argument("--kp", default="0.5")
     o.add_argument("--alpha", default="1")
     o.add_argument("--kv", default="0")
@@ -56,4 +55,3 @@ def register(sub):
     o.add_argument("--criterion", default="work", choices=["work", "stress"],
                    help="effort term: (sum of muscle work)^2 (eq. 59) or sum of squared muscle stress")
     o.add_argument("--out", default="results/optimize")
-    o.set_defaults(fn=run)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ._common import UserError, floats, freqs_of, load_params, model_opt
+from ._common import command, UserError, floats, freqs_of, load_params, model_opt
 
 
 def _inputs(args):
@@ -78,9 +78,8 @@ def run(args):
 
 def register(sub):
     """Add this command's parser."""
-    po = sub.add_parser("population", help="BDFT envelope over a sampled pilot population "
-                                           "(ANSUR II stature/mass, Dask, resumable Zarr store)")
-    model_opt(po)
+    po = command(sub, "population", run, "BDFT envelope over a sampled pilot population "
+                 "(ANSUR II stature/mass, Dask, resumable Zarr store)", model_opt)
     po.add_argument("--n", type=int, default=10, help="number of pilots")
     po.add_argument("--kp", default="0.5", help="reflex gain(s), comma list: one setting each")
     po.add_argument("--alpha", default="1.0", help="joint stiffness factor(s), comma list")
@@ -104,4 +103,3 @@ def register(sub):
     po.add_argument("--per-pilot-model", action="store_true",
                     help="build and compile one model per pilot (default: one shared symbolic model)")
     po.add_argument("--out", default="results/population", help="output folder (the store, figures, tables)")
-    po.set_defaults(fn=run)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ._common import freqs_of, load_params, model_opt, out_folder, progress
+from ._common import command, freqs_of, load_params, model_opt, out_folder, progress
 
 __all__ = ["run", "register"]
 
@@ -22,10 +22,8 @@ def run(args):
 
 def register(sub):
     """Add this command's parser."""
-    rp = sub.add_parser("reproduce", help="the chapter's figure analogs and a claims report")
-    model_opt(rp)
+    rp = command(sub, "reproduce", run, "the chapter's figure analogs and a claims report", model_opt)
     rp.add_argument("--freqs", default="0.8:8:20")
     rp.add_argument("--no-claims", action="store_true",
                     help="skip the claims study (its verdicts then read 'not evaluated')")
     rp.add_argument("--out", default="results/reproduce")
-    rp.set_defaults(fn=run)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import UserError, floats, freqs_of, load_params, model_opt, progress
+from ._common import UserError, command, floats, freqs_of, load_params, model_opt, progress, wrote
 
 
 def run(args):
@@ -28,15 +28,13 @@ def run(args):
         v = ds[key].values
         top = np.argsort(-np.abs(v))[:5]
         print(f"  {key}: " + ", ".join(f"{ds['parameter'].values[i]} {v[i]:+.3f}" for i in top))
-    print(f"Results in {args.out}/: sensitivity.csv (ranked), sensitivity_by_frequency.csv, "
-          "sensitivity.nc, tornado.png")
-    return 0
+    return wrote(args.out, ["sensitivity.csv (ranked)", "sensitivity_by_frequency.csv",
+                            "sensitivity.nc", "tornado.png"])
 
 
 def register(sub):
     """Add this command's parser."""
-    s = sub.add_parser("sensitivity", help="elasticities of BDFT to every data-file number")
-    model_opt(s)
+    s = command(sub, "sensitivity", run, "elasticities of BDFT to every data-file number", model_opt)
     s.add_argument("--kp", type=float, default=0.5, help="reflex gain of the setting")
     s.add_argument("--alpha", type=float, default=1.0, help="stiffness-damping factor")
     s.add_argument("--a0", help="fixed activations: one value or a comma list (default 0.05)")
@@ -45,4 +43,3 @@ def register(sub):
     s.add_argument("--freqs", default="0.8:8:20", help="start:stop:count (log) or a list, Hz")
     s.add_argument("--top", type=int, default=15, help="entries in the tornado chart")
     s.add_argument("--out", default="results/sensitivity")
-    s.set_defaults(fn=run)

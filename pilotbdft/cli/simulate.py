@@ -1,7 +1,7 @@
 """Time histories of the arm and stick."""
 from __future__ import annotations
 
-from ._common import checked, load_params, model_opt, muscles_of, muscles_opt, out_folder, progress
+from ._common import command, checked, load_params, model_opt, muscles_of, muscles_opt, out_folder, progress
 
 __all__ = ["run", "register"]
 
@@ -27,9 +27,7 @@ def run(args):
 def register(sub):
     """Add this command's parser."""
     from ..analysis.excitation import axis_names
-    s = sub.add_parser("simulate", help="time histories of the arm + stick")
-    model_opt(s)
-    muscles_opt(s)
+    s = command(sub, "simulate", run, "time histories of the arm + stick", model_opt, muscles_opt)
     s.add_argument("--duration", default="3.0")
     s.add_argument("--stick-angle0", default="0.02", help="initial stick angle [rad]")
     s.add_argument("--accel-amplitude", default="0.0",
@@ -50,4 +48,3 @@ def register(sub):
                    help="excitation -> activation dynamics (10 ms up, 40 ms down)")
     s.add_argument("--format", default="csv", choices=["csv", "netcdf"])
     s.add_argument("--out", default="results/simulate")
-    s.set_defaults(fn=run)

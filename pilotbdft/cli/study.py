@@ -1,8 +1,10 @@
 """BDFT over a grid of (kp, alpha): netCDF, overlaid Bode, trends."""
 from __future__ import annotations
 
-from ._common import (checked, checked_list, freqs_of, load_params, model_opt, muscles_of,
-                      muscles_opt, out_folder, progress, sweep_opts)
+from functools import partial
+
+from ._common import (checked, checked_list, command, freqs_of, load_params, model_opt,
+                      muscles_of, muscles_opt, out_folder, progress, sweep_opts, wrote)
 
 __all__ = ["run", "register"]
 
@@ -20,15 +22,11 @@ def run(args):
     for i, label in enumerate(ds["setting_label"].values):
         print(f"{label:<24} {ds['resonance_hz'].values[i]:>14.2f} {ds['peak_gain'].values[i]:>10.4f} "
               f"{ds['low_freq_gain'].values[i]:>11.4f}")
-    print(f"wrote study.nc, trends.csv, study_bode.png, bdft.csv, spectra.csv in {out}/ "
-          "(finished units in results.sqlite; a rerun reuses them)")
-    return 0
+    return wrote(out, ["study.nc", "trends.csv", "study_bode.png", "bdft.csv", "spectra.csv"],
+                 "(finished units in results.sqlite; a rerun reuses them)")
 
 
 def register(sub):
     """Add this command's parser."""
-    st = sub.add_parser("study", help="BDFT for every (kp, alpha): netCDF, overlaid Bode, trends")
-    model_opt(st)
-    muscles_opt(st)
-    sweep_opts(st, kp="0,0.5,1.25", alpha="1,5", out="results/study")
-    st.set_defaults(fn=run)
+    command(sub, "study", run, "BDFT for every (kp, alpha): netCDF, overlaid Bode, trends",
+            model_opt, muscles_opt, partial(sweep_opts, kp="0,0.5,1.25", alpha="1,5", out="results/study"))
