@@ -193,6 +193,8 @@ def test_unknown_or_wrong_initial_state(eq):
         simulate(eq, 1.0, x0={"mass": [1.0, 2.0]})
     with pytest.raises(BondGraphError, match="x0"):
         simulate(eq, 1.0, x0=np.ones(5))
+    with pytest.raises(BondGraphError, match="initial state 'mass' must be finite"):
+        simulate(eq, 1.0, x0={"mass": np.nan})   # a NaN start would integrate to NaN silently
 
 
 def test_unknown_input_name(eq, eq_in):

@@ -187,31 +187,12 @@ class Equations:
                 [int(e.numel()) for e in exprs])
 
     def param_vector(self, values: dict | None = None) -> np.ndarray:
-        p = self.p_default.copy()
-        for k, v in (values or {}).items():
-            if k not in self.param_slices:
-                raise BondGraphError(f"unknown parameter '{k}' (known: {', '.join(self.param_names)})")
-            sl = self.param_slices[k]
-            arr = np.atleast_1d(np.asarray(v, dtype=float)).ravel()
-            if arr.size != sl.stop - sl.start:
-                raise BondGraphError(f"parameter '{k}' needs {sl.stop - sl.start} values")
-            if not np.all(np.isfinite(arr)):
-                raise BondGraphError(f"parameter '{k}' must be finite")
-            p[sl] = arr
-        return p
+        """Default parameters with `values` (name -> number(s)) filled in, checked."""
+        return _filled(self.p_default, values, self.param_slices, "parameter")
 
     def state_vector(self, values: dict | None = None) -> np.ndarray:
-        x = self.x0.copy()
-        for k, v in (values or {}).items():
-            if k not in self.state_slices:
-                raise BondGraphError(f"unknown state '{k}' (known: {', '.join(self.state_names)})")
-            sl = self.state_slices[k]
-            arr = np.atleast_1d(np.asarray(v, dtype=float)).ravel()
-            if arr.size != sl.stop - sl.start:
-                raise BondGraphError(f"initial state '{k}' needs {sl.stop - sl.start} values, "
-                                     f"got {arr.size}")
-            x[sl] = arr
-        return x
+        """Initial states with `values` (name -> number(s)) filled in, checked."""
+        return _filled(self.x0, values, self.state_slices, "initial state")
 
 
 def _stack(items, size_of, prefix):
@@ -388,3 +369,20 @@ def _solve_implicit(ev, rhs, outputs, x, xdot):
     rhs = ca.substitute(rhs, w, w_sol) if rhs.numel() else rhs
     outputs = {k: ca.substitute(v, w, w_sol) for k, v in outputs.items()}
     return rhs, outputs, info
+
+
+def _filled(default: np.ndarray, values: dict | None, slices: dict, what: str) -> np.ndarray:
+    """A copy of `default` with named slices replaced; unknown names, wrong sizes and
+    non-finite numbers are refused with the name."""
+    out = default.copy()
+    for k, v in (values or {}).items():
+        if k not in slices:
+            raise BondGraphError(f"unknown {what.split()[-1]} '{k}' (known: {', '.join(slices)})")
+        sl = slices[k]
+        arr = np.atleast_1d(np.asarray(v, dtype=float)).ravel()
+        if arr.size != sl.stop - sl.start:
+            raise BondGraphError(f"{what} '{k}' needs {sl.stop - sl.start} values, got {arr.size}")
+        if not np.all(np.isfinite(arr)):
+            raise BondGraphError(f"{what} '{k}' must be finite")
+        out[sl] = arr
+    return out

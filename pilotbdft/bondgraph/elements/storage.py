@@ -18,7 +18,9 @@ class Storage(OnePort):
     signal_outputs = ("x",)
     integrates_effort = False   # I integrates effort into momentum; C integrates flow
 
-    def __init__(self, name, size, init, signal_inputs, linear, law, energy):
+    def __init__(self, name, size, init, signal_inputs, linear, law, energy, keywords):
+        if (linear is None) == (law is None):
+            raise BondGraphError(f"{name}: give exactly one of {keywords[0]}= or {keywords[1]}=")
         super().__init__(name, size, signal_inputs)
         self.init = np.asarray(init, dtype=float).ravel() if init is not None else np.zeros(size)
         if self.init.size == 1 and size > 1:
@@ -44,6 +46,15 @@ class Storage(OnePort):
     def _linear_matrix(self, ev):
         return as_matrix(evaluate(self.linear, ev, self), self.size, what=f"{self.name} parameter")
 
+    def preferred_causality(self):
+        return [(self.p, self.integrates_effort)]
+
+    def _linear_only(self):
+        """Derivative causality differentiates the inverse law: only linear laws have one here."""
+        if self.law is not None:
+            raise BondGraphError(f"{self.name}: a nonlinear {self.kind} in derivative causality is "
+                                 "not supported; soften or reorder the model")
+
 
 class C(Storage):
     """Capacitor/spring. Linear: e = K q (`stiffness`, number/vector/matrix/expression).
@@ -53,12 +64,8 @@ class C(Storage):
 
     def __init__(self, name, stiffness=None, size=1, init=None, effort=None, energy=None,
                  signal_inputs=()):
-        if (stiffness is None) == (effort is None):
-            raise BondGraphError(f"{name}: give exactly one of stiffness= or effort=")
-        super().__init__(name, size, init, signal_inputs, stiffness, effort, energy)
-
-    def preferred_causality(self):
-        return [(self.p, False)]
+        super().__init__(name, size, init, signal_inputs, stiffness, effort, energy,
+                         ("stiffness", "effort"))
 
     def effort_out(self, port, ev):  # integral causality
         q = ev.x(self)
@@ -67,9 +74,7 @@ class C(Storage):
         return ca.mtimes(self._linear_matrix(ev), q)
 
     def flow_out(self, port, ev):  # derivative causality: f_in = d/dt (K^-1 e)
-        if self.law is not None:
-            raise BondGraphError(f"{self.name}: a nonlinear C in derivative causality is not "
-                                 "supported; soften or reorder the model")
+        self._linear_only()
         q = ca.solve(self._linear_matrix(ev), ev.e(port))
         return port.sign * ev.ddt(q, self)
 
@@ -97,12 +102,7 @@ class I(Storage):
 
     def __init__(self, name, mass=None, size=1, init=None, flow=None, energy=None,
                  signal_inputs=()):
-        if (mass is None) == (flow is None):
-            raise BondGraphError(f"{name}: give exactly one of mass= or flow=")
-        super().__init__(name, size, init, signal_inputs, mass, flow, energy)
-
-    def preferred_causality(self):
-        return [(self.p, True)]
+        super().__init__(name, size, init, signal_inputs, mass, flow, energy, ("mass", "flow"))
 
     def flow_out(self, port, ev):  # integral causality
         p = ev.x(self)
@@ -113,9 +113,7 @@ class I(Storage):
         return port.sign * f_in
 
     def effort_out(self, port, ev):  # derivative causality: e = d/dt (M f_in)
-        if self.law is not None:
-            raise BondGraphError(f"{self.name}: a nonlinear I in derivative causality is not "
-                                 "supported; soften or reorder the model")
+        self._linear_only()
         return ev.ddt(self._dependent_state(ev), self)
 
     def derivative(self, ev):
