@@ -1,7 +1,7 @@
 """Hill-type muscle (chapter section 3.4, eqs. 37-55) and reflex law (3.5, eqs. 56-57).
 
 Every check compares the library with something computed independently here: the
-curve formulas typed again from the chapter, a sympy proof of Maxwell reciprocity
+curve formulas typed again from the chapter, a sympy proof of Maxwell reciprocity for radial laws
 (eq. 54), Newton-Euler by hand for one muscle on one body, trapezoid integrals of
 powers rebuilt from the state trajectory, energy bookkeeping, and the muscle length
 rebuilt from the bodies' poses.
@@ -93,22 +93,36 @@ def test_f2_guard_and_monotonicity():
 # ----------------------------------------------------------------------------- eq. (54)
 
 
-def test_maxwell_reciprocity_parallel_element_symbolic():
-    """e(q) = f0 f3(|q|/l0) q/|q| (eq. 53) satisfies d e_i/d q_j = d e_j/d q_i (eq. 54)."""
+def test_maxwell_reciprocity_of_any_radial_law_symbolic():
+    """Lemma (sympy, for an arbitrary scalar law g): a radial effort e(q) = g(|q|) q/|q|
+    satisfies d e_i/d q_j = d e_j/d q_i (eq. 54), being the gradient of V = int_0^|q| g.
+    The next test shows the library's PE law is radial, so the lemma covers it."""
     q = sp.symbols("q1:4", real=True)
-    f0, l0 = sp.symbols("f0 l0", positive=True)
+    g = sp.Function("g")
     r = sp.sqrt(sum(qi ** 2 for qi in q))
-    f3s = lambda x: sp.Rational(13, 10) * sp.atan(sp.Rational(1, 10) * (x - sp.Rational(22, 100)) ** 10)
-    e = [f0 * f3s(r / l0) * qi / r for qi in q]
+    e = [g(r) * qi / r for qi in q]
     for i in range(3):
         for j in range(i + 1, 3):
-            asym = sp.diff(e[i], q[j]) - sp.diff(e[j], q[i])
-            assert sp.simplify(asym) == 0, (i, j)
-    # ... which holds because e is the gradient of the potential V = f0 l0 int_0^(r/l0) f3
+            assert sp.simplify(sp.diff(e[i], q[j]) - sp.diff(e[j], q[i])) == 0, (i, j)
     s = sp.symbols("s", positive=True)
-    V = f0 * l0 * sp.Integral(f3s(s), (s, 0, r / l0))
+    V = sp.Integral(g(s), (s, 0, r))
     for i in range(3):
         assert sp.simplify(sp.diff(V, q[i]) - e[i]) == 0
+
+
+def test_parallel_element_law_in_code_is_radial():
+    """The library's PE effort is parallel to q and its size depends on |q| only (the
+    lemma's hypothesis): same |e| for q rotated anywhere, e x q = 0."""
+    m, _, parts, _ = _one_muscle_model(a0=0.0)
+    qs = ca.SX.sym("q", 3)
+    ef = ca.Function("e", [qs], [parts["PE"].law(qs, None)])
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        qv = rng.normal(size=3) * 0.1
+        e = np.array(ef(qv)).ravel()
+        assert np.linalg.norm(np.cross(e, qv)) <= 1e-13 * np.linalg.norm(e) * np.linalg.norm(qv)
+        rot = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        assert np.linalg.norm(np.array(ef(rot @ qv)).ravel()) == pytest.approx(np.linalg.norm(e), rel=1e-13)
 
 
 def test_parallel_element_law_in_code_is_eq53_and_reciprocal():
