@@ -50,3 +50,24 @@ def test_no_import_points_up(path, module):
 def test_every_package_has_a_layer():
     packages = {p.parent.name for p in PKG.glob("*/__init__.py")}
     assert packages <= set(LAYER), f"packages without a layer: {packages - set(LAYER)}"
+
+
+# the size limits of the layout (issue "One room per change"): one concept per module
+MAX_MODULE_LINES, MAX_COMMAND_LINES = 500, 30
+
+
+def test_no_module_over_the_limit():
+    long = {str(p.relative_to(PKG)): n for p in PKG.rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES}
+    assert not long, f"modules over {MAX_MODULE_LINES} lines: {long}"
+
+
+def test_cli_command_functions_are_thin():
+    """Every command's run/register function stays under the limit: the work is in jobs/."""
+    long = {}
+    for path in (PKG / "cli").glob("*.py"):
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.FunctionDef) and node.name.startswith(("run", "register")):
+                if (n := node.end_lineno - node.lineno + 1) >= MAX_COMMAND_LINES:
+                    long[f"{path.name}:{node.name}"] = n
+    assert not long, f"CLI command functions of {MAX_COMMAND_LINES} lines or more: {long}"
