@@ -6,9 +6,10 @@ import xarray as xr
 
 from pilotbdft import __version__
 from pilotbdft.analysis.sweep import Setting, to_dataset
-from pilotbdft.io.netcdf import (MissingUnitsError, combine_settings, csv_column, inputs_hash,
-                                 parse_column, provenance, read_csv, read_netcdf, with_activations,
-                                 write_csv, write_netcdf)
+from pilotbdft.io.netcdf import (MissingUnitsError, combine_settings, csv_column, parse_column,
+                                 provenance, read_csv, read_netcdf, with_activations, write_csv,
+                                 write_netcdf)
+from pilotbdft.io.store import inputs_hash
 from pilotbdft.pilot.params import load_pilot
 
 FREQS = [0.8, 2.0, 5.0]
@@ -75,7 +76,7 @@ def test_netcdf_round_trip_keeps_units_coords_and_provenance(combined, tmp_path)
         np.testing.assert_array_equal(back[name].values, combined[name].values)
     assert back.attrs["Conventions"].startswith("CF-")
     assert back.attrs["pilotbdft_version"] == __version__
-    assert back.attrs["inputs_sha256"] == inputs_hash(inputs)
+    assert back.attrs["inputs_sha256"] == inputs_hash(inputs=inputs)
     assert back.attrs["model"] == "default_pilot.toml"
     assert back.attrs["date_created"].endswith("+00:00")
 
@@ -94,11 +95,6 @@ def test_failed_write_keeps_the_previous_file(combined, tmp_path):
     with pytest.raises(MissingUnitsError):
         write_netcdf(bad, path)
     assert path.read_bytes() == before
-
-
-def test_inputs_hash_is_order_independent_and_sensitive():
-    assert inputs_hash({"a": 1, "b": [1, 2]}) == inputs_hash({"b": [1, 2], "a": 1})
-    assert inputs_hash({"a": 1}) != inputs_hash({"a": 1.0000001})
 
 
 @pytest.mark.parametrize("name, unit, column", [

@@ -261,7 +261,7 @@ def test_ctrl_c_in_sweep_keeps_units_and_resumes(reference, tmp_path):
 def test_interrupt_while_writing_leaves_the_old_export(tmp_path, monkeypatch):
     """Ctrl-C in the middle of writing an export: the previous file stays whole and no
     temporary file is left."""
-    from pilotbdft.jobs._base import atomic_path
+    from pilotbdft.io.files import atomic_path
     target = tmp_path / "bdft.csv"
     target.write_text("old, complete\n")
     with pytest.raises(KeyboardInterrupt):

@@ -164,7 +164,7 @@ def write_netcdf(results, path):
     """Write one or several BDFT datasets to a CF netCDF file (temporary name, renamed); a
     dataset whose variables lack units is written without the CF annotation."""
     from ..io.netcdf import MissingUnitsError, combine_settings, write_netcdf as write
-    from ..jobs._base import atomic_path
+    from ..io.files import atomic_path
     ds = results[0] if len(results) == 1 else combine_settings(results)
     try:
         write(ds, path)

@@ -1,7 +1,7 @@
 """Hill force-length and force-velocity curves (Fig. 3-10)."""
 from __future__ import annotations
 
-from ..jobs._base import atomic_path
+from ..io.files import atomic_path
 from ._common import command, out_file
 
 __all__ = ["run", "register"]

@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 
-from ..jobs._base import atomic_text
+from ..io.files import atomic_text
 from ._common import UserError, load_params, out_file, model_opt, muscles_opt, muscles_of
 
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..jobs._base import atomic_path, atomic_text
+from ..io.files import atomic_path, atomic_text
 from ._common import command, checked, checked_list, load_params, model_opt, out_folder, progress
 
 __all__ = ["run", "register"]

@@ -17,7 +17,6 @@ table of tags, so ``read_csv`` recovers every unit.
 from __future__ import annotations
 
 import datetime as _dt
-import hashlib
 import json
 import os
 import tempfile
@@ -28,7 +27,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-__all__ = ["VARIABLES", "UNIT_TAGS", "CONVENTIONS", "describe", "provenance", "inputs_hash",
+__all__ = ["VARIABLES", "UNIT_TAGS", "CONVENTIONS", "describe", "provenance",
            "with_activations", "combine_settings", "write_netcdf", "read_netcdf",
            "csv_column", "parse_column", "write_csv", "read_csv", "MissingUnitsError"]
 
@@ -113,12 +112,6 @@ def _check_units(ds: xr.Dataset) -> None:
                                 "(\"1\" for dimensionless)")
 
 
-def inputs_hash(inputs) -> str:
-    """SHA-256 of a JSON-serialisable description of the inputs (keys sorted)."""
-    blob = json.dumps(inputs, sort_keys=True, default=_jsonable, separators=(",", ":"))
-    return hashlib.sha256(blob.encode()).hexdigest()
-
-
 def _jsonable(o):
     if isinstance(o, np.ndarray):
         return o.tolist()
@@ -134,7 +127,8 @@ def provenance(inputs=None, **extra) -> dict:
              "pilotbdft_version": __version__,
              "date_created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
     if inputs is not None:
-        attrs["inputs_sha256"] = inputs_hash(inputs)
+        from .store import inputs_hash
+        attrs["inputs_sha256"] = inputs_hash(inputs=inputs)
     attrs.update({k: v for k, v in extra.items() if v is not None})
     return attrs
 

@@ -25,7 +25,6 @@ ligaments, the Millard curve shapes and activation constants.
 """
 from __future__ import annotations
 
-import copy
 import math
 import tomllib
 import xml.etree.ElementTree as ET

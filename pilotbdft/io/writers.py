@@ -17,8 +17,9 @@ from typing import Callable
 import xarray as xr
 
 from .._registry import Registry
+from .files import atomic_path
 
-__all__ = ["Writer", "register_writer", "write", "writer_for", "suffixes", "atomic_path"]
+__all__ = ["Writer", "register_writer", "write", "writer_for", "suffixes"]
 
 
 @dataclass(frozen=True)
@@ -62,28 +63,6 @@ def write(ds: xr.Dataset, path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     writer.fn(ds, path)
     return path
-
-
-class atomic_path:
-    """Context manager giving a temporary sibling of `path`, renamed onto `path` when the
-    block ends without error and removed otherwise."""
-
-    def __init__(self, path):
-        self.path = Path(path)
-
-    def __enter__(self) -> Path:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp")
-        os.close(fd)
-        self.tmp = Path(tmp)
-        return self.tmp
-
-    def __exit__(self, exc_type, exc, tb):
-        if exc_type is None:
-            os.replace(self.tmp, self.path)
-        else:
-            self.tmp.unlink(missing_ok=True)
-        return False
 
 
 def _netcdf(ds, path):

@@ -13,7 +13,7 @@ _EXPORTS = {
     "run_linear_bdft": "linear_bdft",
     "run_study": "study", "run_reproduce": "reproduce", "run_claims": "claims",
     "cached_activations": "activations", "parse_a0": "activations",
-    "JobError": "_base", "open_store": "_base", "output_dir": "_base", "atomic_path": "_base",
+    "JobError": "_base", "open_store": "_base", "output_dir": "_base",
     "model_identity": "_base", "check_memory": "_base",
     "run_linearize": "linearize", "pilot_statespace": "linearize", "run_rpc": "rpc", "rpc_map": "rpc",
     "population_job": "population", "open_population": "population",

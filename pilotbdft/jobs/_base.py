@@ -1,8 +1,7 @@
-"""Plumbing every job shares: the output folder, its result store, atomic exports, the
+"""Plumbing every job shares: the output folder, its result store, the
 model's identity for unit keys, the memory budget, and a no-op progress bar."""
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import os
 import re
@@ -11,12 +10,10 @@ from pathlib import Path
 
 from ..io.store import STORE_NAME, Store, file_digest, inputs_hash
 
-__all__ = ["JobError", "output_dir", "open_store", "atomic_path", "atomic_text",
+__all__ = ["JobError", "output_dir", "open_store",
            "model_identity", "check_memory", "memory_budget", "no_progress", "GiB"]
 
 GiB = 1 << 30
-_UMASK = os.umask(0)
-os.umask(_UMASK)
 
 
 class JobError(ValueError):
@@ -66,29 +63,6 @@ def open_store(folder, option="--out") -> Store:
         output_dir(folder.parent, option)
         return Store(folder)
     return Store(output_dir(folder, option) / STORE_NAME)
-
-
-@contextlib.contextmanager
-def atomic_path(path):
-    """Yield a temporary name next to `path`; on success it is renamed to `path`, on any
-    error or interrupt it is removed: readers see the old file or the new, never half."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.",
-                               suffix=f".part{path.suffix}")
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        os.chmod(tmp, 0o666 & ~_UMASK)   # mkstemp makes 0600; exports are ordinary files
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def atomic_text(path, text: str):
-    """Write text to path atomically."""
-    with atomic_path(path) as tmp:
-        tmp.write_text(text)
 
 
 def model_identity(pm) -> str:

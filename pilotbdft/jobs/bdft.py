@@ -23,7 +23,8 @@ from ..analysis.sweep import (BDFT_COLUMNS, NUMERICS_REVISION, Setting, SweepRun
                               sweep_memory_bytes, trend_numbers, unique_freqs)
 from ..io.store import inputs_hash
 from ..io.writers import write
-from ._base import atomic_path, atomic_text, check_memory, model_identity, no_progress, open_store
+from ..io.files import atomic_path, atomic_text
+from ._base import check_memory, model_identity, no_progress, open_store
 from .activations import activations
 
 __all__ = ["run_bdft", "sweep_setting", "check_sweep_memory", "export_tables", "export_netcdf",

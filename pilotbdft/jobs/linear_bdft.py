@@ -10,7 +10,8 @@ import io
 import numpy as np
 import xarray as xr
 
-from ._base import atomic_text, no_progress, open_store
+from ..io.files import atomic_text
+from ._base import no_progress, open_store
 from .activations import activations
 
 __all__ = ["run_linear_bdft"]

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ._base import JobError, atomic_path, check_memory, no_progress, open_store
+from ..io.files import atomic_path
+from ._base import JobError, check_memory, no_progress, open_store
 
 __all__ = ["run_simulation", "FORMATS", "DEFAULT_A0"]
 

@@ -9,7 +9,8 @@ import numpy as np
 import xarray as xr
 
 from ..analysis.sweep import Setting, SweepRunner, trend_numbers, unique_freqs
-from ._base import atomic_path, no_progress, open_store
+from ..io.files import atomic_path
+from ._base import no_progress, open_store
 from ..io.netcdf import combine_settings, write_netcdf
 from .bdft import _plot, check_sweep_memory, export_tables, pilot_setting
 
