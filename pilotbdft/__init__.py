@@ -10,7 +10,7 @@ The Python API reads like the command line; every name is imported on first use,
     sys = pb.linearize(params, kp=0.5, alpha=1.0)          # control.StateSpace
 
 Jobs: `bdft`, `study`, `reproduce`, `claims`, `fit`, `population`, `sensitivity`,
-`linearize`, `rpc`, `simulate` (time histories); `optimize` finds the activations of
+`linearize`, `rpc`, `rpc_map`, `rpc_population`, `simulate` (time histories); `optimize` finds the activations of
 eq. (59) for a built model. The engine's own `simulate` is `pilotbdft.bondgraph.simulate`.
 """
 from ._lazy import lazy_exports
@@ -31,6 +31,8 @@ _API = {
     "sensitivity": ("pilotbdft.jobs.sensitivity", "run_sensitivity"),
     "linearize": ("pilotbdft.jobs.linearize", "run_linearize"),
     "rpc": ("pilotbdft.jobs.rpc", "run_rpc"),
+    "rpc_map": ("pilotbdft.jobs.rpc", "rpc_map"),
+    "rpc_population": ("pilotbdft.jobs.rpc_population", "rpc_population"),
     "optimize": ("pilotbdft.analysis.optimize", "optimize_activations"),
     "simulate": ("pilotbdft.jobs.simulate", "run_simulation"),
 }

@@ -9,6 +9,7 @@ from .activations import activation_bars
 from .bode import bode
 from .curves import muscle_curves
 from .envelope import envelope_figure
+from .population_margins import population_margins
 from .rpc import loop_bode, margin_map, nyquist, seat_height_margins
 from .spectrogram import spectrogram
 from .time_histories import time_histories
@@ -16,4 +17,4 @@ from .tornado import tornado
 
 __all__ = ["bode", "spectrogram", "activation_bars", "muscle_curves", "time_histories",
            "nyquist", "loop_bode", "seat_height_margins", "envelope_figure",
-           "tornado", "margin_map"]
+           "tornado", "margin_map", "population_margins"]

@@ -1,0 +1,215 @@
+"""Job: pilot-vehicle coupling (PAO) margins over a sampled pilot population.
+
+Each pilot of an `analysis.sampling` sample is built from its own parameters (ANSUR II
+stature and mass, stiffness and strength scatter, its kp and alpha factors), linearised at
+the operating point of the setting (`jobs.linearize.pilot_statespace`, minimal
+realisation, lateral and vertical inputs), closed with the vehicle, and judged by the
+closed-loop eigenvalues (`analysis.margin_distribution`). Only the linear model is used,
+so a pilot costs a few seconds.
+
+Activations a0 (the `a0` argument):
+* None (default): the base pilot's eq. (59) optimum for the nominal setting, found once
+  and kept in the result store, given to every pilot (assumption: a pilot holds the stick
+  with the same activation pattern; optimising each pilot costs minutes per pilot);
+* "per-pilot": eq. (59) optimised for every pilot (cached per pilot model);
+* a value, comma list or file as in `jobs.activations`: fixed for every pilot.
+
+Each finished pilot is one unit of the output folder's result store (keyed by the pilot's
+model, setting, a0 and vehicle), so a rerun or an interrupted run computes only the
+missing pilots. Writes population_margins.nc (per pilot), population_margins.csv,
+population_margins.json (counts, unstable fraction with its confidence interval,
+quantiles, the base pilot's own margins) and population_margins.png.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from ..analysis.margin_distribution import MARGIN_VARIABLES, QUANTILES, distribution, pilot_verdict
+
+__all__ = ["rpc_population", "REVISION"]
+
+REVISION = 1   # bump when a stored per-pilot unit would change meaning
+PILOT_INPUTS = ["accel_lateral", "accel_vertical"]
+SAMPLE_VARS = ("sex", "stature", "mass", "shoulder_stiffness_factor", "elbow_stiffness_factor",
+               "wrist_stiffness_factor", "strength_factor", "kp_factor", "alpha_factor")
+
+
+def _vehicle_identity(veh) -> dict:
+    s = veh.sys
+    return {"A": np.asarray(s.A, float), "B": np.asarray(s.B, float), "C": np.asarray(s.C, float),
+            "D": np.asarray(s.D, float), "outputs": list(s.output_labels), "gearing": veh.gearing}
+
+
+def _one_pilot(params, kp, alpha, kv, a0, veh, store, cache) -> dict:
+    """Margins and verdict of one pilot (cached in `store` when given)."""
+    from ..analysis.rpc import loop_transfer
+    from ..pilot.assembly import build_pilot_model
+    from ._base import model_identity
+    from .linearize import pilot_statespace
+    pm = build_pilot_model(params)
+    key = None
+    if store is not None:
+        from ..io.store import inputs_hash
+        key = inputs_hash(kind="rpc_pilot", revision=REVISION, model=model_identity(pm), kp=kp,
+                          alpha=alpha, kv=kv, a0=a0 if isinstance(a0, (str, type(None))) else list(a0),
+                          vehicle=_vehicle_identity(veh))
+        hit = store.get(key)
+        if hit is not None:
+            return hit.record
+    P, a0v, origin = pilot_statespace(pm, kp, alpha, kv, a0, cache, reduce_to="minimal",
+                                      inputs=PILOT_INPUTS, outputs=["stick_angle"])
+    rec = dict(pilot_verdict(loop_transfer(P, veh.sys)), a0_origin=origin,
+               a0=None if a0v is None else [float(v) for v in a0v])
+    if key is not None:
+        store.put(key, rec, kind="rpc_pilot")
+    return rec
+
+
+def _evaluate(row, kp, alpha, kv, a0, veh, base, store, cache) -> dict:
+    """One sampled pilot (`row` None: the base pilot itself): status ok / unreachable /
+    failed, never an exception."""
+    from ..analysis.sampling import build_pilot
+    from ..pilot.params import load_pilot_data
+    from ..pilot.scaling import UnreachableGrip
+    t0 = time.perf_counter()
+    row = row or {}
+    kp_i, alpha_i = kp * float(row.get("kp_factor", 1.0)), alpha * float(row.get("alpha_factor", 1.0))
+    out = {"status": "ok", "message": "", "kp": kp_i, "alpha": alpha_i}
+    try:
+        params = build_pilot(row, base) if row else load_pilot_data(*base)
+        out.update(_one_pilot(params, kp_i, alpha_i, kv, a0, veh, store, cache))
+    except UnreachableGrip as exc:
+        out.update(status="unreachable", message=str(exc))
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:   # one failing pilot is reported, the others go on
+        out.update(status="failed", message=f"{type(exc).__name__}: {exc}")
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+def _rows(sample):
+    return [{k: sample[k].values[i].item() for k in sample.data_vars if sample[k].dims == ("pilot",)}
+            for i in range(sample.sizes["pilot"])]
+
+
+def _dataset(sample, results, veh) -> xr.Dataset:
+    num = lambda k: np.array([r.get(k, np.nan) for r in results], float)
+    units = {**MARGIN_VARIABLES, "critical_gearing": veh.gearing_unit, "phase_margin": "deg"}
+    for r in results:
+        if "gain_margin" in r:
+            r["critical_gearing"] = r["gain_margin"] * veh.gearing
+    data = {k: ("pilot", num(k), {"units": u}) for k, u in units.items()}
+    data.update(
+        stable=("pilot", np.array([bool(r.get("stable", False)) for r in results]),
+                {"units": "1", "long_name": "every closed-loop eigenvalue at nominal gearing "
+                                            "has Re < 0 (meaningful where status is ok)"}),
+        band_stable=("pilot", np.array([bool(r.get("band_stable", False)) for r in results]),
+                     {"units": "1", "long_name": "no closed-loop eigenvalue with Re > 0 in 0.5-30 Hz"}),
+        pilot_kp=("pilot", num("kp"), {"units": "1"}), pilot_alpha=("pilot", num("alpha"), {"units": "1"}),
+        seconds=("pilot", num("seconds"), {"units": "s"}),
+        status=("pilot", np.array([r["status"] for r in results], dtype=str),
+                {"units": "1", "flag_meanings": "ok unreachable failed"}),
+        message=("pilot", np.array([r["message"][:300] for r in results], dtype=str), {"units": "1"}))
+    ds = xr.Dataset(data, coords={"pilot": ("pilot", sample["pilot"].values, {"units": "1"})})
+    for k in SAMPLE_VARS:
+        if k in sample:
+            ds[k] = sample[k].assign_attrs(units=sample[k].attrs.get("units", "1"))
+    ds.attrs.update({k: v for k, v in sample.attrs.items()},
+                    vehicle=veh.name, nominal_gearing=veh.gearing, gearing_unit=veh.gearing_unit,
+                    sign_convention="L = -P V; closed loop 1 + k L = 0, k = gearing / nominal")
+    return ds
+
+
+def _bar(progress, total):
+    if progress is True:
+        from tqdm import tqdm
+        return tqdm(total=total, desc="pilots", unit="pilot", file=sys.stderr)
+    return progress
+
+
+def rpc_population(sample=20, *, seed=0, vehicle=None, kp=0.5, alpha=1.0, kv=0.0, a0=None,
+                   base=None, out=None, store_dir=None, progress=None, quantiles=QUANTILES,
+                   plots=True) -> xr.Dataset:
+    """PAO margins of every pilot of `sample` (an `analysis.sampling.sample_population`
+    dataset, or a number of pilots drawn with the default spread and `seed`) at the setting
+    (kp, alpha, kv), each pilot's kp and alpha times its factors. Returns the per-pilot
+    dataset; `ds.attrs["summary"]` holds `analysis.margin_distribution.distribution` (as
+    JSON text) with the base pilot's own margins under "nominal". `a0`: see the module
+    docstring. `base`: the base pilot (a model file, `PilotParams` or None). `progress`:
+    True for a tqdm bar on stderr, or an object with update()."""
+    from ..analysis.sampling import sample_population
+    from ..io import load_model
+    from ..pilot.params import PilotParams
+    from ..vehicle import Vehicle, load_vehicle
+    from ._base import open_store
+    veh = vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
+    if not isinstance(sample, xr.Dataset):
+        sample = sample_population(sample, seed=seed)
+    params = base if isinstance(base, PilotParams) else load_model(base)
+    base_doc = (params.input_data(), str(params.path))
+    cache = store_dir or out
+    store = open_store(cache) if cache is not None else None
+    if a0 is None:   # the base pilot's optimum, shared (see the module docstring)
+        from ..pilot.assembly import build_pilot_model
+        from .linearize import pilot_statespace
+        a0 = list(pilot_statespace(build_pilot_model(params), kp, alpha, kv, None, cache,
+                                   reduce_to="minimal", inputs=PILOT_INPUTS, outputs=["stick_angle"])[1])
+        a0_policy = "the base pilot's eq. (59) optimum at the nominal setting, for every pilot"
+    else:
+        a0_policy = "optimised per pilot (eq. 59)" if a0 == "per-pilot" else f"fixed: {a0}"
+    spec = None if a0 == "per-pilot" else a0
+    nominal = _evaluate(None, kp, alpha, kv, spec, veh, base_doc, store, cache)
+    bar = _bar(progress, sample.sizes["pilot"])
+    results = []
+    for row in _rows(sample):
+        results.append(_evaluate(row, kp, alpha, kv, spec, veh, base_doc, store, cache))
+        if bar is not None:
+            bar.update(1)
+    if progress is True:
+        bar.close()
+    ds = _dataset(sample, results, veh)
+    summary = distribution(ds, quantiles)
+    nominal["critical_gearing"] = nominal.get("gain_margin", np.nan) * veh.gearing
+    summary.update(setting={"kp": kp, "alpha": alpha, "kv": kv}, a0_policy=a0_policy,
+                   nominal=nominal, vehicle={"name": veh.name, "nominal_gearing": veh.gearing,
+                                             "gearing_unit": veh.gearing_unit})
+    ds.attrs.update(a0_policy=a0_policy, summary=json.dumps(_finite(summary)))
+    if out is not None:
+        _write(Path(out), ds, summary, plots)
+    return ds
+
+
+def _finite(obj):
+    """Strict-JSON form: inf and NaN as null."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if np.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def _write(out: Path, ds: xr.Dataset, summary: dict, plots: bool):
+    from ..io.writers import write
+    from ._base import atomic_path, atomic_text
+    out.mkdir(parents=True, exist_ok=True)
+    write(ds, out / "population_margins.nc")
+    with atomic_path(out / "population_margins.csv") as tmp:   # columns as margins.csv, plus the pilot
+        frame = ds.drop_vars("message").to_dataframe()
+        frame.insert(frame.columns.get_loc("critical_gearing") + 1, "gearing_unit", ds.attrs["gearing_unit"])
+        frame.to_csv(tmp)
+    atomic_text(out / "population_margins.json",
+                json.dumps(_finite(summary), indent=2, allow_nan=False))
+    if plots:
+        from ..plotting.population_margins import population_margins
+        population_margins(ds, out / "population_margins.png")
