@@ -31,6 +31,7 @@ import numpy as np
 import xarray as xr
 
 from ..analysis.margin_distribution import MARGIN_VARIABLES, QUANTILES, distribution, pilot_verdict
+from .rpc import _finite
 
 __all__ = ["rpc_population", "REVISION"]
 
@@ -184,19 +185,6 @@ def rpc_population(sample=20, *, seed=0, vehicle=None, kp=0.5, alpha=1.0, kv=0.0
     if out is not None:
         _write(Path(out), ds, summary, plots)
     return ds
-
-
-def _finite(obj):
-    """Strict-JSON form: inf and NaN as null."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if np.isfinite(obj) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
 
 
 def _write(out: Path, ds: xr.Dataset, summary: dict, plots: bool):
