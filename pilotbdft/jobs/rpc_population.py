@@ -189,7 +189,7 @@ def rpc_population(sample=20, *, seed=0, vehicle=None, kp=0.5, alpha=1.0, kv=0.0
 
 def _write(out: Path, ds: xr.Dataset, summary: dict, plots: bool):
     from ..io.writers import write
-    from ._base import atomic_path, atomic_text
+    from ..io.files import atomic_path, atomic_text
     out.mkdir(parents=True, exist_ok=True)
     write(ds, out / "population_margins.nc")
     with atomic_path(out / "population_margins.csv") as tmp:   # columns as margins.csv, plus the pilot
