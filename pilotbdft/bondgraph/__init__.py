@@ -7,10 +7,11 @@ from .elements import (C, GY, I, MGY, MSe, MSf, MTF, R, TF, Constraint, Function
                        Se, Sf, Zero)
 from .equations import Equations, ImplicitPart, generate
 from .model import Model
+from .reduction import LinearInvariants, ReducedEquations, linear_invariants, reduce_states
 from .simulate import build_integrator, simulate
 
 __all__ = ["Constraint", "Bond", "BondGraphError", "Param", "Port", "SignalLink", "CausalityReport",
            "assign_causality", "ImplicitPart", "C", "GY", "I", "MGY", "MSe", "MSf", "MTF", "R", "TF",
            "Function", "Input", "Integrator", "One", "Se", "Sf", "Zero", "Equations",
            "generate", "Model", "build_integrator", "simulate", "listing", "to_dot",
-           "render"]
+           "render", "LinearInvariants", "ReducedEquations", "linear_invariants", "reduce_states"]
