@@ -54,3 +54,59 @@ def test_margin_map_agrees_with_the_per_setting_job(tmp_path):
     per = run_rpc(settings=((0.5, 5.0),), a0="0.02", seat_heights=None, plots=False)
     assert float(grid["gain_margin"].sel(kp=0.5, alpha=5.0)) == pytest.approx(float(per["gain_margin"][0]), rel=1e-9)
     assert (tmp_path / "margin_map.png").exists() and (tmp_path / "margin_map.nc").exists()
+
+
+@pytest.mark.parametrize("args", [["--amplitudes", "1"], ["--population", "0"], ["--seed", "1"],
+                                  ["--describing", "--kp", "0,1"], ["--describing", "--amplitudes", "0,1"],
+                                  ["--describing", "--gearing", "-1"], ["--population", "2", "--alpha", "1,5"],
+                                  ["--map", "--kp", "x"]])
+def test_rpc_mode_errors_are_one_line_before_any_work(args, capsys, tmp_path):
+    from pilotbdft.cli import main
+    assert main(["rpc", *args, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("pilotbdft: error:"), err
+    assert not list(tmp_path.glob("*.nc"))
+
+
+def test_rpc_map_from_the_cli_equals_the_per_setting_job(tmp_path, capsys):
+    import xarray as xr
+    from pilotbdft.cli import main
+    from pilotbdft.jobs.rpc import run_rpc
+    assert main(["rpc", "--map", "--kp", "0.5", "--alpha", "1", "--a0", "0.02", "--out", str(tmp_path)]) == 0
+    assert "kp 0.5:" in capsys.readouterr().out
+    with xr.open_dataset(tmp_path / "margin_map.nc") as grid:
+        gm = float(grid["gain_margin"].sel(kp=0.5, alpha=1.0))
+    one = run_rpc(settings=((0.5, 1.0),), a0="0.02", seat_heights=None, plots=False)
+    assert gm == pytest.approx(float(one["gain_margin"][0]), rel=1e-9)
+    assert (tmp_path / "margin_map.png").stat().st_size > 10000
+
+
+def test_rpc_describing_small_amplitude_gives_the_linear_margin(tmp_path, capsys):
+    """At 0.05 m/s^2 the nonlinear sweeps' harmonic balance is the linear boundary (the
+    describing function tends to the linear BDFT), read back from limit_cycles.json."""
+    from pilotbdft.cli import main
+    assert main(["rpc", "--describing", "--a0", "0.02", "--amplitudes", "0.05", "--freqs", "1.35,1.5,1.65",
+                 "--out", str(tmp_path)]) == 0
+    assert "balance at gearing" in capsys.readouterr().out
+    doc = json.loads((tmp_path / "limit_cycles.json").read_text())
+    (b,), lin = doc["balance"], doc["linear"]
+    assert b["gearing_factor"] == pytest.approx(lin["gain_margin"], rel=2e-3)
+    assert b["frequency_hz"] == pytest.approx(lin["critical_frequency_hz"], rel=2e-3)
+    assert [g["gearing_factor"] for g in doc["gearings"]] == pytest.approx(
+        [1.0, 1.1 * lin["gain_margin"], 1.3 * lin["gain_margin"]])
+    assert (tmp_path / "describing.nc").exists()
+
+
+def test_rpc_population_from_the_cli(tmp_path, capsys):
+    """The summary's fraction and median are those of the per-pilot table it wrote."""
+    import pandas as pd
+    from pilotbdft.cli import main
+    assert main(["rpc", "--population", "3", "--seed", "2", "--a0", "0.02", "--out", str(tmp_path)]) == 0
+    assert "unstable at the nominal gearing" in capsys.readouterr().out
+    doc = json.loads((tmp_path / "population_margins.json").read_text())
+    table = pd.read_csv(tmp_path / "population_margins.csv")
+    ok = table[table["status"] == "ok"]
+    assert doc["n_evaluated"] == len(ok) == 3
+    assert doc["unstable"]["unstable"] == int((~ok["stable"].astype(bool)).sum())
+    assert doc["gain_margin"]["quantiles"][2] == pytest.approx(float(np.median(ok["gain_margin"])))
+    assert (tmp_path / "population_margins.png").stat().st_size > 10000

@@ -3,9 +3,37 @@ from __future__ import annotations
 
 import itertools
 
-from ._common import DEFAULT_SETTINGS, checked, checked_list
+from ._common import DEFAULT_SETTINGS, UserError, checked, checked_list, load_params, model_opt, out_folder
 
-__all__ = ["setting_opts", "settings_of", "kv_of", "check_a0"]
+__all__ = ["setting_opts", "settings_of", "kv_of", "check_a0", "setting_parser", "one_setting",
+           "job_inputs"]
+
+
+def setting_parser(sub, name, *, help, description, kp_help, alpha_help, out, fn):
+    """A command's parser with --model, the setting options and --out; the caller adds
+    its own options to the returned parser."""
+    p = sub.add_parser(name, help=help, description=description)
+    model_opt(p)
+    setting_opts(p, kp_help, alpha_help)
+    p.add_argument("--out", default=out, help=f"output directory (default {out})")
+    p.set_defaults(fn=fn)
+    return p
+
+
+def one_setting(args, what, default=(0.5, 1.0)):
+    """The single (kp, alpha) of a command that takes one setting."""
+    (kp, alpha), *rest = settings_of(args, [default])
+    if rest:
+        raise UserError(f"{what} takes one setting: give one --kp and one --alpha")
+    return kp, alpha
+
+
+def job_inputs(args):
+    """(params, out folder, kv, cache folder or None), checked before any work (--a0 too)."""
+    out, kv = out_folder(args.out), kv_of(args)
+    params = load_params(args)
+    check_a0(args, params)
+    return params, out, kv, args.cache and out_folder(args.cache, "--cache")
 
 
 def setting_opts(sp, kp_help, alpha_help):

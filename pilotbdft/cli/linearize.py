@@ -3,25 +3,20 @@ from __future__ import annotations
 
 import sys
 
-from ._common import UserError, load_params, model_opt, out_folder
-from ._rpc_options import check_a0, kv_of, setting_opts, settings_of
+from ._common import UserError
+from ._rpc_options import job_inputs, one_setting, setting_parser
 
 
 def run(args):
     """Parse, run the linearize job, report."""
     from ..jobs.linearize import run_linearize
-    (kp, alpha), *rest = settings_of(args, [(0.5, 1.0)])
-    if rest:
-        raise UserError("linearize takes one setting: give one --kp and one --alpha")
-    out, kv = out_folder(args.out), kv_of(args)
-    params = load_params(args)
-    check_a0(args, params)
+    kp, alpha = one_setting(args, "linearize")
+    params, out, kv, cache = job_inputs(args)
     print(f"linearising kp={kp:g}, alpha={alpha:g} ...", file=sys.stderr)
     try:
         sys_ = run_linearize(params, kp=kp, alpha=alpha, kv=kv, a0=args.a0,
-                         reduce_to=None if args.reduce == "none" else args.reduce,
-                         order=args.order, max_hz=args.max_hz, out=out,
-                         store_dir=args.cache and out_folder(args.cache, "--cache"))
+                             reduce_to=None if args.reduce == "none" else args.reduce,
+                             order=args.order, max_hz=args.max_hz, out=out, store_dir=cache)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     red = getattr(sys_, "reduction", None)
@@ -33,14 +28,13 @@ def run(args):
 
 def register(sub):
     """Add this command's parser."""
-    p = sub.add_parser("linearize", help="the pilot as a state-space model (python-control, .npz, .mat)",
+    p = setting_parser(sub, "linearize", help="the pilot as a state-space model (python-control, .npz, .mat)",
                        description="Linearise the pilot at the static equilibrium of one setting. "
-                                   "Example: pilotbdft linearize --kp 0.5 --alpha 1 --reduce balanced --order 8")
-    model_opt(p)
-    setting_opts(p, "reflex gain (default 0.5)", "shoulder/wrist stiffness-damping factor (default 1)")
+                                   "Example: pilotbdft linearize --kp 0.5 --alpha 1 --reduce balanced --order 8",
+                       kp_help="reflex gain (default 0.5)",
+                       alpha_help="shoulder/wrist stiffness-damping factor (default 1)",
+                       out="results/linearize", fn=run)
     p.add_argument("--reduce", default="minimal", choices=["none", "minimal", "balanced", "modal"],
                    help="model reduction (default minimal: drops the neutral redundant coordinates)")
     p.add_argument("--order", type=int, help="balanced truncation: states kept")
     p.add_argument("--max-hz", type=float, help="modal: keep modes below this frequency (default 50 Hz)")
-    p.add_argument("--out", default="results/linearize", help="output directory (default results/linearize)")
-    p.set_defaults(fn=run)

@@ -1,46 +1,181 @@
-"""`pilotbdft rpc`: pilot-vehicle coupling (PAO) margins per setting."""
+"""`pilotbdft rpc`: pilot-vehicle coupling (PAO) margins per setting; with --map over a
+(kp, alpha) grid, with --describing against the excitation amplitude (limit cycles), with
+--population N over sampled pilots."""
 from __future__ import annotations
 
+import json
 import sys
 
-from ._common import UserError, load_params, model_opt, out_folder
-from ._rpc_options import check_a0, kv_of, setting_opts, settings_of
+from ._common import UserError, checked, checked_list, floats, progress
+from ._rpc_options import job_inputs, one_setting, setting_parser, settings_of
+
+MAP_KPS, MAP_ALPHAS = (0.0, 0.5, 1.25), (1.0, 3.0, 5.0)
 
 
-def run(args):
-    """Parse, run the rpc job, report."""
-    from ..jobs.rpc import run_rpc
+def _vehicle(args):
     from ..vehicle import VehicleError, load_vehicle
     try:
-        vehicle = load_vehicle(args.vehicle)
+        return load_vehicle(args.vehicle)
     except VehicleError as exc:
         raise UserError(f"--vehicle: {exc}") from None
-    settings, kv = settings_of(args), kv_of(args)
-    out = out_folder(args.out)
-    params = load_params(args)
-    check_a0(args, params)
-    print(f"vehicle: {vehicle.name}; {len(settings)} setting(s) ...", file=sys.stderr)
-    from tqdm import tqdm
-    with tqdm(total=len(settings), desc="settings", unit="setting", file=sys.stderr) as bar:
-        ds = run_rpc(params, vehicle=vehicle, settings=settings, kv=kv, a0=args.a0,
-                 out=out, store_dir=args.cache and out_folder(args.cache, "--cache"), progress=bar)
+
+
+def _check_mode_options(args):
+    """Options that belong to one mode are refused in the others (not silently ignored)."""
+    for opt, dest, mode in (("--amplitudes", "amplitudes", "describing"), ("--freqs", "freqs", "describing"),
+                            ("--gearing", "gearing", "describing"), ("--seed", "seed", "population"),
+                            ("--sampling", "sampling", "population")):
+        given = getattr(args, dest) is not None
+        if given and not (args.describing if mode == "describing" else args.population is not None):
+            raise UserError(f"{opt} belongs to --{mode}")
+
+
+def _margins(args, veh, params, out, kv, cache):
+    from ..jobs.rpc import run_rpc
+    settings = settings_of(args)
+    print(f"vehicle: {veh.name}; {len(settings)} setting(s) ...", file=sys.stderr)
+    with progress(len(settings), "settings", "setting") as bar:
+        ds = run_rpc(params, vehicle=veh, settings=settings, kv=kv, a0=args.a0, out=out,
+                     store_dir=cache, progress=bar)
     for i, s in enumerate(ds["setting"].values):
         print(f"{s}: {'stable' if ds['stable'].values[i] else 'UNSTABLE'}, gain margin "
               f"{float(ds['gain_margin'][i]):.3g} (critical gearing {float(ds['critical_gearing'][i]):.3g} "
-              f"{vehicle.gearing_unit}) at {float(ds['critical_frequency'][i]):.3g} Hz, "
+              f"{veh.gearing_unit}) at {float(ds['critical_frequency'][i]):.3g} Hz, "
               f"phase margin {float(ds['phase_margin'][i]):.3g} deg")
-    print(f"wrote margins.json, margins.csv, loop.nc, nyquist.png, bode.png in {out}/")
+    return "margins.json, margins.csv, loop.nc, nyquist.png, bode.png"
+
+
+def _map(args, veh, params, out, kv, cache):
+    from ..jobs.rpc import rpc_map
+    kps = _grid(args.kp, "kp", MAP_KPS)
+    alphas = _grid(args.alpha, "alpha", MAP_ALPHAS)
+    with progress(len(kps) * len(alphas), "(kp, alpha) cells", "cell") as bar:
+        ds = rpc_map(params, vehicle=veh, kps=kps, alphas=alphas, kv=kv, a0=args.a0, out=out,
+                     store_dir=cache, progress=bar)
+    print("gain margin (x nominal gearing); rows kp, columns alpha " + " ".join(f"{a:g}" for a in alphas))
+    for i, kp in enumerate(kps):
+        print(f"kp {kp:g}: " + " ".join(f"{v:.3g}" for v in ds["gain_margin"].values[i]))
+    return "margin_map.nc, margin_map.png"
+
+
+def _grid(text, name, default):
+    """A checked comma list, or `default` when the option was not given."""
+    return list(default) if text is None else checked_list(text, name)
+
+
+def _describing(args, veh, params, out, kv, cache):
+    from ..jobs.rpc_describing import AMPLITUDES, rpc_describing
+    kp, alpha = one_setting(args, "rpc --describing")
+    amps = [checked(a, "amplitude", "--amplitudes") for a in floats(args.amplitudes, "amplitudes")] \
+        if args.amplitudes else list(AMPLITUDES)
+    freqs = _freqs(args.freqs)
+    gearings = _positive(args.gearing, "gearing") if args.gearing else None
+    n = len(amps) * (len(freqs) if freqs is not None else 9)
+    with progress(n, "nonlinear sweeps", "sweep") as bar:
+        try:
+            df = rpc_describing(params, vehicle=veh, kp=kp, alpha=alpha, kv=kv, a0=args.a0,
+                                amplitudes=amps, freqs=freqs, gearings=gearings, out=out,
+                                store_dir=cache, progress=bar)
+        except ValueError as exc:
+            raise UserError(f"rpc --describing: {exc}") from None
+    _report_describing(json.loads(df.attrs["summary"]))
+    return "describing.nc, limit_cycles.json"
+
+
+def _freqs(text):
+    if text is None:
+        return None
+    from ..analysis.bdft import parse_freqs
+    try:
+        return parse_freqs(text)
+    except ValueError as exc:
+        raise UserError(f"--freqs: {exc}") from None
+
+
+def _positive(text, name):
+    vals = floats(text, name)
+    if not all(v > 0 for v in vals):
+        raise UserError(f"--{name}: factors on the nominal gearing must be > 0, got '{text}'")
+    return vals
+
+
+def _num(v, fmt=".4g"):
+    return "n/a" if v is None else format(v, fmt)
+
+
+def _report_describing(s):
+    print(f"linear gain margin {_num(s['linear']['gain_margin'])} at "
+          f"{_num(s['linear']['critical_frequency_hz'], '.3g')} Hz")
+    for b in s["balance"]:
+        print(f"A = {b['amplitude_mps2']:g} m/s^2: balance at gearing x{_num(b['gearing_factor'])}, "
+              f"{_num(b['frequency_hz'], '.3g')} Hz, stick {_num(b['stick_amplitude_rad'], '.3g')} rad")
+    d = s["departure"]
+    print("balance gearing within the rule of the linear one over the swept amplitudes" if d is None else
+          f"from A = {d['amplitude_mps2']:g} m/s^2 (stick {_num(d['stick_amplitude_rad'], '.3g')} rad) "
+          f"the balance gearing x{_num(d['gearing_factor'])} departs from the linear one ({d['rule']})")
+    for g in s["gearings"]:
+        cycles = "; ".join(f"{'stable' if c['stable'] else 'unstable'} limit cycle A = "
+                           f"{c['amplitude_mps2']:.3g} m/s^2, stick {c['stick_amplitude_rad']:.3g} rad, "
+                           f"{c['frequency_hz']:.3g} Hz" for c in g["limit_cycles"]) or "no limit cycle in the swept amplitudes"
+        print(f"gearing x{g['gearing_factor']:.3g}: {cycles}")
+
+
+def _population(args, veh, params, out, kv, cache):
+    from ..analysis.sampling import sample_population
+    from ..jobs.rpc_population import rpc_population
+    kp, alpha = one_setting(args, "rpc --population")
+    if not 1 <= args.population <= 10000:
+        raise UserError(f"--population {args.population}: must lie in [1, 10000] pilots")
+    sample = sample_population(args.population, seed=args.seed or 0, method=args.sampling or "lhs")
+    with progress(args.population, "pilots", "pilot") as bar:
+        ds = rpc_population(sample, vehicle=veh, kp=kp, alpha=alpha, kv=kv, a0=args.a0, base=params,
+                            out=out, store_dir=cache, progress=bar)
+    s = json.loads(ds.attrs["summary"])
+    u, q = s["unstable"], s["gain_margin"]["quantiles"]
+    print(f"{s['n_evaluated']}/{s['n_pilots']} pilots evaluated; unstable at the nominal gearing: "
+          f"{u['unstable']}/{u['n']} ({_num(u['fraction'], '.0%')}, 95 % CI {_num(u['ci_low'], '.0%')}"
+          f"-{_num(u['ci_high'], '.0%')})")
+    print(f"gain margin median {_num(q[2], '.3g')} (5-95 %: {_num(q[0], '.3g')}-{_num(q[-1], '.3g')}); "
+          f"base pilot {_num(s['nominal'].get('gain_margin'), '.3g')}")
+    return "population_margins.nc, .csv, .json, .png"
+
+
+def run(args):
+    """Parse, run the margins, map, describing-function or population job, report."""
+    _check_mode_options(args)
+    veh = _vehicle(args)
+    params, out, kv, cache = job_inputs(args)
+    mode = _map if args.map else _describing if args.describing else \
+        _population if args.population is not None else _margins
+    wrote = mode(args, veh, params, out, kv, cache)
+    print(f"wrote {wrote} in {out}/")
     return 0
 
 
 def register(sub):
     """Add this command's parser."""
-    p = sub.add_parser("rpc", help="pilot-vehicle coupling margins (gain/phase margin, critical gearing)",
+    p = setting_parser(sub, "rpc", help="pilot-vehicle coupling margins (gain/phase margin, critical gearing)",
                        description="Close the loop stick -> vehicle -> specific force -> pilot BDFT -> "
-                                   "stick and report its margins. Example: pilotbdft rpc --out results/rpc")
-    model_opt(p)
-    setting_opts(p, "reflex gain(s) (default: the chapter's two settings)",
-                 "stiffness-damping factor(s); every (kp, alpha) combination is run")
+                                   "stick and report its margins. Examples: pilotbdft rpc --out results/rpc; "
+                                   "pilotbdft rpc --map; pilotbdft rpc --describing --amplitudes 0.05,1,4; "
+                                   "pilotbdft rpc --population 20 --seed 1",
+                       kp_help="reflex gain(s) (default: the chapter's two settings; --map: 0,0.5,1.25; "
+                               "--describing, --population: one value, 0.5)",
+                       alpha_help="stiffness-damping factor(s); every (kp, alpha) combination is run "
+                                  "(--map default 1,3,5; --describing, --population: one value, 1)",
+                       out="results/rpc", fn=run)
     p.add_argument("--vehicle", help="vehicle file (.toml, .npz, .mat); default: the shipped example hover model")
-    p.add_argument("--out", default="results/rpc", help="output directory (default results/rpc)")
-    p.set_defaults(fn=run)
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--map", action="store_true", help="gain margin over the (kp, alpha) grid: margin_map.nc/.png")
+    mode.add_argument("--describing", action="store_true",
+                      help="describing function from nonlinear sweeps, harmonic balance and limit cycles")
+    mode.add_argument("--population", type=int, metavar="N", help="margins over N sampled pilots (ANSUR II, "
+                      "default scatter): the unstable fraction at the nominal gearing and quantiles")
+    p.add_argument("--amplitudes", help="--describing: lateral specific-force amplitudes, m/s^2 "
+                                        "(default 0.05,0.3,1,2,4,8)")
+    p.add_argument("--freqs", help="--describing: sweep frequencies, Hz, lo:hi:n or a list (default 9 "
+                                   "over 0.75-1.25 x the linear critical frequency)")
+    p.add_argument("--gearing", help="--describing: gearing factors (x nominal) for limit cycles "
+                                     "(default 1 and 1.1, 1.3 x the linear gain margin)")
+    p.add_argument("--seed", type=int, help="--population: seed of the sample (default 0)")
+    p.add_argument("--sampling", choices=["lhs", "sobol", "random"], help="--population: design (default lhs)")

@@ -16,7 +16,7 @@ _EXPORTS = {
     "JobError": "_base", "open_store": "_base", "output_dir": "_base",
     "model_identity": "_base", "check_memory": "_base",
     "run_linearize": "linearize", "pilot_statespace": "linearize", "run_rpc": "rpc", "rpc_map": "rpc",
-    "rpc_population": "rpc_population",
+    "rpc_population": "rpc_population", "rpc_describing": "rpc_describing",
     "population_job": "population", "open_population": "population",
     "run_sensitivity": "sensitivity", "run_fit": "fit", "run_simulation": "simulate",
 }
