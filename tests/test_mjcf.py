@@ -88,3 +88,63 @@ def test_cli_export_mjcf(tmp_path):
                           "--out", str(tmp_path / "pilot.json")], capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.startswith("pilotbdft: error:")
     assert "Traceback" not in bad.stderr
+
+
+# --------------------------------------------------------------- muscles as MuJoCo tendons
+def _with_muscles(p, a0=0.05):
+    m = mujoco.MjModel.from_xml_string(to_mjcf(p, muscles=True, a0=a0))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    mujoco.mj_forward(m, d)
+    return m, d
+
+
+def test_muscle_tendons_have_our_lengths_and_moment_arms():
+    """MuJoCo's tendon lengths and Jacobians (its own kinematics) at the rest pose equal our
+    reference lengths and |r x u| moment arms (pilot.kinematics): the same lines of action.
+    Three orthogonal hinges at a joint centre: |r x u| = |dl/dq| over the three."""
+    from pilotbdft.pilot.kinematics import moment_arms, muscle_geometry_at_reference
+    p = load_pilot()
+    m, d = _with_muscles(p)
+    muscles = p.enabled_muscles
+    assert m.ntendon == m.nu == len(muscles) == 16
+    lengths = {g.label: g.length for g in muscle_geometry_at_reference(p)}
+    J = np.zeros((m.ntendon, m.nv))
+    mujoco.mju_sparse2dense(J, d.ten_J, m.ten_J_rownnz, m.ten_J_rowadr, m.ten_J_colind)
+    dofs = {}
+    for j in range(m.njnt):
+        dofs.setdefault(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j).split("_")[0],
+                        []).append(m.jnt_dofadr[j])
+    for i, mu in enumerate(muscles):
+        assert mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_TENDON, i) == mu.label
+        assert d.ten_length[i] == pytest.approx(lengths[mu.label], abs=1e-9)
+        spanned = moment_arms(p, mu)
+        for joint in ("shoulder", "elbow", "wrist"):
+            assert np.linalg.norm(J[i, dofs[joint]]) == pytest.approx(spanned.get(joint, 0.0), abs=1e-9)
+
+
+def test_muscle_actuators_are_normalised_at_the_reference_length():
+    """At the rest pose every tendon is at our l_norm, so MuJoCo's normalised length is 1
+    (peak of its force-length curve, passive force 0) and its force is -a0 f0 exactly; a
+    wrong L0 or tendon slack in the export would change it."""
+    p = load_pilot()
+    a0 = np.linspace(0.02, 0.3, 16)
+    m, d = _with_muscles(p, a0)
+    f0 = np.array([mu.f0 for mu in p.enabled_muscles])
+    np.testing.assert_allclose(d.act, a0, rtol=1e-9)   # written with 10 significant digits
+    np.testing.assert_allclose(d.actuator_force, -a0 * f0, rtol=1e-9)
+
+
+def test_cli_export_mjcf_muscles_and_passive(tmp_path):
+    import subprocess
+    import sys
+    run = lambda *a: subprocess.run([sys.executable, "-m", "pilotbdft", "model", "export",
+                                     "--format", "mjcf", *a], capture_output=True, text=True)
+    r = run("--a0", "0.1", "--out", str(tmp_path / "m.xml"))
+    assert r.returncode == 0, r.stderr
+    m = mujoco.MjModel.from_xml_path(str(tmp_path / "m.xml"))
+    assert m.nu == 16 and np.allclose(m.key_ctrl[0], 0.1)
+    r = run("--no-muscles", "--out", str(tmp_path / "p.xml"))
+    assert r.returncode == 0 and mujoco.MjModel.from_xml_path(str(tmp_path / "p.xml")).nu == 0
+    bad = run("--a0", "1.5")
+    assert bad.returncode == 2 and bad.stderr.startswith("pilotbdft: error: --a0 1.5")

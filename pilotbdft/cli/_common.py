@@ -35,6 +35,7 @@ RANGES = {
     "stick_angle0": (-0.5, 0.5, False, "initial stick angle, rad (about +-29 deg)"),
     "accel_amplitude": (0.0, 100.0, False, "lateral acceleration, m/s^2"),
     "accel_freq": (0.0, 100.0, True, "excitation frequency, Hz"),
+    "a0": (0.0, 1.0, False, "muscle activation"),
 }
 
 # posture angle -> (low deg, high deg): MoBL-ARMS 4.1 coordinate ranges (shoulder_elv

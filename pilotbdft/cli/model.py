@@ -6,7 +6,7 @@ import json
 import numpy as np
 
 from ..io.files import atomic_text
-from ._common import UserError, load_params, out_file, model_opt, muscles_opt, muscles_of
+from ._common import UserError, checked, load_params, out_file, model_opt, muscles_opt, muscles_of
 
 
 def run_show(args):
@@ -52,11 +52,14 @@ def _print_mechanics(params):
 
 def run_export(args):
     """`pilotbdft model export`: the model as a pilot-model JSON document (schema 1), or
-    the passive arm + stick as MuJoCo MJCF (`--format mjcf`)."""
+    the arm + stick as MuJoCo MJCF (`--format mjcf`; muscles as tendons unless --no-muscles)."""
+    if args.format != "mjcf" and (args.no_muscles or args.a0 is not None):
+        raise UserError("--no-muscles and --a0 apply to --format mjcf only")
     if args.format == "mjcf":
         from ..io.mjcf import to_mjcf
         out = out_file(args.out, "--out", (".xml", ".mjcf")) if args.out else None
-        text = to_mjcf(load_params(args))
+        a0 = checked(args.a0 if args.a0 is not None else "0.05", "a0")
+        text = to_mjcf(load_params(args), muscles=not args.no_muscles, a0=a0)
     else:
         from ..io.model_json import export_model
         out = out_file(args.out, "--out", (".json",)) if args.out else None
@@ -99,7 +102,10 @@ def register(sub):
     model_opt(me)
     me.add_argument("--format", default="json", choices=["json", "mjcf"],
                     help="json: input data, resolved model and conventions (JSON Schema packaged); "
-                    "mjcf: the passive arm + stick for MuJoCo (no muscles; see io/mjcf.py)")
+                    "mjcf: the arm + stick for MuJoCo, muscles as spatial tendons with MuJoCo's "
+                    "muscle actuator (its own force law, no reflex; see io/mjcf_muscles.py)")
+    muscles_opt(me)
+    me.add_argument("--a0", help="mjcf: the muscles' activation, stored as keyframe 'a0' (default 0.05)")
     me.add_argument("--out", metavar="FILE", help="output file (default: standard output)")
     me.set_defaults(fn=run_export)
     sc = msub.add_parser("scale", help="pilot data file scaled to a stature, body mass and sex "

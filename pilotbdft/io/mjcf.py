@@ -19,10 +19,11 @@ for MuJoCo. Where the two formalisms differ, and what that does:
   pivot modes at 273-343 Hz.
 * Airframe acceleration a(t): ours, d'Alembert forces -m a on every body; MuJoCo's, the
   same forces as `xfrc_applied` at each body's COM (an open-loop control of `rollout`).
-* Muscles are omitted: this is the passive anchor. (MuJoCo's muscle actuator has its own
-  force-length-velocity curves and takes activations as open-loop controls, so the
-  chapter's reflex loop a = clip(a0 + kp x) cannot be written as an actuator; a tendon per
-  muscle with a `muscle` actuator would give a different law, not the same model.)
+* Muscles (`muscles=True`; `io.mjcf_muscles`): a spatial tendon per muscle on the same
+  line of action, driven by MuJoCo's own muscle actuator at a constant a0. Its force law
+  differs and the reflex loop a = clip(a0 + kp x) cannot be written as an actuator, so this
+  is interchange of geometry and strength, not the same model; the passive anchor
+  (`muscles=False`, the default) is the like-for-like comparison.
 * Integration: MuJoCo steps with a fixed step (`implicitfast`: joint damping implicit);
   our reference is CVODES or harmonic balance. Its error shrinks with the step.
 
@@ -65,10 +66,12 @@ def _hinges(body, name, pos, axes, stiffness, damping):
 
 
 def to_mjcf(params=None, *, with_pilot=True, timestep=5e-4, integrator="implicitfast",
-            weld_timeconst=None, link_share=0.1, alpha=1.0, gravity=True) -> str:
+            weld_timeconst=None, link_share=0.1, alpha=1.0, gravity=True, muscles=False,
+            a0=0.05) -> str:
     """The passive arm + stick (or the bare stick) as an MJCF document (string).
     `alpha` scales stiffness and damping of `params.alpha_joints`, as the model does;
-    `gravity=False` switches gravity off (as `build_pilot_model(gravity=False)`)."""
+    `gravity=False` switches gravity off (as `build_pilot_model(gravity=False)`);
+    `muscles=True` adds every enabled muscle as a tendon + MuJoCo muscle at activation `a0`."""
     from ..pilot.params import load_pilot
     p = params if params is not None else load_pilot()
     st, post = p.stick, p.posture
@@ -89,12 +92,15 @@ def to_mjcf(params=None, *, with_pilot=True, timestep=5e-4, integrator="implicit
                   stiffness=f"{st.spring:.10g}", damping=f"{st.damping:.10g}", springref="0")
     _inertial(stick, (1 - share) * mass, com, (1 - share) * J)
     if with_pilot:
-        _add_arm(world, p, alpha, share, mass, com, J)
+        bodies = _add_arm(world, p, alpha, share, mass, com, J)
         weld = ET.SubElement(ET.SubElement(root, "equality"), "weld", name="grip",
                              body1="wrist_link", body2="stick")
         tc = 2 * timestep if weld_timeconst is None else float(weld_timeconst)
         weld.set("solref", f"{tc:.10g} 1")
         weld.set("solimp", "0.9999 0.9999 0.001 0.5 2")
+        if muscles:
+            from .mjcf_muscles import add_muscles
+            add_muscles(root, {"world": world, **bodies}, p, a0)
     ET.indent(root)
     return ET.tostring(root, encoding="unicode")
 
@@ -104,7 +110,7 @@ def _add_arm(world, p, alpha, share, stick_mass, stick_com, stick_J):
     scale = {n: (alpha if n in p.alpha_joints else 1.0) for n in joints}
     R = {n: post.pose(n)[0] for n in ("humerus", "forearm", "stick")}
     R["airframe"] = np.eye(3)
-    parent_el, parent = world, "airframe"
+    parent_el, parent, bodies = world, "airframe", {}
     for name, jname in (("humerus", "shoulder"), ("forearm", "elbow")):
         j, b = joints[jname], p.bodies[name]
         Rp, Rc = R[j.parent], R[name]
@@ -114,7 +120,7 @@ def _add_arm(world, p, alpha, share, stick_mass, stick_com, stick_J):
         _hinges(el, jname, j.position_in_child, Rc.T @ Rp, scale[jname] * j.stiffness,
                 scale[jname] * j.damping)
         _inertial(el, b.mass, b.com, b.inertia)
-        parent_el, parent = el, name
+        parent_el, parent, bodies[name] = el, name, el
     j = joints["wrist"]                       # forearm -> wrist_link, frame = stick at rest
     Rf, Rs = R["forearm"], R["stick"]
     link = ET.SubElement(parent_el, "body", name="wrist_link", pos=_vec(j.position_in_parent),
@@ -124,6 +130,7 @@ def _add_arm(world, p, alpha, share, stick_mass, stick_com, stick_J):
     # the link's frame origin is the wrist point, at position_in_child of the stick frame
     _inertial(link, share * stick_mass, np.asarray(stick_com) - np.asarray(j.position_in_child),
               share * np.asarray(stick_J))
+    return {**bodies, "wrist_link": link}
 
 
 def write_mjcf(path, params=None, **options) -> Path:
