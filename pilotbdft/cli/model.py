@@ -6,7 +6,7 @@ import json
 import numpy as np
 
 from ..io.files import atomic_text
-from ._common import UserError, checked, load_params, out_file, model_opt, muscles_opt, muscles_of
+from ._common import UserError, checked, command, load_params, out_file, model_opt, muscles_opt, muscles_of
 
 
 def run_show(args):
@@ -90,27 +90,27 @@ def run_scale(args):
 
 
 def register(sub):
-    """Add this command's parser."""
-    m = sub.add_parser("model", help="show or export the model")
-    msub = m.add_subparsers(dest="action", required=True)
-    ms = msub.add_parser("show", help="bodies, joints, muscles, states and parameters")
-    model_opt(ms)
-    muscles_opt(ms)
-    ms.set_defaults(fn=run_show)
-    me = msub.add_parser("export", help="the model as versioned JSON (pilot-model schema 1), "
-                         "readable by --model")
-    model_opt(me)
+    """Add this command's parser and its three actions."""
+    msub = sub.add_parser("model", help="show or export the model").add_subparsers(dest="action", required=True)
+    command(msub, "show", run_show, "bodies, joints, muscles, states and parameters", model_opt, muscles_opt)
+    _export_parser(msub)
+    _scale_parser(msub)
+
+
+def _export_parser(msub):
+    me = command(msub, "export", run_export, "the model as versioned JSON (pilot-model schema 1), "
+                 "readable by --model; or as MuJoCo MJCF", model_opt, muscles_opt)
     me.add_argument("--format", default="json", choices=["json", "mjcf"],
                     help="json: input data, resolved model and conventions (JSON Schema packaged); "
                     "mjcf: the arm + stick for MuJoCo, muscles as spatial tendons with MuJoCo's "
                     "muscle actuator (its own force law, no reflex; see io/mjcf_muscles.py)")
-    muscles_opt(me)
     me.add_argument("--a0", help="mjcf: the muscles' activation, stored as keyframe 'a0' (default 0.05)")
     me.add_argument("--out", metavar="FILE", help="output file (default: standard output)")
-    me.set_defaults(fn=run_export)
-    sc = msub.add_parser("scale", help="pilot data file scaled to a stature, body mass and sex "
-                                       "(de Leva 1996 proportions; the cockpit stays fixed)")
-    model_opt(sc)
+
+
+def _scale_parser(msub):
+    sc = command(msub, "scale", run_scale, "pilot data file scaled to a stature, body mass and sex "
+                 "(de Leva 1996 proportions; the cockpit stays fixed)", model_opt)
     sc.add_argument("--stature", type=float, required=True, help="stature [m]")
     sc.add_argument("--mass", type=float, required=True, help="body mass [kg]")
     sc.add_argument("--sex", required=True, help="m or f")
@@ -120,4 +120,3 @@ def register(sub):
     sc.add_argument("--strength-law", default="mass^(2/3)", choices=["mass^(2/3)", "volume"],
                     help="f0 scaling with body size: (m/m0)^(2/3) or muscle volume / fibre length")
     sc.add_argument("--out", required=True, help="TOML file to write")
-    sc.set_defaults(fn=run_scale)
