@@ -56,7 +56,8 @@ def test_margin_map_agrees_with_the_per_setting_job(tmp_path):
     assert (tmp_path / "margin_map.png").exists() and (tmp_path / "margin_map.nc").exists()
 
 
-@pytest.mark.parametrize("args", [["--amplitudes", "1"], ["--population", "0"], ["--seed", "1"],
+@pytest.mark.parametrize("args", [["--amplitudes", "1"], ["--population", "0"], ["--seed", "1"], ["--stiffness-cv", "0.1"],
+                                  ["--population", "2", "--strength-cv", "-1"],
                                   ["--describing", "--kp", "0,1"], ["--describing", "--amplitudes", "0,1"],
                                   ["--describing", "--gearing", "-1"], ["--population", "2", "--alpha", "1,5"],
                                   ["--map", "--kp", "x"]])
@@ -101,12 +102,22 @@ def test_rpc_population_from_the_cli(tmp_path, capsys):
     """The summary's fraction and median are those of the per-pilot table it wrote."""
     import pandas as pd
     from pilotbdft.cli import main
-    assert main(["rpc", "--population", "3", "--seed", "2", "--a0", "0.02", "--out", str(tmp_path)]) == 0
+    assert main(["rpc", "--population", "2", "--seed", "2", "--a0", "0.02", "--out", str(tmp_path)]) == 0
     assert "unstable at the nominal gearing" in capsys.readouterr().out
     doc = json.loads((tmp_path / "population_margins.json").read_text())
     table = pd.read_csv(tmp_path / "population_margins.csv")
     ok = table[table["status"] == "ok"]
-    assert doc["n_evaluated"] == len(ok) == 3
+    assert doc["n_evaluated"] == len(ok) == 2
     assert doc["unstable"]["unstable"] == int((~ok["stable"].astype(bool)).sum())
     assert doc["gain_margin"]["quantiles"][2] == pytest.approx(float(np.median(ok["gain_margin"])))
     assert (tmp_path / "population_margins.png").stat().st_size > 10000
+
+
+def test_rpc_population_spread_options_reach_the_sample(tmp_path, capsys):
+    """No scatter at all: every pilot is the base pilot, so the distribution has zero width."""
+    from pilotbdft.cli import main
+    assert main(["rpc", "--population", "2", "--no-anthropometry", "--stiffness-cv", "0", "--strength-cv", "0",
+                 "--a0", "0.02", "--out", str(tmp_path)]) == 0
+    doc = json.loads((tmp_path / "population_margins.json").read_text())
+    q = doc["gain_margin"]["quantiles"]
+    assert max(q) == min(q) == pytest.approx(doc["nominal"]["gain_margin"], rel=1e-12)

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import itertools
 
-from ._common import DEFAULT_SETTINGS, UserError, checked, checked_list, load_params, model_opt, out_folder
+from ._common import (DEFAULT_SETTINGS, UserError, checked, checked_list, command, load_params,
+                      model_opt, out_folder)
 
 __all__ = ["setting_opts", "settings_of", "kv_of", "check_a0", "setting_parser", "one_setting",
            "job_inputs"]
@@ -12,11 +13,9 @@ __all__ = ["setting_opts", "settings_of", "kv_of", "check_a0", "setting_parser",
 def setting_parser(sub, name, *, help, description, kp_help, alpha_help, out, fn):
     """A command's parser with --model, the setting options and --out; the caller adds
     its own options to the returned parser."""
-    p = sub.add_parser(name, help=help, description=description)
-    model_opt(p)
-    setting_opts(p, kp_help, alpha_help)
+    p = command(sub, name, fn, help, model_opt, lambda sp: setting_opts(sp, kp_help, alpha_help),
+                description=description)
     p.add_argument("--out", default=out, help=f"output directory (default {out})")
-    p.set_defaults(fn=fn)
     return p
 
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-from ._common import UserError
+from ._common import UserError, wrote
 from ._rpc_options import job_inputs, one_setting, setting_parser
 
 
@@ -21,9 +21,8 @@ def run(args):
         raise UserError(str(exc)) from None
     red = getattr(sys_, "reduction", None)
     note = f", {red.method}: error bound {red.error_bound:.3g}, measured {red.error_measured:.3g}" if red else ""
-    print(f"{sys_.nstates} states, {sys_.ninputs} inputs, {sys_.noutputs} outputs{note}; "
-          f"wrote pilot.npz, pilot.mat, linearize.json in {out}/")
-    return 0
+    print(f"{sys_.nstates} states, {sys_.ninputs} inputs, {sys_.noutputs} outputs{note}")
+    return wrote(out, ["pilot.npz", "pilot.mat", "linearize.json"])
 
 
 def register(sub):

@@ -6,20 +6,17 @@ import sys
 from pathlib import Path
 
 from ._common import command, UserError, floats, freqs_of, load_params, model_opt
+from ._sample_options import sample_of, sample_opts, strength_law_of
 
 
 def _inputs(args):
     """Validated sample, settings, frequencies and a0 from the options."""
-    from ..analysis.sampling import Spread, sample_population
     from ..analysis.sweep import Setting
     if args.n < 1:
         raise UserError(f"--n must be >= 1, got {args.n}")
     if args.workers is not None and args.workers < 1:
         raise UserError(f"--workers must be >= 1, got {args.workers}")
     try:
-        spread = Spread(anthropometry=not args.no_anthropometry, female_share=args.female_share,
-                        stiffness_cv=args.stiffness_cv, strength_cv=args.strength_cv,
-                        kp_cv=args.kp_cv, alpha_cv=args.alpha_cv)
         settings = [Setting(kp, args.kv, alpha) for kp in floats(args.kp, "kp")
                     for alpha in floats(args.alpha, "alpha")]
         for s in settings:
@@ -33,7 +30,7 @@ def _inputs(args):
             raise UserError("--a0: activations must lie in [0, 1]")
         if len(a0) == 1:  # one value for every muscle
             a0 = a0 * len(load_params(args).enabled_muscles)
-    sample = sample_population(args.n, seed=args.seed, spread=spread, method=args.sampling)
+    sample = sample_of(args, args.n)
     return sample, settings, freqs_of(args), a0
 
 
@@ -66,7 +63,7 @@ def run(args):
     out = Path(args.out)
     try:
         store = population_job(sample, settings, freqs, out, a0=a0, base=load_params(args),
-                               strength_law=args.strength_law, workers=args.workers,
+                               strength_law=strength_law_of(args), workers=args.workers,
                                scheduler=args.scheduler, shared_model=not args.per_pilot_model)
     except (StoreMismatch, ValueError, OSError) as exc:
         raise UserError(f"population: {exc}") from None
@@ -86,18 +83,7 @@ def register(sub):
     po.add_argument("--kv", type=float, default=0.0, help="reflex gain on lengthening speed")
     po.add_argument("--freqs", default="0.8:8:12", help="frequencies [Hz]: lo:hi:n (log-spaced) or a list")
     po.add_argument("--a0", help="fixed activations for every pilot (default: optimise each)")
-    po.add_argument("--no-anthropometry", action="store_true",
-                    help="keep the base pilot's body (no ANSUR II stature/mass sampling)")
-    po.add_argument("--female-share", type=float, default=0.5, help="share of women in the sample")
-    po.add_argument("--stiffness-cv", type=float, default=0.30, help="log-normal sigma, joint stiffness/damping")
-    po.add_argument("--strength-cv", type=float, default=0.20, help="log-normal sigma, muscle strength")
-    po.add_argument("--kp-cv", type=float, default=0.0, help="log-normal sigma on the setting's kp")
-    po.add_argument("--alpha-cv", type=float, default=0.0, help="log-normal sigma on the setting's alpha")
-    po.add_argument("--sampling", default="lhs", choices=["lhs", "sobol", "random"],
-                    help="design on the unit hypercube: Latin hypercube, scrambled Sobol, random")
-    po.add_argument("--strength-law", default="mass^(2/3)", choices=["mass^(2/3)", "volume"],
-                    help="f0 scaling with body size: (m/m0)^(2/3) or muscle volume / fibre length")
-    po.add_argument("--seed", type=int, default=0, help="seed of the sample")
+    sample_opts(po)
     po.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core)")
     po.add_argument("--scheduler", help="Dask scheduler address, or 'inline' (no Dask)")
     po.add_argument("--per-pilot-model", action="store_true",

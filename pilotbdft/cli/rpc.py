@@ -6,8 +6,9 @@ from __future__ import annotations
 import json
 import sys
 
-from ._common import UserError, checked, checked_list, floats, progress
+from ._common import UserError, checked, checked_list, floats, progress, wrote
 from ._rpc_options import job_inputs, one_setting, setting_parser, settings_of
+from ._sample_options import sample_given, sample_of, sample_opts, strength_law_of
 
 MAP_KPS, MAP_ALPHAS = (0.0, 0.5, 1.25), (1.0, 3.0, 5.0)
 
@@ -22,12 +23,11 @@ def _vehicle(args):
 
 def _check_mode_options(args):
     """Options that belong to one mode are refused in the others (not silently ignored)."""
-    for opt, dest, mode in (("--amplitudes", "amplitudes", "describing"), ("--freqs", "freqs", "describing"),
-                            ("--gearing", "gearing", "describing"), ("--seed", "seed", "population"),
-                            ("--sampling", "sampling", "population")):
-        given = getattr(args, dest) is not None
-        if given and not (args.describing if mode == "describing" else args.population is not None):
-            raise UserError(f"{opt} belongs to --{mode}")
+    given = [(o, "describing") for o in ("amplitudes", "freqs", "gearing") if getattr(args, o) is not None]
+    given += [(o[2:], "population") for o in sample_given(args)]
+    for opt, mode in given:
+        if not (args.describing if mode == "describing" else args.population is not None):
+            raise UserError(f"--{opt.replace('_', '-')} belongs to --{mode}")
 
 
 def _margins(args, veh, params, out, kv, cache):
@@ -42,7 +42,8 @@ def _margins(args, veh, params, out, kv, cache):
               f"{float(ds['gain_margin'][i]):.3g} (critical gearing {float(ds['critical_gearing'][i]):.3g} "
               f"{veh.gearing_unit}) at {float(ds['critical_frequency'][i]):.3g} Hz, "
               f"phase margin {float(ds['phase_margin'][i]):.3g} deg")
-    return "margins.json, margins.csv, loop.nc, nyquist.png, bode.png"
+    return ["margins.json", "margins.csv", "loop.nc", "nyquist.png", "bode.png"] + \
+        (["seat_height.png"] if "seat_height" in ds.coords else [])
 
 
 def _map(args, veh, params, out, kv, cache):
@@ -55,7 +56,7 @@ def _map(args, veh, params, out, kv, cache):
     print("gain margin (x nominal gearing); rows kp, columns alpha " + " ".join(f"{a:g}" for a in alphas))
     for i, kp in enumerate(kps):
         print(f"kp {kp:g}: " + " ".join(f"{v:.3g}" for v in ds["gain_margin"].values[i]))
-    return "margin_map.nc, margin_map.png"
+    return ["margin_map.nc", "margin_map.png"]
 
 
 def _grid(text, name, default):
@@ -79,7 +80,7 @@ def _describing(args, veh, params, out, kv, cache):
         except ValueError as exc:
             raise UserError(f"rpc --describing: {exc}") from None
     _report_describing(json.loads(df.attrs["summary"]))
-    return "describing.nc, limit_cycles.json"
+    return ["describing.nc", "limit_cycles.json"]
 
 
 def _freqs(text):
@@ -121,15 +122,14 @@ def _report_describing(s):
 
 
 def _population(args, veh, params, out, kv, cache):
-    from ..analysis.sampling import sample_population
     from ..jobs.rpc_population import rpc_population
     kp, alpha = one_setting(args, "rpc --population")
     if not 1 <= args.population <= 10000:
         raise UserError(f"--population {args.population}: must lie in [1, 10000] pilots")
-    sample = sample_population(args.population, seed=args.seed or 0, method=args.sampling or "lhs")
+    sample = sample_of(args, args.population, "rpc --population")
     with progress(args.population, "pilots", "pilot") as bar:
         ds = rpc_population(sample, vehicle=veh, kp=kp, alpha=alpha, kv=kv, a0=args.a0, base=params,
-                            out=out, store_dir=cache, progress=bar)
+                            strength_law=strength_law_of(args), out=out, store_dir=cache, progress=bar)
     s = json.loads(ds.attrs["summary"])
     u, q = s["unstable"], s["gain_margin"]["quantiles"]
     print(f"{s['n_evaluated']}/{s['n_pilots']} pilots evaluated; unstable at the nominal gearing: "
@@ -137,7 +137,7 @@ def _population(args, veh, params, out, kv, cache):
           f"-{_num(u['ci_high'], '.0%')})")
     print(f"gain margin median {_num(q[2], '.3g')} (5-95 %: {_num(q[0], '.3g')}-{_num(q[-1], '.3g')}); "
           f"base pilot {_num(s['nominal'].get('gain_margin'), '.3g')}")
-    return "population_margins.nc, .csv, .json, .png"
+    return [f"population_margins.{x}" for x in ("nc", "csv", "json", "png")]
 
 
 def run(args):
@@ -147,9 +147,7 @@ def run(args):
     params, out, kv, cache = job_inputs(args)
     mode = _map if args.map else _describing if args.describing else \
         _population if args.population is not None else _margins
-    wrote = mode(args, veh, params, out, kv, cache)
-    print(f"wrote {wrote} in {out}/")
-    return 0
+    return wrote(out, mode(args, veh, params, out, kv, cache))
 
 
 def register(sub):
@@ -177,5 +175,4 @@ def register(sub):
                                    "over 0.75-1.25 x the linear critical frequency)")
     p.add_argument("--gearing", help="--describing: gearing factors (x nominal) for limit cycles "
                                      "(default 1 and 1.1, 1.3 x the linear gain margin)")
-    p.add_argument("--seed", type=int, help="--population: seed of the sample (default 0)")
-    p.add_argument("--sampling", choices=["lhs", "sobol", "random"], help="--population: design (default lhs)")
+    sample_opts(p, "--population: ")

@@ -72,7 +72,7 @@ def _one_pilot(params, kp, alpha, kv, a0, veh, store, cache) -> dict:
     return rec
 
 
-def _evaluate(row, kp, alpha, kv, a0, veh, base, store, cache) -> dict:
+def _evaluate(row, kp, alpha, kv, a0, veh, base, store, cache, strength_law="mass^(2/3)") -> dict:
     """One sampled pilot (`row` None: the base pilot itself): status ok / unreachable /
     failed, never an exception."""
     from ..analysis.sampling import build_pilot
@@ -83,7 +83,7 @@ def _evaluate(row, kp, alpha, kv, a0, veh, base, store, cache) -> dict:
     kp_i, alpha_i = kp * float(row.get("kp_factor", 1.0)), alpha * float(row.get("alpha_factor", 1.0))
     out = {"status": "ok", "message": "", "kp": kp_i, "alpha": alpha_i}
     try:
-        params = build_pilot(row, base) if row else load_pilot_data(*base)
+        params = build_pilot(row, base, strength_law) if row else load_pilot_data(*base)
         out.update(_one_pilot(params, kp_i, alpha_i, kv, a0, veh, store, cache))
     except UnreachableGrip as exc:
         out.update(status="unreachable", message=str(exc))
@@ -136,14 +136,15 @@ def _bar(progress, total):
 
 
 def rpc_population(sample=20, *, seed=0, vehicle=None, kp=0.5, alpha=1.0, kv=0.0, a0=None,
-                   base=None, out=None, store_dir=None, progress=None, quantiles=QUANTILES,
-                   plots=True) -> xr.Dataset:
+                   base=None, strength_law="mass^(2/3)", out=None, store_dir=None, progress=None,
+                   quantiles=QUANTILES, plots=True) -> xr.Dataset:
     """PAO margins of every pilot of `sample` (an `analysis.sampling.sample_population`
     dataset, or a number of pilots drawn with the default spread and `seed`) at the setting
     (kp, alpha, kv), each pilot's kp and alpha times its factors. Returns the per-pilot
     dataset; `ds.attrs["summary"]` holds `analysis.margin_distribution.distribution` (as
     JSON text) with the base pilot's own margins under "nominal". `a0`: see the module
-    docstring. `base`: the base pilot (a model file, `PilotParams` or None). `progress`:
+    docstring. `base`: the base pilot (a model file, `PilotParams` or None);
+    `strength_law`: f0 scaling with body size (`pilot.scaling`). `progress`:
     True for a tqdm bar on stderr, or an object with update()."""
     from ..analysis.sampling import sample_population
     from ..io import load_model
@@ -170,7 +171,7 @@ def rpc_population(sample=20, *, seed=0, vehicle=None, kp=0.5, alpha=1.0, kv=0.0
     bar = _bar(progress, sample.sizes["pilot"])
     results = []
     for row in _rows(sample):
-        results.append(_evaluate(row, kp, alpha, kv, spec, veh, base_doc, store, cache))
+        results.append(_evaluate(row, kp, alpha, kv, spec, veh, base_doc, store, cache, strength_law))
         if bar is not None:
             bar.update(1)
     if progress is True:
@@ -179,6 +180,7 @@ def rpc_population(sample=20, *, seed=0, vehicle=None, kp=0.5, alpha=1.0, kv=0.0
     summary = distribution(ds, quantiles)
     nominal["critical_gearing"] = nominal.get("gain_margin", np.nan) * veh.gearing
     summary.update(setting={"kp": kp, "alpha": alpha, "kv": kv}, a0_policy=a0_policy,
+                   strength_law=strength_law,
                    nominal=nominal, vehicle={"name": veh.name, "nominal_gearing": veh.gearing,
                                              "gearing_unit": veh.gearing_unit})
     ds.attrs.update(a0_policy=a0_policy, summary=json.dumps(_finite(summary)))
