@@ -15,10 +15,8 @@ scheduler address, or "inline" to run the tasks one by one in this process.
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import os
-from dataclasses import asdict, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +24,7 @@ import xarray as xr
 
 from ..analysis.population import FACTORS, STATUS, PilotTask, n_orders, run_pilot
 from ..analysis.sweep import Setting
+from ..io.store import inputs_hash
 
 __all__ = ["population_job", "open_population", "StoreMismatch"]
 
@@ -38,12 +37,10 @@ class StoreMismatch(ValueError):
 
 
 def _inputs_hash(sample: xr.Dataset, settings, freqs, a0, base, strength_law) -> str:
-    h = hashlib.sha256(json.dumps(base[0], sort_keys=True, default=str).encode())
-    for arr in (sample["u"].values, np.asarray(freqs, float)):
-        h.update(np.ascontiguousarray(arr).tobytes())
-    h.update(json.dumps([[asdict(s) for s in settings], None if a0 is None else list(map(float, a0)),
-                         strength_law, dict(sample.attrs)], sort_keys=True, default=str).encode())
-    return h.hexdigest()
+    return inputs_hash(kind="population", data=base[0], latent=sample["u"].values,
+                       freqs=np.asarray(freqs, float), settings=list(settings),
+                       a0=None if a0 is None else np.asarray(a0, float), strength_law=strength_law,
+                       sample=dict(sample.attrs))
 
 
 def _template(sample, settings, freqs, n_muscles, inputs_hash, a0) -> xr.Dataset:
