@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import interrupt
-from .compiled import free_integrator
+from .equilibrium import EQUILIBRIUM_STEPS, settle as equilibrium   # kept here for its callers
 
 __all__ = ["HarmonicFit", "fit_harmonic", "spectrum", "SteadyState", "SolverError", "steady_states",
            "equilibrium", "parse_freqs", "CLEAR_DECAY", "EQUILIBRIUM_STEPS"]
@@ -192,31 +192,6 @@ def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cyc
             progress.update(len(pending) - len(nxt))
         pending = nxt
     return done
-
-
-EQUILIBRIUM_STEPS = 20000   # per settling round; the default pilot needs about 540
-
-
-def equilibrium(eq, pvec, x0, t_settle=8.0, tol=1e-6, max_rounds=4, check=None,
-                max_steps=EQUILIBRIUM_STEPS):
-    """Static equilibrium by a free response, in rounds of t_settle seconds, until the
-    largest state rate is below tol (or max_rounds are spent); returns (x, max rate).
-    `check()` runs between rounds (it may raise to stop); a round needing more than
-    `max_steps` integrator steps (a model far too stiff) ends in a SolverError."""
-    F = free_integrator(eq, np.array([0.0, t_settle]), max_num_steps=max_steps)
-    rate_fn = eq.function()
-    x = np.asarray(x0, float)
-    rate = np.inf
-    for _ in range(max_rounds):
-        if check is not None:
-            check()
-        x = np.array(_solver_call("equilibrium", F, x0=x, p=pvec)["xf"]).ravel()
-        if not np.all(np.isfinite(x)):
-            raise SolverError("equilibrium", "the free response became non-finite (unstable model)")
-        rate = float(np.max(np.abs(np.array(rate_fn(0.0, x, np.zeros(eq.u.numel()), pvec)))))
-        if rate < tol:
-            break
-    return x, rate
 
 
 def parse_freqs(spec: str) -> np.ndarray:

@@ -4,12 +4,14 @@ With the reflex measured about the operating point (the default reading of eq. 5
 x = (l - l_op)/l_norm and l_op = l(x_eq): the stretch is zero at the equilibrium, so there
 a = clip(a0) = a0 whatever kp and kv, and the equilibrium is that of the model with the
 reflex switched off. The two depend on each other only through that identity, which makes
-the joint solve exact: settle the kp = kv = 0 model, read the muscle lengths, and set them as
+the joint solve exact: solve the equilibrium of the kp = kv = 0 model (Gauss-Newton on the
+configuration manifold, `analysis.equilibrium`), read the muscle lengths, and set them as
 `l_op`. The equilibrium then holds for every kp, kv (checked by `OperatingPoint.rate`).
 
-`equilibrium_sensitivity` gives dx_eq/dp by the implicit-function theorem, so gradients of
-anything evaluated at (or started from) the operating point can include the dependence of
-l_op on a0 (used by the gradient optimiser).
+`lengths_sensitivity` gives dl_op/da0 by the implicit-function theorem on the 7 x 7 force
+balance (and `equilibrium_sensitivity` dx_eq/dp on the full state), so gradients of anything
+evaluated at (or started from) the operating point can include the dependence of l_op on a0
+(used by the gradient optimiser).
 """
 from __future__ import annotations
 
@@ -17,59 +19,52 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
 
-from . import interrupt
-from .bdft import EQUILIBRIUM_STEPS, _solver_call   # bounded steps, named failures, Ctrl-C
-from .compiled import free_integrator
-
-_TOOLS = {}   # id(eq) -> (eq, compiled functions): built once per model, not per call
+from .equilibrium import (_cache, configuration_sensitivity, on_manifold, settle,
+                          static_equilibrium)
+from ..pilot.configuration import configuration_of
 
 
-def _tools(eq, t_settle):
-    """Settling integrator, rate and Jacobian functions of eq (cached)."""
-    key = (id(eq), float(t_settle))
-    hit = _TOOLS.get(key)
-    if hit is None or hit[0] is not eq:
-        u = ca.SX.zeros(eq.u.numel())
-        xdot = ca.substitute(eq.xdot, eq.u, u)
-        hit = (eq, {"settle": free_integrator(eq, np.array([0.0, t_settle]),
-                                              max_num_steps=EQUILIBRIUM_STEPS),
-                    "rate": ca.Function("rate", [eq.x, eq.p], [xdot]),
-                    "jac": ca.Function("dfdx", [eq.x, eq.p], [ca.jacobian(xdot, eq.x),
-                                                             ca.jacobian(xdot, eq.p)])})
-        _TOOLS[key] = hit
-    return hit[1]
+def _rates(eq):
+    """The state rates at rest (t = 0, no input) and their Jacobians, built once per model."""
+    cache = _cache(eq)
+    if "operating" not in cache:
+        xdot = ca.substitute(eq.xdot, ca.vertcat(eq.t, eq.u), ca.SX.zeros(1 + eq.u.numel()))
+        cache["operating"] = {"rate": ca.Function("rate", [eq.x, eq.p], [xdot]),
+                              "jac": ca.Function("dfdx", [eq.x, eq.p], [ca.jacobian(xdot, eq.x),
+                                                                       ca.jacobian(xdot, eq.p)])}
+    return cache["operating"]
 
 
-def equilibrium(eq, p, x0, t_settle=8.0, tol=1e-6, max_rounds=4):
-    """Static equilibrium by a free response in rounds of t_settle seconds until the
-    largest state rate is below tol (as analysis.bdft.equilibrium, with the integrator
-    compiled once per model); returns (x, max rate)."""
-    tools = _tools(eq, t_settle)
-    x = np.asarray(x0, float)
-    for _ in range(max_rounds):
-        interrupt.check()
-        x = np.array(_solver_call("equilibrium", tools["settle"], x0=x, p=p)["xf"]).ravel()
-        rate = float(np.max(np.abs(np.array(tools["rate"](x, p)))))
-        if rate < tol:
-            break
-    return x, rate
+def equilibrium(pm, p, x0, tol=1e-6):
+    """Static equilibrium of `pm` for p near x0 (which sets the conserved quantities):
+    Gauss-Newton on the configuration manifold when the model has one (to round-off, a few
+    steps from a nearby start), else a free response (`settle`); returns (x, z or None).
+    A Newton search that stalls from a poor start is restarted from the settled state."""
+    eq = pm.equations()
+    if not on_manifold(pm):
+        return settle(eq, p, x0, tol=tol)[0], None
+    z, x, rate = static_equilibrium(pm, p, configuration_of(pm, x0))
+    if not rate < tol:
+        z, x, rate = static_equilibrium(pm, p, configuration_of(pm, settle(eq, p, x0, tol=tol)[0]))
+    return x, z
 
 __all__ = ["OperatingPoint", "operating_point", "equilibrium_sensitivity", "activations_at",
-           "reflex_params", "complete_params"]
+           "reflex_params", "complete_params", "lengths_sensitivity"]
 
 
 @dataclass
 class OperatingPoint:
     """Static equilibrium x, the full parameter vector p (l_op filled in), the muscle
-    lengths and activations there, and the largest state rate left (convergence)."""
+    lengths and activations there, the largest state rate left (convergence), and the
+    configuration z (None off the configuration manifold)."""
     x: np.ndarray
     p: np.ndarray
     l_op: np.ndarray
     activations: np.ndarray
     rate: float
     reading: str
+    z: np.ndarray | None = None
 
     @property
     def share_active(self) -> float:
@@ -90,16 +85,14 @@ def activations_at(pm, x, p) -> np.ndarray:
     """Activation of every muscle (the `*.a` outputs) at state x, parameters p."""
     if not pm.muscles:
         return np.zeros(0)
-    eq = pm.equations()
-    key = (id(eq), "activations")
-    hit = _TOOLS.get(key)
-    if hit is None or hit[0] is not eq:
+    eq, cache = pm.equations(), _cache(pm.equations())
+    if "activations" not in cache:
         expr = ca.vertcat(*[eq.outputs[f"{mu['name']}.a"] for mu in pm.muscles])
-        hit = _TOOLS[key] = (eq, ca.Function("a", [eq.t, eq.x, eq.u, eq.p], [expr]))
-    return np.array(hit[1](0.0, x, np.zeros(eq.u.numel()), p)).ravel()
+        cache["activations"] = ca.Function("a", [eq.t, eq.x, eq.u, eq.p], [expr])
+    return np.array(cache["activations"](0.0, x, np.zeros(eq.u.numel()), p)).ravel()
 
 
-def operating_point(pm, p, x_start=None, t_settle=8.0, tol=1e-6) -> OperatingPoint:
+def operating_point(pm, p, x_start=None, tol=1e-6) -> OperatingPoint:
     """Equilibrium and reflex lengths of `pm` for the parameter vector p (any l_op in p is
     replaced for the operating-point reading). `x_start` (default: the reference posture at
     stick angle 0) sets the conserved quantities; a previous equilibrium is a good start."""
@@ -107,14 +100,32 @@ def operating_point(pm, p, x_start=None, t_settle=8.0, tol=1e-6) -> OperatingPoi
     x0 = eq.state_vector(pm.initial_state(0.0)) if x_start is None else np.asarray(x_start, float)
     reading = pm.reflex_reference if pm.muscles else "none"
     if reading == "operating_point":
-        x, _ = equilibrium(eq, _with(eq, p, kp=0.0, kv=0.0), x0, t_settle, tol)
+        x, z = equilibrium(pm, _with(eq, p, kp=0.0, kv=0.0), x0, tol)
         p = _with(eq, p, l_op=pm.muscle_lengths(x))
     else:
-        x, _ = equilibrium(eq, p, x0, t_settle, tol)
         p = np.array(p, float)
-    rate = float(np.max(np.abs(np.array(_tools(eq, t_settle)["rate"](x, p)))))
+        x, z = equilibrium(pm, p, x0, tol)
+    rate = float(np.max(np.abs(np.array(_rates(eq)["rate"](x, p)))))
     lengths = pm.muscle_lengths(x) if pm.muscles else np.zeros(0)
-    return OperatingPoint(x, p, lengths, activations_at(pm, x, p), rate, reading)
+    return OperatingPoint(x, p, lengths, activations_at(pm, x, p), rate, reading, z)
+
+
+def lengths_sensitivity(pm, op: OperatingPoint, param: str = "a0") -> np.ndarray:
+    """dl_op/dp[param] (m per unit) at an operating point on the configuration manifold:
+    l(x(z, p)) with dz/dp from the implicit-function theorem on the 7 x 7 force balance
+    (`equilibrium.configuration_sensitivity`) at the reflex-off parameters whose
+    equilibrium the operating point is."""
+    eq, cache = pm.equations(), _cache(pm.equations())
+    if "lengths" not in cache:
+        from ..pilot.configuration import CONFIG_SIZE, state_map
+        z = ca.SX.sym("z", CONFIG_SIZE)
+        x = state_map(pm)(z, eq.p)
+        lengths = ca.vertcat(*[ca.norm_2(x[eq.state_slices[mu["PE"].name]]) for mu in pm.muscles])
+        cache["lengths"] = ca.Function("dl", [z, eq.p], [ca.jacobian(lengths, z),
+                                                         ca.jacobian(lengths, eq.p)])
+    p0 = _with(eq, op.p, kp=0.0, kv=0.0)
+    Lz, Lp = (np.array(v) for v in cache["lengths"](op.z, p0))
+    return Lz @ configuration_sensitivity(pm, op.z, p0, param) + Lp[:, eq.param_slices[param]]
 
 
 def reflex_params(pm, p, x_start=None) -> np.ndarray:
@@ -143,8 +154,9 @@ def equilibrium_sensitivity(eq, x, p, param: str, rcond=1e-9) -> np.ndarray:
     conserved quantity changes: [A; N^T] dx = [-df/dp; 0], solved in least squares (the
     remaining freedom, e.g. the work integrals, which nothing depends on, gets the
     minimum-norm value)."""
+    import scipy.linalg
     sl = eq.param_slices[param]
-    A, Bp = (np.array(M) for M in _tools(eq, 8.0)["jac"](x, p))
+    A, Bp = (np.array(M) for M in _rates(eq)["jac"](x, p))
     N = scipy.linalg.null_space(A.T, rcond=rcond)
     M = np.vstack([A, N.T])
     rhs = np.vstack([-Bp[:, sl], np.zeros((N.shape[1], sl.stop - sl.start))])

@@ -18,19 +18,20 @@ Two methods:
 from __future__ import annotations
 
 import json
+import threading
 import time
 from dataclasses import asdict, dataclass, field
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import minimize
 
 from .compiled import free_integrator
 from .interrupt import quiet_c_stderr
-from .operating import equilibrium_sensitivity, operating_point
+from .operating import equilibrium_sensitivity, lengths_sensitivity, operating_point
 
 __all__ = ["METHODS", "COST_SCALINGS", "POSTURE_SCALE", "OptimResult", "posture_vector",
-           "cost_weights", "work_scale", "CostFunction", "optimize_activations", "OPTIMIZER_REVISION"]
+           "cost_weights", "work_scale", "CostFunction", "optimize_activations", "OPTIMIZER_REVISION",
+           "prepare", "smoothed"]
 
 METHODS = ("gradient", "nelder-mead")
 COST_SCALINGS = ("si", "normalised")
@@ -91,24 +92,26 @@ def work_scale(pm, posture_scale=POSTURE_SCALE) -> float:
     return mass * float(np.linalg.norm(par.gravity)) * reach * posture_scale
 
 
-class CostFunction:
-    """J(a0) and its gradient for fixed kp, kv, alpha (one CasADi graph, reused).
+def _cost_graph(pm, theta0, T, rtol, atol, criterion, weights, slot=0):
+    """The CasADi functions of J for a model, built once per process and kept on the model
+    (`slot`: an independent copy, for evaluation on another thread). Each takes the full
+    parameter vector, so kp, kv, alpha, a0 and l_op are all inputs and one graph serves
+    every setting; the derivative functions are built on first use."""
+    key = (float(theta0), float(T), float(rtol), float(atol), criterion, tuple(weights), slot)
+    cache = pm.__dict__.setdefault("_cost_cache", {})
+    if key not in cache:
+        cache[key] = _CostGraph(pm, theta0, T, rtol, atol, criterion, weights)
+    return cache[key]
 
-    With the reflex about the operating point, l_op = l(x_eq(a0)) is part of J's
-    dependence on a0: each evaluation solves the operating point (warm-started from the
-    previous one) and the gradient adds (dl_op/da0)^T dJ/dl_op, with dl_op/da0 from the
-    implicit-function theorem at the equilibrium (`operating.equilibrium_sensitivity`)."""
 
-    def __init__(self, pm, kp=0.0, kv=0.0, alpha=1.0, theta0=0.02, T=6.0, q=1.0, p=1.0,
-                 rtol=1e-6, atol=1e-8, criterion="work", cost_scaling="si"):
+class _CostGraph:
+    """J(p) = w . [int |x - x_d|^2 dt, int effort dt] of the free response from the
+    stick `theta0` off centre, with lazily built value, adjoint and forward functions."""
+
+    def __init__(self, pm, theta0, T, rtol, atol, criterion, weights):
         eq = pm.equations()
-        self.pm, self.eq, self.T = pm, eq, float(T)
-        self.n = len(pm.muscles)
-        if self.n == 0:
-            raise ValueError("the model has no muscles to optimise")
         x = eq.x
         work = ca.vertcat(*[x[eq.state_slices[mu["work"].name]] for mu in pm.muscles])
-        dev = posture_vector(pm, x)
         if criterion == "work":      # eq. (59)
             effort = ca.sum1(work) ** 2
         elif criterion == "stress":  # muscle stress ~ tension / f0 (f0 ~ PCSA x specific tension)
@@ -116,27 +119,85 @@ class CostFunction:
                                           for mu in pm.muscles]))
         else:
             raise ValueError(f"criterion must be 'work' or 'stress', got {criterion!r}")
-        self.weights = np.array(cost_weights(pm, cost_scaling, q, p))
-        terms = ca.vertcat(ca.sumsqr(dev), effort)   # quadratures: posture, effort
-        F = free_integrator(eq, np.array([0.0, self.T]), rtol, atol, quadrature=terms)
-        F_fwd = free_integrator(eq, np.array([0.0, self.T]), rtol, atol, quadrature=terms,
-                                forward_ad=True)
+        self.terms = ca.vertcat(ca.sumsqr(posture_vector(pm, x)), effort)  # posture, effort
+        self.eq, self.T, self.rtol, self.atol = eq, float(T), rtol, atol
         self.x0 = eq.state_vector(pm.initial_state(theta0))
+        self.w = ca.DM(np.asarray(weights, float))
+        self._fns = {}
+
+    def _integrate(self, forward_ad=False):
+        F = free_integrator(self.eq, np.array([0.0, self.T]), self.rtol, self.atol,
+                            quadrature=self.terms, forward_ad=forward_ad)
+        p = ca.MX.sym("p", self.eq.p.numel())
+        return p, F(x0=self.x0, p=p)
+
+    def __getitem__(self, name):
+        """"f": p -> (J, terms); "fg": p -> (J, dJ/dp) by adjoint sensitivities;
+        "fg_forward": the same by forward sensitivities; "final": p -> x(T)."""
+        with _BUILD_LOCK:   # CasADi graphs must not be built on two threads at once
+            if name not in self._fns:
+                self._fns[name] = self._build(name)
+            return self._fns[name]
+
+    def _build(self, name):
+        p, sol = self._integrate(forward_ad=name == "fg_forward")
+        J = ca.dot(self.w, sol["qf"])
+        if name == "f":
+            return ca.Function("J", [p], [J, sol["qf"]])
+        if name == "final":
+            return ca.Function("xT", [p], [sol["xf"]])
+        if name == "fg":
+            return ca.Function("J_grad", [p], [J, ca.gradient(J, p)])
+        return ca.Function("J_grad_fwd", [p], [J, ca.jacobian(J, p).T])
+
+
+_BUILD_LOCK = threading.RLock()
+
+
+def prepare(pm, slots=(0,), method="gradient", smooth_clip=1e-3, theta0=0.02, T=6.0,
+            criterion="work", cost_scaling="si", **_):
+    """Build, in the calling thread, every CasADi function `optimize_activations` with these
+    keywords evaluates on each slot (the cost graphs and the operating-point tools), so
+    that calls on several threads only evaluate: CasADi graphs are not built concurrently."""
+    searched = pm   # the model the search evaluates; the result is reported on pm
+    if method == "gradient" and smooth_clip and pm.options.smooth_clip is None:
+        searched = smoothed(pm, smooth_clip)
+    jobs = ((pm, ("f", "final")), (searched, ("fg",) if method == "gradient" else ("f",)))
+    for m, names in jobs:
+        for slot in slots:
+            cost = CostFunction(m, 0.5, 0.0, 1.0, theta0, T, criterion=criterion,
+                                cost_scaling=cost_scaling, slot=slot)
+            for name in names:
+                cost.graph[name]
+        op = cost.operating_point(np.zeros(cost.n))
+        if op.z is not None:
+            lengths_sensitivity(m, op)
+
+
+class CostFunction:
+    """J(a0) and its gradient for fixed kp, kv, alpha (one CasADi graph per model and
+    process, shared by every setting: `_cost_graph`).
+
+    With the reflex about the operating point, l_op = l(x_eq(a0)) is part of J's
+    dependence on a0: each evaluation solves the operating point (Gauss-Newton on the
+    configuration manifold, warm-started from the previous one) and the gradient adds
+    (dl_op/da0)^T dJ/dl_op, with dl_op/da0 from the implicit-function theorem at the
+    equilibrium (`operating.lengths_sensitivity`). `slot` selects an independent copy of
+    the functions (one per thread evaluating at the same time)."""
+
+    def __init__(self, pm, kp=0.0, kv=0.0, alpha=1.0, theta0=0.02, T=6.0, q=1.0, p=1.0,
+                 rtol=1e-6, atol=1e-8, criterion="work", cost_scaling="si", slot=0):
+        eq = pm.equations()
+        self.pm, self.eq, self.T = pm, eq, float(T)
+        self.n = len(pm.muscles)
+        if self.n == 0:
+            raise ValueError("the model has no muscles to optimise")
+        self.weights = np.array(cost_weights(pm, cost_scaling, q, p))
+        self.graph = _cost_graph(pm, theta0, T, rtol, atol, criterion, self.weights, slot)
+        self.x0 = self.graph.x0
         self.base = eq.param_vector({"kp": kp, "kv": kv, "alpha": alpha})
-        sa, sl = eq.param_slices["a0"], eq.param_slices["l_op"]
-        a0, l_op = ca.MX.sym("a0", self.n), ca.MX.sym("l_op", self.n)
-        pvec = ca.MX(ca.DM(self.base))
-        pvec[sa], pvec[sl] = a0, l_op
-        w = ca.DM(self.weights)
-        sol = F(x0=self.x0, p=pvec)
-        J = ca.dot(w, sol["qf"])
-        self.f = ca.Function("J", [a0, l_op], [J, sol["qf"]])
-        self.fg = ca.Function("J_grad", [a0, l_op], [J, ca.gradient(J, a0), ca.gradient(J, l_op)])
-        J_fwd = ca.dot(w, F_fwd(x0=self.x0, p=pvec)["qf"])
-        self.fg_forward = ca.Function("J_grad_fwd", [a0, l_op], [J_fwd, ca.jacobian(J_fwd, a0).T,
-                                                                 ca.jacobian(J_fwd, l_op).T])
-        self.final = ca.Function("xT", [a0, l_op], [sol["xf"]])
-        self.l_default = eq.p_default[sl].copy()
+        self.sa, self.sl = eq.param_slices["a0"], eq.param_slices["l_op"]
+        self.l_default = eq.p_default[self.sl].copy()
         # with kp = kv = 0 the reflex is off and l_op has no effect: no solve needed
         self._reflex_about_op = pm.reflex_reference == "operating_point" and (kp != 0 or kv != 0)
         self._x_eq = None
@@ -148,7 +209,7 @@ class CostFunction:
     def operating_point(self, a0):
         """The operating point for a0 (warm-started from the previous one)."""
         p = self.base.copy()
-        p[self.eq.param_slices["a0"]] = a0
+        p[self.sa] = a0
         op = operating_point(self.pm, p, self._x_eq)
         self._x_eq = op.x
         return op
@@ -159,15 +220,20 @@ class CostFunction:
             return self.l_default
         return self.operating_point(a0).l_op
 
+    def params(self, a0, l_op=None):
+        """The full parameter vector for a0 (and l_op, default: as the reading requires)."""
+        p = self.base.copy()
+        p[self.sa] = a0
+        p[self.sl] = self.reflex_lengths(a0) if l_op is None else l_op
+        return p
+
     def __call__(self, a0):
         self.evaluations += 1
-        a0 = np.asarray(a0, float)
-        return float(self.f(a0, self.reflex_lengths(a0))[0])
+        return float(self.graph["f"](self.params(np.asarray(a0, float)))[0])
 
     def breakdown(self, a0) -> dict:
         """The two terms of J (weighted) and their shares."""
-        a0 = np.asarray(a0, float)
-        terms = np.array(self.f(a0, self.reflex_lengths(a0))[1]).ravel() * self.weights
+        terms = np.array(self.graph["f"](self.params(np.asarray(a0, float)))[1]).ravel() * self.weights
         total = float(terms.sum())
         return {"J": total, "J_posture": float(terms[0]), "J_work": float(terms[1]),
                 "posture_share": float(terms[0] / total) if total > 0 else float("nan")}
@@ -178,20 +244,23 @@ class CostFunction:
         self.evaluations += 1
         a0 = np.asarray(a0, float)
         op = self.operating_point(a0) if self._reflex_about_op else None
-        l_op = self.l_default if op is None else op.l_op
+        pv = self.params(a0, self.l_default if op is None else op.l_op)
         try:
             with quiet_c_stderr():  # SUNDIALS/CasADi print the failed call's inputs
-                J, g, g_l = self.fg(a0, l_op)
+                J, g = self.graph["fg"](pv)
         except RuntimeError:
             self.adjoint_failures += 1
-            J, g, g_l = self.fg_forward(a0, l_op)
+            J, g = self.graph["fg_forward"](pv)
         g = np.array(g).ravel()
+        grad = g[self.sa]
         if op is not None:   # total derivative through l_op(a0)
-            g = g + self._dl_da0(op).T @ np.array(g_l).ravel()
-        return float(J), g
+            grad = grad + self._dl_da0(op).T @ g[self.sl]
+        return float(J), grad
 
     def _dl_da0(self, op):
-        S = equilibrium_sensitivity(self.eq, op.x, _kp_off(self.eq, op.p), "a0")
+        if op.z is not None:
+            return lengths_sensitivity(self.pm, op, "a0")
+        S = equilibrium_sensitivity(self.eq, op.x, _kp_off(self.eq, op.p), "a0")  # off the manifold
         rows = []
         for mu in self.pm.muscles:
             sl = self.eq.state_slices[mu["PE"].name]
@@ -200,9 +269,17 @@ class CostFunction:
         return np.array(rows)
 
     def posture_error(self, a0):
-        a0 = np.asarray(a0, float)
-        xT = np.array(self.final(a0, self.reflex_lengths(a0))).ravel()
+        xT = np.array(self.graph["final"](self.params(np.asarray(a0, float)))).ravel()
         return float(np.linalg.norm(posture_vector(self.pm, xT)))
+
+
+def smoothed(pm, width):
+    """The model with its activation clip smoothed (softplus of `width`), built once per
+    model and kept on it."""
+    cache = pm.__dict__.setdefault("_smoothed", {})
+    if width not in cache:
+        cache[width] = pm.rebuild(smooth_clip=width)
+    return cache[width]
 
 
 def _kp_off(eq, p):
@@ -214,18 +291,22 @@ def _kp_off(eq, p):
 
 def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta0=0.02,
                          T=6.0, starts=1, maxiter=200, seed=0, callback=None,
-                         smooth_clip=1e-3, criterion="work", cost_scaling="si") -> OptimResult:
+                         smooth_clip=1e-3, criterion="work", cost_scaling="si",
+                         slot=0) -> OptimResult:
     """Minimise J over a0. The gradient method runs on a copy of the model whose activation
     clip is smoothed (softplus, width `smooth_clip`) so the sensitivities exist everywhere;
     the reported J, its breakdown and the operating point are those of the model given
-    (hard clip)."""
+    (hard clip). `slot`: which copy of the CasADi functions to use (calls running at the
+    same time on different threads need different slots; the result does not depend on
+    it)."""
+    from scipy.optimize import minimize   # here: a rerun reading a0 from the store needs none of it
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     pm_given = pm
     if method == "gradient" and smooth_clip and pm.options.smooth_clip is None:
-        pm = pm.rebuild(smooth_clip=smooth_clip)
+        pm = smoothed(pm, smooth_clip)
     cost = CostFunction(pm, kp, kv, alpha, theta0, T, criterion=criterion,
-                        cost_scaling=cost_scaling)
+                        cost_scaling=cost_scaling, slot=slot)
     tic = time.perf_counter()
     history = []
     if method == "nelder-mead":
@@ -259,7 +340,7 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
                 best, J = np.clip(sol.x, 0, 1), float(sol.fun)
     if method == "gradient" and cost.pm is not pm_given:
         cost_final = CostFunction(pm_given, kp, kv, alpha, theta0, T, criterion=criterion,
-                                  cost_scaling=cost_scaling)
+                                  cost_scaling=cost_scaling, slot=slot)
     else:
         cost_final = cost
     parts = cost_final.breakdown(best)
@@ -272,4 +353,4 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
                        cost.settings, history, parts, operating)
 
 
-OPTIMIZER_REVISION = 3  # bump when the optimiser's defaults change: invalidates caches
+OPTIMIZER_REVISION = 4  # bump when the optimiser's defaults or numerics change: invalidates caches

@@ -14,19 +14,21 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from .._xarray import lazy_dask_check
+
 from .bdft import equilibrium, fit_harmonic, spectrum, steady_states
 from .compiled import cycle_integrator
 from .excitation import get_axis
 from .operating import reflex_params
-from .periodic import periodic_steady_states
 
 __all__ = ["Setting", "SweepRunner", "to_dataset", "trend_numbers", "freq_key", "unique_freqs",
            "BDFT_COLUMNS", "NUMERICS_REVISION", "SOLVERS", "sweep_memory_bytes"]
 
 # Bump whenever a change in the numerics (integrator, tolerances' meaning, steady-state
 # test, fit, spectrum) can change a stored number: every stored unit is then recomputed.
-NUMERICS_REVISION = 1
+NUMERICS_REVISION = 2   # 2: l_op by Gauss-Newton on the configuration manifold
 SOLVERS = ("marching", "periodic")
+lazy_dask_check()   # xarray would import dask.array (1.2 s) for its first Dataset
 
 BDFT_COLUMNS = ["setting", "model", "kp", "kv", "alpha", "amplitude_mps2", "frequency_hz",
                 "gain_rad_per_mps2", "phase_deg", "residual_rms_rad", "outside_power_share",
@@ -91,8 +93,7 @@ class SweepRunner:
         # 1e-6 changes the gains by ~1e-6 relative against 1e-7, at half the cost
         self.pm, self.eq = pm, pm.equations()
         self.axis = get_axis(axis)   # the excitation direction (analysis.excitation)
-        self.ci = cycle_integrator(self.eq, cycles=cycles, points_per_cycle=points_per_cycle,
-                                   axis=self.axis, rtol=rtol, atol=atol)
+        self._ci = None   # the compiled cycle integrator, built on first use (`ci`)
         self.tol, self.max_cycles, self.batch = tol, max_cycles, batch
         self.threads = threads  # CasADi map threads per batch (None: one per core)
         if solver not in SOLVERS:
@@ -106,6 +107,17 @@ class SweepRunner:
         if self.axis.name != "lateral":   # likewise for the lateral axis
             self.options["axis"] = {"name": self.axis.name, "direction": self.axis.direction}
         self.stick_index = self.eq.state_slices[pm.stick_state].start
+
+    @property
+    def ci(self):
+        """The compiled cycle integrator (built when a frequency is first integrated: a
+        rerun whose units are all stored never needs it)."""
+        if self._ci is None:
+            o = self.options
+            self._ci = cycle_integrator(self.eq, cycles=o["cycles"],
+                                        points_per_cycle=o["points_per_cycle"], axis=self.axis,
+                                        rtol=o["rtol"], atol=o["atol"])
+        return self._ci
 
     def param_vector(self, setting: Setting, a0=None, extra=None, initial_state=None):
         """The model's parameter vector for a setting and activations a0; ``extra`` sets
@@ -152,11 +164,13 @@ class SweepRunner:
                 rows[freq_key(ss.freq)], spectra[freq_key(ss.freq)] = row, amp
                 if on_unit is not None:
                     on_unit(row, amp)
-            solve = periodic_steady_states if self.solver == "periodic" else steady_states
+            solve = steady_states
+            if self.solver == "periodic":   # imported here: scipy.linalg and the rest cost 0.5 s
+                from .periodic import periodic_steady_states as solve
             solve(self.ci, x_start, pv, todo, setting.amplitude, self.stick_index,
                   self.tol, self.max_cycles, on_done=record, progress=progress,
                   batch=self.batch, check=check, threads=self.threads)
-        ds = to_dataset(setting, freqs, rows, spectra, self.ci.cycles, rate)
+        ds = to_dataset(setting, freqs, rows, spectra, self.options["cycles"], rate)
         ds.attrs.update(axis=self.axis.name, axis_title=self.axis.title)
         return ds
 
@@ -168,7 +182,7 @@ class SweepRunner:
                "frequency_hz": ss.freq, "gain_rad_per_mps2": h.gain, "phase_deg": h.phase_deg,
                "residual_rms_rad": h.residual_rms, "outside_power_share": h.outside_share,
                "cycles_used": ss.cycles_used, "converged": bool(ss.converged)}
-        return row, spectrum(ss.theta, self.ci.cycles)[1]
+        return row, spectrum(ss.theta, self.options["cycles"])[1]
 
 
 def to_dataset(setting, freqs, rows, spectra, cycles, eq_rate=np.nan) -> xr.Dataset:

@@ -13,6 +13,8 @@ import csv
 import dataclasses
 import io
 import json
+import os
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +24,7 @@ from ..analysis.sweep import NUMERICS_REVISION
 from ..io.store import inputs_hash
 from ._base import JobError, model_identity, no_progress
 
-__all__ = ["parse_a0", "read_a0_file", "activations", "cached_activations"]
+__all__ = ["parse_a0", "read_a0_file", "activations", "cached_activations", "prefetch_activations"]
 
 
 def _checked(vals, labels, origin):
@@ -107,31 +109,69 @@ def _key(pm, settings):
     import inspect
     from ..analysis.optimize import OPTIMIZER_REVISION, optimize_activations
     defaults = {k: p.default for k, p in inspect.signature(optimize_activations).parameters.items()
-                if p.default is not inspect.Parameter.empty and k != "callback"}
+                if p.default is not inspect.Parameter.empty and k not in ("callback", "slot")}
     settings = {**defaults, **settings}
     return inputs_hash(kind="a0", model=model_identity(pm), settings=settings,
                        optimizer=OPTIMIZER_REVISION, numerics=NUMERICS_REVISION)
 
 
+def _optimise(pm, settings, slot, bar):
+    from ..analysis.optimize import optimize_activations
+
+    def on_eval(i, J):
+        interrupt.check()
+        bar.update(1)
+        bar.set_postfix(J=f"{J:.4g}")
+    res = optimize_activations(pm, callback=on_eval, slot=slot, **settings)
+    if not np.all(np.isfinite(res.a0)) or not np.isfinite(res.J):
+        raise JobError(f"the optimiser found no finite activations for {_label(settings)} "
+                       f"(J = {res.J})")
+    return res
+
+
+def _label(settings):
+    return f"kp={settings.get('kp', 0):g} alpha={settings.get('alpha', 1):g}"
+
+
+def prefetch_activations(pm, store, many, progress=no_progress, workers=None):
+    """Optimised a0 for several settings (a list of optimize_activations keyword dicts):
+    those not in the store are optimised at the same time, one thread per setting up to
+    the number of cores (each optimisation is independent and its result does not depend
+    on its companions: every thread evaluates its own copy of the CasADi functions, all
+    built beforehand in this thread), and each is committed as soon as it is finished.
+    Returns the OptimResults in the order given. Ctrl-C is honoured between evaluations."""
+    from ..analysis.optimize import OptimResult, prepare
+    keys = [_key(pm, s) for s in many]
+    out, todo = {}, []
+    for i, k in enumerate(keys):
+        hit = store.get(k)
+        if hit is not None:
+            out[i] = OptimResult(**hit.record)
+        elif k not in [keys[j] for j in todo]:
+            todo.append(i)
+    workers = max(1, min(len(todo), workers or os.cpu_count() or 1))
+    for group in (todo[j:j + workers] for j in range(0, len(todo), workers)):
+        for slot, i in enumerate(group):
+            prepare(pm, slots=(slot,), **many[i])
+        bars = [progress(None, f"a0 {_label(many[i])}", "eval") for i in group]
+        try:
+            with ThreadPoolExecutor(len(group)) as pool:
+                futures = {pool.submit(_optimise, pm, many[i], slot, bars[slot]): i
+                           for slot, i in enumerate(group)}
+                for fut in as_completed(futures):
+                    i = futures[fut]
+                    out[i] = fut.result()
+                    store.put(keys[i], dataclasses.asdict(out[i]), kind="a0")
+        finally:
+            for bar in bars:
+                bar.close()
+    return [out[i] if i in out else out[keys.index(keys[i])] for i in range(len(many))]
+
+
 def cached_activations(pm, store, progress=no_progress, **settings):
     """Optimised a0 for a setting (optimize_activations keywords), from the store when
     already computed; committed to it otherwise. Ctrl-C is honoured between evaluations."""
-    from ..analysis.optimize import OptimResult, optimize_activations
-    key = _key(pm, settings)
-    hit = store.get(key)
-    if hit is not None:
-        return OptimResult(**hit.record)
-    desc = f"a0 kp={settings.get('kp', 0):g} alpha={settings.get('alpha', 1):g}"
-    with progress(None, desc, "eval") as bar:
-        def on_eval(i, J):
-            interrupt.check()
-            bar.update(1)
-            bar.set_postfix(J=f"{J:.4g}")
-        res = optimize_activations(pm, callback=on_eval, **settings)
-    if not np.all(np.isfinite(res.a0)) or not np.isfinite(res.J):
-        raise JobError(f"the optimiser found no finite activations for {desc[3:]} (J = {res.J})")
-    store.put(key, dataclasses.asdict(res), kind="a0")
-    return res
+    return prefetch_activations(pm, store, [settings], progress)[0]
 
 
 def activations(pm, spec, store, kp, kv, alpha, method="gradient", progress=no_progress):

@@ -14,6 +14,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import xarray as xr
@@ -21,14 +22,14 @@ import xarray as xr
 from ..analysis import interrupt
 from ..analysis.sweep import (BDFT_COLUMNS, NUMERICS_REVISION, Setting, SweepRunner, freq_key,
                               sweep_memory_bytes, trend_numbers, unique_freqs)
-from ..io.store import inputs_hash
+from ..io.store import file_digest, inputs_hash
 from ..io.writers import write
 from ..io.files import atomic_path, atomic_text
 from ._base import check_memory, model_identity, no_progress, open_store
-from .activations import activations
+from .activations import activations, parse_a0, prefetch_activations
 
 __all__ = ["run_bdft", "sweep_setting", "check_sweep_memory", "export_tables", "export_netcdf",
-           "DEFAULT_SETTINGS"]
+           "DEFAULT_SETTINGS", "prefetch", "pilot_setting", "export_all", "EXPORTS"]
 
 DEFAULT_SETTINGS = ((0.5, 1.0), (1.25, 5.0))   # the chapter's (kp, alpha) pairs of Fig. 3-17
 
@@ -133,6 +134,14 @@ def _plot(fn, path, *args, **kw):
         fn(*args, tmp, **kw)
 
 
+def prefetch(pm, a0_store, a0, gains, method="gradient", progress=no_progress):
+    """Optimise the activations of every (kp, kv, alpha) in `gains` at once (in parallel,
+    `activations.prefetch_activations`) when a0 is to be optimised; a no-op otherwise."""
+    if pm.muscles and parse_a0(a0, pm.muscle_labels) is None:
+        prefetch_activations(pm, a0_store, [dict(kp=kp, kv=kv, alpha=alpha, method=method)
+                                            for kp, kv, alpha in gains], progress)
+
+
 def pilot_setting(runner, store, a0_store, setting, freqs, a0, method="gradient",
                   progress=no_progress, model_name="default"):
     """One pilot setting: its activations (given, or optimised and cached in `a0_store`),
@@ -162,7 +171,6 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
     axis (`analysis.excitation`, default lateral); `muscle_law`: a registered muscle law
     (`physiology.laws`); `exports`: further files to write the combined result to, in the
     format of their suffix (`io.writers`). Returns the settings combined (netCDF layout)."""
-    from ..plotting import bode, spectrogram
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
     params = params if params is not None else load_pilot()
@@ -174,6 +182,7 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
     store = open_store(out)
     a0_store = open_store(cache, "--cache") if cache else store
     results, summary = [], []
+    prefetch(pm, a0_store, a0, [(kp, kv, alpha) for kp, alpha in settings], method, progress)
     for kp, alpha in settings:
         s = Setting(kp, kv, alpha, amplitude, True)
         ds, a, opt = pilot_setting(runner, store, a0_store, s, freqs, a0, method, progress,
@@ -190,8 +199,49 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
         ds.attrs["model"] = model_name
         results.append(ds)
         summary.append({"setting": ds.attrs["setting"], **trend_numbers(ds)})
-    export_tables(results, store.path.parent)
+    return export_all(results, summary, store, model_name, exports)
+
+
+EXPORTS = ("bdft.csv", "spectra.csv", "bdft.nc", "summary.json", "bdft.png", "spectrogram.png")
+# the code that turns results into the export files: a change to it rewrites them
+_EXPORT_CODE = ("jobs/bdft.py", "io/netcdf.py", "io/writers.py", "plotting/bode.py",
+                "plotting/spectrogram.py", "plotting/_common.py")
+
+
+def _exports_key(results, summary, model_name, paths):
+    from .. import __version__
+    from ..io.store import file_digest
+    root = Path(__file__).resolve().parents[1]
+    return inputs_hash(kind="exports", data=[{"attrs": ds.attrs, **{k: v.values for k, v in
+                                                                    ds.variables.items()}}
+                                             for ds in results],
+                       summary=summary, model=model_name, files=[str(p) for p in paths],
+                       code=[file_digest(root / c) for c in _EXPORT_CODE], version=__version__)
+
+
+def _intact(store, key, paths) -> bool:
+    """Every export exists with the bytes recorded when it was written from these data."""
+    from ..io.store import file_digest
+    hit = store.get(key)
+    return hit is not None and all(p.is_file() and hit.record.get(str(p)) == file_digest(p)
+                                   for p in paths)
+
+
+def export_all(results, summary, store, model_name="default", exports=()):
+    """The exports of run_bdft next to the store (and `exports`), each renamed into place;
+    skipped, with their imports (matplotlib, the netCDF writer), when every file is still
+    as it was written from the same data by the same code (a rerun). Returns the settings
+    combined (netCDF layout)."""
+    from ..io.netcdf import combine_settings
     folder = store.path.parent
+    paths = [folder / n for n in EXPORTS] + [Path(p) for p in exports]
+    key = _exports_key(results, summary, model_name, paths)
+    if _intact(store, key, paths):
+        combined = combine_settings(results)
+        combined.attrs.update(model=model_name, summary=json.dumps(summary, default=float))
+        return combined
+    from ..plotting import bode, spectrogram
+    export_tables(results, folder)
     combined = export_netcdf(results, folder / "bdft.nc", {"model": model_name})
     atomic_text(folder / "summary.json", json.dumps(summary, indent=2, default=float))
     _plot(bode, folder / "bdft.png", results)
@@ -199,4 +249,6 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
     combined.attrs["summary"] = json.dumps(summary, default=float)
     for path in exports:
         write(combined, path)
+    store.delete(key)
+    store.put(key, {str(p): file_digest(p) for p in paths}, kind="exports")
     return combined

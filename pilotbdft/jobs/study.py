@@ -12,7 +12,7 @@ from ..analysis.sweep import Setting, SweepRunner, trend_numbers, unique_freqs
 from ..io.files import atomic_path
 from ._base import no_progress, open_store
 from ..io.netcdf import combine_settings, write_netcdf
-from .bdft import _plot, check_sweep_memory, export_tables, pilot_setting
+from .bdft import _plot, check_sweep_memory, export_tables, pilot_setting, prefetch
 
 __all__ = ["run_study", "TREND_COLUMNS", "TRENDS"]
 
@@ -41,6 +41,7 @@ def run_study(out, freqs, kps, alphas, kv=0.0, amplitude=1.0, a0=None, params=No
     store = open_store(out)
     a0_store = open_store(cache, "--cache") if cache else store
     results, trends = [], []
+    prefetch(pm, a0_store, a0, [(kp, kv, alpha) for kp, alpha in grid], method, progress)
     for kp, alpha in grid:
         s = Setting(kp, kv, alpha, amplitude, True)
         ds = pilot_setting(runner, store, a0_store, s, freqs, a0, method, progress)[0]
