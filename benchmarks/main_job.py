@@ -1,20 +1,25 @@
 """The README's timings: the main job cold and rerun, as a user runs it.
 
-    python benchmarks/main_job.py [--repeats 1]
+    python benchmarks/main_job.py [--repeats 3]
 
 Runs `pilotbdft bdft --out DIR` (two settings with activations from eq. (59), the bare
-stick, 20 frequencies, plots) as a subprocess in a fresh folder (cold: nothing stored),
-then the same command again in the same folder (rerun: every unit from the result store),
-and the linear preview (`--linear`) in a fresh folder. Prints each wall time (median over
-repeats) and the ratios cold / rerun and cold / linear, with the date, against the goals
-of issue "Periodic steady state at the physical limit" (cold <= 10 s, rerun <= 2 s).
-Machines are noisy: compare ratios, not seconds.
+stick, 20 frequencies, plots) as a subprocess in a fresh folder (cold: nothing stored, no
+process-level caches), then the same command again in the same folder (rerun: every unit
+from the result store), and the linear preview (`--linear`) in a fresh folder. Prints a
+table of each figure (median over repeats, with the spread) against its goal from issue
+"Periodic steady state at the physical limit" (cold <= 10 s, rerun <= 2 s on 2 cores; the
+linear preview has no stated goal), the ratios cold / rerun and cold / linear, where the
+cold run's optimiser time went (from the store), and the load average before and after,
+with the date. Machines are noisy, and other work shares this one: read the load average
+with the seconds.
 """
 from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import os
+import sqlite3
 import statistics
 import subprocess
 import sys
@@ -23,6 +28,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+GOALS = {"cold": 10.0, "rerun": 2.0, "linear": None}   # s, issue "Periodic steady state ..."
+LABELS = {"cold": "pilotbdft bdft, cold (a0 optimised, 3 sweeps)",
+          "rerun": "pilotbdft bdft, rerun (all from the store)",
+          "linear": "pilotbdft bdft --linear, cold"}
 
 
 def _run(args) -> float:
@@ -36,26 +45,55 @@ def _run(args) -> float:
     return wall
 
 
+def _optimiser_times(folder):
+    """(label, evaluations, wall s) of every a0 the cold run optimised, from its store."""
+    with sqlite3.connect(Path(folder) / "results.sqlite") as db:
+        rows = [json.loads(r) for (r,) in db.execute("SELECT record FROM units WHERE kind='a0'")]
+    return [(f"kp={r['settings']['kp']:g}, alpha={r['settings']['alpha']:g}", r["evaluations"],
+             r["wall_time_s"]) for r in rows]
+
+
+def measure(repeats):
+    """Wall times {figure: [s, ...]}, the optimiser's share of each cold run, load averages."""
+    times = {k: [] for k in GOALS}
+    optimiser, loads = [], [os.getloadavg()]
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as d:
+            times["cold"].append(_run(["bdft", "--out", d]))
+            optimiser.append(_optimiser_times(d))
+            times["rerun"].append(_run(["bdft", "--out", d]))
+        with tempfile.TemporaryDirectory() as d:
+            times["linear"].append(_run(["bdft", "--linear", "--out", d]))
+        loads.append(os.getloadavg())
+    return times, optimiser, loads
+
+
+def report(times, optimiser, loads, repeats):
+    """The table of figures against goals, the ratios and the optimiser's share."""
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print(f"main job, {datetime.date.today()}, {os.cpu_count()} cores, median of {repeats}; "
+          f"load average (1 min) {loads[0][0]:.2f} before, "
+          f"{max(lo[0] for lo in loads[1:]):.2f} at most after a repeat")
+    print(f"{'figure':<46} {'median [s]':>10} {'range [s]':>13} {'goal':>8}  verdict")
+    for k, label in LABELS.items():
+        goal, v = GOALS[k], times[k]
+        verdict = "no goal stated" if goal is None else ("PASS" if med[k] <= goal else "FAIL")
+        print(f"{label:<46} {med[k]:>10.2f} {min(v):>6.2f}-{max(v):<6.2f} "
+              f"{'' if goal is None else f'<= {goal:g}':>8}  {verdict}")
+    print(f"ratios: cold / rerun {med['cold'] / med['rerun']:.1f}x, "
+          f"cold / linear preview {med['cold'] / med['linear']:.1f}x")
+    for label in dict.fromkeys(lab for run in optimiser for lab, _, _ in run):
+        evals = [e for run in optimiser for lab, e, _ in run if lab == label]
+        walls = [w for run in optimiser for lab, _, w in run if lab == label]
+        print(f"  cold run, a0 for {label}: {statistics.median(evals):g} evaluations, "
+              f"{statistics.median(walls):.1f} s (median; settings run in parallel)")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--repeats", type=int, default=1)
+    p.add_argument("--repeats", type=int, default=3)
     a = p.parse_args(argv)
-    cold, rerun, linear = [], [], []
-    for _ in range(a.repeats):
-        with tempfile.TemporaryDirectory() as d:
-            cold.append(_run(["bdft", "--out", d]))
-            rerun.append(_run(["bdft", "--out", d]))
-        with tempfile.TemporaryDirectory() as d:
-            linear.append(_run(["bdft", "--linear", "--out", d]))
-    c, r, li = (statistics.median(v) for v in (cold, rerun, linear))
-    print(f"main job, {datetime.date.today()}, {os.cpu_count()} cores, median of {a.repeats}")
-    print(f"{'figure':<44} {'wall [s]':>9} {'goal':>8} verdict")
-    for name, v, goal in (("pilotbdft bdft, cold (a0 optimised, 3 sweeps)", c, 10.0),
-                          ("pilotbdft bdft, rerun (all from the store)", r, 2.0),
-                          ("pilotbdft bdft --linear, cold", li, None)):
-        verdict = "" if goal is None else ("PASS" if v <= goal else "FAIL")
-        print(f"{name:<44} {v:>9.2f} {'' if goal is None else f'<= {goal:g}':>8} {verdict}")
-    print(f"ratios: cold / rerun {c / r:.1f}x, cold / linear preview {c / li:.1f}x")
+    report(*measure(a.repeats), a.repeats)
 
 
 if __name__ == "__main__":

@@ -8,12 +8,15 @@ the stick angle; x_d is the reference posture (all zero); W_i is each muscle's w
 eq. (55), a state of the model. Weights q (posture) and p (work) as eq. (58), on the SI
 terms (`cost_scaling="si"`, the chapter's "weights set to 1") or on each term divided by a
 stated scale (`"normalised"`, see `cost_weights`). With the reflex about the operating
-point, l_op = l(x_eq(a0)) is solved with a0 at every evaluation (analysis.operating).
+point, l_op = l(x_eq(a0)) is solved with a0 at every evaluation (analysis.operating:
+Gauss-Newton on the configuration manifold, warm-started, about a millisecond), and
+dl_op/da0 comes from the implicit-function theorem there. The CasADi graphs of J are built
+once per model and process and shared by every setting (`_cost_graph`).
 
 Two methods:
 * ``nelder-mead``: the chapter's, derivative-free over p with a0 = |sin p|, from a0 = 0.
-* ``gradient``: bounded L-BFGS-B on a0 in [0, 1] with the exact gradient of J from
-  CVODES sensitivities through CasADi, from several starts.
+* ``gradient``: bounded L-BFGS-B (memory of every variable) on a0 in [0, 1] with the
+  exact gradient of J from CVODES sensitivities through CasADi, from several starts.
 """
 from __future__ import annotations
 
@@ -334,7 +337,8 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
             return val, g
         for xs in x_starts[:max(1, starts)]:
             sol = minimize(fg, xs, jac=True, method="L-BFGS-B", bounds=[(0, 1)] * cost.n,
-                           options={"maxiter": maxiter, "ftol": 1e-12, "gtol": 1e-9})
+                           options={"maxiter": maxiter, "ftol": 1e-12, "gtol": 1e-9,
+                                    "maxcor": max(10, cost.n)})   # kp=1.25, alpha=5: 31 evaluations, 42 with m=10
             nit += int(sol.nit)
             if sol.fun < J:
                 best, J = np.clip(sol.x, 0, 1), float(sol.fun)
