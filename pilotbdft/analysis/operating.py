@@ -25,15 +25,16 @@ from .equilibrium import (_cache, configuration_sensitivity, on_manifold, settle
 from ..pilot.configuration import configuration_of
 
 
-def _rates(eq):
-    """The state rates at rest (t = 0, no input) and their Jacobians, built once per model."""
+def _rates(eq, name="rate"):
+    """The state rates at rest (t = 0, no input) ("rate") or their Jacobians in x and p
+    ("jac"), built once per model, each when first asked for."""
     cache = _cache(eq)
-    if "operating" not in cache:
+    if ("operating", name) not in cache:
         xdot = ca.substitute(eq.xdot, ca.vertcat(eq.t, eq.u), ca.SX.zeros(1 + eq.u.numel()))
-        cache["operating"] = {"rate": ca.Function("rate", [eq.x, eq.p], [xdot]),
-                              "jac": ca.Function("dfdx", [eq.x, eq.p], [ca.jacobian(xdot, eq.x),
-                                                                       ca.jacobian(xdot, eq.p)])}
-    return cache["operating"]
+        cache["operating", name] = (
+            ca.Function("rate", [eq.x, eq.p], [xdot]) if name == "rate" else
+            ca.Function("dfdx", [eq.x, eq.p], [ca.jacobian(xdot, eq.x), ca.jacobian(xdot, eq.p)]))
+    return cache["operating", name]
 
 
 def equilibrium(pm, p, x0, tol=1e-6):
@@ -105,7 +106,7 @@ def operating_point(pm, p, x_start=None, tol=1e-6) -> OperatingPoint:
     else:
         p = np.array(p, float)
         x, z = equilibrium(pm, p, x0, tol)
-    rate = float(np.max(np.abs(np.array(_rates(eq)["rate"](x, p)))))
+    rate = float(np.max(np.abs(np.array(_rates(eq)(x, p)))))
     lengths = pm.muscle_lengths(x) if pm.muscles else np.zeros(0)
     return OperatingPoint(x, p, lengths, activations_at(pm, x, p), rate, reading, z)
 
@@ -156,7 +157,7 @@ def equilibrium_sensitivity(eq, x, p, param: str, rcond=1e-9) -> np.ndarray:
     minimum-norm value)."""
     import scipy.linalg
     sl = eq.param_slices[param]
-    A, Bp = (np.array(M) for M in _rates(eq)["jac"](x, p))
+    A, Bp = (np.array(M) for M in _rates(eq, "jac")(x, p))
     N = scipy.linalg.null_space(A.T, rcond=rcond)
     M = np.vstack([A, N.T])
     rhs = np.vstack([-Bp[:, sl], np.zeros((N.shape[1], sl.stop - sl.start))])

@@ -135,8 +135,8 @@ class _CostGraph:
         return p, F(x0=self.x0, p=p)
 
     def __getitem__(self, name):
-        """"f": p -> (J, terms); "fg": p -> (J, dJ/dp) by adjoint sensitivities;
-        "fg_forward": the same by forward sensitivities; "final": p -> x(T)."""
+        """"f": p -> (J, terms, x(T)); "fg": p -> (J, dJ/dp) by adjoint sensitivities;
+        "fg_forward": the same by forward sensitivities."""
         with _BUILD_LOCK:   # CasADi graphs must not be built on two threads at once
             if name not in self._fns:
                 self._fns[name] = self._build(name)
@@ -146,9 +146,7 @@ class _CostGraph:
         p, sol = self._integrate(forward_ad=name == "fg_forward")
         J = ca.dot(self.w, sol["qf"])
         if name == "f":
-            return ca.Function("J", [p], [J, sol["qf"]])
-        if name == "final":
-            return ca.Function("xT", [p], [sol["xf"]])
+            return ca.Function("J", [p], [J, sol["qf"], sol["xf"]])
         if name == "fg":
             return ca.Function("J_grad", [p], [J, ca.gradient(J, p)])
         return ca.Function("J_grad_fwd", [p], [J, ca.jacobian(J, p).T])
@@ -165,7 +163,7 @@ def prepare(pm, slots=(0,), method="gradient", smooth_clip=1e-3, theta0=0.02, T=
     searched = pm   # the model the search evaluates; the result is reported on pm
     if method == "gradient" and smooth_clip and pm.options.smooth_clip is None:
         searched = smoothed(pm, smooth_clip)
-    jobs = ((pm, ("f", "final")), (searched, ("fg",) if method == "gradient" else ("f",)))
+    jobs = ((pm, ("f",)), (searched, ("fg",) if method == "gradient" else ("f",)))
     for m, names in jobs:
         for slot in slots:
             cost = CostFunction(m, 0.5, 0.0, 1.0, theta0, T, criterion=criterion,
@@ -272,7 +270,7 @@ class CostFunction:
         return np.array(rows)
 
     def posture_error(self, a0):
-        xT = np.array(self.graph["final"](self.params(np.asarray(a0, float)))).ravel()
+        xT = np.array(self.graph["f"](self.params(np.asarray(a0, float)))[2]).ravel()
         return float(np.linalg.norm(posture_vector(self.pm, xT)))
 
 
@@ -282,6 +280,8 @@ def smoothed(pm, width):
     cache = pm.__dict__.setdefault("_smoothed", {})
     if width not in cache:
         cache[width] = pm.rebuild(smooth_clip=width)
+        # the clip does not change the geometry: share the solved initial poses
+        cache[width].__dict__["_poses"] = pm.__dict__.setdefault("_poses", {})
     return cache[width]
 
 

@@ -24,7 +24,8 @@ from ..analysis.sweep import NUMERICS_REVISION
 from ..io.store import inputs_hash
 from ._base import JobError, model_identity, no_progress
 
-__all__ = ["parse_a0", "read_a0_file", "activations", "cached_activations", "prefetch_activations"]
+__all__ = ["parse_a0", "read_a0_file", "activations", "cached_activations", "prefetch_activations",
+           "prefetch"]
 
 
 def _checked(vals, labels, origin):
@@ -172,6 +173,14 @@ def cached_activations(pm, store, progress=no_progress, **settings):
     """Optimised a0 for a setting (optimize_activations keywords), from the store when
     already computed; committed to it otherwise. Ctrl-C is honoured between evaluations."""
     return prefetch_activations(pm, store, [settings], progress)[0]
+
+
+def prefetch(pm, a0_store, a0, gains, method="gradient", progress=no_progress):
+    """Optimise the activations of every (kp, kv, alpha) in `gains` at once (in parallel,
+    `prefetch_activations`) when a0 is to be optimised; a no-op otherwise."""
+    if pm.muscles and parse_a0(a0, pm.muscle_labels) is None:
+        prefetch_activations(pm, a0_store, [dict(kp=kp, kv=kv, alpha=alpha, method=method)
+                                            for kp, kv, alpha in gains], progress)
 
 
 def activations(pm, spec, store, kp, kv, alpha, method="gradient", progress=no_progress):

@@ -26,7 +26,7 @@ from ..io.store import file_digest, inputs_hash
 from ..io.writers import write
 from ..io.files import atomic_path, atomic_text
 from ._base import check_memory, model_identity, no_progress, open_store
-from .activations import activations, parse_a0, prefetch_activations
+from .activations import activations, prefetch
 
 __all__ = ["run_bdft", "sweep_setting", "check_sweep_memory", "export_tables", "export_netcdf",
            "DEFAULT_SETTINGS", "prefetch", "pilot_setting", "export_all", "EXPORTS"]
@@ -132,14 +132,6 @@ def export_netcdf(results, path, attrs=None):
 def _plot(fn, path, *args, **kw):
     with atomic_path(path) as tmp:
         fn(*args, tmp, **kw)
-
-
-def prefetch(pm, a0_store, a0, gains, method="gradient", progress=no_progress):
-    """Optimise the activations of every (kp, kv, alpha) in `gains` at once (in parallel,
-    `activations.prefetch_activations`) when a0 is to be optimised; a no-op otherwise."""
-    if pm.muscles and parse_a0(a0, pm.muscle_labels) is None:
-        prefetch_activations(pm, a0_store, [dict(kp=kp, kv=kv, alpha=alpha, method=method)
-                                            for kp, kv, alpha in gains], progress)
 
 
 def pilot_setting(runner, store, a0_store, setting, freqs, a0, method="gradient",

@@ -12,7 +12,7 @@ import xarray as xr
 
 from ..io.files import atomic_text
 from ._base import no_progress, open_store
-from .activations import activations
+from .activations import activations, prefetch
 
 __all__ = ["run_linear_bdft"]
 
@@ -35,6 +35,7 @@ def run_linear_bdft(out, freqs, settings, kv=0.0, a0=None, params=None, reflex_i
     store = open_store(out)
     a0_store = open_store(cache, "--cache") if cache else store
     cases = []
+    prefetch(pm, a0_store, a0, [(kp, kv, alpha) for kp, alpha in settings], method, progress)
     for kp, alpha in settings:
         a = activations(pm, a0, a0_store, kp, kv, alpha, method, progress)[0] if pm.muscles else None
         values = {"alpha": alpha, **({"kp": kp, "kv": kv, "a0": a} if pm.muscles else {})}

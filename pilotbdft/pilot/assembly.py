@@ -106,8 +106,13 @@ class PilotModel:
 
     def initial_state(self, stick_angle: float = 0.0) -> dict:
         """States of a kinematically consistent pose with the stick at `stick_angle` (rad),
-        at rest. The arm follows the stick with the least joint-spring energy."""
-        return consistent_pose(self, float(stick_angle))
+        at rest. The arm follows the stick with the least joint-spring energy (solved once
+        per model and angle: a constrained minimisation of about 0.3 s)."""
+        cache = self.__dict__.setdefault("_poses", {})
+        key = float(stick_angle)
+        if key not in cache:
+            cache[key] = consistent_pose(self, key)
+        return {k: np.array(v, float) for k, v in cache[key].items()}
 
 
 @dataclass(frozen=True)
