@@ -125,3 +125,15 @@ def test_unstable_fraction_equals_each_pilots_closed_loop_eigenvalues():
     summary = json.loads(ds.attrs["summary"])
     assert summary["unstable"]["fraction"] == sum(unstable) / 4
     assert all((g < 1) == u for g, u in zip(ds["gain_margin"].values, unstable))
+
+
+@pytest.mark.slow
+def test_per_pilot_activations_of_base_pilots_equal_the_shared_base_optimum(tmp_path):
+    """Pilots identical to the base pilot: optimising each (eq. 59) must give the base
+    pilot's own optimum, i.e. the margins of the default shared-a0 policy."""
+    from pilotbdft.jobs.rpc_population import rpc_population
+    sample = sample_population(2, spread=SAME)
+    shared = rpc_population(sample, out=tmp_path / "shared", plots=False)
+    each = rpc_population(sample, a0="per-pilot", out=tmp_path / "each", plots=False)
+    np.testing.assert_allclose(each["gain_margin"].values, shared["gain_margin"].values, rtol=1e-6)
+    assert json.loads(each.attrs["summary"])["a0_policy"].startswith("optimised per pilot")

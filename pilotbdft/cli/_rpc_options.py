@@ -41,7 +41,9 @@ def setting_opts(sp, kp_help, alpha_help):
     sp.add_argument("--alpha", help=alpha_help)
     sp.add_argument("--kv", default="0", help="reflex gain on lengthening speed (default 0)")
     sp.add_argument("--a0", help="activations: one value, a comma list, or a JSON/CSV file "
-                                 "(default: optimised by eq. 59 and kept in the result store)")
+                                 "(default: optimised by eq. 59 and kept in the result store; "
+                                 "rpc --population: the base pilot's optimum for every pilot, "
+                                 "or 'per-pilot' to optimise each)")
     sp.add_argument("--cache", help="folder whose result store holds optimised activations (default OUT)")
 
 
@@ -59,6 +61,11 @@ def kv_of(args):
 
 
 def check_a0(args, params):
-    """Refuse a bad --a0 before any work (the job parses it again, the same way)."""
+    """Refuse a bad --a0 before any work (the job parses it again, the same way);
+    "per-pilot" is a policy of `rpc --population` only."""
     from ..jobs.activations import parse_a0
+    if args.a0 == "per-pilot":
+        if getattr(args, "population", None) is None:
+            raise UserError("--a0 per-pilot belongs to rpc --population")
+        return
     parse_a0(args.a0, [mu.label for mu in params.enabled_muscles])
