@@ -50,6 +50,7 @@ def rpc_describing(params=None, *, vehicle=None, kp=0.5, alpha=1.0, kv=0.0, a0=N
     from ..analysis.sweep import Setting, SweepRunner
     from ..pilot.assembly import build_pilot_model
     from ..vehicle import Vehicle, load_vehicle
+    kp, alpha, kv = float(kp), float(alpha), float(kv)   # 1 and 1.0: one cache key
     veh = vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
     pm = build_pilot_model(params)
     m, a0v, origin = _linear(pm, kp, alpha, kv, a0, veh, store_dir or out)

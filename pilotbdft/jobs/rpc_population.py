@@ -151,6 +151,7 @@ def rpc_population(sample=20, *, seed=0, vehicle=None, kp=0.5, alpha=1.0, kv=0.0
     from ..pilot.params import PilotParams
     from ..vehicle import Vehicle, load_vehicle
     from ._base import open_store
+    kp, alpha, kv = float(kp), float(alpha), float(kv)   # 1 and 1.0: one cache key
     veh = vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
     if not isinstance(sample, xr.Dataset):
         sample = sample_population(sample, seed=seed)
