@@ -104,12 +104,16 @@ def check_margin(build, pvec, vehicle, factors=(0.9, 1.1), duration=8.0, eps=1e-
     prediction, at gearing factors `factors` x the gain margin. `build()` returns a fresh
     pilot model. Each run starts at the equilibrium, perturbed by `eps` (rad of stick) along
     the critical closed-loop eigenvector; the first `skip` s are not fitted. Returns the
-    margins and a list of dicts (factor, gain, predicted and measured sigma and frequency)."""
+    margins and a list of dicts (factor, gain, predicted and measured sigma and frequency).
+    `pvec` goes through `operating.reflex_params` first (l_op at the operating point when the
+    model's reading asks for it), so the simulation and the linearisation share one reflex."""
     from .bdft import equilibrium
+    from .operating import reflex_params
     from .rpc import loop_transfer, margins
     from .statespace import linearize_pilot, reduce
     pm0 = build()
     eq0 = pm0.equations()
+    pvec = reflex_params(pm0, pvec)   # l_op as the linearisation reads it, for the simulation too
     x_eq = equilibrium(eq0, pvec, eq0.state_vector(pm0.initial_state(0.0)))[0]
     ist = eq0.state_slices[pm0.stick_state].start
     P = linearize_pilot(pm0, pvec, x_op=x_eq, inputs=["accel_lateral", "accel_vertical"],

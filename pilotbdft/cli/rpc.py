@@ -133,8 +133,8 @@ def _population(args, veh, params, out, kv, cache):
     s = json.loads(ds.attrs["summary"])
     u, q = s["unstable"], s["gain_margin"]["quantiles"]
     print(f"{s['n_evaluated']}/{s['n_pilots']} pilots evaluated; unstable at the nominal gearing: "
-          f"{u['unstable']}/{u['n']} ({_num(u['fraction'], '.0%')}, 95 % CI {_num(u['ci_low'], '.0%')}"
-          f"-{_num(u['ci_high'], '.0%')})")
+          f"{u['unstable']}/{u['n']} ({_num(u['fraction'], '.1%')}, 95 % CI {_num(u['ci_low'], '.1%')}"
+          f"-{_num(u['ci_high'], '.1%')})")
     print(f"gain margin median {_num(q[2], '.3g')} (5-95 %: {_num(q[0], '.3g')}-{_num(q[-1], '.3g')}); "
           f"base pilot {_num(s['nominal'].get('gain_margin'), '.3g')}")
     return [f"population_margins.{x}" for x in ("nc", "csv", "json", "png")]

@@ -13,6 +13,14 @@ from ._common import figure_and_axes, finish
 __all__ = ["population_margins"]
 
 
+def _log_bins(gm, per_decade=12):
+    """Log-spaced bin edges with one edge at GM = 1, so that no bin mixes stable and
+    unstable margins; about `per_decade` bins per decade, at least 6 in all."""
+    lo, hi = np.log10(min(gm.min(), 0.95)), np.log10(max(gm.max(), 1.05))
+    w = min(1.0 / per_decade, (hi - lo) / 6)
+    return 10.0 ** (np.arange(np.floor(lo / w), np.ceil(hi / w) + 1) * w)
+
+
 def population_margins(ds, path=None, *, axes=None):
     """Histogram and ECDF of the evaluated pilots' gain margins (log axis; pilots with no
     finite margin are counted in the title). Red: unstable at the nominal gearing (read
@@ -25,10 +33,7 @@ def population_margins(ds, path=None, *, axes=None):
     summary = json.loads(ds.attrs.get("summary", "{}"))
     nominal = (summary.get("nominal") or {}).get("gain_margin")
     if finite.any():
-        lo, hi = gm[finite].min(), gm[finite].max()
-        lo, hi = min(lo, 0.9), max(hi, 1.1)
-        bins = np.geomspace(lo / 1.02, hi * 1.02, max(6, min(30, int(np.sqrt(finite.sum())) + 4)))
-        h.hist([gm[finite & stable], gm[finite & ~stable]], bins=bins, stacked=True,
+        h.hist([gm[finite & stable], gm[finite & ~stable]], bins=_log_bins(gm[finite]), stacked=True,
                color=["C0", "C3"], label=["stable at nominal gearing", "unstable at nominal gearing"])
         x = np.sort(gm[finite])
         n = gm.size   # the ECDF counts every evaluated pilot (infinite margins at the top)
@@ -52,10 +57,12 @@ def population_margins(ds, path=None, *, axes=None):
                                            f"{100 * unst['ci_low']:.0f}–{100 * unst['ci_high']:.0f} %)")
     h.set_ylabel("pilots")
     h.yaxis.set_major_locator(MaxNLocator(integer=True))
-    h.legend(fontsize=7)
     e.set_ylabel("fraction of evaluated pilots")
     e.set_ylim(0, 1.02)
-    e.legend(fontsize=7, loc="lower right")
+    handles, labels = h.get_legend_handles_labels()
+    extra = [(a, b) for a, b in zip(*e.get_legend_handles_labels()) if b == "empirical CDF"]
+    fig.legend(handles + [a for a, _ in extra], labels + [b for _, b in extra], loc="outside lower center",
+               ncol=5, fontsize=7, frameon=False)
     setting = summary.get("setting", {})
     inf_txt = f", {int((~finite).sum())} with no finite margin" if (~finite).any() else ""
     fig.suptitle(f"PAO gain margin over {int(ok.sum())} pilots, kp={setting.get('kp', np.nan):g}, "
