@@ -95,7 +95,15 @@ def test_rpc_describing_small_amplitude_gives_the_linear_margin(tmp_path, capsys
     assert b["frequency_hz"] == pytest.approx(lin["critical_frequency_hz"], rel=2e-3)
     assert [g["gearing_factor"] for g in doc["gearings"]] == pytest.approx(
         [1.0, 1.1 * lin["gain_margin"], 1.3 * lin["gain_margin"]])
-    assert (tmp_path / "describing.nc").exists()
+    import xarray as xr
+    from matplotlib.figure import Figure
+    from pilotbdft.plotting.describing import balance_gearing
+    assert (tmp_path / "describing.png").stat().st_size > 10000
+    ax = Figure().subplots()
+    with xr.open_dataset(tmp_path / "describing.nc") as df:
+        assert balance_gearing(df, ax=ax) is ax.figure
+    dashed = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"]
+    assert dashed and dashed[0].get_ydata()[0] == pytest.approx(lin["gain_margin"])
 
 
 def test_rpc_population_from_the_cli(tmp_path, capsys):

@@ -80,7 +80,7 @@ def _describing(args, veh, params, out, kv, cache):
         except ValueError as exc:
             raise UserError(f"rpc --describing: {exc}") from None
     _report_describing(json.loads(df.attrs["summary"]))
-    return ["describing.nc", "limit_cycles.json"]
+    return ["describing.nc", "limit_cycles.json", "describing.png"]
 
 
 def _freqs(text):

@@ -1,7 +1,7 @@
 """Job: amplitude dependence of the pilot-vehicle loop. The pilot's describing function from
 nonlinear sweeps at several lateral amplitudes, the first-harmonic balance of the closed
 loop per amplitude, and the predicted limit cycles at chosen gearings (`analysis.describing`;
-lateral channel only). Writes describing.nc and limit_cycles.json."""
+lateral channel only). Writes describing.nc, limit_cycles.json and describing.png."""
 from __future__ import annotations
 
 import json
@@ -39,7 +39,7 @@ def _departure(amplitudes, k, k_lin, stick, rel):
 
 def rpc_describing(params=None, *, vehicle=None, kp=0.5, alpha=1.0, kv=0.0, a0=None,
                    amplitudes=AMPLITUDES, freqs=None, gearings=None, departure=0.01, out=None,
-                   store_dir=None, progress=None) -> xr.Dataset:
+                   store_dir=None, progress=None, plots=True) -> xr.Dataset:
     """Describing function N(A, f) of the pilot at (kp, alpha, kv) (a0 as in
     `jobs.activations`; optimised and cached by default), the balance gearing factor k_A
     and frequency per amplitude, and the limit cycles at each gearing factor of `gearings`
@@ -83,15 +83,18 @@ def rpc_describing(params=None, *, vehicle=None, kp=0.5, alpha=1.0, kv=0.0, a0=N
     df.attrs.update(vehicle=veh.name, linear_gain_margin=m.gain_margin,
                     linear_critical_frequency_hz=m.critical_frequency_hz, kp=kp, alpha=alpha, kv=kv,
                     channel="lateral specific force only")
-    if out is not None:
-        _write(Path(out), df, summary)
     df.attrs["summary"] = json.dumps(_finite(summary))
+    if out is not None:
+        _write(Path(out), df, summary, plots)
     return df
 
 
-def _write(out, df, summary):
+def _write(out, df, summary, plots):
     from ..io.files import atomic_text
     from ..io.writers import write
     out.mkdir(parents=True, exist_ok=True)
     write(df, out / "describing.nc")
     atomic_text(out / "limit_cycles.json", json.dumps(_finite(summary), indent=2, allow_nan=False))
+    if plots:
+        from ..plotting.describing import balance_gearing
+        balance_gearing(df, out / "describing.png")

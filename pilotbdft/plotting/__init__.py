@@ -8,6 +8,7 @@ saving a file needs no display.
 from .activations import activation_bars
 from .bode import bode
 from .curves import muscle_curves
+from .describing import balance_gearing
 from .envelope import envelope_figure
 from .population_margins import population_margins
 from .rpc import loop_bode, margin_map, nyquist, seat_height_margins
@@ -17,4 +18,4 @@ from .tornado import tornado
 
 __all__ = ["bode", "spectrogram", "activation_bars", "muscle_curves", "time_histories",
            "nyquist", "loop_bode", "seat_height_margins", "envelope_figure",
-           "tornado", "margin_map", "population_margins"]
+           "tornado", "margin_map", "population_margins", "balance_gearing"]
