@@ -123,6 +123,28 @@ def test_pinning_keeps_the_conserved_quantity(freq):
     assert errs[True] < 0.1 * errs[False]
 
 
+def test_pin_from_marched_cycles_removes_the_higher_order_drift():
+    """At 15 m/s^2 (|phi| ~ 0.25 rad) the second-order pinning leaves ~1e-4 in the gain
+    (order phi^4 and up, all through the transient). Taking the conserved quantity from
+    the state 8 periods into the march leaves only the transient remaining then, which
+    has decayed by exp(-zeta w0 8 T) ~ 8e-5 at 0.8 Hz: the error must drop by more than
+    1e3 (the reference: DOP853 over 26 periods, transient below 1e-13)."""
+    eq, p = _pendulum()
+    amp, freq = 15.0, 0.8
+    x_eq = np.array([1.0, 0.0, 0.0])
+    tau, Y = _march(_pendulum_rhs, x_eq, freq, amp, cycles=int(8 * freq) + 20)
+    h_ref = fit_harmonic(tau, Y[1], amp)
+    prob = PeriodicProblem(eq, x_eq, p, amp, axis=0, output_index=1)
+    err = {}
+    for k in (0, 8):
+        sol = prob.solve(freq, tol=1e-11, harmonic_tol=1e-10, n_max=256, pin_cycles=k,
+                         pin_rtol=1e-10)
+        assert sol.converged
+        err[k] = abs(fit_harmonic(sol.tau, sol.theta, amp).gain / h_ref.gain - 1)
+    assert err[0] > 1e-5                         # the effect being corrected is real
+    assert err[8] < 1e-3 * err[0]
+
+
 # --------------------------------------------------------------------------- Floquet
 def test_floquet_of_linear_oscillator_is_exp_lambda_T():
     w0, zeta, f = 2 * np.pi * 1.3, 0.15, 0.7

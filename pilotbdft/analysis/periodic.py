@@ -17,7 +17,13 @@ conserved quantities of the equilibrium. The mean harmonic is therefore pinned: 
 W^T x_eq + dn, with W the left null space of A and dn the drift of W^T x during the
 transient (second order in the amplitude, from the modal transient and second derivatives
 of f; without it the gains are off by about 6e-6 at 1 m/s^2 on the pilot, with it 4e-8).
-States that feed back into no rate (work integrals, body positions) are left out.
+States that feed back into no rate (work integrals, body positions) are left out, and
+by default the linear invariants are eliminated first (`bondgraph.reduction`: on the pilot
+40 of them, 104 -> 64 states, 79 -> 48 that feed back), so only the nonlinear ones need
+pinning. The second-order drift is exact to second order only; at 5 m/s^2 on the pilot
+the higher orders cost ~2e-3 in the gain (with the conserved values of the marched orbit
+the solver agrees with marching to 1e-8). `pin_cycles` takes the conserved values from a
+short march instead, leaving the formula only the transient that remains after it.
 
 N starts at `n_points` and doubles while the highest retained harmonics still hold more than
 `harmonic_tol` of the first (coefficient decay). Stability: Floquet multipliers of the
@@ -33,10 +39,12 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
+from ..bondgraph.reduction import reduce_states
 from .linear import (ModalSplit, _feedback_states, input_direction, jacobian_function,
                      linearize, modal_split)
 
-__all__ = ["PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states"]
+__all__ = ["PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states",
+           "reduction_for"]
 
 
 @dataclass
@@ -65,16 +73,37 @@ class PeriodicSolution:
         return bool(np.max(np.abs(self.floquet), initial=0.0) < 1.0)
 
 
+def reduction_for(eq, pvec, x_eq):
+    """The model's linear-invariant reduction (`bondgraph.reduction`), found once per
+    Equations object and kept on it while its relations hold at the parameters pvec."""
+    red = getattr(eq, "_linear_reduction", None)
+    if red is None or not red.invariants.holds(eq, pvec, x_eq):
+        red = reduce_states(eq, pvec, x_eq)
+        try:
+            eq._linear_reduction = red
+        except AttributeError:   # a frozen or slotted stand-in: recompute next time
+            pass
+    return red
+
+
 class PeriodicProblem:
-    """Harmonic balance for one setting (model, equilibrium, parameters, amplitude)."""
+    """Harmonic balance for one setting (model, equilibrium, parameters, amplitude).
+    `reduce`: solve on the equations with their linear invariants eliminated (the
+    solution's x_final is the full state either way; `states` are the reduced ones)."""
 
     def __init__(self, eq, x_eq, pvec, amplitude, axis="lateral", output_index=None,
-                 threads=None, pin_second_order=True):
+                 threads=None, pin_second_order=True, reduce=True):
+        out = 0 if output_index is None else int(output_index)
+        self.full_eq, self.reduction = eq, None
+        if reduce:   # solve on the equations without their linear invariants
+            self.reduction = reduction_for(eq, pvec, x_eq)
+            eq, pvec = self.reduction, self.reduction.parameters(pvec, x_eq)
+            x_eq, out = self.reduction.reduce_state(x_eq), self.reduction.index(out)
         self.eq, self.x_eq = eq, np.asarray(x_eq, float)
         self.pvec, self.amp = np.asarray(pvec, float), float(amplitude)
-        self.u_dir = input_direction(eq, axis)
+        self.u_dir, self.axis = input_direction(eq, axis), axis
         self.idx = _feedback_states(eq)
-        out = 0 if output_index is None else int(output_index)
+        self._pin_from = None
         hit = np.nonzero(self.idx == out)[0]
         if hit.size == 0:
             raise ValueError(f"output state {out} feeds back into no rate; nothing to solve")
@@ -148,14 +177,16 @@ class PeriodicProblem:
         KV = np.einsum("imn,nj->mij", K, V)                          # W^T f_xx[v_i, v_j]
         return K, S, KV * (-1.0 / (lam[:, None] + lam[None, :]))
 
-    def pin_offset(self, X1, x_start, w):
-        """dn: drift of W^T x over the transient from the equilibrium to the orbit whose
-        first harmonic is X1 and state at t = 0 is x_start (second order)."""
+    def pin_offset(self, X1, x_start, w, x_from=None):
+        """dn: drift of W^T x over the transient from x_from (default the equilibrium; a
+        state at t = 0 of some period) to the orbit whose first harmonic is X1 and state
+        at t = 0 is x_start (second order in the transient and the response)."""
         if self._pin is None:
             return np.zeros(self.W.shape[1])
         K, S, KVG = self._pin
         lam, Wl = self.split.eigvals, self.split.left
-        beta = Wl.conj().T @ (self.x_eq[self.idx] - x_start)      # transient, modal
+        x_from = self.x_eq[self.idx] if x_from is None else x_from
+        beta = Wl.conj().T @ (x_from - x_start)                  # transient, modal
         U1 = self.amp / 2j
         dn = 0j
         for k, Xk, Uk in ((1, X1, U1), (-1, X1.conj(), np.conj(U1))):
@@ -183,17 +214,22 @@ class PeriodicProblem:
         return np.fft.irfft(d * X.shape[1], n=X.shape[1], axis=1)
 
     def solve(self, freq, start=None, tol=1e-9, max_iter=80, n_points=16, n_max=256,
-              harmonic_tol=1e-4, anderson=6, cycles=4, points_per_cycle=64,
-              floquet_points=8):
+              harmonic_tol=1e-4, anderson=15, cycles=4, points_per_cycle=64,
+              floquet_points=8, pin_cycles=0, pin_rtol=1e-8):
         """Periodic response at `freq` (Hz). `start`: a reduced state array on one period
         (n x N); default the linearised solution. N starts at `n_points` and doubles while
         the upper half of the retained harmonics holds more than `harmonic_tol` of the
         first. (On the pilot at 1 m/s^2, dropping every harmonic above the 3rd changed the
         gain by < 1e-7 and the phase by < 2e-5 deg against 7 harmonics: the default 1e-4
         is far inside the 1e-4 gain goal. Starting at 8 points cost more iterations in all,
-        22 against 15 per frequency, as the 2nd and 3rd harmonics exceed 1e-4.)"""
+        22 against 15 per frequency, as the 2nd and 3rd harmonics exceed 1e-4.)
+        `pin_cycles` > 0: the conserved quantities are taken from the state reached by
+        marching that many periods from the equilibrium (CVODES, rtol `pin_rtol`) instead
+        of the equilibrium, so the second-order drift formula only has to bridge the
+        transient left after them (the nonlinear invariants are exact along the march)."""
         w = 2 * np.pi * float(freq)
         N = int(n_points)
+        self._pin_from = self.marched_state(freq, pin_cycles, pin_rtol) if pin_cycles else None
         X = self._initial(w, N) if start is None else _resample(start, N)
         total = 0
         while True:
@@ -217,8 +253,29 @@ class PeriodicProblem:
         tau, theta = _output_grid(X[self.out], cycles, points_per_cycle)
         x0 = self.x_eq.copy()
         x0[self.idx] = X[:, 0]
+        if self.reduction is not None:
+            x0 = self.reduction.expand_state(x0, self.pvec)
         return PeriodicSolution(float(freq), tau, theta, 0, converged, float(res), x0, total,
                                 H, int(np.sum(rel > harmonic_tol)), mult, flag, X)
+
+    def marched_state(self, freq, cycles, rtol=1e-8):
+        """Feedback states after `cycles` periods marched from the equilibrium (CVODES on
+        the deviation from it scaled by the amplitude, as in `compiled.cycle_integrator`)."""
+        key = ("march", int(cycles), float(rtol))
+        if key not in self._rhs:
+            tau, eta = ca.MX.sym("tau"), ca.MX.sym("eta", self.eq.nx)
+            pf = ca.MX.sym("pf", self.pvec.size + 1)
+            freq_s, amp = pf[-1], max(abs(self.amp), 1e-300)
+            u = ca.DM(self.u_dir) * self.amp * ca.sin(2 * ca.pi * tau)
+            x = ca.DM(self.x_eq) + amp * eta
+            ode = self._f(tau / freq_s, x, u, pf[:-1]) / (freq_s * amp)
+            self._rhs[key] = ca.integrator("march", "cvodes", {"x": eta, "p": pf, "t": tau,
+                                                               "ode": ode}, 0.0, float(cycles),
+                                           {"abstol": rtol * 1e-2, "reltol": rtol,
+                                            "max_num_steps": 100000})
+        out = self._rhs[key](x0=np.zeros(self.eq.nx), p=np.append(self.pvec, float(freq)))
+        x = self.x_eq + abs(self.amp) * np.array(out["xf"]).ravel()
+        return x[self.idx]
 
     def _initial(self, w, N):
         t = np.arange(N) / N
@@ -246,7 +303,9 @@ class PeriodicProblem:
             if not np.isfinite(res) or res > 1e3:   # diverging (too few harmonics?)
                 return X, np.inf, it
             x0_guess = X[:, 0]
-            target = self.W.T @ self.x_eq[self.idx] + self.pin_offset(Xk[:, 1], x0_guess, w)
+            x_from = self._pin_from
+            target = self.W.T @ (self.x_eq[self.idx] if x_from is None else x_from) \
+                + self.pin_offset(Xk[:, 1], x0_guess, w, x_from)
             dX = self._update(R, F0, X, w, H, target)
             g, dvec = (X + dX).ravel(), dX.ravel()
             if m and G_hist:

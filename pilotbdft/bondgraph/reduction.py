@@ -42,6 +42,15 @@ class LinearInvariants:
         """Number of invariants (= states eliminated)."""
         return int(self.eliminated.size)
 
+    def holds(self, eq, p, x_ref, samples=6, seed=3, tol=1e-9) -> bool:
+        """Whether the relations still hold for eq at parameters p (rates at a few random
+        points around x_ref): a cheap check before reusing them for another setting."""
+        if eq.nx != self.kept.size + self.eliminated.size:
+            return False
+        F = _sample_rates(eq.function(), eq, np.asarray(x_ref, float), np.asarray(p, float),
+                          samples, np.random.default_rng(seed), 0.05)
+        return _relative_residual(self.M, F, self.eliminated, self.kept) <= tol
+
     def values(self, x) -> np.ndarray:
         """Conserved values c = x_E + M x_K of the full state x (columns: several states)."""
         x = np.asarray(x, float)
