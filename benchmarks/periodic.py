@@ -5,7 +5,10 @@ One setting (kp = 0.5, kv = 0, alpha = 1, a0 = 0.05 for every muscle: fixed, no 
 (computed once, not timed):
 
 * periodic: `PeriodicProblem` setup (linearisation, modal split, second-order pinning
-  tables: once per setting) + `periodic_sweep` (harmonic balance with Floquet multipliers);
+  tables: once per setting) + `periodic_sweep` (harmonic balance with Floquet multipliers),
+  on the equations without their linear invariants (`bondgraph.reduction`, found once per
+  model and timed separately) and, for comparison, on the full equations;
+* periodic with the conserved values from a march of PIN_SECONDS (`pin_seconds`), at 5 m/s^2;
 * marching: the sweep's own time marching (`steady_states`, SweepRunner defaults: CVODES
   rtol 1e-6, steady to 1e-3), integrator compiled before timing;
 * mujoco: `rollout` of the exported passive arm + stick, 20 x 10 s at 1 ms (implicitfast),
@@ -44,10 +47,13 @@ from pilotbdft.analysis.compiled import cycle_integrator  # noqa: E402
 from pilotbdft.analysis.linear import frequency_response, linear_model  # noqa: E402
 from pilotbdft.analysis.operating import reflex_params  # noqa: E402
 from pilotbdft.analysis.periodic import PeriodicProblem, periodic_sweep  # noqa: E402
+from pilotbdft.bondgraph.reduction import reduce_states  # noqa: E402
 from pilotbdft.pilot.assembly import build_pilot_model  # noqa: E402
 
 FREQS = np.geomspace(0.8, 8.0, 20)
 A0, KP = 0.05, 0.5
+PIN_SECONDS = 1.5   # march this long for the conserved values (the slowest transient of
+                    # the pilot decays by ~0.65 a period at 1 m/s^2: Floquet row below)
 
 
 def timed(fn, repeats):
@@ -71,9 +77,15 @@ def setting(soft_pivot=True, muscles=True):
     return pm, eq, pv, x_eq, eq.state_slices[pm.stick_state].start
 
 
-def periodic_run(eq, x_eq, pv, i, amp, **opts):
-    prob = PeriodicProblem(eq, x_eq, pv, amp, output_index=i)
+def periodic_run(eq, x_eq, pv, i, amp, reduce=True, **opts):
+    prob = PeriodicProblem(eq, x_eq, pv, amp, output_index=i, reduce=reduce)
     return prob, periodic_sweep(prob, FREQS, **opts)
+
+
+def errors(sol, ref, amp):
+    """(max relative gain error, max phase error deg, all converged) against ref."""
+    (g, p), (gr, pr) = gains(sol, amp), gains(ref, amp)
+    return np.max(np.abs(g / gr - 1)), np.max(np.abs(p - pr)), all(s.converged for s in sol.values())
 
 
 def gains(results, amp):
@@ -84,6 +96,23 @@ def gains(results, amp):
 def marching(eq, x_eq, pv, i, amp, rtol, tol, ci=None):
     ci = ci or cycle_integrator(eq, rtol=rtol, atol=rtol * 1e-2)
     return steady_states(ci, x_eq, pv, FREQS, amp, i, tol=tol, max_cycles=800)
+
+
+def jacobian_invariant_count(eq, p, x_ref, points=3, seed=7):
+    """Constant w with w^T [df/dx, df/du] = 0 at random points: the linear invariants seen
+    through the Jacobians alone (independent of the reduction's rate samples)."""
+    import scipy.linalg as sla
+    from pilotbdft.analysis.linear import jacobian_function
+    rng = np.random.default_rng(seed)
+    scale = np.maximum(np.abs(x_ref), 0.1 * np.abs(x_ref).max())
+    blocks = []
+    for _ in range(points):
+        x = x_ref + 0.05 * scale * rng.standard_normal(x_ref.size)
+        blocks += [np.array(m) for m in jacobian_function(eq)(rng.random(), x,
+                                                                rng.standard_normal(eq.u.numel()), p)]
+    M = np.hstack(blocks)
+    sv = sla.svdvals(M / np.maximum(np.linalg.norm(M, axis=1), 1e-300)[:, None])
+    return int(np.sum(sv < 1e-10 * sv[0]))
 
 
 def row(name, value, goal, ok, note=""):
@@ -101,23 +130,30 @@ def main(argv=None):
     print(f"model: {eq.nx} states; one setting kp={KP}, a0={A0}; {FREQS.size} frequencies "
           f"{FREQS[0]}-{FREQS[-1]} Hz; medians of {R}", flush=True)
 
+    t_reduce, red = timed(lambda: reduce_states(eq, pv, x_eq), R)   # once per model
+    n_jac = jacobian_invariant_count(eq, pv, x_eq)
     t_hb, (prob, hb) = timed(lambda: periodic_run(eq, x_eq, pv, i, 1.0), R)
+    t_full, (prob_full, hb_full) = timed(lambda: periodic_run(eq, x_eq, pv, i, 1.0, reduce=False), R)
     t_setup, _ = timed(lambda: PeriodicProblem(eq, x_eq, pv, 1.0, output_index=i), R)
     t_nofl, _ = timed(lambda: periodic_run(eq, x_eq, pv, i, 1.0, floquet_points=0), R)
     ci = cycle_integrator(eq)
-    t_tm, _ = timed(lambda: marching(eq, x_eq, pv, i, 1.0, 1e-6, 1e-3, ci), R)
-    print(f"periodic {t_hb:.3f} s (setup {t_setup:.3f} s, without Floquet {t_nofl:.3f} s); "
-          f"marching {t_tm:.2f} s", flush=True)
+    t_tm, tm = timed(lambda: marching(eq, x_eq, pv, i, 1.0, 1e-6, 1e-3, ci), R)
+    print(f"periodic {t_hb:.3f} s (full equations {t_full:.3f} s, setup {t_setup:.3f} s, without "
+          f"Floquet {t_nofl:.3f} s); marching {t_tm:.2f} s", flush=True)
 
-    acc = {}
+    acc, pinned, t_pin = {}, {}, None
     for amp in ([1.0] if args.quick else [1.0, 5.0]):
         ref = marching(eq, x_eq, pv, i, amp, 1e-9, 1e-7)
         _, sol = periodic_run(eq, x_eq, pv, i, amp)
-        (g, p), (gr, pr) = gains(sol, amp), gains(ref, amp)
-        acc[amp] = (np.max(np.abs(g / gr - 1)), np.max(np.abs(p - pr)),
-                    all(s.converged for s in sol.values()), sol)
-        print(f"accuracy at {amp} m/s^2: gain {acc[amp][0]:.2e}, phase {acc[amp][1]:.2e} deg",
-              flush=True)
+        _, sol_full = periodic_run(eq, x_eq, pv, i, amp, reduce=False)
+        acc[amp] = errors(sol, ref, amp) + (sol, errors(sol_full, ref, amp))
+        t_p, (_, sol_p) = timed(lambda: periodic_run(eq, x_eq, pv, i, amp, pin_seconds=PIN_SECONDS), 1)
+        pinned[amp] = errors(sol_p, ref, amp) + (t_p,)
+        if amp == 1.0:
+            march_err = errors(tm, ref, amp)
+        print(f"accuracy at {amp} m/s^2: gain {acc[amp][0]:.2e}, phase {acc[amp][1]:.2e} deg; "
+              f"pinned from a {PIN_SECONDS} s march: {pinned[amp][0]:.2e}, {pinned[amp][1]:.2e} deg "
+              f"in {t_p:.2f} s", flush=True)
 
     split, b, c = linear_model(eq, x_eq, pv)
     f1000 = np.geomspace(0.1, 20, 1000)
@@ -133,7 +169,7 @@ def main(argv=None):
     X = prob._initial(2 * np.pi * 2.0, N)
     t_rhs, _ = timed(lambda: prob.rates(X, np.arange(N) / N / 2.0, 2 * np.pi * 2.0), 20)
     R_, F0, Xk, H, _ = prob._residual(X, 2 * np.pi * 2.0, N)
-    tgt = prob.W.T @ x_eq[prob.idx]
+    tgt = prob.W.T @ prob.x_eq[prob.idx]
     t_lin_alg, _ = timed(lambda: prob._update(R_, F0, X, 2 * np.pi * 2.0, H, tgt), 20)
 
     mj = None
@@ -169,13 +205,28 @@ def main(argv=None):
     if mj:
         row("MuJoCo rollout, passive, 20 x 10 s at 1 ms (s)", f"{mj[0]:.3f}", "baseline", None)
         row("speed-up vs MuJoCo", f"{mj[0] / t_hb:.1f}x", ">= 8x", mj[0] / t_hb >= 8)
-    for amp, (ge, pe_, conv, sol) in acc.items():
+    row("periodic on the full equations (reduce=False) (s)", f"{t_full:.3f}", "-", None,
+        f"reduced {t_full / t_hb:.2f}x faster")
+    row("linear invariants eliminated (states / feed back)", f"{red.invariants.count}",
+        f"= {n_jac}", red.invariants.count == n_jac,
+        f"{eq.nx} -> {red.nx} states, {prob_full.n} -> {prob.n} feed back; goal: the Jacobians' "
+        f"common left null space; found in {t_reduce:.3f} s once per model")
+    row("zero cluster of A (conserved directions to pin)", f"{prob.n - prob.split.eigvals.size}",
+        "-", None, f"full {prob_full.n - prob_full.split.eigvals.size}, "
+        f"{prob.split.eigvals.size} dynamic modes either way")
+    for amp, (ge, pe_, conv, sol, (gf, pf, _)) in acc.items():
         its_a = [s.iterations for s in sol.values()]
         row(f"max gain error vs tight marching at {amp:g} m/s^2", f"{ge:.2e}", "<= 1e-4", ge <= 1e-4,
             ("all converged" if conv else "NOT all converged")
-            + f", iterations median {np.median(its_a):.0f}, max {max(its_a)}")
+            + f", iterations median {np.median(its_a):.0f}, max {max(its_a)}; full eqs {gf:.2e}")
         row(f"max phase error vs tight marching at {amp:g} m/s^2 (deg)", f"{pe_:.2e}", "<= 0.01",
-            pe_ <= 0.01)
+            pe_ <= 0.01, f"full eqs {pf:.2e}")
+        gp, pp_, convp, tp = pinned[amp]
+        row(f"  pinned from {PIN_SECONDS} s march: gain / phase (deg)", f"{gp:.1e} / {pp_:.1e}",
+            "1e-4 / 0.01", gp <= 1e-4 and pp_ <= 0.01 and convp,
+            f"{tp:.2f} s for 20 freqs ({t_tm / tp:.1f}x vs marching at 1 m/s^2)")
+    row("default marching vs tight marching, 1 m/s^2: gain / phase", f"{march_err[0]:.1e} / "
+        f"{march_err[1]:.1e}", "-", None, "the baseline's own accuracy (rtol 1e-6, steady 1e-3)")
     its = [s.iterations for s in hb.values()]
     mults = max(float(np.max(np.abs(s.floquet))) for s in hb.values())
     row("iterations per frequency (median, max)", f"{np.median(its):.0f}, {max(its)}", "-", None)

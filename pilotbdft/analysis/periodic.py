@@ -215,7 +215,7 @@ class PeriodicProblem:
 
     def solve(self, freq, start=None, tol=1e-9, max_iter=80, n_points=16, n_max=256,
               harmonic_tol=1e-4, anderson=15, cycles=4, points_per_cycle=64,
-              floquet_points=8, pin_cycles=0, pin_rtol=1e-8):
+              floquet_points=8, pin_cycles=0, pin_seconds=0.0, pin_rtol=1e-5):
         """Periodic response at `freq` (Hz). `start`: a reduced state array on one period
         (n x N); default the linearised solution. N starts at `n_points` and doubles while
         the upper half of the retained harmonics holds more than `harmonic_tol` of the
@@ -226,9 +226,13 @@ class PeriodicProblem:
         `pin_cycles` > 0: the conserved quantities are taken from the state reached by
         marching that many periods from the equilibrium (CVODES, rtol `pin_rtol`) instead
         of the equilibrium, so the second-order drift formula only has to bridge the
-        transient left after them (the nonlinear invariants are exact along the march)."""
+        transient left after them (the nonlinear invariants are exact along the march);
+        `pin_seconds` > 0: at least that long (the transient decays in time, not cycles).
+        (Pilot, 5 m/s^2, 2 Hz, 3 periods: rtol 1e-5 moved the gain by 1e-6 against 1e-7,
+        at 2/3 of the cost; the pin error itself was 1.6e-5, from 2.0e-3 without a march.)"""
         w = 2 * np.pi * float(freq)
         N = int(n_points)
+        pin_cycles = max(int(pin_cycles), int(np.ceil(float(pin_seconds) * float(freq))))
         self._pin_from = self.marched_state(freq, pin_cycles, pin_rtol) if pin_cycles else None
         X = self._initial(w, N) if start is None else _resample(start, N)
         total = 0
@@ -258,22 +262,26 @@ class PeriodicProblem:
         return PeriodicSolution(float(freq), tau, theta, 0, converged, float(res), x0, total,
                                 H, int(np.sum(rel > harmonic_tol)), mult, flag, X)
 
-    def marched_state(self, freq, cycles, rtol=1e-8):
+    def marched_state(self, freq, cycles, rtol=1e-7):
         """Feedback states after `cycles` periods marched from the equilibrium (CVODES on
-        the deviation from it scaled by the amplitude, as in `compiled.cycle_integrator`)."""
-        key = ("march", int(cycles), float(rtol))
+        the deviation from it scaled by the amplitude, as in `compiled.cycle_integrator`;
+        one integrator per tolerance, time scaled by the number of periods)."""
+        key = ("march", float(rtol))
         if key not in self._rhs:
-            tau, eta = ca.MX.sym("tau"), ca.MX.sym("eta", self.eq.nx)
-            pf = ca.MX.sym("pf", self.pvec.size + 1)
-            freq_s, amp = pf[-1], max(abs(self.amp), 1e-300)
+            s_, eta = ca.MX.sym("s"), ca.MX.sym("eta", self.eq.nx)
+            pf = ca.MX.sym("pf", self.pvec.size + 2)          # p, frequency, periods
+            freq_s, k = pf[-2], pf[-1]
+            amp = max(abs(self.amp), 1e-300)
+            tau = k * s_                                       # time in periods
             u = ca.DM(self.u_dir) * self.amp * ca.sin(2 * ca.pi * tau)
             x = ca.DM(self.x_eq) + amp * eta
-            ode = self._f(tau / freq_s, x, u, pf[:-1]) / (freq_s * amp)
-            self._rhs[key] = ca.integrator("march", "cvodes", {"x": eta, "p": pf, "t": tau,
-                                                               "ode": ode}, 0.0, float(cycles),
+            ode = k * self._f(tau / freq_s, x, u, pf[:-2]) / (freq_s * amp)
+            self._rhs[key] = ca.integrator("march", "cvodes", {"x": eta, "p": pf, "t": s_,
+                                                               "ode": ode}, 0.0, 1.0,
                                            {"abstol": rtol * 1e-2, "reltol": rtol,
-                                            "max_num_steps": 100000})
-        out = self._rhs[key](x0=np.zeros(self.eq.nx), p=np.append(self.pvec, float(freq)))
+                                            "max_num_steps": 200000})
+        out = self._rhs[key](x0=np.zeros(self.eq.nx),
+                             p=np.concatenate([self.pvec, [float(freq), float(cycles)]]))
         x = self.x_eq + abs(self.amp) * np.array(out["xf"]).ravel()
         return x[self.idx]
 
