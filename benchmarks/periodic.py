@@ -8,7 +8,8 @@ One setting (kp = 0.5, kv = 0, alpha = 1, a0 = 0.05 for every muscle: fixed, no 
   tables: once per setting) + `periodic_sweep` (harmonic balance with Floquet multipliers),
   on the equations without their linear invariants (`bondgraph.reduction`, found once per
   model and timed separately) and, for comparison, on the full equations;
-* periodic with the conserved values from a march of PIN_SECONDS (`pin_seconds`), at 5 m/s^2;
+* periodic with the conserved values from a march until the slowest mode of A has decayed
+  by PIN_DECAY (`pin_decay`), at 1 and 5 m/s^2;
 * marching: the sweep's own time marching (`steady_states`, SweepRunner defaults: CVODES
   rtol 1e-6, steady to 1e-3), integrator compiled before timing;
 * mujoco: `rollout` of the exported passive arm + stick, 20 x 10 s at 1 ms (implicitfast),
@@ -52,8 +53,7 @@ from pilotbdft.pilot.assembly import build_pilot_model  # noqa: E402
 
 FREQS = np.geomspace(0.8, 8.0, 20)
 A0, KP = 0.05, 0.5
-PIN_SECONDS = 1.5   # march this long for the conserved values (the slowest transient of
-                    # the pilot decays by ~0.65 a period at 1 m/s^2: Floquet row below)
+PIN_DECAY = 1e-2    # march until the slowest mode (3.4/s on the pilot) has decayed by this
 
 
 def timed(fn, repeats):
@@ -141,18 +141,19 @@ def main(argv=None):
     print(f"periodic {t_hb:.3f} s (full equations {t_full:.3f} s, setup {t_setup:.3f} s, without "
           f"Floquet {t_nofl:.3f} s); marching {t_tm:.2f} s", flush=True)
 
-    acc, pinned, t_pin = {}, {}, None
+    acc, pinned, march_err = {}, {}, {}
     for amp in ([1.0] if args.quick else [1.0, 5.0]):
         ref = marching(eq, x_eq, pv, i, amp, 1e-9, 1e-7)
         _, sol = periodic_run(eq, x_eq, pv, i, amp)
         _, sol_full = periodic_run(eq, x_eq, pv, i, amp, reduce=False)
         acc[amp] = errors(sol, ref, amp) + (sol, errors(sol_full, ref, amp))
-        t_p, (_, sol_p) = timed(lambda: periodic_run(eq, x_eq, pv, i, amp, pin_seconds=PIN_SECONDS), 1)
+        t_p, (_, sol_p) = timed(lambda: periodic_run(eq, x_eq, pv, i, amp, pin_decay=PIN_DECAY), 1)
         pinned[amp] = errors(sol_p, ref, amp) + (t_p,)
-        if amp == 1.0:
-            march_err = errors(tm, ref, amp)
+        t_m, tm_a = (t_tm, tm) if amp == 1.0 else timed(
+            lambda: marching(eq, x_eq, pv, i, amp, 1e-6, 1e-3, ci), 1)
+        march_err[amp] = errors(tm_a, ref, amp) + (t_m,)
         print(f"accuracy at {amp} m/s^2: gain {acc[amp][0]:.2e}, phase {acc[amp][1]:.2e} deg; "
-              f"pinned from a {PIN_SECONDS} s march: {pinned[amp][0]:.2e}, {pinned[amp][1]:.2e} deg "
+              f"pinned from a march (decay {PIN_DECAY:g}): {pinned[amp][0]:.2e}, {pinned[amp][1]:.2e} deg "
               f"in {t_p:.2f} s", flush=True)
 
     split, b, c = linear_model(eq, x_eq, pv)
@@ -222,11 +223,13 @@ def main(argv=None):
         row(f"max phase error vs tight marching at {amp:g} m/s^2 (deg)", f"{pe_:.2e}", "<= 0.01",
             pe_ <= 0.01, f"full eqs {pf:.2e}")
         gp, pp_, convp, tp = pinned[amp]
-        row(f"  pinned from {PIN_SECONDS} s march: gain / phase (deg)", f"{gp:.1e} / {pp_:.1e}",
+        row(f"  pinned from a march (decay {PIN_DECAY:g}): gain / phase (deg)", f"{gp:.1e} / {pp_:.1e}",
             "1e-4 / 0.01", gp <= 1e-4 and pp_ <= 0.01 and convp,
-            f"{tp:.2f} s for 20 freqs ({t_tm / tp:.1f}x vs marching at 1 m/s^2)")
-    row("default marching vs tight marching, 1 m/s^2: gain / phase", f"{march_err[0]:.1e} / "
-        f"{march_err[1]:.1e}", "-", None, "the baseline's own accuracy (rtol 1e-6, steady 1e-3)")
+            f"{tp:.2f} s for 20 freqs ({march_err[amp][3] / tp:.1f}x vs marching at {amp:g} m/s^2)")
+        gm, pm_, _, tmv = march_err[amp]
+        row(f"  default marching: gain / phase (deg)", f"{gm:.1e} / {pm_:.1e}", "1e-4 / 0.01",
+            gm <= 1e-4 and pm_ <= 0.01, f"the baseline's own accuracy (rtol 1e-6, steady 1e-3), "
+            f"{tmv:.2f} s")
     its = [s.iterations for s in hb.values()]
     mults = max(float(np.max(np.abs(s.floquet))) for s in hb.values())
     row("iterations per frequency (median, max)", f"{np.median(its):.0f}, {max(its)}", "-", None)

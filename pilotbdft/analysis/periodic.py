@@ -215,7 +215,7 @@ class PeriodicProblem:
 
     def solve(self, freq, start=None, tol=1e-9, max_iter=80, n_points=16, n_max=256,
               harmonic_tol=1e-4, anderson=15, cycles=4, points_per_cycle=64,
-              floquet_points=8, pin_cycles=0, pin_seconds=0.0, pin_rtol=1e-5):
+              floquet_points=8, pin_cycles=0, pin_seconds=0.0, pin_decay=0.0, pin_rtol=1e-5):
         """Periodic response at `freq` (Hz). `start`: a reduced state array on one period
         (n x N); default the linearised solution. N starts at `n_points` and doubles while
         the upper half of the retained harmonics holds more than `harmonic_tol` of the
@@ -227,11 +227,16 @@ class PeriodicProblem:
         marching that many periods from the equilibrium (CVODES, rtol `pin_rtol`) instead
         of the equilibrium, so the second-order drift formula only has to bridge the
         transient left after them (the nonlinear invariants are exact along the march);
-        `pin_seconds` > 0: at least that long (the transient decays in time, not cycles).
+        `pin_seconds` > 0: at least that long (the transient decays in time, not cycles);
+        `pin_decay` > 0: at least as long as the slowest dynamic mode of A takes to decay
+        by that factor (the drift formula's error shrinks with the transient it bridges).
         (Pilot, 5 m/s^2, 2 Hz, 3 periods: rtol 1e-5 moved the gain by 1e-6 against 1e-7,
         at 2/3 of the cost; the pin error itself was 1.6e-5, from 2.0e-3 without a march.)"""
         w = 2 * np.pi * float(freq)
         N = int(n_points)
+        if pin_decay and self.split.eigvals.size:
+            slowest = float(np.min(-self.split.eigvals.real))
+            pin_seconds = max(pin_seconds, np.log(1.0 / pin_decay) / max(slowest, 1e-12))
         pin_cycles = max(int(pin_cycles), int(np.ceil(float(pin_seconds) * float(freq))))
         self._pin_from = self.marched_state(freq, pin_cycles, pin_rtol) if pin_cycles else None
         X = self._initial(w, N) if start is None else _resample(start, N)
