@@ -66,6 +66,20 @@ def timed(fn, repeats):
     return statistics.median(times), out
 
 
+def timed_pair(fa, fb, repeats):
+    """Alternating calls of fa and fb (the load drifts less between neighbours): medians
+    of (wall a, wall b, cpu a, cpu b) seconds and the last results."""
+    t = {k: [] for k in ("wa", "wb", "ca", "cb")}
+    out = [None, None]
+    for _ in range(repeats):
+        for j, fn in enumerate((fa, fb)):
+            w0, c0 = time.perf_counter(), time.process_time()
+            out[j] = fn()
+            t[("wa", "wb")[j]].append(time.perf_counter() - w0)
+            t[("ca", "cb")[j]].append(time.process_time() - c0)
+    return tuple(statistics.median(t[k]) for k in ("wa", "wb", "ca", "cb")), out
+
+
 def setting(soft_pivot=True, muscles=True):
     pm = build_pilot_model(soft_pivot=soft_pivot, muscles=muscles)
     eq = pm.equations()
@@ -132,8 +146,9 @@ def main(argv=None):
 
     t_reduce, red = timed(lambda: reduce_states(eq, pv, x_eq), R)   # once per model
     n_jac = jacobian_invariant_count(eq, pv, x_eq)
-    t_hb, (prob, hb) = timed(lambda: periodic_run(eq, x_eq, pv, i, 1.0), R)
-    t_full, (prob_full, hb_full) = timed(lambda: periodic_run(eq, x_eq, pv, i, 1.0, reduce=False), R)
+    (t_hb, t_full, c_hb, c_full), ((prob, hb), (prob_full, hb_full)) = timed_pair(
+        lambda: periodic_run(eq, x_eq, pv, i, 1.0),
+        lambda: periodic_run(eq, x_eq, pv, i, 1.0, reduce=False), max(R, 5))
     t_setup, _ = timed(lambda: PeriodicProblem(eq, x_eq, pv, 1.0, output_index=i), R)
     t_nofl, _ = timed(lambda: periodic_run(eq, x_eq, pv, i, 1.0, floquet_points=0), R)
     ci = cycle_integrator(eq)
@@ -207,7 +222,8 @@ def main(argv=None):
         row("MuJoCo rollout, passive, 20 x 10 s at 1 ms (s)", f"{mj[0]:.3f}", "baseline", None)
         row("speed-up vs MuJoCo", f"{mj[0] / t_hb:.1f}x", ">= 8x", mj[0] / t_hb >= 8)
     row("periodic on the full equations (reduce=False) (s)", f"{t_full:.3f}", "-", None,
-        f"reduced {t_full / t_hb:.2f}x faster")
+        f"reduced {t_full / t_hb:.2f}x faster (CPU {c_full:.3f} s vs {c_hb:.3f} s: "
+        f"{c_full / c_hb:.2f}x); medians of {max(R, 5)} alternating runs")
     row("linear invariants eliminated (states / feed back)", f"{red.invariants.count}",
         f"= {n_jac}", red.invariants.count == n_jac,
         f"{eq.nx} -> {red.nx} states, {prob_full.n} -> {prob.n} feed back; goal: the Jacobians' "
