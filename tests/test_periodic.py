@@ -248,6 +248,27 @@ def test_pilot_harmonic_balance_matches_time_marching(pilot):
 
 
 # ------------------------------------------------------------------ sweep integration
+def test_reduced_and_full_equations_give_the_same_orbit(pilot):
+    """Eliminating the 40 linear invariants (bondgraph.reduction) changes the unknowns, not
+    the orbit: the linear invariants were pinned exactly on the full equations too, so the
+    gains agree to the solver tolerance (1e-9), and x_final is the full state (the states
+    that feed back agree; body positions, left at the equilibrium by the full solve, are
+    recovered from the invariants by the reduced one)."""
+    from pilotbdft.analysis.bdft import fit_harmonic
+    i = pilot.eq.state_slices["stick.spring"].start
+    sols = {}
+    for reduce in (True, False):
+        prob = PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 1.0, output_index=i, reduce=reduce)
+        fed = prob.idx
+        sols[reduce] = prob.solve(2.0, floquet_points=0)
+        assert prob.n == (48 if reduce else 79)
+    h = {k: fit_harmonic(v.tau, v.theta, 1.0) for k, v in sols.items()}
+    assert h[True].gain == pytest.approx(h[False].gain, rel=1e-8)
+    assert h[True].phase_deg == pytest.approx(h[False].phase_deg, abs=1e-6)
+    assert sols[True].x_final.size == pilot.eq.nx
+    np.testing.assert_allclose(sols[True].x_final[fed], sols[False].x_final[fed], atol=1e-8)
+
+
 def test_sweep_solver_option(pilot):
     """SweepRunner(solver="periodic") hands the same results as the periodic solver called
     directly (fit of its output grid); an unknown solver is refused."""
