@@ -145,6 +145,22 @@ def test_pin_from_marched_cycles_removes_the_higher_order_drift():
     assert err[8] < 1e-3 * err[0]
 
 
+def test_reduction_keeps_the_output_state():
+    """Two springs on one mass (q1' = q2' = v): the reduction eliminates q2 = q1 - c. Asked
+    for q2, the solver keeps the full equations; asked for q1, it reduces. The two springs
+    move together, so both answers are the same linear response (1/(k1 + k2 - m w^2 + jcw)),
+    known in closed form."""
+    k1, k2, c = 30.0, 10.0, 0.8
+    eq, p = _toy(lambda x, a, p: ca.vertcat(x[2], x[2], -k1 * x[0] - k2 * x[1] - c * x[2] + a), 3)
+    f, w = 0.7, 2 * np.pi * 0.7
+    expect = abs(1.0 / (k1 + k2 - w ** 2 + 1j * c * w))
+    for out, reduced in ((0, True), (1, False)):
+        prob = PeriodicProblem(eq, np.zeros(3), p, 1.0, axis=0, output_index=out)
+        assert (prob.reduction is not None) == reduced
+        sol = prob.solve(f)
+        assert fit_harmonic(sol.tau, sol.theta, 1.0).gain == pytest.approx(expect, rel=1e-9)
+
+
 # --------------------------------------------------------------------------- Floquet
 def test_floquet_of_linear_oscillator_is_exp_lambda_T():
     w0, zeta, f = 2 * np.pi * 1.3, 0.15, 0.7

@@ -88,8 +88,9 @@ def reduction_for(eq, pvec, x_eq):
 
 class PeriodicProblem:
     """Harmonic balance for one setting (model, equilibrium, parameters, amplitude).
-    `reduce`: solve on the equations with their linear invariants eliminated (the
-    solution's x_final is the full state either way; `states` are the reduced ones)."""
+    `reduce`: solve on the equations with their linear invariants eliminated (unless that
+    would eliminate the output state; the solution's x_final is the full state either
+    way, `states` the reduced ones)."""
 
     def __init__(self, eq, x_eq, pvec, amplitude, axis="lateral", output_index=None,
                  threads=None, pin_second_order=True, reduce=True):
@@ -97,6 +98,9 @@ class PeriodicProblem:
         self.full_eq, self.reduction = eq, None
         if reduce:   # solve on the equations without their linear invariants
             self.reduction = reduction_for(eq, pvec, x_eq)
+            if out in self.reduction.invariants.eliminated:   # the output must stay a state
+                self.reduction = None
+        if self.reduction is not None:
             eq, pvec = self.reduction, self.reduction.parameters(pvec, x_eq)
             x_eq, out = self.reduction.reduce_state(x_eq), self.reduction.index(out)
         self.eq, self.x_eq = eq, np.asarray(x_eq, float)
