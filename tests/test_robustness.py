@@ -432,3 +432,13 @@ def test_internal_error_is_one_line_with_the_trace_saved(tmp_path, capsys, monke
     assert len(err) == 1 and err[0].startswith("pilotbdft: internal error: ZeroDivisionError")
     trace = Path(re.search(r"full trace in (\S+);", err[0]).group(1))
     assert trace.parent == tmp_path and "Traceback" in trace.read_text()
+
+
+def test_activation_keys_take_numbers_by_value():
+    """kp=1 and kp=1.0 are one setting for the a0 cache; a different value is another."""
+    from pilotbdft.jobs.activations import _key
+    from pilotbdft.pilot.assembly import build_pilot_model
+    pm = build_pilot_model()
+    same = _key(pm, {"kp": 1, "alpha": 5, "kv": 0})
+    assert same == _key(pm, {"kp": 1.0, "alpha": 5.0, "kv": 0.0})
+    assert same != _key(pm, {"kp": 1.25, "alpha": 5.0, "kv": 0.0})
