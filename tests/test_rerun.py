@@ -1,0 +1,48 @@
+"""A rerun of `bdft` with everything in the result store: the exports are left alone when
+they are byte for byte as written from the same results, rewritten when one is missing or
+altered, and neither matplotlib nor dask.array is imported on the way (they cost more than
+the rest of a rerun)."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+ARGS = ["bdft", "--a0", "0.05", "--freqs", "1,3", "--no-bare"]
+PROBE = ("import sys, json; from pilotbdft.cli import main; rc = main({args!r}); "
+         "print(json.dumps([rc, 'matplotlib' in sys.modules, 'dask.array' in sys.modules]))")
+
+
+def _run(out):
+    """(exit code, matplotlib imported, dask.array imported) of one run in a fresh process."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, "-c", PROBE.format(args=ARGS + ["--out", str(out)])],
+                          cwd=ROOT, env=env, capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _stamps(out):
+    return {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in out.iterdir()
+            if p.suffix in (".csv", ".nc", ".json", ".png")}
+
+
+def test_rerun_keeps_intact_exports_and_rewrites_altered_ones(tmp_path):
+    from pilotbdft.cli import main
+    out = tmp_path / "o"
+    assert main(ARGS + ["--out", str(out)]) == 0
+    first = _stamps(out)
+    assert set(first) == {"bdft.csv", "spectra.csv", "bdft.nc", "summary.json", "bdft.png",
+                          "spectrogram.png"}
+    assert _run(out) == [0, False, False]      # nothing to compute, nothing to write
+    assert _stamps(out) == first
+    (out / "bdft.png").unlink()
+    summary = json.loads((out / "summary.json").read_text())
+    (out / "summary.json").write_text("{}")
+    assert main(ARGS + ["--out", str(out)]) == 0   # a missing and an altered file: rewritten
+    again = _stamps(out)
+    assert set(again) == set(first)
+    assert json.loads((out / "summary.json").read_text()) == summary
+    assert again["bdft.csv"][1] == first["bdft.csv"][1]   # the same results, the same table
