@@ -129,3 +129,18 @@ def test_rpc_population_spread_options_reach_the_sample(tmp_path, capsys):
     doc = json.loads((tmp_path / "population_margins.json").read_text())
     q = doc["gain_margin"]["quantiles"]
     assert max(q) == min(q) == pytest.approx(doc["nominal"]["gain_margin"], rel=1e-12)
+
+
+def test_margins_flag_muscles_on_the_reflex_clip(tmp_path):
+    """a0 = 0 with kp > 0: every muscle sits on the lower clip at the operating point; the
+    margins say so (dataset, CSV, JSON) instead of presenting the linear margin as exact."""
+    import csv
+    import json
+    from pilotbdft.jobs.rpc import run_rpc
+    ds = run_rpc(settings=((0.5, 1.0), (0.0, 1.0)), a0="0", seat_heights=None, plots=False,
+                 out=tmp_path)
+    assert list(ds["muscles_on_clip"].values) == [16, 0]          # kp = 0: no reflex, no kink
+    rows = list(csv.DictReader((tmp_path / "margins.csv").open()))
+    assert [int(r["muscles_on_clip"]) for r in rows] == [16, 0]
+    info = json.loads((tmp_path / "margins.json").read_text())["settings"]
+    assert len(info[0]["on_clip"]) == 16 and info[1]["on_clip"] == []

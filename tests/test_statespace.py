@@ -120,3 +120,33 @@ def test_equals_linear_bdft_of_analysis_linear(pilot):
     H = freqresp(sys, F)[0, 0]
     np.testing.assert_allclose(np.abs(H), gain, rtol=1e-6)
     np.testing.assert_allclose(np.degrees(np.angle(H)), phase, atol=1e-4)
+
+
+def test_reflex_kinks_are_exactly_the_non_differentiable_muscles():
+    """Muscles flagged by reflex_kinks (a0 on a clip bound, reflex about the operating
+    point) make the rates non-differentiable at the operating point: the second difference
+    f(x+hd) + f(x-hd) - 2 f(x) of the generated rates along muscle 1's length scales with
+    h (a kink), not h^2 (smooth), as it does when no muscle is flagged."""
+    import casadi as ca
+    from pilotbdft.analysis.bdft import equilibrium
+    from pilotbdft.analysis.statespace import reflex_kinks
+    pm = build_pilot_model()
+    eq = pm.equations()
+    labels = [mu["muscle"].label for mu in pm.muscles]
+    f = ca.Function("f", [eq.x, eq.p], [ca.substitute(eq.xdot, eq.u, ca.DM.zeros(eq.u.shape))])
+    pe = eq.state_slices[[k for k in eq.state_slices if k.startswith("m01_") and k.endswith(".PE")][0]]
+    growth = {}
+    for case, zeros in (("kink", [0, 5]), ("smooth", [])):
+        a0 = np.full(len(labels), 0.02)
+        a0[zeros] = 0.0
+        assert reflex_kinks(pm, a0, kp=0.5) == [labels[i] for i in zeros]
+        pv = reflex_params(pm, eq.param_vector({"kp": 0.5, "alpha": 1.0, "a0": a0}))
+        x = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)))[0]
+        f0 = np.array(f(x, pv)).ravel()
+        d = np.zeros(eq.x.numel())
+        d[pe] = x[pe] / np.linalg.norm(x[pe])   # lengthen muscle 1 (its PE state is AB)
+        second = lambda h: np.linalg.norm(np.array(f(x + h * d, pv)).ravel()
+                                          + np.array(f(x - h * d, pv)).ravel() - 2 * f0)
+        growth[case] = second(1e-3) / second(1e-4)
+    assert growth["kink"] < 20 < 50 < growth["smooth"], growth   # ~10 (O(h)) against ~100 (O(h^2))
+    assert reflex_kinks(pm, np.zeros(len(labels)), kp=0.0) == []        # no reflex, no kink

@@ -22,7 +22,6 @@ frequency and residualises the rest (DC gain kept; the error is measured, not bo
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import control
 import numpy as np
@@ -31,7 +30,7 @@ import scipy.linalg as sla
 from ..vehicle.ssfile import load_statespace, save_statespace
 from .linear import linearize
 
-__all__ = ["INPUTS", "Reduction", "linearize_pilot", "pilot_io", "reduce", "freqresp",
+__all__ = ["INPUTS", "Reduction", "linearize_pilot", "reflex_kinks", "pilot_io", "reduce", "freqresp",
            "save_statespace", "load_statespace"]
 
 # (name, model input, component, unit); airframe axes: x forward, y up, z right
@@ -235,3 +234,19 @@ def _modal(sys, A, B, C, D, max_hz):
     lam = np.linalg.eigvals(As)
     return _like(sys, As, Bs, Cs, Dr, [f"mode{i}" for i in range(k)]) if lam.size else \
         control.ss([], [], [], Dr, inputs=sys.input_labels, outputs=sys.output_labels)
+
+
+def reflex_kinks(pm, a0, kp, kv=0.0, tol=1e-9) -> list:
+    """Labels of the muscles whose reflex law a = clip(a0 + kp x + kv v, 0, 1) (eq. 57) sits
+    on a clip bound at the operating point, where the law has a kink. There the linearisation
+    takes CasADi's derivative at a tie (0.5), while the nonlinear response is piecewise linear
+    (a half-wave reflex): its describing function differs from any linear model at every
+    amplitude, so linear results are approximations there. Under the operating-point reading
+    x = v = 0 at the operating point and the argument is a0; under the other readings the
+    argument is generically off the bounds, and none is reported."""
+    if a0 is None or not pm.muscles or (kp == 0 and kv == 0):
+        return []
+    if pm.options.reflex_reference != "operating_point":
+        return []
+    a0 = np.broadcast_to(np.asarray(a0, float), (len(pm.muscles),))
+    return [mu["muscle"].label for mu, a in zip(pm.muscles, a0) if a <= tol or a >= 1 - tol]

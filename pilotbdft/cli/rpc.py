@@ -42,6 +42,10 @@ def _margins(args, veh, params, out, kv, cache):
               f"{float(ds['gain_margin'][i]):.3g} (critical gearing {float(ds['critical_gearing'][i]):.3g} "
               f"{veh.gearing_unit}) at {float(ds['critical_frequency'][i]):.3g} Hz, "
               f"phase margin {float(ds['phase_margin'][i]):.3g} deg")
+        if int(ds["muscles_on_clip"][i]):
+            print(f"  note: {int(ds['muscles_on_clip'][i])} muscles sit on the reflex clip at the "
+                  "operating point; the loop is piecewise linear there and these linear margins "
+                  "approximate it (check with rpc --describing)")
     return ["margins.json", "margins.csv", "loop.nc", "nyquist.png", "bode.png"] + \
         (["seat_height.png"] if "seat_height" in ds.coords else [])
 

@@ -37,6 +37,7 @@ def run_linearize(params=None, *, kp=0.5, alpha=1.0, kv=0.0, a0=None, reduce_to=
     `analysis.statespace`). With `out`, writes `pilot.npz`, `pilot.mat` and
     `linearize.json` (setting, a0 and its origin, reduction and its error, modes)."""
     from ..analysis.linear import modes
+    from ..analysis.statespace import reflex_kinks
     from ..pilot.assembly import build_pilot_model
     pm = build_pilot_model(params, **(model_options or {}))
     sys, a0v, origin = pilot_statespace(pm, kp, alpha, kv, a0, store_dir or out, reduce_to=reduce_to,
@@ -47,6 +48,7 @@ def run_linearize(params=None, *, kp=0.5, alpha=1.0, kv=0.0, a0=None, reduce_to=
         out = Path(out)
         meta = {"kp": kp, "alpha": alpha, "kv": kv, "a0_origin": origin,
                 "a0": None if a0v is None else [float(v) for v in a0v],
+                "reflex_on_clip": reflex_kinks(pm, a0v, kp, kv),
                 "conventions": "airframe axes x forward, y up, z right; stick angle positive "
                                "= grip to the right; grip force = force of the forearm on "
                                "hand + stick at the wrist"}

@@ -15,12 +15,13 @@ __all__ = ["run_rpc", "rpc_map", "MARGIN_COLUMNS", "SEAT_HEIGHTS"]
 MARGIN_COLUMNS = ["setting", "kp", "alpha", "kv", "stable", "gain_margin", "phase_margin_deg",
                   "critical_gearing", "gearing_unit", "nominal_gearing", "critical_frequency_hz",
                   "crossover_frequency_hz", "growth_rate_per_s", "least_damped_frequency_hz",
-                  "band_gain_margin", "band_critical_gearing", "band_critical_frequency_hz"]
+                  "band_gain_margin", "band_critical_gearing", "band_critical_frequency_hz",
+                  "muscles_on_clip"]
 SEAT_HEIGHTS = np.round(np.arange(-0.5, 1.0001, 0.125), 4)   # m, the reference's study range
 PILOT_INPUTS = ["accel_lateral", "accel_vertical"]
 
 
-def _row(label, kp, alpha, kv, m, vehicle):
+def _row(label, kp, alpha, kv, m, vehicle, kinks=()):
     pole = m.least_damped_pole
     return {"setting": label, "kp": kp, "alpha": alpha, "kv": kv, "stable": m.stable,
             "gain_margin": m.gain_margin, "phase_margin_deg": m.phase_margin_deg,
@@ -30,7 +31,8 @@ def _row(label, kp, alpha, kv, m, vehicle):
             "growth_rate_per_s": pole.real, "least_damped_frequency_hz": abs(pole.imag) / (2 * np.pi),
             "band_gain_margin": m.band_gain_margin,
             "band_critical_gearing": m.band_gain_margin * vehicle.gearing,
-            "band_critical_frequency_hz": m.band_critical_frequency_hz}
+            "band_critical_frequency_hz": m.band_critical_frequency_hz,
+            "muscles_on_clip": len(kinks)}
 
 
 def run_rpc(params=None, *, vehicle=None, settings=((0.5, 1.0), (1.25, 5.0)), kv=0.0, a0=None,
@@ -40,6 +42,7 @@ def run_rpc(params=None, *, vehicle=None, settings=((0.5, 1.0), (1.25, 5.0)), kv
     definitions: `analysis.rpc`). `vehicle`: a `vehicle.Vehicle` or a file (default: the
     shipped example). For a parametric vehicle also the gain margin over `seat_heights`."""
     from ..analysis.rpc import loop_frequency_response, loop_transfer, margins
+    from ..analysis.statespace import reflex_kinks
     from ..pilot.assembly import build_pilot_model
     from ..vehicle import Vehicle, load_vehicle
     from .linearize import pilot_statespace
@@ -49,12 +52,13 @@ def run_rpc(params=None, *, vehicle=None, settings=((0.5, 1.0), (1.25, 5.0)), kv
     rows, loops, info, heights = [], [], [], []
     for kp, alpha in settings:
         label = f"kp={kp:g}, alpha={alpha:g}" + (f", kv={kv:g}" if kv else "")
-        P, _, origin = pilot_statespace(pm, kp, alpha, kv, a0, store_dir or out, reduce_to="minimal",
-                                        inputs=PILOT_INPUTS, outputs=["stick_angle"])
+        P, a0v, origin = pilot_statespace(pm, kp, alpha, kv, a0, store_dir or out, reduce_to="minimal",
+                                          inputs=PILOT_INPUTS, outputs=["stick_angle"])
         L = loop_transfer(P, veh.sys)
         m = margins(L)
-        rows.append(_row(label, kp, alpha, kv, m, veh))
-        info.append(dict(rows[-1], a0_origin=origin, boundaries=m.boundaries,
+        kinks = reflex_kinks(pm, a0v, kp, kv)
+        rows.append(_row(label, kp, alpha, kv, m, veh, kinks))
+        info.append(dict(rows[-1], a0_origin=origin, boundaries=m.boundaries, on_clip=kinks,
                          least_damped_pole=[pole for pole in (m.least_damped_pole.real, m.least_damped_pole.imag)]))
         loops.append(loop_frequency_response(L, freqs))
         if veh.parameters and seat_heights is not None and len(seat_heights):
@@ -84,6 +88,9 @@ def _dataset(rows, loops, freqs, heights, seat_heights, veh) -> xr.Dataset:
             "band_critical_frequency": var("band_critical_frequency_hz", "Hz", "critical frequency in 0.5-30 Hz"),
             "growth_rate": var("growth_rate_per_s", "1/s", "real part of the least damped closed-loop pole"),
             "stable": ("setting", np.array([r["stable"] for r in rows]), {"units": "1", "long_name": "closed loop stable at nominal gearing"}),
+            "muscles_on_clip": ("setting", np.array([r["muscles_on_clip"] for r in rows]),
+                                {"units": "1", "long_name": "muscles whose reflex sits on a clip bound "
+                                 "at the operating point (linear margins approximate there)"}),
             "loop_real": (("setting", "frequency"), loops.real, {"units": "1", "long_name": "Re L(j 2 pi f), L = -P V"}),
             "loop_imag": (("setting", "frequency"), loops.imag, {"units": "1", "long_name": "Im L(j 2 pi f)"})}
     if heights:
@@ -126,6 +133,9 @@ def _write(out, rows, info, ds, veh, plots):
            "conventions": ds.attrs["sign_convention"] + "; gain_margin < 1: unstable at nominal "
                           "gearing (the factor it must shrink by); phase margin negative: a phase "
                           "lead of that size reaches -1",
+           "on_clip": "muscles whose reflex (eq. 57) sits on a clip bound at the operating point: "
+                      "the loop there is piecewise linear and the linear margins approximate it "
+                      "(compare `rpc --describing` at small amplitude)",
            "settings": info}
     with atomic_path(out / "margins.json") as tmp:   # strict JSON: inf/nan as null
         tmp.write_text(json.dumps(_finite(doc), indent=2, default=float, allow_nan=False))
