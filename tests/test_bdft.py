@@ -256,7 +256,9 @@ LIGHT_FREQS = np.array([1.0, 2.0, 3.0, 5.0])
 def light_and_default():
     base = load_pilot()
     light = base.with_changes({"stick": {"damping_ratio": base.stick.damping_ratio / 10}})
-    return base, light, _bare_sweep(base, LIGHT_FREQS), _bare_sweep(light, LIGHT_FREQS)
+    # time marching: the cycle counts are what these tests check
+    return (base, light, _bare_sweep(base, LIGHT_FREQS, solver="marching"),
+            _bare_sweep(light, LIGHT_FREQS, solver="marching"))
 
 
 def test_light_damping_needs_and_gets_more_cycles(light_and_default):
@@ -293,7 +295,7 @@ def test_sweep_resumes_from_units(monkeypatch):
     """Units handed back through `done` are not recomputed; the units reported through
     `on_unit` are exactly those the dataset holds (bit for bit)."""
     pm = build_pilot_model(with_pilot=False)
-    runner = SweepRunner(pm)
+    runner = SweepRunner(pm, solver="marching")   # the steady-state routine counted below
     asked = []
     real = sweep_mod.steady_states
 

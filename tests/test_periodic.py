@@ -15,7 +15,7 @@ from scipy.integrate import solve_ivp
 
 from pilotbdft.analysis.bdft import equilibrium, fit_harmonic, spectrum
 from pilotbdft.analysis.linear import frequency_response, linear_bdft, modal_split
-from pilotbdft.analysis.periodic import PeriodicProblem, periodic_sweep
+from pilotbdft.analysis.periodic import PIN_DECAY, PeriodicProblem, periodic_sweep
 
 
 def _toy(xdot_fn, nx, params=()):
@@ -296,7 +296,8 @@ def test_sweep_solver_option(pilot):
     f = [2.0, 5.0]
     ds = runner.run(pilot.setting, f, np.full(16, 0.05), start=(pilot.x_eq, 0.0))
     i = pilot.eq.state_slices["stick.spring"].start
-    sols = periodic_sweep(PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 1.0, output_index=i), f)
+    sols = periodic_sweep(PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 1.0, output_index=i), f,
+                          pin_decay=PIN_DECAY)   # the sweep's default
     g = [fit_harmonic(sols[x].tau, sols[x].theta, 1.0).gain for x in f]
     assert np.allclose(ds["gain"].values, g, rtol=1e-9)
     assert ds["converged"].values.all()

@@ -43,7 +43,7 @@ from ..bondgraph.reduction import reduce_states
 from .linear import (ModalSplit, _feedback_states, input_direction, jacobian_function,
                      linearize, modal_split)
 
-__all__ = ["PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states",
+__all__ = ["PIN_DECAY", "PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states",
            "reduction_for"]
 
 
@@ -422,6 +422,12 @@ def periodic_sweep(problem: PeriodicProblem, freqs, on_done=None, progress=None,
     return done
 
 
+# The conserved quantities are pinned after a march over which the slowest mode decays by
+# this factor: the accuracy goal (1e-4 in gain, 0.01 deg) needs it at 5 m/s^2 (benchmarks/
+# periodic.py: 1.4e-5 and 2.4e-3 deg with it, 2.2e-3 and 0.32 deg without; 1 m/s^2: 1.7e-6).
+PIN_DECAY = 1e-2
+
+
 def periodic_steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3,
                            max_cycles=400, on_done=None, progress=None, batch=None, check=None,
                            threads=None, **hb_options):
@@ -433,7 +439,8 @@ def periodic_steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3
     from .bdft import steady_states
     prob = PeriodicProblem(ci.eq, x0, pvec, amplitude, axis=ci.axis, output_index=stick_index,
                            threads=threads)
-    opts = dict(cycles=ci.cycles, points_per_cycle=ci.points_per_cycle, **hb_options)
+    opts = dict(cycles=ci.cycles, points_per_cycle=ci.points_per_cycle, pin_decay=PIN_DECAY)
+    opts.update(hb_options)
     done, flagged = {}, []
 
     def keep(sol):

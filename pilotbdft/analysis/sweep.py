@@ -87,7 +87,7 @@ class SweepRunner:
     """Holds one compiled cycle integrator per model and runs settings through it."""
 
     def __init__(self, pm, points_per_cycle=64, cycles=4, tol=1e-3, max_cycles=400,
-                 rtol=1e-6, atol=1e-8, batch=8, threads=None, solver="marching",
+                 rtol=1e-6, atol=1e-8, batch=8, threads=None, solver="periodic",
                  axis="lateral"):
         # tolerances act on the response scaled by the amplitude (see cycle_integrator):
         # 1e-6 changes the gains by ~1e-6 relative against 1e-7, at half the cost
@@ -103,7 +103,8 @@ class SweepRunner:
         self.options = dict(points_per_cycle=points_per_cycle, cycles=cycles, tol=tol,
                             max_cycles=max_cycles, rtol=rtol, atol=atol)
         if solver != "marching":   # keeps the store keys of marched units unchanged
-            self.options["solver"] = solver
+            from .periodic import PIN_DECAY
+            self.options.update(solver=solver, pin_decay=PIN_DECAY)
         if self.axis.name != "lateral":   # likewise for the lateral axis
             self.options["axis"] = {"name": self.axis.name, "direction": self.axis.direction}
         self.stick_index = self.eq.state_slices[pm.stick_state].start

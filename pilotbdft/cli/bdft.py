@@ -78,9 +78,9 @@ def register(sub):
     b.add_argument("--linear", action="store_true",
                    help="preview: the linearised BDFT at the equilibrium (milliseconds per setting "
                    "once a0 is known), written to OUT/linear_bdft.csv; no sweep")
-    b.add_argument("--solver", default="marching", choices=["marching", "periodic"],
-                   help="steady state by time marching (default) or harmonic balance (periodic: "
-                   "faster; flagged frequencies are marched)")
+    b.add_argument("--solver", default="periodic", choices=["periodic", "marching"],
+                   help="steady state by harmonic balance (periodic, default: meets the accuracy "
+                   "goal of 1e-4 in gain; frequencies it flags are marched) or by time marching")
     b.add_argument("--reflex-reference", "--reflex-input", dest="reflex_input",
                    default="operating_point",
                    choices=["operating_point", "reference", "length", "stretch"],

@@ -154,7 +154,7 @@ def pilot_setting(runner, store, a0_store, setting, freqs, a0, method="gradient"
 def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=None,
              params=None, reflex_input="stretch", tol=1e-3, method="gradient", bare=True,
              cache=None, model_name="default", max_cycles=400, progress=no_progress,
-             muscles=True, solver="marching", axis="lateral", muscle_law="chapter",
+             muscles=True, solver="periodic", axis="lateral", muscle_law="chapter",
              exports=()) -> xr.Dataset:
     """BDFT for every (kp, alpha) in `settings` (and the bare stick), resumable through the
     result store in `out`. a0: None (optimise, cached in the store of `cache` or `out`), a
