@@ -3,7 +3,7 @@ the pilot's gain to the bare stick's (where the pilot adds or removes feedthroug
 from __future__ import annotations
 
 import numpy as np
-from matplotlib.ticker import FuncFormatter
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from ._common import as_list, figure_and_axes, finish, hz_axis, is_bare, setting_label
 
@@ -60,8 +60,10 @@ def bode(datasets, path=None, *, ax=None, measured=None, ratio=True, annotate=Tr
         axes[2].axhline(1.0, color="0.3", lw=0.8)
         axes[2].set_yscale("log")
         axes[2].set_ylabel("pilot / bare-stick gain [-]")
+        # labels at 1, 1.5, 2, 3, 5, 7 per decade: a ratio just above 1 still gets one
+        axes[2].yaxis.set_major_locator(LogLocator(10, subs=(1.0, 1.5, 2.0, 3.0, 5.0, 7.0)))
         axes[2].yaxis.set_major_formatter(_PLAIN)
-        axes[2].yaxis.set_minor_formatter(_PLAIN)
+        axes[2].yaxis.set_minor_formatter(NullFormatter())
         axes[2].set_title("pilot / bare stick: above 1 the pilot adds feedthrough, below 1 "
                           "it removes it", fontsize=8)
     axes[-1].set_xlabel("excitation frequency [Hz]")
