@@ -29,7 +29,7 @@ from ._base import check_memory, model_identity, no_progress, open_store
 from .activations import activations, prefetch
 
 __all__ = ["run_bdft", "sweep_setting", "check_sweep_memory", "export_tables", "export_netcdf",
-           "DEFAULT_SETTINGS", "prefetch", "pilot_setting", "export_all", "EXPORTS"]
+           "DEFAULT_SETTINGS", "prefetch", "prepare_sweeps", "pilot_setting", "export_all", "EXPORTS"]
 
 DEFAULT_SETTINGS = ((0.5, 1.0), (1.25, 5.0))   # the chapter's (kp, alpha) pairs of Fig. 3-17
 
@@ -151,6 +151,20 @@ def pilot_setting(runner, store, a0_store, setting, freqs, a0, method="gradient"
     return ds, a, opt
 
 
+def prepare_sweeps(pm, out, cache, a0, triples, freqs, method="gradient", progress=no_progress,
+                   extra_sweeps=0, **runner_options):
+    """The common start of a sweep job: the memory check, the frequencies without repeats,
+    the runner, the result store (and the one holding a0), and the activations of every
+    (kp, kv, alpha) in `triples` optimised up front (in parallel). Returns (freqs, runner,
+    store, a0_store)."""
+    check_sweep_memory(pm.equations().nx, len(triples) + extra_sweeps, np.unique(freqs).size)
+    runner = SweepRunner(pm, **runner_options)
+    store = open_store(out)
+    a0_store = open_store(cache, "--cache") if cache else store
+    prefetch(pm, a0_store, a0, triples, method, progress)
+    return unique_freqs(freqs), runner, store, a0_store
+
+
 def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=None,
              params=None, reflex_input="stretch", tol=1e-3, method="gradient", bare=True,
              cache=None, model_name="default", max_cycles=400, progress=no_progress,
@@ -168,13 +182,10 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
     params = params if params is not None else load_pilot()
     pm = build_pilot_model(params, reflex_input=reflex_input, muscles=muscles,
                            muscle_law=muscle_law)
-    check_sweep_memory(pm.equations().nx, len(settings) + bare, np.unique(freqs).size)
-    freqs = unique_freqs(freqs)
-    runner = SweepRunner(pm, tol=tol, max_cycles=max_cycles, solver=solver, axis=axis)
-    store = open_store(out)
-    a0_store = open_store(cache, "--cache") if cache else store
+    freqs, runner, store, a0_store = prepare_sweeps(
+        pm, out, cache, a0, [(kp, kv, alpha) for kp, alpha in settings], freqs, method, progress,
+        int(bare), tol=tol, max_cycles=max_cycles, solver=solver, axis=axis)
     results, summary = [], []
-    prefetch(pm, a0_store, a0, [(kp, kv, alpha) for kp, alpha in settings], method, progress)
     for kp, alpha in settings:
         s = Setting(kp, kv, alpha, amplitude, True)
         ds, a, opt = pilot_setting(runner, store, a0_store, s, freqs, a0, method, progress,

@@ -8,11 +8,11 @@ import csv
 import numpy as np
 import xarray as xr
 
-from ..analysis.sweep import Setting, SweepRunner, trend_numbers, unique_freqs
+from ..analysis.sweep import Setting, trend_numbers
 from ..io.files import atomic_path
-from ._base import no_progress, open_store
+from ._base import no_progress
 from ..io.netcdf import combine_settings, write_netcdf
-from .bdft import _plot, check_sweep_memory, export_tables, pilot_setting, prefetch
+from .bdft import _plot, export_tables, pilot_setting, prepare_sweeps
 
 __all__ = ["run_study", "TREND_COLUMNS", "TRENDS"]
 
@@ -35,13 +35,9 @@ def run_study(out, freqs, kps, alphas, kv=0.0, amplitude=1.0, a0=None, params=No
     from ..pilot.params import load_pilot
     pm = build_pilot_model(params if params is not None else load_pilot(), muscles=muscles)
     grid = [(float(k), float(a)) for k in kps for a in alphas]
-    check_sweep_memory(pm.equations().nx, len(grid), np.unique(freqs).size)
-    freqs = unique_freqs(freqs)
-    runner = SweepRunner(pm, tol=tol)
-    store = open_store(out)
-    a0_store = open_store(cache, "--cache") if cache else store
+    freqs, runner, store, a0_store = prepare_sweeps(
+        pm, out, cache, a0, [(kp, kv, alpha) for kp, alpha in grid], freqs, method, progress, tol=tol)
     results, trends = [], []
-    prefetch(pm, a0_store, a0, [(kp, kv, alpha) for kp, alpha in grid], method, progress)
     for kp, alpha in grid:
         s = Setting(kp, kv, alpha, amplitude, True)
         ds = pilot_setting(runner, store, a0_store, s, freqs, a0, method, progress)[0]
