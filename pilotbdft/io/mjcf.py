@@ -4,11 +4,13 @@ The same bodies (mass, COM, inertia about the COM), joint centres, spring and da
 values, stick hinge and gravity as `pilot.assembly.build_pilot_model(muscles=False)`, written
 for MuJoCo. Where the two formalisms differ, and what that does:
 
-* Spherical joints are three hinges in series (x, y, z of the parent body's frame at rest,
-  the frame our spring uses), each with its own stiffness and damping. Our spring acts on
+* Spherical joints (`joints="hinges"`, the default: plain MJCF, no code) are three hinges
+  in series (x, y, z of the parent body's frame at rest, the frame our spring uses), each
+  with its own stiffness and damping. Our spring acts on
   the rotation vector of the relative quaternion (V = 2 v^T K v); three hinges put
   (1/2) sum k_i phi_i^2 on Euler angles. The two agree to first order in the rotation
-  (second-order differences of ~phi^2, i.e. ~1e-4 at 0.01 rad).
+  (second-order differences of ~phi^2, i.e. ~1e-4 at 0.01 rad). `joints="ball"` writes
+  ball joints and our law is applied by `io.mjcf_passive` as a passive force (exact).
 * The closed loop. Ours: an exact hinge for the stick's rotation, and a pivot translation
   held by a stiff spring + damper (singular perturbation, k = `pivot_stiffness`). MuJoCo's:
   the stick hinged exactly to the world (its pivot is not softened), and the arm's last link
@@ -16,7 +18,9 @@ for MuJoCo. Where the two formalisms differ, and what that does:
   welded to the stick by a soft equality constraint (time constant `weld_timeconst`,
   default two time steps). Rigidly welded, the split of the inertia changes nothing; the
   weld's softness adds constraint modes near 1 / (2 pi weld_timeconst) Hz instead of our
-  pivot modes at 273-343 Hz.
+  pivot modes at 273-343 Hz, and, as MuJoCo's impedance is at most d = 0.9999, a
+  residual compliance ~ (1 - d) tc^2 / m of the welded pair: the gain moves by 2e-5 at
+  tc = 1 ms, link_share 0.1 (measured; `io.mjcf_passive` for the anchor's choice).
 * Airframe acceleration a(t): ours, d'Alembert forces -m a on every body; MuJoCo's, the
   same forces as `xfrc_applied` at each body's COM (an open-loop control of `rollout`).
 * Muscles (`muscles=True`; `io.mjcf_muscles`): a spatial tendon per muscle on the same
@@ -57,8 +61,14 @@ def _inertial(parent, mass, com, J):
                   fullinertia=_vec([J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[0, 2], J[1, 2]]))
 
 
-def _hinges(body, name, pos, axes, stiffness, damping):
-    """Three hinges at `pos` (child frame) about the columns of `axes` (child frame)."""
+def _hinges(body, name, pos, axes, stiffness, damping, joint_type="hinges"):
+    """Three hinges at `pos` (child frame) about the columns of `axes` (child frame); or
+    (`joints="ball"`) one ball joint without MJCF spring or damping, carrying our diagonal
+    stiffness and damping (parent axes at rest) as its `user` data (`io.mjcf_passive`)."""
+    if joint_type == "ball":
+        ET.SubElement(body, "joint", name=name, type="ball", pos=_vec(pos), stiffness="0",
+                      damping="0", user=_vec([*stiffness, *damping]))
+        return
     for i, tag in enumerate("xyz"):
         ET.SubElement(body, "joint", name=f"{name}_{tag}", type="hinge", pos=_vec(pos),
                       axis=_vec(axes[:, i]), stiffness=f"{float(stiffness[i]):.10g}",
@@ -67,18 +77,25 @@ def _hinges(body, name, pos, axes, stiffness, damping):
 
 def to_mjcf(params=None, *, with_pilot=True, timestep=5e-4, integrator="implicitfast",
             weld_timeconst=None, link_share=0.1, alpha=1.0, gravity=True, muscles=False,
-            a0=0.05) -> str:
+            a0=0.05, joints="hinges") -> str:
     """The passive arm + stick (or the bare stick) as an MJCF document (string).
     `alpha` scales stiffness and damping of `params.alpha_joints`, as the model does;
     `gravity=False` switches gravity off (as `build_pilot_model(gravity=False)`);
-    `muscles=True` adds every enabled muscle as a tendon + MuJoCo muscle at activation `a0`."""
+    `muscles=True` adds every enabled muscle as a tendon + MuJoCo muscle at activation `a0`;
+    `joints="ball"` writes shoulder, elbow and wrist as ball joints whose spring-damper is
+    applied by `io.mjcf_passive` (the like-for-like anchor), "hinges" (default) as three
+    hinges each with its MJCF spring and damper (plain MuJoCo, no code needed)."""
+    if joints not in ("hinges", "ball"):
+        raise ValueError(f"joints must be 'hinges' or 'ball', got {joints!r}")
     from ..pilot.params import load_pilot
     p = params if params is not None else load_pilot()
     st, post = p.stick, p.posture
     root = ET.Element("mujoco", model="pilot_passive" if with_pilot else "bare_stick")
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
-    ET.SubElement(root, "option", timestep=f"{timestep:.10g}", gravity=_vec(p.gravity if gravity else np.zeros(3)),
-                  integrator=integrator)
+    if with_pilot and joints == "ball":
+        ET.SubElement(root, "size", nuser_jnt="6")
+    opt = ET.SubElement(root, "option", timestep=f"{timestep:.10g}",
+                        gravity=_vec(p.gravity if gravity else np.zeros(3)), integrator=integrator)
     world = ET.SubElement(root, "worldbody")
     share = float(link_share) if with_pilot else 0.0
     if with_pilot:
@@ -92,11 +109,13 @@ def to_mjcf(params=None, *, with_pilot=True, timestep=5e-4, integrator="implicit
                   stiffness=f"{st.spring:.10g}", damping=f"{st.damping:.10g}", springref="0")
     _inertial(stick, (1 - share) * mass, com, (1 - share) * J)
     if with_pilot:
-        bodies = _add_arm(world, p, alpha, share, mass, com, J)
+        bodies = _add_arm(world, p, alpha, share, mass, com, J, joints)
         weld = ET.SubElement(ET.SubElement(root, "equality"), "weld", name="grip",
                              body1="wrist_link", body2="stick")
         tc = 2 * timestep if weld_timeconst is None else float(weld_timeconst)
         weld.set("solref", f"{tc:.10g} 1")
+        if tc < 2 * timestep:   # MuJoCo would silently raise it to 2 steps
+            ET.SubElement(opt, "flag", refsafe="disable")
         weld.set("solimp", "0.9999 0.9999 0.001 0.5 2")
         if muscles:
             from .mjcf_muscles import add_muscles
@@ -105,7 +124,7 @@ def to_mjcf(params=None, *, with_pilot=True, timestep=5e-4, integrator="implicit
     return ET.tostring(root, encoding="unicode")
 
 
-def _add_arm(world, p, alpha, share, stick_mass, stick_com, stick_J):
+def _add_arm(world, p, alpha, share, stick_mass, stick_com, stick_J, joint_type):
     post, joints = p.posture, p.joints
     scale = {n: (alpha if n in p.alpha_joints else 1.0) for n in joints}
     R = {n: post.pose(n)[0] for n in ("humerus", "forearm", "stick")}
@@ -118,7 +137,7 @@ def _add_arm(world, p, alpha, share, stick_mass, stick_com, stick_J):
         pos = origin if parent == "airframe" else post.from_airframe(parent, origin)
         el = ET.SubElement(parent_el, "body", name=name, pos=_vec(pos), quat=_quat(Rp.T @ Rc))
         _hinges(el, jname, j.position_in_child, Rc.T @ Rp, scale[jname] * j.stiffness,
-                scale[jname] * j.damping)
+                scale[jname] * j.damping, joint_type)
         _inertial(el, b.mass, b.com, b.inertia)
         parent_el, parent, bodies[name] = el, name, el
     j = joints["wrist"]                       # forearm -> wrist_link, frame = stick at rest
@@ -126,7 +145,7 @@ def _add_arm(world, p, alpha, share, stick_mass, stick_com, stick_J):
     link = ET.SubElement(parent_el, "body", name="wrist_link", pos=_vec(j.position_in_parent),
                          quat=_quat(Rf.T @ Rs))
     _hinges(link, "wrist", [0, 0, 0], Rs.T @ Rf, scale["wrist"] * j.stiffness,
-            scale["wrist"] * j.damping)
+            scale["wrist"] * j.damping, joint_type)
     # the link's frame origin is the wrist point, at position_in_child of the stick frame
     _inertial(link, share * stick_mass, np.asarray(stick_com) - np.asarray(j.position_in_child),
               share * np.asarray(stick_J))

@@ -1,0 +1,227 @@
+"""Our joint spring-damper on MuJoCo ball joints: the like-for-like MuJoCo anchor.
+
+`to_mjcf(joints="ball")` writes shoulder, elbow and wrist as ball joints with no MJCF spring
+or damper and our diagonal stiffness K and damping D (parent axes at rest) as each joint's
+`user` data; `BallSprings(model)` applies our law (`mechanics.joints.rotational_spring`)
+as a passive generalized force through `mujoco.set_mjcb_passive`.
+
+Frames. MuJoCo's ball qpos q = (s, v) rotates the child from its rest frame (the body's
+`quat` Q0 = R_p0^T R_c0 in the parent, our rest relative rotation), so the child's
+orientation relative to the parent is Q0 R(q), and our deviation quaternion, the rotation
+from rest in parent axes, is q_dev = q0 (x) q (x) q0*: the same scalar part, vector part
+Q0 v. Our potential V = 2 v_dev^T K v_dev is therefore 2 v^T K' v, K' = Q0^T K Q0.
+MuJoCo's ball qvel w is the relative angular velocity in the (moving) child frame, with
+q' = q (x) (0, w) / 2, so v' = (s I + [v]x) w / 2 and the generalized force on w is
+
+    tau_spring = -dV/dw-direction = -2 (s I - [v]x) K' v = -2 (s K'v - v x K'v).
+
+Our damper acts on w_rel = R_p^T (w_child - w_parent) = Q0 R(q) w, in parent axes, with
+the constant diagonal D, so the power -w_rel^T D w_rel gives
+
+    tau_damper = -R(q)^T D' R(q) w,    D' = Q0^T D Q0.
+
+Nothing here is an approximation: the callback reproduces our equations of the joints;
+what remains different between the engines is the loop closure (MuJoCo's soft weld vs our
+pivot), the integrator and the timestep.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["BallSprings", "passive_callback", "anchor_mjcf", "settled_state", "ball_forced_response"]
+
+
+def _quat_matrix(q):
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def _ball_force(q, w, K, D):
+    """tau_spring + tau_damper (module docstring) of one joint, in plain floats: called at
+    every integrator stage, where NumPy's per-call overhead on 3-vectors would dominate."""
+    s, x, y, z = q
+    n = (s * s + x * x + y * y + z * z) ** -0.5
+    s, x, y, z = s * n, x * n, y * n, z * n
+    a, b, c = w
+    kx, ky, kz = (K[0] * x + K[1] * y + K[2] * z, K[3] * x + K[4] * y + K[5] * z,
+                  K[6] * x + K[7] * y + K[8] * z)
+    fx = -2 * (s * kx - y * kz + z * ky)                  # -2 (s K'v - v x K'v)
+    fy = -2 * (s * ky - z * kx + x * kz)
+    fz = -2 * (s * kz - x * ky + y * kx)
+    cx, cy, cz = y * c - z * b, z * a - x * c, x * b - y * a          # v x w
+    ux = a + 2 * (s * cx + y * cz - z * cy)                            # R(q) w
+    uy = b + 2 * (s * cy + z * cx - x * cz)
+    uz = c + 2 * (s * cz + x * cy - y * cx)
+    ex, ey, ez = (D[0] * ux + D[1] * uy + D[2] * uz, D[3] * ux + D[4] * uy + D[5] * uz,
+                  D[6] * ux + D[7] * uy + D[8] * uz)
+    cx, cy, cz = y * ez - z * ey, z * ex - x * ez, x * ey - y * ex    # v x D'u
+    return (fx - ex + 2 * (s * cx - y * cz + z * cy),                  # - R(q)^T D'u
+            fy - ey + 2 * (s * cy - z * cx + x * cz),
+            fz - ez + 2 * (s * cz - x * cy + y * cx))
+
+
+class BallSprings:
+    """Our rotational spring-damper (V = 2 v_dev^T K v_dev, damping D on w_rel in parent
+    axes) on every ball joint of a MuJoCo model whose joint `user` data hold (K, D)
+    (`to_mjcf(joints="ball")`). Call it as MuJoCo's passive callback (it adds to
+    `qfrc_passive` and then calls `forcing(model, data)` if set), or use `forces` and
+    `energy` directly."""
+
+    def __init__(self, model, forcing=None):
+        import mujoco
+        balls = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_BALL]
+        if balls and model.nuser_jnt < 6:
+            raise ValueError("the ball joints carry no (K, D) user data: export with "
+                             "to_mjcf(joints='ball')")
+        self.names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in balls]
+        self.qadr = np.array([model.jnt_qposadr[j] for j in balls], int)
+        self.dofs = np.array([model.jnt_dofadr[j] + np.arange(3) for j in balls], int).reshape(-1)
+        self.K, self.D = [], []                   # K' = Q0^T K Q0, D' = Q0^T D Q0
+        for j in balls:
+            Q0 = _quat_matrix(model.body_quat[model.jnt_bodyid[j]])
+            k, c = np.asarray(model.jnt_user[j][:3], float), np.asarray(model.jnt_user[j][3:6], float)
+            self.K.append(Q0.T @ np.diag(k) @ Q0)
+            self.D.append(Q0.T @ np.diag(c) @ Q0)
+        self._joints = [(int(qa), int(da), tuple(K.ravel().tolist()), tuple(D.ravel().tolist())) for qa, da, K, D
+                        in zip(self.qadr, self.dofs[::3], self.K, self.D)]
+        contiguous = self.dofs.size and np.all(np.diff(self.dofs) == 1)
+        self._target = slice(self.dofs[0], self.dofs[-1] + 1) if contiguous else self.dofs
+        self.forcing = forcing
+
+    def energy(self, qpos) -> float:
+        """Spring energy (J) of all ball joints at qpos."""
+        e = 0.0
+        for qa, K in zip(self.qadr, self.K):
+            q = np.asarray(qpos[qa:qa + 4], float)
+            v = q[1:] / np.linalg.norm(q)
+            e += 2 * v @ K @ v
+        return float(e)
+
+    def forces(self, qpos, qvel) -> np.ndarray:
+        """Generalized passive force (N m) on the ball dofs (`self.dofs`), spring and
+        damper, in MuJoCo's ball-dof coordinates (child-frame angular velocity)."""
+        qp, qv = np.asarray(qpos, float).tolist(), np.asarray(qvel, float).tolist()
+        out = []
+        for qa, da, K, D in self._joints:
+            out += _ball_force(qp[qa:qa + 4], qv[da:da + 3], K, D)
+        return np.array(out)
+
+    def __call__(self, model, data):
+        qp, qv = data.qpos.tolist(), data.qvel.tolist()
+        out = []
+        for qa, da, K, D in self._joints:
+            out += _ball_force(qp[qa:qa + 4], qv[da:da + 3], K, D)
+        data.qfrc_passive[self._target] += out
+        if self.forcing is not None:
+            self.forcing(model, data)
+
+
+class passive_callback:
+    """Context manager: `with passive_callback(fn): ...` installs fn as MuJoCo's passive
+    callback (global to the process) and restores the previous one on exit."""
+
+    def __init__(self, fn):
+        self.fn, self.previous = fn, None
+
+    def __enter__(self):
+        import mujoco
+        self.previous = mujoco.get_mjcb_passive()
+        mujoco.set_mjcb_passive(self.fn)
+        return self.fn
+
+    def __exit__(self, *exc):
+        import mujoco
+        mujoco.set_mjcb_passive(self.previous)
+        return False
+
+
+def _fit(t, y, f, amplitude, harmonics=3):
+    """Gain and phase (deg, of sin) of the fundamental from a least-squares fit of a
+    constant and `harmonics` harmonics (the higher ones so that they do not leak into the
+    fundamental when the window is not exactly whole cycles of samples)."""
+    cols = [np.ones_like(t)]
+    for k in range(1, harmonics + 1):
+        cols += [np.cos(2 * np.pi * k * f * t), np.sin(2 * np.pi * k * f * t)]
+    c, *_ = np.linalg.lstsq(np.column_stack(cols), y, rcond=None)
+    return float(np.hypot(c[1], c[2]) / amplitude), float(np.degrees(np.arctan2(c[1], c[2])))
+
+
+def anchor_mjcf(params=None, timestep=2.5e-4, gravity=True) -> str:
+    """The passive arm + stick for the like-for-like anchor: ball joints (our law applied
+    by `BallSprings`), RK4 at `timestep` (s), the grip weld's time constant equal to the
+    step (MuJoCo's 2-step floor lifted) and the stick's inertia split half-half between
+    the arm's last link and the hinged stick (the weld's residual compliance ~ (1 - d)
+    tc^2 / m of the pair: smallest for equal halves)."""
+    from .mjcf import to_mjcf
+    return to_mjcf(params, joints="ball", integrator="RK4", timestep=timestep,
+                   weld_timeconst=timestep, link_share=0.5, gravity=gravity)
+
+
+def settled_state(model, springs, settle=5.0):
+    """MuJoCo's full physics state after `settle` s unforced from the reference pose (the
+    static sag under gravity, our joint law installed); returns (state, data)."""
+    import mujoco
+    data = mujoco.MjData(model)
+    with passive_callback(springs):
+        mujoco.mj_resetData(model, data)
+        mujoco.mj_step(model, data, int(round(settle / model.opt.timestep)))
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    x0 = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data, x0, spec)
+    return x0, data
+
+
+def ball_forced_response(xml, freqs, amplitude=1.0, axis="lateral", duration=8.0,
+                         fit_seconds=2.0, settle=5.0, progress=None):
+    """Gain (rad/(m/s^2)) and phase (deg) of the stick hinge angle of a `to_mjcf(joints=
+    "ball")` model (e.g. `anchor_mjcf()`) with our joint law (`BallSprings`) under
+    a(t) = A sin(2 pi f t) along `axis`: d'Alembert forces -m a(t) as `xfrc_applied` at
+    every body's COM, evaluated at each integrator stage's time (no hold over a step).
+    One `mj_step` loop per frequency of `duration` s from the static state reached after
+    `settle` s unforced; fitted on the last whole cycles within `fit_seconds` (constant +
+    3 harmonics). `progress(f)` is called after each frequency. Returns (gain, phase_deg,
+    seconds of the forced runs). Installs MuJoCo's (process-global) passive callback for
+    the duration of the call."""
+    import time
+
+    import mujoco
+
+    from ..analysis.excitation import get_axis
+    from .mjcf import STICK_JOINT
+    model = mujoco.MjModel.from_xml_string(xml) if isinstance(xml, str) else xml
+    springs = BallSprings(model)
+    x0, data = settled_state(model, springs, settle)
+    load = -model.body_mass[:, None] * get_axis(axis).vector()[None, :]     # N per m/s^2
+    qadr = model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, STICK_JOINT)]
+    dt = model.opt.timestep
+    nstep = int(round(duration / dt))
+    t = np.arange(1, nstep + 1) * dt                   # time of the state after each step
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    gains, phases = [], []
+    t0 = time.perf_counter()
+    with passive_callback(springs):
+        for f in np.asarray(freqs, float):
+            springs.forcing = _dalembert(load, amplitude, 2 * np.pi * f)
+            mujoco.mj_setState(model, data, x0, spec)
+            data.time = 0.0
+            theta = np.empty(nstep)
+            for n in range(nstep):
+                mujoco.mj_step(model, data)
+                theta[n] = data.qpos[qadr]
+            k = max(1, int(np.floor(fit_seconds * f)))
+            keep = t > t[-1] - k / f + 0.5 * dt
+            g, ph = _fit(t[keep], theta[keep], f, amplitude)
+            gains.append(g)
+            phases.append(ph)
+            if progress is not None:
+                progress(f)
+    springs.forcing = None
+    return np.array(gains), np.array(phases), time.perf_counter() - t0
+
+
+def _dalembert(load, amplitude, w):
+    def forcing(model, data):
+        data.xfrc_applied[:, :3] = (amplitude * np.sin(w * data.time)) * load
+    return forcing
