@@ -12,14 +12,16 @@ One setting (kp = 0.5, kv = 0, alpha = 1, a0 = 0.05 for every muscle: fixed, no 
   by PIN_DECAY (`pin_decay`), at 1 and 5 m/s^2;
 * marching: the sweep's own time marching (`steady_states`, SweepRunner defaults: CVODES
   rtol 1e-6, steady to 1e-3), integrator compiled before timing;
-* mujoco: `rollout` of the exported passive arm + stick, 20 x 10 s at 1 ms (implicitfast),
-  all frequencies in one batch on 2 threads;
+* mujoco: `rollout` of the exported passive arm + stick (three hinges per spherical
+  joint, plain MJCF), 20 x 10 s at 1 ms (implicitfast), all frequencies in one batch on 2
+  threads: the speed baseline;
 * linear: `frequency_response` at 1000 frequencies from the modal split (and, separately,
   linearisation + split).
 
 Accuracy: gains and phases of the periodic solver against a tight time-marching reference
 (CVODES rtol 1e-9, steady to 1e-7) at 1 and 5 m/s^2; on the passive model (no muscles),
-our periodic solver against MuJoCo. State and stiffness economy: the same solver on the
+our periodic solver against MuJoCo: the like-for-like anchor (ball joints with our joint
+law as passive forces, RK4 at 0.25 and 0.5 ms, `passive_anchor`), and the plain export. State and stiffness economy: the same solver on the
 model with the pivot closed exactly (`soft_pivot=False`), and where the time of one
 iteration goes. Prints a table of every figure against its goal.
 
@@ -129,6 +131,29 @@ def jacobian_invariant_count(eq, p, x_ref, points=3, seed=7):
     return int(np.sum(sv < 1e-10 * sv[0]))
 
 
+def passive_anchor(params, steps=(2.5e-4, 5e-4)):
+    """Like-for-like anchor on the passive model (no muscles): MuJoCo with ball joints and
+    our joint law as passive forces (`io.mjcf_passive`) against our harmonic balance on
+    the same model with the pivot closed exactly (MuJoCo's hinge is exact) and the
+    conserved quantities pinned from a tight march (pin_decay 1e-4, rtol 1e-8: within 2e-8
+    of CVODES rtol 1e-10 marching here). Per step: (max relative gain difference, max
+    phase difference deg, MuJoCo seconds, step)."""
+    from tqdm import tqdm
+
+    from pilotbdft.io.mjcf_passive import anchor_mjcf, ball_forced_response
+    _, eqp, pvp, xp, ip = setting(soft_pivot=False, muscles=False)
+    _, ref = periodic_run(eqp, xp, pvp, ip, 1.0, pin_decay=1e-4, pin_rtol=1e-8)
+    g_ref, p_ref = gains(ref, 1.0)
+    out = []
+    for dt in steps:
+        with tqdm(total=FREQS.size, desc=f"MuJoCo anchor, RK4 {1e3 * dt:g} ms", file=sys.stderr,
+                  leave=False) as bar:
+            g, p, el = ball_forced_response(anchor_mjcf(params, timestep=dt), FREQS, 1.0,
+                                            progress=lambda f: bar.update())
+        out.append((np.max(np.abs(g / g_ref - 1)), np.max(np.abs(p - p_ref)), el, dt))
+    return out
+
+
 def row(name, value, goal, ok, note=""):
     verdict = "n/a" if ok is None else ("PASS" if ok else "FAIL")
     print(f"| {name:<52} | {value:>16} | {goal:>14} | {verdict:>4} | {note}")
@@ -200,6 +225,7 @@ def main(argv=None):
         _, hbp = periodic_run(eqp, xp, pvp, ip, 1.0)
         gp, phpp = gains(hbp, 1.0)
         mj = (statistics.median(mj_times), np.max(np.abs(g_mj / gp - 1)), np.max(np.abs(p_mj - phpp)))
+        anchor = passive_anchor(pm.params)
         xml_fine = to_mjcf(pm.params, timestep=5e-4, integrator="RK4", gravity=False)
         g_f, p_f, _ = mujoco_forced_response(xml_fine, FREQS[::5], 1.0, duration=10.0)
         pz = build_pilot_model(muscles=False, gravity=False)
@@ -263,8 +289,15 @@ def main(argv=None):
         f"{1e3 * t_rhs:.2f} / {1e3 * t_lin_alg:.2f}", "-", None,
         f"{eq.nx} states, {prob.n} feed back, {prob.split.eigvals.size} dynamic modes")
     if mj:
-        row("passive model: gain diff MuJoCo (1 ms) vs ours", f"{mj[1]:.2e}", "~1e-6", mj[1] <= 1e-5,
-            f"phase {mj[2]:.3f} deg; implicitfast; three hinges vs quaternion springs at the sag")
+        (g_hi, p_hi, t_hi, dt_hi), (g_lo, p_lo, t_lo, dt_lo) = anchor
+        row("passive model: gain diff MuJoCo vs ours", f"{g_hi:.2e}", "~1e-6", g_hi <= 1e-6,
+            f"phase {p_hi:.1e} deg; ball joints + our joint law as passive forces, RK4 "
+            f"{1e3 * dt_hi:g} ms, {t_hi:.0f} s; ours: exact pivot, HB pinned from a tight march")
+        row(f"  same at {1e3 * dt_lo:g} ms (convergence in the step)", f"{g_lo:.2e}", "-", None,
+            f"phase {p_lo:.1e} deg; {t_lo:.0f} s; the grip weld's compliance ~ dt^2 (tc = dt)")
+        row("plain export (3 hinges, implicitfast 1 ms) vs ours", f"{mj[1]:.2e}", "-", None,
+            f"phase {mj[2]:.3f} deg; soft pivot; Euler-angle hinge springs vs quaternion springs "
+            f"at the sag; the speed rows use this model")
         row("passive, no gravity: MuJoCo RK4 0.5 ms vs ours", f"{mj_fine:.2e}", "~1e-6",
             mj_fine <= 1e-5, "4 frequencies, both at 1 m/s^2 (our periodic solver)")
 

@@ -54,6 +54,26 @@ def _random_pose(m, springs, rng, angle=1.2):
     return qpos
 
 
+def test_ball_export_carries_our_stiffness_and_damping():
+    """joints="ball": three ball joints with no MJCF spring or damper and (K, D), alpha
+    applied to the alpha joints, as user data; the closed loop and the masses unchanged;
+    an unknown joint type is refused."""
+    from pilotbdft.io.mjcf import to_mjcf
+    p = load_pilot()
+    m = mujoco.MjModel.from_xml_string(to_mjcf(p, joints="ball", alpha=0.5))
+    assert m.nq == 13 and m.nv == 10 and m.neq == 1
+    assert m.body_mass.sum() == pytest.approx(sum(b.mass for b in p.bodies.values()), rel=1e-9)
+    for j in CHAIN:
+        jid = m.joint(j).id
+        s = 0.5 if j in p.alpha_joints else 1.0
+        assert m.jnt_type[jid] == mujoco.mjtJoint.mjJNT_BALL
+        assert m.jnt_stiffness[jid] == 0 and np.all(m.dof_damping[m.jnt_dofadr[jid]:][:3] == 0)
+        np.testing.assert_allclose(m.jnt_user[jid], s * np.r_[p.joints[j].stiffness, p.joints[j].damping],
+                                   rtol=1e-9)
+    with pytest.raises(ValueError, match="joints"):
+        to_mjcf(p, joints="gimbal")
+
+
 def test_spring_torque_is_minus_the_gradient_of_our_potential():
     """At random large rotations the spring torque equals -dV/dq along each MuJoCo dof
     (mj_integratePos, central differences, h = 1e-6: error ~ h^2 V''' ~ 1e-11 and rounding
@@ -158,9 +178,9 @@ def test_forced_gain_matches_our_periodic_solution():
     stage-exact forcing) against our harmonic balance with the conserved quantities
     pinned from a tight march (agrees with CVODES rtol 1e-10 marching to 2e-8). MuJoCo's
     error is dominated by the grip weld's residual compliance ~ tc^2: estimated here from
-    a second run at twice the time constant, e(tc) ~ |g(2 tc) - g(tc)| / 3. Bound: twice
-    that, plus 2e-7 (RK4 ~ (w dt)^4 / 120 ~ 5e-10, the fit and our reference); phase: the
-    same in radians, in degrees."""
+    a second run at twice the time constant, e(tc) ~ |g(2 tc) - g(tc)| / 3, and the same
+    for the phase. Bound: twice that, plus 2e-7 (relative gain; rad of phase) for RK4
+    (~ (w dt)^4 / 120 ~ 5e-10), the fit and our reference."""
     freqs = np.array([0.8, 8.0])
     pm, eq, pv, x_eq = _ours_passive()
     i = eq.state_slices[pm.stick_state].start
@@ -170,8 +190,7 @@ def test_forced_gain_matches_our_periodic_solution():
     gain, phase = np.array([h.gain for h in fits]), np.array([h.phase_deg for h in fits])
     dt = 5e-4
     g1, p1, _ = ball_forced_response(anchor_mjcf(pm.params, timestep=dt), freqs)
-    g2, _, _ = ball_forced_response(anchor_mjcf(pm.params, timestep=dt).replace(
+    g2, p2, _ = ball_forced_response(anchor_mjcf(pm.params, timestep=dt).replace(
         f'solref="{dt:.10g} 1"', f'solref="{2 * dt:.10g} 1"'), freqs)
-    bound = 2 * np.abs(g2 / g1 - 1) / 3 + 2e-7
-    assert np.all(np.abs(g1 / gain - 1) < bound)
-    assert np.all(np.abs(p1 - phase) < np.degrees(bound))
+    assert np.all(np.abs(g1 / gain - 1) < 2 * np.abs(g2 / g1 - 1) / 3 + 2e-7)
+    assert np.all(np.abs(p1 - phase) < 2 * np.abs(p2 - p1) / 3 + np.degrees(2e-7))

@@ -19,8 +19,8 @@ for MuJoCo. Where the two formalisms differ, and what that does:
   default two time steps). Rigidly welded, the split of the inertia changes nothing; the
   weld's softness adds constraint modes near 1 / (2 pi weld_timeconst) Hz instead of our
   pivot modes at 273-343 Hz, and, as MuJoCo's impedance is at most d = 0.9999, a
-  residual compliance ~ (1 - d) tc^2 / m of the welded pair: the gain moves by 2e-5 at
-  tc = 1 ms, link_share 0.1 (measured; `io.mjcf_passive` for the anchor's choice).
+  residual compliance ~ (1 - d) tc^2 / m of the welded pair: the gain moves by 1.5e-5 at
+  tc = 1 ms, link_share 0.1 (measured; `io.mjcf_passive.anchor_mjcf` for the anchor's).
 * Airframe acceleration a(t): ours, d'Alembert forces -m a on every body; MuJoCo's, the
   same forces as `xfrc_applied` at each body's COM (an open-loop control of `rollout`).
 * Muscles (`muscles=True`; `io.mjcf_muscles`): a spatial tendon per muscle on the same

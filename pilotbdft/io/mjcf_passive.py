@@ -22,7 +22,10 @@ the constant diagonal D, so the power -w_rel^T D w_rel gives
 
 Nothing here is an approximation: the callback reproduces our equations of the joints;
 what remains different between the engines is the loop closure (MuJoCo's soft weld vs our
-pivot), the integrator and the timestep.
+pivot), the integrator and the timestep. With `anchor_mjcf` (RK4, weld time constant = the
+step) MuJoCo's passive arm + stick agrees with our periodic solution of the same model
+(pivot closed exactly) to 8.8e-7 in the gain at 0.5 ms and 2.1e-7 at 0.25 ms over 20
+frequencies 0.8-8 Hz (`benchmarks/periodic.py`; docs/interchange.md).
 """
 from __future__ import annotations
 
