@@ -21,9 +21,9 @@ One setting (kp = 0.5, kv = 0, alpha = 1, a0 = 0.05 for every muscle: fixed, no 
 Accuracy: gains and phases of the periodic solver against a tight time-marching reference
 (CVODES rtol 1e-9, steady to 1e-7) at 1 and 5 m/s^2; on the passive model (no muscles),
 our periodic solver against MuJoCo: the like-for-like anchor (ball joints with our joint
-law as passive forces, RK4 at 0.25 and 0.5 ms, `passive_anchor`), and the plain export. State and stiffness economy: the same solver on the
-model with the pivot closed exactly (`soft_pivot=False`), and where the time of one
-iteration goes. Prints a table of every figure against its goal.
+law as passive forces, RK4 at 0.25 and 0.5 ms, `passive_anchor`), and the plain export.
+State and stiffness economy: the same solver on the model with the pivot closed exactly
+(`soft_pivot=False`), and where the time of one iteration goes. Prints a table of every figure against its goal.
 
     python benchmarks/periodic.py [--repeats 3] [--quick]
 """

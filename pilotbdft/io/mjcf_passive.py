@@ -84,11 +84,11 @@ class BallSprings:
         self.K, self.D = [], []                   # K' = Q0^T K Q0, D' = Q0^T D Q0
         for j in balls:
             Q0 = _quat_matrix(model.body_quat[model.jnt_bodyid[j]])
-            k, c = np.asarray(model.jnt_user[j][:3], float), np.asarray(model.jnt_user[j][3:6], float)
-            self.K.append(Q0.T @ np.diag(k) @ Q0)
-            self.D.append(Q0.T @ np.diag(c) @ Q0)
-        self._joints = [(int(qa), int(da), tuple(K.ravel().tolist()), tuple(D.ravel().tolist())) for qa, da, K, D
-                        in zip(self.qadr, self.dofs[::3], self.K, self.D)]
+            user = np.asarray(model.jnt_user[j][:6], float)
+            self.K.append(Q0.T @ np.diag(user[:3]) @ Q0)
+            self.D.append(Q0.T @ np.diag(user[3:]) @ Q0)
+        self._joints = [(int(qa), int(da), tuple(K.ravel().tolist()), tuple(D.ravel().tolist()))
+                        for qa, da, K, D in zip(self.qadr, self.dofs[::3], self.K, self.D)]
         contiguous = self.dofs.size and np.all(np.diff(self.dofs) == 1)
         self._target = slice(self.dofs[0], self.dofs[-1] + 1) if contiguous else self.dofs
         self.forcing = forcing
@@ -105,18 +105,17 @@ class BallSprings:
     def forces(self, qpos, qvel) -> np.ndarray:
         """Generalized passive force (N m) on the ball dofs (`self.dofs`), spring and
         damper, in MuJoCo's ball-dof coordinates (child-frame angular velocity)."""
-        qp, qv = np.asarray(qpos, float).tolist(), np.asarray(qvel, float).tolist()
+        return np.array(self._forces(np.asarray(qpos, float).tolist(),
+                                     np.asarray(qvel, float).tolist()))
+
+    def _forces(self, qp, qv):
         out = []
         for qa, da, K, D in self._joints:
             out += _ball_force(qp[qa:qa + 4], qv[da:da + 3], K, D)
-        return np.array(out)
+        return out
 
     def __call__(self, model, data):
-        qp, qv = data.qpos.tolist(), data.qvel.tolist()
-        out = []
-        for qa, da, K, D in self._joints:
-            out += _ball_force(qp[qa:qa + 4], qv[da:da + 3], K, D)
-        data.qfrc_passive[self._target] += out
+        data.qfrc_passive[self._target] += self._forces(data.qpos.tolist(), data.qvel.tolist())
         if self.forcing is not None:
             self.forcing(model, data)
 
