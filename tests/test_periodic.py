@@ -102,25 +102,28 @@ def _pendulum_rhs(t, y, a):
 def test_pinning_keeps_the_conserved_quantity(freq):
     """Amplitude 5 m/s^2 gives |phi| <= 0.08 rad. c^2 + s^2 stays 1 on the marched orbit.
     Pinning W^T x(0) to the equilibrium (linear) leaves an error of order phi^2 (~5e-5 in
-    the gain); the second-order pinning removes that term, leaving order phi^4 (at least
-    phi^2 ~ 6e-3 times smaller): asked for 10x smaller, and the norm kept to ~phi^4."""
+    the gain); the second-order drift pin removes that term, leaving order phi^4 (at least
+    phi^2 ~ 6e-3 times smaller): asked for 10x smaller, and the norm kept to ~phi^4. The
+    exact leaf pin (default here: c^2 + s^2 is of kinematic form) keeps the norm to the
+    leaf's RK4 error and matches the march to 1e-8 (the march: 30 s and 20 periods more,
+    so its transient e^{-t} is below 1e-13)."""
     eq, p = _pendulum()
     amp = 5.0
     x_eq = np.array([1.0, 0.0, 0.0])
-    tau, Y = _march(_pendulum_rhs, x_eq, freq, amp, cycles=int(8 * freq) + 20)
+    tau, Y = _march(_pendulum_rhs, x_eq, freq, amp, cycles=int(30 * freq) + 20)
     h_ref = fit_harmonic(tau, Y[1], amp)
-    errs = {}
-    for second in (True, False):
-        prob = PeriodicProblem(eq, x_eq, p, amp, axis=0, output_index=1, pin_second_order=second)
+    errs, norms = {}, {}
+    for pin in ("drift", "linear", "auto"):
+        prob = PeriodicProblem(eq, x_eq, p, amp, axis=0, output_index=1, pin=pin)
         sol = prob.solve(freq, tol=1e-11, harmonic_tol=1e-10, n_max=256)
         assert sol.converged
-        errs[second] = abs(fit_harmonic(sol.tau, sol.theta, amp).gain / h_ref.gain - 1)
-        X = sol.states
-        norm_err = np.max(np.abs(X[0] ** 2 + X[1] ** 2 - 1))
-        if second:
-            assert norm_err < 0.1 * np.ptp(Y[1]) ** 4
-    assert errs[False] > 1e-5                    # the effect being corrected is real
-    assert errs[True] < 0.1 * errs[False]
+        errs[pin] = abs(fit_harmonic(sol.tau, sol.theta, amp).gain / h_ref.gain - 1)
+        norms[pin] = np.max(np.abs(sol.states[0] ** 2 + sol.states[1] ** 2 - 1))
+    assert type(prob.pin).__name__ == "LeafPin"
+    assert norms["drift"] < 0.1 * np.ptp(Y[1]) ** 4
+    assert errs["linear"] > 1e-5                   # the effect being corrected is real
+    assert errs["drift"] < 0.1 * errs["linear"]
+    assert errs["auto"] < 1e-8 and norms["auto"] < 1e-9
 
 
 def test_pin_from_marched_cycles_removes_the_higher_order_drift():
@@ -134,7 +137,7 @@ def test_pin_from_marched_cycles_removes_the_higher_order_drift():
     x_eq = np.array([1.0, 0.0, 0.0])
     tau, Y = _march(_pendulum_rhs, x_eq, freq, amp, cycles=int(8 * freq) + 20)
     h_ref = fit_harmonic(tau, Y[1], amp)
-    prob = PeriodicProblem(eq, x_eq, p, amp, axis=0, output_index=1)
+    prob = PeriodicProblem(eq, x_eq, p, amp, axis=0, output_index=1, pin="drift")
     err = {}
     for k in (0, 8):
         sol = prob.solve(freq, tol=1e-11, harmonic_tol=1e-10, n_max=256, pin_cycles=k,
@@ -343,3 +346,24 @@ def test_cli_bdft_linear_preview(tmp_path, pilot):
     gain, phase = linear_bdft(pilot.eq, x_eq, pilot.pv, [1.0, 3.0])
     assert np.allclose([float(row["gain_rad_per_mps2"]) for row in rows], gain, rtol=1e-7)
     assert np.allclose([float(row["phase_deg"]) for row in rows], phase, atol=1e-5)
+
+
+def test_pilot_leaf_holds_along_a_forced_march(pilot):
+    """The pilot's 34 nonlinear invariants (joint quaternions, muscle path vectors, the
+    soft pivot) of kinematic form: along a tight CVODES march (rtol 1e-11) at 5 m/s^2, 2 Hz,
+    the leaf's gap stays at the integration error while the first-order pin W^T (x - x_eq)
+    drifts by the second-order amount the exact pin removes."""
+    prob = PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 5.0, output_index=pilot.eq.state_slices[
+        "stick.spring"].start)
+    assert type(prob.pin).__name__ == "LeafPin" and prob.pin.leaf.count == prob.W.shape[1] == 34
+    eq = prob.eq
+    x, t = ca.SX.sym("x", eq.nx), ca.SX.sym("t")
+    u = ca.DM(prob.u_dir) * 5.0 * ca.sin(2 * ca.pi * 2.0 * t)
+    ode = eq.function()(t, x, u, ca.DM(prob.pvec))
+    march = ca.integrator("m", "cvodes", {"x": x, "t": t, "ode": ode}, 0.0, [0.5, 1.0, 1.5],
+                          {"reltol": 1e-11, "abstol": 1e-13, "max_num_steps": 10 ** 6})
+    X = np.array(march(x0=prob.x_eq)["xf"])
+    gaps = [np.max(np.abs(prob.pin.leaf.gap(X[:, j], prob.pvec))) for j in range(X.shape[1])]
+    drift = [np.max(np.abs(prob.W.T @ (X[prob.idx, j] - prob.x_eq[prob.idx])))
+             for j in range(X.shape[1])]
+    assert max(gaps) < 1e-7 and min(drift) > 1e-4

@@ -13,20 +13,17 @@ per setting): distinct non-zero eigenvalues, plus a nilpotent zero cluster (inde
 that the model's redundant states (quaternion norms, muscle path vectors, joint rotations
 tied to body attitudes) bring. Those states carry exact conservation laws, so the periodic
 orbits form a family; the one time marching reaches from the equilibrium keeps the
-conserved quantities of the equilibrium. The mean harmonic is therefore pinned: W^T x(0) =
-W^T x_eq + dn, with W the left null space of A and dn the drift of W^T x during the
-transient (second order in the amplitude, from the modal transient and second derivatives
-of f; without it the gains are off by about 6e-6 at 1 m/s^2 on the pilot, with it 4e-8).
-States that feed back into no rate (work integrals, body positions) are left out, and
-by default the linear invariants are eliminated first (`bondgraph.reduction`: on the pilot
-40 of them, 104 -> 64 states, 79 -> 48 that feed back), so only the nonlinear ones need
-pinning. The second-order drift is exact to second order only; at 5 m/s^2 on the pilot
-the higher orders cost ~2e-3 in the gain (with the conserved values of the marched orbit
-the solver agrees with marching to 1e-8). `pin_cycles` takes the conserved values from a
-short march instead, leaving the formula only the transient that remains after it.
+conserved values of the equilibrium, and a pin (`periodic_pin`) fixes the mean harmonic
+on them: exactly, on the equilibrium's leaf, when the invariants are of kinematic form (the
+pilot), else by a second-order drift formula. States that feed back into no rate (work
+integrals, body positions) are left out, and by default the linear invariants are
+eliminated first (`bondgraph.reduction`: on the pilot 40 of them, 104 -> 64 states, 79 ->
+48 that feed back), so only the nonlinear ones need pinning.
 
-N starts at `n_points` and doubles while the highest retained harmonics still hold more than
-`harmonic_tol` of the first (coefficient decay). Stability: Floquet multipliers of the
+N starts at `n_points` and grows 1.5-fold while the highest retained harmonics still hold
+more than `harmonic_tol` of the first (coefficient decay), judged as soon as the residual
+is below `probe_tol` (the coefficients are settled by then; converging fully at too few
+harmonics first cost ~30 iterations per frequency at 5 m/s^2). Stability: Floquet multipliers of the
 dynamic modes, from the monodromy matrix of the variational equation over one period
 (exponential midpoint rule with the Jacobian at `floquet_points` instants, projected on the
 non-zero modes of A; the conserved directions have multiplier 1 and are not listed).
@@ -35,16 +32,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
 from ..bondgraph.reduction import reduce_states
 from .linear import (ModalSplit, _feedback_states, input_direction, jacobian_function,
                      linearize, modal_split)
+from .periodic_pin import conserved_pin
 
-__all__ = ["PIN_DECAY", "PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states",
+__all__ = ["HB_TOL", "PIN_DECAY", "PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states",
            "reduction_for"]
+
+
+# The harmonic-balance residual tolerance (relative): see PeriodicProblem.solve for the
+# measurement behind it (<= 0.3 % of the accuracy goal at 1 and 5 m/s^2 on the pilot).
+HB_TOL = 1e-6
 
 
 @dataclass
@@ -90,10 +92,11 @@ class PeriodicProblem:
     """Harmonic balance for one setting (model, equilibrium, parameters, amplitude).
     `reduce`: solve on the equations with their linear invariants eliminated (unless that
     would eliminate the output state; the solution's x_final is the full state either
-    way, `states` the reduced ones)."""
+    way, `states` the reduced ones). `pin`: how the conserved quantities are kept
+    (`periodic_pin.conserved_pin`: "auto" is the exact leaf when the model has one)."""
 
     def __init__(self, eq, x_eq, pvec, amplitude, axis="lateral", output_index=None,
-                 threads=None, pin_second_order=True, reduce=True):
+                 threads=None, pin="auto", reduce=True):
         out = 0 if output_index is None else int(output_index)
         self.full_eq, self.reduction = eq, None
         if reduce:   # solve on the equations without their linear invariants
@@ -107,7 +110,6 @@ class PeriodicProblem:
         self.pvec, self.amp = np.asarray(pvec, float), float(amplitude)
         self.u_dir, self.axis = input_direction(eq, axis), axis
         self.idx = _feedback_states(eq)
-        self._pin_from = None
         hit = np.nonzero(self.idx == out)[0]
         if hit.size == 0:
             raise ValueError(f"output state {out} feeds back into no rate; nothing to solve")
@@ -124,7 +126,7 @@ class PeriodicProblem:
         self._rhs = {}
         self._f = eq.function()
         self.n = n
-        self._pin = self._second_order_tables() if (pin_second_order and W.shape[1]) else None
+        self.pin = conserved_pin(self, pin)
 
     # ------------------------------------------------------------------ evaluation
     def _rhs_map(self, N):
@@ -151,55 +153,6 @@ class PeriodicProblem:
         """(t, x, u, p) -> (df/dx, df/du) of the model (built once per model)."""
         return jacobian_function(self.eq)
 
-    # --------------------------------------------------------- second-order pinning
-    def _second_order_tables(self):
-        """K_i = W^T f_xx[v_i, .] and S_i = W^T f_xu[v_i, d] for the dynamic modes v_i
-        at the equilibrium, by central differences of the exact Jacobian (h^2 ~ 1e-10)."""
-        sp, J = self.split, self.jacobian_fn()
-        u0 = np.zeros(self.eq.u.numel())
-        V = sp.right
-        K, S = [], []
-        scale = max(1e-3, float(np.max(np.abs(self.x_eq[self.idx]))))
-        for i in range(V.shape[1]):
-            dJ, dB = 0j, 0j
-            for part, unit in ((V[:, i].real, 1.0), (V[:, i].imag, 1j)):
-                nrm = np.max(np.abs(part))
-                if nrm == 0:
-                    continue
-                h = 1e-5 * scale / nrm
-                xp, xm = self.x_eq.copy(), self.x_eq.copy()
-                xp[self.idx] += h * part
-                xm[self.idx] -= h * part
-                Jp, Bp = (np.array(m) for m in J(0.0, xp, u0, self.pvec))
-                Jm, Bm = (np.array(m) for m in J(0.0, xm, u0, self.pvec))
-                dJ = dJ + unit * (Jp - Jm)[np.ix_(self.idx, self.idx)] / (2 * h)
-                dB = dB + unit * ((Bp - Bm)[self.idx] @ self.u_dir) / (2 * h)
-            K.append(self.W.T @ dJ)
-            S.append(self.W.T @ dB)
-        K, S = np.array(K), np.array(S)
-        lam = sp.eigvals
-        KV = np.einsum("imn,nj->mij", K, V)                          # W^T f_xx[v_i, v_j]
-        return K, S, KV * (-1.0 / (lam[:, None] + lam[None, :]))
-
-    def pin_offset(self, X1, x_start, w, x_from=None):
-        """dn: drift of W^T x over the transient from x_from (default the equilibrium; a
-        state at t = 0 of some period) to the orbit whose first harmonic is X1 and state
-        at t = 0 is x_start (second order in the transient and the response)."""
-        if self._pin is None:
-            return np.zeros(self.W.shape[1])
-        K, S, KVG = self._pin
-        lam, Wl = self.split.eigvals, self.split.left
-        x_from = self.x_eq[self.idx] if x_from is None else x_from
-        beta = Wl.conj().T @ (x_from - x_start)                  # transient, modal
-        U1 = self.amp / 2j
-        dn = 0j
-        for k, Xk, Uk in ((1, X1, U1), (-1, X1.conj(), np.conj(U1))):
-            g = -1.0 / (lam + 1j * k * w)
-            dn = dn + ((beta * g) @ K.reshape(K.shape[0], -1)).reshape(K.shape[1:]) @ Xk \
-                + (S.T @ (beta * g)) * Uk
-        dn = dn + 0.5 * (KVG.reshape(KVG.shape[0], -1) @ np.outer(beta, beta).ravel())
-        return dn.real
-
     # ----------------------------------------------------------------- the solver
     def linear_harmonic(self, w):
         """First harmonic of the linearised periodic response (reduced states)."""
@@ -217,47 +170,36 @@ class PeriodicProblem:
         d[:, 0] = self.M0_pinv @ np.concatenate([-Fk0.real, gap])
         return np.fft.irfft(d * X.shape[1], n=X.shape[1], axis=1)
 
-    def solve(self, freq, start=None, tol=1e-9, max_iter=80, n_points=16, n_max=256,
+    def solve(self, freq, start=None, tol=None, max_iter=80, n_points=16, n_max=256,
               harmonic_tol=1e-4, anderson=15, cycles=4, points_per_cycle=64,
-              floquet_points=8, pin_cycles=0, pin_seconds=0.0, pin_decay=0.0, pin_rtol=1e-5):
+              floquet_points=8, probe_tol=1e-5, pin_cycles=0, pin_seconds=0.0, pin_decay=0.0, pin_rtol=1e-5):
         """Periodic response at `freq` (Hz). `start`: a reduced state array on one period
-        (n x N); default the linearised solution. N starts at `n_points` and doubles while
-        the upper half of the retained harmonics holds more than `harmonic_tol` of the
-        first. (On the pilot at 1 m/s^2, dropping every harmonic above the 3rd changed the
-        gain by < 1e-7 and the phase by < 2e-5 deg against 7 harmonics: the default 1e-4
-        is far inside the 1e-4 gain goal. Starting at 8 points cost more iterations in all,
-        22 against 15 per frequency, as the 2nd and 3rd harmonics exceed 1e-4.)
-        `pin_cycles` > 0: the conserved quantities are taken from the state reached by
-        marching that many periods from the equilibrium (CVODES, rtol `pin_rtol`) instead
-        of the equilibrium, so the second-order drift formula only has to bridge the
-        transient left after them (the nonlinear invariants are exact along the march);
-        `pin_seconds` > 0: at least that long (the transient decays in time, not cycles);
-        `pin_decay` > 0: at least as long as the slowest dynamic mode of A takes to decay
-        by that factor (the drift formula's error shrinks with the transient it bridges).
-        (Pilot, 5 m/s^2, 2 Hz, 3 periods: rtol 1e-5 moved the gain by 1e-6 against 1e-7,
-        at 2/3 of the cost; the pin error itself was 1.6e-5, from 2.0e-3 without a march.)"""
+        (n x N); default the linearised solution. N starts at `n_points` and grows while
+        the top retained harmonics hold more than `harmonic_tol` of the first. `tol`: the
+        relative residual, default HB_TOL (pilot, 20 frequencies, against tol 1e-12: 1e-6 errs by 2.2e-7 in
+        gain and 1.1e-5 deg at 1 m/s^2, 8.2e-8 and 3.0e-6 deg at 5 m/s^2, i.e. <= 0.3 % of the
+        1e-4 / 0.01 deg accuracy goal; 1e-5 already used 0.94 % of the phase goal). On the
+        pilot at 1 m/s^2, dropping every harmonic above the 3rd changed the gain by < 1e-7
+        and the phase by < 2e-5 deg against 7 harmonics: `harmonic_tol` 1e-4 is far inside
+        the goal. The `pin_*` options act on the drift pin only (`DriftPin.prepare`); the
+        exact leaf pin needs no march."""
+        tol = HB_TOL if tol is None else float(tol)
         w = 2 * np.pi * float(freq)
         N = int(n_points)
-        if pin_decay and self.split.eigvals.size:
-            slowest = float(np.min(-self.split.eigvals.real))
-            pin_seconds = max(pin_seconds, np.log(1.0 / pin_decay) / max(slowest, 1e-12))
-        pin_cycles = max(int(pin_cycles), int(np.ceil(float(pin_seconds) * float(freq))))
-        self._pin_from = self.marched_state(freq, pin_cycles, pin_rtol) if pin_cycles else None
+        self.pin.prepare(freq, pin_cycles, pin_seconds, pin_decay, pin_rtol)
         X = self._initial(w, N) if start is None else _resample(start, N)
         total = 0
         while True:
-            X, res, its = self._iterate(X, w, N, tol, max_iter, anderson)
+            X, res, its = self._iterate(X, w, N, tol, max_iter, anderson,
+                                        probe=(max(tol, probe_tol), harmonic_tol))
             total += its
-            Xk = np.fft.rfft(X, axis=1) / N
-            H = N // 2 - 1
-            amp = np.linalg.norm(Xk[:, 1:H + 1], axis=0)
-            rel = amp / max(amp[0], 1e-300)
-            tail = float(np.max(rel[max(1, H - 3):]))
-            if (tail <= harmonic_tol and res <= tol) or 2 * N > n_max:
+            tail, rel, H = _harmonic_tail(X)
+            N2 = 2 * int(np.ceil(0.75 * N))            # 1.5 N, even
+            if (tail <= harmonic_tol and res <= tol) or N2 > n_max:
                 break
             # more harmonics: continue from this solution, or restart if it diverged
-            X = _resample(X, 2 * N) if np.isfinite(res) else self._initial(w, 2 * N)
-            N *= 2
+            X = _resample(X, N2) if np.isfinite(res) else self._initial(w, N2)
+            N = N2
         converged = bool(res <= tol and tail <= max(harmonic_tol, 10 * tol))
         if not np.all(np.isfinite(X)):
             X = self._initial(w, N)   # report the linear solution, flagged not converged
@@ -270,29 +212,6 @@ class PeriodicProblem:
             x0 = self.reduction.expand_state(x0, self.pvec)
         return PeriodicSolution(float(freq), tau, theta, 0, converged, float(res), x0, total,
                                 H, int(np.sum(rel > harmonic_tol)), mult, flag, X)
-
-    def marched_state(self, freq, cycles, rtol=1e-7):
-        """Feedback states after `cycles` periods marched from the equilibrium (CVODES on
-        the deviation from it scaled by the amplitude, as in `compiled.cycle_integrator`;
-        one integrator per tolerance, time scaled by the number of periods)."""
-        key = ("march", float(rtol))
-        if key not in self._rhs:
-            s_, eta = ca.MX.sym("s"), ca.MX.sym("eta", self.eq.nx)
-            pf = ca.MX.sym("pf", self.pvec.size + 2)          # p, frequency, periods
-            freq_s, k = pf[-2], pf[-1]
-            amp = max(abs(self.amp), 1e-300)
-            tau = k * s_                                       # time in periods
-            u = ca.DM(self.u_dir) * self.amp * ca.sin(2 * ca.pi * tau)
-            x = ca.DM(self.x_eq) + amp * eta
-            ode = k * self._f(tau / freq_s, x, u, pf[:-2]) / (freq_s * amp)
-            self._rhs[key] = ca.integrator("march", "cvodes", {"x": eta, "p": pf, "t": s_,
-                                                               "ode": ode}, 0.0, 1.0,
-                                           {"abstol": rtol * 1e-2, "reltol": rtol,
-                                            "max_num_steps": 200000})
-        out = self._rhs[key](x0=np.zeros(self.eq.nx),
-                             p=np.concatenate([self.pvec, [float(freq), float(cycles)]]))
-        x = self.x_eq + abs(self.amp) * np.array(out["xf"]).ravel()
-        return x[self.idx]
 
     def _initial(self, w, N):
         t = np.arange(N) / N
@@ -309,20 +228,23 @@ class PeriodicProblem:
         scale = w * max(np.max(np.abs(Xk[:, 1])), 1e-300)
         return R, Fk[:, 0], Xk, H, float(np.max(np.abs(R[:, :H + 1])) / scale)
 
-    def _iterate(self, X, w, N, tol, max_iter, m):
-        """Fixed-point iteration X <- X + P^-1(-R(X)) with Anderson mixing of depth m."""
+    def _iterate(self, X, w, N, tol, max_iter, m, probe=None):
+        """Fixed-point iteration X <- X + P^-1(-R(X)) with Anderson mixing of depth m.
+        `probe` = (residual, harmonic_tol): once the residual first falls below that level,
+        return early if the top harmonics hold more than harmonic_tol (more are needed)."""
         G_hist, D_hist = [], []
         res = np.inf
         for it in range(1, max_iter + 1):
             R, F0, Xk, H, res = self._residual(X, w, N)
             if res <= tol:
                 return X, res, it
+            if probe is not None and res <= probe[0]:
+                if _harmonic_tail(X)[0] > probe[1]:
+                    return X, res, it
+                probe = None
             if not np.isfinite(res) or res > 1e3:   # diverging (too few harmonics?)
                 return X, np.inf, it
-            x0_guess = X[:, 0]
-            x_from = self._pin_from
-            target = self.W.T @ (self.x_eq[self.idx] if x_from is None else x_from) \
-                + self.pin_offset(Xk[:, 1], x0_guess, w, x_from)
+            target = self.pin.target(X[:, 0], Xk[:, 1], w)
             dX = self._update(R, F0, X, w, H, target)
             g, dvec = (X + dX).ravel(), dX.ravel()
             if m and G_hist:
@@ -378,6 +300,17 @@ def _flag(converged, mult):
     return "unstable"
 
 
+def _harmonic_tail(X):
+    """(largest relative amplitude of the top 4 retained harmonics, relative amplitudes of
+    harmonics 1..H, H) of the samples X (n x N)."""
+    N = X.shape[1]
+    Xk = np.fft.rfft(X, axis=1) / N
+    H = N // 2 - 1
+    amp = np.linalg.norm(Xk[:, 1:H + 1], axis=0)
+    rel = amp / max(amp[0], 1e-300)
+    return float(np.max(rel[max(1, H - 3):])), rel, H
+
+
 def _trig_eval(Xk, tau):
     """Trigonometric interpolation of rfft coefficients (/N) at cycle times tau."""
     N2 = Xk.shape[1]
@@ -422,9 +355,10 @@ def periodic_sweep(problem: PeriodicProblem, freqs, on_done=None, progress=None,
     return done
 
 
-# The conserved quantities are pinned after a march over which the slowest mode decays by
-# this factor: the accuracy goal (1e-4 in gain, 0.01 deg) needs it at 5 m/s^2 (benchmarks/
-# periodic.py: 1.4e-5 and 2.4e-3 deg with it, 2.2e-3 and 0.32 deg without; 1 m/s^2: 1.7e-6).
+# For models whose invariants are not all of kinematic form (the drift pin), the conserved
+# quantities are taken after a march over which the slowest mode decays by this factor: on
+# the pilot with the drift pin, the accuracy goal (1e-4 in gain, 0.01 deg) needed it at
+# 5 m/s^2 (1.4e-5 and 2.4e-3 deg with it, 2.2e-3 and 0.32 deg without). The leaf pin ignores it.
 PIN_DECAY = 1e-2
 
 

@@ -103,8 +103,8 @@ class SweepRunner:
         self.options = dict(points_per_cycle=points_per_cycle, cycles=cycles, tol=tol,
                             max_cycles=max_cycles, rtol=rtol, atol=atol)
         if solver != "marching":   # keeps the store keys of marched units unchanged
-            from .periodic import PIN_DECAY
-            self.options.update(solver=solver, pin_decay=PIN_DECAY)
+            from .periodic import HB_TOL, PIN_DECAY
+            self.options.update(solver=solver, pin="auto", hb_tol=HB_TOL, pin_decay=PIN_DECAY)
         if self.axis.name != "lateral":   # likewise for the lateral axis
             self.options["axis"] = {"name": self.axis.name, "direction": self.axis.direction}
         self.stick_index = self.eq.state_slices[pm.stick_state].start

@@ -7,6 +7,7 @@ from .elements import (C, GY, I, MGY, MSe, MSf, MTF, R, TF, Constraint, Function
                        Se, Sf, Zero)
 from .equations import Equations, ImplicitPart, generate
 from .model import Model
+from .invariant_leaf import InvariantLeaf, invariant_leaf
 from .reduction import LinearInvariants, ReducedEquations, linear_invariants, reduce_states
 from .simulate import build_integrator, simulate
 
@@ -14,4 +15,5 @@ __all__ = ["Constraint", "Bond", "BondGraphError", "Param", "Port", "SignalLink"
            "assign_causality", "ImplicitPart", "C", "GY", "I", "MGY", "MSe", "MSf", "MTF", "R", "TF",
            "Function", "Input", "Integrator", "One", "Se", "Sf", "Zero", "Equations",
            "generate", "Model", "build_integrator", "simulate", "listing", "to_dot",
-           "render", "LinearInvariants", "ReducedEquations", "linear_invariants", "reduce_states"]
+           "render", "LinearInvariants", "ReducedEquations", "linear_invariants", "reduce_states",
+           "InvariantLeaf", "invariant_leaf"]

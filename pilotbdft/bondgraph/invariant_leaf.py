@@ -1,0 +1,154 @@
+"""Nonlinear invariants of kinematic redundancy: the leaf of a state, exactly.
+
+A bond graph integrates some flows twice in configuration-dependent frames: a joint's
+relative-rotation quaternion integrates the relative angular velocity that the two body
+attitudes also integrate; a muscle's path vector integrates the velocity difference of
+two body-fixed points; a quaternion keeps its norm. Each redundancy is a conserved
+quantity c(x_S) of a set of "kinematic" states S whose rates are linear in velocities:
+at any configuration x_S, the rates f_S over all velocities, inputs and times span only a
+subspace (the leaf's tangent), and the gradients of the k invariants span its annihilator.
+`bondgraph.reduction` eliminates the linear ones; these are nonlinear (quaternion
+products, rotated lever arms), so they stay as states and their values must be kept.
+
+`invariant_leaf` finds the tangent from the generated equations, with no formula written
+by hand: r = |S| - k columns of df_S/d(other states, inputs) span it (chosen by pivoted QR
+at the reference state and checked at random ones), and r kept coordinates K of S
+parametrise it. The leaf through a reference state x_ref is x_E = g(x_K), with g found by
+integrating dx_E/ds = T(x) dx_K/ds, T = R_E R_K^-1, along the straight path in x_K from the
+reference (RK4; a compiled CasADi function). `InvariantLeaf.gap(x)` = x_E - g(x_K) is
+zero exactly on the leaf (to the integration error, fifth order in the distance), where a
+first-order pin W^T (x - x_ref) = 0 errs to second order.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+import scipy.linalg as sla
+
+from ._core import BondGraphError
+
+__all__ = ["InvariantLeaf", "invariant_leaf"]
+
+
+@dataclass
+class InvariantLeaf:
+    """The leaf of x_ref: x[eliminated] = g(x[kept]) for the states S = eliminated + kept
+    (indices into the model's states); `count` invariants. `gap(x, p)` is x_E - g(x_K)."""
+    states: np.ndarray
+    eliminated: np.ndarray
+    kept: np.ndarray
+    x_ref: np.ndarray
+    steps: int
+    _gap: ca.Function = field(repr=False)
+
+    @property
+    def count(self) -> int:
+        """Number of invariants (dimension of the annihilator of the leaf's tangent)."""
+        return int(self.eliminated.size)
+
+    def gap(self, x, p) -> np.ndarray:
+        """x_E - g(x_K): how far the state x is from the leaf, in the eliminated states."""
+        return np.array(self._gap(np.asarray(x, float), np.asarray(p, float))).ravel()
+
+
+def invariant_leaf(eq, p, x_ref, states=None, count=None, steps=2, samples=3, seed=5,
+                   tol=1e-9) -> InvariantLeaf:
+    """The leaf of the kinematic invariants through x_ref (see the module docstring).
+    `states`: the kinematic states S, or some of them (default: the support of the left
+    null space of df/dx at x_ref among the states some rate depends on; x_ref must then be
+    an equilibrium; pure integrals such as work feed nothing back and are left out).
+    That support can miss a state whose gradient component vanishes at x_ref (sin phi at
+    phi = 0), so S grows, one state at a time among those its rates depend on, until the
+    tangent's dimension is the same at x_ref and at random states. `count`: the number of
+    invariants expected (checked). BondGraphError if no such S is found (the invariants
+    are not of kinematic form, or need several states added at once) or the count
+    disagrees."""
+    x_ref, p = np.asarray(x_ref, float), np.asarray(p, float)
+    nu = int(eq.u.numel())
+    jac = ca.Function("leaf_jac", [eq.t, eq.x, eq.u, eq.p],
+                      [ca.jacobian(eq.xdot, eq.x), ca.jacobian(eq.xdot, eq.u), eq.xdot])
+    deps = np.array(ca.DM(ca.jacobian_sparsity(eq.xdot, eq.x), 1)).astype(bool)
+    S = _kinematic_states(jac, deps, x_ref, p, nu, tol) if states is None else np.asarray(states, int)
+    rng = np.random.default_rng(seed)
+    scale = np.maximum(np.abs(x_ref), 0.1 * max(float(np.max(np.abs(x_ref), initial=0.0)), 1e-3))
+    points = [(x_ref + 0.05 * scale * rng.standard_normal(x_ref.size), rng.standard_normal(nu))
+              for _ in range(samples)]
+
+    def check(S):   # (rank, columns) if the tangent has one dimension everywhere and count
+        others = np.setdiff1d(np.arange(eq.nx), S)
+        rank, cols = _tangent(jac, x_ref, p, np.zeros(nu), S, others, tol)
+        ok = all(_tangent(jac, x, p, u, S, others, tol)[0] == rank for x, u in points)
+        return (rank, cols) if ok and (count is None or S.size - rank == int(count)) else None
+    found = check(S)
+    while found is None:
+        grown = [np.union1d(S, [j]) for j in np.nonzero(deps[S].any(axis=0))[0] if j not in S]
+        S, found = next(((g, c) for g in grown for c in [check(g)] if c is not None), (S, None))
+        if found is None:
+            raise BondGraphError(f"no set of kinematic states around the {S.size} given has "
+                                 f"{'' if count is None else f'{count} '}invariants of "
+                                 f"kinematic form")
+    rank, cols = found
+    others = np.setdiff1d(np.arange(eq.nx), S)
+    # the tangent basis R = df_S/d(chosen columns); kept coordinates where R_K is invertible
+    J, Ju, _ = (np.array(m) for m in jac(0.0, x_ref, np.zeros(nu), p))
+    R0 = np.hstack([J[np.ix_(S, others)], Ju[S]])[:, cols]
+    _, _, piv = sla.qr(R0.T / np.maximum(np.linalg.norm(R0, axis=1), 1e-300)[None, :],
+                       pivoting=True, mode="economic")
+    kept_pos = np.sort(piv[:rank])
+    elim_pos = np.setdiff1d(np.arange(S.size), kept_pos)
+    gap = _gap_function(eq, S, others, cols, elim_pos, kept_pos, x_ref, steps)
+    return InvariantLeaf(S, S[elim_pos], S[kept_pos], x_ref, int(steps), gap)
+
+
+def _kinematic_states(jac, deps, x_ref, p, nu, tol):
+    J, _, f = (np.array(m) for m in jac(0.0, x_ref, np.zeros(nu), p))
+    if np.linalg.norm(f) > 1e-6 * max(1.0, np.linalg.norm(J, 2) * np.linalg.norm(x_ref)):
+        raise BondGraphError("x_ref is not an equilibrium: pass the kinematic states")
+    fb = np.nonzero(deps.any(axis=0))[0]           # states some rate depends on
+    W = sla.null_space(J[np.ix_(fb, fb)].T, rcond=tol)
+    return fb[np.max(np.abs(W), axis=1, initial=0.0) > 1e-8]
+
+
+def _tangent(jac, x, p, u, S, others, tol):
+    """(rank of the span of f_S over the other states, inputs and f_S itself at x; the
+    columns of [df_S/dx_others, df_S/du] that span it, by pivoted QR)."""
+    J, Ju, f = (np.array(m) for m in jac(0.3, x, u, p))
+    Phi = np.hstack([J[np.ix_(S, others)], Ju[S]])
+    full = np.hstack([Phi, f[S]])
+    rows = np.maximum(np.linalg.norm(full, axis=1), 1e-300)[:, None]
+    sv = sla.svdvals(full / rows)
+    rank = int(np.sum(sv > tol * 1e3 * sv[0])) if sv.size else 0
+    colscale = np.maximum(np.linalg.norm(Phi / rows, axis=0), 1e-300)
+    _, _, piv = sla.qr(Phi / rows / colscale, pivoting=True, mode="economic")
+    return rank, np.sort(piv[:rank])
+
+
+def _gap_function(eq, S, others, cols, elim_pos, kept_pos, x_ref, steps):
+    """(x, p) -> x_E - g(x_K): RK4 over s in [0, 1] of dx_E/ds = R_E R_K^-1 dx_K/ds on the
+    straight path x_K(s) from the reference, other states held at the reference."""
+    nu = int(eq.u.numel())
+    vars_ = [eq.x[int(j)] for j in others] + [eq.u[int(j)] for j in range(nu)]
+    R = ca.jacobian(eq.xdot[S.tolist()], ca.vertcat(*[vars_[int(c)] for c in cols]))
+    T = ca.solve(R[kept_pos.tolist(), :].T, R[elim_pos.tolist(), :].T).T   # R_E R_K^-1
+    T_fn = ca.Function("leaf_T", [eq.x, eq.u, eq.p], [T])
+    xt, pp = ca.MX.sym("x", eq.nx), ca.MX.sym("p", eq.p.numel())
+    E, K = S[elim_pos].tolist(), S[kept_pos].tolist()
+    base = ca.DM(x_ref)
+    dK = xt[K] - base[K]
+
+    def rate(s, y):
+        x = ca.MX(base)
+        x[K] = base[K] + s * dK
+        x[E] = y
+        return ca.mtimes(T_fn(x, ca.DM.zeros(nu), pp), dK)
+    y, h = ca.MX(base[E]), 1.0 / int(steps)
+    for i in range(int(steps)):
+        s = i * h
+        k1 = rate(s, y)
+        k2 = rate(s + h / 2, y + h / 2 * k1)
+        k3 = rate(s + h / 2, y + h / 2 * k2)
+        k4 = rate(s + h, y + h * k3)
+        y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("leaf_gap", [xt, pp], [xt[E] - y])
