@@ -8,8 +8,10 @@ One setting (kp = 0.5, kv = 0, alpha = 1, a0 = 0.05 for every muscle: fixed, no 
   tables: once per setting) + `periodic_sweep` (harmonic balance with Floquet multipliers),
   on the equations without their linear invariants (`bondgraph.reduction`, found once per
   model and timed separately) and, for comparison, on the full equations;
-* periodic with the conserved values from a march until the slowest mode of A has decayed
-  by PIN_DECAY (`pin_decay`), at 1 and 5 m/s^2;
+  the conserved quantities pinned exactly on the equilibrium's leaf (`pin="auto"`, the
+  default; `bondgraph.invariant_leaf`), at 1 and 5 m/s^2;
+* for comparison, the drift pin (`pin="drift"`: second order, no march) and the previous
+  default (drift pin after a march until the slowest mode of A has decayed by PIN_DECAY);
 * marching: the sweep's own time marching (`steady_states`, SweepRunner defaults: CVODES
   rtol 1e-6, steady to 1e-3), integrator compiled before timing;
 * mujoco: `rollout` of the exported passive arm + stick (three hinges per spherical
@@ -55,7 +57,8 @@ from pilotbdft.pilot.assembly import build_pilot_model  # noqa: E402
 
 FREQS = np.geomspace(0.8, 8.0, 20)
 A0, KP = 0.05, 0.5
-PIN_DECAY = 1e-2    # march until the slowest mode (3.4/s on the pilot) has decayed by this
+PIN_DECAY = 1e-2    # the previous default: drift pin after a march over which the slowest
+                    # mode (3.4/s on the pilot) decays by this
 
 
 def timed(fn, repeats):
@@ -93,8 +96,8 @@ def setting(soft_pivot=True, muscles=True):
     return pm, eq, pv, x_eq, eq.state_slices[pm.stick_state].start
 
 
-def periodic_run(eq, x_eq, pv, i, amp, reduce=True, **opts):
-    prob = PeriodicProblem(eq, x_eq, pv, amp, output_index=i, reduce=reduce)
+def periodic_run(eq, x_eq, pv, i, amp, reduce=True, pin="auto", **opts):
+    prob = PeriodicProblem(eq, x_eq, pv, amp, output_index=i, reduce=reduce, pin=pin)
     return prob, periodic_sweep(prob, FREQS, **opts)
 
 
@@ -181,20 +184,26 @@ def main(argv=None):
     print(f"periodic {t_hb:.3f} s (full equations {t_full:.3f} s, setup {t_setup:.3f} s, without "
           f"Floquet {t_nofl:.3f} s); marching {t_tm:.2f} s", flush=True)
 
-    acc, pinned, march_err = {}, {}, {}
+    acc, pinned, march_err, drift, t_amp = {}, {}, {}, {}, {}
     for amp in ([1.0] if args.quick else [1.0, 5.0]):
         ref = marching(eq, x_eq, pv, i, amp, 1e-9, 1e-7)
         _, sol = periodic_run(eq, x_eq, pv, i, amp)
         _, sol_full = periodic_run(eq, x_eq, pv, i, amp, reduce=False)
         acc[amp] = errors(sol, ref, amp) + (sol, errors(sol_full, ref, amp))
-        t_p, (_, sol_p) = timed(lambda: periodic_run(eq, x_eq, pv, i, amp, pin_decay=PIN_DECAY), 1)
+        t_a, _ = (t_hb, None) if amp == 1.0 else timed(lambda: periodic_run(eq, x_eq, pv, i, amp), 1)
+        t_p, (_, sol_p) = timed(lambda: periodic_run(eq, x_eq, pv, i, amp, pin="drift",
+                                                     pin_decay=PIN_DECAY), 1)
+        _, sol_d = periodic_run(eq, x_eq, pv, i, amp, pin="drift")
         pinned[amp] = errors(sol_p, ref, amp) + (t_p,)
+        drift[amp] = errors(sol_d, ref, amp)
+        t_amp[amp] = t_a
         t_m, tm_a = (t_tm, tm) if amp == 1.0 else timed(
             lambda: marching(eq, x_eq, pv, i, amp, 1e-6, 1e-3, ci), 1)
         march_err[amp] = errors(tm_a, ref, amp) + (t_m,)
         print(f"accuracy at {amp} m/s^2: gain {acc[amp][0]:.2e}, phase {acc[amp][1]:.2e} deg; "
-              f"pinned from a march (decay {PIN_DECAY:g}): {pinned[amp][0]:.2e}, {pinned[amp][1]:.2e} deg "
-              f"in {t_p:.2f} s", flush=True)
+              f"in {t_a:.2f} s; drift pin {drift[amp][0]:.2e}, {drift[amp][1]:.2e} deg; previous default "
+              f"(drift pin after a march, decay {PIN_DECAY:g}): {pinned[amp][0]:.2e}, "
+              f"{pinned[amp][1]:.2e} deg in {t_p:.2f} s", flush=True)
 
     split, b, c = linear_model(eq, x_eq, pv)
     f1000 = np.geomspace(0.1, 20, 1000)
@@ -257,6 +266,11 @@ def main(argv=None):
     row("zero cluster of A (conserved directions to pin)", f"{prob.n - prob.split.eigvals.size}",
         "-", None, f"full {prob_full.n - prob_full.split.eigvals.size}, "
         f"{prob.split.eigvals.size} dynamic modes either way")
+    leaf = getattr(prob.pin, "leaf", None)
+    row("nonlinear invariants pinned on the exact leaf", "none" if leaf is None else f"{leaf.count}",
+        f"= {prob.W.shape[1]}", leaf is not None and leaf.count == prob.W.shape[1],
+        "" if leaf is None else f"{leaf.states.size} kinematic states, {leaf.kept.size} kept "
+        f"coordinates, RK4 {leaf.steps} steps")
     for amp, (ge, pe_, conv, sol, (gf, pf, _)) in acc.items():
         its_a = [s.iterations for s in sol.values()]
         row(f"max gain error vs tight marching at {amp:g} m/s^2", f"{ge:.2e}", "<= 1e-4", ge <= 1e-4,
@@ -264,10 +278,16 @@ def main(argv=None):
             + f", iterations median {np.median(its_a):.0f}, max {max(its_a)}; full eqs {gf:.2e}")
         row(f"max phase error vs tight marching at {amp:g} m/s^2 (deg)", f"{pe_:.2e}", "<= 0.01",
             pe_ <= 0.01, f"full eqs {pf:.2e}")
+        ta = t_amp[amp]
+        row(f"  periodic sweep at {amp:g} m/s^2 (s)", f"{ta:.3f}", "<= 0.2", ta <= 0.2,
+            f"{march_err[amp][3] / ta:.1f}x vs marching at {amp:g} m/s^2 (goal >= 20x)")
+        gd, pd_, convd = drift[amp]
+        row(f"  drift pin (second order, no march): gain / phase (deg)", f"{gd:.1e} / {pd_:.1e}",
+            "1e-4 / 0.01", gd <= 1e-4 and pd_ <= 0.01 and convd, "what the exact leaf removes")
         gp, pp_, convp, tp = pinned[amp]
-        row(f"  pinned from a march (decay {PIN_DECAY:g}): gain / phase (deg)", f"{gp:.1e} / {pp_:.1e}",
+        row(f"  previous default (drift pin, march {PIN_DECAY:g}): gain / phase", f"{gp:.1e} / {pp_:.1e}",
             "1e-4 / 0.01", gp <= 1e-4 and pp_ <= 0.01 and convp,
-            f"{tp:.2f} s for 20 freqs ({march_err[amp][3] / tp:.1f}x vs marching at {amp:g} m/s^2)")
+            f"{tp:.2f} s for 20 freqs: the leaf pin is {tp / ta:.1f}x faster")
         gm, pm_, _, tmv = march_err[amp]
         row(f"  default marching: gain / phase (deg)", f"{gm:.1e} / {pm_:.1e}", "1e-4 / 0.01",
             gm <= 1e-4 and pm_ <= 0.01, f"the baseline's own accuracy (rtol 1e-6, steady 1e-3), "

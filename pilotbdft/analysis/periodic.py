@@ -203,7 +203,8 @@ class PeriodicProblem:
         converged = bool(res <= tol and tail <= max(harmonic_tol, 10 * tol))
         if not np.all(np.isfinite(X)):
             X = self._initial(w, N)   # report the linear solution, flagged not converged
-        mult = self.floquet(X, w, floquet_points) if floquet_points else None
+        # stability of a converged orbit only (a diverged iterate can overflow the monodromy)
+        mult = self.floquet(X, w, floquet_points) if (floquet_points and converged) else None
         flag = _flag(converged, mult)
         tau, theta = _output_grid(X[self.out], cycles, points_per_cycle)
         x0 = self.x_eq.copy()
