@@ -35,9 +35,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from ..bondgraph.reduction import reduce_states
+from ..bondgraph.reduction import ReducedEquations, reduce_states
 from .linear import (ModalSplit, _feedback_states, input_direction, jacobian_function,
                      linearize, modal_split)
+from .native import native
 from .periodic_pin import conserved_pin
 
 __all__ = ["HB_TOL", "PIN_DECAY", "PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states",
@@ -122,16 +123,20 @@ class PeriodicProblem:
         W = self.split.left_null
         self.W = W
         self.M0_pinv = np.linalg.pinv(np.vstack([self.A, W.T]), rcond=1e-10)
-        self.threads = threads or 2
+        # one thread by default: a call is ~0.6 ms of native code, too little for a thread
+        # hand-off to pay on a shared 2-core machine (16 points: 0.73 ms wall serial, 2.2 ms
+        # on 2 threads at load 2.4)
+        self.threads = int(threads or 1)
         self._rhs = {}
-        self._f = eq.function()
+        self._f = _rates_function(eq)
         self.n = n
         self.pin = conserved_pin(self, pin)
 
     # ------------------------------------------------------------------ evaluation
     def _rhs_map(self, N):
         if N not in self._rhs:
-            self._rhs[N] = self._f.map(N, "thread", self.threads)
+            self._rhs[N] = (self._f.map(N, "thread", self.threads) if self.threads > 1
+                            else self._f.map(N, "serial"))
         return self._rhs[N]
 
     def _full(self, X):
@@ -286,6 +291,14 @@ class PeriodicProblem:
             Jj = Jall[:, j * nx:(j + 1) * nx][np.ix_(self.idx, self.idx)]
             Phi = sla.expm(Wl.conj().T @ Jj @ V * (T / points)) @ Phi
         return np.linalg.eigvals(Phi)
+
+
+def _rates_function(eq):
+    """The rates as native code (`native`): of the full equations when eq is a reduction,
+    so one compiled library serves every setting and pilot of a model."""
+    if isinstance(eq, ReducedEquations):
+        return eq.through(native(eq.full.function()))
+    return native(eq.function())
 
 
 def _flag(converged, mult):

@@ -18,16 +18,22 @@ null space of the equilibrium Jacobian A); a pin says where the target is.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 
 from ..bondgraph._core import BondGraphError
 from ..bondgraph.invariant_leaf import invariant_leaf
+from .native import native
 
 __all__ = ["PINS", "LeafPin", "DriftPin", "conserved_pin"]
 
 
 PINS = ("auto", "leaf", "drift", "linear")
+# RK4 steps along the leaf: on the pilot at 5 m/s^2 its gap along a tight march is 3e-9 with
+# 2 steps and 1e-11 with 8 (fourth order), far below the solver's tolerance either way
+LEAF_STEPS = 2
 
 
 def conserved_pin(prob, kind="auto"):
@@ -40,7 +46,7 @@ def conserved_pin(prob, kind="auto"):
         S = prob.idx[np.max(np.abs(prob.W), axis=1) > 1e-8]
         try:
             leaf = invariant_leaf(prob.eq, prob.pvec, prob.x_eq, states=S,
-                                  count=prob.W.shape[1], steps=4)
+                                  count=prob.W.shape[1], steps=LEAF_STEPS)
             return LeafPin(prob, leaf)
         except BondGraphError:
             if kind == "leaf":
@@ -54,7 +60,8 @@ class LeafPin:
     exact = True
 
     def __init__(self, prob, leaf):
-        self.prob, self.leaf = prob, leaf
+        self.prob = prob
+        self.leaf = dataclasses.replace(leaf, function=native(leaf.function))
         self.W_E = prob.W[np.searchsorted(prob.idx, leaf.eliminated), :]
 
     def prepare(self, freq, *march):

@@ -35,13 +35,15 @@ __all__ = ["InvariantLeaf", "invariant_leaf"]
 @dataclass
 class InvariantLeaf:
     """The leaf of x_ref: x[eliminated] = g(x[kept]) for the states S = eliminated + kept
-    (indices into the model's states); `count` invariants. `gap(x, p)` is x_E - g(x_K)."""
+    (indices into the model's states); `count` invariants. `gap(x, p)` is x_E - g(x_K).
+    `function`: the CasADi function (x, x_ref, p) -> gap behind it (x_ref an argument, so
+    one function, or its native code, serves the leaf of any reference state)."""
     states: np.ndarray
     eliminated: np.ndarray
     kept: np.ndarray
     x_ref: np.ndarray
     steps: int
-    _gap: ca.Function = field(repr=False)
+    function: ca.Function = field(repr=False)
 
     @property
     def count(self) -> int:
@@ -50,7 +52,8 @@ class InvariantLeaf:
 
     def gap(self, x, p) -> np.ndarray:
         """x_E - g(x_K): how far the state x is from the leaf, in the eliminated states."""
-        return np.array(self._gap(np.asarray(x, float), np.asarray(p, float))).ravel()
+        return np.array(self.function(np.asarray(x, float), self.x_ref,
+                                      np.asarray(p, float))).ravel()
 
 
 def invariant_leaf(eq, p, x_ref, states=None, count=None, steps=2, samples=3, seed=5,
@@ -98,7 +101,7 @@ def invariant_leaf(eq, p, x_ref, states=None, count=None, steps=2, samples=3, se
                        pivoting=True, mode="economic")
     kept_pos = np.sort(piv[:rank])
     elim_pos = np.setdiff1d(np.arange(S.size), kept_pos)
-    gap = _gap_function(eq, S, others, cols, elim_pos, kept_pos, x_ref, steps)
+    gap = _gap_function(eq, S, others, cols, elim_pos, kept_pos, steps)
     return InvariantLeaf(S, S[elim_pos], S[kept_pos], x_ref, int(steps), gap)
 
 
@@ -125,25 +128,28 @@ def _tangent(jac, x, p, u, S, others, tol):
     return rank, np.sort(piv[:rank])
 
 
-def _gap_function(eq, S, others, cols, elim_pos, kept_pos, x_ref, steps):
-    """(x, p) -> x_E - g(x_K): RK4 over s in [0, 1] of dx_E/ds = R_E R_K^-1 dx_K/ds on the
+def _gap_function(eq, S, others, cols, elim_pos, kept_pos, steps):
+    """(x, x_ref, p) -> x_E - g(x_K): RK4 over s in [0, 1] of dx_E/ds = R_E R_K^-1 dx_K/ds on the
     straight path x_K(s) from the reference, other states held at the reference."""
     nu = int(eq.u.numel())
     vars_ = [eq.x[int(j)] for j in others] + [eq.u[int(j)] for j in range(nu)]
     R = ca.jacobian(eq.xdot[S.tolist()], ca.vertcat(*[vars_[int(c)] for c in cols]))
     T = ca.solve(R[kept_pos.tolist(), :].T, R[elim_pos.tolist(), :].T).T   # R_E R_K^-1
     T_fn = ca.Function("leaf_T", [eq.x, eq.u, eq.p], [T])
-    xt, pp = ca.MX.sym("x", eq.nx), ca.MX.sym("p", eq.p.numel())
+    xt, base, pp = (ca.MX.sym(k, n) for k, n in (("x", eq.nx), ("x_ref", eq.nx),
+                                                  ("p", eq.p.numel())))
     E, K = S[elim_pos].tolist(), S[kept_pos].tolist()
-    base = ca.DM(x_ref)
     dK = xt[K] - base[K]
+    keep = np.ones(eq.nx)
+    keep[E + K] = 0.0
+    put_K, put_E = np.zeros((eq.nx, len(K))), np.zeros((eq.nx, len(E)))
+    put_K[K, np.arange(len(K))] = 1.0
+    put_E[E, np.arange(len(E))] = 1.0
 
-    def rate(s, y):
-        x = ca.MX(base)
-        x[K] = base[K] + s * dK
-        x[E] = y
+    def rate(s, y):   # the state on the path: x_ref, with x_K moved by s dK and x_E = y
+        x = keep * base + ca.mtimes(ca.DM(put_K), base[K] + s * dK) + ca.mtimes(ca.DM(put_E), y)
         return ca.mtimes(T_fn(x, ca.DM.zeros(nu), pp), dK)
-    y, h = ca.MX(base[E]), 1.0 / int(steps)
+    y, h = base[E], 1.0 / int(steps)
     for i in range(int(steps)):
         s = i * h
         k1 = rate(s, y)
@@ -151,4 +157,4 @@ def _gap_function(eq, S, others, cols, elim_pos, kept_pos, x_ref, steps):
         k3 = rate(s + h / 2, y + h / 2 * k2)
         k4 = rate(s + h, y + h * k3)
         y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("leaf_gap", [xt, pp], [xt[E] - y])
+    return ca.Function("leaf_gap", [xt, base, pp], [xt[E] - y])

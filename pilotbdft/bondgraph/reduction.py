@@ -188,6 +188,26 @@ class ReducedEquations:
         return ca.Function(name, [self.t, self.x, self.u, self.p], [self.xdot],
                            ["t", "x", "u", "p"], ["xdot"])
 
+    def through(self, full_fn: ca.Function, name="ode_reduced") -> ca.Function:
+        """(t, x_r, u, p_r) -> x_r' evaluated by full_fn, a function of the full equations
+        with the signature of `function()` (e.g. native code of it): the full state is
+        expanded from x_r and c, and the kept rates are returned. Equal to `function()`
+        up to round-off; it lets one compiled full function serve every reduction."""
+        inv, nf = self.invariants, self.full.nx
+        t, x, u, p = (ca.MX.sym(k, v.numel()) for k, v in
+                      (("t", self.t), ("x", self.x), ("u", self.u), ("p", self.p)))
+        npf = int(self.p.numel()) - inv.count
+        P, Q = np.zeros((nf, self.nx)), np.zeros((nf, inv.count))
+        P[inv.kept, np.arange(self.nx)] = 1.0
+        if inv.count:
+            P[inv.eliminated] = -inv.M
+            Q[inv.eliminated, np.arange(inv.count)] = 1.0
+        x_full = ca.mtimes(ca.DM(P), x)
+        if inv.count:
+            x_full = x_full + ca.mtimes(ca.DM(Q), p[npf:])
+        rates = full_fn(t, x_full, u, p[:npf])[inv.kept.tolist()]
+        return ca.Function(name, [t, x, u, p], [rates], ["t", "x", "u", "p"], ["xdot"])
+
     def parameters(self, p, x_ref) -> np.ndarray:
         """p_r = [p; c] with c the conserved values of the full state x_ref."""
         return np.concatenate([np.asarray(p, float), self.invariants.values(x_ref)])

@@ -1,0 +1,82 @@
+"""Native code for CasADi functions: compiled once per machine, cached on disk.
+
+CasADi's virtual machine evaluates the pilot's right-hand side at 16 instants in ~1.1 ms;
+the same function compiled by the system C compiler (-O1) takes ~0.5 ms, with identical
+results (the same operations in the same order; benchmarks/periodic.py). Compiling takes a
+few seconds, so the shared library is kept in the user's cache folder
+(`PILOTBDFT_CACHE_DIR`, else `$XDG_CACHE_HOME/pilotbdft`, else `~/.cache/pilotbdft`), named
+by a hash of the function's serialized form, CasADi's version, the compiler and its
+flags: a later process that needs the same function loads it in milliseconds, and any
+change to the model gives another file. Without a C compiler, if compiling fails, or with
+`PILOTBDFT_NATIVE=0`, the function itself is returned: slower, never different.
+"""
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+from pathlib import Path
+
+import casadi as ca
+
+__all__ = ["native", "cache_dir"]
+
+FLAGS = ("-O1", "-shared", "-fPIC")
+_LOCK = threading.Lock()
+_LOADED: dict = {}
+_log = logging.getLogger(__name__)
+
+
+def cache_dir() -> Path:
+    """Where compiled functions are kept (created on first use)."""
+    root = os.environ.get("PILOTBDFT_CACHE_DIR")
+    if not root:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        root = os.path.join(base, "pilotbdft")
+    return Path(root) / "native"
+
+
+def _compiler():
+    return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+
+
+def native(fn: ca.Function) -> ca.Function:
+    """fn as native code (see the module docstring), or fn itself when that is not
+    possible. Thread-safe: concurrent callers share one compilation."""
+    cc = _compiler()
+    if os.environ.get("PILOTBDFT_NATIVE", "1") == "0" or cc is None:
+        return fn
+    key = hashlib.sha256("\n".join([fn.serialize(), ca.__version__, cc, *FLAGS]).encode())
+    key = key.hexdigest()[:24]
+    with _LOCK:
+        if key in _LOADED:
+            return _LOADED[key]
+        lib = cache_dir() / f"{fn.name()}_{key}.so"
+        try:
+            if not lib.exists():
+                _compile(fn, lib, cc)
+            _LOADED[key] = ca.external(fn.name(), str(lib))
+        except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
+            _log.warning("native code for %s not available (%s); using CasADi's VM",
+                         fn.name(), str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+            _LOADED[key] = fn
+        return _LOADED[key]
+
+
+def _compile(fn, lib: Path, cc):
+    """C source by CasADi's code generator, compiled in a temporary folder and moved into
+    place atomically (a concurrent process finds either no file or a whole one)."""
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    _log.info("compiling %s to native code (once per machine): %s", fn.name(), lib)
+    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+        gen = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
+        gen.add(fn)
+        src = gen.generate(tmp + os.sep)
+        out = Path(tmp) / lib.name
+        subprocess.run([cc, *FLAGS, src, "-o", str(out)], check=True, timeout=600,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        os.replace(out, lib)

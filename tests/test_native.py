@@ -1,0 +1,81 @@
+"""Native code for CasADi functions (analysis/native.py): the same numbers as CasADi's
+virtual machine, a disk cache keyed by the function, and a quiet fallback."""
+from __future__ import annotations
+
+import shutil
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from pilotbdft.analysis import native as nat
+
+
+def _fn(scale=1.0):
+    x, p = ca.SX.sym("x", 3), ca.SX.sym("p", 2)
+    y = ca.vertcat(ca.sin(x[0]) * p[0], x[1] * x[2] + p[1] ** 2, scale * ca.exp(-x[2]))
+    return ca.Function("toy_rates", [x, p], [y])
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("PILOTBDFT_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(nat, "_LOADED", {})
+    return tmp_path
+
+
+@pytest.mark.skipif(nat._compiler() is None, reason="no C compiler")
+def test_native_equals_the_virtual_machine_and_is_cached(cache):
+    f = _fn()
+    g = nat.native(f)
+    assert g is not f and g.class_name() == "External"
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        x, p = rng.standard_normal(3), rng.standard_normal(2)
+        np.testing.assert_array_equal(np.array(g(x, p)), np.array(f(x, p)))
+    libs = list((cache / "native").glob("toy_rates_*.so"))
+    assert len(libs) == 1
+    assert nat.native(f) is g                                  # loaded once per process
+    other = nat.native(_fn(scale=2.0))                         # another function, another file
+    assert len(list((cache / "native").glob("toy_rates_*.so"))) == 2
+    assert float(other(np.zeros(3), np.zeros(2))[2]) == 2.0
+
+
+def test_switched_off_or_without_a_compiler_it_is_the_function_itself(cache, monkeypatch):
+    f = _fn()
+    monkeypatch.setenv("PILOTBDFT_NATIVE", "0")
+    assert nat.native(f) is f
+    monkeypatch.delenv("PILOTBDFT_NATIVE")
+    monkeypatch.setattr(nat, "_compiler", lambda: None)
+    assert nat.native(f) is f
+
+
+@pytest.mark.skipif(shutil.which("false") is None, reason="no 'false' command")
+def test_a_failing_compiler_falls_back_with_a_warning(cache, monkeypatch, caplog):
+    monkeypatch.setattr(nat, "_compiler", lambda: shutil.which("false"))
+    f = _fn()
+    with caplog.at_level("WARNING"):
+        assert nat.native(f) is f
+    assert "using CasADi's VM" in caplog.text
+    assert not list((cache / "native").glob("*.so"))           # nothing half-written
+
+
+def test_reduced_rates_through_a_full_function_equal_the_reduced_function():
+    """ReducedEquations.through(full.function()) against function(): same rates."""
+    from types import SimpleNamespace
+
+    from pilotbdft.bondgraph.reduction import reduce_states
+    t, x, u, p = ca.SX.sym("t"), ca.SX.sym("x", 3), ca.SX.sym("u", 1), ca.SX.sym("p", 1)
+    xdot = ca.vertcat(x[2], x[2], -30 * x[0] - 10 * ca.sin(x[1]) - p[0] * x[2] + u[0])
+    f = ca.Function("ode", [t, x, u, p], [xdot])
+    eq = SimpleNamespace(t=t, x=x, u=u, p=p, xdot=xdot, nx=3, x0=np.zeros(3),
+                         p_default=np.array([0.8]), function=lambda name="ode": f)
+    red = reduce_states(eq)
+    assert red.invariants.count == 1
+    via = red.through(f)
+    pr = red.parameters(np.array([0.8]), np.array([0.1, 0.3, 0.0]))
+    rng = np.random.default_rng(2)
+    for _ in range(4):
+        xr, uu = rng.standard_normal(red.nx), rng.standard_normal(1)
+        np.testing.assert_allclose(np.array(via(0.0, xr, uu, pr)),
+                                   np.array(red.function()(0.0, xr, uu, pr)), rtol=1e-13, atol=1e-13)
