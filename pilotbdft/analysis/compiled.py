@@ -63,9 +63,11 @@ def cycle_integrator(eq, cycles=4, points_per_cycle=64, axis="lateral", rtol=1e-
 
 
 def free_integrator(eq, t_grid, rtol=1e-7, atol=1e-9, quadrature=None, forward_ad=False,
-                    max_num_steps=1000000):
+                    max_num_steps=1000000, interpolation=None):
     """Free response (no excitation) on t_grid; optional quadrature q' = quadrature(x, p).
-    `max_num_steps` bounds the work (and so the time) of one call."""
+    `max_num_steps` bounds the work (and so the time) of one call; `interpolation`: how
+    the adjoint (backward) solve interpolates the forward trajectory (CVODES' "hermite"
+    by default, or "polynomial")."""
     t = ca.SX.sym("t")
     dae = {"x": eq.x, "p": eq.p, "t": t,
            "ode": ca.substitute(eq.xdot, ca.vertcat(eq.t, eq.u), ca.vertcat(t, ca.SX.zeros(eq.u.shape)))}
@@ -76,4 +78,6 @@ def free_integrator(eq, t_grid, rtol=1e-7, atol=1e-9, quadrature=None, forward_a
             "linear_solver": "csparse"}  # sparse direct: the backward solve stalls with the default
     if forward_ad:  # forward sensitivities instead of adjoint (cheaper for few parameters)
         opts["ad_weight"] = 0.0
+    if interpolation:
+        opts["interpolation_type"] = interpolation
     return ca.integrator("free", "cvodes", dae, float(t_grid[0]), list(t_grid[1:]), opts)

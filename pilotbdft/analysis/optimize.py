@@ -28,15 +28,18 @@ from dataclasses import asdict, dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..bondgraph.reduction import reduce_states
 from .compiled import free_integrator
 from .interrupt import quiet_c_stderr
+from .equilibrium import configuration_sensitivity
 from .operating import equilibrium_sensitivity, lengths_sensitivity, operating_point
 
-__all__ = ["METHODS", "COST_SCALINGS", "POSTURE_SCALE", "OptimResult", "posture_vector",
+__all__ = ["METHODS", "STARTS", "COST_SCALINGS", "POSTURE_SCALE", "OptimResult", "posture_vector",
            "cost_weights", "work_scale", "CostFunction", "optimize_activations", "OPTIMIZER_REVISION",
-           "prepare", "smoothed"]
+           "prepare", "smoothed", "GRAPH_LOCK"]
 
 METHODS = ("gradient", "nelder-mead")
+STARTS = ("zero", "static")
 COST_SCALINGS = ("si", "normalised")
 POSTURE_SCALE = np.radians(1.0)   # rad; assumption: a 1 deg posture error is "noticeable"
 
@@ -122,28 +125,44 @@ class _CostGraph:
                                           for mu in pm.muscles]))
         else:
             raise ValueError(f"criterion must be 'work' or 'stress', got {criterion!r}")
-        self.terms = ca.vertcat(ca.sumsqr(posture_vector(pm, x)), effort)  # posture, effort
+        terms = ca.vertcat(ca.sumsqr(posture_vector(pm, x)), effort)  # posture, effort
         self.eq, self.T, self.rtol, self.atol = eq, float(T), rtol, atol
         self.x0 = eq.state_vector(pm.initial_state(theta0))
         self.w = ca.DM(np.asarray(weights, float))
         self._fns = {}
+        # integrate without the linear invariants (104 -> 64 states on the pilot): the same
+        # trajectory, 1.4x cheaper per evaluation with adjoints
+        self.reduction = reduce_states(eq, eq.p_default, self.x0)
+        self._expand = _expansion(self.reduction)
+        self.terms = ca.substitute(terms, eq.x, self._expand(self.reduction.x,
+                                                             self.reduction.p[eq.p.numel():]))
 
-    def _integrate(self, forward_ad=False):
-        F = free_integrator(self.eq, np.array([0.0, self.T]), self.rtol, self.atol,
-                            quadrature=self.terms, forward_ad=forward_ad)
+    def holds(self, pvec) -> bool:
+        """Whether the eliminated relations hold at the parameter vector pvec."""
+        return self.reduction.invariants.holds(self.eq, pvec, self.x0)
+
+    def _integrate(self, forward_ad=False, interpolation=None):
+        red = self.reduction
+        F = free_integrator(red, np.array([0.0, self.T]), self.rtol, self.atol,
+                            quadrature=self.terms, forward_ad=forward_ad,
+                            interpolation=interpolation)
         p = ca.MX.sym("p", self.eq.p.numel())
-        return p, F(x0=self.x0, p=p)
+        c = ca.DM(red.invariants.values(self.x0))
+        sol = F(x0=red.reduce_state(self.x0), p=ca.vertcat(p, c))
+        return p, {"qf": sol["qf"], "xf": self._expand(sol["xf"], c)}
 
     def __getitem__(self, name):
         """"f": p -> (J, terms, x(T)); "fg": p -> (J, dJ/dp) by adjoint sensitivities;
-        "fg_forward": the same by forward sensitivities."""
-        with _BUILD_LOCK:   # CasADi graphs must not be built on two threads at once
+        "fg_polynomial": the same with the forward trajectory interpolated by polynomials in
+        the backward solve; "fg_forward": the same by forward sensitivities."""
+        with GRAPH_LOCK:   # CasADi graphs must not be built on two threads at once
             if name not in self._fns:
                 self._fns[name] = self._build(name)
             return self._fns[name]
 
     def _build(self, name):
-        p, sol = self._integrate(forward_ad=name == "fg_forward")
+        p, sol = self._integrate(forward_ad=name == "fg_forward",
+                                 interpolation="polynomial" if name == "fg_polynomial" else None)
         J = ca.dot(self.w, sol["qf"])
         if name == "f":
             return ca.Function("J", [p], [J, sol["qf"], sol["xf"]])
@@ -152,11 +171,22 @@ class _CostGraph:
         return ca.Function("J_grad_fwd", [p], [J, ca.jacobian(J, p).T])
 
 
-_BUILD_LOCK = threading.RLock()
+GRAPH_LOCK = threading.RLock()   # held while CasADi graphs are built (never on two threads)
+
+
+def _expansion(red):
+    """(x_r, c) -> the full state (x_K = x_r, x_E = c - M x_r) for symbolic arguments."""
+    inv, n = red.invariants, red.full.nx
+    keep = ca.DM(ca.Sparsity.triplet(n, inv.kept.size, inv.kept.tolist(),
+                                     list(range(inv.kept.size))), 1.0)
+    elim = ca.DM(ca.Sparsity.triplet(n, inv.count, inv.eliminated.tolist(),
+                                     list(range(inv.count))), 1.0)
+    M = ca.DM(inv.M)
+    return lambda xr, c: ca.mtimes(keep, xr) + ca.mtimes(elim, c - ca.mtimes(M, xr))
 
 
 def prepare(pm, slots=(0,), method="gradient", smooth_clip=1e-3, theta0=0.02, T=6.0,
-            criterion="work", cost_scaling="si", **_):
+            criterion="work", cost_scaling="si", start="zero", **_):
     """Build, in the calling thread, every CasADi function `optimize_activations` with these
     keywords evaluates on each slot (the cost graphs and the operating-point tools), so
     that calls on several threads only evaluate: CasADi graphs are not built concurrently."""
@@ -173,6 +203,8 @@ def prepare(pm, slots=(0,), method="gradient", smooth_clip=1e-3, theta0=0.02, T=
         op = cost.operating_point(np.zeros(cost.n))
         if op.z is not None:
             lengths_sensitivity(m, op)
+            if start == "static":
+                _static_posture(m)
 
 
 class CostFunction:
@@ -197,6 +229,8 @@ class CostFunction:
         self.graph = _cost_graph(pm, theta0, T, rtol, atol, criterion, self.weights, slot)
         self.x0 = self.graph.x0
         self.base = eq.param_vector({"kp": kp, "kv": kv, "alpha": alpha})
+        if not self.graph.holds(self.base):
+            raise ValueError("the model's linear invariants do not hold at these settings")
         self.sa, self.sl = eq.param_slices["a0"], eq.param_slices["l_op"]
         self.l_default = eq.p_default[self.sl].copy()
         # with kp = kv = 0 the reflex is off and l_op has no effect: no solve needed
@@ -240,8 +274,9 @@ class CostFunction:
                 "posture_share": float(terms[0] / total) if total > 0 else float("nan")}
 
     def value_and_grad(self, a0):
-        """Adjoint sensitivities; if the backward solve fails (CVODES too much work near a
-        kink of the activation clip), forward sensitivities of the same J."""
+        """Adjoint sensitivities; if the backward solve fails (near a kink of the
+        activation clip), again with the forward trajectory interpolated by polynomials
+        (0.5 s), and only if that fails too by forward sensitivities (30 s)."""
         self.evaluations += 1
         a0 = np.asarray(a0, float)
         op = self.operating_point(a0) if self._reflex_about_op else None
@@ -251,12 +286,19 @@ class CostFunction:
                 J, g = self.graph["fg"](pv)
         except RuntimeError:
             self.adjoint_failures += 1
-            J, g = self.graph["fg_forward"](pv)
+            J, g = self._retried(pv)
         g = np.array(g).ravel()
         grad = g[self.sa]
         if op is not None:   # total derivative through l_op(a0)
             grad = grad + self._dl_da0(op).T @ g[self.sl]
         return float(J), grad
+
+    def _retried(self, pv):
+        try:
+            with quiet_c_stderr():
+                return self.graph["fg_polynomial"](pv)
+        except RuntimeError:
+            return self.graph["fg_forward"](pv)
 
     def _dl_da0(self, op):
         if op.z is not None:
@@ -269,9 +311,47 @@ class CostFunction:
             rows.append(q / np.linalg.norm(q) @ S[sl])
         return np.array(rows)
 
+    def static_start(self, a0=None):
+        """a0 in [0, 1] that minimises the static part of J, T |posture(x_eq(a0))|^2: the
+        posture held at the operating point over the whole horizon (82-99 % of J at the
+        default settings' optima), by bounded Gauss-Newton on the 10 posture residuals with
+        their exact Jacobian (IFT on the 7 x 7 force balance). Milliseconds per step; None
+        off the configuration manifold."""
+        from scipy.optimize import least_squares
+        a0 = np.zeros(self.n) if a0 is None else np.asarray(a0, float)
+        if self.operating_point(a0).z is None:
+            return None
+        fn, memo = _static_posture(self.pm), {}
+
+        def parts(a):
+            if not np.array_equal(memo.get("a"), a):
+                op = self.operating_point(a)
+                p0 = _kp_off(self.eq, op.p)
+                r, Rz, Rp = (np.array(v) for v in fn(op.z, p0))
+                dz = configuration_sensitivity(self.pm, op.z, p0, "a0")
+                memo.update(a=a.copy(), r=r.ravel(), J=Rz @ dz + Rp[:, self.sa])
+            return memo
+        sol = least_squares(lambda a: parts(a)["r"], a0, jac=lambda a: parts(a)["J"],
+                            bounds=(0.0, 1.0), method="trf", xtol=1e-10, ftol=1e-10)
+        return np.clip(sol.x, 0.0, 1.0)
+
     def posture_error(self, a0):
         xT = np.array(self.graph["f"](self.params(np.asarray(a0, float)))[2]).ravel()
         return float(np.linalg.norm(posture_vector(self.pm, xT)))
+
+
+def _static_posture(pm):
+    """posture(x(z, p)) at rest and its Jacobians in z and p, built once per model."""
+    from ..pilot.configuration import CONFIG_SIZE, state_map
+    cache = pm.__dict__.setdefault("_cost_cache", {})
+    with GRAPH_LOCK:
+        if "static" not in cache:
+            eq = pm.equations()
+            z = ca.SX.sym("z", CONFIG_SIZE)
+            r = posture_vector(pm, state_map(pm)(z, eq.p))
+            cache["static"] = ca.Function("static_posture", [z, eq.p],
+                                          [r, ca.jacobian(r, z), ca.jacobian(r, eq.p)])
+    return cache["static"]
 
 
 def smoothed(pm, width):
@@ -295,16 +375,19 @@ def _kp_off(eq, p):
 def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta0=0.02,
                          T=6.0, starts=1, maxiter=200, seed=0, callback=None,
                          smooth_clip=1e-3, criterion="work", cost_scaling="si",
-                         slot=0) -> OptimResult:
+                         start="zero", slot=0) -> OptimResult:
     """Minimise J over a0. The gradient method runs on a copy of the model whose activation
     clip is smoothed (softplus, width `smooth_clip`) so the sensitivities exist everywhere;
     the reported J, its breakdown and the operating point are those of the model given
     (hard clip). `slot`: which copy of the CasADi functions to use (calls running at the
     same time on different threads need different slots; the result does not depend on
-    it)."""
+    it). `start` (gradient method): the first start, "zero" (a0 = 0) or "static"
+    (`CostFunction.static_start`, the minimiser of J's static posture part)."""
     from scipy.optimize import minimize   # here: a rerun reading a0 from the store needs none of it
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if start not in STARTS:
+        raise ValueError(f"start must be one of {STARTS}, got {start!r}")
     pm_given = pm
     if method == "gradient" and smooth_clip and pm.options.smooth_clip is None:
         pm = smoothed(pm, smooth_clip)
@@ -325,7 +408,8 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
         best, J, nit = np.abs(np.sin(sol.x)), float(sol.fun), int(sol.nit)
     else:
         rng = np.random.default_rng(seed)
-        x_starts = [np.zeros(cost.n), np.full(cost.n, 0.05)]
+        first = cost.static_start() if start == "static" else None
+        x_starts = [np.zeros(cost.n) if first is None else first, np.full(cost.n, 0.05)]
         x_starts += [rng.uniform(0, 0.3, cost.n) for _ in range(max(0, starts - 2))]
         best, J, nit = None, np.inf, 0
 
@@ -357,4 +441,4 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
                        cost.settings, history, parts, operating)
 
 
-OPTIMIZER_REVISION = 4  # bump when the optimiser's defaults or numerics change: invalidates caches
+OPTIMIZER_REVISION = 5  # 5: J integrated without the linear invariants; bump when the optimiser's defaults or numerics change: invalidates caches

@@ -8,9 +8,15 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
-from ._common import UserError
+# The jobs run threads of their own (settings optimised in parallel, a sweep beside them,
+# CasADi maps); OpenBLAS threads on top of those oversubscribe the cores and spin (the
+# main job used 3x the CPU). Set before numpy loads; a value the user set wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from ._common import UserError  # noqa: E402  (after the thread setting)
 
 __all__ = ["COMMANDS", "build_parser", "main", "UserError", "OPTION_HELP"]
 

@@ -136,14 +136,18 @@ def _label(settings):
     return f"kp={settings.get('kp', 0):g} alpha={settings.get('alpha', 1):g}"
 
 
-def prefetch_activations(pm, store, many, progress=no_progress, workers=None):
+def prefetch_activations(pm, store, many, progress=no_progress, workers=None, side=None):
     """Optimised a0 for several settings (a list of optimize_activations keyword dicts):
     those not in the store are optimised at the same time, one thread per setting up to
     the number of cores (each optimisation is independent and its result does not depend
     on its companions: every thread evaluates its own copy of the CasADi functions, all
     built beforehand in this thread), and each is committed as soon as it is finished.
-    Returns the OptimResults in the order given. Ctrl-C is honoured between evaluations."""
-    from ..analysis.optimize import OptimResult, prepare
+    `side()`: work that needs no a0 (the bare stick's sweep), run on a thread of its own
+    beside the first optimisations, holding the graph-building lock (`GRAPH_LOCK`), so
+    that it uses the cores the shorter optimisation leaves idle; at once if nothing is to
+    be optimised. Returns the OptimResults in the order given. Ctrl-C is honoured between
+    evaluations."""
+    from ..analysis.optimize import GRAPH_LOCK, OptimResult, prepare
     keys = [_key(pm, s) for s in many]
     out, todo = {}, []
     for i, k in enumerate(keys):
@@ -152,23 +156,35 @@ def prefetch_activations(pm, store, many, progress=no_progress, workers=None):
             out[i] = OptimResult(**hit.record)
         elif k not in [keys[j] for j in todo]:
             todo.append(i)
+    if side is not None and not todo:
+        side()
     workers = max(1, min(len(todo), workers or os.cpu_count() or 1))
     for group in (todo[j:j + workers] for j in range(0, len(todo), workers)):
         for slot, i in enumerate(group):
             prepare(pm, slots=(slot,), **many[i])
         bars = [progress(None, f"a0 {_label(many[i])}", "eval") for i in group]
         try:
-            with ThreadPoolExecutor(len(group)) as pool:
+            with ThreadPoolExecutor(len(group) + (side is not None)) as pool:
                 futures = {pool.submit(_optimise, pm, many[i], slot, bars[slot]): i
                            for slot, i in enumerate(group)}
+                if side is not None:   # CasADi graphs are not built on two threads at once
+                    futures[pool.submit(_locked, GRAPH_LOCK, side)] = None
+                    side = None
                 for fut in as_completed(futures):
                     i = futures[fut]
-                    out[i] = fut.result()
-                    store.put(keys[i], dataclasses.asdict(out[i]), kind="a0")
+                    res = fut.result()
+                    if i is not None:
+                        out[i] = res
+                        store.put(keys[i], dataclasses.asdict(res), kind="a0")
         finally:
             for bar in bars:
                 bar.close()
     return [out[i] if i in out else out[keys.index(keys[i])] for i in range(len(many))]
+
+
+def _locked(lock, fn):
+    with lock:
+        return fn()
 
 
 def cached_activations(pm, store, progress=no_progress, **settings):
@@ -177,12 +193,15 @@ def cached_activations(pm, store, progress=no_progress, **settings):
     return prefetch_activations(pm, store, [settings], progress)[0]
 
 
-def prefetch(pm, a0_store, a0, gains, method="gradient", progress=no_progress):
+def prefetch(pm, a0_store, a0, gains, method="gradient", progress=no_progress, side=None):
     """Optimise the activations of every (kp, kv, alpha) in `gains` at once (in parallel,
-    `prefetch_activations`) when a0 is to be optimised; a no-op otherwise."""
+    `prefetch_activations`, with `side()` beside them) when a0 is to be optimised; else
+    only run `side()`."""
     if pm.muscles and parse_a0(a0, pm.muscle_labels) is None:
         prefetch_activations(pm, a0_store, [dict(kp=kp, kv=kv, alpha=alpha, method=method)
-                                            for kp, kv, alpha in gains], progress)
+                                            for kp, kv, alpha in gains], progress, side=side)
+    elif side is not None:
+        side()
 
 
 def activations(pm, spec, store, kp, kv, alpha, method="gradient", progress=no_progress):

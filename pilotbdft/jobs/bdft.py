@@ -152,17 +152,20 @@ def pilot_setting(runner, store, a0_store, setting, freqs, a0, method="gradient"
 
 
 def prepare_sweeps(pm, out, cache, a0, triples, freqs, method="gradient", progress=no_progress,
-                   extra_sweeps=0, **runner_options):
+                   extra_sweeps=0, side=None, **runner_options):
     """The common start of a sweep job: the memory check, the frequencies without repeats,
     the runner, the result store (and the one holding a0), and the activations of every
-    (kp, kv, alpha) in `triples` optimised up front (in parallel). Returns (freqs, runner,
-    store, a0_store)."""
+    (kp, kv, alpha) in `triples` optimised up front (in parallel), with `side(store,
+    freqs)` (work that needs no a0) on a thread beside them. Returns (freqs, runner, store,
+    a0_store)."""
     check_sweep_memory(pm.equations().nx, len(triples) + extra_sweeps, np.unique(freqs).size)
     runner = SweepRunner(pm, **runner_options)
     store = open_store(out)
     a0_store = open_store(cache, "--cache") if cache else store
-    prefetch(pm, a0_store, a0, triples, method, progress)
-    return unique_freqs(freqs), runner, store, a0_store
+    freqs = unique_freqs(freqs)
+    prefetch(pm, a0_store, a0, triples, method, progress,
+             side=None if side is None else lambda: side(store, freqs))
+    return freqs, runner, store, a0_store
 
 
 def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=None,
@@ -182,9 +185,17 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
     params = params if params is not None else load_pilot()
     pm = build_pilot_model(params, reflex_input=reflex_input, muscles=muscles,
                            muscle_law=muscle_law)
+    bare_ds = []   # the bare stick needs no a0: swept while the activations are optimised
+
+    def bare_sweep(store, freqs):
+        bare_runner = SweepRunner(build_pilot_model(params, with_pilot=False), tol=tol,
+                                  max_cycles=max_cycles, solver=solver, axis=axis)
+        bare_ds.append(sweep_setting(bare_runner, store, Setting(0.0, 0.0, 1.0, amplitude, False),
+                                     freqs, None, progress, model_name))
     freqs, runner, store, a0_store = prepare_sweeps(
         pm, out, cache, a0, [(kp, kv, alpha) for kp, alpha in settings], freqs, method, progress,
-        int(bare), tol=tol, max_cycles=max_cycles, solver=solver, axis=axis)
+        int(bare), bare_sweep if bare else None, tol=tol, max_cycles=max_cycles, solver=solver,
+        axis=axis)
     results, summary = [], []
     for kp, alpha in settings:
         s = Setting(kp, kv, alpha, amplitude, True)
@@ -195,10 +206,7 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
                         "a0": None if a is None else np.asarray(a).tolist(),
                         "J": opt.J if opt else None, "a0_source": ds.attrs["a0_origin"]})
     if bare:
-        bare_runner = SweepRunner(build_pilot_model(params, with_pilot=False), tol=tol,
-                                  max_cycles=max_cycles, solver=solver, axis=axis)
-        ds = sweep_setting(bare_runner, store, Setting(0.0, 0.0, 1.0, amplitude, False), freqs,
-                           None, progress, model_name)
+        ds = bare_ds[0]
         ds.attrs["model"] = model_name
         results.append(ds)
         summary.append({"setting": ds.attrs["setting"], **trend_numbers(ds)})
