@@ -45,13 +45,33 @@ def conserved_pin(prob, kind="auto"):
     if kind in ("auto", "leaf") and prob.W.shape[1]:
         S = prob.idx[np.max(np.abs(prob.W), axis=1) > 1e-8]
         try:
-            leaf = invariant_leaf(prob.eq, prob.pvec, prob.x_eq, states=S,
-                                  count=prob.W.shape[1], steps=LEAF_STEPS)
-            return LeafPin(prob, leaf)
+            return LeafPin(prob, _leaf_for(prob, S))
         except BondGraphError:
             if kind == "leaf":
                 raise
     return DriftPin(prob, second_order=kind != "linear")
+
+
+def _leaf_for(prob, S):
+    """The leaf through prob's equilibrium: found once per Equations object and kept on it
+    (finding it builds Jacobians of the model: ~0.4 s on the pilot); another setting of the
+    same model reuses it with its own reference state when its kinematic states and count
+    are the same and the leaf's map is finite there."""
+    count = prob.W.shape[1]
+    known = getattr(prob.eq, "_invariant_leaf", None)
+    if known is not None and known.count == count and np.array_equal(np.sort(known.states), S):
+        leaf = dataclasses.replace(known, x_ref=prob.x_eq.copy())
+        probe = prob.x_eq.copy()
+        probe[leaf.kept] += 1e-6 * np.maximum(np.abs(probe[leaf.kept]), 1.0)
+        if np.all(np.isfinite(leaf.gap(probe, prob.pvec))):
+            return leaf
+    leaf = invariant_leaf(prob.eq, prob.pvec, prob.x_eq, states=S, count=count, steps=LEAF_STEPS)
+    leaf = dataclasses.replace(leaf, function=native(leaf.function))
+    try:
+        prob.eq._invariant_leaf = leaf
+    except AttributeError:   # a frozen or slotted stand-in: found again next time
+        pass
+    return leaf
 
 
 class LeafPin:
@@ -60,8 +80,7 @@ class LeafPin:
     exact = True
 
     def __init__(self, prob, leaf):
-        self.prob = prob
-        self.leaf = dataclasses.replace(leaf, function=native(leaf.function))
+        self.prob, self.leaf = prob, leaf
         self.W_E = prob.W[np.searchsorted(prob.idx, leaf.eliminated), :]
 
     def prepare(self, freq, *march):
