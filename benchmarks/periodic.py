@@ -139,13 +139,14 @@ def passive_anchor(params, steps=(2.5e-4, 5e-4)):
     our joint law as passive forces (`io.mjcf_passive`) against our harmonic balance on
     the same model with the pivot closed exactly (MuJoCo's hinge is exact) and the
     conserved quantities pinned from a tight march (pin_decay 1e-4, rtol 1e-8: within 2e-8
-    of CVODES rtol 1e-10 marching here). Per step: (max relative gain difference, max
+    of CVODES rtol 1e-10 marching here), solved to a residual of 1e-10 (the default 1e-6
+    would leave ~1e-6 in the gain, the size of what is measured). Per step: (max relative gain difference, max
     phase difference deg, MuJoCo seconds, step)."""
     from tqdm import tqdm
 
     from pilotbdft.io.mjcf_passive import anchor_mjcf, ball_forced_response
     _, eqp, pvp, xp, ip = setting(soft_pivot=False, muscles=False)
-    _, ref = periodic_run(eqp, xp, pvp, ip, 1.0, pin_decay=1e-4, pin_rtol=1e-8)
+    _, ref = periodic_run(eqp, xp, pvp, ip, 1.0, pin_decay=1e-4, pin_rtol=1e-8, tol=1e-10)
     g_ref, p_ref = gains(ref, 1.0)
     out = []
     for dt in steps:
