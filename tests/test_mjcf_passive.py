@@ -185,7 +185,7 @@ def test_forced_gain_matches_our_periodic_solution():
     pm, eq, pv, x_eq = _ours_passive()
     i = eq.state_slices[pm.stick_state].start
     sol = periodic_sweep(PeriodicProblem(eq, x_eq, pv, 1.0, output_index=i), freqs,
-                         pin_decay=1e-4, pin_rtol=1e-8)
+                         pin_decay=1e-4, pin_rtol=1e-8, tol=1e-10)
     fits = [fit_harmonic(s.tau, s.theta, 1.0) for s in (sol[f] for f in sorted(sol))]
     gain, phase = np.array([h.gain for h in fits]), np.array([h.phase_deg for h in fits])
     dt = 5e-4
