@@ -19,6 +19,7 @@ import argparse
 import datetime
 import json
 import os
+import resource
 import sqlite3
 import statistics
 import subprocess
@@ -34,12 +35,20 @@ LABELS = {"cold": "pilotbdft bdft, cold (a0 optimised, 3 sweeps)",
           "linear": "pilotbdft bdft --linear, cold"}
 
 
-def _run(args) -> float:
+def _cpu() -> float:
+    use = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return use.ru_utime + use.ru_stime
+
+
+def _run(args, cpu=None) -> float:
+    """Wall time of one run (its CPU time, user + system, appended to `cpu`)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu()
     done = subprocess.run([sys.executable, "-m", "pilotbdft", *args], cwd=ROOT, env=env,
                           capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    if cpu is not None:
+        cpu.append(_cpu() - c0)
     if done.returncode != 0:
         raise SystemExit(f"pilotbdft {' '.join(args)} failed:\n{done.stderr[-2000:]}")
     return wall
@@ -56,10 +65,10 @@ def _optimiser_times(folder):
 def measure(repeats):
     """Wall times {figure: [s, ...]}, the optimiser's share of each cold run, load averages."""
     times = {k: [] for k in GOALS}
-    optimiser, loads = [], [os.getloadavg()]
+    optimiser, loads, times["cold_cpu"] = [], [os.getloadavg()], []
     for _ in range(repeats):
         with tempfile.TemporaryDirectory() as d:
-            times["cold"].append(_run(["bdft", "--out", d]))
+            times["cold"].append(_run(["bdft", "--out", d], times["cold_cpu"]))
             optimiser.append(_optimiser_times(d))
             times["rerun"].append(_run(["bdft", "--out", d]))
         with tempfile.TemporaryDirectory() as d:
@@ -80,6 +89,9 @@ def report(times, optimiser, loads, repeats):
         verdict = "no goal stated" if goal is None else ("PASS" if med[k] <= goal else "FAIL")
         print(f"{label:<46} {med[k]:>10.2f} {min(v):>6.2f}-{max(v):<6.2f} "
               f"{'' if goal is None else f'<= {goal:g}':>8}  {verdict}")
+    cpu = times["cold_cpu"]
+    print(f"{'  cold run, CPU time (user + system)':<46} {statistics.median(cpu):>10.2f} "
+          f"{min(cpu):>6.2f}-{max(cpu):<6.2f}  (on a shared machine CPU varies less than wall)")
     print(f"ratios: cold / rerun {med['cold'] / med['rerun']:.1f}x, "
           f"cold / linear preview {med['cold'] / med['linear']:.1f}x")
     for label in dict.fromkeys(lab for run in optimiser for lab, _, _ in run):
