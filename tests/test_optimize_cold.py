@@ -125,21 +125,38 @@ def test_static_start_option_runs_and_is_checked(pilot):
         optimize_activations(pilot, T=1.0, maxiter=1, start="middle")
 
 
+class _Bar:
+    def __init__(self, event):
+        self.event = event
+
+    def update(self, n):
+        self.event.set()
+
+    def set_postfix(self, **_):
+        pass
+
+    def close(self):
+        pass
+
+
 def test_side_work_runs_beside_the_optimisations(tmp_path, pilot):
     """`side` runs once, on its own thread, holding the graph lock, while two settings are
-    optimised; their results are bit-identical to those without it."""
+    optimised, and the optimisations go on evaluating meanwhile (the lock does not stop
+    them); their results are bit-identical to those without it."""
     settings = [dict(kp=0.5, alpha=1.0, T=1.0, maxiter=3), dict(kp=1.25, alpha=5.0, T=1.0, maxiter=3)]
-    seen = []
+    seen, evaluated = [], threading.Event()
 
     def side():
         seen.append((threading.current_thread() is threading.main_thread(),
-                     GRAPH_LOCK._is_owned()))
+                     GRAPH_LOCK._is_owned(), evaluated.wait(120)))
     with_side = prefetch_activations(pilot, Store(tmp_path / "a.sqlite"), settings, workers=2,
-                                     side=side)
+                                     side=side, progress=lambda *a: _Bar(evaluated))
     plain = prefetch_activations(pilot, Store(tmp_path / "b.sqlite"), settings, workers=2)
-    assert seen == [(False, True)]
+    assert seen == [(False, True, True)]
     for a, b in zip(with_side, plain):
         assert a.a0 == b.a0 and a.J == b.J and a.history == b.history
     # nothing to optimise (all in the store): side still runs, at once
+    seen.clear()
+    evaluated.set()
     prefetch_activations(pilot, Store(tmp_path / "a.sqlite"), settings, side=side)
-    assert len(seen) == 2
+    assert seen == [(True, False, True)]

@@ -155,10 +155,13 @@ class _CostGraph:
         """"f": p -> (J, terms, x(T)); "fg": p -> (J, dJ/dp) by adjoint sensitivities;
         "fg_polynomial": the same with the forward trajectory interpolated by polynomials in
         the backward solve; "fg_forward": the same by forward sensitivities."""
-        with GRAPH_LOCK:   # CasADi graphs must not be built on two threads at once
-            if name not in self._fns:
-                self._fns[name] = self._build(name)
-            return self._fns[name]
+        fn = self._fns.get(name)   # built: no lock (another thread may hold it for long)
+        if fn is None:
+            with GRAPH_LOCK:   # CasADi graphs must not be built on two threads at once
+                if name not in self._fns:
+                    self._fns[name] = self._build(name)
+                fn = self._fns[name]
+        return fn
 
     def _build(self, name):
         p, sol = self._integrate(forward_ad=name == "fg_forward",
@@ -344,6 +347,8 @@ def _static_posture(pm):
     """posture(x(z, p)) at rest and its Jacobians in z and p, built once per model."""
     from ..pilot.configuration import CONFIG_SIZE, state_map
     cache = pm.__dict__.setdefault("_cost_cache", {})
+    if "static" in cache:
+        return cache["static"]
     with GRAPH_LOCK:
         if "static" not in cache:
             eq = pm.equations()
