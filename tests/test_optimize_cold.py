@@ -19,7 +19,7 @@ from pilotbdft.analysis.compiled import free_integrator
 from pilotbdft.analysis.optimize import (GRAPH_LOCK, CostFunction, optimize_activations,
                                          posture_vector, smoothed)
 from pilotbdft.io.store import Store
-from pilotbdft.jobs.activations import prefetch_activations
+from pilotbdft.jobs.activations import _key, prefetch_activations
 from pilotbdft.pilot.assembly import build_pilot_model
 
 
@@ -142,17 +142,23 @@ class _Bar:
 def test_side_work_runs_beside_the_optimisations(tmp_path, pilot):
     """`side` runs once, on its own thread, holding the graph lock, while two settings are
     optimised, and the optimisations go on evaluating meanwhile (the lock does not stop
-    them); their results are bit-identical to those without it."""
+    them); `then(i, result)` runs once per setting found, after its commit, holding the
+    lock; the results are bit-identical to those without either."""
     settings = [dict(kp=0.5, alpha=1.0, T=1.0, maxiter=3), dict(kp=1.25, alpha=5.0, T=1.0, maxiter=3)]
-    seen, evaluated = [], threading.Event()
+    seen, evaluated, found = [], threading.Event(), {}
+    store = Store(tmp_path / "a.sqlite")
+
+    def then(i, res):   # the result is committed before, and the lock held
+        found[i] = (res.a0, GRAPH_LOCK._is_owned(), store.get(_key(pilot, settings[i])) is not None)
 
     def side():
         seen.append((threading.current_thread() is threading.main_thread(),
                      GRAPH_LOCK._is_owned(), evaluated.wait(120)))
-    with_side = prefetch_activations(pilot, Store(tmp_path / "a.sqlite"), settings, workers=2,
-                                     side=side, progress=lambda *a: _Bar(evaluated))
+    with_side = prefetch_activations(pilot, store, settings, workers=2, side=side, then=then,
+                                     progress=lambda *a: _Bar(evaluated))
     plain = prefetch_activations(pilot, Store(tmp_path / "b.sqlite"), settings, workers=2)
     assert seen == [(False, True, True)]
+    assert found == {i: (r.a0, True, True) for i, r in enumerate(with_side)}
     for a, b in zip(with_side, plain):
         assert a.a0 == b.a0 and a.J == b.J and a.history == b.history
     # nothing to optimise (all in the store): side still runs, at once

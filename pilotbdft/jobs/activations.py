@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import io
 import json
 import os
@@ -136,7 +137,8 @@ def _label(settings):
     return f"kp={settings.get('kp', 0):g} alpha={settings.get('alpha', 1):g}"
 
 
-def prefetch_activations(pm, store, many, progress=no_progress, workers=None, side=None):
+def prefetch_activations(pm, store, many, progress=no_progress, workers=None, side=None,
+                         then=None):
     """Optimised a0 for several settings (a list of optimize_activations keyword dicts):
     those not in the store are optimised at the same time, one thread per setting up to
     the number of cores (each optimisation is independent and its result does not depend
@@ -145,7 +147,9 @@ def prefetch_activations(pm, store, many, progress=no_progress, workers=None, si
     `side()`: work that needs no a0 (the bare stick's sweep), run on a thread of its own
     beside the first optimisations, holding the graph-building lock (`GRAPH_LOCK`), so
     that it uses the cores the shorter optimisation leaves idle; at once if nothing is to
-    be optimised. Returns the OptimResults in the order given. Ctrl-C is honoured between
+    be optimised. `then(i, result)`: work on setting i once its a0 is found and committed
+    (its sweep), on the thread that found it, holding the same lock, while the others are
+    still optimised. Returns the OptimResults in the order given. Ctrl-C is honoured between
     evaluations."""
     from ..analysis.optimize import GRAPH_LOCK, OptimResult, prepare
     keys = [_key(pm, s) for s in many]
@@ -165,7 +169,9 @@ def prefetch_activations(pm, store, many, progress=no_progress, workers=None, si
         bars = [progress(None, f"a0 {_label(many[i])}", "eval") for i in group]
         try:
             with ThreadPoolExecutor(len(group) + (side is not None)) as pool:
-                futures = {pool.submit(_optimise, pm, many[i], slot, bars[slot]): i
+                futures = {pool.submit(_optimise_then, pm, many[i], slot, bars[slot],
+                                       functools.partial(_commit, store, keys[i]),
+                                       then and functools.partial(then, i), GRAPH_LOCK): i
                            for slot, i in enumerate(group)}
                 if side is not None:   # CasADi graphs are not built on two threads at once
                     futures[pool.submit(_locked, GRAPH_LOCK, side)] = None
@@ -175,7 +181,6 @@ def prefetch_activations(pm, store, many, progress=no_progress, workers=None, si
                     res = fut.result()
                     if i is not None:
                         out[i] = res
-                        store.put(keys[i], dataclasses.asdict(res), kind="a0")
         finally:
             for bar in bars:
                 bar.close()
@@ -187,19 +192,34 @@ def _locked(lock, fn):
         return fn()
 
 
+def _commit(store, key, res):
+    store.put(key, dataclasses.asdict(res), kind="a0")
+
+
+def _optimise_then(pm, settings, slot, bar, commit, then, lock):
+    """_optimise, commit the result, then `then(result)` holding `lock`."""
+    res = _optimise(pm, settings, slot, bar)
+    commit(res)
+    if then is not None:
+        _locked(lock, lambda: then(res))
+    return res
+
+
 def cached_activations(pm, store, progress=no_progress, **settings):
     """Optimised a0 for a setting (optimize_activations keywords), from the store when
     already computed; committed to it otherwise. Ctrl-C is honoured between evaluations."""
     return prefetch_activations(pm, store, [settings], progress)[0]
 
 
-def prefetch(pm, a0_store, a0, gains, method="gradient", progress=no_progress, side=None):
+def prefetch(pm, a0_store, a0, gains, method="gradient", progress=no_progress, side=None,
+             then=None):
     """Optimise the activations of every (kp, kv, alpha) in `gains` at once (in parallel,
-    `prefetch_activations`, with `side()` beside them) when a0 is to be optimised; else
-    only run `side()`."""
+    `prefetch_activations`, with `side()` beside them and `then(i, result)` as each is
+    found) when a0 is to be optimised; else only run `side()`."""
     if pm.muscles and parse_a0(a0, pm.muscle_labels) is None:
         prefetch_activations(pm, a0_store, [dict(kp=kp, kv=kv, alpha=alpha, method=method)
-                                            for kp, kv, alpha in gains], progress, side=side)
+                                            for kp, kv, alpha in gains], progress, side=side,
+                             then=then)
     elif side is not None:
         side()
 

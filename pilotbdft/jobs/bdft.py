@@ -29,7 +29,7 @@ from ._base import check_memory, model_identity, no_progress, open_store
 from .activations import activations, prefetch
 
 __all__ = ["run_bdft", "sweep_setting", "check_sweep_memory", "export_tables", "export_netcdf",
-           "DEFAULT_SETTINGS", "prefetch", "prepare_sweeps", "pilot_setting", "export_all", "EXPORTS"]
+           "DEFAULT_SETTINGS", "prefetch", "prepare_sweeps", "open_sweeps", "pilot_setting", "export_all", "EXPORTS"]
 
 DEFAULT_SETTINGS = ((0.5, 1.0), (1.25, 5.0))   # the chapter's (kp, alpha) pairs of Fig. 3-17
 
@@ -151,20 +151,23 @@ def pilot_setting(runner, store, a0_store, setting, freqs, a0, method="gradient"
     return ds, a, opt
 
 
-def prepare_sweeps(pm, out, cache, a0, triples, freqs, method="gradient", progress=no_progress,
-                   extra_sweeps=0, side=None, **runner_options):
-    """The common start of a sweep job: the memory check, the frequencies without repeats,
-    the runner, the result store (and the one holding a0), and the activations of every
-    (kp, kv, alpha) in `triples` optimised up front (in parallel), with `side(store,
-    freqs)` (work that needs no a0) on a thread beside them. Returns (freqs, runner, store,
-    a0_store)."""
-    check_sweep_memory(pm.equations().nx, len(triples) + extra_sweeps, np.unique(freqs).size)
-    runner = SweepRunner(pm, **runner_options)
+def open_sweeps(pm, out, cache, n_sweeps, freqs, **runner_options):
+    """The memory check, the frequencies without repeats, the runner, the result store
+    (and the one holding a0). Returns (freqs, runner, store, a0_store)."""
+    check_sweep_memory(pm.equations().nx, n_sweeps, np.unique(freqs).size)
     store = open_store(out)
     a0_store = open_store(cache, "--cache") if cache else store
-    freqs = unique_freqs(freqs)
-    prefetch(pm, a0_store, a0, triples, method, progress,
-             side=None if side is None else lambda: side(store, freqs))
+    return unique_freqs(freqs), SweepRunner(pm, **runner_options), store, a0_store
+
+
+def prepare_sweeps(pm, out, cache, a0, triples, freqs, method="gradient", progress=no_progress,
+                   extra_sweeps=0, **runner_options):
+    """The common start of a sweep job: `open_sweeps`, and the activations of every
+    (kp, kv, alpha) in `triples` optimised up front (in parallel). Returns (freqs, runner,
+    store, a0_store)."""
+    freqs, runner, store, a0_store = open_sweeps(pm, out, cache, len(triples) + extra_sweeps,
+                                                 freqs, **runner_options)
+    prefetch(pm, a0_store, a0, triples, method, progress)
     return freqs, runner, store, a0_store
 
 
@@ -185,17 +188,22 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
     params = params if params is not None else load_pilot()
     pm = build_pilot_model(params, reflex_input=reflex_input, muscles=muscles,
                            muscle_law=muscle_law)
+    freqs, runner, store, a0_store = open_sweeps(
+        pm, out, cache, len(settings) + int(bare), freqs, tol=tol, max_cycles=max_cycles,
+        solver=solver, axis=axis)
     bare_ds = []   # the bare stick needs no a0: swept while the activations are optimised
 
-    def bare_sweep(store, freqs):
+    def bare_sweep():
         bare_runner = SweepRunner(build_pilot_model(params, with_pilot=False), tol=tol,
                                   max_cycles=max_cycles, solver=solver, axis=axis)
         bare_ds.append(sweep_setting(bare_runner, store, Setting(0.0, 0.0, 1.0, amplitude, False),
                                      freqs, None, progress, model_name))
-    freqs, runner, store, a0_store = prepare_sweeps(
-        pm, out, cache, a0, [(kp, kv, alpha) for kp, alpha in settings], freqs, method, progress,
-        int(bare), bare_sweep if bare else None, tol=tol, max_cycles=max_cycles, solver=solver,
-        axis=axis)
+
+    def sweep_found(i, res):   # a setting's units, while the others are still optimised
+        s = Setting(settings[i][0], kv, settings[i][1], amplitude, True)
+        sweep_setting(runner, store, s, freqs, np.asarray(res.a0, float), progress, model_name)
+    prefetch(pm, a0_store, a0, [(kp, kv, alpha) for kp, alpha in settings], method, progress,
+             side=bare_sweep if bare else None, then=sweep_found)
     results, summary = [], []
     for kp, alpha in settings:
         s = Setting(kp, kv, alpha, amplitude, True)
