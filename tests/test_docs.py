@@ -1,4 +1,4 @@
-"""The Python examples in README.md and docs/tutorial.md run as written (the blocks of one
+"""The Python examples in README.md and docs/ (tutorial, api, periodic) run as written (the blocks of one
 document run in order, sharing their names, as a reader would run them)."""
 import re
 from pathlib import Path
@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-DOCS = ("README.md", "docs/tutorial.md", "docs/api.md")
+DOCS = ("README.md", "docs/tutorial.md", "docs/api.md", "docs/periodic.md")
 
 
 def _blocks(doc):
