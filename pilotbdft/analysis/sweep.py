@@ -32,7 +32,7 @@ lazy_dask_check()   # xarray would import dask.array (1.2 s) for its first Datas
 
 BDFT_COLUMNS = ["setting", "model", "kp", "kv", "alpha", "amplitude_mps2", "frequency_hz",
                 "gain_rad_per_mps2", "phase_deg", "residual_rms_rad", "outside_power_share",
-                "cycles_used", "converged"]
+                "cycles_used", "converged", "hb_residual", "harmonics", "floquet_max"]
 
 
 def freq_key(f) -> float:
@@ -182,8 +182,20 @@ class SweepRunner:
                "kv": setting.kv, "alpha": setting.alpha, "amplitude_mps2": setting.amplitude,
                "frequency_hz": ss.freq, "gain_rad_per_mps2": h.gain, "phase_deg": h.phase_deg,
                "residual_rms_rad": h.residual_rms, "outside_power_share": h.outside_share,
-               "cycles_used": ss.cycles_used, "converged": bool(ss.converged)}
+               "cycles_used": ss.cycles_used, "converged": bool(ss.converged),
+               **_periodic_diagnostics(ss)}
         return row, spectrum(ss.theta, self.options["cycles"])[1]
+
+
+def _periodic_diagnostics(ss) -> dict:
+    """Harmonic balance's residual, harmonics solved and largest Floquet multiplier
+    modulus of a steady state; NaN for a marched one (the sweep marches every frequency
+    harmonic balance flags)."""
+    if getattr(ss, "harmonics", 0) <= 0:
+        return {"hb_residual": np.nan, "harmonics": np.nan, "floquet_max": np.nan}
+    mult = getattr(ss, "floquet", None)
+    top = float(np.max(np.abs(mult), initial=0.0)) if mult is not None else np.nan
+    return {"hb_residual": float(ss.change), "harmonics": int(ss.harmonics), "floquet_max": top}
 
 
 def to_dataset(setting, freqs, rows, spectra, cycles, eq_rate=np.nan) -> xr.Dataset:
@@ -191,7 +203,8 @@ def to_dataset(setting, freqs, rows, spectra, cycles, eq_rate=np.nan) -> xr.Data
     spectrum); rows and spectra are keyed by freq_key."""
     freqs = np.sort(np.asarray(freqs, float))
     keys = [freq_key(f) for f in freqs]
-    get = lambda col, typ=float: np.array([typ(rows[k][col]) if k in rows else np.nan for k in keys])
+    get = lambda col, typ=float: np.array([typ(rows[k].get(col, np.nan)) if k in rows else np.nan
+                                           for k in keys])
     conv = np.array([str(rows[k]["converged"]) in ("True", "1", "true") if k in rows else False
                      for k in keys])
     n_ord = max((len(v) for v in spectra.values()), default=1)
@@ -206,6 +219,9 @@ def to_dataset(setting, freqs, rows, spectra, cycles, eq_rate=np.nan) -> xr.Data
          "outside_power_share": ("frequency", get("outside_power_share"), {"units": "1"}),
          "cycles_used": ("frequency", get("cycles_used")),
          "converged": ("frequency", conv),
+         "hb_residual": ("frequency", get("hb_residual"), {"units": "1"}),
+         "harmonics": ("frequency", get("harmonics")),
+         "floquet_max": ("frequency", get("floquet_max"), {"units": "1"}),
          "spectrum": (("frequency", "order"), spec, {"units": "rad"})},
         coords={"frequency": ("frequency", freqs, {"units": "Hz"}),
                 "order": ("order", np.arange(n_ord) / cycles,

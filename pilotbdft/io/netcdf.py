@@ -46,6 +46,10 @@ VARIABLES: dict[str, tuple[str, str]] = {
                                  "frequency"),
     "cycles_used": ("1", "excitation cycles integrated to reach periodic steady state"),
     "converged": ("1", "periodic steady state reached within the tolerance"),
+    "hb_residual": ("1", "harmonic balance: final relative residual (NaN: frequency marched)"),
+    "harmonics": ("1", "harmonic balance: harmonics solved for (NaN: frequency marched)"),
+    "floquet_max": ("1", "harmonic balance: largest Floquet multiplier modulus of the orbit "
+                         "(< 1: stable; NaN: frequency marched)"),
     "spectrum": ("rad", "one-sided amplitude spectrum of the steady stick angle"),
     "setting": ("1", "setting index"),
     "setting_label": ("1", "setting as a human-readable label"),

@@ -93,6 +93,12 @@ def check_sweep_memory(nx, n_settings, n_freqs, batch=8, points_per_cycle=64, cy
                  "ask for fewer frequencies or split the band over several runs")
 
 
+def _number(v):
+    """A CSV cell: the value, or empty for NaN (not computed: a marched frequency)."""
+    v = float(v)
+    return "" if not np.isfinite(v) else (str(int(v)) if v.is_integer() and abs(v) < 1e9 else repr(v))
+
+
 def export_tables(results, folder):
     """bdft.csv (one row per setting and frequency) and spectra.csv (one row per setting,
     frequency and harmonic order), streamed row by row, each renamed into place."""
@@ -108,7 +114,9 @@ def export_tables(results, folder):
                             a["amplitude_mps2"], repr(float(f))] +
                            [repr(float(ds[v].values[i])) for v in
                             ("gain", "phase", "residual_rms", "outside_power_share")] +
-                           [int(ds["cycles_used"].values[i]), bool(ds["converged"].values[i])])
+                           [int(ds["cycles_used"].values[i]), bool(ds["converged"].values[i])] +
+                           [_number(ds[v].values[i]) if v in ds else ""
+                            for v in ("hb_residual", "harmonics", "floquet_max")])
     with atomic_path(folder / "spectra.csv") as tmp, tmp.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["setting", "frequency_hz", "order", "response_hz", "amplitude_rad"])
