@@ -79,3 +79,24 @@ def test_reduced_rates_through_a_full_function_equal_the_reduced_function():
         xr, uu = rng.standard_normal(red.nx), rng.standard_normal(1)
         np.testing.assert_allclose(np.array(via(0.0, xr, uu, pr)),
                                    np.array(red.function()(0.0, xr, uu, pr)), rtol=1e-13, atol=1e-13)
+
+
+@pytest.mark.skipif(nat._compiler() is None, reason="no C compiler")
+def test_compile_later_returns_now_and_a_detached_process_installs_the_library(cache):
+    """wait=False: the function itself now; a low-priority process compiles it (a tiny
+    function: seconds) and the next call loads the library. A second request while the
+    marker exists starts no second process."""
+    import time
+    f = _fn(scale=3.0)
+    assert nat.native(f, wait=False) is f
+    markers = list((cache / "native").glob("*.pending"))
+    assert len(markers) == 1
+    assert nat.native(f, wait=False) is f                     # under way: not started again
+    deadline = time.time() + 60
+    while time.time() < deadline and not list((cache / "native").glob("toy_rates_*.so")):
+        time.sleep(0.2)
+    while time.time() < deadline and list((cache / "native").glob("*.pending")):
+        time.sleep(0.2)
+    g = nat.native(f, wait=False)
+    assert g.class_name() == "External"
+    np.testing.assert_array_equal(np.array(g(np.ones(3), np.ones(2))), np.array(f(np.ones(3), np.ones(2))))

@@ -9,6 +9,10 @@ by a hash of the function's serialized form, CasADi's version, the compiler and 
 flags: a later process that needs the same function loads it in milliseconds, and any
 change to the model gives another file. Without a C compiler, if compiling fails, or with
 `PILOTBDFT_NATIVE=0`, the function itself is returned: slower, never different.
+
+`wait=False` is for functions whose compilation costs more than a run saves (the pilot's
+full Jacobian: 13.7 s at -O1 for 3.2x faster evaluations): the function itself is returned
+now and a detached, low-priority process compiles it for the next run on this machine.
 """
 from __future__ import annotations
 
@@ -17,8 +21,10 @@ import logging
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import threading
+import time
 from pathlib import Path
 
 import casadi as ca
@@ -28,6 +34,7 @@ __all__ = ["native", "cache_dir"]
 FLAGS = ("-O1", "-shared", "-fPIC")
 _LOCK = threading.Lock()
 _LOADED: dict = {}
+_PENDING = ".pending"   # marks a compilation under way in another process
 _log = logging.getLogger(__name__)
 
 
@@ -44,9 +51,10 @@ def _compiler():
     return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
 
 
-def native(fn: ca.Function) -> ca.Function:
+def native(fn: ca.Function, wait=True) -> ca.Function:
     """fn as native code (see the module docstring), or fn itself when that is not
-    possible. Thread-safe: concurrent callers share one compilation."""
+    possible (or, with wait=False, not yet). Thread-safe: concurrent callers share one
+    compilation."""
     cc = _compiler()
     if os.environ.get("PILOTBDFT_NATIVE", "1") == "0" or cc is None:
         return fn
@@ -57,6 +65,9 @@ def native(fn: ca.Function) -> ca.Function:
             return _LOADED[key]
         lib = cache_dir() / f"{fn.name()}_{key}.so"
         try:
+            if not lib.exists() and not wait:
+                _compile_later(fn, lib, cc)
+                return fn
             if not lib.exists():
                 _compile(fn, lib, cc)
             _LOADED[key] = ca.external(fn.name(), str(lib))
@@ -80,3 +91,34 @@ def _compile(fn, lib: Path, cc):
         subprocess.run([cc, *FLAGS, src, "-o", str(out)], check=True, timeout=600,
                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         os.replace(out, lib)
+
+
+def _compile_later(fn, lib: Path, cc):
+    """Start a detached, low-priority process that compiles fn into lib (unless one is
+    under way: a marker younger than 30 min); it outlives this process, which never waits."""
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    marker = lib.with_suffix(_PENDING)
+    try:
+        if time.time() - marker.stat().st_mtime < 1800:
+            return
+    except OSError:
+        pass
+    marker.write_text(fn.serialize())
+    subprocess.Popen([sys.executable, "-m", __name__, str(marker), str(lib), cc],
+                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                     stderr=subprocess.DEVNULL, start_new_session=True)
+
+
+def _main(argv):
+    """python -m pilotbdft.analysis.native MARKER LIB CC: compile the function serialized
+    in MARKER into LIB, at the lowest priority, then remove MARKER."""
+    marker, lib, cc = Path(argv[0]), Path(argv[1]), argv[2]
+    try:
+        os.nice(19)
+        _compile(ca.Function.deserialize(marker.read_text()), lib, cc)
+    finally:
+        marker.unlink(missing_ok=True)
+
+
+if __name__ == "__main__":
+    _main(sys.argv[1:])

@@ -155,8 +155,9 @@ class PeriodicProblem:
         return np.array(F)[self.idx]
 
     def jacobian_fn(self):
-        """(t, x, u, p) -> (df/dx, df/du) of the model (built once per model)."""
-        return jacobian_function(self.eq)
+        """(t, x, u, p) -> (df/dx, df/du) of the model: native code once compiled (in the
+        background, for the next run: `native(wait=False)`), else CasADi's VM."""
+        return _jacobian(self.eq)
 
     # ----------------------------------------------------------------- the solver
     def linear_harmonic(self, w):
@@ -295,10 +296,36 @@ class PeriodicProblem:
 
 def _rates_function(eq):
     """The rates as native code (`native`): of the full equations when eq is a reduction,
-    so one compiled library serves every setting and pilot of a model."""
-    if isinstance(eq, ReducedEquations):
-        return eq.through(native(eq.full.function()))
-    return native(eq.function())
+    so one compiled library serves every setting and pilot of a model (kept on the
+    equations: hashing the function costs ~10 ms)."""
+    base = eq.full if isinstance(eq, ReducedEquations) else eq
+    fn = _kept(base, "_native_rates", lambda: native(base.function()))
+    return eq.through(fn) if base is not eq else fn
+
+
+def _jacobian(eq):
+    """The model's Jacobian function, native when its library exists (see jacobian_fn)."""
+    base = eq.full if isinstance(eq, ReducedEquations) else eq
+    fn = _kept(base, "_native_jacobian", lambda: native(jacobian_function(base), wait=False),
+               keep_if=lambda f: f.class_name() == "External")
+    if base is eq:
+        return fn
+    return _kept(eq, "_jacobian_through", lambda: eq.jacobian_through(fn),
+                 keep_if=lambda f: fn.class_name() == "External")
+
+
+def _kept(obj, name, make, keep_if=lambda f: True):
+    """obj.name if set, else make() (kept on obj when keep_if holds and obj takes it)."""
+    found = getattr(obj, name, None)
+    if found is not None:
+        return found
+    made = make()
+    if keep_if(made):
+        try:
+            setattr(obj, name, made)
+        except AttributeError:   # a frozen or slotted stand-in
+            pass
+    return made
 
 
 def _flag(converged, mult):

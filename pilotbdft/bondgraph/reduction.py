@@ -193,20 +193,42 @@ class ReducedEquations:
         with the signature of `function()` (e.g. native code of it): the full state is
         expanded from x_r and c, and the kept rates are returned. Equal to `function()`
         up to round-off; it lets one compiled full function serve every reduction."""
-        inv, nf = self.invariants, self.full.nx
+        inv = self.invariants
         t, x, u, p = (ca.MX.sym(k, v.numel()) for k, v in
                       (("t", self.t), ("x", self.x), ("u", self.u), ("p", self.p)))
         npf = int(self.p.numel()) - inv.count
-        P, Q = np.zeros((nf, self.nx)), np.zeros((nf, inv.count))
-        P[inv.kept, np.arange(self.nx)] = 1.0
-        if inv.count:
-            P[inv.eliminated] = -inv.M
-            Q[inv.eliminated, np.arange(inv.count)] = 1.0
+        P, Q = self._expansion()
         x_full = ca.mtimes(ca.DM(P), x)
         if inv.count:
             x_full = x_full + ca.mtimes(ca.DM(Q), p[npf:])
         rates = full_fn(t, x_full, u, p[:npf])[inv.kept.tolist()]
         return ca.Function(name, [t, x, u, p], [rates], ["t", "x", "u", "p"], ["xdot"])
+
+    def jacobian_through(self, full_jac: ca.Function, name="lin_reduced") -> ca.Function:
+        """(t, x_r, u, p_r) -> (dx_r'/dx_r, dx_r'/du) from full_jac, a function (t, x, u, p)
+        -> (df/dx, df/du) of the full equations, by the chain rule through the expansion
+        x = P x_r + Q c (so one compiled full Jacobian serves every reduction)."""
+        inv = self.invariants
+        t, x, u, p = (ca.MX.sym(k, v.numel()) for k, v in
+                      (("t", self.t), ("x", self.x), ("u", self.u), ("p", self.p)))
+        npf = int(self.p.numel()) - inv.count
+        P, Q = self._expansion()
+        x_full = ca.mtimes(ca.DM(P), x)
+        if inv.count:
+            x_full = x_full + ca.mtimes(ca.DM(Q), p[npf:])
+        Jx, Ju = full_jac(t, x_full, u, p[:npf])
+        K = inv.kept.tolist()
+        return ca.Function(name, [t, x, u, p], [ca.mtimes(Jx[K, :], ca.DM(P)), Ju[K, :]])
+
+    def _expansion(self):
+        """(P, Q) with full state = P x_r + Q c."""
+        inv, nf = self.invariants, self.full.nx
+        P, Q = np.zeros((nf, self.nx)), np.zeros((nf, inv.count))
+        P[inv.kept, np.arange(self.nx)] = 1.0
+        if inv.count:
+            P[inv.eliminated] = -inv.M
+            Q[inv.eliminated, np.arange(inv.count)] = 1.0
+        return P, Q
 
     def parameters(self, p, x_ref) -> np.ndarray:
         """p_r = [p; c] with c the conserved values of the full state x_ref."""
