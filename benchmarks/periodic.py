@@ -235,6 +235,11 @@ def main(argv=None):
         _, hbp = periodic_run(eqp, xp, pvp, ip, 1.0)
         gp, phpp = gains(hbp, 1.0)
         mj = (statistics.median(mj_times), np.max(np.abs(g_mj / gp - 1)), np.max(np.abs(p_mj - phpp)))
+        # the same size as ours: the exported arm with its 16 muscles (tendons + MuJoCo's
+        # muscle actuators at a0, no reflex), the model the speed goal compares against
+        xml_m = to_mjcf(pm.params, timestep=1e-3, integrator="implicitfast", muscles=True, a0=A0)
+        mj_muscled = statistics.median(mujoco_forced_response(xml_m, FREQS, 1.0, duration=10.0)[2]
+                                       for _ in range(R))
         anchor = passive_anchor(pm.params)
         xml_fine = to_mjcf(pm.params, timestep=5e-4, integrator="RK4", gravity=False)
         g_f, p_f, _ = mujoco_forced_response(xml_fine, FREQS[::5], 1.0, duration=10.0)
@@ -255,8 +260,12 @@ def main(argv=None):
     row("time marching (SweepRunner defaults) (s)", f"{t_tm:.2f}", "baseline", None)
     row("speed-up vs time marching", f"{t_tm / t_hb:.1f}x", ">= 20x", t_tm / t_hb >= 20)
     if mj:
-        row("MuJoCo rollout, passive, 20 x 10 s at 1 ms (s)", f"{mj[0]:.3f}", "baseline", None)
-        row("speed-up vs MuJoCo", f"{mj[0] / t_hb:.1f}x", ">= 8x", mj[0] / t_hb >= 8)
+        row("MuJoCo rollout, arm + 16 muscles, 20 x 10 s at 1 ms (s)", f"{mj_muscled:.3f}",
+            "baseline", None, "exported with muscles (tendons, MuJoCo muscle actuators at a0)")
+        row("speed-up vs MuJoCo (same model size)", f"{mj_muscled / t_hb:.1f}x", ">= 8x",
+            mj_muscled / t_hb >= 8)
+        row("MuJoCo rollout, passive export (s)", f"{mj[0]:.3f}", "-", None,
+            f"no muscles: {mj[0] / t_hb:.1f}x our muscled sweep's time")
     row("periodic on the full equations (reduce=False) (s)", f"{t_full:.3f}", "-", None,
         f"reduced {t_full / t_hb:.2f}x faster (CPU {c_full:.3f} s vs {c_hb:.3f} s: "
         f"{c_full / c_hb:.2f}x); medians of {max(R, 5)} alternating runs")
