@@ -327,7 +327,7 @@ def main(argv=None):
             f"phase {p_lo:.1e} deg; {t_lo:.0f} s; the grip weld's compliance ~ dt^2 (tc = dt)")
         row("plain export (3 hinges, implicitfast 1 ms) vs ours", f"{mj[1]:.2e}", "-", None,
             f"phase {mj[2]:.3f} deg; soft pivot; Euler-angle hinge springs vs quaternion springs "
-            f"at the sag; the speed rows use this model")
+            f"at the sag; the passive speed row uses this model")
         row("plain export, no gravity: RK4 0.5 ms vs ours", f"{mj_fine:.2e}", "-", None,
             "4 frequencies at 1 m/s^2; 3 hinges: Euler-angle springs differ from ours at 2nd "
             "order in the response (1.7e-5 at 0.01 m/s^2)")
