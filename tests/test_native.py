@@ -61,7 +61,8 @@ def test_a_failing_compiler_falls_back_with_a_warning(cache, monkeypatch, caplog
 
 
 def test_reduced_rates_through_a_full_function_equal_the_reduced_function():
-    """ReducedEquations.through(full.function()) against function(): same rates."""
+    """ReducedEquations.through(full.function()) against function(): same rates; and
+    jacobian_through(full Jacobian) against the Jacobian of the reduced rates."""
     from types import SimpleNamespace
 
     from pilotbdft.bondgraph.reduction import reduce_states
@@ -75,10 +76,16 @@ def test_reduced_rates_through_a_full_function_equal_the_reduced_function():
     via = red.through(f)
     pr = red.parameters(np.array([0.8]), np.array([0.1, 0.3, 0.0]))
     rng = np.random.default_rng(2)
+    full_jac = ca.Function("lin", [t, x, u, p], [ca.jacobian(xdot, x), ca.jacobian(xdot, u)])
+    jac_via = red.jacobian_through(full_jac)
+    jac_red = ca.Function("r", [red.t, red.x, red.u, red.p],
+                          [ca.jacobian(red.xdot, red.x), ca.jacobian(red.xdot, red.u)])
     for _ in range(4):
         xr, uu = rng.standard_normal(red.nx), rng.standard_normal(1)
         np.testing.assert_allclose(np.array(via(0.0, xr, uu, pr)),
                                    np.array(red.function()(0.0, xr, uu, pr)), rtol=1e-13, atol=1e-13)
+        for a, b in zip(jac_via(0.0, xr, uu, pr), jac_red(0.0, xr, uu, pr)):   # chain rule
+            np.testing.assert_allclose(np.array(a), np.array(b), rtol=1e-13, atol=1e-13)
 
 
 @pytest.mark.skipif(nat._compiler() is None, reason="no C compiler")

@@ -193,32 +193,31 @@ class ReducedEquations:
         with the signature of `function()` (e.g. native code of it): the full state is
         expanded from x_r and c, and the kept rates are returned. Equal to `function()`
         up to round-off; it lets one compiled full function serve every reduction."""
-        inv = self.invariants
-        t, x, u, p = (ca.MX.sym(k, v.numel()) for k, v in
-                      (("t", self.t), ("x", self.x), ("u", self.u), ("p", self.p)))
-        npf = int(self.p.numel()) - inv.count
-        P, Q = self._expansion()
-        x_full = ca.mtimes(ca.DM(P), x)
-        if inv.count:
-            x_full = x_full + ca.mtimes(ca.DM(Q), p[npf:])
-        rates = full_fn(t, x_full, u, p[:npf])[inv.kept.tolist()]
-        return ca.Function(name, [t, x, u, p], [rates], ["t", "x", "u", "p"], ["xdot"])
+        args, x_full, p_full = self._symbolic_expansion()
+        rates = full_fn(args[0], x_full, args[2], p_full)[self.kept.tolist()]
+        return ca.Function(name, args, [rates], ["t", "x", "u", "p"], ["xdot"])
 
     def jacobian_through(self, full_jac: ca.Function, name="lin_reduced") -> ca.Function:
         """(t, x_r, u, p_r) -> (dx_r'/dx_r, dx_r'/du) from full_jac, a function (t, x, u, p)
         -> (df/dx, df/du) of the full equations, by the chain rule through the expansion
         x = P x_r + Q c (so one compiled full Jacobian serves every reduction)."""
-        inv = self.invariants
+        args, x_full, p_full = self._symbolic_expansion()
+        Jx, Ju = full_jac(args[0], x_full, args[2], p_full)
+        K = self.kept.tolist()
+        P, _ = self._expansion()
+        return ca.Function(name, args, [ca.mtimes(Jx[K, :], ca.DM(P)), Ju[K, :]])
+
+    def _symbolic_expansion(self):
+        """([t, x_r, u, p_r] as MX symbols, the full state P x_r + Q c, the model's p)."""
+        count = self.invariants.count
         t, x, u, p = (ca.MX.sym(k, v.numel()) for k, v in
                       (("t", self.t), ("x", self.x), ("u", self.u), ("p", self.p)))
-        npf = int(self.p.numel()) - inv.count
+        npf = int(self.p.numel()) - count
         P, Q = self._expansion()
         x_full = ca.mtimes(ca.DM(P), x)
-        if inv.count:
+        if count:
             x_full = x_full + ca.mtimes(ca.DM(Q), p[npf:])
-        Jx, Ju = full_jac(t, x_full, u, p[:npf])
-        K = inv.kept.tolist()
-        return ca.Function(name, [t, x, u, p], [ca.mtimes(Jx[K, :], ca.DM(P)), Ju[K, :]])
+        return [t, x, u, p], x_full, p[:npf]
 
     def _expansion(self):
         """(P, Q) with full state = P x_r + Q c."""
