@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import interrupt
 from .equilibrium import EQUILIBRIUM_STEPS, settle as equilibrium   # kept here for its callers
+from .solver_errors import SolverError, solver_call as _solver_call   # SolverError: for callers
 
 __all__ = ["HarmonicFit", "fit_harmonic", "spectrum", "SteadyState", "SolverError", "steady_states",
            "equilibrium", "parse_freqs", "CLEAR_DECAY", "EQUILIBRIUM_STEPS"]
@@ -105,38 +105,6 @@ def _remaining(changes, previous, cycles_per_chunk):
         else:                     # a plateau (integrator noise) or a steady response
             est.append(D)
     return min(est)
-
-
-class SolverError(RuntimeError):
-    """CVODES failed (error test, convergence, too many steps) in a named phase."""
-
-    def __init__(self, phase, detail, freq=None):
-        self.phase, self.detail, self.freq = phase, detail, freq
-        at = f" at {freq:g} Hz" if freq is not None else ""
-        super().__init__(f"{phase}{at}: {detail}")
-
-
-_CVODES_FLAGS = {"CV_TOO_MUCH_WORK": "the integrator's step limit was exhausted",
-                 "CV_RHSFUNC_FAIL": "the right-hand side could not be evaluated",
-                 "CV_CONV_FAILURE": "the Newton iteration did not converge",
-                 "CV_ERR_FAILURE": "the error test failed repeatedly at the minimum step",
-                 "CV_TOO_CLOSE": "the horizon is too short",
-                 "CV_MEM_FAIL": "out of memory"}
-
-
-def _solver_call(phase, fn, *args, freq=None, **kw):
-    """Call a CasADi function; a CVODES failure becomes a SolverError naming the phase.
-    (An interrupt that CasADi turned into a RuntimeError is raised as KeyboardInterrupt.)"""
-    try:
-        with interrupt.quiet_c_stderr():
-            return fn(*args, **kw)
-    except RuntimeError as exc:
-        if interrupt.requested():
-            raise KeyboardInterrupt from None
-        text = str(exc)
-        detail = next((f"{why} ({flag})" for flag, why in _CVODES_FLAGS.items() if flag in text),
-                      text.strip().splitlines()[-1][:200] if text.strip() else "CVODES failed")
-        raise SolverError(phase, detail, freq) from None
 
 
 def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cycles=400,

@@ -23,6 +23,7 @@ import numpy as np
 from ..pilot.configuration import CONFIG_SIZE, configuration_of, state_map
 from . import interrupt
 from .compiled import free_integrator
+from .solver_errors import SolverError, solver_call as _solver_call   # named failures, Ctrl-C honoured
 
 __all__ = ["EQUILIBRIUM_STEPS", "settle", "static_equilibrium", "free_equilibrium",
            "configuration_sensitivity", "on_manifold"]
@@ -51,7 +52,6 @@ def settle(eq, pvec, x0, t_settle=8.0, tol=1e-6, max_rounds=4, check=None,
     largest state rate is below tol (or max_rounds are spent); returns (x, max rate).
     `check()` runs between rounds (it may raise to stop); a round needing more than
     `max_steps` integrator steps (a model far too stiff) ends in a SolverError."""
-    from .bdft import SolverError, _solver_call   # named failures, Ctrl-C honoured
     F, rate_fn, lock = _settle_tools(eq, t_settle, max_steps)
     x = np.asarray(x0, float)
     rate = np.inf
