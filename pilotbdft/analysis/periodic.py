@@ -32,6 +32,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
@@ -278,20 +279,39 @@ class PeriodicProblem:
         T = 2 * np.pi / w
         tm = (np.arange(points) + 0.5) / points
         Xm = _trig_eval(np.fft.rfft(X, axis=1) / N, tm)
-        V, Wl = self.split.right, self.split.left
-        key = ("J", points)
+        key = ("G", points)
         if key not in self._rhs:   # one mapped call for all instants
-            self._rhs[key] = self.jacobian_fn().map(points, "thread", self.threads)
-        Xf = self._full(Xm)
+            self._rhs[key] = self._modal_jacobian().map(points, "thread", self.threads)
         U = self.u_dir[:, None] * (self.amp * np.sin(2 * np.pi * tm))[None, :]
-        Jall = np.array(self._rhs[key](tm[None, :] * T, Xf, U,
-                                       np.repeat(self.pvec[:, None], points, 1))[0])
-        nx = self.eq.nx
-        Phi = np.eye(V.shape[1], dtype=complex)
+        G = np.array(self._rhs[key](tm[None, :] * T, self._full(Xm), U,
+                                    np.repeat(self.pvec[:, None], points, 1)))
+        m = G.shape[0]
+        Phi = np.eye(m)
         for j in range(points):
-            Jj = Jall[:, j * nx:(j + 1) * nx][np.ix_(self.idx, self.idx)]
-            Phi = sla.expm(Wl.conj().T @ Jj @ V * (T / points)) @ Phi
+            Phi = sla.expm(G[:, j * m:(j + 1) * m] * (T / points)) @ Phi
         return np.linalg.eigvals(Phi)
+
+    def _modal_jacobian(self):
+        """(t, x, u, p) -> L J V: the Jacobian of the feedback states on the dynamic modes of
+        A, in a real basis V of their span with L V = I along the conserved directions (the
+        same monodromy eigenvalues as the complex modal basis, and 14 x 14 numbers per
+        instant to hand back instead of the whole Jacobian). For a reduction, J comes from
+        the full model's (native) Jacobian: J_r[idx, idx] = J[kept[idx], :] P[:, idx]."""
+        V, Wl = self.split.right, self.split.left
+        Vr = sla.orth(np.hstack([V.real, V.imag]))
+        Lr = np.linalg.pinv(Vr) @ np.real(V @ Wl.conj().T)
+        eq = self.eq
+        if isinstance(eq, ReducedEquations):
+            args, x_full, p_full = eq.symbolic_expansion()
+            Jx, _ = _jacobian(eq.full)(args[0], x_full, args[2], p_full)
+            P, _ = eq.expansion()
+            JV = ca.mtimes(Jx[eq.kept[self.idx].tolist(), :], ca.DM(P[:, self.idx] @ Vr))
+        else:
+            args = [ca.MX.sym(k, v.numel()) for k, v in (("t", eq.t), ("x", eq.x), ("u", eq.u),
+                                                        ("p", eq.p))]
+            Jx, _ = _jacobian(eq)(*args)
+            JV = ca.mtimes(Jx[self.idx.tolist(), self.idx.tolist()], ca.DM(Vr))
+        return ca.Function("modal_jacobian", args, [ca.mtimes(ca.DM(Lr), JV)])
 
 
 def _rates_function(eq):

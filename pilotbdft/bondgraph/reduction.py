@@ -193,7 +193,7 @@ class ReducedEquations:
         with the signature of `function()` (e.g. native code of it): the full state is
         expanded from x_r and c, and the kept rates are returned. Equal to `function()`
         up to round-off; it lets one compiled full function serve every reduction."""
-        args, x_full, p_full = self._symbolic_expansion()
+        args, x_full, p_full = self.symbolic_expansion()
         rates = full_fn(args[0], x_full, args[2], p_full)[self.kept.tolist()]
         return ca.Function(name, args, [rates], ["t", "x", "u", "p"], ["xdot"])
 
@@ -201,25 +201,25 @@ class ReducedEquations:
         """(t, x_r, u, p_r) -> (dx_r'/dx_r, dx_r'/du) from full_jac, a function (t, x, u, p)
         -> (df/dx, df/du) of the full equations, by the chain rule through the expansion
         x = P x_r + Q c (so one compiled full Jacobian serves every reduction)."""
-        args, x_full, p_full = self._symbolic_expansion()
+        args, x_full, p_full = self.symbolic_expansion()
         Jx, Ju = full_jac(args[0], x_full, args[2], p_full)
         K = self.kept.tolist()
-        P, _ = self._expansion()
+        P, _ = self.expansion()
         return ca.Function(name, args, [ca.mtimes(Jx[K, :], ca.DM(P)), Ju[K, :]])
 
-    def _symbolic_expansion(self):
+    def symbolic_expansion(self):
         """([t, x_r, u, p_r] as MX symbols, the full state P x_r + Q c, the model's p)."""
         count = self.invariants.count
         t, x, u, p = (ca.MX.sym(k, v.numel()) for k, v in
                       (("t", self.t), ("x", self.x), ("u", self.u), ("p", self.p)))
         npf = int(self.p.numel()) - count
-        P, Q = self._expansion()
+        P, Q = self.expansion()
         x_full = ca.mtimes(ca.DM(P), x)
         if count:
             x_full = x_full + ca.mtimes(ca.DM(Q), p[npf:])
         return [t, x, u, p], x_full, p[:npf]
 
-    def _expansion(self):
+    def expansion(self):
         """(P, Q) with full state = P x_r + Q c."""
         inv, nf = self.invariants, self.full.nx
         P, Q = np.zeros((nf, self.nx)), np.zeros((nf, inv.count))
