@@ -24,10 +24,10 @@ N starts at `n_points` and grows 1.5-fold while the highest retained harmonics s
 more than `harmonic_tol` of the first (coefficient decay), judged as soon as the residual
 is below `probe_tol` (the coefficients are settled by then; converging fully at too few
 harmonics first cost ~30 iterations per frequency at 5 m/s^2). Stability: Floquet
-multipliers of the
-dynamic modes, from the monodromy matrix of the variational equation over one period
-(exponential midpoint rule with the Jacobian at `floquet_points` instants, projected on the
-non-zero modes of A; the conserved directions have multiplier 1 and are not listed).
+multipliers of the dynamic modes, from the monodromy matrix of the variational equation
+over one period (exponential midpoint rule with the Jacobian at `floquet_points` instants,
+projected on the non-zero modes of A; the conserved directions have multiplier 1 and are
+not listed).
 """
 from __future__ import annotations
 
