@@ -82,6 +82,24 @@ def test_duffing_sweep_continuation_and_floquet():
     assert all(s.stable for s in sols.values())
 
 
+def test_no_conserved_quantities_no_march(monkeypatch):
+    """The Duffing oscillator conserves nothing (A is regular): the pin has no target, so
+    asking for a pre-march (`pin_decay`, as the sweep does) must not march, and the orbit is
+    the one found without it (the bare stick's sweep marched ~2 s of CPU for nothing)."""
+    from pilotbdft.analysis.periodic_pin import DriftPin
+    eq, p = _duffing()
+    prob = PeriodicProblem(eq, np.zeros(2), p, 0.5, axis=0, output_index=0)
+    assert prob.W.shape[1] == 0 and isinstance(prob.pin, DriftPin)
+    free = prob.solve(1.2, tol=1e-10)
+
+    def no_march(*args, **kw):
+        raise AssertionError("marched a model without conserved quantities")
+    monkeypatch.setattr(DriftPin, "marched_state", no_march)
+    pinned = prob.solve(1.2, tol=1e-10, pin_decay=PIN_DECAY)
+    assert pinned.converged
+    np.testing.assert_array_equal(pinned.states, free.states)
+
+
 # ------------------------------------------------------------- conservation-law pinning
 G_L, C_P = (2 * np.pi * 1.5) ** 2, 2.0          # pendulum, 1.5 Hz, zeta ~ 0.1
 

@@ -105,7 +105,11 @@ class DriftPin:
     def prepare(self, freq, pin_cycles=0, pin_seconds=0.0, pin_decay=0.0, pin_rtol=1e-5):
         """Take the conserved values from the state marched `pin_cycles` periods from the
         equilibrium (at least `pin_seconds`, and at least as long as the slowest dynamic
-        mode of A takes to decay by `pin_decay`); none of them: from the equilibrium."""
+        mode of A takes to decay by `pin_decay`); none of them: from the equilibrium.
+        A model without conserved quantities (the bare stick) has nothing to pin: no march."""
+        if not self.prob.W.shape[1]:
+            self.x_from = None
+            return
         eig = self.prob.split.eigvals
         if pin_decay and eig.size:
             slowest = float(np.min(-eig.real))
