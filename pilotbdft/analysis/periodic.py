@@ -40,6 +40,7 @@ import scipy.linalg as sla
 from ..bondgraph.reduction import ReducedEquations, reduce_states
 from .linear import (ModalSplit, _feedback_states, input_direction, jacobian_function,
                      linearize, modal_split)
+from .buffered import Buffered
 from .native import native
 from .periodic_pin import conserved_pin
 
@@ -130,31 +131,30 @@ class PeriodicProblem:
         # on 2 threads at load 2.4)
         self.threads = int(threads or 1)
         self._rhs = {}
-        self._f = _rates_function(eq)
+        self._space = _FullSpace(eq, self.x_eq, self.pvec, self.idx)
         self.n = n
         self.pin = conserved_pin(self, pin)
 
     # ------------------------------------------------------------------ evaluation
-    def _rhs_map(self, N):
-        if N not in self._rhs:
-            self._rhs[N] = (self._f.map(N, "thread", self.threads) if self.threads > 1
-                            else self._f.map(N, "serial"))
-        return self._rhs[N]
-
-    def _full(self, X):
-        Xf = np.repeat(self.x_eq[:, None], X.shape[1], 1)
-        Xf[self.idx] = X
-        return Xf
+    def _mapped(self, key, fn, N):
+        """fn mapped over N instants, called through `Buffered` (no conversion overhead),
+        with the model's parameters written once."""
+        if key not in self._rhs:
+            m = fn.map(N, "thread", self.threads) if self.threads > 1 else fn.map(N, "serial")
+            self._rhs[key] = Buffered(m, nonzeros=key[0] == "J")
+            self._rhs[key].set(3, np.repeat(self._space.p_full[:, None], N, 1))
+        return self._rhs[key]
 
     def _inputs(self, t, w):
         return self.u_dir[:, None] * (self.amp * np.sin(w * t))[None, :]
 
     def rates(self, X, t, w):
-        """Reduced rates at the time points t of the reduced states X (n x N)."""
-        N = t.size
-        F = self._rhs_map(N)(t[None, :], self._full(X), self._inputs(t, w),
-                             np.repeat(self.pvec[:, None], N, 1))
-        return np.array(F)[self.idx]
+        """Reduced rates at the time points t of the reduced states X (n x N): the full
+        model's (native) rates at the expanded states."""
+        sp, N = self._space, t.size
+        F = self._mapped(("f", N), sp.rates, N)(t[None, :], sp.expand(X),
+                                                self._inputs(t, w), None)[0]
+        return F[sp.rows]
 
     def jacobian_fn(self):
         """(t, x, u, p) -> (df/dx, df/du) of the model: native code once compiled (in the
@@ -280,48 +280,61 @@ class PeriodicProblem:
         T = 2 * np.pi / w
         tm = (np.arange(points) + 0.5) / points
         Xm = _trig_eval(np.fft.rfft(X, axis=1) / N, tm)
-        key = ("G", points)
-        if key not in self._rhs:   # one mapped call for all instants
-            self._rhs[key] = self._modal_jacobian().map(points, "thread", self.threads)
         U = self.u_dir[:, None] * (self.amp * np.sin(2 * np.pi * tm))[None, :]
-        G = np.array(self._rhs[key](tm[None, :] * T, self._full(Xm), U,
-                                    np.repeat(self.pvec[:, None], points, 1)))
-        m = G.shape[0]
-        Phi = np.eye(m)
+        G = self._modal_jacobians(tm * T, Xm, U)
+        Phi = np.eye(G.shape[1])
         for j in range(points):
-            Phi = sla.expm(G[:, j * m:(j + 1) * m] * (T / points)) @ Phi
+            Phi = sla.expm(G[j] * (T / points)) @ Phi
         return np.linalg.eigvals(Phi)
 
-    def _modal_jacobian(self):
-        """(t, x, u, p) -> L J V: the Jacobian of the feedback states on the dynamic modes of
-        A, in a real basis V of their span with L V = I along the conserved directions (the
-        same monodromy eigenvalues as the complex modal basis, and 14 x 14 numbers per
-        instant to hand back instead of the whole Jacobian). For a reduction, J comes from
-        the full model's (native) Jacobian: J_r[idx, idx] = J[kept[idx], :] P[:, idx]."""
-        V, Wl = self.split.right, self.split.left
-        Vr = sla.orth(np.hstack([V.real, V.imag]))
-        Lr = np.linalg.pinv(Vr) @ np.real(V @ Wl.conj().T)
-        eq = self.eq
+    def _modal_jacobians(self, t, X, U):
+        """L J(t_j) V at the instants t (feedback states X, inputs U; points x m x m): the
+        Jacobian of the feedback states on the dynamic modes of A, in a real basis V of
+        their span with L V = I along the conserved directions (the same monodromy
+        eigenvalues as the complex modal basis). J is the full model's Jacobian (native
+        once compiled, see jacobian_fn), J_r[idx, idx] = J[rows, :] P_idx."""
+        sp, N = self._space, t.size
+        jac = _jacobian(sp.base)
+        nz = self._mapped(("J", N, jac.class_name()), jac, N)(t[None, :], sp.expand(X), U,
+                                                              None)[0]
+        r, c = jac.sparsity_out(0).get_triplet()
+        J = np.zeros((N, sp.base.nx, sp.base.nx))
+        J[:, r, c] = nz[:N * len(r)].reshape(N, len(r))
+        L, M = self._modal_basis()
+        return L @ (J[:, sp.rows, :] @ M)
+
+    def _modal_basis(self):
+        """(L, P_idx V): a real basis V of the dynamic modes' span and L with L V = I."""
+        if "modal" not in self._rhs:
+            V, Wl = self.split.right, self.split.left
+            Vr = sla.orth(np.hstack([V.real, V.imag]))
+            L = np.linalg.pinv(Vr) @ np.real(V @ Wl.conj().T)
+            self._rhs["modal"] = (L, self._space.P_idx @ Vr)
+        return self._rhs["modal"]
+
+
+class _FullSpace:
+    """The full model's state from the solved (feedback) states X: x = x_base + P_idx X
+    (a reduction's expansion x = P x_r + Q c, or the identity), the full model's rates as
+    native code (one library for every reduction, setting and pilot of a model), and the
+    rows of the solved rates among the full ones."""
+
+    def __init__(self, eq, x_eq, pvec, idx):
         if isinstance(eq, ReducedEquations):
-            args, x_full, p_full = eq.symbolic_expansion()
-            Jx, _ = _jacobian(eq.full)(args[0], x_full, args[2], p_full)
-            P, _ = eq.expansion()
-            JV = ca.mtimes(Jx[eq.kept[self.idx].tolist(), :], ca.DM(P[:, self.idx] @ Vr))
+            P, Q = eq.expansion()
+            npf = int(eq.p.numel()) - eq.invariants.count
+            self.base, self.rows, self.p_full = eq.full, eq.kept[idx], pvec[:npf]
+            x_full = P @ x_eq + (Q @ pvec[npf:] if eq.invariants.count else 0.0)
+            self.P_idx = P[:, idx]
         else:
-            args = [ca.MX.sym(k, v.numel()) for k, v in (("t", eq.t), ("x", eq.x), ("u", eq.u),
-                                                        ("p", eq.p))]
-            Jx, _ = _jacobian(eq)(*args)
-            JV = ca.mtimes(Jx[self.idx.tolist(), self.idx.tolist()], ca.DM(Vr))
-        return ca.Function("modal_jacobian", args, [ca.mtimes(ca.DM(Lr), JV)])
+            self.base, self.rows, self.p_full = eq, idx, pvec
+            x_full, self.P_idx = x_eq.copy(), np.eye(eq.nx)[:, idx]
+        self.x_base = x_full - self.P_idx @ x_eq[idx]
+        base = self.base
+        self.rates = _kept(base, "_native_rates", lambda: native(base.function()))
 
-
-def _rates_function(eq):
-    """The rates as native code (`native`): of the full equations when eq is a reduction,
-    so one compiled library serves every setting and pilot of a model (kept on the
-    equations: hashing the function costs ~10 ms)."""
-    base = eq.full if isinstance(eq, ReducedEquations) else eq
-    fn = _kept(base, "_native_rates", lambda: native(base.function()))
-    return eq.through(fn) if base is not eq else fn
+    def expand(self, X):
+        return self.x_base[:, None] + self.P_idx @ X
 
 
 def _jacobian(eq):

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..bondgraph._core import BondGraphError
 from ..bondgraph.invariant_leaf import invariant_leaf
+from .buffered import Buffered
 from .native import native
 
 __all__ = ["PINS", "LeafPin", "DriftPin", "conserved_pin"]
@@ -82,6 +83,9 @@ class LeafPin:
     def __init__(self, prob, leaf):
         self.prob, self.leaf = prob, leaf
         self.W_E = prob.W[np.searchsorted(prob.idx, leaf.eliminated), :]
+        self._gap = Buffered(leaf.function)     # leaf.gap, without conversion overhead
+        self._gap.set(1, leaf.x_ref)
+        self._gap.set(2, prob.pvec)
 
     def prepare(self, freq, *march):
         """Nothing to prepare: the leaf does not depend on the frequency."""
@@ -91,7 +95,7 @@ class LeafPin:
         p = self.prob
         x = p.x_eq.copy()
         x[p.idx] = x0
-        return p.W.T @ x0 - self.W_E.T @ self.leaf.gap(x, p.pvec)
+        return p.W.T @ x0 - self.W_E.T @ self._gap(x, None, None)[0].ravel()
 
 
 class DriftPin:
