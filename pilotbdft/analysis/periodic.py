@@ -297,19 +297,24 @@ class PeriodicProblem:
         jac = _jacobian(sp.base)
         nz = self._mapped(("J", N, jac.class_name()), jac, N)(t[None, :], sp.expand(X), U,
                                                               None)[0]
-        r, c = jac.sparsity_out(0).get_triplet()
-        J = np.zeros((N, sp.base.nx, sp.base.nx))
-        J[:, r, c] = nz[:N * len(r)].reshape(N, len(r))
-        L, M = self._modal_basis()
-        return L @ (J[:, sp.rows, :] @ M)
+        L, M, (sel, pos, col) = self._modal_basis(jac)
+        J = np.zeros((N, sp.rows.size, sp.base.nx))
+        J[:, pos, col] = nz[:N * jac.nnz_out(0)].reshape(N, -1)[:, sel]
+        return L @ (J @ M)
 
-    def _modal_basis(self):
-        """(L, P_idx V): a real basis V of the dynamic modes' span and L with L V = I."""
+    def _modal_basis(self, jac):
+        """(L, P_idx V, where): a real basis V of the dynamic modes' span, L with L V = I,
+        and where the solved rows sit among the nonzeros of jac's df/dx (their indices, row
+        positions among the solved rows, columns)."""
         if "modal" not in self._rhs:
             V, Wl = self.split.right, self.split.left
             Vr = sla.orth(np.hstack([V.real, V.imag]))
             L = np.linalg.pinv(Vr) @ np.real(V @ Wl.conj().T)
-            self._rhs["modal"] = (L, self._space.P_idx @ Vr)
+            r, c = (np.array(v, int) for v in jac.sparsity_out(0).get_triplet())
+            where = np.full(self._space.base.nx, -1)
+            where[self._space.rows] = np.arange(self._space.rows.size)
+            sel = np.nonzero(where[r] >= 0)[0]
+            self._rhs["modal"] = (L, self._space.P_idx @ Vr, (sel, where[r[sel]], c[sel]))
         return self._rhs["modal"]
 
 
