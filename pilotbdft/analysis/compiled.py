@@ -10,7 +10,7 @@ CasADi `map` on threads, one per core.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -23,12 +23,23 @@ __all__ = ["CycleIntegrator", "cycle_integrator", "free_integrator"]
 
 @dataclass
 class CycleIntegrator:
-    """F(x0, p_model, freq, amp) -> states at tau = 1/N, 2/N, ..., cycles."""
+    """F(x0, p_model, freq, amp) -> states at tau = 1/N, 2/N, ..., cycles. F is built on
+    first use (~0.7 s for the pilot): harmonic balance needs only the grid and the model,
+    and marches (with F) just the frequencies it flags."""
     eq: object
     cycles: int
     points_per_cycle: int
     axis: Axis
-    F: ca.Function
+    rtol: float = 1e-6
+    atol: float = 1e-8
+    _F: ca.Function = field(default=None, repr=False)
+
+    @property
+    def F(self) -> ca.Function:
+        if self._F is None:
+            self._F = _cycles_function(self.eq, self.cycles, self.points_per_cycle, self.axis,
+                                       self.rtol, self.atol)
+        return self._F
 
     def batch(self, n: int, threads: int | None = None) -> ca.Function:
         threads = threads or max(1, min(n, os.cpu_count() or 1))
@@ -40,7 +51,10 @@ def cycle_integrator(eq, cycles=4, points_per_cycle=64, axis="lateral", rtol=1e-
     """The integrator works on the scaled deviation eta = (x - x_ref) / amp from a reference
     state (the static equilibrium), so CVODES' tolerances apply to the response itself,
     whatever its amplitude, and not to the large static offsets it rides on."""
-    ax = get_axis(axis)
+    return CycleIntegrator(eq, cycles, points_per_cycle, get_axis(axis), rtol, atol)
+
+
+def _cycles_function(eq, cycles, points_per_cycle, ax, rtol, atol) -> ca.Function:
     tau = ca.MX.sym("tau")
     eta = ca.MX.sym("eta", eq.nx)
     p = ca.MX.sym("p", eq.p.numel())
@@ -57,9 +71,8 @@ def cycle_integrator(eq, cycles=4, points_per_cycle=64, axis="lateral", rtol=1e-
     x0 = ca.MX.sym("x0", eq.nx)
     etaf = integ(x0=(x0 - xref) / amp, p=pall)["xf"]
     out = ca.repmat(xref, 1, len(grid)) + amp * etaf
-    F = ca.Function("forced", [x0, p, freq, amp, xref], [out],
-                    ["x0", "p", "freq", "amp", "xref"], ["x"])
-    return CycleIntegrator(eq, cycles, points_per_cycle, ax, F)
+    return ca.Function("forced", [x0, p, freq, amp, xref], [out],
+                       ["x0", "p", "freq", "amp", "xref"], ["x"])
 
 
 def free_integrator(eq, t_grid, rtol=1e-7, atol=1e-9, quadrature=None, forward_ad=False,
