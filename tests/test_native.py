@@ -107,3 +107,73 @@ def test_compile_later_returns_now_and_a_detached_process_installs_the_library(c
     g = nat.native(f, wait=False)
     assert g.class_name() == "External"
     np.testing.assert_array_equal(np.array(g(np.ones(3), np.ones(2))), np.array(f(np.ones(3), np.ones(2))))
+
+
+@pytest.mark.skipif(nat._compiler() is None, reason="no C compiler")
+def test_a_library_of_several_functions_loads_each_by_name(cache, monkeypatch):
+    """native_library: two functions in one file, each loaded by its name, equal to the VM;
+    the next request finds the file (no rebuild); switched off, no library."""
+    f, y = _fn(), ca.SX.sym("y", 2)
+    g = ca.Function("toy_other", [y], [ca.vertcat(y[0] * y[1], ca.cos(y[1]))])
+    built = []
+    path = nat.native_library("toy_lib", "toy key", lambda: built.append(1) or [f, g])
+    assert path is not None and built == [1]
+    rng = np.random.default_rng(1)
+    x, p, yv = rng.standard_normal(3), rng.standard_normal(2), rng.standard_normal(2)
+    np.testing.assert_array_equal(np.array(ca.external("toy_rates", path)(x, p)), np.array(f(x, p)))
+    np.testing.assert_array_equal(np.array(ca.external("toy_other", path)(yv)), np.array(g(yv)))
+    monkeypatch.setattr(nat, "_LOADED", {})                    # as in a later process
+    assert nat.native_library("toy_lib", "toy key", lambda: built.append(2) or [f, g]) == path
+    assert built == [1]
+    monkeypatch.setenv("PILOTBDFT_NATIVE", "0")
+    assert nat.native_library("toy_lib", "other key", lambda: [f]) is None
+
+
+def _toy_pendulum():
+    """A damped pendulum with a cost quadrature, as the equations free_integrator takes."""
+    from types import SimpleNamespace
+    t, x, u, p = ca.SX.sym("t"), ca.SX.sym("x", 2), ca.SX.sym("u", 0), ca.SX.sym("p", 3)
+    xdot = ca.vertcat(x[1], -p[0] * ca.sin(x[0]) - p[1] * x[1])
+    return SimpleNamespace(t=t, x=x, u=u, p=p, xdot=xdot), ca.vertcat(x[0] ** 2, p[2] * x[1] ** 2)
+
+
+@pytest.mark.skipif(nat._compiler() is None, reason="no C compiler")
+def test_native_integrator_equals_the_vm_one_and_its_gradient_the_differences(cache):
+    """free_integrator(native=True): the first call returns CasADi's VM oracle and compiles
+    the oracle with the functions CVODES derives from it in the background; once the
+    library exists every function CVODES calls (forward and adjoint) is native, and J and
+    its adjoint gradient equal the VM's to round-off; the gradient equals fourth-order
+    central differences of J (h = 1e-2: truncation ~h^4 J^(5) / 30 ~ 1e-9; J's error at
+    rtol 1e-10, over h, ~1e-8: 1e-6 of the largest component allows both)."""
+    import time
+    from pilotbdft.analysis.compiled import free_integrator
+    eq, quad = _toy_pendulum()
+
+    def cost(native):
+        F = free_integrator(eq, np.array([0.0, 3.0]), 1e-10, 1e-12, quadrature=quad,
+                            linear_solver="lapacklu", native=native)
+        p = ca.MX.sym("p", 3)
+        J = ca.sum1(F(x0=[0.8, 0.0], p=p)["qf"])
+        return ca.Function("fg", [p], [J, ca.gradient(J, p)])
+    vm = cost(False)
+    first = cost(True)                                        # nothing compiled yet: the VM
+    assert "External" not in {f.class_name() for f in first.find_functions()}
+    deadline = time.time() + 120
+    while time.time() < deadline and (not list((cache / "native").glob("cvodes_dae_*.so"))
+                                      or list((cache / "native").glob("*.pending"))):
+        time.sleep(0.2)
+    fast = cost(True)
+    kinds = {f.name(): f.class_name() for f in fast.find_functions()}
+    for name in ("dae", "daeF", "jacF", "quadF", "daeB", "quadB", "adj1_dae"):
+        assert kinds[name] == "External", name
+    pv = np.array([9.81, 0.3, 0.5])
+    (J0, g0), (J1, g1) = ([np.array(v).ravel() for v in fn(pv)] for fn in (vm, fast))
+    np.testing.assert_allclose(J1, J0, rtol=1e-12)
+    np.testing.assert_allclose(g1, g0, rtol=1e-12, atol=1e-14)
+    h, scale = 1e-2, np.max(np.abs(g1))
+    for k in range(3):    # fourth-order central differences
+        e = np.zeros(3)
+        e[k] = h
+        Jk = [float(fast(pv + s * e)[0]) for s in (2, 1, -1, -2)]
+        fd = (-Jk[0] + 8 * Jk[1] - 8 * Jk[2] + Jk[3]) / (12 * h)
+        assert abs(g1[k] - fd) < 1e-6 * scale

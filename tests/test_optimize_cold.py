@@ -166,3 +166,26 @@ def test_side_work_runs_beside_the_optimisations(tmp_path, pilot):
     evaluated.set()
     prefetch_activations(pilot, Store(tmp_path / "a.sqlite"), settings, side=side)
     assert seen == [(True, False, True)]
+
+
+@pytest.mark.slow
+def test_native_cost_equals_the_vm_cost(cost, monkeypatch):
+    """J and dJ/dp with the reduced equations' right-hand side and the functions CVODES
+    derives from it as native code (compiled here, ~35 s, if this machine has no library
+    yet) equal those of CasADi's VM to round-off: the same operations in the same order."""
+    from pilotbdft.analysis import compiled, native
+    monkeypatch.setattr(compiled, "native_library",
+                        lambda *a, **k: native.native_library(*a, **{**k, "wait": True}))
+
+    def fg(on_native):
+        p, sol = cost.graph._integrate(native=on_native)
+        J = ca.dot(cost.graph.w, sol["qf"])
+        return ca.Function("fg", [p], [J, ca.gradient(J, p)])
+    vm, fast = fg(False), fg(True)
+    if native._compiler() is None:
+        pytest.skip("no C compiler")
+    assert {f.name(): f.class_name() for f in fast.find_functions()}["jacF"] == "External"
+    pv = cost.params(A0)
+    (J0, g0), (J1, g1) = ([np.array(v).ravel() for v in fn(pv)] for fn in (vm, fast))
+    np.testing.assert_allclose(J1, J0, rtol=1e-12)
+    np.testing.assert_allclose(g1, g0, rtol=1e-10, atol=1e-12 * np.max(np.abs(g0)))

@@ -16,8 +16,9 @@ import casadi as ca
 import numpy as np
 
 from .excitation import Axis, get_axis
+from .native import native_library
 
-__all__ = ["CycleIntegrator", "cycle_integrator", "free_integrator"]
+__all__ = ["CycleIntegrator", "cycle_integrator", "free_integrator", "native_oracle"]
 
 
 
@@ -76,21 +77,45 @@ def _cycles_function(eq, cycles, points_per_cycle, ax, rtol, atol) -> ca.Functio
 
 
 def free_integrator(eq, t_grid, rtol=1e-7, atol=1e-9, quadrature=None, forward_ad=False,
-                    max_num_steps=1000000, interpolation=None):
+                    max_num_steps=1000000, interpolation=None, linear_solver="csparse",
+                    native=False):
     """Free response (no excitation) on t_grid; optional quadrature q' = quadrature(x, p).
     `max_num_steps` bounds the work (and so the time) of one call; `interpolation`: how
     the adjoint (backward) solve interpolates the forward trajectory (CVODES' "hermite"
-    by default, or "polynomial")."""
+    by default, or "polynomial"); `linear_solver`: CVODES' ("csparse", sparse direct, or
+    "lapacklu", dense: faster at tens of states). `native`: the right-hand side and the
+    functions CVODES derives from it (Jacobian, adjoint right-hand side and quadratures)
+    as native code (`native_oracle`)."""
     t = ca.SX.sym("t")
-    dae = {"x": eq.x, "p": eq.p, "t": t,
-           "ode": ca.substitute(eq.xdot, ca.vertcat(eq.t, eq.u), ca.vertcat(t, ca.SX.zeros(eq.u.shape)))}
-    if quadrature is not None:
-        dae["quad"] = quadrature
+    ode = ca.substitute(eq.xdot, ca.vertcat(eq.t, eq.u), ca.vertcat(t, ca.SX.zeros(eq.u.shape)))
+    quad = ca.SX(0, 1) if quadrature is None else quadrature
+    empty = ca.SX(0, 1)
+    oracle = ca.Function("dae", [t, eq.x, empty, eq.p, empty], [ode, empty, quad, empty],
+                         ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
     # the adjoint (backward) problem of a stiff model needs many more steps than CVODES' default
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": int(max_num_steps),
-            "linear_solver": "csparse"}  # sparse direct: the backward solve stalls with the default
+            "linear_solver": linear_solver}  # direct: the backward solve stalls with CasADi's default
     if forward_ad:  # forward sensitivities instead of adjoint (cheaper for few parameters)
         opts["ad_weight"] = 0.0
     if interpolation:
         opts["interpolation_type"] = interpolation
-    return ca.integrator("free", "cvodes", dae, float(t_grid[0]), list(t_grid[1:]), opts)
+    if native:
+        oracle = native_oracle(oracle, opts)
+    return ca.integrator("free", "cvodes", oracle, float(t_grid[0]), list(t_grid[1:]), opts)
+
+
+def native_oracle(oracle: ca.Function, opts: dict) -> ca.Function:
+    """The DAE `oracle` of a CVODES integrator as native code, with the functions CVODES
+    derives from it for a solve with adjoint sensitivities (daeF, jacF, quadF, daeB,
+    quadB, adj1_dae) in the same library, where the integrator finds them by name:
+    the same operations as CasADi's VM, ~3x faster on the pilot. Compiled once per
+    machine in the background (about 35 s for the pilot at -O1); `oracle` itself until
+    then or without a compiler."""
+    def derived():
+        F = ca.integrator("free", "cvodes", oracle, 0.0, [1.0], opts)
+        fns = [*F.find_functions(), *F.reverse(1).find_functions()]
+        return list({f.name(): f for f in fns if f.class_name() == "SXFunction"}.values())
+    # the derived functions follow from the oracle (and CasADi's version, in the key)
+    lib = native_library("cvodes_" + oracle.name(), "cvodes adjoint\n" + oracle.serialize(),
+                         derived, wait=False)
+    return oracle if lib is None else ca.external(oracle.name(), lib)

@@ -13,6 +13,10 @@ change to the model gives another file. Without a C compiler, if compiling fails
 `wait=False` is for functions whose compilation costs more than a run saves (the pilot's
 full Jacobian: 13.7 s at -O1 for 3.2x faster evaluations): the function itself is returned
 now and a detached, low-priority process compiles it for the next run on this machine.
+
+`native_library` puts several functions into one library, where `ca.external(name, path)`
+finds each by name: an integrator built on an external oracle asks it (by name) for the
+functions it derives, so the oracle's derivatives can be native too.
 """
 from __future__ import annotations
 
@@ -29,12 +33,13 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["native", "cache_dir"]
+__all__ = ["native", "native_library", "cache_dir"]
 
 FLAGS = ("-O1", "-shared", "-fPIC")
 _LOCK = threading.Lock()
 _LOADED: dict = {}
 _PENDING = ".pending"   # marks a compilation under way in another process
+_MANY = "several functions\n"   # heads a marker that holds several (native_library)
 _log = logging.getLogger(__name__)
 
 
@@ -78,14 +83,46 @@ def native(fn: ca.Function, wait=True) -> ca.Function:
         return _LOADED[key]
 
 
+def native_library(name: str, key: str, functions, wait=True):
+    """The path of a shared library holding the CasADi functions `functions()` returns
+    (each under its own name), or None when that is not possible (or, with wait=False,
+    not yet: then a detached, low-priority process compiles it for the next run). `key`:
+    text that determines the functions (e.g. the serialized function they all derive
+    from); the file is named by its hash with CasADi's version, the compiler and its flags,
+    and kept like `native`'s. `functions` is called only when the library is compiled."""
+    cc = _compiler()
+    if os.environ.get("PILOTBDFT_NATIVE", "1") == "0" or cc is None:
+        return None
+    digest = hashlib.sha256("\n".join([key, ca.__version__, cc, *FLAGS]).encode()).hexdigest()[:24]
+    with _LOCK:
+        if digest in _LOADED:
+            return _LOADED[digest]
+        lib = cache_dir() / f"{name}_{digest}.so"
+        path = str(lib) if lib.exists() else None
+        try:
+            if path is None and not wait:
+                _compile_later(functions, lib, cc)
+            elif path is None:
+                _compile(functions(), lib, cc)
+                path = str(lib)
+        except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
+            _log.warning("native library %s not available (%s); using CasADi's VM", name,
+                         str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+        if path is not None or wait:
+            _LOADED[digest] = path
+        return path
+
+
 def _compile(fn, lib: Path, cc):
     """C source by CasADi's code generator, compiled in a temporary folder and moved into
     place atomically (a concurrent process finds either no file or a whole one)."""
     lib.parent.mkdir(parents=True, exist_ok=True)
-    _log.info("compiling %s to native code (once per machine): %s", fn.name(), lib)
+    fns = fn if isinstance(fn, (list, tuple)) else [fn]   # several: one library (native_library)
+    _log.info("compiling %s to native code (once per machine): %s", fns[0].name(), lib)
     with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-        gen = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
-        gen.add(fn)
+        gen = ca.CodeGenerator(f"{lib.stem.rsplit('_', 1)[0]}.c", {"with_header": False})
+        for f in fns:
+            gen.add(f)
         src = gen.generate(tmp + os.sep)
         out = Path(tmp) / lib.name
         subprocess.run([cc, *FLAGS, src, "-o", str(out)], check=True, timeout=600,
@@ -103,7 +140,12 @@ def _compile_later(fn, lib: Path, cc):
             return
     except OSError:
         pass
-    marker.write_text(fn.serialize())
+    if isinstance(fn, ca.Function):
+        marker.write_text(fn.serialize())
+    else:   # native_library's builder of several functions: built now, packed together
+        packer = ca.StringSerializer()
+        packer.pack(list(fn()))
+        marker.write_text(_MANY + packer.encode())
     subprocess.Popen([sys.executable, "-m", __name__, str(marker), str(lib), cc],
                      stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                      stderr=subprocess.DEVNULL, start_new_session=True)
@@ -115,7 +157,12 @@ def _main(argv):
     marker, lib, cc = Path(argv[0]), Path(argv[1]), argv[2]
     try:
         os.nice(19)
-        _compile(ca.Function.deserialize(marker.read_text()), lib, cc)
+        text = marker.read_text()
+        if text.startswith(_MANY):   # several functions, packed by _compile_later
+            fn = ca.StringDeserializer(text[len(_MANY):]).unpack()
+        else:
+            fn = ca.Function.deserialize(text)
+        _compile(fn, lib, cc)
     finally:
         marker.unlink(missing_ok=True)
 

@@ -141,11 +141,11 @@ class _CostGraph:
         """Whether the eliminated relations hold at the parameter vector pvec."""
         return self.reduction.invariants.holds(self.eq, pvec, self.x0)
 
-    def _integrate(self, forward_ad=False, interpolation=None):
+    def _integrate(self, forward_ad=False, interpolation=None, native=False):
         red = self.reduction
         F = free_integrator(red, np.array([0.0, self.T]), self.rtol, self.atol,
                             quadrature=self.terms, forward_ad=forward_ad,
-                            interpolation=interpolation)
+                            interpolation=interpolation, native=native, **SOLVER)
         p = ca.MX.sym("p", self.eq.p.numel())
         c = ca.DM(red.invariants.values(self.x0))
         sol = F(x0=red.reduce_state(self.x0), p=ca.vertcat(p, c))
@@ -165,7 +165,8 @@ class _CostGraph:
 
     def _build(self, name):
         p, sol = self._integrate(forward_ad=name == "fg_forward",
-                                 interpolation="polynomial" if name == "fg_polynomial" else None)
+                                 interpolation="polynomial" if name == "fg_polynomial" else None,
+                                 native=name in ("fg", "fg_polynomial"))
         J = ca.dot(self.w, sol["qf"])
         if name == "f":
             return ca.Function("J", [p], [J, sol["qf"], sol["xf"]])
@@ -175,6 +176,9 @@ class _CostGraph:
 
 
 GRAPH_LOCK = threading.RLock()   # held while CasADi graphs are built (never on two threads)
+# CVODES for J: dense LU at 64 states (1.1-1.5x faster per evaluation with adjoints than
+# sparse LU; J as before to 1e-12, dJ/da0 to 2e-6, below the integrator's own error)
+SOLVER = {"linear_solver": "lapacklu"}
 
 
 def _expansion(red):
@@ -446,4 +450,4 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
                        cost.settings, history, parts, operating)
 
 
-OPTIMIZER_REVISION = 5  # 5: J integrated without the linear invariants; bump when the optimiser's defaults or numerics change: invalidates caches
+OPTIMIZER_REVISION = 6  # 6: dense LU and native code for the adjoint solve; 5: J integrated without the linear invariants; bump when the optimiser's defaults or numerics change: invalidates caches
