@@ -129,6 +129,19 @@ def test_a_library_of_several_functions_loads_each_by_name(cache, monkeypatch):
     assert nat.native_library("toy_lib", "other key", lambda: [f]) is None
 
 
+def test_one_background_library_of_a_name_at_a_time(cache):
+    """While a library of a name is being compiled (a fresh marker), a request for another
+    library of that name (another model) starts no second compilation: no storm of
+    compilers when many new models come at once."""
+    folder = cache / "native"
+    folder.mkdir(parents=True)
+    (folder / "toy_lib_0123.pending").write_text("")
+    built = []
+    assert nat.native_library("toy_lib", "a new key", lambda: built.append(1) or [_fn()],
+                              wait=False) is None
+    assert built == [] and [m.name for m in folder.glob("*.pending")] == ["toy_lib_0123.pending"]
+
+
 def _toy_pendulum():
     """A damped pendulum with a cost quadrature, as the equations free_integrator takes."""
     from types import SimpleNamespace

@@ -86,10 +86,11 @@ def native(fn: ca.Function, wait=True) -> ca.Function:
 def native_library(name: str, key: str, functions, wait=True):
     """The path of a shared library holding the CasADi functions `functions()` returns
     (each under its own name), or None when that is not possible (or, with wait=False,
-    not yet: then a detached, low-priority process compiles it for the next run). `key`:
-    text that determines the functions (e.g. the serialized function they all derive
-    from); the file is named by its hash with CasADi's version, the compiler and its flags,
-    and kept like `native`'s. `functions` is called only when the library is compiled."""
+    not yet: then a detached, low-priority process compiles it for the next run, one
+    library of this `name` at a time). `key`: text that determines the functions (e.g. the
+    serialized function they all derive from); the file is named by its hash with CasADi's
+    version, the compiler and its flags, and kept like `native`'s. `functions` is called
+    only when the library is compiled."""
     cc = _compiler()
     if os.environ.get("PILOTBDFT_NATIVE", "1") == "0" or cc is None:
         return None
@@ -101,7 +102,8 @@ def native_library(name: str, key: str, functions, wait=True):
         path = str(lib) if lib.exists() else None
         try:
             if path is None and not wait:
-                _compile_later(functions, lib, cc)
+                if not _under_way(name):   # one at a time: many new models, no storm
+                    _compile_later(functions, lib, cc)
             elif path is None:
                 _compile(functions(), lib, cc)
                 path = str(lib)
@@ -111,6 +113,17 @@ def native_library(name: str, key: str, functions, wait=True):
         if path is not None or wait:
             _LOADED[digest] = path
         return path
+
+
+def _under_way(name) -> bool:
+    """Whether a library named name_* is being compiled (a marker younger than 30 min)."""
+    for marker in cache_dir().glob(f"{name}_*{_PENDING}"):
+        try:
+            if time.time() - marker.stat().st_mtime < 1800:
+                return True
+        except OSError:
+            pass
+    return False
 
 
 def _compile(fn, lib: Path, cc):
