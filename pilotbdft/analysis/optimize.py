@@ -131,8 +131,13 @@ class _CostGraph:
         self.w = ca.DM(np.asarray(weights, float))
         self._fns = {}
         # integrate without the linear invariants (104 -> 64 states on the pilot): the same
-        # trajectory, 1.4x cheaper per evaluation with adjoints
-        self.reduction = reduce_states(eq, eq.p_default, self.x0)
+        # trajectory, 1.4x cheaper per evaluation with adjoints; found once per model and
+        # start (~0.3 s), shared by every slot (expressions only: each builds its functions)
+        cache = pm.__dict__.setdefault("_cost_cache", {})
+        key = ("reduction", self.x0.tobytes())
+        if key not in cache:
+            cache[key] = reduce_states(eq, eq.p_default, self.x0)
+        self.reduction = cache[key]
         self._expand = _expansion(self.reduction)
         self.terms = ca.substitute(terms, eq.x, self._expand(self.reduction.x,
                                                              self.reduction.p[eq.p.numel():]))
