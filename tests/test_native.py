@@ -190,3 +190,17 @@ def test_native_integrator_equals_the_vm_one_and_its_gradient_the_differences(ca
         Jk = [float(fast(pv + s * e)[0]) for s in (2, 1, -1, -2)]
         fd = (-Jk[0] + 8 * Jk[1] - 8 * Jk[2] + Jk[3]) / (12 * h)
         assert abs(g1[k] - fd) < 1e-6 * scale
+
+
+def test_background_compile_yields_to_the_job():
+    """The detached compiler runs at nice 19 and, where the kernel groups sessions
+    (autogroup), with its group at 19 too: read back in a child process."""
+    import subprocess
+    import sys
+    code = ("import os; from pilotbdft.analysis.native import _lowest_priority; "
+            "_lowest_priority(); print(os.nice(0)); "
+            "p = '/proc/self/autogroup'; print(open(p).read().split()[-1] if os.path.exists(p) else 'none')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         start_new_session=True, check=True).stdout.split()
+    assert int(out[0]) == 19
+    assert out[1] in ("19", "none")

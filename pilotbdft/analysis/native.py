@@ -164,12 +164,26 @@ def _compile_later(fn, lib: Path, cc):
                      stderr=subprocess.DEVNULL, start_new_session=True)
 
 
+def _lowest_priority():
+    """nice 19, and the same for this process's scheduling group: the detached process
+    runs in a session of its own, and where the kernel groups sessions (autogroup, the
+    Linux default), nice alone acts only inside the group. Measured on this machine: two
+    nice-19 burners in new sessions slowed a foreground loop 1.5-2.4x (the first main job
+    on an empty cache took 52 s instead of 23 s); with the group at 19 as well, 1.03x."""
+    os.nice(19)
+    try:
+        with open("/proc/self/autogroup", "w") as f:
+            f.write("19")
+    except OSError:   # not Linux, or no autogroup: nice is all there is
+        pass
+
+
 def _main(argv):
     """python -m pilotbdft.analysis.native MARKER LIB CC: compile the function serialized
     in MARKER into LIB, at the lowest priority, then remove MARKER."""
     marker, lib, cc = Path(argv[0]), Path(argv[1]), argv[2]
     try:
-        os.nice(19)
+        _lowest_priority()
         text = marker.read_text()
         if text.startswith(_MANY):   # several functions, packed by _compile_later
             fn = ca.StringDeserializer(text[len(_MANY):]).unpack()
