@@ -212,11 +212,15 @@ def prepare(pm, slots=(0,), method="gradient", smooth_clip=1e-3, theta0=0.02, T=
                                 cost_scaling=cost_scaling, slot=slot)
             for name in names:
                 cost.graph[name]
+        warmed = m.__dict__.setdefault("_operating_tools", set())
+        if start in warmed:   # built for this model already (another slot): 0.3 s saved
+            continue
         op = cost.operating_point(np.zeros(cost.n))
         if op.z is not None:
             lengths_sensitivity(m, op)
             if start == "static":
                 _static_posture(m)
+        warmed.add(start)
 
 
 class CostFunction:
