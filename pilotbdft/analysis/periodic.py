@@ -326,11 +326,9 @@ class _FullSpace:
 
     def __init__(self, eq, x_eq, pvec, idx):
         if isinstance(eq, ReducedEquations):
-            P, Q = eq.expansion()
-            npf = int(eq.p.numel()) - eq.invariants.count
-            self.base, self.rows, self.p_full = eq.full, eq.kept[idx], pvec[:npf]
-            x_full = P @ x_eq + (Q @ pvec[npf:] if eq.invariants.count else 0.0)
-            self.P_idx = P[:, idx]
+            self.base, self.rows = eq.full, eq.kept[idx]
+            self.p_full = pvec[:int(eq.full.p.numel())]      # the rest is c
+            x_full, self.P_idx = eq.expand_state(x_eq, pvec), eq.expansion()[0][:, idx]
         else:
             self.base, self.rows, self.p_full = eq, idx, pvec
             x_full, self.P_idx = x_eq.copy(), np.eye(eq.nx)[:, idx]
