@@ -1,12 +1,14 @@
-"""xarray without importing dask.array on the first Dataset it builds.
+"""xarray without importing dask on the first Dataset it builds or writes.
 
 xarray asks, for every variable and index it wraps, whether the data is a dask array or a
 dask collection, and to answer it imports dask.array (and dask.base) when dask is
 installed: 1.2-1.8 s on this machine, more than a rerun of the main job otherwise spends.
-No dask array or collection can exist before dask is imported, so `lazy_dask_check()`
-answers from the modules already loaded: the same answer, without the import. Anything
-that does use dask (the population job) imports it first, and from then on the checks are
-xarray's own.
+Writing netCDF, it asks which dask scheduler is active, importing dask and distributed
+(0.5-0.8 s) to find the answer "threaded", which picks the same lock as "none".
+No dask array, collection or scheduler can exist before dask is imported, so
+`lazy_dask_check()` answers from the modules already loaded: the same answer, without the
+import. Anything that does use dask (the population job) imports it first, and from then
+on the checks are xarray's own.
 """
 from __future__ import annotations
 
@@ -29,10 +31,29 @@ def lazy_dask_check():
             return "dask" in sys.modules and collection(x)
         is_dask_collection._lazy = True
         utils.is_dask_collection = is_dask_collection
+    _lazy_scheduler()
     cache = getattr(pycompat, "_cached_duck_array_modules", None)
     if not isinstance(cache, dict) or "dask" in cache or "dask.array" in sys.modules:
         return
     cache["dask"] = _LazyDask()
+
+
+def _lazy_scheduler():
+    """xarray's get_dask_scheduler, answering None (no scheduler) while dask is not loaded."""
+    try:
+        from xarray.backends import locks, writers
+    except ImportError:   # pragma: no cover - another xarray layout: keep its behaviour
+        return
+    real = getattr(locks, "get_dask_scheduler", None)
+    if not callable(real) or getattr(real, "_lazy", False):
+        return
+
+    def get_dask_scheduler(get=None, collection=None):
+        return real(get, collection) if "dask" in sys.modules else None
+    get_dask_scheduler._lazy = True
+    for module in (locks, writers):
+        if getattr(module, "get_dask_scheduler", None) is real:
+            module.get_dask_scheduler = get_dask_scheduler
 
 
 class _LazyDask:

@@ -249,6 +249,27 @@ def test_bare_stick_matches_second_order_closed_form():
     assert abs(_wrap_deg(ds["phase"].values[k] - 90.0)) < 2.0
 
 
+def test_warm_up_builds_what_the_sweep_then_uses():
+    """SweepRunner.warm_up builds the model-level functions (settling integrator, the
+    Jacobian, native rates and Jacobian) that a sweep would otherwise build on its own
+    thread: the sweep afterwards uses those very objects (no second build), and its
+    result still matches the bare lever's closed form."""
+    from pilotbdft.analysis.equilibrium import settle_tools
+    params = load_pilot()
+    runner = SweepRunner(build_pilot_model(params, with_pilot=False))
+    runner.warm_up()
+    eq = runner.eq
+    # the native Jacobian is kept once its library exists (compiled in the background)
+    built = (settle_tools(eq), eq._jacobian_function, eq._native_rates,
+             getattr(eq, "_native_jacobian", None))
+    ds = runner.run(Setting(pilot=False, amplitude=0.1), [1.0, 3.0])
+    assert built[0] is settle_tools(eq) and built[1] is eq._jacobian_function
+    assert built[2] is eq._native_rates
+    assert built[3] is None or built[3] is eq._native_jacobian
+    G, _ = _bare_closed_form(params, [1.0, 3.0])
+    np.testing.assert_allclose(ds["gain"].values, np.abs(G), rtol=5e-3)
+
+
 LIGHT_FREQS = np.array([1.0, 2.0, 3.0, 5.0])
 
 

@@ -53,6 +53,28 @@ def test_operating_point_by_newton_is_the_free_response_rest(pilot):
     assert np.max(np.abs(op.l_op - pilot.muscle_lengths(x_free))) < 1e-6
 
 
+def test_operating_point_from_the_reference_pose_needs_no_free_response(pilot, monkeypatch):
+    """a0 = 0 from the reference pose (the first operating point of every optimisation):
+    Gauss-Newton's line search crawls along the arm's soft swivel, Levenberg-Marquardt
+    takes over and reaches rest (rates < 1e-10) without the free response; its
+    configuration is the one the free response comes to rest in (settled to rates < 1e-12:
+    z within ~rate x slowest time constant)."""
+    import pilotbdft.analysis.operating as operating
+    from pilotbdft.pilot.configuration import configuration_of
+    eq = pilot.equations()
+    p = eq.param_vector({"a0": np.zeros(16), "kp": 0.5})
+    x0 = eq.state_vector(pilot.initial_state(0.0))
+    x_free, rate = settle(eq, _reflex_off(eq, p), x0, tol=1e-12, max_rounds=10)
+
+    def no_settle(*_, **__):
+        raise AssertionError("fell back to the free response")
+    monkeypatch.setattr(operating, "settle", no_settle)
+    op = operating_point(pilot, p)
+    assert op.rate < 1e-9 and op.z is not None
+    assert np.max(np.abs(op.z - configuration_of(pilot, x_free))) < 1e-8
+    assert np.max(np.abs(op.l_op - pilot.muscle_lengths(x_free))) < 1e-9
+
+
 def test_lengths_sensitivity_against_differences_and_the_full_state(pilot):
     """dl_op/da0 on the manifold vs central differences of operating points (h = 1e-3,
     truncation ~h^2 l''' ~ 1e-7 m per unit a0, as in test_reflex) and vs the full-state

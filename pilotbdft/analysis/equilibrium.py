@@ -5,8 +5,9 @@
 (pilot, bare stick, activation dynamics) and is how the sweeps start.
 
 `static_equilibrium` solves f(x(z, p), p) = 0 for the 7 configuration coordinates z of the
-pilot (`pilot.configuration.state_map`) by damped Gauss-Newton, from a given z or from the
-end of a free response from the initial pose. On the manifold the integrated geometric
+pilot (`pilot.configuration.state_map`) by damped Gauss-Newton (Levenberg-Marquardt when
+Gauss-Newton crawls from a far start), from a given z or from the end of a free response
+from the initial pose. On the manifold the integrated geometric
 states are exactly consistent, so the solution is unique, converges to round-off in a few
 steps, and the implicit-function theorem on the 7 x 7 force balance gives dz/dp
 (`configuration_sensitivity`).
@@ -25,7 +26,7 @@ from . import interrupt
 from .compiled import free_integrator
 from .solver_errors import SolverError, solver_call as _solver_call   # named failures, Ctrl-C honoured
 
-__all__ = ["EQUILIBRIUM_STEPS", "settle", "static_equilibrium", "free_equilibrium",
+__all__ = ["EQUILIBRIUM_STEPS", "settle", "settle_tools", "static_equilibrium", "free_equilibrium",
            "configuration_sensitivity", "on_manifold"]
 
 EQUILIBRIUM_STEPS = 20000   # per settling round; the default pilot needs about 540
@@ -36,7 +37,9 @@ def _cache(obj) -> dict:
     return obj.__dict__.setdefault("_equilibrium_cache", {})
 
 
-def _settle_tools(eq, t_settle, max_steps):
+def settle_tools(eq, t_settle=8.0, max_steps=EQUILIBRIUM_STEPS):
+    """(integrator over one settling round, rates at rest, the integrator's lock) of
+    `settle`, built once per model and kept on it."""
     cache, key = _cache(eq), ("settle", float(t_settle), int(max_steps))
     if key not in cache:
         u = ca.SX.zeros(eq.u.numel())
@@ -52,7 +55,7 @@ def settle(eq, pvec, x0, t_settle=8.0, tol=1e-6, max_rounds=4, check=None,
     largest state rate is below tol (or max_rounds are spent); returns (x, max rate).
     `check()` runs between rounds (it may raise to stop); a round needing more than
     `max_steps` integrator steps (a model far too stiff) ends in a SolverError."""
-    F, rate_fn, lock = _settle_tools(eq, t_settle, max_steps)
+    F, rate_fn, lock = settle_tools(eq, t_settle, max_steps)
     x = np.asarray(x0, float)
     rate = np.inf
     for _ in range(max_rounds):
@@ -100,11 +103,15 @@ def static_equilibrium(pm, pvec, z0=None, tol=1e-10, max_iter=40):
     """z with f(x(z, p), p) = 0 by damped Gauss-Newton from z0 (default: the configuration
     of the free-response equilibrium from the initial pose, the sweeps' starting point),
     until the largest state rate is below tol; returns (z, x, largest state rate left).
-    A caller should check the rate: from a poor start the search can stall."""
+    Gauss-Newton takes a few steps from a nearby start. From a far one (the reference pose
+    with the arm still to sag under gravity: the full step overshoots along the soft
+    swivel of the arm, 1e6 times less stiff than the pivot) its line search crawls, so
+    after CRAWL damped steps in a row Levenberg-Marquardt takes over (`_levenberg`, about
+    0.07 s from the reference pose). A caller should still check the rate."""
     X, rates, fun, _ = _balance(pm)
     if z0 is None:
         z0 = configuration_of(pm, free_equilibrium(pm, pvec))
-    zk = np.array(z0, float)
+    zk, damped = np.array(z0, float), 0
     size = lambda zz: float(np.linalg.norm(np.array(rates(zz, pvec))))
     for _ in range(max_iter):
         r, J = (np.array(v) for v in fun(zk, pvec))
@@ -114,11 +121,29 @@ def static_equilibrium(pm, pvec, z0=None, tol=1e-10, max_iter=40):
         r0, t = np.linalg.norm(r), 1.0
         while t > 1e-4 and not size(zk + t * step) < r0:   # backtrack (also from NaN)
             t *= 0.5
+        damped = damped + 1 if t < 0.1 else 0
         if t <= 1e-4:
+            break
+        if damped >= CRAWL:
+            zk = _levenberg(rates, fun, zk + t * step, pvec)
             break
         zk = zk + t * step
     r = np.array(rates(zk, pvec)).ravel()
     return zk, np.array(X(zk, pvec)).ravel(), float(np.max(np.abs(r)))
+
+
+CRAWL = 3   # Gauss-Newton steps damped below 0.1 in a row before Levenberg-Marquardt
+
+
+def _levenberg(rates, fun, z, pvec):
+    """Levenberg-Marquardt (MINPACK, Jacobian scaling) on the force balance from z, to
+    round-off; z unchanged if it ends no better."""
+    from scipy.optimize import least_squares
+    res = lambda zz: np.array(rates(zz, pvec)).ravel()
+    sol = least_squares(res, z, jac=lambda zz: np.array(fun(zz, pvec)[1]), method="lm",
+                        x_scale="jac", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    better = np.all(np.isfinite(sol.fun)) and np.max(np.abs(sol.fun)) < np.max(np.abs(res(z)))
+    return sol.x if better else z
 
 
 def configuration_sensitivity(pm, z, pvec, param: str) -> np.ndarray:

@@ -459,4 +459,4 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
                        cost.settings, history, parts, operating)
 
 
-OPTIMIZER_REVISION = 6  # 6: dense LU and native code for the adjoint solve; 5: J integrated without the linear invariants; bump when the optimiser's defaults or numerics change: invalidates caches
+OPTIMIZER_REVISION = 7  # 7: the first operating point by Levenberg-Marquardt, not a free response (a0 moves < 1e-7); 6: dense LU and native code for the adjoint solve; 5: J integrated without the linear invariants; bump when the optimiser's defaults or numerics change: invalidates caches

@@ -45,7 +45,7 @@ from .native import native
 from .periodic_pin import conserved_pin
 
 __all__ = ["HB_TOL", "PIN_DECAY", "PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states",
-           "reduction_for"]
+           "reduction_for", "prepare_model"]
 
 
 # The harmonic-balance residual tolerance (relative): see PeriodicProblem.solve for the
@@ -472,3 +472,12 @@ def periodic_steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3
                                   threads, on_done=on_done, progress=progress, batch=batch,
                                   check=check))
     return done
+
+
+def prepare_model(eq):
+    """Build the model-level functions every `PeriodicProblem` of `eq` evaluates (its
+    symbolic Jacobian, and the native rates and Jacobian), kept on eq, so that a problem
+    set up later, on any thread, only evaluates them (about 0.5 s on the pilot)."""
+    jacobian_function(eq)
+    _jacobian(eq)
+    _kept(eq, "_native_rates", lambda: native(eq.function()))

@@ -120,6 +120,17 @@ class SweepRunner:
                                         rtol=o["rtol"], atol=o["atol"])
         return self._ci
 
+    def warm_up(self):
+        """Build, in the calling thread, the functions a first sweep of this model needs
+        whatever the setting (the settling integrator; for harmonic balance the Jacobian and
+        the native rates), so that the sweeps only evaluate them: a sweep can then run on
+        another thread without building CasADi graphs there (about 0.7 s on the pilot)."""
+        from .equilibrium import settle_tools
+        settle_tools(self.eq)
+        if self.solver == "periodic":
+            from .periodic import prepare_model
+            prepare_model(self.eq)
+
     def param_vector(self, setting: Setting, a0=None, extra=None, initial_state=None):
         """The model's parameter vector for a setting and activations a0; ``extra`` sets
         further named parameters (e.g. another pilot's symbolic data-file quantities), whose

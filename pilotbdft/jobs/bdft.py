@@ -206,13 +206,15 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
                                   max_cycles=max_cycles, solver=solver, axis=axis)
         bare_ds.append(sweep_setting(bare_runner, store, Setting(0.0, 0.0, 1.0, amplitude, False),
                                      freqs, None, progress, model_name))
+        # while the optimisations run in CasADi (which releases the GIL), and before any of
+        # them needs the graph lock for its sweep: the pilot's sweep functions (~0.7 s) and
+        # the exports' imports (matplotlib: ~0.5 s), off the critical path
+        runner.warm_up()
+        from ..plotting import bode, spectrogram  # noqa: F401
 
     def sweep_found(i, res):   # a setting's units, while the others are still optimised
         s = Setting(settings[i][0], kv, settings[i][1], amplitude, True)
         sweep_setting(runner, store, s, freqs, np.asarray(res.a0, float), progress, model_name)
-        # the exports' imports (matplotlib: ~0.5 s) here, off the critical path, while the
-        # last optimisation runs in CasADi (which releases the GIL); never on a rerun
-        from ..plotting import bode, spectrogram  # noqa: F401
     prefetch(pm, a0_store, a0, [(kp, kv, alpha) for kp, alpha in settings], method, progress,
              side=bare_sweep if bare else None, then=sweep_found)
     results, summary = [], []
