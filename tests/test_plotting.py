@@ -123,3 +123,37 @@ def test_import_does_not_switch_the_backend():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env=env).stdout.split()
     assert out[-1] == "svg"
+
+
+def _drawn(fig):
+    """The figure drawn on an Agg canvas; its renderer."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return canvas.get_renderer()
+
+
+@pytest.mark.parametrize("which", ["bode", "spectrogram"])
+def test_fixed_layouts_keep_every_label_inside_and_apart(sets, which):
+    """The main job's two figures have fixed margins (one draw instead of three): every
+    drawn label (ticks, axis labels, titles, legend, colour bar, secondary axis) must
+    still lie inside the figure, and no panel's tick or axis labels may reach into
+    another panel (what constrained layout guaranteed)."""
+    fig = bode(sets) if which == "bode" else spectrogram([s for s in sets if int(s.attrs["pilot"])])
+    r = _drawn(fig)
+    inside = fig.bbox.padded(0.5)
+    axes = fig.axes + [c for a in fig.axes for c in a.child_axes]
+    for a in axes:
+        box = a.get_tightbbox(r)
+        assert (box.x0 >= inside.x0 and box.y0 >= inside.y0 and box.x1 <= inside.x1
+                and box.y1 <= inside.y1), (a.get_ylabel(), box, fig.bbox)
+    if fig._suptitle is not None:
+        box = fig._suptitle.get_window_extent(r)
+        assert box.y1 <= inside.y1 and box.x0 >= inside.x0 and box.x1 <= inside.x1
+    panels = [a for a in fig.axes if a.get_label() != "<colorbar>"]
+    for a in panels:
+        labels = [ax.get_tightbbox(r) for ax in (a.xaxis, a.yaxis)]
+        for b in panels:
+            if b is not a:
+                assert not any(box is not None and box.overlaps(b.get_window_extent(r))
+                               for box in labels), (a.get_ylabel(), b.get_ylabel())

@@ -251,7 +251,7 @@ class CostFunction:
         self.l_default = eq.p_default[self.sl].copy()
         # with kp = kv = 0 the reflex is off and l_op has no effect: no solve needed
         self._reflex_about_op = pm.reflex_reference == "operating_point" and (kp != 0 or kv != 0)
-        self._x_eq = None
+        self._x_eq, self._last = None, None
         self.evaluations = 0
         self.adjoint_failures = 0
         self.settings = dict(kp=kp, kv=kv, alpha=alpha, theta0=theta0, T=T, q=q, p=p,
@@ -282,9 +282,18 @@ class CostFunction:
         self.evaluations += 1
         return float(self.graph["f"](self.params(np.asarray(a0, float)))[0])
 
+    def _free_response(self, a0):
+        """(J, terms, x(T)) of the free response for a0; the last one is kept, as the
+        report of an optimum asks for its terms and its end state (one integration, on
+        CasADi's VM: ~0.16 s on the pilot)."""
+        a0 = np.asarray(a0, float)
+        if self._last is None or not np.array_equal(self._last[0], a0):
+            self._last = (a0.copy(), self.graph["f"](self.params(a0)))
+        return self._last[1]
+
     def breakdown(self, a0) -> dict:
         """The two terms of J (weighted) and their shares."""
-        terms = np.array(self.graph["f"](self.params(np.asarray(a0, float)))[1]).ravel() * self.weights
+        terms = np.array(self._free_response(a0)[1]).ravel() * self.weights
         total = float(terms.sum())
         return {"J": total, "J_posture": float(terms[0]), "J_work": float(terms[1]),
                 "posture_share": float(terms[0] / total) if total > 0 else float("nan")}
@@ -352,7 +361,7 @@ class CostFunction:
         return np.clip(sol.x, 0.0, 1.0)
 
     def posture_error(self, a0):
-        xT = np.array(self.graph["f"](self.params(np.asarray(a0, float)))[2]).ravel()
+        xT = np.array(self._free_response(a0)[2]).ravel()
         return float(np.linalg.norm(posture_vector(self.pm, xT)))
 
 

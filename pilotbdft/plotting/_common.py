@@ -13,14 +13,26 @@ DPI = 120
 _HZ = FuncFormatter(lambda v, _: f"{v:g}")
 
 
-def figure_and_axes(ax, nrows=1, ncols=1, figsize=(7, 4), **kw):
-    """(figure, axes array) for the caller's ``ax`` (one Axes or a sequence) or a new Figure."""
+def figure_and_axes(ax, nrows=1, ncols=1, figsize=(7, 4), margins=None, **kw):
+    """(figure, axes array) for the caller's ``ax`` (one Axes or a sequence) or a new Figure.
+    The new Figure's layout is constrained, or with ``margins`` fixed: (left, right, bottom,
+    top, gap between panels) in inches. A fixed layout draws the figure once instead of
+    three times (constrained layout measures every label twice first): the main job's two
+    figures took 0.55 s instead of 1.75 s (2026-12-15), for labels whose size the figure
+    knows (tests/test_plotting.py checks that they stay inside and apart)."""
     if ax is not None:
         axes = np.atleast_1d(np.asarray(ax, dtype=object)).ravel()
         if axes.size != nrows * ncols:
             raise ValueError(f"this figure needs {nrows * ncols} axes, got {axes.size}")
         return axes[0].figure, axes
-    fig = Figure(figsize=figsize, layout="constrained")
+    fig = Figure(figsize=figsize, layout=None if margins else "constrained")
+    if margins:
+        w, h = figsize
+        left, right, bottom, top, gap = margins
+        panel_h = (h - bottom - top - gap * (nrows - 1)) / nrows
+        panel_w = (w - left - right - gap * (ncols - 1)) / ncols
+        fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h,
+                            top=1 - top / h, hspace=gap / panel_h, wspace=gap / panel_w)
     axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
     return fig, axes.ravel()
 

@@ -27,7 +27,9 @@ def bode(datasets, path=None, *, ax=None, measured=None, ratio=True, annotate=Tr
     bare = next((d for d in data if is_bare(d)), None)
     with_ratio = ratio and bare is not None and any(not is_bare(d) for d in data)
     n = 3 if with_ratio else 2
-    fig, axes = figure_and_axes(ax, n, 1, figsize=(7.5, 8.5 if with_ratio else 6.5), sharex=True)
+    # fixed margins (inches): tick labels and axis labels of known size on every side
+    fig, axes = figure_and_axes(ax, n, 1, figsize=(7.5, 8.5 if with_ratio else 6.5), sharex=True,
+                                margins=(0.8, 0.75, 0.55, 0.3, 0.3))
     g_ax, p_ax = axes[0], axes[1]
     for i, ds in enumerate(data):
         style = dict(color="0.45", ls="--") if is_bare(ds) else dict(color=f"C{i}")

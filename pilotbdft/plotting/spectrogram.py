@@ -26,7 +26,9 @@ def spectrogram(datasets, path=None, *, axes=None, max_order=4.0, dynamic_range_
     from -``dynamic_range_db`` to the largest value of any panel (0 dB unless a
     sub-harmonic or harmonic exceeds the fundamental). ``axes``: one per setting."""
     data = as_list(datasets)
-    fig, axs = figure_and_axes(axes, 1, len(data), figsize=(4.6 * len(data) + 1.2, 4.2))
+    # fixed margins (inches); the colour bar takes its share of the panels' width
+    fig, axs = figure_and_axes(axes, 1, len(data), figsize=(4.6 * len(data) + 1.2, 4.2),
+                               margins=(0.65, 0.1, 0.55, 0.6, 0.65))
     spectra = [relative_db(ds, max_order) for ds in data]
     top = max(float(np.nanmax(np.where(np.isfinite(z), z, np.nan))) for _, z in spectra)
     top = max(top, 0.0)
