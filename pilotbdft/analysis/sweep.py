@@ -94,6 +94,7 @@ class SweepRunner:
         self.pm, self.eq = pm, pm.equations()
         self.axis = get_axis(axis)   # the excitation direction (analysis.excitation)
         self._ci = None   # the compiled cycle integrator, built on first use (`ci`)
+        self._last_params = None   # (key, parameter vector) of the last param_vector call
         self.tol, self.max_cycles, self.batch = tol, max_cycles, batch
         self.threads = threads  # CasADi map threads per batch (None: one per core)
         if solver not in SOLVERS:
@@ -140,7 +141,15 @@ class SweepRunner:
             values.update(kp=setting.kp, kv=setting.kv, a0=np.asarray(a0, float))
         values.update(extra or {})
         x_start = None if initial_state is None else self.eq.state_vector(initial_state)
-        return reflex_params(self.pm, self.eq.param_vector(values), x_start)  # l_op for the reading
+        # the last one kept: a sweep asks twice (equilibrium, then the run), and each
+        # operating point from the reference pose is a ~0.08 s solve
+        key = repr((setting, sorted((k, np.asarray(v, float).tolist()) for k, v in values.items()),
+                    None if x_start is None else x_start.tolist()))
+        last = self._last_params
+        if last is None or last[0] != key:
+            last = self._last_params = (key, reflex_params(self.pm, self.eq.param_vector(values),
+                                                           x_start))   # l_op for the reading
+        return last[1].copy()
 
     def equilibrium(self, setting: Setting, a0=None, check=None, extra=None, initial_state=None):
         """Static equilibrium of the setting: (state vector, largest remaining rate)."""
