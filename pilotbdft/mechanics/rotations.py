@@ -74,8 +74,12 @@ def np_matrix_to_quat(Rm) -> np.ndarray:
 
 
 def np_quat_to_matrix(q) -> np.ndarray:
-    """Rotation matrix of a quaternion, as a NumPy array."""
-    return np.array(ca.DM(quat_to_matrix(ca.DM(np.asarray(q, float)))))
+    """Rotation matrix of a quaternion (normalised inside), as a NumPy array: the formula
+    of `quat_to_matrix` in NumPy (a CasADi round trip costs ~0.4 ms a call)."""
+    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 def np_rotvec_matrix(rv) -> np.ndarray:
@@ -84,4 +88,6 @@ def np_rotvec_matrix(rv) -> np.ndarray:
     th = np.linalg.norm(rv)
     if th < 1e-15:
         return np.eye(3)
-    return np.array(ca.DM(axis_angle_matrix(rv / th, th)))
+    a = rv / th   # Rodrigues' formula, as `axis_angle_matrix`, in NumPy
+    K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * (K @ K)
