@@ -46,3 +46,16 @@ def test_rerun_keeps_intact_exports_and_rewrites_altered_ones(tmp_path):
     assert set(again) == set(first)
     assert json.loads((out / "summary.json").read_text()) == summary
     assert again["bdft.csv"][1] == first["bdft.csv"][1]   # the same results, the same table
+
+
+def test_rerun_after_optimised_activations_imports_no_plotting(tmp_path):
+    """The default job (a0 optimised, the bare stick swept beside the optimisations, where
+    the first run also builds the pilot's sweep functions and imports matplotlib): its
+    rerun reads everything from the store and still imports neither."""
+    from pilotbdft.cli import main
+    args = ["bdft", "--freqs", "1", "--out", str(tmp_path / "o")]
+    assert main(args) == 0
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, "-c", PROBE.format(args=args)], cwd=ROOT, env=env,
+                          capture_output=True, text=True, check=True)
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == [0, False, False]

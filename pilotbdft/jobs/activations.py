@@ -26,7 +26,7 @@ from ..io.store import inputs_hash
 from ._base import JobError, model_identity, no_progress
 
 __all__ = ["parse_a0", "read_a0_file", "activations", "cached_activations", "prefetch_activations",
-           "prefetch"]
+           "prefetch", "pending"]
 
 
 def _checked(vals, labels, origin):
@@ -222,6 +222,15 @@ def prefetch(pm, a0_store, a0, gains, method="gradient", progress=no_progress, s
                              then=then)
     elif side is not None:
         side()
+
+
+def pending(pm, a0_store, a0, gains, method="gradient") -> list:
+    """The (kp, kv, alpha) of `gains` whose activations `prefetch` would optimise (a0 to
+    be optimised, and not in the store)."""
+    if not pm.muscles or parse_a0(a0, pm.muscle_labels) is not None:
+        return []
+    return [g for g in gains if a0_store.get(_key(pm, dict(kp=g[0], kv=g[1], alpha=g[2],
+                                                           method=method))) is None]
 
 
 def activations(pm, spec, store, kp, kv, alpha, method="gradient", progress=no_progress):

@@ -26,7 +26,7 @@ from ..io.store import file_digest, inputs_hash
 from ..io.writers import write
 from ..io.files import atomic_path, atomic_text
 from ._base import check_memory, model_identity, no_progress, open_store
-from .activations import activations, prefetch
+from .activations import activations, pending, prefetch
 
 __all__ = ["run_bdft", "sweep_setting", "check_sweep_memory", "export_tables", "export_netcdf",
            "DEFAULT_SETTINGS", "prefetch", "prepare_sweeps", "open_sweeps", "pilot_setting", "export_all", "EXPORTS"]
@@ -200,23 +200,25 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
         pm, out, cache, len(settings) + int(bare), freqs, tol=tol, max_cycles=max_cycles,
         solver=solver, axis=axis)
     bare_ds = []   # the bare stick needs no a0: swept while the activations are optimised
+    gains = [(kp, kv, alpha) for kp, alpha in settings]
+    optimising = bool(pending(pm, a0_store, a0, gains, method))
 
     def bare_sweep():
         bare_runner = SweepRunner(build_pilot_model(params, with_pilot=False), tol=tol,
                                   max_cycles=max_cycles, solver=solver, axis=axis)
         bare_ds.append(sweep_setting(bare_runner, store, Setting(0.0, 0.0, 1.0, amplitude, False),
                                      freqs, None, progress, model_name))
-        # while the optimisations run in CasADi (which releases the GIL), and before any of
-        # them needs the graph lock for its sweep: the pilot's sweep functions (~0.7 s) and
-        # the exports' imports (matplotlib: ~0.5 s), off the critical path
-        runner.warm_up()
-        from ..plotting import bode, spectrogram  # noqa: F401
+        if optimising:   # beside the optimisations (CasADi releases the GIL), before any
+            # of them needs the graph lock for its sweep: the pilot's sweep functions
+            # (~0.7 s) and the exports' imports (matplotlib ~0.5 s), off the critical path
+            runner.warm_up()
+            from ..plotting import bode, spectrogram  # noqa: F401
 
     def sweep_found(i, res):   # a setting's units, while the others are still optimised
         s = Setting(settings[i][0], kv, settings[i][1], amplitude, True)
         sweep_setting(runner, store, s, freqs, np.asarray(res.a0, float), progress, model_name)
-    prefetch(pm, a0_store, a0, [(kp, kv, alpha) for kp, alpha in settings], method, progress,
-             side=bare_sweep if bare else None, then=sweep_found)
+    prefetch(pm, a0_store, a0, gains, method, progress, side=bare_sweep if bare else None,
+             then=sweep_found)
     results, summary = [], []
     for kp, alpha in settings:
         s = Setting(kp, kv, alpha, amplitude, True)
