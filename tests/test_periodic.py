@@ -366,6 +366,28 @@ def test_cli_bdft_linear_preview(tmp_path, pilot):
     assert np.allclose([float(row["phase_deg"]) for row in rows], phase, atol=1e-5)
 
 
+def test_pilot_leaf_coordinates_do_not_follow_round_off(pilot):
+    """Which states the pilot's leaf eliminates is a property of the model, not of
+    round-off: the equilibrium moved by 1e-13 (relative) keeps the same choice (LAPACK's
+    pivoted QR broke the model's exact ties by round-off, and one such choice integrated
+    the leaf 300 times less accurately), and a quaternion's w is eliminated, not its
+    vector part."""
+    from pilotbdft.bondgraph.invariant_leaf import invariant_leaf
+    from pilotbdft.analysis.periodic import reduction_for
+    red = reduction_for(pilot.eq, pilot.pv, pilot.x_eq)
+    pr, xr = red.parameters(pilot.pv, pilot.x_eq), red.reduce_state(pilot.x_eq)
+    base = invariant_leaf(red, pr, xr)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        moved = invariant_leaf(red, pr, xr * (1 + 1e-13 * rng.standard_normal(xr.size)))
+        assert np.array_equal(moved.eliminated, base.eliminated)
+    q = red.kept[base.states]   # full-model indices of the leaf's states
+    for name in ("shoulder.spring", "elbow.spring", "wrist.spring"):
+        w = pilot.eq.state_slices[name].start
+        if w in q:
+            assert w in red.kept[base.eliminated], name
+
+
 def test_pilot_leaf_holds_along_a_forced_march(pilot):
     """The pilot's 34 nonlinear invariants (joint quaternions, muscle path vectors, the
     soft pivot) of kinematic form: along a tight CVODES march (rtol 1e-11) at 5 m/s^2, 2 Hz,

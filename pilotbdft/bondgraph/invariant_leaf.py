@@ -94,13 +94,15 @@ def invariant_leaf(eq, p, x_ref, states=None, count=None, steps=2, samples=3, se
                                  f"kinematic form")
     rank, cols = found
     others = np.setdiff1d(np.arange(eq.nx), S)
-    # the tangent basis R = df_S/d(chosen columns); kept coordinates where R_K is invertible
+    # the tangent basis R = df_S/d(chosen columns); eliminated the states that lie most in
+    # its annihilator (pivoted QR of an orthonormal basis of it): a quaternion's w near the
+    # identity, not a small vector part (x = sqrt(1 - w^2 - ...) bends sharply there, and
+    # the leaf's RK4 error grew 300-fold); the kept ones then make R_K invertible
     J, Ju, _ = (np.array(m) for m in jac(0.0, x_ref, np.zeros(nu), p))
     R0 = np.hstack([J[np.ix_(S, others)], Ju[S]])[:, cols]
-    _, _, piv = sla.qr(R0.T / np.maximum(np.linalg.norm(R0, axis=1), 1e-300)[None, :],
-                       pivoting=True, mode="economic")
-    kept_pos = np.sort(piv[:rank])
-    elim_pos = np.setdiff1d(np.arange(S.size), kept_pos)
+    R0 = R0 / np.maximum(np.linalg.norm(R0, axis=0), 1e-300)[None, :]
+    elim_pos = _pivots(sla.null_space(R0.T, rcond=tol).T, S.size - rank)
+    kept_pos = np.setdiff1d(np.arange(S.size), elim_pos)
     gap = _gap_function(eq, S, others, cols, elim_pos, kept_pos, steps)
     return InvariantLeaf(S, S[elim_pos], S[kept_pos], x_ref, int(steps), gap)
 
@@ -124,8 +126,28 @@ def _tangent(jac, x, p, u, S, others, tol):
     sv = sla.svdvals(full / rows)
     rank = int(np.sum(sv > tol * 1e3 * sv[0])) if sv.size else 0
     colscale = np.maximum(np.linalg.norm(Phi / rows, axis=0), 1e-300)
-    _, _, piv = sla.qr(Phi / rows / colscale, pivoting=True, mode="economic")
-    return rank, np.sort(piv[:rank])
+    return rank, _pivots(Phi / rows / colscale, rank)
+
+
+TIE = 1e-8   # relative: remaining column norms this close count as equal in `_pivots`
+
+
+def _pivots(M, k):
+    """The k columns a pivoted QR of M picks (largest remaining norm first, modified
+    Gram-Schmidt), sorted, with near-ties (within TIE) going to the lowest index. The
+    model's symmetries make exact ties, which LAPACK breaks by round-off: a state changed
+    by 1e-13 then chose other kept coordinates, whose leaf integrates less accurately."""
+    A = np.array(M, float)
+    chosen = []
+    for _ in range(min(int(k), A.shape[1])):   # as LAPACK's piv[:k]: at most every column
+        norms = np.linalg.norm(A, axis=0)
+        norms[chosen] = -1.0
+        j = int(np.flatnonzero(norms >= max(norms.max(), 0.0) * (1 - TIE))[0])
+        chosen.append(j)
+        if norms[j] > 0:   # a zero column (LAPACK's last pivots) projects nothing out
+            q = A[:, j] / norms[j]
+            A -= np.outer(q, q @ A)
+    return np.sort(np.array(chosen, int))
 
 
 def _gap_function(eq, S, others, cols, elim_pos, kept_pos, steps):
