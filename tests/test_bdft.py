@@ -327,7 +327,7 @@ def test_sweep_resumes_from_units(monkeypatch):
     monkeypatch.setattr(sweep_mod, "steady_states", counting)
     s = Setting(pilot=False, amplitude=0.5)
     units = {}
-    first = runner.run(s, [1.0, 2.0, 4.0, 2.0], on_unit=lambda r, a: units.update({r["frequency_hz"]: (r, a)}))
+    first = runner.run(s, [1.0, 2.0, 4.0, 2.0], on_unit=lambda r, a, c=None: units.update({r["frequency_hz"]: (r, a)}))
     assert sorted(units) == [1.0, 2.0, 4.0]          # the repeated 2 Hz is computed once
     second = runner.run(s, [1.0, 2.0, 4.0, 3.0], done=units)
     assert asked == [[1.0, 2.0, 4.0], [3.0]]

@@ -82,6 +82,30 @@ def reference(tmp_path_factory):
 # ------------------------------------------------------------------ kill and resume
 
 
+def test_sweep_resumed_mid_band_repeats_the_uninterrupted_one(reference, tmp_path):
+    """The pilot's units above 2 Hz removed from a finished run's store (as a kill in the
+    middle of its sweep leaves it): the resumed sweep continues harmonic balance from the
+    stored 2 Hz unit as the uninterrupted run did, so every export is byte-identical.
+    (Started from the linearised solution instead, the gains moved by 1e-8.)"""
+    import shutil
+    from pilotbdft.io.store import Store
+    ref, _ = reference["bdft"]
+    out = tmp_path / "resumed"
+    shutil.copytree(ref, out)
+    con = sqlite3.connect(out / "results.sqlite")
+    rows = con.execute("SELECT key, record FROM units WHERE kind = 'bdft'").fetchall()
+    con.close()
+    above = [k for k, r in rows if json.loads(r)["kp"] > 0 and json.loads(r)["frequency_hz"] > 2.5]
+    assert len(above) == 2
+    store = Store(out / "results.sqlite")
+    for k in above:
+        store.delete(k)
+    store.close()
+    rc, _, err = _run(BDFT, out)
+    assert rc == 0, err
+    _same_outputs(ref, out, "bdft")
+
+
 def _kill_and_resume(reference, command, tmp_path, kills, seed):
     """SIGKILL a run at `kills` random instants (each rerun continues the last), then let
     it finish: the outputs must equal the uninterrupted run's."""

@@ -70,6 +70,9 @@ class PeriodicSolution:
     floquet: np.ndarray = field(repr=False, default=None)
     flag: str = ""              # "", "unstable", "period-doubling", "not converged"
     states: np.ndarray = field(repr=False, default=None)   # reduced states on one period
+    # what the next frequency continues from: (frequency Hz, reduced states on one period)
+    # of the last converged solution up to this one (see periodic_sweep)
+    carry: tuple = field(repr=False, default=None)
 
     @property
     def stable(self) -> bool:
@@ -411,11 +414,18 @@ def _output_grid(y, cycles, n):
     return tau, _trig_eval(yk, tau % 1.0)[0]
 
 
-def periodic_sweep(problem: PeriodicProblem, freqs, on_done=None, progress=None, **opts):
+def periodic_sweep(problem: PeriodicProblem, freqs, on_done=None, progress=None, carry=None,
+                   **opts):
     """Solve every frequency in ascending order, each started from its linearised solution
-    plus the nonlinear correction found at the previous frequency (continuation);
-    returns {freq: PeriodicSolution}."""
+    plus the nonlinear correction found at the previous frequency (continuation): that of
+    `carry` (a solution's `carry`, e.g. stored with a finished unit below the first
+    frequency) for the first. Each solution's `carry` is what the next one continues from,
+    so a sweep resumed from it repeats the uninterrupted one bit for bit. Returns {freq:
+    PeriodicSolution}."""
     done, corr = {}, None
+    if carry is not None:
+        f0, states = carry
+        corr = states - problem._initial(2 * np.pi * float(f0), states.shape[1])
     for f in sorted(float(x) for x in freqs):
         w = 2 * np.pi * f
         N = int(opts.get("n_points", 16))
@@ -425,6 +435,8 @@ def periodic_sweep(problem: PeriodicProblem, freqs, on_done=None, progress=None,
         sol = problem.solve(f, start=start, **opts)
         if sol.converged:
             corr = sol.states - problem._initial(w, sol.states.shape[1])
+            carry = (f, sol.states)
+        sol.carry = carry
         done[f] = sol
         if on_done:
             on_done(sol)
@@ -442,12 +454,13 @@ PIN_DECAY = 1e-2
 
 def periodic_steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3,
                            max_cycles=400, on_done=None, progress=None, batch=None, check=None,
-                           threads=None, **hb_options):
+                           threads=None, carry=None, **hb_options):
     """Drop-in for `bdft.steady_states` (same arguments and result type): harmonic balance
     from the equilibrium x0 at every frequency; a frequency it flags (not converged,
     unstable or period-doubling orbit) is confirmed by time marching with the cycle
     integrator `ci`, whose result then stands. Results carry ci's output grid
-    (ci.cycles periods of ci.points_per_cycle points), so fits and spectra are unchanged."""
+    (ci.cycles periods of ci.points_per_cycle points), so fits and spectra are unchanged,
+    and the continuation's `carry` (`periodic_sweep`, which `carry` starts from)."""
     from .bdft import steady_states
     prob = PeriodicProblem(ci.eq, x0, pvec, amplitude, axis=ci.axis, output_index=stick_index,
                            threads=threads)
@@ -455,21 +468,28 @@ def periodic_steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3
     opts.update(hb_options)
     done, flagged = {}, []
 
+    carried = {}
+
     def keep(sol):
         if check is not None:
             check()
         if sol.flag:
             flagged.append(sol.freq)
+            carried[sol.freq] = sol.carry
             return
         done[sol.freq] = sol
         if on_done:
             on_done(sol)
         if progress is not None:
             progress.update(1)
-    periodic_sweep(prob, freqs, on_done=keep, **opts)
+    periodic_sweep(prob, freqs, on_done=keep, carry=carry, **opts)
     if flagged:
+        def marched(ss):   # the continuation went on past it from the one before
+            ss.carry = carried.get(ss.freq)
+            if on_done:
+                on_done(ss)
         done.update(steady_states(ci, x0, pvec, flagged, amplitude, stick_index, tol, max_cycles,
-                                  threads, on_done=on_done, progress=progress, batch=batch,
+                                  threads, on_done=marched, progress=progress, batch=batch,
                                   check=check))
     return done
 

@@ -162,15 +162,18 @@ class SweepRunner:
             done=None, on_unit=None, start=None, check=None, param_values=None,
             initial_state=None) -> xr.Dataset:
         """BDFT of one setting at every frequency (deduplicated, sorted). `done` maps
-        freq_key -> (row, spectrum) of units already computed; each new unit goes to
-        `on_unit(row, spectrum)` as soon as it is finished. `start` is the equilibrium
-        (x, rate) if known; `check()` is called between chunks (it may raise to stop).
-        `param_values`/`initial_state` (state dict) run another pilot through a model whose
-        data-file quantities are symbolic."""
+        freq_key -> (row, spectrum[, carry]) of units already computed; each new unit goes to
+        `on_unit(row, spectrum, carry)` as soon as it is finished (carry: where harmonic
+        balance's continuation went on from, `periodic.periodic_sweep`, or None; a sweep
+        resumed from stored units with their carries repeats the uninterrupted one bit for
+        bit). `start` is the equilibrium (x, rate) if known; `check()` is called between
+        chunks (it may raise to stop). `param_values`/`initial_state` (state dict) run
+        another pilot through a model whose data-file quantities are symbolic."""
         setting.check()
         freqs = unique_freqs(freqs)
-        rows = {k: r for k, (r, _) in (done or {}).items()}
-        spectra = {k: s for k, (_, s) in (done or {}).items()}
+        rows = {k: v[0] for k, v in (done or {}).items()}
+        spectra = {k: v[1] for k, v in (done or {}).items()}
+        carries = {k: v[2] if len(v) > 2 else None for k, v in (done or {}).items()}
         todo = [f for f in freqs if f not in rows]
         if progress is not None and len(todo) < len(freqs):
             progress.update(len(freqs) - len(todo))
@@ -184,13 +187,17 @@ class SweepRunner:
                 row, amp = self.unit(setting, ss, model_name)
                 rows[freq_key(ss.freq)], spectra[freq_key(ss.freq)] = row, amp
                 if on_unit is not None:
-                    on_unit(row, amp)
-            solve = steady_states
+                    on_unit(row, amp, getattr(ss, "carry", None))
             if self.solver == "periodic":   # imported here: scipy.linalg and the rest cost 0.5 s
                 from .periodic import periodic_steady_states as solve
-            solve(self.ci, x_start, pv, todo, setting.amplitude, self.stick_index,
-                  self.tol, self.max_cycles, on_done=record, progress=progress,
-                  batch=self.batch, check=check, threads=self.threads)
+                for block, carry in _blocks(freqs, todo, carries):   # each continued as before
+                    solve(self.ci, x_start, pv, block, setting.amplitude, self.stick_index,
+                          self.tol, self.max_cycles, on_done=record, progress=progress,
+                          batch=self.batch, check=check, threads=self.threads, carry=carry)
+            else:
+                steady_states(self.ci, x_start, pv, todo, setting.amplitude, self.stick_index,
+                              self.tol, self.max_cycles, on_done=record, progress=progress,
+                              batch=self.batch, check=check, threads=self.threads)
         ds = to_dataset(setting, freqs, rows, spectra, self.options["cycles"], rate)
         ds.attrs.update(axis=self.axis.name, axis_title=self.axis.title)
         return ds
@@ -205,6 +212,20 @@ class SweepRunner:
                "cycles_used": ss.cycles_used, "converged": bool(ss.converged),
                **_periodic_diagnostics(ss)}
         return row, spectrum(ss.theta, self.options["cycles"])[1]
+
+
+def _blocks(freqs, todo, carries):
+    """The runs of consecutive frequencies still to solve, each with the carry of the
+    stored unit just below it (None at the bottom of the band)."""
+    out, missing = [], set(todo)
+    for i, f in enumerate(freqs):
+        if f not in missing:
+            continue
+        if out and freqs[i - 1] in missing:
+            out[-1][0].append(f)
+        else:
+            out.append(([f], carries.get(freqs[i - 1]) if i > 0 else None))
+    return out
 
 
 def _periodic_diagnostics(ss) -> dict:

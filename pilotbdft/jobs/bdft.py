@@ -53,7 +53,9 @@ def sweep_setting(runner, store, setting, freqs, a0=None, progress=no_progress,
         hit = store.get(k)
         if hit is not None:
             row = {**hit.record, "setting": setting.label, "model": model_name}
-            done[f] = (row, hit.arrays["spectrum"])
+            carry = ((float(hit.arrays["carry_hz"][0]), hit.arrays["carry_states"])
+                     if "carry_states" in hit.arrays else None)
+            done[f] = (row, hit.arrays["spectrum"], carry)
     start = None
     if len(done) < len(freqs):
         ekey = _unit_key(ident, setting, a0, runner, kind="equilibrium")
@@ -75,8 +77,11 @@ def sweep_setting(runner, store, setting, freqs, a0=None, progress=no_progress,
         hit = store.get(_unit_key(ident, setting, a0, runner, kind="equilibrium"))
         start = (None, hit.record["max_rate"]) if hit is not None else None
 
-    def commit(row, amp):
-        store.put(keys[freq_key(row["frequency_hz"])], row, {"spectrum": amp}, kind="bdft")
+    def commit(row, amp, carry=None):   # with the continuation's carry: a resume repeats it
+        arrays = {"spectrum": amp}
+        if carry is not None:
+            arrays.update(carry_hz=np.array([carry[0]]), carry_states=np.asarray(carry[1]))
+        store.put(keys[freq_key(row["frequency_hz"])], row, arrays, kind="bdft")
 
     with progress(len(freqs), setting.label, "freq") as bar:
         return runner.run(setting, freqs, a0, bar, model_name, done=done, on_unit=commit,
