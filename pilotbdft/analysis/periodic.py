@@ -70,8 +70,7 @@ class PeriodicSolution:
     floquet: np.ndarray = field(repr=False, default=None)
     flag: str = ""              # "", "unstable", "period-doubling", "not converged"
     states: np.ndarray = field(repr=False, default=None)   # reduced states on one period
-    # what the next frequency continues from: (frequency Hz, reduced states on one period)
-    # of the last converged solution up to this one (see periodic_sweep)
+    # (Hz, reduced states) of the last converged solution up to this one: periodic_sweep
     carry: tuple = field(repr=False, default=None)
 
     @property
@@ -495,9 +494,7 @@ def periodic_steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3
 
 
 def prepare_model(eq):
-    """Build the model-level functions every `PeriodicProblem` of `eq` evaluates (its
-    symbolic Jacobian, and the native rates and Jacobian), kept on eq, so that a problem
-    set up later, on any thread, only evaluates them (about 0.5 s on the pilot)."""
-    jacobian_function(eq)
-    _jacobian(eq)
+    """Build (kept on eq) the Jacobian and the native rates every `PeriodicProblem` of eq
+    evaluates, so that one set up later, on any thread, only evaluates (~0.5 s, pilot)."""
+    _jacobian(eq)   # with the symbolic Jacobian behind it
     _kept(eq, "_native_rates", lambda: native(eq.function()))
