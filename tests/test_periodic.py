@@ -284,6 +284,24 @@ def test_pilot_harmonic_balance_matches_time_marching(pilot):
         assert h.phase_deg == pytest.approx(h_ref.phase_deg, abs=0.01)
 
 
+def test_coupled_step_changes_the_path_not_the_orbit(pilot):
+    """At 5 m/s^2 near the resonance (2 Hz) the coupled step (the orbit's Jacobian on the
+    dynamic modes, `periodic_coupling`) must reach the orbit the equilibrium-Jacobian
+    step reaches, both solved to a residual of 1e-10 (the gains then agree to ~1e-12),
+    in at most a third of the iterations (measured 15 against 110)."""
+    i = pilot.eq.state_slices["stick.spring"].start
+    sols = {}
+    for coupled in (False, True):
+        prob = PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 5.0, output_index=i,
+                               coupled=coupled)
+        sols[coupled] = prob.solve(2.0, tol=1e-10, floquet_points=0, max_iter=200)
+        assert sols[coupled].converged
+    assert sols[True].iterations <= sols[False].iterations / 3
+    h = {k: fit_harmonic(v.tau, v.theta, 5.0) for k, v in sols.items()}
+    assert h[True].gain == pytest.approx(h[False].gain, rel=1e-9)
+    assert h[True].phase_deg == pytest.approx(h[False].phase_deg, abs=1e-7)
+
+
 # ------------------------------------------------------------------ sweep integration
 def test_reduced_and_full_equations_give_the_same_orbit(pilot):
     """Eliminating the 40 linear invariants (bondgraph.reduction) changes the unknowns, not

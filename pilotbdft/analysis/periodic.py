@@ -8,17 +8,20 @@ every harmonic by a Newton step whose Jacobian is that of the static equilibrium
 
     X_k <- X_k + (jkw I - A)^-1 (F_k - jkw X_k),
 
-accelerated by Anderson mixing. (jkw I - A)^-1 comes from the modal split of A (done once
-per setting): distinct non-zero eigenvalues, plus a nilpotent zero cluster (index <= 2)
-that the model's redundant states (quaternion norms, muscle path vectors, joint rotations
-tied to body attitudes) bring. Those states carry exact conservation laws, so the periodic
-orbits form a family; the one time marching reaches from the equilibrium keeps the
-conserved values of the equilibrium, and a pin (`periodic_pin`) fixes the mean harmonic
-on them: exactly, on the equilibrium's leaf, when the invariants are of kinematic form (the
-pilot), else by a second-order drift formula. States that feed back into no rate (work
-integrals, body positions) are left out, and by default the linear invariants are
-eliminated first (`bondgraph.reduction`: on the pilot 40 of them, 104 -> 64 states, 79 ->
-48 that feed back), so only the nonlinear ones need pinning.
+accelerated by Anderson mixing. By default the step is coupled (`periodic_coupling`): the
+orbit's Jacobian J(t) replaces A on A's dynamic modes, the discrete Newton step there
+(pilot, 20 frequencies: 170 -> 76 iterations at 1 m/s^2, 614 -> 129 at 5 m/s^2).
+(jkw I - A)^-1 comes from the modal split of A (once per setting): distinct non-zero
+eigenvalues, plus a nilpotent zero cluster (index <= 2) that the model's redundant states
+(quaternion norms, muscle path vectors, joint rotations tied to body attitudes) bring.
+Those states carry exact conservation laws, so the periodic orbits form a family; the one
+time marching reaches from the equilibrium keeps the conserved values of the equilibrium,
+and a pin (`periodic_pin`) fixes the mean harmonic on them: exactly, on the equilibrium's
+leaf, when the invariants are of kinematic form (the pilot), else by a second-order drift
+formula. States that feed back into no rate (work integrals, body positions) are left out,
+and by default the linear invariants are eliminated first (`bondgraph.reduction`: on the
+pilot 40 of them, 104 -> 64 states, 79 -> 48 that feed back), so only the nonlinear
+ones need pinning.
 
 N starts at `n_points` and grows 1.5-fold while the highest retained harmonics still hold
 more than `harmonic_tol` of the first (coefficient decay), judged as soon as the residual
@@ -42,6 +45,7 @@ from .linear import (ModalSplit, _feedback_states, input_direction, jacobian_fun
                      linearize, modal_split)
 from .buffered import Buffered
 from .native import native
+from .periodic_coupling import HillCoupling
 from .periodic_pin import conserved_pin
 
 __all__ = ["HB_TOL", "PIN_DECAY", "PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states",
@@ -99,10 +103,12 @@ class PeriodicProblem:
     `reduce`: solve on the equations with their linear invariants eliminated (unless that
     would eliminate the output state; the solution's x_final is the full state either
     way, `states` the reduced ones). `pin`: how the conserved quantities are kept
-    (`periodic_pin.conserved_pin`: "auto" is the exact leaf when the model has one)."""
+    (`periodic_pin.conserved_pin`: "auto" is the exact leaf when the model has one).
+    `coupled`: the step with the orbit's Jacobian on the dynamic modes
+    (`periodic_coupling.HillCoupling`); False: the equilibrium's Jacobian alone."""
 
     def __init__(self, eq, x_eq, pvec, amplitude, axis="lateral", output_index=None,
-                 threads=None, pin="auto", reduce=True):
+                 threads=None, pin="auto", reduce=True, coupled=True):
         out = 0 if output_index is None else int(output_index)
         self.full_eq, self.reduction = eq, None
         if reduce:   # solve on the equations without their linear invariants
@@ -136,6 +142,7 @@ class PeriodicProblem:
         self._space = _FullSpace(eq, self.x_eq, self.pvec, self.idx)
         self.n = n
         self.pin = conserved_pin(self, pin)
+        self.coupling = HillCoupling(self) if coupled else None
 
     # ------------------------------------------------------------------ evaluation
     def _mapped(self, key, fn, N):
@@ -178,7 +185,8 @@ class PeriodicProblem:
         x0_new = X[:, 0] + 2 * np.real(d[:, 1:H + 1].sum(axis=1))
         gap = target - self.W.T @ x0_new
         d[:, 0] = self.M0_pinv @ np.concatenate([-Fk0.real, gap])
-        return np.fft.irfft(d * X.shape[1], n=X.shape[1], axis=1)
+        dX = np.fft.irfft(d * X.shape[1], n=X.shape[1], axis=1)
+        return dX if self.coupling is None else self.coupling.step(dX)
 
     def solve(self, freq, start=None, tol=None, max_iter=80, n_points=16, n_max=256,
               harmonic_tol=1e-4, anderson=15, cycles=4, points_per_cycle=64,
@@ -244,9 +252,11 @@ class PeriodicProblem:
         `probe` = (residual, harmonic_tol): once the residual first falls below that level,
         return early if the top harmonics hold more than harmonic_tol (more are needed)."""
         G_hist, D_hist = [], []
-        res = np.inf
+        res = last = np.inf
+        if self.coupling is not None:
+            self.coupling.start(N)
         for it in range(1, max_iter + 1):
-            R, F0, Xk, H, res = self._residual(X, w, N)
+            last, (R, F0, Xk, H, res) = res, self._residual(X, w, N)
             if res <= tol:
                 return X, res, it
             if probe is not None and res <= probe[0]:
@@ -256,6 +266,9 @@ class PeriodicProblem:
             if not np.isfinite(res) or res > 1e3:   # diverging (too few harmonics?)
                 return X, np.inf, it
             target = self.pin.target(X[:, 0], Xk[:, 1], w)
+            if self.coupling is not None and self.coupling.wanted(res, last):
+                self.coupling.prepare(X, w)      # the orbit's Jacobian at this iterate:
+                G_hist, D_hist = [], []          # a new step, so a new mixing history
             dX = self._update(R, F0, X, w, H, target)
             g, dvec = (X + dX).ravel(), dX.ravel()
             if m and G_hist:
@@ -295,14 +308,27 @@ class PeriodicProblem:
         their span with L V = I along the conserved directions (the same monodromy
         eigenvalues as the complex modal basis). J is the full model's Jacobian (native
         once compiled, see jacobian_fn), J_r[idx, idx] = J[rows, :] P_idx."""
+        L, M, _ = self._modal_basis(_jacobian(self._space.base))
+        return L @ (self._full_jacobians(t, X, U) @ M)
+
+    def _full_jacobians(self, t, X, U):
+        """d(solved rates)/d(full state) at the instants t (N x n x nx)."""
         sp, N = self._space, t.size
         jac = _jacobian(sp.base)
         nz = self._mapped(("J", N, jac.class_name()), jac, N)(t[None, :], sp.expand(X), U,
                                                               None)[0]
-        L, M, (sel, pos, col) = self._modal_basis(jac)
+        _, _, (sel, pos, col) = self._modal_basis(jac)
         J = np.zeros((N, sp.rows.size, sp.base.nx))
         J[:, pos, col] = nz[:N * jac.nnz_out(0)].reshape(N, -1)[:, sel]
-        return L @ (J @ M)
+        return J
+
+    def sample_jacobians(self, X, w, points):
+        """(J, P): J P is the Jacobian of the solved rates on the feedback states at
+        `points` instants of one period of the orbit X (n x N); J as in _full_jacobians."""
+        tau = np.arange(points) / points
+        t = tau / (w / (2 * np.pi))
+        Xm = _trig_eval(np.fft.rfft(X, axis=1) / X.shape[1], tau)
+        return self._full_jacobians(t, Xm, self._inputs(t, w)), self._space.P_idx
 
     def _modal_basis(self, jac):
         """(L, P_idx V, where): a real basis V of the dynamic modes' span, L with L V = I,

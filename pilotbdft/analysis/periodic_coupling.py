@@ -1,0 +1,147 @@
+"""The harmonic-balance Newton step with the orbit's Jacobian on the dynamic modes, in
+Woodbury form.
+
+The base step of `periodic.PeriodicProblem` solves, harmonic by harmonic, with the
+equilibrium's Jacobian A: d = P0 b, P0 = blockdiag((jkw I - A)^-1) with the pinned mean.
+The discrete Newton step of the AFT residual uses the orbit's Jacobian J(t_i) at the N
+sample instants instead, dR = P0^-1 d - D(t) d(t) with D(t_i) = J(t_i) - A, which couples
+every harmonic to every other (J(t) = A + J1 e^{jwt} + conj(J1) e^{-jwt} + ...: first
+order in the amplitude).
+
+The coupling is kept on the r dynamic (non-zero) modes of A, all of them: D(t) ~ U C(t),
+U a real basis of their span, C(t) = L D(t) with L U = I and L zero on the zero cluster.
+Measured on the pilot (20 frequencies, the Jacobian taken once per frequency): the
+zero cluster's share changes nothing (170 -> 76 iterations at 1 m/s^2 with the 14 dynamic
+modes, 75 with all 48 directions; 614 -> 167 and 165 at 5 m/s^2), while dropping any of
+the dynamic modes costs (the 6 slow ones alone: 111 and 345; all but the fastest: 92 and
+200). A truncated SVD of D in the state coordinates (rank 3 at singular values above 1e-2
+of the largest) made it worse than no coupling (200 iterations at 1 m/s^2; two frequencies
+not converged at 5 m/s^2): the stiff pivot rows dominate that norm, not the modes that the
+resolvent amplifies.
+Because U spans an invariant subspace of A, P0 U acts inside it, (s - A)^-1 U =
+U (s - A_r)^-1 with A_r = L A U, and the Woodbury identity
+
+    (P0^-1 - U C)^-1 = P0 + P0 U (I - C P0 U)^-1 C P0
+
+needs only r x r blocks: the capacitance I - C P0 U is a dense real matrix of order r N
+(14 x 16 = 224 on the pilot), factored once per frequency and harmonic count. A step is
+the base step z = P0 b plus Z y with y = (I - C P0 U)^-1 C(t) z(t): two small FFTs and
+one triangular solve.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+
+__all__ = ["HillCoupling"]
+
+
+class HillCoupling:
+    """The coupled step for one `PeriodicProblem` (its modal split, pin matrices and
+    Jacobian at the sample instants). Per iteration run (`start`): `wanted` says when to
+    `prepare` (factor) the step at the current iterate, and `step(z)` maps each base step
+    z (n x N) to the coupled one once prepared. `points`: instants of the Jacobian per
+    period (interpolated to the N sample instants; 8 gave the same iterations as 16 on
+    the pilot at 1 and 5 m/s^2, 4 gave 79 and 277 instead of 76 and 167)."""
+
+    max_order = 1024
+
+    def __init__(self, prob, points=8, slow=0.1, every=2):
+        self.prob, self.points, self.slow, self.every = prob, int(points), slow, int(every)
+        self.active, self._since, self._lags, self._resolvents = False, 0, {}, {}
+        V, Wl = prob.split.right, prob.split.left
+        self.rank = 0
+        if V.shape[1] == 0:
+            return
+        U = sla.orth(np.hstack([V.real, V.imag]))             # real basis of the modes' span
+        self.U, self.rank = U, U.shape[1]
+        self.L = np.linalg.pinv(U) @ np.real(V @ Wl.conj().T)  # L U = I, zero elsewhere
+        self.A_r = self.L @ prob.A @ U
+        # the pinned mean of P0 (PeriodicProblem._update): d0 = Q1 (-b_0) + Q2 (gap - W^T x0h)
+        n = prob.n
+        Q1, Q2 = prob.M0_pinv[:, :n], prob.M0_pinv[:, n:]
+        self.F, self.E = Q1 @ U, Q2 @ (prob.W.T @ U)
+
+    # ------------------------------------------------------------------ setup
+    def start(self, N):
+        """A new iteration run (frequency or harmonic count N): nothing prepared yet. The
+        coupling is left out while its capacitance would exceed `max_order` (an LU of
+        order 1024 takes ~20 ms; the pilot needs at most 14 x 24 = 336)."""
+        self.active, self._since = False, self.every
+        self._fits = 0 < self.rank * N <= self.max_order
+
+    def wanted(self, res, last):
+        """Whether to (re)prepare the step before this iteration's step: at the first
+        iteration of a run, and after a coupled step that cut the residual by less than
+        1/`slow` (its Jacobian has gone stale; a fresh one cuts it 100-fold on the pilot),
+        at most once every `every` iterations (a preparation costs ~3 iterations)."""
+        self._since += 1
+        if not self._fits or (self.active and (res <= self.slow * last or self._since < self.every)):
+            return False
+        self._since = 0
+        return True
+
+    def prepare(self, X, w):
+        """Factor the capacitance for the orbit samples X (n x N) at w (rad/s)."""
+        N, r = X.shape[1], self.rank
+        M = min(N, self.points)
+        J, P_idx = self.prob.sample_jacobians(X, w, M)                  # (M, n, nx), (nx, n)
+        C = (self.L @ J) @ P_idx - (self.A_r @ self.L)[None]             # L D(t): (M, r, n)
+        self.C = C = C if M == N else _resample(np.fft.rfft(C, axis=0), N, M)
+        self.G, h = self._resolvent(w, N)
+        CU, CF, CE = (C @ M for M in (self.U, self.F, self.E))
+        j = np.arange(N)
+        cat = lambda m: h[m].transpose(1, 0, 2).reshape(r, N * r)       # [h(m_0) h(m_1) ...]
+        K = -(CU @ cat(j)).ravel()[self._lag_index(N)]                   # -C_i U h(i - j)
+        K += (CE @ cat(-j % N)).reshape(N, r, N, r)                      # +C_i E h(-j)
+        K += CF[:, :, None, :] / N                                       # +C_i F / N
+        K = K.reshape(N * r, N * r)
+        K.flat[::N * r + 1] += 1.0
+        self._lu = sla.lu_factor(K, check_finite=False)
+        self.active = True
+
+    def _resolvent(self, w, N):
+        """(s_k - A_r)^-1 for k = 0 .. N/2 (zero at 0 and N/2: not solved) and its
+        impulse response h on the N instants."""
+        key = (w, N)
+        if key not in self._resolvents:
+            r, H = self.rank, N // 2 - 1
+            G = np.zeros((N // 2 + 1, r, r), complex)
+            s = 1j * w * np.arange(1, H + 1)
+            G[1:H + 1] = np.linalg.inv(s[:, None, None] * np.eye(r) - self.A_r[None])
+            self._resolvents = {key: (G, np.fft.irfft(G, n=N, axis=0))}   # the last only
+        return self._resolvents[key]
+
+    def _lag_index(self, N):
+        """Where (C_i U h(m))[a, b], stored at (i, a, m, b), sits for m = i - j: an index
+        array of shape (N, r, N, r) over (i, a, j, b)."""
+        if N not in self._lags:
+            r = self.rank
+            i, a, j, b = np.ix_(*(np.arange(k) for k in (N, r, N, r)))
+            self._lags[N] = ((i * r + a) * N + (i - j) % N) * r + b
+        return self._lags[N]
+
+    # ------------------------------------------------------------------- step
+    def step(self, z):
+        """The coupled step from the base step z = P0 b (n x N); z itself until prepared."""
+        if not self.active:
+            return z
+        N = z.shape[1]
+        c = (self.C @ z.T[:, :, None])[..., 0]                           # C(t_i) z(t_i)
+        y = sla.lu_solve(self._lu, c.ravel(), check_finite=False).reshape(N, self.rank)
+        return z + self._apply_p0u(y)
+
+    def _apply_p0u(self, y):
+        """P0 U y for y (N x r) on the sample instants: U (h * y)(t) plus the pinned mean."""
+        N = y.shape[0]
+        hy = np.fft.irfft((self.G @ np.fft.rfft(y, axis=0)[..., None])[..., 0], n=N, axis=0)
+        mean = -self.F @ y.sum(axis=0) / N - self.E @ hy[0]
+        return self.U @ hy.T + mean[:, None]
+
+
+def _resample(ck, N, M):
+    """Samples at N instants of the signal whose rfft on M < N instants is ck (rows:
+    harmonics; M's Nyquist bin dropped)."""
+    c = np.zeros((N // 2 + 1,) + ck.shape[1:], complex)
+    c[:M // 2] = ck[:M // 2]
+    return np.fft.irfft(c, n=N, axis=0) * (N / M)
