@@ -36,13 +36,13 @@ def _base_step(prob, B, w, gap):
     """P0 applied to the right-hand side B (rfft / N, harmonics 0..H) with pin gap `gap`,
     by the problem's own base step (`_update` with the coupling detached)."""
     N = 2 * (B.shape[1] - 1)
-    coupling, prob.coupling = prob.coupling, None
+    active, prob.coupling.active = prob.coupling.active, False
     try:
         R = -B.copy()
         R[:, N // 2:] = 0.0
         return prob._update(R, B[:, 0], np.zeros((prob.n, N)), w, N // 2 - 1, gap)
     finally:
-        prob.coupling = coupling
+        prob.coupling.active = active
 
 
 @pytest.mark.parametrize("kind", ["duffing", "pendulum"])

@@ -142,7 +142,7 @@ class PeriodicProblem:
         self._space = _FullSpace(eq, self.x_eq, self.pvec, self.idx)
         self.n = n
         self.pin = conserved_pin(self, pin)
-        self.coupling = HillCoupling(self) if coupled else None
+        self.coupling = HillCoupling(self, enabled=coupled)
 
     # ------------------------------------------------------------------ evaluation
     def _mapped(self, key, fn, N):
@@ -186,7 +186,7 @@ class PeriodicProblem:
         gap = target - self.W.T @ x0_new
         d[:, 0] = self.M0_pinv @ np.concatenate([-Fk0.real, gap])
         dX = np.fft.irfft(d * X.shape[1], n=X.shape[1], axis=1)
-        return dX if self.coupling is None else self.coupling.step(dX)
+        return self.coupling.step(dX)
 
     def solve(self, freq, start=None, tol=None, max_iter=80, n_points=16, n_max=256,
               harmonic_tol=1e-4, anderson=15, cycles=4, points_per_cycle=64,
@@ -253,8 +253,7 @@ class PeriodicProblem:
         return early if the top harmonics hold more than harmonic_tol (more are needed)."""
         G_hist, D_hist = [], []
         res = last = np.inf
-        if self.coupling is not None:
-            self.coupling.start(N)
+        self.coupling.start(N)
         for it in range(1, max_iter + 1):
             last, (R, F0, Xk, H, res) = res, self._residual(X, w, N)
             if res <= tol:
@@ -263,12 +262,15 @@ class PeriodicProblem:
                 if _harmonic_tail(X)[0] > probe[1]:
                     return X, res, it
                 probe = None
+            if self.coupling.wanted(res, last):
+                if not res <= last:   # from the better iterate, with a new mixing history
+                    X, (R, F0, Xk, H, res) = prev
+                self.coupling.prepare(X, w)
+                G_hist, D_hist = [], []
             if not np.isfinite(res) or res > 1e3:   # diverging (too few harmonics?)
                 return X, np.inf, it
+            prev = X, (R, F0, Xk, H, res)
             target = self.pin.target(X[:, 0], Xk[:, 1], w)
-            if self.coupling is not None and self.coupling.wanted(res, last):
-                self.coupling.prepare(X, w)      # the orbit's Jacobian at this iterate:
-                G_hist, D_hist = [], []          # a new step, so a new mixing history
             dX = self._update(R, F0, X, w, H, target)
             g, dvec = (X + dX).ravel(), dX.ravel()
             if m and G_hist:
@@ -279,9 +281,7 @@ class PeriodicProblem:
                 g_new = g - gamma @ dG
             else:
                 g_new = g
-            G_hist.append(g)
-            D_hist.append(dvec)
-            G_hist, D_hist = G_hist[-(m + 1):], D_hist[-(m + 1):]
+            G_hist, D_hist = (G_hist + [g])[-(m + 1):], (D_hist + [dvec])[-(m + 1):]
             X = g_new.reshape(X.shape)
         R, F0, Xk, H, res = self._residual(X, w, N)
         return X, res, max_iter
@@ -304,15 +304,14 @@ class PeriodicProblem:
 
     def _modal_jacobians(self, t, X, U):
         """L J(t_j) V at the instants t (feedback states X, inputs U; points x m x m): the
-        Jacobian of the feedback states on the dynamic modes of A, in a real basis V of
-        their span with L V = I along the conserved directions (the same monodromy
-        eigenvalues as the complex modal basis). J is the full model's Jacobian (native
-        once compiled, see jacobian_fn), J_r[idx, idx] = J[rows, :] P_idx."""
+        Jacobian (`_full_jacobians`) on the dynamic modes of A, in a real basis V of their
+        span with L V = I along the conserved directions (the complex basis' monodromy)."""
         L, M, _ = self._modal_basis(_jacobian(self._space.base))
         return L @ (self._full_jacobians(t, X, U) @ M)
 
     def _full_jacobians(self, t, X, U):
-        """d(solved rates)/d(full state) at the instants t (N x n x nx)."""
+        """d(solved rates)/d(full state) at the instants t (N x n x nx): the full model's
+        Jacobian (native once compiled, see jacobian_fn); J_r = J P_idx."""
         sp, N = self._space, t.size
         jac = _jacobian(sp.base)
         nz = self._mapped(("J", N, jac.class_name()), jac, N)(t[None, :], sp.expand(X), U,

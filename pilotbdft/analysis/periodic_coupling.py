@@ -40,18 +40,19 @@ class HillCoupling:
     """The coupled step for one `PeriodicProblem` (its modal split, pin matrices and
     Jacobian at the sample instants). Per iteration run (`start`): `wanted` says when to
     `prepare` (factor) the step at the current iterate, and `step(z)` maps each base step
-    z (n x N) to the coupled one once prepared. `points`: instants of the Jacobian per
+    z (n x N) to the coupled one once prepared (before: z itself, so a run starts with the
+    base step and couples only when that is slow). `points`: instants of the Jacobian per
     period (interpolated to the N sample instants; 8 gave the same iterations as 16 on
     the pilot at 1 and 5 m/s^2, 4 gave 79 and 277 instead of 76 and 167)."""
 
     max_order = 1024
 
-    def __init__(self, prob, points=8, slow=0.1, every=2):
+    def __init__(self, prob, enabled=True, points=8, slow=0.1, every=2):
         self.prob, self.points, self.slow, self.every = prob, int(points), slow, int(every)
         self.active, self._since, self._lags, self._resolvents = False, 0, {}, {}
         V, Wl = prob.split.right, prob.split.left
-        self.rank = 0
-        if V.shape[1] == 0:
+        self.rank = 0                                          # coupled directions (0: off)
+        if not enabled or V.shape[1] == 0:
             return
         U = sla.orth(np.hstack([V.real, V.imag]))             # real basis of the modes' span
         self.U, self.rank = U, U.shape[1]
@@ -71,12 +72,12 @@ class HillCoupling:
         self._fits = 0 < self.rank * N <= self.max_order
 
     def wanted(self, res, last):
-        """Whether to (re)prepare the step before this iteration's step: at the first
-        iteration of a run, and after a coupled step that cut the residual by less than
-        1/`slow` (its Jacobian has gone stale; a fresh one cuts it 100-fold on the pilot),
-        at most once every `every` iterations (a preparation costs ~3 iterations)."""
+        """Whether to prepare the step before this iteration's step: when the last step
+        (a base step, or a coupled one whose Jacobian has gone stale) cut the residual by
+        less than 1/`slow`, at most once every `every` iterations (a preparation costs
+        about 3 iterations on the pilot; a fresh coupled step cuts the residual ~100x)."""
         self._since += 1
-        if not self._fits or (self.active and (res <= self.slow * last or self._since < self.every)):
+        if not self._fits or res <= self.slow * last or self._since < self.every:
             return False
         self._since = 0
         return True
