@@ -5,7 +5,8 @@ One setting (kp = 0.5, kv = 0, alpha = 1, a0 = 0.05 for every muscle: fixed, no 
 (computed once, not timed):
 
 * periodic: `PeriodicProblem` setup (linearisation, modal split, second-order pinning
-  tables: once per setting) + `periodic_sweep` (harmonic balance with Floquet multipliers),
+  tables: once per setting) + `periodic_sweep` (harmonic balance with Floquet multipliers;
+  the coupled step, and for comparison without it, `coupled=False`),
   on the equations without their linear invariants (`bondgraph.reduction`, found once per
   model and timed separately) and, for comparison, on the full equations;
   the conserved quantities pinned exactly on the equilibrium's leaf (`pin="auto"`, the
@@ -96,8 +97,9 @@ def setting(soft_pivot=True, muscles=True):
     return pm, eq, pv, x_eq, eq.state_slices[pm.stick_state].start
 
 
-def periodic_run(eq, x_eq, pv, i, amp, reduce=True, pin="auto", **opts):
-    prob = PeriodicProblem(eq, x_eq, pv, amp, output_index=i, reduce=reduce, pin=pin)
+def periodic_run(eq, x_eq, pv, i, amp, reduce=True, pin="auto", coupled=True, **opts):
+    prob = PeriodicProblem(eq, x_eq, pv, amp, output_index=i, reduce=reduce, pin=pin,
+                           coupled=coupled)
     return prob, periodic_sweep(prob, FREQS, **opts)
 
 
@@ -185,7 +187,7 @@ def main(argv=None):
     print(f"periodic {t_hb:.3f} s (full equations {t_full:.3f} s, setup {t_setup:.3f} s, without "
           f"Floquet {t_nofl:.3f} s); marching {t_tm:.2f} s", flush=True)
 
-    acc, pinned, march_err, drift, t_amp = {}, {}, {}, {}, {}
+    acc, pinned, march_err, drift, t_amp, uncoupled = {}, {}, {}, {}, {}, {}
     for amp in ([1.0] if args.quick else [1.0, 5.0]):
         ref = marching(eq, x_eq, pv, i, amp, 1e-9, 1e-7)
         _, sol = periodic_run(eq, x_eq, pv, i, amp)
@@ -198,6 +200,9 @@ def main(argv=None):
         pinned[amp] = errors(sol_p, ref, amp) + (t_p,)
         drift[amp] = errors(sol_d, ref, amp)
         t_amp[amp] = t_a
+        times, runs = timed_pair(lambda: periodic_run(eq, x_eq, pv, i, amp),
+                                 lambda: periodic_run(eq, x_eq, pv, i, amp, coupled=False), max(R, 5))
+        uncoupled[amp] = times + tuple(sum(s.iterations for s in r[1].values()) for r in runs)
         t_m, tm_a = (t_tm, tm) if amp == 1.0 else timed(
             lambda: marching(eq, x_eq, pv, i, amp, 1e-6, 1e-3, ci), 1)
         march_err[amp] = errors(tm_a, ref, amp) + (t_m,)
@@ -291,6 +296,10 @@ def main(argv=None):
         ta = t_amp[amp]
         row(f"  periodic sweep at {amp:g} m/s^2 (s)", f"{ta:.3f}", "<= 0.2", ta <= 0.2,
             f"{march_err[amp][3] / ta:.1f}x vs marching at {amp:g} m/s^2 (goal >= 20x)")
+        tc, tu, cc, cu, ic, iu = uncoupled[amp]
+        row(f"  without the coupled step (coupled=False) (s)", f"{tu:.3f}", "-", None,
+            f"coupled {tc:.3f} s, {tu / tc:.2f}x (CPU {cu:.3f} vs {cc:.3f} s); iterations {iu} vs "
+            f"{ic}; medians of {max(R, 5)} alternating runs")
         gd, pd_, convd = drift[amp]
         row(f"  drift pin (second order, no march): gain / phase (deg)", f"{gd:.1e} / {pd_:.1e}",
             "1e-4 / 0.01", gd <= 1e-4 and pd_ <= 0.01 and convd, "what the exact leaf removes")

@@ -288,7 +288,7 @@ def test_coupled_step_changes_the_path_not_the_orbit(pilot):
     """At 5 m/s^2 near the resonance (2 Hz) the coupled step (the orbit's Jacobian on the
     dynamic modes, `periodic_coupling`) must reach the orbit the equilibrium-Jacobian
     step reaches, both solved to a residual of 1e-10 (the gains then agree to ~1e-12),
-    in at most a third of the iterations (measured 15 against 110)."""
+    in at most a third of the iterations (measured 17 against 110)."""
     i = pilot.eq.state_slices["stick.spring"].start
     sols = {}
     for coupled in (False, True):
