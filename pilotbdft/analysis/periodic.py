@@ -47,6 +47,9 @@ from .buffered import Buffered
 from .native import native
 from .periodic_coupling import HillCoupling
 from .periodic_pin import conserved_pin
+from .periodic_samples import (flag as _flag, harmonic_tail as _harmonic_tail,
+                               output_grid as _output_grid, resample as _resample,
+                               trig_eval as _trig_eval)
 
 __all__ = ["HB_TOL", "PIN_DECAY", "PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states",
            "reduction_for", "prepare_model"]
@@ -390,52 +393,6 @@ def _kept(obj, name, make, keep_if=lambda f: True):
         except AttributeError:   # a frozen or slotted stand-in
             pass
     return made
-
-
-def _flag(converged, mult):
-    if not converged:
-        return "not converged"
-    if mult is None or mult.size == 0:
-        return ""
-    big = mult[np.abs(mult) >= 1.0]
-    if big.size == 0:
-        return ""
-    if np.any((np.abs(big.imag) < 1e-6) & (big.real < 0)):
-        return "period-doubling"
-    return "unstable"
-
-
-def _harmonic_tail(X):
-    """(largest relative amplitude of the top 4 retained harmonics, relative amplitudes of
-    harmonics 1..H, H) of the samples X (n x N)."""
-    N = X.shape[1]
-    Xk = np.fft.rfft(X, axis=1) / N
-    H = N // 2 - 1
-    amp = np.linalg.norm(Xk[:, 1:H + 1], axis=0)
-    rel = amp / max(amp[0], 1e-300)
-    return float(np.max(rel[max(1, H - 3):])), rel, H
-
-
-def _trig_eval(Xk, tau):
-    """Trigonometric interpolation of rfft coefficients (/N) at cycle times tau."""
-    N2 = Xk.shape[1]
-    c = Xk.copy()
-    c[:, 1:] *= 2
-    if N2 > 1:   # drop the Nyquist bin (never solved for)
-        c[:, -1] = 0.0
-    return np.real(c @ np.exp(2j * np.pi * np.outer(np.arange(N2), tau)))
-
-
-def _resample(X, N):
-    Xk = np.fft.rfft(X, axis=1) / X.shape[1]
-    return _trig_eval(Xk, np.arange(N) / N)
-
-
-def _output_grid(y, cycles, n):
-    """The output over `cycles` periods at tau = 1/n, ..., cycles (SteadyState's grid)."""
-    tau = np.arange(1, cycles * n + 1) / n
-    yk = np.fft.rfft(y[None, :], axis=1) / y.size
-    return tau, _trig_eval(yk, tau % 1.0)[0]
 
 
 def periodic_sweep(problem: PeriodicProblem, freqs, on_done=None, progress=None, carry=None,

@@ -1,0 +1,56 @@
+"""Samples of one period in harmonic balance: trigonometric interpolation, resampling, the
+decay of the harmonics, the output grid of `bdft.SteadyState`, and the orbit's flag."""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["flag", "harmonic_tail", "output_grid", "resample", "trig_eval"]
+
+
+def flag(converged, mult):
+    """The orbit's flag from convergence and its Floquet multipliers: "", "not converged",
+    "period-doubling" (a real negative multiplier outside the unit circle) or "unstable"."""
+    if not converged:
+        return "not converged"
+    if mult is None or mult.size == 0:
+        return ""
+    big = mult[np.abs(mult) >= 1.0]
+    if big.size == 0:
+        return ""
+    if np.any((np.abs(big.imag) < 1e-6) & (big.real < 0)):
+        return "period-doubling"
+    return "unstable"
+
+
+def harmonic_tail(X):
+    """(largest relative amplitude of the top 4 retained harmonics, relative amplitudes of
+    harmonics 1..H, H) of the samples X (n x N)."""
+    N = X.shape[1]
+    Xk = np.fft.rfft(X, axis=1) / N
+    H = N // 2 - 1
+    amp = np.linalg.norm(Xk[:, 1:H + 1], axis=0)
+    rel = amp / max(amp[0], 1e-300)
+    return float(np.max(rel[max(1, H - 3):])), rel, H
+
+
+def trig_eval(Xk, tau):
+    """Trigonometric interpolation of rfft coefficients (/N) at cycle times tau."""
+    N2 = Xk.shape[1]
+    c = Xk.copy()
+    c[:, 1:] *= 2
+    if N2 > 1:   # drop the Nyquist bin (never solved for)
+        c[:, -1] = 0.0
+    return np.real(c @ np.exp(2j * np.pi * np.outer(np.arange(N2), tau)))
+
+
+def resample(X, N):
+    """The samples X (n x M, one period) trigonometrically interpolated to N instants."""
+    Xk = np.fft.rfft(X, axis=1) / X.shape[1]
+    return trig_eval(Xk, np.arange(N) / N)
+
+
+def output_grid(y, cycles, n):
+    """The output over `cycles` periods at tau = 1/n, ..., cycles (SteadyState's grid)."""
+    tau = np.arange(1, cycles * n + 1) / n
+    yk = np.fft.rfft(y[None, :], axis=1) / y.size
+    return tau, trig_eval(yk, tau % 1.0)[0]
