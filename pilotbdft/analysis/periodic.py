@@ -10,7 +10,7 @@ every harmonic by a Newton step whose Jacobian is that of the static equilibrium
 
 accelerated by Anderson mixing. By default the step is coupled (`periodic_coupling`): the
 orbit's Jacobian J(t) replaces A on A's dynamic modes, the discrete Newton step there
-(pilot, 20 frequencies: 170 -> 76 iterations at 1 m/s^2, 614 -> 129 at 5 m/s^2).
+(pilot, 20 frequencies: 170 -> 101 iterations at 1 m/s^2, 614 -> 155 at 5 m/s^2).
 (jkw I - A)^-1 comes from the modal split of A (once per setting): distinct non-zero
 eigenvalues, plus a nilpotent zero cluster (index <= 2) that the model's redundant states
 (quaternion norms, muscle path vectors, joint rotations tied to body attitudes) bring.
