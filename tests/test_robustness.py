@@ -240,14 +240,17 @@ def test_ctrl_c_in_equilibrium(tmp_path):
     _one_interrupt_line(rc, dt, err, 10.0)
 
 
-@pytest.mark.parametrize("delay", [1.0, pytest.param(5.0, marks=pytest.mark.slow)])
-def test_ctrl_c_in_optimisation(tmp_path, delay):
+@pytest.mark.parametrize("kp, alpha, delay", [(0.5, 1, 1.0),
+                                             pytest.param(1.25, 5, 1.5, marks=pytest.mark.slow)])
+def test_ctrl_c_in_optimisation(tmp_path, kp, alpha, delay):
     """Between evaluations the optimiser stops at the next check; inside CasADi's
     construction of the adjoint integrator (seconds of C++ that never looks at signals)
-    the watchdog ends the process: either way one line within GRACE_S + 1 s."""
+    the watchdog ends the process: either way one line within GRACE_S + 1 s. The delays
+    fall inside the optimisations (kp = 0.5: 16 evaluations, about 1.7 s on this machine;
+    kp = 1.25: 45, about 2.4 s; 2026-12-15): a run that ends first fails the test."""
     from pilotbdft.analysis.interrupt import GRACE_S
-    args = ["bdft", "--kp", "0.5", "--alpha", "1", "--freqs", "2", "--no-bare"]
-    rc, dt, err = _interrupt_when(args, tmp_path, "a0 kp=0.5", delay=delay)
+    args = ["bdft", "--kp", str(kp), "--alpha", str(alpha), "--freqs", "2", "--no-bare"]
+    rc, dt, err = _interrupt_when(args, tmp_path, f"a0 kp={kp:g}", delay=delay)
     _one_interrupt_line(130 if rc == -signal.SIGKILL else rc, dt, err, GRACE_S + 8.0)
 
 
