@@ -193,16 +193,17 @@ def main(argv=None):
         _, sol = periodic_run(eq, x_eq, pv, i, amp)
         _, sol_full = periodic_run(eq, x_eq, pv, i, amp, reduce=False)
         acc[amp] = errors(sol, ref, amp) + (sol, errors(sol_full, ref, amp))
-        t_a, _ = (t_hb, None) if amp == 1.0 else timed(lambda: periodic_run(eq, x_eq, pv, i, amp), 1)
         t_p, (_, sol_p) = timed(lambda: periodic_run(eq, x_eq, pv, i, amp, pin="drift",
                                                      pin_decay=PIN_DECAY), 1)
         _, sol_d = periodic_run(eq, x_eq, pv, i, amp, pin="drift")
         pinned[amp] = errors(sol_p, ref, amp) + (t_p,)
         drift[amp] = errors(sol_d, ref, amp)
-        t_amp[amp] = t_a
         times, runs = timed_pair(lambda: periodic_run(eq, x_eq, pv, i, amp),
                                  lambda: periodic_run(eq, x_eq, pv, i, amp, coupled=False), max(R, 5))
         uncoupled[amp] = times + tuple(sum(s.iterations for s in r[1].values()) for r in runs)
+        # the sweep's time at this amplitude: the median of those alternating runs (one run
+        # right after the tight reference read 0.39 s against a median of 0.21 s)
+        t_a = t_amp[amp] = t_hb if amp == 1.0 else times[0]
         t_m, tm_a = (t_tm, tm) if amp == 1.0 else timed(
             lambda: marching(eq, x_eq, pv, i, amp, 1e-6, 1e-3, ci), 1)
         march_err[amp] = errors(tm_a, ref, amp) + (t_m,)
