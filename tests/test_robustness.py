@@ -106,6 +106,31 @@ def test_sweep_resumed_mid_band_repeats_the_uninterrupted_one(reference, tmp_pat
     _same_outputs(ref, out, "bdft")
 
 
+def test_study_resumed_after_a_finished_setting_repeats_the_uninterrupted_one(reference,
+                                                                             tmp_path):
+    """The study's second setting removed from a finished store (a kill after the first
+    setting): recomputed in a process that never swept the first, it must give the same
+    bytes. (The linear-invariant reduction used to be found at the first setting's
+    equilibrium and reused: its round-off moved the second setting's gains by 1e-12.)"""
+    import shutil
+    from pilotbdft.io.store import Store
+    ref, _ = reference["study"]
+    out = tmp_path / "resumed"
+    shutil.copytree(ref, out)
+    con = sqlite3.connect(out / "results.sqlite")
+    rows = con.execute("SELECT key, record FROM units WHERE kind = 'bdft'").fetchall()
+    con.close()
+    second = [k for k, r in rows if json.loads(r)["kp"] == 0.5]
+    assert len(second) == 2
+    store = Store(out / "results.sqlite")
+    for k in second:
+        store.delete(k)
+    store.close()
+    rc, _, err = _run(STUDY, out)
+    assert rc == 0, err
+    _same_outputs(ref, out, "study")
+
+
 def _kill_and_resume(reference, command, tmp_path, kills, seed):
     """SIGKILL a run at `kills` random instants (each rerun continues the last), then let
     it finish: the outputs must equal the uninterrupted run's."""

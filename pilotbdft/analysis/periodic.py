@@ -90,9 +90,14 @@ class PeriodicSolution:
 
 def reduction_for(eq, pvec, x_eq):
     """The model's linear-invariant reduction (`bondgraph.reduction`), found once per
-    Equations object and kept on it while its relations hold at the parameters pvec."""
+    Equations object at its own initial state and default parameters (found at the first
+    setting's equilibrium instead, its round-off made every later setting's result depend
+    on which setting came first, by 1e-12) and kept on it while its relations hold at the
+    parameters pvec; else found at (pvec, x_eq)."""
     red = getattr(eq, "_linear_reduction", None)
-    if red is None or not red.invariants.holds(eq, pvec, x_eq):
+    if red is None:
+        red = reduce_states(eq, np.asarray(eq.p_default, float), np.asarray(eq.x0, float))
+    if not red.invariants.holds(eq, pvec, x_eq):
         red = reduce_states(eq, pvec, x_eq)
         try:
             eq._linear_reduction = red
