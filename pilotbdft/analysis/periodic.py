@@ -95,9 +95,9 @@ def reduction_for(eq, pvec, x_eq):
     on which setting came first, by 1e-12) and kept on it while its relations hold at the
     parameters pvec; else found at (pvec, x_eq)."""
     red = getattr(eq, "_linear_reduction", None)
-    if red is None:
+    if red is None and getattr(eq, "x0", None) is not None:   # (a stand-in may have none)
         red = reduce_states(eq, np.asarray(eq.p_default, float), np.asarray(eq.x0, float))
-    if not red.invariants.holds(eq, pvec, x_eq):
+    if red is None or not red.invariants.holds(eq, pvec, x_eq):
         red = reduce_states(eq, pvec, x_eq)
         try:
             eq._linear_reduction = red
