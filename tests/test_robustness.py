@@ -82,28 +82,36 @@ def reference(tmp_path_factory):
 # ------------------------------------------------------------------ kill and resume
 
 
-def test_sweep_resumed_mid_band_repeats_the_uninterrupted_one(reference, tmp_path):
-    """The pilot's units above 2 Hz removed from a finished run's store (as a kill in the
-    middle of its sweep leaves it): the resumed sweep continues harmonic balance from the
-    stored 2 Hz unit as the uninterrupted run did, so every export is byte-identical.
-    (Started from the linearised solution instead, the gains moved by 1e-8.)"""
+def _resume_without(reference, command, tmp_path, drop, expected):
+    """Copy the uninterrupted run's folder, delete the bdft units whose record satisfies
+    `drop` (`expected` of them: what a kill at that point leaves), rerun: every export
+    must equal the uninterrupted run's."""
     import shutil
     from pilotbdft.io.store import Store
-    ref, _ = reference["bdft"]
+    ref, _ = reference[command]
     out = tmp_path / "resumed"
     shutil.copytree(ref, out)
     con = sqlite3.connect(out / "results.sqlite")
     rows = con.execute("SELECT key, record FROM units WHERE kind = 'bdft'").fetchall()
     con.close()
-    above = [k for k, r in rows if json.loads(r)["kp"] > 0 and json.loads(r)["frequency_hz"] > 2.5]
-    assert len(above) == 2
+    gone = [k for k, r in rows if drop(json.loads(r))]
+    assert len(gone) == expected
     store = Store(out / "results.sqlite")
-    for k in above:
+    for k in gone:
         store.delete(k)
     store.close()
-    rc, _, err = _run(BDFT, out)
+    rc, _, err = _run(BDFT if command == "bdft" else STUDY, out)
     assert rc == 0, err
-    _same_outputs(ref, out, "bdft")
+    _same_outputs(ref, out, command)
+
+
+def test_sweep_resumed_mid_band_repeats_the_uninterrupted_one(reference, tmp_path):
+    """The pilot's units above 2 Hz removed from a finished run's store (as a kill in the
+    middle of its sweep leaves it): the resumed sweep continues harmonic balance from the
+    stored 2 Hz unit as the uninterrupted run did, so every export is byte-identical.
+    (Started from the linearised solution instead, the gains moved by 1e-8.)"""
+    _resume_without(reference, "bdft", tmp_path,
+                    lambda r: r["kp"] > 0 and r["frequency_hz"] > 2.5, 2)
 
 
 def test_study_resumed_after_a_finished_setting_repeats_the_uninterrupted_one(reference,
@@ -112,23 +120,7 @@ def test_study_resumed_after_a_finished_setting_repeats_the_uninterrupted_one(re
     setting): recomputed in a process that never swept the first, it must give the same
     bytes. (The linear-invariant reduction used to be found at the first setting's
     equilibrium and reused: its round-off moved the second setting's gains by 1e-12.)"""
-    import shutil
-    from pilotbdft.io.store import Store
-    ref, _ = reference["study"]
-    out = tmp_path / "resumed"
-    shutil.copytree(ref, out)
-    con = sqlite3.connect(out / "results.sqlite")
-    rows = con.execute("SELECT key, record FROM units WHERE kind = 'bdft'").fetchall()
-    con.close()
-    second = [k for k, r in rows if json.loads(r)["kp"] == 0.5]
-    assert len(second) == 2
-    store = Store(out / "results.sqlite")
-    for k in second:
-        store.delete(k)
-    store.close()
-    rc, _, err = _run(STUDY, out)
-    assert rc == 0, err
-    _same_outputs(ref, out, "study")
+    _resume_without(reference, "study", tmp_path, lambda r: r["kp"] == 0.5, 2)
 
 
 def _kill_and_resume(reference, command, tmp_path, kills, seed):
