@@ -406,6 +406,24 @@ def test_pilot_leaf_coordinates_do_not_follow_round_off(pilot):
             assert w in red.kept[base.eliminated], name
 
 
+def test_second_problem_of_a_model_reuses_its_reduction_and_leaf(pilot, monkeypatch):
+    """The reduction and the leaf are found once per model (~0.25 s on the pilot): a second
+    problem of the same setting at another amplitude finds neither again (a regression
+    recomputed both for every problem, tripling the 5 m/s^2 sweep's time)."""
+    import pilotbdft.analysis.periodic as periodic
+    import pilotbdft.analysis.periodic_pin as periodic_pin
+    out = pilot.eq.state_slices["stick.spring"].start
+    first = PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 1.0, output_index=out)
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("found again")
+    monkeypatch.setattr(periodic, "reduce_states", refuse)
+    monkeypatch.setattr(periodic_pin, "invariant_leaf", refuse)
+    second = PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 5.0, output_index=out)
+    assert second.reduction is first.reduction
+    assert np.array_equal(second.pin.leaf.eliminated, first.pin.leaf.eliminated)
+
+
 def test_pilot_leaf_holds_along_a_forced_march(pilot):
     """The pilot's 34 nonlinear invariants (joint quaternions, muscle path vectors, the
     soft pivot) of kinematic form: along a tight CVODES march (rtol 1e-11) at 5 m/s^2, 2 Hz,

@@ -96,13 +96,20 @@ def reduction_for(eq, pvec, x_eq):
     parameters pvec; else found at (pvec, x_eq)."""
     red = getattr(eq, "_linear_reduction", None)
     if red is None and getattr(eq, "x0", None) is not None:   # (a stand-in may have none)
-        red = reduce_states(eq, np.asarray(eq.p_default, float), np.asarray(eq.x0, float))
+        red = _keep(eq, reduce_states(eq, np.asarray(eq.p_default, float),
+                                      np.asarray(eq.x0, float)))
     if red is None or not red.invariants.holds(eq, pvec, x_eq):
-        red = reduce_states(eq, pvec, x_eq)
-        try:
-            eq._linear_reduction = red
-        except AttributeError:   # a frozen or slotted stand-in: recompute next time
-            pass
+        red = _keep(eq, reduce_states(eq, pvec, x_eq))
+    return red
+
+
+def _keep(eq, red):
+    """red kept on eq as its reduction (with the leaf and native functions later kept on
+    red: found again for every problem, they cost ~0.25 s on the pilot)."""
+    try:
+        eq._linear_reduction = red
+    except AttributeError:   # a frozen or slotted stand-in: recompute next time
+        pass
     return red
 
 
