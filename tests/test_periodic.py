@@ -443,3 +443,23 @@ def test_pilot_leaf_holds_along_a_forced_march(pilot):
     drift = [np.max(np.abs(prob.W.T @ (X[prob.idx, j] - prob.x_eq[prob.idx])))
              for j in range(X.shape[1])]
     assert max(gaps) < 1e-7 and min(drift) > 1e-4
+
+
+def test_follow_first_harmonic_moves_the_lowest_order_products():
+    """A correction made of the lowest-order products of a first harmonic a (|a|^2 in the
+    mean, |a|^2 a, a^2, a^3) follows a -> z a exactly: the continuation's start."""
+    from pilotbdft.analysis.periodic_samples import follow_first_harmonic
+    rng = np.random.default_rng(5)
+    c = rng.standard_normal((4, 3)) + 1j * rng.standard_normal((4, 3))   # per harmonic, 3 states
+    N = 16
+    t = np.arange(N) / N
+
+    def correction(a):
+        terms = [c[0].real * abs(a) ** 2, c[1] * abs(a) ** 2 * a, c[2] * a ** 2, c[3] * a ** 3]
+        out = terms[0][:, None] * np.ones(N)
+        for k in (1, 2, 3):
+            out = out + 2 * np.real(terms[k][:, None] * np.exp(2j * np.pi * k * t)[None, :])
+        return out
+    a, z = 0.7 - 0.4j, 1.3 * np.exp(0.6j)
+    np.testing.assert_allclose(follow_first_harmonic(correction(a), z), correction(z * a),
+                               rtol=1e-12, atol=1e-12)

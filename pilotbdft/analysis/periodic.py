@@ -47,9 +47,9 @@ from .buffered import Buffered
 from .native import native
 from .periodic_coupling import HillCoupling
 from .periodic_pin import conserved_pin
-from .periodic_samples import (flag as _flag, harmonic_tail as _harmonic_tail,
-                               output_grid as _output_grid, resample as _resample,
-                               trig_eval as _trig_eval)
+from .periodic_samples import (flag as _flag, follow_first_harmonic as _follow,
+                               harmonic_tail as _harmonic_tail, output_grid as _output_grid,
+                               resample as _resample, trig_eval as _trig_eval)
 
 __all__ = ["HB_TOL", "PIN_DECAY", "PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states",
            "reduction_for", "prepare_model"]
@@ -148,6 +148,14 @@ class PeriodicProblem:
         n = self.idx.size
         W = self.split.left_null
         self.W = W
+        # (U, L): a real basis U of the dynamic modes' span and L with L U = I, zero on
+        # the conserved directions (the Floquet and coupled steps act on these modes)
+        V, Wl = self.split.right, self.split.left
+        if V.shape[1]:
+            U = sla.orth(np.hstack([V.real, V.imag]))
+            self.modes = U, np.linalg.pinv(U) @ np.real(V @ Wl.conj().T)
+        else:
+            self.modes = np.zeros((n, 0)), np.zeros((0, n))
         self.M0_pinv = np.linalg.pinv(np.vstack([self.A, W.T]), rcond=1e-10)
         # one thread by default: a call is ~0.6 ms of native code, too little for a thread
         # hand-off to pay on a shared 2-core machine (16 points: 0.73 ms wall serial, 2.2 ms
@@ -205,7 +213,8 @@ class PeriodicProblem:
 
     def solve(self, freq, start=None, tol=None, max_iter=80, n_points=16, n_max=256,
               harmonic_tol=1e-4, anderson=15, cycles=4, points_per_cycle=64,
-              floquet_points=8, probe_tol=1e-5, pin_cycles=0, pin_seconds=0.0, pin_decay=0.0, pin_rtol=1e-5):
+              floquet_points=8, probe_tol=1e-5, pin_cycles=0, pin_seconds=0.0, pin_decay=0.0,
+              pin_rtol=1e-5):
         """Periodic response at `freq` (Hz). `start`: a reduced state array on one period
         (n x N); default the linearised solution. N starts at `n_points` and grows while
         the top retained harmonics hold more than `harmonic_tol` of the first. `tol`: the
@@ -221,10 +230,10 @@ class PeriodicProblem:
         N = int(n_points)
         self.pin.prepare(freq, pin_cycles, pin_seconds, pin_decay, pin_rtol)
         X = self._initial(w, N) if start is None else _resample(start, N)
-        total = 0
+        total, grown = 0, False
         while True:
             X, res, its = self._iterate(X, w, N, tol, max_iter, anderson,
-                                        probe=(max(tol, probe_tol), harmonic_tol))
+                                        probe=(max(tol, probe_tol), harmonic_tol), grown=grown)
             total += its
             tail, rel, H = _harmonic_tail(X)
             N2 = 2 * int(np.ceil(0.75 * N))            # 1.5 N, even
@@ -232,7 +241,7 @@ class PeriodicProblem:
                 break
             # more harmonics: continue from this solution, or restart if it diverged
             X = _resample(X, N2) if np.isfinite(res) else self._initial(w, N2)
-            N = N2
+            N, grown = N2, True
         converged = bool(res <= tol and tail <= max(harmonic_tol, 10 * tol))
         if not np.all(np.isfinite(X)):
             X = self._initial(w, N)   # report the linear solution, flagged not converged
@@ -246,6 +255,23 @@ class PeriodicProblem:
             x0 = self.reduction.expand_state(x0, self.pvec)
         return PeriodicSolution(float(freq), tau, theta, 0, converged, float(res), x0, total,
                                 H, int(np.sum(rel > harmonic_tol)), mult, flag, X)
+
+    def continued(self, freq, carry, N):
+        """The start at `freq` (Hz, N samples) from `carry` = (Hz, states) of a converged
+        orbit nearby (None: the linearised solution): the linearised solution plus the
+        carry's nonlinear correction, its harmonic k turned with the linearised first
+        harmonic (`periodic_samples.follow_first_harmonic`; pilot, 5 m/s^2, 20
+        frequencies: the start's largest error 3-10x smaller near the resonance than the
+        correction carried unchanged)."""
+        w = 2 * np.pi * float(freq)
+        start = self._initial(w, N)
+        if carry is None:
+            return start
+        f0, states = carry
+        w0 = 2 * np.pi * float(f0)
+        corr = _resample(states - self._initial(w0, states.shape[1]), N)
+        a0, a1 = self.linear_harmonic(w0), self.linear_harmonic(w)
+        return start + _follow(corr, np.vdot(a0, a1) / max(np.vdot(a0, a0).real, 1e-300))
 
     def _initial(self, w, N):
         t = np.arange(N) / N
@@ -262,13 +288,14 @@ class PeriodicProblem:
         scale = w * max(np.max(np.abs(Xk[:, 1])), 1e-300)
         return R, Fk[:, 0], Xk, H, float(np.max(np.abs(R[:, :H + 1])) / scale)
 
-    def _iterate(self, X, w, N, tol, max_iter, m, probe=None):
+    def _iterate(self, X, w, N, tol, max_iter, m, probe=None, grown=False):
         """Fixed-point iteration X <- X + P^-1(-R(X)) with Anderson mixing of depth m.
         `probe` = (residual, harmonic_tol): once the residual first falls below that level,
-        return early if the top harmonics hold more than harmonic_tol (more are needed)."""
+        return early if the top harmonics hold more than harmonic_tol (more are needed).
+        `grown`: a run after one at fewer harmonics (`HillCoupling.start`)."""
         G_hist, D_hist = [], []
         res = last = np.inf
-        self.coupling.start(N)
+        self.coupling.start(N, w, grown)
         for it in range(1, max_iter + 1):
             last, (R, F0, Xk, H, res) = res, self._residual(X, w, N)
             if res <= tol:
@@ -305,24 +332,25 @@ class PeriodicProblem:
     def floquet(self, X, w, points=8):
         """Floquet multipliers of the dynamic modes: monodromy of dx' = J(t) dx (exact
         Jacobian on the orbit) projected on the non-zero modes of A, exponential midpoint
-        rule on `points` steps (exact for constant J)."""
-        N = X.shape[1]
+        rule on `points` steps centred at tau = j / points (exact for constant J; the
+        monodromy from tau = -1 / (2 points) has the multipliers of the one from 0)."""
         T = 2 * np.pi / w
-        tm = (np.arange(points) + 0.5) / points
-        Xm = _trig_eval(np.fft.rfft(X, axis=1) / N, tm)
-        U = self.u_dir[:, None] * (self.amp * np.sin(2 * np.pi * tm))[None, :]
-        G = self._modal_jacobians(tm * T, Xm, U)
+        G = self.modal_rows(X, w, points) @ self.modes[0]
         Phi = np.eye(G.shape[1])
         for j in range(points):
             Phi = sla.expm(G[j] * (T / points)) @ Phi
         return np.linalg.eigvals(Phi)
 
-    def _modal_jacobians(self, t, X, U):
-        """L J(t_j) V at the instants t (feedback states X, inputs U; points x m x m): the
-        Jacobian (`_full_jacobians`) on the dynamic modes of A, in a real basis V of their
-        span with L V = I along the conserved directions (the complex basis' monodromy)."""
-        L, M, _ = self._modal_basis(_jacobian(self._space.base))
-        return L @ (self._full_jacobians(t, X, U) @ M)
+    def modal_rows(self, X, w, points):
+        """L J(t_j) P_idx at tau_j = j / points of the orbit X (n x N): the Jacobian of the
+        solved rates on the feedback states (`_full_jacobians`), its rows on the dynamic
+        modes of A (L: zero on the conserved directions; points x r x n). The Floquet step
+        (with the modes' real basis V on the right: L J V) and the coupled step (L J - A_r L)
+        share it."""
+        tau = np.arange(points) / points
+        t = tau / (w / (2 * np.pi))
+        Xm = _trig_eval(np.fft.rfft(X, axis=1) / X.shape[1], tau)
+        return (self.modes[1] @ self._full_jacobians(t, Xm, self._inputs(t, w))) @ self._space.P_idx
 
     def _full_jacobians(self, t, X, U):
         """d(solved rates)/d(full state) at the instants t (N x n x nx): the full model's
@@ -331,33 +359,21 @@ class PeriodicProblem:
         jac = _jacobian(sp.base)
         nz = self._mapped(("J", N, jac.class_name()), jac, N)(t[None, :], sp.expand(X), U,
                                                               None)[0]
-        _, _, (sel, pos, col) = self._modal_basis(jac)
+        sel, pos, col = self._scatter(jac)
         J = np.zeros((N, sp.rows.size, sp.base.nx))
         J[:, pos, col] = nz[:N * jac.nnz_out(0)].reshape(N, -1)[:, sel]
         return J
 
-    def sample_jacobians(self, X, w, points):
-        """(J, P): J P is the Jacobian of the solved rates on the feedback states at
-        `points` instants of one period of the orbit X (n x N); J as in _full_jacobians."""
-        tau = np.arange(points) / points
-        t = tau / (w / (2 * np.pi))
-        Xm = _trig_eval(np.fft.rfft(X, axis=1) / X.shape[1], tau)
-        return self._full_jacobians(t, Xm, self._inputs(t, w)), self._space.P_idx
-
-    def _modal_basis(self, jac):
-        """(L, P_idx V, where): a real basis V of the dynamic modes' span, L with L V = I,
-        and where the solved rows sit among the nonzeros of jac's df/dx (their indices, row
-        positions among the solved rows, columns)."""
-        if "modal" not in self._rhs:
-            V, Wl = self.split.right, self.split.left
-            Vr = sla.orth(np.hstack([V.real, V.imag]))
-            L = np.linalg.pinv(Vr) @ np.real(V @ Wl.conj().T)
+    def _scatter(self, jac):
+        """Where the solved rows sit among the nonzeros of jac's df/dx: their indices, row
+        positions among the solved rows, columns."""
+        if "scatter" not in self._rhs:
             r, c = (np.array(v, int) for v in jac.sparsity_out(0).get_triplet())
             where = np.full(self._space.base.nx, -1)
             where[self._space.rows] = np.arange(self._space.rows.size)
             sel = np.nonzero(where[r] >= 0)[0]
-            self._rhs["modal"] = (L, self._space.P_idx @ Vr, (sel, where[r[sel]], c[sel]))
-        return self._rhs["modal"]
+            self._rhs["scatter"] = (sel, where[r[sel]], c[sel])
+        return self._rhs["scatter"]
 
 
 class _FullSpace:
@@ -410,24 +426,16 @@ def _kept(obj, name, make, keep_if=lambda f: True):
 def periodic_sweep(problem: PeriodicProblem, freqs, on_done=None, progress=None, carry=None,
                    **opts):
     """Solve every frequency in ascending order, each started from its linearised solution
-    plus the nonlinear correction found at the previous frequency (continuation): that of
-    `carry` (a solution's `carry`, e.g. stored with a finished unit below the first
-    frequency) for the first. Each solution's `carry` is what the next one continues from,
-    so a sweep resumed from it repeats the uninterrupted one bit for bit. Returns {freq:
-    PeriodicSolution}."""
-    done, corr = {}, None
-    if carry is not None:
-        f0, states = carry
-        corr = states - problem._initial(2 * np.pi * float(f0), states.shape[1])
+    plus the nonlinear correction found at the previous frequency (continuation,
+    `PeriodicProblem.continued`): that of `carry` (a solution's `carry`, e.g. stored with a
+    finished unit below the first frequency) for the first. Each solution's `carry` is what
+    the next one continues from, so a sweep resumed from it repeats the uninterrupted one
+    bit for bit. Returns {freq: PeriodicSolution}."""
+    done = {}
     for f in sorted(float(x) for x in freqs):
-        w = 2 * np.pi * f
-        N = int(opts.get("n_points", 16))
-        start = problem._initial(w, N)
-        if corr is not None:
-            start = start + _resample(corr, N)
+        start = problem.continued(f, carry, int(opts.get("n_points", 16)))
         sol = problem.solve(f, start=start, **opts)
         if sol.converged:
-            corr = sol.states - problem._initial(w, sol.states.shape[1])
             carry = (f, sol.states)
         sol.carry = carry
         done[f] = sol

@@ -50,13 +50,12 @@ class HillCoupling:
     def __init__(self, prob, enabled=True, points=8, slow=0.1, every=2):
         self.prob, self.points, self.slow, self.every = prob, int(points), slow, int(every)
         self.active, self._since, self._lags, self._resolvents = False, 0, {}, {}
-        V, Wl = prob.split.right, prob.split.left
-        self.rank = 0                                          # coupled directions (0: off)
-        if not enabled or V.shape[1] == 0:
+        self._w = self.N = self.rows = None  # where the step was last prepared, from what
+        self.U, self.L = prob.modes          # real basis of the modes' span; L U = I
+        self.rank = self.U.shape[1] if enabled else 0          # coupled directions (0: off)
+        if not self.rank:
             return
-        U = sla.orth(np.hstack([V.real, V.imag]))             # real basis of the modes' span
-        self.U, self.rank = U, U.shape[1]
-        self.L = np.linalg.pinv(U) @ np.real(V @ Wl.conj().T)  # L U = I, zero elsewhere
+        U = self.U
         self.A_r = self.L @ prob.A @ U
         # the pinned mean of P0 (PeriodicProblem._update): d0 = Q1 (-b_0) + Q2 (gap - W^T x0h)
         n = prob.n
@@ -64,12 +63,21 @@ class HillCoupling:
         self.F, self.E = Q1 @ U, Q2 @ (prob.W.T @ U)
 
     # ------------------------------------------------------------------ setup
-    def start(self, N):
-        """A new iteration run (frequency or harmonic count N): nothing prepared yet. The
-        coupling is left out while its capacitance would exceed `max_order` (an LU of
-        order 1024 takes ~20 ms; the pilot needs at most 14 x 24 = 336)."""
-        self.active, self._since = False, self.every
+    def start(self, N, w, grown=False):
+        """A new iteration run (frequency w or harmonic count N): the run starts with the
+        base step, or, when it continues one at fewer harmonics (`grown`) that prepared
+        the step at this w, with the step prepared at N from the Jacobian samples taken
+        there (pilot, 5 m/s^2: the 7 runs at 24 points took 2 iterations each instead of
+        3 with a fresh Jacobian; the coarser step itself on the harmonics it holds did not
+        help: the new harmonics' residual needs their coupling). The coupling is left out
+        while its capacitance would exceed `max_order` (an LU of order 1024 takes ~20 ms;
+        the pilot needs at most 14 x 24 = 336)."""
         self._fits = 0 < self.rank * N <= self.max_order
+        self.active, self._since = False, self.every
+        if grown and self._fits and self._w == w and self.rows is not None:
+            self._factor(self.rows, w, N)
+        elif not grown:
+            self.rows = None
 
     def wanted(self, res, last):
         """Whether to prepare the step before this iteration's step: when the last step
@@ -84,10 +92,14 @@ class HillCoupling:
 
     def prepare(self, X, w):
         """Factor the capacitance for the orbit samples X (n x N) at w (rad/s)."""
-        N, r = X.shape[1], self.rank
-        M = min(N, self.points)
-        J, P_idx = self.prob.sample_jacobians(X, w, M)                  # (M, n, nx), (nx, n)
-        C = (self.L @ J) @ P_idx - (self.A_r @ self.L)[None]             # L D(t): (M, r, n)
+        N = X.shape[1]
+        self._factor(self.prob.modal_rows(X, w, min(N, self.points)), w, N)
+
+    def _factor(self, rows, w, N):
+        """Factor the capacitance from the modal rows L J(t_j) P_idx at M <= N instants."""
+        r, M = self.rank, rows.shape[0]
+        self._w, self.N, self.rows = w, N, rows
+        C = rows - (self.A_r @ self.L)[None]                             # L D(t): (M, r, n)
         self.C = C = C if M == N else _resample(np.fft.rfft(C, axis=0), N, M)
         self.G, h = self._resolvent(w, N)
         CU, CF, CE = (C @ M for M in (self.U, self.F, self.E))
@@ -141,8 +153,9 @@ class HillCoupling:
 
 
 def _resample(ck, N, M):
-    """Samples at N instants of the signal whose rfft on M < N instants is ck (rows:
+    """Samples at N instants of the signal whose rfft on M instants is ck (rows:
     harmonics; M's Nyquist bin dropped)."""
     c = np.zeros((N // 2 + 1,) + ck.shape[1:], complex)
-    c[:M // 2] = ck[:M // 2]
+    k = min(M, N) // 2    # (M > N: the harmonics N cannot hold dropped)
+    c[:k] = ck[:k]
     return np.fft.irfft(c, n=N, axis=0) * (N / M)

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["flag", "harmonic_tail", "output_grid", "resample", "trig_eval"]
+__all__ = ["flag", "follow_first_harmonic", "harmonic_tail", "output_grid", "resample",
+           "trig_eval"]
 
 
 def flag(converged, mult):
@@ -20,6 +21,19 @@ def flag(converged, mult):
     if np.any((np.abs(big.imag) < 1e-6) & (big.real < 0)):
         return "period-doubling"
     return "unstable"
+
+
+def follow_first_harmonic(C, z):
+    """The samples C (n x N, one period) of a weakly nonlinear correction moved with its
+    first harmonic a, multiplied by the complex factor z: each harmonic is turned and
+    scaled as the lowest-order product of first harmonics that makes it, a^k for k >= 2,
+    |a|^2 a for k = 1 (a correction is at least second order) and |a|^2 for the mean:
+    by e^{jk arg z} |z|^k, e^{j arg z} |z|^3 and |z|^2."""
+    N = C.shape[1]
+    k = np.arange(N // 2 + 1)
+    order = np.where(k == 1, 3, np.maximum(k, 2))
+    gain = np.abs(z) ** order * np.exp(1j * k * np.angle(z))
+    return np.fft.irfft(np.fft.rfft(C, axis=1) * gain[None, :], n=N, axis=1)
 
 
 def harmonic_tail(X):
