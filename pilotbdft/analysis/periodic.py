@@ -337,8 +337,8 @@ class PeriodicProblem:
         T = 2 * np.pi / w
         G = self.modal_rows(X, w, points) @ self.modes[0]
         Phi = np.eye(G.shape[1])
-        for j in range(points):
-            Phi = sla.expm(G[j] * (T / points)) @ Phi
+        for E in sla.expm(G * (T / points)):    # (one call for the stack of steps)
+            Phi = E @ Phi
         return np.linalg.eigvals(Phi)
 
     def modal_rows(self, X, w, points):

@@ -49,7 +49,7 @@ class HillCoupling:
 
     def __init__(self, prob, enabled=True, points=8, slow=0.1, every=2):
         self.prob, self.points, self.slow, self.every = prob, int(points), slow, int(every)
-        self.active, self._since, self._lags, self._resolvents = False, 0, {}, {}
+        self.active, self._since, self._cache, self._resolvents = False, 0, {}, {}
         self._w = self.N = self.rows = None  # where the step was last prepared, from what
         self.U, self.L = prob.modes          # real basis of the modes' span; L U = I
         self.rank = self.U.shape[1] if enabled else 0          # coupled directions (0: off)
@@ -61,6 +61,7 @@ class HillCoupling:
         n = prob.n
         Q1, Q2 = prob.M0_pinv[:, :n], prob.M0_pinv[:, n:]
         self.F, self.E = Q1 @ U, Q2 @ (prob.W.T @ U)
+        self.EF, self._AL = np.hstack([self.E, self.F]), self.A_r @ self.L
 
     # ------------------------------------------------------------------ setup
     def start(self, N, w, grown=False):
@@ -83,9 +84,11 @@ class HillCoupling:
         """Whether to prepare the step before this iteration's step: when the last step
         (a base step, or a coupled one whose Jacobian has gone stale) cut the residual by
         less than 1/`slow`, at most once every `every` iterations (a preparation costs
-        about 3 iterations on the pilot; a fresh coupled step cuts the residual ~100x)."""
+        about 3 iterations on the pilot; a fresh coupled step cuts the residual ~100x);
+        and at a start whose relative residual is above `slow` itself (off by more than
+        that share of the first harmonic's rate; `last` = inf at a start)."""
         self._since += 1
-        if not self._fits or res <= self.slow * last or self._since < self.every:
+        if not self._fits or res <= self.slow * min(last, 1.0) or self._since < self.every:
             return False
         self._since = 0
         return True
@@ -96,43 +99,44 @@ class HillCoupling:
         self._factor(self.prob.modal_rows(X, w, min(N, self.points)), w, N)
 
     def _factor(self, rows, w, N):
-        """Factor the capacitance from the modal rows L J(t_j) P_idx at M <= N instants."""
+        """Factor the capacitance from the modal rows L J(t_j) P_idx at M <= N instants:
+        K = I - C_i U h(i - j) + C_i E h(-j) + C_i F / N in blocks (i, j) of r x r."""
         r, M = self.rank, rows.shape[0]
         self._w, self.N, self.rows = w, N, rows
-        C = rows - (self.A_r @ self.L)[None]                             # L D(t): (M, r, n)
-        self.C = C = C if M == N else _resample(np.fft.rfft(C, axis=0), N, M)
-        self.G, h = self._resolvent(w, N)
-        CU, CF, CE = (C @ M for M in (self.U, self.F, self.E))
-        j = np.arange(N)
-        cat = lambda m: h[m].transpose(1, 0, 2).reshape(r, N * r)       # [h(m_0) h(m_1) ...]
-        K = -(CU @ cat(j)).ravel()[self._lag_index(N)]                   # -C_i U h(i - j)
-        K += (CE @ cat(-j % N)).reshape(N, r, N, r)                      # +C_i E h(-j)
-        K += CF[:, :, None, :] / N                                       # +C_i F / N
+        C = rows - self._AL[None]                                        # L D(t): (M, r, n)
+        self.C = C = C if M == N else np.tensordot(self._interpolation(N, M), C, axes=1)
+        self.G, _, lags, lags_one = self._resolvent(w, N)
+        CU = (C @ self.U) @ lags                          # (i, a, (m, b)): C_i U h(-m)
+        K = (C @ self.EF) @ lags_one                      # C_i E h(-j) + C_i F / N
+        K = K.reshape(N, r, N, r) - _skew(CU.reshape(N, r, N, r))   # m = j - i (mod N)
         K = K.reshape(N * r, N * r)
         K.flat[::N * r + 1] += 1.0
-        self._lu = sla.lu_factor(K, check_finite=False)
+        self._lu = sla.lu_factor(K, overwrite_a=True, check_finite=False)
         self.active = True
 
+    def _interpolation(self, N, M):
+        """The trigonometric interpolation from M to N instants (M's Nyquist bin dropped),
+        as an N x M matrix."""
+        key = ("interpolation", N, M)
+        if key not in self._cache:
+            self._cache[key] = _resample(np.fft.rfft(np.eye(M), axis=0), N, M)
+        return self._cache[key]
+
     def _resolvent(self, w, N):
-        """(s_k - A_r)^-1 for k = 0 .. N/2 (zero at 0 and N/2: not solved) and its
-        impulse response h on the N instants."""
+        """(s_k - A_r)^-1 for k = 0 .. N/2 (zero at 0 and N/2: not solved), its impulse
+        response h on the N instants, [h(0) h(-1) ... h(-(N-1))] (r x N r) and that with
+        N blocks I / N below."""
         key = (w, N)
         if key not in self._resolvents:
             r, H = self.rank, N // 2 - 1
             G = np.zeros((N // 2 + 1, r, r), complex)
             s = 1j * w * np.arange(1, H + 1)
             G[1:H + 1] = np.linalg.inv(s[:, None, None] * np.eye(r) - self.A_r[None])
-            self._resolvents = {key: (G, np.fft.irfft(G, n=N, axis=0))}   # the last only
+            h = np.fft.irfft(G, n=N, axis=0)
+            lags = h[-np.arange(N) % N].transpose(1, 0, 2).reshape(r, N * r)
+            lags_one = np.vstack([lags, np.tile(np.eye(r) / N, N)])
+            self._resolvents = {key: (G, h, lags, lags_one)}   # the last only
         return self._resolvents[key]
-
-    def _lag_index(self, N):
-        """Where (C_i U h(m))[a, b], stored at (i, a, m, b), sits for m = i - j: an index
-        array of shape (N, r, N, r) over (i, a, j, b)."""
-        if N not in self._lags:
-            r = self.rank
-            i, a, j, b = np.ix_(*(np.arange(k) for k in (N, r, N, r)))
-            self._lags[N] = ((i * r + a) * N + (i - j) % N) * r + b
-        return self._lags[N]
 
     # ------------------------------------------------------------------- step
     def step(self, z):
@@ -150,6 +154,15 @@ class HillCoupling:
         hy = np.fft.irfft((self.G @ np.fft.rfft(y, axis=0)[..., None])[..., 0], n=N, axis=0)
         mean = -self.F @ y.sum(axis=0) / N - self.E @ hy[0]
         return self.U @ hy.T + mean[:, None]
+
+
+def _skew(B):
+    """S[i, a, j, b] = B[i, a, (j - i) mod N, b] for B of shape (N, r, N, r)."""
+    N = B.shape[0]
+    B2 = np.concatenate([B, B], axis=2)
+    s0, s1, s2, s3 = B2.strides
+    return np.lib.stride_tricks.as_strided(B2[:, :, N:], shape=B.shape,
+                                           strides=(s0 - s2, s1, s2, s3))
 
 
 def _resample(ck, N, M):
