@@ -410,14 +410,14 @@ def test_second_problem_of_a_model_reuses_its_reduction_and_leaf(pilot, monkeypa
     """The reduction and the leaf are found once per model (~0.25 s on the pilot): a second
     problem of the same setting at another amplitude finds neither again (a regression
     recomputed both for every problem, tripling the 5 m/s^2 sweep's time)."""
-    import pilotbdft.analysis.periodic as periodic
     import pilotbdft.analysis.periodic_pin as periodic_pin
+    import pilotbdft.bondgraph.reduction as reduction
     out = pilot.eq.state_slices["stick.spring"].start
     first = PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 1.0, output_index=out)
 
     def refuse(*args, **kwargs):
         raise AssertionError("found again")
-    monkeypatch.setattr(periodic, "reduce_states", refuse)
+    monkeypatch.setattr(reduction, "reduce_states", refuse)
     monkeypatch.setattr(periodic_pin, "invariant_leaf", refuse)
     second = PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 5.0, output_index=out)
     assert second.reduction is first.reduction

@@ -40,7 +40,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
-from ..bondgraph.reduction import ReducedEquations, reduce_states
+from ..bondgraph.reduction import ReducedEquations, reduction_for
 from .linear import (ModalSplit, _feedback_states, input_direction, jacobian_function,
                      linearize, modal_split)
 from .buffered import Buffered
@@ -48,7 +48,8 @@ from .native import native
 from .periodic_coupling import HillCoupling
 from .periodic_pin import conserved_pin
 from .periodic_samples import (flag as _flag, follow_first_harmonic as _follow,
-                               harmonic_tail as _harmonic_tail, output_grid as _output_grid,
+                               harmonic_tail as _harmonic_tail,
+                               harmonics_needed as _harmonics_needed, output_grid as _output_grid,
                                resample as _resample, trig_eval as _trig_eval)
 
 __all__ = ["HB_TOL", "PIN_DECAY", "PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states",
@@ -58,6 +59,9 @@ __all__ = ["HB_TOL", "PIN_DECAY", "PeriodicSolution", "PeriodicProblem", "period
 # The harmonic-balance residual tolerance (relative): see PeriodicProblem.solve for the
 # measurement behind it (<= 0.3 % of the accuracy goal at 1 and 5 m/s^2 on the pilot).
 HB_TOL = 1e-6
+# The share of the first harmonic that the top harmonics solved for must stay below
+# (`periodic_samples.harmonic_tail`); see PeriodicProblem.solve.
+HARMONIC_TOL = 1e-4
 
 
 @dataclass
@@ -88,31 +92,6 @@ class PeriodicSolution:
         return bool(np.max(np.abs(self.floquet), initial=0.0) < 1.0)
 
 
-def reduction_for(eq, pvec, x_eq):
-    """The model's linear-invariant reduction (`bondgraph.reduction`), found once per
-    Equations object at its own initial state and default parameters (found at the first
-    setting's equilibrium instead, its round-off made every later setting's result depend
-    on which setting came first, by 1e-12) and kept on it while its relations hold at the
-    parameters pvec; else found at (pvec, x_eq)."""
-    red = getattr(eq, "_linear_reduction", None)
-    if red is None and getattr(eq, "x0", None) is not None:   # (a stand-in may have none)
-        red = _keep(eq, reduce_states(eq, np.asarray(eq.p_default, float),
-                                      np.asarray(eq.x0, float)))
-    if red is None or not red.invariants.holds(eq, pvec, x_eq):
-        red = _keep(eq, reduce_states(eq, pvec, x_eq))
-    return red
-
-
-def _keep(eq, red):
-    """red kept on eq as its reduction (with the leaf and native functions later kept on
-    red: found again for every problem, they cost ~0.25 s on the pilot)."""
-    try:
-        eq._linear_reduction = red
-    except AttributeError:   # a frozen or slotted stand-in: recompute next time
-        pass
-    return red
-
-
 class PeriodicProblem:
     """Harmonic balance for one setting (model, equilibrium, parameters, amplitude).
     `reduce`: solve on the equations with their linear invariants eliminated (unless that
@@ -136,7 +115,7 @@ class PeriodicProblem:
         self.eq, self.x_eq = eq, np.asarray(x_eq, float)
         self.pvec, self.amp = np.asarray(pvec, float), float(amplitude)
         self.u_dir, self.axis = input_direction(eq, axis), axis
-        self.idx = _feedback_states(eq)
+        self.idx = _kept(eq, "_feedback_idx", lambda: _feedback_states(eq))
         hit = np.nonzero(self.idx == out)[0]
         if hit.size == 0:
             raise ValueError(f"output state {out} feeds back into no rate; nothing to solve")
@@ -212,7 +191,7 @@ class PeriodicProblem:
         return self.coupling.step(dX)
 
     def solve(self, freq, start=None, tol=None, max_iter=80, n_points=16, n_max=256,
-              harmonic_tol=1e-4, anderson=15, cycles=4, points_per_cycle=64,
+              harmonic_tol=HARMONIC_TOL, anderson=15, cycles=4, points_per_cycle=64,
               floquet_points=8, probe_tol=1e-5, pin_cycles=0, pin_seconds=0.0, pin_decay=0.0,
               pin_rtol=1e-5):
         """Periodic response at `freq` (Hz). `start`: a reduced state array on one period
@@ -236,7 +215,7 @@ class PeriodicProblem:
                                         probe=(max(tol, probe_tol), harmonic_tol), grown=grown)
             total += its
             tail, rel, H = _harmonic_tail(X)
-            N2 = 2 * int(np.ceil(0.75 * N))            # 1.5 N, even
+            N2 = min(max(2 * (_harmonics_needed(rel, harmonic_tol) + 1), N + 2), 2 * N)
             if (tail <= harmonic_tol and res <= tol) or N2 > n_max:
                 break
             # more harmonics: continue from this solution, or restart if it diverged
@@ -431,10 +410,14 @@ def periodic_sweep(problem: PeriodicProblem, freqs, on_done=None, progress=None,
     finished unit below the first frequency) for the first. Each solution's `carry` is what
     the next one continues from, so a sweep resumed from it repeats the uninterrupted one
     bit for bit. Returns {freq: PeriodicSolution}."""
-    done = {}
+    done, opts = {}, dict(opts)
+    n_points, tol = int(opts.pop("n_points", 16)), opts.get("harmonic_tol", HARMONIC_TOL)
     for f in sorted(float(x) for x in freqs):
-        start = problem.continued(f, carry, int(opts.get("n_points", 16)))
-        sol = problem.solve(f, start=start, **opts)
+        N = n_points
+        if carry is not None:   # as many harmonics as the carried orbit needed
+            N = max(N, 2 * (_harmonics_needed(_harmonic_tail(carry[1])[1], tol) + 1))
+            N = min(N, int(opts.get("n_max", 256)))
+        sol = problem.solve(f, start=problem.continued(f, carry, N), n_points=N, **opts)
         if sol.converged:
             carry = (f, sol.states)
         sol.carry = carry

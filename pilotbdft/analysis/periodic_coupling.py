@@ -105,10 +105,9 @@ class HillCoupling:
         self._w, self.N, self.rows = w, N, rows
         C = rows - self._AL[None]                                        # L D(t): (M, r, n)
         self.C = C = C if M == N else np.tensordot(self._interpolation(N, M), C, axes=1)
-        self.G, _, lags, lags_one = self._resolvent(w, N)
-        CU = (C @ self.U) @ lags                          # (i, a, (m, b)): C_i U h(-m)
+        self.G, circulant, lags_one = self._resolvent(w, N)
         K = (C @ self.EF) @ lags_one                      # C_i E h(-j) + C_i F / N
-        K = K.reshape(N, r, N, r) - _skew(CU.reshape(N, r, N, r))   # m = j - i (mod N)
+        K -= (C @ self.U) @ circulant                     # C_i U h(i - j)
         K = K.reshape(N * r, N * r)
         K.flat[::N * r + 1] += 1.0
         self._lu = sla.lu_factor(K, overwrite_a=True, check_finite=False)
@@ -123,9 +122,10 @@ class HillCoupling:
         return self._cache[key]
 
     def _resolvent(self, w, N):
-        """(s_k - A_r)^-1 for k = 0 .. N/2 (zero at 0 and N/2: not solved), its impulse
-        response h on the N instants, [h(0) h(-1) ... h(-(N-1))] (r x N r) and that with
-        N blocks I / N below."""
+        """(s_k - A_r)^-1 for k = 0 .. N/2 (zero at 0 and N/2: not solved) and, from its
+        impulse response h on the N instants, the rows [h(i) h(i - 1) ... h(i - N + 1)] of
+        the block circulant (N x r x N r) and [h(0) h(-1) ... h(-(N-1))] (r x N r) with N
+        blocks I / N below."""
         key = (w, N)
         if key not in self._resolvents:
             r, H = self.rank, N // 2 - 1
@@ -133,9 +133,10 @@ class HillCoupling:
             s = 1j * w * np.arange(1, H + 1)
             G[1:H + 1] = np.linalg.inv(s[:, None, None] * np.eye(r) - self.A_r[None])
             h = np.fft.irfft(G, n=N, axis=0)
-            lags = h[-np.arange(N) % N].transpose(1, 0, 2).reshape(r, N * r)
-            lags_one = np.vstack([lags, np.tile(np.eye(r) / N, N)])
-            self._resolvents = {key: (G, h, lags, lags_one)}   # the last only
+            j = np.arange(N)
+            circulant = h[(j[:, None] - j[None, :]) % N].transpose(0, 2, 1, 3).reshape(N, r, N * r)
+            lags_one = np.vstack([circulant[0], np.tile(np.eye(r) / N, N)])
+            self._resolvents = {key: (G, circulant, lags_one)}   # the last only
         return self._resolvents[key]
 
     # ------------------------------------------------------------------- step
@@ -154,15 +155,6 @@ class HillCoupling:
         hy = np.fft.irfft((self.G @ np.fft.rfft(y, axis=0)[..., None])[..., 0], n=N, axis=0)
         mean = -self.F @ y.sum(axis=0) / N - self.E @ hy[0]
         return self.U @ hy.T + mean[:, None]
-
-
-def _skew(B):
-    """S[i, a, j, b] = B[i, a, (j - i) mod N, b] for B of shape (N, r, N, r)."""
-    N = B.shape[0]
-    B2 = np.concatenate([B, B], axis=2)
-    s0, s1, s2, s3 = B2.strides
-    return np.lib.stride_tricks.as_strided(B2[:, :, N:], shape=B.shape,
-                                           strides=(s0 - s2, s1, s2, s3))
 
 
 def _resample(ck, N, M):

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["flag", "follow_first_harmonic", "harmonic_tail", "output_grid", "resample",
-           "trig_eval"]
+__all__ = ["flag", "follow_first_harmonic", "harmonic_tail", "harmonics_needed", "output_grid",
+           "resample", "trig_eval"]
 
 
 def flag(converged, mult):
@@ -36,15 +36,32 @@ def follow_first_harmonic(C, z):
     return np.fft.irfft(np.fft.rfft(C, axis=1) * gain[None, :], n=N, axis=1)
 
 
+# the top harmonics that must all be below harmonic_tol (of the first) for H to suffice
+TAIL = 3
+
+
 def harmonic_tail(X):
-    """(largest relative amplitude of the top 4 retained harmonics, relative amplitudes of
-    harmonics 1..H, H) of the samples X (n x N)."""
+    """(largest relative amplitude of the top TAIL retained harmonics, relative amplitudes
+    of harmonics 1..H, H) of the samples X (n x N)."""
     N = X.shape[1]
     Xk = np.fft.rfft(X, axis=1) / N
     H = N // 2 - 1
     amp = np.linalg.norm(Xk[:, 1:H + 1], axis=0)
     rel = amp / max(amp[0], 1e-300)
-    return float(np.max(rel[max(1, H - 3):])), rel, H
+    return float(np.max(rel[max(1, H - TAIL):])), rel, H
+
+
+def harmonics_needed(rel, tol):
+    """The harmonic count whose top TAIL harmonics fall below tol, from the relative
+    amplitudes rel of harmonics 1..H of a solution with too few: the first harmonic from
+    which on all are below tol, plus TAIL - 1; beyond H, the decay of the last two
+    harmonics continued geometrically."""
+    above = np.nonzero(rel > tol)[0]
+    last = int(above[-1]) + 1 if above.size else 0          # the last harmonic above tol
+    if last == rel.size:                                     # all above: extrapolate
+        ratio = min(max(rel[-1] / max(rel[-2], 1e-300), 1e-3), 0.9) if rel.size > 1 else 0.5
+        last += int(np.ceil(np.log(tol / rel[-1]) / np.log(ratio)))
+    return last + TAIL
 
 
 def trig_eval(Xk, tau):

@@ -25,7 +25,8 @@ import numpy as np
 
 from ._core import BondGraphError
 
-__all__ = ["LinearInvariants", "linear_invariants", "ReducedEquations", "reduce_states"]
+__all__ = ["LinearInvariants", "linear_invariants", "ReducedEquations", "reduce_states",
+           "reduction_for"]
 
 
 @dataclass
@@ -277,3 +278,34 @@ def reduce_states(eq, p=None, x_ref=None, invariants: LinearInvariants = None,
     return ReducedEquations(eq, inv, eq.t, x_k, eq.u, ca.vertcat(eq.p, c), xdot_k, slices,
                             dict(getattr(eq, "input_slices", {})),
                             list(getattr(eq, "input_names", [])))
+
+
+def reduction_for(eq, pvec, x_eq):
+    """The model's linear-invariant reduction (`reduce_states`), found once per
+    Equations object at its own initial state and default parameters (found at the first
+    setting's equilibrium instead, its round-off made every later setting's result depend
+    on which setting came first, by 1e-12) and kept on it while its relations hold at the
+    parameters pvec; else found at (pvec, x_eq)."""
+    red = getattr(eq, "_linear_reduction", None)
+    if red is None and getattr(eq, "x0", None) is not None:   # (a stand-in may have none)
+        red = _keep(eq, reduce_states(eq, np.asarray(eq.p_default, float),
+                                      np.asarray(eq.x0, float)))
+    point = (np.asarray(pvec, float).tobytes(), np.asarray(x_eq, float).tobytes())
+    if red is None or (getattr(red, "_holds_at", None) != point
+                       and not red.invariants.holds(eq, pvec, x_eq)):
+        red = _keep(eq, reduce_states(eq, pvec, x_eq))
+    try:
+        red._holds_at = point      # (checked once per point: ~3 ms on the pilot)
+    except AttributeError:
+        pass
+    return red
+
+
+def _keep(eq, red):
+    """red kept on eq as its reduction (with the leaf and native functions later kept on
+    red: found again for every problem, they cost ~0.25 s on the pilot)."""
+    try:
+        eq._linear_reduction = red
+    except AttributeError:   # a frozen or slotted stand-in: recompute next time
+        pass
+    return red
