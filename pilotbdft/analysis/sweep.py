@@ -26,7 +26,11 @@ __all__ = ["Setting", "SweepRunner", "to_dataset", "trend_numbers", "freq_key", 
 
 # Bump whenever a change in the numerics (integrator, tolerances' meaning, steady-state
 # test, fit, spectrum) can change a stored number: every stored unit is then recomputed.
-NUMERICS_REVISION = 3   # 3: the invariant leaf's coordinates by the annihilator, ties broken by index; 2: l_op by Gauss-Newton on the configuration manifold
+# 4: harmonic balance's continuation start, harmonic count and coupled-step rule (stored
+# numbers move within the tolerance, harmonic counts change); 3: the invariant leaf's
+# coordinates by the annihilator, ties broken by index; 2: l_op by Gauss-Newton on the
+# configuration manifold
+NUMERICS_REVISION = 4
 SOLVERS = ("marching", "periodic")
 lazy_dask_check()   # xarray would import dask.array (1.2 s) for its first Dataset
 
