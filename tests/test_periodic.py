@@ -463,3 +463,41 @@ def test_follow_first_harmonic_moves_the_lowest_order_products():
     a, z = 0.7 - 0.4j, 1.3 * np.exp(0.6j)
     np.testing.assert_allclose(follow_first_harmonic(correction(a), z), correction(z * a),
                                rtol=1e-12, atol=1e-12)
+
+
+def test_harmonics_needed_is_the_smallest_count_the_tail_test_passes():
+    """harmonics_needed against brute force: the smallest H whose top TAIL harmonics are
+    below tol, for geometric decays seen through the first 7 harmonics (the count beyond
+    them extrapolated from the last two, exact for a geometric decay)."""
+    from pilotbdft.analysis.periodic_samples import TAIL, harmonics_needed
+    tol = 1e-4
+
+    def passes(rel, H):
+        return np.max(rel[max(1, H - TAIL):H]) <= tol
+    for rho in (0.05, 0.1, 0.2, 0.3, 0.5):
+        rel = rho ** np.arange(60)                        # harmonics 1..60, rel[0] = 1
+        smallest = next(H for H in range(TAIL + 1, 60) if passes(rel, H))
+        assert harmonics_needed(rel[:7], tol) == smallest, rho
+        assert passes(rel, harmonics_needed(rel[:7], tol))
+
+
+def test_a_settings_orbit_does_not_depend_on_the_setting_solved_before():
+    """Two settings of one model: the second's orbit, bit for bit, whether or not the
+    first was solved before it on the same Equations object (what it finds once per model
+    and keeps, the reduction and the leaf, must not carry the first setting's point: a
+    leaf found there made a killed and resumed population run differ from the
+    uninterrupted one)."""
+    from pilotbdft.analysis.sweep import Setting, SweepRunner
+    from pilotbdft.pilot.assembly import build_pilot_model
+
+    def orbit(first_too):
+        pm = build_pilot_model()
+        runner, eq = SweepRunner(pm), pm.equations()
+        out = eq.state_slices["stick.spring"].start
+        settings = [Setting(kp, 0.0, alpha, 5.0) for kp, alpha in ((0.5, 1.0), (1.25, 5.0))]
+        for s in settings[0 if first_too else 1:]:   # at a0 = 0.1 their leaves' coordinates differ
+            pv = runner.param_vector(s, np.full(16, 0.1))
+            x_eq, _ = runner.equilibrium(s, np.full(16, 0.1))
+            sol = PeriodicProblem(eq, x_eq, pv, 5.0, output_index=out).solve(2.0)
+        return sol.states
+    np.testing.assert_array_equal(orbit(first_too=True), orbit(first_too=False))

@@ -10,7 +10,7 @@ every harmonic by a Newton step whose Jacobian is that of the static equilibrium
 
 accelerated by Anderson mixing. By default the step is coupled (`periodic_coupling`): the
 orbit's Jacobian J(t) replaces A on A's dynamic modes, the discrete Newton step there
-(pilot, 20 frequencies: 170 -> 101 iterations at 1 m/s^2, 614 -> 155 at 5 m/s^2).
+(pilot, 20 frequencies: 156 -> 78 iterations at 1 m/s^2, 498 -> 110 at 5 m/s^2).
 (jkw I - A)^-1 comes from the modal split of A (once per setting): distinct non-zero
 eigenvalues, plus a nilpotent zero cluster (index <= 2) that the model's redundant states
 (quaternion norms, muscle path vectors, joint rotations tied to body attitudes) bring.
@@ -23,10 +23,11 @@ and by default the linear invariants are eliminated first (`bondgraph.reduction`
 pilot 40 of them, 104 -> 64 states, 79 -> 48 that feed back), so only the nonlinear
 ones need pinning.
 
-N starts at `n_points` and grows 1.5-fold while the highest retained harmonics still hold
-more than `harmonic_tol` of the first (coefficient decay), judged as soon as the residual
-is below `probe_tol` (the coefficients are settled by then; converging fully at too few
-harmonics first cost ~30 iterations per frequency at 5 m/s^2). Stability: Floquet
+N starts at `n_points` (or at what the orbit the sweep continues from needed) and grows,
+while the top harmonics still hold more than `harmonic_tol` of the first, to the count
+the decay of the coefficients asks (`periodic_samples.harmonics_needed`), judged as soon
+as the residual is below `probe_tol` (the coefficients are settled by then; converging
+fully at too few harmonics first cost ~30 iterations per frequency at 5 m/s^2). Stability: Floquet
 multipliers of the dynamic modes, from the monodromy matrix of the variational equation
 over one period (exponential midpoint rule with the Jacobian at `floquet_points` instants,
 projected on the non-zero modes of A; the conserved directions have multiplier 1 and are
@@ -215,7 +216,9 @@ class PeriodicProblem:
                                         probe=(max(tol, probe_tol), harmonic_tol), grown=grown)
             total += its
             tail, rel, H = _harmonic_tail(X)
-            N2 = min(max(2 * (_harmonics_needed(rel, harmonic_tol) + 1), N + 2), 2 * N)
+            N2 = 2 * int(np.ceil(0.75 * N))            # 1.5 N, even, after a divergence
+            if np.isfinite(res) and np.all(np.isfinite(rel)):   # else what the decay asks
+                N2 = min(max(2 * (_harmonics_needed(rel, harmonic_tol) + 1), N + 2), 2 * N)
             if (tail <= harmonic_tol and res <= tol) or N2 > n_max:
                 break
             # more harmonics: continue from this solution, or restart if it diverged
@@ -250,7 +253,8 @@ class PeriodicProblem:
         w0 = 2 * np.pi * float(f0)
         corr = _resample(states - self._initial(w0, states.shape[1]), N)
         a0, a1 = self.linear_harmonic(w0), self.linear_harmonic(w)
-        return start + _follow(corr, np.vdot(a0, a1) / max(np.vdot(a0, a0).real, 1e-300))
+        moved = _follow(corr, np.vdot(a0, a1) / max(np.vdot(a0, a0).real, 1e-300))
+        return start + (moved if np.all(np.isfinite(moved)) else corr)
 
     def _initial(self, w, N):
         t = np.arange(N) / N

@@ -54,25 +54,26 @@ def conserved_pin(prob, kind="auto"):
 
 
 def _leaf_for(prob, S):
-    """The leaf through prob's equilibrium: found once per Equations object and kept on it
-    (finding it builds Jacobians of the model: ~0.4 s on the pilot); another setting of the
-    same model reuses it with its own reference state when its kinematic states and count
-    are the same and the leaf's map is finite there."""
+    """The leaf through prob's equilibrium, found once per point (parameters, equilibrium)
+    of an Equations object and kept on it (finding it builds Jacobians of the model:
+    ~0.2 s on the pilot), so problems of one setting at other amplitudes share it. Its
+    coordinates are chosen at that point: a leaf found at another setting's point and
+    reused would make a setting's result depend on which setting came first (a killed and
+    resumed population run then differed from the uninterrupted one)."""
     count = prob.W.shape[1]
-    known = getattr(prob.eq, "_invariant_leaf", None)
-    if known is not None and known.count == count and np.array_equal(np.sort(known.states), S):
-        leaf = dataclasses.replace(known, x_ref=prob.x_eq.copy())
-        probe = prob.x_eq.copy()
-        probe[leaf.kept] += 1e-6 * np.maximum(np.abs(probe[leaf.kept]), 1.0)
-        if np.all(np.isfinite(leaf.gap(probe, prob.pvec))):
-            return leaf
-    leaf = invariant_leaf(prob.eq, prob.pvec, prob.x_eq, states=S, count=count, steps=LEAF_STEPS)
-    leaf = dataclasses.replace(leaf, function=native(leaf.function))
-    try:
-        prob.eq._invariant_leaf = leaf
-    except AttributeError:   # a frozen or slotted stand-in: found again next time
-        pass
-    return leaf
+    point = (prob.pvec.tobytes(), prob.x_eq.tobytes(), count, np.sort(S).tobytes())
+    leaves = getattr(prob.eq, "_invariant_leaves", None)
+    if leaves is None:
+        leaves = {}
+        try:
+            prob.eq._invariant_leaves = leaves
+        except AttributeError:   # a frozen or slotted stand-in: found again next time
+            pass
+    if point not in leaves:
+        leaf = invariant_leaf(prob.eq, prob.pvec, prob.x_eq, states=S, count=count,
+                              steps=LEAF_STEPS)
+        leaves[point] = dataclasses.replace(leaf, function=native(leaf.function))
+    return leaves[point]
 
 
 class LeafPin:

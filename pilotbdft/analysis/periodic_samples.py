@@ -60,7 +60,7 @@ def harmonics_needed(rel, tol):
     last = int(above[-1]) + 1 if above.size else 0          # the last harmonic above tol
     if last == rel.size:                                     # all above: extrapolate
         ratio = min(max(rel[-1] / max(rel[-2], 1e-300), 1e-3), 0.9) if rel.size > 1 else 0.5
-        last += int(np.ceil(np.log(tol / rel[-1]) / np.log(ratio)))
+        last += max(int(np.ceil(np.log(tol / rel[-1]) / np.log(ratio))) - 1, 0)
     return last + TAIL
 
 

@@ -282,30 +282,33 @@ def reduce_states(eq, p=None, x_ref=None, invariants: LinearInvariants = None,
 
 def reduction_for(eq, pvec, x_eq):
     """The model's linear-invariant reduction (`reduce_states`), found once per
-    Equations object at its own initial state and default parameters (found at the first
-    setting's equilibrium instead, its round-off made every later setting's result depend
-    on which setting came first, by 1e-12) and kept on it while its relations hold at the
-    parameters pvec; else found at (pvec, x_eq)."""
+    Equations object at its own initial state and default parameters and kept on it, for
+    every setting at whose parameters pvec its relations hold. Where they do not, the
+    setting's own, found at (pvec, x_eq) and kept for that point only: a reduction found
+    at one setting's point and reused for the next (as before) made results depend on
+    which setting came first, by 1e-12. A stand-in without an initial state keeps the
+    first it finds."""
     red = getattr(eq, "_linear_reduction", None)
-    if red is None and getattr(eq, "x0", None) is not None:   # (a stand-in may have none)
-        red = _keep(eq, reduce_states(eq, np.asarray(eq.p_default, float),
-                                      np.asarray(eq.x0, float)))
+    if red is None:
+        own = getattr(eq, "x0", None) is not None     # (a stand-in may have none)
+        red = reduce_states(eq, np.asarray(eq.p_default, float), np.asarray(eq.x0, float)) \
+            if own else reduce_states(eq, pvec, x_eq)
+        _keep(eq, "_linear_reduction", red)
     point = (np.asarray(pvec, float).tobytes(), np.asarray(x_eq, float).tobytes())
-    if red is None or (getattr(red, "_holds_at", None) != point
-                       and not red.invariants.holds(eq, pvec, x_eq)):
-        red = _keep(eq, reduce_states(eq, pvec, x_eq))
+    if getattr(red, "_holds_at", None) == point or red.invariants.holds(eq, pvec, x_eq):
+        _keep(red, "_holds_at", point)    # (checked once per point: ~3 ms on the pilot)
+        return red
+    found = getattr(eq, "_point_reductions", {})
+    if point not in found:
+        found[point] = reduce_states(eq, pvec, x_eq)
+        _keep(eq, "_point_reductions", found)
+    return found[point]
+
+
+def _keep(obj, name, value):
+    """obj.name = value, unless obj takes no attributes (a frozen or slotted stand-in:
+    found again next time)."""
     try:
-        red._holds_at = point      # (checked once per point: ~3 ms on the pilot)
+        setattr(obj, name, value)
     except AttributeError:
         pass
-    return red
-
-
-def _keep(eq, red):
-    """red kept on eq as its reduction (with the leaf and native functions later kept on
-    red: found again for every problem, they cost ~0.25 s on the pilot)."""
-    try:
-        eq._linear_reduction = red
-    except AttributeError:   # a frozen or slotted stand-in: recompute next time
-        pass
-    return red
