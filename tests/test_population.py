@@ -138,15 +138,22 @@ def _finished(store) -> int:
 
 @pytest.mark.slow
 def test_killed_run_resumed_equals_an_uninterrupted_run(tmp_path):
+    """Every run in a fresh process with the same environment: the uninterrupted one, the
+    killed one and its resumption. (OpenBLAS with 1 and 2 threads gives results that
+    differ at ~1e-13, and importing `pilotbdft.cli` sets OPENBLAS_NUM_THREADS=1 for the
+    processes started after it, while this process's OpenBLAS started before with its
+    default: a reference computed here did not match what a child stored.)"""
     sample = sample_population(3, seed=5, spread=Spread(stiffness_cv=0.3, strength_cv=0.2))
-    args = (SETTINGS, [1.5, 3.0])
-    t0 = time.perf_counter()
-    full = population_job(sample, *args, tmp_path / "full", a0=A0, scheduler="inline", progress=False).load()
-    took = time.perf_counter() - t0
     script = tmp_path / "child.py"
     script.write_text(_CHILD)
     env = {**os.environ, "PYTHONPATH": os.getcwd()}
-    proc = subprocess.Popen([sys.executable, str(script), str(tmp_path / "cut")], env=env)
+
+    def job(folder):
+        return [sys.executable, str(script), str(tmp_path / folder)]
+    t0 = time.perf_counter()
+    subprocess.run(job("full"), env=env, check=True)
+    took = time.perf_counter() - t0
+    proc = subprocess.Popen(job("cut"), env=env)
     store = tmp_path / "cut" / "population.zarr"
     total = sample.sizes["pilot"] + 1  # and the nominal pilot
     target = random.randrange(total)  # kill during task number target + 1
@@ -157,7 +164,10 @@ def test_killed_run_resumed_equals_an_uninterrupted_run(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert _finished(store) < total  # it really was interrupted (or had not begun)
-    resumed = population_job(sample, *args, tmp_path / "cut", a0=A0, scheduler="inline", progress=False).load()
+    subprocess.run(job("cut"), env=env, check=True)   # resumed
+    full = open_population(tmp_path / "full" / "population.zarr").load()
+    resumed = open_population(store).load()
+    assert (resumed["status"].values != 0).all() and (resumed["nominal_status"].values != 0).all()
     xr.testing.assert_identical(full.drop_vars("seconds"), resumed.drop_vars("seconds"))
 
 
