@@ -50,13 +50,13 @@ class HillCoupling:
     def __init__(self, prob, enabled=True, points=8, slow=0.1, every=2):
         self.prob, self.points, self.slow, self.every = prob, int(points), slow, int(every)
         self.active, self._since, self._cache, self._resolvents = False, 0, {}, {}
-        self._w = self.N = self.rows = None  # where the step was last prepared, from what
+        self._w = self.rows = None   # where the step was last prepared, and from what
         self.U, self.L = prob.modes          # real basis of the modes' span; L U = I
         self.rank = self.U.shape[1] if enabled else 0          # coupled directions (0: off)
         if not self.rank:
             return
         U = self.U
-        self.A_r = self.L @ prob.A @ U
+        self.A_r = self.L @ prob.A @ U            # A on its dynamic modes (r x r)
         # the pinned mean of P0 (PeriodicProblem._update): d0 = Q1 (-b_0) + Q2 (gap - W^T x0h)
         n = prob.n
         Q1, Q2 = prob.M0_pinv[:, :n], prob.M0_pinv[:, n:]
@@ -68,9 +68,9 @@ class HillCoupling:
         """A new iteration run (frequency w or harmonic count N): the run starts with the
         base step, or, when it continues one at fewer harmonics (`grown`) that prepared
         the step at this w, with the step prepared at N from the Jacobian samples taken
-        there (pilot, 5 m/s^2: the 7 runs at 24 points took 2 iterations each instead of
-        3 with a fresh Jacobian; the coarser step itself on the harmonics it holds did not
-        help: the new harmonics' residual needs their coupling). The coupling is left out
+        there (pilot, 5 m/s^2, when runs grew from 16 to 24 points: 2 iterations each
+        instead of 3 with a fresh Jacobian; the coarser step itself on the harmonics it
+        holds did not help: the new harmonics' residual needs their coupling). The coupling is left out
         while its capacitance would exceed `max_order` (an LU of order 1024 takes ~20 ms;
         the pilot needs at most 14 x 24 = 336)."""
         self._fits = 0 < self.rank * N <= self.max_order
@@ -102,7 +102,7 @@ class HillCoupling:
         """Factor the capacitance from the modal rows L J(t_j) P_idx at M <= N instants:
         K = I - C_i U h(i - j) + C_i E h(-j) + C_i F / N in blocks (i, j) of r x r."""
         r, M = self.rank, rows.shape[0]
-        self._w, self.N, self.rows = w, N, rows
+        self._w, self.rows = w, rows
         C = rows - self._AL[None]                                        # L D(t): (M, r, n)
         self.C = C = C if M == N else np.tensordot(self._interpolation(N, M), C, axes=1)
         self.G, circulant, lags_one = self._resolvent(w, N)
