@@ -501,3 +501,42 @@ def test_a_settings_orbit_does_not_depend_on_the_setting_solved_before():
             sol = PeriodicProblem(eq, x_eq, pv, 5.0, output_index=out).solve(2.0)
         return sol.states
     np.testing.assert_array_equal(orbit(first_too=True), orbit(first_too=False))
+
+
+def test_leaf_is_found_at_an_equilibrium_solved_to_the_sweeps_tolerance(pilot):
+    """The sweep's own equilibrium of the fixture's setting (solved to its tolerance, not
+    the fixture's 1e-10) leaves round-off of ~1e-8 in the left null space on states no
+    invariant involves. The leaf must still be found: an absolute support threshold of
+    1e-8 took those states in, no leaf fitted, and the problem fell back to the drift pin
+    without saying so (2e-3 in gain at 5 m/s^2 without a march). The orbit then agrees
+    with the tight equilibrium's within the accuracy goal (1e-4 in gain, 0.01 deg), and
+    the solution says its conserved quantities were held exactly."""
+    out = pilot.eq.state_slices["stick.spring"].start
+    x_loose, _ = pilot.runner.equilibrium(pilot.setting, np.full(16, 0.05))
+    f = np.array(pilot.eq.function()(0.0, x_loose, np.zeros(pilot.eq.u.numel()), pilot.pv))
+    assert np.max(np.abs(f)) > 1e-8        # the case in question: a loose equilibrium
+    h = {}
+    for name, x in (("loose", x_loose), ("tight", pilot.x_eq)):
+        prob = PeriodicProblem(pilot.eq, x, pilot.pv, 5.0, output_index=out)
+        assert prob.pin.kind == "leaf", name
+        sol = prob.solve(2.0)
+        assert sol.converged and sol.pin_exact
+        h[name] = fit_harmonic(sol.tau, sol.theta, 5.0)
+    assert h["loose"].gain == pytest.approx(h["tight"].gain, rel=1e-4)
+    assert h["loose"].phase_deg == pytest.approx(h["tight"].phase_deg, abs=0.01)
+
+
+def test_the_pin_in_use_is_reported(pilot):
+    """A solution says whether its conserved quantities were held exactly: not with the
+    drift pin (second order) on the pilot, exactly with the leaf, and exactly when there
+    is nothing to hold (a damped oscillator without conserved quantities)."""
+    from pilotbdft.analysis.sweep import _periodic_diagnostics
+    out = pilot.eq.state_slices["stick.spring"].start
+    drift = PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 1.0, output_index=out, pin="drift")
+    leaf = PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 1.0, output_index=out)
+    assert (drift.pin.kind, leaf.pin.kind) == ("drift", "leaf")
+    assert _periodic_diagnostics(drift.solve(3.0))["hb_pin_exact"] == 0.0
+    assert _periodic_diagnostics(leaf.solve(3.0))["hb_pin_exact"] == 1.0
+    eq, p = _toy(lambda x, a, p: ca.vertcat(x[1], -40 * x[0] - 2 * x[1] + a), 2)
+    osc = PeriodicProblem(eq, np.zeros(2), p, 1.0, axis=0, output_index=0)
+    assert osc.pin.kind == "none" and osc.solve(1.0).pin_exact

@@ -292,7 +292,13 @@ def test_watchdog_ends_a_process_stuck_in_c(tmp_path):
 
 
 def test_ctrl_c_in_sweep_keeps_units_and_resumes(reference, tmp_path):
-    rc, dt, err = _interrupt_when(BDFT, tmp_path, "kp=0.5, alpha=1:", delay=1.5)
+    """Ctrl-C once the pilot's setting has started (its equilibrium's progress line): the
+    bare stick's units are kept, the rerun completes the rest, and every export equals the
+    uninterrupted run's. The signal goes at once: the setting's equilibrium and first
+    frequency take ~0.7 s, its other three ~0.03 s, so a delay (1.5 s here until the
+    setting's leaf was found again at the sweep's equilibrium, 2026-12-15) can land after
+    the last unit."""
+    rc, dt, err = _interrupt_when(BDFT, tmp_path, "kp=0.5, alpha=1:", delay=0.0)
     _one_interrupt_line(rc, dt, err, 10.0)
     assert f"kept in {tmp_path / 'results.sqlite'}" in err
     kept = _units(tmp_path)

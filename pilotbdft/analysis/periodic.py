@@ -37,7 +37,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
@@ -52,17 +51,10 @@ from .periodic_samples import (flag as _flag, follow_first_harmonic as _follow,
                                harmonic_tail as _harmonic_tail,
                                harmonics_needed as _harmonics_needed, output_grid as _output_grid,
                                resample as _resample, trig_eval as _trig_eval)
+from .periodic_tolerances import HARMONIC_TOL, HB_TOL, PIN_DECAY
 
 __all__ = ["HB_TOL", "PIN_DECAY", "PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states",
            "reduction_for", "prepare_model"]
-
-
-# The harmonic-balance residual tolerance (relative): see PeriodicProblem.solve for the
-# measurement behind it (<= 0.3 % of the accuracy goal at 1 and 5 m/s^2 on the pilot).
-HB_TOL = 1e-6
-# The share of the first harmonic that the top harmonics solved for must stay below
-# (`periodic_samples.harmonic_tail`); see PeriodicProblem.solve.
-HARMONIC_TOL = 1e-4
 
 
 @dataclass
@@ -81,6 +73,9 @@ class PeriodicSolution:
     harmonics_significant: int = 0  # of those, holding more than harmonic_tol of the first
     floquet: np.ndarray = field(repr=False, default=None)
     flag: str = ""              # "", "unstable", "period-doubling", "not converged"
+    # the conserved quantities held exactly (`periodic_pin`: on the leaf, or none to
+    # hold), or only to second order (the drift pin)
+    pin_exact: bool = True
     states: np.ndarray = field(repr=False, default=None)   # reduced states on one period
     # (Hz, reduced states) of the last converged solution up to this one: periodic_sweep
     carry: tuple = field(repr=False, default=None)
@@ -236,7 +231,8 @@ class PeriodicProblem:
         if self.reduction is not None:
             x0 = self.reduction.expand_state(x0, self.pvec)
         return PeriodicSolution(float(freq), tau, theta, 0, converged, float(res), x0, total,
-                                H, int(np.sum(rel > harmonic_tol)), mult, flag, X)
+                                H, int(np.sum(rel > harmonic_tol)), mult, flag,
+                                bool(self.pin.exact), X)
 
     def continued(self, freq, carry, N):
         """The start at `freq` (Hz, N samples) from `carry` = (Hz, states) of a converged
@@ -431,13 +427,6 @@ def periodic_sweep(problem: PeriodicProblem, freqs, on_done=None, progress=None,
         if progress is not None:
             progress.update(1)
     return done
-
-
-# For models whose invariants are not all of kinematic form (the drift pin), the conserved
-# quantities are taken after a march over which the slowest mode decays by this factor: on
-# the pilot with the drift pin, the accuracy goal (1e-4 in gain, 0.01 deg) needed it at
-# 5 m/s^2 (1.4e-5 and 2.4e-3 deg with it, 2.2e-3 and 0.32 deg without). The leaf pin ignores it.
-PIN_DECAY = 1e-2
 
 
 def periodic_steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3,

@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from ..bondgraph._core import BondGraphError
-from ..bondgraph.invariant_leaf import invariant_leaf
+from ..bondgraph.invariant_leaf import invariant_leaf, null_space_support
 from .buffered import Buffered
 from .native import native
 
@@ -44,7 +44,7 @@ def conserved_pin(prob, kind="auto"):
     if kind not in PINS:
         raise ValueError(f"pin must be one of {', '.join(PINS)}, got {kind!r}")
     if kind in ("auto", "leaf") and prob.W.shape[1]:
-        S = prob.idx[np.max(np.abs(prob.W), axis=1) > 1e-8]
+        S = prob.idx[null_space_support(prob.W)]
         try:
             return LeafPin(prob, _leaf_for(prob, S))
         except BondGraphError:
@@ -79,7 +79,7 @@ def _leaf_for(prob, S):
 class LeafPin:
     """W^T x(0) on the equilibrium's leaf: near it W^T d = W_E^T (d_E - T d_K), so the
     target is W^T x0 - W_E^T gap(x0) for the current guess x0 (a Newton step on the gap)."""
-    exact = True
+    exact, kind = True, "leaf"
 
     def __init__(self, prob, leaf):
         self.prob, self.leaf = prob, leaf
@@ -100,12 +100,14 @@ class LeafPin:
 
 
 class DriftPin:
-    """W^T x(0) = W^T x_from + dn (second-order drift over the transient from x_from)."""
-    exact = False
+    """W^T x(0) = W^T x_from + dn (second-order drift over the transient from x_from).
+    `exact` only when there is nothing to pin (no conserved quantities: the bare stick)."""
 
     def __init__(self, prob, second_order=True):
         self.prob, self.x_from, self._march = prob, None, {}
         self.tables = self._second_order_tables() if (second_order and prob.W.shape[1]) else None
+        self.exact = not prob.W.shape[1]
+        self.kind = "none" if self.exact else ("drift" if second_order else "linear")
 
     def prepare(self, freq, pin_cycles=0, pin_seconds=0.0, pin_decay=0.0, pin_rtol=1e-5):
         """Take the conserved values from the state marched `pin_cycles` periods from the

@@ -25,11 +25,24 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-import scipy.linalg as sla
-
 from ._core import BondGraphError
 
-__all__ = ["InvariantLeaf", "invariant_leaf"]
+__all__ = ["InvariantLeaf", "SUPPORT_TOL", "invariant_leaf", "null_space_support"]
+
+# A state is in the support of the left null space W when its largest entry there exceeds
+# this share of W's largest. The rest is the equilibrium's error: the pilot's equilibrium
+# solved to |f| ~ 3e-7 (the sweep's own tolerance) put entries of 1e-8 to 4e-8 on four
+# states no invariant involves (an absolute 1e-8 then took them in, and no leaf was found),
+# against 0.19 and up on the 41 that are kinematic. A state this rule drops wrongly is
+# added back by `invariant_leaf`'s growth.
+SUPPORT_TOL = 1e-5
+
+
+def null_space_support(W, tol=SUPPORT_TOL) -> np.ndarray:
+    """The rows (bool mask) of W, a basis of a left null space, that its support holds."""
+    W = np.abs(np.asarray(W, float))
+    m = np.max(W, axis=1, initial=0.0)
+    return m > tol * max(float(np.max(m, initial=0.0)), 1e-300)
 
 
 @dataclass
@@ -101,7 +114,8 @@ def invariant_leaf(eq, p, x_ref, states=None, count=None, steps=2, samples=3, se
     J, Ju, _ = (np.array(m) for m in jac(0.0, x_ref, np.zeros(nu), p))
     R0 = np.hstack([J[np.ix_(S, others)], Ju[S]])[:, cols]
     R0 = R0 / np.maximum(np.linalg.norm(R0, axis=0), 1e-300)[None, :]
-    elim_pos = _pivots(sla.null_space(R0.T, rcond=tol).T, S.size - rank)
+    from scipy.linalg import null_space   # here: see _kinematic_states
+    elim_pos = _pivots(null_space(R0.T, rcond=tol).T, S.size - rank)
     kept_pos = np.setdiff1d(np.arange(S.size), elim_pos)
     gap = _gap_function(eq, S, others, cols, elim_pos, kept_pos, steps)
     return InvariantLeaf(S, S[elim_pos], S[kept_pos], x_ref, int(steps), gap)
@@ -112,8 +126,10 @@ def _kinematic_states(jac, deps, x_ref, p, nu, tol):
     if np.linalg.norm(f) > 1e-6 * max(1.0, np.linalg.norm(J, 2) * np.linalg.norm(x_ref)):
         raise BondGraphError("x_ref is not an equilibrium: pass the kinematic states")
     fb = np.nonzero(deps.any(axis=0))[0]           # states some rate depends on
-    W = sla.null_space(J[np.ix_(fb, fb)].T, rcond=tol)
-    return fb[np.max(np.abs(W), axis=1, initial=0.0) > 1e-8]
+    # scipy.linalg imported where used: 0.2-0.4 s that a rerun, which finds no leaf, skips
+    from scipy.linalg import null_space
+    W = null_space(J[np.ix_(fb, fb)].T, rcond=tol)
+    return fb[null_space_support(W)]
 
 
 def _tangent(jac, x, p, u, S, others, tol):
@@ -123,7 +139,8 @@ def _tangent(jac, x, p, u, S, others, tol):
     Phi = np.hstack([J[np.ix_(S, others)], Ju[S]])
     full = np.hstack([Phi, f[S]])
     rows = np.maximum(np.linalg.norm(full, axis=1), 1e-300)[:, None]
-    sv = sla.svdvals(full / rows)
+    from scipy.linalg import svdvals   # here: see _kinematic_states
+    sv = svdvals(full / rows)
     rank = int(np.sum(sv > tol * 1e3 * sv[0])) if sv.size else 0
     colscale = np.maximum(np.linalg.norm(Phi / rows, axis=0), 1e-300)
     return rank, _pivots(Phi / rows / colscale, rank)

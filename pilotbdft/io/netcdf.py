@@ -50,6 +50,9 @@ VARIABLES: dict[str, tuple[str, str]] = {
     "harmonics": ("1", "harmonic balance: harmonics solved for (NaN: frequency marched)"),
     "floquet_max": ("1", "harmonic balance: largest Floquet multiplier modulus of the orbit "
                          "(< 1: stable; NaN: frequency marched)"),
+    "hb_pin_exact": ("1", "harmonic balance: 1 = conserved quantities held exactly (on the "
+                          "invariant leaf, or none to hold), 0 = to second order (drift pin; "
+                          "NaN: frequency marched)"),
     "spectrum": ("rad", "one-sided amplitude spectrum of the steady stick angle"),
     "setting": ("1", "setting index"),
     "setting_label": ("1", "setting as a human-readable label"),

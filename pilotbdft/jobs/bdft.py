@@ -121,7 +121,8 @@ def export_tables(results, folder):
                             ("gain", "phase", "residual_rms", "outside_power_share")] +
                            [int(ds["cycles_used"].values[i]), bool(ds["converged"].values[i])] +
                            [_number(ds[v].values[i]) if v in ds else ""
-                            for v in ("hb_residual", "harmonics", "floquet_max")])
+                            for v in ("hb_residual", "harmonics", "floquet_max",
+                                      "hb_pin_exact")])
     with atomic_path(folder / "spectra.csv") as tmp, tmp.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["setting", "frequency_hz", "order", "response_hz", "amplitude_rad"])
