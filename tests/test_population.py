@@ -37,6 +37,8 @@ def test_a_pilot_who_cannot_reach_is_reported_and_the_others_finish(tmp_path):
     assert st[0] == STATUS["unreachable"] and "cannot reach the grip" in str(ds["message"].values[0, 0])
     assert st[1] == STATUS["ok"] and np.isfinite(ds["gain"].values[1, 0, 0])
     assert np.isnan(ds["gain"].values[0, 0, 0])
+    # how its orbit's conserved quantities were held is stored with it (the leaf: exact)
+    assert ds["hb_pin_exact"].values[1, 0, 0] == 1 and np.isnan(ds["hb_pin_exact"].values[0, 0, 0])
     assert ds["nominal_status"].values[0] == STATUS["ok"]
     assert len(done) == 3  # nominal + two pilots
     env = envelope(ds)

@@ -84,7 +84,7 @@ def _factors(params, factors: dict) -> dict:
 
 def run_pilot(task: PilotTask, base=None) -> dict:
     """BDFT of one (pilot, setting). Returns a dict with ``status`` (a STATUS key),
-    ``message`` and, when ok, gain [rad/(m/s^2)], phase [deg], converged, cycles_used and
+    ``message`` and, when ok, gain [rad/(m/s^2)], phase [deg], converged, cycles_used, hb_pin_exact and
     spectrum over the frequencies, the activations a0, the scaling factors and the time.
     ``base`` replaces ``task.base`` (a scheduler ships the base document once, not per task)."""
     from dataclasses import replace
@@ -154,6 +154,7 @@ def _sweep(params, task: PilotTask) -> dict:
     spec[:, :min(s.shape[1], n_orders())] = s[:, :n_orders()]
     return {"gain": ds["gain"].values[order], "phase": ds["phase"].values[order],
             "converged": ds["converged"].values[order], "cycles_used": ds["cycles_used"].values[order],
+            "hb_pin_exact": ds["hb_pin_exact"].values[order],
             "spectrum": spec, "a0": np.asarray(a0, float), "kp": setting.kp, "alpha": setting.alpha}
 
 

@@ -2,7 +2,8 @@
 
 The store (``population.zarr``, Zarr format 2, opens with ``xarray.open_zarr``) holds the
 sample (sex, stature, mass, scatter factors, latent uniforms, seed), and over
-pilot x setting x frequency the gain, phase, convergence, cycles and response spectra, plus
+pilot x setting x frequency the gain, phase, convergence, cycles, whether harmonic balance
+held the conserved quantities exactly (``hb_pin_exact``) and response spectra, plus
 a0, scaling factors, status and message per (pilot, setting), and the nominal (base) pilot
 per setting. Every array is chunked one (pilot, setting) per chunk; a finished task writes
 its region and then its status, so a run killed at any point leaves finished tasks complete
@@ -23,24 +24,28 @@ import numpy as np
 import xarray as xr
 
 from ..analysis.population import FACTORS, STATUS, PilotTask, n_orders, run_pilot
-from ..analysis.sweep import Setting
+from ..analysis.sweep import NUMERICS_REVISION, Setting
 from ..io.store import inputs_hash
 
 __all__ = ["population_job", "open_population", "StoreMismatch"]
 
 ZARR_FORMAT = 2
 MESSAGE_LEN = 300
+# the store's variables: bump when one is added or changes meaning (2: hb_pin_exact), so a
+# store of an older layout is refused instead of failing at its first write
+LAYOUT = 2
 
 
 class StoreMismatch(ValueError):
-    """An existing store was made with other inputs (sample, settings, frequencies, a0, data)."""
+    """An existing store was made with other inputs (sample, settings, frequencies, a0, data)
+    or by a pilotbdft with other numerics or another store layout."""
 
 
 def _inputs_hash(sample: xr.Dataset, settings, freqs, a0, base, strength_law) -> str:
     return inputs_hash(kind="population", data=base[0], latent=sample["u"].values,
                        freqs=np.asarray(freqs, float), settings=list(settings),
                        a0=None if a0 is None else np.asarray(a0, float), strength_law=strength_law,
-                       sample=dict(sample.attrs))
+                       sample=dict(sample.attrs), numerics=NUMERICS_REVISION, layout=LAYOUT)
 
 
 def _template(sample, settings, freqs, n_muscles, inputs_hash, a0) -> xr.Dataset:
@@ -54,6 +59,9 @@ def _template(sample, settings, freqs, n_muscles, inputs_hash, a0) -> xr.Dataset
         "phase": (dims3, nan(P, S, F), {"units": "deg"}),
         "converged": (dims3, np.zeros((P, S, F), "i1")),
         "cycles_used": (dims3, nan(P, S, F)),
+        "hb_pin_exact": (dims3, nan(P, S, F), {"units": "1", "long_name": (
+            "harmonic balance: 1 = conserved quantities held exactly (invariant leaf), "
+            "0 = to second order (drift pin); NaN: marched or not computed")}),
         "spectrum": ((*dims3, "order"), nan(P, S, F, O), {"units": "rad"}),
         "a0": (("pilot", "setting", "muscle"), nan(P, S, n_muscles), {"units": "1"}),
         "pilot_kp": (("pilot", "setting"), nan(P, S)), "pilot_alpha": (("pilot", "setting"), nan(P, S)),
@@ -101,7 +109,8 @@ def _prepare(path: Path, sample, settings, freqs, a0, base, strength_law, n_musc
         old = open_population(path)
         if old.attrs.get("inputs_hash") != key:
             raise StoreMismatch(f"{path} holds a population made with other inputs (sample, settings, "
-                                "frequencies, a0 or data file); choose another --out or delete it")
+                                "frequencies, a0 or data file) or by a pilotbdft with other numerics or "
+                                "store layout; choose another --out or delete it")
         return old
     tmpl = _template(sample, settings, freqs, n_muscles, key, a0)
     tmp = path.with_name(path.name + ".creating")
@@ -139,6 +148,7 @@ def _write(path: Path, res: dict) -> None:
         data.update(gain=(dims3, two(res["gain"])), phase=(dims3, two(res["phase"])),
                     converged=(dims3, two(res["converged"], "i1")),
                     cycles_used=(dims3, two(res["cycles_used"])),
+                    hb_pin_exact=(dims3, two(res["hb_pin_exact"])),
                     spectrum=((*dims3, "order"), two(res["spectrum"])),
                     a0=(("pilot", "setting", "muscle"), two(res["a0"])),
                     pilot_kp=(("pilot", "setting"), two(res["kp"])),
