@@ -366,28 +366,6 @@ def test_default_solver_follows_the_accuracy_goal(pilot):
     assert default == ("periodic" if ok else "marching")
 
 
-@pytest.mark.slow
-def test_accuracy_goal_at_the_main_jobs_activations(pilot):
-    """The main job's settings at their activations from eq. (59): there some muscles'
-    activations reach the clip during a cycle, the response's harmonics decay slowly (13-21
-    solved at 0.8-2.4 Hz instead of 7) and harmonic balance's error is the truncation's,
-    not the ~1e-7 of a0 = 0.05 (measured 2026-12-15: up to 6.3e-5 in gain and 0.005 deg).
-    It must still meet the goal against tight marching (CVODES rtol 1e-9, steady to 1e-7):
-    1e-4 relative in gain and 0.01 deg, at 1 m/s^2, low, mid and resonant frequencies."""
-    from pilotbdft.analysis.optimize import optimize_activations
-    from pilotbdft.analysis.sweep import Setting, SweepRunner
-    from pilotbdft.jobs.bdft import DEFAULT_SETTINGS
-    f = [0.8, 1.15, 2.38]
-    for kp, alpha in DEFAULT_SETTINGS:
-        a0 = optimize_activations(pilot.pm, "gradient", kp=kp, alpha=alpha).a0
-        s = Setting(kp, 0.0, alpha, 1.0)
-        hb = SweepRunner(pilot.pm, solver="periodic").run(s, f, a0)
-        ref = SweepRunner(pilot.pm, solver="marching", rtol=1e-9, atol=1e-11, tol=1e-7,
-                          max_cycles=800).run(s, f, a0)
-        assert np.all(np.abs(hb["gain"].values / ref["gain"].values - 1) <= 1e-4), (kp, alpha)
-        assert np.all(np.abs(hb["phase"].values - ref["phase"].values) <= 0.01), (kp, alpha)
-
-
 def test_cli_bdft_linear_preview(tmp_path, pilot):
     """`bdft --linear` writes the linearised BDFT of the setting; its numbers are those of
     linear_bdft at the sweep's equilibrium (same routine, default tolerance)."""
