@@ -25,7 +25,10 @@ Accuracy: gains and phases of the periodic solver against a tight time-marching 
 (CVODES rtol 1e-9, steady to 1e-7) at 1 and 5 m/s^2; on the passive model (no muscles),
 our periodic solver against MuJoCo: the like-for-like anchor (ball joints with our joint
 law as passive forces, RK4 at 0.25 and 0.5 ms, `passive_anchor`), and the plain export.
-State and stiffness economy: the same solver on the model with the pivot closed exactly
+At the main job's settings with their activations from eq. (59) (optimised, not timed),
+harmonic balance and default marching against tight marching at three frequencies, 1 and
+5 m/s^2 (`main_job_accuracy`; there the activations reach their clip and the response is
+not smooth). State and stiffness economy: the same solver on the model with the pivot closed exactly
 (`soft_pivot=False`), and where the time of one iteration goes. Prints a table of every figure against its goal.
 
     python benchmarks/periodic.py [--repeats 3] [--quick]
@@ -160,6 +163,33 @@ def passive_anchor(params, steps=(2.5e-4, 5e-4)):
     return out
 
 
+MAIN_FREQS = (0.8, 1.15, 2.38)   # low, mid, resonant: where docs/periodic.md measured it
+
+
+def main_job_accuracy(amps=(1.0, 5.0)):
+    """At the main job's settings and their activations from eq. (59) (optimised here):
+    [(kp, alpha, amp, (gain, phase) errors of harmonic balance, (gain, phase) errors of
+    default marching)] against tight marching, the sweep's own defaults otherwise."""
+    from pilotbdft.analysis.optimize import optimize_activations
+    from pilotbdft.analysis.sweep import Setting, SweepRunner
+    from pilotbdft.jobs.bdft import DEFAULT_SETTINGS
+    pm = build_pilot_model()
+    out = []
+    for kp, alpha in DEFAULT_SETTINGS:
+        a0 = optimize_activations(pm, "gradient", kp=kp, alpha=alpha).a0
+        for amp in amps:
+            s = Setting(kp, 0.0, alpha, amp)
+            ref = SweepRunner(pm, solver="marching", rtol=1e-9, atol=1e-11, tol=1e-7,
+                              max_cycles=800).run(s, MAIN_FREQS, a0)
+            errs = []
+            for solver in ("periodic", "marching"):
+                d = SweepRunner(pm, solver=solver).run(s, MAIN_FREQS, a0)
+                errs.append((float(np.max(np.abs(d["gain"].values / ref["gain"].values - 1))),
+                             float(np.max(np.abs(d["phase"].values - ref["phase"].values)))))
+            out.append((kp, alpha, amp, *errs))
+    return out
+
+
 def row(name, value, goal, ok, note=""):
     verdict = "n/a" if ok is None else ("PASS" if ok else "FAIL")
     print(f"| {name:<52} | {value:>16} | {goal:>14} | {verdict:>4} | {note}")
@@ -257,6 +287,7 @@ def main(argv=None):
         solz = periodic_sweep(PeriodicProblem(eqz, xz, pvz, 1.0, output_index=iz), FREQS[::5])
         gz, _ = gains(solz, 1.0)
         mj_fine = np.max(np.abs(g_f / gz - 1))
+    main_acc = [] if args.quick else main_job_accuracy()
 
     print()
     print(f"| {'figure':<52} | {'value':>16} | {'goal':>14} | {'':>4} | note")
@@ -341,6 +372,11 @@ def main(argv=None):
         row("plain export, no gravity: RK4 0.5 ms vs ours", f"{mj_fine:.2e}", "-", None,
             "4 frequencies at 1 m/s^2; 3 hinges: Euler-angle springs differ from ours at 2nd "
             "order in the response (1.7e-5 at 0.01 m/s^2)")
+    for kp, alpha, amp, (ge, pe_), (gm, pm_) in main_acc:
+        row(f"main job's a0, kp={kp:g} alpha={alpha:g}, {amp:g} m/s^2: gain / phase",
+            f"{ge:.1e} / {pe_:.1e}", "1e-4 / 0.01", ge <= 1e-4 and pe_ <= 0.01,
+            f"vs tight marching at {', '.join(f'{f:g}' for f in MAIN_FREQS)} Hz, a0 from eq. (59) "
+            f"(activations reach their clip); default marching {gm:.1e} / {pm_:.1e}")
 
 
 if __name__ == "__main__":
