@@ -540,3 +540,72 @@ def test_the_pin_in_use_is_reported(pilot):
     eq, p = _toy(lambda x, a, p: ca.vertcat(x[1], -40 * x[0] - 2 * x[1] + a), 2)
     osc = PeriodicProblem(eq, np.zeros(2), p, 1.0, axis=0, output_index=0)
     assert osc.pin.kind == "none" and osc.solve(1.0).pin_exact
+
+
+# ------------------------------------------------------------ a kink: aliasing
+# An oscillator with a one-sided spring (a contact, or a muscle that only pulls): its
+# force has a kink, so its harmonics decay only algebraically and those above N/2 alias
+# into the solved ones unless the rates are sampled more densely (as the pilot's at the
+# main job's activations, which reach their clip within a cycle).
+K2, GAP = 3 * (2 * np.pi) ** 2, 0.02
+
+
+def _one_sided():
+    return _toy(lambda x, a, p: ca.vertcat(
+        x[1], -K * x[0] - C * x[1] - K2 * ca.fmax(x[0] - GAP, 0) + a), 2)
+
+
+def _one_sided_rhs(t, y, a):
+    return [y[1], -K * y[0] - C * y[1] - K2 * max(y[0] - GAP, 0.0) + a]
+
+
+def test_upsample_is_trigonometric_interpolation():
+    from pilotbdft.analysis.periodic_samples import resample, upsample
+    X = np.random.default_rng(3).standard_normal((3, 16))
+    np.testing.assert_allclose(upsample(X, 4), resample(X, 64), atol=1e-13)
+    np.testing.assert_allclose(upsample(X, 4)[:, ::4], resample(resample(X, 64), 16), atol=1e-13)
+
+
+@pytest.mark.parametrize("freq", [0.45, 0.7])
+def test_a_kinked_rate_is_sampled_densely_enough(freq):
+    """At A = 2 m/s^2 the swing crosses the gap (x up to 0.04-0.06 against 0.02): against a
+    DOP853 march (rtol 1e-12), the default solve must be within the aliasing budget,
+    2 ALIAS_TOL in gain and in phase (rad; the estimate of one doubling is about the error
+    left for a kink), having sampled the rates more densely; the same solve sampled at the
+    N instants alone (alias_tol = inf) must miss it by more than 5x, or this model would
+    not test the aliasing at all."""
+    from pilotbdft.analysis.periodic_tolerances import ALIAS_TOL
+    eq, p = _one_sided()
+    amp = 2.0
+    prob = PeriodicProblem(eq, np.zeros(2), p, amp, axis=0, output_index=0)
+    tau, Y = _march(_one_sided_rhs, [0.0, 0.0], freq, amp, cycles=int(60 * freq) + 30, n=256)
+    assert Y[0].max() > 1.5 * GAP
+    ref = fit_harmonic(tau, Y[0], amp)
+
+    def errors(sol):
+        h = fit_harmonic(sol.tau, sol.theta, amp)
+        return abs(h.gain / ref.gain - 1), np.radians(abs(h.phase_deg - ref.phase_deg))
+    sol = prob.solve(freq)
+    assert sol.converged and sol.oversample > 1
+    assert max(errors(sol)) <= 2 * ALIAS_TOL
+    aliased = prob.solve(freq, alias_tol=np.inf)
+    assert aliased.converged and aliased.oversample == 1
+    assert max(errors(aliased)) > 5 * 2 * ALIAS_TOL
+
+
+def test_a_resumed_sweep_keeps_the_oversampling_it_reached():
+    """A sweep resumed from a solution's carry (as the store keeps it with a finished
+    unit) repeats the uninterrupted one bit for bit, also where the rates were sampled
+    more densely: the carry holds the oversampling the next frequency starts from."""
+    eq, p = _one_sided()
+    freqs = [0.4, 0.5, 0.6, 0.7]
+
+    def sweep(fs, carry=None):
+        prob = PeriodicProblem(eq, np.zeros(2), p, 2.0, axis=0, output_index=0)
+        return periodic_sweep(prob, fs, carry=carry)
+    full = sweep(freqs)
+    assert full[0.5].oversample > 1 and full[0.5].carry[2] == full[0.5].oversample
+    resumed = sweep(freqs[2:], carry=full[0.5].carry)
+    for f in freqs[2:]:
+        np.testing.assert_array_equal(resumed[f].states, full[f].states)
+        assert resumed[f].oversample == full[f].oversample

@@ -40,18 +40,18 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from ..bondgraph.reduction import ReducedEquations, reduction_for
-from .linear import (ModalSplit, _feedback_states, input_direction, jacobian_function,
-                     linearize, modal_split)
+from ..bondgraph.reduction import reduction_for
 from .buffered import Buffered
-from .native import native
+from .linear import ModalSplit, _feedback_states, input_direction, linearize, modal_split
 from .periodic_coupling import HillCoupling
 from .periodic_pin import conserved_pin
 from .periodic_samples import (flag as _flag, follow_first_harmonic as _follow,
                                harmonic_tail as _harmonic_tail,
                                harmonics_needed as _harmonics_needed, output_grid as _output_grid,
-                               resample as _resample, trig_eval as _trig_eval)
-from .periodic_tolerances import HARMONIC_TOL, HB_TOL, PIN_DECAY
+                               resample as _resample, trig_eval as _trig_eval,
+                               upsample as _upsample)
+from .periodic_space import FullSpace, kept, model_jacobian, prepare_model
+from .periodic_tolerances import ALIAS_TOL, HARMONIC_TOL, HB_TOL, MAX_OVERSAMPLE, PIN_DECAY
 
 __all__ = ["HB_TOL", "PIN_DECAY", "PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states",
            "reduction_for", "prepare_model"]
@@ -76,6 +76,7 @@ class PeriodicSolution:
     # the conserved quantities held exactly (`periodic_pin`: on the leaf, or none to
     # hold), or only to second order (the drift pin)
     pin_exact: bool = True
+    oversample: int = 1         # the rates sampled at this many times N instants
     states: np.ndarray = field(repr=False, default=None)   # reduced states on one period
     # (Hz, reduced states) of the last converged solution up to this one: periodic_sweep
     carry: tuple = field(repr=False, default=None)
@@ -111,7 +112,7 @@ class PeriodicProblem:
         self.eq, self.x_eq = eq, np.asarray(x_eq, float)
         self.pvec, self.amp = np.asarray(pvec, float), float(amplitude)
         self.u_dir, self.axis = input_direction(eq, axis), axis
-        self.idx = _kept(eq, "_feedback_idx", lambda: _feedback_states(eq))
+        self.idx = kept(eq, "_feedback_idx", lambda: _feedback_states(eq))
         hit = np.nonzero(self.idx == out)[0]
         if hit.size == 0:
             raise ValueError(f"output state {out} feeds back into no rate; nothing to solve")
@@ -137,7 +138,7 @@ class PeriodicProblem:
         # on 2 threads at load 2.4)
         self.threads = int(threads or 1)
         self._rhs = {}
-        self._space = _FullSpace(eq, self.x_eq, self.pvec, self.idx)
+        self._space = FullSpace(eq, self.x_eq, self.pvec, self.idx)
         self.n = n
         self.pin = conserved_pin(self, pin)
         self.coupling = HillCoupling(self, enabled=coupled)
@@ -166,7 +167,7 @@ class PeriodicProblem:
     def jacobian_fn(self):
         """(t, x, u, p) -> (df/dx, df/du) of the model: native code once compiled (in the
         background, for the next run: `native(wait=False)`), else CasADi's VM."""
-        return _jacobian(self.eq)
+        return model_jacobian(self.eq)
 
     # ----------------------------------------------------------------- the solver
     def linear_harmonic(self, w):
@@ -189,7 +190,7 @@ class PeriodicProblem:
     def solve(self, freq, start=None, tol=None, max_iter=80, n_points=16, n_max=256,
               harmonic_tol=HARMONIC_TOL, anderson=15, cycles=4, points_per_cycle=64,
               floquet_points=8, probe_tol=1e-5, pin_cycles=0, pin_seconds=0.0, pin_decay=0.0,
-              pin_rtol=1e-5):
+              pin_rtol=1e-5, oversample=1, max_oversample=MAX_OVERSAMPLE, alias_tol=ALIAS_TOL):
         """Periodic response at `freq` (Hz). `start`: a reduced state array on one period
         (n x N); default the linearised solution. N starts at `n_points` and grows while
         the top retained harmonics hold more than `harmonic_tol` of the first. `tol`: the
@@ -199,15 +200,18 @@ class PeriodicProblem:
         pilot at 1 m/s^2, dropping every harmonic above the 3rd changed the gain by < 1e-7
         and the phase by < 2e-5 deg against 7 harmonics: `harmonic_tol` 1e-4 is far inside
         the goal. The `pin_*` options act on the drift pin only (`DriftPin.prepare`); the
-        exact leaf pin needs no march."""
+        exact leaf pin needs no march. `oversample` M: the rates are sampled at M N instants
+        (`_residual`); M doubles, up to `max_oversample`, while a step of the equations
+        sampled at 2 M N instants would move the output's first harmonic by more than
+        `alias_tol` of it (`aliasing`; periodic_tolerances.ALIAS_TOL)."""
         tol = HB_TOL if tol is None else float(tol)
         w = 2 * np.pi * float(freq)
-        N = int(n_points)
+        N, M = int(n_points), int(oversample)
         self.pin.prepare(freq, pin_cycles, pin_seconds, pin_decay, pin_rtol)
         X = self._initial(w, N) if start is None else _resample(start, N)
-        total, grown = 0, False
+        total, grown, alias = 0, False, 0.0
         while True:
-            X, res, its = self._iterate(X, w, N, tol, max_iter, anderson,
+            X, res, its = self._iterate(X, w, N, tol, max_iter, anderson, M,
                                         probe=(max(tol, probe_tol), harmonic_tol), grown=grown)
             total += its
             tail, rel, H = _harmonic_tail(X)
@@ -215,11 +219,17 @@ class PeriodicProblem:
             if np.isfinite(res) and np.all(np.isfinite(rel)):   # else what the decay asks
                 N2 = min(max(2 * (_harmonics_needed(rel, harmonic_tol) + 1), N + 2), 2 * N)
             if (tail <= harmonic_tol and res <= tol) or N2 > n_max:
-                break
+                if not (res <= tol and tail <= harmonic_tol):
+                    break
+                alias = self.aliasing(X, w, N, M)
+                if alias <= alias_tol or M >= max_oversample:
+                    break
+                M, grown = 2 * M, True   # the same harmonics, the rates sampled twice as densely
+                continue
             # more harmonics: continue from this solution, or restart if it diverged
             X = _resample(X, N2) if np.isfinite(res) else self._initial(w, N2)
             N, grown = N2, True
-        converged = bool(res <= tol and tail <= max(harmonic_tol, 10 * tol))
+        converged = bool(res <= tol and tail <= max(harmonic_tol, 10 * tol) and alias <= alias_tol)
         if not np.all(np.isfinite(X)):
             X = self._initial(w, N)   # report the linear solution, flagged not converged
         # stability of a converged orbit only (a diverged iterate can overflow the monodromy)
@@ -232,10 +242,10 @@ class PeriodicProblem:
             x0 = self.reduction.expand_state(x0, self.pvec)
         return PeriodicSolution(float(freq), tau, theta, 0, converged, float(res), x0, total,
                                 H, int(np.sum(rel > harmonic_tol)), mult, flag,
-                                bool(self.pin.exact), X)
+                                bool(self.pin.exact), M, X)
 
     def continued(self, freq, carry, N):
-        """The start at `freq` (Hz, N samples) from `carry` = (Hz, states) of a converged
+        """The start at `freq` (Hz, N samples) from `carry` = (Hz, states, M) of a converged
         orbit nearby (None: the linearised solution): the linearised solution plus the
         carry's nonlinear correction, its harmonic k turned with the linearised first
         harmonic (`periodic_samples.follow_first_harmonic`; pilot, 5 m/s^2, 20
@@ -245,7 +255,7 @@ class PeriodicProblem:
         start = self._initial(w, N)
         if carry is None:
             return start
-        f0, states = carry
+        f0, states = carry[:2]
         w0 = 2 * np.pi * float(f0)
         corr = _resample(states - self._initial(w0, states.shape[1]), N)
         a0, a1 = self.linear_harmonic(w0), self.linear_harmonic(w)
@@ -257,26 +267,40 @@ class PeriodicProblem:
         X1 = self.linear_harmonic(w)
         return self.x_eq[self.idx, None] + 2 * np.real(X1[:, None] * np.exp(2j * np.pi * t)[None, :])
 
-    def _residual(self, X, w, N):
-        t = np.arange(N) / N / (w / (2 * np.pi))
-        F = self.rates(X, t, w)
-        Fk, Xk = np.fft.rfft(F, axis=1) / N, np.fft.rfft(X, axis=1) / N
+    def _residual(self, X, w, N, M=1):
+        """The harmonic-balance residual of the samples X (n x N) with the rates sampled at
+        M N instants: their harmonics above N/2 alias into the solved ones otherwise, and
+        a rate with a kink (an activation at its clip) has harmonics that decay only
+        algebraically (AFT_OVERSAMPLE)."""
+        t = np.arange(M * N) / (M * N) / (w / (2 * np.pi))
+        F = self.rates(_upsample(X, M), t, w)
+        Fk = (np.fft.rfft(F, axis=1) / (M * N))[:, :N // 2 + 1]
+        Xk = np.fft.rfft(X, axis=1) / N
         H = N // 2 - 1
         R = 1j * w * np.arange(Xk.shape[1])[None, :] * Xk - Fk
         R[:, H + 1:] = 0.0
         scale = w * max(np.max(np.abs(Xk[:, 1])), 1e-300)
         return R, Fk[:, 0], Xk, H, float(np.max(np.abs(R[:, :H + 1])) / scale)
 
-    def _iterate(self, X, w, N, tol, max_iter, m, probe=None, grown=False):
+    def aliasing(self, X, w, N, M):
+        """The share of the output's first harmonic by which one step of the equations with
+        the rates sampled at 2 M N instants would move the samples X (n x N): what sampling
+        them at M N instants costs, about half of it for a rate with a kink."""
+        R, F0, Xk, H, _ = self._residual(X, w, N, 2 * M)
+        dX = self._update(R, F0, X, w, H, self.pin.target(X[:, 0], Xk[:, 1], w))
+        return float(abs(np.fft.rfft(dX[self.out])[1] / N) / max(abs(Xk[self.out, 1]), 1e-300))
+
+    def _iterate(self, X, w, N, tol, max_iter, m, M=1, probe=None, grown=False):
         """Fixed-point iteration X <- X + P^-1(-R(X)) with Anderson mixing of depth m.
         `probe` = (residual, harmonic_tol): once the residual first falls below that level,
         return early if the top harmonics hold more than harmonic_tol (more are needed).
-        `grown`: a run after one at fewer harmonics (`HillCoupling.start`)."""
+        `grown`: a run after one at fewer harmonics (`HillCoupling.start`). `M`: the rates'
+        oversampling (`_residual`)."""
         G_hist, D_hist = [], []
         res = last = np.inf
         self.coupling.start(N, w, grown)
         for it in range(1, max_iter + 1):
-            last, (R, F0, Xk, H, res) = res, self._residual(X, w, N)
+            last, (R, F0, Xk, H, res) = res, self._residual(X, w, N, M)
             if res <= tol:
                 return X, res, it
             if probe is not None and res <= probe[0]:
@@ -304,7 +328,7 @@ class PeriodicProblem:
                 g_new = g
             G_hist, D_hist = (G_hist + [g])[-(m + 1):], (D_hist + [dvec])[-(m + 1):]
             X = g_new.reshape(X.shape)
-        R, F0, Xk, H, res = self._residual(X, w, N)
+        R, F0, Xk, H, res = self._residual(X, w, N, M)
         return X, res, max_iter
 
     # ----------------------------------------------------------------- stability
@@ -335,7 +359,7 @@ class PeriodicProblem:
         """d(solved rates)/d(full state) at the instants t (N x n x nx): the full model's
         Jacobian (native once compiled, see jacobian_fn); J_r = J P_idx."""
         sp, N = self._space, t.size
-        jac = _jacobian(sp.base)
+        jac = model_jacobian(sp.base)
         nz = self._mapped(("J", N, jac.class_name()), jac, N)(t[None, :], sp.expand(X), U,
                                                               None)[0]
         sel, pos, col = self._scatter(jac)
@@ -355,53 +379,6 @@ class PeriodicProblem:
         return self._rhs["scatter"]
 
 
-class _FullSpace:
-    """The full model's state from the solved (feedback) states X: x = x_base + P_idx X
-    (a reduction's expansion x = P x_r + Q c, or the identity), the full model's rates as
-    native code (one library for every reduction, setting and pilot of a model), and the
-    rows of the solved rates among the full ones."""
-
-    def __init__(self, eq, x_eq, pvec, idx):
-        if isinstance(eq, ReducedEquations):
-            self.base, self.rows = eq.full, eq.kept[idx]
-            self.p_full = pvec[:int(eq.full.p.numel())]      # the rest is c
-            x_full, self.P_idx = eq.expand_state(x_eq, pvec), eq.expansion()[0][:, idx]
-        else:
-            self.base, self.rows, self.p_full = eq, idx, pvec
-            x_full, self.P_idx = x_eq.copy(), np.eye(eq.nx)[:, idx]
-        self.x_base = x_full - self.P_idx @ x_eq[idx]
-        base = self.base
-        self.rates = _kept(base, "_native_rates", lambda: native(base.function()))
-
-    def expand(self, X):
-        return self.x_base[:, None] + self.P_idx @ X
-
-
-def _jacobian(eq):
-    """The model's Jacobian function, native when its library exists (see jacobian_fn)."""
-    base = eq.full if isinstance(eq, ReducedEquations) else eq
-    fn = _kept(base, "_native_jacobian", lambda: native(jacobian_function(base), wait=False),
-               keep_if=lambda f: f.class_name() == "External")
-    if base is eq:
-        return fn
-    return _kept(eq, "_jacobian_through", lambda: eq.jacobian_through(fn),
-                 keep_if=lambda f: fn.class_name() == "External")
-
-
-def _kept(obj, name, make, keep_if=lambda f: True):
-    """obj.name if set, else make() (kept on obj when keep_if holds and obj takes it)."""
-    found = getattr(obj, name, None)
-    if found is not None:
-        return found
-    made = make()
-    if keep_if(made):
-        try:
-            setattr(obj, name, made)
-        except AttributeError:   # a frozen or slotted stand-in
-            pass
-    return made
-
-
 def periodic_sweep(problem: PeriodicProblem, freqs, on_done=None, progress=None, carry=None,
                    **opts):
     """Solve every frequency in ascending order, each started from its linearised solution
@@ -412,14 +389,16 @@ def periodic_sweep(problem: PeriodicProblem, freqs, on_done=None, progress=None,
     bit for bit. Returns {freq: PeriodicSolution}."""
     done, opts = {}, dict(opts)
     n_points, tol = int(opts.pop("n_points", 16)), opts.get("harmonic_tol", HARMONIC_TOL)
+    M = int(opts.pop("oversample", 1) if carry is None else carry[2])
     for f in sorted(float(x) for x in freqs):
         N = n_points
         if carry is not None:   # as many harmonics as the carried orbit needed
             N = max(N, 2 * (_harmonics_needed(_harmonic_tail(carry[1])[1], tol) + 1))
             N = min(N, int(opts.get("n_max", 256)))
-        sol = problem.solve(f, start=problem.continued(f, carry, N), n_points=N, **opts)
-        if sol.converged:
-            carry = (f, sol.states)
+        sol = problem.solve(f, start=problem.continued(f, carry, N), n_points=N, oversample=M,
+                            **opts)
+        if sol.converged:   # the next starts with its harmonics and oversampling
+            carry, M = (f, sol.states, sol.oversample), sol.oversample
         sol.carry = carry
         done[f] = sol
         if on_done:
@@ -469,10 +448,3 @@ def periodic_steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3
                                   threads, on_done=marched, progress=progress, batch=batch,
                                   check=check))
     return done
-
-
-def prepare_model(eq):
-    """Build (kept on eq) the Jacobian and the native rates every `PeriodicProblem` of eq
-    evaluates, so that one set up later, on any thread, only evaluates (~0.5 s, pilot)."""
-    _jacobian(eq)   # with the symbolic Jacobian behind it
-    _kept(eq, "_native_rates", lambda: native(eq.function()))

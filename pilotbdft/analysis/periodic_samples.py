@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["flag", "follow_first_harmonic", "harmonic_tail", "harmonics_needed", "output_grid",
-           "resample", "trig_eval"]
+           "resample", "trig_eval", "upsample"]
 
 
 def flag(converged, mult):
@@ -78,6 +78,17 @@ def resample(X, N):
     """The samples X (n x M, one period) trigonometrically interpolated to N instants."""
     Xk = np.fft.rfft(X, axis=1) / X.shape[1]
     return trig_eval(Xk, np.arange(N) / N)
+
+
+def upsample(X, M):
+    """The samples X (n x N, one period; harmonics 0..N/2 - 1, no Nyquist bin) at M N
+    instants, by zero-padding their spectrum (= `resample(X, M N)`, one inverse FFT)."""
+    N = X.shape[1]
+    if M == 1:
+        return X
+    Xk = np.zeros((X.shape[0], M * N // 2 + 1), complex)
+    Xk[:, :N // 2] = np.fft.rfft(X, axis=1)[:, :N // 2]
+    return np.fft.irfft(Xk, n=M * N, axis=1) * M
 
 
 def output_grid(y, cycles, n):

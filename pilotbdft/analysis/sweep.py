@@ -26,20 +26,22 @@ __all__ = ["Setting", "SweepRunner", "to_dataset", "trend_numbers", "freq_key", 
 
 # Bump whenever a change in the numerics (integrator, tolerances' meaning, steady-state
 # test, fit, spectrum) can change a stored number: every stored unit is then recomputed.
+# 6: harmonic balance samples the rates at M N instants while aliasing moves the output's
+# first harmonic by more than ALIAS_TOL (the carry stores M);
 # 5: the invariant leaf's states by a relative support threshold (a loosely solved
 # equilibrium no longer falls back to the drift pin), the pin reported (hb_pin_exact);
 # 4: harmonic balance's continuation start, harmonic count and coupled-step rule (stored
 # numbers move within the tolerance, harmonic counts change); 3: the invariant leaf's
 # coordinates by the annihilator, ties broken by index; 2: l_op by Gauss-Newton on the
 # configuration manifold
-NUMERICS_REVISION = 5
+NUMERICS_REVISION = 6
 SOLVERS = ("marching", "periodic")
 lazy_dask_check()   # xarray would import dask.array (1.2 s) for its first Dataset
 
 BDFT_COLUMNS = ["setting", "model", "kp", "kv", "alpha", "amplitude_mps2", "frequency_hz",
                 "gain_rad_per_mps2", "phase_deg", "residual_rms_rad", "outside_power_share",
                 "cycles_used", "converged", "hb_residual", "harmonics", "floquet_max",
-                "hb_pin_exact"]
+                "hb_pin_exact", "hb_oversample"]
 
 
 def freq_key(f) -> float:
@@ -111,8 +113,9 @@ class SweepRunner:
         self.options = dict(points_per_cycle=points_per_cycle, cycles=cycles, tol=tol,
                             max_cycles=max_cycles, rtol=rtol, atol=atol)
         if solver != "marching":   # keeps the store keys of marched units unchanged
-            from .periodic_tolerances import HB_TOL, PIN_DECAY
-            self.options.update(solver=solver, pin="auto", hb_tol=HB_TOL, pin_decay=PIN_DECAY)
+            from .periodic_tolerances import ALIAS_TOL, HB_TOL, PIN_DECAY
+            self.options.update(solver=solver, pin="auto", hb_tol=HB_TOL, pin_decay=PIN_DECAY,
+                                alias_tol=ALIAS_TOL)
         if self.axis.name != "lateral":   # likewise for the lateral axis
             self.options["axis"] = {"name": self.axis.name, "direction": self.axis.direction}
         self.stick_index = self.eq.state_slices[pm.stick_state].start
@@ -236,17 +239,18 @@ def _blocks(freqs, todo, carries):
 
 
 def _periodic_diagnostics(ss) -> dict:
-    """Harmonic balance's residual, harmonics solved, largest Floquet multiplier modulus
-    and whether the conserved quantities were held exactly (1) or to second order (0:
-    the drift pin) of a steady state; NaN for a marched one (the sweep marches every
+    """Harmonic balance's residual, harmonics solved, largest Floquet multiplier modulus,
+    whether the conserved quantities were held exactly (1) or to second order (0: the
+    drift pin) and the rates' oversampling of a steady state; NaN for a marched one (the sweep marches every
     frequency harmonic balance flags)."""
     if getattr(ss, "harmonics", 0) <= 0:
         return {"hb_residual": np.nan, "harmonics": np.nan, "floquet_max": np.nan,
-                "hb_pin_exact": np.nan}
+                "hb_pin_exact": np.nan, "hb_oversample": np.nan}
     mult = getattr(ss, "floquet", None)
     top = float(np.max(np.abs(mult), initial=0.0)) if mult is not None else np.nan
     return {"hb_residual": float(ss.change), "harmonics": int(ss.harmonics), "floquet_max": top,
-            "hb_pin_exact": float(bool(getattr(ss, "pin_exact", True)))}
+            "hb_pin_exact": float(bool(getattr(ss, "pin_exact", True))),
+            "hb_oversample": int(getattr(ss, "oversample", 1))}
 
 
 def to_dataset(setting, freqs, rows, spectra, cycles, eq_rate=np.nan) -> xr.Dataset:
@@ -274,6 +278,7 @@ def to_dataset(setting, freqs, rows, spectra, cycles, eq_rate=np.nan) -> xr.Data
          "harmonics": ("frequency", get("harmonics")),
          "floquet_max": ("frequency", get("floquet_max"), {"units": "1"}),
          "hb_pin_exact": ("frequency", get("hb_pin_exact"), {"units": "1"}),
+         "hb_oversample": ("frequency", get("hb_oversample"), {"units": "1"}),
          "spectrum": (("frequency", "order"), spec, {"units": "rad"})},
         coords={"frequency": ("frequency", freqs, {"units": "Hz"}),
                 "order": ("order", np.arange(n_ord) / cycles,

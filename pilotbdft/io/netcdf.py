@@ -53,6 +53,9 @@ VARIABLES: dict[str, tuple[str, str]] = {
     "hb_pin_exact": ("1", "harmonic balance: 1 = conserved quantities held exactly (on the "
                           "invariant leaf, or none to hold), 0 = to second order (drift pin; "
                           "NaN: frequency marched)"),
+    "hb_oversample": ("1", "harmonic balance: the rates sampled at this many times the 2 H + 2 "
+                           "instants of the harmonics solved for (aliasing; NaN: frequency "
+                           "marched)"),
     "spectrum": ("rad", "one-sided amplitude spectrum of the steady stick angle"),
     "setting": ("1", "setting index"),
     "setting_label": ("1", "setting as a human-readable label"),

@@ -53,7 +53,8 @@ def sweep_setting(runner, store, setting, freqs, a0=None, progress=no_progress,
         hit = store.get(k)
         if hit is not None:
             row = {**hit.record, "setting": setting.label, "model": model_name}
-            carry = ((float(hit.arrays["carry_hz"][0]), hit.arrays["carry_states"])
+            carry = ((float(hit.arrays["carry_hz"][0]), hit.arrays["carry_states"],
+                      int(hit.arrays["carry_oversample"][0]))
                      if "carry_states" in hit.arrays else None)
             done[f] = (row, hit.arrays["spectrum"], carry)
     start = None
@@ -80,7 +81,8 @@ def sweep_setting(runner, store, setting, freqs, a0=None, progress=no_progress,
     def commit(row, amp, carry=None):   # with the continuation's carry: a resume repeats it
         arrays = {"spectrum": amp}
         if carry is not None:
-            arrays.update(carry_hz=np.array([carry[0]]), carry_states=np.asarray(carry[1]))
+            arrays.update(carry_hz=np.array([carry[0]]), carry_states=np.asarray(carry[1]),
+                          carry_oversample=np.array([carry[2]]))
         store.put(keys[freq_key(row["frequency_hz"])], row, arrays, kind="bdft")
 
     with progress(len(freqs), setting.label, "freq") as bar:
@@ -122,7 +124,7 @@ def export_tables(results, folder):
                            [int(ds["cycles_used"].values[i]), bool(ds["converged"].values[i])] +
                            [_number(ds[v].values[i]) if v in ds else ""
                             for v in ("hb_residual", "harmonics", "floquet_max",
-                                      "hb_pin_exact")])
+                                      "hb_pin_exact", "hb_oversample")])
     with atomic_path(folder / "spectra.csv") as tmp, tmp.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["setting", "frequency_hz", "order", "response_hz", "amplitude_rad"])

@@ -1,0 +1,66 @@
+"""The full model behind harmonic balance's solved states: their expansion to the full
+state, and the full model's native rates and Jacobian, built once per model and kept on
+its Equations (every setting, reduction and pilot of the model shares them)."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..bondgraph.reduction import ReducedEquations
+from .linear import jacobian_function
+from .native import native
+
+__all__ = ["FullSpace", "kept", "model_jacobian", "prepare_model"]
+
+
+class FullSpace:
+    """The full model's state from the solved (feedback) states X: x = x_base + P_idx X
+    (a reduction's expansion x = P x_r + Q c, or the identity), the full model's rates as
+    native code (one library for every reduction, setting and pilot of a model), and the
+    rows of the solved rates among the full ones."""
+
+    def __init__(self, eq, x_eq, pvec, idx):
+        if isinstance(eq, ReducedEquations):
+            self.base, self.rows = eq.full, eq.kept[idx]
+            self.p_full = pvec[:int(eq.full.p.numel())]      # the rest is c
+            x_full, self.P_idx = eq.expand_state(x_eq, pvec), eq.expansion()[0][:, idx]
+        else:
+            self.base, self.rows, self.p_full = eq, idx, pvec
+            x_full, self.P_idx = x_eq.copy(), np.eye(eq.nx)[:, idx]
+        self.x_base = x_full - self.P_idx @ x_eq[idx]
+        base = self.base
+        self.rates = kept(base, "_native_rates", lambda: native(base.function()))
+
+    def expand(self, X):
+        return self.x_base[:, None] + self.P_idx @ X
+
+
+def model_jacobian(eq):
+    """The model's Jacobian function, native when its library exists (see jacobian_fn)."""
+    base = eq.full if isinstance(eq, ReducedEquations) else eq
+    fn = kept(base, "_native_jacobian", lambda: native(jacobian_function(base), wait=False),
+               keep_if=lambda f: f.class_name() == "External")
+    if base is eq:
+        return fn
+    return kept(eq, "_jacobian_through", lambda: eq.jacobian_through(fn),
+                 keep_if=lambda f: fn.class_name() == "External")
+
+
+def kept(obj, name, make, keep_if=lambda f: True):
+    """obj.name if set, else make() (kept on obj when keep_if holds and obj takes it)."""
+    found = getattr(obj, name, None)
+    if found is not None:
+        return found
+    made = make()
+    if keep_if(made):
+        try:
+            setattr(obj, name, made)
+        except AttributeError:   # a frozen or slotted stand-in
+            pass
+    return made
+
+
+def prepare_model(eq):
+    """Build (kept on eq) the Jacobian and the native rates every `PeriodicProblem` of eq
+    evaluates, so that one set up later, on any thread, only evaluates (~0.5 s, pilot)."""
+    model_jacobian(eq)   # with the symbolic Jacobian behind it
+    kept(eq, "_native_rates", lambda: native(eq.function()))
