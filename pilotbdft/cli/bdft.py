@@ -79,8 +79,8 @@ def register(sub):
                    help="preview: the linearised BDFT at the equilibrium (milliseconds per setting "
                    "once a0 is known), written to OUT/linear_bdft.csv; no sweep")
     b.add_argument("--solver", default="periodic", choices=["periodic", "marching"],
-                   help="steady state by harmonic balance (1e-4 in gain, ~4e-4 where activations clip, "
-                   "docs/periodic.md; flagged frequencies marched) or time marching (~1e-5, slower)")
+                   help="steady state by harmonic balance (within 1e-4 in gain and 0.01 deg of tight "
+                   "marching, docs/periodic.md; flagged frequencies marched) or time marching")
     b.add_argument("--reflex-reference", "--reflex-input", dest="reflex_input",
                    default="operating_point",
                    choices=["operating_point", "reference", "length", "stretch"],
