@@ -40,6 +40,7 @@ def test_a_pilot_who_cannot_reach_is_reported_and_the_others_finish(tmp_path):
     # how its orbit's conserved quantities were held is stored with it (the leaf: exact)
     assert ds["hb_pin_exact"].values[1, 0, 0] == 1 and np.isnan(ds["hb_pin_exact"].values[0, 0, 0])
     assert ds["nominal_status"].values[0] == STATUS["ok"]
+    assert ds["nominal_converged"].values[0, 0] == 1 and ds["nominal_hb_pin_exact"].values[0, 0] == 1
     assert len(done) == 3  # nominal + two pilots
     env = envelope(ds)
     assert int(env["n_pilots"].sel(sex="all").values[0]) == 1

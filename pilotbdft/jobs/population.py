@@ -31,9 +31,10 @@ __all__ = ["population_job", "open_population", "StoreMismatch"]
 
 ZARR_FORMAT = 2
 MESSAGE_LEN = 300
-# the store's variables: bump when one is added or changes meaning (2: hb_pin_exact), so a
-# store of an older layout is refused instead of failing at its first write
-LAYOUT = 2
+# the store's variables: bump when one is added or changes meaning (2: hb_pin_exact; 3: the
+# nominal pilot's converged and hb_pin_exact), so a store of an older layout is refused
+# instead of failing at its first write
+LAYOUT = 3
 
 
 class StoreMismatch(ValueError):
@@ -72,6 +73,8 @@ def _template(sample, settings, freqs, n_muscles, inputs_hash, a0) -> xr.Dataset
         "message": (("pilot", "setting"), np.full((P, S), "", f"<U{MESSAGE_LEN}")),
         "nominal_gain": (("setting", "frequency"), nan(S, F), {"units": "rad/(m/s^2)"}),
         "nominal_phase": (("setting", "frequency"), nan(S, F), {"units": "deg"}),
+        "nominal_converged": (("setting", "frequency"), np.zeros((S, F), "i1")),
+        "nominal_hb_pin_exact": (("setting", "frequency"), nan(S, F), {"units": "1"}),
         "nominal_status": ("setting", np.zeros(S, "i1")),
         "nominal_message": ("setting", np.full(S, "", f"<U{MESSAGE_LEN}")),
     }
@@ -131,8 +134,10 @@ def _write(path: Path, res: dict) -> None:
         region = {"setting": slice(s, s + 1)}
         data = {"nominal_message": (("setting",), msg[None])}
         if status == STATUS["ok"]:
-            data.update(nominal_gain=(("setting", "frequency"), res["gain"][None]),
-                        nominal_phase=(("setting", "frequency"), res["phase"][None]))
+            sf = ("setting", "frequency")
+            data.update(nominal_gain=(sf, res["gain"][None]), nominal_phase=(sf, res["phase"][None]),
+                        nominal_converged=(sf, np.asarray(res["converged"], "i1")[None]),
+                        nominal_hb_pin_exact=(sf, np.asarray(res["hb_pin_exact"], float)[None]))
         xr.Dataset(data).to_zarr(path, region=region, consolidated=False)
         xr.Dataset({"nominal_status": (("setting",), np.array([status], "i1"))}).to_zarr(
             path, region=region, consolidated=False)
