@@ -218,14 +218,14 @@ class PeriodicProblem:
             N2 = 2 * int(np.ceil(0.75 * N))            # 1.5 N, even, after a divergence
             if np.isfinite(res) and np.all(np.isfinite(rel)):   # else what the decay asks
                 N2 = min(max(2 * (_harmonics_needed(rel, harmonic_tol) + 1), N + 2), 2 * N)
-            if (tail <= harmonic_tol and res <= tol) or N2 > n_max:
-                if not (res <= tol and tail <= harmonic_tol):
-                    break
+            done = tail <= harmonic_tol and res <= tol
+            if done:
                 alias = self.aliasing(X, w, N, M)
-                if alias <= alias_tol or M >= max_oversample:
-                    break
-                M, grown = 2 * M, True   # the same harmonics, the rates sampled twice as densely
-                continue
+                if alias > alias_tol and M < max_oversample:
+                    M, grown = 2 * M, True   # the same harmonics, the rates sampled more densely
+                    continue
+            if done or N2 > n_max:
+                break
             # more harmonics: continue from this solution, or restart if it diverged
             X = _resample(X, N2) if np.isfinite(res) else self._initial(w, N2)
             N, grown = N2, True
