@@ -32,6 +32,7 @@ not smooth). State and stiffness economy: the same solver on the model with the 
 (`soft_pivot=False`), and where the time of one iteration goes. Prints a table of every figure against its goal.
 
     python benchmarks/periodic.py [--repeats 3] [--quick]
+    python benchmarks/periodic.py --main-path   # the same on the main job's 20 frequencies
 """
 from __future__ import annotations
 
@@ -164,12 +165,15 @@ def passive_anchor(params, steps=(2.5e-4, 5e-4)):
 
 
 MAIN_FREQS = (0.8, 1.15, 2.38)   # low, mid, resonant: where docs/periodic.md measured it
+MAIN_JOB_FREQS = tuple(np.geomspace(0.8, 8.0, 20))   # the main job's own (--freqs 0.8:8:20)
 
 
-def main_job_accuracy(amps=(1.0, 5.0)):
+def main_job_accuracy(amps=(1.0, 5.0), freqs=MAIN_FREQS):
     """At the main job's settings and their activations from eq. (59) (optimised here):
     [(kp, alpha, amp, (gain, phase) errors of harmonic balance, (gain, phase) errors of
-    default marching)] against tight marching, the sweep's own defaults otherwise."""
+    default marching, frequencies evaluated)] against tight marching, the sweep's own
+    defaults otherwise; only where the reference reached its steady state (NaN if
+    nowhere: not evaluated)."""
     from pilotbdft.analysis.optimize import optimize_activations
     from pilotbdft.analysis.sweep import Setting, SweepRunner
     from pilotbdft.jobs.bdft import DEFAULT_SETTINGS
@@ -180,13 +184,16 @@ def main_job_accuracy(amps=(1.0, 5.0)):
         for amp in amps:
             s = Setting(kp, 0.0, alpha, amp)
             ref = SweepRunner(pm, solver="marching", rtol=1e-9, atol=1e-11, tol=1e-7,
-                              max_cycles=800).run(s, MAIN_FREQS, a0)
+                              max_cycles=800).run(s, freqs, a0)
+            ok = ref["converged"].values
             errs = []
             for solver in ("periodic", "marching"):
-                d = SweepRunner(pm, solver=solver).run(s, MAIN_FREQS, a0)
-                errs.append((float(np.max(np.abs(d["gain"].values / ref["gain"].values - 1))),
-                             float(np.max(np.abs(d["phase"].values - ref["phase"].values)))))
-            out.append((kp, alpha, amp, *errs))
+                d = SweepRunner(pm, solver=solver).run(s, freqs, a0)
+                g = np.abs(d["gain"].values / ref["gain"].values - 1)[ok]
+                p = np.abs(d["phase"].values - ref["phase"].values)[ok]
+                errs.append((float(np.max(g, initial=np.nan)) if ok.any() else np.nan,
+                             float(np.max(p, initial=np.nan)) if ok.any() else np.nan))
+            out.append((kp, alpha, amp, *errs, ref["frequency"].values[ok]))
     return out
 
 
@@ -199,7 +206,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="skip the 5 m/s^2 reference and MuJoCo")
+    ap.add_argument("--main-path", action="store_true",
+                    help="only the accuracy at the main job's activations on its own 20 "
+                    "frequencies, 1 m/s^2 (about 25 min: the tight reference)")
     args = ap.parse_args(argv)
+    if args.main_path:
+        print_main_accuracy(main_job_accuracy((1.0,), MAIN_JOB_FREQS), MAIN_JOB_FREQS)
+        return
     R = max(1, args.repeats)
     pm, eq, pv, x_eq, i = setting()
     print(f"model: {eq.nx} states; one setting kp={KP}, a0={A0}; {FREQS.size} frequencies "
@@ -372,11 +385,24 @@ def main(argv=None):
         row("plain export, no gravity: RK4 0.5 ms vs ours", f"{mj_fine:.2e}", "-", None,
             "4 frequencies at 1 m/s^2; 3 hinges: Euler-angle springs differ from ours at 2nd "
             "order in the response (1.7e-5 at 0.01 m/s^2)")
-    for kp, alpha, amp, (ge, pe_), (gm, pm_) in main_acc:
+    print_main_accuracy(main_acc, MAIN_FREQS, header=False)
+
+
+def print_main_accuracy(results, freqs, header=True):
+    """The rows of `main_job_accuracy`: a verdict where the reference reached its steady
+    state, "not evaluated" where it did not anywhere."""
+    if header:
+        print(f"| {'figure':<52} | {'value':>16} | {'goal':>14} | {'':>4} | note")
+    for kp, alpha, amp, (ge, pe_), (gm, pm_), used in results:
+        ok = None if np.isnan(ge) else bool(ge <= 1e-4 and pe_ <= 0.01)
+        where = (f"{', '.join(f'{f:g}' for f in freqs)} Hz" if len(freqs) <= 5 else
+                 f"{len(freqs)} frequencies {min(freqs):g}-{max(freqs):g} Hz")
+        if len(used) < len(freqs):
+            where += f" ({len(freqs) - len(used)} not evaluated: the reference not steady)"
         row(f"main job's a0, kp={kp:g} alpha={alpha:g}, {amp:g} m/s^2: gain / phase",
-            f"{ge:.1e} / {pe_:.1e}", "1e-4 / 0.01", ge <= 1e-4 and pe_ <= 0.01,
-            f"vs tight marching at {', '.join(f'{f:g}' for f in MAIN_FREQS)} Hz, a0 from eq. (59) "
-            f"(activations reach their clip); default marching {gm:.1e} / {pm_:.1e}")
+            "not evaluated" if ok is None else f"{ge:.1e} / {pe_:.1e}", "1e-4 / 0.01", ok,
+            f"vs tight marching at {where}, a0 from eq. (59) (activations reach their clip); "
+            f"default marching {gm:.1e} / {pm_:.1e}")
 
 
 if __name__ == "__main__":
