@@ -203,7 +203,7 @@ class PeriodicProblem:
         exact leaf pin needs no march. `oversample` M: the rates are sampled at M N instants
         (`_residual`); M doubles, up to `max_oversample`, while a step of the equations
         sampled at 2 M N instants would move the output's first harmonic by more than
-        `alias_tol` of it (`aliasing`; periodic_tolerances.ALIAS_TOL)."""
+        `alias_tol` of it (`aliasing`; periodic_tolerances.ALIAS_TOL; inf: never checked)."""
         tol = HB_TOL if tol is None else float(tol)
         w = 2 * np.pi * float(freq)
         N, M = int(n_points), int(oversample)
@@ -220,7 +220,7 @@ class PeriodicProblem:
                 N2 = min(max(2 * (_harmonics_needed(rel, harmonic_tol) + 1), N + 2), 2 * N)
             done = tail <= harmonic_tol and res <= tol
             if done:
-                alias = self.aliasing(X, w, N, M)
+                alias = self.aliasing(X, w, N, M) if np.isfinite(alias_tol) else 0.0
                 if alias > alias_tol and M < max_oversample:
                     M, grown = 2 * M, True   # the same harmonics, the rates sampled more densely
                     continue
