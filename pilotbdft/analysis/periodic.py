@@ -283,12 +283,14 @@ class PeriodicProblem:
         return R, Fk[:, 0], Xk, H, float(np.max(np.abs(R[:, :H + 1])) / scale)
 
     def aliasing(self, X, w, N, M):
-        """The share of the output's first harmonic by which one step of the equations with
-        the rates sampled at 2 M N instants would move the samples X (n x N): what sampling
-        them at M N instants costs, about half of it for a rate with a kink."""
-        R, F0, Xk, H, _ = self._residual(X, w, N, 2 * M)
-        dX = self._update(R, F0, X, w, H, self.pin.target(X[:, 0], Xk[:, 1], w))
-        return float(abs(np.fft.rfft(dX[self.out])[1] / N) / max(abs(Xk[self.out, 1]), 1e-300))
+        """The share of the output's first harmonic by which a step of the equations with the
+        rates sampled at 2 M N instants would move the samples X (n x N): what sampling them
+        at M N instants costs. The base step on the first harmonic alone, (jw I - A)^-1
+        applied to its residual (on the pilot within 0.5-2.2x of the coupled step on every
+        harmonic, at a third of its cost: 0.25 against 0.84 ms per frequency)."""
+        R, _, Xk, _, _ = self._residual(X, w, N, 2 * M)
+        d1 = self.split.resolvent_apply(np.array([1j * w]), -R[:, 1:2])[self.out, 0]
+        return float(abs(d1) / max(abs(Xk[self.out, 1]), 1e-300))
 
     def _iterate(self, X, w, N, tol, max_iter, m, M=1, probe=None, grown=False):
         """Fixed-point iteration X <- X + P^-1(-R(X)) with Anderson mixing of depth m.
