@@ -191,8 +191,7 @@ def main_job_accuracy(amps=(1.0, 5.0), freqs=MAIN_FREQS):
                 d = SweepRunner(pm, solver=solver).run(s, freqs, a0)
                 g = np.abs(d["gain"].values / ref["gain"].values - 1)[ok]
                 p = np.abs(d["phase"].values - ref["phase"].values)[ok]
-                errs.append((float(np.max(g, initial=np.nan)) if ok.any() else np.nan,
-                             float(np.max(p, initial=np.nan)) if ok.any() else np.nan))
+                errs.append((float(np.max(g)), float(np.max(p))) if ok.any() else (np.nan, np.nan))
             out.append((kp, alpha, amp, *errs, ref["frequency"].values[ok]))
     return out
 
