@@ -271,7 +271,7 @@ class PeriodicProblem:
         """The harmonic-balance residual of the samples X (n x N) with the rates sampled at
         M N instants: their harmonics above N/2 alias into the solved ones otherwise, and
         a rate with a kink (an activation at its clip) has harmonics that decay only
-        algebraically (AFT_OVERSAMPLE)."""
+        algebraically (`aliasing` chooses M)."""
         t = np.arange(M * N) / (M * N) / (w / (2 * np.pi))
         F = self.rates(_upsample(X, M), t, w)
         Fk = (np.fft.rfft(F, axis=1) / (M * N))[:, :N // 2 + 1]

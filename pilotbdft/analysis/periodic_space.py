@@ -38,11 +38,11 @@ def model_jacobian(eq):
     """The model's Jacobian function, native when its library exists (see jacobian_fn)."""
     base = eq.full if isinstance(eq, ReducedEquations) else eq
     fn = kept(base, "_native_jacobian", lambda: native(jacobian_function(base), wait=False),
-               keep_if=lambda f: f.class_name() == "External")
+              keep_if=lambda f: f.class_name() == "External")
     if base is eq:
         return fn
     return kept(eq, "_jacobian_through", lambda: eq.jacobian_through(fn),
-                 keep_if=lambda f: fn.class_name() == "External")
+                keep_if=lambda f: fn.class_name() == "External")
 
 
 def kept(obj, name, make, keep_if=lambda f: True):

@@ -241,8 +241,8 @@ def _blocks(freqs, todo, carries):
 def _periodic_diagnostics(ss) -> dict:
     """Harmonic balance's residual, harmonics solved, largest Floquet multiplier modulus,
     whether the conserved quantities were held exactly (1) or to second order (0: the
-    drift pin) and the rates' oversampling of a steady state; NaN for a marched one (the sweep marches every
-    frequency harmonic balance flags)."""
+    drift pin) and the rates' oversampling of a steady state; NaN for a marched one (the
+    sweep marches every frequency harmonic balance flags)."""
     if getattr(ss, "harmonics", 0) <= 0:
         return {"hb_residual": np.nan, "harmonics": np.nan, "floquet_max": np.nan,
                 "hb_pin_exact": np.nan, "hb_oversample": np.nan}
