@@ -609,3 +609,15 @@ def test_a_resumed_sweep_keeps_the_oversampling_it_reached():
     for f in freqs[2:]:
         np.testing.assert_array_equal(resumed[f].states, full[f].states)
         assert resumed[f].oversample == full[f].oversample
+
+
+def test_a_nan_first_residual_is_reported_not_converged(monkeypatch):
+    """Rates that are NaN from the first iterate on (a model that cannot be evaluated
+    there): the solve ends flagged not converged, with the linearised solution, so the
+    sweep can march the frequency instead (it raised UnboundLocalError)."""
+    eq, p = _duffing()
+    prob = PeriodicProblem(eq, np.zeros(2), p, 0.2, axis=0, output_index=0)
+    monkeypatch.setattr(prob, "rates", lambda X, t, w: np.full_like(X, np.nan))
+    sol = prob.solve(1.0)
+    assert not sol.converged and sol.flag == "not converged" and not np.isfinite(sol.change)
+    assert np.all(np.isfinite(sol.theta))

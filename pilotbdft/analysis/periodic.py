@@ -300,6 +300,7 @@ class PeriodicProblem:
         oversampling (`_residual`)."""
         G_hist, D_hist = [], []
         res = last = np.inf
+        prev = None
         self.coupling.start(N, w, grown)
         for it in range(1, max_iter + 1):
             last, (R, F0, Xk, H, res) = res, self._residual(X, w, N, M)
@@ -311,6 +312,8 @@ class PeriodicProblem:
                 probe = None
             if self.coupling.wanted(res, last):
                 if not res <= last:   # from the better iterate, with a new mixing history
+                    if prev is None:   # a NaN first residual: nothing better to go back to
+                        return X, np.inf, it
                     X, (R, F0, Xk, H, res) = prev
                 self.coupling.prepare(X, w)
                 G_hist, D_hist = [], []
