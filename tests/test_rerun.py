@@ -1,8 +1,9 @@
 """A rerun of `bdft` with everything in the result store: the exports are left alone when
 they are byte for byte as written from the same results, rewritten when one is missing or
-altered, and neither matplotlib nor dask.array nor scipy.linalg is imported on the way
-(matplotlib and dask.array cost more than the rest of a rerun, scipy.linalg about 0.2 s of
-its 1.1 s)."""
+altered, and neither matplotlib nor scipy.linalg is imported on the way (matplotlib costs
+more than the rest of a rerun, scipy.linalg about 0.2 s of its 1.1 s). dask.array is: xarray
+imports it for its first Dataset wherever dask is installed (1.2-1.8 s), and pilotbdft no
+longer patches xarray to avoid that."""
 from __future__ import annotations
 
 import json
@@ -15,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 ARGS = ["bdft", "--a0", "0.05", "--freqs", "1,3", "--no-bare"]
 PROBE = ("import sys, json; from pilotbdft.cli import main; rc = main({args!r}); "
          "print(json.dumps([rc] + [m in sys.modules for m in {modules!r}]))")
-MODULES = ("matplotlib", "dask.array", "scipy.linalg")   # none of them needed by a rerun
+MODULES = ("matplotlib", "scipy.linalg")   # neither needed by a rerun
 
 
 def _run(out):
@@ -39,7 +40,7 @@ def test_rerun_keeps_intact_exports_and_rewrites_altered_ones(tmp_path):
     first = _stamps(out)
     assert set(first) == {"bdft.csv", "spectra.csv", "bdft.nc", "summary.json", "bdft.png",
                           "spectrogram.png"}
-    assert _run(out) == [0, False, False, False]      # nothing to compute, nothing to write
+    assert _run(out) == [0, False, False]      # nothing to compute, nothing to write
     assert _stamps(out) == first
     (out / "bdft.png").unlink()
     summary = json.loads((out / "summary.json").read_text())
@@ -61,4 +62,4 @@ def test_rerun_after_optimised_activations_imports_no_plotting(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     done = subprocess.run([sys.executable, "-c", PROBE.format(args=args, modules=MODULES)], cwd=ROOT, env=env,
                           capture_output=True, text=True, check=True)
-    assert json.loads(done.stdout.strip().splitlines()[-1]) == [0, False, False, False]
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == [0, False, False]

@@ -14,8 +14,6 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .._xarray import lazy_dask_check
-
 from .bdft import equilibrium, fit_harmonic, spectrum, steady_states
 from .compiled import cycle_integrator
 from .excitation import get_axis
@@ -36,7 +34,6 @@ __all__ = ["Setting", "SweepRunner", "to_dataset", "trend_numbers", "freq_key", 
 # configuration manifold
 NUMERICS_REVISION = 6
 SOLVERS = ("marching", "periodic")
-lazy_dask_check()   # xarray would import dask.array (1.2 s) for its first Dataset
 
 BDFT_COLUMNS = ["setting", "model", "kp", "kv", "alpha", "amplitude_mps2", "frequency_hz",
                 "gain_rad_per_mps2", "phase_deg", "residual_rms_rad", "outside_power_share",

@@ -7,21 +7,24 @@ stderr and exit code 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import sys
-
-# The jobs run threads of their own (settings optimised in parallel, a sweep beside them,
-# CasADi maps); OpenBLAS threads on top of those oversubscribe the cores and spin (the
-# main job used 3x the CPU). Set before numpy loads; a value the user set wins.
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-from ._common import UserError  # noqa: E402  (after the thread setting)
 
 __all__ = ["COMMANDS", "build_parser", "main", "UserError", "OPTION_HELP"]
 
 COMMANDS = ("bdft", "study", "reproduce", "claims", "fit", "population", "optimize", "simulate",
             "model", "muscles", "graph", "curves", "linearize", "rpc", "sensitivity")
+
+
+def __getattr__(name):
+    # UserError lives in _common, which loads numpy: not on `import pilotbdft.cli`, so that
+    # main() can set the BLAS threads before numpy starts OpenBLAS
+    if name == "UserError":
+        from ._common import UserError
+        return UserError
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 # help for the options shared by several commands, where a command gives none
@@ -91,9 +94,31 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+@contextlib.contextmanager
+def _one_blas_thread():
+    """OPENBLAS_NUM_THREADS=1 (unless the user set it) for this command and the processes
+    it starts, as it was afterwards. The jobs run threads of their own (settings optimised
+    in parallel, a sweep beside them, CasADi maps): OpenBLAS threads on top of those
+    oversubscribe the cores and spin (the main job used 3x the CPU), and results differ
+    at ~1e-13 with the thread count, so a resumed run needs the same count. OpenBLAS reads
+    it when numpy loads: in a fresh `pilotbdft` process that is after this point."""
+    had = "OPENBLAS_NUM_THREADS" in os.environ
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    try:
+        yield
+    finally:
+        if not had:
+            os.environ.pop("OPENBLAS_NUM_THREADS", None)
+
+
 def main(argv=None) -> int:
     """Run the command line; returns the exit code (0 done, 2 user error or solver
     failure, 130 interrupted, 1 internal error with the trace saved to a file)."""
+    with _one_blas_thread():
+        return _main(argv)
+
+
+def _main(argv):
     from ..analysis import interrupt
     from ._common import report_failure, report_interrupt, watchdog_line
     args = build_parser().parse_args(argv)
