@@ -138,30 +138,14 @@ def test_attributes_that_differ_become_setting_coordinates():
     assert c["a0_origin"].attrs["units"] == "1"
 
 
-_NO_DASK_WRITE = """
-import sys
-import numpy as np, xarray as xr
-import pilotbdft.analysis.sweep  # installs the lazy dask checks
-from xarray.backends import locks
-path = sys.argv[1]
-xr.Dataset({"a": ("x", np.arange(4.0))}).to_netcdf(path, engine="h5netcdf")
-print("dask" in sys.modules, locks.get_dask_scheduler())
-import dask  # from now on, xarray's own answer
-print(locks.get_dask_scheduler())
-ds = xr.Dataset({"a": ("x", np.arange(4.0))}).chunk({"x": 2})
-ds.to_netcdf(path, engine="h5netcdf")
-print(xr.open_dataset(path, engine="h5netcdf")["a"].values.tolist())
-"""
-
-
-def test_netcdf_write_does_not_import_dask(tmp_path):
-    """Writing netCDF without dask loaded must not import dask and distributed (0.5-0.8 s,
-    only to learn that the scheduler is "threaded", which picks the same lock as none);
-    once dask is loaded, xarray's own scheduler answer and a chunked write work."""
-    import subprocess
-    import sys
-    out = subprocess.run([sys.executable, "-c", _NO_DASK_WRITE, str(tmp_path / "a.nc")],
-                         capture_output=True, text=True, check=True).stdout.split("\n")
-    assert out[0] == "False None"
-    assert out[1] == "threaded"
-    assert out[2] == "[0.0, 1.0, 2.0, 3.0]"
+def test_netcdf_write_plain_and_chunked(tmp_path):
+    """A plain and a dask-chunked Dataset both write as netCDF (h5netcdf) and read back.
+    (pilotbdft once replaced xarray's dask checks so that a plain write did not import
+    dask and distributed, 0.5-0.8 s; it patches no other library now, so it pays that.)"""
+    import xarray as xr
+    for ds in (xr.Dataset({"a": ("x", np.arange(4.0))}),
+               xr.Dataset({"a": ("x", np.arange(4.0))}).chunk({"x": 2})):
+        path = tmp_path / "a.nc"
+        ds.to_netcdf(path, engine="h5netcdf")
+        with xr.open_dataset(path, engine="h5netcdf") as back:
+            assert back["a"].values.tolist() == [0.0, 1.0, 2.0, 3.0]
