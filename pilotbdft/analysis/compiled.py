@@ -17,6 +17,7 @@ import numpy as np
 
 from .excitation import Axis, get_axis
 from .native import native_library
+from .solver_errors import SUNDIALS_QUIET
 
 __all__ = ["CycleIntegrator", "cycle_integrator", "free_integrator", "native_oracle"]
 
@@ -68,7 +69,8 @@ def _cycles_function(eq, cycles, points_per_cycle, ax, rtol, atol) -> ca.Functio
     grid = list(np.arange(1, cycles * points_per_cycle + 1) / points_per_cycle)
     pall = ca.vertcat(p, freq, amp, xref)
     integ = ca.integrator("cycles", "cvodes", {"x": eta, "p": pall, "t": tau, "ode": ode},
-                          0.0, grid, {"abstol": atol, "reltol": rtol, "max_num_steps": 100000})
+                          0.0, grid, {"abstol": atol, "reltol": rtol, "max_num_steps": 100000,
+                           **SUNDIALS_QUIET})
     x0 = ca.MX.sym("x0", eq.nx)
     etaf = integ(x0=(x0 - xref) / amp, p=pall)["xf"]
     out = ca.repmat(xref, 1, len(grid)) + amp * etaf
@@ -94,7 +96,8 @@ def free_integrator(eq, t_grid, rtol=1e-7, atol=1e-9, quadrature=None, forward_a
                          ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
     # the adjoint (backward) problem of a stiff model needs many more steps than CVODES' default
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": int(max_num_steps),
-            "linear_solver": linear_solver}  # direct: the backward solve stalls with CasADi's default
+            "linear_solver": linear_solver,  # direct: the backward solve stalls with CasADi's default
+            **SUNDIALS_QUIET}
     if forward_ad:  # forward sensitivities instead of adjoint (cheaper for few parameters)
         opts["ad_weight"] = 0.0
     if interpolation:

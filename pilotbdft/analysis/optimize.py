@@ -30,7 +30,6 @@ import numpy as np
 
 from ..bondgraph.reduction import reduce_states
 from .compiled import free_integrator
-from .interrupt import quiet_c_stderr
 from .equilibrium import configuration_sensitivity
 from .operating import equilibrium_sensitivity, lengths_sensitivity, operating_point
 
@@ -307,8 +306,7 @@ class CostFunction:
         op = self.operating_point(a0) if self._reflex_about_op else None
         pv = self.params(a0, self.l_default if op is None else op.l_op)
         try:
-            with quiet_c_stderr():  # SUNDIALS/CasADi print the failed call's inputs
-                J, g = self.graph["fg"](pv)
+            J, g = self.graph["fg"](pv)
         except RuntimeError:
             self.adjoint_failures += 1
             J, g = self._retried(pv)
@@ -320,8 +318,7 @@ class CostFunction:
 
     def _retried(self, pv):
         try:
-            with quiet_c_stderr():
-                return self.graph["fg_polynomial"](pv)
+            return self.graph["fg_polynomial"](pv)
         except RuntimeError:
             return self.graph["fg_forward"](pv)
 

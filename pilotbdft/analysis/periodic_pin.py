@@ -27,6 +27,7 @@ from ..bondgraph._core import BondGraphError
 from ..bondgraph.invariant_leaf import invariant_leaf, null_space_support
 from .buffered import Buffered
 from .native import native
+from .solver_errors import SUNDIALS_QUIET
 
 __all__ = ["PINS", "LeafPin", "DriftPin", "conserved_pin"]
 
@@ -197,7 +198,7 @@ class DriftPin:
             self._march[rtol] = ca.integrator("march", "cvodes", {"x": eta, "p": pf, "t": s_,
                                                                   "ode": ode}, 0.0, 1.0,
                                               {"abstol": rtol * 1e-2, "reltol": rtol,
-                                               "max_num_steps": 200000})
+                                               "max_num_steps": 200000, **SUNDIALS_QUIET})
         out = self._march[rtol](x0=np.zeros(p.eq.nx),
                                 p=np.concatenate([p.pvec, [float(freq), float(cycles)]]))
         x = p.x_eq + abs(p.amp) * np.array(out["xf"]).ravel()

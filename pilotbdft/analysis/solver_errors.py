@@ -5,7 +5,12 @@ from __future__ import annotations
 
 from . import interrupt
 
-__all__ = ["SolverError", "solver_call"]
+__all__ = ["SolverError", "solver_call", "SUNDIALS_QUIET"]
+
+# CVODES options for every integrator the package builds: SUNDIALS prints its messages
+# ("At t = ..., mxstep steps taken before reaching tout") to stderr otherwise, from every
+# thread; the failure itself still ends the call as a RuntimeError (see solver_call)
+SUNDIALS_QUIET = {"disable_internal_warnings": True}
 
 
 class SolverError(RuntimeError):
@@ -29,12 +34,11 @@ def solver_call(phase, fn, *args, freq=None, **kw):
     """Call a CasADi function; a CVODES failure becomes a SolverError naming the phase.
     (An interrupt that CasADi turned into a RuntimeError is raised as KeyboardInterrupt.)"""
     try:
-        with interrupt.quiet_c_stderr():
-            return fn(*args, **kw)
+        return fn(*args, **kw)
     except RuntimeError as exc:
         if interrupt.requested():
-            raise KeyboardInterrupt from None
+            raise KeyboardInterrupt from exc
         text = str(exc)
         detail = next((f"{why} ({flag})" for flag, why in _CVODES_FLAGS.items() if flag in text),
                       text.strip().splitlines()[-1][:200] if text.strip() else "CVODES failed")
-        raise SolverError(phase, detail, freq) from None
+        raise SolverError(phase, detail, freq) from exc

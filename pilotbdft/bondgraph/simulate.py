@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import fnmatch
 import time as _time
+import warnings
 
 import casadi as ca
 import numpy as np
@@ -35,7 +36,7 @@ def _input_expr(eq: Equations, inputs: dict, t):
                 raise BondGraphError(
                     f"input '{name}': the callable failed on a symbolic time "
                     f"({type(exc).__name__}: {exc}); write it with CasADi functions "
-                    "(e.g. lambda t: ca.sin(2*t)), or give sampled (t, values)") from None
+                    "(e.g. lambda t: ca.sin(2*t)), or give sampled (t, values)") from exc
         elif isinstance(spec, tuple) and len(spec) == 2:
             try:
                 tt = np.asarray(spec[0], float)
@@ -103,7 +104,7 @@ def build_integrator(eq: Equations, t_grid, inputs=None, method="cvodes", rtol=1
         msg = [ln for ln in str(exc).splitlines() if ln.strip()]
         raise BondGraphError(f"cannot build the '{method}' integrator (e.g. 'cvodes', "
                              f"'idas', or simulate(method='scipy')): "
-                             f"{msg[-1] if msg else exc}") from None
+                             f"{msg[-1] if msg else exc}") from exc
 
 
 def simulate(eq: Equations, t_end=None, t_grid=None, n_out=501, x0=None, params=None,
@@ -145,7 +146,7 @@ def simulate(eq: Equations, t_end=None, t_grid=None, n_out=501, x0=None, params=
         try:
             sol = F(**args)
         except RuntimeError as exc:
-            raise BondGraphError(f"integration failed ({method}): {str(exc).splitlines()[-1]}") from None
+            raise BondGraphError(f"integration failed ({method}): {str(exc).splitlines()[-1]}") from exc
         X = np.hstack([xv[:, None], np.array(sol["xf"])])
         Z = np.hstack([np.reshape(args["z0"], (-1, 1)), np.array(sol["zf"])]) if eq.is_dae else None
     elapsed = _time.perf_counter() - tic
@@ -156,7 +157,8 @@ def simulate(eq: Equations, t_end=None, t_grid=None, n_out=501, x0=None, params=
 
 def _consistent_z0(eq, t0, xv, pv, inputs):
     """Algebraic variables consistent with x0 (Newton from 0): IDAS' own initial-condition
-    search, started from z = 0 with tight tolerances, often fails on nonlinear loops."""
+    search, started from z = 0 with tight tolerances, often fails on nonlinear loops. If
+    Newton fails too, z = 0 with a warning (IDAS then tries from there)."""
     nz = eq.z.numel()
     z = ca.SX.sym("z", nz)
     u0 = _numeric_inputs(eq, inputs)(float(t0))
@@ -165,9 +167,15 @@ def _consistent_z0(eq, t0, xv, pv, inputs):
         rf = ca.rootfinder("z0", "newton", ca.Function("g", [z], [alg]),
                            {"max_iter": 100, "abstol": 1e-12, "error_on_fail": False})
         z0 = np.array(rf(np.zeros(nz)), dtype=float).ravel()
-    except RuntimeError:
-        return np.zeros(nz)
-    return z0 if np.all(np.isfinite(z0)) else np.zeros(nz)
+        why = (None if rf.stats().get("success", True) and np.all(np.isfinite(z0))
+               else f"Newton: {rf.stats().get('return_status') or 'not converged'}")
+    except RuntimeError as exc:
+        why = str(exc).strip().splitlines()[-1] if str(exc).strip() else "Newton failed"
+    if why is None:
+        return z0
+    warnings.warn(f"no algebraic variables consistent with x0 found ({why}); IDAS starts "
+                  "from z = 0", RuntimeWarning, stacklevel=3)
+    return np.zeros(nz)
 
 
 def _vector(value, n, what):

@@ -126,7 +126,7 @@ def load_params(args):
     except UnicodeDecodeError:
         raise UserError(f"--model {model}: not a UTF-8 text file") from None
     except (PilotDataError, FileNotFoundError, OSError, ValueError) as exc:
-        raise UserError(f"model file {model or 'default'}: {exc}") from None
+        raise UserError(f"model file {model or 'default'}: {exc}") from exc
     _check_posture(params)
     return params
 
@@ -163,13 +163,17 @@ def a0_for(pm, args, kp, kv, alpha, out):
 
 def write_netcdf(results, path):
     """Write one or several BDFT datasets to a CF netCDF file (temporary name, renamed); a
-    dataset whose variables lack units is written without the CF annotation."""
+    dataset whose variables lack units is written without the CF annotation, with a
+    warning that names them."""
+    import warnings
     from ..io.netcdf import MissingUnitsError, combine_settings, write_netcdf as write
     from ..io.files import atomic_path
     ds = results[0] if len(results) == 1 else combine_settings(results)
     try:
         write(ds, path)
-    except MissingUnitsError:
+    except MissingUnitsError as exc:
+        warnings.warn(f"{path}: written without CF annotations ({exc})", RuntimeWarning,
+                      stacklevel=2)
         with atomic_path(path) as tmp:
             ds.to_netcdf(tmp, engine="h5netcdf")
 
@@ -250,8 +254,6 @@ def watchdog_line(args) -> str:
 
 def report_interrupt(args) -> int:
     """One line after Ctrl-C: what was kept and how to continue."""
-    from ..analysis import interrupt
-    interrupt.restore_stderr()
     _say(interrupt_line(args))
     return 130
 
