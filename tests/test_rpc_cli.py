@@ -41,7 +41,7 @@ def test_rpc_writes_margins(tmp_path):
     s = doc["settings"][0]
     assert s["critical_gearing"] == pytest.approx(s["gain_margin"] * doc["vehicle"]["nominal_gearing"])
     header = (tmp_path / "margins.csv").read_text().splitlines()[0].split(",")
-    for col in ("gain_margin", "phase_margin_deg", "critical_gearing", "critical_frequency_hz"):
+    for col in ("gain_margin", "delay_margin_s", "critical_gearing", "critical_frequency_hz"):
         assert col in header
     for png in ("nyquist.png", "bode.png", "seat_height.png"):
         assert (tmp_path / png).stat().st_size > 10000
@@ -131,16 +131,17 @@ def test_rpc_population_spread_options_reach_the_sample(tmp_path, capsys):
     assert max(q) == min(q) == pytest.approx(doc["nominal"]["gain_margin"], rel=1e-12)
 
 
-def test_margins_flag_muscles_on_the_reflex_clip(tmp_path):
+def test_margins_flag_muscles_on_the_reflex_kink(tmp_path):
     """a0 = 0 with kp > 0: every muscle sits on the lower clip at the operating point; the
-    margins say so (dataset, CSV, JSON) instead of presenting the linear margin as exact."""
+    margins say so (dataset, CSV, JSON), with the rule that decides them."""
     import csv
     import json
     from pilotbdft.jobs.rpc import run_rpc
     ds = run_rpc(settings=((0.5, 1.0), (0.0, 1.0)), a0="0", seat_heights=None, plots=False,
-                 out=tmp_path)
-    assert list(ds["muscles_on_clip"].values) == [16, 0]          # kp = 0: no reflex, no kink
+                 out=tmp_path, check=False)
+    assert list(ds["muscles_on_kink"].values) == [16, 0]          # kp = 0: no reflex, no kink
     rows = list(csv.DictReader((tmp_path / "margins.csv").open()))
-    assert [int(r["muscles_on_clip"]) for r in rows] == [16, 0]
+    assert [int(r["muscles_on_kink"]) for r in rows] == [16, 0]
     info = json.loads((tmp_path / "margins.json").read_text())["settings"]
-    assert len(info[0]["on_clip"]) == 16 and info[1]["on_clip"] == []
+    on_kink = [s["linear_pilot"]["muscles_on_kink"] for s in info]
+    assert len(on_kink[0]) == 16 and on_kink[1] == []

@@ -95,8 +95,8 @@ def test_linear_matches_small_amplitude_nonlinear_sweep(pilot):
 @pytest.mark.parametrize("suffix", [".npz", ".mat"])
 def test_file_round_trip(pilot, tmp_path, suffix):
     pm, pv, sys = pilot
-    red = linearize_pilot(pm, pv, x_op=pm.equations().state_vector(pm.initial_state(0.0)),
-                          reduce_to="balanced", order=8, outputs=["stick_angle", "grip_force_lateral"])
+    red = linearize_pilot(pm, pv, reduce_to="balanced", order=8,
+                          outputs=["stick_angle", "grip_force_lateral"], lp=sys.linear_pilot)
     path = save_statespace(red, tmp_path / f"pilot{suffix}", meta={"kp": 0.5})
     back = load_statespace(path)
     for k in "ABCD":
@@ -109,27 +109,26 @@ def test_file_round_trip(pilot, tmp_path, suffix):
 
 
 def test_equals_linear_bdft_of_analysis_linear(pilot):
-    """Two routes to the same linear BDFT: the named state-space model and
-    analysis.linear.linear_bdft (its own modal split of the same Jacobian)."""
-    from pilotbdft.analysis.bdft import equilibrium
+    """Two routes to the same linear BDFT: the named state-space model (dense solves of
+    C (jw - A)^-1 B) and analysis.linear.linear_bdft (its own modal split of the Jacobian
+    at the same operating point)."""
     from pilotbdft.analysis.linear import linear_bdft
     pm, pv, sys = pilot
-    eq = pm.equations()
-    x_eq = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)))[0]
-    gain, phase = linear_bdft(eq, x_eq, pv, F)
+    lp = sys.linear_pilot
+    gain, phase = linear_bdft(pm.equations(), lp.x, lp.p, F)
     H = freqresp(sys, F)[0, 0]
     np.testing.assert_allclose(np.abs(H), gain, rtol=1e-6)
     np.testing.assert_allclose(np.degrees(np.angle(H)), phase, atol=1e-4)
 
 
-def test_reflex_kinks_are_exactly_the_non_differentiable_muscles():
-    """Muscles flagged by reflex_kinks (a0 on a clip bound, reflex about the operating
+def test_muscles_on_the_kink_are_exactly_the_non_differentiable_muscles():
+    """Muscles the kink rule puts on the kink (a0 on a clip bound, reflex about the operating
     point) make the rates non-differentiable at the operating point: the second difference
     f(x+hd) + f(x-hd) - 2 f(x) of the generated rates along muscle 1's length scales with
     h (a kink), not h^2 (smooth), as it does when no muscle is flagged."""
     import casadi as ca
     from pilotbdft.analysis.bdft import equilibrium
-    from pilotbdft.analysis.statespace import reflex_kinks
+    from pilotbdft.analysis.linear_pilot import rule_points
     pm = build_pilot_model()
     eq = pm.equations()
     labels = [mu["muscle"].label for mu in pm.muscles]
@@ -139,9 +138,9 @@ def test_reflex_kinks_are_exactly_the_non_differentiable_muscles():
     for case, zeros in (("kink", [0, 5]), ("smooth", [])):
         a0 = np.full(len(labels), 0.02)
         a0[zeros] = 0.0
-        assert reflex_kinks(pm, a0, kp=0.5) == [labels[i] for i in zeros]
         pv = reflex_params(pm, eq.param_vector({"kp": 0.5, "alpha": 1.0, "a0": a0}))
         x = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)))[0]
+        assert rule_points(pm, x, pv)[2] == [labels[i] for i in zeros]
         f0 = np.array(f(x, pv)).ravel()
         d = np.zeros(eq.x.numel())
         d[pe] = x[pe] / np.linalg.norm(x[pe])   # lengthen muscle 1 (its PE state is AB)
@@ -149,4 +148,5 @@ def test_reflex_kinks_are_exactly_the_non_differentiable_muscles():
                                           + np.array(f(x - h * d, pv)).ravel() - 2 * f0)
         growth[case] = second(1e-3) / second(1e-4)
     assert growth["kink"] < 20 < 50 < growth["smooth"], growth   # ~10 (O(h)) against ~100 (O(h^2))
-    assert reflex_kinks(pm, np.zeros(len(labels)), kp=0.0) == []        # no reflex, no kink
+    pv = reflex_params(pm, eq.param_vector({"kp": 0.0, "alpha": 1.0, "a0": np.zeros(len(labels))}))
+    assert rule_points(pm, x, pv)[2] == []        # no reflex, no kink

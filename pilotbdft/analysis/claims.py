@@ -18,11 +18,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .metrics import frequency_response, harmonic_distortion, linear_metrics
+from .linear_pilot import UnstableEquilibrium, linear_pilot
+from .metrics import LOW_FREQ_HZ, harmonic_distortion, linear_metrics
 from .operating import operating_point
 
 __all__ = ["Reading", "DEFAULT", "READINGS", "SETTINGS", "HARMONIC_FREQ_HZ", "Claim", "CLAIMS",
-           "setting_key", "setting_numbers", "bare_numbers", "harmonic_numbers", "verdicts",
+           "setting_key", "setting_numbers", "bare_numbers", "linear_numbers", "harmonic_numbers", "verdicts",
            "claims_table", "HOLDS", "FAILS", "NOT_EVALUATED"]
 
 HOLDS, FAILS, NOT_EVALUATED = "holds", "does not hold", "not evaluated"
@@ -93,10 +94,24 @@ def setting_key(kp, alpha) -> str:
 # ----------------------------------------------------------------------------- numbers
 
 
-def _band_max(pm, x, p):
-    grid = np.geomspace(*BAND_HZ, 121)
-    g, _ = frequency_response(pm, x, p, grid)
+def _band_max(lp):
+    g, _ = lp.bdft(np.geomspace(*BAND_HZ, 121))
     return float(np.max(g))
+
+
+def linear_numbers(pm, p, x_start=None) -> dict:
+    """The lin_* metrics of the linear pilot at p, all NaN with the reason in `linear_status`
+    when its equilibrium is unstable (the rules then read 'not evaluated')."""
+    try:
+        lp = linear_pilot(pm, p, x_start)
+    except UnstableEquilibrium as err:
+        nan = {f"lin_{k}": float("nan") for k in ("mode_hz", "mode_damping", "peak_hz", "peak_gain",
+                                                  "phase90_hz", "peak_to_plateau", "low_freq_gain",
+                                                  "band_max_gain")}
+        return {**nan, "lin_low_freq_hz": LOW_FREQ_HZ, "linear_status": f"not evaluated: {err}"}
+    lin = {f"lin_{k}": v for k, v in linear_metrics(lp).items()}
+    return {**lin, "lin_band_max_gain": _band_max(lp), "linear_status": "evaluated",
+            "muscles_on_kink": lp.on_kink}
 
 
 def setting_numbers(pm, opt, kp, alpha) -> dict:
@@ -105,7 +120,6 @@ def setting_numbers(pm, opt, kp, alpha) -> dict:
     eq = pm.equations()
     a0 = np.asarray(opt.a0, float)
     op = operating_point(pm, eq.param_vector({"a0": a0, "kp": kp, "alpha": alpha}))
-    lin = linear_metrics(pm, op.x, op.p)
     labels = pm.muscle_labels
     top = [labels[i] for i in np.argsort(a0)[::-1][:3]]
     return {"kp": kp, "alpha": alpha, "a0": a0.tolist(), "labels": labels,
@@ -114,8 +128,7 @@ def setting_numbers(pm, opt, kp, alpha) -> dict:
             "share_active": op.share_active, "equilibrium_max_rate": op.rate,
             **{k: opt.breakdown.get(k, float("nan")) for k in ("J", "J_posture", "J_work",
                                                                 "posture_share")},
-            **{f"lin_{k}": v for k, v in lin.items()},
-            "lin_band_max_gain": _band_max(pm, op.x, op.p)}
+            **linear_numbers(pm, op.p, op.x)}
 
 
 def _share(a0, labels, which):
@@ -127,10 +140,7 @@ def _share(a0, labels, which):
 
 def bare_numbers(bare_pm) -> dict:
     """Linearised metrics of the bare stick at its equilibrium."""
-    op = operating_point(bare_pm, bare_pm.equations().param_vector())
-    lin = linear_metrics(bare_pm, op.x, op.p)
-    return {**{f"lin_{k}": v for k, v in lin.items()},
-            "lin_band_max_gain": _band_max(bare_pm, op.x, op.p)}
+    return linear_numbers(bare_pm, bare_pm.equations().param_vector())
 
 
 def harmonic_numbers(ds) -> dict:

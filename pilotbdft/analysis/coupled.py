@@ -105,19 +105,18 @@ def check_margin(build, pvec, vehicle, factors=(0.9, 1.1), duration=8.0, eps=1e-
     pilot model. Each run starts at the equilibrium, perturbed by `eps` (rad of stick) along
     the critical closed-loop eigenvector; the first `skip` s are not fitted. Returns the
     margins and a list of dicts (factor, gain, predicted and measured sigma and frequency).
-    `pvec` goes through `operating.reflex_params` first (l_op at the operating point when the
-    model's reading asks for it), so the simulation and the linearisation share one reflex."""
-    from .bdft import equilibrium
-    from .operating import reflex_params
+    The linearisation is the linear pilot of `pvec` (`linear_pilot`); the simulation runs
+    at its parameter vector (l_op filled in), so the two share one reflex."""
+    from .linear_pilot import linear_pilot
     from .rpc import loop_transfer, margins
     from .statespace import linearize_pilot, reduce
     pm0 = build()
     eq0 = pm0.equations()
-    pvec = reflex_params(pm0, pvec)   # l_op as the linearisation reads it, for the simulation too
-    x_eq = equilibrium(eq0, pvec, eq0.state_vector(pm0.initial_state(0.0)))[0]
+    lp = linear_pilot(pm0, pvec)   # the operating point and the kink rule every margin uses
+    pvec, x_eq = lp.p, lp.x        # l_op as the linearisation reads it, for the simulation too
     ist = eq0.state_slices[pm0.stick_state].start
-    P = linearize_pilot(pm0, pvec, x_op=x_eq, inputs=["accel_lateral", "accel_vertical"],
-                        outputs=["stick_angle"])
+    P = linearize_pilot(pm0, pvec, inputs=["accel_lateral", "accel_vertical"],
+                        outputs=["stick_angle"], lp=lp)
     m = margins(loop_transfer(reduce(P, "minimal")[0], vehicle))
     if not np.isfinite(m.gain_margin) or m.gain_margin <= 0:
         raise ValueError("the loop has no finite stability boundary to check")

@@ -125,12 +125,14 @@ def frequency_response(split: ModalSplit, b, c, freqs) -> np.ndarray:
     return out + (c @ split.P @ b) / s + (c @ split.AP @ b) / s ** 2
 
 
-def linear_bdft(eq, x_eq, pvec, freqs, axis="lateral", output=None):
+def linear_bdft(eq, x_eq, pvec, freqs, axis="lateral", output=None, jacobians=None):
     """Linear BDFT: gain (rad/(m/s^2)) and phase (deg) of the stick angle relative to
     a(t) = A sin(2 pi f t) along `axis`, from the linearisation at the equilibrium x_eq
     (the same convention as the nonlinear sweep). `output`: state name or index (default
-    the stick angle, `stick.spring`). Returns (gain, phase_deg) arrays."""
-    split, b, c = linear_model(eq, x_eq, pvec, axis, output)
+    the stick angle, `stick.spring`); `jacobians`: (A, B) to use instead of those at
+    (x_eq, pvec), e.g. the kink rule's (`linear_pilot.LinearPilot.jacobians`). Returns
+    (gain, phase_deg) arrays."""
+    split, b, c = linear_model(eq, x_eq, pvec, axis, output, jacobians)
     G = frequency_response(split, b, c, freqs)
     return np.abs(G), np.degrees(np.angle(G))
 
@@ -148,9 +150,10 @@ def input_direction(eq, axis="lateral") -> np.ndarray:
     return d
 
 
-def linear_model(eq, x_eq, pvec, axis="lateral", output=None):
-    """(ModalSplit, b, c) of the linearisation reduced to the states that feed back."""
-    A, B = linearize(eq, x_eq, pvec)
+def linear_model(eq, x_eq, pvec, axis="lateral", output=None, jacobians=None):
+    """(ModalSplit, b, c) of the linearisation reduced to the states that feed back
+    (`jacobians`: as in `linear_bdft`)."""
+    A, B = linearize(eq, x_eq, pvec) if jacobians is None else jacobians
     idx = _feedback_states(eq)
     name = "stick.spring" if output is None else output
     out = eq.state_slices[name].start if isinstance(name, str) else int(name)

@@ -9,8 +9,8 @@
 * `peak_to_plateau`: peak gain over the gain at a low plateau frequency; for a
   second-order system 1 / (2 zeta sqrt(1 - zeta^2)). Is there a resonance at all?
   (`RESONANCE_RATIO`: at least 3 dB above the plateau.)
-* `frequency_response` / `dominant_mode` / `linear_metrics`: the linearised model at an
-  operating point (exact for small amplitudes), from the modes and a dense grid.
+* `linear_metrics`: the same of the linear pilot (`linear_pilot.LinearPilot`), on a dense
+  grid, with its dominant mode.
 * `harmonic_distortion`: amplitude of each harmonic order in % of the fundamental.
 
 `trend_metrics(ds)` takes a sweep Dataset (analysis.sweep.to_dataset) and returns them all;
@@ -18,12 +18,11 @@ it replaces the argmax of `sweep.trend_numbers`.
 """
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 
 __all__ = ["LOW_FREQ_HZ", "RESONANCE_RATIO", "interpolated_peak", "phase_crossing",
-           "peak_to_plateau", "gain_at", "harmonic_distortion", "frequency_response",
-           "dominant_mode", "linear_metrics", "trend_metrics"]
+           "peak_to_plateau", "gain_at", "harmonic_distortion", "linear_metrics",
+           "trend_metrics"]
 
 LOW_FREQ_HZ = 0.8        # stated low frequency: the lowest of the chapter's band (0.8-8 Hz)
 RESONANCE_RATIO = 10 ** (3 / 20)   # a resonance is a peak at least 3 dB above the plateau
@@ -109,50 +108,13 @@ def harmonic_distortion(orders, amplitudes, max_order=5) -> dict:
 # ------------------------------------------------------------------- linearised model
 
 
-def _state_space(pm, x, p, axis=2):
-    eq = pm.equations()
-    fn = ca.Function("lin", [eq.t, eq.x, eq.u, eq.p],
-                     [ca.jacobian(eq.xdot, eq.x), ca.jacobian(eq.xdot, eq.u)])
-    A, B = (np.array(M) for M in fn(0.0, x, np.zeros(eq.u.numel()), p))
-    b = B[:, eq.input_slices["airframe_accel"].start + axis]
-    c = np.zeros(eq.nx)
-    c[eq.state_slices[pm.stick_state].start] = 1.0
-    return A, b, c
-
-
-def frequency_response(pm, x, p, freqs, axis=2) -> tuple:
-    """Linearised BDFT at the equilibrium (x, p): (gain rad/(m/s^2), phase deg) of the
-    stick angle for lateral airframe acceleration (axis 2), phase relative to a(t) =
-    sin(2 pi f t) as in the sweeps."""
-    A, b, c = _state_space(pm, x, p, axis)
-    n = A.shape[0]
-    H = np.array([c @ np.linalg.solve(2j * np.pi * f * np.eye(n) - A, b) for f in freqs])
-    return np.abs(H), np.degrees(np.angle(H))
-
-
-def dominant_mode(pm, x, p, band=(0.3, 30.0), axis=2) -> tuple:
-    """(natural frequency Hz, damping ratio) of the oscillatory mode in `band` that
-    contributes most to the stick response: largest |residue| / |Re lambda| (the height of
-    its resonance peak); (nan, nan) if none."""
-    A, b, c = _state_space(pm, x, p, axis)
-    lam, V = np.linalg.eig(A)
-    W = np.linalg.solve(V, b)          # modal inputs
-    res = (c @ V) * W                  # residues of c (sI - A)^-1 b
-    wn = np.abs(lam)
-    keep = (lam.imag > 0) & (wn / (2 * np.pi) >= band[0]) & (wn / (2 * np.pi) <= band[1])
-    if not keep.any():
-        return float("nan"), float("nan")
-    height = np.abs(res[keep]) / np.maximum(np.abs(lam[keep].real), 1e-300)
-    k = np.argmax(height)
-    lk = lam[keep][k]
-    return float(np.abs(lk) / (2 * np.pi)), float(-lk.real / np.abs(lk))
-
-
-def linear_metrics(pm, x, p, low_hz=LOW_FREQ_HZ, grid=np.geomspace(0.3, 20.0, 241)) -> dict:
-    """All trend metrics of the linearised BDFT at (x, p), on a dense grid."""
-    g, ph = frequency_response(pm, x, p, grid)
+def linear_metrics(lp, low_hz=LOW_FREQ_HZ, grid=np.geomspace(0.3, 20.0, 241)) -> dict:
+    """All trend metrics of the linear pilot `lp` (`linear_pilot.LinearPilot`) on a dense
+    grid: dominant mode (natural frequency, damping), gain peak, 90 deg crossing,
+    peak-to-plateau and the gain at `low_hz`."""
+    g, ph = lp.bdft(grid)
     fp, gp = interpolated_peak(grid, g)
-    fm, zm = dominant_mode(pm, x, p)
+    fm, zm = lp.dominant_mode()
     return {"mode_hz": fm, "mode_damping": zm, "peak_hz": fp, "peak_gain": gp,
             "phase90_hz": phase_crossing(grid, ph),
             "peak_to_plateau": peak_to_plateau(grid, g, low_hz) if np.isfinite(gp) else float("nan"),

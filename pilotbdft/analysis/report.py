@@ -12,8 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .metrics import LOW_FREQ_HZ, linear_metrics, trend_metrics
-from .operating import operating_point
+from .metrics import LOW_FREQ_HZ, trend_metrics
 from .optimize import optimize_activations
 from .sweep import Setting, SweepRunner
 
@@ -76,13 +75,12 @@ def reproduce(pm, bare_pm, out, freqs, log=print, progress_factory=None, activat
 
 
 def _linear(pm, opt, kp, alpha):
-    """Linearised metrics at the setting's operating point (prefixed lin_)."""
-    eq = pm.equations()
+    """Linear-pilot metrics at the setting's operating point (prefixed lin_)."""
+    from .claims import linear_numbers
     values = {"alpha": alpha}
     if pm.muscles:
         values.update(a0=np.asarray(opt.a0, float), kp=kp)
-    op = operating_point(pm, eq.param_vector(values))
-    return {f"lin_{k}": v for k, v in linear_metrics(pm, op.x, op.p).items()}
+    return linear_numbers(pm, pm.equations().param_vector(values))
 
 
 def _f(v, fmt):

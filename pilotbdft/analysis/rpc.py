@@ -17,7 +17,13 @@ stability boundary at gearing factor k, with a closed-loop pole at s = j w.
   boundary. Boundaries come from the phase crossings of L (Im L = 0, Re L < 0) and are
   checked by the closed-loop eigenvalues on each side.
 * phase margin: 180 deg + arg L(j w_c) at the gain crossovers |L| = 1 (the smallest in
-  magnitude), inf when |L| < 1 everywhere.
+  magnitude), inf when |L| < 1 everywhere. With the example vehicle the smallest one is at
+  the slow hover mode, not in the PAO band: `band_phase_margin_deg` counts only crossovers
+  in `band_hz`.
+* delay margin: the smallest pure delay tau in the loop, L(s) e^(-s tau), that brings a
+  crossover onto -1: tau = phi / w_c with phi the crossover's phase margin taken in
+  [0, 2 pi). Only for a loop stable at nominal gearing (NaN otherwise); inf without a
+  crossover.
 """
 from __future__ import annotations
 
@@ -51,6 +57,10 @@ class Margins:
     band_hz: tuple = (0.5, 30.0)
     band_gain_margin: float = float("nan")            # the same, counting only modes in band_hz
     band_critical_frequency_hz: float = float("nan")
+    delay_margin_s: float = float("nan")
+    band_phase_margin_deg: float = float("inf")
+    band_crossover_frequency_hz: float = float("nan")
+    band_delay_margin_s: float = float("nan")
 
     @property
     def growth_rate(self) -> float:
@@ -161,16 +171,34 @@ def margins(L, f_hz=None, band_hz=(0.5, 30.0)) -> Margins:
         gm, fc = (up[0] if up else (np.inf, np.nan))
     else:
         gm, fc = (down[-1] if down else (0.0, np.nan))
-    pm, fx = np.inf, np.nan
-    for x in _roots(lambda x: abs(Lf(x)) - 1.0, f):
-        m = (180.0 + np.degrees(np.angle(Lf(x))) + 180.0) % 360.0 - 180.0
-        if abs(m) < abs(pm):
-            pm, fx = float(m), float(x)
+    crossings = [(x, (180.0 + np.degrees(np.angle(Lf(x))) + 180.0) % 360.0 - 180.0)
+                 for x in _roots(lambda x: abs(Lf(x)) - 1.0, f)]
+    pm, fx = _smallest_phase_margin(crossings)
+    in_band = [c for c in crossings if band_hz[0] <= c[0] <= band_hz[1]]
+    bpm, bfx = _smallest_phase_margin(in_band)
     cl = closed_loop_poles(L, 1.0)
     bgm, bfc = _band_margin(L, bounds, band_hz)
     return Margins(stable, float(gm), pm, float(fc), fx, float(low[-1][0]) if low else 0.0,
                    complex(cl[np.argmax(cl.real)]), int(np.sum(ol.real > 0)),
-                   [(float(k), float(x)) for k, x in bounds], tuple(band_hz), float(bgm), float(bfc))
+                   [(float(k), float(x)) for k, x in bounds], tuple(band_hz), float(bgm), float(bfc),
+                   _delay_margin(crossings, stable), bpm, bfx, _delay_margin(in_band, stable))
+
+
+def _smallest_phase_margin(crossings) -> tuple:
+    """(phase margin deg, crossover Hz) of the crossover with the smallest |margin|."""
+    pm, fx = np.inf, np.nan
+    for x, m in crossings:
+        if abs(m) < abs(pm):
+            pm, fx = float(m), float(x)
+    return pm, fx
+
+
+def _delay_margin(crossings, stable) -> float:
+    """Smallest delay (s) that rotates a crossover (Hz, phase margin deg) onto -1."""
+    if not stable:
+        return float("nan")
+    taus = [np.radians(m % 360.0) / (2 * np.pi * x) for x, m in crossings if x > 0]
+    return float(min(taus)) if taus else float("inf")
 
 
 def encirclements(L, k=1.0, n=20000) -> int:

@@ -32,6 +32,7 @@ from scipy.sparse.linalg import splu
 from ..pilot.configuration import state_map
 from .equilibrium import static_equilibrium
 from .excitation import get_axis
+from .linear_pilot import rule_points
 
 __all__ = ["ResponseSensitivity", "response_sensitivity", "linear_gain", "datafile_entries",
            "datafile_chain", "ResponseForms"]
@@ -150,13 +151,15 @@ def response_sensitivity(pm, pvec, freqs, axis="lateral", band=(0.3, 20.0), form
     Fz, Fp, Xz, Xp = (np.array(v) for v in forms.config(z, pvec))
     dzdp = -np.linalg.lstsq(Fz, Fp, rcond=None)[0]
     dxdp = Xz @ dzdp + Xp
-    A, b = (np.array(v) for v in forms.Ab(x, pvec))
+    points = rule_points(pm, x, pvec)[0]   # the linear pilot's kink rule: Jacobians averaged
+    A, b = (np.mean([np.array(forms.Ab(x, q)[k]) for q in points], axis=0) for k in (0, 1))
+    total = lambda *args: np.mean([forms.total(x, q, dxdp, *args) for q in points], axis=0)
     b, c = b.ravel(), forms.c
     freqs = np.asarray(freqs, float)
     sols = [_solves(A, b, c, 2 * np.pi * f)[1:] for f in freqs]
     Xs, lams = np.column_stack([s[0] for s in sols]), np.column_stack([s[1] for s in sols])
     G = c @ Xs
-    dG = forms.total(x, pvec, dxdp, Xs, lams, 1.0) / G[:, None]
+    dG = total(Xs, lams, 1.0) / G[:, None]
     dlg, dph = np.real(dG), np.degrees(np.imag(dG))
     if not resonance:
         nan = np.full(pvec.size, np.nan)
@@ -166,8 +169,8 @@ def response_sensitivity(pm, pvec, freqs, axis="lateral", band=(0.3, 20.0), form
     M, X, lam = _solves(A, b, c, w)
     Y, Z = M.solve(X), M.solve(lam, trans="T")
     Gs, Gw, Gww = c @ X, -1j * (lam @ X), -2 * (lam @ Y)
-    dG = forms.total(x, pvec, dxdp, X, lam, 1.0)
-    dGw = -1j * (forms.total(x, pvec, dxdp, Y, lam, 0.0) + forms.total(x, pvec, dxdp, X, Z, 1.0))
+    dG = total(X, lam, 1.0)
+    dGw = -1j * (total(Y, lam, 0.0) + total(X, Z, 1.0))
     g_ww = np.real(Gww / Gs - (Gw / Gs) ** 2)
     g_wp = np.real(dGw / Gs - Gw * dG / Gs ** 2)
     return ResponseSensitivity(freqs, np.abs(G), np.degrees(np.angle(G)), dlg, dph,

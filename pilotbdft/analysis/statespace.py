@@ -1,7 +1,8 @@
 """The linearised pilot as a python-control state-space model, and its reductions.
 
 At the static equilibrium of a setting the generated equations x' = f(x, u, p), y = g(x, u, p)
-are linearised with CasADi's exact Jacobians (A = f_x, B = f_u, C = g_x, D = g_u):
+are linearised with CasADi's exact Jacobians (A = f_x, B = f_u, C = g_x, D = g_u), with the
+reflex clip's kinks decided by the rule of `linear_pilot`:
 
 * inputs: the airframe acceleration along the lateral (airframe z, right), vertical (y, up)
   and longitudinal (x, forward) axes, m/s^2, and the external force at the stick's grip
@@ -28,9 +29,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..vehicle.ssfile import load_statespace, save_statespace
-from .linear import linearize
 
-__all__ = ["INPUTS", "Reduction", "linearize_pilot", "reflex_kinks", "pilot_io", "reduce", "freqresp",
+__all__ = ["INPUTS", "Reduction", "linearize_pilot", "pilot_io", "reduce", "freqresp",
            "save_statespace", "load_statespace"]
 
 # (name, model input, component, unit); airframe axes: x forward, y up, z right
@@ -78,32 +78,53 @@ def _state_names(eq):
     return names
 
 
-def linearize_pilot(pm, pvec, x_op=None, reduce_to=None, order=None, max_hz=None,
-                    inputs=None, outputs=None, settle=True) -> control.StateSpace:
-    """The pilot linearised at its static equilibrium for parameter vector `pvec`.
+def linearize_pilot(pm, pvec, reduce_to=None, order=None, max_hz=None, inputs=None,
+                    outputs=None, lp=None) -> control.StateSpace:
+    """The linear pilot (`linear_pilot`: static equilibrium by Newton, kink rule, stability
+    checked) as a python-control state-space model.
 
-    `x_op`: the operating point (default: the equilibrium reached from the initial pose by a
-    free response, `analysis.bdft.equilibrium`). `inputs`/`outputs`: names to keep (default
-    all, see `INPUTS` and `pilot_io`). `reduce_to`: None (all generated states), "minimal",
-    "balanced" (with `order`, or all states above a Hankel value of 1e-9 of the largest) or
-    "modal" (modes below `max_hz`). The reduction record is attached as `sys.reduction`."""
-    import casadi as ca
-    from .bdft import equilibrium
-    from .operating import reflex_params
+    Parameters
+    ----------
+    pm : PilotModel
+        The pilot model.
+    pvec : ndarray
+        Parameter vector of the setting (l_op is filled in as the reading requires).
+    reduce_to : {None, "minimal", "balanced", "modal"}
+        None keeps all generated states; "minimal" drops the neutral redundant coordinates;
+        "balanced" keeps `order` states (default: Hankel values above 1e-9 of the
+        largest); "modal" keeps the modes below `max_hz`.
+    order : int, optional
+        States kept by balanced truncation.
+    max_hz : float, optional
+        Highest mode kept by modal reduction (Hz).
+    inputs, outputs : list of str, optional
+        Channels to keep (default all, see `INPUTS` and `pilot_io`).
+    lp : LinearPilot, optional
+        The linear pilot of `pvec` if already built.
+
+    Returns
+    -------
+    control.StateSpace
+        With `.units`, `.linear_pilot` and, when reduced, `.reduction`.
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> pm = build_pilot_model()
+    >>> p = pm.equations().param_vector({"kp": 0.5, "a0": [0.05] * 16})
+    >>> sys = linearize_pilot(pm, p, reduce_to="minimal", outputs=["stick_angle"])
+    >>> sys.output_labels
+    ['stick_angle']
+    """
+    from .linear_pilot import linear_pilot
     eq = pm.equations()
-    pvec = reflex_params(pm, pvec)   # l_op at the operating point when the reading asks for it
-    if x_op is None:
-        x0 = eq.state_vector(pm.initial_state(0.0))
-        x_op = equilibrium(eq, pvec, x0)[0] if settle else x0
-    x_op = np.asarray(x_op, float)
+    lp = linear_pilot(pm, pvec) if lp is None else lp
     u0 = np.zeros(eq.u.numel())
-    A, Bu = linearize(eq, x_op, pvec, u0)
     outs = pilot_io(pm)
     keys = sorted({k for _, k, _, _ in outs})
-    G = ca.Function("y", [eq.x, eq.u, eq.p], [ca.vertcat(*[ca.reshape(eq.outputs[k], -1, 1) for k in keys])])
-    J = ca.Function("Jy", [eq.x, eq.u, eq.p], [ca.jacobian(G(eq.x, eq.u, eq.p), eq.x),
-                                                ca.jacobian(G(eq.x, eq.u, eq.p), eq.u)])
-    Cx, Du = (np.array(M) for M in J(x_op, u0, pvec))
+    J = _output_jacobians(eq, keys)
+    A, Bu = lp.jacobians(u0)
+    Cx, Du = lp.mean(lambda x, p: J(x, u0, p))
     offset, pos = {}, 0
     for k in keys:
         offset[k] = pos
@@ -116,12 +137,23 @@ def linearize_pilot(pm, pvec, x_op=None, reduce_to=None, order=None, max_hz=None
                      outputs=[o[0] for o in outs], name="pilot")
     if inputs is not None or outputs is not None:
         sys = _select(sys, inputs, outputs)
-    sys.units = {**{n: u for n, _, _, u in INPUTS}, **{n: u for n, _, _, u in outs}}
+    units = {**{n: u for n, _, _, u in INPUTS}, **{n: u for n, _, _, u in outs}}
     if reduce_to is not None:
-        units = sys.units
         sys, info = reduce(sys, reduce_to, order=order, max_hz=max_hz)
-        sys.reduction, sys.units = info, units
+        sys.reduction = info
+    sys.units, sys.linear_pilot = units, lp
     return sys
+
+
+def _output_jacobians(eq, keys):
+    """(x, u, p) -> (dy/dx, dy/du) of the named model outputs, built once per model."""
+    import casadi as ca
+    cache = eq.__dict__.setdefault("_statespace_cache", {})
+    key = tuple(keys)
+    if key not in cache:
+        y = ca.vertcat(*[ca.reshape(eq.outputs[k], -1, 1) for k in keys])
+        cache[key] = ca.Function("Jy", [eq.x, eq.u, eq.p], [ca.jacobian(y, eq.x), ca.jacobian(y, eq.u)])
+    return cache[key]
 
 
 def _select(sys, inputs, outputs):
@@ -234,19 +266,3 @@ def _modal(sys, A, B, C, D, max_hz):
     lam = np.linalg.eigvals(As)
     return _like(sys, As, Bs, Cs, Dr, [f"mode{i}" for i in range(k)]) if lam.size else \
         control.ss([], [], [], Dr, inputs=sys.input_labels, outputs=sys.output_labels)
-
-
-def reflex_kinks(pm, a0, kp, kv=0.0, tol=1e-9) -> list:
-    """Labels of the muscles whose reflex law a = clip(a0 + kp x + kv v, 0, 1) (eq. 57) sits
-    on a clip bound at the operating point, where the law has a kink. There the linearisation
-    takes CasADi's derivative at a tie (0.5), while the nonlinear response is piecewise linear
-    (a half-wave reflex): its describing function differs from any linear model at every
-    amplitude, so linear results are approximations there. Under the operating-point reading
-    x = v = 0 at the operating point and the argument is a0; under the other readings the
-    argument is generically off the bounds, and none is reported."""
-    if a0 is None or not pm.muscles or (kp == 0 and kv == 0):
-        return []
-    if pm.options.reflex_reference != "operating_point":
-        return []
-    a0 = np.broadcast_to(np.asarray(a0, float), (len(pm.muscles),))
-    return [mu["muscle"].label for mu, a in zip(pm.muscles, a0) if a <= tol or a >= 1 - tol]

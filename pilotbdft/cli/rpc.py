@@ -39,13 +39,12 @@ def _margins(args, veh, params, out, kv, cache):
                      store_dir=cache, progress=bar)
     for i, s in enumerate(ds["setting"].values):
         print(f"{s}: {'stable' if ds['stable'].values[i] else 'UNSTABLE'}, gain margin "
-              f"{float(ds['gain_margin'][i]):.3g} (critical gearing {float(ds['critical_gearing'][i]):.3g} "
+              f"{float(ds['gain_margin'][i]):.4g} (critical gearing {float(ds['critical_gearing'][i]):.4g} "
               f"{veh.gearing_unit}) at {float(ds['critical_frequency'][i]):.3g} Hz, "
-              f"phase margin {float(ds['phase_margin'][i]):.3g} deg")
-        if int(ds["muscles_on_clip"][i]):
-            print(f"  note: {int(ds['muscles_on_clip'][i])} muscles sit on the reflex clip at the "
-                  "operating point; the loop is piecewise linear there and these linear margins "
-                  "approximate it (check with rpc --describing)")
+              f"delay margin {float(ds['delay_margin'][i]):.3g} s")
+        if int(ds["muscles_on_kink"][i]):
+            print(f"  {int(ds['muscles_on_kink'][i])} muscles on the reflex kink: clip slope 1/2 "
+                  "(the linear pilot's rule, checked against harmonic balance in margins.json)")
     return ["margins.json", "margins.csv", "loop.nc", "nyquist.png", "bode.png"] + \
         (["seat_height.png"] if "seat_height" in ds.coords else [])
 

@@ -6,7 +6,9 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_text"]
+import numpy as np
+
+__all__ = ["atomic_path", "atomic_text", "json_ready", "write_json"]
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -35,3 +37,62 @@ def atomic_text(path, text: str):
     """Write text to path atomically."""
     with atomic_path(path) as tmp:
         tmp.write_text(text)
+
+
+def json_ready(obj):
+    """`obj` with NumPy scalars and arrays made plain and non-finite floats made None, so
+    that it serialises as strict JSON (no NaN, no Infinity).
+
+    Parameters
+    ----------
+    obj : object
+        Nested dicts, lists, tuples, numbers, arrays and strings.
+
+    Returns
+    -------
+    object
+        The same structure in plain Python types.
+
+    Examples
+    --------
+    >>> json_ready({"a": float("nan"), "b": np.arange(2)})
+    {'a': None, 'b': [0, 1]}
+    """
+    if isinstance(obj, dict):
+        return {str(k): json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, np.ndarray)):
+        return [json_ready(v) for v in (obj.tolist() if isinstance(obj, np.ndarray) else obj)]
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if np.isfinite(obj) else None
+    return obj
+
+
+def write_json(path, obj):
+    """Write `obj` atomically as strict JSON (`json_ready`), indented.
+
+    Parameters
+    ----------
+    path : path-like
+        Target file.
+    obj : object
+        What to write.
+
+    Returns
+    -------
+    None
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> target = pathlib.Path(tempfile.mkdtemp()) / "a.json"
+    >>> write_json(target, {"x": float("inf")})
+    >>> import json
+    >>> json.loads(target.read_text())
+    {'x': None}
+    """
+    import json
+    atomic_text(path, json.dumps(json_ready(obj), indent=2, allow_nan=False))

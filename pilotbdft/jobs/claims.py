@@ -34,7 +34,8 @@ CACHE_REVISION = 1
 def _cached(store, kind: str, inputs: dict, compute):
     """compute()'s JSON-able result, committed to the result store under a hash of
     `inputs` (the one small function all of this job's caching goes through)."""
-    key = inputs_hash(kind=f"claims-{kind}", revision=CACHE_REVISION, **inputs)
+    from ..analysis.linear_pilot import RULE
+    key = inputs_hash(kind=f"claims-{kind}", revision=CACHE_REVISION, linear_rule=RULE, **inputs)
     hit = store.get(key)
     if hit is not None:
         return hit.record
@@ -88,8 +89,7 @@ def claims_numbers(reading, base, bare, store, log=print, harmonics=True,
 def check_linear_against_sweep(reading, base, nums, store, freqs=CHECK_FREQS_HZ) -> list:
     """Linearised gain against the nonlinear sweep's fundamental, per setting and
     frequency (the linear frequency response is what the gain/resonance rules use)."""
-    from ..analysis.metrics import frequency_response
-    from ..analysis.operating import operating_point
+    from ..analysis.linear_pilot import UnstableEquilibrium, linear_pilot
     rows = []
     for kp, alpha in C.SETTINGS:
         key = C.setting_key(kp, alpha)
@@ -97,8 +97,10 @@ def check_linear_against_sweep(reading, base, nums, store, freqs=CHECK_FREQS_HZ)
         eq = pm.equations()
         a0 = nums["settings"][key]["a0"]
         swept = _sweep(pm, store, kp, alpha, a0, list(freqs))
-        op = operating_point(pm, eq.param_vector({"a0": a0, "kp": kp, "alpha": alpha}))
-        g_lin, _ = frequency_response(pm, op.x, op.p, freqs)
+        try:
+            g_lin, _ = linear_pilot(pm, eq.param_vector({"a0": a0, "kp": kp, "alpha": alpha})).bdft(freqs)
+        except UnstableEquilibrium:
+            g_lin = np.full(len(freqs), np.nan)
         for f, gl in zip(freqs, g_lin):
             gs = swept[f"{f:g}"]["gain"]
             rows.append({"setting": key, "frequency_hz": f, "gain_linear_rad_per_mps2": float(gl),

@@ -4,7 +4,6 @@ loop transfer with the margins marked, and the margin against the seat height.""
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
@@ -12,40 +11,57 @@ import xarray as xr
 
 __all__ = ["run_rpc", "rpc_map", "MARGIN_COLUMNS", "SEAT_HEIGHTS"]
 
-MARGIN_COLUMNS = ["setting", "kp", "alpha", "kv", "stable", "gain_margin", "phase_margin_deg",
-                  "critical_gearing", "gearing_unit", "nominal_gearing", "critical_frequency_hz",
-                  "crossover_frequency_hz", "growth_rate_per_s", "least_damped_frequency_hz",
-                  "band_gain_margin", "band_critical_gearing", "band_critical_frequency_hz",
-                  "muscles_on_clip"]
+MARGIN_COLUMNS = ["setting", "kp", "alpha", "kv", "stable", "gain_margin", "critical_gearing",
+                  "gearing_unit", "nominal_gearing", "critical_frequency_hz", "delay_margin_s",
+                  "band_phase_margin_deg", "band_crossover_frequency_hz", "band_delay_margin_s",
+                  "phase_margin_all_crossovers_deg", "crossover_frequency_hz",
+                  "growth_rate_per_s", "least_damped_frequency_hz", "band_gain_margin",
+                  "band_critical_gearing", "band_critical_frequency_hz",
+                  "gain_margin_opposite_sign", "muscles_on_kink", "linear_check"]
+# the example vehicle's sign (its data file: an assumption, the source does not state it)
+SIGN_ASSUMPTION = ("stick right rolls right: positive lateral cyclic gives p > 0; "
+                   "gain_margin_opposite_sign is the margin if the vehicle's sign were reversed")
 SEAT_HEIGHTS = np.round(np.arange(-0.5, 1.0001, 0.125), 4)   # m, the reference's study range
 PILOT_INPUTS = ["accel_lateral", "accel_vertical"]
 
 
-def _row(label, kp, alpha, kv, m, vehicle, kinks=()):
+def _row(label, kp, alpha, kv, m, vehicle, opposite, kinks=(), check="not evaluated"):
     pole = m.least_damped_pole
     return {"setting": label, "kp": kp, "alpha": alpha, "kv": kv, "stable": m.stable,
-            "gain_margin": m.gain_margin, "phase_margin_deg": m.phase_margin_deg,
-            "critical_gearing": m.gain_margin * vehicle.gearing, "gearing_unit": vehicle.gearing_unit,
-            "nominal_gearing": vehicle.gearing, "critical_frequency_hz": m.critical_frequency_hz,
+            "gain_margin": m.gain_margin, "critical_gearing": m.gain_margin * vehicle.gearing,
+            "gearing_unit": vehicle.gearing_unit, "nominal_gearing": vehicle.gearing,
+            "critical_frequency_hz": m.critical_frequency_hz, "delay_margin_s": m.delay_margin_s,
+            "band_phase_margin_deg": m.band_phase_margin_deg,
+            "band_crossover_frequency_hz": m.band_crossover_frequency_hz,
+            "band_delay_margin_s": m.band_delay_margin_s,
+            "phase_margin_all_crossovers_deg": m.phase_margin_deg,
             "crossover_frequency_hz": m.crossover_frequency_hz,
             "growth_rate_per_s": pole.real, "least_damped_frequency_hz": abs(pole.imag) / (2 * np.pi),
             "band_gain_margin": m.band_gain_margin,
             "band_critical_gearing": m.band_gain_margin * vehicle.gearing,
             "band_critical_frequency_hz": m.band_critical_frequency_hz,
-            "muscles_on_clip": len(kinks)}
+            "gain_margin_opposite_sign": opposite.gain_margin,
+            "muscles_on_kink": len(kinks), "linear_check": check}
+
+
+def _opposite(L):
+    """The loop with the vehicle's sign reversed."""
+    import control
+    return control.ss(L.A, L.B, -np.asarray(L.C), -np.asarray(L.D))
 
 
 def run_rpc(params=None, *, vehicle=None, settings=((0.5, 1.0), (1.25, 5.0)), kv=0.0, a0=None,
         out=None, store_dir=None, freqs=None, seat_heights=SEAT_HEIGHTS, progress=None,
-        plots=True) -> xr.Dataset:
+        plots=True, check=True) -> xr.Dataset:
     """Margins of the pilot-vehicle loop for each (kp, alpha) setting (sign convention and
     definitions: `analysis.rpc`). `vehicle`: a `vehicle.Vehicle` or a file (default: the
-    shipped example). For a parametric vehicle also the gain margin over `seat_heights`."""
+    shipped example). For a parametric vehicle also the gain margin over `seat_heights`.
+    With `check`, each setting's linear pilot is compared with harmonic balance at a small
+    amplitude (`analysis.linear_pilot.linear_check`, warned about when it differs)."""
     from ..analysis.rpc import loop_frequency_response, loop_transfer, margins
-    from ..analysis.statespace import reflex_kinks
     from ..pilot.assembly import build_pilot_model
     from ..vehicle import Vehicle, load_vehicle
-    from .linearize import pilot_statespace
+    from .linearize import linear_check_warned, pilot_statespace
     veh = vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
     freqs = np.geomspace(0.02, 30.0, 4000) if freqs is None else np.asarray(freqs, float)
     pm = build_pilot_model(params)
@@ -56,10 +72,13 @@ def run_rpc(params=None, *, vehicle=None, settings=((0.5, 1.0), (1.25, 5.0)), kv
                                           inputs=PILOT_INPUTS, outputs=["stick_angle"])
         L = loop_transfer(P, veh.sys)
         m = margins(L)
-        kinks = reflex_kinks(pm, a0v, kp, kv)
-        rows.append(_row(label, kp, alpha, kv, m, veh, kinks))
-        info.append(dict(rows[-1], a0_origin=origin, boundaries=m.boundaries, on_clip=kinks,
-                         least_damped_pole=[pole for pole in (m.least_damped_pole.real, m.least_damped_pole.imag)]))
+        lp = P.linear_pilot
+        chk = linear_check_warned(lp) if check else {"verdict": "not evaluated: not asked for"}
+        rows.append(_row(label, kp, alpha, kv, m, veh, margins(_opposite(L)), lp.on_kink,
+                         chk["verdict"]))
+        info.append(dict(rows[-1], a0_origin=origin, boundaries=m.boundaries,
+                         least_damped_pole=[m.least_damped_pole.real, m.least_damped_pole.imag],
+                         linear_pilot=lp.summary(), check=chk))
         loops.append(loop_frequency_response(L, freqs))
         if veh.parameters and seat_heights is not None and len(seat_heights):
             heights.append([margins(loop_transfer(P, veh.with_parameters(seat_height=float(h)).sys))
@@ -80,7 +99,8 @@ def _dataset(rows, loops, freqs, heights, seat_heights, veh) -> xr.Dataset:
     var = lambda k, unit, long: ("setting", np.array([r[k] for r in rows], float),
                                  {"units": unit, "long_name": long})
     data = {"gain_margin": var("gain_margin", "1", "gearing factor to the stability boundary"),
-            "phase_margin": var("phase_margin_deg", "deg", "phase margin at |L| = 1"),
+            "phase_margin": var("band_phase_margin_deg", "deg", "phase margin at |L| = 1, crossovers in 0.5-30 Hz"),
+            "delay_margin": var("delay_margin_s", "s", "smallest loop delay reaching the stability boundary"),
             "critical_gearing": var("critical_gearing", veh.gearing_unit, "critical control gearing"),
             "critical_frequency": var("critical_frequency_hz", "Hz", "frequency of the critical mode"),
             "crossover_frequency": var("crossover_frequency_hz", "Hz", "frequency where |L| = 1 (phase margin)"),
@@ -88,9 +108,9 @@ def _dataset(rows, loops, freqs, heights, seat_heights, veh) -> xr.Dataset:
             "band_critical_frequency": var("band_critical_frequency_hz", "Hz", "critical frequency in 0.5-30 Hz"),
             "growth_rate": var("growth_rate_per_s", "1/s", "real part of the least damped closed-loop pole"),
             "stable": ("setting", np.array([r["stable"] for r in rows]), {"units": "1", "long_name": "closed loop stable at nominal gearing"}),
-            "muscles_on_clip": ("setting", np.array([r["muscles_on_clip"] for r in rows]),
+            "muscles_on_kink": ("setting", np.array([r["muscles_on_kink"] for r in rows]),
                                 {"units": "1", "long_name": "muscles whose reflex sits on a clip bound "
-                                 "at the operating point (linear margins approximate there)"}),
+                                 "at the operating point (clip slope 1/2 by the kink rule)"}),
             "loop_real": (("setting", "frequency"), loops.real, {"units": "1", "long_name": "Re L(j 2 pi f), L = -P V"}),
             "loop_imag": (("setting", "frequency"), loops.imag, {"units": "1", "long_name": "Im L(j 2 pi f)"})}
     if heights:
@@ -113,19 +133,8 @@ def _dataset(rows, loops, freqs, heights, seat_heights, veh) -> xr.Dataset:
     return ds
 
 
-def _finite(obj):
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if np.isfinite(obj) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
-
-
 def _write(out, rows, info, ds, veh, plots):
+    from ..io.files import write_json
     from ..io.writers import atomic_path
     out.mkdir(parents=True, exist_ok=True)
     doc = {"vehicle": {"name": veh.name, "source": veh.source, "nominal_gearing": veh.gearing,
@@ -133,12 +142,19 @@ def _write(out, rows, info, ds, veh, plots):
            "conventions": ds.attrs["sign_convention"] + "; gain_margin < 1: unstable at nominal "
                           "gearing (the factor it must shrink by); phase margin negative: a phase "
                           "lead of that size reaches -1",
-           "on_clip": "muscles whose reflex (eq. 57) sits on a clip bound at the operating point: "
-                      "the loop there is piecewise linear and the linear margins approximate it "
-                      "(compare `rpc --describing` at small amplitude)",
+           "sign_assumption": SIGN_ASSUMPTION,
+           "units": {"gain_margin": "1", "critical_gearing": veh.gearing_unit,
+                     "nominal_gearing": veh.gearing_unit, "critical_frequency_hz": "Hz",
+                     "delay_margin_s": "s", "band_phase_margin_deg": "deg",
+                     "phase_margin_all_crossovers_deg": "deg", "growth_rate_per_s": "1/s"},
+           "phase_margin_note": "phase_margin_all_crossovers_deg includes the crossover at the "
+                                "vehicle's slow hover mode; band_phase_margin_deg counts "
+                                "crossovers in 0.5-30 Hz (the PAO band) only",
+           "muscles_on_kink": "muscles whose reflex (eq. 57) sits on a clip bound at the "
+                              "operating point get clip slope 1/2 (analysis.linear_pilot); "
+                              "`check` compares the linear pilot with harmonic balance",
            "settings": info}
-    with atomic_path(out / "margins.json") as tmp:   # strict JSON: inf/nan as null
-        tmp.write_text(json.dumps(_finite(doc), indent=2, default=float, allow_nan=False))
+    write_json(out / "margins.json", doc)   # strict JSON: inf/nan as null
     with atomic_path(out / "margins.csv") as tmp, tmp.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=MARGIN_COLUMNS)
         w.writeheader()

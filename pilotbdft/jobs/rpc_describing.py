@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .rpc import _finite
+from ..io.files import json_ready
 
 __all__ = ["rpc_describing", "AMPLITUDES"]
 
@@ -83,7 +83,7 @@ def rpc_describing(params=None, *, vehicle=None, kp=0.5, alpha=1.0, kv=0.0, a0=N
     df.attrs.update(vehicle=veh.name, linear_gain_margin=m.gain_margin,
                     linear_critical_frequency_hz=m.critical_frequency_hz, kp=kp, alpha=alpha, kv=kv,
                     channel="lateral specific force only")
-    df.attrs["summary"] = json.dumps(_finite(summary))
+    df.attrs["summary"] = json.dumps(json_ready(summary))
     if out is not None:
         _write(Path(out), df, summary, plots)
     return df
@@ -94,7 +94,7 @@ def _write(out, df, summary, plots):
     from ..io.writers import write
     out.mkdir(parents=True, exist_ok=True)
     write(df, out / "describing.nc")
-    atomic_text(out / "limit_cycles.json", json.dumps(_finite(summary), indent=2, allow_nan=False))
+    atomic_text(out / "limit_cycles.json", json.dumps(json_ready(summary), indent=2, allow_nan=False))
     if plots:
         from ..plotting.describing import balance_gearing
         balance_gearing(df, out / "describing.png")

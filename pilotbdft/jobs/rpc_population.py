@@ -31,7 +31,7 @@ import numpy as np
 import xarray as xr
 
 from ..analysis.margin_distribution import MARGIN_VARIABLES, QUANTILES, distribution, pilot_verdict
-from .rpc import _finite
+from ..io.files import json_ready
 
 __all__ = ["rpc_population", "REVISION"]
 
@@ -184,7 +184,7 @@ def rpc_population(sample=20, *, seed=0, vehicle=None, kp=0.5, alpha=1.0, kv=0.0
                    strength_law=strength_law,
                    nominal=nominal, vehicle={"name": veh.name, "nominal_gearing": veh.gearing,
                                              "gearing_unit": veh.gearing_unit})
-    ds.attrs.update(a0_policy=a0_policy, summary=json.dumps(_finite(summary)))
+    ds.attrs.update(a0_policy=a0_policy, summary=json.dumps(json_ready(summary)))
     if out is not None:
         _write(Path(out), ds, summary, plots)
     return ds
@@ -200,7 +200,7 @@ def _write(out: Path, ds: xr.Dataset, summary: dict, plots: bool):
         frame.insert(frame.columns.get_loc("critical_gearing") + 1, "gearing_unit", ds.attrs["gearing_unit"])
         frame.to_csv(tmp)
     atomic_text(out / "population_margins.json",
-                json.dumps(_finite(summary), indent=2, allow_nan=False))
+                json.dumps(json_ready(summary), indent=2, allow_nan=False))
     if plots:
         from ..plotting.population_margins import population_margins
         population_margins(ds, out / "population_margins.png")

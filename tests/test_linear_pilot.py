@@ -1,0 +1,124 @@
+"""The linear pilot (analysis.linear_pilot): one operating point, a stated rule for muscles on
+the reflex kink, stability checked, and each answer checked against the nonlinear pilot.
+
+References: central differences of the generated nonlinear rates (brute force), harmonic
+balance of the nonlinear pilot at a small amplitude, and a free response of the nonlinear
+model started next to an equilibrium that the rule calls unstable."""
+import json
+
+import numpy as np
+import pytest
+
+from pilotbdft.analysis.linear import _feedback_states
+from pilotbdft.analysis.linear_pilot import (KINK_TOL, UnstableEquilibrium, clip_slopes,
+                                             linear_check, linear_pilot, reflex_arguments)
+from pilotbdft.analysis.statespace import freqresp, linearize_pilot
+from pilotbdft.pilot.assembly import build_pilot_model
+
+# the issue's case: kp = 1.25, alpha = 1 and the optimised a0 with 13 muscles exactly at 0
+A0_KINKED = np.array([0, 0.047976, 0, 0, 0, 0, 0, 0.052075, 0, 0, 0, 0, 0, 0, 0, 0.033153])
+FREQS = [0.8, 2.0, 4.0]
+
+
+@pytest.fixture(scope="module")
+def pm():
+    return build_pilot_model()
+
+
+def _stick_gain(pm, a0, kp=1.25, alpha=1.0):
+    p = pm.equations().param_vector({"kp": kp, "alpha": alpha, "a0": a0})
+    sys = linearize_pilot(pm, p, reduce_to="minimal", inputs=["accel_lateral"],
+                          outputs=["stick_angle"])
+    return np.abs(freqresp(sys, FREQS)[0, 0]), sys.linear_pilot
+
+
+def test_clip_slopes_by_tolerance_not_by_sign():
+    s = clip_slopes([0.0, 1e-12, -1e-12, KINK_TOL * 0.99, 2 * KINK_TOL, 0.5, -0.1, 1.0, 1 + 1e-13, 1.2])
+    np.testing.assert_array_equal(s, [0.5, 0.5, 0.5, 0.5, 1.0, 1.0, 0.0, 0.5, 0.5, 0.0])
+
+
+def test_round_off_at_the_kink_does_not_move_the_linear_gain(pm):
+    """The issue's criterion: every zero of a0 replaced by +1e-12 (or -1e-12) leaves the stick
+    gain at 0.8, 2 and 4 Hz unchanged to 1e-6. Without the rule, +1e-12 gave every kinked
+    muscle the full slope and the 0.8 Hz gain moved from 0.0132 to 0.0114."""
+    g0, lp = _stick_gain(pm, A0_KINKED)
+    assert len(lp.on_kink) == 13 and lp.growth_rate < 0
+    for tiny in (1e-12, -1e-12):
+        g, _ = _stick_gain(pm, np.where(A0_KINKED == 0, tiny, A0_KINKED))
+        np.testing.assert_allclose(g, g0, rtol=1e-6)
+
+
+def test_rule_jacobian_is_the_central_difference_of_the_nonlinear_rates(pm):
+    """At a kink the central difference (f(x + h d) - f(x - h d)) / 2h of a piecewise linear
+    law takes the mean of its two slopes: the rule's Jacobian along any direction d must equal
+    the central difference of the generated (clipped) rates, to O(h^2) of the smooth part."""
+    import casadi as ca
+    eq = pm.equations()
+    lp = linear_pilot(pm, eq.param_vector({"kp": 1.25, "alpha": 1.0, "a0": A0_KINKED}))
+    f = ca.Function("f", [eq.x, eq.p], [ca.substitute(eq.xdot, eq.u, ca.DM.zeros(eq.u.shape))])
+    A, _ = lp.jacobians()
+    idx = _feedback_states(eq)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        d = np.zeros(eq.nx)
+        d[idx] = rng.standard_normal(idx.size) * np.abs(lp.x[idx]).clip(1e-3)
+        h = 1e-6
+        central = (np.array(f(lp.x + h * d, lp.p)) - np.array(f(lp.x - h * d, lp.p))).ravel() / (2 * h)
+        one_sided = (np.array(f(lp.x + h * d, lp.p)) - np.array(f(lp.x, lp.p))).ravel() / h
+        exact = A @ d
+        scale = np.linalg.norm(exact)
+        assert np.linalg.norm(exact - central) < 1e-5 * scale
+        assert np.linalg.norm(exact - one_sided) > 1e-3 * scale   # the kink is really there
+
+
+def test_linear_pilot_agrees_with_harmonic_balance_off_the_kink(pm):
+    """With every activation inside (0, 1) the rule is plain linearisation: at 0.1 m/s^2
+    harmonic balance of the nonlinear pilot must agree to well within the 1 % rule."""
+    lp = linear_pilot(pm, pm.equations().param_vector({"kp": 0.5, "alpha": 1.0,
+                                                       "a0": np.full(16, 0.05)}))
+    check = linear_check(lp)
+    assert lp.on_kink == [] and check["verdict"] == "agrees"
+    assert check["max_gain_relative_difference"] < 1e-4
+    assert np.max(np.abs(check["phase_difference_deg"])) < 0.01
+
+
+def test_an_unstable_equilibrium_is_refused_and_is_unstable(pm):
+    """A negative reflex gain (the reflex pushing with the stretch) destabilises the held
+    posture: linear_pilot refuses it naming a positive eigenvalue, and a free response of
+    the nonlinear model started 1e-6 rad from that equilibrium runs away from it: its
+    distance grows by more than 5x from the first second to the second (e^lambda = 36)."""
+    from pilotbdft.analysis.equilibrium import settle
+    from pilotbdft.analysis.operating import operating_point
+    eq = pm.equations()
+    p = eq.param_vector({"kp": -5.0, "alpha": 1.0, "a0": np.full(16, 0.3)})
+    with pytest.raises(UnstableEquilibrium) as err:
+        linear_pilot(pm, p)
+    assert err.value.eigenvalue.real > 0 and "eigenvalue +" in str(err.value)
+    op = operating_point(pm, p)
+    ist = eq.state_slices[pm.stick_state].start
+    x0 = op.x.copy()
+    x0[ist] += 1e-6
+    x1, _ = settle(eq, op.p, x0, t_settle=1.0, max_rounds=1)
+    x2, _ = settle(eq, op.p, x1, t_settle=1.0, max_rounds=1)
+    assert abs(x2[ist] - op.x[ist]) > 5 * abs(x1[ist] - op.x[ist]) > 0
+
+
+def test_reflex_arguments_are_a0_at_the_operating_point(pm):
+    """Under the operating-point reading the stretch is zero at the equilibrium, so the
+    clip's argument is a0 itself."""
+    lp = linear_pilot(pm, pm.equations().param_vector({"kp": 1.25, "a0": A0_KINKED}))
+    np.testing.assert_allclose(reflex_arguments(pm, lp.x, lp.p), A0_KINKED, atol=1e-12)
+
+
+def test_linearize_json_is_strict_and_carries_the_check(tmp_path):
+    from pilotbdft.jobs.linearize import run_linearize
+
+    def strict(text):
+        def refuse(c):
+            raise ValueError(f"non-strict JSON constant {c}")
+        return json.loads(text, parse_constant=refuse)
+    run_linearize(kp=0.5, alpha=1.0, a0="0.05", out=tmp_path, reduce_to="minimal")
+    doc = strict((tmp_path / "linearize.json").read_text())
+    assert doc["check"]["verdict"] == "agrees"
+    assert doc["linear_pilot"]["muscles_on_kink"] == []
+    assert set(doc["a0"]) == set(build_pilot_model().muscle_labels)
