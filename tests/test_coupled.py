@@ -48,3 +48,47 @@ def test_small_amplitude_describing_function_gives_the_linear_margin():
     (fc, k), = harmonic_balance(df, lambda f: veh.freqresp(f)[0])
     assert abs(k - m.gain_margin) < 2e-3 * m.gain_margin
     assert abs(fc - m.critical_frequency_hz) < 2e-3 * m.critical_frequency_hz
+
+
+# kp = 0.5, alpha = 1: the activations eq. (59) gives (13 muscles exactly at a0 = 0, on the kink)
+A0_OPTIMISED_KP05 = np.array([0, 0.0531006, 0, 0, 0, 0, 0, 0.0538932, 0, 0, 0, 0, 0, 0, 0, 0.0377386])
+
+
+def _kinked_margin():
+    from pilotbdft.analysis.rpc import loop_transfer, margins
+    from pilotbdft.analysis.statespace import linearize_pilot
+    pm = build_pilot_model()
+    pv = pm.equations().param_vector({"kp": 0.5, "alpha": 1.0, "a0": A0_OPTIMISED_KP05})
+    P = linearize_pilot(pm, pv, reduce_to="minimal", inputs=["accel_lateral", "accel_vertical"],
+                        outputs=["stick_angle"])
+    assert len(P.linear_pilot.on_kink) == 13
+    return pm, pv, margins(loop_transfer(P, load_vehicle().sys))
+
+
+def test_kink_rule_margin_is_the_describing_functions_small_amplitude_boundary():
+    """With 13 muscles on the kink, the linear pilot's gain margin agrees within 1 % with the
+    boundary harmonic balance finds on nonlinear sweeps at 0.05 m/s^2 (independent of any
+    linearisation). Reading every kinked muscle at slope 0 or 1 instead misses it by far more
+    (0.0114 against 0.0158 rad/(m/s^2) at 0.8 Hz for kp = 1.25)."""
+    from pilotbdft.analysis.describing import describing_function, harmonic_balance
+    from pilotbdft.analysis.sweep import Setting, SweepRunner
+    pm, pv, m = _kinked_margin()
+    veh = load_vehicle()
+    fc0 = m.critical_frequency_hz
+    df = describing_function(SweepRunner(pm), Setting(0.5, 0.0, 1.0), A0_OPTIMISED_KP05,
+                             np.linspace(0.9, 1.1, 5) * fc0, [0.05])
+    (fc, k), = harmonic_balance(df, lambda f: veh.freqresp(f)[0])
+    assert abs(k - m.gain_margin) < 0.01 * m.gain_margin
+    assert abs(fc - fc0) < 0.01 * fc0
+
+
+@pytest.mark.slow
+def test_coupled_simulation_brackets_the_kink_rule_margin_within_one_percent():
+    """The nonlinear pilot coupled to the vehicle in one time simulation: a disturbance
+    decays at 0.99 x the linear pilot's gain margin and grows at 1.01 x, so the simulated
+    stability boundary lies within 1 % of the margin (the bisection's bracket)."""
+    pm, pv, m = _kinked_margin()
+    _, rows = check_margin(build_pilot_model, pv, load_vehicle().sys, factors=(0.99, 1.01),
+                           duration=12.0)
+    below, above = rows
+    assert below["sigma_measured"] < 0 < above["sigma_measured"], rows

@@ -65,6 +65,19 @@ def test_phase_margin_is_the_angle_to_minus_one_at_crossover():
     assert abs(Lc * np.exp(-2j * np.pi * f * tau) + 1) < 1e-6
 
 
+def test_delay_margin_against_a_pade_delay_in_the_loop():
+    """The delay margin is the loop delay at which the closed loop goes unstable: with a
+    12th-order Pade delay of 0.98 tau in the loop every closed-loop pole is stable, with
+    1.02 tau one is not."""
+    L = _analytic_case(0.8 * _routh_critical()[0])
+    tau = margins(L).delay_margin_s
+    assert 0 < tau < np.inf
+    for factor, stable in ((0.98, True), (1.02, False)):
+        D = control.ss(control.tf(*control.pade(factor * tau, 12)))
+        Ld = control.series(D, control.ss(L.A, L.B, L.C, L.D))
+        assert (closed_loop_poles(Ld).real.max() < 0) == stable, factor
+
+
 @pytest.mark.parametrize("k", [0.3, 0.9, 1.1, 3.0])
 def test_nyquist_encirclements_agree_with_eigenvalues(k):
     L = _analytic_case()
