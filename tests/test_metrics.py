@@ -96,3 +96,17 @@ def test_harmonic_distortion_of_a_synthetic_response():
     assert hd[2] == pytest.approx(10.0, abs=1e-9)
     assert hd[3] == pytest.approx(3.0, abs=1e-9)
     assert hd[4] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_gain_peak_not_evaluated_on_a_grid_too_coarse_to_locate_it():
+    """A second-order resonance at 2.4 Hz (zeta 0.1; the analytic gain peak is at
+    fn sqrt(1 - 2 zeta^2)): sampled at 1, 2, 4 Hz the parabola would put it at 1.8 Hz, so
+    it is not evaluated; on a grid fine enough it is located within 1 %."""
+    from pilotbdft.analysis.metrics import interpolated_peak
+    fn, z = 2.4, 0.1
+    gain = lambda f: 1.0 / np.abs(1 - (f / fn) ** 2 + 2j * z * f / fn)
+    coarse = np.array([1.0, 2.0, 4.0])
+    assert np.isnan(interpolated_peak(coarse, gain(coarse))[0])
+    fine = np.geomspace(0.8, 8.0, 20)
+    fp, _ = interpolated_peak(fine, gain(fine))
+    assert abs(fp - fn * np.sqrt(1 - 2 * z ** 2)) < 0.01 * fn

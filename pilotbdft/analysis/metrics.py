@@ -21,17 +21,23 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["LOW_FREQ_HZ", "RESONANCE_RATIO", "interpolated_peak", "phase_crossing",
-           "peak_to_plateau", "gain_at", "harmonic_distortion", "linear_metrics",
+           "peak_to_plateau", "gain_at", "PEAK_MAX_RATIO", "harmonic_distortion", "linear_metrics",
            "trend_metrics"]
 
 LOW_FREQ_HZ = 0.8        # stated low frequency: the lowest of the chapter's band (0.8-8 Hz)
 RESONANCE_RATIO = 10 ** (3 / 20)   # a resonance is a peak at least 3 dB above the plateau
 
 
-def interpolated_peak(freqs, gains) -> tuple:
+# a gain peak is located only where the grid's neighbours of the largest sample lie within
+# this frequency ratio of it: on a coarser grid the parabola says little about the peak
+PEAK_MAX_RATIO = 1.25
+
+
+def interpolated_peak(freqs, gains, max_ratio=PEAK_MAX_RATIO) -> tuple:
     """(f_peak Hz, gain_peak): parabola in (log f, log g) through the largest sample and
     its neighbours; (nan, nan) when the maximum is at an end of the grid (no interior
-    peak) or there are fewer than 3 finite samples."""
+    peak), a neighbour is more than `max_ratio` away in frequency (the grid is too coarse
+    to locate it) or there are fewer than 3 finite samples."""
     f, g = np.asarray(freqs, float), np.asarray(gains, float)
     ok = np.isfinite(g) & (g > 0) & np.isfinite(f) & (f > 0)
     f, g = f[ok], g[ok]
@@ -40,7 +46,7 @@ def interpolated_peak(freqs, gains) -> tuple:
     if f.size < 3:
         return float("nan"), float("nan")
     i = int(np.argmax(g))
-    if i == 0 or i == f.size - 1:
+    if i == 0 or i == f.size - 1 or max(f[i + 1] / f[i], f[i] / f[i - 1]) > max_ratio:
         return float("nan"), float("nan")
     x, y = np.log(f[i - 1:i + 2]), np.log(g[i - 1:i + 2])
     c2, c1, c0 = np.polyfit(x, y, 2)

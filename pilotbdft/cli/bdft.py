@@ -39,13 +39,19 @@ def run(args):
     return 0
 
 
+def _peak_ratio():
+    from ..analysis.metrics import PEAK_MAX_RATIO
+    return PEAK_MAX_RATIO
+
+
 def _trend_text(row):
-    """Resonance, peak and low-frequency gain, or why one is not evaluated."""
+    """Gain peak and low-frequency gain, or why one is not evaluated."""
     if np.isfinite(row["resonance_hz"]):
-        text = (f"resonance {row['resonance_hz']:.2f} Hz, peak gain {row['peak_gain']:.4f} "
-                f"rad/(m/s^2), peak/plateau {row['peak_to_plateau']:.2f}")
+        text = (f"gain peak {row['peak_gain']:.4f} rad/(m/s^2) at {row['resonance_hz']:.2f} Hz, "
+                f"peak/plateau {row['peak_to_plateau']:.2f}")
     else:
-        text = "resonance not evaluated (no interior gain peak on these frequencies)"
+        text = ("gain peak not evaluated (largest gain at an end of the grid, or the grid "
+                f"too coarse: neighbours more than {_peak_ratio():g}x apart)")
     if np.isfinite(row["low_freq_gain"]):
         text += f", gain at {row['low_freq_hz']:g} Hz {row['low_freq_gain']:.4f}"
     return text
@@ -57,10 +63,12 @@ def _linear(args, out, freqs, settings, kv):
     ds = run_linear_bdft(out, freqs, settings, kv, args.a0, load_params(args), args.reflex_input,
                          args.method, not args.no_bare, args.cache and out_folder(args.cache, "--cache"),
                          muscles_of(args), progress)
+    from ..analysis.metrics import interpolated_peak
     for s in ds["setting"].values:
-        g = ds["gain"].sel(setting=s).values
-        i = int(np.argmax(g))
-        print(f"  {s:<22} (linear) resonance {ds['frequency'].values[i]:.2f} Hz, peak gain {g[i]:.4f} rad/(m/s^2)")
+        fp, gp = interpolated_peak(ds["frequency"].values, ds["gain"].sel(setting=s).values)
+        peak = (f"gain peak {gp:.4f} rad/(m/s^2) at {fp:.2f} Hz" if np.isfinite(fp) else
+                "gain peak not evaluated (at an end of the grid, or the grid too coarse)")
+        print(f"  {s:<22} (linear) {peak}")
     print(f"Linear BDFT of {ds.sizes['setting']} setting(s) x {ds.sizes['frequency']} frequencies in {out}/linear_bdft.csv")
     return 0
 
