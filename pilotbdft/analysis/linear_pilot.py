@@ -54,7 +54,21 @@ RULE = f"static equilibrium by Newton; clip slope 1/2 within {KINK_TOL:g} of a b
 
 
 class UnstableEquilibrium(ValueError):
-    """The static equilibrium has a closed-loop eigenvalue in the right half plane."""
+    """The static equilibrium has an eigenvalue in the right half plane.
+
+    Parameters
+    ----------
+    eigenvalue : complex
+        The eigenvalue with the largest real part (1/s).
+    stick_angle : float
+        The stick angle at that equilibrium (rad).
+
+    Examples
+    --------
+    >>> err = UnstableEquilibrium(3.6 + 0j, 0.12)
+    >>> err.eigenvalue.real > 0
+    True
+    """
 
     def __init__(self, eigenvalue: complex, stick_angle: float):
         self.eigenvalue, self.stick_angle = complex(eigenvalue), float(stick_angle)
@@ -83,7 +97,7 @@ def reflex_arguments(pm, x, p) -> np.ndarray:
     >>> from pilotbdft.pilot.assembly import build_pilot_model
     >>> pm = build_pilot_model()
     >>> eq = pm.equations()
-    >>> p = eq.param_vector({"a0": 0.05})
+    >>> p = eq.param_vector({"a0": [0.05] * 16})
     >>> x = eq.state_vector(pm.initial_state(0.0))
     >>> reflex_arguments(pm, x, p).shape
     (16,)
@@ -133,11 +147,32 @@ def clip_slopes(arguments, tol=KINK_TOL) -> np.ndarray:
 
 @dataclass
 class LinearPilot:
-    """The pilot at its operating point with the kink rule applied.
+    """The pilot at its operating point with the kink rule applied (built by `linear_pilot`).
 
-    `points` are the parameter vectors whose Jacobians average to the rule's (one when no
-    muscle is on the kink); `slopes` the clip slope of each muscle; `growth_rate` the
-    largest real part of the non-neutral eigenvalues (1/s, negative: stable).
+    Parameters
+    ----------
+    pm : PilotModel
+        The model.
+    op : OperatingPoint
+        The static equilibrium and its parameter vector.
+    points : tuple of ndarray
+        Parameter vectors whose Jacobians average to the rule's (one when no muscle is on
+        the kink).
+    slopes : ndarray
+        Each muscle's clip slope (0, 1/2 or 1).
+    growth_rate : float
+        Largest real part of the non-neutral eigenvalues (1/s; negative: stable).
+    on_kink : list of str
+        Labels of the muscles on the kink.
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> pm = build_pilot_model(with_pilot=False)
+    >>> lp = linear_pilot(pm, pm.equations().param_vector())
+    >>> gain, phase = lp.bdft([2.0])
+    >>> bool(gain[0] > 0)
+    True
     """
     pm: object
     op: OperatingPoint
@@ -311,7 +346,7 @@ def linear_pilot(pm, p, x_start=None, *, kink_tol=KINK_TOL, require_stable=True)
     --------
     >>> from pilotbdft.pilot.assembly import build_pilot_model
     >>> pm = build_pilot_model()
-    >>> p = pm.equations().param_vector({"kp": 0.5, "alpha": 1.0, "a0": 0.05})
+    >>> p = pm.equations().param_vector({"kp": 0.5, "alpha": 1.0, "a0": [0.05] * 16})
     >>> lp = linear_pilot(pm, p)
     >>> A, B = lp.jacobians()
     >>> lp.growth_rate < 0

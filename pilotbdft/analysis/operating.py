@@ -56,9 +56,33 @@ __all__ = ["OperatingPoint", "operating_point", "equilibrium_sensitivity", "acti
 
 @dataclass
 class OperatingPoint:
-    """Static equilibrium x, the full parameter vector p (l_op filled in), the muscle
-    lengths and activations there, the largest state rate left (convergence), and the
-    configuration z (None off the configuration manifold)."""
+    """The static equilibrium the pilot holds (built by `operating_point`).
+
+    Parameters
+    ----------
+    x : ndarray
+        Equilibrium state vector.
+    p : ndarray
+        Full parameter vector (l_op filled in as the reflex reading requires).
+    l_op : ndarray
+        Muscle lengths at the equilibrium (m).
+    activations : ndarray
+        Muscle activations there.
+    rate : float
+        Largest state rate left (convergence of the solve).
+    reading : str
+        The reflex reading the point was solved for.
+    z : ndarray or None
+        Configuration coordinates (None off the configuration manifold).
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> pm = build_pilot_model()
+    >>> op = operating_point(pm, pm.equations().param_vector({"a0": [0.05] * 16}))
+    >>> op.rate < 1e-6
+    True
+    """
     x: np.ndarray
     p: np.ndarray
     l_op: np.ndarray
@@ -94,9 +118,34 @@ def activations_at(pm, x, p) -> np.ndarray:
 
 
 def operating_point(pm, p, x_start=None, tol=1e-6) -> OperatingPoint:
-    """Equilibrium and reflex lengths of `pm` for the parameter vector p (any l_op in p is
-    replaced for the operating-point reading). `x_start` (default: the reference posture at
-    stick angle 0) sets the conserved quantities; a previous equilibrium is a good start."""
+    """Equilibrium and reflex lengths of `pm` for the parameter vector p, by Newton on the
+    static equations (any l_op in p is replaced for the operating-point reading).
+
+    Parameters
+    ----------
+    pm : PilotModel
+        The model.
+    p : ndarray
+        Parameter vector.
+    x_start : ndarray, optional
+        Start of the search; sets the conserved quantities (default: the reference posture
+        at stick angle 0; a previous equilibrium is a good start).
+    tol : float
+        Largest state rate accepted before the free-response fallback.
+
+    Returns
+    -------
+    OperatingPoint
+        The equilibrium, the completed parameter vector and the muscle state there.
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> pm = build_pilot_model()
+    >>> op = operating_point(pm, pm.equations().param_vector({"a0": [0.05] * 16}))
+    >>> op.activations.shape
+    (16,)
+    """
     eq = pm.equations()
     x0 = eq.state_vector(pm.initial_state(0.0)) if x_start is None else np.asarray(x_start, float)
     reading = pm.reflex_reference if pm.muscles else "none"

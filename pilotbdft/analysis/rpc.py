@@ -44,7 +44,47 @@ CHANNELS = {"specific_force_lateral": "accel_lateral", "specific_force_vertical"
 
 @dataclass
 class Margins:
-    """Stability margins of 1 + k L = 0 (see the module docstring for conventions)."""
+    """Stability margins of 1 + k L = 0 (conventions: the module docstring), from `margins`.
+
+    Parameters
+    ----------
+    stable : bool
+        Closed loop stable at nominal gearing.
+    gain_margin : float
+        Gearing factor to the stability boundary (inf if none; < 1 if unstable).
+    phase_margin_deg : float
+        Smallest phase margin over all gain crossovers (deg).
+    critical_frequency_hz : float
+        Frequency of the boundary (Hz).
+    crossover_frequency_hz : float
+        Frequency of that phase margin's crossover (Hz).
+    gain_margin_lower : float
+        Gearing factor below 1 where the loop goes unstable (0 if never).
+    least_damped_pole : complex
+        Closed-loop pole with the largest real part at nominal gearing (1/s).
+    open_loop_rhp_poles : int
+        Open-loop poles in the right half plane.
+    boundaries : list of tuple
+        All (gearing factor, frequency Hz) boundaries.
+    band_hz : tuple
+        The PAO band (Hz).
+    band_gain_margin, band_critical_frequency_hz : float
+        Gain margin and boundary frequency counting only modes in `band_hz`.
+    delay_margin_s : float
+        Smallest loop delay that reaches the boundary (s).
+    band_phase_margin_deg, band_crossover_frequency_hz, band_delay_margin_s : float
+        Phase margin (deg), crossover (Hz) and delay margin (s) over crossovers in `band_hz`.
+
+    Examples
+    --------
+    >>> import control
+    >>> P = control.ss(control.tf([-1.0], [1, 1, 100]))
+    >>> P = control.ss(P.A, P.B, P.C, P.D, inputs=["accel_lateral"], outputs=["stick_angle"])
+    >>> V = control.ss(control.tf([50.0], [1, 2, 25]))
+    >>> V = control.ss(V.A, V.B, V.C, V.D, inputs=["stick_angle"], outputs=["specific_force_lateral"])
+    >>> margins(loop_transfer(P, V)).stable
+    True
+    """
     stable: bool
     gain_margin: float
     phase_margin_deg: float
@@ -75,9 +115,31 @@ class Margins:
 
 
 def loop_transfer(pilot: control.StateSpace, vehicle: control.StateSpace) -> control.StateSpace:
-    """L = -P V from stick angle to stick angle. `pilot` needs the inputs named in CHANNELS
-    for every vehicle output used and the output `stick_angle`; `vehicle` maps
-    `stick_angle` to specific-force outputs named as in CHANNELS."""
+    """L = -P V from stick angle to stick angle.
+
+    Parameters
+    ----------
+    pilot : control.StateSpace
+        With the inputs named in CHANNELS for every vehicle output used, and the output
+        `stick_angle`.
+    vehicle : control.StateSpace
+        From `stick_angle` to specific-force outputs named as in CHANNELS.
+
+    Returns
+    -------
+    control.StateSpace
+        The SISO loop transfer.
+
+    Examples
+    --------
+    >>> import control
+    >>> P = control.ss(control.tf([-1.0], [1, 1, 100]))
+    >>> P = control.ss(P.A, P.B, P.C, P.D, inputs=["accel_lateral"], outputs=["stick_angle"])
+    >>> V = control.ss(control.tf([50.0], [1, 2, 25]))
+    >>> V = control.ss(V.A, V.B, V.C, V.D, inputs=["stick_angle"], outputs=["specific_force_lateral"])
+    >>> loop_transfer(P, V).nstates
+    4
+    """
     used = [o for o in vehicle.output_labels if o in CHANNELS]
     if not used:
         raise ValueError(f"vehicle outputs {vehicle.output_labels} include none of {list(CHANNELS)}")
@@ -150,9 +212,35 @@ def _band_margin(L, bounds, band, eps=1e-6):
 
 
 def margins(L, f_hz=None, band_hz=(0.5, 30.0)) -> Margins:
-    """Gain and phase margins, critical frequency and closed-loop poles of 1 + k L = 0;
-    `band_gain_margin` counts only closed-loop modes with frequencies in `band_hz` (the
-    PAO band, leaving out e.g. a vehicle's slow hover oscillation)."""
+    """Gain, phase and delay margins, critical frequency and closed-loop poles of
+    1 + k L = 0.
+
+    Parameters
+    ----------
+    L : control.StateSpace
+        SISO loop transfer (`loop_transfer`).
+    f_hz : array_like, optional
+        Frequency grid for the crossing search (default: spanning L's eigenvalues).
+    band_hz : tuple
+        The PAO band (Hz): the band_* margins count only modes and crossovers in it,
+        leaving out e.g. a vehicle's slow hover oscillation.
+
+    Returns
+    -------
+    Margins
+        All margins and the closed-loop poles.
+
+    Examples
+    --------
+    >>> import control
+    >>> P = control.ss(control.tf([-1.0], [1, 1, 100]))
+    >>> P = control.ss(P.A, P.B, P.C, P.D, inputs=["accel_lateral"], outputs=["stick_angle"])
+    >>> V = control.ss(control.tf([50.0], [1, 2, 25]))
+    >>> V = control.ss(V.A, V.B, V.C, V.D, inputs=["stick_angle"], outputs=["specific_force_lateral"])
+    >>> m = margins(loop_transfer(P, V))
+    >>> m.gain_margin > 1
+    True
+    """
     f = _grid_hz(L) if f_hz is None else np.asarray(f_hz, float)
     Lf = lambda x: loop_frequency_response(L, [x])[0]
     ol = np.linalg.eigvals(np.asarray(L.A, float))
