@@ -2,7 +2,12 @@
 virtual machine, a disk cache keyed by the function, and a quiet fallback."""
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
+import sys
+import threading
+import time
 
 import casadi as ca
 import numpy as np
@@ -21,6 +26,7 @@ def _fn(scale=1.0):
 def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("PILOTBDFT_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(nat, "_LOADED", {})
+    monkeypatch.setattr(nat, "_PATHS", {})
     return tmp_path
 
 
@@ -89,24 +95,24 @@ def test_reduced_rates_through_a_full_function_equal_the_reduced_function():
 
 
 @pytest.mark.skipif(nat._compiler() is None, reason="no C compiler")
-def test_compile_later_returns_now_and_a_detached_process_installs_the_library(cache):
-    """wait=False: the function itself now; a low-priority process compiles it (a tiny
-    function: seconds) and the next call loads the library. A second request while the
-    marker exists starts no second process."""
-    import time
+def test_wait_false_uses_the_cache_only_and_compiling_builds_it_now(cache, monkeypatch):
+    """wait=False outside `compiling()`: the function itself, nothing started or written
+    (no background process); inside it, compiled at once; later calls load the file."""
+    started = []
+    real_popen = nat.subprocess.Popen
+    monkeypatch.setattr(nat.subprocess, "Popen", lambda *a, **k: started.append(a) or real_popen(*a, **k))
     f = _fn(scale=3.0)
     assert nat.native(f, wait=False) is f
-    markers = list((cache / "native").glob("*.pending"))
-    assert len(markers) == 1
-    assert nat.native(f, wait=False) is f                     # under way: not started again
-    deadline = time.time() + 60
-    while time.time() < deadline and not list((cache / "native").glob("toy_rates_*.so")):
-        time.sleep(0.2)
-    while time.time() < deadline and list((cache / "native").glob("*.pending")):
-        time.sleep(0.2)
-    g = nat.native(f, wait=False)
-    assert g.class_name() == "External"
+    assert nat.native_library("toy_lib", "later", lambda: [f], wait=False) is None
+    assert started == [] and not list(cache.glob("native/*.so"))
+    with nat.compiling():
+        g = nat.native(f, wait=False)
+        path = nat.native_library("toy_lib", "later", lambda: [f], wait=False)
+    assert g.class_name() == "External" and path is not None and len(started) == 2
     np.testing.assert_array_equal(np.array(g(np.ones(3), np.ones(2))), np.array(f(np.ones(3), np.ones(2))))
+    monkeypatch.setattr(nat, "_LOADED", {})                    # as in a later process
+    assert nat.native(f, wait=False).class_name() == "External" and len(started) == 2
+    assert {p.name.rsplit("_", 1)[0] for p in nat.libraries()} == {"toy_rates", "toy_lib"}
 
 
 @pytest.mark.skipif(nat._compiler() is None, reason="no C compiler")
@@ -129,17 +135,89 @@ def test_a_library_of_several_functions_loads_each_by_name(cache, monkeypatch):
     assert nat.native_library("toy_lib", "other key", lambda: [f]) is None
 
 
-def test_one_background_library_of_a_name_at_a_time(cache):
-    """While a library of a name is being compiled (a fresh marker), a request for another
-    library of that name (another model) starts no second compilation: no storm of
-    compilers when many new models come at once."""
-    folder = cache / "native"
-    folder.mkdir(parents=True)
-    (folder / "toy_lib_0123.pending").write_text("")
-    built = []
-    assert nat.native_library("toy_lib", "a new key", lambda: built.append(1) or [_fn()],
-                              wait=False) is None
-    assert built == [] and [m.name for m in folder.glob("*.pending")] == ["toy_lib_0123.pending"]
+_RACE = """
+import casadi as ca
+from pilotbdft.analysis import native
+x = ca.SX.sym("x", 2)
+f = ca.Function("toy_race", [x], [ca.vertcat(ca.sin(x[0]) * x[1], ca.exp(x[1]))])
+print(native.native(f).class_name())
+"""
+
+
+@pytest.mark.skipif(nat._compiler() is None, reason="no C compiler")
+def test_processes_needing_one_library_compile_it_once(cache, tmp_path):
+    """Three processes ask for the same new function at once: the lock file lets one
+    compile while the others wait, then they load its file (the compiler ran once)."""
+    log = tmp_path / "calls"
+    cc = tmp_path / "cc.sh"      # the real compiler, counting its runs
+    cc.write_text(f"#!/bin/sh\necho run >> {log}\nsleep 0.5\nexec {nat._compiler()} \"$@\"\n")
+    cc.chmod(0o755)
+    env = {**os.environ, "PILOTBDFT_CACHE_DIR": str(cache), "CC": str(cc)}
+    procs = [subprocess.Popen([sys.executable, "-c", _RACE], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(3)]
+    outs = [p.communicate(timeout=120) for p in procs]
+    assert [o[0].strip() for o in outs] == ["External"] * 3, outs
+    assert log.read_text().split() == ["run"]
+    assert sum("compiling toy_race_" in o[1] for o in outs) == 1   # the one progress line
+
+
+def _sleepy_compiler(tmp_path):
+    """A stand-in compiler: a driver that starts a child (as gcc starts cc1), writes
+    both pids and waits."""
+    pids = tmp_path / "pids"
+    cc = tmp_path / "slow_cc.sh"
+    cc.write_text(f"#!/bin/sh\nsleep 60 &\necho $$ $! > {pids}\nwait\n")
+    cc.chmod(0o755)
+    return str(cc), pids
+
+
+def _gone(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split()[2] == "Z"     # a zombie: ended, not yet reaped by init
+    except FileNotFoundError:
+        return True
+    finally:
+        try:
+            os.waitpid(pid, os.WNOHANG)
+        except ChildProcessError:
+            pass
+
+
+def _wait_for(path):
+    deadline = time.time() + 10
+    while time.time() < deadline and not (path.exists() and len(path.read_text().split()) == 2):
+        time.sleep(0.05)
+    return [int(v) for v in path.read_text().split()]
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc")
+def test_a_timeout_kills_the_compiler_and_its_children(tmp_path):
+    """The compiler runs in a process group of its own: a timeout kills the driver and
+    its child (gcc's cc1), not only the driver."""
+    cc, pids = _sleepy_compiler(tmp_path)
+    with pytest.raises(subprocess.TimeoutExpired):
+        nat._run_compiler([cc], timeout=1.0)
+    driver, child = _wait_for(pids)
+    time.sleep(0.2)
+    assert _gone(driver) and _gone(child)
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc")
+def test_ctrl_c_while_compiling_kills_the_compiler_group(tmp_path, monkeypatch):
+    """A Ctrl-C recorded by `interrupt` (on any thread) ends the wait with
+    KeyboardInterrupt, after the whole compiler group is killed."""
+    from pilotbdft.analysis import interrupt
+    cc, pids = _sleepy_compiler(tmp_path)
+    monkeypatch.setattr(interrupt, "_event", threading.Event())
+    threading.Timer(1.0, interrupt._event.set).start()
+    t0 = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        nat._run_compiler([cc], timeout=60)
+    assert time.perf_counter() - t0 < 5
+    driver, child = _wait_for(pids)
+    time.sleep(0.2)
+    assert _gone(driver) and _gone(child)
 
 
 def _toy_pendulum():
@@ -152,13 +230,12 @@ def _toy_pendulum():
 
 @pytest.mark.skipif(nat._compiler() is None, reason="no C compiler")
 def test_native_integrator_equals_the_vm_one_and_its_gradient_the_differences(cache):
-    """free_integrator(native=True): the first call returns CasADi's VM oracle and compiles
-    the oracle with the functions CVODES derives from it in the background; once the
-    library exists every function CVODES calls (forward and adjoint) is native, and J and
+    """free_integrator(native=True): without the library in the cache the oracle is
+    CasADi's VM one; inside `compiling()` the oracle and the functions CVODES derives from
+    it are compiled into one library; once it exists every function CVODES calls (forward and adjoint) is native, and J and
     its adjoint gradient equal the VM's to round-off; the gradient equals fourth-order
     central differences of J (h = 1e-2: truncation ~h^4 J^(5) / 30 ~ 1e-9; J's error at
     rtol 1e-10, over h, ~1e-8: 1e-6 of the largest component allows both)."""
-    import time
     from pilotbdft.analysis.compiled import free_integrator
     eq, quad = _toy_pendulum()
 
@@ -171,10 +248,9 @@ def test_native_integrator_equals_the_vm_one_and_its_gradient_the_differences(ca
     vm = cost(False)
     first = cost(True)                                        # nothing compiled yet: the VM
     assert "External" not in {f.class_name() for f in first.find_functions()}
-    deadline = time.time() + 120
-    while time.time() < deadline and (not list((cache / "native").glob("cvodes_dae_*.so"))
-                                      or list((cache / "native").glob("*.pending"))):
-        time.sleep(0.2)
+    with nat.compiling():                                     # as `pilotbdft compile` does
+        cost(True)
+    assert list((cache / "native").glob("cvodes_dae_*.so"))
     fast = cost(True)
     kinds = {f.name(): f.class_name() for f in fast.find_functions()}
     for name in ("dae", "daeF", "jacF", "quadF", "daeB", "quadB", "adj1_dae"):
@@ -192,15 +268,43 @@ def test_native_integrator_equals_the_vm_one_and_its_gradient_the_differences(ca
         assert abs(g1[k] - fd) < 1e-6 * scale
 
 
-def test_background_compile_yields_to_the_job():
-    """The detached compiler runs at nice 19 and, where the kernel groups sessions
-    (autogroup), with its group at 19 too: read back in a child process."""
-    import subprocess
-    import sys
-    code = ("import os; from pilotbdft.analysis.native import _lowest_priority; "
-            "_lowest_priority(); print(os.nice(0)); "
-            "p = '/proc/self/autogroup'; print(open(p).read().split()[-1] if os.path.exists(p) else 'none')")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         start_new_session=True, check=True).stdout.split()
-    assert int(out[0]) == 19
-    assert out[1] in ("19", "none")
+def test_compile_command_without_native_code_says_so(monkeypatch, capsys):
+    from pilotbdft.cli import main
+    monkeypatch.setenv("PILOTBDFT_NATIVE", "0")
+    assert main(["compile", "--no-muscles", "--no-bare"]) == 0
+    assert "no native code" in capsys.readouterr().out
+
+
+_USES = """
+from pilotbdft.analysis import native
+from pilotbdft.analysis.optimize import prepare
+from pilotbdft.analysis.periodic_space import model_jacobian
+from pilotbdft.analysis.sweep import SweepRunner
+from pilotbdft.pilot.assembly import build_pilot_model
+pm = build_pilot_model()
+SweepRunner(pm).warm_up()     # the rates and the Jacobian, as the main job's sweep
+prepare(pm)                   # the cost graphs, with the adjoint library
+print(sorted(p.name.rsplit("_", 1)[0] for p in native.libraries()))
+print(model_jacobian(pm.equations()).class_name())
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(nat._compiler() is None, reason="no C compiler")
+def test_compile_command_fills_the_cache_the_main_job_reads(tmp_path):
+    """`pilotbdft compile` on an empty cache (about a minute): it lists the libraries,
+    and a later process finds the model's Jacobian there without compiling anything."""
+    env = {**os.environ, "PILOTBDFT_CACHE_DIR": str(tmp_path)}
+    done = subprocess.run([sys.executable, "-m", "pilotbdft", "compile"], env=env,
+                          capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-2000:]
+    for name in ("cvodes_dae_", "lin_", "ode_"):
+        assert name in done.stdout, done.stdout
+    # as in a `pilotbdft` process: the reduction's BLAS results, and with them the oracle's
+    # constants and the library's name, differ at round-off with the thread count
+    later = subprocess.run([sys.executable, "-c", _USES], env={**env, "OPENBLAS_NUM_THREADS": "1"},
+                           capture_output=True, text=True, timeout=300)
+    assert later.returncode == 0, later.stderr[-2000:]
+    lines = later.stdout.strip().splitlines()
+    assert lines[-1] == "External" and lines[-2] == "['cvodes_dae', 'lin', 'ode']", lines
+    assert "compiling" not in later.stderr, later.stderr

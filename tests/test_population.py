@@ -143,8 +143,8 @@ def _finished(store) -> int:
 def test_killed_run_resumed_equals_an_uninterrupted_run(tmp_path):
     """Every run in a fresh process with the same environment: the uninterrupted one, the
     killed one and its resumption. (OpenBLAS with 1 and 2 threads gives results that
-    differ at ~1e-13, and importing `pilotbdft.cli` sets OPENBLAS_NUM_THREADS=1 for the
-    processes started after it, while this process's OpenBLAS started before with its
+    differ at ~1e-13, and the command line's main() sets OPENBLAS_NUM_THREADS=1 for its
+    run and the processes it starts, while this process's OpenBLAS started with its
     default: a reference computed here did not match what a child stored.)"""
     sample = sample_population(3, seed=5, spread=Spread(stiffness_cv=0.3, strength_cv=0.2))
     script = tmp_path / "child.py"

@@ -7,7 +7,11 @@ import json
 import os
 import subprocess
 import sys
+import time
+import uuid
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -65,3 +69,41 @@ def test_the_cli_sets_blas_threads_before_numpy_loads_and_only_for_its_run(monke
     assert "OPENBLAS_NUM_THREADS" not in os.environ
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")          # the user's value wins
     assert cli.main([]) == 0 and seen[-1] == "2" and os.environ["OPENBLAS_NUM_THREADS"] == "2"
+
+
+def _processes_with(marker):
+    """Running processes whose environment holds `marker` (inherited by every process a
+    run starts, detached or not)."""
+    found = []
+    for proc in Path("/proc").iterdir():
+        try:
+            if proc.name.isdigit() and marker.encode() in (proc / "environ").read_bytes():
+                state = (proc / "stat").read_text().rsplit(")", 1)[1].split()[0]
+                if state != "Z":
+                    found.append((proc / "cmdline").read_bytes().replace(b"\0", b" ").decode()[:200])
+        except OSError:   # ended meanwhile, or not ours to read
+            pass
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="needs /proc")
+def test_the_main_job_on_an_empty_cache_leaves_no_process_running(tmp_path):
+    """`pilotbdft bdft` with nothing compiled yet: it compiles what it needs in the
+    foreground (one line on stderr each) and, once it has exited, nothing it started
+    (compiler, cc1, Python helpers) is still running or still writing to the cache."""
+    marker = f"PILOTBDFT_TEST_RUN={uuid.uuid4().hex}"
+    key, value = marker.split("=")
+    env = {**os.environ, "PYTHONPATH": str(ROOT), key: value,
+           "PILOTBDFT_CACHE_DIR": str(tmp_path / "cache")}
+    done = subprocess.run([sys.executable, "-m", "pilotbdft", "bdft", "--a0", "0.05", "--freqs", "1",
+                           "--no-bare", "--out", str(tmp_path / "out")], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    left = _processes_with(marker)
+    assert not left, left
+    assert "compiling ode_" in done.stderr                # the rates: in the foreground
+    cache = tmp_path / "cache" / "native"
+    names = sorted(p.name for p in cache.iterdir())
+    time.sleep(1.0)
+    assert sorted(p.name for p in cache.iterdir()) == names   # nothing writes there any more
+    assert not [n for n in names if n.startswith("tmp") or n.endswith(".pending")], names

@@ -111,9 +111,9 @@ def native_oracle(oracle: ca.Function, opts: dict) -> ca.Function:
     """The DAE `oracle` of a CVODES integrator as native code, with the functions CVODES
     derives from it for a solve with adjoint sensitivities (daeF, jacF, quadF, daeB,
     quadB, adj1_dae) in the same library, where the integrator finds them by name:
-    the same operations as CasADi's VM, ~3x faster on the pilot. Compiled once per
-    machine in the background (about 35 s for the pilot at -O1); `oracle` itself until
-    then or without a compiler."""
+    the same operations as CasADi's VM, ~3x faster on the pilot. Used when the library is
+    in the cache: `pilotbdft compile` builds it (about 35 s for the pilot at -O1);
+    `oracle` itself until then or without a compiler."""
     def derived():
         F = ca.integrator("free", "cvodes", oracle, 0.0, [1.0], opts)
         fns = [*F.find_functions(), *F.reverse(1).find_functions()]

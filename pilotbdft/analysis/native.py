@@ -10,9 +10,17 @@ flags: a later process that needs the same function loads it in milliseconds, an
 change to the model gives another file. Without a C compiler, if compiling fails, or with
 `PILOTBDFT_NATIVE=0`, the function itself is returned: slower, never different.
 
-`wait=False` is for functions whose compilation costs more than a run saves (the pilot's
-full Jacobian: 13.7 s at -O1 for 3.2x faster evaluations): the function itself is returned
-now and a detached, low-priority process compiles it for the next run on this machine.
+Compilation runs in the calling process, never in the background: one line on stderr
+says what is compiled and where it is kept. The compiler runs in a process group of its
+own, killed as a whole (gcc and cc1) on a timeout, Ctrl-C or any error. Processes that
+need the same library at the same time take turns on a lock file (`fcntl.flock`, released
+by the kernel if a holder dies): one compiles, the others then load its file.
+
+`wait=False` is for functions whose compilation costs more than a first run saves (the
+pilot's full Jacobian: 13.7 s at -O1; the CVODES adjoint library of the optimiser: about
+35 s and 580 MB of compiler memory): their library is used if it is in the cache, else
+the function itself. `pilotbdft compile` (`jobs.compile`) builds them ahead of time,
+inside `compiling()`, where `wait=False` compiles too.
 
 `native_library` puts several functions into one library, where `ca.external(name, path)`
 finds each by name: an integrator built on an external oracle asks it (by name) for the
@@ -20,10 +28,12 @@ functions it derives, so the oracle's derivatives can be native too.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import logging
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -33,14 +43,18 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["native", "native_library", "cache_dir"]
+from . import interrupt
+
+__all__ = ["native", "native_library", "cache_dir", "compiling", "libraries"]
 
 FLAGS = ("-O1", "-shared", "-fPIC")
-_LOCK = threading.Lock()
+TIMEOUT_S = 600
+_LOCK = threading.RLock()
 _LOADED: dict = {}
-_PENDING = ".pending"   # marks a compilation under way in another process
-_MANY = "several functions\n"   # heads a marker that holds several (native_library)
+_PATHS: dict = {}   # key -> the library file loaded for it
+_EAGER = [0]   # > 0 inside compiling(): wait=False compiles as well
 _log = logging.getLogger(__name__)
+_FAILURES = (OSError, RuntimeError, subprocess.SubprocessError)
 
 
 def cache_dir() -> Path:
@@ -56,143 +70,186 @@ def _compiler():
     return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
 
 
+@contextlib.contextmanager
+def compiling():
+    """Compile every native function requested in the block, also those asked for with
+    ``wait=False`` (which are otherwise used only when already in the cache).
+
+    Returns
+    -------
+    context manager
+        Process-wide while it is open (for the `pilotbdft compile` command).
+
+    Example
+    -------
+    >>> from pilotbdft.analysis import native
+    >>> with native.compiling():          # doctest: +SKIP
+    ...     native.native(big_function, wait=False)   # compiled now, kept in cache_dir()
+    """
+    with _LOCK:
+        _EAGER[0] += 1
+    try:
+        yield
+    finally:
+        with _LOCK:
+            _EAGER[0] -= 1
+
+
+def libraries() -> list:
+    """The shared libraries this process has loaded from the cache.
+
+    Returns
+    -------
+    list of pathlib.Path
+        One per native function or library in use, in the order first loaded.
+
+    Example
+    -------
+    >>> from pilotbdft.analysis import native
+    >>> [p.name for p in native.libraries()]     # doctest: +SKIP
+    ['ode_2093597abc7acb63f6ce1357.so']
+    """
+    with _LOCK:
+        return list(_PATHS.values())
+
+
+def _key(text, cc):
+    return hashlib.sha256("\n".join([text, ca.__version__, cc, *FLAGS]).encode()).hexdigest()[:24]
+
+
 def native(fn: ca.Function, wait=True) -> ca.Function:
     """fn as native code (see the module docstring), or fn itself when that is not
-    possible (or, with wait=False, not yet). Thread-safe: concurrent callers share one
-    compilation."""
+    possible (or, with wait=False outside `compiling()`, not in the cache). Thread-safe:
+    concurrent callers share one compilation."""
     cc = _compiler()
     if os.environ.get("PILOTBDFT_NATIVE", "1") == "0" or cc is None:
         return fn
-    key = hashlib.sha256("\n".join([fn.serialize(), ca.__version__, cc, *FLAGS]).encode())
-    key = key.hexdigest()[:24]
+    key = _key(fn.serialize(), cc)
     with _LOCK:
         if key in _LOADED:
             return _LOADED[key]
         lib = cache_dir() / f"{fn.name()}_{key}.so"
+        if not lib.exists() and not (wait or _EAGER[0]):
+            _log.info("%s runs on CasADi's VM: `pilotbdft compile` makes it native", fn.name())
+            return fn
         try:
-            if not lib.exists() and not wait:
-                _compile_later(fn, lib, cc)
-                return fn
             if not lib.exists():
-                _compile(fn, lib, cc)
+                _compile([fn], lib, cc)
             _LOADED[key] = ca.external(fn.name(), str(lib))
-        except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
-            _log.warning("native code for %s not available (%s); using CasADi's VM",
-                         fn.name(), str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+            _PATHS[key] = lib
+        except _FAILURES as exc:
+            _warn(fn.name(), exc)
             _LOADED[key] = fn
         return _LOADED[key]
 
 
 def native_library(name: str, key: str, functions, wait=True):
     """The path of a shared library holding the CasADi functions `functions()` returns
-    (each under its own name), or None when that is not possible (or, with wait=False,
-    not yet: then a detached, low-priority process compiles it for the next run, one
-    library of this `name` at a time). `key`: text that determines the functions (e.g. the
-    serialized function they all derive from); the file is named by its hash with CasADi's
-    version, the compiler and its flags, and kept like `native`'s. `functions` is called
-    only when the library is compiled."""
+    (each under its own name), or None when that is not possible (or, with wait=False
+    outside `compiling()`, not in the cache). `key`: text that determines the functions
+    (e.g. the serialized function they all derive from); the file is named by its hash
+    with CasADi's version, the compiler and its flags, and kept like `native`'s.
+    `functions` is called only when the library is compiled."""
     cc = _compiler()
     if os.environ.get("PILOTBDFT_NATIVE", "1") == "0" or cc is None:
         return None
-    digest = hashlib.sha256("\n".join([key, ca.__version__, cc, *FLAGS]).encode()).hexdigest()[:24]
+    digest = _key(key, cc)
     with _LOCK:
         if digest in _LOADED:
             return _LOADED[digest]
         lib = cache_dir() / f"{name}_{digest}.so"
-        path = str(lib) if lib.exists() else None
+        if not lib.exists() and not (wait or _EAGER[0]):
+            _log.info("%s runs on CasADi's VM: `pilotbdft compile` makes it native", name)
+            return None
         try:
-            if path is None and not wait:
-                if not _under_way(name):   # one at a time: many new models, no storm
-                    _compile_later(functions, lib, cc)
-            elif path is None:
-                _compile(functions(), lib, cc)
-                path = str(lib)
-        except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
-            _log.warning("native library %s not available (%s); using CasADi's VM", name,
-                         str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
-        if path is not None or wait:
-            _LOADED[digest] = path
-        return path
+            if not lib.exists():
+                _compile(functions, lib, cc)
+            _LOADED[digest], _PATHS[digest] = str(lib), lib
+        except _FAILURES as exc:
+            _warn(name, exc)
+            _LOADED[digest] = None
+        return _LOADED[digest]
 
 
-def _under_way(name) -> bool:
-    """Whether a library named name_* is being compiled (a marker younger than 30 min)."""
-    for marker in cache_dir().glob(f"{name}_*{_PENDING}"):
-        try:
-            if time.time() - marker.stat().st_mtime < 1800:
-                return True
-        except OSError:
-            pass
-    return False
+def _warn(name, exc):
+    text = (getattr(exc, "stderr", None) or str(exc)).strip().splitlines()
+    _log.warning("native code for %s not available (%s); using CasADi's VM", name,
+                 text[-1] if text else type(exc).__name__)
 
 
-def _compile(fn, lib: Path, cc):
-    """C source by CasADi's code generator, compiled in a temporary folder and moved into
-    place atomically (a concurrent process finds either no file or a whole one)."""
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    fns = fn if isinstance(fn, (list, tuple)) else [fn]   # several: one library (native_library)
-    _log.info("compiling %s to native code (once per machine): %s", fns[0].name(), lib)
-    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-        gen = ca.CodeGenerator(f"{lib.stem.rsplit('_', 1)[0]}.c", {"with_header": False})
-        for f in fns:
-            gen.add(f)
-        src = gen.generate(tmp + os.sep)
-        out = Path(tmp) / lib.name
-        subprocess.run([cc, *FLAGS, src, "-o", str(out)], check=True, timeout=600,
-                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        os.replace(out, lib)
-
-
-def _compile_later(fn, lib: Path, cc):
-    """Start a detached, low-priority process that compiles fn into lib (unless one is
-    under way: a marker younger than 30 min); it outlives this process, which never waits."""
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    marker = lib.with_suffix(_PENDING)
+@contextlib.contextmanager
+def _file_lock(path: Path):
+    """An exclusive lock on `path` between processes, held for the block (the kernel
+    releases it if this process dies: no stale lock)."""
     try:
-        if time.time() - marker.stat().st_mtime < 1800:
-            return
-    except OSError:
-        pass
-    if isinstance(fn, ca.Function):
-        marker.write_text(fn.serialize())
-    else:   # native_library's builder of several functions: built now, packed together
-        packer = ca.StringSerializer()
-        packer.pack(list(fn()))
-        marker.write_text(_MANY + packer.encode())
-    subprocess.Popen([sys.executable, "-m", __name__, str(marker), str(lib), cc],
-                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                     stderr=subprocess.DEVNULL, start_new_session=True)
-
-
-def _lowest_priority():
-    """nice 19, and the same for this process's scheduling group: the detached process
-    runs in a session of its own, and where the kernel groups sessions (autogroup, the
-    Linux default), nice alone acts only inside the group. Measured on this machine: two
-    nice-19 burners in new sessions slowed a foreground loop 1.5-2.4x (the first main job
-    on an empty cache took 52 s instead of 23 s); with the group at 19 as well, 1.03x."""
-    os.nice(19)
+        import fcntl
+    except ImportError:   # pragma: no cover - not POSIX: the atomic rename still holds
+        yield
+        return
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
-        with open("/proc/self/autogroup", "w") as f:
-            f.write("19")
-    except OSError:   # not Linux, or no autogroup: nice is all there is
-        pass
-
-
-def _main(argv):
-    """python -m pilotbdft.analysis.native MARKER LIB CC: compile the function serialized
-    in MARKER into LIB, at the lowest priority, then remove MARKER."""
-    marker, lib, cc = Path(argv[0]), Path(argv[1]), argv[2]
-    try:
-        _lowest_priority()
-        text = marker.read_text()
-        if text.startswith(_MANY):   # several functions, packed by _compile_later
-            fn = ca.StringDeserializer(text[len(_MANY):]).unpack()
-        else:
-            fn = ca.Function.deserialize(text)
-        _compile(fn, lib, cc)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
     finally:
-        marker.unlink(missing_ok=True)
+        os.close(fd)   # closing releases the lock
 
 
-if __name__ == "__main__":
-    _main(sys.argv[1:])
+def _compile(fns, lib: Path, cc):
+    """Unless another process has meanwhile: C source by CasADi's code generator, compiled
+    in a temporary folder and moved into place atomically (a reader finds either no file
+    or a whole one). `fns`: a list of functions, or a callable that returns them."""
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    with _file_lock(lib.with_suffix(".lock")):
+        if lib.exists():   # compiled by another process while this one waited
+            return
+        fns = list(fns() if callable(fns) else fns)
+        print(f"pilotbdft: compiling {lib.name} (native code, once per machine; kept in "
+              f"{lib.parent})", file=sys.stderr, flush=True)
+        with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+            gen = ca.CodeGenerator(f"{lib.stem.rsplit('_', 1)[0]}.c", {"with_header": False})
+            for f in fns:
+                gen.add(f)
+            src = gen.generate(tmp + os.sep)
+            out = Path(tmp) / lib.name
+            _run_compiler([cc, *FLAGS, src, "-o", str(out)])
+            os.replace(out, lib)
+
+
+def _run_compiler(cmd, timeout=TIMEOUT_S):
+    """Run the compiler command `cmd` in a process group of its own and wait for it. On
+    a timeout, a pending Ctrl-C (`interrupt.check`, also on another thread) or any other
+    exception while waiting, the whole group (the driver gcc and its cc1, as) is killed
+    before the error is raised. Its messages go to a file: a pipe could fill and stall it."""
+    with tempfile.TemporaryFile() as err:
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                stderr=err, process_group=0)
+        try:
+            _wait(proc, cmd, timeout)
+        except BaseException:
+            _kill_group(proc)
+            raise
+        if proc.returncode:
+            err.seek(0)
+            raise subprocess.CalledProcessError(proc.returncode, cmd,
+                                                stderr=err.read().decode(errors="replace"))
+
+
+def _wait(proc, cmd, timeout):
+    """Wait for proc, looking at the clock and for Ctrl-C ten times a second."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            return proc.wait(timeout=0.1)
+        except subprocess.TimeoutExpired:
+            if time.monotonic() > deadline:
+                raise subprocess.TimeoutExpired(cmd, timeout) from None
+            interrupt.check()
+
+
+def _kill_group(proc):
+    """SIGKILL to the compiler's process group (what is left of it), then reap the driver."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+    proc.wait()

@@ -165,8 +165,8 @@ class PeriodicProblem:
         return F[sp.rows]
 
     def jacobian_fn(self):
-        """(t, x, u, p) -> (df/dx, df/du) of the model: native code once compiled (in the
-        background, for the next run: `native(wait=False)`), else CasADi's VM."""
+        """(t, x, u, p) -> (df/dx, df/du) of the model: native code once compiled (ahead
+        of time, by `pilotbdft compile`: `native(wait=False)`), else CasADi's VM."""
         return model_jacobian(self.eq)
 
     # ----------------------------------------------------------------- the solver

@@ -15,7 +15,7 @@ import sys
 __all__ = ["COMMANDS", "build_parser", "main", "UserError", "OPTION_HELP"]
 
 COMMANDS = ("bdft", "study", "reproduce", "claims", "fit", "population", "optimize", "simulate",
-            "model", "muscles", "graph", "curves", "linearize", "rpc", "sensitivity")
+            "model", "muscles", "graph", "curves", "linearize", "rpc", "sensitivity", "compile")
 
 
 def __getattr__(name):
@@ -52,6 +52,7 @@ EPILOG = """examples:
   pilotbdft model export --out pilot.json           the model as versioned JSON (schema 1)
   pilotbdft muscles --model MOBL_ARMS_41.osim       muscles of an imported OpenSim model
   pilotbdft simulate --accel-amplitude 1 --accel-freq 2 --out sim
+  pilotbdft compile                                 native code for later runs, once per machine
   pilotbdft <command> --help                        options of a command, with their defaults"""
 
 

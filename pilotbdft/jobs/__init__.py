@@ -19,6 +19,7 @@ _EXPORTS = {
     "rpc_population": "rpc_population", "rpc_describing": "rpc_describing",
     "population_job": "population", "open_population": "population",
     "run_sensitivity": "sensitivity", "run_fit": "fit", "run_simulation": "simulate",
+    "compile_native": "compile",
 }
 
 __getattr__, __all__ = lazy_exports(__name__, _EXPORTS)

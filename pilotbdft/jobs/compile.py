@@ -1,0 +1,55 @@
+"""The native code of the main job's models, compiled ahead of time into the cache.
+
+`pilotbdft bdft` compiles the small functions it needs in the foreground (the right-hand
+sides: seconds) and uses CasADi's VM for the two large ones unless they are cached: the
+full model's Jacobian (harmonic balance's Floquet and coupled steps) and the optimiser's
+CVODES adjoint library (about 50 s of compiling in all and ~580 MB of compiler memory,
+more than a first run saves). This job builds those, once per machine and model
+(`analysis.native`); later runs load them in milliseconds.
+"""
+from __future__ import annotations
+
+__all__ = ["compile_native"]
+
+
+def compile_native(params=None, muscles=True, bare=True, method="gradient"):
+    """Compile the native code the main job (`run_bdft`) uses for a model into the cache.
+
+    Parameters
+    ----------
+    params : PilotParams, optional
+        The pilot data (default: the bundled pilot).
+    muscles : bool
+        The model with its muscles (the main job's), or the passive arm.
+    bare : bool
+        Also the bare stick's functions (the main job sweeps it beside the pilot).
+    method : str
+        The activation optimiser the job will use; "gradient" needs the adjoint library.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The shared libraries of the models' functions (compiled now or found in
+        `analysis.native.cache_dir()`) that this process had not loaded before; empty
+        without a C compiler or with PILOTBDFT_NATIVE=0.
+
+    Example
+    -------
+    >>> from pilotbdft.jobs.compile import compile_native
+    >>> libs = compile_native()     # doctest: +SKIP  (about a minute on an empty cache)
+    """
+    from ..analysis import native
+    from ..analysis.optimize import prepare
+    from ..analysis.sweep import SweepRunner
+    from ..pilot.assembly import build_pilot_model
+    from ..pilot.params import load_pilot
+    params = params if params is not None else load_pilot()
+    before = set(native.libraries())
+    with native.compiling():
+        pm = build_pilot_model(params, muscles=muscles)
+        models = [pm] + ([build_pilot_model(params, with_pilot=False)] if bare else [])
+        for m in models:
+            SweepRunner(m, solver="periodic").warm_up()   # the rates and the Jacobian
+        if pm.muscles and method == "gradient":
+            prepare(pm, method=method)                     # the adjoint library
+    return sorted(set(native.libraries()) - before)
