@@ -80,11 +80,15 @@ def compiling():
     context manager
         Process-wide while it is open (for the `pilotbdft compile` command).
 
-    Example
-    -------
+    Examples
+    --------
+    >>> import casadi as ca
     >>> from pilotbdft.analysis import native
-    >>> with native.compiling():          # doctest: +SKIP
-    ...     native.native(big_function, wait=False)   # compiled now, kept in cache_dir()
+    >>> x = ca.SX.sym("x")
+    >>> with native.compiling():   # compiled now (or found), kept in cache_dir()
+    ...     g = native.native(ca.Function("square", [x], [x * x]), wait=False)
+    >>> float(g(3.0))
+    9.0
     """
     with _LOCK:
         _EAGER[0] += 1
@@ -103,11 +107,11 @@ def libraries() -> list:
     list of pathlib.Path
         One per native function or library in use, in the order first loaded.
 
-    Example
-    -------
+    Examples
+    --------
     >>> from pilotbdft.analysis import native
-    >>> [p.name for p in native.libraries()]     # doctest: +SKIP
-    ['ode_2093597abc7acb63f6ce1357.so']
+    >>> all(p.suffix == ".so" and p.parent == native.cache_dir() for p in native.libraries())
+    True
     """
     with _LOCK:
         return list(_PATHS.values())

@@ -33,10 +33,12 @@ def compile_native(params=None, muscles=True, bare=True, method="gradient"):
         `analysis.native.cache_dir()`) that this process had not loaded before; empty
         without a C compiler or with PILOTBDFT_NATIVE=0.
 
-    Example
-    -------
+    Examples
+    --------
+    About a minute and 0.7 GB of compiler memory on an empty cache, so not run here:
+
     >>> from pilotbdft.jobs.compile import compile_native
-    >>> libs = compile_native()     # doctest: +SKIP  (about a minute on an empty cache)
+    >>> libs = compile_native()     # doctest: +SKIP
     """
     from ..analysis import native
     from ..analysis.optimize import prepare
