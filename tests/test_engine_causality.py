@@ -16,6 +16,7 @@ from pilotbdft.bondgraph import (C, I, One, R, Se, Sf, Model, Zero, generate, li
                                  simulate)
 from pilotbdft.bondgraph.operations import soften
 from pilotbdft.mechanics import Ground, RigidBody, spherical_joint
+from pilotbdft.mechanics.joints import SoftConstraint
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from reference.lagrange import double_pendulum  # noqa: E402
@@ -145,7 +146,7 @@ def test_softened_joint_converges_to_rigid(pendulum_reference):
     t, ref = pendulum_reference
     errors = []
     for k in (1e3, 1e4, 1e5, 1e6):
-        eq = generate(planar_double_pendulum(soft=(k, np.sqrt(k))))
+        eq = generate(planar_double_pendulum(soft=SoftConstraint(k, np.sqrt(k))))
         assert [el.name for el in eq.causality.derivative] == ["b1.m"]  # b2.m now integral
         ds = simulate(eq, t_grid=t, rtol=1e-9, atol=1e-11, outputs=["j2.soft.C.energy"])
         errors.append(np.max(np.abs(link_angles(ds) - ref[:2])))

@@ -11,6 +11,7 @@ from pilotbdft.bondgraph import (C, I, Input, MSe, One, R, Se, BondGraphError, M
                                  generate, listing, render, to_dot)
 from pilotbdft.bondgraph import draw as draw_module
 from pilotbdft.mechanics import Ground, RigidBody, spherical_joint
+from pilotbdft.mechanics.joints import JointSpring
 
 
 def msd():
@@ -32,7 +33,7 @@ def pendulum_pair():
     b2 = RigidBody(m, "b2", 0.7, np.diag([0.02, 0.01, 0.04]), com=(0, -0.4, 0),
                    origin0=(0, -1, 0), gravity=g)
     spherical_joint(m, "j1", gr, b1, (0, 0, 0), (0, 0, 0))
-    spherical_joint(m, "j2", b1, b2, (0, -1, 0), (0, 0, 0), stiffness=2.0, damping=0.1)
+    spherical_joint(m, "j2", b1, b2, (0, -1, 0), (0, 0, 0), JointSpring(stiffness=2.0, damping=0.1))
     return m
 
 

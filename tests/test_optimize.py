@@ -15,8 +15,10 @@ from pilotbdft.analysis.optimize import CostFunction, optimize_activations
 from pilotbdft.bondgraph import Model, generate, simulate
 from pilotbdft.bondgraph.operations import soften
 from pilotbdft.mechanics import Ground, HingedBody
+from pilotbdft.mechanics.bodies import Hinge, MassProperties
 from pilotbdft.mechanics.rotations import np_rotvec_matrix
 from pilotbdft.physiology import hill_muscle
+from pilotbdft.physiology.muscle import MuscleSpec, ReflexLaw
 from pilotbdft.pilot.assembly import build_pilot_model
 
 
@@ -92,12 +94,13 @@ def antagonists():
     +theta0 and -theta0 is symmetric in (a1, a2)."""
     m = Model("antagonists")
     ground = Ground(m)
-    bar = HingedBody(m, "bar", 1.0, np.diag([0.01, 0.001, 0.01]), COM, (1, 0, 0),
-                     np.zeros(3), spring=1.0, damping=0.05)
+    bar = HingedBody(m, "bar", MassProperties(1.0, np.diag([0.01, 0.001, 0.01]), COM),
+                     Hinge((1, 0, 0), np.zeros(3), stiffness=1.0, damping=0.05))
     pivot = m.bond(ground.point("pivot"), bar.point("pivot", np.zeros(3)))
     soften(m, pivot, 1e5, 60.0, name="pivot_soft")
     a0 = m.param("a0", [0.0, 0.0])
-    mus = [hill_muscle(m, f"mu{i + 1}", ground, o, bar, TIP, 50.0, D_ORIG, TIP - o, a0[i])
+    mus = [hill_muscle(m, f"mu{i + 1}", MuscleSpec(ground, o, bar, TIP, 50.0, D_ORIG, TIP - o),
+                       ReflexLaw(a0[i]))
            for i, o in enumerate(ORIGINS)]
     eq = generate(m, bond_outputs=False)
 

@@ -20,6 +20,7 @@ from pilotbdft.bondgraph import Model, generate, simulate
 from pilotbdft.mechanics import Ground, RigidBody
 from pilotbdft.mechanics.rotations import np_quat_to_matrix, np_rotvec_matrix
 from pilotbdft.physiology import VMAX, clip, f1, f2, f3, hill_muscle, reflex_activation
+from pilotbdft.physiology.muscle import MuscleOptions, MuscleSpec, ReflexLaw
 from pilotbdft.pilot.assembly import build_pilot_model
 from pilotbdft.pilot.params import load_pilot
 
@@ -171,7 +172,8 @@ def _one_muscle_model(a0=0.15, kp=0.5, kv=0.2, gravity=GRAV):
     ground = Ground(m)
     bob = RigidBody(m, "bob", MASS, INERTIA, com=COM, origin0=ORIGIN0, gravity=gravity)
     ab0 = bob.position(R_B) - ground.position(R_A)
-    parts = hill_muscle(m, "mu", ground, R_A, bob, R_B, F0, L_NORM, ab0, a0, kp, kv)
+    spec = MuscleSpec(ground, R_A, bob, R_B, F0, L_NORM, ab0)
+    parts = hill_muscle(m, "mu", spec, ReflexLaw(a0, kp, kv))
     return m, bob, parts, ab0
 
 
@@ -318,8 +320,9 @@ def _one_muscle_with_activation_dynamics(a0, a_init):
     ground = Ground(m)
     bob = RigidBody(m, "bob", MASS, INERTIA, com=COM, origin0=ORIGIN0, gravity=GRAV)
     ab0 = bob.position(R_B) - ground.position(R_A)
-    parts = hill_muscle(m, "mu", ground, R_A, bob, R_B, F0, L_NORM, ab0, a0, 0.0, 0.0,
-                        activation_dynamics=True, a_init=a_init)
+    spec = MuscleSpec(ground, R_A, bob, R_B, F0, L_NORM, ab0)
+    parts = hill_muscle(m, "mu", spec, ReflexLaw(a0, 0.0, 0.0),
+                        MuscleOptions(activation_dynamics=True, a_init=a_init))
     return generate(m), parts
 
 

@@ -19,6 +19,7 @@ from pilotbdft.analysis.operating import equilibrium_sensitivity, operating_poin
 from pilotbdft.bondgraph import Model, generate
 from pilotbdft.mechanics import Ground, RigidBody
 from pilotbdft.physiology import hill_muscle
+from pilotbdft.physiology.muscle import MuscleSpec, ReflexLaw
 from pilotbdft.pilot.assembly import build_pilot_model
 
 F0, L_NORM = 300.0, 0.25
@@ -41,7 +42,8 @@ def _tension_stiffness(a0, kp):
     bob = RigidBody(m, "bob", 1.0, np.diag([0.01, 0.01, 0.01]), com=COM, origin0=np.zeros(3))
     ab0 = bob.position(R_B) - ground.position(R_A)
     l_op = m.param("l_op", float(np.linalg.norm(ab0)), "m")
-    hill_muscle(m, "mu", ground, R_A, bob, R_B, F0, L_NORM, ab0, a0, kp, 0.0, l_op=l_op)
+    hill_muscle(m, "mu", MuscleSpec(ground, R_A, bob, R_B, F0, L_NORM, ab0),
+                ReflexLaw(a0, kp, 0.0, l_op=l_op))
     eq = generate(m)
     T = ca.Function("T", [eq.x, eq.p], [ca.jacobian(eq.outputs["mu.tension"], eq.x)])
     x0 = eq.state_vector()

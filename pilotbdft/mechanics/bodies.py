@@ -14,6 +14,8 @@ A body in the graph exposes `point(name, r)` (a 1-junction of the point's veloci
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
 import numpy as np
 
@@ -185,15 +187,94 @@ class RigidBody(_Frame):
         return _affine(self._origin0, self._R0, r)
 
 
+@dataclass(frozen=True)
+class MassProperties:
+    """A body's mass, inertia about its COM and COM position (numbers or CasADi expressions).
+
+    Parameters
+    ----------
+    mass : float or casadi.SX
+        Mass (kg).
+    inertia : array_like or casadi.SX
+        3x3 inertia about the COM, body axes (kg m^2).
+    com : array_like or casadi.SX
+        COM in the body frame (m).
+
+    Examples
+    --------
+    >>> MassProperties(1.0, np.eye(3) * 0.01).com
+    (0, 0, 0)
+    """
+    mass: object
+    inertia: object
+    com: object = (0, 0, 0)
+
+
+@dataclass(frozen=True)
+class Hinge:
+    """A hinge about a fixed reference-frame axis, with a centring spring and a damper.
+
+    Parameters
+    ----------
+    axis : array_like
+        Hinge axis, reference frame (normalised on use).
+    pivot : array_like or casadi.SX
+        Initial pivot position, reference frame (m); also the body frame's origin.
+    stiffness : float or casadi.SX
+        Centring spring on the hinge angle (N m/rad).
+    damping : float or casadi.SX
+        Damper on the hinge rate (N m s/rad).
+    angle0 : float
+        Initial hinge angle (rad).
+
+    Examples
+    --------
+    >>> Hinge((1, 0, 0), (0, 0, 0), stiffness=5.0, damping=0.1).angle0
+    0.0
+    """
+    axis: object
+    pivot: object
+    stiffness: object
+    damping: object
+    angle0: float = 0.0
+
+
 class HingedBody(_Frame):
     """A body that rotates about a fixed reference-frame axis through its pivot (e.g. a
     cyclic stick). The rotational constraint is exact: one angular DOF with the body's
     inertia about the axis through the COM; translation is free so the pivot can be held
     rigidly or by a stiff spring (singular perturbation). A centring spring and damper act
-    on the hinge angle (its C element's state is the angle, rad)."""
+    on the hinge angle (its C element's state is the angle, rad).
 
-    def __init__(self, model: Model, name, mass, inertia, com, axis, pivot0, spring, damping,
-                 angle0=0.0, gravity=None, frame_accel=None):
+    Parameters
+    ----------
+    model : Model
+        The bond graph to add to.
+    name : str
+        Prefix of the body's elements.
+    body : MassProperties
+        Mass, inertia and COM (body frame, origin at the pivot).
+    hinge : Hinge
+        Axis, pivot, spring, damper and initial angle.
+    gravity : array_like, optional
+        Gravity vector (m/s^2, reference frame); None: none.
+    frame_accel : Input, optional
+        The reference frame's acceleration (d'Alembert force -m a); None: none.
+
+    Examples
+    --------
+    >>> from pilotbdft.bondgraph import Model
+    >>> m = Model("stick")
+    >>> stick = HingedBody(m, "stick", MassProperties(0.5, np.eye(3) * 1e-3, (0, 0, 0.3)),
+    ...                    Hinge((1, 0, 0), (0, 0, 0), stiffness=5.0, damping=0.1))
+    >>> stick.spring.name
+    'stick.spring'
+    """
+
+    def __init__(self, model: Model, name, body: MassProperties, hinge: Hinge, gravity=None,
+                 frame_accel=None):
+        mass, inertia, com = body.mass, body.inertia, body.com
+        axis, pivot0, angle0 = hinge.axis, hinge.pivot, hinge.angle0
         J = _check_inertia(model, name, mass, inertia)
         self.model, self.name = model, name
         self.mass = float(model.nominal(mass))
@@ -206,8 +287,8 @@ class HingedBody(_Frame):
         J_axis = (ca.mtimes([ca.DM(self.axis).T, J, ca.DM(self.axis)]) if _is_sym(J)
                   else float(self.axis @ J @ self.axis))
         self.J_el = add(I(n("J_axis"), J_axis))
-        self.spring = add(C(n("spring"), spring, init=angle0))
-        self.damper = add(R(n("damper"), damping))
+        self.spring = add(C(n("spring"), hinge.stiffness, init=angle0))
+        self.damper = add(R(n("damper"), hinge.damping))
         for el in (self.J_el, self.spring, self.damper):
             model.bond(self.jth, el)
         self.jv = add(One(n("v"), 3))

@@ -13,6 +13,8 @@ spring is conservative whatever the rotation's size.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
 
 from ..bondgraph import MTF, C, Model, One, R, Zero
@@ -48,17 +50,90 @@ def rotational_spring(model: Model, name, parent, child, stiffness, damping, ini
     return spring
 
 
-def spherical_joint(model: Model, name, parent, child, r_parent, r_child, stiffness=None,
-                    damping=None, soft=None):
+@dataclass(frozen=True)
+class JointSpring:
+    """A rotational spring-damper on a joint's relative rotation (parent-frame axes).
+
+    Parameters
+    ----------
+    stiffness : float, array_like or casadi.SX
+        Rotational stiffness (N m/rad): a scalar, 3 diagonal values or a 3x3 matrix.
+    damping : float, array_like or casadi.SX
+        Rotational damping (N m s/rad), the same shapes.
+
+    Examples
+    --------
+    >>> JointSpring(stiffness=2.0).damping
+    0.0
+    """
+    stiffness: object = 0.0
+    damping: object = 0.0
+
+
+@dataclass(frozen=True)
+class SoftConstraint:
+    """A stiff spring + damper in place of a rigid translational constraint (singular
+    perturbation, `bondgraph.operations.soften`).
+
+    Parameters
+    ----------
+    stiffness : float or casadi.SX
+        Spring constant (N/m).
+    damping : float or casadi.SX
+        Damping constant (N s/m).
+
+    Examples
+    --------
+    >>> SoftConstraint(1e5, 300.0).stiffness
+    100000.0
+    """
+    stiffness: object
+    damping: object
+
+
+def spherical_joint(model: Model, name: str, parent, child, r_parent, r_child,
+                    spring: JointSpring | None = None, soft: SoftConstraint | None = None) -> dict:
     """Spherical joint at parent point r_parent == child point r_child (body frames).
-    `soft=(k, c)` softens the translational constraint (singular perturbation)."""
+
+    Parameters
+    ----------
+    model : Model
+        The bond graph to add to.
+    name : str
+        Prefix of the joint's elements.
+    parent, child : body-like
+        The two bodies (`Ground`, `RigidBody`, `HingedBody`).
+    r_parent, r_child : array_like
+        The joint point in each body's frame (m).
+    spring : JointSpring, optional
+        Rotational spring-damper on the relative rotation; None: a free ball joint.
+    soft : SoftConstraint, optional
+        Softens the translational constraint; None: rigid.
+
+    Returns
+    -------
+    dict
+        ``constraint`` (the bond), and ``soft`` (the C and R elements) and ``spring`` (the
+        spring's C element) when asked for.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pilotbdft.bondgraph import Model
+    >>> from pilotbdft.mechanics import Ground, RigidBody
+    >>> m = Model("pendulum")
+    >>> bob = RigidBody(m, "bob", 1.0, np.eye(3) * 0.01, com=(0, -0.5, 0))
+    >>> parts = spherical_joint(m, "j", Ground(m), bob, (0, 0, 0), (0, 0, 0),
+    ...                         JointSpring(stiffness=2.0, damping=0.1))
+    >>> sorted(parts)
+    ['constraint', 'spring']
+    """
     bond = model.bond(parent.point(f"{name}", r_parent), child.point(f"{name}", r_child),
                       name=f"{name}.constraint")
     out = {"constraint": bond}
     if soft is not None:
-        out["soft"] = soften(model, bond, soft[0], soft[1], name=f"{name}.soft")
-    if stiffness is not None or damping is not None:
-        out["spring"] = rotational_spring(model, name, parent, child,
-                                          0.0 if stiffness is None else stiffness,
-                                          0.0 if damping is None else damping)
+        out["soft"] = soften(model, bond, soft.stiffness, soft.damping, name=f"{name}.soft")
+    if spring is not None:
+        out["spring"] = rotational_spring(model, name, parent, child, spring.stiffness,
+                                          spring.damping)
     return out

@@ -32,8 +32,9 @@ import numpy as np
 from ..bondgraph import Input, Model, MSe, generate
 from ..bondgraph.operations import constrain, soften
 from ..mechanics import Ground, HingedBody, RigidBody, rotational_spring
+from ..mechanics.bodies import Hinge, MassProperties
 from ..mechanics.rotations import np_matrix_to_quat, np_rotvec_matrix
-from ..physiology import hill_muscle
+from ..physiology.muscle import MuscleOptions, MuscleSpec, ReflexLaw, hill_muscle
 from .params import CHAIN, PilotParams, load_pilot
 from .symbolic import Quantities
 
@@ -185,9 +186,9 @@ def build_pilot_model(params: PilotParams | None = None, options: ModelOptions |
     else:
         mass, com, J = (q("bodies.stick.mass", sb.mass), q("bodies.stick.com", sb.com),
                         q("bodies.stick.inertia", sb.inertia))
-    stick = HingedBody(m, "stick", mass, J, com, st.axis, q("stick.pivot", st.pivot),
-                       q("stick.spring", st.spring), q("stick.damping", st.damping),
-                       gravity=g, frame_accel=accel)
+    hinge = Hinge(st.axis, q("stick.pivot", st.pivot), q("stick.spring", st.spring),
+                  q("stick.damping", st.damping))
+    stick = HingedBody(m, "stick", MassProperties(mass, J, com), hinge, gravity=g, frame_accel=accel)
     bodies = {"airframe": ground, "stick": stick}
     _add_grip_force(m, stick, q("stick.grip_in_stick", st.grip_in_stick))
     pivot = m.bond(ground.point("pivot"), stick.point("pivot", np.zeros(3)), name="pivot")
@@ -258,6 +259,8 @@ def _add_muscles(m, p, bodies, o: ModelOptions, q):
     l_default = np.zeros(len(enabled)) if o.reflex_reference == "length" else np.array(l_ref)
     l_op = m.param("l_op", l_default, "m", f"muscle length the reflex stretch is measured "
                    f"from ({o.reflex_reference} reading)")
+    build = MuscleOptions(law=o.muscle_law, activation_dynamics=o.activation_dynamics,
+                          with_work=o.with_work)
     out = []
     for i, mu in enumerate(enabled):
         A, B = bodies[mu.origin_body], bodies[mu.insertion_body]
@@ -268,10 +271,9 @@ def _add_muscles(m, p, bodies, o: ModelOptions, q):
         else:
             l_norm = q(f"{key}.l0", mu.l0) + q(f"{key}.tendon_slack", mu.tendon_slack)
         name = f"m{mu.number:02d}_{mu.label}"
-        parts = hill_muscle(m, name, A, r_a, B, r_b, q(f"{key}.f0", mu.f0), l_norm, ab0,
-                            a0[i], kp, kv, smooth_clip=o.smooth_clip, with_work=o.with_work,
-                            activation_dynamics=o.activation_dynamics, l_op=l_op[i],
-                            law=o.muscle_law)
+        spec = MuscleSpec(A, r_a, B, r_b, q(f"{key}.f0", mu.f0), l_norm, ab0)
+        reflex = ReflexLaw(a0[i], kp, kv, l_op=l_op[i], smooth_clip=o.smooth_clip)
+        parts = hill_muscle(m, name, spec, reflex, build)
         parts.update(label=mu.label, number=mu.number, name=name, l_norm=float(m.nominal(l_norm)),
                      muscle=mu)
         out.append(parts)
