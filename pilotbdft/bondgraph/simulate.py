@@ -7,9 +7,11 @@ Results come back as an `xarray.Dataset` with units in attributes.
 """
 from __future__ import annotations
 
+import dataclasses
 import fnmatch
 import time as _time
 import warnings
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -107,12 +109,67 @@ def build_integrator(eq: Equations, t_grid, inputs=None, method="cvodes", rtol=1
                              f"{msg[-1] if msg else exc}") from exc
 
 
-def simulate(eq: Equations, t_end=None, t_grid=None, n_out=501, x0=None, params=None,
-             inputs=None, outputs=None, method="cvodes", rtol=1e-8, atol=1e-10,
-             options=None) -> xr.Dataset:
-    """Integrate the model. `x0`/`params` are dicts by name (defaults from the model);
-    `inputs` maps input names to callables of t (CasADi-compatible, e.g. using ca.sin)
-    or sampled (t, values). `outputs` are names or glob patterns of eq.outputs."""
+@dataclass(frozen=True)
+class SimulateOptions:
+    """How `simulate` integrates: solver, tolerances, output sampling.
+
+    Parameters
+    ----------
+    method : str
+        A CasADi integrator ("cvodes", "idas", "rk", "collocation"; models with implicit
+        equations always use "idas") or "scipy" (`solve_ivp` BDF, a cross-check).
+    rtol, atol : float
+        Relative and absolute tolerances.
+    n_out : int
+        Number of output times on [0, t_end] when no `t_grid` is given.
+    max_num_steps : int
+        SUNDIALS' step limit per output interval.
+    integrator_options : dict or None
+        More CasADi integrator options (they take precedence).
+
+    Examples
+    --------
+    >>> SimulateOptions(rtol=1e-10).casadi_options()["max_num_steps"]
+    200000
+    """
+    method: str = "cvodes"
+    rtol: float = 1e-8
+    atol: float = 1e-10
+    n_out: int = 501
+    max_num_steps: int = 200000
+    integrator_options: dict | None = None
+
+    def casadi_options(self) -> dict:
+        """The CasADi integrator options besides the tolerances.
+
+        Returns
+        -------
+        dict
+            ``max_num_steps`` updated with `integrator_options`.
+
+        Examples
+        --------
+        >>> SimulateOptions(integrator_options={"max_num_steps": 10}).casadi_options()
+        {'max_num_steps': 10}
+        """
+        return {"max_num_steps": self.max_num_steps, **(self.integrator_options or {})}
+
+
+def _simulate_options(solver: dict) -> SimulateOptions:
+    """`options=` (SimulateOptions, or a dict of CasADi options as before) with field
+    keywords on top."""
+    base = solver.pop("options", None)
+    if base is None:
+        base = SimulateOptions()
+    elif not isinstance(base, SimulateOptions):
+        base = SimulateOptions(integrator_options=dict(base))
+    try:
+        return dataclasses.replace(base, **solver)
+    except TypeError as exc:  # an unknown keyword
+        raise TypeError(f"simulate(): {exc}") from None
+
+
+def _time_grid(t_end, t_grid, n_out) -> np.ndarray:
     if t_grid is None:
         try:
             t_end_f = float(t_end)
@@ -128,31 +185,80 @@ def simulate(eq: Equations, t_end=None, t_grid=None, n_out=501, x0=None, params=
     if t_grid.ndim != 1 or t_grid.size < 2 or np.any(np.diff(t_grid) <= 0) \
             or not np.all(np.isfinite(t_grid)):
         raise BondGraphError("t_grid must be an increasing 1-D array with at least 2 points")
+    return t_grid
+
+
+def simulate(eq: Equations, t_end=None, t_grid=None, x0=None, params=None, inputs=None,
+             outputs=None, **solver) -> xr.Dataset:
+    """Integrate the model over [0, t_end] (or over `t_grid`).
+
+    Parameters
+    ----------
+    eq : Equations
+        Generated equations (`bondgraph.generate`).
+    t_end : float, optional
+        End time (s); the outputs are at `n_out` evenly spaced times from 0.
+    t_grid : array_like, optional
+        Increasing output times (s), instead of `t_end`.
+    x0, params : dict or array_like, optional
+        Initial states and parameters, by name (defaults from the model) or as vectors.
+    inputs : dict, optional
+        Input name -> callable of t (CasADi-compatible, e.g. using ca.sin), sampled
+        (t, values) or a constant; missing inputs are 0.
+    outputs : str or list of str, optional
+        Names or glob patterns of eq.outputs (default: the energies).
+    **solver
+        ``options=SimulateOptions(...)`` and/or its fields as keywords (``rtol=1e-10``,
+        ``method="scipy"``, ``n_out=201``), which override it. A plain dict as
+        ``options`` is taken as CasADi integrator options.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``state:<name>`` per state and the chosen outputs over ``time`` (units in attributes;
+        attributes ``method``, ``wall_time_s``, ``model``).
+
+    Examples
+    --------
+    >>> from pilotbdft.bondgraph import C, I, Model, One, generate
+    >>> m = Model("oscillator")
+    >>> j = m.add(One("j"))
+    >>> _ = m.bond(j, m.add(I("mass", 1.0, init=1.0))), m.bond(j, m.add(C("spring", 1.0)))
+    >>> ds = simulate(generate(m), 3.14159, options=SimulateOptions(rtol=1e-10, n_out=3))
+    >>> round(float(ds["state:mass"][-1, 0]), 4)
+    -1.0
+    """
+    o = _simulate_options(solver)
+    t_grid = _time_grid(t_end, t_grid, o.n_out)
     xv = eq.state_vector(x0) if isinstance(x0, (dict, type(None))) else _vector(x0, eq.nx, "x0")
     pv = eq.param_vector(params) if isinstance(params, (dict, type(None))) \
         else _vector(params, eq.p.numel(), "params")
     names = _select_outputs(eq, outputs)
     tic = _time.perf_counter()
-    if eq.nx == 0 and not eq.is_dae:   # nothing to integrate (e.g. a purely resistive graph)
-        X, Z = np.zeros((0, t_grid.size)), None
-    elif method == "scipy":
-        X = _simulate_scipy(eq, t_grid, xv, pv, inputs or {}, rtol, atol)
-        Z = None
-    else:
-        F = build_integrator(eq, t_grid, inputs, method, rtol, atol, options)
-        args = {"x0": xv, "p": pv}
-        if eq.is_dae:
-            args["z0"] = _consistent_z0(eq, t_grid[0], xv, pv, inputs or {})
-        try:
-            sol = F(**args)
-        except RuntimeError as exc:
-            raise BondGraphError(f"integration failed ({method}): {str(exc).splitlines()[-1]}") from exc
-        X = np.hstack([xv[:, None], np.array(sol["xf"])])
-        Z = np.hstack([np.reshape(args["z0"], (-1, 1)), np.array(sol["zf"])]) if eq.is_dae else None
+    X, Z = _integrate(eq, t_grid, xv, pv, inputs or {}, o)
     elapsed = _time.perf_counter() - tic
     if not np.all(np.isfinite(X)):
         raise BondGraphError("integration produced non-finite states (the model diverged)")
-    return _dataset(eq, t_grid, X, Z, pv, inputs or {}, names, method, elapsed)
+    return _dataset(eq, t_grid, X, Z, pv, inputs or {}, names, o.method, elapsed)
+
+
+def _integrate(eq, t_grid, xv, pv, inputs, o: SimulateOptions):
+    """States X (and algebraic variables Z, or None) at every time of t_grid."""
+    if eq.nx == 0 and not eq.is_dae:   # nothing to integrate (e.g. a purely resistive graph)
+        return np.zeros((0, t_grid.size)), None
+    if o.method == "scipy":
+        return _simulate_scipy(eq, t_grid, xv, pv, inputs, o.rtol, o.atol), None
+    F = build_integrator(eq, t_grid, inputs, o.method, o.rtol, o.atol, o.casadi_options())
+    args = {"x0": xv, "p": pv}
+    if eq.is_dae:
+        args["z0"] = _consistent_z0(eq, t_grid[0], xv, pv, inputs)
+    try:
+        sol = F(**args)
+    except RuntimeError as exc:
+        raise BondGraphError(f"integration failed ({o.method}): {str(exc).splitlines()[-1]}") from exc
+    X = np.hstack([xv[:, None], np.array(sol["xf"])])
+    Z = np.hstack([np.reshape(args["z0"], (-1, 1)), np.array(sol["zf"])]) if eq.is_dae else None
+    return X, Z
 
 
 def _consistent_z0(eq, t0, xv, pv, inputs):
