@@ -35,12 +35,14 @@ for MuJoCo. Where the two formalisms differ, and what that does:
 """
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import numpy as np
 
-__all__ = ["to_mjcf", "write_mjcf", "mujoco_forced_response", "STICK_JOINT"]
+__all__ = ["MjcfOptions", "to_mjcf", "write_mjcf", "mujoco_forced_response", "STICK_JOINT"]
 
 STICK_JOINT = "stick"
 
@@ -75,30 +77,105 @@ def _hinges(body, name, pos, axes, stiffness, damping, joint_type="hinges"):
                       damping=f"{float(damping[i]):.10g}", springref="0")
 
 
-def to_mjcf(params=None, *, with_pilot=True, timestep=5e-4, integrator="implicitfast",
-            weld_timeconst=None, link_share=0.1, alpha=1.0, gravity=True, muscles=False,
-            a0=0.05, joints="hinges") -> str:
-    """The passive arm + stick (or the bare stick) as an MJCF document (string).
-    `alpha` scales stiffness and damping of `params.alpha_joints`, as the model does;
-    `gravity=False` switches gravity off (as `build_pilot_model(gravity=False)`);
-    `muscles=True` adds every enabled muscle as a tendon + MuJoCo muscle at activation `a0`;
-    `joints="ball"` writes shoulder, elbow and wrist as ball joints whose spring-damper is
-    applied by `io.mjcf_passive` (the like-for-like anchor), "hinges" (default) as three
-    hinges each with its MJCF spring and damper (plain MuJoCo, no code needed)."""
-    if joints not in ("hinges", "ball"):
-        raise ValueError(f"joints must be 'hinges' or 'ball', got {joints!r}")
+@dataclass(frozen=True)
+class MjcfOptions:
+    """What `to_mjcf` writes: the model's choices and MuJoCo's settings.
+
+    Parameters
+    ----------
+    with_pilot : bool
+        The arm + stick (False: the bare stick).
+    timestep : float
+        MuJoCo's step (s).
+    integrator : str
+        MuJoCo's integrator ("implicitfast", "RK4", ...).
+    weld_timeconst : float or None
+        Time constant of the grip weld (s); None: two time steps.
+    link_share : float
+        Share of the stick's mass and inertia carried by the arm's `wrist_link`.
+    alpha : float
+        Scales stiffness and damping of `params.alpha_joints`, as the model does.
+    gravity : bool
+        False switches gravity off (as `build_pilot_model(gravity=False)`).
+    muscles : bool
+        Add every enabled muscle as a tendon + MuJoCo muscle at activation `a0`.
+    a0 : float
+        The muscles' constant activation.
+    joints : str
+        "hinges": three hinges per spherical joint, each with its MJCF spring and damper
+        (plain MuJoCo); "ball": ball joints whose spring-damper `io.mjcf_passive` applies
+        (the like-for-like anchor).
+
+    Examples
+    --------
+    >>> MjcfOptions(joints="ball").checked().joints
+    'ball'
+    """
+    with_pilot: bool = True
+    timestep: float = 5e-4
+    integrator: str = "implicitfast"
+    weld_timeconst: float | None = None
+    link_share: float = 0.1
+    alpha: float = 1.0
+    gravity: bool = True
+    muscles: bool = False
+    a0: float = 0.05
+    joints: str = "hinges"
+
+    def checked(self) -> "MjcfOptions":
+        """The options, validated.
+
+        Returns
+        -------
+        MjcfOptions
+            The same options (ValueError naming a bad one).
+
+        Examples
+        --------
+        >>> MjcfOptions().checked().timestep
+        0.0005
+        """
+        if self.joints not in ("hinges", "ball"):
+            raise ValueError(f"joints must be 'hinges' or 'ball', got {self.joints!r}")
+        return self
+
+
+def to_mjcf(params=None, options: MjcfOptions | None = None, **changes) -> str:
+    """The passive arm + stick (or the bare stick) as an MJCF document.
+
+    Parameters
+    ----------
+    params : PilotParams, optional
+        The pilot's data (default `pilot.params.load_pilot()`).
+    options : MjcfOptions, optional
+        What to write (default MjcfOptions()).
+    **changes
+        MjcfOptions fields on top of `options`, e.g. ``joints="ball"``.
+
+    Returns
+    -------
+    str
+        The MJCF document.
+
+    Examples
+    --------
+    >>> xml = to_mjcf(with_pilot=False)
+    >>> xml.startswith('<mujoco model="bare_stick">')
+    True
+    """
+    o = dataclasses.replace(options or MjcfOptions(), **changes).checked()
     from ..pilot.params import load_pilot
     p = params if params is not None else load_pilot()
     st, post = p.stick, p.posture
-    root = ET.Element("mujoco", model="pilot_passive" if with_pilot else "bare_stick")
+    root = ET.Element("mujoco", model="pilot_passive" if o.with_pilot else "bare_stick")
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
-    if with_pilot and joints == "ball":
+    if o.with_pilot and o.joints == "ball":
         ET.SubElement(root, "size", nuser_jnt="6")
-    opt = ET.SubElement(root, "option", timestep=f"{timestep:.10g}",
-                        gravity=_vec(p.gravity if gravity else np.zeros(3)), integrator=integrator)
+    opt = ET.SubElement(root, "option", timestep=f"{o.timestep:.10g}",
+                        gravity=_vec(p.gravity if o.gravity else np.zeros(3)), integrator=o.integrator)
     world = ET.SubElement(root, "worldbody")
-    share = float(link_share) if with_pilot else 0.0
-    if with_pilot:
+    share = float(o.link_share) if o.with_pilot else 0.0
+    if o.with_pilot:
         sb = p.bodies["stick"]
         mass, com, J = sb.mass, np.asarray(sb.com, float), np.asarray(sb.inertia, float)
     else:
@@ -108,20 +185,25 @@ def to_mjcf(params=None, *, with_pilot=True, timestep=5e-4, integrator="implicit
     ET.SubElement(stick, "joint", name=STICK_JOINT, type="hinge", pos="0 0 0", axis=_vec(st.axis),
                   stiffness=f"{st.spring:.10g}", damping=f"{st.damping:.10g}", springref="0")
     _inertial(stick, (1 - share) * mass, com, (1 - share) * J)
-    if with_pilot:
-        bodies = _add_arm(world, p, alpha, share, mass, com, J, joints)
-        weld = ET.SubElement(ET.SubElement(root, "equality"), "weld", name="grip",
-                             body1="wrist_link", body2="stick")
-        tc = 2 * timestep if weld_timeconst is None else float(weld_timeconst)
-        weld.set("solref", f"{tc:.10g} 1")
-        if tc < 2 * timestep:   # MuJoCo would silently raise it to 2 steps
-            ET.SubElement(opt, "flag", refsafe="disable")
-        weld.set("solimp", "0.9999 0.9999 0.001 0.5 2")
-        if muscles:
+    if o.with_pilot:
+        bodies = _add_arm(world, p, o.alpha, share, mass, com, J, o.joints)
+        _add_weld(root, opt, o)
+        if o.muscles:
             from .mjcf_muscles import add_muscles
-            add_muscles(root, {"world": world, **bodies}, p, a0)
+            add_muscles(root, {"world": world, **bodies}, p, o.a0)
     ET.indent(root)
     return ET.tostring(root, encoding="unicode")
+
+
+def _add_weld(root, opt, o: MjcfOptions):
+    """The soft weld of the arm's last link to the stick (the loop closure)."""
+    weld = ET.SubElement(ET.SubElement(root, "equality"), "weld", name="grip",
+                         body1="wrist_link", body2="stick")
+    tc = 2 * o.timestep if o.weld_timeconst is None else float(o.weld_timeconst)
+    weld.set("solref", f"{tc:.10g} 1")
+    if tc < 2 * o.timestep:   # MuJoCo would silently raise it to 2 steps
+        ET.SubElement(opt, "flag", refsafe="disable")
+    weld.set("solimp", "0.9999 0.9999 0.001 0.5 2")
 
 
 def _add_arm(world, p, alpha, share, stick_mass, stick_com, stick_J, joint_type):
