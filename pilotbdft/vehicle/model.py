@@ -19,7 +19,7 @@ from pathlib import Path
 import control
 import numpy as np
 
-from .rotorcraft import PARAMETERS, gearing_deg_per_rad, rotorcraft_roll
+from .rotorcraft import PARAMETERS, gearing_deg_per_rad, rotorcraft_roll_from_parameters
 from .ssfile import load_statespace
 
 __all__ = ["Vehicle", "VehicleError", "OUTPUTS", "load_vehicle", "example_vehicle_path",
@@ -72,7 +72,7 @@ def vehicle_from_parameters(values: dict, name="rotorcraft", source="") -> Vehic
     missing = [k for k, v in full.items() if v is None]
     if missing:
         raise VehicleError(f"missing rotorcraft parameter(s) {missing}")
-    sys = rotorcraft_roll(**full)
+    sys = rotorcraft_roll_from_parameters(full)
     return Vehicle(name, sys, gearing_deg_per_rad(full["stick_gearing"], full["grip_length"]),
                    "deg cyclic/rad stick", full, source)
 
