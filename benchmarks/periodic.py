@@ -175,7 +175,7 @@ def main_job_accuracy(amps=(1.0, 5.0), freqs=MAIN_FREQS):
     defaults otherwise; only where the reference reached its steady state (NaN if
     nowhere: not evaluated)."""
     from pilotbdft.analysis.optimize import optimize_activations
-    from pilotbdft.analysis.sweep import Setting, SweepRunner
+    from pilotbdft.analysis.sweep import Setting, SweepOptions, SweepRunner
     from pilotbdft.jobs.bdft import DEFAULT_SETTINGS
     pm = build_pilot_model()
     out = []
@@ -183,12 +183,12 @@ def main_job_accuracy(amps=(1.0, 5.0), freqs=MAIN_FREQS):
         a0 = optimize_activations(pm, "gradient", kp=kp, alpha=alpha).a0
         for amp in amps:
             s = Setting(kp, 0.0, alpha, amp)
-            ref = SweepRunner(pm, solver="marching", rtol=1e-9, atol=1e-11, tol=1e-7,
-                              max_cycles=800).run(s, freqs, a0)
+            ref = SweepRunner(pm, SweepOptions(solver="marching", rtol=1e-9, atol=1e-11, tol=1e-7,
+                              max_cycles=800)).run(s, freqs, a0)
             ok = ref["converged"].values
             errs = []
             for solver in ("periodic", "marching"):
-                d = SweepRunner(pm, solver=solver).run(s, freqs, a0)
+                d = SweepRunner(pm, SweepOptions(solver=solver)).run(s, freqs, a0)
                 g = np.abs(d["gain"].values / ref["gain"].values - 1)[ok]
                 p = np.abs(d["phase"].values - ref["phase"].values)[ok]
                 errs.append((float(np.max(g)), float(np.max(p))) if ok.any() else (np.nan, np.nan))

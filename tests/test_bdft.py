@@ -11,7 +11,7 @@ import pytest
 
 import pilotbdft.analysis.sweep as sweep_mod
 from pilotbdft.analysis.bdft import equilibrium, fit_harmonic, parse_freqs, spectrum
-from pilotbdft.analysis.sweep import Setting, SweepRunner
+from pilotbdft.analysis.sweep import Setting, SweepIO, SweepOptions, SweepRunner
 from pilotbdft.bondgraph import simulate
 from pilotbdft.pilot.assembly import build_pilot_model
 from pilotbdft.pilot.params import load_pilot
@@ -178,7 +178,7 @@ def test_small_amplitude_6_8hz_with_tight_integration(pilot_linear):
     """At 6-8 Hz the response to 0.01 m/s^2 is 1e-5 rad on a 0.014 rad static offset: with
     CVODES at rtol 1e-9 / atol 1e-12 it settles in a few chunks and matches G."""
     L = pilot_linear
-    runner = SweepRunner(L["pm"], rtol=1e-9, atol=1e-12, max_cycles=80)
+    runner = SweepRunner(L["pm"], SweepOptions(rtol=1e-9, atol=1e-12, max_cycles=80))
     freqs = [6.0, 8.0]
     ds = runner.run(SET_LIN, freqs, A0_LIN)
     assert ds["converged"].values.all()
@@ -223,7 +223,7 @@ def _bare_closed_form(params, freqs):
 
 
 def _bare_sweep(params, freqs, **kw):
-    runner = SweepRunner(build_pilot_model(params, with_pilot=False), **kw)
+    runner = SweepRunner(build_pilot_model(params, with_pilot=False), SweepOptions(**kw))
     # 0.1 m/s^2: at 1 m/s^2 the lightly damped resonance swings 0.33 rad (19 deg), where
     # the cos/sin of the lever's moment arms shift the gain by ~1 %; at 0.1 the swing is
     # 0.033 rad (error ~theta^2/8 ~ 1e-4). At 0.01 the 10 Hz response (6e-6 rad) sinks
@@ -316,7 +316,7 @@ def test_sweep_resumes_from_units(monkeypatch):
     """Units handed back through `done` are not recomputed; the units reported through
     `on_unit` are exactly those the dataset holds (bit for bit)."""
     pm = build_pilot_model(with_pilot=False)
-    runner = SweepRunner(pm, solver="marching")   # the steady-state routine counted below
+    runner = SweepRunner(pm, SweepOptions(solver="marching"))   # the steady-state routine counted below
     asked = []
     real = sweep_mod.steady_states
 
@@ -327,9 +327,10 @@ def test_sweep_resumes_from_units(monkeypatch):
     monkeypatch.setattr(sweep_mod, "steady_states", counting)
     s = Setting(pilot=False, amplitude=0.5)
     units = {}
-    first = runner.run(s, [1.0, 2.0, 4.0, 2.0], on_unit=lambda r, a, c=None: units.update({r["frequency_hz"]: (r, a)}))
+    first = runner.run(s, [1.0, 2.0, 4.0, 2.0],
+                       io=SweepIO(on_unit=lambda r, a, c=None: units.update({r["frequency_hz"]: (r, a)})))
     assert sorted(units) == [1.0, 2.0, 4.0]          # the repeated 2 Hz is computed once
-    second = runner.run(s, [1.0, 2.0, 4.0, 3.0], done=units)
+    second = runner.run(s, [1.0, 2.0, 4.0, 3.0], io=SweepIO(done=units))
     assert asked == [[1.0, 2.0, 4.0], [3.0]]
     assert list(second["frequency"].values) == [1.0, 2.0, 3.0, 4.0]
     assert np.all(np.isfinite(second["gain"].values))
@@ -337,5 +338,5 @@ def test_sweep_resumes_from_units(monkeypatch):
     for v in ("gain", "phase", "spectrum"):
         assert old[v].values.tobytes() == first[v].values.tobytes()
     # nothing new: nothing computed (not even the equilibrium)
-    runner.run(s, [4.0, 1.0], done=units)
+    runner.run(s, [4.0, 1.0], io=SweepIO(done=units))
     assert len(asked) == 2

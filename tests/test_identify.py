@@ -108,8 +108,8 @@ def test_interval_coverage_on_nonlinear_sweep_data(pm, lin):
     (0..19): the 95 % intervals must contain the truth in at least 17 of 20 for each
     parameter (at a true coverage of 95 %, 16 or fewer happens with probability 1.6 %).
     The linear forward model is checked against the sweep at the estimate."""
-    from pilotbdft.analysis.sweep import Setting, SweepRunner
-    runner = SweepRunner(pm, rtol=1e-8, atol=1e-10)
+    from pilotbdft.analysis.sweep import Setting, SweepOptions, SweepRunner
+    runner = SweepRunner(pm, SweepOptions(rtol=1e-8, atol=1e-10))
     ds = runner.run(Setting(*TRUTH[:1], 0.0, TRUTH[1], 1.0), FREQS, A0)
     clean = (ds["gain"].values, ds["phase"].values)
     hits = np.array([_contains(identify(pm, _noisy(clean, s), A0, **OPTS, linear=lin)) for s in range(20)])

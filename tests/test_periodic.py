@@ -231,7 +231,7 @@ def test_modal_split_with_defective_zero_cluster():
 
 @pytest.fixture(scope="module")
 def pilot():
-    from pilotbdft.analysis.sweep import Setting, SweepRunner
+    from pilotbdft.analysis.sweep import Setting, SweepOptions, SweepRunner
     from pilotbdft.pilot.assembly import build_pilot_model
     pm = build_pilot_model()
     runner = SweepRunner(pm)
@@ -327,10 +327,10 @@ def test_reduced_and_full_equations_give_the_same_orbit(pilot):
 def test_sweep_solver_option(pilot):
     """SweepRunner(solver="periodic") hands the same results as the periodic solver called
     directly (fit of its output grid); an unknown solver is refused."""
-    from pilotbdft.analysis.sweep import SweepRunner
+    from pilotbdft.analysis.sweep import SweepOptions, SweepRunner
     with pytest.raises(ValueError, match="solver"):
-        SweepRunner(pilot.pm, solver="euler")
-    runner = SweepRunner(pilot.pm, solver="periodic")
+        SweepRunner(pilot.pm, SweepOptions(solver="euler"))
+    runner = SweepRunner(pilot.pm, SweepOptions(solver="periodic"))
     assert runner.options["solver"] == "periodic"
     f = [2.0, 5.0]
     ds = runner.run(pilot.setting, f, np.full(16, 0.05), start=(pilot.x_eq, 0.0))
@@ -352,14 +352,14 @@ def test_default_solver_follows_the_accuracy_goal(pilot):
     must be what the measurement says."""
     import inspect
 
-    from pilotbdft.analysis.sweep import Setting, SweepRunner
+    from pilotbdft.analysis.sweep import Setting, SweepOptions, SweepRunner
     f, a0 = [0.8, 2.3, 8.0], np.full(16, 0.05)
     ok = True
     for amp in (1.0, 5.0):
         s = Setting(kp=0.5, kv=0.0, alpha=1.0, amplitude=amp)
-        hb = SweepRunner(pilot.pm, solver="periodic").run(s, f, a0)
-        ref = SweepRunner(pilot.pm, solver="marching", rtol=1e-9, atol=1e-11, tol=1e-7,
-                          max_cycles=800).run(s, f, a0)
+        hb = SweepRunner(pilot.pm, SweepOptions(solver="periodic")).run(s, f, a0)
+        ref = SweepRunner(pilot.pm, SweepOptions(solver="marching", rtol=1e-9, atol=1e-11, tol=1e-7,
+                          max_cycles=800)).run(s, f, a0)
         ok &= bool(np.all(np.abs(hb["gain"].values / ref["gain"].values - 1) <= 1e-4))
         ok &= bool(np.all(np.abs(hb["phase"].values - ref["phase"].values) <= 0.01))
     default = inspect.signature(SweepRunner).parameters["solver"].default
@@ -487,7 +487,7 @@ def test_a_settings_orbit_does_not_depend_on_the_setting_solved_before():
     and keeps, the reduction and the leaf, must not carry the first setting's point: a
     leaf found there made a killed and resumed population run differ from the
     uninterrupted one)."""
-    from pilotbdft.analysis.sweep import Setting, SweepRunner
+    from pilotbdft.analysis.sweep import Setting, SweepOptions, SweepRunner
     from pilotbdft.pilot.assembly import build_pilot_model
 
     def orbit(first_too):

@@ -163,7 +163,23 @@ def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cyc
 
 
 def parse_freqs(spec: str) -> np.ndarray:
-    """'0.8:8:20' (start:stop:count, log-spaced) or '1,2,3' (Hz)."""
+    """Frequencies from text.
+
+    Parameters
+    ----------
+    spec : str
+        '0.8:8:20' (start:stop:count, log-spaced) or '1,2,3' (Hz).
+
+    Returns
+    -------
+    ndarray
+        The frequencies (Hz); ValueError with one clear line for a bad list.
+
+    Examples
+    --------
+    >>> parse_freqs("1:4:3")
+    array([1., 2., 4.])
+    """
     spec = str(spec).strip()
     try:
         if ":" in spec:

@@ -26,11 +26,13 @@ def describing_function(runner, setting, a0, freqs, amplitudes, progress=None) -
     """N(A, f) from nonlinear sweeps at each lateral amplitude (m/s^2): variables
     `N_real`, `N_imag` (rad/(m/s^2)), `stick_amplitude` (rad), dims (amplitude, frequency)."""
     from dataclasses import replace
+
+    from .sweep import SweepIO
     amplitudes = np.asarray(amplitudes, float)
     freqs = np.sort(np.asarray(freqs, float))
     N = np.full((amplitudes.size, freqs.size), np.nan, complex)
     for i, A in enumerate(amplitudes):
-        ds = runner.run(replace(setting, amplitude=float(A)), freqs, a0, progress=progress)
+        ds = runner.run(replace(setting, amplitude=float(A)), freqs, a0, SweepIO(progress=progress))
         g, ph = ds["gain"].values.ravel(), np.radians(ds["phase"].values.ravel())
         N[i] = g * np.exp(1j * ph)
     dims = ("amplitude", "frequency")

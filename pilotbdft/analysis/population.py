@@ -117,12 +117,12 @@ def shared_runner(base=None, threads: int = 1):
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot_data
     from ..pilot.scaling import base_document
-    from .sweep import SweepRunner
+    from .sweep import SweepOptions, SweepRunner
     raw, path = base_document(base)
     key = (hashlib.sha256(json.dumps(raw, sort_keys=True, default=str).encode()).hexdigest(), threads)
     if key not in _SHARED:
         pm = build_pilot_model(load_pilot_data(raw, path), symbolic="all")
-        _SHARED[key] = SweepRunner(pm, cycles=CYCLES, points_per_cycle=POINTS_PER_CYCLE, threads=threads)
+        _SHARED[key] = SweepRunner(pm, SweepOptions(cycles=CYCLES, points_per_cycle=POINTS_PER_CYCLE, threads=threads))
     return _SHARED[key]
 
 
@@ -130,7 +130,7 @@ def _sweep(params, task: PilotTask) -> dict:
     from ..pilot.assembly import build_pilot_model
     from ..pilot.symbolic import model_quantities
     from .optimize import optimize_activations
-    from .sweep import SweepRunner
+    from .sweep import SweepOptions, SweepRunner
     setting = _pilot_setting(task)
     pm = build_pilot_model(params)  # numeric: initial pose (and activations) of this pilot
     a0 = task.a0
@@ -143,10 +143,9 @@ def _sweep(params, task: PilotTask) -> dict:
     # the "reference" reflex reading's l_op defaults are such numbers, so it runs per pilot
     shareable = runner is not None and runner.pm.reflex_reference == "operating_point"
     if shareable and set(values) == set(runner.pm.symbolic_paths):
-        ds = runner.run(setting, list(task.freqs), a0, param_values=values,
-                        initial_state=pm.initial_state(0.0))
+        ds = runner.run(setting, list(task.freqs), a0, pilot=(values, pm.initial_state(0.0)))
     else:  # per-pilot model (or a pilot whose quantities differ from the shared model's)
-        runner = SweepRunner(pm, cycles=CYCLES, points_per_cycle=POINTS_PER_CYCLE, threads=task.threads)
+        runner = SweepRunner(pm, SweepOptions(cycles=CYCLES, points_per_cycle=POINTS_PER_CYCLE, threads=task.threads))
         ds = runner.run(setting, list(task.freqs), a0)
     order = np.argsort(np.argsort(task.freqs))  # the sweep sorts; return in the task's order
     spec = np.full((len(task.freqs), n_orders()), np.nan)

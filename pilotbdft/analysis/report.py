@@ -14,7 +14,7 @@ import numpy as np
 
 from .metrics import LOW_FREQ_HZ, trend_metrics
 from .optimize import optimize_activations
-from .sweep import Setting, SweepRunner
+from .sweep import Setting, SweepIO, SweepRunner
 
 __all__ = ["GRID_KP", "GRID_ALPHA", "BDFT_SETTINGS", "reproduce", "report_text"]
 
@@ -36,7 +36,7 @@ def reproduce(pm, bare_pm, out, freqs, log=print, progress_factory=None, activat
     out.mkdir(parents=True, exist_ok=True)
     activations = activations or (lambda kp, alpha: optimize_activations(
         pm, "gradient", kp=kp, kv=0.0, alpha=alpha))
-    sweep = sweep or (lambda runner, s, a0, bar: runner.run(s, freqs, a0, bar))
+    sweep = sweep or (lambda runner, s, a0, bar: runner.run(s, freqs, a0, SweepIO(progress=bar)))
     if figures:
         figures.muscle_curves(out / "fig3-10_muscle_curves.png")
     opts = {}

@@ -19,7 +19,7 @@ from .compiled import cycle_integrator
 from .excitation import get_axis
 from .operating import reflex_params
 
-__all__ = ["Setting", "SweepRunner", "to_dataset", "trend_numbers", "freq_key", "unique_freqs",
+__all__ = ["Setting", "SweepOptions", "SweepIO", "SweepRunner", "to_dataset", "trend_numbers", "freq_key", "unique_freqs",
            "BDFT_COLUMNS", "NUMERICS_REVISION", "SOLVERS", "sweep_memory_bytes"]
 
 # Bump whenever a change in the numerics (integrator, tolerances' meaning, steady-state
@@ -53,8 +53,24 @@ def unique_freqs(freqs) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Setting:
-    """One neuromuscular setting: reflex gains kp, kv, task factor alpha, excitation
-    amplitude (m/s^2), and whether the pilot holds the stick."""
+    """One neuromuscular setting and the excitation amplitude.
+
+    Parameters
+    ----------
+    kp, kv : float
+        Reflex gains on the muscle stretch and lengthening speed (eq. 57).
+    alpha : float
+        Factor on the passive stiffness and damping of the alpha joints.
+    amplitude : float
+        Lateral acceleration amplitude (m/s^2).
+    pilot : bool
+        Whether the pilot holds the stick (False: the bare stick).
+
+    Examples
+    --------
+    >>> Setting(kp=1.25, alpha=5.0).label
+    'kp=1.25, alpha=5'
+    """
     kp: float = 0.5
     kv: float = 0.0
     alpha: float = 1.0
@@ -89,29 +105,111 @@ def sweep_memory_bytes(nx, n_freqs, batch, points_per_cycle=64, cycles=4) -> int
     return int(min(n_freqs, batch) * 3 * chunk + n_freqs * kept)
 
 
-class SweepRunner:
-    """Holds one compiled cycle integrator per model and runs settings through it."""
+@dataclass(frozen=True)
+class SweepOptions:
+    """How steady states are found and sampled.
 
-    def __init__(self, pm, points_per_cycle=64, cycles=4, tol=1e-3, max_cycles=400,
-                 rtol=1e-6, atol=1e-8, batch=8, threads=None, solver="periodic",
-                 axis="lateral"):
-        # tolerances act on the response scaled by the amplitude (see cycle_integrator):
-        # 1e-6 changes the gains by ~1e-6 relative against 1e-7, at half the cost
-        self.pm, self.eq = pm, pm.equations()
-        self.axis = get_axis(axis)   # the excitation direction (analysis.excitation)
+    Parameters
+    ----------
+    solver : {"periodic", "marching"}
+        Harmonic balance (frequencies it flags are marched) or time marching.
+    tol : float
+        Steady-state tolerance: largest cycle-to-cycle change of the stick's first
+        harmonic, relative to the amplitude (marching).
+    max_cycles : int
+        Cycles marched at most per frequency.
+    cycles, points_per_cycle : int
+        Cycles kept and samples per cycle of the returned steady state.
+    rtol, atol : float
+        Integrator tolerances (on the response scaled by the amplitude): 1e-6 changes the
+        gains by ~1e-6 relative against 1e-7, at half the cost.
+    batch : int
+        Frequencies integrated together.
+    threads : int or None
+        CasADi map threads per batch (None: one per core).
+    axis : str
+        A registered excitation axis (`analysis.excitation`).
+
+    Examples
+    --------
+    >>> SweepOptions(tol=1e-4).solver
+    'periodic'
+    """
+    solver: str = "periodic"
+    tol: float = 1e-3
+    max_cycles: int = 400
+    cycles: int = 4
+    points_per_cycle: int = 64
+    rtol: float = 1e-6
+    atol: float = 1e-8
+    batch: int = 8
+    threads: int | None = None
+    axis: str = "lateral"
+
+    def __post_init__(self):
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
+
+
+@dataclass(frozen=True)
+class SweepIO:
+    """Where a sweep's units come from and go, and how it reports.
+
+    Parameters
+    ----------
+    done : dict or None
+        freq_key -> (row, spectrum[, carry]) of units already computed.
+    on_unit : callable or None
+        Called as on_unit(row, spectrum, carry) for each new unit as soon as it is finished.
+    progress : object or None
+        Has update(n); one step per frequency.
+    check : callable or None
+        Called between chunks; it may raise to stop.
+
+    Examples
+    --------
+    >>> SweepIO().done is None
+    True
+    """
+    done: dict | None = None
+    on_unit: object = None
+    progress: object = None
+    check: object = None
+
+
+class SweepRunner:
+    """Holds one compiled cycle integrator per model and runs settings through it.
+
+    Parameters
+    ----------
+    pm : PilotModel
+        The model to sweep.
+    options : SweepOptions, optional
+        Solver, tolerances, sampling and axis (default `SweepOptions()`).
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> runner = SweepRunner(build_pilot_model(with_pilot=False))
+    >>> ds = runner.run(Setting(pilot=False), [2.0])
+    >>> bool(ds["converged"].values.all())
+    True
+    """
+
+    def __init__(self, pm, options: SweepOptions | None = None):
+        o = SweepOptions() if options is None else options
+        self.pm, self.eq, self.sweep_options = pm, pm.equations(), o
+        self.axis = get_axis(o.axis)   # the excitation direction (analysis.excitation)
         self._ci = None   # the compiled cycle integrator, built on first use (`ci`)
         self._last_params = None   # (key, parameter vector) of the last param_vector call
-        self.tol, self.max_cycles, self.batch = tol, max_cycles, batch
-        self.threads = threads  # CasADi map threads per batch (None: one per core)
-        if solver not in SOLVERS:
-            raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+        self.tol, self.max_cycles, self.batch, self.threads = o.tol, o.max_cycles, o.batch, o.threads
         # "periodic": harmonic balance (analysis.periodic), flagged frequencies marched
-        self.solver = solver
-        self.options = dict(points_per_cycle=points_per_cycle, cycles=cycles, tol=tol,
-                            max_cycles=max_cycles, rtol=rtol, atol=atol)
-        if solver != "marching":   # keeps the store keys of marched units unchanged
+        self.solver = o.solver
+        self.options = dict(points_per_cycle=o.points_per_cycle, cycles=o.cycles, tol=o.tol,
+                            max_cycles=o.max_cycles, rtol=o.rtol, atol=o.atol)
+        if o.solver != "marching":   # keeps the store keys of marched units unchanged
             from .periodic_tolerances import ALIAS_TOL, HB_TOL, PIN_DECAY
-            self.options.update(solver=solver, pin="auto", hb_tol=HB_TOL, pin_decay=PIN_DECAY,
+            self.options.update(solver=o.solver, pin="auto", hb_tol=HB_TOL, pin_decay=PIN_DECAY,
                                 alias_tol=ALIAS_TOL)
         if self.axis.name != "lateral":   # likewise for the lateral axis
             self.options["axis"] = {"name": self.axis.name, "direction": self.axis.direction}
@@ -165,17 +263,45 @@ class SweepRunner:
         x0 = self.pm.initial_state(0.0) if initial_state is None else initial_state
         return equilibrium(self.eq, pv, self.eq.state_vector(x0), check=check)
 
-    def run(self, setting: Setting, freqs, a0=None, progress=None, model_name="default",
-            done=None, on_unit=None, start=None, check=None, param_values=None,
-            initial_state=None) -> xr.Dataset:
-        """BDFT of one setting at every frequency (deduplicated, sorted). `done` maps
-        freq_key -> (row, spectrum[, carry]) of units already computed; each new unit goes to
-        `on_unit(row, spectrum, carry)` as soon as it is finished (carry: where harmonic
-        balance's continuation went on from, `periodic.periodic_sweep`, or None; a sweep
-        resumed from stored units with their carries repeats the uninterrupted one bit for
-        bit). `start` is the equilibrium (x, rate) if known; `check()` is called between
-        chunks (it may raise to stop). `param_values`/`initial_state` (state dict) run
-        another pilot through a model whose data-file quantities are symbolic."""
+    def run(self, setting: Setting, freqs, a0=None, io: SweepIO | None = None,
+            model_name="default", start=None, pilot=None) -> xr.Dataset:
+        """BDFT of one setting at every frequency (deduplicated, sorted).
+
+        Parameters
+        ----------
+        setting : Setting
+            The neuromuscular setting and the amplitude.
+        freqs : array_like
+            Frequencies (Hz).
+        a0 : array_like, optional
+            Activations (None for a model without muscles).
+        io : SweepIO, optional
+            Units already known and where new ones go (a sweep resumed from stored units
+            with their carries repeats the uninterrupted one bit for bit), progress, and
+            the check called between chunks.
+        model_name : str
+            Label of the model in the rows.
+        start : tuple, optional
+            The equilibrium (x, rate) if known.
+        pilot : tuple, optional
+            (param_values, initial_state): another pilot run through a model whose
+            data-file quantities are symbolic.
+
+        Returns
+        -------
+        xarray.Dataset
+            Gain, phase, spectra and diagnostics over frequency.
+
+        Examples
+        --------
+        >>> from pilotbdft.pilot.assembly import build_pilot_model
+        >>> ds = SweepRunner(build_pilot_model(with_pilot=False)).run(Setting(pilot=False), [1.0, 2.0])
+        >>> ds["gain"].dims
+        ('frequency',)
+        """
+        io = SweepIO() if io is None else io
+        done, on_unit, progress, check = io.done, io.on_unit, io.progress, io.check
+        param_values, initial_state = pilot if pilot is not None else (None, None)
         setting.check()
         freqs = unique_freqs(freqs)
         rows = {k: v[0] for k, v in (done or {}).items()}

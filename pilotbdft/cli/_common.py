@@ -180,10 +180,10 @@ def write_netcdf(results, path):
 
 def runner_and_a0(args, out):
     """The pilot model, a sweep runner for it, and a0(kp, kv, alpha) by the --a0 policy."""
-    from ..analysis.sweep import SweepRunner
+    from ..analysis.sweep import SweepOptions, SweepRunner
     from ..pilot.assembly import build_pilot_model
     pm = build_pilot_model(load_params(args), muscles=muscles_of(args))
-    runner = SweepRunner(pm, tol=checked(getattr(args, "tol", 1e-3), "tol"))
+    runner = SweepRunner(pm, SweepOptions(tol=checked(getattr(args, "tol", 1e-3), "tol")))
 
     def a0_of(kp, kv, alpha):
         return a0_for(pm, args, kp, kv, alpha, out)[0] if pm.muscles else None

@@ -20,7 +20,8 @@ import numpy as np
 import xarray as xr
 
 from ..analysis import interrupt
-from ..analysis.sweep import (BDFT_COLUMNS, NUMERICS_REVISION, Setting, SweepRunner, freq_key,
+from ..analysis.sweep import (BDFT_COLUMNS, NUMERICS_REVISION, Setting, SweepIO, SweepOptions,
+                              SweepRunner, freq_key,
                               sweep_memory_bytes, trend_numbers, unique_freqs)
 from ..io.store import file_digest, inputs_hash
 from ..io.writers import write
@@ -86,8 +87,8 @@ def sweep_setting(runner, store, setting, freqs, a0=None, progress=no_progress,
         store.put(keys[freq_key(row["frequency_hz"])], row, arrays, kind="bdft")
 
     with progress(len(freqs), setting.label, "freq") as bar:
-        return runner.run(setting, freqs, a0, bar, model_name, done=done, on_unit=commit,
-                          start=start, check=interrupt.check)
+        return runner.run(setting, freqs, a0, SweepIO(done, commit, bar, interrupt.check),
+                          model_name, start=start)
 
 
 def check_sweep_memory(nx, n_settings, n_freqs, batch=8, points_per_cycle=64, cycles=4):
@@ -173,7 +174,7 @@ def open_sweeps(pm, out, cache, n_sweeps, freqs, **runner_options):
     check_sweep_memory(pm.equations().nx, n_sweeps, np.unique(freqs).size)
     store = open_store(out)
     a0_store = open_store(cache, "--cache") if cache else store
-    return unique_freqs(freqs), SweepRunner(pm, **runner_options), store, a0_store
+    return unique_freqs(freqs), SweepRunner(pm, SweepOptions(**runner_options)), store, a0_store
 
 
 def prepare_sweeps(pm, out, cache, a0, triples, freqs, method="gradient", progress=no_progress,
@@ -212,8 +213,9 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=No
     optimising = bool(pending(pm, a0_store, a0, gains, method))
 
     def bare_sweep():
-        bare_runner = SweepRunner(build_pilot_model(params, with_pilot=False), tol=tol,
-                                  max_cycles=max_cycles, solver=solver, axis=axis)
+        bare_runner = SweepRunner(build_pilot_model(params, with_pilot=False),
+                                  SweepOptions(tol=tol, max_cycles=max_cycles, solver=solver,
+                                               axis=axis))
         bare_ds.append(sweep_setting(bare_runner, store, Setting(0.0, 0.0, 1.0, amplitude, False),
                                      freqs, None, progress, model_name))
         if optimising:   # beside the optimisations (CasADi releases the GIL), before any

@@ -42,7 +42,7 @@ def compile_native(params=None, muscles=True, bare=True, method="gradient"):
     """
     from ..analysis import native
     from ..analysis.optimize import prepare
-    from ..analysis.sweep import SweepRunner
+    from ..analysis.sweep import SweepOptions, SweepRunner
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
     params = params if params is not None else load_pilot()
@@ -51,7 +51,7 @@ def compile_native(params=None, muscles=True, bare=True, method="gradient"):
         pm = build_pilot_model(params, muscles=muscles)
         models = [pm] + ([build_pilot_model(params, with_pilot=False)] if bare else [])
         for m in models:
-            SweepRunner(m, solver="periodic").warm_up()   # the rates and the Jacobian
+            SweepRunner(m, SweepOptions(solver="periodic")).warm_up()   # the rates and the Jacobian
         if pm.muscles and method == "gradient":
             prepare(pm, method=method)                     # the adjoint library
     return sorted(set(native.libraries()) - before)
