@@ -9,20 +9,21 @@ The Python API reads like the command line; every name is imported on first use,
     ds = pb.bdft("results", pb.parse_freqs("0.8:8:20"))   # the main job -> xarray.Dataset
     sys = pb.linearize(params, kp=0.5, alpha=1.0)          # control.StateSpace
 
-Jobs: `bdft`, `study`, `reproduce`, `claims`, `fit`, `population`, `sensitivity`,
-`linearize`, `rpc`, `rpc_map`, `rpc_population`, `simulate` (time histories); `optimize` finds the activations of
-eq. (59) for a built model. The engine's own `simulate` is `pilotbdft.bondgraph.simulate`.
+`pilotbdft.__all__` is the public API: the jobs (`bdft`, `linear_bdft`, `study`,
+`reproduce`, `claims`, `fit`, `population`, `sensitivity`, `linearize`, `rpc`, `rpc_map`,
+`rpc_population`, `rpc_describing`, `simulate`, `compile_native`), the pilot and vehicle
+models with their options, the sweeps' settings, the activations of eq. (59) (`optimize`),
+the linear pilot with its check, and the pilot-vehicle loop's margins. Each is documented
+with its parameters and an example; every other module is internal and may change.
 """
 from ._lazy import lazy_exports
 
 __version__ = "0.2.0"
 
 _API = {
-    "load_pilot": ("pilotbdft.io", "load_model"),
-    "build": ("pilotbdft.pilot.assembly", "build_pilot_model"),
-    "ModelOptions": ("pilotbdft.pilot.assembly", "ModelOptions"),
-    "parse_freqs": ("pilotbdft.analysis.bdft", "parse_freqs"),
+    # jobs: each owns its settings, caching and outputs and returns xarray data
     "bdft": ("pilotbdft.jobs.bdft", "run_bdft"),
+    "linear_bdft": ("pilotbdft.jobs.linear_bdft", "run_linear_bdft"),
     "study": ("pilotbdft.jobs.study", "run_study"),
     "reproduce": ("pilotbdft.jobs.reproduce", "run_reproduce"),
     "claims": ("pilotbdft.jobs.claims", "run_claims"),
@@ -33,8 +34,34 @@ _API = {
     "rpc": ("pilotbdft.jobs.rpc", "run_rpc"),
     "rpc_map": ("pilotbdft.jobs.rpc", "rpc_map"),
     "rpc_population": ("pilotbdft.jobs.rpc_population", "rpc_population"),
-    "optimize": ("pilotbdft.analysis.optimize", "optimize_activations"),
+    "rpc_describing": ("pilotbdft.jobs.rpc_describing", "rpc_describing"),
     "simulate": ("pilotbdft.jobs.simulate", "run_simulation"),
+    "compile_native": ("pilotbdft.jobs.compile", "compile_native"),
+    # the pilot, the vehicle and their options
+    "load_pilot": ("pilotbdft.io", "load_model"),
+    "build": ("pilotbdft.pilot.assembly", "build_pilot_model"),
+    "ModelOptions": ("pilotbdft.pilot.assembly", "ModelOptions"),
+    "PilotModel": ("pilotbdft.pilot.assembly", "PilotModel"),
+    "load_vehicle": ("pilotbdft.vehicle", "load_vehicle"),
+    "Vehicle": ("pilotbdft.vehicle", "Vehicle"),
+    # settings, sweeps and activations
+    "Setting": ("pilotbdft.analysis.sweep", "Setting"),
+    "SweepRunner": ("pilotbdft.analysis.sweep", "SweepRunner"),
+    "parse_freqs": ("pilotbdft.analysis.bdft", "parse_freqs"),
+    "optimize": ("pilotbdft.analysis.optimize", "optimize_activations"),
+    # the linear pilot and the pilot-vehicle loop
+    "linear_pilot": ("pilotbdft.analysis.linear_pilot", "linear_pilot"),
+    "LinearPilot": ("pilotbdft.analysis.linear_pilot", "LinearPilot"),
+    "UnstableEquilibrium": ("pilotbdft.analysis.linear_pilot", "UnstableEquilibrium"),
+    "linear_check": ("pilotbdft.analysis.linear_pilot", "linear_check"),
+    "linearize_pilot": ("pilotbdft.analysis.statespace", "linearize_pilot"),
+    "operating_point": ("pilotbdft.analysis.operating", "operating_point"),
+    "OperatingPoint": ("pilotbdft.analysis.operating", "OperatingPoint"),
+    "loop_transfer": ("pilotbdft.analysis.rpc", "loop_transfer"),
+    "margins": ("pilotbdft.analysis.rpc", "margins"),
+    "Margins": ("pilotbdft.analysis.rpc", "Margins"),
+    # files
+    "write": ("pilotbdft.io.writers", "write"),
 }
 
 __getattr__, _names = lazy_exports(__name__, _API)

@@ -1,9 +1,10 @@
 """Spatial rigid bodies and joints built from bond-graph elements."""
-from .bodies import Ground, HingedBody, RigidBody
-from .joints import rotational_spring, spherical_joint
+from .bodies import Ground, Hinge, HingedBody, MassProperties, RigidBody
+from .joints import JointSpring, SoftConstraint, rotational_spring, spherical_joint
 from .rotations import (axis_angle_matrix, np_matrix_to_quat, np_quat_to_matrix,
                         np_rotvec_matrix, quat_mul, quat_to_matrix, skew)
 
-__all__ = ["Ground", "HingedBody", "RigidBody", "rotational_spring", "spherical_joint",
+__all__ = ["Ground", "Hinge", "HingedBody", "MassProperties", "RigidBody", "JointSpring",
+           "SoftConstraint", "rotational_spring", "spherical_joint",
            "axis_angle_matrix", "np_matrix_to_quat", "np_quat_to_matrix", "np_rotvec_matrix",
            "quat_mul", "quat_to_matrix", "skew"]

@@ -3,7 +3,7 @@ muscle work, built from bond-graph parts."""
 from .hill import VMAX, clip, reflex_activation
 from .laws import MuscleLaw, get_law, law_names, register_law
 from .laws.chapter import f1, f2, f3
-from .muscle import hill_muscle
+from .muscle import MuscleOptions, MuscleSpec, ReflexLaw, hill_muscle
 
-__all__ = ["VMAX", "clip", "f1", "f2", "f3", "reflex_activation", "hill_muscle", "MuscleLaw",
+__all__ = ["VMAX", "clip", "f1", "f2", "f3", "reflex_activation", "hill_muscle", "MuscleSpec", "ReflexLaw", "MuscleOptions", "MuscleLaw",
            "get_law", "law_names", "register_law"]
