@@ -63,6 +63,11 @@ RUNS = {
                                     "--amplitudes", "0.01"], "keep": ["limit_cycles.json"]},
     "rpc_population": {"args": ["rpc", "--population", "20", "--seed", "0"],
                        "keep": ["population_margins.json"]},
+    "linearize_kinked": {"args": ["linearize", "--kp", "1.25", "--alpha", "1", "--a0",
+                                  "0,0.047976,0,0,0,0,0,0.052075,0,0,0,0,0,0,0,0.033153"],
+                         "keep": ["linearize.json"]},
+    "linearize_interior": {"args": ["linearize", "--kp", "1.25", "--alpha", "1", "--a0", "0.05"],
+                           "keep": ["linearize.json"]},
     "sensitivity": {"args": ["sensitivity"], "keep": ["sensitivity.csv"]},
     "sensitivity_optimised": {"args": ["sensitivity", "--optimise-a0"],
                               "keep": ["sensitivity.csv"]},
@@ -469,6 +474,23 @@ def rpc_describing_small(runs):
                          NE if missing(k) or missing(lin) else ratio_pct(k / lin)])
     return table(["setting", "amplitude A [m/s²]", "stick amplitude [rad]", "k_A", "linear gain margin",
                   "k_A / linear - 1"], rows)
+
+
+@registered("linear-check")
+def linear_check(runs):
+    """docs/rpc.md: the linear pilot against harmonic balance at a small amplitude."""
+    rows = []
+    for name, label in (("linearize_kinked", "kp 1.25, α 1, optimised-style a0 (13 at 0)"),
+                        ("linearize_interior", "kp 1.25, α 1, a0 = 0.05")):
+        doc = runs.json(name, "linearize.json")
+        c, kinked = doc["check"], len(doc["linear_pilot"]["muscles_on_kink"])
+        for k, f in enumerate(c["frequencies_hz"]):
+            rows.append([label, str(kinked), num(f), num(c["gain_linear"][k]),
+                         num(c["gain_nonlinear"][k]), ratio_pct(c["gain_relative_difference"][k] + 1),
+                         num(c["phase_difference_deg"][k]) + "°"])
+        rows.append([label, str(kinked), "verdict", "", "", c["verdict"], c["rule"]])
+    return table(["setting", "muscles on the kink", "frequency [Hz]", "linear gain [rad/(m/s²)]",
+                  "harmonic balance at 0.1 m/s²", "linear / nonlinear - 1", "phase difference"], rows)
 
 
 @registered("rpc-population")
