@@ -52,7 +52,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from pilotbdft.analysis.bdft import equilibrium, fit_harmonic, steady_states  # noqa: E402
+from pilotbdft.analysis.bdft import SteadyStateProblem, equilibrium, fit_harmonic, steady_states  # noqa: E402
+from pilotbdft.analysis.sweep import SweepOptions  # noqa: E402
 from pilotbdft.analysis.compiled import cycle_integrator  # noqa: E402
 from pilotbdft.analysis.linear import frequency_response, linear_model  # noqa: E402
 from pilotbdft.analysis.operating import reflex_params  # noqa: E402
@@ -120,7 +121,8 @@ def gains(results, amp):
 
 def marching(eq, x_eq, pv, i, amp, rtol, tol, ci=None):
     ci = ci or cycle_integrator(eq, rtol=rtol, atol=rtol * 1e-2)
-    return steady_states(ci, x_eq, pv, FREQS, amp, i, tol=tol, max_cycles=800)
+    return steady_states(SteadyStateProblem(ci, x_eq, pv, amp, i), FREQS,
+                         SweepOptions(tol=tol, max_cycles=800, batch=len(FREQS)))
 
 
 def jacobian_invariant_count(eq, p, x_ref, points=3, seed=7):

@@ -320,9 +320,9 @@ def test_sweep_resumes_from_units(monkeypatch):
     asked = []
     real = sweep_mod.steady_states
 
-    def counting(ci, x0, pv, freqs, *args, **kw):
+    def counting(problem, freqs, *args, **kw):
         asked.append(list(freqs))
-        return real(ci, x0, pv, freqs, *args, **kw)
+        return real(problem, freqs, *args, **kw)
 
     monkeypatch.setattr(sweep_mod, "steady_states", counting)
     s = Setting(pilot=False, amplitude=0.5)

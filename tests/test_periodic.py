@@ -268,12 +268,14 @@ def test_pilot_harmonic_balance_matches_time_marching(pilot):
     """At 1 m/s^2 (kp = 0.5, a0 = 0.05) the harmonic-balance gains and phases agree with
     the time-marching sweep (CVODES rtol 1e-9 on the scaled response, steady to 1e-7)
     within the issue's goals, 1e-4 relative and 0.01 deg (observed ~1e-6)."""
-    from pilotbdft.analysis.bdft import steady_states
+    from pilotbdft.analysis.bdft import SteadyStateProblem, steady_states
     from pilotbdft.analysis.compiled import cycle_integrator
+    from pilotbdft.analysis.sweep import SweepOptions
     eq, f, amp = pilot.eq, [1.2, 4.0], 1.0
     ci = cycle_integrator(eq, rtol=1e-9, atol=1e-11)
     i = eq.state_slices["stick.spring"].start
-    ref = steady_states(ci, pilot.x_eq, pilot.pv, f, amp, i, tol=1e-7)
+    ref = steady_states(SteadyStateProblem(ci, pilot.x_eq, pilot.pv, amp, i), f,
+                        SweepOptions(tol=1e-7))
     prob = PeriodicProblem(eq, pilot.x_eq, pilot.pv, amp, output_index=i)
     sols = periodic_sweep(prob, f)
     for fi in f:

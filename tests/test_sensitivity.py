@@ -56,7 +56,8 @@ def test_unknown_symbolic_path_is_an_error():
 
 # ------------------------------------------------------------------ equilibrium and AD
 
-from pilotbdft.analysis.bdft import equilibrium, fit_harmonic, steady_states  # noqa: E402
+from pilotbdft.analysis.bdft import SteadyStateProblem, equilibrium, fit_harmonic, steady_states  # noqa: E402
+from pilotbdft.analysis.sweep import SweepOptions  # noqa: E402
 from pilotbdft.analysis.compiled import cycle_integrator  # noqa: E402
 from pilotbdft.analysis.sensitivity import (datafile_chain, response_sensitivity,  # noqa: E402
                                             linear_gain)
@@ -91,8 +92,8 @@ def _nonlinear_gain(pm, ci, pvec, z0, freqs, amplitude):
     static equilibrium of pvec."""
     eq = pm.equations()
     x = static_equilibrium(pm, pvec, z0=z0)[1]
-    out = steady_states(ci, x, pvec, freqs, amplitude, eq.state_slices[pm.stick_state].start,
-                        tol=1e-7, max_cycles=400)
+    problem = SteadyStateProblem(ci, x, pvec, amplitude, eq.state_slices[pm.stick_state].start)
+    out = steady_states(problem, freqs, SweepOptions(tol=1e-7, max_cycles=400, batch=len(freqs)))
     fits = [fit_harmonic(out[f].tau, out[f].theta, amplitude) for f in freqs]
     return np.array([h.gain for h in fits]), np.array([h.phase_deg for h in fits])
 

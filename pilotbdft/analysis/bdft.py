@@ -19,6 +19,7 @@ from .equilibrium import EQUILIBRIUM_STEPS, settle as equilibrium   # kept here 
 from .solver_errors import SolverError, solver_call as _solver_call   # SolverError: for callers
 
 __all__ = ["HarmonicFit", "fit_harmonic", "spectrum", "SteadyState", "SolverError", "steady_states",
+           "SteadyStateProblem",
            "equilibrium", "parse_freqs", "CLEAR_DECAY", "EQUILIBRIUM_STEPS"]
 
 
@@ -107,16 +108,93 @@ def _remaining(changes, previous, cycles_per_chunk):
     return min(est)
 
 
-def steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3, max_cycles=400,
-                  threads=None, on_done=None, progress=None, min_cycles=None, batch=None,
-                  check=None):
-    """Drive every frequency to periodic steady state; returns {freq: SteadyState}.
+@dataclass(frozen=True)
+class SteadyStateProblem:
+    """One setting's forced response, as `steady_states` and
+    `periodic.periodic_steady_states` solve it at every frequency.
+
+    Parameters
+    ----------
+    ci : compiled.CycleIntegrator
+        The cycle integrator (model, output grid, axis, tolerances).
+    x0 : array_like
+        The static equilibrium every frequency starts from (full state vector).
+    pvec : array_like
+        The model's parameter vector.
+    amplitude : float
+        Excitation amplitude (m/s^2).
+    stick_index : int
+        Index of the output (stick angle) state.
+
+    Examples
+    --------
+    >>> SteadyStateProblem(None, [0.0], [1.0], 0.5, 0).amplitude
+    0.5
+    """
+    ci: object
+    x0: object
+    pvec: object
+    amplitude: float
+    stick_index: int
+
+
+def _io(io):
+    """io, or an empty SweepIO."""
+    if io is None:
+        from .sweep import SweepIO   # here: sweep imports this module
+        io = SweepIO()
+    return io
+
+
+def steady_states(problem: SteadyStateProblem, freqs, options=None, io=None) -> dict:
+    """Drive every frequency to its periodic steady state by time marching.
+
     At most `batch` frequencies are integrated at once (bounded memory; each frequency's
-    result does not depend on its companions); `check()` runs between chunks."""
+    result does not depend on its companions); the first chunk is never analysed, and at
+    least two chunks are marched.
+
+    Parameters
+    ----------
+    problem : SteadyStateProblem
+        The cycle integrator, equilibrium, parameters, amplitude and stick state.
+    freqs : array_like
+        Frequencies (Hz).
+    options : sweep.SweepOptions, optional
+        Its `tol` (steady-state tolerance), `max_cycles`, `batch` and `threads`; default
+        tol 1e-3, 400 cycles, every frequency in one batch, one thread per core.
+    io : sweep.SweepIO, optional
+        ``on_unit(steady_state)`` for each frequency as soon as it is finished,
+        ``progress.update(n)``, ``check()`` between chunks (``done`` is not read).
+
+    Returns
+    -------
+    dict
+        {freq: SteadyState}.
+
+    Examples
+    --------
+    >>> from pilotbdft.analysis.compiled import cycle_integrator
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> pm = build_pilot_model(with_pilot=False)
+    >>> eq = pm.equations()
+    >>> x_eq, _ = equilibrium(eq, eq.p_default, eq.state_vector(pm.initial_state(0.0)))
+    >>> problem = SteadyStateProblem(cycle_integrator(eq), x_eq, eq.p_default, 0.1,
+    ...                              eq.state_slices[pm.stick_state].start)
+    >>> out = steady_states(problem, [2.0])
+    >>> out[2.0].converged, out[2.0].theta.size
+    (True, 256)
+    """
+    tol, max_cycles, batch, threads = ((1e-3, 400, None, None) if options is None else
+                                       (options.tol, options.max_cycles, options.batch,
+                                        options.threads))
+    io = _io(io)
+    on_done, progress, check = io.on_unit, io.progress, io.check
+    ci, x0, pvec = problem.ci, problem.x0, problem.pvec
+    amplitude, stick_index = problem.amplitude, problem.stick_index
     if not tol > 0:
         raise ValueError(f"steady-state tolerance must be > 0, got {tol}")
     n, k = ci.points_per_cycle, ci.cycles
-    min_cycles = 2 * k if min_cycles is None else min_cycles
+    min_cycles = 2 * k
     queue = [float(f) for f in freqs]
     batch = max(1, int(batch or len(queue) or 1))
     state, used, previous, done = {}, {}, {}, {}

@@ -35,6 +35,7 @@ not listed).
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,6 +45,7 @@ from ..bondgraph.reduction import reduction_for
 from .buffered import Buffered
 from .linear import ModalSplit, _feedback_states, input_direction, linearize, modal_split
 from .periodic_coupling import HillCoupling
+from .periodic_options import HarmonicBalanceOptions, hb_options
 from .periodic_pin import conserved_pin
 from .periodic_samples import (flag as _flag, follow_first_harmonic as _follow,
                                harmonic_tail as _harmonic_tail,
@@ -51,10 +53,11 @@ from .periodic_samples import (flag as _flag, follow_first_harmonic as _follow,
                                resample as _resample, trig_eval as _trig_eval,
                                upsample as _upsample)
 from .periodic_space import FullSpace, kept, model_jacobian, prepare_model
-from .periodic_tolerances import ALIAS_TOL, HARMONIC_TOL, HB_TOL, MAX_OVERSAMPLE, PIN_DECAY
+from .periodic_steady import periodic_steady_states, periodic_sweep
+from .periodic_tolerances import HB_TOL, PIN_DECAY
 
 __all__ = ["HB_TOL", "PIN_DECAY", "PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states",
-           "reduction_for", "prepare_model"]
+           "reduction_for", "prepare_model", "HarmonicBalanceOptions"]
 
 
 @dataclass
@@ -187,32 +190,55 @@ class PeriodicProblem:
         dX = np.fft.irfft(d * X.shape[1], n=X.shape[1], axis=1)
         return self.coupling.step(dX)
 
-    def solve(self, freq, start=None, tol=None, max_iter=80, n_points=16, n_max=256,
-              harmonic_tol=HARMONIC_TOL, anderson=15, cycles=4, points_per_cycle=64,
-              floquet_points=8, probe_tol=1e-5, pin_cycles=0, pin_seconds=0.0, pin_decay=0.0,
-              pin_rtol=1e-5, oversample=1, max_oversample=MAX_OVERSAMPLE, alias_tol=ALIAS_TOL):
-        """Periodic response at `freq` (Hz). `start`: a reduced state array on one period
-        (n x N); default the linearised solution. N starts at `n_points` and grows while
-        the top retained harmonics hold more than `harmonic_tol` of the first. `tol`: the
-        relative residual, default HB_TOL (pilot, 20 frequencies, against tol 1e-12: 1e-6 errs by 2.2e-7 in
-        gain and 1.1e-5 deg at 1 m/s^2, 8.2e-8 and 3.0e-6 deg at 5 m/s^2, i.e. <= 0.3 % of the
-        1e-4 / 0.01 deg accuracy goal; 1e-5 already used 0.94 % of the phase goal). On the
-        pilot at 1 m/s^2, dropping every harmonic above the 3rd changed the gain by < 1e-7
-        and the phase by < 2e-5 deg against 7 harmonics: `harmonic_tol` 1e-4 is far inside
-        the goal. The `pin_*` options act on the drift pin only (`DriftPin.prepare`); the
-        exact leaf pin needs no march. `oversample` M: the rates are sampled at M N instants
-        (`_residual`); M doubles, up to `max_oversample`, while a step of the equations
-        sampled at 2 M N instants would move the output's first harmonic by more than
-        `alias_tol` of it (`aliasing`; periodic_tolerances.ALIAS_TOL; inf: never checked)."""
-        tol = HB_TOL if tol is None else float(tol)
+    def solve(self, freq, start=None, options: HarmonicBalanceOptions | None = None,
+              **changes) -> PeriodicSolution:
+        """Periodic response at one frequency.
+
+        N starts at `n_points` and grows while the top retained harmonics hold more than
+        `harmonic_tol` of the first; the rates are sampled at M N instants (`_residual`),
+        M doubling while a step of the equations sampled at 2 M N instants would move the
+        output's first harmonic by more than `alias_tol` of it (`aliasing`).
+
+        Parameters
+        ----------
+        freq : float
+            Excitation frequency (Hz).
+        start : ndarray, optional
+            Reduced states on one period (n x N); default the linearised solution.
+        options : HarmonicBalanceOptions, optional
+            Tolerances, harmonic counts, output grid, drift-pin march, oversampling
+            (default `HarmonicBalanceOptions()`).
+        **changes
+            Fields of `options` to replace, e.g. ``tol=1e-10``.
+
+        Returns
+        -------
+        PeriodicSolution
+            The orbit, its output grid and the diagnostics.
+
+        Examples
+        --------
+        >>> from pilotbdft.analysis.bdft import equilibrium
+        >>> from pilotbdft.pilot.assembly import build_pilot_model
+        >>> pm = build_pilot_model(with_pilot=False)
+        >>> eq = pm.equations()
+        >>> x_eq, _ = equilibrium(eq, eq.p_default, eq.state_vector(pm.initial_state(0.0)))
+        >>> i = eq.state_slices[pm.stick_state].start
+        >>> sol = PeriodicProblem(eq, x_eq, eq.p_default, 0.1, output_index=i).solve(2.0, tol=1e-8)
+        >>> sol.converged, sol.theta.size
+        (True, 256)
+        """
+        o = hb_options(options, changes, "PeriodicProblem.solve()")
+        tol, max_iter, anderson, harmonic_tol = o.solve_tol, o.max_iter, o.anderson, o.harmonic_tol
+        n_max, alias_tol, max_oversample = o.n_max, o.alias_tol, o.max_oversample
         w = 2 * np.pi * float(freq)
-        N, M = int(n_points), int(oversample)
-        self.pin.prepare(freq, pin_cycles, pin_seconds, pin_decay, pin_rtol)
+        N, M = int(o.n_points), int(o.oversample)
+        self.pin.prepare(freq, *o.pin_march)
         X = self._initial(w, N) if start is None else _resample(start, N)
         total, grown, alias = 0, False, 0.0
         while True:
             X, res, its = self._iterate(X, w, N, tol, max_iter, anderson, M,
-                                        probe=(max(tol, probe_tol), harmonic_tol), grown=grown)
+                                        probe=(max(tol, o.probe_tol), harmonic_tol), grown=grown)
             total += its
             tail, rel, H = _harmonic_tail(X)
             N2 = 2 * int(np.ceil(0.75 * N))            # 1.5 N, even, after a divergence
@@ -233,9 +259,9 @@ class PeriodicProblem:
         if not np.all(np.isfinite(X)):
             X = self._initial(w, N)   # report the linear solution, flagged not converged
         # stability of a converged orbit only (a diverged iterate can overflow the monodromy)
-        mult = self.floquet(X, w, floquet_points) if (floquet_points and converged) else None
+        mult = self.floquet(X, w, o.floquet_points) if (o.floquet_points and converged) else None
         flag = _flag(converged, mult)
-        tau, theta = _output_grid(X[self.out], cycles, points_per_cycle)
+        tau, theta = _output_grid(X[self.out], o.cycles, o.points_per_cycle)
         x0 = self.x_eq.copy()
         x0[self.idx] = X[:, 0]
         if self.reduction is not None:
@@ -382,74 +408,3 @@ class PeriodicProblem:
             sel = np.nonzero(where[r] >= 0)[0]
             self._rhs["scatter"] = (sel, where[r[sel]], c[sel])
         return self._rhs["scatter"]
-
-
-def periodic_sweep(problem: PeriodicProblem, freqs, on_done=None, progress=None, carry=None,
-                   **opts):
-    """Solve every frequency in ascending order, each started from its linearised solution
-    plus the nonlinear correction found at the previous frequency (continuation,
-    `PeriodicProblem.continued`): that of `carry` (a solution's `carry`, e.g. stored with a
-    finished unit below the first frequency) for the first. Each solution's `carry` is what
-    the next one continues from, so a sweep resumed from it repeats the uninterrupted one
-    bit for bit. Returns {freq: PeriodicSolution}."""
-    done, opts = {}, dict(opts)
-    n_points, tol = int(opts.pop("n_points", 16)), opts.get("harmonic_tol", HARMONIC_TOL)
-    M = int(opts.pop("oversample", 1) if carry is None else carry[2])
-    for f in sorted(float(x) for x in freqs):
-        N = n_points
-        if carry is not None:   # as many harmonics as the carried orbit needed
-            N = max(N, 2 * (_harmonics_needed(_harmonic_tail(carry[1])[1], tol) + 1))
-            N = min(N, int(opts.get("n_max", 256)))
-        sol = problem.solve(f, start=problem.continued(f, carry, N), n_points=N, oversample=M,
-                            **opts)
-        if sol.converged:   # the next starts with its harmonics and oversampling
-            carry, M = (f, sol.states, sol.oversample), sol.oversample
-        sol.carry = carry
-        done[f] = sol
-        if on_done:
-            on_done(sol)
-        if progress is not None:
-            progress.update(1)
-    return done
-
-
-def periodic_steady_states(ci, x0, pvec, freqs, amplitude, stick_index, tol=1e-3,
-                           max_cycles=400, on_done=None, progress=None, batch=None, check=None,
-                           threads=None, carry=None, **hb_options):
-    """Drop-in for `bdft.steady_states` (same arguments and result type): harmonic balance
-    from the equilibrium x0 at every frequency; a frequency it flags (not converged,
-    unstable or period-doubling orbit) is confirmed by time marching with the cycle
-    integrator `ci`, whose result then stands. Results carry ci's output grid
-    (ci.cycles periods of ci.points_per_cycle points), so fits and spectra are unchanged,
-    and the continuation's `carry` (`periodic_sweep`, which `carry` starts from)."""
-    from .bdft import steady_states
-    prob = PeriodicProblem(ci.eq, x0, pvec, amplitude, axis=ci.axis, output_index=stick_index,
-                           threads=threads)
-    opts = dict(cycles=ci.cycles, points_per_cycle=ci.points_per_cycle, pin_decay=PIN_DECAY)
-    opts.update(hb_options)
-    done, flagged = {}, []
-
-    carried = {}
-
-    def keep(sol):
-        if check is not None:
-            check()
-        if sol.flag:
-            flagged.append(sol.freq)
-            carried[sol.freq] = sol.carry
-            return
-        done[sol.freq] = sol
-        if on_done:
-            on_done(sol)
-        if progress is not None:
-            progress.update(1)
-    periodic_sweep(prob, freqs, on_done=keep, carry=carry, **opts)
-    if flagged:
-        def marched(ss):   # the continuation went on past it from the one before
-            ss.carry = carried.get(ss.freq)
-            if on_done:
-                on_done(ss)
-        done.update(steady_states(ci, x0, pvec, flagged, amplitude, stick_index, tol, max_cycles,
-                                  threads, on_done=marched, progress=progress, batch=batch,
-                                  check=check))
-    return done

@@ -4,11 +4,11 @@ solver nor SciPy (about 0.2 s of its 1.1 s, measured 2026-12-15)."""
 
 __all__ = ["ALIAS_TOL", "HARMONIC_TOL", "HB_TOL", "MAX_OVERSAMPLE", "PIN_DECAY"]
 
-# The harmonic-balance residual tolerance (relative): see PeriodicProblem.solve for the
+# The harmonic-balance residual tolerance (relative): see HarmonicBalanceOptions for the
 # measurement behind it (<= 0.3 % of the accuracy goal at 1 and 5 m/s^2 on the pilot).
 HB_TOL = 1e-6
 # The share of the first harmonic that the top harmonics solved for must stay below
-# (`periodic_samples.harmonic_tail`); see PeriodicProblem.solve.
+# (`periodic_samples.harmonic_tail`); see HarmonicBalanceOptions.
 HARMONIC_TOL = 1e-4
 # The rates are sampled at M times the N instants of the solved harmonics, M doubling up
 # to MAX_OVERSAMPLE while a step at 2 M would move the output's first harmonic by more

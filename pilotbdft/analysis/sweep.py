@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .bdft import equilibrium, fit_harmonic, spectrum, steady_states
+from .bdft import SteadyStateProblem, equilibrium, fit_harmonic, spectrum, steady_states
 from .compiled import cycle_integrator
 from .excitation import get_axis
 from .operating import reflex_params
@@ -321,16 +321,16 @@ class SweepRunner:
                 rows[freq_key(ss.freq)], spectra[freq_key(ss.freq)] = row, amp
                 if on_unit is not None:
                     on_unit(row, amp, getattr(ss, "carry", None))
+            problem = SteadyStateProblem(self.ci, x_start, pv, setting.amplitude, self.stick_index)
+            march = SweepOptions(tol=self.tol, max_cycles=self.max_cycles, batch=self.batch,
+                                 threads=self.threads)
+            unit_io = SweepIO(on_unit=record, progress=progress, check=check)
             if self.solver == "periodic":   # imported here: scipy.linalg and the rest cost 0.5 s
                 from .periodic import periodic_steady_states as solve
                 for block, carry in _blocks(freqs, todo, carries):   # each continued as before
-                    solve(self.ci, x_start, pv, block, setting.amplitude, self.stick_index,
-                          self.tol, self.max_cycles, on_done=record, progress=progress,
-                          batch=self.batch, check=check, threads=self.threads, carry=carry)
+                    solve(problem, block, march, unit_io, carry)
             else:
-                steady_states(self.ci, x_start, pv, todo, setting.amplitude, self.stick_index,
-                              self.tol, self.max_cycles, on_done=record, progress=progress,
-                              batch=self.batch, check=check, threads=self.threads)
+                steady_states(problem, todo, march, unit_io)
         ds = to_dataset(setting, freqs, rows, spectra, self.options["cycles"], rate)
         ds.attrs.update(axis=self.axis.name, axis_title=self.axis.title)
         return ds
