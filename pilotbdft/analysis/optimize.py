@@ -21,21 +21,19 @@ Two methods:
 from __future__ import annotations
 
 import json
-import threading
 import time
 from dataclasses import asdict, dataclass, field
 
-import casadi as ca
 import numpy as np
 
-from ..bondgraph.reduction import reduce_states
-from .compiled import free_integrator
 from .equilibrium import configuration_sensitivity
+from .optimize_graph import GRAPH_LOCK, _cost_graph, _static_posture, posture_vector
+from .optimize_options import CostOptions, OptimizeOptions, optimizer_settings, with_changes
 from .operating import equilibrium_sensitivity, lengths_sensitivity, operating_point
 
 __all__ = ["METHODS", "STARTS", "COST_SCALINGS", "POSTURE_SCALE", "OptimResult", "posture_vector",
            "cost_weights", "work_scale", "CostFunction", "optimize_activations", "OPTIMIZER_REVISION",
-           "prepare", "smoothed", "GRAPH_LOCK"]
+           "prepare", "smoothed", "GRAPH_LOCK", "CostOptions", "OptimizeOptions", "optimizer_settings"]
 
 METHODS = ("gradient", "nelder-mead")
 STARTS = ("zero", "static")
@@ -64,18 +62,6 @@ class OptimResult:
         return json.dumps(asdict(self), indent=2)
 
 
-def posture_vector(pm, x):
-    """Joint rotation vectors (shoulder, elbow, wrist; rad) and the stick angle from x."""
-    eq = pm.equations()
-    parts = []
-    for name in ("shoulder", "elbow", "wrist"):
-        sl = eq.state_slices[pm.joint_springs[name].name]
-        q = x[sl]
-        parts.append(2 * q[1:4])
-    parts.append(x[eq.state_slices[pm.stick_state]])
-    return ca.vertcat(*parts) if isinstance(x, (ca.SX, ca.MX)) else np.concatenate(parts)
-
-
 def cost_weights(pm, cost_scaling="si", q=1.0, p=1.0, posture_scale=POSTURE_SCALE):
     """Weights (posture, work) of J. "si": eq. (59) as printed, q and p on the SI terms.
     "normalised": each term divided by the square of a stated scale, so that a posture
@@ -97,118 +83,48 @@ def work_scale(pm, posture_scale=POSTURE_SCALE) -> float:
     return mass * float(np.linalg.norm(par.gravity)) * reach * posture_scale
 
 
-def _cost_graph(pm, theta0, T, rtol, atol, criterion, weights, slot=0):
-    """The CasADi functions of J for a model, built once per process and kept on the model
-    (`slot`: an independent copy, for evaluation on another thread). Each takes the full
-    parameter vector, so kp, kv, alpha, a0 and l_op are all inputs and one graph serves
-    every setting; the derivative functions are built on first use."""
-    key = (float(theta0), float(T), float(rtol), float(atol), criterion, tuple(weights), slot)
-    cache = pm.__dict__.setdefault("_cost_cache", {})
-    if key not in cache:
-        cache[key] = _CostGraph(pm, theta0, T, rtol, atol, criterion, weights)
-    return cache[key]
+def prepare(pm, slots=(0,), method="gradient", options: OptimizeOptions | None = None,
+            **changes):
+    """Build, in the calling thread, every CasADi function `optimize_activations` evaluates.
 
+    With these options, on each slot: the cost graphs and the operating-point tools, so
+    that calls on several threads only evaluate (CasADi graphs are not built
+    concurrently).
 
-class _CostGraph:
-    """J(p) = w . [int |x - x_d|^2 dt, int effort dt] of the free response from the
-    stick `theta0` off centre, with lazily built value, adjoint and forward functions."""
+    Parameters
+    ----------
+    pm : PilotModel
+        The model (with muscles).
+    slots : sequence of int
+        The slots (`OptimizeOptions.slot`) to build for.
+    method : {"gradient", "nelder-mead"}
+        The method the calls will use.
+    options : OptimizeOptions, optional
+        The options the calls will use (their `slot` is not read).
+    **changes
+        Fields of `options` to replace; other keywords of `optimize_activations` (kp, kv,
+        alpha: one graph serves every setting) are ignored.
 
-    def __init__(self, pm, theta0, T, rtol, atol, criterion, weights):
-        eq = pm.equations()
-        x = eq.x
-        work = ca.vertcat(*[x[eq.state_slices[mu["work"].name]] for mu in pm.muscles])
-        if criterion == "work":      # eq. (59)
-            effort = ca.sum1(work) ** 2
-        elif criterion == "stress":  # muscle stress ~ tension / f0 (f0 ~ PCSA x specific tension)
-            effort = ca.sum1(ca.vertcat(*[(eq.outputs[f"{mu['name']}.tension"] / mu["muscle"].f0) ** 2
-                                          for mu in pm.muscles]))
-        else:
-            raise ValueError(f"criterion must be 'work' or 'stress', got {criterion!r}")
-        terms = ca.vertcat(ca.sumsqr(posture_vector(pm, x)), effort)  # posture, effort
-        self.eq, self.T, self.rtol, self.atol = eq, float(T), rtol, atol
-        self.x0 = eq.state_vector(pm.initial_state(theta0))
-        self.w = ca.DM(np.asarray(weights, float))
-        self._fns = {}
-        # integrate without the linear invariants (104 -> 64 states on the pilot): the same
-        # trajectory, 1.4x cheaper per evaluation with adjoints; found once per model and
-        # start (~0.3 s), shared by every slot (expressions only: each builds its functions)
-        cache = pm.__dict__.setdefault("_cost_cache", {})
-        key = ("reduction", self.x0.tobytes())
-        if key not in cache:
-            cache[key] = reduce_states(eq, eq.p_default, self.x0)
-        self.reduction = cache[key]
-        self._expand = _expansion(self.reduction)
-        self.terms = ca.substitute(terms, eq.x, self._expand(self.reduction.x,
-                                                             self.reduction.p[eq.p.numel():]))
+    Returns
+    -------
+    None
 
-    def holds(self, pvec) -> bool:
-        """Whether the eliminated relations hold at the parameter vector pvec."""
-        return self.reduction.invariants.holds(self.eq, pvec, self.x0)
-
-    def _integrate(self, forward_ad=False, interpolation=None, native=False):
-        red = self.reduction
-        F = free_integrator(red, np.array([0.0, self.T]), self.rtol, self.atol,
-                            quadrature=self.terms, forward_ad=forward_ad,
-                            interpolation=interpolation, native=native, **SOLVER)
-        p = ca.MX.sym("p", self.eq.p.numel())
-        c = ca.DM(red.invariants.values(self.x0))
-        sol = F(x0=red.reduce_state(self.x0), p=ca.vertcat(p, c))
-        return p, {"qf": sol["qf"], "xf": self._expand(sol["xf"], c)}
-
-    def __getitem__(self, name):
-        """"f": p -> (J, terms, x(T)); "fg": p -> (J, dJ/dp) by adjoint sensitivities;
-        "fg_polynomial": the same with the forward trajectory interpolated by polynomials in
-        the backward solve; "fg_forward": the same by forward sensitivities."""
-        fn = self._fns.get(name)   # built: no lock (another thread may hold it for long)
-        if fn is None:
-            with GRAPH_LOCK:   # CasADi graphs must not be built on two threads at once
-                if name not in self._fns:
-                    self._fns[name] = self._build(name)
-                fn = self._fns[name]
-        return fn
-
-    def _build(self, name):
-        p, sol = self._integrate(forward_ad=name == "fg_forward",
-                                 interpolation="polynomial" if name == "fg_polynomial" else None,
-                                 native=name in ("fg", "fg_polynomial"))
-        J = ca.dot(self.w, sol["qf"])
-        if name == "f":
-            return ca.Function("J", [p], [J, sol["qf"], sol["xf"]])
-        if name == "fg":
-            return ca.Function("J_grad", [p], [J, ca.gradient(J, p)])
-        return ca.Function("J_grad_fwd", [p], [J, ca.jacobian(J, p).T])
-
-
-GRAPH_LOCK = threading.RLock()   # held while CasADi graphs are built (never on two threads)
-# CVODES for J: dense LU at 64 states (1.1-1.5x faster per evaluation with adjoints than
-# sparse LU; J as before to 1e-12, dJ/da0 to 2e-6, below the integrator's own error)
-SOLVER = {"linear_solver": "lapacklu"}
-
-
-def _expansion(red):
-    """(x_r, c) -> the full state (x_K = x_r, x_E = c - M x_r) for symbolic arguments."""
-    inv, n = red.invariants, red.full.nx
-    keep = ca.DM(ca.Sparsity.triplet(n, inv.kept.size, inv.kept.tolist(),
-                                     list(range(inv.kept.size))), 1.0)
-    elim = ca.DM(ca.Sparsity.triplet(n, inv.count, inv.eliminated.tolist(),
-                                     list(range(inv.count))), 1.0)
-    M = ca.DM(inv.M)
-    return lambda xr, c: ca.mtimes(keep, xr) + ca.mtimes(elim, c - ca.mtimes(M, xr))
-
-
-def prepare(pm, slots=(0,), method="gradient", smooth_clip=1e-3, theta0=0.02, T=6.0,
-            criterion="work", cost_scaling="si", start="zero", **_):
-    """Build, in the calling thread, every CasADi function `optimize_activations` with these
-    keywords evaluates on each slot (the cost graphs and the operating-point tools), so
-    that calls on several threads only evaluate: CasADi graphs are not built concurrently."""
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> prepare(build_pilot_model(), method="nelder-mead", T=0.2)
+    """
+    fields = {f for f in OptimizeOptions.__dataclass_fields__}
+    o = with_changes(OptimizeOptions() if options is None else options,
+                     {k: v for k, v in changes.items() if k in fields}, "prepare()")
+    smooth_clip, start = o.smooth_clip, o.start
     searched = pm   # the model the search evaluates; the result is reported on pm
     if method == "gradient" and smooth_clip and pm.options.smooth_clip is None:
         searched = smoothed(pm, smooth_clip)
     jobs = ((pm, ("f",)), (searched, ("fg",) if method == "gradient" else ("f",)))
     for m, names in jobs:
         for slot in slots:
-            cost = CostFunction(m, 0.5, 0.0, 1.0, theta0, T, criterion=criterion,
-                                cost_scaling=cost_scaling, slot=slot)
+            cost = CostFunction(m, 0.5, 0.0, 1.0, o.cost(), slot=slot)
             for name in names:
                 cost.graph[name]
         warmed = m.__dict__.setdefault("_operating_tools", set())
@@ -223,25 +139,51 @@ def prepare(pm, slots=(0,), method="gradient", smooth_clip=1e-3, theta0=0.02, T=
 
 
 class CostFunction:
-    """J(a0) and its gradient for fixed kp, kv, alpha (one CasADi graph per model and
-    process, shared by every setting: `_cost_graph`).
+    """J(a0) and its gradient for fixed kp, kv, alpha.
 
+    One CasADi graph per model and process, shared by every setting (`_cost_graph`).
     With the reflex about the operating point, l_op = l(x_eq(a0)) is part of J's
     dependence on a0: each evaluation solves the operating point (Gauss-Newton on the
     configuration manifold, warm-started from the previous one) and the gradient adds
     (dl_op/da0)^T dJ/dl_op, with dl_op/da0 from the implicit-function theorem at the
-    equilibrium (`operating.lengths_sensitivity`). `slot` selects an independent copy of
-    the functions (one per thread evaluating at the same time)."""
+    equilibrium (`operating.lengths_sensitivity`).
 
-    def __init__(self, pm, kp=0.0, kv=0.0, alpha=1.0, theta0=0.02, T=6.0, q=1.0, p=1.0,
-                 rtol=1e-6, atol=1e-8, criterion="work", cost_scaling="si", slot=0):
+    Parameters
+    ----------
+    pm : PilotModel
+        The model (with muscles).
+    kp, kv : float
+        Reflex gains (eq. 57).
+    alpha : float
+        Factor on the passive stiffness and damping of the alpha joints.
+    cost : CostOptions, optional
+        The free response, weights, tolerances and effort criterion of J.
+    slot : int
+        Which independent copy of the functions to use (one per thread evaluating at
+        the same time).
+    **changes
+        Fields of `cost` to replace, e.g. ``T=2.0``.
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> J = CostFunction(build_pilot_model(), kp=0.5, T=0.2)
+    >>> J.n, J.settings["T"]
+    (16, 0.2)
+    """
+
+    def __init__(self, pm, kp=0.0, kv=0.0, alpha=1.0, cost: CostOptions | None = None, slot=0,
+                 **changes):
+        c = with_changes(CostOptions() if cost is None else cost, changes, "CostFunction()")
+        theta0, T, q, p, criterion, cost_scaling = (c.theta0, c.T, c.q, c.p, c.criterion,
+                                                    c.cost_scaling)
         eq = pm.equations()
         self.pm, self.eq, self.T = pm, eq, float(T)
         self.n = len(pm.muscles)
         if self.n == 0:
             raise ValueError("the model has no muscles to optimise")
         self.weights = np.array(cost_weights(pm, cost_scaling, q, p))
-        self.graph = _cost_graph(pm, theta0, T, rtol, atol, criterion, self.weights, slot)
+        self.graph = _cost_graph(pm, theta0, T, c.rtol, c.atol, criterion, self.weights, slot)
         self.x0 = self.graph.x0
         self.base = eq.param_vector({"kp": kp, "kv": kv, "alpha": alpha})
         if not self.graph.holds(self.base):
@@ -362,22 +304,6 @@ class CostFunction:
         return float(np.linalg.norm(posture_vector(self.pm, xT)))
 
 
-def _static_posture(pm):
-    """posture(x(z, p)) at rest and its Jacobians in z and p, built once per model."""
-    from ..pilot.configuration import CONFIG_SIZE, state_map
-    cache = pm.__dict__.setdefault("_cost_cache", {})
-    if "static" in cache:
-        return cache["static"]
-    with GRAPH_LOCK:
-        if "static" not in cache:
-            eq = pm.equations()
-            z = ca.SX.sym("z", CONFIG_SIZE)
-            r = posture_vector(pm, state_map(pm)(z, eq.p))
-            cache["static"] = ca.Function("static_posture", [z, eq.p],
-                                          [r, ca.jacobian(r, z), ca.jacobian(r, eq.p)])
-    return cache["static"]
-
-
 def smoothed(pm, width):
     """The model with its activation clip smoothed (softplus of `width`), built once per
     model and kept on it."""
@@ -396,17 +322,51 @@ def _kp_off(eq, p):
     return p
 
 
-def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta0=0.02,
-                         T=6.0, starts=1, maxiter=200, seed=0, callback=None,
-                         smooth_clip=1e-3, criterion="work", cost_scaling="si",
-                         start="zero", slot=0) -> OptimResult:
-    """Minimise J over a0. The gradient method runs on a copy of the model whose activation
-    clip is smoothed (softplus, width `smooth_clip`) so the sensitivities exist everywhere;
-    the reported J, its breakdown and the operating point are those of the model given
-    (hard clip). `slot`: which copy of the CasADi functions to use (calls running at the
-    same time on different threads need different slots; the result does not depend on
-    it). `start` (gradient method): the first start, "zero" (a0 = 0) or "static"
-    (`CostFunction.static_start`, the minimiser of J's static posture part)."""
+def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0,
+                         options: OptimizeOptions | None = None, callback=None,
+                         **changes) -> OptimResult:
+    """Minimise J of eq. (59) over the activations a0.
+
+    The gradient method runs on a copy of the model whose activation clip is smoothed
+    (softplus, width `smooth_clip`) so the sensitivities exist everywhere; the reported
+    J, its breakdown and the operating point are those of the model given (hard clip).
+
+    Parameters
+    ----------
+    pm : PilotModel
+        The model (with muscles).
+    method : {"gradient", "nelder-mead"}
+        Bounded L-BFGS-B on a0 in [0, 1] with J's exact gradient, from `starts` starts;
+        or the chapter's derivative-free search over p with a0 = |sin p|, from a0 = 0.
+    kp, kv : float
+        Reflex gains (eq. 57).
+    alpha : float
+        Factor on the passive stiffness and damping of the alpha joints.
+    options : OptimizeOptions, optional
+        J's free response and criterion, starts, iterations, seed, smoothing, first
+        start, slot (default `OptimizeOptions()`).
+    callback : callable, optional
+        Called as callback(evaluation, J) after each evaluation of J.
+    **changes
+        Fields of `options` to replace, e.g. ``T=2.0, maxiter=50``.
+
+    Returns
+    -------
+    OptimResult
+        a0 per muscle, J and its breakdown, the operating point, and how the optimiser
+        got there.
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> res = optimize_activations(build_pilot_model(), kp=0.5, T=0.2, maxiter=1)
+    >>> len(res.a0), res.method, all(0 <= a <= 1 for a in res.a0)
+    (16, 'gradient', True)
+    """
+    o = with_changes(OptimizeOptions() if options is None else options, changes,
+                     "optimize_activations()")
+    starts, maxiter, seed, smooth_clip, start, slot = (o.starts, o.maxiter, o.seed,
+                                                        o.smooth_clip, o.start, o.slot)
     from scipy.optimize import minimize   # here: a rerun reading a0 from the store needs none of it
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -415,8 +375,7 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
     pm_given = pm
     if method == "gradient" and smooth_clip and pm.options.smooth_clip is None:
         pm = smoothed(pm, smooth_clip)
-    cost = CostFunction(pm, kp, kv, alpha, theta0, T, criterion=criterion,
-                        cost_scaling=cost_scaling, slot=slot)
+    cost = CostFunction(pm, kp, kv, alpha, o.cost(), slot=slot)
     tic = time.perf_counter()
     history = []
     if method == "nelder-mead":
@@ -451,8 +410,7 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0, theta
             if sol.fun < J:
                 best, J = np.clip(sol.x, 0, 1), float(sol.fun)
     if method == "gradient" and cost.pm is not pm_given:
-        cost_final = CostFunction(pm_given, kp, kv, alpha, theta0, T, criterion=criterion,
-                                  cost_scaling=cost_scaling, slot=slot)
+        cost_final = CostFunction(pm_given, kp, kv, alpha, o.cost(), slot=slot)
     else:
         cost_final = cost
     parts = cost_final.breakdown(best)

@@ -108,13 +108,10 @@ def parse_a0(spec, labels):
 
 def _key(pm, settings):
     """Settings completed with the optimiser's defaults, so equal runs share one key."""
-    import inspect
-    from ..analysis.optimize import OPTIMIZER_REVISION, optimize_activations
-    defaults = {k: p.default for k, p in inspect.signature(optimize_activations).parameters.items()
-                if p.default is not inspect.Parameter.empty and k not in ("callback", "slot")}
+    from ..analysis.optimize import OPTIMIZER_REVISION, optimizer_settings
     # numbers by value: kp=1 and kp=1.0 are one setting (bools stay flags)
     settings = {k: float(v) if isinstance(v, int) and not isinstance(v, bool) else v
-                for k, v in {**defaults, **settings}.items()}
+                for k, v in optimizer_settings(**settings).items()}
     return inputs_hash(kind="a0", model=model_identity(pm), settings=settings,
                        optimizer=OPTIMIZER_REVISION, numerics=NUMERICS_REVISION)
 
