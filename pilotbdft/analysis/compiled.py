@@ -9,6 +9,7 @@ CasADi `map` on threads, one per core.
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 from dataclasses import dataclass, field
 
@@ -19,7 +20,7 @@ from .excitation import Axis, get_axis
 from .native import native_library
 from .solver_errors import SUNDIALS_QUIET
 
-__all__ = ["CycleIntegrator", "cycle_integrator", "free_integrator", "native_oracle"]
+__all__ = ["CycleIntegrator", "cycle_integrator", "CvodesOptions", "free_integrator", "native_oracle"]
 
 
 
@@ -78,16 +79,77 @@ def _cycles_function(eq, cycles, points_per_cycle, ax, rtol, atol) -> ca.Functio
                        ["x0", "p", "freq", "amp", "xref"], ["x"])
 
 
-def free_integrator(eq, t_grid, rtol=1e-7, atol=1e-9, quadrature=None, forward_ad=False,
-                    max_num_steps=1000000, interpolation=None, linear_solver="csparse",
-                    native=False):
-    """Free response (no excitation) on t_grid; optional quadrature q' = quadrature(x, p).
-    `max_num_steps` bounds the work (and so the time) of one call; `interpolation`: how
-    the adjoint (backward) solve interpolates the forward trajectory (CVODES' "hermite"
-    by default, or "polynomial"); `linear_solver`: CVODES' ("csparse", sparse direct, or
-    "lapacklu", dense: faster at tens of states). `native`: the right-hand side and the
-    functions CVODES derives from it (Jacobian, adjoint right-hand side and quadratures)
-    as native code (`native_oracle`)."""
+@dataclass(frozen=True)
+class CvodesOptions:
+    """How `free_integrator` sets up CVODES, besides its tolerances.
+
+    Parameters
+    ----------
+    forward_ad : bool
+        Forward sensitivities instead of adjoint ones (cheaper for few parameters).
+    max_num_steps : int
+        Bounds the work (and so the time) of one call: the adjoint (backward) problem of
+        a stiff model needs many more steps than CVODES' default.
+    interpolation : str or None
+        How the adjoint solve interpolates the forward trajectory (None: CVODES'
+        "hermite"; or "polynomial").
+    linear_solver : str
+        CVODES' linear solver: "csparse" (sparse direct) or "lapacklu" (dense: faster at
+        tens of states).
+    native : bool
+        The right-hand side and the functions CVODES derives from it (Jacobian, adjoint
+        right-hand side and quadratures) as native code (`native_oracle`).
+
+    Examples
+    --------
+    >>> CvodesOptions(linear_solver="lapacklu").max_num_steps
+    1000000
+    """
+    forward_ad: bool = False
+    max_num_steps: int = 1000000
+    interpolation: str | None = None
+    linear_solver: str = "csparse"
+    native: bool = False
+
+
+def free_integrator(eq, t_grid, rtol=1e-7, atol=1e-9, quadrature=None,
+                    options: CvodesOptions | None = None, **changes) -> ca.Function:
+    """Free response (no excitation) on t_grid, with an optional quadrature.
+
+    Parameters
+    ----------
+    eq : Equations
+        The model (`eq.xdot` in `eq.t`, `eq.x`, `eq.u`, `eq.p`; the inputs set to zero).
+    t_grid : array_like
+        Times; the integrator's outputs are at t_grid[1:].
+    rtol, atol : float
+        CVODES' tolerances.
+    quadrature : casadi.SX, optional
+        q' = quadrature(x, p), integrated along (output "qf").
+    options : CvodesOptions, optional
+        Sensitivities, step limit, interpolation, linear solver, native code.
+    **changes
+        Fields of `options` to replace, e.g. ``max_num_steps=3``.
+
+    Returns
+    -------
+    casadi.Function
+        The CVODES integrator (x0, p) -> (xf, qf).
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> t, x, u, p = ca.SX.sym("t"), ca.SX.sym("x"), ca.SX.sym("u"), ca.SX.sym("p")
+    >>> eq = SimpleNamespace(t=t, x=x, u=u, p=p, xdot=-p * x)
+    >>> F = free_integrator(eq, [0.0, 1.0], 1e-10, 1e-12)
+    >>> round(float(F(x0=1.0, p=2.0)["xf"]), 8)
+    0.13533528
+    """
+    base = CvodesOptions() if options is None else options
+    try:
+        o = dataclasses.replace(base, **changes)
+    except TypeError as exc:   # an unknown keyword
+        raise TypeError(f"free_integrator(): {exc}") from None
     t = ca.SX.sym("t")
     ode = ca.substitute(eq.xdot, ca.vertcat(eq.t, eq.u), ca.vertcat(t, ca.SX.zeros(eq.u.shape)))
     quad = ca.SX(0, 1) if quadrature is None else quadrature
@@ -95,14 +157,14 @@ def free_integrator(eq, t_grid, rtol=1e-7, atol=1e-9, quadrature=None, forward_a
     oracle = ca.Function("dae", [t, eq.x, empty, eq.p, empty], [ode, empty, quad, empty],
                          ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
     # the adjoint (backward) problem of a stiff model needs many more steps than CVODES' default
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": int(max_num_steps),
-            "linear_solver": linear_solver,  # direct: the backward solve stalls with CasADi's default
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": int(o.max_num_steps),
+            "linear_solver": o.linear_solver,  # direct: the backward solve stalls with CasADi's default
             **SUNDIALS_QUIET}
-    if forward_ad:  # forward sensitivities instead of adjoint (cheaper for few parameters)
+    if o.forward_ad:  # forward sensitivities instead of adjoint (cheaper for few parameters)
         opts["ad_weight"] = 0.0
-    if interpolation:
-        opts["interpolation_type"] = interpolation
-    if native:
+    if o.interpolation:
+        opts["interpolation_type"] = o.interpolation
+    if o.native:
         oracle = native_oracle(oracle, opts)
     return ca.integrator("free", "cvodes", oracle, float(t_grid[0]), list(t_grid[1:]), opts)
 

@@ -26,6 +26,7 @@ the nonlinear sweep (using the linear Jacobian) and says so.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,7 +37,8 @@ from .operating import reflex_params
 from .sensitivity import ResponseForms, response_sensitivity
 from .sweep import Setting, SweepRunner
 
-__all__ = ["LinearBDFT", "SweepBDFT", "Identification", "identify", "WELL", "WEAK"]
+__all__ = ["LinearBDFT", "SweepBDFT", "Identification", "FitOptions", "NoiseModel", "identify",
+           "WELL", "WEAK"]
 
 WELL, WEAK = 0.10, 0.50   # 95 % half-width / search range: identifiability classes
 
@@ -168,16 +170,126 @@ def _solve(problem, z0, bounds, max_evaluations):
                          xtol=1e-8, ftol=1e-10, gtol=1e-10)
 
 
-def identify(pm, meas, a0, *, kp_bounds=(0.0, 2.0), alpha_bounds=(0.5, 8.0), kv=0.0,
-             amplitude=1.0, grid=(4, 4), gain_sigma=0.05, phase_sigma_deg=5.0,
-             use_phase=True, max_evaluations=60, forward="auto", runner=None,
-             model_tolerance=0.25, linear=None) -> Identification:
-    """Best (kp, alpha) for a measured BDFT `meas` (analysis.study.Measured) with fixed
-    activations `a0`; see the module doc for the residuals, intervals and warnings.
-    `forward`: "linear", "nonlinear", or "auto" (linear, checked against the nonlinear
-    sweep at `amplitude` m/s^2 at the estimate; refit with the sweep if they differ by
-    more than `model_tolerance` noise standard deviations). `linear`: a LinearBDFT of `pm`
-    and `a0` to reuse (its compiled functions and equilibria) across calls."""
+@dataclass(frozen=True)
+class NoiseModel:
+    """The assumed measurement noise, which weights the residuals.
+
+    Parameters
+    ----------
+    gain_sigma : float
+        Standard deviation of ln gain (0.05: 5 %).
+    phase_sigma_deg : float
+        Standard deviation of the phase (deg).
+    use_phase : bool
+        Whether the phase is fitted (False: the gain only).
+
+    Examples
+    --------
+    >>> NoiseModel(phase_sigma_deg=3.0).gain_sigma
+    0.05
+    """
+    gain_sigma: float = 0.05
+    phase_sigma_deg: float = 5.0
+    use_phase: bool = True
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """How `identify` searches (kp, alpha), and the conditions it holds fixed.
+
+    Parameters
+    ----------
+    kp_bounds, alpha_bounds : tuple of float
+        Search ranges (alpha > 0; searched in ln alpha).
+    kv : float
+        The lengthening-speed reflex gain, held fixed.
+    amplitude : float
+        The measurement's excitation amplitude (m/s^2): the nonlinear sweep's.
+    grid : tuple of int
+        Points per parameter of the start grid.
+    max_evaluations : int
+        Cap of the least-squares refinement.
+    forward : {"auto", "linear", "nonlinear"}
+        The forward model: linearised, nonlinear sweep, or "auto" (linear, checked
+        against the sweep at the estimate and refitted with it if they differ by more
+        than `model_tolerance` noise standard deviations).
+    model_tolerance : float
+        See `forward`.
+
+    Examples
+    --------
+    >>> FitOptions(forward="linear").grid
+    (4, 4)
+    """
+    kp_bounds: tuple = (0.0, 2.0)
+    alpha_bounds: tuple = (0.5, 8.0)
+    kv: float = 0.0
+    amplitude: float = 1.0
+    grid: tuple = (4, 4)
+    max_evaluations: int = 60
+    forward: str = "auto"
+    model_tolerance: float = 0.25
+
+
+def _fit_options(options, noise, changes):
+    """(FitOptions, NoiseModel) with the field keywords `changes` on top of each."""
+    fit = FitOptions() if options is None else options
+    noise = NoiseModel() if noise is None else noise
+    unknown = set(changes) - set(FitOptions.__dataclass_fields__) - set(NoiseModel.__dataclass_fields__)
+    if unknown:
+        raise TypeError(f"identify(): unexpected keyword(s) {', '.join(sorted(unknown))}")
+    pick = lambda cls: {k: v for k, v in changes.items() if k in cls.__dataclass_fields__}
+    return dataclasses.replace(fit, **pick(FitOptions)), dataclasses.replace(noise, **pick(NoiseModel))
+
+
+def identify(pm, meas, a0, options: FitOptions | None = None,
+             noise: NoiseModel | None = None, *, runner=None, linear=None,
+             **changes) -> Identification:
+    """Best (kp, alpha) for a measured BDFT with fixed activations.
+
+    See the module doc for the residuals, intervals and warnings.
+
+    Parameters
+    ----------
+    pm : PilotModel
+        The model.
+    meas : analysis.study.Measured
+        The measured BDFT (one task).
+    a0 : array_like
+        Activations, held fixed.
+    options : FitOptions, optional
+        Bounds, kv, amplitude, start grid, cap, forward model (default `FitOptions()`).
+    noise : NoiseModel, optional
+        The assumed noise (default `NoiseModel()`).
+    runner : SweepRunner, optional
+        The nonlinear sweep's runner to reuse (default a new one of `pm`).
+    linear : LinearBDFT, optional
+        A LinearBDFT of `pm` and `a0` to reuse (its compiled functions and equilibria)
+        across calls.
+    **changes
+        Fields of `options` or `noise` to replace, e.g. ``forward="linear"``.
+
+    Returns
+    -------
+    Identification
+
+    Examples
+    --------
+    >>> from pilotbdft.analysis.study import Measured
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> pm, a0, f = build_pilot_model(), np.full(16, 0.05), np.array([1.0, 2.0, 4.0])
+    >>> lin = LinearBDFT(pm, a0)
+    >>> G, _ = lin(0.8, 2.0, f)
+    >>> meas = Measured(f, np.abs(G), np.degrees(np.angle(G)), np.array(["x"] * 3))
+    >>> est = identify(pm, meas, a0, forward="linear", grid=(2, 2), linear=lin)
+    >>> round(est.kp, 3), round(est.alpha, 3)
+    (0.8, 2.0)
+    """
+    o, n = _fit_options(options, noise, changes)
+    kp_bounds, alpha_bounds, kv, amplitude, grid = (o.kp_bounds, o.alpha_bounds, o.kv,
+                                                    o.amplitude, o.grid)
+    max_evaluations, forward, model_tolerance = o.max_evaluations, o.forward, o.model_tolerance
+    gain_sigma, phase_sigma_deg, use_phase = n.gain_sigma, n.phase_sigma_deg, n.use_phase
     if forward not in ("auto", "linear", "nonlinear"):
         raise ValueError(f"forward must be auto, linear or nonlinear, got {forward!r}")
     lo = np.array([kp_bounds[0], np.log(alpha_bounds[0])])

@@ -21,6 +21,7 @@ first-order pin W^T (x - x_ref) = 0 errs to second order.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -28,7 +29,7 @@ import numpy as np
 
 from ._core import BondGraphError
 
-__all__ = ["InvariantLeaf", "SUPPORT_TOL", "invariant_leaf", "null_space_support"]
+__all__ = ["InvariantLeaf", "LeafOptions", "SUPPORT_TOL", "invariant_leaf", "null_space_support"]
 
 # A state is in the support of the left null space W when its largest entry there exceeds
 # this share of W's largest. The rest is the equilibrium's error: the pilot's equilibrium
@@ -70,18 +71,88 @@ class InvariantLeaf:
                                       np.asarray(p, float))).ravel()
 
 
-def invariant_leaf(eq, p, x_ref, states=None, count=None, steps=2, samples=3, seed=5,
-                   tol=1e-9) -> InvariantLeaf:
+@dataclass(frozen=True)
+class LeafOptions:
+    """How `invariant_leaf` finds and integrates the leaf.
+
+    Parameters
+    ----------
+    steps : int
+        RK4 steps of the leaf's integration along the straight path from the reference.
+    samples : int
+        Random states at which the tangent's dimension is checked.
+    seed : int
+        Seed of those random states.
+    tol : float
+        Rank tolerance (relative) of the null spaces and the tangent.
+
+    Examples
+    --------
+    >>> LeafOptions(steps=8).samples
+    3
+    """
+    steps: int = 2
+    samples: int = 3
+    seed: int = 5
+    tol: float = 1e-9
+
+
+def invariant_leaf(eq, p, x_ref, states=None, count=None, options: LeafOptions | None = None,
+                   **changes) -> InvariantLeaf:
     """The leaf of the kinematic invariants through x_ref (see the module docstring).
-    `states`: the kinematic states S, or some of them (default: the support of the left
-    null space of df/dx at x_ref among the states some rate depends on; x_ref must then be
-    an equilibrium; pure integrals such as work feed nothing back and are left out).
-    That support can miss a state whose gradient component vanishes at x_ref (sin phi at
-    phi = 0), so S grows, one state at a time among those its rates depend on, until the
-    tangent's dimension is the same at x_ref and at random states. `count`: the number of
-    invariants expected (checked). BondGraphError if no such S is found (the invariants
-    are not of kinematic form, or need several states added at once) or the count
-    disagrees."""
+
+    The default kinematic states are the support of the left null space of df/dx at x_ref
+    among the states some rate depends on (x_ref must then be an equilibrium; pure
+    integrals such as work feed nothing back and are left out). That support can miss a
+    state whose gradient component vanishes at x_ref (sin phi at phi = 0), so S grows, one
+    state at a time among those its rates depend on, until the tangent's dimension is the
+    same at x_ref and at random states.
+
+    Parameters
+    ----------
+    eq : Equations
+        The model (`eq.xdot` in `eq.t`, `eq.x`, `eq.u`, `eq.p`).
+    p : array_like
+        Parameter vector.
+    x_ref : array_like
+        The reference state the leaf passes through.
+    states : array_like of int, optional
+        The kinematic states S, or some of them.
+    count : int, optional
+        The number of invariants expected (checked).
+    options : LeafOptions, optional
+        RK4 steps, random checks and rank tolerance.
+    **changes
+        Fields of `options` to replace, e.g. ``steps=8``.
+
+    Returns
+    -------
+    InvariantLeaf
+
+    Raises
+    ------
+    BondGraphError
+        If no such S is found (the invariants are not of kinematic form, or need several
+        states added at once) or the count disagrees.
+
+    Examples
+    --------
+    A pendulum with (c, s) = (cos phi, sin phi): the leaf of (1, 0) is the unit circle.
+
+    >>> from types import SimpleNamespace
+    >>> t, x, u, q = ca.SX.sym("t"), ca.SX.sym("x", 3), ca.SX.sym("u"), ca.SX.sym("p")
+    >>> xdot = ca.vertcat(-x[1] * x[2], x[0] * x[2], -40 * x[1] - 2 * x[2] + u * x[0])
+    >>> eq = SimpleNamespace(t=t, x=x, u=u, p=q, xdot=xdot, nx=3)
+    >>> leaf = invariant_leaf(eq, [0.0], [1.0, 0.0, 0.0], steps=8)
+    >>> leaf.count, bool(abs(leaf.gap([np.cos(0.05), np.sin(0.05), 3.0], [0.0])[0]) < 1e-12)
+    (1, True)
+    """
+    base = LeafOptions() if options is None else options
+    try:
+        o = dataclasses.replace(base, **changes)
+    except TypeError as exc:   # an unknown keyword
+        raise TypeError(f"invariant_leaf(): {exc}") from None
+    steps, samples, seed, tol = o.steps, o.samples, o.seed, o.tol
     x_ref, p = np.asarray(x_ref, float), np.asarray(p, float)
     nu = int(eq.u.numel())
     jac = ca.Function("leaf_jac", [eq.t, eq.x, eq.u, eq.p],
