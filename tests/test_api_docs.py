@@ -5,8 +5,6 @@ import importlib
 import inspect
 import pkgutil
 
-import pytest
-
 import pilotbdft
 
 
@@ -30,13 +28,11 @@ def _public(mod):
             and (inspect.isfunction(v) or inspect.isclass(v)) and v.__module__ == mod.__name__]
 
 
-@pytest.mark.parametrize("name", _modules())
-def test_module_is_documented(name):
+def _undocumented(name) -> list:
     mod = importlib.import_module(name)
-    assert (mod.__doc__ or "").strip(), f"{name} has no module docstring"
-    if _is_package(mod):
-        assert hasattr(mod, "__all__"), f"package {name} has no __all__"
-    missing = []
+    problems = [] if (mod.__doc__ or "").strip() else ["no module docstring"]
+    if _is_package(mod) and not hasattr(mod, "__all__"):
+        problems.append("package without __all__")
     for attr in _public(mod):
         obj = getattr(mod, attr)  # a name in __all__ that does not exist fails here
         if not (inspect.isfunction(obj) or inspect.isclass(obj)):
@@ -44,5 +40,11 @@ def test_module_is_documented(name):
         doc = (obj.__doc__ or "").strip()
         # dataclasses get an auto docstring "Name(field, ...)": that is not documentation
         if not doc or doc.startswith(f"{obj.__name__}("):
-            missing.append(attr)
-    assert not missing, f"undocumented in {name}: {missing}"
+            problems.append(attr)
+    return problems
+
+
+def test_every_module_is_documented():
+    """Lint, one test over every module: each problem is listed."""
+    missing = {name: p for name in _modules() if (p := _undocumented(name))}
+    assert not missing, f"undocumented: {missing}"
