@@ -11,9 +11,27 @@ MODEL_SUFFIXES = (".toml", ".json", ".osim")
 
 
 def load_model(path=None, overrides=None):
-    """Pilot parameters from a model file chosen by its suffix: ``.toml`` (pilot data file),
-    ``.json`` (pilot-model export) or ``.osim`` (MoBL-ARMS-style OpenSim model); ``None``
-    gives the bundled default pilot. ``overrides`` as in ``pilot.params.load_pilot``."""
+    """Pilot parameters from a model file chosen by its suffix.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        ``.toml`` (pilot data file), ``.json`` (pilot-model export) or ``.osim``
+        (MoBL-ARMS-style OpenSim model); None gives the bundled default pilot.
+    overrides : dict, optional
+        Values set on top, as in ``pilot.params.load_pilot``.
+
+    Returns
+    -------
+    PilotParams
+        The pilot's data, every number with its unit and source.
+
+    Examples
+    --------
+    >>> params = load_model()
+    >>> len(params.enabled_muscles)
+    16
+    """
     from ..pilot.params import PilotDataError, load_pilot
     if path is None:
         return load_pilot(None, overrides)

@@ -57,7 +57,27 @@ def writer_for(path) -> Writer:
 
 
 def write(ds: xr.Dataset, path) -> Path:
-    """Write `ds` to `path` with the writer of its suffix; returns the path."""
+    """Write a dataset with the writer registered for the path's suffix.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        What to write.
+    path : path-like
+        Target file; its suffix chooses the format (`.nc`, `.csv`, `.zarr`, `.json`, ...).
+
+    Returns
+    -------
+    Path
+        The path written.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, xarray as xr
+    >>> target = pathlib.Path(tempfile.mkdtemp()) / "x.csv"
+    >>> write(xr.Dataset({"gain": ("frequency", [0.1, 0.2])}, coords={"frequency": [1.0, 2.0]}), target).name
+    'x.csv'
+    """
     writer = writer_for(path)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -24,7 +24,7 @@ reflex reading (`REFLEX_REFERENCES`):
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -59,7 +59,33 @@ def _reflex_reference(reflex_reference, reflex_input):
 
 @dataclass
 class PilotModel:
-    """A built (not yet generated) pilot model with handles on its parts."""
+    """A built (not yet generated) pilot model with handles on its parts (from `build`).
+
+    Parameters
+    ----------
+    params : PilotParams
+        The data it was built from.
+    model : Model
+        The bond graph.
+    bodies, joint_springs : dict
+        Its bodies and joint springs by name.
+    muscles : list
+        One dict of elements per muscle.
+    with_pilot, soft_pivot : bool
+        Whether the arm holds the stick, and whether the pivot is the soft C + R.
+    pivot_C : object
+        The soft pivot's C element (None with the exact constraint).
+    options : ModelOptions
+        The options it was built with.
+    quantities : object
+        The data-file numbers (or symbols) used (`pilot.symbolic.Quantities`).
+
+    Examples
+    --------
+    >>> pm = build_pilot_model(muscles=False)
+    >>> pm.equations().nx > 0
+    True
+    """
     params: PilotParams
     model: Model
     bodies: dict
@@ -70,7 +96,7 @@ class PilotModel:
     pivot_C: object = None
     options: "ModelOptions" = None
     quantities: object = None   # pilot.symbolic.Quantities: the numbers (or symbols) used
-    _eq: object = None
+    _eq: object = field(default=None, init=False, repr=False)   # generated on first use
 
     @property
     def stick_state(self) -> str:
@@ -120,14 +146,36 @@ class PilotModel:
 class ModelOptions:
     """How the arm + stick is built: the modelling choices, not the data.
 
-    `with_pilot` (False: the bare stick), `soft_pivot` (the chapter's stiff C + R at the
-    stick pivot; False: exact multiplier), `gravity`, `muscles` (False: the passive arm),
-    `normalisation` of muscle length (NORMALISATIONS), `smooth_clip` (softplus width of
-    the activation clip, None: the chapter's hard clip), `with_work` (muscle-work
-    integrators of eq. 55), `activation_dynamics` (10/40 ms), `reflex_reference` (the
-    reading of eq. 57, REFLEX_REFERENCES), `muscle_law` (a registered law,
-    `physiology.laws`), `symbolic` (data-file quantities as parameters, see
-    `pilot.symbolic`)."""
+    Parameters
+    ----------
+    with_pilot : bool
+        False: the bare stick.
+    soft_pivot : bool
+        The chapter's stiff C + R at the stick pivot (False: an exact multiplier).
+    gravity : bool
+        Gravity on the bodies.
+    muscles : bool
+        False: the passive arm.
+    normalisation : str
+        Normalising length of the muscle length (one of NORMALISATIONS).
+    smooth_clip : float or None
+        Softplus width of the activation clip (None: the chapter's hard clip).
+    with_work : bool
+        Muscle-work integrators of eq. (55).
+    activation_dynamics : bool
+        First-order activation dynamics (10 ms up, 40 ms down).
+    reflex_reference : str
+        The reading of eq. (57) (one of REFLEX_REFERENCES).
+    muscle_law : str
+        A registered muscle law (`physiology.laws`).
+    symbolic : object
+        Data-file quantities made parameters (None, "all" or paths; `pilot.symbolic`).
+
+    Examples
+    --------
+    >>> ModelOptions(muscles=False).checked().reflex_reference
+    'operating_point'
+    """
     with_pilot: bool = True
     soft_pivot: bool = True
     gravity: bool = True
@@ -156,12 +204,29 @@ def build_pilot_model(params: PilotParams | None = None, options: ModelOptions |
                       **changes) -> PilotModel:
     """Build the bond graph of the arm + stick (or the bare stick with `with_pilot=False`).
 
-    `options` (ModelOptions, default ModelOptions()) with keyword `changes` on top, e.g.
-    `build_pilot_model(p, muscles=False)`; `reflex_input` is the older name of
-    `reflex_reference` ("stretch" keeps it, "length" is the literal reading).
-    `symbolic`: None, "all" or a list of quantity paths (or prefixes such as "joints") that
-    become CasADi parameters of the equations, named by their path, nominal values as
-    defaults (see `pilot.symbolic`); `eq.param_slices[path]` locates each."""
+    Parameters
+    ----------
+    params : PilotParams, optional
+        The pilot's data (default: the bundled pilot).
+    options : ModelOptions, optional
+        How to build it (default `ModelOptions()`).
+    **changes
+        Option fields set on top, e.g. ``muscles=False``; `reflex_input` is the older
+        name of `reflex_reference` ("stretch" keeps it, "length" is the literal reading);
+        `symbolic` (None, "all" or quantity paths) makes data-file numbers CasADi
+        parameters named by their path (`eq.param_slices[path]` locates each).
+
+    Returns
+    -------
+    PilotModel
+        The built model; `pm.equations()` generates its equations.
+
+    Examples
+    --------
+    >>> pm = build_pilot_model(with_pilot=False)
+    >>> pm.with_pilot
+    False
+    """
     p = params if params is not None else load_pilot()
     options = options or ModelOptions()
     if "reflex_input" in changes:

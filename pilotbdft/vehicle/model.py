@@ -34,9 +34,30 @@ class VehicleError(ValueError):
 
 @dataclass
 class Vehicle:
-    """`sys`: stick angle -> specific force (outputs named in OUTPUTS) at the nominal
-    gearing; `gearing`/`gearing_unit`: the nominal gearing the critical gearing is reported
-    in (1, "x nominal" when the file gives none)."""
+    """A vehicle for the pilot-vehicle loop.
+
+    Parameters
+    ----------
+    name : str
+        Its name.
+    sys : control.StateSpace
+        Stick angle -> specific force at the pilot (outputs named in OUTPUTS), at the
+        nominal gearing.
+    gearing : float
+        The nominal gearing the critical gearing is reported in (1 when none is given).
+    gearing_unit : str
+        Its unit ("x nominal" when none is given).
+    parameters : dict
+        The parameters of a parametric vehicle (empty otherwise).
+    source : str
+        Where it came from.
+
+    Examples
+    --------
+    >>> veh = load_vehicle()
+    >>> veh.sys.input_labels
+    ['stick_angle']
+    """
     name: str
     sys: control.StateSpace
     gearing: float = 1.0
@@ -149,7 +170,23 @@ def _from_statespace(path: Path) -> Vehicle:
 
 
 def load_vehicle(path=None) -> Vehicle:
-    """A vehicle from a `.toml`, `.npz` or `.mat` file (default: the shipped example)."""
+    """A vehicle from a file.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        A `.toml`, `.npz` or `.mat` file (default: the shipped example).
+
+    Returns
+    -------
+    Vehicle
+        The vehicle; VehicleError with one line for a file that cannot be read.
+
+    Examples
+    --------
+    >>> load_vehicle().gearing_unit
+    'deg cyclic/rad stick'
+    """
     path = Path(path) if path is not None else example_vehicle_path()
     if not path.exists():
         raise VehicleError(f"vehicle file not found: {path}")
