@@ -364,7 +364,7 @@ def test_default_solver_follows_the_accuracy_goal(pilot):
                           max_cycles=800)).run(s, f, a0)
         ok &= bool(np.all(np.abs(hb["gain"].values / ref["gain"].values - 1) <= 1e-4))
         ok &= bool(np.all(np.abs(hb["phase"].values - ref["phase"].values) <= 0.01))
-    default = inspect.signature(SweepRunner).parameters["solver"].default
+    default = inspect.signature(SweepOptions).parameters["solver"].default
     assert default == ("periodic" if ok else "marching")
 
 
