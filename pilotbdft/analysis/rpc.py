@@ -77,12 +77,9 @@ class Margins:
 
     Examples
     --------
-    >>> import control
-    >>> P = control.ss(control.tf([-1.0], [1, 1, 100]))
-    >>> P = control.ss(P.A, P.B, P.C, P.D, inputs=["accel_lateral"], outputs=["stick_angle"])
-    >>> V = control.ss(control.tf([50.0], [1, 2, 25]))
-    >>> V = control.ss(V.A, V.B, V.C, V.D, inputs=["stick_angle"], outputs=["specific_force_lateral"])
-    >>> margins(loop_transfer(P, V)).stable
+    >>> m = Margins(stable=True, gain_margin=2.0, phase_margin_deg=30.0,
+    ...             critical_frequency_hz=1.5, crossover_frequency_hz=1.0)
+    >>> m.gain_margin > 1
     True
     """
     stable: bool
@@ -233,13 +230,9 @@ def margins(L, f_hz=None, band_hz=(0.5, 30.0)) -> Margins:
     Examples
     --------
     >>> import control
-    >>> P = control.ss(control.tf([-1.0], [1, 1, 100]))
-    >>> P = control.ss(P.A, P.B, P.C, P.D, inputs=["accel_lateral"], outputs=["stick_angle"])
-    >>> V = control.ss(control.tf([50.0], [1, 2, 25]))
-    >>> V = control.ss(V.A, V.B, V.C, V.D, inputs=["stick_angle"], outputs=["specific_force_lateral"])
-    >>> m = margins(loop_transfer(P, V))
-    >>> m.gain_margin > 1
-    True
+    >>> L = control.ss(control.tf([200.0], [1, 3, 3, 1]))   # 200 / (s + 1)^3
+    >>> round(margins(L).gain_margin, 6)                    # Routh: 8 / 200
+    0.04
     """
     f = _grid_hz(L) if f_hz is None else np.asarray(f_hz, float)
     Lf = lambda x: loop_frequency_response(L, [x])[0]
