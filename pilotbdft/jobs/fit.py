@@ -41,10 +41,46 @@ def _fitted_curve(est, lin, runner, f, a0, amplitude, forward):
 
 def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0,
         progress=None, **options) -> xr.Dataset:
-    """Identify (kp, alpha) for every task of `meas` (analysis.study.Measured); `options`
-    go to analysis.identify.identify (bounds, grid, noise levels, use_phase, cap).
-    Writes fit_estimates.csv, fit.csv (per frequency), fit.json and fit.png in `out`;
-    returns a Dataset with one entry per task."""
+    """Identify (kp, alpha) for every task of a measured BDFT.
+
+    Parameters
+    ----------
+    meas : analysis.study.Measured
+        The measured points (frequency, gain, phase, task label).
+    out : path-like
+        Output folder: fit_estimates.csv, fit.csv (per frequency), fit.json and fit.png.
+    params : PilotParams, optional
+        The pilot (default: the bundled one).
+    a0 : float, array_like or "optimised"
+        Activations held fixed in the fit, or "optimised" (eq. 59 at the estimate).
+    forward : {"auto", "linear", "nonlinear"}
+        The forward model (`analysis.identify.identify`).
+    amplitude : float
+        Acceleration amplitude of the measurement (m/s^2).
+    progress : object, optional
+        Has update(n).
+    **options
+        Fit and noise settings for `analysis.identify.identify` (`FitOptions`,
+        `NoiseModel` fields: bounds, grid, gain_sigma, phase_sigma_deg, use_phase, ...).
+
+    Returns
+    -------
+    xarray.Dataset
+        One entry per task: the estimates, their intervals and the fit's diagnostics.
+
+    Examples
+    --------
+    >>> import tempfile, numpy as np
+    >>> from pilotbdft.analysis.study import Measured
+    >>> from pilotbdft.analysis.sweep import Setting, SweepRunner
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> truth = SweepRunner(build_pilot_model()).run(Setting(0.5, 0.0, 2.0), [1.0, 2.0, 4.0], np.full(16, 0.05))
+    >>> f = truth["frequency"].values
+    >>> meas = Measured(f, truth["gain"].values, truth["phase"].values, np.array(["PT"] * f.size))
+    >>> ds = run_fit(meas, tempfile.mkdtemp(), a0=0.05, forward="nonlinear")
+    >>> bool(abs(float(ds["kp"][0]) - 0.5) < 0.05)
+    True
+    """
     from ..plotting import bode
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
