@@ -137,6 +137,23 @@ class SteadyStateProblem:
     amplitude: float
     stick_index: int
 
+    @classmethod
+    def at_rest(cls, pm, amplitude, pvec=None):
+        """The problem of model `pm` about the equilibrium a free response reaches from its
+        reference posture, with the default cycle integrator (`pvec`: default parameters).
+
+        Examples
+        --------
+        >>> from pilotbdft.pilot.assembly import build_pilot_model
+        >>> SteadyStateProblem.at_rest(build_pilot_model(with_pilot=False), 0.1).amplitude
+        0.1
+        """
+        from .compiled import cycle_integrator
+        eq = pm.equations()
+        pvec = eq.p_default if pvec is None else pvec
+        x_eq, _ = equilibrium(eq, pvec, eq.state_vector(pm.initial_state(0.0)))
+        return cls(cycle_integrator(eq), x_eq, pvec, amplitude, eq.state_slices[pm.stick_state].start)
+
 
 def _io(io):
     """io, or an empty SweepIO."""
@@ -173,13 +190,8 @@ def steady_states(problem: SteadyStateProblem, freqs, options=None, io=None) -> 
 
     Examples
     --------
-    >>> from pilotbdft.analysis.compiled import cycle_integrator
     >>> from pilotbdft.pilot.assembly import build_pilot_model
-    >>> pm = build_pilot_model(with_pilot=False)
-    >>> eq = pm.equations()
-    >>> x_eq, _ = equilibrium(eq, eq.p_default, eq.state_vector(pm.initial_state(0.0)))
-    >>> problem = SteadyStateProblem(cycle_integrator(eq), x_eq, eq.p_default, 0.1,
-    ...                              eq.state_slices[pm.stick_state].start)
+    >>> problem = SteadyStateProblem.at_rest(build_pilot_model(with_pilot=False), 0.1)
     >>> out = steady_states(problem, [2.0])
     >>> out[2.0].converged, out[2.0].theta.size
     (True, 256)

@@ -218,13 +218,12 @@ class PeriodicProblem:
 
         Examples
         --------
-        >>> from pilotbdft.analysis.bdft import equilibrium
+        >>> from pilotbdft.analysis.bdft import SteadyStateProblem
         >>> from pilotbdft.pilot.assembly import build_pilot_model
         >>> pm = build_pilot_model(with_pilot=False)
-        >>> eq = pm.equations()
-        >>> x_eq, _ = equilibrium(eq, eq.p_default, eq.state_vector(pm.initial_state(0.0)))
-        >>> i = eq.state_slices[pm.stick_state].start
-        >>> sol = PeriodicProblem(eq, x_eq, eq.p_default, 0.1, output_index=i).solve(2.0, tol=1e-8)
+        >>> at = SteadyStateProblem.at_rest(pm, 0.1)
+        >>> problem = PeriodicProblem(pm.equations(), at.x0, at.pvec, 0.1, output_index=at.stick_index)
+        >>> sol = problem.solve(2.0, tol=1e-8)
         >>> sol.converged, sol.theta.size
         (True, 256)
         """

@@ -114,14 +114,9 @@ def periodic_steady_states(problem, freqs, options=None, io=None, carry=None,
 
     Examples
     --------
-    >>> from pilotbdft.analysis.bdft import SteadyStateProblem, equilibrium
-    >>> from pilotbdft.analysis.compiled import cycle_integrator
+    >>> from pilotbdft.analysis.bdft import SteadyStateProblem
     >>> from pilotbdft.pilot.assembly import build_pilot_model
-    >>> pm = build_pilot_model(with_pilot=False)
-    >>> eq = pm.equations()
-    >>> x_eq, _ = equilibrium(eq, eq.p_default, eq.state_vector(pm.initial_state(0.0)))
-    >>> problem = SteadyStateProblem(cycle_integrator(eq), x_eq, eq.p_default, 0.1,
-    ...                              eq.state_slices[pm.stick_state].start)
+    >>> problem = SteadyStateProblem.at_rest(build_pilot_model(with_pilot=False), 0.1)
     >>> out = periodic_steady_states(problem, [2.0])
     >>> out[2.0].cycles_used, out[2.0].theta.size
     (0, 256)
