@@ -178,10 +178,10 @@ def main_job_accuracy(amps=(1.0, 5.0), freqs=MAIN_FREQS):
     nowhere: not evaluated)."""
     from pilotbdft.analysis.optimize import optimize_activations
     from pilotbdft.analysis.sweep import Setting, SweepOptions, SweepRunner
-    from pilotbdft.jobs.bdft import DEFAULT_SETTINGS
+    from pilotbdft.jobs.bdft import PILOT_SETTINGS
     pm = build_pilot_model()
     out = []
-    for kp, alpha in DEFAULT_SETTINGS:
+    for kp, alpha in ((s.kp, s.alpha) for s in PILOT_SETTINGS):
         a0 = optimize_activations(pm, "gradient", kp=kp, alpha=alpha).a0
         for amp in amps:
             s = Setting(kp, 0.0, alpha, amp)

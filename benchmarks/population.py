@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from pilotbdft.analysis.population import PilotTask, run_pilot, shared_runner  # noqa: E402
 from pilotbdft.analysis.sampling import sample_population  # noqa: E402
 from pilotbdft.analysis.sweep import Setting  # noqa: E402
-from pilotbdft.jobs.population import population_job  # noqa: E402
+from pilotbdft.jobs.population import Execution, population_job  # noqa: E402
 
 SETTING = Setting(0.5, 0.0, 1.0)
 A0 = [0.05] * 16
@@ -71,7 +71,8 @@ def part2(sample, freqs, workers_list):
     for w in workers_list:
         out = Path(tempfile.mkdtemp(prefix=f"popbench{w}_"))
         t0 = time.perf_counter()
-        ds = population_job(sample, [SETTING], freqs, out, a0=A0, workers=w, threads=1, progress=False)
+        ds = population_job(sample, [SETTING], freqs, out, a0=A0,
+                            execution=Execution(workers=w, threads=1, progress=False))
         walls[w] = time.perf_counter() - t0
         sec = ds["seconds"].values[:, 0]
         tasks[w] = sec[np.isfinite(sec)]

@@ -7,7 +7,7 @@ The Python API reads like the command line; every name is imported on first use,
     params = pb.load_pilot()                    # or a .toml / .json / .osim model file
     pm = pb.build(params, muscles=True)         # the arm + stick bond graph (ModelOptions)
     ds = pb.bdft("results", pb.parse_freqs("0.8:8:20"))   # the main job -> xarray.Dataset
-    sys = pb.linearize(params, kp=0.5, alpha=1.0)          # control.StateSpace
+    sys = pb.linearize(params, pb.Setting(kp=0.5, alpha=1.0))   # control.StateSpace
 
 `pilotbdft.__all__` is the public API: the jobs (`bdft`, `linear_bdft`, `study`,
 `reproduce`, `claims`, `fit`, `population`, `sensitivity`, `linearize`, `rpc`, `rpc_map`,

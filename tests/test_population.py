@@ -14,10 +14,11 @@ import xarray as xr
 from pilotbdft.analysis.population import STATUS, envelope, sensitivity, top_feedthrough
 from pilotbdft.analysis.sampling import INPUTS, Spread, sample_population
 from pilotbdft.analysis.sweep import Setting
-from pilotbdft.jobs.population import StoreMismatch, open_population, population_job
+from pilotbdft.jobs.population import Execution, StoreMismatch, open_population, population_job
 
 A0 = [0.05] * 16
 SETTINGS = [Setting(0.5, 0.0, 1.0)]
+INLINE = Execution(scheduler="inline", progress=False)
 
 
 def _small(n=2, seed=0, unreachable=None):
@@ -32,7 +33,7 @@ def _small(n=2, seed=0, unreachable=None):
 def test_a_pilot_who_cannot_reach_is_reported_and_the_others_finish(tmp_path):
     done = []
     ds = population_job(_small(2, unreachable=0), SETTINGS, [2.0], tmp_path, a0=A0,
-                        scheduler="inline", progress=False, on_result=done.append)
+                        execution=INLINE, on_result=done.append)
     st = ds["status"].values[:, 0]
     assert st[0] == STATUS["unreachable"] and "cannot reach the grip" in str(ds["message"].values[0, 0])
     assert st[1] == STATUS["ok"] and np.isfinite(ds["gain"].values[1, 0, 0])
@@ -47,13 +48,13 @@ def test_a_pilot_who_cannot_reach_is_reported_and_the_others_finish(tmp_path):
     # the rerun finds nothing to do
     again = []
     population_job(_small(2, unreachable=0), SETTINGS, [2.0], tmp_path, a0=A0,
-                   scheduler="inline", progress=False, on_result=again.append)
+                   execution=INLINE, on_result=again.append)
     assert again == []
 
 
 def test_a_rerun_computes_only_what_is_missing(tmp_path):
     sample = _small(2, seed=4)
-    population_job(sample, SETTINGS, [2.0], tmp_path, a0=A0, scheduler="inline", progress=False)
+    population_job(sample, SETTINGS, [2.0], tmp_path, a0=A0, execution=INLINE)
     path = tmp_path / "population.zarr"
     before = open_population(path).load()
     for name in sample.data_vars:  # the sample is stored as drawn
@@ -62,19 +63,19 @@ def test_a_rerun_computes_only_what_is_missing(tmp_path):
     xr.Dataset({"status": (("pilot", "setting"), np.zeros((1, 1), "i1"))}).to_zarr(
         path, region={"pilot": slice(1, 2), "setting": slice(0, 1)}, consolidated=False)
     redone = []
-    after = population_job(sample, SETTINGS, [2.0], tmp_path, a0=A0, scheduler="inline",
-                           progress=False, on_result=redone.append).load()
+    after = population_job(sample, SETTINGS, [2.0], tmp_path, a0=A0, execution=INLINE,
+                           on_result=redone.append).load()
     assert [(r["pilot"], r["setting"]) for r in redone] == [(1, 0)]
     xr.testing.assert_identical(before.drop_vars("seconds"), after.drop_vars("seconds"))
     with pytest.raises(StoreMismatch, match="other inputs"):
-        population_job(sample, SETTINGS, [2.5], tmp_path, a0=A0, scheduler="inline", progress=False)
+        population_job(sample, SETTINGS, [2.5], tmp_path, a0=A0, execution=INLINE)
 
 
-@pytest.mark.parametrize("kw, msg", [(dict(workers=0), "workers must be an integer >= 1"),
+@pytest.mark.parametrize("kw, msg", [(dict(execution=Execution(workers=0)), "workers must be an integer >= 1"),
                                      (dict(a0=[0.1] * 3), "a0 needs 16 activations")])
 def test_bad_job_options_are_refused(tmp_path, kw, msg):
     with pytest.raises(ValueError, match=msg):
-        population_job(_small(1), SETTINGS, [2.0], tmp_path, **{"a0": A0, "scheduler": "inline", **kw})
+        population_job(_small(1), SETTINGS, [2.0], tmp_path, **{"a0": A0, "execution": INLINE, **kw})
 
 
 def _synthetic(n=64, seed=0):
@@ -122,11 +123,11 @@ _CHILD = textwrap.dedent("""
     import sys
     from pilotbdft.analysis.sampling import Spread, sample_population
     from pilotbdft.analysis.sweep import Setting
-    from pilotbdft.jobs.population import population_job
+    from pilotbdft.jobs.population import Execution, population_job
     if __name__ == "__main__":
         s = sample_population(3, seed=5, spread=Spread(stiffness_cv=0.3, strength_cv=0.2))
         population_job(s, [Setting(0.5, 0.0, 1.0)], [1.5, 3.0], sys.argv[1], a0=[0.05] * 16,
-                       scheduler="inline", progress=False)
+                       execution=Execution(scheduler="inline", progress=False))
 """)
 
 
@@ -177,8 +178,9 @@ def test_killed_run_resumed_equals_an_uninterrupted_run(tmp_path):
 @pytest.mark.slow
 def test_local_cluster_gives_the_inline_results(tmp_path):
     sample = _small(2, seed=6)
-    a = population_job(sample, SETTINGS, [2.0], tmp_path / "a", a0=A0, scheduler="inline", progress=False).load()
-    b = population_job(sample, SETTINGS, [2.0], tmp_path / "b", a0=A0, workers=1, progress=False).load()
+    a = population_job(sample, SETTINGS, [2.0], tmp_path / "a", a0=A0, execution=INLINE).load()
+    b = population_job(sample, SETTINGS, [2.0], tmp_path / "b", a0=A0,
+                       execution=Execution(workers=1, progress=False)).load()
     xr.testing.assert_allclose(a.drop_vars(["seconds", "message"]), b.drop_vars(["seconds", "message"]),
                                rtol=1e-9)
 

@@ -6,6 +6,9 @@ import sys
 import numpy as np
 import pytest
 
+from pilotbdft.analysis.sweep import Setting
+from pilotbdft.jobs._base import Activations, Outputs
+from pilotbdft.jobs.rpc import MarginOptions
 from pilotbdft.vehicle import load_statespace
 
 
@@ -50,8 +53,9 @@ def test_rpc_writes_margins(tmp_path):
 @pytest.mark.slow
 def test_margin_map_agrees_with_the_per_setting_job(tmp_path):
     from pilotbdft.jobs.rpc import rpc_map, run_rpc
-    grid = rpc_map(kps=(0.5,), alphas=(1.0, 5.0), a0="0.02", out=tmp_path)
-    per = run_rpc(settings=((0.5, 5.0),), a0="0.02", seat_heights=None, plots=False)
+    grid = rpc_map(kps=(0.5,), alphas=(1.0, 5.0), activations=Activations("0.02"), out=tmp_path)
+    per = run_rpc(settings=[Setting(0.5, alpha=5.0)], activations=Activations("0.02"),
+                  options=MarginOptions(seat_heights=None))
     assert float(grid["gain_margin"].sel(kp=0.5, alpha=5.0)) == pytest.approx(float(per["gain_margin"][0]), rel=1e-9)
     assert (tmp_path / "margin_map.png").exists() and (tmp_path / "margin_map.nc").exists()
 
@@ -77,7 +81,8 @@ def test_rpc_map_from_the_cli_equals_the_per_setting_job(tmp_path, capsys):
     assert "kp 0.5:" in capsys.readouterr().out
     with xr.open_dataset(tmp_path / "margin_map.nc") as grid:
         gm = float(grid["gain_margin"].sel(kp=0.5, alpha=1.0))
-    one = run_rpc(settings=((0.5, 1.0),), a0="0.02", seat_heights=None, plots=False)
+    one = run_rpc(settings=[Setting(0.5, alpha=1.0)], activations=Activations("0.02"),
+                  options=MarginOptions(seat_heights=None))
     assert gm == pytest.approx(float(one["gain_margin"][0]), rel=1e-9)
     assert (tmp_path / "margin_map.png").stat().st_size > 10000
 
@@ -137,8 +142,9 @@ def test_margins_flag_muscles_on_the_reflex_kink(tmp_path):
     import csv
     import json
     from pilotbdft.jobs.rpc import run_rpc
-    ds = run_rpc(settings=((0.5, 1.0), (0.0, 1.0)), a0="0", seat_heights=None, plots=False,
-                 out=tmp_path, check=False)
+    ds = run_rpc(settings=[Setting(0.5, alpha=1.0), Setting(0.0, alpha=1.0)],
+                 activations=Activations("0"), options=MarginOptions(seat_heights=None, check=False),
+                 out=Outputs(tmp_path, plots=False))
     assert list(ds["muscles_on_kink"].values) == [16, 0]          # kp = 0: no reflex, no kink
     rows = list(csv.DictReader((tmp_path / "margins.csv").open()))
     assert [int(r["muscles_on_kink"]) for r in rows] == [16, 0]

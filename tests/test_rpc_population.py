@@ -11,6 +11,8 @@ from matplotlib.figure import Figure
 from pilotbdft.analysis.margin_distribution import (pilot_verdict, quantiles_with_inf,
                                                     unstable_fraction)
 from pilotbdft.analysis.sampling import Spread, sample_population
+from pilotbdft.analysis.sweep import Setting
+from pilotbdft.jobs._base import Activations, Outputs
 
 from test_rpc import _analytic_case, _routh_critical
 
@@ -47,10 +49,11 @@ def test_quantiles_rank_infinite_margins_last():
 
 
 def test_identical_pilots_give_the_single_pilot_margin_with_zero_width(tmp_path):
-    from pilotbdft.jobs.rpc import run_rpc
+    from pilotbdft.jobs.rpc import MarginOptions, run_rpc
     from pilotbdft.jobs.rpc_population import rpc_population
-    ds = rpc_population(sample_population(2, spread=SAME), a0="0.02", out=tmp_path)
-    one = run_rpc(settings=((0.5, 1.0),), a0="0.02", seat_heights=None, plots=False)
+    ds = rpc_population(sample_population(2, spread=SAME), activations=Activations("0.02"), out=tmp_path)
+    one = run_rpc(settings=[Setting(0.5, alpha=1.0)], activations=Activations("0.02"),
+                  options=MarginOptions(seat_heights=None))
     summary = json.loads((tmp_path / "population_margins.json").read_text())
     gm = float(one["gain_margin"][0])
     q = summary["gain_margin"]["quantiles"]
@@ -71,7 +74,7 @@ def test_a_failing_pilot_is_reported_and_the_others_go_on():
     sample = sample_population(2, spread=SAME)
     sample["mass"].values[1] = -70.0    # no such pilot: scaling refuses it
     sample["stature"].values[1] = 1.9   # (differs from the base subject, so it is scaled)
-    ds = rpc_population(sample, a0="0.02")
+    ds = rpc_population(sample, activations=Activations("0.02"))
     assert list(ds["status"].values) == ["ok", "failed"] and ds["message"].values[1]
     summary = json.loads(ds.attrs["summary"])
     assert summary["n_evaluated"] == 1 and summary["unstable"]["n"] == 1
@@ -108,7 +111,7 @@ def test_unstable_fraction_equals_each_pilots_closed_loop_eigenvalues():
     veh = Vehicle("example x 2", control.ss(s.A, s.B, 2 * s.C, 2 * s.D, inputs=s.input_labels,
                                             outputs=s.output_labels), ex.gearing * 2, ex.gearing_unit)
     sample = sample_population(4, seed=1)
-    ds = rpc_population(sample, vehicle=veh, a0="0.02")
+    ds = rpc_population(sample, vehicle=veh, activations=Activations("0.02"))
     assert (ds["status"] == "ok").all()
     unstable = []
     for i in range(4):
@@ -133,7 +136,8 @@ def test_per_pilot_activations_of_base_pilots_equal_the_shared_base_optimum(tmp_
     pilot's own optimum, i.e. the margins of the default shared-a0 policy."""
     from pilotbdft.jobs.rpc_population import rpc_population
     sample = sample_population(2, spread=SAME)
-    shared = rpc_population(sample, out=tmp_path / "shared", plots=False)
-    each = rpc_population(sample, a0="per-pilot", out=tmp_path / "each", plots=False)
+    shared = rpc_population(sample, out=Outputs(tmp_path / "shared", plots=False))
+    each = rpc_population(sample, activations=Activations("per-pilot"),
+                          out=Outputs(tmp_path / "each", plots=False))
     np.testing.assert_allclose(each["gain_margin"].values, shared["gain_margin"].values, rtol=1e-6)
     assert json.loads(each.attrs["summary"])["a0_policy"].startswith("optimised per pilot")

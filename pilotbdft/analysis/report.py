@@ -8,7 +8,9 @@ read "not evaluated".
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -16,27 +18,59 @@ from .metrics import LOW_FREQ_HZ, trend_metrics
 from .optimize import optimize_activations
 from .sweep import Setting, SweepIO, SweepRunner
 
-__all__ = ["GRID_KP", "GRID_ALPHA", "BDFT_SETTINGS", "reproduce", "report_text"]
+__all__ = ["GRID_KP", "GRID_ALPHA", "BDFT_SETTINGS", "ReportHooks", "reproduce", "report_text"]
 
 GRID_KP = (0.0, 0.5, 1.25)
 GRID_ALPHA = (1.0, 3.0, 5.0)
 BDFT_SETTINGS = ((0.0, 1.0), (0.5, 1.0), (1.25, 1.0), (0.5, 5.0), (1.25, 5.0))
 
 
-def reproduce(pm, bare_pm, out, freqs, log=print, progress_factory=None, activations=None,
-              sweep=None, figures=None, claims=None):
-    """Figures, trend metrics and report.md; returns the report's path.
-    `activations(kp, alpha)` (an OptimResult) and `sweep(runner, setting, a0, bar)` (a
-    Dataset) default to computing afresh; the reproduce job passes versions backed by the
-    result store. `figures`: the figure functions (``pilotbdft.plotting``, passed by the
-    job: analysis does not draw); None writes the report without figures. `claims()`
-    returns the claims study's Markdown (jobs.claims); without it every finding reads
-    "not evaluated"."""
+@dataclass(frozen=True)
+class ReportHooks:
+    """How `reproduce` gets its numbers and draws: each None computes afresh or skips.
+
+    Parameters
+    ----------
+    log : callable
+        Called with a line of progress text.
+    progress_factory : callable, optional
+        ``progress_factory(total, desc)`` -> a bar with update() and close(), per sweep.
+    activations : callable, optional
+        ``activations(kp, alpha)`` -> OptimResult (default: optimised afresh).
+    sweep : callable, optional
+        ``sweep(runner, setting, a0, bar)`` -> Dataset (default: swept afresh); the
+        reproduce job passes versions backed by the result store.
+    figures : module, optional
+        The figure functions (``pilotbdft.plotting``, passed by the job: analysis does not
+        draw); None writes the report without figures.
+    claims : callable, optional
+        ``claims()`` -> the claims study's Markdown (jobs.claims); without it every
+        finding reads "not evaluated".
+
+    Examples
+    --------
+    >>> ReportHooks(log=lambda line: None).figures is None
+    True
+    """
+    log: Callable = print
+    progress_factory: Callable | None = None
+    activations: Callable | None = None
+    sweep: Callable | None = None
+    figures: object = None
+    claims: Callable | None = None
+
+
+def reproduce(pm, bare_pm, out, freqs, hooks=None):
+    """Figures, trend metrics and report.md in `out` for model `pm` (and the bare stick
+    `bare_pm`) over `freqs` (Hz); `hooks` (`ReportHooks`) supply the numbers and the
+    figures. Returns the report's path."""
+    h = hooks or ReportHooks()
+    log, progress_factory, figures, claims = h.log, h.progress_factory, h.figures, h.claims
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    activations = activations or (lambda kp, alpha: optimize_activations(
+    activations = h.activations or (lambda kp, alpha: optimize_activations(
         pm, "gradient", kp=kp, kv=0.0, alpha=alpha))
-    sweep = sweep or (lambda runner, s, a0, bar: runner.run(s, freqs, a0, SweepIO(progress=bar)))
+    sweep = h.sweep or (lambda runner, s, a0, bar: runner.run(s, freqs, a0, SweepIO(progress=bar)))
     if figures:
         figures.muscle_curves(out / "fig3-10_muscle_curves.png")
     opts = {}

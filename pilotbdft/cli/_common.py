@@ -12,7 +12,7 @@ __all__ = ["UserError", "floats", "load_params", "freqs_of", "progress", "a0_for
            "write_netcdf", "model_opt", "runner_and_a0", "DEFAULT_SETTINGS", "RANGES",
            "checked", "checked_list", "out_folder", "out_file", "solver_message",
            "POSTURE_RANGES", "report_failure", "report_interrupt", "muscles_opt", "muscles_of",
-           "command", "wrote"]
+           "command", "wrote", "settings_of", "activations_of"]
 
 DEFAULT_SETTINGS = [(0.5, 1.0), (1.25, 5.0)]   # the chapter's (kp, alpha) pairs of Fig. 3-17
 
@@ -148,6 +148,26 @@ def progress(total, desc, unit="freq"):
     show = sys.stderr.isatty() or os.environ.get("PILOTBDFT_PROGRESS") == "1"
     return tqdm(total=total, desc=desc, unit=unit, leave=True, file=sys.stderr,
                 disable=not show, mininterval=0.5)
+
+
+def settings_of(args, default=DEFAULT_SETTINGS, amplitude=1.0):
+    """A Setting for every (kp, alpha) combination of --kp and --alpha (the `default`
+    pairs when neither is given), with --kv and `amplitude`."""
+    import itertools
+    from ..analysis.sweep import Setting
+    kv = checked(args.kv, "kv")
+    pairs = list(default) if args.kp is None and args.alpha is None else itertools.product(
+        checked_list(args.kp or "0.5", "kp"), checked_list(args.alpha or "1", "alpha"))
+    return [Setting(kp, kv, alpha, amplitude) for kp, alpha in pairs]
+
+
+def activations_of(args, default=None):
+    """The a0 policy of --a0 (`default` when not given), --method and --cache."""
+    from ..jobs._base import Activations
+    cache = getattr(args, "cache", None)
+    return Activations(a0=default if getattr(args, "a0", None) is None else args.a0,
+                       method=getattr(args, "method", None) or "gradient",
+                       cache=cache and out_folder(cache, "--cache"))
 
 
 def a0_for(pm, args, kp, kv, alpha, out):

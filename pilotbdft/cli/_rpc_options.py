@@ -1,12 +1,10 @@
 """Options shared by the `linearize` and `rpc` commands: the setting and the activations."""
 from __future__ import annotations
 
-import itertools
+from ._common import (UserError, activations_of, command, load_params, model_opt, out_folder,
+                      settings_of)
 
-from ._common import (DEFAULT_SETTINGS, UserError, checked, checked_list, command, load_params,
-                      model_opt, out_folder)
-
-__all__ = ["setting_opts", "settings_of", "kv_of", "check_a0", "setting_parser", "one_setting",
+__all__ = ["setting_opts", "settings_of", "check_a0", "setting_parser", "one_setting",
            "job_inputs"]
 
 
@@ -15,49 +13,36 @@ def setting_parser(sub, name, *, help, description, kp_help, alpha_help, out, fn
     its own options to the returned parser."""
     p = command(sub, name, fn, help, model_opt, lambda sp: setting_opts(sp, kp_help, alpha_help),
                 description=description)
-    p.add_argument("--out", default=out, help=f"output directory (default {out})")
+    p.add_argument("--out", default=out, help="output directory")
     return p
 
 
 def one_setting(args, what, default=(0.5, 1.0)):
-    """The single (kp, alpha) of a command that takes one setting."""
-    (kp, alpha), *rest = settings_of(args, [default])
+    """The single Setting of a command that takes one (kp, alpha)."""
+    setting, *rest = settings_of(args, [default])
     if rest:
         raise UserError(f"{what} takes one setting: give one --kp and one --alpha")
-    return kp, alpha
+    return setting
 
 
 def job_inputs(args):
-    """(params, out folder, kv, cache folder or None), checked before any work (--a0 too)."""
-    out, kv = out_folder(args.out), kv_of(args)
+    """(params, out folder, Activations), checked before any work (--a0 too)."""
+    out = out_folder(args.out)
     params = load_params(args)
     check_a0(args, params)
-    return params, out, kv, args.cache and out_folder(args.cache, "--cache")
+    return params, out, activations_of(args)
 
 
 def setting_opts(sp, kp_help, alpha_help):
     """--kp --alpha --kv --a0 --cache."""
     sp.add_argument("--kp", help=kp_help)
     sp.add_argument("--alpha", help=alpha_help)
-    sp.add_argument("--kv", default="0", help="reflex gain on lengthening speed (default 0)")
+    sp.add_argument("--kv", default="0", help="reflex gain on lengthening speed")
     sp.add_argument("--a0", help="activations: one value, a comma list, or a JSON/CSV file "
                                  "(default: optimised by eq. 59 and kept in the result store; "
                                  "rpc --population: the base pilot's optimum for every pilot, "
                                  "or 'per-pilot' to optimise each)")
     sp.add_argument("--cache", help="folder whose result store holds optimised activations (default OUT)")
-
-
-def settings_of(args, default=DEFAULT_SETTINGS):
-    """Every (kp, alpha) combination of --kp and --alpha, or `default` when neither is given."""
-    if args.kp is None and args.alpha is None:
-        return list(default)
-    return list(itertools.product(checked_list(args.kp or "0.5", "kp"),
-                                  checked_list(args.alpha or "1", "alpha")))
-
-
-def kv_of(args):
-    """--kv, checked."""
-    return checked(args.kv, "kv")
 
 
 def check_a0(args, params):

@@ -3,30 +3,49 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import replace
 
 import numpy as np
 
-from ._common import (command, DEFAULT_SETTINGS, checked, checked_list, exports_of, freqs_of,
-                      load_params, model_opt, muscles_of, muscles_opt, out_folder, progress,
+from ._common import (activations_of, checked, command, exports_of, freqs_of, load_params,
+                      model_opt, muscles_of, muscles_opt, out_folder, progress, settings_of,
                       sweep_opts)
 
 __all__ = ["run", "register"]
 
 
 def run(args):
-    """`pilotbdft bdft`: check every option, run the job, report."""
+    """`pilotbdft bdft`: check every option, build the job's option objects, run it, report."""
+    from ..analysis.sweep import SweepOptions
+    from ..jobs._base import BARE_STICK, Outputs
     from ..jobs.bdft import run_bdft
-    freqs, kv, amp = freqs_of(args), checked(args.kv, "kv"), checked(args.amplitude, "amplitude")
-    settings = DEFAULT_SETTINGS if args.kp is None and args.alpha is None else [
-        (k, a) for k in checked_list(args.kp or "0.5", "kp") for a in checked_list(args.alpha or "1", "alpha")]
-    out, tol, cycles = out_folder(args.out), checked(args.tol, "tol"), checked(args.max_cycles, "max_cycles")
+    freqs, amp = freqs_of(args), checked(args.amplitude, "amplitude")
+    settings = settings_of(args, amplitude=amp)
+    settings += [] if args.no_bare else [replace(BARE_STICK, amplitude=amp)]
+    out, cycles = out_folder(args.out), checked(args.max_cycles, "max_cycles")
+    sweep = SweepOptions(solver=args.solver, tol=checked(args.tol, "tol"), max_cycles=cycles,
+                         axis=args.axis)
     if args.linear:
-        return _linear(args, out, freqs, settings, kv)
-    ds = run_bdft(out, freqs, settings, kv, amp, args.a0, load_params(args), args.reflex_input, tol,
-                  args.method, not args.no_bare, args.cache and out_folder(args.cache, "--cache"),
-                  str(args.model or "default"), cycles, progress, muscles=muscles_of(args),
-                  solver=args.solver, axis=args.axis, muscle_law=args.muscle_law,
-                  exports=[exports_of(p) for p in args.export])
+        return _linear(args, out, freqs, settings)
+    outputs = Outputs(out, tuple(exports_of(p) for p in args.export),
+                      model_name=str(args.model or "default"))
+    ds = run_bdft(outputs, freqs, settings, params=load_params(args), model=_model(args),
+                  sweep=sweep, activations=activations_of(args), progress=progress)
+    _report(ds, cycles)
+    print(f"Results in {out}/: bdft.csv, spectra.csv, bdft.nc, summary.json; plots bdft.png and "
+          "spectrogram.png; finished units in results.sqlite (a rerun reuses them)")
+    return 0
+
+
+def _model(args):
+    """The model options of --reflex-reference, --no-muscles and --muscle-law."""
+    from ..pilot.assembly import ModelOptions
+    reflex = "operating_point" if args.reflex_input == "stretch" else args.reflex_input  # older name
+    return ModelOptions(reflex_reference=reflex, muscles=muscles_of(args), muscle_law=args.muscle_law)
+
+
+def _report(ds, cycles):
+    """The trend numbers per setting, and a warning naming unconverged settings."""
     print(f"BDFT for {ds.sizes['setting']} setting(s) x {ds.sizes['frequency']} frequencies.")
     for row in json.loads(ds.attrs["summary"]):
         print(f"  {row['setting']:<22} {_trend_text(row)}")
@@ -34,9 +53,6 @@ def run(args):
     if bad:
         print(f"  warning: some frequencies did not reach steady state in {', '.join(bad)} (red crosses "
               f"in bdft.png; raise --max-cycles, now {cycles}, or --tol)", file=sys.stderr)
-    print(f"Results in {out}/: bdft.csv, spectra.csv, bdft.nc, summary.json; plots bdft.png and "
-          "spectrogram.png; finished units in results.sqlite (a rerun reuses them)")
-    return 0
 
 
 def _peak_ratio():
@@ -57,12 +73,11 @@ def _trend_text(row):
     return text
 
 
-def _linear(args, out, freqs, settings, kv):
+def _linear(args, out, freqs, settings):
     """`pilotbdft bdft --linear`: the linearised BDFT preview of the same settings."""
     from ..jobs.linear_bdft import run_linear_bdft
-    ds = run_linear_bdft(out, freqs, settings, kv, args.a0, load_params(args), args.reflex_input,
-                         args.method, not args.no_bare, args.cache and out_folder(args.cache, "--cache"),
-                         muscles_of(args), progress)
+    ds = run_linear_bdft(out, freqs, settings, params=load_params(args), model=_model(args),
+                         activations=activations_of(args), progress=progress)
     from ..analysis.metrics import interpolated_peak
     for s in ds["setting"].values:
         fp, gp = interpolated_peak(ds["frequency"].values, ds["gain"].sel(setting=s).values)
@@ -92,9 +107,9 @@ def register(sub):
     b.add_argument("--reflex-reference", "--reflex-input", dest="reflex_input",
                    default="operating_point",
                    choices=["operating_point", "reference", "length", "stretch"],
-                   help="x in eq. (57): stretch from the held posture (default), from the "
+                   help="x in eq. (57): stretch from the held posture (operating_point), from the "
                         "reference posture, or the literal l/l_norm ('length'); "
-                        "--reflex-input and 'stretch' (= the default) are the older names")
+                        "--reflex-input and 'stretch' (= operating_point) are the older names")
     b.add_argument("--muscle-law", default="chapter", choices=law_names(),
                    help="Hill force law of every muscle (physiology.laws; chapter: eqs. 38-40)")
     b.add_argument("--axis", default="lateral", choices=axis_names(),

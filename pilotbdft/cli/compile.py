@@ -10,7 +10,8 @@ def run(args):
     """`pilotbdft compile`: parse, run the job, report."""
     from ..analysis.native import cache_dir
     from ..jobs.compile import compile_native
-    libs = compile_native(load_params(args), muscles_of(args), not args.no_bare, args.method)
+    libs = compile_native(load_params(args), muscles=muscles_of(args), bare=not args.no_bare,
+                          method=args.method)
     if not libs:
         print("no native code: no C compiler found (CC, gcc, cc) or PILOTBDFT_NATIVE=0")
         return 0

@@ -9,14 +9,13 @@ from ._rpc_options import job_inputs, one_setting, setting_parser
 
 def run(args):
     """Parse, run the linearize job, report."""
-    from ..jobs.linearize import run_linearize
-    kp, alpha = one_setting(args, "linearize")
-    params, out, kv, cache = job_inputs(args)
-    print(f"linearising kp={kp:g}, alpha={alpha:g} ...", file=sys.stderr)
+    from ..jobs.linearize import StateSpaceOptions, run_linearize
+    setting = one_setting(args, "linearize")
+    params, out, activations = job_inputs(args)
+    print(f"linearising kp={setting.kp:g}, alpha={setting.alpha:g} ...", file=sys.stderr)
+    options = StateSpaceOptions(None if args.reduce == "none" else args.reduce, args.order, args.max_hz)
     try:
-        sys_ = run_linearize(params, kp=kp, alpha=alpha, kv=kv, a0=args.a0,
-                             reduce_to=None if args.reduce == "none" else args.reduce,
-                             order=args.order, max_hz=args.max_hz, out=out, store_dir=cache)
+        sys_ = run_linearize(params, setting, activations=activations, options=options, out=out)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     red = getattr(sys_, "reduction", None)
@@ -34,6 +33,6 @@ def register(sub):
                        alpha_help="shoulder/wrist stiffness-damping factor (default 1)",
                        out="results/linearize", fn=run)
     p.add_argument("--reduce", default="minimal", choices=["none", "minimal", "balanced", "modal"],
-                   help="model reduction (default minimal: drops the neutral redundant coordinates)")
+                   help="model reduction (minimal: drops the neutral redundant coordinates)")
     p.add_argument("--order", type=int, help="balanced truncation: states kept")
     p.add_argument("--max-hz", type=float, help="modal: keep modes below this frequency (default 50 Hz)")

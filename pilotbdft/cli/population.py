@@ -58,13 +58,16 @@ def _report(store, out: Path):
 
 def run(args):
     """`pilotbdft population`: sample, run (or resume) the job, write the reports."""
-    from ..jobs.population import StoreMismatch, population_job
+    from ..jobs._base import BasePilot
+    from ..jobs.population import Execution, StoreMismatch, population_job
     sample, settings, freqs, a0 = _inputs(args)
     out = Path(args.out)
+    run = Execution(workers=args.workers, scheduler=args.scheduler,
+                    shared_model=not args.per_pilot_model)
     try:
-        store = population_job(sample, settings, freqs, out, a0=a0, base=load_params(args),
-                               strength_law=strength_law_of(args), workers=args.workers,
-                               scheduler=args.scheduler, shared_model=not args.per_pilot_model)
+        store = population_job(sample, settings, freqs, out, a0=a0,
+                               base=BasePilot(load_params(args), strength_law_of(args)),
+                               execution=run)
     except (StoreMismatch, ValueError, OSError) as exc:
         raise UserError(f"population: {exc}") from None
     _report(store, out)

@@ -13,8 +13,8 @@ def run(args):
     """`pilotbdft reproduce`: run the job (resumable), print the report."""
     from ..jobs.reproduce import run_reproduce
     freqs, out = freqs_of(args), out_folder(args.out)
-    path = run_reproduce(out, freqs, load_params(args), lambda s: print(s, file=sys.stderr),
-                         progress, claims=not args.no_claims)
+    path = run_reproduce(out, freqs, load_params(args), log=lambda s: print(s, file=sys.stderr),
+                         progress=progress, claims=not args.no_claims)
     print(Path(path).read_text())
     print(f"figures and report in {out}/ (finished units in results.sqlite; a rerun reuses them)")
     return 0

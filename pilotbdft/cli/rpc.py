@@ -30,13 +30,13 @@ def _check_mode_options(args):
             raise UserError(f"--{opt.replace('_', '-')} belongs to --{mode}")
 
 
-def _margins(args, veh, params, out, kv, cache):
+def _margins(args, veh, params, out, activations):
     from ..jobs.rpc import run_rpc
     settings = settings_of(args)
     print(f"vehicle: {veh.name}; {len(settings)} setting(s) ...", file=sys.stderr)
     with progress(len(settings), "settings", "setting") as bar:
-        ds = run_rpc(params, vehicle=veh, settings=settings, kv=kv, a0=args.a0, out=out,
-                     store_dir=cache, progress=bar)
+        ds = run_rpc(params, vehicle=veh, settings=settings, activations=activations, out=out,
+                     progress=bar)
     for i, s in enumerate(ds["setting"].values):
         print(f"{s}: {'stable' if ds['stable'].values[i] else 'UNSTABLE'}, gain margin "
               f"{float(ds['gain_margin'][i]):.4g} (critical gearing {float(ds['critical_gearing'][i]):.4g} "
@@ -49,13 +49,13 @@ def _margins(args, veh, params, out, kv, cache):
         (["seat_height.png"] if "seat_height" in ds.coords else [])
 
 
-def _map(args, veh, params, out, kv, cache):
+def _map(args, veh, params, out, activations):
     from ..jobs.rpc import rpc_map
     kps = _grid(args.kp, "kp", MAP_KPS)
     alphas = _grid(args.alpha, "alpha", MAP_ALPHAS)
     with progress(len(kps) * len(alphas), "(kp, alpha) cells", "cell") as bar:
-        ds = rpc_map(params, vehicle=veh, kps=kps, alphas=alphas, kv=kv, a0=args.a0, out=out,
-                     store_dir=cache, progress=bar)
+        ds = rpc_map(params, vehicle=veh, kps=kps, alphas=alphas, kv=checked(args.kv, "kv"),
+                     activations=activations, out=out, progress=bar)
     print("gain margin (x nominal gearing); rows kp, columns alpha " + " ".join(f"{a:g}" for a in alphas))
     for i, kp in enumerate(kps):
         print(f"kp {kp:g}: " + " ".join(f"{v:.3g}" for v in ds["gain_margin"].values[i]))
@@ -67,9 +67,9 @@ def _grid(text, name, default):
     return list(default) if text is None else checked_list(text, name)
 
 
-def _describing(args, veh, params, out, kv, cache):
-    from ..jobs.rpc_describing import AMPLITUDES, rpc_describing
-    kp, alpha = one_setting(args, "rpc --describing")
+def _describing(args, veh, params, out, activations):
+    from ..jobs.rpc_describing import AMPLITUDES, DescribingOptions, rpc_describing
+    setting = one_setting(args, "rpc --describing")
     amps = [checked(a, "amplitude", "--amplitudes") for a in floats(args.amplitudes, "amplitudes")] \
         if args.amplitudes else list(AMPLITUDES)
     freqs = _freqs(args.freqs)
@@ -77,9 +77,9 @@ def _describing(args, veh, params, out, kv, cache):
     n = len(amps) * (len(freqs) if freqs is not None else 9)
     with progress(n, "nonlinear sweeps", "sweep") as bar:
         try:
-            df = rpc_describing(params, vehicle=veh, kp=kp, alpha=alpha, kv=kv, a0=args.a0,
-                                amplitudes=amps, freqs=freqs, gearings=gearings, out=out,
-                                store_dir=cache, progress=bar)
+            df = rpc_describing(params, vehicle=veh, setting=setting, activations=activations,
+                                options=DescribingOptions(amps, freqs, gearings), out=out,
+                                progress=bar)
         except ValueError as exc:
             raise UserError(f"rpc --describing: {exc}") from None
     _report_describing(json.loads(df.attrs["summary"]))
@@ -124,15 +124,16 @@ def _report_describing(s):
         print(f"gearing x{g['gearing_factor']:.3g}: {cycles}")
 
 
-def _population(args, veh, params, out, kv, cache):
+def _population(args, veh, params, out, activations):
+    from ..jobs._base import BasePilot
     from ..jobs.rpc_population import rpc_population
-    kp, alpha = one_setting(args, "rpc --population")
+    setting = one_setting(args, "rpc --population")
     if not 1 <= args.population <= 10000:
         raise UserError(f"--population {args.population}: must lie in [1, 10000] pilots")
     sample = sample_of(args, args.population, "rpc --population")
     with progress(args.population, "pilots", "pilot") as bar:
-        ds = rpc_population(sample, vehicle=veh, kp=kp, alpha=alpha, kv=kv, a0=args.a0, base=params,
-                            strength_law=strength_law_of(args), out=out, store_dir=cache, progress=bar)
+        ds = rpc_population(sample, vehicle=veh, setting=setting, activations=activations,
+                            base=BasePilot(params, strength_law_of(args)), out=out, progress=bar)
     s = json.loads(ds.attrs["summary"])
     u, q = s["unstable"], s["gain_margin"]["quantiles"]
     print(f"{s['n_evaluated']}/{s['n_pilots']} pilots evaluated; unstable at the nominal gearing: "
@@ -147,10 +148,10 @@ def run(args):
     """Parse, run the margins, map, describing-function or population job, report."""
     _check_mode_options(args)
     veh = _vehicle(args)
-    params, out, kv, cache = job_inputs(args)
+    params, out, activations = job_inputs(args)
     mode = _map if args.map else _describing if args.describing else \
         _population if args.population is not None else _margins
-    return wrote(out, mode(args, veh, params, out, kv, cache))
+    return wrote(out, mode(args, veh, params, out, activations))
 
 
 def register(sub):

@@ -8,20 +8,23 @@ from ._common import UserError, command, floats, freqs_of, load_params, model_op
 
 def run(args):
     """`pilotbdft sensitivity`: parse, run the job, report the top entries."""
+    from ..analysis.sweep import Setting
+    from ..jobs._base import Activations
     from ..jobs.sensitivity import DEFAULT_A0, run_sensitivity
     if args.alpha <= 0 or not np.isfinite([args.kp, args.alpha]).all():
         raise UserError("--kp must be finite and --alpha > 0")
-    a0 = "optimised" if args.optimise_a0 else floats(args.a0 or str(DEFAULT_A0), "a0")
-    if a0 != "optimised" and not all(0 <= v <= 1 for v in a0):
+    a0 = None if args.optimise_a0 else floats(args.a0 or str(DEFAULT_A0), "a0")   # None: optimised
+    if a0 is not None and not all(0 <= v <= 1 for v in a0):
         raise UserError("--a0: activations must lie in [0, 1]")
     params = load_params(args)
     n = len(params.enabled_muscles)
-    if a0 != "optimised" and len(a0) not in (1, n):
+    if a0 is not None and len(a0) not in (1, n):
         raise UserError(f"--a0: need {n} activations (or one for all), got {len(a0)}")
     from ..analysis.sensitivity import datafile_entries
     with progress(len(datafile_entries(params.input_data())), "data-file entries") as bar:
-        ds = run_sensitivity(args.out, params, args.kp, args.alpha, a0=a0, freqs=freqs_of(args),
-                         top=args.top, progress=lambda: bar.update(1))
+        ds = run_sensitivity(args.out, params, Setting(args.kp, alpha=args.alpha),
+                             activations=Activations(a0),
+                             freqs=freqs_of(args), top=args.top, progress=lambda: bar.update(1))
     print(f"linearised resonance {ds.attrs['resonance_hz']:.3f} Hz, peak gain "
           f"{ds.attrs['peak_gain']:.5f} rad/(m/s^2) (a0 {ds.attrs['a0_origin']})")
     for key in ("e_resonance", "e_peak_gain"):

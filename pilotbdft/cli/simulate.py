@@ -1,23 +1,29 @@
 """Time histories of the arm and stick."""
 from __future__ import annotations
 
-from ._common import command, checked, load_params, model_opt, muscles_of, muscles_opt, out_folder, progress
+from ._common import (activations_of, command, checked, load_params, model_opt, muscles_of,
+                      muscles_opt, out_folder, progress)
 
 __all__ = ["run", "register"]
 
 
 def run(args):
     """`pilotbdft simulate`: check every option, run the simulation job, report."""
-    from ..jobs.simulate import run_simulation
+    from ..analysis.sweep import Setting
+    from ..jobs.simulate import DEFAULT_A0, Scenario, run_simulation
+    from ..pilot.assembly import ModelOptions
     for name in ("duration", "stick_angle0", "accel_amplitude", "accel_freq", "kp", "kv", "alpha"):
         setattr(args, name, checked(getattr(args, name), name))
     out = out_folder(args.out)
-    ds = run_simulation(out, load_params(args), args.duration, args.stick_angle0,
-                        args.accel_amplitude, args.accel_freq, args.axis, args.a0, args.optimize,
-                        args.kp, args.kv, args.alpha, args.format, progress,
-                        with_pilot=not args.bare, gravity=not args.no_gravity,
-                        soft_pivot=not args.exact_pivot, muscles=muscles_of(args),
-                        activation_dynamics=args.activation_dynamics)
+    scenario = Scenario(args.duration, args.stick_angle0, args.accel_amplitude, args.accel_freq,
+                        args.axis)
+    model = ModelOptions(with_pilot=not args.bare, gravity=not args.no_gravity,
+                         soft_pivot=not args.exact_pivot, muscles=muscles_of(args),
+                         activation_dynamics=args.activation_dynamics)
+    ds = run_simulation(out, load_params(args), scenario=scenario,
+                        setting=Setting(args.kp, args.kv, args.alpha), model=model, fmt=args.format,
+                        activations=activations_of(args, None if args.optimize else DEFAULT_A0),
+                        progress=progress)
     th = ds[ds.attrs["stick_variable"]].values[:, 0]
     print(f"simulated {args.duration} s ({ds.attrs['wall_time_s']:.2f} s wall): stick angle "
           f"{th[0]:.4f} -> {th[-1]:.4f} rad; files in {out}/")

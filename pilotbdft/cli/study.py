@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from functools import partial
 
-from ._common import (checked, checked_list, command, freqs_of, load_params, model_opt,
+from ._common import (activations_of, checked, checked_list, command, freqs_of, load_params, model_opt,
                       muscles_of, muscles_opt, out_folder, progress, sweep_opts, wrote)
 
 __all__ = ["run", "register"]
@@ -11,13 +11,15 @@ __all__ = ["run", "register"]
 
 def run(args):
     """`pilotbdft study`: check every option, run the job, report."""
-    from ..jobs.study import run_study
+    from ..analysis.sweep import SweepOptions
+    from ..jobs.study import grid, run_study
+    from ..pilot.assembly import ModelOptions
     freqs, kps, alphas = freqs_of(args), checked_list(args.kp, "kp"), checked_list(args.alpha, "alpha")
     kv, amp, tol = checked(args.kv, "kv"), checked(args.amplitude, "amplitude"), checked(args.tol, "tol")
     out = out_folder(args.out)
-    ds = run_study(out, freqs, kps, alphas, kv, amp, args.a0, load_params(args), tol,
-                   cache=args.cache and out_folder(args.cache, "--cache"), progress=progress,
-                   muscles=muscles_of(args))
+    ds = run_study(out, freqs, grid(kps, alphas, kv, amp), params=load_params(args),
+                   model=ModelOptions(muscles=muscles_of(args)), sweep=SweepOptions(tol=tol),
+                   activations=activations_of(args), progress=progress)
     print(f"{'setting':<24} {'resonance [Hz]':>14} {'peak gain':>10} {'gain < 1 Hz':>11}")
     for i, label in enumerate(ds["setting_label"].values):
         print(f"{label:<24} {ds['resonance_hz'].values[i]:>14.2f} {ds['peak_gain'].values[i]:>10.4f} "

@@ -1,4 +1,5 @@
-"""Plumbing every job shares: the output folder, its result store, the
+"""Plumbing every job shares: the option objects of their signatures (`Activations`,
+`Outputs`, `BasePilot`, the chapter's settings), the output folder, its result store, the
 model's identity for unit keys, the memory budget, and a no-op progress bar."""
 from __future__ import annotations
 
@@ -6,19 +7,124 @@ import dataclasses
 import os
 import re
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
+from ..analysis.sweep import Setting
 from ..io.store import STORE_NAME, Store, file_digest, inputs_hash
 
-__all__ = ["JobError", "output_dir", "open_store",
-           "model_identity", "check_memory", "memory_budget", "no_progress", "GiB"]
+__all__ = ["JobError", "Activations", "Outputs", "BasePilot", "PILOT_SETTINGS", "BARE_STICK",
+           "output_dir", "open_store", "model_identity", "check_memory", "memory_budget",
+           "no_progress", "GiB"]
 
 GiB = 1 << 30
+# the chapter's (kp, alpha) pairs of Fig. 3-17, and the stick without the pilot
+PILOT_SETTINGS = (Setting(0.5, 0.0, 1.0), Setting(1.25, 0.0, 5.0))
+BARE_STICK = Setting(0.0, 0.0, 1.0, 1.0, False)
 
 
 class JobError(ValueError):
     """A job cannot run as asked (bad input, unusable folder, beyond the memory budget):
     the message is one line for the user."""
+
+
+@dataclass(frozen=True)
+class Activations:
+    """How the muscle activations a0 of each setting are found.
+
+    Parameters
+    ----------
+    a0 : None, float, sequence of float or str
+        None: optimised by eq. (59) per setting and kept in a result store; else fixed:
+        one value for every muscle, one per muscle, a comma list, or a JSON/CSV file
+        (`jobs.activations`).
+    method : {"gradient", "nelder-mead"}
+        The optimiser, when a0 is optimised.
+    cache : str or Path, optional
+        Folder whose result store keeps optimised a0 (default: the job's output folder).
+
+    Examples
+    --------
+    >>> Activations(a0=0.05).method
+    'gradient'
+    """
+    a0: object = None
+    method: str = "gradient"
+    cache: object = None
+
+    def store(self, default) -> Store:
+        """The result store that keeps optimised a0: that of `cache`, else `default` (a
+        Store, or a folder whose store is opened)."""
+        if self.cache:
+            return open_store(self.cache, "--cache")
+        return default if isinstance(default, Store) else open_store(default)
+
+    def resolve(self, pm, store, setting, progress=None):
+        """(a0, OptimResult or None) of `setting` for model `pm`; optimised ones through
+        `self.store(store)`, opened only then (fixed a0 leave no result store behind)."""
+        from .activations import activations, parse_a0
+        if parse_a0(self.a0, pm.muscle_labels) is None:
+            store = self.store(store)
+        return activations(pm, self.a0, store, setting.kp, setting.kv, setting.alpha,
+                           self.method, progress or no_progress)
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """Where a job writes, and what besides its own files.
+
+    Parameters
+    ----------
+    folder : str or Path
+        The output folder (its results.sqlite keeps the finished units).
+    exports : sequence of str or Path
+        Further files the combined result is written to, format by suffix (`io.writers`).
+    plots : bool
+        Draw the job's figures (PNG).
+    model_name : str, optional
+        The model's name in the result files (default: the job's own, e.g. "default").
+
+    Examples
+    --------
+    >>> Outputs.of("results").plots
+    True
+    """
+    folder: object = "results"
+    exports: tuple = ()
+    plots: bool = True
+    model_name: str | None = None
+
+    @classmethod
+    def of(cls, out) -> "Outputs | None":
+        """`out` as Outputs: a folder becomes Outputs(folder); None and Outputs stay."""
+        return out if out is None or isinstance(out, Outputs) else cls(out)
+
+
+@dataclass(frozen=True)
+class BasePilot:
+    """The pilot a sampled population is scaled from.
+
+    Parameters
+    ----------
+    params : PilotParams, str or Path, optional
+        The base pilot: its data (input data and overrides are used), a model file
+        (any format `io.load_model` reads), or None for the bundled pilot.
+    strength_law : {"mass^(2/3)", "volume"}
+        Muscle strength f0 scaling with body size (`pilot.scaling`).
+
+    Examples
+    --------
+    >>> BasePilot().strength_law
+    'mass^(2/3)'
+    """
+    params: object = None
+    strength_law: str = "mass^(2/3)"
+
+    def load(self):
+        """The base pilot's PilotParams."""
+        from ..io import load_model
+        from ..pilot.params import PilotParams
+        return self.params if isinstance(self.params, PilotParams) else load_model(self.params)
 
 
 def output_dir(path, option="--out") -> Path:

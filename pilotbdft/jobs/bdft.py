@@ -14,25 +14,28 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
 from ..analysis import interrupt
-from ..analysis.sweep import (BDFT_COLUMNS, NUMERICS_REVISION, Setting, SweepIO, SweepOptions,
+from ..analysis.sweep import (BDFT_COLUMNS, NUMERICS_REVISION, SweepIO, SweepOptions,
                               SweepRunner, freq_key,
                               sweep_memory_bytes, trend_numbers, unique_freqs)
 from ..io.store import file_digest, inputs_hash
 from ..io.writers import write
 from ..io.files import atomic_path, atomic_text
-from ._base import check_memory, model_identity, no_progress, open_store
-from .activations import activations, pending, prefetch
+from ._base import (BARE_STICK, PILOT_SETTINGS, Activations, Outputs, check_memory,
+                    model_identity, no_progress, open_store)
+from .activations import pending, prefetch
 
 __all__ = ["run_bdft", "sweep_setting", "check_sweep_memory", "export_tables", "export_netcdf",
-           "DEFAULT_SETTINGS", "prefetch", "prepare_sweeps", "open_sweeps", "pilot_setting", "export_all", "EXPORTS"]
+           "DEFAULT_SETTINGS", "PILOT_SETTINGS", "BARE_STICK", "prefetch", "prepare_sweeps",
+           "open_sweeps", "OpenSweeps", "pilot_setting", "export_all", "EXPORTS"]
 
-DEFAULT_SETTINGS = ((0.5, 1.0), (1.25, 5.0))   # the chapter's (kp, alpha) pairs of Fig. 3-17
+DEFAULT_SETTINGS = PILOT_SETTINGS + (BARE_STICK,)
 
 
 def _unit_key(ident, setting, a0, runner, freq=None, kind="bdft"):
@@ -151,16 +154,14 @@ def _plot(fn, path, *args, **kw):
         fn(*args, tmp, **kw)
 
 
-def pilot_setting(runner, store, a0_store, setting, freqs, a0, method="gradient",
-                  progress=no_progress, model_name="default"):
-    """One pilot setting: its activations (given, or optimised and cached in `a0_store`),
-    its sweep through the store, a0 and its origin recorded. Returns (ds, a0, OptimResult
-    or None)."""
+def pilot_setting(sweeps, setting, activations, progress=no_progress, model_name="default"):
+    """One pilot setting through `sweeps` (`OpenSweeps`): its activations (`Activations`:
+    given, or optimised and cached in `sweeps.a0_store`), its sweep through the store, a0
+    and its origin recorded. Returns (ds, a0, OptimResult or None)."""
     from ..io.netcdf import with_activations
-    pm = runner.pm
-    a, opt = (activations(pm, a0, a0_store, setting.kp, setting.kv, setting.alpha, method,
-                          progress) if pm.muscles else (None, None))
-    ds = sweep_setting(runner, store, setting, freqs, a, progress, model_name)
+    pm = sweeps.runner.pm
+    a, opt = activations.resolve(pm, sweeps.a0_store, setting, progress) if pm.muscles else (None, None)
+    ds = sweep_setting(sweeps.runner, sweeps.store, setting, sweeps.freqs, a, progress, model_name)
     ds.attrs.update(model=model_name,
                     a0_origin="optimised" if opt else "given" if a is not None else "none (no muscles)")
     if a is not None:
@@ -168,82 +169,130 @@ def pilot_setting(runner, store, a0_store, setting, freqs, a0, method="gradient"
     return ds, a, opt
 
 
-def open_sweeps(pm, out, cache, n_sweeps, freqs, **runner_options):
-    """The memory check, the frequencies without repeats, the runner, the result store
-    (and the one holding a0). Returns (freqs, runner, store, a0_store)."""
-    check_sweep_memory(pm.equations().nx, n_sweeps, np.unique(freqs).size)
+@dataclass(frozen=True)
+class OpenSweeps:
+    """What a sweep job works with: the frequencies without repeats, the runner, the result
+    store of the output folder and the one that keeps optimised a0."""
+    freqs: np.ndarray
+    runner: SweepRunner
+    store: object
+    a0_store: object
+
+
+def open_sweeps(pm, out, activations, n_sweeps, freqs, sweep=None) -> OpenSweeps:
+    """The memory check of `n_sweeps` settings, then the frequencies, a runner with the
+    `SweepOptions` `sweep`, the result store in `out` and the one of `activations`."""
+    sweep = sweep or SweepOptions()
+    check_sweep_memory(pm.equations().nx, n_sweeps, np.unique(freqs).size, sweep.batch,
+                       sweep.points_per_cycle, sweep.cycles)
     store = open_store(out)
-    a0_store = open_store(cache, "--cache") if cache else store
-    return unique_freqs(freqs), SweepRunner(pm, SweepOptions(**runner_options)), store, a0_store
+    return OpenSweeps(unique_freqs(freqs), SweepRunner(pm, sweep), store, activations.store(store))
 
 
-def prepare_sweeps(pm, out, cache, a0, triples, freqs, method="gradient", progress=no_progress,
-                   extra_sweeps=0, **runner_options):
-    """The common start of a sweep job: `open_sweeps`, and the activations of every
-    (kp, kv, alpha) in `triples` optimised up front (in parallel). Returns (freqs, runner,
-    store, a0_store)."""
-    freqs, runner, store, a0_store = open_sweeps(pm, out, cache, len(triples) + extra_sweeps,
-                                                 freqs, **runner_options)
-    prefetch(pm, a0_store, a0, triples, method, progress)
-    return freqs, runner, store, a0_store
+def _gains(settings):
+    return [(s.kp, s.kv, s.alpha) for s in settings if s.pilot]
 
 
-def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, kv=0.0, amplitude=1.0, a0=None,
-             params=None, reflex_input="stretch", tol=1e-3, method="gradient", bare=True,
-             cache=None, model_name="default", max_cycles=400, progress=no_progress,
-             muscles=True, solver="periodic", axis="lateral", muscle_law="chapter",
-             exports=()) -> xr.Dataset:
-    """BDFT for every (kp, alpha) in `settings` (and the bare stick), resumable through the
-    result store in `out`. a0: None (optimise, cached in the store of `cache` or `out`), a
-    value, a list, or a file. `muscles=False`: the passive arm (no a0). `solver`: steady
-    states by "marching" or "periodic" (harmonic balance). `axis`: a registered excitation
-    axis (`analysis.excitation`, default lateral); `muscle_law`: a registered muscle law
-    (`physiology.laws`); `exports`: further files to write the combined result to, in the
-    format of their suffix (`io.writers`). Returns the settings combined (netCDF layout)."""
+def prepare_sweeps(pm, out, activations, settings, freqs, sweep=None, progress=no_progress):
+    """The common start of a sweep job: `open_sweeps`, and the activations of every pilot
+    setting optimised up front (in parallel). Returns the `OpenSweeps`."""
+    sweeps = open_sweeps(pm, out, activations, len(settings), freqs, sweep)
+    prefetch(pm, sweeps.a0_store, activations.a0, _gains(settings), activations.method, progress)
+    return sweeps
+
+
+def _bare(setting):
+    """A bare-stick setting as its units are keyed: only the amplitude counts."""
+    return dataclasses.replace(setting, kp=0.0, kv=0.0, alpha=1.0)
+
+
+def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model=None, sweep=None,
+             activations=None, progress=no_progress) -> xr.Dataset:
+    """BDFT of every setting, resumable through the result store of the output folder.
+
+    Each finished unit (a setting's equilibrium, or one frequency of one setting) is
+    committed as it finishes, so a rerun with the same inputs reuses every unit; then the
+    exports `EXPORTS` are written (each to a temporary name, renamed).
+
+    Parameters
+    ----------
+    out : str, Path or Outputs
+        The output folder, or `Outputs` (folder, further `exports`, `plots`, the
+        `model_name` written into the results, default "default").
+    freqs : array_like
+        Excitation frequencies, Hz (`analysis.bdft.parse_freqs` reads "0.8:8:20").
+    settings : sequence of Setting
+        The settings (kp, kv, alpha, amplitude); one with ``pilot=False`` is the bare
+        stick (only its amplitude counts). Default: the chapter's two settings
+        (`PILOT_SETTINGS`) and the bare stick.
+    params : PilotParams, optional
+        The pilot data (default: the bundled pilot).
+    model : ModelOptions, optional
+        How the pilot is built (reflex reading, muscles, muscle law; default
+        `ModelOptions()`). The bare stick is built with the default options.
+    sweep : SweepOptions, optional
+        Solver ("periodic": harmonic balance, or "marching"), tolerance, cycles, axis.
+    activations : Activations, optional
+        a0 of each setting: None optimises by eq. (59) (kept in the result store of
+        `activations.cache` or of the output folder), else fixed. Not used without muscles.
+    progress : callable
+        Progress-bar factory ``progress(total, desc, unit)`` (default: none).
+
+    Returns
+    -------
+    xarray.Dataset
+        The settings combined (netCDF layout: gain, phase, spectra over setting and
+        frequency); ``attrs["summary"]`` holds the trend numbers per setting as JSON.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pilotbdft.jobs._base import Activations, PILOT_SETTINGS
+    >>> ds = run_bdft(tempfile.mkdtemp(), [2.0], PILOT_SETTINGS[:1],
+    ...               activations=Activations(a0=0.05))
+    >>> ds["gain"].dims
+    ('setting', 'frequency')
+    """
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
+    outputs, act = Outputs.of(out), activations or Activations()
+    name = outputs.model_name or "default"
     params = params if params is not None else load_pilot()
-    pm = build_pilot_model(params, reflex_input=reflex_input, muscles=muscles,
-                           muscle_law=muscle_law)
-    freqs, runner, store, a0_store = open_sweeps(
-        pm, out, cache, len(settings) + int(bare), freqs, tol=tol, max_cycles=max_cycles,
-        solver=solver, axis=axis)
-    bare_ds = []   # the bare stick needs no a0: swept while the activations are optimised
-    gains = [(kp, kv, alpha) for kp, alpha in settings]
-    optimising = bool(pending(pm, a0_store, a0, gains, method))
+    pm = build_pilot_model(params, model)
+    sweeps = open_sweeps(pm, outputs.folder, act, len(settings), freqs, sweep)
+    pilots = [s for s in settings if s.pilot]
+    bares = {i: _bare(s) for i, s in enumerate(settings) if not s.pilot}
+    bare_ds = {}   # the bare stick needs no a0: swept while the activations are optimised
+    optimising = bool(pending(pm, sweeps.a0_store, act.a0, _gains(pilots), act.method))
 
     def bare_sweep():
-        bare_runner = SweepRunner(build_pilot_model(params, with_pilot=False),
-                                  SweepOptions(tol=tol, max_cycles=max_cycles, solver=solver,
-                                               axis=axis))
-        bare_ds.append(sweep_setting(bare_runner, store, Setting(0.0, 0.0, 1.0, amplitude, False),
-                                     freqs, None, progress, model_name))
+        runner = SweepRunner(build_pilot_model(params, with_pilot=False), sweeps.runner.sweep_options)
+        for i, s in bares.items():
+            bare_ds[i] = sweep_setting(runner, sweeps.store, s, sweeps.freqs, None, progress, name)
         if optimising:   # beside the optimisations (CasADi releases the GIL), before any
             # of them needs the graph lock for its sweep: the pilot's sweep functions
             # (~0.7 s) and the exports' imports (matplotlib ~0.5 s), off the critical path
-            runner.warm_up()
+            sweeps.runner.warm_up()
             from ..plotting import bode, spectrogram  # noqa: F401
 
     def sweep_found(i, res):   # a setting's units, while the others are still optimised
-        s = Setting(settings[i][0], kv, settings[i][1], amplitude, True)
-        sweep_setting(runner, store, s, freqs, np.asarray(res.a0, float), progress, model_name)
-    prefetch(pm, a0_store, a0, gains, method, progress, side=bare_sweep if bare else None,
-             then=sweep_found)
+        sweep_setting(sweeps.runner, sweeps.store, pilots[i], sweeps.freqs,
+                      np.asarray(res.a0, float), progress, name)
+    prefetch(pm, sweeps.a0_store, act.a0, _gains(pilots), act.method, progress,
+             side=bare_sweep if bares else None, then=sweep_found)
     results, summary = [], []
-    for kp, alpha in settings:
-        s = Setting(kp, kv, alpha, amplitude, True)
-        ds, a, opt = pilot_setting(runner, store, a0_store, s, freqs, a0, method, progress,
-                                   model_name)
+    for i, s in enumerate(settings):
+        if s.pilot:
+            ds, a, opt = pilot_setting(sweeps, s, act, progress, name)
+            summary.append({"setting": s.label, **trend_numbers(ds),
+                            "a0": None if a is None else np.asarray(a).tolist(),
+                            "J": opt.J if opt else None, "a0_source": ds.attrs["a0_origin"]})
+        else:
+            ds = bare_ds[i]
+            ds.attrs["model"] = name
+            summary.append({"setting": ds.attrs["setting"], **trend_numbers(ds)})
         results.append(ds)
-        summary.append({"setting": s.label, **trend_numbers(ds),
-                        "a0": None if a is None else np.asarray(a).tolist(),
-                        "J": opt.J if opt else None, "a0_source": ds.attrs["a0_origin"]})
-    if bare:
-        ds = bare_ds[0]
-        ds.attrs["model"] = model_name
-        results.append(ds)
-        summary.append({"setting": ds.attrs["setting"], **trend_numbers(ds)})
-    return export_all(results, summary, store, model_name, exports)
+    return export_all(results, summary, sweeps.store, outputs)
 
 
 EXPORTS = ("bdft.csv", "spectra.csv", "bdft.nc", "summary.json", "bdft.png", "spectrogram.png")
@@ -271,25 +320,29 @@ def _intact(store, key, paths) -> bool:
                                    for p in paths)
 
 
-def export_all(results, summary, store, model_name="default", exports=()):
-    """The exports of run_bdft next to the store (and `exports`), each renamed into place;
-    skipped, with their imports (matplotlib, the netCDF writer), when every file is still
-    as it was written from the same data by the same code (a rerun). Returns the settings
-    combined (netCDF layout)."""
+def export_all(results, summary, store, outputs=None):
+    """The exports of run_bdft next to the store (and the `Outputs`' exports; the plots
+    unless `plots` is off), each renamed into place; skipped, with their imports
+    (matplotlib, the netCDF writer), when every file is still as it was written from the
+    same data by the same code (a rerun). Returns the settings combined (netCDF layout)."""
     from ..io.netcdf import combine_settings
+    outputs = outputs or Outputs(store.path.parent)
+    model_name, exports = outputs.model_name or "default", outputs.exports
     folder = store.path.parent
-    paths = [folder / n for n in EXPORTS] + [Path(p) for p in exports]
+    names = EXPORTS if outputs.plots else tuple(n for n in EXPORTS if not n.endswith(".png"))
+    paths = [folder / n for n in names] + [Path(p) for p in exports]
     key = _exports_key(results, summary, model_name, paths)
     if _intact(store, key, paths):
         combined = combine_settings(results)
         combined.attrs.update(model=model_name, summary=json.dumps(summary, default=float))
         return combined
-    from ..plotting import bode, spectrogram
     export_tables(results, folder)
     combined = export_netcdf(results, folder / "bdft.nc", {"model": model_name})
     atomic_text(folder / "summary.json", json.dumps(summary, indent=2, default=float))
-    _plot(bode, folder / "bdft.png", results)
-    _plot(spectrogram, folder / "spectrogram.png", [r for r in results if int(r.attrs["pilot"])])
+    if outputs.plots:
+        from ..plotting import bode, spectrogram
+        _plot(bode, folder / "bdft.png", results)
+        _plot(spectrogram, folder / "spectrogram.png", [r for r in results if int(r.attrs["pilot"])])
     combined.attrs["summary"] = json.dumps(summary, default=float)
     for path in exports:
         write(combined, path)

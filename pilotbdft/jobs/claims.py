@@ -116,9 +116,45 @@ def _flat(entry) -> dict:
 
 def run_claims(out, params=None, readings=None, log=print, harmonics=True,
                check_linear=True, store=None, progress=no_progress) -> list:
-    """Run the claims study into folder `out`; returns the list of verdict entries.
-    `readings` defaults to analysis.claims.READINGS (one-at-a-time around the default);
-    finished units go to `store` (default: the result store in `out`)."""
+    """Run the claims study: every reading of the chapter, its findings' verdicts.
+
+    Writes claims.json, claims.csv, claims.md and claims_numbers.json in `out`.
+
+    Parameters
+    ----------
+    out : str or Path
+        The output folder.
+    params : PilotParams, optional
+        The pilot data (default: the bundled pilot).
+    readings : sequence of Reading, optional
+        The readings (default `analysis.claims.READINGS`: one at a time around the
+        default).
+    log : callable
+        Called with a line of progress text.
+    harmonics : bool
+        Run the nonlinear sweep at the harmonic frequency per setting (else the
+        harmonics finding is not evaluated).
+    check_linear : bool
+        Compare the default reading's linearised gain with nonlinear sweeps.
+    store : Store, optional
+        The result store finished units go to (default: the one in `out`).
+    progress : callable
+        Progress-bar factory ``progress(total, desc, unit)`` (default: none).
+
+    Returns
+    -------
+    list of dict
+        The verdict entries (claim, key, reading, verdict, rule, numbers).
+
+    Examples
+    --------
+    Three activation optimisations per reading (minutes), so not run here:
+
+    >>> import tempfile
+    >>> from pilotbdft.analysis import claims
+    >>> entries = run_claims(tempfile.mkdtemp(), readings=[claims.DEFAULT],
+    ...                      harmonics=False, check_linear=False)  # doctest: +SKIP
+    """
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
     out = Path(out)

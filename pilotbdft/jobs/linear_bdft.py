@@ -12,39 +12,80 @@ import numpy as np
 import xarray as xr
 
 from ..io.files import atomic_text
-from ._base import no_progress, open_store
-from .activations import activations, prefetch
+from ._base import Activations, Outputs, no_progress, open_store
+from .activations import prefetch
+from .bdft import DEFAULT_SETTINGS
 
 __all__ = ["run_linear_bdft"]
 
 
-def run_linear_bdft(out, freqs, settings, kv=0.0, a0=None, params=None, reflex_input="stretch",
-                    method="gradient", bare=True, cache=None, muscles=True,
-                    progress=no_progress, check=True) -> xr.Dataset:
-    """Gain (rad/(m/s^2)) and phase (deg) of the linear pilot for every (kp, alpha) in
-    `settings` (and the bare stick) over `freqs` (Hz); writes `linear_bdft.csv` and
-    `summary.json` (per setting: the operating point, the kink rule and, with `check`, the
-    comparison with harmonic balance at a small amplitude) in `out`. Returns a Dataset over
-    (setting, frequency)."""
+def _case(pm, act, a0_store, setting, progress):
+    """(label, model, parameter values) of a pilot setting."""
+    s = setting
+    a = act.resolve(pm, a0_store, s, progress)[0] if pm.muscles else None
+    values = {"alpha": s.alpha, **({"kp": s.kp, "kv": s.kv, "a0": a} if pm.muscles else {})}
+    return s.label, pm, values
+
+
+def run_linear_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model=None,
+                    activations=None, progress=no_progress, check=True) -> xr.Dataset:
+    """Gain and phase of the linear pilot of every setting (and the bare stick).
+
+    Writes `linear_bdft.csv` and `summary.json` (per setting: the operating point, the kink
+    rule and, with `check`, the comparison with harmonic balance at a small amplitude) in
+    the output folder.
+
+    Parameters
+    ----------
+    out : str, Path or Outputs
+        The output folder (its result store keeps optimised a0).
+    freqs : array_like
+        Frequencies, Hz.
+    settings : sequence of Setting
+        The settings (their amplitude is not used); ``pilot=False``: the bare stick.
+        Default: the chapter's two settings and the bare stick.
+    params : PilotParams, optional
+        The pilot data (default: the bundled pilot).
+    model : ModelOptions, optional
+        How the pilot is built (default `ModelOptions()`); the bare stick is built with
+        the default options.
+    activations : Activations, optional
+        a0 of each setting (default: optimised by eq. 59, kept in the result store).
+    progress : callable
+        Progress-bar factory ``progress(total, desc, unit)`` (default: none).
+    check : bool
+        Compare each linear pilot with harmonic balance at a small amplitude (warned about
+        when it differs).
+
+    Returns
+    -------
+    xarray.Dataset
+        gain (rad/(m/s^2)) and phase (deg) over (setting, frequency).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pilotbdft.jobs._base import Activations, PILOT_SETTINGS
+    >>> ds = run_linear_bdft(tempfile.mkdtemp(), [1.0, 2.0], PILOT_SETTINGS[:1],
+    ...                      activations=Activations(a0=0.05), check=False)
+    >>> ds["gain"].dims
+    ('setting', 'frequency')
+    """
     from ..analysis.linear_pilot import linear_pilot
-    from ..analysis.sweep import Setting
     from ..io.files import write_json
     from .linearize import linear_check_warned
     from ..pilot.assembly import build_pilot_model
     from ..pilot.params import load_pilot
     params = params if params is not None else load_pilot()
     freqs = np.asarray(freqs, float)
-    pm = build_pilot_model(params, reflex_input=reflex_input, muscles=muscles)
-    store = open_store(out)
-    a0_store = open_store(cache, "--cache") if cache else store
-    cases = []
-    prefetch(pm, a0_store, a0, [(kp, kv, alpha) for kp, alpha in settings], method, progress)
-    for kp, alpha in settings:
-        a = activations(pm, a0, a0_store, kp, kv, alpha, method, progress)[0] if pm.muscles else None
-        values = {"alpha": alpha, **({"kp": kp, "kv": kv, "a0": a} if pm.muscles else {})}
-        cases.append((Setting(kp, kv, alpha).label, pm, values))
-    if bare:
-        cases.append(("bare stick", build_pilot_model(params, with_pilot=False), {}))
+    pm = build_pilot_model(params, model)
+    act = activations or Activations()
+    store = open_store(Outputs.of(out).folder)
+    a0_store = act.store(store)
+    prefetch(pm, a0_store, act.a0, [(s.kp, s.kv, s.alpha) for s in settings if s.pilot],
+             act.method, progress)
+    cases = [_case(pm, act, a0_store, s, progress) if s.pilot else
+             ("bare stick", build_pilot_model(params, with_pilot=False), {}) for s in settings]
     gains, phases, summary = [], [], {}
     for label, model, values in cases:
         lp = linear_pilot(model, model.equations().param_vector(values))

@@ -2,70 +2,152 @@
 state-space model, written as `.npz` and MATLAB `.mat` with a JSON summary."""
 from __future__ import annotations
 
-import json
+import dataclasses
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["run_linearize", "pilot_statespace", "linear_check_warned", "LinearCheckWarning"]
+__all__ = ["run_linearize", "pilot_statespace", "StateSpaceOptions", "LOOP_PILOT",
+           "linear_check_warned", "LinearCheckWarning"]
 
 
-def pilot_statespace(pm, kp=0.5, alpha=1.0, kv=0.0, a0=None, store_dir=None, **kw):
-    """(StateSpace, a0, a0 origin) of the pilot at the equilibrium of a setting. `a0`: a
-    value, a list, a comma list or a file (see `jobs.activations`), or None to optimise
-    (committed to the result store in `store_dir`). Keywords go to
-    `analysis.statespace.linearize_pilot`."""
+@dataclass(frozen=True)
+class StateSpaceOptions:
+    """How the linear pilot is cut down: its reduction and its channels.
+
+    Parameters
+    ----------
+    reduce_to : {None, "minimal", "balanced", "modal"}
+        None keeps every generated state; "minimal" drops the neutral redundant
+        coordinates; "balanced" keeps `order` states; "modal" the modes below `max_hz`
+        (`analysis.statespace.linearize_pilot`).
+    order : int, optional
+        States kept by balanced truncation.
+    max_hz : float, optional
+        Highest mode kept by modal reduction, Hz.
+    inputs, outputs : list of str, optional
+        Channels to keep (default all, `analysis.statespace.pilot_io`).
+
+    Examples
+    --------
+    >>> StateSpaceOptions(reduce_to="minimal").order is None
+    True
+    """
+    reduce_to: str | None = None
+    order: int | None = None
+    max_hz: float | None = None
+    inputs: tuple | None = None
+    outputs: tuple | None = None
+
+    def keywords(self) -> dict:
+        """The keywords of `analysis.statespace.linearize_pilot`."""
+        return dataclasses.asdict(self)
+
+
+# the loop's view of the pilot: minimal, lateral and vertical specific force to stick angle
+LOOP_PILOT = StateSpaceOptions("minimal", inputs=("accel_lateral", "accel_vertical"),
+                               outputs=("stick_angle",))
+
+
+def pilot_statespace(pm, setting, activations=None, store_dir=None, options=None):
+    """(StateSpace, a0, a0 origin) of the pilot at the equilibrium of a `Setting`.
+
+    `activations` (`Activations`, default: optimised by eq. 59) are kept in the result
+    store of `activations.cache`, else of `store_dir` (default: a folder in the temporary
+    directory); `options`: `StateSpaceOptions` (default: every state and channel)."""
     from ..analysis.statespace import linearize_pilot
-    from ._base import open_store
-    from .activations import activations
+    from ._base import Activations
+    activations = activations or Activations()
     eq = pm.equations()
-    values = {"alpha": alpha}
+    values = {"alpha": setting.alpha}
     a0v, origin = None, "none (no muscles)"
     if pm.muscles:
-        store = open_store(store_dir or Path(tempfile.gettempdir()) / "pilotbdft-a0")
-        a0v, res = activations(pm, a0, store, kp, kv, alpha)
+        where = store_dir or Path(tempfile.gettempdir()) / "pilotbdft-a0"
+        a0v, res = activations.resolve(pm, where, setting)
         origin = "given" if res is None else f"optimised (eq. 59, J = {res.J:.4g})"
-        values.update(kp=kp, kv=kv, a0=a0v)
+        values.update(kp=setting.kp, kv=setting.kv, a0=a0v)
+    kw = (options or StateSpaceOptions()).keywords()
+    kw["inputs"], kw["outputs"] = (None if v is None else list(v) for v in (kw["inputs"], kw["outputs"]))
     return linearize_pilot(pm, eq.param_vector(values), **kw), a0v, origin
 
 
-def run_linearize(params=None, *, kp=0.5, alpha=1.0, kv=0.0, a0=None, reduce_to=None, order=None,
-              max_hz=None, inputs=None, outputs=None, out=None, store_dir=None,
-              model_options=None, check=True):
-    """The linear pilot (`control.StateSpace`, named states, inputs and outputs; see
-    `analysis.statespace` and `analysis.linear_pilot`). With `out`, writes `pilot.npz`,
-    `pilot.mat` and `linearize.json` (setting, a0 and its origin, the operating point and
-    the kink rule, reduction and its error, modes, and with `check` the comparison with
-    harmonic balance at a small amplitude, warned about when it differs)."""
-    from ..analysis.linear import modes
+def run_linearize(params=None, setting=None, *, activations=None, options=None, model=None,
+                  out=None, check=True):
+    """The pilot linearised at the static equilibrium of a setting (python-control).
+
+    With `out`, writes `pilot.npz`, `pilot.mat` and `linearize.json` (setting, a0 and its
+    origin, the operating point and the kink rule, reduction and its error, modes, and
+    with `check` the comparison with harmonic balance at a small amplitude).
+
+    Parameters
+    ----------
+    params : PilotParams, optional
+        The pilot data (default: the bundled pilot).
+    setting : Setting, optional
+        kp, kv and alpha (default ``Setting()``: kp 0.5, kv 0, alpha 1).
+    activations : Activations, optional
+        a0: fixed, or optimised by eq. (59) (the default) and kept in the result store of
+        `activations.cache`, else of `out`, else of a temporary folder.
+    options : StateSpaceOptions, optional
+        Reduction and channels (default: every state, input and output).
+    model : ModelOptions, optional
+        How the pilot is built (default `ModelOptions()`).
+    out : str, Path or Outputs, optional
+        Folder for the files (default: none written).
+    check : bool
+        Compare the linear pilot with harmonic balance at a small amplitude (warned about
+        when it differs); the record is ``sys.check``.
+
+    Returns
+    -------
+    control.StateSpace
+        Named states, inputs and outputs; ``sys.linear_pilot`` is the `LinearPilot`.
+
+    Examples
+    --------
+    >>> from pilotbdft.jobs._base import Activations
+    >>> sys = run_linearize(activations=Activations(a0=0.05),
+    ...                     options=StateSpaceOptions(reduce_to="minimal"), check=False)
+    >>> sys.ninputs > 0 and sys.noutputs > 0
+    True
+    """
+    from ..analysis.sweep import Setting
     from ..pilot.assembly import build_pilot_model
-    pm = build_pilot_model(params, **(model_options or {}))
-    sys, a0v, origin = pilot_statespace(pm, kp, alpha, kv, a0, store_dir or out, reduce_to=reduce_to,
-                                        order=order, max_hz=max_hz, inputs=inputs,
-                                        outputs=outputs)
+    from ._base import Outputs
+    setting = setting or Setting()
+    out = None if out is None else Path(Outputs.of(out).folder)
+    pm = build_pilot_model(params, model)
+    sys, a0v, origin = pilot_statespace(pm, setting, activations, out, options)
     lp = sys.linear_pilot
     sys.check = linear_check_warned(lp) if check else {"verdict": "not evaluated: not asked for"}
     if out is not None:
-        from ..io.files import write_json
-        from ..vehicle import save_statespace
-        out = Path(out)
-        meta = {"kp": kp, "alpha": alpha, "kv": kv, "a0_origin": origin,
-                "a0": None if a0v is None else dict(zip(pm.muscle_labels, map(float, a0v))),
-                "conventions": "airframe axes x forward, y up, z right; stick angle positive "
-                               "= grip to the right; grip force = force of the forearm on "
-                               "hand + stick at the wrist"}
-        for suffix in (".npz", ".mat"):
-            save_statespace(sys, out / f"pilot{suffix}", meta)
-        f, z = modes(np.asarray(sys.A, float))
-        summary = dict(meta, linear_pilot=lp.summary(), check=sys.check, states=sys.nstates,
-                       inputs=list(sys.input_labels), outputs=list(sys.output_labels),
-                       units=dict(getattr(sys, "units", {}), a0="1", kp="1", kv="1", alpha="1"),
-                       modes=[{"frequency_hz": float(a), "damping_ratio": float(b)}
-                              for a, b in zip(f, z)],
-                       reduction=sys.reduction.to_dict() if getattr(sys, "reduction", None) else None)
-        write_json(out / "linearize.json", summary)
+        _write(out, pm, sys, setting, a0v, origin)
     return sys
+
+
+def _write(out, pm, sys, setting, a0v, origin):
+    """pilot.npz, pilot.mat and linearize.json."""
+    from ..analysis.linear import modes
+    from ..io.files import write_json
+    from ..vehicle import save_statespace
+    lp = sys.linear_pilot
+    meta = {"kp": setting.kp, "alpha": setting.alpha, "kv": setting.kv, "a0_origin": origin,
+            "a0": None if a0v is None else dict(zip(pm.muscle_labels, map(float, a0v))),
+            "conventions": "airframe axes x forward, y up, z right; stick angle positive "
+                           "= grip to the right; grip force = force of the forearm on "
+                           "hand + stick at the wrist"}
+    for suffix in (".npz", ".mat"):
+        save_statespace(sys, out / f"pilot{suffix}", meta)
+    f, z = modes(np.asarray(sys.A, float))
+    summary = dict(meta, linear_pilot=lp.summary(), check=sys.check, states=sys.nstates,
+                   inputs=list(sys.input_labels), outputs=list(sys.output_labels),
+                   units=dict(getattr(sys, "units", {}), a0="1", kp="1", kv="1", alpha="1"),
+                   modes=[{"frequency_hz": float(a), "damping_ratio": float(b)}
+                          for a, b in zip(f, z)],
+                   reduction=sys.reduction.to_dict() if getattr(sys, "reduction", None) else None)
+    write_json(out / "linearize.json", summary)
 
 
 def linear_check_warned(lp) -> dict:

@@ -17,7 +17,7 @@ scheduler address, or "inline" to run the tasks one by one in this process.
 from __future__ import annotations
 
 import os
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -26,8 +26,9 @@ import xarray as xr
 from ..analysis.population import FACTORS, STATUS, PilotTask, n_orders, run_pilot
 from ..analysis.sweep import NUMERICS_REVISION, Setting
 from ..io.store import inputs_hash
+from ._base import BasePilot
 
-__all__ = ["population_job", "open_population", "StoreMismatch"]
+__all__ = ["population_job", "Execution", "open_population", "StoreMismatch"]
 
 ZARR_FORMAT = 2
 MESSAGE_LEN = 300
@@ -177,41 +178,101 @@ def _tasks(store: xr.Dataset, sample, settings, freqs, a0, base, strength_law, t
     return todo
 
 
-def population_job(sample: xr.Dataset, settings, freqs, out, a0=None, base=None,
-                   strength_law="mass^(2/3)", workers=None, scheduler=None, progress=True,
-                   on_result=None, shared_model=True, threads=None) -> xr.Dataset:
-    """Run (or resume) the population BDFT into ``out``/population.zarr; returns the store.
+@dataclass(frozen=True)
+class Execution:
+    """Where and how the population's tasks run.
 
-    ``base``: the base pilot, a model file (any format ``io.load_model`` reads), a
-    ``PilotParams`` (its input data and overrides are used) or None (the bundled pilot).
-    ``workers``: LocalCluster worker processes (default: one per core); ``scheduler``: a
-    Dask scheduler address, or "inline" (no Dask, this process). ``on_result(result)`` is
-    called for every finished task (after it is stored). ``shared_model``: one compiled
-    model with symbolic data-file quantities per worker (else one model per pilot).
-    ``threads``: CasADi map threads per task over its frequencies (default: cores // workers
-    locally, 1 on a remote scheduler)."""
-    from ..io import load_model
-    from ..pilot.params import PilotParams
+    Parameters
+    ----------
+    workers : int, optional
+        LocalCluster worker processes (default: one per core).
+    scheduler : str, optional
+        A Dask scheduler address, or "inline" (no Dask: the tasks one by one in this
+        process); default a LocalCluster.
+    threads : int, optional
+        CasADi map threads per task over its frequencies (default: cores // workers
+        locally, every core inline, 1 on a remote scheduler).
+    shared_model : bool
+        One compiled model with symbolic data-file quantities per worker (else one model
+        per pilot).
+    progress : bool
+        A progress bar on stderr.
+
+    Examples
+    --------
+    >>> Execution(scheduler="inline").shared_model
+    True
+    """
+    workers: int | None = None
+    scheduler: str | None = None
+    threads: int | None = None
+    shared_model: bool = True
+    progress: bool = True
+
+
+def population_job(sample: xr.Dataset, settings, freqs, out, *, a0=None, base=None,
+                   execution=None, on_result=None) -> xr.Dataset:
+    """Run (or resume) the population BDFT into ``out``/population.zarr.
+
+    Parameters
+    ----------
+    sample : xarray.Dataset
+        The pilots (`analysis.sampling.sample_population`).
+    settings : sequence of Setting
+        The settings every pilot is swept at (its kp and alpha times its factors).
+    freqs : array_like
+        Excitation frequencies, Hz.
+    out : str or Path
+        The output folder.
+    a0 : sequence of float, optional
+        Activations of every pilot, one per muscle (default: optimised per pilot and
+        setting).
+    base : BasePilot, optional
+        The base pilot and the strength law of the sample (default `BasePilot()`).
+    execution : Execution, optional
+        Workers, scheduler, threads, shared model and progress bar.
+    on_result : callable, optional
+        Called with every finished task's result (after it is stored).
+
+    Returns
+    -------
+    xarray.Dataset
+        The store, opened lazily (`open_population`).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pilotbdft.analysis.sampling import sample_population
+    >>> from pilotbdft.analysis.sweep import Setting
+    >>> ds = population_job(sample_population(1), [Setting()], [2.0], tempfile.mkdtemp(),
+    ...                     a0=[0.05] * 16, execution=Execution(scheduler="inline", progress=False))
+    >>> ds.sizes["pilot"], ds.sizes["setting"]
+    (1, 1)
+    """
     settings = [s if isinstance(s, Setting) else Setting(*s) for s in settings]
     for s in settings:
         s.check()
+    run = execution or Execution()
     cores = os.cpu_count() or 1
-    if workers is not None and (not isinstance(workers, int) or workers < 1):
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    params = base if isinstance(base, PilotParams) else load_model(base)
+    if run.workers is not None and (not isinstance(run.workers, int) or run.workers < 1):
+        raise ValueError(f"workers must be an integer >= 1, got {run.workers!r}")
+    base = base or BasePilot()
+    params = base.load()
     n_muscles = len(params.enabled_muscles)
-    base = (params.input_data(), str(params.path))
+    doc = (params.input_data(), str(params.path))
     if a0 is not None and len(a0) != n_muscles:
         raise ValueError(f"a0 needs {n_muscles} activations, got {len(a0)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "population.zarr"
-    store = _prepare(path, sample, settings, freqs, a0, base, strength_law, n_muscles)
-    n_workers = workers or cores
+    store = _prepare(path, sample, settings, freqs, a0, doc, base.strength_law, n_muscles)
+    n_workers = run.workers or cores
+    threads = run.threads
     if threads is None:
-        threads = {None: max(1, cores // n_workers), "inline": cores}.get(scheduler, 1)
-    todo = _tasks(store, sample, settings, freqs, a0, base, strength_law, threads, shared_model)
-    for res in _execute(todo, scheduler, n_workers, progress):
+        threads = {None: max(1, cores // n_workers), "inline": cores}.get(run.scheduler, 1)
+    todo = _tasks(store, sample, settings, freqs, a0, doc, base.strength_law, threads,
+                  run.shared_model)
+    for res in _execute(todo, run.scheduler, n_workers, run.progress):
         _write(path, res)
         if on_result:
             on_result(res)

@@ -4,12 +4,15 @@ loop transfer with the margins marked, and the margin against the seat height.""
 from __future__ import annotations
 
 import csv
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
-__all__ = ["run_rpc", "rpc_map", "MARGIN_COLUMNS", "SEAT_HEIGHTS"]
+from ._base import PILOT_SETTINGS, Activations, Outputs
+
+__all__ = ["run_rpc", "rpc_map", "MarginOptions", "MARGIN_COLUMNS", "SEAT_HEIGHTS"]
 
 MARGIN_COLUMNS = ["setting", "kp", "alpha", "kv", "stable", "gain_margin", "critical_gearing",
                   "gearing_unit", "nominal_gearing", "critical_frequency_hz", "delay_margin_s",
@@ -22,12 +25,11 @@ MARGIN_COLUMNS = ["setting", "kp", "alpha", "kv", "stable", "gain_margin", "crit
 SIGN_ASSUMPTION = ("stick right rolls right: positive lateral cyclic gives p > 0; "
                    "gain_margin_opposite_sign is the margin if the vehicle's sign were reversed")
 SEAT_HEIGHTS = np.round(np.arange(-0.5, 1.0001, 0.125), 4)   # m, the reference's study range
-PILOT_INPUTS = ["accel_lateral", "accel_vertical"]
 
 
-def _row(label, kp, alpha, kv, m, vehicle, opposite, kinks=(), check="not evaluated"):
-    pole = m.least_damped_pole
-    return {"setting": label, "kp": kp, "alpha": alpha, "kv": kv, "stable": m.stable,
+def _row(setting, m, vehicle, opposite, kinks=(), check="not evaluated"):
+    pole, s = m.least_damped_pole, setting
+    return {"setting": s.label, "kp": s.kp, "alpha": s.alpha, "kv": s.kv, "stable": m.stable,
             "gain_margin": m.gain_margin, "critical_gearing": m.gain_margin * vehicle.gearing,
             "gearing_unit": vehicle.gearing_unit, "nominal_gearing": vehicle.gearing,
             "critical_frequency_hz": m.critical_frequency_hz, "delay_margin_s": m.delay_margin_s,
@@ -50,32 +52,86 @@ def _opposite(L):
     return control.ss(L.A, L.B, -np.asarray(L.C), -np.asarray(L.D))
 
 
-def run_rpc(params=None, *, vehicle=None, settings=((0.5, 1.0), (1.25, 5.0)), kv=0.0, a0=None,
-        out=None, store_dir=None, freqs=None, seat_heights=SEAT_HEIGHTS, progress=None,
-        plots=True, check=True) -> xr.Dataset:
-    """Margins of the pilot-vehicle loop for each (kp, alpha) setting (sign convention and
-    definitions: `analysis.rpc`). `vehicle`: a `vehicle.Vehicle` or a file (default: the
-    shipped example). For a parametric vehicle also the gain margin over `seat_heights`.
-    With `check`, each setting's linear pilot is compared with harmonic balance at a small
-    amplitude (`analysis.linear_pilot.linear_check`, warned about when it differs)."""
+@dataclass(frozen=True)
+class MarginOptions:
+    """What is evaluated of each setting's pilot-vehicle loop besides its margins.
+
+    Parameters
+    ----------
+    freqs : sequence of float, optional
+        Frequencies of the loop's frequency response, Hz (default 4000 log-spaced over
+        0.02-30 Hz).
+    seat_heights : sequence of float or None
+        Seat heights, m, of the gain-margin study of a parametric vehicle (None or
+        empty: none).
+    check : bool
+        Compare each setting's linear pilot with harmonic balance at a small amplitude
+        (`analysis.linear_pilot.linear_check`, warned about when it differs).
+
+    Examples
+    --------
+    >>> MarginOptions(seat_heights=None).check
+    True
+    """
+    freqs: tuple | None = None
+    seat_heights: tuple | None = tuple(SEAT_HEIGHTS)
+    check: bool = True
+
+
+def run_rpc(params=None, *, vehicle=None, settings=PILOT_SETTINGS, activations=None,
+            options=None, out=None, progress=None) -> xr.Dataset:
+    """Margins of the pilot-vehicle loop for each setting (sign convention and definitions:
+    `analysis.rpc`); with `out`, writes margins.json, margins.csv, loop.nc and a Nyquist,
+    a Bode and (parametric vehicle) a seat-height plot.
+
+    Parameters
+    ----------
+    params : PilotParams, optional
+        The pilot data (default: the bundled pilot).
+    vehicle : Vehicle, str or Path, optional
+        A `vehicle.Vehicle` or a vehicle file (default: the shipped example).
+    settings : sequence of Setting
+        kp, kv and alpha of each setting (default: the chapter's two settings).
+    activations : Activations, optional
+        a0 (default: optimised by eq. 59 per setting, kept in the result store of
+        `activations.cache`, else of `out`).
+    options : MarginOptions, optional
+        Loop frequencies, seat heights and the linear check.
+    out : str, Path or Outputs, optional
+        Folder for the files (`Outputs.plots` off: no figures); default none written.
+    progress : object, optional
+        Has update(); one step per setting.
+
+    Returns
+    -------
+    xarray.Dataset
+        Margins over setting, the loop's frequency response over (setting, frequency),
+        and for a parametric vehicle the margins over seat_height.
+
+    Examples
+    --------
+    >>> from pilotbdft.jobs._base import Activations
+    >>> ds = run_rpc(settings=PILOT_SETTINGS[:1], activations=Activations(a0=0.05),
+    ...              options=MarginOptions(freqs=(1.0, 2.0), seat_heights=None, check=False))
+    >>> ds["gain_margin"].dims
+    ('setting',)
+    """
     from ..analysis.rpc import loop_frequency_response, loop_transfer, margins
     from ..pilot.assembly import build_pilot_model
-    from ..vehicle import Vehicle, load_vehicle
-    from .linearize import linear_check_warned, pilot_statespace
-    veh = vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
-    freqs = np.geomspace(0.02, 30.0, 4000) if freqs is None else np.asarray(freqs, float)
+    from .linearize import LOOP_PILOT, linear_check_warned, pilot_statespace
+    veh, outputs, opt = _vehicle(vehicle), Outputs.of(out), options or MarginOptions()
+    folder = None if outputs is None else outputs.folder
+    freqs = np.geomspace(0.02, 30.0, 4000) if opt.freqs is None else np.asarray(opt.freqs, float)
+    seat_heights = opt.seat_heights
     pm = build_pilot_model(params)
     rows, loops, info, heights = [], [], [], []
-    for kp, alpha in settings:
-        label = f"kp={kp:g}, alpha={alpha:g}" + (f", kv={kv:g}" if kv else "")
-        P, a0v, origin = pilot_statespace(pm, kp, alpha, kv, a0, store_dir or out, reduce_to="minimal",
-                                          inputs=PILOT_INPUTS, outputs=["stick_angle"])
+    for s in settings:
+        P, a0v, origin = pilot_statespace(pm, s, activations, folder, LOOP_PILOT)
         L = loop_transfer(P, veh.sys)
         m = margins(L)
         lp = P.linear_pilot
-        chk = linear_check_warned(lp) if check else {"verdict": "not evaluated: not asked for"}
-        rows.append(_row(label, kp, alpha, kv, m, veh, margins(_opposite(L)), lp.on_kink,
-                         chk["verdict"]))
+        chk = linear_check_warned(lp) if opt.check else {"verdict": "not evaluated: not asked for"}
+        rows.append(_row(s, m, veh, margins(_opposite(L)), lp.on_kink, chk["verdict"]))
         info.append(dict(rows[-1], a0_origin=origin, boundaries=m.boundaries,
                          least_damped_pole=[m.least_damped_pole.real, m.least_damped_pole.imag],
                          linear_pilot=lp.summary(), check=chk))
@@ -86,9 +142,14 @@ def run_rpc(params=None, *, vehicle=None, settings=((0.5, 1.0), (1.25, 5.0)), kv
         if progress is not None:
             progress.update(1)
     ds = _dataset(rows, np.array(loops), freqs, heights, seat_heights, veh)
-    if out is not None:
-        _write(Path(out), rows, info, ds, veh, plots)
+    if outputs is not None:
+        _write(Path(folder), rows, info, ds, veh, outputs.plots)
     return ds
+
+
+def _vehicle(vehicle):
+    from ..vehicle import Vehicle, load_vehicle
+    return vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
 
 
 def _dataset(rows, loops, freqs, heights, seat_heights, veh) -> xr.Dataset:
@@ -171,22 +232,54 @@ def _write(out, rows, info, ds, veh, plots):
 
 
 def rpc_map(params=None, *, vehicle=None, kps=(0.0, 0.5, 1.25), alphas=(1.0, 3.0, 5.0), kv=0.0,
-            a0=None, out=None, store_dir=None, progress=None) -> xr.Dataset:
+            activations=None, out=None, progress=None) -> xr.Dataset:
     """The designer's view: gain margin (all modes and PAO band), critical gearing and
     critical frequency over a (kp, alpha) grid; with `out`, writes margin_map.nc and
-    margin_map.png."""
+    margin_map.png.
+
+    Parameters
+    ----------
+    params : PilotParams, optional
+        The pilot data (default: the bundled pilot).
+    vehicle : Vehicle, str or Path, optional
+        A `vehicle.Vehicle` or a vehicle file (default: the shipped example).
+    kps, alphas : sequence of float
+        The grid's reflex gains and stiffness-damping factors.
+    kv : float
+        Reflex gain on lengthening speed, every cell.
+    activations : Activations, optional
+        a0 (default: optimised by eq. 59 per cell, kept in the result store of
+        `activations.cache`, else of `out`).
+    out : str, Path or Outputs, optional
+        Folder for the files (`Outputs.plots` off: no figure); default none written.
+    progress : object, optional
+        Has update(); one step per cell.
+
+    Returns
+    -------
+    xarray.Dataset
+        gain_margin, band_gain_margin, critical_gearing and critical_frequency over
+        (kp, alpha).
+
+    Examples
+    --------
+    >>> from pilotbdft.jobs._base import Activations
+    >>> ds = rpc_map(kps=(0.5,), alphas=(1.0,), activations=Activations(a0=0.05))
+    >>> ds["gain_margin"].dims
+    ('kp', 'alpha')
+    """
     from ..analysis.rpc import loop_transfer, margins
+    from ..analysis.sweep import Setting
     from ..pilot.assembly import build_pilot_model
-    from ..vehicle import Vehicle, load_vehicle
-    from .linearize import pilot_statespace
-    veh = vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
+    from .linearize import LOOP_PILOT, pilot_statespace
+    veh, outputs, act = _vehicle(vehicle), Outputs.of(out), activations or Activations()
+    folder = None if outputs is None else outputs.folder
     pm = build_pilot_model(params)
     shape = (len(kps), len(alphas))
     gm, bgm, fc = np.full(shape, np.nan), np.full(shape, np.nan), np.full(shape, np.nan)
     for i, kp in enumerate(kps):
         for j, alpha in enumerate(alphas):
-            P, _, _ = pilot_statespace(pm, kp, alpha, kv, a0, store_dir or out, reduce_to="minimal",
-                                       inputs=PILOT_INPUTS, outputs=["stick_angle"])
+            P, _, _ = pilot_statespace(pm, Setting(kp, kv, alpha), act, folder, LOOP_PILOT)
             m = margins(loop_transfer(P, veh.sys))
             gm[i, j], bgm[i, j], fc[i, j] = m.gain_margin, m.band_gain_margin, m.critical_frequency_hz
             if progress is not None:
@@ -199,10 +292,11 @@ def rpc_map(params=None, *, vehicle=None, kps=(0.0, 0.5, 1.25), alphas=(1.0, 3.0
                     coords={"kp": ("kp", np.asarray(kps, float), {"units": "1"}),
                             "alpha": ("alpha", np.asarray(alphas, float), {"units": "1"})})
     ds.attrs.update(vehicle=veh.name, nominal_gearing=veh.gearing, gearing_unit=veh.gearing_unit,
-                    a0=str(a0) if a0 is not None else "optimised per setting (eq. 59)")
-    if out is not None:
+                    a0=str(act.a0) if act.a0 is not None else "optimised per setting (eq. 59)")
+    if outputs is not None:
         from ..io.writers import write
-        from ..plotting.rpc import margin_map
-        write(ds, Path(out) / "margin_map.nc")
-        margin_map(ds, Path(out) / "margin_map.png")
+        write(ds, Path(folder) / "margin_map.nc")
+        if outputs.plots:
+            from ..plotting.rpc import margin_map
+            margin_map(ds, Path(folder) / "margin_map.png")
     return ds

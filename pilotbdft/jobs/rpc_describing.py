@@ -5,25 +5,25 @@ lateral channel only). Writes describing.nc, limit_cycles.json and describing.pn
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
 from ..io.files import json_ready
+from ._base import Outputs
 
-__all__ = ["rpc_describing", "AMPLITUDES"]
+__all__ = ["rpc_describing", "DescribingOptions", "AMPLITUDES"]
 
 AMPLITUDES = (0.05, 0.3, 1.0, 2.0, 4.0, 8.0)   # m/s^2, lateral specific force
-PILOT_INPUTS = ["accel_lateral", "accel_vertical"]
 
 
-def _linear(pm, kp, alpha, kv, a0, veh, cache):
+def _linear(pm, setting, activations, veh, cache):
     """(linear margins, a0, its origin) of the setting."""
     from ..analysis.rpc import loop_transfer, margins
-    from .linearize import pilot_statespace
-    P, a0v, origin = pilot_statespace(pm, kp, alpha, kv, a0, cache, reduce_to="minimal",
-                                      inputs=PILOT_INPUTS, outputs=["stick_angle"])
+    from .linearize import LOOP_PILOT, pilot_statespace
+    P, a0v, origin = pilot_statespace(pm, setting, activations, cache, LOOP_PILOT)
     return margins(loop_transfer(P, veh.sys)), a0v, origin
 
 
@@ -37,31 +37,104 @@ def _departure(amplitudes, k, k_lin, stick, rel):
     return None
 
 
-def rpc_describing(params=None, *, vehicle=None, kp=0.5, alpha=1.0, kv=0.0, a0=None,
-                   amplitudes=AMPLITUDES, freqs=None, gearings=None, departure=0.01, out=None,
-                   store_dir=None, progress=None, plots=True) -> xr.Dataset:
-    """Describing function N(A, f) of the pilot at (kp, alpha, kv) (a0 as in
-    `jobs.activations`; optimised and cached by default), the balance gearing factor k_A
-    and frequency per amplitude, and the limit cycles at each gearing factor of `gearings`
-    (x nominal; default: 1, 1.1 and 1.3 x the linear gain margin). `freqs` (Hz, default 9
-    points over 0.75-1.25 x the linear critical frequency) must bracket the balance.
-    `progress`: an object with update(), one step per (amplitude, frequency)."""
-    from ..analysis.describing import describing_function, harmonic_balance, limit_cycles
+@dataclass(frozen=True)
+class DescribingOptions:
+    """The amplitudes, frequencies and gearings of a describing-function study.
+
+    Parameters
+    ----------
+    amplitudes : sequence of float
+        Lateral specific-force amplitudes of the nonlinear sweeps, m/s^2.
+    freqs : sequence of float, optional
+        Sweep frequencies, Hz; they must bracket the balance (default 9 points over
+        0.75-1.25 x the linear critical frequency).
+    gearings : sequence of float, optional
+        Gearing factors (x nominal) whose limit cycles are predicted (default 1, and 1.1
+        and 1.3 x the linear gain margin).
+    departure : float
+        Relative difference of the balance gearing from the linear one that marks the
+        amplitude where the linear margin stops holding.
+
+    Examples
+    --------
+    >>> DescribingOptions(amplitudes=(1.0, 4.0)).departure
+    0.01
+    """
+    amplitudes: tuple = AMPLITUDES
+    freqs: tuple | None = None
+    gearings: tuple | None = None
+    departure: float = 0.01
+
+
+def rpc_describing(params=None, *, vehicle=None, setting=None, activations=None, options=None,
+                   out=None, progress=None) -> xr.Dataset:
+    """Amplitude dependence of the pilot-vehicle loop at one setting.
+
+    The describing function N(A, f) of the pilot from nonlinear sweeps, the balance
+    gearing factor k_A and frequency per amplitude, and the limit cycles at each gearing
+    factor; with `out`, writes describing.nc, limit_cycles.json and describing.png.
+
+    Parameters
+    ----------
+    params : PilotParams, optional
+        The pilot data (default: the bundled pilot).
+    vehicle : Vehicle, str or Path, optional
+        A `vehicle.Vehicle` or a vehicle file (default: the shipped example).
+    setting : Setting, optional
+        kp, kv and alpha (default ``Setting()``: kp 0.5, kv 0, alpha 1).
+    activations : Activations, optional
+        a0 (default: optimised by eq. 59, kept in the result store of
+        `activations.cache`, else of `out`).
+    options : DescribingOptions, optional
+        Amplitudes, frequencies, gearings and the departure rule.
+    out : str, Path or Outputs, optional
+        Folder for the files (`Outputs.plots` off: no figure); default none written.
+    progress : object, optional
+        Has update(); one step per (amplitude, frequency).
+
+    Returns
+    -------
+    xarray.Dataset
+        The describing function over (amplitude, frequency) with the balance per
+        amplitude; ``attrs["summary"]`` holds the balance and limit cycles as JSON.
+
+    Examples
+    --------
+    >>> from pilotbdft.jobs._base import Activations
+    >>> df = rpc_describing(activations=Activations(a0=0.05),
+    ...                     options=DescribingOptions(amplitudes=(1.0,), freqs=(2.0,)))
+    >>> df["balance_gearing"].dims
+    ('amplitude',)
+    """
+    from ..analysis.describing import describing_function
     from ..analysis.sweep import Setting, SweepRunner
     from ..pilot.assembly import build_pilot_model
     from ..vehicle import Vehicle, load_vehicle
-    kp, alpha, kv = float(kp), float(alpha), float(kv)   # 1 and 1.0: one cache key
+    s = setting or Setting()
+    s = Setting(float(s.kp), float(s.kv), float(s.alpha))   # 1 and 1.0: one cache key
+    opt, outputs = options or DescribingOptions(), Outputs.of(out)
     veh = vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
     pm = build_pilot_model(params)
-    m, a0v, origin = _linear(pm, kp, alpha, kv, a0, veh, store_dir or out)
+    m, a0v, origin = _linear(pm, s, activations, veh, None if outputs is None else outputs.folder)
+    freqs, gearings = opt.freqs, opt.gearings
     if freqs is None:
         if not np.isfinite(m.critical_frequency_hz) or m.critical_frequency_hz <= 0:
             raise ValueError("the linear loop has no oscillatory stability boundary: give freqs")
         freqs = np.linspace(0.75, 1.25, 9) * m.critical_frequency_hz
     if gearings is None:   # the nominal gearing, and either side of the linear boundary if any
         gearings = (1.0,) + ((1.1 * m.gain_margin, 1.3 * m.gain_margin) if np.isfinite(m.gain_margin) else ())
-    df = describing_function(SweepRunner(pm), Setting(kp, kv, alpha), a0v, freqs, amplitudes,
-                             progress=progress)
+    df = describing_function(SweepRunner(pm), s, a0v, freqs, list(opt.amplitudes), progress=progress)
+    summary = _balance(df, s, veh, m, gearings, opt.departure, origin)
+    if outputs is not None:
+        _write(Path(outputs.folder), df, summary, outputs.plots)
+    return df
+
+
+def _balance(df, setting, veh, m, gearings, departure, origin):
+    """The balance per amplitude and the limit cycles at `gearings` into `df`; returns
+    the summary (also in ``df.attrs["summary"]``)."""
+    from ..analysis.describing import harmonic_balance, limit_cycles
+    kp, alpha, kv = setting.kp, setting.alpha, setting.kv
     bal = harmonic_balance(df, lambda f: veh.freqresp(f)[0])
     k = np.array([b[1] for b in bal])
     stick = [float(np.interp(b[0], df["frequency"].values, df["stick_amplitude"].values[i]))
@@ -84,9 +157,7 @@ def rpc_describing(params=None, *, vehicle=None, kp=0.5, alpha=1.0, kv=0.0, a0=N
                     linear_critical_frequency_hz=m.critical_frequency_hz, kp=kp, alpha=alpha, kv=kv,
                     channel="lateral specific force only")
     df.attrs["summary"] = json.dumps(json_ready(summary))
-    if out is not None:
-        _write(Path(out), df, summary, plots)
-    return df
+    return summary
 
 
 def _write(out, df, summary, plots):

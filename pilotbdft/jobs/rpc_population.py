@@ -7,7 +7,7 @@ realisation, lateral and vertical inputs), closed with the vehicle, and judged b
 closed-loop eigenvalues (`analysis.margin_distribution`). Only the linear model is used,
 so a pilot costs a few seconds.
 
-Activations a0 (the `a0` argument):
+Activations a0 (`activations.a0`):
 * None (default): the base pilot's eq. (59) optimum for the nominal setting, found once
   and kept in the result store, given to every pilot (assumption: a pilot holds the stick
   with the same activation pattern; optimising each pilot costs minutes per pilot);
@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +37,6 @@ from ..io.files import json_ready
 __all__ = ["rpc_population", "REVISION"]
 
 REVISION = 1   # bump when a stored per-pilot unit would change meaning
-PILOT_INPUTS = ["accel_lateral", "accel_vertical"]
 SAMPLE_VARS = ("sex", "stature", "mass", "shoulder_stiffness_factor", "elbow_stiffness_factor",
                "wrist_stiffness_factor", "strength_factor", "kp_factor", "alpha_factor")
 
@@ -47,24 +47,24 @@ def _vehicle_identity(veh) -> dict:
             "D": np.asarray(s.D, float), "outputs": list(s.output_labels), "gearing": veh.gearing}
 
 
-def _one_pilot(params, kp, alpha, kv, a0, veh, store, cache) -> dict:
+def _one_pilot(params, setting, a0, veh, store, cache) -> dict:
     """Margins and verdict of one pilot (cached in `store` when given)."""
     from ..analysis.rpc import loop_transfer
     from ..pilot.assembly import build_pilot_model
-    from ._base import model_identity
-    from .linearize import pilot_statespace
+    from ._base import Activations, model_identity
+    from .linearize import LOOP_PILOT, pilot_statespace
     pm = build_pilot_model(params)
-    key = None
+    s, key = setting, None
     if store is not None:
         from ..io.store import inputs_hash
-        key = inputs_hash(kind="rpc_pilot", revision=REVISION, model=model_identity(pm), kp=kp,
-                          alpha=alpha, kv=kv, a0=a0 if isinstance(a0, (str, type(None))) else list(a0),
+        key = inputs_hash(kind="rpc_pilot", revision=REVISION, model=model_identity(pm), kp=s.kp,
+                          alpha=s.alpha, kv=s.kv,
+                          a0=a0 if isinstance(a0, (str, type(None))) else list(a0),
                           vehicle=_vehicle_identity(veh))
         hit = store.get(key)
         if hit is not None:
             return hit.record
-    P, a0v, origin = pilot_statespace(pm, kp, alpha, kv, a0, cache, reduce_to="minimal",
-                                      inputs=PILOT_INPUTS, outputs=["stick_angle"])
+    P, a0v, origin = pilot_statespace(pm, s, Activations(a0), cache, LOOP_PILOT)
     rec = dict(pilot_verdict(loop_transfer(P, veh.sys)), a0_origin=origin,
                a0=None if a0v is None else [float(v) for v in a0v])
     if key is not None:
@@ -72,19 +72,21 @@ def _one_pilot(params, kp, alpha, kv, a0, veh, store, cache) -> dict:
     return rec
 
 
-def _evaluate(row, kp, alpha, kv, a0, veh, base, store, cache, strength_law="mass^(2/3)") -> dict:
-    """One sampled pilot (`row` None: the base pilot itself): status ok / unreachable /
-    failed, never an exception."""
+def _evaluate(row, setting, a0, veh, base, stores, strength_law="mass^(2/3)") -> dict:
+    """One sampled pilot (`row` None: the base pilot itself) at its own kp and alpha (the
+    setting's times its factors); `stores`: (result store or None, a0 folder). Status ok /
+    unreachable / failed, never an exception."""
     from ..analysis.sampling import build_pilot
     from ..pilot.params import load_pilot_data
     from ..pilot.scaling import UnreachableGrip
     t0 = time.perf_counter()
     row = row or {}
-    kp_i, alpha_i = kp * float(row.get("kp_factor", 1.0)), alpha * float(row.get("alpha_factor", 1.0))
-    out = {"status": "ok", "message": "", "kp": kp_i, "alpha": alpha_i}
+    own = replace(setting, kp=setting.kp * float(row.get("kp_factor", 1.0)),
+                  alpha=setting.alpha * float(row.get("alpha_factor", 1.0)))
+    out = {"status": "ok", "message": "", "kp": own.kp, "alpha": own.alpha}
     try:
         params = build_pilot(row, base, strength_law) if row else load_pilot_data(*base)
-        out.update(_one_pilot(params, kp_i, alpha_i, kv, a0, veh, store, cache))
+        out.update(_one_pilot(params, own, a0, veh, *stores))
     except UnreachableGrip as exc:
         out.update(status="unreachable", message=str(exc))
     except KeyboardInterrupt:
@@ -135,44 +137,73 @@ def _bar(progress, total):
     return progress
 
 
-def rpc_population(sample=20, *, seed=0, vehicle=None, kp=0.5, alpha=1.0, kv=0.0, a0=None,
-                   base=None, strength_law="mass^(2/3)", out=None, store_dir=None, progress=None,
-                   quantiles=QUANTILES, plots=True) -> xr.Dataset:
-    """PAO margins of every pilot of `sample` (an `analysis.sampling.sample_population`
-    dataset, or a number of pilots drawn with the default spread and `seed`) at the setting
-    (kp, alpha, kv), each pilot's kp and alpha times its factors. Returns the per-pilot
-    dataset; `ds.attrs["summary"]` holds `analysis.margin_distribution.distribution` (as
-    JSON text) with the base pilot's own margins under "nominal". `a0`: see the module
-    docstring. `base`: the base pilot (a model file, `PilotParams` or None);
-    `strength_law`: f0 scaling with body size (`pilot.scaling`). `progress`:
-    True for a tqdm bar on stderr, or an object with update()."""
+def rpc_population(sample=20, *, vehicle=None, setting=None, activations=None, base=None,
+                   out=None, progress=None, quantiles=QUANTILES) -> xr.Dataset:
+    """PAO margins of every pilot of a sampled population at one setting.
+
+    Each pilot's kp and alpha are the setting's times its factors. With `out`, writes
+    population_margins.nc (per pilot), .csv, .json (counts, unstable fraction with its
+    confidence interval, quantiles, the base pilot's own margins) and .png.
+
+    Parameters
+    ----------
+    sample : int or xarray.Dataset
+        An `analysis.sampling.sample_population` dataset, or a number of pilots drawn
+        with the default spread (seed 0).
+    vehicle : Vehicle, str or Path, optional
+        A `vehicle.Vehicle` or a vehicle file (default: the shipped example).
+    setting : Setting, optional
+        The nominal kp, kv and alpha (default ``Setting()``: kp 0.5, kv 0, alpha 1).
+    activations : Activations, optional
+        a0: None (default) gives every pilot the base pilot's eq. (59) optimum at the
+        nominal setting; "per-pilot" optimises each pilot; else fixed for every pilot
+        (see the module docstring). Optimised a0 are kept in the result store of
+        `activations.cache`, else of `out`.
+    base : BasePilot, optional
+        The base pilot and the strength law of the sample (default `BasePilot()`).
+    out : str, Path or Outputs, optional
+        Folder for the files and the per-pilot result store (`Outputs.plots` off: no
+        figure); default none written.
+    progress : bool or object, optional
+        True for a tqdm bar on stderr, or an object with update(); one step per pilot.
+    quantiles : sequence of float
+        Quantiles of the margins in the summary.
+
+    Returns
+    -------
+    xarray.Dataset
+        The per-pilot margins and status; ``attrs["summary"]`` holds
+        `analysis.margin_distribution.distribution` (JSON) with the base pilot's own
+        margins under "nominal".
+
+    Examples
+    --------
+    >>> from pilotbdft.jobs._base import Activations
+    >>> ds = rpc_population(2, activations=Activations(a0=0.05))
+    >>> ds.sizes["pilot"]
+    2
+    """
     from ..analysis.sampling import sample_population
-    from ..io import load_model
-    from ..pilot.params import PilotParams
+    from ..analysis.sweep import Setting
     from ..vehicle import Vehicle, load_vehicle
-    from ._base import open_store
-    kp, alpha, kv = float(kp), float(alpha), float(kv)   # 1 and 1.0: one cache key
+    from ._base import Activations, BasePilot, Outputs, open_store
+    s = setting or Setting()
+    s = Setting(float(s.kp), float(s.kv), float(s.alpha))   # 1 and 1.0: one cache key
+    act, base, outputs = activations or Activations(), base or BasePilot(), Outputs.of(out)
     veh = vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
     if not isinstance(sample, xr.Dataset):
-        sample = sample_population(sample, seed=seed)
-    params = base if isinstance(base, PilotParams) else load_model(base)
+        sample = sample_population(sample, seed=0)
+    params = base.load()
     base_doc = (params.input_data(), str(params.path))
-    cache = store_dir or out
+    cache = act.cache or (None if outputs is None else outputs.folder)
     store = open_store(cache) if cache is not None else None
-    if a0 is None:   # the base pilot's optimum, shared (see the module docstring)
-        from ..pilot.assembly import build_pilot_model
-        from .linearize import pilot_statespace
-        a0 = list(pilot_statespace(build_pilot_model(params), kp, alpha, kv, None, cache,
-                                   reduce_to="minimal", inputs=PILOT_INPUTS, outputs=["stick_angle"])[1])
-        a0_policy = "the base pilot's eq. (59) optimum at the nominal setting, for every pilot"
-    else:
-        a0_policy = "optimised per pilot (eq. 59)" if a0 == "per-pilot" else f"fixed: {a0}"
-    spec = None if a0 == "per-pilot" else a0
-    nominal = _evaluate(None, kp, alpha, kv, spec, veh, base_doc, store, cache)
+    spec, a0_policy = _a0_policy(act.a0, params, s, cache)
+    stores = (store, cache)
+    nominal = _evaluate(None, s, spec, veh, base_doc, stores)
     bar = _bar(progress, sample.sizes["pilot"])
     results = []
     for row in _rows(sample):
-        results.append(_evaluate(row, kp, alpha, kv, spec, veh, base_doc, store, cache, strength_law))
+        results.append(_evaluate(row, s, spec, veh, base_doc, stores, base.strength_law))
         if bar is not None:
             bar.update(1)
     if progress is True:
@@ -180,14 +211,26 @@ def rpc_population(sample=20, *, seed=0, vehicle=None, kp=0.5, alpha=1.0, kv=0.0
     ds = _dataset(sample, results, veh)
     summary = distribution(ds, quantiles)
     nominal["critical_gearing"] = nominal.get("gain_margin", np.nan) * veh.gearing
-    summary.update(setting={"kp": kp, "alpha": alpha, "kv": kv}, a0_policy=a0_policy,
-                   strength_law=strength_law,
+    summary.update(setting={"kp": s.kp, "alpha": s.alpha, "kv": s.kv}, a0_policy=a0_policy,
+                   strength_law=base.strength_law,
                    nominal=nominal, vehicle={"name": veh.name, "nominal_gearing": veh.gearing,
                                              "gearing_unit": veh.gearing_unit})
     ds.attrs.update(a0_policy=a0_policy, summary=json.dumps(json_ready(summary)))
-    if out is not None:
-        _write(Path(out), ds, summary, plots)
+    if outputs is not None:
+        _write(Path(outputs.folder), ds, summary, outputs.plots)
     return ds
+
+
+def _a0_policy(a0, params, setting, cache):
+    """(the a0 spec every pilot is evaluated with, the policy's description)."""
+    if a0 is None:   # the base pilot's optimum, shared (see the module docstring)
+        from ..pilot.assembly import build_pilot_model
+        from .linearize import LOOP_PILOT, pilot_statespace
+        a0 = list(pilot_statespace(build_pilot_model(params), setting, None, cache, LOOP_PILOT)[1])
+        return a0, "the base pilot's eq. (59) optimum at the nominal setting, for every pilot"
+    if isinstance(a0, str) and a0 == "per-pilot":
+        return None, "optimised per pilot (eq. 59)"
+    return a0, f"fixed: {a0}"
 
 
 def _write(out: Path, ds: xr.Dataset, summary: dict, plots: bool):

@@ -23,22 +23,23 @@ from ..io.netcdf import write_csv
 from ..io.writers import write
 from ..pilot.assembly import build_pilot_model
 from ..pilot.params import load_pilot
+from ._base import Activations
 
 __all__ = ["run_sensitivity", "DEFAULT_A0"]
 
 DEFAULT_A0 = 0.05   # fixed activation of every muscle unless given or optimised
+FIXED_A0 = Activations(a0=DEFAULT_A0)
 
 
-def _activations(params, a0, kp, kv, alpha, out):
-    if isinstance(a0, str) and a0 == "optimised":   # through the result store, as bdft
-        from ._base import open_store
-        from .activations import cached_activations
-        res = cached_activations(build_pilot_model(params), open_store(out),
-                                 kp=kp, kv=kv, alpha=alpha, method="gradient")
-        return np.asarray(res.a0, float), "optimised (nominal pilot)"
-    n = len(params.enabled_muscles)
-    vals = np.broadcast_to(np.asarray(a0, float), (n,)).copy()
-    return vals, f"fixed {np.unique(vals).round(4).tolist()}"
+def _activations(params, activations, setting, out):
+    """(a0, its origin): fixed, or the optimiser's for the nominal pilot (through the
+    result store, as bdft)."""
+    from .activations import parse_a0
+    fixed = parse_a0(activations.a0, [mu.label for mu in params.enabled_muscles])
+    if fixed is not None:
+        return fixed, f"fixed {np.unique(fixed).round(4).tolist()}"
+    res = activations.resolve(build_pilot_model(params), out, setting)[1]
+    return np.asarray(res.a0, float), "optimised (nominal pilot)"
 
 
 def _setting_columns(eq, pvec, kp, alpha):
@@ -51,17 +52,53 @@ def _setting_columns(eq, pvec, kp, alpha):
     return names, np.column_stack(cols)
 
 
-def run_sensitivity(out, params=None, kp=0.5, alpha=1.0, kv=0.0, a0=DEFAULT_A0,
-                freqs=None, top=15, progress=None) -> xr.Dataset:
-    """Elasticities of resonance, peak gain, gain and phase to every data-file entry;
-    writes `sensitivity.csv` (ranked by the larger of |e_resonance| and |e_peak_gain|),
+def run_sensitivity(out, params=None, setting=None, *, activations=FIXED_A0, freqs=None,
+                    top=15, progress=None) -> xr.Dataset:
+    """Elasticities of resonance, peak gain, gain and phase to every data-file entry.
+
+    Writes `sensitivity.csv` (ranked by the larger of |e_resonance| and |e_peak_gain|),
     `sensitivity_by_frequency.csv`, `sensitivity.nc` and `tornado.png` in `out`.
-    `a0`: a number, one per muscle, or "optimised". Returns the Dataset."""
+
+    Parameters
+    ----------
+    out : str or Path
+        The output folder.
+    params : PilotParams, optional
+        The pilot data (default: the bundled pilot).
+    setting : Setting, optional
+        kp, kv and alpha (default ``Setting()``: kp 0.5, kv 0, alpha 1).
+    activations : Activations
+        a0, held fixed while differentiating: DEFAULT_A0 for every muscle by default, a
+        value or one per muscle, or with ``a0=None`` the optimiser's for the nominal
+        pilot (kept in the result store of `activations.cache`, else of `out`).
+    freqs : array_like, optional
+        Frequencies, Hz (default 20 log-spaced over 0.8-8 Hz).
+    top : int
+        Entries in the tornado chart.
+    progress : callable, optional
+        Called once per data-file entry differentiated.
+
+    Returns
+    -------
+    xarray.Dataset
+        e_resonance, e_peak_gain over parameter, e_gain and d_phase over (parameter,
+        frequency), the linearised gain and phase.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> ds = run_sensitivity(tempfile.mkdtemp(), freqs=[1.0, 2.0], top=5)
+    >>> ds["e_resonance"].dims
+    ('parameter',)
+    """
+    from ..analysis.sweep import Setting
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     params = params if params is not None else load_pilot()
+    s = setting or Setting()
+    kp, kv, alpha = s.kp, s.kv, s.alpha
     freqs = np.geomspace(0.8, 8.0, 20) if freqs is None else np.asarray(freqs, float)
-    a0v, a0_origin = _activations(params, a0, kp, kv, alpha, out)
+    a0v, a0_origin = _activations(params, activations, s, out)
     pm = build_pilot_model(params, symbolic="all")
     eq = pm.equations()
     # l_op at the nominal operating point (the default reading); it is held there while

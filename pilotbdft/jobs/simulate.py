@@ -9,15 +9,17 @@ stick angle as `stick_angle_rad`) or `simulation.nc`, and `simulation.png`.
 from __future__ import annotations
 
 import fnmatch
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
+from ..analysis.sweep import Setting
 from ..io.files import atomic_path
-from ._base import JobError, check_memory, no_progress, open_store
+from ._base import Activations, JobError, Outputs, check_memory, no_progress
 
-__all__ = ["run_simulation", "FORMATS", "DEFAULT_A0"]
+__all__ = ["run_simulation", "Scenario", "FORMATS", "DEFAULT_A0"]
 
 FORMATS = ("csv", "netcdf")
 DEFAULT_A0 = 0.05   # assumption: a light, uniform co-contraction when no a0 is given
@@ -30,25 +32,96 @@ _UNITS = {"spring": "1", "attitude": "1", "position": "m", "C": "m", "PE": "m", 
 _AXES = {3: "xyz", 4: "wxyz"}   # vectors in their frame's axes; quaternions (w, x, y, z)
 
 
-def run_simulation(out, params=None, duration=3.0, stick_angle0=0.02, accel_amplitude=0.0,
-                   accel_freq=2.0, axis="lateral", a0=None, optimize=False, kp=0.0, kv=0.0,
-                   alpha=1.0, fmt="csv", progress=no_progress, **model_options) -> xr.Dataset:
-    """Simulate and write the time histories in `out`; returns the Dataset (units on every
-    variable). `a0`: a value, list or file (see `jobs.activations`); None with `optimize`
-    finds it from eq. (59), else DEFAULT_A0 for every muscle. `model_options`: ModelOptions
-    fields (with_pilot, gravity, soft_pivot, activation_dynamics, muscles, ...)."""
+@dataclass(frozen=True)
+class Scenario:
+    """What is simulated: how long, from which stick angle, under which excitation.
+
+    Parameters
+    ----------
+    duration : float
+        Simulated time, s.
+    stick_angle0 : float
+        Initial stick angle, rad (the arm follows it, at rest).
+    accel_amplitude : float
+        Airframe acceleration amplitude, m/s^2 (0: the free response).
+    accel_freq : float
+        Excitation frequency, Hz.
+    axis : str
+        A registered excitation axis (`analysis.excitation`).
+
+    Examples
+    --------
+    >>> Scenario(accel_amplitude=1.0).axis
+    'lateral'
+    """
+    duration: float = 3.0
+    stick_angle0: float = 0.02
+    accel_amplitude: float = 0.0
+    accel_freq: float = 2.0
+    axis: str = "lateral"
+
+
+FREE_RESPONSE = Scenario()
+AT_REST = Setting(kp=0.0)   # the default setting: no reflex
+GIVEN_A0 = Activations(a0=DEFAULT_A0)
+
+
+def run_simulation(out, params=None, *, scenario=FREE_RESPONSE, setting=AT_REST,
+                   activations=GIVEN_A0, model=None, fmt="csv",
+                   progress=no_progress) -> xr.Dataset:
+    """Simulate the arm + stick and write the time histories in the output folder.
+
+    Writes `simulation.csv` (unit-tagged columns, the stick angle as `stick_angle_rad`) or
+    `simulation.nc`, and `simulation.png`.
+
+    Parameters
+    ----------
+    out : str, Path or Outputs
+        The output folder (`Outputs.plots` off: no simulation.png).
+    params : PilotParams, optional
+        The pilot data (default: the bundled pilot).
+    scenario : Scenario
+        Duration, initial stick angle and airframe excitation (default: 3 s of free
+        response from 0.02 rad).
+    setting : Setting
+        Reflex gains kp, kv and alpha (its amplitude is not used: the excitation is the
+        scenario's). Default: kp = kv = 0, alpha = 1.
+    activations : Activations
+        a0, fixed (default DEFAULT_A0 for every muscle) or, with ``a0=None``, optimised
+        by eq. (59) and kept in the output folder's result store.
+    model : ModelOptions, optional
+        How the model is built (with_pilot, gravity, soft_pivot, activation_dynamics,
+        muscles, ...; default `ModelOptions()`).
+    fmt : {"csv", "netcdf"}
+        Format of the time histories.
+    progress : callable
+        Progress-bar factory for an optimisation (default: none).
+
+    Returns
+    -------
+    xarray.Dataset
+        The time histories, units on every variable; ``attrs["stick_variable"]`` names
+        the stick angle.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> ds = run_simulation(tempfile.mkdtemp(), scenario=Scenario(duration=0.1))
+    >>> ds[ds.attrs["stick_variable"]].attrs["units"]
+    'rad'
+    """
     from ..bondgraph import BondGraphError, simulate
     from ..pilot.assembly import build_pilot_model
-    from ..plotting import time_histories
-    out = Path(out)
-    pm = build_pilot_model(params, **model_options)
-    eq, n_out = pm.equations(), int(duration * SAMPLES_PER_S) + 1
+    outputs = Outputs.of(out)
+    out = Path(outputs.folder)
+    pm = build_pilot_model(params, model)
+    eq, n_out = pm.equations(), int(scenario.duration * SAMPLES_PER_S) + 1
     wanted = _outputs(pm, eq)
     _check_memory(n_out, eq, wanted)
-    pvec, x0 = _params_and_start(pm, out, a0, optimize, kp, kv, alpha, stick_angle0, progress)
+    pvec, x0 = _params_and_start(pm, out, activations, setting, scenario.stick_angle0, progress)
     try:
-        ds = simulate(eq, duration, n_out=n_out, x0=x0, params=pvec, outputs=wanted,
-                      inputs=_inputs(accel_amplitude, accel_freq, axis), rtol=1e-7, atol=1e-9)
+        ds = simulate(eq, scenario.duration, n_out=n_out, x0=x0, params=pvec, outputs=wanted,
+                      inputs=_inputs(scenario), rtol=1e-7, atol=1e-9)
     except (BondGraphError, ValueError) as exc:
         raise JobError(f"simulation failed: {exc}") from None
     except RuntimeError as exc:
@@ -56,8 +129,10 @@ def run_simulation(out, params=None, duration=3.0, stick_angle0=0.02, accel_ampl
     stick = f"state:{pm.stick_state}"
     ds = _with_units(ds, stick)
     _write(ds, out, fmt, stick)
-    with atomic_path(out / "simulation.png") as tmp:
-        time_histories(ds, tmp, stick, "Stick angle, " + ("pilot" if pm.with_pilot else "bare stick"))
+    if outputs.plots:
+        from ..plotting import time_histories
+        with atomic_path(out / "simulation.png") as tmp:
+            time_histories(ds, tmp, stick, "Stick angle, " + ("pilot" if pm.with_pilot else "bare stick"))
     ds.attrs["stick_variable"] = stick
     return ds
 
@@ -77,18 +152,14 @@ def _check_memory(n_out, eq, wanted):
                  "simulate a shorter duration")
 
 
-def _params_and_start(pm, out, a0, optimize, kp, kv, alpha, stick_angle0, progress):
+def _params_and_start(pm, out, activations, setting, stick_angle0, progress):
     """The parameter vector (l_op by the model's reflex reading) and the initial state."""
     from ..analysis.operating import reflex_params
-    from .activations import activations
     eq = pm.equations()
-    values = {"alpha": alpha}
+    values = {"alpha": setting.alpha}
     if pm.muscles:
-        if a0 is None and not optimize:
-            a = np.full(len(pm.muscles), DEFAULT_A0)
-        else:
-            a = activations(pm, a0, open_store(out), kp, kv, alpha, "gradient", progress)[0]
-        values.update(a0=a, kp=kp, kv=kv)
+        a = activations.resolve(pm, out, setting, progress)[0]
+        values.update(a0=a, kp=setting.kp, kv=setting.kv)
     x0 = pm.initial_state(stick_angle0)
     if pm.options.activation_dynamics:  # start the activations at a0
         for mu, a in zip(pm.muscles, values["a0"]):
@@ -96,10 +167,11 @@ def _params_and_start(pm, out, a0, optimize, kp, kv, alpha, stick_angle0, progre
     return reflex_params(pm, eq.param_vector(values)), x0
 
 
-def _inputs(amplitude, freq, axis):
+def _inputs(scenario):
     import casadi as ca
     from ..analysis.excitation import get_axis
-    d = ca.DM(get_axis(axis).vector())
+    amplitude, freq = scenario.accel_amplitude, scenario.accel_freq
+    d = ca.DM(get_axis(scenario.axis).vector())
     return {"airframe_accel": (lambda t: amplitude * ca.sin(2 * ca.pi * freq * t) * d)} if amplitude else {}
 
 
