@@ -46,6 +46,10 @@ _API = {
     "Vehicle": ("pilotbdft.vehicle", "Vehicle"),
     # settings, sweeps and activations
     "Setting": ("pilotbdft.analysis.sweep", "Setting"),
+    "SweepOptions": ("pilotbdft.analysis.sweep", "SweepOptions"),
+    "Activations": ("pilotbdft.jobs._base", "Activations"),
+    "Outputs": ("pilotbdft.jobs._base", "Outputs"),
+    "OptimizeOptions": ("pilotbdft.analysis.optimize_options", "OptimizeOptions"),
     "SweepRunner": ("pilotbdft.analysis.sweep", "SweepRunner"),
     "parse_freqs": ("pilotbdft.analysis.bdft", "parse_freqs"),
     "optimize": ("pilotbdft.analysis.optimize", "optimize_activations"),

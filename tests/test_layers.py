@@ -3,8 +3,6 @@
 import ast
 from pathlib import Path
 
-import pytest
-
 PKG = Path(__file__).resolve().parents[1] / "pilotbdft"
 LAYER = {"bondgraph": 1, "mechanics": 2, "physiology": 2, "pilot": 3, "vehicle": 3,
          "analysis": 4, "io": 4, "plotting": 5, "jobs": 6, "cli": 7}
@@ -39,12 +37,16 @@ def _modules():
             yield path, module
 
 
-@pytest.mark.parametrize("path,module", list(_modules()), ids=lambda v: str(v).split("pilotbdft/")[-1])
-def test_no_import_points_up(path, module):
-    own = _layer_of(module)
-    up = [(line, target) for line, target in _imports(path, module)
-          if (_layer_of(target) or 0) > own]
-    assert not up, f"{module} (layer {own}) imports higher layers: {up}"
+def test_no_import_points_up():
+    """Lint, one test over every module: the offending imports are all listed."""
+    up = {}
+    for path, module in _modules():
+        own = _layer_of(module)
+        bad = [(line, target) for line, target in _imports(path, module)
+               if (_layer_of(target) or 0) > own]
+        if bad:
+            up[f"{module} (layer {own})"] = bad
+    assert not up, f"modules importing higher layers: {up}"
 
 
 def test_every_package_has_a_layer():
@@ -71,3 +73,22 @@ def test_cli_command_functions_are_thin():
                 if (n := node.end_lineno - node.lineno + 1) >= MAX_COMMAND_LINES:
                     long[f"{path.name}:{node.name}"] = n
     assert not long, f"CLI command functions of {MAX_COMMAND_LINES} lines or more: {long}"
+
+
+# options are typed objects, not long argument lists (self and cls not counted)
+MAX_PARAMETERS, MAX_PUBLIC_PARAMETERS = 10, 8
+
+
+def test_no_long_argument_lists():
+    """No function takes more than 10 parameters, and no public one more than 8."""
+    long = {}
+    for path in PKG.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                a = node.args
+                n = len(a.args) + len(a.kwonlyargs) + len(a.posonlyargs) + bool(a.vararg) + bool(a.kwarg)
+                n -= bool(a.args and a.args[0].arg in ("self", "cls"))
+                limit = MAX_PARAMETERS if node.name.startswith("_") else MAX_PUBLIC_PARAMETERS
+                if n > limit:
+                    long[f"{path.relative_to(PKG)}:{node.name}"] = n
+    assert not long, f"functions over the parameter limit: {long}"

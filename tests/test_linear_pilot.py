@@ -117,7 +117,11 @@ def test_linearize_json_is_strict_and_carries_the_check(tmp_path):
         def refuse(c):
             raise ValueError(f"non-strict JSON constant {c}")
         return json.loads(text, parse_constant=refuse)
-    run_linearize(kp=0.5, alpha=1.0, a0="0.05", out=tmp_path, reduce_to="minimal")
+    from pilotbdft.analysis.sweep import Setting
+    from pilotbdft.jobs._base import Activations
+    from pilotbdft.jobs.linearize import StateSpaceOptions
+    run_linearize(Setting(0.5, alpha=1.0), activations=Activations("0.05"),
+                  options=StateSpaceOptions("minimal"), out=tmp_path)
     doc = strict((tmp_path / "linearize.json").read_text())
     assert doc["check"]["verdict"] == "agrees"
     assert doc["linear_pilot"]["muscles_on_kink"] == []
