@@ -120,7 +120,7 @@ def test_linearize_json_is_strict_and_carries_the_check(tmp_path):
     from pilotbdft.analysis.sweep import Setting
     from pilotbdft.jobs._base import Activations
     from pilotbdft.jobs.linearize import StateSpaceOptions
-    run_linearize(Setting(0.5, alpha=1.0), activations=Activations("0.05"),
+    run_linearize(setting=Setting(0.5, alpha=1.0), activations=Activations("0.05"),
                   options=StateSpaceOptions("minimal"), out=tmp_path)
     doc = strict((tmp_path / "linearize.json").read_text())
     assert doc["check"]["verdict"] == "agrees"

@@ -17,16 +17,29 @@ def _names(requirements):
     return [re.split(r"[\s<>=!~\[;]", r, maxsplit=1)[0].lower() for r in requirements]
 
 
+def _expanded(group) -> set:
+    """The distributions an extra installs, its references to other extras followed."""
+    out = set()
+    for req in PROJECT["optional-dependencies"][group]:
+        if (m := re.fullmatch(r"pilotbdft\[(\w+)\]", req.strip())):
+            out |= _expanded(m.group(1))
+        else:
+            out |= set(_names([req]))
+    return out
+
+
 def test_every_dependency_is_listed_once():
-    for group, reqs in [("dependencies", PROJECT["dependencies"]),
-                        *PROJECT["optional-dependencies"].items()]:
-        names = _names(reqs)
-        assert len(names) == len(set(names)), f"{group} lists a package twice: {names}"
+    """Across the whole file: an extra that needs another's packages names that extra."""
+    names = _names(PROJECT["dependencies"]) + [
+        n for reqs in PROJECT["optional-dependencies"].values() for n in _names(reqs)
+        if n != "pilotbdft"]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    assert not twice, f"listed more than once: {twice}"
 
 
 def test_test_and_benchmark_packages_are_extras_only():
     runtime = set(_names(PROJECT["dependencies"]))
-    extras = {k: set(_names(v)) for k, v in PROJECT["optional-dependencies"].items()}
+    extras = {k: _expanded(k) for k in PROJECT["optional-dependencies"]}
     for dist in ("bondgraphtools", "mujoco", "pytest", "hypothesis", "sympy"):
         assert dist not in runtime, dist
     assert {"bondgraphtools", "mujoco"} <= extras["test"] and {"bondgraphtools", "mujoco"} <= extras["bench"]
