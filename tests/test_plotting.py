@@ -16,7 +16,7 @@ from pilotbdft.plotting import activation_bars, bode, muscle_curves, spectrogram
 from pilotbdft.plotting.bode import DEG_PER_G
 from pilotbdft.plotting.spectrogram import relative_db
 
-FREQS = np.geomspace(0.8, 8, 7)
+FREQS = np.geomspace(0.8, 8, 20)   # the main job's grid: fine enough to locate a peak
 
 
 def _bdft(setting, peak_hz, n_orders=17):
@@ -157,3 +157,11 @@ def test_fixed_layouts_keep_every_label_inside_and_apart(sets, which):
             if b is not a:
                 assert not any(box is not None and box.overlaps(b.get_window_extent(r))
                                for box in labels), (a.get_ylabel(), b.get_ylabel())
+
+
+def test_bode_says_when_the_grid_is_too_coarse_for_a_peak(sets):
+    """Every third frequency only (neighbours 1.4x apart): the legend marks the largest
+    sample and says it is one, instead of a parabola's guess."""
+    coarse = [s.isel(frequency=slice(0, None, 3)) for s in sets[:1]]
+    legend = [t.get_text() for t in bode(coarse).axes[0].get_legend().get_texts()]
+    assert "largest sample: grid too coarse to locate the peak" in legend[0]

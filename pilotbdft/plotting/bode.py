@@ -75,15 +75,16 @@ def bode(datasets, path=None, *, ax=None, measured=None, ratio=True, annotate=Tr
 
 
 def _mark_peak(ax, f, g, color):
-    """Mark the resonance as the summaries report it (parabola through the largest sample
-    and its neighbours in log-log, `analysis.metrics.interpolated_peak`; the largest sample
-    when the peak is at an end of the band); return its text for the legend."""
+    """Mark the gain peak as the summaries report it (parabola through the largest sample
+    and its neighbours in log-log, `analysis.metrics.interpolated_peak`); where that is not
+    evaluated, the largest sample, said to be one; return its text for the legend."""
     from ..analysis.metrics import interpolated_peak
     fp, gp = interpolated_peak(f, g)
-    at_edge = not np.isfinite(fp)
-    if at_edge:
+    where = ""
+    if not np.isfinite(fp):
         k = int(np.nanargmax(g))
         fp, gp = f[k], g[k]
+        where = ("at the band edge " if k in (0, len(g) - 1) else
+                 "(largest sample: grid too coarse to locate the peak) ")
     ax.plot(fp, gp, marker="v", ms=9, color=color, mfc="none", mew=1.5)
-    where = "at the band edge " if at_edge else ""
     return f"peak ▽ {gp:.3g} rad/(m/s²) = {gp * DEG_PER_G:.3g} deg/g {where}at {fp:.2f} Hz"
