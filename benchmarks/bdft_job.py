@@ -22,9 +22,9 @@ import casadi as ca
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from pilotbdft.analysis.bdft import fit_harmonic  # noqa: E402
-from pilotbdft.analysis.optimize import optimize_activations  # noqa: E402
-from pilotbdft.analysis.sweep import Setting, SweepRunner  # noqa: E402
+from pilotbdft.analysis.steady.marching import fit_harmonic  # noqa: E402
+from pilotbdft.analysis.activations.optimize import optimize_activations  # noqa: E402
+from pilotbdft.analysis.steady.sweep import Setting, SweepRunner  # noqa: E402
 from pilotbdft.bondgraph import simulate  # noqa: E402
 from pilotbdft.pilot.assembly import build_pilot_model  # noqa: E402
 

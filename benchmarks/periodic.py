@@ -52,12 +52,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from pilotbdft.analysis.bdft import SteadyStateProblem, equilibrium, fit_harmonic, steady_states  # noqa: E402
-from pilotbdft.analysis.sweep import SweepOptions  # noqa: E402
+from pilotbdft.analysis.steady.marching import SteadyStateProblem, equilibrium, fit_harmonic, steady_states  # noqa: E402
+from pilotbdft.analysis.steady.sweep import SweepOptions  # noqa: E402
 from pilotbdft.analysis.compiled import cycle_integrator  # noqa: E402
-from pilotbdft.analysis.linear import frequency_response, linear_model  # noqa: E402
+from pilotbdft.analysis.linear.modal import frequency_response, linear_model  # noqa: E402
 from pilotbdft.analysis.operating import reflex_params  # noqa: E402
-from pilotbdft.analysis.periodic import PeriodicProblem, periodic_sweep  # noqa: E402
+from pilotbdft.analysis.steady.periodic import PeriodicProblem, periodic_sweep  # noqa: E402
 from pilotbdft.bondgraph.reduction import reduce_states  # noqa: E402
 from pilotbdft.pilot.assembly import build_pilot_model  # noqa: E402
 
@@ -129,7 +129,7 @@ def jacobian_invariant_count(eq, p, x_ref, points=3, seed=7):
     """Constant w with w^T [df/dx, df/du] = 0 at random points: the linear invariants seen
     through the Jacobians alone (independent of the reduction's rate samples)."""
     import scipy.linalg as sla
-    from pilotbdft.analysis.linear import jacobian_function
+    from pilotbdft.analysis.linear.modal import jacobian_function
     rng = np.random.default_rng(seed)
     scale = np.maximum(np.abs(x_ref), 0.1 * np.abs(x_ref).max())
     blocks = []
@@ -176,8 +176,8 @@ def main_job_accuracy(amps=(1.0, 5.0), freqs=MAIN_FREQS):
     default marching, frequencies evaluated)] against tight marching, the sweep's own
     defaults otherwise; only where the reference reached its steady state (NaN if
     nowhere: not evaluated)."""
-    from pilotbdft.analysis.optimize import optimize_activations
-    from pilotbdft.analysis.sweep import Setting, SweepOptions, SweepRunner
+    from pilotbdft.analysis.activations.optimize import optimize_activations
+    from pilotbdft.analysis.steady.sweep import Setting, SweepOptions, SweepRunner
     from pilotbdft.jobs.bdft import PILOT_SETTINGS
     pm = build_pilot_model()
     out = []

@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from pilotbdft.analysis.population import PilotTask, run_pilot, shared_runner  # noqa: E402
-from pilotbdft.analysis.sampling import sample_population  # noqa: E402
-from pilotbdft.analysis.sweep import Setting  # noqa: E402
+from pilotbdft.analysis.population.envelopes import PilotTask, run_pilot, shared_runner  # noqa: E402
+from pilotbdft.analysis.population.sampling import sample_population  # noqa: E402
+from pilotbdft.analysis.steady.sweep import Setting  # noqa: E402
 from pilotbdft.jobs.population import Execution, population_job  # noqa: E402
 
 SETTING = Setting(0.5, 0.0, 1.0)

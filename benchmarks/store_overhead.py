@@ -19,7 +19,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pilotbdft.analysis.sweep import Setting, SweepRunner  # noqa: E402
+from pilotbdft.analysis.steady.sweep import Setting, SweepRunner  # noqa: E402
 from pilotbdft.io.store import Store, inputs_hash  # noqa: E402
 from pilotbdft.pilot.assembly import build_pilot_model  # noqa: E402
 

@@ -16,7 +16,7 @@ models with their options, the sweeps' settings, the activations of eq. (59) (`o
 the linear pilot with its check, and the pilot-vehicle loop's margins. Each is documented
 with its parameters and an example; every other module is internal and may change.
 """
-from ._lazy import lazy_exports
+from pilotbdft._lazy import lazy_exports
 
 __version__ = "0.2.0"
 
@@ -45,25 +45,25 @@ _API = {
     "load_vehicle": ("pilotbdft.vehicle", "load_vehicle"),
     "Vehicle": ("pilotbdft.vehicle", "Vehicle"),
     # settings, sweeps and activations
-    "Setting": ("pilotbdft.analysis.sweep", "Setting"),
-    "SweepOptions": ("pilotbdft.analysis.sweep", "SweepOptions"),
+    "Setting": ("pilotbdft.analysis.steady.sweep", "Setting"),
+    "SweepOptions": ("pilotbdft.analysis.steady.sweep", "SweepOptions"),
     "Activations": ("pilotbdft.jobs._base", "Activations"),
     "Outputs": ("pilotbdft.jobs._base", "Outputs"),
-    "OptimizeOptions": ("pilotbdft.analysis.optimize_options", "OptimizeOptions"),
-    "SweepRunner": ("pilotbdft.analysis.sweep", "SweepRunner"),
-    "parse_freqs": ("pilotbdft.analysis.bdft", "parse_freqs"),
-    "optimize": ("pilotbdft.analysis.optimize", "optimize_activations"),
+    "OptimizeOptions": ("pilotbdft.analysis.activations.options", "OptimizeOptions"),
+    "SweepRunner": ("pilotbdft.analysis.steady.sweep", "SweepRunner"),
+    "parse_freqs": ("pilotbdft.analysis.steady.marching", "parse_freqs"),
+    "optimize": ("pilotbdft.analysis.activations.optimize", "optimize_activations"),
     # the linear pilot and the pilot-vehicle loop
-    "linear_pilot": ("pilotbdft.analysis.linear_pilot", "linear_pilot"),
-    "LinearPilot": ("pilotbdft.analysis.linear_pilot", "LinearPilot"),
-    "UnstableEquilibrium": ("pilotbdft.analysis.linear_pilot", "UnstableEquilibrium"),
-    "linear_check": ("pilotbdft.analysis.linear_pilot", "linear_check"),
-    "linearize_pilot": ("pilotbdft.analysis.statespace", "linearize_pilot"),
+    "linear_pilot": ("pilotbdft.analysis.linear.pilot", "linear_pilot"),
+    "LinearPilot": ("pilotbdft.analysis.linear.pilot", "LinearPilot"),
+    "UnstableEquilibrium": ("pilotbdft.analysis.linear.pilot", "UnstableEquilibrium"),
+    "linear_check": ("pilotbdft.analysis.linear.pilot", "linear_check"),
+    "linearize_pilot": ("pilotbdft.analysis.linear.statespace", "linearize_pilot"),
     "operating_point": ("pilotbdft.analysis.operating", "operating_point"),
     "OperatingPoint": ("pilotbdft.analysis.operating", "OperatingPoint"),
-    "loop_transfer": ("pilotbdft.analysis.rpc", "loop_transfer"),
-    "margins": ("pilotbdft.analysis.rpc", "margins"),
-    "Margins": ("pilotbdft.analysis.rpc", "Margins"),
+    "loop_transfer": ("pilotbdft.analysis.loop.margins", "loop_transfer"),
+    "margins": ("pilotbdft.analysis.loop.margins", "margins"),
+    "Margins": ("pilotbdft.analysis.loop.margins", "Margins"),
     # files
     "write": ("pilotbdft.io.writers", "write"),
 }

@@ -9,9 +9,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-import pilotbdft.analysis.sweep as sweep_mod
-from pilotbdft.analysis.bdft import equilibrium, fit_harmonic, parse_freqs, spectrum
-from pilotbdft.analysis.sweep import Setting, SweepIO, SweepOptions, SweepRunner
+import pilotbdft.analysis.steady.sweep as sweep_mod
+from pilotbdft.analysis.steady.marching import equilibrium, fit_harmonic, parse_freqs, spectrum
+from pilotbdft.analysis.steady.sweep import Setting, SweepIO, SweepOptions, SweepRunner
 from pilotbdft.bondgraph import simulate
 from pilotbdft.pilot.assembly import build_pilot_model
 from pilotbdft.pilot.params import load_pilot

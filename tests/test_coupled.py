@@ -4,7 +4,7 @@ measured rate matches the predicted closed-loop pole within 5 %."""
 import numpy as np
 import pytest
 
-from pilotbdft.analysis.coupled import check_margin, growth_rate
+from pilotbdft.analysis.loop.coupled import check_margin, growth_rate
 from pilotbdft.pilot.assembly import build_pilot_model
 from pilotbdft.vehicle import load_vehicle
 
@@ -32,10 +32,10 @@ def test_coupled_nonlinear_simulation_confirms_the_linear_margin():
 def test_small_amplitude_describing_function_gives_the_linear_margin():
     """Harmonic balance on nonlinear sweeps at 0.05 m/s^2 reproduces the linear gain
     margin and critical frequency (the describing function tends to the linear BDFT)."""
-    from pilotbdft.analysis.describing import describing_function, harmonic_balance
-    from pilotbdft.analysis.rpc import loop_transfer, margins
-    from pilotbdft.analysis.statespace import linearize_pilot
-    from pilotbdft.analysis.sweep import Setting, SweepRunner
+    from pilotbdft.analysis.loop.describing import describing_function, harmonic_balance
+    from pilotbdft.analysis.loop.margins import loop_transfer, margins
+    from pilotbdft.analysis.linear.statespace import linearize_pilot
+    from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
     pm = build_pilot_model()
     a0 = np.full(len(pm.muscles), 0.02)
     pv = pm.equations().param_vector({"kp": 0.5, "alpha": 1.0, "a0": a0})
@@ -55,8 +55,8 @@ A0_OPTIMISED_KP05 = np.array([0, 0.0531006, 0, 0, 0, 0, 0, 0.0538932, 0, 0, 0, 0
 
 
 def _kinked_margin():
-    from pilotbdft.analysis.rpc import loop_transfer, margins
-    from pilotbdft.analysis.statespace import linearize_pilot
+    from pilotbdft.analysis.loop.margins import loop_transfer, margins
+    from pilotbdft.analysis.linear.statespace import linearize_pilot
     pm = build_pilot_model()
     pv = pm.equations().param_vector({"kp": 0.5, "alpha": 1.0, "a0": A0_OPTIMISED_KP05})
     P = linearize_pilot(pm, pv, reduce_to="minimal", inputs=["accel_lateral", "accel_vertical"],
@@ -70,8 +70,8 @@ def test_kink_rule_margin_is_the_describing_functions_small_amplitude_boundary()
     boundary harmonic balance finds on nonlinear sweeps at 0.05 m/s^2 (independent of any
     linearisation). Reading every kinked muscle at slope 0 or 1 instead misses it by far more
     (0.0114 against 0.0158 rad/(m/s^2) at 0.8 Hz for kp = 1.25)."""
-    from pilotbdft.analysis.describing import describing_function, harmonic_balance
-    from pilotbdft.analysis.sweep import Setting, SweepRunner
+    from pilotbdft.analysis.loop.describing import describing_function, harmonic_balance
+    from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
     pm, pv, m = _kinked_margin()
     veh = load_vehicle()
     fc0 = m.critical_frequency_hz

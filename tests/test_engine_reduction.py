@@ -102,7 +102,7 @@ def test_model_without_invariants_is_left_alone():
 
 @pytest.fixture(scope="module")
 def pilot():
-    from pilotbdft.analysis.bdft import equilibrium
+    from pilotbdft.analysis.steady.marching import equilibrium
     from pilotbdft.analysis.operating import reflex_params
     from pilotbdft.pilot.assembly import build_pilot_model
     pm = build_pilot_model()

@@ -59,8 +59,8 @@ def test_law_and_writer_end_to_end_through_the_cli(toys, tmp_path):
 def test_an_axis_end_to_end_through_the_cli(toys, tmp_path):
     """Superposition: at small amplitude the response to the diagonal (0, 1, 1)/sqrt(2)
     is (G_vertical + G_lateral)/sqrt(2) of the linearised model."""
-    from pilotbdft.analysis.linear import linear_bdft
-    from pilotbdft.analysis.sweep import Setting, SweepRunner
+    from pilotbdft.analysis.linear.modal import linear_bdft
+    from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
     from pilotbdft.pilot.assembly import build_pilot_model
     a = 0.01
     assert main(["bdft", "--a0", "0.05", "--kp", "0", "--alpha", "1", "--freqs", "2",

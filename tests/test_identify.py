@@ -6,11 +6,11 @@ the same levels stated to the fit."""
 import numpy as np
 import pytest
 
-from pilotbdft.analysis.bdft import equilibrium
-from pilotbdft.analysis.identify import LinearBDFT, identify
-from pilotbdft.analysis.linear import linearize
+from pilotbdft.analysis.steady.marching import equilibrium
+from pilotbdft.analysis.identification.fit import LinearBDFT, identify
+from pilotbdft.analysis.linear.modal import linearize
 from pilotbdft.analysis.sensitivity import linear_gain
-from pilotbdft.analysis.study import Measured
+from pilotbdft.analysis.identification.measured import Measured
 from pilotbdft.pilot.assembly import build_pilot_model
 
 A0 = np.full(16, 0.05)
@@ -108,7 +108,7 @@ def test_interval_coverage_on_nonlinear_sweep_data(pm, lin):
     (0..19): the 95 % intervals must contain the truth in at least 17 of 20 for each
     parameter (at a true coverage of 95 %, 16 or fewer happens with probability 1.6 %).
     The linear forward model is checked against the sweep at the estimate."""
-    from pilotbdft.analysis.sweep import Setting, SweepOptions, SweepRunner
+    from pilotbdft.analysis.steady.sweep import Setting, SweepOptions, SweepRunner
     runner = SweepRunner(pm, SweepOptions(rtol=1e-8, atol=1e-10))
     ds = runner.run(Setting(*TRUTH[:1], 0.0, TRUTH[1], 1.0), FREQS, A0)
     clean = (ds["gain"].values, ds["phase"].values)

@@ -5,7 +5,7 @@ import pytest
 import xarray as xr
 
 from pilotbdft import __version__
-from pilotbdft.analysis.sweep import Setting, to_dataset
+from pilotbdft.analysis.steady.sweep import Setting, to_dataset
 from pilotbdft.io.netcdf import (MissingUnitsError, combine_settings, csv_column, parse_column,
                                  provenance, read_csv, read_netcdf, with_activations, write_csv,
                                  write_netcdf)

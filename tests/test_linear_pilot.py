@@ -1,4 +1,4 @@
-"""The linear pilot (analysis.linear_pilot): one operating point, a stated rule for muscles on
+"""The linear pilot (analysis.linear.pilot): one operating point, a stated rule for muscles on
 the reflex kink, stability checked, and each answer checked against the nonlinear pilot.
 
 References: central differences of the generated nonlinear rates (brute force), harmonic
@@ -9,10 +9,10 @@ import json
 import numpy as np
 import pytest
 
-from pilotbdft.analysis.linear import _feedback_states
-from pilotbdft.analysis.linear_pilot import (KINK_TOL, UnstableEquilibrium, clip_slopes,
+from pilotbdft.analysis.linear.modal import _feedback_states
+from pilotbdft.analysis.linear.pilot import (KINK_TOL, UnstableEquilibrium, clip_slopes,
                                              linear_check, linear_pilot, reflex_arguments)
-from pilotbdft.analysis.statespace import freqresp, linearize_pilot
+from pilotbdft.analysis.linear.statespace import freqresp, linearize_pilot
 from pilotbdft.pilot.assembly import build_pilot_model
 
 # the issue's case: kp = 1.25, alpha = 1 and the optimised a0 with 13 muscles exactly at 0
@@ -117,7 +117,7 @@ def test_linearize_json_is_strict_and_carries_the_check(tmp_path):
         def refuse(c):
             raise ValueError(f"non-strict JSON constant {c}")
         return json.loads(text, parse_constant=refuse)
-    from pilotbdft.analysis.sweep import Setting
+    from pilotbdft.analysis.steady.sweep import Setting
     from pilotbdft.jobs._base import Activations
     from pilotbdft.jobs.linearize import StateSpaceOptions
     run_linearize(setting=Setting(0.5, alpha=1.0), activations=Activations("0.05"),

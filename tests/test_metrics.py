@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pilotbdft.analysis.bdft import spectrum
+from pilotbdft.analysis.steady.marching import spectrum
 from pilotbdft.analysis.metrics import (gain_at, harmonic_distortion, interpolated_peak,
                                         peak_to_plateau, phase_crossing)
 
@@ -87,7 +87,7 @@ def test_gain_at_interpolates_and_refuses_extrapolation():
 
 def test_harmonic_distortion_of_a_synthetic_response():
     """y = sin + 0.1 sin(2.) + 0.03 cos(3.) over 4 cycles: orders 2, 3 at 10 % and 3 %,
-    order 4 at 0 (the spectrum is the library's analysis.bdft.spectrum)."""
+    order 4 at 0 (the spectrum is the library's analysis.steady.marching.spectrum)."""
     cycles, n = 4, 64
     tau = np.arange(cycles * n) / n
     y = 0.02 + np.sin(2 * np.pi * tau) + 0.1 * np.sin(4 * np.pi * tau) + 0.03 * np.cos(6 * np.pi * tau)

@@ -10,8 +10,8 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from pilotbdft.analysis.bdft import equilibrium  # noqa: E402
-from pilotbdft.analysis.linear import linear_bdft  # noqa: E402
+from pilotbdft.analysis.steady.marching import equilibrium  # noqa: E402
+from pilotbdft.analysis.linear.modal import linear_bdft  # noqa: E402
 from pilotbdft.io.mjcf import STICK_JOINT, mujoco_forced_response, to_mjcf  # noqa: E402
 from pilotbdft.pilot.assembly import build_pilot_model  # noqa: E402
 from pilotbdft.pilot.params import load_pilot  # noqa: E402

@@ -9,8 +9,8 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from pilotbdft.analysis.bdft import equilibrium, fit_harmonic  # noqa: E402
-from pilotbdft.analysis.periodic import PeriodicProblem, periodic_sweep  # noqa: E402
+from pilotbdft.analysis.steady.marching import equilibrium, fit_harmonic  # noqa: E402
+from pilotbdft.analysis.steady.periodic import PeriodicProblem, periodic_sweep  # noqa: E402
 from pilotbdft.io.mjcf import STICK_JOINT  # noqa: E402
 from pilotbdft.io.mjcf_passive import (BallSprings, anchor_mjcf, ball_forced_response,  # noqa: E402
                                        settled_state)

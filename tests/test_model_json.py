@@ -7,7 +7,7 @@ import jsonschema
 import numpy as np
 import pytest
 
-from pilotbdft.analysis.linear import linearize
+from pilotbdft.analysis.linear.modal import linearize
 from pilotbdft.io import load_model
 from pilotbdft.io.model_json import (CONVENTIONS, SCHEMA_VERSION, export_model, load_model_json,
                                      schema, write_model_json)
@@ -160,7 +160,7 @@ def test_conventions_cover_the_documented_topics():
 
 
 def test_population_sampling_works_from_a_json_model(pilot, exported):
-    from pilotbdft.analysis.sampling import pilot_document, sample_population
+    from pilotbdft.analysis.population.sampling import pilot_document, sample_population
     s = sample_population(2, seed=1)
     row = {k: s[k].values[0].item() for k in s.data_vars if s[k].dims == ("pilot",)}
     assert pilot_document(row, load_model(exported)) == pilot_document(row, pilot)

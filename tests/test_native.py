@@ -277,9 +277,9 @@ def test_compile_command_without_native_code_says_so(monkeypatch, capsys):
 
 _USES = """
 from pilotbdft.analysis import native
-from pilotbdft.analysis.optimize import prepare
-from pilotbdft.analysis.periodic_space import model_jacobian
-from pilotbdft.analysis.sweep import SweepRunner
+from pilotbdft.analysis.activations.optimize import prepare
+from pilotbdft.analysis.steady.space import model_jacobian
+from pilotbdft.analysis.steady.sweep import SweepRunner
 from pilotbdft.pilot.assembly import build_pilot_model
 pm = build_pilot_model()
 SweepRunner(pm).warm_up()     # the rates and the Jacobian, as the main job's sweep

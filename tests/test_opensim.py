@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pilotbdft.analysis.linear import linearize, modes
+from pilotbdft.analysis.linear.modal import linearize, modes
 from pilotbdft.io import load_model
 from pilotbdft.io.opensim import PHANTOM_MASS, load_opensim, read_osim
 from pilotbdft.pilot.assembly import build_pilot_model

@@ -11,7 +11,7 @@ from scipy.integrate import trapezoid
 from scipy.optimize import minimize, minimize_scalar
 
 from pilotbdft.analysis.compiled import free_integrator
-from pilotbdft.analysis.optimize import CostFunction, optimize_activations
+from pilotbdft.analysis.activations.optimize import CostFunction, optimize_activations
 from pilotbdft.bondgraph import Model, generate, simulate
 from pilotbdft.bondgraph.operations import soften
 from pilotbdft.mechanics import Ground, HingedBody

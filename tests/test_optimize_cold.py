@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from pilotbdft.analysis.compiled import free_integrator
-from pilotbdft.analysis.optimize import (GRAPH_LOCK, CostFunction, optimize_activations,
+from pilotbdft.analysis.activations.optimize import (GRAPH_LOCK, CostFunction, optimize_activations,
                                          posture_vector, smoothed)
 from pilotbdft.io.store import Store
 from pilotbdft.jobs.activations import _key, prefetch_activations

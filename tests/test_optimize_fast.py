@@ -16,7 +16,7 @@ import pytest
 from pilotbdft.analysis.equilibrium import settle
 from pilotbdft.analysis.operating import (equilibrium_sensitivity, lengths_sensitivity,
                                           operating_point)
-from pilotbdft.analysis.optimize import CostFunction, optimize_activations, smoothed
+from pilotbdft.analysis.activations.optimize import CostFunction, optimize_activations, smoothed
 from pilotbdft.io.store import Store
 from pilotbdft.jobs.activations import prefetch_activations
 from pilotbdft.pilot.assembly import build_pilot_model

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from pilotbdft.analysis.bdft import equilibrium, fit_harmonic, spectrum
-from pilotbdft.analysis.linear import frequency_response, linear_bdft, modal_split
-from pilotbdft.analysis.periodic import PIN_DECAY, PeriodicProblem, periodic_sweep
+from pilotbdft.analysis.steady.marching import equilibrium, fit_harmonic, spectrum
+from pilotbdft.analysis.linear.modal import frequency_response, linear_bdft, modal_split
+from pilotbdft.analysis.steady.periodic import PIN_DECAY, PeriodicProblem, periodic_sweep
 
 
 def _toy(xdot_fn, nx, params=()):
@@ -86,7 +86,7 @@ def test_no_conserved_quantities_no_march(monkeypatch):
     """The Duffing oscillator conserves nothing (A is regular): the pin has no target, so
     asking for a pre-march (`pin_decay`, as the sweep does) must not march, and the orbit is
     the one found without it (the bare stick's sweep marched ~2 s of CPU for nothing)."""
-    from pilotbdft.analysis.periodic_pin import DriftPin
+    from pilotbdft.analysis.steady.pin import DriftPin
     eq, p = _duffing()
     prob = PeriodicProblem(eq, np.zeros(2), p, 0.5, axis=0, output_index=0)
     assert prob.W.shape[1] == 0 and isinstance(prob.pin, DriftPin)
@@ -231,7 +231,7 @@ def test_modal_split_with_defective_zero_cluster():
 
 @pytest.fixture(scope="module")
 def pilot():
-    from pilotbdft.analysis.sweep import Setting, SweepOptions, SweepRunner
+    from pilotbdft.analysis.steady.sweep import Setting, SweepOptions, SweepRunner
     from pilotbdft.pilot.assembly import build_pilot_model
     pm = build_pilot_model()
     runner = SweepRunner(pm)
@@ -247,7 +247,7 @@ def test_linear_bdft_equals_direct_solve_and_small_amplitude_nonlinear(pilot):
     of the full 104-state linearisation, and against harmonic balance of the nonlinear
     model at 1e-3 m/s^2 (nonlinear terms ~1e-3 relative smaller than at 1 m/s^2, where the
     sweep differs from the linearisation by ~1e-3: expect ~1e-6)."""
-    from pilotbdft.analysis.linear import linearize
+    from pilotbdft.analysis.linear.modal import linearize
     eq, f = pilot.eq, np.geomspace(0.8, 8, 7)
     gain, phase = linear_bdft(eq, pilot.x_eq, pilot.pv, f)
     A, B = linearize(eq, pilot.x_eq, pilot.pv)
@@ -268,9 +268,9 @@ def test_pilot_harmonic_balance_matches_time_marching(pilot):
     """At 1 m/s^2 (kp = 0.5, a0 = 0.05) the harmonic-balance gains and phases agree with
     the time-marching sweep (CVODES rtol 1e-9 on the scaled response, steady to 1e-7)
     within the issue's goals, 1e-4 relative and 0.01 deg (observed ~1e-6)."""
-    from pilotbdft.analysis.bdft import SteadyStateProblem, steady_states
+    from pilotbdft.analysis.steady.marching import SteadyStateProblem, steady_states
     from pilotbdft.analysis.compiled import cycle_integrator
-    from pilotbdft.analysis.sweep import SweepOptions
+    from pilotbdft.analysis.steady.sweep import SweepOptions
     eq, f, amp = pilot.eq, [1.2, 4.0], 1.0
     ci = cycle_integrator(eq, rtol=1e-9, atol=1e-11)
     i = eq.state_slices["stick.spring"].start
@@ -311,7 +311,7 @@ def test_reduced_and_full_equations_give_the_same_orbit(pilot):
     gains agree to the solver tolerance (1e-9), and x_final is the full state (the states
     that feed back agree; body positions, left at the equilibrium by the full solve, are
     recovered from the invariants by the reduced one)."""
-    from pilotbdft.analysis.bdft import fit_harmonic
+    from pilotbdft.analysis.steady.marching import fit_harmonic
     i = pilot.eq.state_slices["stick.spring"].start
     sols = {}
     for reduce in (True, False):
@@ -329,7 +329,7 @@ def test_reduced_and_full_equations_give_the_same_orbit(pilot):
 def test_sweep_solver_option(pilot):
     """SweepRunner(solver="periodic") hands the same results as the periodic solver called
     directly (fit of its output grid); an unknown solver is refused."""
-    from pilotbdft.analysis.sweep import SweepOptions, SweepRunner
+    from pilotbdft.analysis.steady.sweep import SweepOptions, SweepRunner
     with pytest.raises(ValueError, match="solver"):
         SweepRunner(pilot.pm, SweepOptions(solver="euler"))
     runner = SweepRunner(pilot.pm, SweepOptions(solver="periodic"))
@@ -354,7 +354,7 @@ def test_default_solver_follows_the_accuracy_goal(pilot):
     must be what the measurement says."""
     import inspect
 
-    from pilotbdft.analysis.sweep import Setting, SweepOptions, SweepRunner
+    from pilotbdft.analysis.steady.sweep import Setting, SweepOptions, SweepRunner
     f, a0 = [0.8, 2.3, 8.0], np.full(16, 0.05)
     ok = True
     for amp in (1.0, 5.0):
@@ -393,7 +393,7 @@ def test_pilot_leaf_coordinates_do_not_follow_round_off(pilot):
     the leaf 300 times less accurately), and a quaternion's w is eliminated, not its
     vector part."""
     from pilotbdft.bondgraph.invariant_leaf import invariant_leaf
-    from pilotbdft.analysis.periodic import reduction_for
+    from pilotbdft.analysis.steady.periodic import reduction_for
     red = reduction_for(pilot.eq, pilot.pv, pilot.x_eq)
     pr, xr = red.parameters(pilot.pv, pilot.x_eq), red.reduce_state(pilot.x_eq)
     base = invariant_leaf(red, pr, xr)
@@ -412,7 +412,7 @@ def test_second_problem_of_a_model_reuses_its_reduction_and_leaf(pilot, monkeypa
     """The reduction and the leaf are found once per model (~0.25 s on the pilot): a second
     problem of the same setting at another amplitude finds neither again (a regression
     recomputed both for every problem, tripling the 5 m/s^2 sweep's time)."""
-    import pilotbdft.analysis.periodic_pin as periodic_pin
+    import pilotbdft.analysis.steady.pin as periodic_pin
     import pilotbdft.bondgraph.reduction as reduction
     out = pilot.eq.state_slices["stick.spring"].start
     first = PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 1.0, output_index=out)
@@ -450,7 +450,7 @@ def test_pilot_leaf_holds_along_a_forced_march(pilot):
 def test_follow_first_harmonic_moves_the_lowest_order_products():
     """A correction made of the lowest-order products of a first harmonic a (|a|^2 in the
     mean, |a|^2 a, a^2, a^3) follows a -> z a exactly: the continuation's start."""
-    from pilotbdft.analysis.periodic_samples import follow_first_harmonic
+    from pilotbdft.analysis.steady.samples import follow_first_harmonic
     rng = np.random.default_rng(5)
     c = rng.standard_normal((4, 3)) + 1j * rng.standard_normal((4, 3))   # per harmonic, 3 states
     N = 16
@@ -471,7 +471,7 @@ def test_harmonics_needed_is_the_smallest_count_the_tail_test_passes():
     """harmonics_needed against brute force: the smallest H whose top TAIL harmonics are
     below tol, for geometric decays seen through the first 7 harmonics (the count beyond
     them extrapolated from the last two, exact for a geometric decay)."""
-    from pilotbdft.analysis.periodic_samples import TAIL, harmonics_needed
+    from pilotbdft.analysis.steady.samples import TAIL, harmonics_needed
     tol = 1e-4
 
     def passes(rel, H):
@@ -489,7 +489,7 @@ def test_a_settings_orbit_does_not_depend_on_the_setting_solved_before():
     and keeps, the reduction and the leaf, must not carry the first setting's point: a
     leaf found there made a killed and resumed population run differ from the
     uninterrupted one)."""
-    from pilotbdft.analysis.sweep import Setting, SweepOptions, SweepRunner
+    from pilotbdft.analysis.steady.sweep import Setting, SweepOptions, SweepRunner
     from pilotbdft.pilot.assembly import build_pilot_model
 
     def orbit(first_too):
@@ -532,7 +532,7 @@ def test_the_pin_in_use_is_reported(pilot):
     """A solution says whether its conserved quantities were held exactly: not with the
     drift pin (second order) on the pilot, exactly with the leaf, and exactly when there
     is nothing to hold (a damped oscillator without conserved quantities)."""
-    from pilotbdft.analysis.sweep import _periodic_diagnostics
+    from pilotbdft.analysis.steady.sweep import _periodic_diagnostics
     out = pilot.eq.state_slices["stick.spring"].start
     drift = PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 1.0, output_index=out, pin="drift")
     leaf = PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 1.0, output_index=out)
@@ -562,7 +562,7 @@ def _one_sided_rhs(t, y, a):
 
 
 def test_upsample_is_trigonometric_interpolation():
-    from pilotbdft.analysis.periodic_samples import resample, upsample
+    from pilotbdft.analysis.steady.samples import resample, upsample
     X = np.random.default_rng(3).standard_normal((3, 16))
     np.testing.assert_allclose(upsample(X, 4), resample(X, 64), atol=1e-13)
     np.testing.assert_allclose(upsample(X, 4)[:, ::4], resample(resample(X, 64), 16), atol=1e-13)
@@ -576,7 +576,7 @@ def test_a_kinked_rate_is_sampled_densely_enough(freq):
     left for a kink), having sampled the rates more densely; the same solve sampled at the
     N instants alone (alias_tol = inf) must miss it by more than 5x, or this model would
     not test the aliasing at all."""
-    from pilotbdft.analysis.periodic_tolerances import ALIAS_TOL
+    from pilotbdft.analysis.steady.tolerances import ALIAS_TOL
     eq, p = _one_sided()
     amp = 2.0
     prob = PeriodicProblem(eq, np.zeros(2), p, amp, axis=0, output_index=0)

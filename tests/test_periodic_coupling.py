@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pilotbdft.analysis.bdft import fit_harmonic
-from pilotbdft.analysis.periodic import PeriodicProblem
+from pilotbdft.analysis.steady.marching import fit_harmonic
+from pilotbdft.analysis.steady.periodic import PeriodicProblem
 from test_periodic import _duffing, _pendulum
 
 

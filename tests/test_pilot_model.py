@@ -1,7 +1,7 @@
 """The assembled pilot model: the modes the singular perturbation adds."""
 import pytest
 
-from pilotbdft.analysis.linear import spurious_modes
+from pilotbdft.analysis.linear.modal import spurious_modes
 from pilotbdft.pilot.assembly import build_pilot_model
 from pilotbdft.pilot.params import load_pilot
 

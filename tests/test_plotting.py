@@ -10,7 +10,7 @@ import pytest
 import xarray as xr
 from matplotlib.figure import Figure
 
-from pilotbdft.analysis.sweep import Setting, to_dataset
+from pilotbdft.analysis.steady.sweep import Setting, to_dataset
 from pilotbdft.io.netcdf import combine_settings
 from pilotbdft.plotting import activation_bars, bode, muscle_curves, spectrogram, time_histories
 from pilotbdft.plotting.bode import DEG_PER_G
@@ -111,7 +111,7 @@ def test_other_figures_return_labelled_figures(tmp_path):
 
 
 def test_import_does_not_switch_the_backend():
-    code = ("import matplotlib, pilotbdft, pilotbdft.plotting, pilotbdft.analysis.population\n"
+    code = ("import matplotlib, pilotbdft, pilotbdft.plotting, pilotbdft.analysis.population.envelopes\n"
             "import pilotbdft.plotting.bode, pilotbdft.plotting.spectrogram\n"
             "print(matplotlib.rcParams._get_backend_or_none())\n"
             "print(matplotlib.get_backend())")

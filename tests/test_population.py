@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from pilotbdft.analysis.population import STATUS, envelope, sensitivity, top_feedthrough
-from pilotbdft.analysis.sampling import INPUTS, Spread, sample_population
-from pilotbdft.analysis.sweep import Setting
+from pilotbdft.analysis.population.envelopes import STATUS, envelope, sensitivity, top_feedthrough
+from pilotbdft.analysis.population.sampling import INPUTS, Spread, sample_population
+from pilotbdft.analysis.steady.sweep import Setting
 from pilotbdft.jobs.population import Execution, StoreMismatch, open_population, population_job
 
 A0 = [0.05] * 16
@@ -121,8 +121,8 @@ def test_sobol_indices_of_a_linear_model_match_the_analytic_values():
 
 _CHILD = textwrap.dedent("""
     import sys
-    from pilotbdft.analysis.sampling import Spread, sample_population
-    from pilotbdft.analysis.sweep import Setting
+    from pilotbdft.analysis.population.sampling import Spread, sample_population
+    from pilotbdft.analysis.steady.sweep import Setting
     from pilotbdft.jobs.population import Execution, population_job
     if __name__ == "__main__":
         s = sample_population(3, seed=5, spread=Spread(stiffness_cv=0.3, strength_cv=0.2))
@@ -190,7 +190,7 @@ def test_shared_symbolic_model_gives_the_per_pilot_model_bdft():
     values) and through its own numeric model: the same equations (test_sensitivity shows
     1e-12), so the gains differ only by integration error (CVODES rtol 1e-6 on the scaled
     response); 1e-4 relative also allows one more or fewer cycles before steady state."""
-    from pilotbdft.analysis.population import PilotTask, run_pilot
+    from pilotbdft.analysis.population.envelopes import PilotTask, run_pilot
     row = {k: v.values[1].item() for k, v in _small(2, seed=9).data_vars.items() if v.dims == ("pilot",)}
     res = {shared: run_pilot(PilotTask(1, 0, row, SETTINGS[0], (2.5,), tuple(A0), shared_model=shared))
            for shared in (True, False)}

@@ -4,7 +4,7 @@ import re
 import numpy as np
 import pytest
 
-from pilotbdft.analysis.sampling import ANSUR_II, Spread, build_pilot, sample_population
+from pilotbdft.analysis.population.sampling import ANSUR_II, Spread, build_pilot, sample_population
 from pilotbdft.pilot.params import DEFAULT_PILOT_FILE, load_pilot
 
 

@@ -168,7 +168,7 @@ def test_two_runs_into_one_folder(reference, tmp_path):
 def test_unit_keys_follow_every_input(tmp_path):
     """Any change of a0, amplitude, model data, reflex option, tolerance or the deltoid
     gives a new unit key; the same inputs give the same key."""
-    from pilotbdft.analysis.sweep import Setting
+    from pilotbdft.analysis.steady.sweep import Setting
     from pilotbdft.jobs.bdft import _unit_key
     from pilotbdft.jobs._base import model_identity
     from pilotbdft.pilot.assembly import build_pilot_model

@@ -5,7 +5,7 @@ import control
 import numpy as np
 import pytest
 
-from pilotbdft.analysis.rpc import closed_loop_poles, encirclements, loop_transfer, margins
+from pilotbdft.analysis.loop.margins import closed_loop_poles, encirclements, loop_transfer, margins
 
 
 def _pilot(num, den):
@@ -118,7 +118,7 @@ def test_sign_convention_positive_feedback_by_hand():
 def test_default_pilot_with_example_vehicle_boundary_is_real():
     """On the linearised default pilot: at the critical gearing a closed-loop pole pair
     crosses the imaginary axis at the critical frequency."""
-    from pilotbdft.analysis.statespace import linearize_pilot
+    from pilotbdft.analysis.linear.statespace import linearize_pilot
     from pilotbdft.pilot.assembly import build_pilot_model
     from pilotbdft.vehicle import load_vehicle
     pm = build_pilot_model()
@@ -142,7 +142,7 @@ def test_harmonic_balance_on_a_saturating_describing_function():
     k_A = k_lin (1 + A/A0), so at gearing k the limit cycle has A = A0 (k / k_lin - 1),
     at the linear critical frequency, and it is stable (k_A grows with A)."""
     import xarray as xr
-    from pilotbdft.analysis.describing import harmonic_balance, limit_cycles
+    from pilotbdft.analysis.loop.describing import harmonic_balance, limit_cycles
     L = _analytic_case()
     k_lin, f_crit = _routh_critical()
     f = np.linspace(0.6 * f_crit, 1.4 * f_crit, 400)

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from pilotbdft.analysis.sweep import Setting
+from pilotbdft.analysis.steady.sweep import Setting
 from pilotbdft.jobs._base import Activations, Outputs
 from pilotbdft.jobs.rpc import MarginOptions
 from pilotbdft.vehicle import load_statespace

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from pilotbdft.analysis.margin_distribution import (pilot_verdict, quantiles_with_inf,
+from pilotbdft.analysis.loop.distribution import (pilot_verdict, quantiles_with_inf,
                                                     unstable_fraction)
-from pilotbdft.analysis.sampling import Spread, sample_population
-from pilotbdft.analysis.sweep import Setting
+from pilotbdft.analysis.population.sampling import Spread, sample_population
+from pilotbdft.analysis.steady.sweep import Setting
 from pilotbdft.jobs._base import Activations, Outputs
 
 from test_rpc import _analytic_case, _routh_critical
@@ -101,8 +101,8 @@ def test_unstable_fraction_equals_each_pilots_closed_loop_eigenvalues():
     """A vehicle at twice the example's gearing puts the sampled pilots on both sides of
     the boundary; each pilot's loop theta = P V theta is rebuilt here with python-control's
     positive feedback (not the job's A - B (1 + D)^-1 C) and its poles decide."""
-    from pilotbdft.analysis.sampling import build_pilot
-    from pilotbdft.analysis.statespace import linearize_pilot
+    from pilotbdft.analysis.population.sampling import build_pilot
+    from pilotbdft.analysis.linear.statespace import linearize_pilot
     from pilotbdft.jobs.rpc_population import rpc_population
     from pilotbdft.pilot.assembly import build_pilot_model
     from pilotbdft.vehicle import Vehicle, load_vehicle

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from pilotbdft.analysis.linear import linearize
+from pilotbdft.analysis.linear.modal import linearize
 from pilotbdft.pilot.assembly import build_pilot_model
 
 
@@ -56,8 +56,8 @@ def test_unknown_symbolic_path_is_an_error():
 
 # ------------------------------------------------------------------ equilibrium and AD
 
-from pilotbdft.analysis.bdft import SteadyStateProblem, equilibrium, fit_harmonic, steady_states  # noqa: E402
-from pilotbdft.analysis.sweep import SweepOptions  # noqa: E402
+from pilotbdft.analysis.steady.marching import SteadyStateProblem, equilibrium, fit_harmonic, steady_states  # noqa: E402
+from pilotbdft.analysis.steady.sweep import SweepOptions  # noqa: E402
 from pilotbdft.analysis.compiled import cycle_integrator  # noqa: E402
 from pilotbdft.analysis.sensitivity import (datafile_chain, response_sensitivity,  # noqa: E402
                                             linear_gain)

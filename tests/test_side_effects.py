@@ -49,7 +49,7 @@ def _probe(*modules):
 
 
 def test_importing_the_package_patches_nothing_and_sets_no_environment():
-    found = _probe("pilotbdft", "pilotbdft.cli", "pilotbdft.analysis", "pilotbdft.analysis.sweep",
+    found = _probe("pilotbdft", "pilotbdft.cli", "pilotbdft.analysis", "pilotbdft.analysis.steady.sweep",
                    "pilotbdft.jobs.bdft")
     assert found == {"env": [], "changed": []}
 

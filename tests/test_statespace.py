@@ -6,7 +6,7 @@ import pytest
 
 from pilotbdft.analysis.operating import reflex_params
 
-from pilotbdft.analysis.statespace import freqresp, linearize_pilot, reduce
+from pilotbdft.analysis.linear.statespace import freqresp, linearize_pilot, reduce
 from pilotbdft.pilot.assembly import _bare_lever, build_pilot_model
 from pilotbdft.vehicle import load_statespace, save_statespace
 
@@ -83,7 +83,7 @@ def test_reductions_keep_the_response(pilot):
 
 
 def test_linear_matches_small_amplitude_nonlinear_sweep(pilot):
-    from pilotbdft.analysis.sweep import Setting, SweepRunner
+    from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
     pm, pv, sys = pilot
     a0 = pv[pm.equations().param_slices["a0"]]
     ds = SweepRunner(pm).run(Setting(0.5, 0.0, 1.0, 0.01), [2.0], a0)
@@ -110,9 +110,9 @@ def test_file_round_trip(pilot, tmp_path, suffix):
 
 def test_equals_linear_bdft_of_analysis_linear(pilot):
     """Two routes to the same linear BDFT: the named state-space model (dense solves of
-    C (jw - A)^-1 B) and analysis.linear.linear_bdft (its own modal split of the Jacobian
+    C (jw - A)^-1 B) and analysis.linear.modal.linear_bdft (its own modal split of the Jacobian
     at the same operating point)."""
-    from pilotbdft.analysis.linear import linear_bdft
+    from pilotbdft.analysis.linear.modal import linear_bdft
     pm, pv, sys = pilot
     lp = sys.linear_pilot
     gain, phase = linear_bdft(pm.equations(), lp.x, lp.p, F)
@@ -127,8 +127,8 @@ def test_muscles_on_the_kink_are_exactly_the_non_differentiable_muscles():
     f(x+hd) + f(x-hd) - 2 f(x) of the generated rates along muscle 1's length scales with
     h (a kink), not h^2 (smooth), as it does when no muscle is flagged."""
     import casadi as ca
-    from pilotbdft.analysis.bdft import equilibrium
-    from pilotbdft.analysis.linear_pilot import rule_points
+    from pilotbdft.analysis.steady.marching import equilibrium
+    from pilotbdft.analysis.linear.pilot import rule_points
     pm = build_pilot_model()
     eq = pm.equations()
     labels = [mu["muscle"].label for mu in pm.muscles]

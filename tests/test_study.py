@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from pilotbdft.analysis.identify import identify
-from pilotbdft.analysis.study import MeasuredDataError, Measured, misfit, read_measured
-from pilotbdft.analysis.sweep import Setting, SweepRunner
+from pilotbdft.analysis.identification.fit import identify
+from pilotbdft.analysis.identification.measured import MeasuredDataError, Measured, misfit, read_measured
+from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
 from pilotbdft.pilot.assembly import build_pilot_model
 
 A0 = 0.05

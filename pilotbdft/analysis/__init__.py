@@ -1,30 +1,37 @@
-"""Numerical analyses of a generated pilot model, one concept per module:
+"""Numerical analyses of a generated pilot model, one sub-package per concept that spans
+several modules:
 
-steady states and sweeps (`bdft`, `sweep`, `compiled`, `periodic`), the operating point and
-equilibria (`operating`, `equilibrium`), linearisation, modes and state space (`linear`,
-`statespace`), activations from eq. (59) (`optimize`), trend metrics and the chapter's
-claims (`metrics`, `claims`, `report`), sensitivities and identification (`sensitivity`,
-`identify`, `study`), populations (`sampling`, `population`), the pilot-vehicle loop (`rpc`,
-`coupled`, `describing`), excitation axes (`excitation`) and interrupts (`interrupt`).
+* `steady`: periodic steady states (harmonic balance, time marching) and the sweeps;
+* `linear`: the linear pilot (the kink rule at the static equilibrium), its modal split and
+  its state-space model;
+* `loop`: the pilot-vehicle loop (margins, the coupled simulation, describing functions);
+* `activations`: the activations of eq. (59) (cost, graph, optimisers);
+* `identification`: measured BDFT and the fit of (kp, alpha);
+* `population`: sampled pilots and their BDFT envelopes.
+
+Single modules: the operating point and equilibria (`operating`, `equilibrium`), trend
+metrics and the chapter's claims (`metrics`, `claims`, `report`), sensitivities
+(`sensitivity`), excitation axes (`excitation`), compiled and native code (`compiled`,
+`native`, `buffered`) and interrupts and solver errors (`interrupt`, `solver_errors`).
 
 The names below are imported on first use, so `import pilotbdft.analysis` stays cheap.
 """
 from __future__ import annotations
 
-from .._lazy import lazy_exports
+from pilotbdft._lazy import lazy_exports
 
 _EXPORTS = {
-    "parse_freqs": "bdft", "fit_harmonic": "bdft", "spectrum": "bdft", "steady_states": "bdft",
-    "Setting": "sweep", "SweepRunner": "sweep",
-    "periodic_steady_states": "periodic",
+    "parse_freqs": "steady.marching", "fit_harmonic": "steady.marching", "spectrum": "steady.marching", "steady_states": "steady.marching",
+    "Setting": "steady.sweep", "SweepRunner": "steady.sweep",
+    "periodic_steady_states": "steady.periodic",
     "operating_point": "operating", "reflex_params": "operating",
-    "linearize": "linear", "modes": "linear", "linear_bdft": "linear",
-    "linearize_pilot": "statespace",
-    "optimize_activations": "optimize", "CostFunction": "optimize",
+    "linearize": "linear.modal", "modes": "linear.modal", "linear_bdft": "linear.modal",
+    "linearize_pilot": "linear.statespace",
+    "optimize_activations": "activations.optimize", "CostFunction": "activations.optimize",
     "trend_metrics": "metrics", "linear_metrics": "metrics",
-    "response_sensitivity": "sensitivity", "identify": "identify",
-    "sample_population": "sampling",
-    "margins": "rpc", "loop_transfer": "rpc",
+    "response_sensitivity": "sensitivity", "identify": "identification.fit",
+    "sample_population": "population.sampling",
+    "margins": "loop.margins", "loop_transfer": "loop.margins",
     "Axis": "excitation", "register_axis": "excitation", "get_axis": "excitation",
 }
 

@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .linear_pilot import UnstableEquilibrium, linear_pilot
-from .metrics import LOW_FREQ_HZ, harmonic_distortion, linear_metrics
-from .operating import operating_point
+from pilotbdft.analysis.linear.pilot import UnstableEquilibrium, linear_pilot
+from pilotbdft.analysis.metrics import LOW_FREQ_HZ, harmonic_distortion, linear_metrics
+from pilotbdft.analysis.operating import operating_point
 
 __all__ = ["Reading", "DEFAULT", "READINGS", "SETTINGS", "HARMONIC_FREQ_HZ", "Claim", "CLAIMS",
            "setting_key", "setting_numbers", "bare_numbers", "linear_numbers", "harmonic_numbers", "verdicts",
@@ -38,7 +38,7 @@ class Reading:
     reflex: str = "operating_point"          # pilot.assembly.REFLEX_REFERENCES
     normalisation: str = "reference"         # pilot.assembly.NORMALISATIONS
     alpha_joints: tuple = ("shoulder", "wrist")
-    cost_scaling: str = "si"                 # analysis.optimize.COST_SCALINGS
+    cost_scaling: str = "si"                 # analysis.activations.optimize.COST_SCALINGS
     deltoid: bool = False
 
     @property
@@ -70,7 +70,7 @@ class Reading:
 
     def model(self, base, **options):
         """The pilot model of this reading."""
-        from ..pilot.assembly import build_pilot_model
+        from pilotbdft.pilot.assembly import build_pilot_model
         return build_pilot_model(self.params(base), normalisation=self.normalisation,
                                  reflex_reference=self.reflex, **options)
 

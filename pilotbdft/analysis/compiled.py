@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .excitation import Axis, get_axis
-from .native import native_library
-from .solver_errors import SUNDIALS_QUIET
+from pilotbdft.analysis.excitation import Axis, get_axis
+from pilotbdft.analysis.native import native_library
+from pilotbdft.analysis.solver_errors import SUNDIALS_QUIET
 
 __all__ = ["CycleIntegrator", "cycle_integrator", "CvodesOptions", "free_integrator", "native_oracle"]
 

@@ -21,10 +21,10 @@ import threading
 import casadi as ca
 import numpy as np
 
-from ..pilot.configuration import CONFIG_SIZE, configuration_of, state_map
-from . import interrupt
-from .compiled import free_integrator
-from .solver_errors import SolverError, solver_call as _solver_call   # named failures, Ctrl-C honoured
+from pilotbdft.pilot.configuration import CONFIG_SIZE, configuration_of, state_map
+from pilotbdft.analysis import interrupt
+from pilotbdft.analysis.compiled import free_integrator
+from pilotbdft.analysis.solver_errors import SolverError, solver_call as _solver_call   # named failures, Ctrl-C honoured
 
 __all__ = ["EQUILIBRIUM_STEPS", "settle", "settle_tools", "static_equilibrium", "free_equilibrium",
            "configuration_sensitivity", "on_manifold"]

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._registry import Registry
+from pilotbdft._registry import Registry
 
 __all__ = ["Axis", "register_axis", "get_axis", "axis_names"]
 

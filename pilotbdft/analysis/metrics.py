@@ -13,7 +13,7 @@
   grid, with its dominant mode.
 * `harmonic_distortion`: amplitude of each harmonic order in % of the fundamental.
 
-`trend_metrics(ds)` takes a sweep Dataset (analysis.sweep.to_dataset) and returns them all;
+`trend_metrics(ds)` takes a sweep Dataset (analysis.steady.sweep.to_dataset) and returns them all;
 it replaces the argmax of `sweep.trend_numbers`.
 """
 from __future__ import annotations
@@ -101,7 +101,7 @@ def peak_to_plateau(freqs, gains, plateau_hz=None) -> float:
 
 def harmonic_distortion(orders, amplitudes, max_order=5) -> dict:
     """{k: amplitude at order k in % of the fundamental} for k = 2..max_order, from a
-    spectrum with integer orders on its grid (analysis.bdft.spectrum); nan if absent."""
+    spectrum with integer orders on its grid (analysis.steady.marching.spectrum); nan if absent."""
     o, a = np.asarray(orders, float), np.asarray(amplitudes, float)
 
     def at(k):

@@ -43,7 +43,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from . import interrupt
+from pilotbdft.analysis import interrupt
 
 __all__ = ["native", "native_library", "cache_dir", "compiling", "libraries"]
 

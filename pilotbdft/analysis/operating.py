@@ -20,9 +20,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .equilibrium import (_cache, configuration_sensitivity, on_manifold, settle,
+from pilotbdft.analysis.equilibrium import (_cache, configuration_sensitivity, on_manifold, settle,
                           static_equilibrium)
-from ..pilot.configuration import configuration_of
+from pilotbdft.pilot.configuration import configuration_of
 
 
 def _rates(eq, name="rate"):
@@ -167,7 +167,7 @@ def lengths_sensitivity(pm, op: OperatingPoint, param: str = "a0") -> np.ndarray
     equilibrium the operating point is."""
     eq, cache = pm.equations(), _cache(pm.equations())
     if "lengths" not in cache:
-        from ..pilot.configuration import CONFIG_SIZE, state_map
+        from pilotbdft.pilot.configuration import CONFIG_SIZE, state_map
         z = ca.SX.sym("z", CONFIG_SIZE)
         x = state_map(pm)(z, eq.p)
         lengths = ca.vertcat(*[ca.norm_2(x[eq.state_slices[mu["PE"].name]]) for mu in pm.muscles])

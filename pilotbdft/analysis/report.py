@@ -14,9 +14,9 @@ from typing import Callable
 
 import numpy as np
 
-from .metrics import LOW_FREQ_HZ, trend_metrics
-from .optimize import optimize_activations
-from .sweep import Setting, SweepIO, SweepRunner
+from pilotbdft.analysis.metrics import LOW_FREQ_HZ, trend_metrics
+from pilotbdft.analysis.activations.optimize import optimize_activations
+from pilotbdft.analysis.steady.sweep import Setting, SweepIO, SweepRunner
 
 __all__ = ["GRID_KP", "GRID_ALPHA", "BDFT_SETTINGS", "ReportHooks", "reproduce", "report_text"]
 
@@ -110,7 +110,7 @@ def reproduce(pm, bare_pm, out, freqs, hooks=None):
 
 def _linear(pm, opt, kp, alpha):
     """Linear-pilot metrics at the setting's operating point (prefixed lin_)."""
-    from .claims import linear_numbers
+    from pilotbdft.analysis.claims import linear_numbers
     values = {"alpha": alpha}
     if pm.muscles:
         values.update(a0=np.asarray(opt.a0, float), kp=kp)

@@ -29,10 +29,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from ..pilot.configuration import state_map
-from .equilibrium import static_equilibrium
-from .excitation import get_axis
-from .linear_pilot import rule_points
+from pilotbdft.pilot.configuration import state_map
+from pilotbdft.analysis.equilibrium import static_equilibrium
+from pilotbdft.analysis.excitation import get_axis
+from pilotbdft.analysis.linear.pilot import rule_points
 
 __all__ = ["ResponseSensitivity", "response_sensitivity", "linear_gain", "datafile_entries",
            "datafile_chain", "ResponseForms"]
@@ -206,8 +206,8 @@ def _scaled_quantities(params, path, factor):
     import copy
     import warnings
 
-    from ..pilot.reader import load_pilot_data
-    from ..pilot.symbolic import model_quantities
+    from pilotbdft.pilot.reader import load_pilot_data
+    from pilotbdft.pilot.symbolic import model_quantities
     raw = params.input_data()
     node = dict(datafile_entries(raw))[path]
     node["value"] = (np.asarray(node["value"], float) * factor).tolist()

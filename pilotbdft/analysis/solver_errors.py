@@ -3,7 +3,7 @@ SolverError that says which phase failed and why, in words (and an interrupt tha
 turned into a RuntimeError is raised as KeyboardInterrupt)."""
 from __future__ import annotations
 
-from . import interrupt
+from pilotbdft.analysis import interrupt
 
 __all__ = ["SolverError", "solver_call", "SUNDIALS_QUIET"]
 

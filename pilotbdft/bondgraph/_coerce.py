@@ -4,7 +4,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ._core import BondGraphError
+from pilotbdft.bondgraph._core import BondGraphError
 
 __all__ = ["as_matrix", "as_vector"]
 

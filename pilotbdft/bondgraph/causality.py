@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ._core import BondGraphError
-from .elements import R
+from pilotbdft.bondgraph._core import BondGraphError
+from pilotbdft.bondgraph.elements import R
 
 
 @dataclass

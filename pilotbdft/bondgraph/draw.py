@@ -17,8 +17,8 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from ._core import BondGraphError
-from .elements import Input, Integrator, Junction, OnePort, Storage
+from pilotbdft.bondgraph._core import BondGraphError
+from pilotbdft.bondgraph.elements import Input, Integrator, Junction, OnePort, Storage
 
 
 def _split(model_or_eq):

@@ -21,9 +21,9 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ._core import BondGraphError
-from .causality import CausalityReport, assign_causality
-from .elements import Input, Integrator, Storage
+from pilotbdft.bondgraph._core import BondGraphError
+from pilotbdft.bondgraph.causality import CausalityReport, assign_causality
+from pilotbdft.bondgraph.elements import Input, Integrator, Storage
 
 
 class Evaluator:

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ._core import BondGraphError
+from pilotbdft.bondgraph._core import BondGraphError
 
 __all__ = ["InvariantLeaf", "LeafOptions", "SUPPORT_TOL", "invariant_leaf", "null_space_support"]
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ._core import Bond, BondGraphError, Param, Port, SignalLink
-from .elements import Element, Junction
+from pilotbdft.bondgraph._core import Bond, BondGraphError, Param, Port, SignalLink
+from pilotbdft.bondgraph.elements import Element, Junction
 
 
 class Model:

@@ -1,8 +1,8 @@
 """Graph operations on models."""
 from __future__ import annotations
 
-from ._core import BondGraphError
-from .elements import C, Constraint, One, R, Zero
+from pilotbdft.bondgraph._core import BondGraphError
+from pilotbdft.bondgraph.elements import C, Constraint, One, R, Zero
 
 
 def _take_bond(model, bond):

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ._core import BondGraphError
+from pilotbdft.bondgraph._core import BondGraphError
 
 __all__ = ["LinearInvariants", "linear_invariants", "ReducedEquations", "reduce_states",
            "reduction_for"]

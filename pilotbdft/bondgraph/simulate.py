@@ -17,8 +17,8 @@ import casadi as ca
 import numpy as np
 import xarray as xr
 
-from ._core import BondGraphError
-from .equations import Equations
+from pilotbdft.bondgraph._core import BondGraphError
+from pilotbdft.bondgraph.equations import Equations
 
 
 def _input_expr(eq: Equations, inputs: dict, t):

@@ -22,7 +22,7 @@ def __getattr__(name):
     # UserError lives in _common, which loads numpy: not on `import pilotbdft.cli`, so that
     # main() can set the BLAS threads before numpy starts OpenBLAS
     if name == "UserError":
-        from ._common import UserError
+        from pilotbdft.cli._common import UserError
         return UserError
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
@@ -82,7 +82,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with one subcommand per module in COMMANDS."""
-    from .. import __version__
+    from pilotbdft import __version__
     p = _Parser(
         prog="pilotbdft", epilog=EPILOG,
         description="Predict the biodynamic feedthrough (BDFT) of a helicopter pilot's right arm "
@@ -120,8 +120,8 @@ def main(argv=None) -> int:
 
 
 def _main(argv):
-    from ..analysis import interrupt
-    from ._common import report_failure, report_interrupt, watchdog_line
+    from pilotbdft.analysis import interrupt
+    from pilotbdft.cli._common import report_failure, report_interrupt, watchdog_line
     args = build_parser().parse_args(argv)
     try:
         with interrupt.handling(watchdog_line(args)):

@@ -81,7 +81,7 @@ def checked_list(text, name):
 
 def out_folder(path, option="--out") -> Path:
     """The output folder, refused at once (not after minutes of work) if unusable."""
-    from ..jobs._base import JobError, output_dir
+    from pilotbdft.jobs._base import JobError, output_dir
     try:
         return output_dir(path, option)
     except JobError as exc:
@@ -113,12 +113,12 @@ def _check_posture(params):
 
 def load_params(args):
     """The pilot data of --model (default: the bundled pilot), with --with-deltoid applied."""
-    from ..pilot.params import PilotDataError
+    from pilotbdft.pilot.params import PilotDataError
     model = getattr(args, "model", None)
     if model is not None and Path(model).is_dir():
         raise UserError(f"--model {model}: is a folder, expected a model file (.toml, .json or .osim)")
     try:
-        from ..io import load_model
+        from pilotbdft.io import load_model
         params = load_model(model)
         if getattr(args, "with_deltoid", False):
             params = params.with_changes({"muscles": {k: {"enabled": True}
@@ -133,7 +133,7 @@ def load_params(args):
 
 def freqs_of(args):
     """The --freqs option as an array of frequencies in Hz."""
-    from ..analysis.bdft import parse_freqs
+    from pilotbdft.analysis.steady.marching import parse_freqs
     try:
         return parse_freqs(args.freqs)
     except ValueError as exc:
@@ -154,7 +154,7 @@ def settings_of(args, default=DEFAULT_SETTINGS, amplitude=1.0):
     """A Setting for every (kp, alpha) combination of --kp and --alpha (the `default`
     pairs when neither is given), with --kv and `amplitude`."""
     import itertools
-    from ..analysis.sweep import Setting
+    from pilotbdft.analysis.steady.sweep import Setting
     kv = checked(args.kv, "kv")
     pairs = list(default) if args.kp is None and args.alpha is None else itertools.product(
         checked_list(args.kp or "0.5", "kp"), checked_list(args.alpha or "1", "alpha"))
@@ -163,7 +163,7 @@ def settings_of(args, default=DEFAULT_SETTINGS, amplitude=1.0):
 
 def activations_of(args, default=None):
     """The a0 policy of --a0 (`default` when not given), --method and --cache."""
-    from ..jobs._base import Activations
+    from pilotbdft.jobs._base import Activations
     cache = getattr(args, "cache", None)
     return Activations(a0=default if getattr(args, "a0", None) is None else args.a0,
                        method=getattr(args, "method", None) or "gradient",
@@ -173,8 +173,8 @@ def activations_of(args, default=None):
 def a0_for(pm, args, kp, kv, alpha, out):
     """(a0, OptimResult or None) from --a0 (value, list, JSON/CSV file) or the optimiser,
     cached in the result store of --cache or OUT."""
-    from ..jobs._base import open_store
-    from ..jobs.activations import activations
+    from pilotbdft.jobs._base import open_store
+    from pilotbdft.jobs.activations import activations
     store = open_store(getattr(args, "cache", None) or out,
                        "--cache" if getattr(args, "cache", None) else "--out")
     return activations(pm, getattr(args, "a0", None), store, kp, kv, alpha,
@@ -186,8 +186,8 @@ def write_netcdf(results, path):
     dataset whose variables lack units is written without the CF annotation, with a
     warning that names them."""
     import warnings
-    from ..io.netcdf import MissingUnitsError, combine_settings, write_netcdf as write
-    from ..io.files import atomic_path
+    from pilotbdft.io.netcdf import MissingUnitsError, combine_settings, write_netcdf as write
+    from pilotbdft.io.files import atomic_path
     ds = results[0] if len(results) == 1 else combine_settings(results)
     try:
         write(ds, path)
@@ -200,8 +200,8 @@ def write_netcdf(results, path):
 
 def runner_and_a0(args, out):
     """The pilot model, a sweep runner for it, and a0(kp, kv, alpha) by the --a0 policy."""
-    from ..analysis.sweep import SweepOptions, SweepRunner
-    from ..pilot.assembly import build_pilot_model
+    from pilotbdft.analysis.steady.sweep import SweepOptions, SweepRunner
+    from pilotbdft.pilot.assembly import build_pilot_model
     pm = build_pilot_model(load_params(args), muscles=muscles_of(args))
     runner = SweepRunner(pm, SweepOptions(tol=checked(getattr(args, "tol", 1e-3), "tol")))
 
@@ -232,7 +232,7 @@ def solver_message(exc, args) -> str:
 
 def exports_of(path):
     """An --export path whose suffix a writer knows (io.writers), else one line."""
-    from ..io.writers import writer_for
+    from pilotbdft.io.writers import writer_for
     try:
         writer_for(path)
     except ValueError as exc:
@@ -259,7 +259,7 @@ def _say(line):
 
 def interrupt_line(args, exists=None) -> str:
     """The line that reports Ctrl-C: what was kept and how to continue."""
-    from ..io.store import STORE_NAME
+    from pilotbdft.io.store import STORE_NAME
     out = getattr(args, "out", None)
     store = Path(out or ".") / STORE_NAME
     if (store.exists() if exists is None else exists) and out:
@@ -284,11 +284,11 @@ def report_failure(exc, args) -> int:
     import tempfile
     import time
     import traceback
-    from ..analysis.bdft import SolverError
-    from ..io.store import StoreError
-    from ..jobs._base import JobError
-    from ..analysis import interrupt
-    from ..pilot.params import PilotDataError
+    from pilotbdft.analysis.steady.marching import SolverError
+    from pilotbdft.io.store import StoreError
+    from pilotbdft.jobs._base import JobError
+    from pilotbdft.analysis import interrupt
+    from pilotbdft.pilot.params import PilotDataError
     if interrupt.requested():   # Ctrl-C surfaced as some library's error
         return report_interrupt(args)
     if isinstance(exc, SolverError):

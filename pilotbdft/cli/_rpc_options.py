@@ -1,7 +1,7 @@
 """Options shared by the `linearize` and `rpc` commands: the setting and the activations."""
 from __future__ import annotations
 
-from ._common import (UserError, activations_of, command, load_params, model_opt, out_folder,
+from pilotbdft.cli._common import (UserError, activations_of, command, load_params, model_opt, out_folder,
                       settings_of)
 
 __all__ = ["setting_opts", "settings_of", "check_a0", "setting_parser", "one_setting",
@@ -48,7 +48,7 @@ def setting_opts(sp, kp_help, alpha_help):
 def check_a0(args, params):
     """Refuse a bad --a0 before any work (the job parses it again, the same way);
     "per-pilot" is a policy of `rpc --population` only."""
-    from ..jobs.activations import parse_a0
+    from pilotbdft.jobs.activations import parse_a0
     if args.a0 == "per-pilot":
         if getattr(args, "population", None) is None:
             raise UserError("--a0 per-pilot belongs to rpc --population")

@@ -1,12 +1,12 @@
-"""Options of a sampled pilot population (`analysis.sampling`), shared by the `population`
+"""Options of a sampled pilot population (`analysis.population.sampling`), shared by the `population`
 and `rpc --population` commands: the spread, the design and the seed."""
 from __future__ import annotations
 
-from ._common import UserError
+from pilotbdft.cli._common import UserError
 
 __all__ = ["SAMPLE_OPTIONS", "sample_opts", "sample_given", "sample_of", "strength_law_of"]
 
-# option dest -> default (the defaults of analysis.sampling.Spread and sample_population)
+# option dest -> default (the defaults of analysis.population.sampling.Spread and sample_population)
 SAMPLE_OPTIONS = {"no_anthropometry": False, "female_share": 0.5, "stiffness_cv": 0.30,
                   "strength_cv": 0.20, "kp_cv": 0.0, "alpha_cv": 0.0, "sampling": "lhs", "seed": 0,
                   "strength_law": "mass^(2/3)"}
@@ -47,7 +47,7 @@ def _value(args, name):
 
 def sample_of(args, n, what="population"):
     """The sample of n pilots from the options (one-line UserError on a bad spread)."""
-    from ..analysis.sampling import Spread, sample_population
+    from pilotbdft.analysis.population.sampling import Spread, sample_population
     try:
         spread = Spread(anthropometry=not _value(args, "no_anthropometry"),
                         female_share=_value(args, "female_share"),

@@ -7,7 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ._common import (activations_of, checked, command, exports_of, freqs_of, load_params,
+from pilotbdft.cli._common import (activations_of, checked, command, exports_of, freqs_of, load_params,
                       model_opt, muscles_of, muscles_opt, out_folder, progress, settings_of,
                       sweep_opts)
 
@@ -16,9 +16,9 @@ __all__ = ["run", "register"]
 
 def run(args):
     """`pilotbdft bdft`: check every option, build the job's option objects, run it, report."""
-    from ..analysis.sweep import SweepOptions
-    from ..jobs._base import BARE_STICK, Outputs
-    from ..jobs.bdft import run_bdft
+    from pilotbdft.analysis.steady.sweep import SweepOptions
+    from pilotbdft.jobs._base import BARE_STICK, Outputs
+    from pilotbdft.jobs.bdft import run_bdft
     freqs, amp = freqs_of(args), checked(args.amplitude, "amplitude")
     settings = settings_of(args, amplitude=amp)
     settings += [] if args.no_bare else [replace(BARE_STICK, amplitude=amp)]
@@ -39,7 +39,7 @@ def run(args):
 
 def _model(args):
     """The model options of --reflex-reference, --no-muscles and --muscle-law."""
-    from ..pilot.assembly import ModelOptions
+    from pilotbdft.pilot.assembly import ModelOptions
     reflex = "operating_point" if args.reflex_input == "stretch" else args.reflex_input  # older name
     return ModelOptions(reflex_reference=reflex, muscles=muscles_of(args), muscle_law=args.muscle_law)
 
@@ -56,7 +56,7 @@ def _report(ds, cycles):
 
 
 def _peak_ratio():
-    from ..analysis.metrics import PEAK_MAX_RATIO
+    from pilotbdft.analysis.metrics import PEAK_MAX_RATIO
     return PEAK_MAX_RATIO
 
 
@@ -75,10 +75,10 @@ def _trend_text(row):
 
 def _linear(args, out, freqs, settings):
     """`pilotbdft bdft --linear`: the linearised BDFT preview of the same settings."""
-    from ..jobs.linear_bdft import run_linear_bdft
+    from pilotbdft.jobs.linear_bdft import run_linear_bdft
     ds = run_linear_bdft(out, freqs, settings, params=load_params(args), model=_model(args),
                          activations=activations_of(args), progress=progress)
-    from ..analysis.metrics import interpolated_peak
+    from pilotbdft.analysis.metrics import interpolated_peak
     for s in ds["setting"].values:
         fp, gp = interpolated_peak(ds["frequency"].values, ds["gain"].sel(setting=s).values)
         peak = (f"gain peak {gp:.4f} rad/(m/s^2) at {fp:.2f} Hz" if np.isfinite(fp) else
@@ -90,9 +90,9 @@ def _linear(args, out, freqs, settings):
 
 def register(sub):
     """Add this command's parser."""
-    from ..analysis.excitation import axis_names
-    from ..io.writers import suffixes
-    from ..physiology import law_names
+    from pilotbdft.analysis.excitation import axis_names
+    from pilotbdft.io.writers import suffixes
+    from pilotbdft.physiology import law_names
     b = command(sub, "bdft", run, "lateral BDFT of the pilot (main job)", model_opt, muscles_opt)
     sweep_opts(b)
     b.add_argument("--method", default="gradient", choices=["gradient", "nelder-mead"])

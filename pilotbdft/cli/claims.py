@@ -4,15 +4,15 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ._common import command, UserError, load_params, out_folder, progress
+from pilotbdft.cli._common import command, UserError, load_params, out_folder, progress
 
 __all__ = ["run", "register"]
 
 
 def run(args):
     """`pilotbdft claims`: parse, run the claims job, print the table."""
-    from ..analysis.claims import READINGS
-    from ..jobs.claims import run_claims
+    from pilotbdft.analysis.claims import READINGS
+    from pilotbdft.jobs.claims import run_claims
     names = {r.name: r for r in READINGS}
     chosen = [s.strip() for s in args.readings.split(";")] if args.readings else list(names)
     unknown = [n for n in chosen if n not in names]

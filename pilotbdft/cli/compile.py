@@ -1,15 +1,15 @@
 """Compile the main job's native code ahead of time (once per machine and model)."""
 from __future__ import annotations
 
-from ._common import command, load_params, model_opt, muscles_of, muscles_opt
+from pilotbdft.cli._common import command, load_params, model_opt, muscles_of, muscles_opt
 
 __all__ = ["run", "register"]
 
 
 def run(args):
     """`pilotbdft compile`: parse, run the job, report."""
-    from ..analysis.native import cache_dir
-    from ..jobs.compile import compile_native
+    from pilotbdft.analysis.native import cache_dir
+    from pilotbdft.jobs.compile import compile_native
     libs = compile_native(load_params(args), muscles=muscles_of(args), bare=not args.no_bare,
                           method=args.method)
     if not libs:

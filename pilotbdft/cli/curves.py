@@ -1,15 +1,15 @@
 """Hill force-length and force-velocity curves (Fig. 3-10)."""
 from __future__ import annotations
 
-from ..io.files import atomic_path
-from ._common import command, out_file
+from pilotbdft.io.files import atomic_path
+from pilotbdft.cli._common import command, out_file
 
 __all__ = ["run", "register"]
 
 
 def run(args):
     """`pilotbdft curves`: parse, run the job, report."""
-    from ..plotting import muscle_curves
+    from pilotbdft.plotting import muscle_curves
     out = out_file(args.out, "--out", (".png", ".svg", ".pdf"))
     with atomic_path(out) as tmp:
         muscle_curves(tmp)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 
 
-from ._common import command, UserError, floats, load_params, model_opt
+from pilotbdft.cli._common import command, UserError, floats, load_params, model_opt
 
 
 def _report(task, est):
@@ -13,7 +13,7 @@ def _report(task, est):
 
 def run(args):
     """`pilotbdft fit`: parse, run the job, report; exit 1 when a fit carries warnings."""
-    from ..jobs.fit import DEFAULT_A0, run_fit
+    from pilotbdft.jobs.fit import DEFAULT_A0, run_fit
     meas = _measured_and_checked(args)
     a0 = "optimised" if args.optimise_a0 else floats(args.a0 or str(DEFAULT_A0), "a0")
     ds = run_fit(meas, args.out, load_params(args), a0=a0, forward=args.forward,
@@ -29,7 +29,7 @@ def run(args):
 
 def _measured_and_checked(args):
     """The measured BDFT of --measured, after checking the fit's bounds and noise options."""
-    from ..analysis.study import MeasuredDataError, read_measured
+    from pilotbdft.analysis.identification.measured import MeasuredDataError, read_measured
     try:
         meas = read_measured(args.measured)
     except MeasuredDataError as exc:

@@ -2,14 +2,14 @@
 from __future__ import annotations
 
 
-from ._common import command, UserError, load_params, model_opt, muscles_opt, muscles_of, out_file
+from pilotbdft.cli._common import command, UserError, load_params, model_opt, muscles_opt, muscles_of, out_file
 
 
 def run(args):
     """`pilotbdft graph`: parse, run the job, report."""
-    from ..bondgraph import BondGraphError
-    from ..bondgraph.draw import render, to_dot
-    from ..pilot.assembly import build_pilot_model
+    from pilotbdft.bondgraph import BondGraphError
+    from pilotbdft.bondgraph.draw import render, to_dot
+    from pilotbdft.pilot.assembly import build_pilot_model
     if args.out:
         out_file(args.out, "--out", (".dot", ".gv", ".svg", ".png", ".pdf", ""))
     pm = build_pilot_model(load_params(args), with_pilot=not args.bare, muscles=muscles_of(args))

@@ -3,13 +3,13 @@ from __future__ import annotations
 
 import sys
 
-from ._common import UserError, wrote
-from ._rpc_options import job_inputs, one_setting, setting_parser
+from pilotbdft.cli._common import UserError, wrote
+from pilotbdft.cli._rpc_options import job_inputs, one_setting, setting_parser
 
 
 def run(args):
     """Parse, run the linearize job, report."""
-    from ..jobs.linearize import StateSpaceOptions, run_linearize
+    from pilotbdft.jobs.linearize import StateSpaceOptions, run_linearize
     setting = one_setting(args, "linearize")
     params, out, activations = job_inputs(args)
     print(f"linearising kp={setting.kp:g}, alpha={setting.alpha:g} ...", file=sys.stderr)

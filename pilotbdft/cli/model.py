@@ -5,13 +5,13 @@ import json
 
 import numpy as np
 
-from ..io.files import atomic_text
-from ._common import UserError, checked, command, load_params, out_file, model_opt, muscles_opt, muscles_of
+from pilotbdft.io.files import atomic_text
+from pilotbdft.cli._common import UserError, checked, command, load_params, out_file, model_opt, muscles_opt, muscles_of
 
 
 def run_show(args):
     """`pilotbdft model show`: bodies, joints, muscles, states, parameters."""
-    from ..pilot.assembly import build_pilot_model
+    from pilotbdft.pilot.assembly import build_pilot_model
     params = load_params(args)
     pm = build_pilot_model(params, muscles=muscles_of(args))
     eq = pm.equations()
@@ -23,7 +23,7 @@ def run_show(args):
           f"{len(eq.causality.derivative)} inertias in derivative causality "
           f"({', '.join(e.name for e in eq.causality.derivative)}), {eq.implicit.method}")
     if pm.soft_pivot:
-        from ..analysis.linear import spurious_modes
+        from pilotbdft.analysis.linear.modal import spurious_modes
         f, z = spurious_modes(pm)
         print("singular-perturbation (pivot) modes at the reference posture: " +
               ", ".join(f"{fi:.0f} Hz (zeta {zi:.2f})" for fi, zi in zip(f, z)) +
@@ -56,12 +56,12 @@ def run_export(args):
     if args.format != "mjcf" and (args.no_muscles or args.a0 is not None):
         raise UserError("--no-muscles and --a0 apply to --format mjcf only")
     if args.format == "mjcf":
-        from ..io.mjcf import to_mjcf
+        from pilotbdft.io.mjcf import to_mjcf
         out = out_file(args.out, "--out", (".xml", ".mjcf")) if args.out else None
         a0 = checked(args.a0 if args.a0 is not None else "0.05", "a0")
         text = to_mjcf(load_params(args), muscles=not args.no_muscles, a0=a0)
     else:
-        from ..io.model_json import export_model
+        from pilotbdft.io.model_json import export_model
         out = out_file(args.out, "--out", (".json",)) if args.out else None
         text = json.dumps(export_model(load_params(args)), indent=1)
     if out:
@@ -74,7 +74,7 @@ def run_export(args):
 
 def run_scale(args):
     """`pilotbdft model scale`: a pilot data file for a stature, body mass and sex."""
-    from ..pilot.scaling import Subject, scale_pilot, write_pilot
+    from pilotbdft.pilot.scaling import Subject, scale_pilot, write_pilot
     try:
         subject = Subject(args.stature, args.mass, args.sex, args.upper_arm, args.forearm, args.hand)
         sp = scale_pilot(subject, load_params(args), strength_law=args.strength_law)

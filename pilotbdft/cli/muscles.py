@@ -1,7 +1,7 @@
 """Table of the muscles at the reference posture."""
 from __future__ import annotations
 
-from ._common import command, load_params, model_opt
+from pilotbdft.cli._common import command, load_params, model_opt
 
 # The chapter's Table 4 as printed: number -> (abbreviation, name, between which bodies)
 TABLE4 = {
@@ -38,9 +38,9 @@ def _table4(params):
 
 def run(args):
     """`pilotbdft muscles`: parse, run the job, report."""
-    from ..pilot.assembly import build_pilot_model
-    from ..physiology import f3
-    from ..pilot.kinematics import moment_arms
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.physiology import f3
+    from pilotbdft.pilot.kinematics import moment_arms
     params = load_params(args)
     _table4(params)
     pm = build_pilot_model(params)

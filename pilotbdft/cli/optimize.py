@@ -3,18 +3,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..io.files import atomic_path, atomic_text
-from ._common import command, checked, checked_list, load_params, model_opt, out_folder, progress
+from pilotbdft.io.files import atomic_path, atomic_text
+from pilotbdft.cli._common import command, checked, checked_list, load_params, model_opt, out_folder, progress
 
 __all__ = ["run", "register"]
 
 
 def run(args):
     """`pilotbdft optimize`: check every option, optimise each setting, write, report."""
-    from ..plotting import activation_bars
-    from ..jobs._base import open_store
-    from ..jobs.activations import cached_activations
-    from ..pilot.assembly import build_pilot_model
+    from pilotbdft.plotting import activation_bars
+    from pilotbdft.jobs._base import open_store
+    from pilotbdft.jobs.activations import cached_activations
+    from pilotbdft.pilot.assembly import build_pilot_model
     kps, alphas, kv = checked_list(args.kp, "kp"), checked_list(args.alpha, "alpha"), checked(args.kv, "kv")
     T, starts = checked(args.duration, "horizon", "--duration"), checked(args.starts, "starts")
     out = out_folder(args.out)

@@ -5,13 +5,13 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ._common import command, UserError, floats, freqs_of, load_params, model_opt
-from ._sample_options import sample_of, sample_opts, strength_law_of
+from pilotbdft.cli._common import command, UserError, floats, freqs_of, load_params, model_opt
+from pilotbdft.cli._sample_options import sample_of, sample_opts, strength_law_of
 
 
 def _inputs(args):
     """Validated sample, settings, frequencies and a0 from the options."""
-    from ..analysis.sweep import Setting
+    from pilotbdft.analysis.steady.sweep import Setting
     if args.n < 1:
         raise UserError(f"--n must be >= 1, got {args.n}")
     if args.workers is not None and args.workers < 1:
@@ -36,8 +36,8 @@ def _inputs(args):
 
 def _report(store, out: Path):
     """Envelope, sensitivity and top-pilot files; one summary line per setting."""
-    from ..analysis.population import STATUS, envelope, sensitivity, top_feedthrough
-    from ..plotting.envelope import envelope_figure
+    from pilotbdft.analysis.population.envelopes import STATUS, envelope, sensitivity, top_feedthrough
+    from pilotbdft.plotting.envelope import envelope_figure
     envelope(store).to_netcdf(out / "envelope.nc")
     sens = sensitivity(store)
     sens.to_dataframe().to_csv(out / "sensitivity.csv")
@@ -58,8 +58,8 @@ def _report(store, out: Path):
 
 def run(args):
     """`pilotbdft population`: sample, run (or resume) the job, write the reports."""
-    from ..jobs._base import BasePilot
-    from ..jobs.population import Execution, StoreMismatch, population_job
+    from pilotbdft.jobs._base import BasePilot
+    from pilotbdft.jobs.population import Execution, StoreMismatch, population_job
     sample, settings, freqs, a0 = _inputs(args)
     out = Path(args.out)
     run = Execution(workers=args.workers, scheduler=args.scheduler,

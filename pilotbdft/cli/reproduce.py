@@ -4,14 +4,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ._common import command, freqs_of, load_params, model_opt, out_folder, progress
+from pilotbdft.cli._common import command, freqs_of, load_params, model_opt, out_folder, progress
 
 __all__ = ["run", "register"]
 
 
 def run(args):
     """`pilotbdft reproduce`: run the job (resumable), print the report."""
-    from ..jobs.reproduce import run_reproduce
+    from pilotbdft.jobs.reproduce import run_reproduce
     freqs, out = freqs_of(args), out_folder(args.out)
     path = run_reproduce(out, freqs, load_params(args), log=lambda s: print(s, file=sys.stderr),
                          progress=progress, claims=not args.no_claims)

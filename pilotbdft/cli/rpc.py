@@ -6,15 +6,15 @@ from __future__ import annotations
 import json
 import sys
 
-from ._common import UserError, checked, checked_list, floats, progress, wrote
-from ._rpc_options import job_inputs, one_setting, setting_parser, settings_of
-from ._sample_options import sample_given, sample_of, sample_opts, strength_law_of
+from pilotbdft.cli._common import UserError, checked, checked_list, floats, progress, wrote
+from pilotbdft.cli._rpc_options import job_inputs, one_setting, setting_parser, settings_of
+from pilotbdft.cli._sample_options import sample_given, sample_of, sample_opts, strength_law_of
 
 MAP_KPS, MAP_ALPHAS = (0.0, 0.5, 1.25), (1.0, 3.0, 5.0)
 
 
 def _vehicle(args):
-    from ..vehicle import VehicleError, load_vehicle
+    from pilotbdft.vehicle import VehicleError, load_vehicle
     try:
         return load_vehicle(args.vehicle)
     except VehicleError as exc:
@@ -31,7 +31,7 @@ def _check_mode_options(args):
 
 
 def _margins(args, veh, params, out, activations):
-    from ..jobs.rpc import run_rpc
+    from pilotbdft.jobs.rpc import run_rpc
     settings = settings_of(args)
     print(f"vehicle: {veh.name}; {len(settings)} setting(s) ...", file=sys.stderr)
     with progress(len(settings), "settings", "setting") as bar:
@@ -50,7 +50,7 @@ def _margins(args, veh, params, out, activations):
 
 
 def _map(args, veh, params, out, activations):
-    from ..jobs.rpc import rpc_map
+    from pilotbdft.jobs.rpc import rpc_map
     kps = _grid(args.kp, "kp", MAP_KPS)
     alphas = _grid(args.alpha, "alpha", MAP_ALPHAS)
     with progress(len(kps) * len(alphas), "(kp, alpha) cells", "cell") as bar:
@@ -68,7 +68,7 @@ def _grid(text, name, default):
 
 
 def _describing(args, veh, params, out, activations):
-    from ..jobs.rpc_describing import AMPLITUDES, DescribingOptions, rpc_describing
+    from pilotbdft.jobs.rpc_describing import AMPLITUDES, DescribingOptions, rpc_describing
     setting = one_setting(args, "rpc --describing")
     amps = [checked(a, "amplitude", "--amplitudes") for a in floats(args.amplitudes, "amplitudes")] \
         if args.amplitudes else list(AMPLITUDES)
@@ -89,7 +89,7 @@ def _describing(args, veh, params, out, activations):
 def _freqs(text):
     if text is None:
         return None
-    from ..analysis.bdft import parse_freqs
+    from pilotbdft.analysis.steady.marching import parse_freqs
     try:
         return parse_freqs(text)
     except ValueError as exc:
@@ -125,8 +125,8 @@ def _report_describing(s):
 
 
 def _population(args, veh, params, out, activations):
-    from ..jobs._base import BasePilot
-    from ..jobs.rpc_population import rpc_population
+    from pilotbdft.jobs._base import BasePilot
+    from pilotbdft.jobs.rpc_population import rpc_population
     setting = one_setting(args, "rpc --population")
     if not 1 <= args.population <= 10000:
         raise UserError(f"--population {args.population}: must lie in [1, 10000] pilots")

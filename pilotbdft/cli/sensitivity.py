@@ -3,14 +3,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import UserError, command, floats, freqs_of, load_params, model_opt, progress, wrote
+from pilotbdft.cli._common import UserError, command, floats, freqs_of, load_params, model_opt, progress, wrote
 
 
 def run(args):
     """`pilotbdft sensitivity`: parse, run the job, report the top entries."""
-    from ..analysis.sweep import Setting
-    from ..jobs._base import Activations
-    from ..jobs.sensitivity import DEFAULT_A0, run_sensitivity
+    from pilotbdft.analysis.steady.sweep import Setting
+    from pilotbdft.jobs._base import Activations
+    from pilotbdft.jobs.sensitivity import DEFAULT_A0, run_sensitivity
     if args.alpha <= 0 or not np.isfinite([args.kp, args.alpha]).all():
         raise UserError("--kp must be finite and --alpha > 0")
     a0 = None if args.optimise_a0 else floats(args.a0 or str(DEFAULT_A0), "a0")   # None: optimised
@@ -20,7 +20,7 @@ def run(args):
     n = len(params.enabled_muscles)
     if a0 is not None and len(a0) not in (1, n):
         raise UserError(f"--a0: need {n} activations (or one for all), got {len(a0)}")
-    from ..analysis.sensitivity import datafile_entries
+    from pilotbdft.analysis.sensitivity import datafile_entries
     with progress(len(datafile_entries(params.input_data())), "data-file entries") as bar:
         ds = run_sensitivity(args.out, params, Setting(args.kp, alpha=args.alpha),
                              activations=Activations(a0),

@@ -1,7 +1,7 @@
 """Time histories of the arm and stick."""
 from __future__ import annotations
 
-from ._common import (activations_of, command, checked, load_params, model_opt, muscles_of,
+from pilotbdft.cli._common import (activations_of, command, checked, load_params, model_opt, muscles_of,
                       muscles_opt, out_folder, progress)
 
 __all__ = ["run", "register"]
@@ -9,9 +9,9 @@ __all__ = ["run", "register"]
 
 def run(args):
     """`pilotbdft simulate`: check every option, run the simulation job, report."""
-    from ..analysis.sweep import Setting
-    from ..jobs.simulate import DEFAULT_A0, Scenario, run_simulation
-    from ..pilot.assembly import ModelOptions
+    from pilotbdft.analysis.steady.sweep import Setting
+    from pilotbdft.jobs.simulate import DEFAULT_A0, Scenario, run_simulation
+    from pilotbdft.pilot.assembly import ModelOptions
     for name in ("duration", "stick_angle0", "accel_amplitude", "accel_freq", "kp", "kv", "alpha"):
         setattr(args, name, checked(getattr(args, name), name))
     out = out_folder(args.out)
@@ -32,7 +32,7 @@ def run(args):
 
 def register(sub):
     """Add this command's parser."""
-    from ..analysis.excitation import axis_names
+    from pilotbdft.analysis.excitation import axis_names
     s = command(sub, "simulate", run, "time histories of the arm + stick", model_opt, muscles_opt)
     s.add_argument("--duration", default="3.0")
     s.add_argument("--stick-angle0", default="0.02", help="initial stick angle [rad]")

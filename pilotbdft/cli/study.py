@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from functools import partial
 
-from ._common import (activations_of, checked, checked_list, command, freqs_of, load_params, model_opt,
+from pilotbdft.cli._common import (activations_of, checked, checked_list, command, freqs_of, load_params, model_opt,
                       muscles_of, muscles_opt, out_folder, progress, sweep_opts, wrote)
 
 __all__ = ["run", "register"]
@@ -11,9 +11,9 @@ __all__ = ["run", "register"]
 
 def run(args):
     """`pilotbdft study`: check every option, run the job, report."""
-    from ..analysis.sweep import SweepOptions
-    from ..jobs.study import grid, run_study
-    from ..pilot.assembly import ModelOptions
+    from pilotbdft.analysis.steady.sweep import SweepOptions
+    from pilotbdft.jobs.study import grid, run_study
+    from pilotbdft.pilot.assembly import ModelOptions
     freqs, kps, alphas = freqs_of(args), checked_list(args.kp, "kp"), checked_list(args.alpha, "alpha")
     kv, amp, tol = checked(args.kv, "kv"), checked(args.amplitude, "amplitude"), checked(args.tol, "tol")
     out = out_folder(args.out)

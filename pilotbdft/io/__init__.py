@@ -32,7 +32,7 @@ def load_model(path=None, overrides=None):
     >>> len(params.enabled_muscles)
     16
     """
-    from ..pilot.params import PilotDataError, load_pilot
+    from pilotbdft.pilot.params import PilotDataError, load_pilot
     if path is None:
         return load_pilot(None, overrides)
     path = Path(path)
@@ -43,9 +43,9 @@ def load_model(path=None, overrides=None):
     if not path.is_file():
         raise PilotDataError(str(path), "no such file")
     if suffix == ".json":
-        from .model_json import load_model_json
+        from pilotbdft.io.model_json import load_model_json
         return load_model_json(path, overrides)
     if suffix == ".osim":
-        from .opensim import load_opensim
+        from pilotbdft.io.opensim import load_opensim
         return load_opensim(path, overrides=overrides)
     return load_pilot(path, overrides)

@@ -52,7 +52,7 @@ def _vec(v):
 
 
 def _quat(R):
-    from ..mechanics.rotations import np_matrix_to_quat
+    from pilotbdft.mechanics.rotations import np_matrix_to_quat
     q = np_matrix_to_quat(np.asarray(R, float))
     return _vec(q if q[0] >= 0 else -q)
 
@@ -164,7 +164,7 @@ def to_mjcf(params=None, options: MjcfOptions | None = None, **changes) -> str:
     True
     """
     o = dataclasses.replace(options or MjcfOptions(), **changes).checked()
-    from ..pilot.params import load_pilot
+    from pilotbdft.pilot.params import load_pilot
     p = params if params is not None else load_pilot()
     st, post = p.stick, p.posture
     root = ET.Element("mujoco", model="pilot_passive" if o.with_pilot else "bare_stick")
@@ -189,7 +189,7 @@ def to_mjcf(params=None, options: MjcfOptions | None = None, **changes) -> str:
         bodies = _add_arm(world, p, o.alpha, share, mass, com, J, o.joints)
         _add_weld(root, opt, o)
         if o.muscles:
-            from .mjcf_muscles import add_muscles
+            from pilotbdft.io.mjcf_muscles import add_muscles
             add_muscles(root, {"world": world, **bodies}, p, o.a0)
     ET.indent(root)
     return ET.tostring(root, encoding="unicode")
@@ -255,8 +255,8 @@ def mujoco_forced_response(xml, freqs, amplitude=1.0, axis="lateral", duration=1
     import mujoco
     from mujoco import rollout
 
-    from ..analysis.bdft import fit_harmonic
-    from ..analysis.excitation import get_axis
+    from pilotbdft.analysis.steady.marching import fit_harmonic
+    from pilotbdft.analysis.excitation import get_axis
     model = mujoco.MjModel.from_xml_string(xml) if isinstance(xml, str) else xml
     data = [mujoco.MjData(model) for _ in range(max(1, threads))]
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS

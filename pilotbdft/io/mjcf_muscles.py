@@ -51,7 +51,7 @@ def add_muscles(root: ET.Element, bodies: dict, params, a0=0.05) -> list:
     """Add a site pair, a spatial tendon and a muscle actuator for every enabled muscle;
     `bodies`: MJCF body name -> element ("world" the worldbody); `a0` one activation for all
     or one per muscle, stored as keyframe "a0". Returns the muscle labels in actuator order."""
-    from ..pilot.kinematics import muscle_geometry_at_reference
+    from pilotbdft.pilot.kinematics import muscle_geometry_at_reference
     muscles = params.enabled_muscles
     a0 = np.broadcast_to(np.asarray(a0, float), (len(muscles),))
     lengths = {g.label: g.length for g in muscle_geometry_at_reference(params)}

@@ -156,7 +156,7 @@ def anchor_mjcf(params=None, timestep=2.5e-4, gravity=True) -> str:
     step (MuJoCo's 2-step floor lifted) and the stick's inertia split half-half between
     the arm's last link and the hinged stick (the weld's residual compliance ~ (1 - d)
     tc^2 / m of the pair: smallest for equal halves)."""
-    from .mjcf import to_mjcf
+    from pilotbdft.io.mjcf import to_mjcf
     return to_mjcf(params, joints="ball", integrator="RK4", timestep=timestep,
                    weld_timeconst=timestep, link_share=0.5, gravity=gravity)
 
@@ -190,8 +190,8 @@ def ball_forced_response(xml, freqs, amplitude=1.0, axis="lateral", duration=8.0
 
     import mujoco
 
-    from ..analysis.excitation import get_axis
-    from .mjcf import STICK_JOINT
+    from pilotbdft.analysis.excitation import get_axis
+    from pilotbdft.io.mjcf import STICK_JOINT
     model = mujoco.MjModel.from_xml_string(xml) if isinstance(xml, str) else xml
     springs = BallSprings(model)
     x0, data = settled_state(model, springs, settle)

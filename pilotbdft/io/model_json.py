@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..pilot.params import PilotDataError, PilotParams, load_pilot_data
+from pilotbdft.pilot.params import PilotDataError, PilotParams, load_pilot_data
 
 __all__ = ["SCHEMA_NAME", "SCHEMA_VERSION", "CONVENTIONS", "schema", "export_model",
            "write_model_json", "load_model_json", "validate"]
@@ -107,7 +107,7 @@ def schema() -> dict:
 
 def export_model(params: PilotParams) -> dict:
     """The JSON document (a plain dict) for a pilot model."""
-    from .. import __version__
+    from pilotbdft import __version__
     if params.data is None:
         raise ValueError("these PilotParams carry no input data (build them with load_pilot "
                          "or load_pilot_data)")

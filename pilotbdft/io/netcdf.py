@@ -5,7 +5,7 @@ the producer); a write refuses a variable without units rather than writing an a
 number. Global attributes carry the provenance: package version, a SHA-256 of the inputs,
 the creation date (ISO 8601, UTC) and the CF convention version.
 
-Per-setting BDFT datasets (``analysis.sweep.to_dataset``) are combined by
+Per-setting BDFT datasets (``analysis.steady.sweep.to_dataset``) are combined by
 ``combine_settings`` into one dataset with an integer ``setting`` index and numeric
 coordinates kp, kv, alpha, amplitude and pilot along it, and activations ``a0(setting,
 muscle)`` on a numeric ``muscle`` coordinate (the Table 4 number).
@@ -132,12 +132,12 @@ def _jsonable(o):
 
 def provenance(inputs=None, **extra) -> dict:
     """Global attributes: Conventions, package version, inputs hash, creation date."""
-    from .. import __version__
+    from pilotbdft import __version__
     attrs = {"Conventions": CONVENTIONS, "source": f"pilotbdft {__version__}",
              "pilotbdft_version": __version__,
              "date_created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
     if inputs is not None:
-        from .store import inputs_hash
+        from pilotbdft.io.store import inputs_hash
         attrs["inputs_sha256"] = inputs_hash(inputs=inputs)
     attrs.update({k: v for k, v in extra.items() if v is not None})
     return attrs

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..pilot.params import DEFAULT_PILOT_FILE, PilotDataError, PilotParams, load_pilot_data
+from pilotbdft.pilot.params import DEFAULT_PILOT_FILE, PilotDataError, PilotParams, load_pilot_data
 
 __all__ = ["PHANTOM_MASS", "ANCHORS", "OsimModel", "read_osim", "reference_poses",
            "opensim_data", "load_opensim"]

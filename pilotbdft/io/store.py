@@ -155,7 +155,7 @@ class Store:
             inputs: str | None = None) -> bool:
         """Commit record + arrays under key in one transaction; False if the key was
         already stored (by this or another process: the first commit wins)."""
-        from .. import __version__
+        from pilotbdft import __version__
         text = json.dumps(record, sort_keys=True, default=_canonical)
         blobs = [(key, name, a.dtype.str, json.dumps(list(a.shape)), a.tobytes())
                  for name, a in ((n, np.ascontiguousarray(v)) for n, v in (arrays or {}).items())]

@@ -16,8 +16,8 @@ from typing import Callable
 
 import xarray as xr
 
-from .._registry import Registry
-from .files import atomic_path
+from pilotbdft._registry import Registry
+from pilotbdft.io.files import atomic_path
 
 __all__ = ["Writer", "register_writer", "write", "writer_for", "suffixes"]
 
@@ -86,12 +86,12 @@ def write(ds: xr.Dataset, path) -> Path:
 
 
 def _netcdf(ds, path):
-    from .netcdf import write_netcdf
+    from pilotbdft.io.netcdf import write_netcdf
     write_netcdf(ds, path)
 
 
 def _csv(ds, path):
-    from .netcdf import write_csv
+    from pilotbdft.io.netcdf import write_csv
     flat = ds.drop_vars([n for n in ds.data_vars if ds[n].ndim > _max_dims(ds)])
     with atomic_path(path) as tmp:
         write_csv(flat, tmp)
@@ -104,7 +104,7 @@ def _max_dims(ds):
 
 
 def _json(ds, path):
-    from .netcdf import describe
+    from pilotbdft.io.netcdf import describe
     with atomic_path(path) as tmp:
         Path(tmp).write_text(json.dumps(describe(ds).to_dict(data="list"), indent=1, default=str))
 
@@ -112,7 +112,7 @@ def _json(ds, path):
 def _zarr(ds, path):
     """A Zarr store is a directory: written beside, then renamed over any old one."""
     import shutil
-    from .netcdf import _encodable, describe
+    from pilotbdft.io.netcdf import _encodable, describe
     tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
     try:
         _encodable(describe(ds)).to_zarr(tmp / "z", mode="w")

@@ -6,7 +6,7 @@ importing the package stays cheap.
 """
 from __future__ import annotations
 
-from .._lazy import lazy_exports
+from pilotbdft._lazy import lazy_exports
 
 _EXPORTS = {
     "run_bdft": "bdft", "sweep_setting": "bdft", "DEFAULT_SETTINGS": "bdft",

@@ -10,8 +10,8 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..analysis.sweep import Setting
-from ..io.store import STORE_NAME, Store, file_digest, inputs_hash
+from pilotbdft.analysis.steady.sweep import Setting
+from pilotbdft.io.store import STORE_NAME, Store, file_digest, inputs_hash
 
 __all__ = ["JobError", "Activations", "Outputs", "BasePilot", "PILOT_SETTINGS", "BARE_STICK",
            "output_dir", "open_store", "model_identity", "check_memory", "memory_budget",
@@ -62,7 +62,7 @@ class Activations:
     def resolve(self, pm, store, setting, progress=None):
         """(a0, OptimResult or None) of `setting` for model `pm`; optimised ones through
         `self.store(store)`, opened only then (fixed a0 leave no result store behind)."""
-        from .activations import activations, parse_a0
+        from pilotbdft.jobs.activations import activations, parse_a0
         if parse_a0(self.a0, pm.muscle_labels) is None:
             store = self.store(store)
         return activations(pm, self.a0, store, setting.kp, setting.kv, setting.alpha,
@@ -122,8 +122,8 @@ class BasePilot:
 
     def load(self):
         """The base pilot's PilotParams."""
-        from ..io import load_model
-        from ..pilot.params import PilotParams
+        from pilotbdft.io import load_model
+        from pilotbdft.pilot.params import PilotParams
         return self.params if isinstance(self.params, PilotParams) else load_model(self.params)
 
 

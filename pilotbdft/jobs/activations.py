@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis import interrupt
-from ..analysis.sweep import NUMERICS_REVISION
-from ..io.store import inputs_hash
-from ._base import JobError, model_identity, no_progress
+from pilotbdft.analysis import interrupt
+from pilotbdft.analysis.steady.sweep import NUMERICS_REVISION
+from pilotbdft.io.store import inputs_hash
+from pilotbdft.jobs._base import JobError, model_identity, no_progress
 
 __all__ = ["parse_a0", "read_a0_file", "activations", "cached_activations", "prefetch_activations",
            "prefetch", "pending"]
@@ -108,7 +108,7 @@ def parse_a0(spec, labels):
 
 def _key(pm, settings):
     """Settings completed with the optimiser's defaults, so equal runs share one key."""
-    from ..analysis.optimize import OPTIMIZER_REVISION, optimizer_settings
+    from pilotbdft.analysis.activations.optimize import OPTIMIZER_REVISION, optimizer_settings
     # numbers by value: kp=1 and kp=1.0 are one setting (bools stay flags)
     settings = {k: float(v) if isinstance(v, int) and not isinstance(v, bool) else v
                 for k, v in optimizer_settings(**settings).items()}
@@ -117,7 +117,7 @@ def _key(pm, settings):
 
 
 def _optimise(pm, settings, slot, bar):
-    from ..analysis.optimize import optimize_activations
+    from pilotbdft.analysis.activations.optimize import optimize_activations
 
     def on_eval(i, J):
         interrupt.check()
@@ -148,7 +148,7 @@ def prefetch_activations(pm, store, many, progress=no_progress, workers=None, si
     (its sweep), on the thread that found it, holding the same lock, while the others are
     still optimised. Returns the OptimResults in the order given. Ctrl-C is honoured between
     evaluations."""
-    from ..analysis.optimize import GRAPH_LOCK, OptimResult, prepare
+    from pilotbdft.analysis.activations.optimize import GRAPH_LOCK, OptimResult, prepare
     keys = [_key(pm, s) for s in many]
     out, todo = {}, []
     for i, k in enumerate(keys):

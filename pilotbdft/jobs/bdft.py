@@ -20,16 +20,16 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..analysis import interrupt
-from ..analysis.sweep import (BDFT_COLUMNS, NUMERICS_REVISION, SweepIO, SweepOptions,
+from pilotbdft.analysis import interrupt
+from pilotbdft.analysis.steady.sweep import (BDFT_COLUMNS, NUMERICS_REVISION, SweepIO, SweepOptions,
                               SweepRunner, freq_key,
                               sweep_memory_bytes, trend_numbers, unique_freqs)
-from ..io.store import file_digest, inputs_hash
-from ..io.writers import write
-from ..io.files import atomic_path, atomic_text
-from ._base import (BARE_STICK, PILOT_SETTINGS, Activations, Outputs, check_memory,
+from pilotbdft.io.store import file_digest, inputs_hash
+from pilotbdft.io.writers import write
+from pilotbdft.io.files import atomic_path, atomic_text
+from pilotbdft.jobs._base import (BARE_STICK, PILOT_SETTINGS, Activations, Outputs, check_memory,
                     model_identity, no_progress, open_store)
-from .activations import pending, prefetch
+from pilotbdft.jobs.activations import pending, prefetch
 
 __all__ = ["run_bdft", "sweep_setting", "check_sweep_memory", "export_tables", "export_netcdf",
            "DEFAULT_SETTINGS", "PILOT_SETTINGS", "BARE_STICK", "prefetch", "prepare_sweeps",
@@ -143,7 +143,7 @@ def export_tables(results, folder):
 
 def export_netcdf(results, path, attrs=None):
     """The datasets combined over `setting` as CF netCDF (io.netcdf), renamed into place."""
-    from ..io.netcdf import combine_settings, write_netcdf
+    from pilotbdft.io.netcdf import combine_settings, write_netcdf
     combined = combine_settings(results)
     write_netcdf(combined, path, attrs)
     return combined
@@ -158,7 +158,7 @@ def pilot_setting(sweeps, setting, activations, progress=no_progress, model_name
     """One pilot setting through `sweeps` (`OpenSweeps`): its activations (`Activations`:
     given, or optimised and cached in `sweeps.a0_store`), its sweep through the store, a0
     and its origin recorded. Returns (ds, a0, OptimResult or None)."""
-    from ..io.netcdf import with_activations
+    from pilotbdft.io.netcdf import with_activations
     pm = sweeps.runner.pm
     a, opt = activations.resolve(pm, sweeps.a0_store, setting, progress) if pm.muscles else (None, None)
     ds = sweep_setting(sweeps.runner, sweeps.store, setting, sweeps.freqs, a, progress, model_name)
@@ -220,7 +220,7 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model=None, 
         The output folder, or `Outputs` (folder, further `exports`, `plots`, the
         `model_name` written into the results, default "default").
     freqs : array_like
-        Excitation frequencies, Hz (`analysis.bdft.parse_freqs` reads "0.8:8:20").
+        Excitation frequencies, Hz (`analysis.steady.marching.parse_freqs` reads "0.8:8:20").
     settings : sequence of Setting
         The settings (kp, kv, alpha, amplitude); one with ``pilot=False`` is the bare
         stick (only its amplitude counts). Default: the chapter's two settings
@@ -253,8 +253,8 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model=None, 
     >>> ds["gain"].dims
     ('setting', 'frequency')
     """
-    from ..pilot.assembly import build_pilot_model
-    from ..pilot.params import load_pilot
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.pilot.params import load_pilot
     outputs, act = Outputs.of(out), activations or Activations()
     name = outputs.model_name or "default"
     params = params if params is not None else load_pilot()
@@ -273,7 +273,7 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model=None, 
             # of them needs the graph lock for its sweep: the pilot's sweep functions
             # (~0.7 s) and the exports' imports (matplotlib ~0.5 s), off the critical path
             sweeps.runner.warm_up()
-            from ..plotting import bode, spectrogram  # noqa: F401
+            from pilotbdft.plotting import bode, spectrogram  # noqa: F401
 
     def sweep_found(i, res):   # a setting's units, while the others are still optimised
         sweep_setting(sweeps.runner, sweeps.store, pilots[i], sweeps.freqs,
@@ -302,8 +302,8 @@ _EXPORT_CODE = ("jobs/bdft.py", "io/netcdf.py", "io/writers.py", "plotting/bode.
 
 
 def _exports_key(results, summary, model_name, paths):
-    from .. import __version__
-    from ..io.store import file_digest
+    from pilotbdft import __version__
+    from pilotbdft.io.store import file_digest
     root = Path(__file__).resolve().parents[1]
     return inputs_hash(kind="exports", data=[{"attrs": ds.attrs, **{k: v.values for k, v in
                                                                     ds.variables.items()}}
@@ -314,7 +314,7 @@ def _exports_key(results, summary, model_name, paths):
 
 def _intact(store, key, paths) -> bool:
     """Every export exists with the bytes recorded when it was written from these data."""
-    from ..io.store import file_digest
+    from pilotbdft.io.store import file_digest
     hit = store.get(key)
     return hit is not None and all(p.is_file() and hit.record.get(str(p)) == file_digest(p)
                                    for p in paths)
@@ -325,7 +325,7 @@ def export_all(results, summary, store, outputs=None):
     unless `plots` is off), each renamed into place; skipped, with their imports
     (matplotlib, the netCDF writer), when every file is still as it was written from the
     same data by the same code (a rerun). Returns the settings combined (netCDF layout)."""
-    from ..io.netcdf import combine_settings
+    from pilotbdft.io.netcdf import combine_settings
     outputs = outputs or Outputs(store.path.parent)
     model_name, exports = outputs.model_name or "default", outputs.exports
     folder = store.path.parent
@@ -340,7 +340,7 @@ def export_all(results, summary, store, outputs=None):
     combined = export_netcdf(results, folder / "bdft.nc", {"model": model_name})
     atomic_text(folder / "summary.json", json.dumps(summary, indent=2, default=float))
     if outputs.plots:
-        from ..plotting import bode, spectrogram
+        from pilotbdft.plotting import bode, spectrogram
         _plot(bode, folder / "bdft.png", results)
         _plot(spectrogram, folder / "spectrogram.png", [r for r in results if int(r.attrs["pilot"])])
     combined.attrs["summary"] = json.dumps(summary, default=float)

@@ -18,11 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis import claims as C
-from ..analysis.sweep import Setting, SweepRunner
-from ..io.store import inputs_hash
-from ._base import model_identity, no_progress, open_store
-from .activations import cached_activations
+from pilotbdft.analysis import claims as C
+from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
+from pilotbdft.io.store import inputs_hash
+from pilotbdft.jobs._base import model_identity, no_progress, open_store
+from pilotbdft.jobs.activations import cached_activations
 
 __all__ = ["run_claims", "claims_numbers", "check_linear_against_sweep", "write_claims",
            "claims_markdown", "CHECK_FREQS_HZ"]
@@ -34,7 +34,7 @@ CACHE_REVISION = 1
 def _cached(store, kind: str, inputs: dict, compute):
     """compute()'s JSON-able result, committed to the result store under a hash of
     `inputs` (the one small function all of this job's caching goes through)."""
-    from ..analysis.linear_pilot import RULE
+    from pilotbdft.analysis.linear.pilot import RULE
     key = inputs_hash(kind=f"claims-{kind}", revision=CACHE_REVISION, linear_rule=RULE, **inputs)
     hit = store.get(key)
     if hit is not None:
@@ -89,7 +89,7 @@ def claims_numbers(reading, base, bare, store, log=print, harmonics=True,
 def check_linear_against_sweep(reading, base, nums, store, freqs=CHECK_FREQS_HZ) -> list:
     """Linearised gain against the nonlinear sweep's fundamental, per setting and
     frequency (the linear frequency response is what the gain/resonance rules use)."""
-    from ..analysis.linear_pilot import UnstableEquilibrium, linear_pilot
+    from pilotbdft.analysis.linear.pilot import UnstableEquilibrium, linear_pilot
     rows = []
     for kp, alpha in C.SETTINGS:
         key = C.setting_key(kp, alpha)
@@ -155,8 +155,8 @@ def run_claims(out, params=None, readings=None, log=print, harmonics=True,
     >>> entries = run_claims(tempfile.mkdtemp(), readings=[claims.DEFAULT],
     ...                      harmonics=False, check_linear=False)  # doctest: +SKIP
     """
-    from ..pilot.assembly import build_pilot_model
-    from ..pilot.params import load_pilot
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.pilot.params import load_pilot
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     store = open_store(out) if store is None else store

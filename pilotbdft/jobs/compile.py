@@ -40,11 +40,11 @@ def compile_native(params=None, muscles=True, bare=True, method="gradient"):
     >>> from pilotbdft.jobs.compile import compile_native
     >>> libs = compile_native()     # doctest: +SKIP
     """
-    from ..analysis import native
-    from ..analysis.optimize import prepare
-    from ..analysis.sweep import SweepOptions, SweepRunner
-    from ..pilot.assembly import build_pilot_model
-    from ..pilot.params import load_pilot
+    from pilotbdft.analysis import native
+    from pilotbdft.analysis.activations.optimize import prepare
+    from pilotbdft.analysis.steady.sweep import SweepOptions, SweepRunner
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.pilot.params import load_pilot
     params = params if params is not None else load_pilot()
     before = set(native.libraries())
     with native.compiling():

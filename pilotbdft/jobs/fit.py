@@ -16,12 +16,12 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from ..analysis.identify import LinearBDFT, identify
-from ..analysis.study import comparison_table
-from ..analysis.sweep import Setting, SweepRunner
-from ..io.netcdf import write_csv
-from ..pilot.assembly import build_pilot_model
-from ..pilot.params import load_pilot
+from pilotbdft.analysis.identification.fit import LinearBDFT, identify
+from pilotbdft.analysis.identification.measured import comparison_table
+from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
+from pilotbdft.io.netcdf import write_csv
+from pilotbdft.pilot.assembly import build_pilot_model
+from pilotbdft.pilot.params import load_pilot
 
 __all__ = ["run_fit", "DEFAULT_A0"]
 
@@ -45,7 +45,7 @@ def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0
 
     Parameters
     ----------
-    meas : analysis.study.Measured
+    meas : analysis.identification.measured.Measured
         The measured points (frequency, gain, phase, task label).
     out : path-like
         Output folder: fit_estimates.csv, fit.csv (per frequency), fit.json and fit.png.
@@ -54,13 +54,13 @@ def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0
     a0 : float, array_like or "optimised"
         Activations held fixed in the fit, or "optimised" (eq. 59 at the estimate).
     forward : {"auto", "linear", "nonlinear"}
-        The forward model (`analysis.identify.identify`).
+        The forward model (`analysis.identification.fit.identify`).
     amplitude : float
         Acceleration amplitude of the measurement (m/s^2).
     progress : object, optional
         Has update(n).
     **options
-        Fit and noise settings for `analysis.identify.identify` (`FitOptions`,
+        Fit and noise settings for `analysis.identification.fit.identify` (`FitOptions`,
         `NoiseModel` fields: bounds, grid, gain_sigma, phase_sigma_deg, use_phase, ...).
 
     Returns
@@ -71,8 +71,8 @@ def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0
     Examples
     --------
     >>> import tempfile, numpy as np
-    >>> from pilotbdft.analysis.study import Measured
-    >>> from pilotbdft.analysis.sweep import Setting, SweepRunner
+    >>> from pilotbdft.analysis.identification.measured import Measured
+    >>> from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
     >>> from pilotbdft.pilot.assembly import build_pilot_model
     >>> truth = SweepRunner(build_pilot_model()).run(Setting(0.5, 0.0, 2.0), [1.0, 2.0, 4.0], np.full(16, 0.05))
     >>> f = truth["frequency"].values
@@ -81,7 +81,7 @@ def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0
     >>> bool(abs(float(ds["kp"][0]) - 0.5) < 0.05)
     True
     """
-    from ..plotting import bode
+    from pilotbdft.plotting import bode
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     params = params if params is not None else load_pilot()
@@ -97,8 +97,8 @@ def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0
                        linear=lin, **options)
         a0_used, note = a0v, f"fixed {np.unique(a0v).round(4).tolist()}"
         if isinstance(a0, str) and a0 == "optimised":
-            from ._base import open_store
-            from .activations import cached_activations
+            from pilotbdft.jobs._base import open_store
+            from pilotbdft.jobs.activations import cached_activations
             a0_used = np.asarray(cached_activations(pm, open_store(out), kp=est.kp, kv=0.0,
                                                     alpha=est.alpha, method="gradient").a0, float)
             lin = LinearBDFT(pm, a0_used)

@@ -1,5 +1,5 @@
 """Linear BDFT preview: the linear pilot of each setting (and the bare stick), from the modal
-split (`analysis.linear_pilot`): any number of frequencies in milliseconds once a0 and the
+split (`analysis.linear.pilot`): any number of frequencies in milliseconds once a0 and the
 equilibrium are known, and each checked against harmonic balance at a small amplitude.
 Activations come by the same policy as the main job (given, or optimised and cached in the
 result store)."""
@@ -11,10 +11,10 @@ import io
 import numpy as np
 import xarray as xr
 
-from ..io.files import atomic_text
-from ._base import Activations, Outputs, no_progress, open_store
-from .activations import prefetch
-from .bdft import DEFAULT_SETTINGS
+from pilotbdft.io.files import atomic_text
+from pilotbdft.jobs._base import Activations, Outputs, no_progress, open_store
+from pilotbdft.jobs.activations import prefetch
+from pilotbdft.jobs.bdft import DEFAULT_SETTINGS
 
 __all__ = ["run_linear_bdft"]
 
@@ -71,11 +71,11 @@ def run_linear_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model
     >>> ds["gain"].dims
     ('setting', 'frequency')
     """
-    from ..analysis.linear_pilot import linear_pilot
-    from ..io.files import write_json
-    from .linearize import linear_check_warned
-    from ..pilot.assembly import build_pilot_model
-    from ..pilot.params import load_pilot
+    from pilotbdft.analysis.linear.pilot import linear_pilot
+    from pilotbdft.io.files import write_json
+    from pilotbdft.jobs.linearize import linear_check_warned
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.pilot.params import load_pilot
     params = params if params is not None else load_pilot()
     freqs = np.asarray(freqs, float)
     pm = build_pilot_model(params, model)
@@ -99,7 +99,7 @@ def run_linear_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model
                      "phase": (("setting", "frequency"), np.array(phases), {"units": "deg"})},
                     coords={"setting": labels, "frequency": ("frequency", freqs, {"units": "Hz"})},
                     attrs={"method": "linear pilot at the static equilibrium, kink rule "
-                                     "(analysis.linear_pilot)"})
+                                     "(analysis.linear.pilot)"})
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["setting", "frequency_hz", "gain_rad_per_mps2", "phase_deg"])

@@ -22,13 +22,13 @@ class StateSpaceOptions:
     reduce_to : {None, "minimal", "balanced", "modal"}
         None keeps every generated state; "minimal" drops the neutral redundant
         coordinates; "balanced" keeps `order` states; "modal" the modes below `max_hz`
-        (`analysis.statespace.linearize_pilot`).
+        (`analysis.linear.statespace.linearize_pilot`).
     order : int, optional
         States kept by balanced truncation.
     max_hz : float, optional
         Highest mode kept by modal reduction, Hz.
     inputs, outputs : list of str, optional
-        Channels to keep (default all, `analysis.statespace.pilot_io`).
+        Channels to keep (default all, `analysis.linear.statespace.pilot_io`).
 
     Examples
     --------
@@ -42,7 +42,7 @@ class StateSpaceOptions:
     outputs: tuple | None = None
 
     def keywords(self) -> dict:
-        """The keywords of `analysis.statespace.linearize_pilot`."""
+        """The keywords of `analysis.linear.statespace.linearize_pilot`."""
         return dataclasses.asdict(self)
 
 
@@ -57,8 +57,8 @@ def pilot_statespace(pm, setting, activations=None, store_dir=None, options=None
     `activations` (`Activations`, default: optimised by eq. 59) are kept in the result
     store of `activations.cache`, else of `store_dir` (default: a folder in the temporary
     directory); `options`: `StateSpaceOptions` (default: every state and channel)."""
-    from ..analysis.statespace import linearize_pilot
-    from ._base import Activations
+    from pilotbdft.analysis.linear.statespace import linearize_pilot
+    from pilotbdft.jobs._base import Activations
     activations = activations or Activations()
     eq = pm.equations()
     values = {"alpha": setting.alpha}
@@ -113,9 +113,9 @@ def run_linearize(params=None, setting=None, *, activations=None, options=None, 
     >>> sys.ninputs > 0 and sys.noutputs > 0
     True
     """
-    from ..analysis.sweep import Setting
-    from ..pilot.assembly import build_pilot_model
-    from ._base import Outputs
+    from pilotbdft.analysis.steady.sweep import Setting
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.jobs._base import Outputs
     setting = setting or Setting()
     out = None if out is None else Path(Outputs.of(out).folder)
     pm = build_pilot_model(params, model)
@@ -129,9 +129,9 @@ def run_linearize(params=None, setting=None, *, activations=None, options=None, 
 
 def _write(out, pm, sys, setting, a0v, origin):
     """pilot.npz, pilot.mat and linearize.json."""
-    from ..analysis.linear import modes
-    from ..io.files import write_json
-    from ..vehicle import save_statespace
+    from pilotbdft.analysis.linear.modal import modes
+    from pilotbdft.io.files import write_json
+    from pilotbdft.vehicle import save_statespace
     lp = sys.linear_pilot
     meta = {"kp": setting.kp, "alpha": setting.alpha, "kv": setting.kv, "a0_origin": origin,
             "a0": None if a0v is None else dict(zip(pm.muscle_labels, map(float, a0v))),
@@ -151,7 +151,7 @@ def _write(out, pm, sys, setting, a0v, origin):
 
 
 def linear_check_warned(lp) -> dict:
-    """`analysis.linear_pilot.linear_check` of `lp`, with a warning when it does not agree.
+    """`analysis.linear.pilot.linear_check` of `lp`, with a warning when it does not agree.
 
     Parameters
     ----------
@@ -166,13 +166,13 @@ def linear_check_warned(lp) -> dict:
     Examples
     --------
     >>> from pilotbdft.pilot.assembly import build_pilot_model
-    >>> from pilotbdft.analysis.linear_pilot import linear_pilot
+    >>> from pilotbdft.analysis.linear.pilot import linear_pilot
     >>> pm = build_pilot_model(with_pilot=False)
     >>> linear_check_warned(linear_pilot(pm, pm.equations().param_vector()))["verdict"]
     'agrees'
     """
     import warnings
-    from ..analysis.linear_pilot import check_message, linear_check
+    from pilotbdft.analysis.linear.pilot import check_message, linear_check
     record = linear_check(lp)
     message = check_message(record)
     if message:

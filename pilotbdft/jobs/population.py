@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..analysis.population import FACTORS, STATUS, PilotTask, n_orders, run_pilot
-from ..analysis.sweep import NUMERICS_REVISION, Setting
-from ..io.store import inputs_hash
-from ._base import BasePilot
+from pilotbdft.analysis.population.envelopes import FACTORS, STATUS, PilotTask, n_orders, run_pilot
+from pilotbdft.analysis.steady.sweep import NUMERICS_REVISION, Setting
+from pilotbdft.io.store import inputs_hash
+from pilotbdft.jobs._base import BasePilot
 
 __all__ = ["population_job", "Execution", "open_population", "StoreMismatch"]
 
@@ -217,7 +217,7 @@ def population_job(sample: xr.Dataset, settings, freqs, out, *, a0=None, base=No
     Parameters
     ----------
     sample : xarray.Dataset
-        The pilots (`analysis.sampling.sample_population`).
+        The pilots (`analysis.population.sampling.sample_population`).
     settings : sequence of Setting
         The settings every pilot is swept at (its kp and alpha times its factors).
     freqs : array_like
@@ -242,8 +242,8 @@ def population_job(sample: xr.Dataset, settings, freqs, out, *, a0=None, base=No
     Examples
     --------
     >>> import tempfile
-    >>> from pilotbdft.analysis.sampling import sample_population
-    >>> from pilotbdft.analysis.sweep import Setting
+    >>> from pilotbdft.analysis.population.sampling import sample_population
+    >>> from pilotbdft.analysis.steady.sweep import Setting
     >>> ds = population_job(sample_population(1), [Setting()], [2.0], tempfile.mkdtemp(),
     ...                     a0=[0.05] * 16, execution=Execution(scheduler="inline", progress=False))
     >>> ds.sizes["pilot"], ds.sizes["setting"]

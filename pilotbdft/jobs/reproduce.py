@@ -3,9 +3,9 @@ with every optimiser result and every sweep unit committed to the result store i
 an interrupted run continues where it stopped and a rerun only redraws."""
 from __future__ import annotations
 
-from ._base import no_progress, open_store
-from .activations import cached_activations
-from .bdft import sweep_setting
+from pilotbdft.jobs._base import no_progress, open_store
+from pilotbdft.jobs.activations import cached_activations
+from pilotbdft.jobs.bdft import sweep_setting
 
 __all__ = ["run_reproduce"]
 
@@ -44,10 +44,10 @@ def run_reproduce(out, freqs, params=None, log=print, progress=no_progress, clai
     >>> import tempfile
     >>> report = run_reproduce(tempfile.mkdtemp(), [1.0, 2.0], claims=False)  # doctest: +SKIP
     """
-    from .. import plotting
-    from ..analysis.report import ReportHooks, reproduce
-    from ..pilot.assembly import build_pilot_model
-    from ..pilot.params import load_pilot
+    from pilotbdft import plotting
+    from pilotbdft.analysis.report import ReportHooks, reproduce
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.pilot.params import load_pilot
     params = params if params is not None else load_pilot()
     pm = build_pilot_model(params)
     store = open_store(out)
@@ -65,6 +65,6 @@ def run_reproduce(out, freqs, params=None, log=print, progress=no_progress, clai
 
 def _claims(out, params, log, store, progress):
     """The claims study's Markdown, computed through the shared store."""
-    from .claims import run_claims
+    from pilotbdft.jobs.claims import run_claims
     run_claims(out, params=params, log=log, store=store, progress=progress)
     return (out / "claims.md").read_text()

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ._base import PILOT_SETTINGS, Activations, Outputs
+from pilotbdft.jobs._base import PILOT_SETTINGS, Activations, Outputs
 
 __all__ = ["run_rpc", "rpc_map", "MarginOptions", "MARGIN_COLUMNS", "SEAT_HEIGHTS"]
 
@@ -66,7 +66,7 @@ class MarginOptions:
         empty: none).
     check : bool
         Compare each setting's linear pilot with harmonic balance at a small amplitude
-        (`analysis.linear_pilot.linear_check`, warned about when it differs).
+        (`analysis.linear.pilot.linear_check`, warned about when it differs).
 
     Examples
     --------
@@ -81,7 +81,7 @@ class MarginOptions:
 def run_rpc(params=None, *, vehicle=None, settings=PILOT_SETTINGS, activations=None,
             options=None, out=None, progress=None) -> xr.Dataset:
     """Margins of the pilot-vehicle loop for each setting (sign convention and definitions:
-    `analysis.rpc`); with `out`, writes margins.json, margins.csv, loop.nc and a Nyquist,
+    `analysis.loop.margins`); with `out`, writes margins.json, margins.csv, loop.nc and a Nyquist,
     a Bode and (parametric vehicle) a seat-height plot.
 
     Parameters
@@ -116,9 +116,9 @@ def run_rpc(params=None, *, vehicle=None, settings=PILOT_SETTINGS, activations=N
     >>> ds["gain_margin"].dims
     ('setting',)
     """
-    from ..analysis.rpc import loop_frequency_response, loop_transfer, margins
-    from ..pilot.assembly import build_pilot_model
-    from .linearize import LOOP_PILOT, linear_check_warned, pilot_statespace
+    from pilotbdft.analysis.loop.margins import loop_frequency_response, loop_transfer, margins
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.jobs.linearize import LOOP_PILOT, linear_check_warned, pilot_statespace
     veh, outputs, opt = _vehicle(vehicle), Outputs.of(out), options or MarginOptions()
     folder = None if outputs is None else outputs.folder
     freqs = np.geomspace(0.02, 30.0, 4000) if opt.freqs is None else np.asarray(opt.freqs, float)
@@ -148,7 +148,7 @@ def run_rpc(params=None, *, vehicle=None, settings=PILOT_SETTINGS, activations=N
 
 
 def _vehicle(vehicle):
-    from ..vehicle import Vehicle, load_vehicle
+    from pilotbdft.vehicle import Vehicle, load_vehicle
     return vehicle if isinstance(vehicle, Vehicle) else load_vehicle(vehicle)
 
 
@@ -195,8 +195,8 @@ def _dataset(rows, loops, freqs, heights, seat_heights, veh) -> xr.Dataset:
 
 
 def _write(out, rows, info, ds, veh, plots):
-    from ..io.files import write_json
-    from ..io.writers import atomic_path
+    from pilotbdft.io.files import write_json
+    from pilotbdft.io.writers import atomic_path
     out.mkdir(parents=True, exist_ok=True)
     doc = {"vehicle": {"name": veh.name, "source": veh.source, "nominal_gearing": veh.gearing,
                        "gearing_unit": veh.gearing_unit, "parameters": veh.parameters},
@@ -212,7 +212,7 @@ def _write(out, rows, info, ds, veh, plots):
                                 "vehicle's slow hover mode; band_phase_margin_deg counts "
                                 "crossovers in 0.5-30 Hz (the PAO band) only",
            "muscles_on_kink": "muscles whose reflex (eq. 57) sits on a clip bound at the "
-                              "operating point get clip slope 1/2 (analysis.linear_pilot); "
+                              "operating point get clip slope 1/2 (analysis.linear.pilot); "
                               "`check` compares the linear pilot with harmonic balance",
            "settings": info}
     write_json(out / "margins.json", doc)   # strict JSON: inf/nan as null
@@ -220,10 +220,10 @@ def _write(out, rows, info, ds, veh, plots):
         w = csv.DictWriter(fh, fieldnames=MARGIN_COLUMNS)
         w.writeheader()
         w.writerows(rows)
-    from ..io.writers import write
+    from pilotbdft.io.writers import write
     write(ds, out / "loop.nc")
     if plots:
-        from ..plotting.rpc import loop_bode, nyquist, seat_height_margins
+        from pilotbdft.plotting.rpc import loop_bode, nyquist, seat_height_margins
         nyquist(ds, out / "nyquist.png")
         loop_bode(ds, out / "bode.png")
         if "seat_height" in ds.coords:
@@ -268,10 +268,10 @@ def rpc_map(params=None, *, vehicle=None, kps=(0.0, 0.5, 1.25), alphas=(1.0, 3.0
     >>> ds["gain_margin"].dims
     ('kp', 'alpha')
     """
-    from ..analysis.rpc import loop_transfer, margins
-    from ..analysis.sweep import Setting
-    from ..pilot.assembly import build_pilot_model
-    from .linearize import LOOP_PILOT, pilot_statespace
+    from pilotbdft.analysis.loop.margins import loop_transfer, margins
+    from pilotbdft.analysis.steady.sweep import Setting
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.jobs.linearize import LOOP_PILOT, pilot_statespace
     veh, outputs, act = _vehicle(vehicle), Outputs.of(out), activations or Activations()
     folder = None if outputs is None else outputs.folder
     pm = build_pilot_model(params)
@@ -294,9 +294,9 @@ def rpc_map(params=None, *, vehicle=None, kps=(0.0, 0.5, 1.25), alphas=(1.0, 3.0
     ds.attrs.update(vehicle=veh.name, nominal_gearing=veh.gearing, gearing_unit=veh.gearing_unit,
                     a0=str(act.a0) if act.a0 is not None else "optimised per setting (eq. 59)")
     if outputs is not None:
-        from ..io.writers import write
+        from pilotbdft.io.writers import write
         write(ds, Path(folder) / "margin_map.nc")
         if outputs.plots:
-            from ..plotting.rpc import margin_map
+            from pilotbdft.plotting.rpc import margin_map
             margin_map(ds, Path(folder) / "margin_map.png")
     return ds

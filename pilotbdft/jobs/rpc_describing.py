@@ -1,6 +1,6 @@
 """Job: amplitude dependence of the pilot-vehicle loop. The pilot's describing function from
 nonlinear sweeps at several lateral amplitudes, the first-harmonic balance of the closed
-loop per amplitude, and the predicted limit cycles at chosen gearings (`analysis.describing`;
+loop per amplitude, and the predicted limit cycles at chosen gearings (`analysis.loop.describing`;
 lateral channel only). Writes describing.nc, limit_cycles.json and describing.png."""
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..io.files import json_ready
-from ._base import Outputs
+from pilotbdft.io.files import json_ready
+from pilotbdft.jobs._base import Outputs
 
 __all__ = ["rpc_describing", "DescribingOptions", "AMPLITUDES"]
 
@@ -21,8 +21,8 @@ AMPLITUDES = (0.05, 0.3, 1.0, 2.0, 4.0, 8.0)   # m/s^2, lateral specific force
 
 def _linear(pm, setting, activations, veh, cache):
     """(linear margins, a0, its origin) of the setting."""
-    from ..analysis.rpc import loop_transfer, margins
-    from .linearize import LOOP_PILOT, pilot_statespace
+    from pilotbdft.analysis.loop.margins import loop_transfer, margins
+    from pilotbdft.jobs.linearize import LOOP_PILOT, pilot_statespace
     P, a0v, origin = pilot_statespace(pm, setting, activations, cache, LOOP_PILOT)
     return margins(loop_transfer(P, veh.sys)), a0v, origin
 
@@ -106,10 +106,10 @@ def rpc_describing(params=None, *, vehicle=None, setting=None, activations=None,
     >>> df["balance_gearing"].dims
     ('amplitude',)
     """
-    from ..analysis.describing import describing_function
-    from ..analysis.sweep import Setting, SweepRunner
-    from ..pilot.assembly import build_pilot_model
-    from ..vehicle import Vehicle, load_vehicle
+    from pilotbdft.analysis.loop.describing import describing_function
+    from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.vehicle import Vehicle, load_vehicle
     s = setting or Setting()
     s = Setting(float(s.kp), float(s.kv), float(s.alpha))   # 1 and 1.0: one cache key
     opt, outputs = options or DescribingOptions(), Outputs.of(out)
@@ -133,7 +133,7 @@ def rpc_describing(params=None, *, vehicle=None, setting=None, activations=None,
 def _balance(df, setting, veh, m, gearings, departure, origin):
     """The balance per amplitude and the limit cycles at `gearings` into `df`; returns
     the summary (also in ``df.attrs["summary"]``)."""
-    from ..analysis.describing import harmonic_balance, limit_cycles
+    from pilotbdft.analysis.loop.describing import harmonic_balance, limit_cycles
     kp, alpha, kv = setting.kp, setting.alpha, setting.kv
     bal = harmonic_balance(df, lambda f: veh.freqresp(f)[0])
     k = np.array([b[1] for b in bal])
@@ -161,11 +161,11 @@ def _balance(df, setting, veh, m, gearings, departure, origin):
 
 
 def _write(out, df, summary, plots):
-    from ..io.files import atomic_text
-    from ..io.writers import write
+    from pilotbdft.io.files import atomic_text
+    from pilotbdft.io.writers import write
     out.mkdir(parents=True, exist_ok=True)
     write(df, out / "describing.nc")
     atomic_text(out / "limit_cycles.json", json.dumps(json_ready(summary), indent=2, allow_nan=False))
     if plots:
-        from ..plotting.describing import balance_gearing
+        from pilotbdft.plotting.describing import balance_gearing
         balance_gearing(df, out / "describing.png")

@@ -1,10 +1,10 @@
 """Job: pilot-vehicle coupling (PAO) margins over a sampled pilot population.
 
-Each pilot of an `analysis.sampling` sample is built from its own parameters (ANSUR II
+Each pilot of an `analysis.population.sampling` sample is built from its own parameters (ANSUR II
 stature and mass, stiffness and strength scatter, its kp and alpha factors), linearised at
 the operating point of the setting (`jobs.linearize.pilot_statespace`, minimal
 realisation, lateral and vertical inputs), closed with the vehicle, and judged by the
-closed-loop eigenvalues (`analysis.margin_distribution`). Only the linear model is used,
+closed-loop eigenvalues (`analysis.loop.distribution`). Only the linear model is used,
 so a pilot costs a few seconds.
 
 Activations a0 (`activations.a0`):
@@ -31,8 +31,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..analysis.margin_distribution import MARGIN_VARIABLES, QUANTILES, distribution, pilot_verdict
-from ..io.files import json_ready
+from pilotbdft.analysis.loop.distribution import MARGIN_VARIABLES, QUANTILES, distribution, pilot_verdict
+from pilotbdft.io.files import json_ready
 
 __all__ = ["rpc_population", "REVISION"]
 
@@ -49,14 +49,14 @@ def _vehicle_identity(veh) -> dict:
 
 def _one_pilot(params, setting, a0, veh, store, cache) -> dict:
     """Margins and verdict of one pilot (cached in `store` when given)."""
-    from ..analysis.rpc import loop_transfer
-    from ..pilot.assembly import build_pilot_model
-    from ._base import Activations, model_identity
-    from .linearize import LOOP_PILOT, pilot_statespace
+    from pilotbdft.analysis.loop.margins import loop_transfer
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.jobs._base import Activations, model_identity
+    from pilotbdft.jobs.linearize import LOOP_PILOT, pilot_statespace
     pm = build_pilot_model(params)
     s, key = setting, None
     if store is not None:
-        from ..io.store import inputs_hash
+        from pilotbdft.io.store import inputs_hash
         key = inputs_hash(kind="rpc_pilot", revision=REVISION, model=model_identity(pm), kp=s.kp,
                           alpha=s.alpha, kv=s.kv,
                           a0=a0 if isinstance(a0, (str, type(None))) else list(a0),
@@ -76,9 +76,9 @@ def _evaluate(row, setting, a0, veh, base, stores, strength_law="mass^(2/3)") ->
     """One sampled pilot (`row` None: the base pilot itself) at its own kp and alpha (the
     setting's times its factors); `stores`: (result store or None, a0 folder). Status ok /
     unreachable / failed, never an exception."""
-    from ..analysis.sampling import build_pilot
-    from ..pilot.params import load_pilot_data
-    from ..pilot.scaling import UnreachableGrip
+    from pilotbdft.analysis.population.sampling import build_pilot
+    from pilotbdft.pilot.params import load_pilot_data
+    from pilotbdft.pilot.scaling import UnreachableGrip
     t0 = time.perf_counter()
     row = row or {}
     own = replace(setting, kp=setting.kp * float(row.get("kp_factor", 1.0)),
@@ -148,7 +148,7 @@ def rpc_population(sample=20, *, vehicle=None, setting=None, activations=None, b
     Parameters
     ----------
     sample : int or xarray.Dataset
-        An `analysis.sampling.sample_population` dataset, or a number of pilots drawn
+        An `analysis.population.sampling.sample_population` dataset, or a number of pilots drawn
         with the default spread (seed 0).
     vehicle : Vehicle, str or Path, optional
         A `vehicle.Vehicle` or a vehicle file (default: the shipped example).
@@ -173,7 +173,7 @@ def rpc_population(sample=20, *, vehicle=None, setting=None, activations=None, b
     -------
     xarray.Dataset
         The per-pilot margins and status; ``attrs["summary"]`` holds
-        `analysis.margin_distribution.distribution` (JSON) with the base pilot's own
+        `analysis.loop.distribution.distribution` (JSON) with the base pilot's own
         margins under "nominal".
 
     Examples
@@ -183,10 +183,10 @@ def rpc_population(sample=20, *, vehicle=None, setting=None, activations=None, b
     >>> ds.sizes["pilot"]
     2
     """
-    from ..analysis.sampling import sample_population
-    from ..analysis.sweep import Setting
-    from ..vehicle import Vehicle, load_vehicle
-    from ._base import Activations, BasePilot, Outputs, open_store
+    from pilotbdft.analysis.population.sampling import sample_population
+    from pilotbdft.analysis.steady.sweep import Setting
+    from pilotbdft.vehicle import Vehicle, load_vehicle
+    from pilotbdft.jobs._base import Activations, BasePilot, Outputs, open_store
     s = setting or Setting()
     s = Setting(float(s.kp), float(s.kv), float(s.alpha))   # 1 and 1.0: one cache key
     act, base, outputs = activations or Activations(), base or BasePilot(), Outputs.of(out)
@@ -224,8 +224,8 @@ def rpc_population(sample=20, *, vehicle=None, setting=None, activations=None, b
 def _a0_policy(a0, params, setting, cache):
     """(the a0 spec every pilot is evaluated with, the policy's description)."""
     if a0 is None:   # the base pilot's optimum, shared (see the module docstring)
-        from ..pilot.assembly import build_pilot_model
-        from .linearize import LOOP_PILOT, pilot_statespace
+        from pilotbdft.pilot.assembly import build_pilot_model
+        from pilotbdft.jobs.linearize import LOOP_PILOT, pilot_statespace
         a0 = list(pilot_statespace(build_pilot_model(params), setting, None, cache, LOOP_PILOT)[1])
         return a0, "the base pilot's eq. (59) optimum at the nominal setting, for every pilot"
     if isinstance(a0, str) and a0 == "per-pilot":
@@ -234,8 +234,8 @@ def _a0_policy(a0, params, setting, cache):
 
 
 def _write(out: Path, ds: xr.Dataset, summary: dict, plots: bool):
-    from ..io.writers import write
-    from ..io.files import atomic_path, atomic_text
+    from pilotbdft.io.writers import write
+    from pilotbdft.io.files import atomic_path, atomic_text
     out.mkdir(parents=True, exist_ok=True)
     write(ds, out / "population_margins.nc")
     with atomic_path(out / "population_margins.csv") as tmp:   # columns as margins.csv, plus the pilot
@@ -245,5 +245,5 @@ def _write(out: Path, ds: xr.Dataset, summary: dict, plots: bool):
     atomic_text(out / "population_margins.json",
                 json.dumps(json_ready(summary), indent=2, allow_nan=False))
     if plots:
-        from ..plotting.population_margins import population_margins
+        from pilotbdft.plotting.population_margins import population_margins
         population_margins(ds, out / "population_margins.png")

@@ -17,13 +17,13 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from ..analysis.operating import reflex_params
-from ..analysis.sensitivity import datafile_chain, response_sensitivity
-from ..io.netcdf import write_csv
-from ..io.writers import write
-from ..pilot.assembly import build_pilot_model
-from ..pilot.params import load_pilot
-from ._base import Activations
+from pilotbdft.analysis.operating import reflex_params
+from pilotbdft.analysis.sensitivity import datafile_chain, response_sensitivity
+from pilotbdft.io.netcdf import write_csv
+from pilotbdft.io.writers import write
+from pilotbdft.pilot.assembly import build_pilot_model
+from pilotbdft.pilot.params import load_pilot
+from pilotbdft.jobs._base import Activations
 
 __all__ = ["run_sensitivity", "DEFAULT_A0"]
 
@@ -34,7 +34,7 @@ FIXED_A0 = Activations(a0=DEFAULT_A0)
 def _activations(params, activations, setting, out):
     """(a0, its origin): fixed, or the optimiser's for the nominal pilot (through the
     result store, as bdft)."""
-    from .activations import parse_a0
+    from pilotbdft.jobs.activations import parse_a0
     fixed = parse_a0(activations.a0, [mu.label for mu in params.enabled_muscles])
     if fixed is not None:
         return fixed, f"fixed {np.unique(fixed).round(4).tolist()}"
@@ -91,7 +91,7 @@ def run_sensitivity(out, params=None, setting=None, *, activations=FIXED_A0, fre
     >>> ds["e_resonance"].dims
     ('parameter',)
     """
-    from ..analysis.sweep import Setting
+    from pilotbdft.analysis.steady.sweep import Setting
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     params = params if params is not None else load_pilot()
@@ -134,7 +134,7 @@ def _source_kind(params, path):
 
 
 def _write(ds, params, out, top):
-    from ..plotting import tornado
+    from pilotbdft.plotting import tornado
     from matplotlib.figure import Figure
     rank = np.maximum(np.abs(ds["e_resonance"].values), np.abs(ds["e_peak_gain"].values))
     order = np.argsort(-np.nan_to_num(rank, nan=-1))

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..analysis.sweep import Setting
-from ..io.files import atomic_path
-from ._base import Activations, JobError, Outputs, check_memory, no_progress
+from pilotbdft.analysis.steady.sweep import Setting
+from pilotbdft.io.files import atomic_path
+from pilotbdft.jobs._base import Activations, JobError, Outputs, check_memory, no_progress
 
 __all__ = ["run_simulation", "Scenario", "FORMATS", "DEFAULT_A0"]
 
@@ -110,8 +110,8 @@ def run_simulation(out, params=None, *, scenario=FREE_RESPONSE, setting=AT_REST,
     >>> ds[ds.attrs["stick_variable"]].attrs["units"]
     'rad'
     """
-    from ..bondgraph import BondGraphError, simulate
-    from ..pilot.assembly import build_pilot_model
+    from pilotbdft.bondgraph import BondGraphError, simulate
+    from pilotbdft.pilot.assembly import build_pilot_model
     outputs = Outputs.of(out)
     out = Path(outputs.folder)
     pm = build_pilot_model(params, model)
@@ -130,7 +130,7 @@ def run_simulation(out, params=None, *, scenario=FREE_RESPONSE, setting=AT_REST,
     ds = _with_units(ds, stick)
     _write(ds, out, fmt, stick)
     if outputs.plots:
-        from ..plotting import time_histories
+        from pilotbdft.plotting import time_histories
         with atomic_path(out / "simulation.png") as tmp:
             time_histories(ds, tmp, stick, "Stick angle, " + ("pilot" if pm.with_pilot else "bare stick"))
     ds.attrs["stick_variable"] = stick
@@ -154,7 +154,7 @@ def _check_memory(n_out, eq, wanted):
 
 def _params_and_start(pm, out, activations, setting, stick_angle0, progress):
     """The parameter vector (l_op by the model's reflex reading) and the initial state."""
-    from ..analysis.operating import reflex_params
+    from pilotbdft.analysis.operating import reflex_params
     eq = pm.equations()
     values = {"alpha": setting.alpha}
     if pm.muscles:
@@ -169,17 +169,17 @@ def _params_and_start(pm, out, activations, setting, stick_angle0, progress):
 
 def _inputs(scenario):
     import casadi as ca
-    from ..analysis.excitation import get_axis
+    from pilotbdft.analysis.excitation import get_axis
     amplitude, freq = scenario.accel_amplitude, scenario.accel_freq
     d = ca.DM(get_axis(scenario.axis).vector())
     return {"airframe_accel": (lambda t: amplitude * ca.sin(2 * ca.pi * freq * t) * d)} if amplitude else {}
 
 
 def _solver_failed(exc):
-    from ..analysis import interrupt
+    from pilotbdft.analysis import interrupt
     if interrupt.requested():
         raise KeyboardInterrupt from None
-    from ..analysis.bdft import SolverError
+    from pilotbdft.analysis.steady.marching import SolverError
     raise SolverError("simulation", str(exc).strip().splitlines()[-1][:200]) from None
 
 
@@ -190,7 +190,7 @@ def _write(ds, out, fmt, stick):
         with atomic_path(out / "simulation.csv") as tmp:
             _flat_csv(ds, tmp, stick)
     else:
-        from ..io.netcdf import write_netcdf
+        from pilotbdft.io.netcdf import write_netcdf
         write_netcdf(ds, out / "simulation.nc")
 
 
@@ -212,7 +212,7 @@ def _with_units(ds, stick):
 def _flat_csv(ds, path, stick):
     """One column per scalar component, named with its unit (``time_s``, ``stick_angle_rad``,
     ``humerus.position_x_m``; quaternion and activation columns are dimensionless)."""
-    from ..io.netcdf import csv_column
+    from pilotbdft.io.netcdf import csv_column
     cols, names = [ds["time"].values], ["time_s"]
     for k, v in ds.data_vars.items():
         a = v.values.reshape(len(ds["time"]), -1)

@@ -8,11 +8,11 @@ import csv
 import numpy as np
 import xarray as xr
 
-from ..analysis.sweep import Setting, trend_numbers
-from ..io.files import atomic_path
-from ._base import Activations, JobError, Outputs, no_progress
-from ..io.netcdf import combine_settings, write_netcdf
-from .bdft import _plot, export_tables, pilot_setting, prepare_sweeps
+from pilotbdft.analysis.steady.sweep import Setting, trend_numbers
+from pilotbdft.io.files import atomic_path
+from pilotbdft.jobs._base import Activations, JobError, Outputs, no_progress
+from pilotbdft.io.netcdf import combine_settings, write_netcdf
+from pilotbdft.jobs.bdft import _plot, export_tables, pilot_setting, prepare_sweeps
 
 __all__ = ["run_study", "grid", "TREND_COLUMNS", "TRENDS"]
 
@@ -78,8 +78,8 @@ def run_study(out, freqs, settings, *, params=None, model=None, sweep=None, acti
     >>> ds["peak_gain"].dims
     ('setting',)
     """
-    from ..pilot.assembly import build_pilot_model
-    from ..pilot.params import load_pilot
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.pilot.params import load_pilot
     if not all(s.pilot for s in settings):
         raise JobError("study: every setting needs the pilot (the bare stick is `bdft`'s)")
     outputs, act = Outputs.of(out), activations or Activations()
@@ -107,7 +107,7 @@ def _write(folder, results, trends, plots):
             w.writerow([t["setting"], t["kp"], t["alpha"], t["kv"], repr(t["resonance_hz"]),
                         repr(t["peak_gain"]), repr(t["low_freq_gain"])])
     if plots:
-        from ..plotting import bode
+        from pilotbdft.plotting import bode
         _plot(bode, folder / "study_bode.png", results, title="BDFT over (kp, alpha)")
 
 

@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from ..bondgraph import MTF, C, Model, One, R, Zero
-from ..bondgraph._coerce import as_matrix
-from ..bondgraph.operations import soften
-from .rotations import quat_rate_matrix_left
+from pilotbdft.bondgraph import MTF, C, Model, One, R, Zero
+from pilotbdft.bondgraph._coerce import as_matrix
+from pilotbdft.bondgraph.operations import soften
+from pilotbdft.mechanics.rotations import quat_rate_matrix_left
 
 
 def rotational_spring(model: Model, name, parent, child, stiffness, damping, init=(1, 0, 0, 0)):

@@ -6,7 +6,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ._backend import array_module as _lib
+from pilotbdft.physiology._backend import array_module as _lib
 
 VMAX = 2.5        # m/s, muscle-independent maximum contraction velocity (Pennestri 2007)
 

@@ -27,9 +27,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..bondgraph import C, Function, Integrator, Model, MSe, One, Zero
-from .hill import VMAX, reflex_activation
-from .laws import get_law
+from pilotbdft.bondgraph import C, Function, Integrator, Model, MSe, One, Zero
+from pilotbdft.physiology.hill import VMAX, reflex_activation
+from pilotbdft.physiology.laws import get_law
 
 
 TAU_ACT, TAU_DEACT = 0.010, 0.040   # s, activation / deactivation (Arm26, MyoArm)

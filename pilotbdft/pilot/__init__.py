@@ -2,6 +2,6 @@
 
 `params` is the data model and its reader; `assembly.build_pilot_model` builds the bond
 graph from it."""
-from .params import PilotDataError, PilotParams, load_pilot
+from pilotbdft.pilot.params import PilotDataError, PilotParams, load_pilot
 
 __all__ = ["PilotDataError", "PilotParams", "load_pilot"]

@@ -29,14 +29,14 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..bondgraph import Input, Model, MSe, generate
-from ..bondgraph.operations import constrain, soften
-from ..mechanics import Ground, HingedBody, RigidBody, rotational_spring
-from ..mechanics.bodies import Hinge, MassProperties
-from ..mechanics.rotations import np_matrix_to_quat, np_rotvec_matrix
-from ..physiology.muscle import MuscleOptions, MuscleSpec, ReflexLaw, hill_muscle
-from .params import CHAIN, PilotParams, load_pilot
-from .symbolic import Quantities
+from pilotbdft.bondgraph import Input, Model, MSe, generate
+from pilotbdft.bondgraph.operations import constrain, soften
+from pilotbdft.mechanics import Ground, HingedBody, RigidBody, rotational_spring
+from pilotbdft.mechanics.bodies import Hinge, MassProperties
+from pilotbdft.mechanics.rotations import np_matrix_to_quat, np_rotvec_matrix
+from pilotbdft.physiology.muscle import MuscleOptions, MuscleSpec, ReflexLaw, hill_muscle
+from pilotbdft.pilot.params import CHAIN, PilotParams, load_pilot
+from pilotbdft.pilot.symbolic import Quantities
 
 NORMALISATIONS = ("reference", "mobl")
 REFLEX_REFERENCES = ("operating_point", "reference", "length")
@@ -190,7 +190,7 @@ class ModelOptions:
 
     def checked(self) -> "ModelOptions":
         """The options, validated (ValueError naming the bad one)."""
-        from ..physiology import get_law
+        from pilotbdft.physiology import get_law
         if self.normalisation not in NORMALISATIONS:
             raise ValueError(f"normalisation must be one of {NORMALISATIONS}, got {self.normalisation!r}")
         if self.reflex_reference not in REFLEX_REFERENCES:

@@ -21,7 +21,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..mechanics.rotations import axis_angle_matrix, quat_to_matrix
+from pilotbdft.mechanics.rotations import axis_angle_matrix, quat_to_matrix
 
 __all__ = ["CONFIG_SIZE", "state_map", "configuration_of"]
 

@@ -5,11 +5,11 @@ handling in `units`, reference-posture kinematics and mass properties in `kinema
 """
 from __future__ import annotations
 
-from .kinematics import muscle_geometry_at_reference, rotation_x, rotation_y, rotation_z
-from .reader import load_pilot, load_pilot_data
-from .schema import (BODIES, CHAIN, DEFAULT_PILOT_FILE, FRAMES, POSTURE_ANGLES, Body, Joint,
+from pilotbdft.pilot.kinematics import muscle_geometry_at_reference, rotation_x, rotation_y, rotation_z
+from pilotbdft.pilot.reader import load_pilot, load_pilot_data
+from pilotbdft.pilot.schema import (BODIES, CHAIN, DEFAULT_PILOT_FILE, FRAMES, POSTURE_ANGLES, Body, Joint,
                      Muscle, MuscleGeometry, PilotDataError, PilotParams, Posture, Stick)
-from .units import si_unit
+from pilotbdft.pilot.units import si_unit
 
 __all__ = [
     "DEFAULT_PILOT_FILE", "FRAMES", "BODIES", "CHAIN", "POSTURE_ANGLES", "PilotDataError", "Body",

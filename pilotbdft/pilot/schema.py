@@ -186,7 +186,7 @@ class PilotParams:
     def with_changes(self, overrides: Mapping) -> "PilotParams":
         """Rebuild from the same input data with further SI overrides merged on top of the
         current ones."""
-        from .reader import deep_merge, load_pilot, load_pilot_data  # the reader builds PilotParams
+        from pilotbdft.pilot.reader import deep_merge, load_pilot, load_pilot_data  # the reader builds PilotParams
         merged = copy.deepcopy(self.overrides)
         deep_merge(merged, overrides)
         if self.data is None:
@@ -195,7 +195,7 @@ class PilotParams:
 
     def input_data(self) -> dict:
         """The input data (the data file's structure) with the overrides applied."""
-        from .reader import apply_overrides
+        from pilotbdft.pilot.reader import apply_overrides
         if self.data is None:
             raise ValueError("these PilotParams were not built by a reader and carry no input data")
         raw = copy.deepcopy(self.data)

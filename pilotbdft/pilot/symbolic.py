@@ -21,7 +21,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .params import PilotParams
+from pilotbdft.pilot.params import PilotParams
 
 __all__ = ["model_quantities", "Quantities", "select_paths"]
 

@@ -5,7 +5,7 @@ import math
 import re
 from typing import Any
 
-from .schema import POSTURE_ANGLES, PilotDataError
+from pilotbdft.pilot.schema import POSTURE_ANGLES, PilotDataError
 
 __all__ = ["si_unit", "unit_factor", "canonical_unit", "KIND"]
 

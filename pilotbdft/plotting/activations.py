@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import figure_and_axes, finish
+from pilotbdft.plotting._common import figure_and_axes, finish
 
 __all__ = ["activation_bars"]
 
@@ -11,7 +11,7 @@ __all__ = ["activation_bars"]
 def activation_bars(results, path=None, *, ax=None, names=None,
                     title="Optimised muscle activations (cost of eq. 59)"):
     """Bars of a0 per muscle, one group per result (objects with ``labels``, ``a0`` and
-    ``settings`` with kp and alpha, as ``analysis.optimize.OptimResult``). ``names``:
+    ``settings`` with kp and alpha, as ``analysis.activations.optimize.OptimResult``). ``names``:
     anatomical names for the tick labels (default: the labels)."""
     results = list(results)
     labels = list(results[0].labels)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
-from ._common import as_list, figure_and_axes, finish, hz_axis, is_bare, setting_label
+from pilotbdft.plotting._common import as_list, figure_and_axes, finish, hz_axis, is_bare, setting_label
 
 __all__ = ["bode", "DEG_PER_G"]
 
@@ -78,7 +78,7 @@ def _mark_peak(ax, f, g, color):
     """Mark the gain peak as the summaries report it (parabola through the largest sample
     and its neighbours in log-log, `analysis.metrics.interpolated_peak`); where that is not
     evaluated, the largest sample, said to be one; return its text for the legend."""
-    from ..analysis.metrics import interpolated_peak
+    from pilotbdft.analysis.metrics import interpolated_peak
     fp, gp = interpolated_peak(f, g)
     where = ""
     if not np.isfinite(fp):

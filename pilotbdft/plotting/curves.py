@@ -3,14 +3,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import figure_and_axes, finish
+from pilotbdft.plotting._common import figure_and_axes, finish
 
 __all__ = ["muscle_curves"]
 
 
 def muscle_curves(path=None, *, axes=None):
     """Normalised force against length (a = 1 and passive) and the force-velocity factor."""
-    from ..physiology import f1, f2, f3
+    from pilotbdft.physiology import f1, f2, f3
     x = np.linspace(0.4, 1.6, 300)
     v = np.linspace(-1.0, 0.95, 300)
     fig, (a1, a2) = figure_and_axes(axes, 1, 2, figsize=(9, 3.8))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import figure_and_axes, finish, hz_axis
+from pilotbdft.plotting._common import figure_and_axes, finish, hz_axis
 
 __all__ = ["envelope_figure"]
 
@@ -15,7 +15,7 @@ def envelope_figure(store, path=None, *, ax=None, setting=0, quantiles=(0.05, 0.
     """Gain [rad/(m/s²)] and phase [deg] bands over the pilots that finished, for one
     setting of a population store (``jobs.population``): per sex the band between the
     outer quantiles and the median, the nominal pilot dashed. ``ax``: 2 axes to draw into."""
-    from ..analysis.population import envelope
+    from pilotbdft.analysis.population.envelopes import envelope
     env = envelope(store, quantiles).isel(setting=setting)
     f = env["frequency"].values
     fig, axes = figure_and_axes(ax, 2, 1, figsize=(7.5, 6.5), sharex=True)

@@ -8,7 +8,7 @@ import json
 import numpy as np
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator
 
-from ._common import figure_and_axes, finish
+from pilotbdft.plotting._common import figure_and_axes, finish
 
 __all__ = ["population_margins"]
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import as_list, figure_and_axes, finish, hz_axis, setting_label
+from pilotbdft.plotting._common import as_list, figure_and_axes, finish, hz_axis, setting_label
 
 __all__ = ["spectrogram", "relative_db"]
 

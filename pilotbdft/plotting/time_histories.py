@@ -1,7 +1,7 @@
 """Stick angle against time from a simulation dataset."""
 from __future__ import annotations
 
-from ._common import figure_and_axes, finish
+from pilotbdft.plotting._common import figure_and_axes, finish
 
 __all__ = ["time_histories"]
 

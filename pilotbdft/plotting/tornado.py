@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import figure_and_axes, finish
+from pilotbdft.plotting._common import figure_and_axes, finish
 
 __all__ = ["tornado"]
 

@@ -19,8 +19,8 @@ from pathlib import Path
 import control
 import numpy as np
 
-from .rotorcraft import PARAMETERS, gearing_deg_per_rad, rotorcraft_roll_from_parameters
-from .ssfile import load_statespace
+from pilotbdft.vehicle.rotorcraft import PARAMETERS, gearing_deg_per_rad, rotorcraft_roll_from_parameters
+from pilotbdft.vehicle.ssfile import load_statespace
 
 __all__ = ["Vehicle", "VehicleError", "OUTPUTS", "load_vehicle", "example_vehicle_path",
            "vehicle_from_parameters"]

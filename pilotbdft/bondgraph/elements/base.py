@@ -11,7 +11,7 @@ points into the element) the element's law is written in the "power in" conventi
 """
 from __future__ import annotations
 
-from .._core import BondGraphError, Port
+from pilotbdft.bondgraph._core import BondGraphError, Port
 
 __all__ = ["Element", "OnePort", "SignalView", "evaluate"]
 

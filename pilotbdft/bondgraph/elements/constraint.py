@@ -1,7 +1,7 @@
 """The exact constraint element (Lagrange multiplier) for closed kinematic loops."""
 from __future__ import annotations
 
-from .base import Element
+from pilotbdft.bondgraph.elements.base import Element
 
 __all__ = ["Constraint"]
 

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .._core import BondGraphError, Port
-from .base import Element
+from pilotbdft.bondgraph._core import BondGraphError, Port
+from pilotbdft.bondgraph.elements.base import Element
 
 __all__ = ["Junction", "Zero", "One"]
 

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .._core import BondGraphError
-from .._coerce import as_matrix, as_vector
-from .base import OnePort, SignalView, evaluate
+from pilotbdft.bondgraph._core import BondGraphError
+from pilotbdft.bondgraph._coerce import as_matrix, as_vector
+from pilotbdft.bondgraph.elements.base import OnePort, SignalView, evaluate
 
 __all__ = ["R"]
 

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._core import BondGraphError
-from .._coerce import as_vector
-from .base import Element, SignalView
+from pilotbdft.bondgraph._core import BondGraphError
+from pilotbdft.bondgraph._coerce import as_vector
+from pilotbdft.bondgraph.elements.base import Element, SignalView
 
 __all__ = ["Input", "Function", "Integrator"]
 

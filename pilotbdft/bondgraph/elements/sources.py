@@ -1,8 +1,8 @@
 """Sources: effort and flow, constant or modulated by signals and time."""
 from __future__ import annotations
 
-from .._coerce import as_vector
-from .base import OnePort, evaluate
+from pilotbdft.bondgraph._coerce import as_vector
+from pilotbdft.bondgraph.elements.base import OnePort, evaluate
 
 __all__ = ["Se", "Sf", "MSe", "MSf"]
 

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .._core import BondGraphError
-from .._coerce import as_matrix
-from .base import Element, evaluate
+from pilotbdft.bondgraph._core import BondGraphError
+from pilotbdft.bondgraph._coerce import as_matrix
+from pilotbdft.bondgraph.elements.base import Element, evaluate
 
 __all__ = ["TF", "MTF", "GY", "MGY"]
 

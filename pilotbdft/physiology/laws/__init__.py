@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-from ..._registry import Registry
+from pilotbdft._registry import Registry
 
 __all__ = ["MuscleLaw", "register_law", "get_law", "law_names"]
 
@@ -53,4 +53,4 @@ def law_names() -> list:
     return _LAWS.names()
 
 
-from . import chapter  # noqa: E402,F401  (registers the chapter's law)
+from pilotbdft.physiology.laws import chapter  # noqa: E402,F401  (registers the chapter's law)

@@ -13,8 +13,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .._backend import array_module as _lib
-from . import MuscleLaw, register_law
+from pilotbdft.physiology._backend import array_module as _lib
+from pilotbdft.physiology.laws import MuscleLaw, register_law
 
 __all__ = ["f1", "f2", "f3", "V_CLAMP", "LAW"]
 

@@ -23,11 +23,11 @@ import dataclasses
 import casadi as ca
 import numpy as np
 
-from ..bondgraph._core import BondGraphError
-from ..bondgraph.invariant_leaf import invariant_leaf, null_space_support
-from .buffered import Buffered
-from .native import native
-from .solver_errors import SUNDIALS_QUIET
+from pilotbdft.bondgraph._core import BondGraphError
+from pilotbdft.bondgraph.invariant_leaf import invariant_leaf, null_space_support
+from pilotbdft.analysis.buffered import Buffered
+from pilotbdft.analysis.native import native
+from pilotbdft.analysis.solver_errors import SUNDIALS_QUIET
 
 __all__ = ["PINS", "LeafPin", "DriftPin", "conserved_pin"]
 

@@ -28,7 +28,7 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from ..vehicle.ssfile import load_statespace, save_statespace
+from pilotbdft.vehicle.ssfile import load_statespace, save_statespace
 
 __all__ = ["INPUTS", "Reduction", "linearize_pilot", "pilot_io", "reduce", "freqresp",
            "save_statespace", "load_statespace"]
@@ -116,7 +116,7 @@ def linearize_pilot(pm, pvec, reduce_to=None, order=None, max_hz=None, inputs=No
     >>> sys.output_labels
     ['stick_angle']
     """
-    from .linear_pilot import linear_pilot
+    from pilotbdft.analysis.linear.pilot import linear_pilot
     eq = pm.equations()
     lp = linear_pilot(pm, pvec) if lp is None else lp
     u0 = np.zeros(eq.u.numel())

@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import least_squares
 
-from ..bondgraph import Function, Integrator
+from pilotbdft.bondgraph import Function, Integrator
 
 __all__ = ["couple_vehicle", "CoupledRun", "simulate_coupled", "growth_rate", "check_margin"]
 
@@ -68,7 +68,7 @@ class CoupledRun:
 
 def simulate_coupled(pm, pvec, x0, duration, points=2000, rtol=1e-8, atol=1e-10) -> CoupledRun:
     """Free response of a coupled model from x0 (CVODES over the whole horizon)."""
-    from .compiled import free_integrator
+    from pilotbdft.analysis.compiled import free_integrator
     eq = pm.equations()
     t = np.linspace(0.0, float(duration), int(points) + 1)
     F = free_integrator(eq, t, rtol=rtol, atol=atol)
@@ -107,9 +107,9 @@ def check_margin(build, pvec, vehicle, factors=(0.9, 1.1), duration=8.0, eps=1e-
     margins and a list of dicts (factor, gain, predicted and measured sigma and frequency).
     The linearisation is the linear pilot of `pvec` (`linear_pilot`); the simulation runs
     at its parameter vector (l_op filled in), so the two share one reflex."""
-    from .linear_pilot import linear_pilot
-    from .rpc import loop_transfer, margins
-    from .statespace import linearize_pilot, reduce
+    from pilotbdft.analysis.linear.pilot import linear_pilot
+    from pilotbdft.analysis.loop.margins import loop_transfer, margins
+    from pilotbdft.analysis.linear.statespace import linearize_pilot, reduce
     pm0 = build()
     eq0 = pm0.equations()
     lp = linear_pilot(pm0, pvec)   # the operating point and the kink rule every margin uses

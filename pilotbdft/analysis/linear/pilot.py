@@ -35,8 +35,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..physiology.hill import VMAX
-from .operating import OperatingPoint, operating_point
+from pilotbdft.physiology.hill import VMAX
+from pilotbdft.analysis.operating import OperatingPoint, operating_point
 
 __all__ = ["KINK_TOL", "KINK_STEP", "RULE", "UnstableEquilibrium", "LinearPilot", "linear_pilot",
            "reflex_arguments", "clip_slopes", "rule_points", "CHECK_FREQS_HZ", "CHECK_AMPLITUDE",
@@ -104,7 +104,7 @@ def reflex_arguments(pm, x, p) -> np.ndarray:
     """
     if not pm.muscles:
         return np.zeros(0)
-    from .operating import _rates
+    from pilotbdft.analysis.operating import _rates
     eq = pm.equations()
     x, p = np.asarray(x, float), np.asarray(p, float)
     rates = np.array(_rates(eq)(x, p)).ravel()
@@ -201,7 +201,7 @@ class LinearPilot:
 
     def jacobians(self, u=None) -> tuple:
         """(A, B) = (df/dx, df/du) at the operating point under the kink rule."""
-        from .linear import jacobian_function
+        from pilotbdft.analysis.linear.modal import jacobian_function
         eq = self.pm.equations()
         u = np.zeros(eq.u.numel()) if u is None else np.asarray(u, float)
         return self.mean(lambda x, p: jacobian_function(eq)(0.0, x, u, p))
@@ -209,7 +209,7 @@ class LinearPilot:
     def bdft(self, freqs, axis="lateral") -> tuple:
         """Linear BDFT (gain rad/(m/s^2), phase deg) of the stick angle at `freqs` (Hz),
         with the phase convention of the sweeps (`linear.linear_bdft`)."""
-        from .linear import linear_bdft
+        from pilotbdft.analysis.linear.modal import linear_bdft
         return linear_bdft(self.pm.equations(), self.x, self.p, freqs, axis,
                            jacobians=self.jacobians())
 
@@ -217,7 +217,7 @@ class LinearPilot:
         """(natural frequency Hz, damping ratio) of the oscillatory mode in `band` with the
         highest resonance in the stick response (largest |residue| / |Re lambda|); (nan,
         nan) if there is none."""
-        from .linear import linear_model
+        from pilotbdft.analysis.linear.modal import linear_model
         split, b, c = linear_model(self.pm.equations(), self.x, self.p, axis,
                                    jacobians=self.jacobians())
         lam = split.eigvals
@@ -260,7 +260,7 @@ def _kink_points(pm, x, p, slopes, arguments) -> tuple:
 def _growth_rate(pm, x, points) -> tuple:
     """Largest real part among the non-neutral eigenvalues of the rule's Jacobian, and
     that eigenvalue (the neutral cluster of redundant coordinates is left out)."""
-    from .linear import _feedback_states, jacobian_function
+    from pilotbdft.analysis.linear.modal import _feedback_states, jacobian_function
     eq = pm.equations()
     u = np.zeros(eq.u.numel())
     A = np.mean([np.array(jacobian_function(eq)(0.0, x, u, p)[0]) for p in points], axis=0)
@@ -354,7 +354,7 @@ def linear_pilot(pm, p, x_start=None, *, kink_tol=KINK_TOL, require_stable=True)
     """
     lp, lam = _at(pm, operating_point(pm, p, x_start), kink_tol)
     if lp.growth_rate > 0 and pm.muscles:   # another equilibrium: the one a free response reaches
-        from .equilibrium import settle
+        from pilotbdft.analysis.equilibrium import settle
         eq = pm.equations()
         x0 = eq.state_vector(pm.initial_state(0.0)) if x_start is None else x_start
         settled = settle(eq, lp.p, x0)[0]
@@ -376,7 +376,7 @@ CHECK_GAIN_TOL = 0.01      # relative; stated before any run, never tuned
 
 
 def _setting_of(lp):
-    from .sweep import Setting
+    from pilotbdft.analysis.steady.sweep import Setting
     eq, pm = lp.pm.equations(), lp.pm
     value = lambda name: float(lp.p[eq.param_slices[name]][0]) if name in eq.param_slices else 0.0
     a0 = lp.p[eq.param_slices["a0"]] if pm.muscles else None
@@ -414,7 +414,7 @@ def linear_check(lp, freqs=CHECK_FREQS_HZ, amplitude=CHECK_AMPLITUDE, tol=CHECK_
     'agrees'
     """
     import dataclasses
-    from .sweep import SweepRunner
+    from pilotbdft.analysis.steady.sweep import SweepRunner
     freqs = [float(f) for f in freqs]
     record = {"rule": f"linear gain within {100 * tol:g} % of harmonic balance at "
                       f"{amplitude:g} m/s^2", "amplitude_mps2": float(amplitude),

@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from .periodic_tolerances import ALIAS_TOL, HARMONIC_TOL, HB_TOL, MAX_OVERSAMPLE
+from pilotbdft.analysis.steady.tolerances import ALIAS_TOL, HARMONIC_TOL, HB_TOL, MAX_OVERSAMPLE
 
 __all__ = ["HarmonicBalanceOptions", "hb_options"]
 

@@ -33,7 +33,7 @@ import control
 import numpy as np
 from scipy.optimize import brentq
 
-from .statespace import freqresp
+from pilotbdft.analysis.linear.statespace import freqresp
 
 __all__ = ["CHANNELS", "Margins", "loop_transfer", "closed_loop_poles", "margins",
            "encirclements", "loop_frequency_response"]

@@ -1,7 +1,7 @@
 """BDFT over a population of pilots: one (pilot, setting) unit of work, envelopes and
 global sensitivity (the chapter's conclusion: envelopes for designers, not one pilot's curve).
 
-``run_pilot`` builds one sampled pilot (``analysis.sampling``), finds its activations (or
+``run_pilot`` builds one sampled pilot (``analysis.population.sampling``), finds its activations (or
 takes fixed ones) and sweeps the frequencies with the existing cycle-integrator sweep; any
 failure (a pilot who cannot reach the grip, a solver error) comes back as a status and a
 message, never as an exception, so one pilot cannot stop a population. Scheduling and the
@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
-from .sampling import INPUTS, JOINTS
-from .sweep import Setting
+from pilotbdft.analysis.population.sampling import INPUTS, JOINTS
+from pilotbdft.analysis.steady.sweep import Setting
 
 __all__ = ["STATUS", "FACTORS", "PilotTask", "run_pilot", "shared_runner", "envelope",
            "sensitivity", "top_feedthrough", "n_orders"]
@@ -59,9 +59,9 @@ def _pilot_setting(task: PilotTask) -> Setting:
 
 
 def _params(task: PilotTask):
-    from ..pilot.params import load_pilot_data
-    from ..pilot.scaling import base_document
-    from .sampling import pilot_document
+    from pilotbdft.pilot.params import load_pilot_data
+    from pilotbdft.pilot.scaling import base_document
+    from pilotbdft.analysis.population.sampling import pilot_document
     raw0, path = base_document(task.base)
     if task.row is None:
         return load_pilot_data(raw0, path), {}
@@ -88,7 +88,7 @@ def run_pilot(task: PilotTask, base=None) -> dict:
     spectrum over the frequencies, the activations a0, the scaling factors and the time.
     ``base`` replaces ``task.base`` (a scheduler ships the base document once, not per task)."""
     from dataclasses import replace
-    from ..pilot.scaling import UnreachableGrip
+    from pilotbdft.pilot.scaling import UnreachableGrip
     if base is not None:
         task = replace(task, base=base)
     t0 = time.perf_counter()
@@ -114,10 +114,10 @@ def shared_runner(base=None, threads: int = 1):
     pilot: a pilot is a parameter vector, not a new model. ``base`` as in PilotTask."""
     import hashlib
     import json
-    from ..pilot.assembly import build_pilot_model
-    from ..pilot.params import load_pilot_data
-    from ..pilot.scaling import base_document
-    from .sweep import SweepOptions, SweepRunner
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.pilot.params import load_pilot_data
+    from pilotbdft.pilot.scaling import base_document
+    from pilotbdft.analysis.steady.sweep import SweepOptions, SweepRunner
     raw, path = base_document(base)
     key = (hashlib.sha256(json.dumps(raw, sort_keys=True, default=str).encode()).hexdigest(), threads)
     if key not in _SHARED:
@@ -127,10 +127,10 @@ def shared_runner(base=None, threads: int = 1):
 
 
 def _sweep(params, task: PilotTask) -> dict:
-    from ..pilot.assembly import build_pilot_model
-    from ..pilot.symbolic import model_quantities
-    from .optimize import optimize_activations
-    from .sweep import SweepOptions, SweepRunner
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.pilot.symbolic import model_quantities
+    from pilotbdft.analysis.activations.optimize import optimize_activations
+    from pilotbdft.analysis.steady.sweep import SweepOptions, SweepRunner
     setting = _pilot_setting(task)
     pm = build_pilot_model(params)  # numeric: initial pose (and activations) of this pilot
     a0 = task.a0

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..bondgraph.reduction import ReducedEquations
-from .linear import jacobian_function
-from .native import native
+from pilotbdft.bondgraph.reduction import ReducedEquations
+from pilotbdft.analysis.linear.modal import jacobian_function
+from pilotbdft.analysis.native import native
 
 __all__ = ["FullSpace", "kept", "model_jacobian", "prepare_model"]
 

@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .equilibrium import EQUILIBRIUM_STEPS, settle as equilibrium   # kept here for its callers
-from .solver_errors import SolverError, solver_call as _solver_call   # SolverError: for callers
+from pilotbdft.analysis.equilibrium import EQUILIBRIUM_STEPS, settle as equilibrium   # kept here for its callers
+from pilotbdft.analysis.solver_errors import SolverError, solver_call as _solver_call   # SolverError: for callers
 
 __all__ = ["HarmonicFit", "fit_harmonic", "spectrum", "SteadyState", "SolverError", "steady_states",
            "SteadyStateProblem",
@@ -148,7 +148,7 @@ class SteadyStateProblem:
         >>> SteadyStateProblem.at_rest(build_pilot_model(with_pilot=False), 0.1).amplitude
         0.1
         """
-        from .compiled import cycle_integrator
+        from pilotbdft.analysis.compiled import cycle_integrator
         eq = pm.equations()
         pvec = eq.p_default if pvec is None else pvec
         x_eq, _ = equilibrium(eq, pvec, eq.state_vector(pm.initial_state(0.0)))
@@ -158,7 +158,7 @@ class SteadyStateProblem:
 def _io(io):
     """io, or an empty SweepIO."""
     if io is None:
-        from .sweep import SweepIO   # here: sweep imports this module
+        from pilotbdft.analysis.steady.sweep import SweepIO   # here: sweep imports this module
         io = SweepIO()
     return io
 

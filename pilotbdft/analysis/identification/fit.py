@@ -33,9 +33,9 @@ import numpy as np
 from scipy import stats
 from scipy.optimize import least_squares
 
-from .operating import reflex_params
-from .sensitivity import ResponseForms, response_sensitivity
-from .sweep import Setting, SweepRunner
+from pilotbdft.analysis.operating import reflex_params
+from pilotbdft.analysis.sensitivity import ResponseForms, response_sensitivity
+from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
 
 __all__ = ["LinearBDFT", "SweepBDFT", "Identification", "FitOptions", "NoiseModel", "identify",
            "WELL", "WEAK"]
@@ -253,7 +253,7 @@ def identify(pm, meas, a0, options: FitOptions | None = None,
     ----------
     pm : PilotModel
         The model.
-    meas : analysis.study.Measured
+    meas : analysis.identification.measured.Measured
         The measured BDFT (one task).
     a0 : array_like
         Activations, held fixed.
@@ -275,7 +275,7 @@ def identify(pm, meas, a0, options: FitOptions | None = None,
 
     Examples
     --------
-    >>> from pilotbdft.analysis.study import Measured
+    >>> from pilotbdft.analysis.identification.measured import Measured
     >>> from pilotbdft.pilot.assembly import build_pilot_model
     >>> pm, a0, f = build_pilot_model(), np.full(16, 0.05), np.array([1.0, 2.0, 4.0])
     >>> lin = LinearBDFT(pm, a0)

@@ -1,8 +1,8 @@
 """Pilot-vehicle coupling margins over a pilot population: the per-pilot verdict and the
-distribution statistics (the designer's view of `analysis.rpc` over `analysis.sampling`).
+distribution statistics (the designer's view of `analysis.loop.margins` over `analysis.population.sampling`).
 
 A pilot's loop is unstable at the nominal gearing when its closed loop 1 + L = 0 (k = 1,
-`analysis.rpc.closed_loop_poles`) has an eigenvalue in the right half plane; the verdict
+`analysis.loop.margins.closed_loop_poles`) has an eigenvalue in the right half plane; the verdict
 is read from those eigenvalues, not from the gain margin. The unstable fraction is over
 the pilots that were evaluated (a pilot who cannot reach the grip, or whose linearisation
 fails, is counted apart), with a Clopper-Pearson (exact binomial) confidence interval: a
@@ -18,7 +18,7 @@ import numpy as np
 import xarray as xr
 from scipy import stats
 
-from .rpc import closed_loop_poles, margins
+from pilotbdft.analysis.loop.margins import closed_loop_poles, margins
 
 __all__ = ["QUANTILES", "MARGIN_VARIABLES", "pilot_verdict", "unstable_fraction",
            "quantiles_with_inf", "distribution"]

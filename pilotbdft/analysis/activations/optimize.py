@@ -26,10 +26,10 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .equilibrium import configuration_sensitivity
-from .optimize_graph import GRAPH_LOCK, _cost_graph, _static_posture, posture_vector
-from .optimize_options import CostOptions, OptimizeOptions, optimizer_settings, with_changes
-from .operating import equilibrium_sensitivity, lengths_sensitivity, operating_point
+from pilotbdft.analysis.equilibrium import configuration_sensitivity
+from pilotbdft.analysis.activations.graph import GRAPH_LOCK, _cost_graph, _static_posture, posture_vector
+from pilotbdft.analysis.activations.options import CostOptions, OptimizeOptions, optimizer_settings, with_changes
+from pilotbdft.analysis.operating import equilibrium_sensitivity, lengths_sensitivity, operating_point
 
 __all__ = ["METHODS", "STARTS", "COST_SCALINGS", "POSTURE_SCALE", "OptimResult", "posture_vector",
            "cost_weights", "work_scale", "CostFunction", "optimize_activations", "OPTIMIZER_REVISION",

@@ -1,6 +1,6 @@
 """Task studies over (kp, alpha) and comparison with measured BDFT. Identification of the
 setting that best matches a measurement (the chapter's "iterative procedure", automated)
-is in `analysis.identify`."""
+is in `analysis.identification.fit`."""
 from __future__ import annotations
 
 import csv

@@ -23,8 +23,8 @@ import xarray as xr
 from scipy import stats
 from scipy.stats import qmc
 
-from ..pilot.params import PilotParams, load_pilot_data
-from ..pilot.scaling import Subject, base_document, default_subject, scale_pilot
+from pilotbdft.pilot.params import PilotParams, load_pilot_data
+from pilotbdft.pilot.scaling import Subject, base_document, default_subject, scale_pilot
 
 __all__ = ["ANSUR_II", "INPUTS", "METHODS", "Spread", "sample_population", "build_pilot",
            "pilot_document"]

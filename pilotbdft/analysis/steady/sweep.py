@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .bdft import SteadyStateProblem, equilibrium, fit_harmonic, spectrum, steady_states
-from .compiled import cycle_integrator
-from .excitation import get_axis
-from .operating import reflex_params
+from pilotbdft.analysis.steady.marching import SteadyStateProblem, equilibrium, fit_harmonic, spectrum, steady_states
+from pilotbdft.analysis.compiled import cycle_integrator
+from pilotbdft.analysis.excitation import get_axis
+from pilotbdft.analysis.operating import reflex_params
 
 __all__ = ["Setting", "SweepOptions", "SweepIO", "SweepRunner", "to_dataset", "trend_numbers", "freq_key", "unique_freqs",
            "BDFT_COLUMNS", "NUMERICS_REVISION", "SOLVERS", "sweep_memory_bytes"]
@@ -203,12 +203,12 @@ class SweepRunner:
         self._ci = None   # the compiled cycle integrator, built on first use (`ci`)
         self._last_params = None   # (key, parameter vector) of the last param_vector call
         self.tol, self.max_cycles, self.batch, self.threads = o.tol, o.max_cycles, o.batch, o.threads
-        # "periodic": harmonic balance (analysis.periodic), flagged frequencies marched
+        # "periodic": harmonic balance (analysis.steady.periodic), flagged frequencies marched
         self.solver = o.solver
         self.options = dict(points_per_cycle=o.points_per_cycle, cycles=o.cycles, tol=o.tol,
                             max_cycles=o.max_cycles, rtol=o.rtol, atol=o.atol)
         if o.solver != "marching":   # keeps the store keys of marched units unchanged
-            from .periodic_tolerances import ALIAS_TOL, HB_TOL, PIN_DECAY
+            from pilotbdft.analysis.steady.tolerances import ALIAS_TOL, HB_TOL, PIN_DECAY
             self.options.update(solver=o.solver, pin="auto", hb_tol=HB_TOL, pin_decay=PIN_DECAY,
                                 alias_tol=ALIAS_TOL)
         if self.axis.name != "lateral":   # likewise for the lateral axis
@@ -231,10 +231,10 @@ class SweepRunner:
         whatever the setting (the settling integrator; for harmonic balance the Jacobian and
         the native rates), so that the sweeps only evaluate them: a sweep can then run on
         another thread without building CasADi graphs there (about 0.7 s on the pilot)."""
-        from .equilibrium import settle_tools
+        from pilotbdft.analysis.equilibrium import settle_tools
         settle_tools(self.eq)
         if self.solver == "periodic":
-            from .periodic import prepare_model
+            from pilotbdft.analysis.steady.periodic import prepare_model
             prepare_model(self.eq)
 
     def param_vector(self, setting: Setting, a0=None, extra=None, initial_state=None):
@@ -326,7 +326,7 @@ class SweepRunner:
                                  threads=self.threads)
             unit_io = SweepIO(on_unit=record, progress=progress, check=check)
             if self.solver == "periodic":   # imported here: scipy.linalg and the rest cost 0.5 s
-                from .periodic import periodic_steady_states as solve
+                from pilotbdft.analysis.steady.periodic import periodic_steady_states as solve
                 for block, carry in _blocks(freqs, todo, carries):   # each continued as before
                     solve(problem, block, march, unit_io, carry)
             else:
@@ -418,7 +418,7 @@ def trend_numbers(ds: xr.Dataset) -> dict:
     the 90 deg phase crossing, the peak-to-plateau ratio, the gain at 0.8 Hz and the
     largest harmonic distortion below 1 Hz (% of the fundamental); and the largest swept
     gain itself."""
-    from .metrics import trend_metrics
+    from pilotbdft.analysis.metrics import trend_metrics
     m = trend_metrics(ds)
     g = ds["gain"].values
     return {"resonance_hz": m["peak_hz"], "peak_gain": m["peak_gain"],

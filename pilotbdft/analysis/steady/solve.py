@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import dataclasses
 
-from .periodic_options import HarmonicBalanceOptions, hb_options
-from .periodic_samples import harmonic_tail as _harmonic_tail, harmonics_needed as _harmonics_needed
-from .periodic_tolerances import PIN_DECAY
+from pilotbdft.analysis.steady.options import HarmonicBalanceOptions, hb_options
+from pilotbdft.analysis.steady.samples import harmonic_tail as _harmonic_tail, harmonics_needed as _harmonics_needed
+from pilotbdft.analysis.steady.tolerances import PIN_DECAY
 
 __all__ = ["periodic_sweep", "periodic_steady_states"]
 
@@ -46,8 +46,8 @@ def periodic_sweep(problem, freqs, on_done=None, progress=None, carry=None,
 
     Examples
     --------
-    >>> from pilotbdft.analysis.bdft import equilibrium
-    >>> from pilotbdft.analysis.periodic import PeriodicProblem
+    >>> from pilotbdft.analysis.steady.marching import equilibrium
+    >>> from pilotbdft.analysis.steady.periodic import PeriodicProblem
     >>> from pilotbdft.pilot.assembly import build_pilot_model
     >>> pm = build_pilot_model(with_pilot=False)
     >>> eq = pm.equations()
@@ -114,15 +114,15 @@ def periodic_steady_states(problem, freqs, options=None, io=None, carry=None,
 
     Examples
     --------
-    >>> from pilotbdft.analysis.bdft import SteadyStateProblem
+    >>> from pilotbdft.analysis.steady.marching import SteadyStateProblem
     >>> from pilotbdft.pilot.assembly import build_pilot_model
     >>> problem = SteadyStateProblem.at_rest(build_pilot_model(with_pilot=False), 0.1)
     >>> out = periodic_steady_states(problem, [2.0])
     >>> out[2.0].cycles_used, out[2.0].theta.size
     (0, 256)
     """
-    from .bdft import _io, steady_states
-    from .periodic import PeriodicProblem   # here: periodic imports this module
+    from pilotbdft.analysis.steady.marching import _io, steady_states
+    from pilotbdft.analysis.steady.periodic import PeriodicProblem   # here: periodic imports this module
     ci, io = problem.ci, _io(io)
     prob = PeriodicProblem(ci.eq, problem.x0, problem.pvec, problem.amplitude, axis=ci.axis,
                            output_index=problem.stick_index,

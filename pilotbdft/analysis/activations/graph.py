@@ -8,8 +8,8 @@ import threading
 import casadi as ca
 import numpy as np
 
-from ..bondgraph.reduction import reduce_states
-from .compiled import free_integrator
+from pilotbdft.bondgraph.reduction import reduce_states
+from pilotbdft.analysis.compiled import free_integrator
 
 __all__ = ["posture_vector", "GRAPH_LOCK", "SOLVER"]
 
@@ -127,7 +127,7 @@ def _expansion(red):
 
 def _static_posture(pm):
     """posture(x(z, p)) at rest and its Jacobians in z and p, built once per model."""
-    from ..pilot.configuration import CONFIG_SIZE, state_map
+    from pilotbdft.pilot.configuration import CONFIG_SIZE, state_map
     cache = pm.__dict__.setdefault("_cost_cache", {})
     if "static" in cache:
         return cache["static"]

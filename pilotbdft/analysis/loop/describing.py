@@ -3,10 +3,10 @@ nonlinear sweeps, and the harmonic balance of the closed loop.
 
 The describing function N(A, f) is the first-harmonic stick response per unit lateral
 specific force of amplitude A (the nonlinear BDFT: gain and phase of the steady periodic
-response, `analysis.sweep.SweepRunner`). With the vehicle's lateral channel V(j w) the
+response, `analysis.steady.sweep.SweepRunner`). With the vehicle's lateral channel V(j w) the
 loop at gearing factor k balances its first harmonic when
 
-    1 + k L_A(j w) = 0,    L_A = -N(A, w) V(j w)       (the convention of `analysis.rpc`)
+    1 + k L_A(j w) = 0,    L_A = -N(A, w) V(j w)       (the convention of `analysis.loop.margins`)
 
 so for each amplitude the phase crossing w*(A) (Im L_A = 0, Re L_A < 0) gives the gearing
 factor k_A = -1 / Re L_A(w*) at which a periodic oscillation of that amplitude exists.
@@ -27,7 +27,7 @@ def describing_function(runner, setting, a0, freqs, amplitudes, progress=None) -
     `N_real`, `N_imag` (rad/(m/s^2)), `stick_amplitude` (rad), dims (amplitude, frequency)."""
     from dataclasses import replace
 
-    from .sweep import SweepIO
+    from pilotbdft.analysis.steady.sweep import SweepIO
     amplitudes = np.asarray(amplitudes, float)
     freqs = np.sort(np.asarray(freqs, float))
     N = np.full((amplitudes.size, freqs.size), np.nan, complex)

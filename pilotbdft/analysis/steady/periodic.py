@@ -41,20 +41,20 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from ..bondgraph.reduction import reduction_for
-from .buffered import Buffered
-from .linear import ModalSplit, _feedback_states, input_direction, linearize, modal_split
-from .periodic_coupling import HillCoupling
-from .periodic_options import HarmonicBalanceOptions, hb_options
-from .periodic_pin import conserved_pin
-from .periodic_samples import (flag as _flag, follow_first_harmonic as _follow,
+from pilotbdft.bondgraph.reduction import reduction_for
+from pilotbdft.analysis.buffered import Buffered
+from pilotbdft.analysis.linear.modal import ModalSplit, _feedback_states, input_direction, linearize, modal_split
+from pilotbdft.analysis.steady.coupling import HillCoupling
+from pilotbdft.analysis.steady.options import HarmonicBalanceOptions, hb_options
+from pilotbdft.analysis.steady.pin import conserved_pin
+from pilotbdft.analysis.steady.samples import (flag as _flag, follow_first_harmonic as _follow,
                                harmonic_tail as _harmonic_tail,
                                harmonics_needed as _harmonics_needed, output_grid as _output_grid,
                                resample as _resample, trig_eval as _trig_eval,
                                upsample as _upsample)
-from .periodic_space import FullSpace, kept, model_jacobian, prepare_model
-from .periodic_steady import periodic_steady_states, periodic_sweep
-from .periodic_tolerances import HB_TOL, PIN_DECAY
+from pilotbdft.analysis.steady.space import FullSpace, kept, model_jacobian, prepare_model
+from pilotbdft.analysis.steady.solve import periodic_steady_states, periodic_sweep
+from pilotbdft.analysis.steady.tolerances import HB_TOL, PIN_DECAY
 
 __all__ = ["HB_TOL", "PIN_DECAY", "PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states",
            "reduction_for", "prepare_model", "HarmonicBalanceOptions"]
@@ -218,7 +218,7 @@ class PeriodicProblem:
 
         Examples
         --------
-        >>> from pilotbdft.analysis.bdft import SteadyStateProblem
+        >>> from pilotbdft.analysis.steady.marching import SteadyStateProblem
         >>> from pilotbdft.pilot.assembly import build_pilot_model
         >>> pm = build_pilot_model(with_pilot=False)
         >>> at = SteadyStateProblem.at_rest(pm, 0.1)
