@@ -24,7 +24,7 @@ import numpy as np
 from pilotbdft.pilot.configuration import CONFIG_SIZE, configuration_of, state_map
 from pilotbdft.analysis import interrupt
 from pilotbdft.analysis.compiled import free_integrator
-from pilotbdft.analysis.solver_errors import SolverError, solver_call as _solver_call   # named failures, Ctrl-C honoured
+from pilotbdft.analysis.solver_errors import (SolverError, solver_call as _solver_call)   # named failures, Ctrl-C honoured
 
 __all__ = ["EQUILIBRIUM_STEPS", "settle", "settle_tools", "static_equilibrium", "free_equilibrium",
            "configuration_sensitivity", "on_manifold"]

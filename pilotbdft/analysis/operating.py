@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from pilotbdft.analysis.equilibrium import (_cache, configuration_sensitivity, on_manifold, settle,
-                          static_equilibrium)
+                                            static_equilibrium)
 from pilotbdft.pilot.configuration import configuration_of
 
 

@@ -19,9 +19,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from pilotbdft.bondgraph import (GY, MTF, TF, BondGraphError, C, I, Integrator, Model, MSe, One,
-                         R, Se, Sf, Zero)
-from pilotbdft.mechanics.rotations import axis_angle_matrix, np_matrix_to_quat, quat_rate_body, quat_to_matrix, skew
+from pilotbdft.bondgraph import (GY, MTF, TF, BondGraphError, C, I, Integrator, Model, MSe, One, R,
+                                 Se, Sf, Zero)
+from pilotbdft.mechanics.rotations import (axis_angle_matrix, np_matrix_to_quat, quat_rate_body,
+                                           quat_to_matrix, skew)
 
 
 def _is_sym(*values):

@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 from pilotbdft.mechanics.rotations import np_rotvec_matrix
-from pilotbdft.pilot.schema import FRAMES, Body, MuscleGeometry, PilotDataError, PilotParams, Posture, Stick, _frozen
+from pilotbdft.pilot.schema import (FRAMES, Body, MuscleGeometry, PilotDataError, PilotParams,
+                                    Posture, Stick, _frozen)
 
 __all__ = ["rotation_x", "rotation_y", "rotation_z", "combine_masses", "check_inertia",
            "lever_inertia", "stick_body", "arm_joint_centres", "muscle_geometry_at_reference", "moment_arms"]

@@ -5,10 +5,12 @@ handling in `units`, reference-posture kinematics and mass properties in `kinema
 """
 from __future__ import annotations
 
-from pilotbdft.pilot.kinematics import muscle_geometry_at_reference, rotation_x, rotation_y, rotation_z
+from pilotbdft.pilot.kinematics import (muscle_geometry_at_reference, rotation_x, rotation_y,
+                                        rotation_z)
 from pilotbdft.pilot.reader import load_pilot, load_pilot_data
-from pilotbdft.pilot.schema import (BODIES, CHAIN, DEFAULT_PILOT_FILE, FRAMES, POSTURE_ANGLES, Body, Joint,
-                     Muscle, MuscleGeometry, PilotDataError, PilotParams, Posture, Stick)
+from pilotbdft.pilot.schema import (BODIES, CHAIN, DEFAULT_PILOT_FILE, FRAMES, POSTURE_ANGLES,
+                                    Body, Joint, Muscle, MuscleGeometry, PilotDataError,
+                                    PilotParams, Posture, Stick)
 from pilotbdft.pilot.units import si_unit
 
 __all__ = [

@@ -18,8 +18,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from pilotbdft.pilot.kinematics import arm_joint_centres, check_inertia, lever_inertia, stick_body
-from pilotbdft.pilot.schema import (CHAIN, DEFAULT_PILOT_FILE, FRAMES, POSTURE_ANGLES, Body, Joint, Muscle,
-                     PilotDataError, PilotParams, Posture, Stick, _frozen, _plain)
+from pilotbdft.pilot.schema import (CHAIN, DEFAULT_PILOT_FILE, FRAMES, POSTURE_ANGLES, Body, Joint,
+                                    Muscle, PilotDataError, PilotParams, Posture, Stick, _frozen,
+                                    _plain)
 from pilotbdft.pilot.units import KIND, si_unit, unit_factor
 
 __all__ = ["load_pilot", "load_pilot_data", "deep_merge", "apply_overrides"]

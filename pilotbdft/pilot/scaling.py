@@ -36,8 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pilotbdft.pilot.params import (DEFAULT_PILOT_FILE, POSTURE_ANGLES, PilotDataError, PilotParams,
-                     load_pilot_data, rotation_x, rotation_y, rotation_z)
+from pilotbdft.pilot.params import (DEFAULT_PILOT_FILE, POSTURE_ANGLES, PilotDataError,
+                                    PilotParams, load_pilot_data, rotation_x, rotation_y,
+                                    rotation_z)
 from pilotbdft.pilot.units import KIND, unit_factor
 
 __all__ = ["DE_LEVA", "DE_LEVA_REFERENCE", "STRENGTH_LAWS", "Subject", "SegmentProperties",

@@ -186,7 +186,7 @@ class PilotParams:
     def with_changes(self, overrides: Mapping) -> "PilotParams":
         """Rebuild from the same input data with further SI overrides merged on top of the
         current ones."""
-        from pilotbdft.pilot.reader import deep_merge, load_pilot, load_pilot_data  # the reader builds PilotParams
+        from pilotbdft.pilot.reader import (deep_merge, load_pilot, load_pilot_data)  # the reader builds PilotParams
         merged = copy.deepcopy(self.overrides)
         deep_merge(merged, overrides)
         if self.data is None:

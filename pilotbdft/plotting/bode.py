@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
-from pilotbdft.plotting._common import as_list, figure_and_axes, finish, hz_axis, is_bare, setting_label
+from pilotbdft.plotting._common import (as_list, figure_and_axes, finish, hz_axis, is_bare,
+                                        setting_label)
 
 __all__ = ["bode", "DEG_PER_G"]
 

@@ -19,7 +19,8 @@ from pathlib import Path
 import control
 import numpy as np
 
-from pilotbdft.vehicle.rotorcraft import PARAMETERS, gearing_deg_per_rad, rotorcraft_roll_from_parameters
+from pilotbdft.vehicle.rotorcraft import (PARAMETERS, gearing_deg_per_rad,
+                                          rotorcraft_roll_from_parameters)
 from pilotbdft.vehicle.ssfile import load_statespace
 
 __all__ = ["Vehicle", "VehicleError", "OUTPUTS", "load_vehicle", "example_vehicle_path",

@@ -27,9 +27,12 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from pilotbdft.analysis.equilibrium import configuration_sensitivity
-from pilotbdft.analysis.activations.graph import GRAPH_LOCK, _cost_graph, _static_posture, posture_vector
-from pilotbdft.analysis.activations.options import CostOptions, OptimizeOptions, optimizer_settings, with_changes
-from pilotbdft.analysis.operating import equilibrium_sensitivity, lengths_sensitivity, operating_point
+from pilotbdft.analysis.activations.graph import (GRAPH_LOCK, _cost_graph, _static_posture,
+                                                  posture_vector)
+from pilotbdft.analysis.activations.options import (CostOptions, OptimizeOptions,
+                                                    optimizer_settings, with_changes)
+from pilotbdft.analysis.operating import (equilibrium_sensitivity, lengths_sensitivity,
+                                          operating_point)
 
 __all__ = ["METHODS", "STARTS", "COST_SCALINGS", "POSTURE_SCALE", "OptimResult", "posture_vector",
            "cost_weights", "work_scale", "CostFunction", "optimize_activations", "OPTIMIZER_REVISION",
@@ -367,7 +370,7 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0,
                      "optimize_activations()")
     starts, maxiter, seed, smooth_clip, start, slot = (o.starts, o.maxiter, o.seed,
                                                         o.smooth_clip, o.start, o.slot)
-    from scipy.optimize import minimize   # here: a rerun reading a0 from the store needs none of it
+    from scipy.optimize import (minimize)   # here: a rerun reading a0 from the store needs none of it
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if start not in STARTS:

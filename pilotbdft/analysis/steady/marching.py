@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pilotbdft.analysis.equilibrium import EQUILIBRIUM_STEPS, settle as equilibrium   # kept here for its callers
-from pilotbdft.analysis.solver_errors import SolverError, solver_call as _solver_call   # SolverError: for callers
+from pilotbdft.analysis.equilibrium import (EQUILIBRIUM_STEPS, settle as equilibrium)   # kept here for its callers
+from pilotbdft.analysis.solver_errors import (SolverError, solver_call as _solver_call)   # SolverError: for callers
 
 __all__ = ["HarmonicFit", "fit_harmonic", "spectrum", "SteadyState", "SolverError", "steady_states",
            "SteadyStateProblem",

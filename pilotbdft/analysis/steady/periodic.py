@@ -43,15 +43,16 @@ import scipy.linalg as sla
 
 from pilotbdft.bondgraph.reduction import reduction_for
 from pilotbdft.analysis.buffered import Buffered
-from pilotbdft.analysis.linear.modal import ModalSplit, _feedback_states, input_direction, linearize, modal_split
+from pilotbdft.analysis.linear.modal import (ModalSplit, _feedback_states, input_direction,
+                                             linearize, modal_split)
 from pilotbdft.analysis.steady.coupling import HillCoupling
 from pilotbdft.analysis.steady.options import HarmonicBalanceOptions, hb_options
 from pilotbdft.analysis.steady.pin import conserved_pin
 from pilotbdft.analysis.steady.samples import (flag as _flag, follow_first_harmonic as _follow,
-                               harmonic_tail as _harmonic_tail,
-                               harmonics_needed as _harmonics_needed, output_grid as _output_grid,
-                               resample as _resample, trig_eval as _trig_eval,
-                               upsample as _upsample)
+                                               harmonic_tail as _harmonic_tail, harmonics_needed as
+                                               _harmonics_needed, output_grid as _output_grid,
+                                               resample as _resample, trig_eval as _trig_eval,
+                                               upsample as _upsample)
 from pilotbdft.analysis.steady.space import FullSpace, kept, model_jacobian, prepare_model
 from pilotbdft.analysis.steady.solve import periodic_steady_states, periodic_sweep
 from pilotbdft.analysis.steady.tolerances import HB_TOL, PIN_DECAY

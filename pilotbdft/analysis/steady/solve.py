@@ -6,7 +6,8 @@ from __future__ import annotations
 import dataclasses
 
 from pilotbdft.analysis.steady.options import HarmonicBalanceOptions, hb_options
-from pilotbdft.analysis.steady.samples import harmonic_tail as _harmonic_tail, harmonics_needed as _harmonics_needed
+from pilotbdft.analysis.steady.samples import (harmonic_tail as _harmonic_tail, harmonics_needed as
+                                               _harmonics_needed)
 from pilotbdft.analysis.steady.tolerances import PIN_DECAY
 
 __all__ = ["periodic_sweep", "periodic_steady_states"]
@@ -122,7 +123,7 @@ def periodic_steady_states(problem, freqs, options=None, io=None, carry=None,
     (0, 256)
     """
     from pilotbdft.analysis.steady.marching import _io, steady_states
-    from pilotbdft.analysis.steady.periodic import PeriodicProblem   # here: periodic imports this module
+    from pilotbdft.analysis.steady.periodic import (PeriodicProblem)   # here: periodic imports this module
     ci, io = problem.ci, _io(io)
     prob = PeriodicProblem(ci.eq, problem.x0, problem.pvec, problem.amplitude, axis=ci.axis,
                            output_index=problem.stick_index,

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from pilotbdft.analysis.steady.marching import SteadyStateProblem, equilibrium, fit_harmonic, spectrum, steady_states
+from pilotbdft.analysis.steady.marching import (SteadyStateProblem, equilibrium, fit_harmonic,
+                                                spectrum, steady_states)
 from pilotbdft.analysis.compiled import cycle_integrator
 from pilotbdft.analysis.excitation import get_axis
 from pilotbdft.analysis.operating import reflex_params
