@@ -14,7 +14,7 @@ import casadi as ca
 import numpy as np
 import pytest
 import sympy as sp
-from scipy.integrate import cumulative_trapezoid, quad
+from scipy.integrate import cumulative_trapezoid, quad, trapezoid
 
 from pilotbdft.bondgraph import Model, generate, simulate
 from pilotbdft.mechanics import Ground, RigidBody
@@ -457,17 +457,78 @@ def test_integrated_muscle_length_does_not_drift(free_run):
     assert worst < 1e-6
 
 
-def test_full_model_free_response_16_muscles(free_run):
-    pm, _ = free_run
-    eq = pm.equations()
+def _bond_power_into(ds, element):
+    """Power into `element` through its one port (half-arrow convention), summed over
+    the bond's components."""
+    b = element.p.bond
+    p = ds[f"{b.name}.power"].values
+    p = p.sum(axis=1) if p.ndim > 1 else p
+    return p if b.head.element.name == element.name else -p
+
+
+def _assert_full_model_energy_balance(pm, params, t_end=2.0, n=2001):
+    """The whole arm + stick, equations with bond outputs, free response from a stick
+    deflection. Independent reference: the bond-graph energy balance, rebuilt here from
+    the graph's own bond powers and storage energies,
+
+        E(t) - E(0) = int [ P_gravity + sum_muscles (P_CE out - P_PE in) - P_R ] dt,
+
+    E = kinetic energy of every I + stored energy of every C that has an energy law (the
+    joint, stick and pivot springs; the muscles' parallel elements have none, so their
+    power is counted as part of the muscle's work on the skeleton). The airframe's flow
+    sources and the zero inputs (airframe acceleration, grip force) must deliver nothing.
+    Each muscle's work state is eq. (55), W' = P(CE out) + P(PE in), checked against the
+    same bond powers. Returns the stick angle history."""
+    m = pm.model
+    eq = generate(m)                       # with bond power outputs
+    t = np.linspace(0.0, t_end, n)
+    ds = simulate(eq, t_grid=t, x0=pm.initial_state(0.02), params=params,
+                  outputs=["*.energy", "*.power"], rtol=1e-10, atol=1e-12)
+    els = list(m.elements.values())
+    pe_names = {mu["PE"].name for mu in pm.muscles}
+    ce_names = {mu["CE"].name for mu in pm.muscles}
+    storages = [el for el in els if el.kind in ("C", "I") and el.name not in pe_names]
+    assert all(f"{el.name}.energy" in ds for el in storages)
+    E = sum(ds[f"{el.name}.energy"].values for el in storages)
+    P_grav = sum(-_bond_power_into(ds, el) for el in els if el.kind == "Se")
+    P_mus = sum(-_bond_power_into(ds, mu["CE"]) - _bond_power_into(ds, mu["PE"])
+                for mu in pm.muscles)
+    P_dis = sum(_bond_power_into(ds, el) for el in els if el.kind == "R")
+    idle = [el for el in els if el.kind in ("MSe", "Sf") and el.name not in ce_names]
+    P_idle = sum(np.abs(_bond_power_into(ds, el)) for el in idle)
+    assert np.all(P_dis > -1e-12)                 # linear dampers only dissipate
+    scale = trapezoid(np.abs(P_grav) + np.abs(P_mus) + P_dis, t)
+    assert scale > 0.5                            # energy really flowed (about 1.8 J)
+    assert trapezoid(P_idle, t) < 1e-9 * scale
+    W = cumulative_trapezoid(P_grav + P_mus - P_dis, t, initial=0.0)
+    # trapezoid with h = 1 ms: measured ~5e-5 of the scale; a sign error on any bond or a
+    # lost storage is O(1) of it
+    assert np.max(np.abs(E - E[0] - W)) < 3e-4 * scale
+    for mu in pm.muscles:
+        w = ds[f"state:{mu['name']}.work"].values.reshape(len(t))
+        w_bonds = cumulative_trapezoid(-_bond_power_into(ds, mu["CE"]) + _bond_power_into(ds, mu["PE"]),
+                                       t, initial=0.0)
+        assert np.max(np.abs(w - w[0] - w_bonds)) < 3e-4 * scale
+    return ds[f"state:{pm.stick_state}"].values[:, 0]
+
+
+def _state_count(pm):
+    """States of the built pilot, derived from its parts (not read from the equations):
+    the stick is a hinged body (axis momentum 1 + hinge spring angle 1 + COM position 3);
+    the soft pivot is a 3-D C; each free rigid body (humerus, forearm) has angular
+    momentum 3 + attitude quaternion 4 + COM position 3; each joint spring stores its
+    relative attitude as a quaternion (4); each muscle has its path vector AB (3, the PE
+    state of eq. 52) and its work integrator (1)."""
+    free_bodies = [b for b in pm.bodies if b not in ("airframe", "stick")]
+    return (1 + 1 + 3) + 3 * pm.soft_pivot + 10 * len(free_bodies) \
+        + 4 * len(pm.joint_springs) + (3 + 1) * len(pm.muscles)
+
+
+def test_full_model_free_response_16_muscles():
+    pm = build_pilot_model()
     assert len(pm.muscles) == 16
-    # states by hand: stick (J 1 + spring 1 + COM 3) + soft pivot 3; humerus, forearm
-    # (h 3 + quaternion 4 + COM 3); 3 joint quaternions; 16 muscles x (AB 3 + work 1)
-    assert eq.nx == 8 + 2 * 10 + 3 * 4 + 16 * 4
-    ds = simulate(eq, 5.0, n_out=251, x0=pm.initial_state(0.02),
-                  params={"a0": np.full(16, 0.05), "kp": 0.0}, outputs=["*.a"])
-    th = ds[f"state:{pm.stick_state}"].values[:, 0]
-    assert np.all(np.isfinite(th))
+    assert pm.equations().nx == _state_count(pm) == 8 + 2 * 10 + 3 * 4 + 16 * 4
+    th = _assert_full_model_energy_balance(pm, {"a0": np.full(16, 0.05), "kp": 0.5})
     assert np.max(np.abs(th)) < 0.2          # stays a small oscillation about the trim
 
 
@@ -475,10 +536,8 @@ def test_full_model_with_deltoid_19_muscles():
     params = load_pilot(overrides={"muscles": {k: {"enabled": True}
                                                for k in ("DELT1", "DELT2", "DELT3")}})
     pm = build_pilot_model(params)
-    eq = pm.equations()
     assert len(pm.muscles) == 19
     assert [m["label"] for m in pm.muscles[-3:]] == ["DELT1", "DELT2", "DELT3"]
-    assert eq.nx == 8 + 2 * 10 + 3 * 4 + 19 * 4
-    ds = simulate(eq, 5.0, n_out=251, x0=pm.initial_state(0.02),
-                  params={"a0": np.full(19, 0.05)}, outputs=["*.a"])
-    assert np.all(np.isfinite(ds[f"state:{pm.stick_state}"].values))
+    assert pm.equations().nx == _state_count(pm)
+    th = _assert_full_model_energy_balance(pm, {"a0": np.full(19, 0.05)})
+    assert np.max(np.abs(th)) < 0.2
