@@ -73,13 +73,39 @@ def test_duffing_against_time_integration(freq):
 
 
 def test_duffing_sweep_continuation_and_floquet():
-    """A sweep through the resonance converges everywhere and reports stable orbits
-    (Floquet multipliers inside the unit circle: the damped Duffing orbit below the fold)."""
+    """A sweep through the resonance (continuation from one frequency to the next) against
+    a DOP853 march of the same ODE at every frequency: first harmonic (gain to 1e-5
+    relative, phase to 1e-3 deg: the sweep's default tolerances) and the Floquet
+    multipliers, against the eigenvalues of the monodromy matrix of the march (central
+    differences of the DOP853 period map about the marched orbit) and against Liouville's
+    exact |mu_1 mu_2| = exp(trace(A) T) = exp(-C T) of the Duffing oscillator."""
     eq, p = _duffing()
-    prob = PeriodicProblem(eq, np.zeros(2), p, 0.2, axis=0, output_index=0)
+    amp = 0.2
+    prob = PeriodicProblem(eq, np.zeros(2), p, amp, axis=0, output_index=0)
     sols = periodic_sweep(prob, np.geomspace(0.5, 2.0, 9))
-    assert all(s.converged for s in sols.values())
-    assert all(s.stable for s in sols.values())
+    assert len(sols) == 9
+    for freq, s in sols.items():
+        assert s.converged and s.stable
+        T = 1.0 / freq
+        tau, Y = _march(_duffing_rhs, [0.0, 0.0], freq, amp, cycles=int(60 * freq) + 30)
+        h_ref, h = fit_harmonic(tau, Y[0], amp), fit_harmonic(s.tau, s.theta, amp)
+        assert h.gain == pytest.approx(h_ref.gain, rel=1e-5)
+        assert h.phase_deg == pytest.approx(h_ref.phase_deg, abs=1e-3)
+
+        def period_map(y, freq=freq, T=T):
+            return solve_ivp(lambda t, z: _duffing_rhs(t, z, amp * np.sin(2 * np.pi * freq * t)),
+                             (0.0, T), y, method="DOP853", rtol=1e-12, atol=1e-14).y[:, -1]
+        y0, eps = Y[:, -1], 1e-6                 # the marched orbit at tau = 0 (= 1)
+        assert np.max(np.abs(period_map(y0) - y0)) < 1e-10
+        M = np.column_stack([(period_map(y0 + eps * e) - period_map(y0 - eps * e)) / (2 * eps)
+                             for e in np.eye(2)])
+        np.testing.assert_allclose(np.sort(np.abs(s.floquet)), np.sort(np.abs(np.linalg.eigvals(M))),
+                                   rtol=1e-6)
+        assert np.prod(np.abs(s.floquet)) == pytest.approx(np.exp(-C * T), rel=1e-10)
+    # the cubic matters at the resonance: the orbit's gain is not the linear oscillator's
+    w = 2 * np.pi
+    linear_gain = 1.0 / abs(K - w ** 2 + 1j * C * w)
+    assert fit_harmonic(sols[1.0].tau, sols[1.0].theta, amp).gain < 0.9 * linear_gain
 
 
 def test_no_conserved_quantities_no_march(monkeypatch):
