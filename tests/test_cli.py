@@ -225,34 +225,36 @@ def test_curves_png(tmp_path, capsys):
     _png_ok(dest)
 
 
-def test_simulate_netcdf(tmp_path, capsys):
+def test_simulate_csv_equals_netcdf(tmp_path, capsys):
+    """The default CSV and the netCDF output of the same run hold the same numbers, number
+    for number: the netCDF variables flattened component by component (in file order)
+    are the CSV's columns, each named after its variable (the stick spring's angle is
+    `stick_angle_rad`). (Early in this session the CSV path died with a 23 PiB
+    ArrayMemoryError from Dataset.to_dataframe(); since fixed by cli._flat_csv.)"""
     import xarray as xr
-    out = tmp_path / "sim"
-    assert main(["simulate", "--duration", "0.5", "--format", "netcdf", "--out", str(out)]) == 0
-    _png_ok(out / "simulation.png")
-    ds = xr.open_dataset(out / "simulation.nc")
-    t = ds["time"].values
+    outs = {fmt: tmp_path / fmt for fmt in ("csv", "netcdf")}
+    assert main(["simulate", "--duration", "0.5", "--out", str(outs["csv"])]) == 0
+    assert main(["simulate", "--duration", "0.5", "--format", "netcdf", "--out", str(outs["netcdf"])]) == 0
+    for out in outs.values():
+        _png_ok(out / "simulation.png")
+    with (outs["csv"] / "simulation.csv").open() as fh:
+        rows = list(csv.reader(fh))
+    header, table = rows[0], np.array(rows[1:], float)
+    with xr.open_dataset(outs["netcdf"] / "simulation.nc") as ds:
+        t = ds["time"].values
+        names, cols = [], []
+        for k, v in ds.data_vars.items():
+            flat = v.values.reshape(v.shape[0], -1)
+            names += [k.removeprefix("state:")] * flat.shape[1]
+            cols += list(flat.T)
     assert t[0] == 0.0 and t[-1] == pytest.approx(0.5) and t.size == 101
-    th = ds["state:stick.spring"].values[:, 0]
-    assert th[0] == pytest.approx(0.02)              # --stick-angle0 default
-    assert np.all(np.isfinite(th)) and np.ptp(th) > 1e-4
-    ds.close()
-
-
-def test_simulate_csv(tmp_path, capsys):
-    """The default CSV: one column per scalar component, the same numbers as netCDF.
-    (Early in this session this path died with a 23 PiB ArrayMemoryError from
-    Dataset.to_dataframe(); since fixed by cli._flat_csv.)"""
-    out = tmp_path / "sim"
-    assert main(["simulate", "--duration", "0.5", "--out", str(out)]) == 0
-    _png_ok(out / "simulation.png")
-    with (out / "simulation.csv").open() as fh:
-        rows = list(csv.DictReader(fh))
-    assert len(rows) == 101
-    t = np.array([float(r["time_s"]) for r in rows])
-    assert t[0] == 0.0 and t[-1] == pytest.approx(0.5)
-    th = np.array([float(r["stick_angle_rad"]) for r in rows])
-    assert th[0] == pytest.approx(0.02) and np.ptp(th) > 1e-4
+    assert header[0] == "time_s" and table.shape == (101, 1 + len(cols))
+    np.testing.assert_array_equal(table[:, 0], t)
+    np.testing.assert_array_equal(table[:, 1:], np.column_stack(cols))
+    for h, n in zip(header[1:], names):
+        assert h.startswith(n) or (n, h) == ("stick.spring", "stick_angle_rad")
+    th = table[:, header.index("stick_angle_rad")]
+    assert th[0] == pytest.approx(0.02) and np.ptp(th) > 1e-4   # --stick-angle0 default
     # a quaternion state is split into 4 columns whose norm stays 1
-    q = np.array([[float(r[f"humerus.attitude_{c}"]) for c in "wxyz"] for r in rows])
+    q = table[:, [header.index(f"humerus.attitude_{c}") for c in "wxyz"]]
     assert np.allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-6)
