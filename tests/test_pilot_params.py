@@ -2,7 +2,6 @@
 import json
 import math
 import re
-import warnings
 
 import numpy as np
 import pytest
@@ -165,25 +164,32 @@ def test_stick_feel_and_pivot_modes(pilot):
 
 
 # ----------------------------------------------------------------------- muscles
+# MoBL-ARMS 4.1 ActiveForceLengthCurve (shared/reference/upper-limb-parameters.md, S1):
+# active force only for normalised fibre lengths in [0.4327, 1.595]
+MOBL_FIBRE_MIN, MOBL_FIBRE_MAX = 0.4327, 1.595
+
+
 def test_muscle_reference_lengths(pilot):
-    """Straight-line reference length vs l0 + tendon slack. Muscles that wrap in MoBL
-    (pectoralis, latissimus, TRIlong, deltoid) are only required to be positive: their
-    straight line cuts the thorax/humeral head, so it is shorter than the MoBL path."""
+    """Straight-line reference length against bounds stated by MoBL-ARMS: with a rigid
+    tendon the fibre length is l_ref - l_s, and a MoBL muscle can only pull for fibre
+    lengths in [0.4327, 1.595] l0, so l_s + 0.4327 l0 <= l_ref <= l_s + 1.595 l0.
+    Muscles that wrap in MoBL (pectoralis, latissimus, TRIlong, deltoid) keep only the
+    upper bound (and l_ref > 0): their straight line cuts the thorax/humeral head, so it
+    is shorter than the MoBL path, never longer."""
     p = load_pilot(overrides=DELTOID)
-    wraps = {m.number: m.wraps_in_mobl for m in p.muscles}
-    rows, outside = [], []
-    for g in muscle_geometry_at_reference(p):
-        assert g.length > 0
-        ok = 0.5 <= g.ratio <= 2.0
-        rows.append(f"{g.number:3d} {g.label:10s} l_ref {g.length:.4f}  l0+ls {g.l0_plus_slack:.4f}  "
-                    f"ratio {g.ratio:.3f}{'' if ok else '  <-- outside 0.5-2'}")
-        if not ok:
-            outside.append(g)
-    print("\n".join(rows))
-    if outside:
-        warnings.warn("muscle reference lengths outside 0.5-2 x (l0+ls):\n" + "\n".join(rows))
-    bad = [g.label for g in outside if not wraps[g.number]]
-    assert not bad, f"non-wrapping muscles with implausible reference length: {bad}"
+    by_number = {m.number: m for m in p.muscles}
+    geometry = muscle_geometry_at_reference(p)
+    assert len(geometry) == 19
+    for g in geometry:
+        mu = by_number[g.number]
+        assert g.l0_plus_slack == pytest.approx(mu.l0 + mu.tendon_slack)
+        upper = mu.tendon_slack + MOBL_FIBRE_MAX * mu.l0
+        lower = 0.0 if mu.wraps_in_mobl else mu.tendon_slack + MOBL_FIBRE_MIN * mu.l0
+        assert lower < g.length <= upper, (g.label, lower, g.length, upper)
+    # the bound is not vacuous: the wrapping muscles are the ones the lower bound would reject
+    short = {g.label for g in geometry
+             if g.length < by_number[g.number].tendon_slack + MOBL_FIBRE_MIN * by_number[g.number].l0}
+    assert short <= {m.label for m in p.muscles if m.wraps_in_mobl}
 
 
 def test_muscle_geometry_uses_posture(pilot):
@@ -224,9 +230,40 @@ def test_overrides_and_sources(pilot):
     assert all(s for s in pilot.source_of.values())
 
 
+def _assert_fields_equal(obj, d, where):
+    """Every dataclass field of `obj` equals its JSON value exactly (floats round-trip
+    through JSON without loss; arrays become nested lists)."""
+    import dataclasses
+    fields = [f.name for f in dataclasses.fields(obj)]
+    assert set(d) == set(fields), where
+    for name in fields:
+        v = getattr(obj, name)
+        if dataclasses.is_dataclass(v):
+            _assert_fields_equal(v, d[name], f"{where}.{name}")
+        elif isinstance(v, dict):
+            continue
+        elif np.asarray(v).dtype.kind in "fiu" and not isinstance(v, bool):
+            np.testing.assert_array_equal(np.asarray(d[name], float), np.asarray(v, float),
+                                          err_msg=f"{where}.{name}")
+        else:
+            assert d[name] == (list(v) if isinstance(v, tuple) else v), f"{where}.{name}"
+
+
 def test_to_dict_is_json(pilot):
+    """to_dict survives a JSON round trip holding every field of every body, joint,
+    muscle, the stick and the posture, number for number (not one mass and a count)."""
     d = json.loads(json.dumps(pilot.to_dict()))
-    assert d["bodies"]["stick"]["mass"] == pytest.approx(pilot.bodies["stick"].mass)
+    assert set(d["bodies"]) == set(pilot.bodies) and set(d["joints"]) == set(pilot.joints)
+    for k, b in pilot.bodies.items():
+        _assert_fields_equal(b, d["bodies"][k], f"bodies.{k}")
+    for k, j in pilot.joints.items():
+        _assert_fields_equal(j, d["joints"][k], f"joints.{k}")
+    _assert_fields_equal(pilot.stick, d["stick"], "stick")
+    _assert_fields_equal(pilot.posture, d["posture"], "posture")
+    assert [m["label"] for m in d["muscles"]] == [m.label for m in pilot.muscles]
+    for m, dm in zip(pilot.muscles, d["muscles"]):
+        _assert_fields_equal(m, dm, f"muscles.{m.label}")
+    np.testing.assert_array_equal(d["gravity"], np.asarray(pilot.gravity, float))
     assert len(d["muscles"]) == 19 and d["alpha_joints"] == ["shoulder", "wrist"]
 
 
