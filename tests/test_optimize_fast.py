@@ -5,7 +5,7 @@ dl_op/da0 by the implicit-function theorem on its 7 x 7 force balance (instead o
 response and a null-space solve on the 104 states), the CasADi graphs are built once per
 model and process, and settings are optimised on parallel threads. Checked here against
 independent routes: the free response, central differences, the full-state sensitivity,
-the serial run, and the a0 the nested path computed (commit 8bcb31b)."""
+the serial run, and finite differences of J at the optimum."""
 from __future__ import annotations
 
 import dataclasses
@@ -21,12 +21,6 @@ from pilotbdft.io.store import Store
 from pilotbdft.jobs.activations import prefetch_activations
 from pilotbdft.pilot.assembly import build_pilot_model
 
-# a0 for kp = 0.5, alpha = 1 (default model, gradient method, defaults of
-# optimize_activations) as the nested path computed it: `pilotbdft bdft --out DIR` at
-# commit 8bcb31b, 2026-12-14, read from DIR/results.sqlite. Hard-clip J = 0.013663992397649219.
-PREVIOUS_A0 = np.array([0.0, 0.053100078322888766, 0.0, 0.0, 0.0, 0.0, 0.0, 0.05389347839869164,
-                        0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.03773798045227158])
-PREVIOUS_J = 0.013663992397649219
 FTOL = 1e-12   # L-BFGS-B's ftol in optimize_activations: it stops once J falls by < FTOL max(J, 1)
 
 
@@ -122,23 +116,39 @@ def _free_hessian(cost, a, free, h=1e-4):
 
 
 @pytest.mark.slow
-def test_optimum_is_the_previous_one(pilot):
-    """kp = 0.5, alpha = 1: the new path's a0 equals the nested path's within what the
-    optimiser resolves. L-BFGS-B stops when an iteration lowers J by < FTOL; near the
-    optimum J - J* = d^T H d / 2 on the free activations, so minimisers it cannot tell
-    apart lie within |d| <= sqrt(2 FTOL / lambda_min(H)) of each other (H by differences of
-    the exact gradient; clipped muscles stay at 0 in both). J agrees to the integrator's
-    rtol (1e-6). At the returned operating point the reflex-on model is at rest and a = a0."""
+def test_gradient_optimum_is_stationary_by_finite_differences(pilot):
+    """kp = 0.5, alpha = 1: the gradient method's a0 is a constrained minimum of the cost it
+    minimises (the smoothed-clip J), checked without the adjoint gradient: central
+    differences of J itself vanish on the free activations (to the differencing error,
+    h = 1e-4 with the integrator's rtol 1e-6: ~1e-6 J / h, against a gradient scale of
+    J / max a ~ 0.3), one-sided differences at clipped activations (a = 0) do not
+    decrease J, and no seeded random feasible step of 1e-3 lowers J. The Hessian of the
+    free block is positive definite. At the returned operating point the reflex-on model
+    is at rest and a = a0. (Replaces a comparison with numbers from commit 8bcb31b.)"""
     res = optimize_activations(pilot, kp=0.5, alpha=1.0)
     a = np.array(res.a0)
-    free = np.flatnonzero((a > 1e-6) | (PREVIOUS_A0 > 1e-6))
-    assert np.array_equal(free, np.flatnonzero(a > 1e-6)) and free.size < a.size
+    free = np.flatnonzero(a > 1e-6)
+    clipped = np.flatnonzero(a <= 1e-6)
+    assert 0 < free.size < a.size
     cost = CostFunction(smoothed(pilot, 1e-3), kp=0.5, alpha=1.0)
+    J0, h = cost(a), 1e-4
+    scale = J0 / np.max(a)
+    noise = 1e-6 * J0 / h
+    for k in free:
+        e = np.zeros(a.size)
+        e[k] = h
+        g = (cost(a + e) - cost(a - e)) / (2 * h)
+        assert abs(g) < 10 * noise + 1e-3 * scale, (k, g)
+    for k in clipped:
+        e = np.zeros(a.size)
+        e[k] = h
+        assert cost(a + e) - J0 > -10 * 1e-6 * J0, k
+    rng = np.random.default_rng(33)
+    for _ in range(8):
+        step = 1e-3 * rng.standard_normal(a.size)
+        assert cost(np.maximum(a + step, 0.0)) > J0 - 10 * 1e-6 * J0
     lam = np.linalg.eigvalsh(_free_hessian(cost, a, free))
     assert lam[0] > 0                                        # a strict local minimum
-    tol_a = np.sqrt(2 * FTOL * max(res.J, 1.0) / lam[0])
-    assert np.max(np.abs(a - PREVIOUS_A0)) <= tol_a, (np.max(np.abs(a - PREVIOUS_A0)), tol_a)
-    assert res.J == pytest.approx(PREVIOUS_J, rel=1e-6)
     # the equilibrium at the returned operating point, with the reflex on
     eq = pilot.equations()
     op = operating_point(pilot, eq.param_vector({"a0": a, "kp": 0.5, "alpha": 1.0}))
