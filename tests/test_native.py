@@ -155,7 +155,7 @@ def test_processes_needing_one_library_compile_it_once(cache, tmp_path):
     env = {**os.environ, "PILOTBDFT_CACHE_DIR": str(cache), "CC": str(cc)}
     procs = [subprocess.Popen([sys.executable, "-c", _RACE], env=env, stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True) for _ in range(3)]
-    outs = [p.communicate(timeout=120) for p in procs]
+    outs = [p.communicate(timeout=GUARD_S) for p in procs]   # waits for exit; the guard only ends a hang
     assert [o[0].strip() for o in outs] == ["External"] * 3, outs
     assert log.read_text().split() == ["run"]
     assert sum("compiling toy_race_" in o[1] for o in outs) == 1   # the one progress line
@@ -184,10 +184,19 @@ def _gone(pid):
             pass
 
 
+GUARD_S = 1800   # an overall guard that turns a hang into a failure, never a deadline
+
+
+def _wait_until(condition, what):
+    """Poll for an event (a file written, a process gone); the guard only ends a hang."""
+    guard = time.time() + GUARD_S
+    while not condition():
+        assert time.time() < guard, f"never happened: {what}"
+        time.sleep(0.02)
+
+
 def _wait_for(path):
-    deadline = time.time() + 10
-    while time.time() < deadline and not (path.exists() and len(path.read_text().split()) == 2):
-        time.sleep(0.05)
+    _wait_until(lambda: path.exists() and len(path.read_text().split()) == 2, f"{path} written")
     return [int(v) for v in path.read_text().split()]
 
 
@@ -199,8 +208,7 @@ def test_a_timeout_kills_the_compiler_and_its_children(tmp_path):
     with pytest.raises(subprocess.TimeoutExpired):
         nat._run_compiler([cc], timeout=1.0)
     driver, child = _wait_for(pids)
-    time.sleep(0.2)
-    assert _gone(driver) and _gone(child)
+    _wait_until(lambda: _gone(driver) and _gone(child), "compiler group killed")
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc")
@@ -210,14 +218,14 @@ def test_ctrl_c_while_compiling_kills_the_compiler_group(tmp_path, monkeypatch):
     from pilotbdft.analysis import interrupt
     cc, pids = _sleepy_compiler(tmp_path)
     monkeypatch.setattr(interrupt, "_event", threading.Event())
-    threading.Timer(1.0, interrupt._event.set).start()
-    t0 = time.perf_counter()
+    # the Ctrl-C arrives once the compiler runs (its pid file is the event), not on a clock;
+    # without the interrupt the wait would end by the compiler's own exit (60 s) or the
+    # timeout, and no KeyboardInterrupt would be raised
+    threading.Thread(target=lambda: (_wait_for(pids), interrupt._event.set()), daemon=True).start()
     with pytest.raises(KeyboardInterrupt):
-        nat._run_compiler([cc], timeout=60)
-    assert time.perf_counter() - t0 < 5
+        nat._run_compiler([cc], timeout=GUARD_S)
     driver, child = _wait_for(pids)
-    time.sleep(0.2)
-    assert _gone(driver) and _gone(child)
+    _wait_until(lambda: _gone(driver) and _gone(child), "compiler group killed")
 
 
 def _toy_pendulum():

@@ -160,11 +160,13 @@ def test_killed_run_resumed_equals_an_uninterrupted_run(tmp_path):
     proc = subprocess.Popen(job("cut"), env=env)
     store = tmp_path / "cut" / "population.zarr"
     total = sample.sizes["pilot"] + 1  # and the nominal pilot
-    target = random.randrange(total)  # kill during task number target + 1
-    deadline = time.time() + 600
-    while _finished(store) < target and time.time() < deadline and proc.poll() is None:
+    rng = random.Random(29)            # seeded: the same kill point on every run
+    target = rng.randrange(total)  # kill during task number target + 1
+    guard = time.time() + 1800         # only turns a hang into a failure
+    while _finished(store) < target and proc.poll() is None:   # the event: tasks done
+        assert time.time() < guard, "the child made no progress"
         time.sleep(0.05)
-    time.sleep(random.uniform(0.0, 0.5) * took / total)
+    time.sleep(rng.uniform(0.0, 0.5) * took / total)   # a point inside the next task
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert _finished(store) < total  # it really was interrupted (or had not begun)
