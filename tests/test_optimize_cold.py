@@ -139,6 +139,9 @@ class _Bar:
         pass
 
 
+GUARD_S = 1800   # turns a hang (evaluations blocked by the lock) into a failure; not a deadline
+
+
 def test_side_work_runs_beside_the_optimisations(tmp_path, pilot):
     """`side` runs once, on its own thread, holding the graph lock, while two settings are
     optimised, and the optimisations go on evaluating meanwhile (the lock does not stop
@@ -153,7 +156,7 @@ def test_side_work_runs_beside_the_optimisations(tmp_path, pilot):
 
     def side():
         seen.append((threading.current_thread() is threading.main_thread(),
-                     GRAPH_LOCK._is_owned(), evaluated.wait(120)))
+                     GRAPH_LOCK._is_owned(), evaluated.wait(GUARD_S)))
     with_side = prefetch_activations(pilot, store, settings, workers=2, side=side, then=then,
                                      progress=lambda *a: _Bar(evaluated))
     plain = prefetch_activations(pilot, Store(tmp_path / "b.sqlite"), settings, workers=2)

@@ -344,7 +344,13 @@ def test_reduced_and_full_equations_give_the_same_orbit(pilot):
         prob = PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 1.0, output_index=i, reduce=reduce)
         fed = prob.idx
         sols[reduce] = prob.solve(2.0, floquet_points=0)
-        assert prob.n == (48 if reduce else 79)
+        # feedback states: all but those no rate reads, i.e. each body's COM position
+        # (3 per body: stick, humerus, forearm) and each muscle's work integrator (1)
+        feedback = pilot.eq.nx - 3 * (len(pilot.pm.bodies) - 1) - len(pilot.pm.muscles)
+        if not reduce:
+            assert prob.n == feedback
+        else:   # what the linear-invariant reduction leaves: still a bare number (issue 33)
+            assert prob.n == 48
     h = {k: fit_harmonic(v.tau, v.theta, 1.0) for k, v in sols.items()}
     assert h[True].gain == pytest.approx(h[False].gain, rel=1e-8)
     assert h[True].phase_deg == pytest.approx(h[False].phase_deg, abs=1e-6)

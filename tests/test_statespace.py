@@ -20,6 +20,16 @@ def bare():
     return pm, linearize_pilot(pm, eq.param_vector({"alpha": 1.0}))
 
 
+def pilot_state_count(pm):
+    """States of the built pilot from its parts: the stick is a hinged body (axis momentum
+    1 + hinge angle 1 + COM position 3); the soft pivot a 3-D C (3); each free rigid body
+    angular momentum 3 + attitude quaternion 4 + COM position 3; each joint spring its
+    relative attitude quaternion (4); each muscle its path vector AB (3) and work (1)."""
+    free_bodies = [b for b in pm.bodies if b not in ("airframe", "stick")]
+    return (5 + 3 * pm.soft_pivot + 10 * len(free_bodies) + 4 * len(pm.joint_springs)
+            + 4 * len(pm.muscles))
+
+
 @pytest.fixture(scope="module")
 def pilot():
     pm = build_pilot_model()
@@ -55,11 +65,11 @@ def test_bare_stick_against_hinge_in_closed_form(bare):
 
 
 def test_response_equals_python_control_evaluation(pilot):
-    _, _, sys = pilot
+    pm, _, sys = pilot
     H = freqresp(sys, F)
     Hc = np.stack([sys(2j * np.pi * f) for f in F], axis=-1)
     np.testing.assert_allclose(H, Hc, rtol=1e-9, atol=1e-12)
-    assert sys.nstates == 104 and sys.input_labels[0] == "accel_lateral"
+    assert sys.nstates == pilot_state_count(pm) and sys.input_labels[0] == "accel_lateral"
     assert "grip_force_lateral" in sys.output_labels and "wrist_rotation_z" in sys.output_labels
 
 
