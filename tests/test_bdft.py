@@ -200,6 +200,11 @@ def test_small_amplitude_high_frequency_converges(pilot_linear):
     finally:
         runner.max_cycles = saved
     assert bool(ds["converged"].values[0])
+    # and what it converged to is the linearisation's G(8 Hz) (independent: a dense
+    # complex solve), at the default tolerances' accuracy; a plateau at the integration
+    # error would show as a gain error of order one
+    gain_err, phase_err = _compare(ds, L["G"]([8.0]))
+    assert abs(gain_err[0]) < 0.01 and abs(phase_err[0]) < 1.0, (gain_err, phase_err)
 
 
 # ------------------------------------------------------------------- the bare stick
