@@ -64,7 +64,8 @@ def test_netcdf_round_trip_keeps_units_coords_and_provenance(combined, tmp_path)
     assert [p.name for p in tmp_path.iterdir()] == ["bdft.nc"]    # no temporary file left
     back = read_netcdf(path)
     for name in back.variables:
-        assert back[name].attrs.get("units"), name
+        # CF: text has no units; every number has them
+        assert bool(back[name].attrs.get("units")) != (back[name].dtype.kind in "OUS"), name
         assert back[name].attrs.get("long_name"), name
     assert back["gain"].attrs["units"] == "rad/(m/s^2)"
     assert back["phase"].attrs["units"] == "degree"

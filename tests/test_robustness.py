@@ -221,7 +221,7 @@ def test_changed_a0_is_recomputed_and_repeats_collapse(tmp_path, capsys):
     gain = lambda lines: float(lines[1].split(",")[8])
     assert gain(second) != gain(first)
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary[0]["a0"] == [0.3] * 16 and summary[0]["max_swept_gain"] == gain(second)
+    assert list(summary[0]["a0"].values()) == [0.3] * 16 and summary[0]["max_swept_gain"] == gain(second)
 
 
 # ------------------------------------------------------------------ Ctrl-C

@@ -122,7 +122,9 @@ def main(argv=None) -> int:
 def _main(argv):
     from pilotbdft.analysis import interrupt
     from pilotbdft.cli._common import report_failure, report_interrupt, watchdog_line
+    from pilotbdft.io.netcdf import record_command
     args = build_parser().parse_args(argv)
+    record_command(["pilotbdft", *(sys.argv[1:] if argv is None else argv)])
     try:
         with interrupt.handling(watchdog_line(args)):
             return args.fn(args)

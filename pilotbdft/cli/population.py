@@ -38,7 +38,8 @@ def _report(store, out: Path):
     """Envelope, sensitivity and top-pilot files; one summary line per setting."""
     from pilotbdft.analysis.population.envelopes import STATUS, envelope, sensitivity, top_feedthrough
     from pilotbdft.plotting.envelope import envelope_figure
-    envelope(store).to_netcdf(out / "envelope.nc")
+    from pilotbdft.io.netcdf import write_netcdf
+    write_netcdf(envelope(store), out / "envelope.nc")
     sens = sensitivity(store)
     sens.to_dataframe().to_csv(out / "sensitivity.csv")
     status = store["status"].values

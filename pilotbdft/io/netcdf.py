@@ -18,8 +18,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-import os
-import tempfile
+import re
 from pathlib import Path
 from typing import Iterable, Mapping
 
@@ -29,9 +28,10 @@ import xarray as xr
 
 __all__ = ["VARIABLES", "UNIT_TAGS", "CONVENTIONS", "describe", "provenance",
            "with_activations", "combine_settings", "write_netcdf", "read_netcdf",
-           "csv_column", "parse_column", "write_csv", "read_csv", "MissingUnitsError"]
+           "csv_column", "parse_column", "write_csv", "read_csv", "MissingUnitsError",
+           "cf_ready", "record_command", "udunits"]
 
-CONVENTIONS = "CF-1.10"
+CONVENTIONS = "CF-1.8"
 
 # name -> (units, long_name); units are UDUNITS-style strings.
 VARIABLES: dict[str, tuple[str, str]] = {
@@ -75,8 +75,14 @@ VARIABLES: dict[str, tuple[str, str]] = {
     "pilot_index": ("1", "virtual pilot index"),
 }
 _UDUNITS = {"deg": "degree", "-": "1", "": "1"}   # spellings UDUNITS does not parse
-_FLAGS = {"converged": ("0 1", "not_converged converged"),
-          "pilot": ("0 1", "bare_stick pilot")}
+_FLAGS = {"converged": ((0, 1), "not_converged converged"),
+          "pilot": ((0, 1), "bare_stick pilot")}
+# CF attributes of variables: as a global attribute such a name would be misread
+_CF_VARIABLE_ATTRS = {"axis": "excitation_axis", "units": "global_units",
+                      "positive": "global_positive", "calendar": "global_calendar",
+                      "bounds": "global_bounds", "coordinates": "global_coordinates",
+                      "standard_name": "global_standard_name", "long_name": "global_long_name"}
+_COMMAND = ["pilotbdft"]
 
 # unit -> CSV suffix; "" (dimensionless) has no suffix.
 UNIT_TAGS: dict[str, str] = {
@@ -104,15 +110,130 @@ def describe(ds: xr.Dataset, extra: Mapping[str, tuple[str, str]] | None = None)
         units, long_name = table.get(str(name), (None, None))
         if units is not None:
             attrs.setdefault("units", units)
-        if attrs.get("units") in _UDUNITS:
-            attrs["units"] = _UDUNITS[attrs["units"]]
+        if isinstance(attrs.get("units"), str):
+            attrs["units"] = udunits(attrs["units"])
         if long_name is not None:
             attrs.setdefault("long_name", long_name)
         attrs.setdefault("long_name", str(name).replace("_", " "))
         if str(name) in _FLAGS and out[name].dtype.kind in "bi":
-            attrs.setdefault("flag_values", _FLAGS[str(name)][0])
+            attrs.setdefault("flag_values", np.array(_FLAGS[str(name)][0], np.int8))
             attrs.setdefault("flag_meanings", _FLAGS[str(name)][1])
     return out
+
+
+def record_command(argv) -> None:
+    """Remember the command line that is running, for the ``history`` of every file.
+
+    Parameters
+    ----------
+    argv : sequence of str
+        The command and its arguments (``["pilotbdft", "bdft", "--out", "x"]``).
+
+    Returns
+    -------
+    None
+
+    Examples
+    --------
+    >>> record_command(["pilotbdft", "bdft", "--out", "results"])
+    >>> provenance()["history"].endswith("pilotbdft bdft --out results (pilotbdft " + __import__("pilotbdft").__version__ + ")")
+    True
+    """
+    _COMMAND[:] = [str(a) for a in argv]
+
+
+def _fixed_type(var: xr.Variable) -> xr.Variable:
+    """CF 1.8 types: 64-bit integers as int32 (when they fit); flag values of the type the
+    variable is stored as (booleans: int8, as xarray stores them); no units on text."""
+    var = var.copy(deep=False)
+    if var.dtype.kind in "iu" and var.dtype.itemsize == 8:
+        values = var.values
+        if values.size == 0 or np.abs(values).max() < 2 ** 31:
+            var = var.astype(np.int32)
+    attrs = dict(var.attrs)
+    if "flag_values" in attrs and var.dtype.kind in "biu":
+        stored = np.int8 if var.dtype.kind == "b" else var.dtype
+        attrs["flag_values"] = np.asarray(attrs["flag_values"], stored)
+    if var.dtype.kind in "OUS":
+        attrs.pop("units", None)
+    var.attrs = attrs
+    return var
+
+
+def cf_ready(ds: xr.Dataset) -> xr.Dataset:
+    """``ds`` as CF-1.8 wants it: CF types (`_fixed_type`; booleans stay, xarray stores
+    them as int8), no ``_FillValue`` on
+    coordinates, no global attribute named like a variable attribute (``axis`` becomes
+    ``excitation_axis``), a title and the provenance (`provenance`, with the inputs hash).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A described dataset (`describe`).
+
+    Returns
+    -------
+    xarray.Dataset
+        A copy, ready for `write_netcdf` or Zarr.
+
+    Examples
+    --------
+    >>> ds = cf_ready(describe(xr.Dataset({"converged": ("frequency", [True, False])},
+    ...                                   coords={"frequency": [1.0, 2.0]})))
+    >>> ds["converged"].attrs["flag_values"].dtype, ds["converged"].attrs["flag_values"].tolist()
+    (dtype('int8'), [0, 1])
+    >>> ds.attrs["Conventions"], ds["frequency"].encoding["_FillValue"]
+    ('CF-1.8', None)
+    """
+    out = ds.copy()
+    for name in list(out.variables):
+        fixed = _fixed_type(out[name].variable)
+        fixed.encoding = {k: v for k, v in out[name].encoding.items() if k != "dtype"}
+        out[name] = fixed
+    for name in out.coords:
+        out[name].encoding["_FillValue"] = None
+    attrs = {_CF_VARIABLE_ATTRS.get(k, k): v for k, v in out.attrs.items()}
+    attrs.setdefault("title", "pilotbdft results")
+    given = "inputs_sha256" in attrs   # the producer's own hash of its inputs is kept
+    out.attrs = {**provenance(inputs=None if given else _inputs_of(out, attrs)), **attrs,
+                 "Conventions": CONVENTIONS}
+    return out
+
+
+_VOLATILE = ("date_created", "history", "inputs_sha256")
+
+
+def _inputs_of(ds: xr.Dataset, attrs: Mapping) -> dict:
+    """What a file's results were computed from: its coordinates (settings, frequencies,
+    muscles, ...) and its global attributes other than dates and history."""
+    return {"coords": {str(n): ds[n].values for n in ds.coords},
+            "attrs": {k: _jsonable(v) if isinstance(v, np.ndarray) else v
+                      for k, v in attrs.items() if k not in _VOLATILE}}
+
+
+def udunits(unit: str) -> str:
+    """``unit`` spelled as UDUNITS parses it: ``deg`` as ``degree``, ``-`` and ``""`` as
+    ``1``; the words naming what is measured (``deg cyclic/rad stick``) dropped.
+
+    Parameters
+    ----------
+    unit : str
+        A unit as the producers spell it.
+
+    Returns
+    -------
+    str
+        The UDUNITS spelling.
+
+    Examples
+    --------
+    >>> udunits("deg"), udunits("deg cyclic/rad stick"), udunits("1/s")
+    ('degree', 'degree/rad', '1/s')
+    """
+    if unit in _UDUNITS:
+        return _UDUNITS[unit]
+    unit = re.sub(r"\s+(cyclic|stick|collective|pedal)\b", "", unit)
+    return re.sub(r"\bdeg\b", "degree", unit)
 
 
 def _check_units(ds: xr.Dataset) -> None:
@@ -131,11 +252,32 @@ def _jsonable(o):
 
 
 def provenance(inputs=None, **extra) -> dict:
-    """Global attributes: Conventions, package version, inputs hash, creation date."""
+    """Global attributes: Conventions, package version, inputs hash, creation date and the
+    CF ``history`` (UTC date, the command line of `record_command`, the version).
+
+    Parameters
+    ----------
+    inputs : object, optional
+        What the results were computed from; its SHA-256 (`io.store.inputs_hash`) becomes
+        ``inputs_sha256``.
+    **extra
+        Further attributes (None values are left out).
+
+    Returns
+    -------
+    dict
+        The global attributes.
+
+    Examples
+    --------
+    >>> sorted(provenance(inputs={"kp": 0.5}))[:4]
+    ['Conventions', 'date_created', 'history', 'inputs_sha256']
+    """
     from pilotbdft import __version__
+    now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     attrs = {"Conventions": CONVENTIONS, "source": f"pilotbdft {__version__}",
-             "pilotbdft_version": __version__,
-             "date_created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
+             "pilotbdft_version": __version__, "date_created": now,
+             "history": f"{now}: {' '.join(_COMMAND)} (pilotbdft {__version__})"}
     if inputs is not None:
         from pilotbdft.io.store import inputs_hash
         attrs["inputs_sha256"] = inputs_hash(inputs=inputs)
@@ -224,20 +366,14 @@ def write_netcdf(ds: xr.Dataset, path, attrs: Mapping | None = None) -> Path:
     """Write ``ds`` as netCDF-4 (h5netcdf engine) with units checked on every variable and
     provenance merged into the global attributes; written to a temporary file in the same
     directory and renamed, so a reader never sees a half-written file."""
+    from pilotbdft.io.files import atomic_path
     path = Path(path)
     ds = describe(ds)
-    ds.attrs = {**provenance(), **ds.attrs, **dict(attrs or {})}
+    ds.attrs = {**ds.attrs, **dict(attrs or {})}
     _check_units(ds)
-    ds = _encodable(ds)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    ds = _encodable(cf_ready(ds))
+    with atomic_path(path) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf", invalid_netcdf=False)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 

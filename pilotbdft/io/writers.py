@@ -104,9 +104,11 @@ def _max_dims(ds):
 
 
 def _json(ds, path):
+    """Strict JSON (NaN as null, `io.files.json_ready`)."""
+    from pilotbdft.io.files import atomic_text, json_ready
     from pilotbdft.io.netcdf import describe
-    with atomic_path(path) as tmp:
-        Path(tmp).write_text(json.dumps(describe(ds).to_dict(data="list"), indent=1, default=str))
+    atomic_text(path, json.dumps(json_ready(describe(ds).to_dict(data="list")), indent=1,
+                                 default=str, allow_nan=False))
 
 
 def _zarr(ds, path):

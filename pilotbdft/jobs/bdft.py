@@ -26,7 +26,7 @@ from pilotbdft.analysis.steady.sweep import (BDFT_COLUMNS, NUMERICS_REVISION, Sw
                               sweep_memory_bytes, trend_numbers, unique_freqs)
 from pilotbdft.io.store import file_digest, inputs_hash
 from pilotbdft.io.writers import write
-from pilotbdft.io.files import atomic_path, atomic_text
+from pilotbdft.io.files import atomic_path, write_json
 from pilotbdft.jobs._base import (BARE_STICK, PILOT_SETTINGS, Activations, Outputs, check_memory,
                     model_identity, no_progress, open_store)
 from pilotbdft.jobs.activations import pending, prefetch
@@ -284,15 +284,33 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model=None, 
     for i, s in enumerate(settings):
         if s.pilot:
             ds, a, opt = pilot_setting(sweeps, s, act, progress, name)
-            summary.append({"setting": s.label, **trend_numbers(ds),
-                            "a0": None if a is None else np.asarray(a).tolist(),
-                            "J": opt.J if opt else None, "a0_source": ds.attrs["a0_origin"]})
+            summary.append({"setting": s.label, **trend_numbers(ds), "a0": _named(ds, a),
+                            "J": opt.J if opt else None, "a0_source": ds.attrs["a0_origin"],
+                            "units": SUMMARY_UNITS})
         else:
             ds = bare_ds[i]
             ds.attrs["model"] = name
-            summary.append({"setting": ds.attrs["setting"], **trend_numbers(ds)})
+            summary.append({"setting": ds.attrs["setting"], **trend_numbers(ds),
+                            "units": SUMMARY_UNITS})
         results.append(ds)
     return export_all(results, summary, sweeps.store, outputs)
+
+
+# the unit of every number of a summary row (summary.json); a0 is keyed by muscle label
+SUMMARY_UNITS = {"resonance_hz": "Hz", "peak_gain": "rad/(m/s^2)", "max_swept_gain": "rad/(m/s^2)",
+                 "phase90_hz": "Hz", "peak_to_plateau": "1", "low_freq_hz": "Hz",
+                 "low_freq_gain": "rad/(m/s^2)", "hd2_pct_below_1hz": "%",
+                 "hd3_pct_below_1hz": "%", "a0": "1", "J": "1"}
+
+
+def _named(ds, a0):
+    """The activations keyed by muscle label (MoBL-ARMS name), or None without muscles."""
+    if a0 is None:
+        return None
+    a0 = np.asarray(a0, float).ravel()
+    labels = (ds["muscle_label"].values if "muscle_label" in ds.coords
+              else [f"muscle_{i + 1}" for i in range(a0.size)])
+    return {str(k): float(v) for k, v in zip(labels, a0)}
 
 
 EXPORTS = ("bdft.csv", "spectra.csv", "bdft.nc", "summary.json", "bdft.png", "spectrogram.png")
@@ -338,7 +356,7 @@ def export_all(results, summary, store, outputs=None):
         return combined
     export_tables(results, folder)
     combined = export_netcdf(results, folder / "bdft.nc", {"model": model_name})
-    atomic_text(folder / "summary.json", json.dumps(summary, indent=2, default=float))
+    write_json(folder / "summary.json", summary)   # strict: NaN (not evaluated) as null
     if outputs.plots:
         from pilotbdft.plotting import bode, spectrogram
         _plot(bode, folder / "bdft.png", results)

@@ -182,17 +182,18 @@ def write_claims(out, entries, all_nums, check=()) -> None:
     """Write claims.json, claims_numbers.json, claims.csv and claims.md into `out`."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "claims.json").write_text(json.dumps(entries, indent=2, default=_plain))
-    (out / "claims_numbers.json").write_text(json.dumps(
+    from pilotbdft.io.files import atomic_path, atomic_text, write_json
+    plain = lambda obj: json.loads(json.dumps(obj, default=_plain))   # noqa: E731
+    write_json(out / "claims.json", plain(entries))   # strict JSON: NaN as null
+    write_json(out / "claims_numbers.json", plain(
         {"readings": all_nums, "linear_check": check,
          "units": {"gain": "rad/(m/s^2)", "frequency": "Hz", "J": "SI (rad^2 s + J^2 s) or "
-                   "normalised (s)", "a0": "1", "hd": "% of the fundamental"}},
-        indent=2, default=_plain))
-    with (out / "claims.csv").open("w", newline="") as fh:
+                   "normalised (s)", "a0": "1", "hd": "% of the fundamental"}}))
+    with atomic_path(out / "claims.csv") as tmp, tmp.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=["claim", "key", "reading", "verdict", "rule", "numbers"])
         w.writeheader()
         w.writerows(_flat(e) for e in entries)
-    (out / "claims.md").write_text(claims_markdown(entries, all_nums, check))
+    atomic_text(out / "claims.md", claims_markdown(entries, all_nums, check))
 
 
 def claims_markdown(entries, all_nums, check) -> str:

@@ -133,7 +133,8 @@ def _write(out, rows, estimates, full, curves, meas, bode):
     write_csv(pd.DataFrame(estimates), out / "fit_estimates.csv", units={
         k: "1" for k in ("kp", "kp_low", "kp_high", "alpha", "alpha_low", "alpha_high",
                          "correlation", "reduced_chi2")})
-    (out / "fit.json").write_text(json.dumps(full, indent=2, default=float))
+    from pilotbdft.io.files import write_json
+    write_json(out / "fit.json", json.loads(json.dumps(full, default=float)))   # strict
     bode(curves, out / "fit.png", title="Model at the fitted (kp, alpha) vs measured BDFT",
          measured=pd.DataFrame({"frequency_hz": meas.frequency_hz, "gain_rad_per_mps2": meas.gain,
                                 "phase_deg": meas.phase_deg, "task": meas.task}))

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from pilotbdft.io.netcdf import udunits
 from pilotbdft.jobs._base import PILOT_SETTINGS, Activations, Outputs
 
 __all__ = ["run_rpc", "rpc_map", "MarginOptions", "MARGIN_COLUMNS", "SEAT_HEIGHTS"]
@@ -162,7 +163,8 @@ def _dataset(rows, loops, freqs, heights, seat_heights, veh) -> xr.Dataset:
     data = {"gain_margin": var("gain_margin", "1", "gearing factor to the stability boundary"),
             "phase_margin": var("band_phase_margin_deg", "deg", "phase margin at |L| = 1, crossovers in 0.5-30 Hz"),
             "delay_margin": var("delay_margin_s", "s", "smallest loop delay reaching the stability boundary"),
-            "critical_gearing": var("critical_gearing", veh.gearing_unit, "critical control gearing"),
+            "critical_gearing": var("critical_gearing", udunits(veh.gearing_unit),
+                                    f"critical control gearing ({veh.gearing_unit})"),
             "critical_frequency": var("critical_frequency_hz", "Hz", "frequency of the critical mode"),
             "crossover_frequency": var("crossover_frequency_hz", "Hz", "frequency where |L| = 1 (phase margin)"),
             "band_gain_margin": var("band_gain_margin", "1", "gain margin counting modes in 0.5-30 Hz only"),
@@ -195,10 +197,10 @@ def _dataset(rows, loops, freqs, heights, seat_heights, veh) -> xr.Dataset:
 
 
 def _write(out, rows, info, ds, veh, plots):
-    from pilotbdft.io.files import write_json
-    from pilotbdft.io.writers import atomic_path
+    from pilotbdft.io.files import atomic_path, portable_path, write_json
     out.mkdir(parents=True, exist_ok=True)
-    doc = {"vehicle": {"name": veh.name, "source": veh.source, "nominal_gearing": veh.gearing,
+    doc = {"vehicle": {"name": veh.name, "source": portable_path(veh.source),
+                       "nominal_gearing": veh.gearing,
                        "gearing_unit": veh.gearing_unit, "parameters": veh.parameters},
            "conventions": ds.attrs["sign_convention"] + "; gain_margin < 1: unstable at nominal "
                           "gearing (the factor it must shrink by); phase margin negative: a phase "
@@ -287,7 +289,8 @@ def rpc_map(params=None, *, vehicle=None, kps=(0.0, 0.5, 1.25), alphas=(1.0, 3.0
     dims = ("kp", "alpha")
     ds = xr.Dataset({"gain_margin": (dims, gm, {"units": "1"}),
                      "band_gain_margin": (dims, bgm, {"units": "1", "long_name": "gain margin, modes in 0.5-30 Hz"}),
-                     "critical_gearing": (dims, gm * veh.gearing, {"units": veh.gearing_unit}),
+                     "critical_gearing": (dims, gm * veh.gearing, {"units": udunits(veh.gearing_unit),
+                                                                   "long_name": f"critical control gearing ({veh.gearing_unit})"}),
                      "critical_frequency": (dims, fc, {"units": "Hz"})},
                     coords={"kp": ("kp", np.asarray(kps, float), {"units": "1"}),
                             "alpha": ("alpha", np.asarray(alphas, float), {"units": "1"})})

@@ -200,9 +200,26 @@ def envelope(ds: xr.Dataset, quantiles=(0.05, 0.5, 0.95)) -> xr.Dataset:
         q["n_pilots"] = ok.isel(pilot=np.flatnonzero(sel)).sum("pilot")
         parts.append(q.expand_dims(sex=[sex]))
     out = xr.concat(parts, "sex")
-    for k, unit in (("gain", "rad/(m/s^2)"), ("phase", "deg"), ("resonance_hz", "Hz"), ("peak_gain", "rad/(m/s^2)")):
-        out[k].attrs["units"] = unit
+    for k, (unit, long_name) in _ENVELOPE_ATTRS.items():
+        if k in out.variables:
+            out[k].attrs = {"units": unit, "long_name": long_name}
+    out.attrs.update(title="pilotbdft population envelope")
     return out
+
+
+_ENVELOPE_ATTRS = {
+    "gain": ("rad/(m/s^2)", "quantile of the lateral BDFT gain over the finished pilots"),
+    "phase": ("degree", "quantile of the BDFT phase over the finished pilots"),
+    "resonance_hz": ("Hz", "quantile of the resonance frequency over the finished pilots"),
+    "peak_gain": ("rad/(m/s^2)", "quantile of the peak gain over the finished pilots"),
+    "n_pilots": ("1", "number of pilots that finished (status ok)"),
+    "sex": ("1", "pilot group: all, f (women), m (men)"),
+    "quantile": ("1", "quantile level"),
+    "setting": ("1", "setting index"), "frequency": ("Hz", "excitation frequency"),
+    "setting_kp": ("1", "reflex gain on muscle stretch (eq. 57)"),
+    "setting_kv": ("1", "reflex gain on muscle lengthening speed (eq. 57)"),
+    "setting_alpha": ("1", "task factor on the stiffness and damping of the alpha joints"),
+    "setting_amplitude": ("m/s^2", "lateral airframe acceleration amplitude")}
 
 
 def _varied_inputs(ds: xr.Dataset) -> list:

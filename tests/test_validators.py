@@ -1,0 +1,133 @@
+"""Every file the commands write passes the field's own validators: each netCDF file passes
+the CF-1.8 compliance checker (IOOS compliance-checker, its bundled standard-name table, no
+network) with no error and carries history and the inputs hash; every unit parses in
+UDUNITS (cf-units); every JSON file is strict, holds no absolute path and keys its vectors
+by muscle name; every export of a `bdft` run has the same file mode (issue 29)."""
+from __future__ import annotations
+
+import json
+import os
+import stat
+from pathlib import Path
+
+import pytest
+
+from pilotbdft.cli import main
+
+pytest.importorskip("compliance_checker", reason="compliance-checker is in the test extra")
+cf_units = pytest.importorskip("cf_units", reason="cf-units comes with compliance-checker")
+
+# command -> its arguments (the smallest runs that write every file of the command)
+COMMANDS = {
+    "bdft": ["bdft", "--a0", "0.05", "--freqs", "1,2", "--no-bare"],
+    "study": ["study", "--a0", "0.05", "--freqs", "1,2", "--kp", "0.5", "--alpha", "1"],
+    "rpc": ["rpc", "--a0", "0.05", "--kp", "0.5", "--alpha", "1"],
+    "describing": ["rpc", "--describing", "--a0", "0.05", "--amplitudes", "0.05,1",
+                   "--freqs", "1,2", "--gearing", "1"],
+    "population": ["population", "--n", "2", "--freqs", "1,2", "--a0", "0.05",
+                   "--scheduler", "inline"],
+}
+# every .nc each command must write
+EXPECTED_NC = {"bdft": ["bdft.nc"], "study": ["study.nc"], "rpc": ["loop.nc"],
+               "describing": ["describing.nc"], "population": ["envelope.nc"]}
+
+
+@pytest.fixture(scope="module")
+def outputs(tmp_path_factory):
+    """The output folder of each command, run once for the module."""
+    root = tmp_path_factory.mktemp("validators")
+    folders = {}
+    for name, argv in COMMANDS.items():
+        folders[name] = root / name
+        assert main([*argv, "--out", str(folders[name])]) == 0, name
+    return folders
+
+
+def _files(outputs, pattern):
+    return [(name, p) for name, folder in outputs.items() for p in sorted(folder.rglob(pattern))
+            if "population.zarr" not in p.parts]
+
+
+def _cf_errors(path, tmp_path) -> list:
+    """The messages of the compliance checker's errors (high priority) on `path`."""
+    from compliance_checker.runner import CheckSuite, ComplianceChecker
+    CheckSuite.load_all_available_checkers()
+    report = tmp_path / f"{path.stem}.json"
+    ComplianceChecker.run_checker(str(path), ["cf:1.8"], 0, "normal",
+                                  output_filename=str(report), output_format="json")
+    result = json.loads(report.read_text())["cf:1.8"]
+    return [m for e in result["high_priorities"] for m in e["msgs"]]
+
+
+def test_every_command_writes_its_netcdf(outputs):
+    for name, files in EXPECTED_NC.items():
+        for f in files:
+            assert (outputs[name] / f).is_file(), f"{name} did not write {f}"
+
+
+@pytest.mark.parametrize("name", list(EXPECTED_NC))
+def test_netcdf_passes_cf_checker(outputs, name, tmp_path):
+    for _, path in _files({name: outputs[name]}, "*.nc"):
+        assert _cf_errors(path, tmp_path) == [], path.name
+
+
+def test_netcdf_provenance_and_udunits(outputs):
+    import xarray as xr
+    for name, path in _files(outputs, "*.nc"):
+        with xr.open_dataset(path, engine="h5netcdf") as ds:
+            attrs = ds.attrs
+            assert attrs["Conventions"] == "CF-1.8", path
+            assert "pilotbdft" in attrs["history"] and COMMANDS[name][0] in attrs["history"], path
+            assert len(attrs["inputs_sha256"]) == 64, path
+            assert "axis" not in attrs, path
+            for var in ds.variables.values():
+                if var.dtype.kind in "OUS":
+                    assert "units" not in var.attrs, (path, var.name)
+                    continue
+                cf_units.Unit(var.attrs["units"])   # raises on a unit UDUNITS cannot parse
+
+
+def _raise_constant(name):
+    raise ValueError(f"not strict JSON: {name}")
+
+
+def _vectors_keyed(obj, where=""):
+    """No list of 16 numbers (one per muscle) outside a mapping keyed by muscle name."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            _vectors_keyed(v, f"{where}.{k}")
+    elif isinstance(obj, list):
+        numbers = obj and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in obj)
+        assert not (numbers and len(obj) == 16), f"unnamed per-muscle vector at {where}"
+        for i, v in enumerate(obj):
+            _vectors_keyed(v, f"{where}[{i}]")
+
+
+def _no_absolute_path(obj, where=""):
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            _no_absolute_path(v, f"{where}.{k}")
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            _no_absolute_path(v, f"{where}[{i}]")
+    elif isinstance(obj, str):
+        assert not os.path.isabs(obj.split()[0] if obj.split() else obj) and \
+            str(Path.home()) not in obj and "/tmp/" not in obj, f"absolute path at {where}: {obj}"
+
+
+def test_json_strict_relative_and_named(outputs):
+    files = _files(outputs, "*.json")
+    assert {n for n, _ in files} >= {"bdft", "rpc", "describing"}
+    for name, path in files:
+        doc = json.loads(path.read_text(), parse_constant=_raise_constant)
+        _no_absolute_path(doc, f"{name}/{path.name}")
+        _vectors_keyed(doc, f"{name}/{path.name}")
+
+
+def test_bdft_exports_share_one_mode(outputs):
+    modes = {p.name: stat.S_IMODE(p.stat().st_mode) for p in outputs["bdft"].iterdir()
+             if p.is_file()}
+    assert len(set(modes.values())) == 1, modes
+    umask = os.umask(0)
+    os.umask(umask)
+    assert set(modes.values()) == {0o666 & ~umask}, modes
