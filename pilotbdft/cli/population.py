@@ -7,6 +7,7 @@ from pathlib import Path
 
 from pilotbdft.cli._common import command, UserError, floats, freqs_of, load_params, model_opt
 from pilotbdft.cli._sample_options import sample_of, sample_opts, strength_law_of
+from pilotbdft.io.files import atomic_path
 
 
 def _inputs(args):
@@ -34,6 +35,12 @@ def _inputs(args):
     return sample, settings, freqs_of(args), a0
 
 
+def _csv(frame, path):
+    """A table written whole or not at all (io.files.atomic_path)."""
+    with atomic_path(path) as tmp:
+        frame.to_csv(tmp)
+
+
 def _report(store, out: Path):
     """Envelope, sensitivity and top-pilot files; one summary line per setting."""
     from pilotbdft.analysis.population.envelopes import STATUS, envelope, sensitivity, top_feedthrough
@@ -41,13 +48,14 @@ def _report(store, out: Path):
     from pilotbdft.io.netcdf import write_netcdf
     write_netcdf(envelope(store), out / "envelope.nc")
     sens = sensitivity(store)
-    sens.to_dataframe().to_csv(out / "sensitivity.csv")
+    _csv(sens.to_dataframe(), out / "sensitivity.csv")
     status = store["status"].values
     for si in range(store.sizes["setting"]):
-        envelope_figure(store, out / f"envelope_setting{si}.png", setting=si)
+        with atomic_path(out / f"envelope_setting{si}.png") as tmp:
+            envelope_figure(store, tmp, setting=si)
         top, rho = top_feedthrough(store, si)
-        top.to_csv(out / f"top_feedthrough_setting{si}.csv")
-        rho.to_csv(out / f"rank_correlation_setting{si}.csv")
+        _csv(top, out / f"top_feedthrough_setting{si}.csv")
+        _csv(rho, out / f"rank_correlation_setting{si}.csv")
         ok = int((status[:, si] == STATUS["ok"]).sum())
         first = rho.abs().idxmax() if rho.notna().any() else "n/a"
         print(f"setting {si} (kp={float(store['setting_kp'][si]):g}, alpha={float(store['setting_alpha'][si]):g}): "

@@ -440,9 +440,10 @@ def write_csv(table, path, units: Mapping[str, str] | None = None) -> Path:
         if unit is None:
             raise MissingUnitsError(f"CSV column {col!r} has no unit")
         names[col] = csv_column(str(col), unit)
+    from pilotbdft.io.files import atomic_path
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    frame.rename(columns=names).to_csv(path, index=False)
+    with atomic_path(path) as tmp:
+        frame.rename(columns=names).to_csv(tmp, index=False)
     return path
 
 

@@ -17,7 +17,6 @@ from typing import Callable
 import xarray as xr
 
 from pilotbdft._registry import Registry
-from pilotbdft.io.files import atomic_path
 
 __all__ = ["Writer", "register_writer", "write", "writer_for", "suffixes"]
 
@@ -93,8 +92,7 @@ def _netcdf(ds, path):
 def _csv(ds, path):
     from pilotbdft.io.netcdf import write_csv
     flat = ds.drop_vars([n for n in ds.data_vars if ds[n].ndim > _max_dims(ds)])
-    with atomic_path(path) as tmp:
-        write_csv(flat, tmp)
+    write_csv(flat, path)   # atomic (io.files.atomic_path)
 
 
 def _max_dims(ds):

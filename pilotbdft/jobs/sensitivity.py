@@ -159,4 +159,6 @@ def _write(ds, params, out, top):
             title=f"peak gain ({ds.attrs['peak_gain']:.4f} rad/(m/s²))")
     fig.suptitle(f"BDFT elasticities to data-file entries (linearised; kp={ds.attrs['kp']:g}, "
                  f"α={ds.attrs['alpha']:g}, a0 {ds.attrs['a0_origin']})", fontsize=11)
-    fig.savefig(out / "tornado.png", dpi=120)
+    from pilotbdft.io.files import atomic_path
+    with atomic_path(out / "tornado.png") as tmp:
+        fig.savefig(tmp, dpi=120)
