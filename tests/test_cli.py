@@ -208,18 +208,32 @@ def test_muscles_table(capsys):
         assert passive == pytest.approx(f0 * 1.3 * math.atan(0.1 * 0.78 ** 10), abs=2e-3)
 
 
+def assert_dot_is_the_model(dot, model):
+    """The DOT text draws exactly the model: one node per element labelled kind:name, one
+    edge per bond from its tail element to its head element (labelled with the bond's
+    name), and one edge per signal link, nothing else."""
+    import re
+    assert dot.lstrip().startswith("digraph") and dot.count("{") == dot.count("}")
+    nodes = dict(re.findall(r'^\s*"([^"]+)" \[label="([^"]+)"', dot, re.M))
+    edges = re.findall(r'^\s*"([^"]+)" -> "([^"]+)" \[(?:label="([^" ]+)(?: \[(\d+)\])?", dir=both)?', dot, re.M)
+    assert nodes == {el.name: f"{el.kind}:{el.name}" for el in model.elements.values()}
+    bonds = {lab: (t, h, int(size or 1)) for t, h, lab, size in edges if lab}
+    assert bonds == {b.name: (b.tail.element.name, b.head.element.name, b.size) for b in model.bonds}
+    assert len(edges) == len(model.bonds) + len(model.signals)
+
+
 def test_graph_dot(tmp_path, capsys):
+    """`graph --out` writes the bond graph of the default pilot, checked element by
+    element and bond by bond against the model built here."""
     dest = tmp_path / "x.dot"
     assert main(["graph", "--out", str(dest)]) == 0
-    dot = dest.read_text()
-    assert dot.lstrip().startswith("digraph")
-    assert dot.count("{") == dot.count("}")
     from pilotbdft.pilot.assembly import build_pilot_model
-    for mu in build_pilot_model().muscles:
-        assert f'"{mu["name"]}.CE"' in dot and f'"{mu["name"]}.PE"' in dot
+    assert_dot_is_the_model(dest.read_text(), build_pilot_model().model)
 
 
-def test_curves_png(tmp_path, capsys):
+def test_curves_png_smoke(tmp_path, capsys):
+    """Smoke test: the command writes a non-blank PNG (the curves themselves are checked
+    against eq. (40) in test_physiology.py)."""
     dest = tmp_path / "sub" / "x.png"
     assert main(["curves", "--out", str(dest)]) == 0
     _png_ok(dest)

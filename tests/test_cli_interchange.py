@@ -79,11 +79,19 @@ def test_model_in_every_format(tmp_path, capsys):
 
 
 def test_no_muscles_builds_the_passive_system(capsys):
+    """`graph --no-muscles` draws exactly the model built with muscles=False (every
+    element and bond, checked against it), and that model is the full one minus each
+    muscle's elements and bonds."""
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from test_cli import assert_dot_is_the_model
     assert main(["graph", "--no-muscles"]) == 0
-    dot = capsys.readouterr().out
-    assert "shoulder" in dot and "m01_PECM2" not in dot
-    assert main(["graph"]) == 0
-    assert "m01_PECM2" in capsys.readouterr().out
+    passive = build_pilot_model(muscles=False)
+    assert_dot_is_the_model(capsys.readouterr().out, passive.model)
+    full = build_pilot_model()
+    muscle_names = {mu["name"] for mu in full.muscles}
+    extra = set(full.model.elements) - set(passive.model.elements)
+    assert extra and all(any(mu in n for mu in muscle_names) for n in extra)
+    assert not passive.muscles and passive.equations().nx == full.equations().nx - 4 * len(full.muscles)
 
 
 def test_simulate_csv_names_the_stick_angle_with_units(tmp_path, capsys):
