@@ -13,9 +13,7 @@ from pilotbdft.cli.muscles import TABLE4
 from pilotbdft.io.netcdf import parse_column, read_csv, read_netcdf
 from pilotbdft.pilot.params import load_pilot
 
-OSIM = next((p / "shared" / "reference" / "opensim" / "MOBL_ARMS_41.osim"
-             for p in Path(__file__).resolve().parents
-             if (p / "shared" / "reference" / "opensim" / "MOBL_ARMS_41.osim").is_file()), None)
+OSIM = Path(__file__).resolve().parent / "data" / "opensim" / "MOBL_ARMS_41.osim"
 
 
 def _options(parser, prefix=()):

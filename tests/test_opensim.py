@@ -15,11 +15,13 @@ from pilotbdft.io.opensim import PHANTOM_MASS, load_opensim, read_osim
 from pilotbdft.pilot.assembly import build_pilot_model
 from pilotbdft.pilot.params import PilotDataError, load_pilot
 
-# shared/ lies beside the checkout (or beside a parent folder of it)
-REF = next((p / "shared" / "reference" / "opensim" for p in Path(__file__).resolve().parents
-            if (p / "shared" / "reference" / "opensim").is_dir()), Path("shared/reference/opensim"))
+# the two reference models ship with the tests (tests/data/opensim, Apache-2.0): no skip
+REF = Path(__file__).resolve().parent / "data" / "opensim"
 UNSCALED, SCALED = REF / "MOBL_ARMS_41.osim", REF / "MOBL_ARMS_41_Scaled.osim"
-pytestmark = pytest.mark.skipif(not UNSCALED.is_file(), reason="reference OpenSim models not found")
+
+
+def test_reference_models_are_in_the_checkout():
+    assert UNSCALED.is_file() and SCALED.is_file() and (REF / "LICENSE").is_file()
 
 
 @pytest.fixture(scope="module")
