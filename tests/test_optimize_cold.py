@@ -116,11 +116,23 @@ def test_static_start_is_a_bounded_stationary_point(cost):
     assert np.all(slopes[~free] > -1e-3 * scale)
 
 
+SMOOTH = 1e-3   # ActivationOptions.smooth_clip default: the gradient method's softplus width
+
+
 def test_static_start_option_runs_and_is_checked(pilot):
     """start="static" runs the gradient search from static_start (a short one here);
     an unknown start is refused."""
     res = optimize_activations(pilot, kp=0.5, alpha=1.0, T=1.0, maxiter=2, start="static")
-    assert np.isfinite(res.J) and len(res.a0) == 16
+    assert len(res.a0) == 16
+    # the search began at the static start, computed here on the cost it minimises (the
+    # smoothed clip), and it did not climb from there
+    smooth = CostFunction(smoothed(pilot, SMOOTH), kp=0.5, alpha=1.0, T=1.0)
+    a_static = smooth.static_start()
+    assert a_static is not None and np.all((a_static >= 0) & (a_static <= 1))
+    assert res.history[0] == pytest.approx(smooth(a_static), rel=1e-9)
+    assert min(res.history) <= res.history[0]
+    # the reported J is the hard-clip cost at the returned a0, evaluated here afresh
+    assert res.J == pytest.approx(CostFunction(pilot, kp=0.5, alpha=1.0, T=1.0)(res.a0), rel=1e-9)
     with pytest.raises(ValueError, match="start must be one of"):
         optimize_activations(pilot, T=1.0, maxiter=1, start="middle")
 
