@@ -183,7 +183,9 @@ def test_sensitivity_command_rejects_bad_input(tmp_path, capsys):
 @pytest.mark.slow
 def test_sensitivity_job_ranks_every_datafile_entry(tmp_path):
     """The job writes a ranked table with one row per data-file entry (plus kp, alpha),
-    sorted by the larger elasticity, and the tornado chart."""
+    sorted by the larger elasticity, and the tornado chart; a table entry (stick.length,
+    moved by the loader into spring, damping, stick body, grip and pivot) equals central
+    differences of models rebuilt from the scaled data file."""
     import pandas as pd
 
     from pilotbdft.analysis.sensitivity import datafile_entries
@@ -197,3 +199,25 @@ def test_sensitivity_job_ranks_every_datafile_entry(tmp_path):
     assert (tmp_path / "tornado.png").stat().st_size > 10000
     # a disabled muscle (the optional deltoid) changes nothing
     assert np.all(ds["e_gain"].sel(parameter="muscles[DELT1].heads[DELT1].f0").values == 0)
+    # the job's elasticity of the peak gain to stick.length, against central differences
+    # of numeric models rebuilt from the scaled data file at the job's setting (kp 0.5,
+    # alpha 1, its fixed a0), l_op held at the nominal operating point as the job holds it
+    from pilotbdft.analysis.operating import reflex_params
+    from pilotbdft.pilot.reader import load_pilot_data
+    row = table.set_index("parameter").loc["stick.length"]
+    assert row["e_peak_gain"] == pytest.approx(float(ds["e_peak_gain"].sel(parameter="stick.length")))
+    nominal = build_pilot_model()
+    a0 = np.array([float(v) for v in ds.attrs["a0_origin"].split("[")[1].rstrip("]").split(",")])
+    a0 = np.full(16, a0[0]) if a0.size == 1 else a0
+    setting = {"a0": a0, "kp": 0.5, "kv": 0.0, "alpha": 1.0}
+    pv0 = reflex_params(nominal, nominal.equations().param_vector(setting))
+    l_op = pv0[nominal.equations().param_slices["l_op"]]
+    peaks = []
+    for sign in (1, -1):
+        raw = nominal.params.input_data()
+        raw["stick"]["length"]["value"] *= 1 + sign * 1e-4
+        p2 = build_pilot_model(load_pilot_data(raw, nominal.params.path))
+        pv2 = p2.equations().param_vector({**setting, "l_op": l_op})
+        peaks.append(response_sensitivity(p2, pv2, np.geomspace(0.8, 8, 6)).peak_gain)
+    e_fd = (np.log(peaks[0]) - np.log(peaks[1])) / 2e-4
+    assert row["e_peak_gain"] == pytest.approx(e_fd, rel=1e-3)
