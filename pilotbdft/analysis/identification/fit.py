@@ -13,7 +13,10 @@ reflective) refines it. Intervals are Jacobian-based: cov = s^2 (J^T J)^-1 with 
 residual variance s^2 = SSR / (n - 2) and Student-t quantiles (alpha's interval is the
 exponential of ln alpha's). Warnings: an estimate at a bound, a search that stopped at
 its evaluation cap, and a misfit far above the stated noise (reduced chi^2 above its
-99.9 % quantile: the model cannot explain the data). Identifiability of each parameter:
+99.9 % quantile: the model cannot explain the data), and residuals at least the size of
+the stated noise that change sign along frequency too rarely or keep one sign
+(`runs_test`, `sign_test`, p below `ADEQUACY_P`): the curve is one the pilot model cannot make (a bare stick, a flat curve),
+and both parameters are then "not identifiable". Identifiability of each parameter:
 the 95 % half-width relative to its search range ("well determined" < 10 %, "weakly
 determined" < 50 %, else "not identifiable from these frequencies"), the correlation of
 the two and the singular values of the weighted Jacobian (the Fisher information's roots).
@@ -38,9 +41,81 @@ from pilotbdft.analysis.sensitivity import ResponseForms, response_sensitivity
 from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
 
 __all__ = ["LinearBDFT", "SweepBDFT", "Identification", "FitOptions", "NoiseModel", "identify",
-           "WELL", "WEAK"]
+           "WELL", "WEAK", "ADEQUACY_P", "NOT_IDENTIFIABLE", "runs_test", "sign_test"]
 
 WELL, WEAK = 0.10, 0.50   # 95 % half-width / search range: identifiability classes
+# Model adequacy, stated before any fit: residuals at least the stated noise (reduced
+# chi^2 > 1) whose signs along frequency change too rarely (exact runs test) or agree too
+# often (sign test), in the gain or the phase series, p below 0.005.
+ADEQUACY_P = 0.005
+NOT_IDENTIFIABLE = "not identifiable: the model does not explain these data"
+
+
+def runs_test(residuals) -> float:
+    """One-sided p-value of the Wald-Wolfowitz runs test for too few sign runs.
+
+    Parameters
+    ----------
+    residuals : array_like
+        Residuals in the order that matters (here: by frequency); zeros are dropped.
+
+    Returns
+    -------
+    float
+        P(R <= observed runs) under random signs with the observed counts (exact); 1 when
+        every sign is the same or fewer than 2 residuals remain.
+
+    Examples
+    --------
+    >>> round(runs_test([1, 1, 1, 1, -1, -1, -1, -1]), 4)   # 2 runs of 8: 2 / C(8, 4)
+    0.0286
+    >>> runs_test([1, -1, 1, -1]) == 1.0
+    True
+    """
+    from math import comb
+    s = np.sign(np.asarray(residuals, float))
+    s = s[s != 0]
+    n1, n2 = int(np.sum(s > 0)), int(np.sum(s < 0))
+    if n1 == 0 or n2 == 0:
+        return 1.0
+    runs = 1 + int(np.sum(s[1:] != s[:-1]))
+
+    def pmf(r):
+        k = r // 2
+        if r % 2 == 0:
+            return 2 * comb(n1 - 1, k - 1) * comb(n2 - 1, k - 1)
+        return comb(n1 - 1, k) * comb(n2 - 1, k - 1) + comb(n1 - 1, k - 1) * comb(n2 - 1, k)
+    return float(sum(pmf(r) for r in range(2, runs + 1)) / comb(n1 + n2, n1))
+
+
+def sign_test(residuals) -> float:
+    """Two-sided p-value of the sign test: residuals of a model that explains the data are
+    as often above as below.
+
+    Parameters
+    ----------
+    residuals : array_like
+        Residuals; zeros are dropped.
+
+    Returns
+    -------
+    float
+        P(a count of one sign at least as lopsided) under signs +-1 with probability 1/2.
+
+    Examples
+    --------
+    >>> sign_test([1.0] * 12) == 2 * 0.5 ** 12
+    True
+    """
+    s = np.sign(np.asarray(residuals, float))
+    s = s[s != 0]
+    n, k = s.size, int(max(np.sum(s > 0), np.sum(s < 0)))
+    return float(min(1.0, 2 * stats.binom.sf(k - 1, n, 0.5))) if n else 1.0
+
+
+def _structure_p(r) -> float:
+    """The smaller of the runs and sign tests' p-values of one residual series."""
+    return min(runs_test(r), sign_test(r)) if np.size(r) else 1.0
 
 
 class LinearBDFT:
@@ -105,6 +180,7 @@ class Identification:
     model_check: dict
     warnings: list = field(default_factory=list)
     weights: dict = field(default_factory=dict)
+    runs_test_p: float = 1.0   # model adequacy (`runs_test`), the smaller of gain and phase
 
     def summary(self) -> str:
         """One paragraph for reports."""
@@ -328,6 +404,19 @@ def _model_check(lin, nl, z, f, amplitude):
             "max_phase_diff_deg": float(np.max(np.abs(_wrap(np.degrees(np.angle(Gn / Gl))))))}
 
 
+def _outside_range(z, half, lo, hi) -> list:
+    """Warnings for 95 % intervals that reach beyond the search range (z = kp, ln alpha)."""
+    out = []
+    for i, key in enumerate(("kp", "alpha")):
+        low, high = z[i] - half[i], z[i] + half[i]
+        show = (lambda v: v) if i == 0 else np.exp
+        if np.isfinite(half[i]) and (low < lo[i] or high > hi[i]):
+            side = f"below {show(lo[i]):.4g}" if low < lo[i] else f"above {show(hi[i]):.4g}"
+            out.append(f"the 95 % interval of {key} reaches {side}, outside its search range: "
+                       "the data may call for a value outside it")
+    return out
+
+
 def _statistics(prob, sol, lo, hi) -> dict:
     z, r, J = sol.x, prob.residuals(sol.x), prob.jacobian(sol.x)
     n, warnings = r.size, []
@@ -352,12 +441,19 @@ def _statistics(prob, sol, lo, hi) -> dict:
             edge = "lower" if z[i] - lo[i] < span else "upper"
             warnings.append(f"{key} = {val:.4g} is at its {edge} bound: the data may call for a "
                             "value outside the search range; its interval is not reliable")
+    ng = prob.f.size
+    p_runs = min(_structure_p(r[:ng]), _structure_p(r[ng:]) if prob.use_phase else 1.0)
+    if n > 2 and s2 > 1.0 and p_runs < ADEQUACY_P:
+        warnings.append(f"{NOT_IDENTIFIABLE} (residuals {np.sqrt(s2):.2g} x the stated noise, "
+                        f"and their signs along frequency too rarely change or too often agree: "
+                        f"runs or sign test p = {p_runs:.2g} < {ADEQUACY_P:g})")
+        ident.update(kp=NOT_IDENTIFIABLE, alpha=NOT_IDENTIFIABLE)
     limit = float(stats.chi2.ppf(0.999, dof) / dof)
     if n > 2 and s2 > limit:
-        warnings.append(f"misfit far above the stated noise: reduced chi^2 {s2:.3g} > {limit:.3g} "
-                        f"(residuals {np.sqrt(s2):.2g} x the noise level): the model does not "
-                        "explain these data")
-    ng = prob.f.size
+        warnings.append(f"{NOT_IDENTIFIABLE} (misfit far above the stated noise: reduced chi^2 "
+                        f"{s2:.3g} > {limit:.3g}, residuals {np.sqrt(s2):.2g} x the noise level)")
+        ident.update(kp=NOT_IDENTIFIABLE, alpha=NOT_IDENTIFIABLE)
+    warnings += _outside_range(z, half, lo, hi)
     return dict(kp=float(z[0]), alpha=float(np.exp(z[1])),
                 kp_interval=(float(z[0] - half[0]), float(z[0] + half[0])),
                 alpha_interval=(float(np.exp(z[1] - half[1])), float(np.exp(z[1] + half[1]))),
@@ -365,4 +461,4 @@ def _statistics(prob, sol, lo, hi) -> dict:
                 singular_values=np.linalg.svd(J, compute_uv=False).tolist(), identifiability=ident,
                 reduced_chi2=s2, rms_gain_error=float(np.sqrt(np.mean((r[:ng] * prob.sg) ** 2))),
                 rms_phase_error_deg=float(np.sqrt(np.mean((r[ng:] * prob.sp) ** 2))) if prob.use_phase else float("nan"),
-                warnings=warnings)
+                runs_test_p=p_runs, warnings=warnings)
