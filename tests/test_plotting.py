@@ -97,16 +97,34 @@ def test_spectrogram_shared_scale_relative_to_fundamental(sets):
     np.testing.assert_allclose(db[order == 2.0], 20 * np.log10(1e-3 + 1e-5))   # as made above
 
 
-def test_other_figures_return_labelled_figures(tmp_path):
+def test_other_figures_draw_their_data(tmp_path):
+    """Each figure draws the numbers it is given, not only labels: the bars' heights are
+    the a0 of each result in order, the muscle curves are eq. (40) typed again in
+    test_physiology (isometric active + passive f1 f2(0) + f3 and passive f3 against
+    x, f2 against v), and
+    the time history is the state's samples against time."""
+    from test_physiology import f1_ref, f2_ref, f3_ref
     r = SimpleNamespace(labels=["A", "B", "C"], a0=[0.1, 0.0, 0.3], settings={"kp": 0.5, "alpha": 1})
-    fig = activation_bars([r, r], tmp_path / "a.png")
+    r2 = SimpleNamespace(labels=["A", "B", "C"], a0=[0.2, 0.05, 0.0], settings={"kp": 1.25, "alpha": 5})
+    fig = activation_bars([r, r2], tmp_path / "a.png")
     assert isinstance(fig, Figure) and ("muscle (Table 4 number and label)", "initial activation a0 [-]") in _labels(fig)
+    heights = [p.get_height() for ax in fig.axes for p in ax.patches]
+    assert heights == r.a0 + r2.a0
     fig = muscle_curves(tmp_path / "c.png")
     assert all(x.endswith("[-]") and y.endswith("[-]") for x, y in _labels(fig))
+    (both, passive), (speed,) = fig.axes[0].lines, fig.axes[1].lines
+    x = np.asarray(both.get_xdata(), float)
+    np.testing.assert_allclose(both.get_ydata(), [f1_ref(v) * f2_ref(0.0) + f3_ref(v) for v in x], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(passive.get_ydata(), [f3_ref(v) for v in passive.get_xdata()], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(speed.get_ydata(), [f2_ref(v) for v in speed.get_xdata()], rtol=1e-12, atol=1e-15)
+    t = np.linspace(0, 1, 50)
     ds = xr.Dataset({"state:stick.spring": (("time", "c"), np.sin(np.linspace(0, 6, 50))[:, None])},
-                    coords={"time": np.linspace(0, 1, 50)})
+                    coords={"time": t})
     fig = time_histories(ds, tmp_path / "t.png", "state:stick.spring")
     assert _labels(fig) == [("time [s]", "stick angle [rad]")]
+    (line,) = fig.axes[0].lines
+    np.testing.assert_array_equal(line.get_xdata(), t)
+    np.testing.assert_array_equal(line.get_ydata(), np.sin(np.linspace(0, 6, 50)))
     assert all((tmp_path / n).exists() for n in ("a.png", "c.png", "t.png"))
 
 
