@@ -69,15 +69,29 @@ def test_listing_after_generate_shows_strokes_states_and_dependents():
     assert "torn algebraic loops:\n  (none)" in text
 
 
-def test_listing_of_mechanics_model_names_everything():
+def test_listing_of_mechanics_model_lists_exactly_its_states_and_dependents():
+    """Two rigid bodies on spherical joints (ground-b1, b1-b2 with a spring): the listing's
+    state section is exactly the equations' states with their sizes, counted by hand
+    (each body: angular momentum 3 + attitude quaternion 4 + COM position 3; the joint
+    spring: relative quaternion 4; the bodies' translational momenta are dependent
+    storages of the joints' constraints, listed as such and only they)."""
     eq = generate(pendulum_pair())
     text = listing(eq)
     for el in eq.model.elements.values():
         assert el.name in text
-    for s in eq.state_names:
-        assert s in text.split("states")[1]
+    assert eq.nx == 2 * (3 + 4 + 3) + 4
+    states = text.split(f"states ({eq.nx}):\n")[1].split("derivative causality:")[0]
+    listed = re.findall(r"^  (\S+)  \((\w+), size (\d+)\)$", states, re.M)
+    # each line names the element's state variable: element.variable (b1.J.p, j2.spring.q)
+    assert [n.rsplit(".", 1)[0] for n, _, _ in listed] == list(eq.state_names)
+    for name, kind, size in listed:
+        sl = eq.state_slices[name.rsplit(".", 1)[0]]
+        assert int(size) == sl.stop - sl.start
+    assert sum(int(size) for _, _, size in listed) == eq.nx
     dep = text.split("derivative causality:")[1].split("torn")[0]
-    assert "b1.m" in dep and "b2.m" in dep
+    named = re.findall(r"^  (\w+) '([^']+)' \(bond (\w+)\): dependent storage", dep, re.M)
+    assert sorted(named) == sorted((el.kind, el.name, el.p.bond.name) for el in eq.causality.derivative)
+    assert {n for _, n, _ in named} == {"b1.m", "b2.m"}
     for link in eq.model.signals:
         assert f"{link.src.name}.{link.src_output} ~> {link.dst.name}.{link.dst_input}" in text
 
@@ -162,6 +176,10 @@ def test_render_svg_and_png_with_graphviz(tmp_path):
     assert out == [tmp_path / "dp.dot", tmp_path / "dp.svg"]
     svg = (tmp_path / "dp.svg").read_text()
     assert "<svg" in svg and "b1.m" in svg
+    # Graphviz drew the DOT it was given: one node group per element, one edge group per
+    # bond and signal link
+    assert svg.count('class="node"') == len(eq.model.elements)
+    assert svg.count('class="edge"') == len(eq.model.bonds) + len(eq.model.signals)
     out = render(eq, tmp_path / "dp", formats=("png",))
     assert (tmp_path / "dp.png").read_bytes()[:4] == b"\x89PNG"
 
