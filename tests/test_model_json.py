@@ -152,11 +152,34 @@ def test_load_model_dispatch(tmp_path):
 
 
 def test_conventions_cover_the_documented_topics():
+    """Every documented topic is present, and two of its claims are checked against the
+    model: gravity along -y of the airframe (frames), and the excitation's d'Alembert
+    force -m a(t) with gravity m g at each centre of mass, so that an airframe
+    acceleration a without gravity gives exactly the rates of gravity g = -a without
+    acceleration, at any state (here a perturbed pose, all 16 muscles active)."""
     for topic in ("joint_spring", "rotations", "inertia", "stick", "hand", "excitation",
                   "initial_pose", "pivot", "versioning"):
         assert len(CONVENTIONS[topic]) > 40, topic
     assert "lateral = airframe z" in CONVENTIONS["excitation"] and "-m a(t)" in CONVENTIONS["excitation"]
     assert "beta = 20" in CONVENTIONS["pivot"]
+    assert "gravity along -y" in CONVENTIONS["frames"]
+    params = load_pilot()
+    assert params.gravity[1] < 0 and params.gravity[0] == params.gravity[2] == 0
+    a = np.array([0.3, -0.5, 1.0])
+    pm_a = build_pilot_model(params, gravity=False)
+    pm_g = build_pilot_model(dataclasses.replace(params, gravity=-a))
+    eq_a, eq_g = pm_a.equations(), pm_g.equations()
+    assert eq_a.state_names == eq_g.state_names
+    x0 = eq_a.state_vector(pm_a.initial_state(0.05))
+    x = x0 + 1e-3 * np.random.default_rng(0).standard_normal(x0.size)
+    u_a = np.zeros(eq_a.u.numel())
+    u_a[eq_a.input_slices["airframe_accel"]] = a
+    setting = {"a0": np.full(16, 0.05), "kp": 0.5}
+    r_a = np.array(eq_a.function("ode")(0.0, x, u_a, eq_a.param_vector(setting))).ravel()
+    r_g = np.array(eq_g.function("ode")(0.0, x, np.zeros(eq_g.u.numel()),
+                                        eq_g.param_vector(setting))).ravel()
+    assert np.max(np.abs(r_a)) > 1.0
+    np.testing.assert_allclose(r_a, r_g, rtol=1e-12, atol=1e-9)
 
 
 def test_population_sampling_works_from_a_json_model(pilot, exported):
