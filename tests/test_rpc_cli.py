@@ -18,10 +18,11 @@ def _run(*args):
 
 
 def test_linearize_writes_npz_mat_and_summary(tmp_path):
-    r = _run("linearize", "--a0", "0.02", "--reduce", "balanced", "--order", "6", "--out", str(tmp_path))
+    order = 6   # balanced truncation keeps the order asked for
+    r = _run("linearize", "--a0", "0.02", "--reduce", "balanced", "--order", str(order), "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     sys_npz, sys_mat = load_statespace(tmp_path / "pilot.npz"), load_statespace(tmp_path / "pilot.mat")
-    assert sys_npz.nstates == 6 and sys_npz.output_labels[0] == "stick_angle"
+    assert sys_npz.nstates == order and sys_npz.output_labels[0] == "stick_angle"
     np.testing.assert_array_equal(np.asarray(sys_npz.A), np.asarray(sys_mat.A))
     summary = json.loads((tmp_path / "linearize.json").read_text())
     red = summary["reduction"]
@@ -38,6 +39,8 @@ def test_user_errors_are_one_line():
 
 @pytest.mark.slow
 def test_rpc_writes_margins(tmp_path):
+    """`rpc` writes margins.json/csv and the figures; the written gain margin is checked
+    against the closed-loop poles of a loop rebuilt here, not only against itself."""
     r = _run("rpc", "--kp", "0.5", "--alpha", "1", "--a0", "0.02", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     doc = json.loads((tmp_path / "margins.json").read_text())
@@ -48,6 +51,23 @@ def test_rpc_writes_margins(tmp_path):
         assert col in header
     for png in ("nyquist.png", "bode.png", "seat_height.png"):
         assert (tmp_path / png).stat().st_size > 10000
+    # independent of the job: the loop rebuilt here from the linearised pilot (same
+    # setting) and the example vehicle has closed-loop poles that cross the imaginary
+    # axis between 1 - 1e-5 and 1 + 1e-5 times the written gain margin
+    from pilotbdft.analysis.linear.statespace import linearize_pilot
+    from pilotbdft.analysis.loop.margins import closed_loop_poles, loop_transfer
+    from pilotbdft.analysis.operating import reflex_params
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.vehicle import load_vehicle
+    pm = build_pilot_model()
+    pv = reflex_params(pm, pm.equations().param_vector({"kp": 0.5, "alpha": 1.0,
+                                                        "a0": np.full(len(pm.muscles), 0.02)}))
+    P = linearize_pilot(pm, pv, reduce_to="minimal", inputs=["accel_lateral", "accel_vertical"],
+                        outputs=["stick_angle"])
+    L = loop_transfer(P, load_vehicle().sys)
+    k = s["gain_margin"]
+    lo, hi = closed_loop_poles(L, k * (1 - 1e-5)), closed_loop_poles(L, k * (1 + 1e-5))
+    assert np.sign(lo.real.max()) != np.sign(hi.real.max()), (lo.real.max(), hi.real.max())
 
 
 @pytest.mark.slow

@@ -78,7 +78,14 @@ def test_reductions_keep_the_response(pilot):
     siso = sys[sys.output_labels.index("stick_angle"), 0]
     H = freqresp(siso, F)[0, 0]
     red, info = reduce(siso, "minimal")
-    assert red.nstates == 14
+    # minimal order by the PBH test on the full realisation: the modes with a nonzero
+    # eigenvalue (the zero ones span the neutral subspace: work integrators, positions,
+    # invariants) that are both controllable (|w^H B| > 0) and observable (|C v| > 0)
+    A, B, C = (np.asarray(m, float) for m in (siso.A, siso.B, siso.C))
+    lam, V = np.linalg.eig(A)
+    reach = np.abs(np.linalg.solve(V, B)).ravel() * np.abs(C @ V).ravel()
+    dynamic = (np.abs(lam) > 1e-6 * np.max(np.abs(lam))) & (reach > 1e-10 * np.max(reach))
+    assert red.nstates == np.sum(dynamic)
     np.testing.assert_allclose(freqresp(red, F)[0, 0], H, rtol=1e-5)
     for order in (4, 6):
         bal, info = reduce(siso, "balanced", order=order)
@@ -89,7 +96,9 @@ def test_reductions_keep_the_response(pilot):
     # residualised fast modes keep the static gain exactly
     dc = lambda m: (np.asarray(m.D) - m.C @ np.linalg.solve(m.A, m.B))[0, 0]
     np.testing.assert_allclose(dc(modal), dc(red), rtol=1e-9)
-    assert modal.nstates == 6 and info.error_measured < 0.1 * np.max(np.abs(H))
+    # modal keeps the dynamic modes below max_hz = 20 Hz (|lambda| / 2 pi), residualising the rest
+    assert modal.nstates == np.sum(dynamic & (np.abs(lam) / (2 * np.pi) < 20.0))
+    assert info.error_measured < 0.1 * np.max(np.abs(H))
 
 
 def test_linear_matches_small_amplitude_nonlinear_sweep(pilot):
