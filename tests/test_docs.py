@@ -1,5 +1,7 @@
 """The Python examples in README.md and docs/ (tutorial, api, periodic) run as written (the blocks of one
-document run in order, sharing their names, as a reader would run them)."""
+document run in order, sharing their names, as a reader would run them), and every block
+of the docs/ pages that prints a result also asserts it (README.md is checked for running
+only)."""
 import re
 from pathlib import Path
 
@@ -17,6 +19,9 @@ def _blocks(doc):
 def test_examples_run(doc):
     blocks = _blocks(doc)
     assert blocks, f"{doc} has no Python example"
+    if doc != "README.md":
+        for i, code in enumerate(blocks):
+            assert "print(" not in code or "assert " in code, f"{doc} block {i} prints but asserts nothing"
     namespace = {"__name__": "__docs__"}
     for i, code in enumerate(blocks):
         exec(compile(code, f"{doc} block {i}", "exec"), namespace)
