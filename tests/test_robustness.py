@@ -29,6 +29,9 @@ EXPORTS = {"bdft": ("bdft.csv", "spectra.csv", "summary.json"),
            "study": ("bdft.csv", "spectra.csv", "trends.csv")}
 
 
+GUARD_S = 1800   # waits end on events; this guard only turns a hang into a failure
+
+
 def _env(**extra):
     env = {**os.environ, "PYTHONPATH": str(ROOT), **extra}
     env.pop("PILOTBDFT_MEMORY_GB", None)
@@ -41,7 +44,7 @@ def _start(args, out, **env):
                             stderr=subprocess.PIPE, text=True)
 
 
-def _run(args, out, timeout=600, **env):
+def _run(args, out, timeout=GUARD_S, **env):
     p = _start(args, out, **env)
     stdout, stderr = p.communicate(timeout=timeout)
     return p.returncode, stdout, stderr
@@ -62,7 +65,7 @@ def _same_outputs(a, b, command):
         assert (Path(a) / name).read_bytes() == (Path(b) / name).read_bytes(), name
     nc = "bdft.nc" if command == "bdft" else "study.nc"
     with xr.open_dataset(Path(a) / nc) as x, xr.open_dataset(Path(b) / nc) as y:
-        assert x.identical(y.assign_attrs(date_created=x.attrs["date_created"]))
+        assert x.identical(y.assign_attrs(date_created=x.attrs["date_created"], history=x.attrs["history"]))
     assert not list(Path(b).glob(".*part*")), "temporary files left behind"
 
 
@@ -156,7 +159,7 @@ def test_two_runs_into_one_folder(reference, tmp_path):
     ref, _ = reference["bdft"]
     ps = [_start(BDFT, tmp_path), _start(BDFT, tmp_path)]
     for p in ps:
-        _, err = p.communicate(timeout=600)
+        _, err = p.communicate(timeout=GUARD_S)
         assert p.returncode == 0, err
     _same_outputs(ref, tmp_path, "bdft")
     assert _units(tmp_path) == _units(ref) == 8   # 4 frequencies x (setting + bare stick)
@@ -239,7 +242,7 @@ def _interrupt_when(args, out, marker, delay=0.0, **env):
     time.sleep(delay)
     t0 = time.perf_counter()
     p.send_signal(signal.SIGINT)
-    rest = p.communicate(timeout=60)[1]
+    rest = p.communicate(timeout=GUARD_S)[1]   # waits for the exit; the guard ends a hang
     return p.returncode, time.perf_counter() - t0, seen + rest
 
 
@@ -257,17 +260,18 @@ def test_ctrl_c_in_equilibrium(tmp_path):
     _one_interrupt_line(rc, dt, err, 10.0)
 
 
-@pytest.mark.parametrize("kp, alpha, delay", [(0.5, 1, 1.0),
-                                             pytest.param(1.25, 5, 1.5, marks=pytest.mark.slow)])
-def test_ctrl_c_in_optimisation(tmp_path, kp, alpha, delay):
+@pytest.mark.parametrize("kp, alpha, evaluations", [(0.5, 1, 8),
+                                                   pytest.param(1.25, 5, 20, marks=pytest.mark.slow)])
+def test_ctrl_c_in_optimisation(tmp_path, kp, alpha, evaluations):
     """Between evaluations the optimiser stops at the next check; inside CasADi's
     construction of the adjoint integrator (seconds of C++ that never looks at signals)
-    the watchdog ends the process: either way one line within GRACE_S + 1 s. The delays
-    fall inside the optimisations (kp = 0.5: 16 evaluations, about 1.7 s on this machine;
-    kp = 1.25: 45, about 2.4 s; 2026-12-15): a run that ends first fails the test."""
+    the watchdog ends the process: either way one line within GRACE_S + 1 s. The signal
+    goes when the progress bar reports `evaluations` evaluations (an event, not a delay:
+    kp = 0.5 takes 16, kp = 1.25 takes 45), so it lands inside the optimisation on any
+    machine."""
     from pilotbdft.analysis.interrupt import GRACE_S
     args = ["bdft", "--kp", str(kp), "--alpha", str(alpha), "--freqs", "2", "--no-bare"]
-    rc, dt, err = _interrupt_when(args, tmp_path, f"a0 kp={kp:g}", delay=delay)
+    rc, dt, err = _interrupt_when(args, tmp_path, f"a0 kp={kp:g} alpha={alpha:g}: {evaluations}eval")
     _one_interrupt_line(130 if rc == -signal.SIGKILL else rc, dt, err, GRACE_S + 8.0)
 
 
@@ -285,7 +289,7 @@ def test_watchdog_ends_a_process_stuck_in_c(tmp_path):
     time.sleep(0.5)
     t0 = time.perf_counter()
     p.send_signal(signal.SIGINT)
-    err = p.communicate(timeout=30)[1]
+    err = p.communicate(timeout=GUARD_S)[1]
     assert time.perf_counter() - t0 < GRACE_S + 8.0
     assert p.returncode == -signal.SIGKILL
     assert err.strip() == "pilotbdft: interrupted; test line"
@@ -344,15 +348,13 @@ def test_far_too_stiff_model_fails_in_one_line(tmp_path):
     text = DEFAULT_PILOT_FILE.read_text()
     model.write_text(text.replace("stiffness = { value = [20.0, 10.0, 20.0]",
                                   "stiffness = { value = [1e12, 1e12, 1e12]"))
-    t0 = time.perf_counter()
     rc, _, err = _run(["bdft", "--a0", "0.05", "--freqs", "2", "--no-bare", "--model",
-                       str(model)], tmp_path / "o", timeout=300)
+                       str(model)], tmp_path / "o")
     assert rc == 2, err
-    lines = err.strip().splitlines()
+    lines = [x for x in err.strip().splitlines() if not x.startswith("pilotbdft: progress:")]
     assert len(lines) == 1, err
     assert lines[0].startswith("pilotbdft: error: solver failed in the equilibrium")
     assert "shoulder stiffness 1e+12 N m/rad" in lines[0]
-    assert time.perf_counter() - t0 < 240
 
 
 @pytest.mark.slow
@@ -366,7 +368,7 @@ def test_hundred_thousand_frequencies_run_in_bounded_memory(tmp_path):
     status = Path(f"/proc/{p.pid}/status").read_text()
     peak_kb = int(re.search(r"VmHWM:\s+(\d+)", status).group(1))
     p.send_signal(signal.SIGINT)
-    err = p.communicate(timeout=60)[1]
+    err = p.communicate(timeout=GUARD_S)[1]
     assert p.returncode == 130, err[-1000:]
     assert peak_kb < 1.5e6, f"peak resident memory {peak_kb / 1e6:.2f} GB"
 

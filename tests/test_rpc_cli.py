@@ -12,9 +12,12 @@ from pilotbdft.jobs.rpc import MarginOptions
 from pilotbdft.vehicle import load_statespace
 
 
+GUARD_S = 1800   # the run ends by exiting; this guard only turns a hang into a failure
+
+
 def _run(*args):
     return subprocess.run([sys.executable, "-m", "pilotbdft", *args], capture_output=True,
-                          text=True, timeout=900)
+                          text=True, timeout=GUARD_S)
 
 
 def test_linearize_writes_npz_mat_and_summary(tmp_path):
