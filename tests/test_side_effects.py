@@ -97,7 +97,7 @@ def test_the_main_job_on_an_empty_cache_leaves_no_process_running(tmp_path):
            "PILOTBDFT_CACHE_DIR": str(tmp_path / "cache")}
     done = subprocess.run([sys.executable, "-m", "pilotbdft", "bdft", "--a0", "0.05", "--freqs", "1",
                            "--no-bare", "--out", str(tmp_path / "out")], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=600)
+                          capture_output=True, text=True, timeout=1800)   # a guard against hangs only
     assert done.returncode == 0, done.stderr[-2000:]
     left = _processes_with(marker)
     assert not left, left

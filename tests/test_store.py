@@ -105,6 +105,7 @@ _WRITER = textwrap.dedent("""
     for i in range(start, stop):
         rec, arrs = _unit(i)
         s.put(f"k{{i}}", rec, arrs)
+        print(i, flush=True)            # committed: the event the kill tests wait on
 """)
 
 
@@ -115,12 +116,15 @@ def _writer(tmp_path, path, start, stop):
                             stdout=subprocess.PIPE, text=True)
 
 
-@pytest.mark.parametrize("delay", [0.05, 0.15, 0.3])
-def test_sigkill_mid_write_keeps_every_committed_unit_whole(tmp_path, delay):
+@pytest.mark.parametrize("after", [1, 10, 60])
+def test_sigkill_mid_write_keeps_every_committed_unit_whole(tmp_path, after):
+    """SIGKILL once the writer reports `after` committed units (an event, not a delay:
+    the kill lands while it writes the next ones, on a machine of any speed)."""
     path = tmp_path / "r.sqlite"
     w = _writer(tmp_path, path, 0, 100000)
     assert w.stdout.readline().strip() == "ready"
-    time.sleep(delay)
+    for _ in range(after):
+        assert w.stdout.readline().strip(), "the writer ended early"
     w.send_signal(signal.SIGKILL)
     w.wait()
     with Store(path) as s:
@@ -129,6 +133,7 @@ def test_sigkill_mid_write_keeps_every_committed_unit_whole(tmp_path, delay):
         assert keys, "the writer committed nothing before the kill"
         done = sorted(int(k[1:]) for k in keys)
         assert done == list(range(len(done)))   # in order, no gaps
+        assert len(done) >= after               # every unit reported committed survived
         for i in done:
             _complete(s, i)
 
@@ -186,7 +191,7 @@ def test_two_writers_share_one_store(tmp_path):
     path = tmp_path / "r.sqlite"
     ws = [_writer(tmp_path, path, 0, 60), _writer(tmp_path, path, 30, 90)]
     for w in ws:
-        assert w.wait(timeout=120) == 0
+        assert w.wait(timeout=1800) == 0   # waits for the exit; 30 min only ends a hang
     with Store(path) as s:
         s.check()
         assert sorted(int(k[1:]) for k in s.keys()) == list(range(90))   # overlap stored once
