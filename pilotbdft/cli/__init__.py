@@ -121,10 +121,11 @@ def main(argv=None) -> int:
 
 def _main(argv):
     from pilotbdft.analysis import interrupt
-    from pilotbdft.cli._common import report_failure, report_interrupt, watchdog_line
+    from pilotbdft.cli._common import LineProgress, report_failure, report_interrupt, watchdog_line
     from pilotbdft.io.netcdf import record_command
     args = build_parser().parse_args(argv)
     record_command(["pilotbdft", *(sys.argv[1:] if argv is None else argv)])
+    LineProgress.start_run()   # plain progress lines: the first one interval from now
     try:
         with interrupt.handling(watchdog_line(args)):
             return args.fn(args)
