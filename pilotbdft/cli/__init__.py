@@ -57,11 +57,12 @@ EPILOG = """examples:
 
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Shows defaults (but not empty ones) and keeps the examples' line breaks."""
+    """Shows defaults (but not empty ones, nor a second time where the help text states
+    its default) and keeps the examples' line breaks."""
 
     def _get_help_string(self, action):
         if (action.default is None or action.default is False or action.default == argparse.SUPPRESS
-                or "%(default)" in (action.help or "")):
+                or "default" in (action.help or "").lower()):
             return action.help
         return super()._get_help_string(action)
 
@@ -126,16 +127,47 @@ def _main(argv):
     args = build_parser().parse_args(argv)
     record_command(["pilotbdft", *(sys.argv[1:] if argv is None else argv)])
     LineProgress.start_run()   # plain progress lines: the first one interval from now
+    created = _missing_folders(getattr(args, "out", None))
+    code = 1
     try:
         with interrupt.handling(watchdog_line(args)):
-            return args.fn(args)
+            code = args.fn(args)
+            return code
     except KeyboardInterrupt:
-        return report_interrupt(args)
+        code = report_interrupt(args)
+        return code
     except BrokenPipeError:  # output piped into `head` and closed: not an error of ours
         sys.stderr.close()
-        return 0
+        code = 0
+        return code
     except Exception as exc:
-        return report_failure(exc, args)
+        code = report_failure(exc, args)
+        return code
+    finally:
+        if code:
+            _remove_empty(created)
+
+
+def _missing_folders(out) -> list:
+    """The folders of `out` (and its parents) that do not exist yet, deepest first."""
+    import os
+    if not isinstance(out, (str, os.PathLike)):
+        return []
+    from pathlib import Path
+    path, missing = Path(out).absolute(), []
+    while not path.exists() and path != path.parent:
+        missing.append(path)
+        path = path.parent
+    return missing
+
+
+def _remove_empty(folders) -> None:
+    """Remove the folders a refused or failed run created and left empty (deepest first)."""
+    for folder in folders:
+        try:
+            folder.rmdir()   # only if empty: a store with finished units is kept
+        except OSError:
+            return
 
 
 if __name__ == "__main__":
