@@ -457,9 +457,13 @@ def sweep_opts(sp, kp=None, alpha=None, freqs="0.8:8:20", out="results"):
     """The options of a BDFT sweep, one spelling and type everywhere: --kp and --alpha
     (comma lists; a grid of settings), --kv, --freqs, --amplitude, --tol, --a0, --cache,
     --out. `kp`/`alpha` None: the command chooses its default settings."""
+    both = "; ".join(f"kp={a:g}, alpha={b:g}" for a, b in DEFAULT_SETTINGS)
     sp.add_argument("--kp", default=kp, help="reflex gain(s), e.g. 0.5 or 0,0.5,1.25" +
-                    ("" if kp is not None else " (default: the chapter's two settings)"))
-    sp.add_argument("--alpha", default=alpha, help="shoulder/wrist stiffness-damping factor(s)")
+                    ("" if kp is not None else f" (default: the chapter's two settings, {both}; "
+                                               "with --alpha alone: 0.5)"))
+    sp.add_argument("--alpha", default=alpha, help="shoulder/wrist stiffness-damping factor(s)" +
+                    ("" if alpha is not None else " (default: with --kp alone, 1; with neither, "
+                                                  "the chapter's two settings, see --kp)"))
     sp.add_argument("--kv", default="0", help="reflex gain on lengthening speed")
     sp.add_argument("--freqs", default=freqs, help="start:stop:count (log-spaced) or a comma list, Hz")
     sp.add_argument("--amplitude", default="1", help="acceleration amplitude, m/s^2")
