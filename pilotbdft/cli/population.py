@@ -5,7 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from pilotbdft.cli._common import command, UserError, floats, freqs_of, load_params, model_opt
+from pilotbdft.cli._common import (command, UserError, floats, freqs_of, load_params, model_opt,
+                                   progress)
 from pilotbdft.cli._sample_options import sample_of, sample_opts, strength_law_of
 from pilotbdft.io.files import atomic_path
 
@@ -72,7 +73,7 @@ def run(args):
     sample, settings, freqs, a0 = _inputs(args)
     out = Path(args.out)
     run = Execution(workers=args.workers, scheduler=args.scheduler,
-                    shared_model=not args.per_pilot_model)
+                    shared_model=not args.per_pilot_model, progress=progress)
     try:
         store = population_job(sample, settings, freqs, out, a0=a0,
                                base=BasePilot(load_params(args), strength_law_of(args)),

@@ -195,8 +195,9 @@ class Execution:
     shared_model : bool
         One compiled model with symbolic data-file quantities per worker (else one model
         per pilot).
-    progress : bool
-        A progress bar on stderr.
+    progress : bool or callable
+        A tqdm bar on stderr (True), none (False), or a factory ``progress(total, desc,
+        unit)`` of progress objects (the CLI's: a bar on a terminal, plain lines otherwise).
 
     Examples
     --------
@@ -207,7 +208,7 @@ class Execution:
     scheduler: str | None = None
     threads: int | None = None
     shared_model: bool = True
-    progress: bool = True
+    progress: object = True
 
 
 def population_job(sample: xr.Dataset, settings, freqs, out, *, a0=None, base=None,
@@ -280,6 +281,8 @@ def population_job(sample: xr.Dataset, settings, freqs, out, *, a0=None, base=No
 
 
 def _bar(total, progress):
+    if callable(progress):
+        return progress(total, "pilot x setting", "task")
     from tqdm import tqdm
     import sys
     return tqdm(total=total, desc="pilot x setting", unit="task", file=sys.stderr,
