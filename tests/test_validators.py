@@ -131,3 +131,15 @@ def test_bdft_exports_share_one_mode(outputs):
     umask = os.umask(0)
     os.umask(umask)
     assert set(modes.values()) == {0o666 & ~umask}, modes
+
+
+@pytest.mark.slow
+def test_claims_json_is_strict(tmp_path):
+    """claims writes no netCDF; its JSON (about a minute of optimisation) is strict too."""
+    out = tmp_path / "claims"
+    assert main(["claims", "--no-harmonics", "--readings", "default", "--out", str(out)]) == 0
+    files = sorted(out.glob("*.json"))
+    assert {p.name for p in files} >= {"claims.json", "claims_numbers.json"}
+    for path in files:
+        doc = json.loads(path.read_text(), parse_constant=_raise_constant)
+        _no_absolute_path(doc, path.name)
