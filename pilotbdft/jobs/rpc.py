@@ -241,19 +241,14 @@ def rpc_map(params=None, *, vehicle=None, kps=(0.0, 0.5, 1.25), alphas=(1.0, 3.0
 
     Parameters
     ----------
-    params : PilotParams, optional
-        The pilot data (default: the bundled pilot).
-    vehicle : Vehicle, str or Path, optional
-        A `vehicle.Vehicle` or a vehicle file (default: the shipped example).
+    params, vehicle : optional
+        The pilot data and the vehicle, as in `run_rpc`.
     kps, alphas : sequence of float
         The grid's reflex gains and stiffness-damping factors.
     kv : float
         Reflex gain on lengthening speed, every cell.
-    activations : Activations, optional
-        a0 (default: optimised by eq. 59 per cell, kept in the result store of
-        `activations.cache`, else of `out`).
-    out : str, Path or Outputs, optional
-        Folder for the files (`Outputs.plots` off: no figure); default none written.
+    activations, out : optional
+        As in `run_rpc`, per cell of the grid.
     progress : object, optional
         Has update(); one step per cell.
 

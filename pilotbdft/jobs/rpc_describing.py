@@ -76,15 +76,10 @@ def rpc_describing(params=None, *, vehicle=None, setting=None, activations=None,
 
     Parameters
     ----------
-    params : PilotParams, optional
-        The pilot data (default: the bundled pilot).
-    vehicle : Vehicle, str or Path, optional
-        A `vehicle.Vehicle` or a vehicle file (default: the shipped example).
+    params, vehicle, activations : optional
+        The pilot data, the vehicle and the activations, as in `jobs.rpc.run_rpc`.
     setting : Setting, optional
         kp, kv and alpha (default ``Setting()``: kp 0.5, kv 0, alpha 1).
-    activations : Activations, optional
-        a0 (default: optimised by eq. 59, kept in the result store of
-        `activations.cache`, else of `out`).
     options : DescribingOptions, optional
         Amplitudes, frequencies, gearings and the departure rule.
     out : str, Path or Outputs, optional
