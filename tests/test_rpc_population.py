@@ -141,3 +141,23 @@ def test_per_pilot_activations_of_base_pilots_equal_the_shared_base_optimum(tmp_
                           out=Outputs(tmp_path / "each", plots=False))
     np.testing.assert_allclose(each["gain_margin"].values, shared["gain_margin"].values, rtol=1e-6)
     assert json.loads(each.attrs["summary"])["a0_policy"].startswith("optimised per pilot")
+
+
+def test_a_stored_pilot_is_not_reused_under_another_linearisation_rule(tmp_path, monkeypatch):
+    """The per-pilot unit is keyed by the linear pilot's rule: a store written under another
+    rule (an older linearisation) is recomputed, not read back."""
+    import pilotbdft.analysis.linear.pilot as lin
+    import pilotbdft.jobs.linearize as jl
+    from pilotbdft.analysis.steady.sweep import Setting
+    from pilotbdft.jobs._base import open_store
+    from pilotbdft.jobs.rpc_population import _one_pilot
+    from pilotbdft.pilot.params import load_pilot
+    from pilotbdft.vehicle import load_vehicle
+    calls, real = [], jl.pilot_statespace
+    monkeypatch.setattr(jl, "pilot_statespace", lambda *a, **k: calls.append(1) or real(*a, **k))
+    store, args = open_store(tmp_path), (load_pilot(), Setting(0.5, alpha=1.0), "0.02", load_vehicle())
+    first = _one_pilot(*args, store, None)
+    assert _one_pilot(*args, store, None) == first and len(calls) == 1   # read back
+    monkeypatch.setattr(lin, "RULE", lin.RULE + " (another rule)")
+    _one_pilot(*args, store, None)
+    assert len(calls) == 2                                                # recomputed

@@ -56,8 +56,10 @@ def _one_pilot(params, setting, a0, veh, store, cache) -> dict:
     pm = build_pilot_model(params)
     s, key = setting, None
     if store is not None:
+        from pilotbdft.analysis.linear.pilot import RULE
         from pilotbdft.io.store import inputs_hash
-        key = inputs_hash(kind="rpc_pilot", revision=REVISION, model=model_identity(pm), kp=s.kp,
+        key = inputs_hash(kind="rpc_pilot", revision=REVISION, linear_rule=RULE,
+                          model=model_identity(pm), kp=s.kp,
                           alpha=s.alpha, kv=s.kv,
                           a0=a0 if isinstance(a0, (str, type(None))) else list(a0),
                           vehicle=_vehicle_identity(veh))
