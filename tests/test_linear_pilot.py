@@ -48,15 +48,20 @@ def test_round_off_at_the_kink_does_not_move_the_linear_gain(pm):
         np.testing.assert_allclose(g, g0, rtol=1e-6)
 
 
-def test_rule_jacobian_is_the_central_difference_of_the_nonlinear_rates(pm):
-    """At a kink the central difference (f(x + h d) - f(x - h d)) / 2h of a piecewise linear
-    law takes the mean of its two slopes: the rule's Jacobian along any direction d must equal
-    the central difference of the generated (clipped) rates, to O(h^2) of the smooth part."""
+def test_rule_points_weighted_at_half_are_the_central_difference_of_the_rates(pm):
+    """The rule's Jacobian is a weighted sum over its points, affine in each clip slope. At a
+    kink the central difference (f(x + h d) - f(x - h d)) / 2h of a piecewise linear law takes
+    the mean of its two slopes, so the points weighted for slope 1/2 on every kinked muscle
+    must give the central difference of the generated (clipped) rates along any direction d,
+    to O(h^2) of the smooth part."""
     import casadi as ca
+    import dataclasses
     eq = pm.equations()
     lp = linear_pilot(pm, eq.param_vector({"kp": 1.25, "alpha": 1.0, "a0": A0_KINKED}))
+    k = len(lp.on_kink)
+    half = dataclasses.replace(lp, weights=np.array([1 - k / 2] + [0.5] * k))
     f = ca.Function("f", [eq.x, eq.p], [ca.substitute(eq.xdot, eq.u, ca.DM.zeros(eq.u.shape))])
-    A, _ = lp.jacobians()
+    A, _ = half.jacobians()
     idx = _feedback_states(eq)
     rng = np.random.default_rng(3)
     for _ in range(3):
@@ -69,6 +74,54 @@ def test_rule_jacobian_is_the_central_difference_of_the_nonlinear_rates(pm):
         scale = np.linalg.norm(exact)
         assert np.linalg.norm(exact - central) < 1e-5 * scale
         assert np.linalg.norm(exact - one_sided) > 1e-3 * scale   # the kink is really there
+
+
+def test_clip_describing_function_is_the_fourier_coefficient_by_quadrature():
+    """clip_mean and clip_fundamental against the mean and first cosine coefficient of
+    max(0, m + a cos t) sampled on 4096 points (the trapezoidal rule on a periodic function
+    with one kink per side: error O(1/N^2))."""
+    from pilotbdft.analysis.linear.kink import clip_fundamental, clip_mean
+    t = np.linspace(0, 2 * np.pi, 4096, endpoint=False)
+    for m in (-1.5, -0.7, -0.2, 0.0, 0.3, 0.9, 1.4):
+        w = np.maximum(0.0, m + np.cos(t))
+        assert abs(clip_mean(m, 1.0) - w.mean()) < 1e-6
+        assert abs(clip_fundamental(m, 1.0) - 2 * np.mean(w * np.cos(t))) < 1e-6
+
+
+def test_describing_slopes_against_a_brute_force_simulation():
+    """A toy loop with one one-sided clip w = max(0, x1) whose half-wave mean, through a slow
+    filter x2 (T = 20 s), shifts the clip's bias (k = -2), and whose output x3 is the clip's
+    fundamental through a fast filter. The solved slope, put into the linear model, must give
+    the fundamental of x3 that a tight simulation of the piecewise-linear system finds. What
+    the describing function leaves out is the clip's harmonics through x2, attenuated by
+    1/(2 w T) ~ 2e-3 relative and fed back with |k| = 2: well inside the 1 % asserted."""
+    from scipy.integrate import solve_ivp
+    from pilotbdft.analysis.linear.kink import describing_slopes
+    from pilotbdft.analysis.linear.modal import modal_split
+    T, k, f = 20.0, -2.0, 2.0
+    A = np.array([[-1.0, k, 0.0], [0.0, -1 / T, 0.0], [0.0, 0.0, -1.0]])
+    g, c, b = np.array([0.0, 1 / T, 1.0]), np.array([1.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0])
+    (slope,), residual = describing_slopes(modal_split(A), b, g[:, None], c[None, :], f)
+    assert residual < 1e-9 and 0.1 < slope < 0.5     # the mean shift lowers it below 1/2
+    w = 2 * np.pi * f
+    Y = np.linalg.solve(1j * w * np.eye(3) - (A + slope * np.outer(g, c)), b)[2]
+    rhs = lambda t, x: A @ x + b * np.sin(w * t) + g * max(0.0, x[0])
+    t_end = 10 * T
+    tt = np.linspace(t_end - 10 / f, t_end, 4001)[:-1]
+    x3 = solve_ivp(rhs, (0, t_end), np.zeros(3), t_eval=tt, rtol=1e-10, atol=1e-12,
+                   max_step=0.01).y[2]
+    fundamental = 2 * np.mean(x3 * np.exp(-1j * w * tt)) * 1j   # phasor against sin(w t)
+    assert abs(abs(Y) / abs(fundamental) - 1) < 0.01
+
+
+def test_kinked_linear_pilot_agrees_with_harmonic_balance(pm):
+    """The issue's case (13 muscles on the kink): the linear pilot, and the state-space model
+    that `linearize` writes from it, within the stated 1 % of harmonic balance at 0.1 m/s^2
+    at 0.8, 2 and 4 Hz. (The zero-mean half slope missed by 1.3 % at 0.8 Hz.)"""
+    g_ss, lp = _stick_gain(pm, A0_KINKED)
+    check = linear_check(lp)
+    assert len(lp.on_kink) == 13 and check["verdict"] == "agrees", check
+    np.testing.assert_allclose(g_ss, check["gain_nonlinear"], rtol=0.01)
 
 
 def test_linear_pilot_agrees_with_harmonic_balance_off_the_kink(pm):

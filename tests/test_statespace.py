@@ -159,7 +159,7 @@ def test_muscles_on_the_kink_are_exactly_the_non_differentiable_muscles():
         a0[zeros] = 0.0
         pv = reflex_params(pm, eq.param_vector({"kp": 0.5, "alpha": 1.0, "a0": a0}))
         x = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)))[0]
-        assert rule_points(pm, x, pv)[2] == [labels[i] for i in zeros]
+        assert rule_points(pm, x, pv)[3] == [labels[i] for i in zeros]
         f0 = np.array(f(x, pv)).ravel()
         d = np.zeros(eq.x.numel())
         d[pe] = x[pe] / np.linalg.norm(x[pe])   # lengthen muscle 1 (its PE state is AB)
@@ -168,4 +168,4 @@ def test_muscles_on_the_kink_are_exactly_the_non_differentiable_muscles():
         growth[case] = second(1e-3) / second(1e-4)
     assert growth["kink"] < 20 < 50 < growth["smooth"], growth   # ~10 (O(h)) against ~100 (O(h^2))
     pv = reflex_params(pm, eq.param_vector({"kp": 0.0, "alpha": 1.0, "a0": np.zeros(len(labels))}))
-    assert rule_points(pm, x, pv)[2] == []        # no reflex, no kink
+    assert rule_points(pm, x, pv)[3] == []        # no reflex, no kink

@@ -151,9 +151,11 @@ def response_sensitivity(pm, pvec, freqs, axis="lateral", band=(0.3, 20.0), form
     Fz, Fp, Xz, Xp = (np.array(v) for v in forms.config(z, pvec))
     dzdp = -np.linalg.lstsq(Fz, Fp, rcond=None)[0]
     dxdp = Xz @ dzdp + Xp
-    points = rule_points(pm, x, pvec)[0]   # the linear pilot's kink rule: Jacobians averaged
-    A, b = (np.mean([np.array(forms.Ab(x, q)[k]) for q in points], axis=0) for k in (0, 1))
-    total = lambda *args: np.mean([forms.total(x, q, dxdp, *args) for q in points], axis=0)
+    # the linear pilot's kink rule: Jacobians weighted over its points, the slopes held fixed
+    points, weights = rule_points(pm, x, pvec)[:2]
+    rule = lambda fn: np.tensordot(weights, [np.array(fn(q)) for q in points], axes=1)
+    A, b = (rule(lambda q: forms.Ab(x, q)[k]) for k in (0, 1))
+    total = lambda *args: rule(lambda q: forms.total(x, q, dxdp, *args))
     b, c = b.ravel(), forms.c
     freqs = np.asarray(freqs, float)
     sols = [_solves(A, b, c, 2 * np.pi * f)[1:] for f in freqs]

@@ -9,24 +9,26 @@ takes the pilot's Jacobians from `linear_pilot`:
   depend on how long a simulation ran.
 * **Muscles on the kink.** The reflex law a = clip(a0 + kp x + kv v, 0, 1) (eq. 57) has a
   kink at each clip bound. A muscle whose argument lies within `KINK_TOL` of a bound at the
-  operating point is *on the kink*: its clip slope is taken as 1/2, the fundamental of the
-  one-sided clip for an argument of zero mean (max(0, s sin wt) has the fundamental
-  (s/2) sin wt at any amplitude s). A muscle inside (0, 1) has slope 1; one clipped
-  beyond the tolerance has slope 0. The Jacobian is affine in each muscle's clip slope, so
-  the rule's Jacobian is the mean of the Jacobians at two parameter vectors that put every
-  kinked argument `KINK_STEP` on either side of its bound (slope 0 and slope 1): never the
-  side that round-off happens to fall on.
+  operating point is *on the kink*; its clip slope is decided by the nonlinear pilot's limit
+  of vanishing amplitude, never by the side that round-off falls on: the dual-input
+  describing function of the one-sided clips, solved with the mean posture shift that their
+  half-wave means cause (`kink.describing_slopes`, lateral cockpit acceleration at
+  `kink.DESCRIBING_HZ`). Without a mean shift that slope is 1/2, the fundamental of
+  max(0, s sin wt) at any amplitude s. A muscle inside (0, 1) has slope 1; one clipped beyond
+  the tolerance has slope 0. The Jacobian is affine in each muscle's clip slope, so the
+  rule's Jacobian is a weighted sum of Jacobians at parameter vectors that put each kinked
+  argument `KINK_STEP` on either side of its bound.
 * **Stability.** An equilibrium with an eigenvalue in the right half plane is refused
   (`UnstableEquilibrium`) after one retry from the end of a free response, which finds the
   stable equilibrium the sweeps run about when the Newton start fell on another one.
 
-Where the rule is exact and where it is not: for a sinusoidal argument of zero mean the
-half slope is the clip's exact fundamental, at any amplitude. In the pilot the argument is
-not exactly that: the clipped half-wave has a mean (kp X / pi) that shifts the posture, and
-harmonics that feed back through the arm, so the rule is an approximation of the
-small-amplitude nonlinear response even at a0 = 0. For 0 < a0 close to the clip the
+Where the rule is exact and where it is not: at a0 = 0 every term of the small-amplitude
+problem (the clips' means, their fundamentals and the arm's linear response) scales with
+the amplitude, so the slopes are amplitude-independent; what the rule leaves out is the
+clips' higher harmonics fed back through the arm, and the slopes' weak dependence on the
+frequency and on the excitation axis. For 0 < a0 close to the clip (beyond KINK_TOL) the
 fundamental depends on a0 / (kp X) and so on the amplitude: the linear model is the limit
-of vanishing amplitude only where a0 is well above KINK_TOL. `linear_check` measures the
+of vanishing amplitude, which a finite amplitude may not reach. `linear_check` measures the
 difference against harmonic balance at a small amplitude for every linear answer.
 """
 from __future__ import annotations
@@ -36,9 +38,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pilotbdft.physiology.hill import VMAX
+from pilotbdft.analysis.linear.kink import (DESCRIBING_HZ, couplings, describing_slopes,
+                                            kinked_muscles)
 from pilotbdft.analysis.operating import OperatingPoint, operating_point
 
-__all__ = ["KINK_TOL", "KINK_STEP", "RULE", "UnstableEquilibrium", "LinearPilot", "linear_pilot",
+__all__ = ["KINK_TOL", "RULE", "UnstableEquilibrium", "LinearPilot", "linear_pilot",
            "reflex_arguments", "clip_slopes", "rule_points", "CHECK_FREQS_HZ", "CHECK_AMPLITUDE",
            "CHECK_GAIN_TOL", "linear_check", "check_message"]
 
@@ -46,11 +50,9 @@ __all__ = ["KINK_TOL", "KINK_STEP", "RULE", "UnstableEquilibrium", "LinearPilot"
 # muscle within 1e-6 of a bound has a reflex swing kp x hundreds of times larger at the
 # smallest amplitude the tools sweep (0.1 m/s^2), so it behaves as on the kink there.
 KINK_TOL = 1e-6
-# activation units: how far either side of a bound the two evaluation points lie. The
-# slope-1 point carries this much activation, which moves the Jacobian by ~1e-9 relative.
-KINK_STEP = 1e-9
 # names the rule in cache keys: results cached under another rule are not reused
-RULE = f"static equilibrium by Newton; clip slope 1/2 within {KINK_TOL:g} of a bound"
+RULE = (f"static equilibrium by Newton; clips within {KINK_TOL:g} of a bound at the "
+        f"small-amplitude describing-function slope (lateral, {DESCRIBING_HZ:g} Hz)")
 
 
 class UnstableEquilibrium(ValueError):
@@ -156,10 +158,12 @@ class LinearPilot:
     op : OperatingPoint
         The static equilibrium and its parameter vector.
     points : tuple of ndarray
-        Parameter vectors whose Jacobians average to the rule's (one when no muscle is on
-        the kink).
+        Parameter vectors whose Jacobians, weighted by `weights`, sum to the rule's (one
+        when no muscle is on the kink).
+    weights : ndarray
+        The weight of each point (they sum to 1).
     slopes : ndarray
-        Each muscle's clip slope (0, 1/2 or 1).
+        Each muscle's clip slope (0, 1, or the describing slope of a muscle on the kink).
     growth_rate : float
         Largest real part of the non-neutral eigenvalues (1/s; negative: stable).
     on_kink : list of str
@@ -177,6 +181,7 @@ class LinearPilot:
     pm: object
     op: OperatingPoint
     points: tuple
+    weights: np.ndarray
     slopes: np.ndarray
     growth_rate: float
     on_kink: list = field(default_factory=list)
@@ -192,11 +197,12 @@ class LinearPilot:
         return self.op.p
 
     def mean(self, fn, *args) -> tuple:
-        """The rule's value of a function linear in the clip slopes: the mean over `points`
-        of `fn(x, p_i, *args)`, each output as an ndarray (a tuple when fn has several)."""
+        """The rule's value of a function affine in the clip slopes: the sum over `points`
+        of weight_i fn(x, p_i, *args), each output as an ndarray (a tuple when fn has several)."""
         outs = [fn(self.x, p, *args) for p in self.points]
         outs = [o if isinstance(o, (tuple, list)) else (o,) for o in outs]
-        avg = tuple(np.mean([np.array(o[k]) for o in outs], axis=0) for k in range(len(outs[0])))
+        avg = tuple(np.tensordot(self.weights, [np.array(o[k]) for o in outs], axes=1)
+                    for k in range(len(outs[0])))
         return avg if len(avg) > 1 else avg[0]
 
     def jacobians(self, u=None) -> tuple:
@@ -238,32 +244,47 @@ class LinearPilot:
                 "largest_state_rate": float(self.op.rate),
                 "kink_rule": RULE,
                 "muscles_on_kink": list(self.on_kink),
+                "kink_slopes": {mu["label"]: float(s) for mu, s in zip(self.pm.muscles, self.slopes)
+                                if mu["label"] in self.on_kink},
                 "growth_rate_per_s": float(self.growth_rate)}
 
 
-def _kink_points(pm, x, p, slopes, arguments) -> tuple:
-    if not np.any(slopes == 0.5):
-        return (np.asarray(p, float),)
+def _argument_gradients(pm, x, p, index, idx) -> np.ndarray:
+    """d(clip argument)/dx of the muscles `index` along the feedback states `idx`, by
+    central differences (the argument is smooth: a length and a lengthening speed)."""
+    C = np.zeros((index.size, x.size))
+    for k in idx:
+        h = 1e-7 * max(1.0, abs(x[k]))
+        e = np.zeros(x.size)
+        e[k] = h
+        C[:, k] = (reflex_arguments(pm, x + e, p)[index] - reflex_arguments(pm, x - e, p)[index]) / (2 * h)
+    return C
+
+
+def _describing_weights(pm, x, km, freq_hz) -> np.ndarray:
+    """Each kinked clip's describing slope (the weight of its Jacobian change)."""
+    from pilotbdft.analysis.linear.modal import (_feedback_states, input_direction,
+                                                 jacobian_function, modal_split)
     eq = pm.equations()
-    sl = eq.param_slices["a0"]
-    kinked = slopes == 0.5
-    bound = np.where(np.abs(arguments - 1.0) <= KINK_TOL, 1.0, 0.0)
-    points = []
-    for side in (-1.0, 1.0):   # each kinked argument just below, then just above its bound
-        q = np.array(p, float)
-        shift = bound + side * KINK_STEP - arguments
-        q[sl] = np.where(kinked, q[sl] + shift, q[sl])
-        points.append(q)
-    return tuple(points)
+    u0 = np.zeros(eq.u.numel())
+    jac = lambda q: [np.array(M) for M in jacobian_function(eq)(0.0, x, u0, q)]
+    (A_below, B_below), A_each = jac(km.below), [jac(q)[0] for q in km.each]
+    idx = _feedback_states(eq)
+    C = _argument_gradients(pm, x, km.below, km.index, idx)
+    G = couplings(A_below, A_each, C)
+    split = modal_split(A_below[np.ix_(idx, idx)])
+    weights, _ = describing_slopes(split, B_below[idx] @ input_direction(eq), G[idx],
+                                   C[:, idx], freq_hz)
+    return weights
 
 
-def _growth_rate(pm, x, points) -> tuple:
+def _growth_rate(pm, x, points, weights) -> tuple:
     """Largest real part among the non-neutral eigenvalues of the rule's Jacobian, and
     that eigenvalue (the neutral cluster of redundant coordinates is left out)."""
     from pilotbdft.analysis.linear.modal import _feedback_states, jacobian_function
     eq = pm.equations()
     u = np.zeros(eq.u.numel())
-    A = np.mean([np.array(jacobian_function(eq)(0.0, x, u, p)[0]) for p in points], axis=0)
+    A = np.tensordot(weights, [np.array(jacobian_function(eq)(0.0, x, u, p)[0]) for p in points], axes=1)
     idx = _feedback_states(eq)
     A = A[np.ix_(idx, idx)]
     lam = np.linalg.eigvals(A)
@@ -275,8 +296,8 @@ def _growth_rate(pm, x, points) -> tuple:
 
 
 def rule_points(pm, x, p, tol=KINK_TOL) -> tuple:
-    """The kink rule at (x, p): the parameter vectors whose Jacobians average to the rule's,
-    each muscle's clip slope, and the labels of the muscles on the kink.
+    """The kink rule at (x, p): the parameter vectors whose Jacobians, weighted, give the
+    rule's, their weights, each muscle's clip slope, and the labels of the muscles on the kink.
 
     Parameters
     ----------
@@ -290,33 +311,40 @@ def rule_points(pm, x, p, tol=KINK_TOL) -> tuple:
     Returns
     -------
     tuple
-        (points, slopes, labels on the kink).
+        (points, weights, slopes, labels on the kink).
 
     Examples
     --------
     >>> from pilotbdft.pilot.assembly import build_pilot_model
     >>> pm = build_pilot_model(with_pilot=False)
     >>> eq = pm.equations()
-    >>> points, slopes, kinked = rule_points(pm, eq.state_vector(pm.initial_state(0.0)), eq.param_vector())
-    >>> len(points), kinked
-    (1, [])
+    >>> points, weights, slopes, kinked = rule_points(pm, eq.state_vector(pm.initial_state(0.0)), eq.param_vector())
+    >>> len(points), weights.tolist(), kinked
+    (1, [1.0], [])
     """
+    p = np.asarray(p, float)
     if not pm.muscles:
-        return (np.asarray(p, float),), np.ones(0), []
+        return (p,), np.ones(1), np.ones(0), []
     eq = pm.equations()
     gains = [float(p[eq.param_slices[k]][0]) for k in ("kp", "kv")]
     if not any(gains) or pm.options.smooth_clip is not None:
         tol = -1.0   # no reflex (its clip slope multiplies nothing) or no kink: none on the kink
     arguments = reflex_arguments(pm, x, p)
     slopes = clip_slopes(arguments, tol)
-    labels = [mu["label"] for mu, s in zip(pm.muscles, slopes) if s == 0.5]
-    return _kink_points(pm, x, p, slopes, arguments), slopes, labels
+    on_kink = slopes == 0.5
+    if not on_kink.any():
+        return (p,), np.ones(1), slopes, []
+    km = kinked_muscles(eq, p, arguments, on_kink)
+    w = _describing_weights(pm, np.asarray(x, float), km, DESCRIBING_HZ)
+    slopes[km.index] = np.where(km.upper, 1.0 - w, w)
+    labels = [pm.muscles[i]["label"] for i in km.index]
+    return (km.below,) + km.each, np.concatenate([[1.0 - w.sum()], w]), slopes, labels
 
 
 def _at(pm, op, tol):
-    points, slopes, labels = rule_points(pm, op.x, op.p, tol)
-    growth, lam = _growth_rate(pm, op.x, points)
-    return LinearPilot(pm, op, points, slopes, growth, labels), lam
+    points, weights, slopes, labels = rule_points(pm, op.x, op.p, tol)
+    growth, lam = _growth_rate(pm, op.x, points, weights)
+    return LinearPilot(pm, op, points, weights, slopes, growth, labels), lam
 
 
 def linear_pilot(pm, p, x_start=None, *, kink_tol=KINK_TOL, require_stable=True) -> LinearPilot:
