@@ -43,7 +43,7 @@ def _margins(args, veh, params, out, activations):
               f"{veh.gearing_unit}) at {float(ds['critical_frequency'][i]):.3g} Hz, "
               f"delay margin {float(ds['delay_margin'][i]):.3g} s")
         if int(ds["muscles_on_kink"][i]):
-            print(f"  {int(ds['muscles_on_kink'][i])} muscles on the reflex kink: clip slope 1/2 "
+            print(f"  {int(ds['muscles_on_kink'][i])} muscles on the reflex kink: describing slopes "
                   "(the linear pilot's rule, checked against harmonic balance in margins.json)")
     return ["margins.json", "margins.csv", "loop.nc", "nyquist.png", "bode.png"] + \
         (["seat_height.png"] if "seat_height" in ds.coords else [])

@@ -173,7 +173,7 @@ def _dataset(rows, loops, freqs, heights, seat_heights, veh) -> xr.Dataset:
             "stable": ("setting", np.array([r["stable"] for r in rows]), {"units": "1", "long_name": "closed loop stable at nominal gearing"}),
             "muscles_on_kink": ("setting", np.array([r["muscles_on_kink"] for r in rows]),
                                 {"units": "1", "long_name": "muscles whose reflex sits on a clip bound "
-                                 "at the operating point (clip slope 1/2 by the kink rule)"}),
+                                 "at the operating point (their describing slope by the kink rule)"}),
             "loop_real": (("setting", "frequency"), loops.real, {"units": "1", "long_name": "Re L(j 2 pi f), L = -P V"}),
             "loop_imag": (("setting", "frequency"), loops.imag, {"units": "1", "long_name": "Im L(j 2 pi f)"})}
     if heights:
@@ -214,7 +214,8 @@ def _write(out, rows, info, ds, veh, plots):
                                 "vehicle's slow hover mode; band_phase_margin_deg counts "
                                 "crossovers in 0.5-30 Hz (the PAO band) only",
            "muscles_on_kink": "muscles whose reflex (eq. 57) sits on a clip bound at the "
-                              "operating point get clip slope 1/2 (analysis.linear.pilot); "
+                              "operating point get their small-amplitude describing slope "
+                              "(analysis.linear.pilot, linear_pilot.kink_slopes); "
                               "`check` compares the linear pilot with harmonic balance",
            "settings": info}
     write_json(out / "margins.json", doc)   # strict JSON: inf/nan as null
