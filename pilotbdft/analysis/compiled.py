@@ -39,6 +39,9 @@ class CycleIntegrator:
 
     @property
     def F(self) -> ca.Function:
+        if getattr(self.eq, "delay_line", None) is not None:   # it would march d = 0: no delay
+            raise ValueError("the model has a reflex delay, which CVODES' cycle integrator "
+                             "cannot take: march it with analysis.steady.delay_march")
         if self._F is None:
             self._F = _cycles_function(self.eq, self.cycles, self.points_per_cycle, self.axis,
                                        self.rtol, self.atol)

@@ -18,7 +18,9 @@ posture the pilot holds (the operating point), at the reference posture, or 0 (t
 normalised length of eq. (57), about 1 at rest). Muscle work, eq. (55), is an Integrator of the power on
 the MSe and C bonds: W' = P(MSe out) + P(C in). Optional activation dynamics (off by
 default, as in the chapter): the reflex output is an excitation u and the activation
-follows a' = (u - a)/tau with tau = 10 ms rising, 40 ms falling.
+follows a' = (u - a)/tau with tau = 10 ms rising, 40 ms falling. Optional reflex latency
+(`physiology.delay`, off by default): a = clip(a0 + s(t - tau)), s = kp x + kv v, exact
+(the correction d = s(t - tau) - s(t) an input, s an output) or in Pade form.
 """
 from __future__ import annotations
 
@@ -27,8 +29,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from pilotbdft.bondgraph import C, Function, Integrator, Model, MSe, One, Zero
-from pilotbdft.physiology.hill import VMAX, reflex_activation
+from pilotbdft.bondgraph import C, Function, Input, Integrator, Model, MSe, One, Zero
+from pilotbdft.physiology.delay import ReflexDelay, pade_state_space
+from pilotbdft.physiology.hill import VMAX, clip, reflex_activation
 from pilotbdft.physiology.laws import get_law
 
 
@@ -117,6 +120,8 @@ class MuscleOptions:
         Initial activation state with activation dynamics (None: 0).
     with_work : bool
         Add the muscle-work integrator of eq. (55).
+    reflex_delay : ReflexDelay or None
+        The reflex latency and its form (None or tau = 0: none, the model as without it).
 
     Examples
     --------
@@ -127,6 +132,7 @@ class MuscleOptions:
     activation_dynamics: bool = False
     a_init: float | None = None
     with_work: bool = True
+    reflex_delay: ReflexDelay | None = None
 
 
 def _activation_rate(a, s, tau_act=TAU_ACT, tau_deact=TAU_DEACT):
@@ -197,13 +203,17 @@ def hill_muscle(model: Model, name: str, spec: MuscleSpec, reflex: ReflexLaw,
     pe = model.add(C(f"{name}.PE", size=3, init=ab0,
                      effort=lambda q, s: f0 * law.f3(ca.norm_2(q) / l_norm) * _tension_dir(q)))
     model.bond(jm, pe)
-    cns = model.add(_reflex_block(name, reflex, l_op, l_norm, vmax))
+    delay = o.reflex_delay if o.reflex_delay is not None and o.reflex_delay.active else None
+    if delay is None:
+        cns = model.add(_reflex_block(name, reflex, l_op, l_norm, vmax))
+    else:
+        cns = _delayed_reflex(model, name, pe, reflex, (l_op, l_norm, vmax), delay)
     ce = model.add(MSe(f"{name}.CE",
                        lambda s: -f0 * law.f1(ca.norm_2(s["q"]) / l_norm)
                        * law.f2(ca.dot(s["q"], s["v_rel"]) / ca.norm_2(s["q"]) / vmax)
                        * s["a"] * _tension_dir(s["q"]),
                        size=3, signal_inputs=("q", "v_rel", "a")))
-    for block in (cns, ce):
+    for block in ((cns, ce) if delay is None else (ce,)):
         model.connect_signal(pe, "x", block, "q")
         model.connect_signal(pe, "f", block, "v_rel")
     act = _connect_activation(model, name, cns, ce, o)
@@ -224,6 +234,44 @@ def _reflex_block(name, reflex, l_op, l_norm, vmax):
                                  ca.dot(q, vrel) / length / vmax, reflex.kp, reflex.kv,
                                  reflex.smooth_clip)
     return Function(f"{name}.activation", activation, signal_inputs=("q", "v_rel"))
+
+
+def _delayed_reflex(model, name, pe, reflex, scales, delay: ReflexDelay):
+    """The CNS law with a latency: a block computing s = kp x + kv v (output
+    ``{name}.reflex_signal``) and a = clip(a0 + s(t - tau)), with s(t - tau) = s + d, d the
+    input ``{name}.reflex_delay`` (exact form), or the output of n Pade states
+    ``{name}.reflex_pade`` driven by s (Pade form). Returns the activation block."""
+    l_op, l_norm, vmax = scales
+
+    def signal(s):
+        q, vrel = s["q"], s["v_rel"]
+        length = ca.norm_2(q)
+        return (reflex.kp * (length - l_op) / l_norm
+                + reflex.kv * ca.dot(q, vrel) / length / vmax)
+    sig = model.add(Function(f"{name}.reflex_signal", signal, signal_inputs=("q", "v_rel")))
+    model.connect_signal(pe, "x", sig, "q")
+    model.connect_signal(pe, "f", sig, "v_rel")
+    model.add_output(f"{name}.reflex_signal", lambda ev: sig.signal_out("y", ev))
+    if delay.form == "exact":
+        d = model.add(Input(f"{name}.reflex_delay", 1, unit="-"))
+        cns = model.add(Function(f"{name}.activation", lambda s: clip(
+            reflex.a0 + s["s"] + s["d"], 0.0, 1.0, reflex.smooth_clip), signal_inputs=("s", "d")))
+        model.connect_signal(d, "u", cns, "d")
+    elif delay.form == "pade":
+        A, B, Cp, D = (ca.DM(np.atleast_2d(m)) if np.ndim(m) else float(m)
+                       for m in pade_state_space(delay.tau, delay.pade_order))
+        pade = model.add(Integrator(f"{name}.reflex_pade", delay.pade_order,
+                                    lambda z, s: ca.mtimes(A, z) + B.T * s["s"],
+                                    signal_inputs=("s",)))
+        model.connect_signal(sig, "y", pade, "s")
+        cns = model.add(Function(f"{name}.activation", lambda s: clip(
+            reflex.a0 + ca.mtimes(Cp, s["z"]) + D * s["s"], 0.0, 1.0, reflex.smooth_clip),
+            signal_inputs=("s", "z")))
+        model.connect_signal(pade, "x", cns, "z")
+    else:
+        raise ValueError(f"reflex delay form must be 'exact' or 'pade', got {delay.form!r}")
+    model.connect_signal(sig, "y", cns, "s")
+    return cns
 
 
 def _connect_activation(model, name, cns, ce, o):

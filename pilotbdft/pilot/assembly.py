@@ -20,6 +20,13 @@ reflex reading (`REFLEX_REFERENCES`):
   together. At that equilibrium the stretch is zero, so a = a0.
 * ``"reference"``: l_op = the length at the unloaded reference posture.
 * ``"length"``: l_op = 0, eq. (57) read literally (x = l/l_norm, about 1 at rest).
+
+Option `reflex_delay` (s, default 0: eq. 57 as the chapter has it) gives the reflex a
+latency, a = clip(a0 + s(t - tau)) with s = kp x + kv v (`physiology.delay`); the sourced
+short-latency value is `params.reflex_latency()`. `reflex_delay_form` "exact" makes the
+delay an input the harmonic balance and the delay march supply (`pm.equations().delay_line`
+names it), "pade" adds `reflex_delay_pade` states per muscle for the linear tools
+(`PilotModel.pade`).
 """
 from __future__ import annotations
 
@@ -34,6 +41,7 @@ from pilotbdft.bondgraph.operations import constrain, soften
 from pilotbdft.mechanics import Ground, HingedBody, RigidBody, rotational_spring
 from pilotbdft.mechanics.bodies import Hinge, MassProperties
 from pilotbdft.mechanics.rotations import np_matrix_to_quat, np_rotvec_matrix
+from pilotbdft.physiology.delay import DELAY_FORMS, DelayLine, ReflexDelay
 from pilotbdft.physiology.muscle import MuscleOptions, MuscleSpec, ReflexLaw, hill_muscle
 from pilotbdft.pilot.params import CHAIN, PilotParams, load_pilot
 from pilotbdft.pilot.symbolic import Quantities
@@ -109,7 +117,28 @@ class PilotModel:
     def equations(self):
         if self._eq is None:
             self._eq = generate(self.model, bond_outputs=False)
+            line = self.delay_line
+            if line is not None:   # the analyses that supply the delay find it here
+                self._eq.delay_line = line
         return self._eq
+
+    @property
+    def delay_line(self):
+        """The exact-form reflex delay's signals and inputs (`physiology.delay.DelayLine`),
+        or None (no delay, or the Pade form)."""
+        o = self.options
+        if not self.muscles or o is None or not o.reflex_delay > 0 or o.reflex_delay_form != "exact":
+            return None
+        return DelayLine(float(o.reflex_delay), tuple(f"{m['name']}.reflex_signal" for m in self.muscles),
+                         tuple(f"{m['name']}.reflex_delay" for m in self.muscles))
+
+    def pade(self, order: int | None = None) -> "PilotModel":
+        """This pilot with its reflex delay in Pade form (order: `reflex_delay_pade`), the
+        model the linear tools take (`linear_pilot`, `linearize_pilot`)."""
+        changes = {"reflex_delay_form": "pade"}
+        if order is not None:
+            changes["reflex_delay_pade"] = int(order)
+        return self.rebuild(**changes)
 
     @property
     def reflex_reference(self) -> str:
@@ -170,6 +199,15 @@ class ModelOptions:
         A registered muscle law (`physiology.laws`).
     symbolic : object
         Data-file quantities made parameters (None, "all" or paths; `pilot.symbolic`).
+    reflex_delay : float
+        Reflex latency tau (s): a = clip(a0 + s(t - tau)); 0 (default): the chapter's
+        eq. (57), the model built exactly as without the option. The sourced value is
+        `pilot.params.reflex_latency()`.
+    reflex_delay_form : str
+        "exact" (the delay an input that harmonic balance and the delay march supply) or
+        "pade" (Pade states, for the linear tools).
+    reflex_delay_pade : int
+        Order of the Pade form (3: phase error 0.012 deg at 10 Hz for tau = 25 ms).
 
     Examples
     --------
@@ -187,6 +225,9 @@ class ModelOptions:
     reflex_reference: str = "operating_point"
     muscle_law: str = "chapter"
     symbolic: object = None
+    reflex_delay: float = 0.0
+    reflex_delay_form: str = "exact"
+    reflex_delay_pade: int = 3
 
     def checked(self) -> "ModelOptions":
         """The options, validated (ValueError naming the bad one)."""
@@ -197,6 +238,18 @@ class ModelOptions:
             raise ValueError(f"reflex_reference must be one of {REFLEX_REFERENCES}, "
                              f"got {self.reflex_reference!r}")
         get_law(self.muscle_law)
+        tau = self.reflex_delay
+        if not (isinstance(tau, (int, float)) and np.isfinite(tau) and tau >= 0):
+            raise ValueError(f"reflex_delay must be a finite number of seconds >= 0, got {tau!r}")
+        if self.reflex_delay_form not in DELAY_FORMS:
+            raise ValueError(f"reflex_delay_form must be one of {DELAY_FORMS}, "
+                             f"got {self.reflex_delay_form!r}")
+        n = self.reflex_delay_pade
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"reflex_delay_pade must be an integer >= 1, got {n!r}")
+        if tau > 0 and self.reflex_delay_form == "pade" and self.reflex_reference != "operating_point":
+            raise ValueError("the Pade form of the reflex delay needs the operating-point reading "
+                             "(its states are zero at rest only where the reflex signal is)")
         return self
 
 
@@ -324,8 +377,9 @@ def _add_muscles(m, p, bodies, o: ModelOptions, q):
     l_default = np.zeros(len(enabled)) if o.reflex_reference == "length" else np.array(l_ref)
     l_op = m.param("l_op", l_default, "m", f"muscle length the reflex stretch is measured "
                    f"from ({o.reflex_reference} reading)")
+    delay = ReflexDelay(float(o.reflex_delay), o.reflex_delay_form, int(o.reflex_delay_pade))
     build = MuscleOptions(law=o.muscle_law, activation_dynamics=o.activation_dynamics,
-                          with_work=o.with_work)
+                          with_work=o.with_work, reflex_delay=delay if delay.active else None)
     out = []
     for i, mu in enumerate(enabled):
         A, B = bodies[mu.origin_body], bodies[mu.insertion_body]

@@ -32,6 +32,10 @@ multipliers of the dynamic modes, from the monodromy matrix of the variational e
 over one period (exponential midpoint rule with the Jacobian at `floquet_points` instants,
 projected on the non-zero modes of A; the conserved directions have multiplier 1 and are
 not listed).
+
+A model with an exact-form reflex delay (`pm.equations().delay_line`) is solved with the
+delay taken exactly, a factor e^(-j k w tau) per harmonic of the delayed signals
+(`steady.delayed.DelayTerms`; no coupled step, no Floquet multipliers).
 """
 from __future__ import annotations
 
@@ -46,6 +50,7 @@ from pilotbdft.analysis.buffered import Buffered
 from pilotbdft.analysis.linear.modal import (ModalSplit, _feedback_states, input_direction,
                                              linearize, modal_split)
 from pilotbdft.analysis.steady.coupling import HillCoupling
+from pilotbdft.analysis.steady.delayed import delay_terms
 from pilotbdft.analysis.steady.options import HarmonicBalanceOptions, hb_options
 from pilotbdft.analysis.steady.pin import conserved_pin
 from pilotbdft.analysis.steady.samples import (flag as _flag, follow_first_harmonic as _follow,
@@ -144,8 +149,9 @@ class PeriodicProblem:
         self._rhs = {}
         self._space = FullSpace(eq, self.x_eq, self.pvec, self.idx)
         self.n = n
+        self.delay = delay_terms(self, B)   # None without a reflex delay
         self.pin = conserved_pin(self, pin)
-        self.coupling = HillCoupling(self, enabled=coupled)
+        self.coupling = HillCoupling(self, enabled=coupled and self.delay is None)
 
     # ------------------------------------------------------------------ evaluation
     def _mapped(self, key, fn, N):
@@ -164,9 +170,17 @@ class PeriodicProblem:
         """Reduced rates at the time points t of the reduced states X (n x N): the full
         model's (native) rates at the expanded states."""
         sp, N = self._space, t.size
-        F = self._mapped(("f", N), sp.rates, N)(t[None, :], sp.expand(X),
-                                                self._inputs(t, w), None)[0]
+        Xf, U = sp.expand(X), self._inputs(t, w)
+        if self.delay is not None:   # the delayed signals from the samples' harmonics
+            U = self.delay.inputs(t, Xf, U, w)
+        F = self._mapped(("f", N), sp.rates, N)(t[None, :], Xf, U, None)[0]
         return F[sp.rows]
+
+    def resolvent(self, s, r):
+        """(s I - A)^-1 r of the linearised equations (with the delay, its delayed form)."""
+        if self.delay is not None:
+            return self.delay.resolvent(s, r)
+        return self.split.resolvent_apply(s, r)
 
     def jacobian_fn(self):
         """(t, x, u, p) -> (df/dx, df/du) of the model: native code once compiled (ahead
@@ -176,14 +190,14 @@ class PeriodicProblem:
     # ----------------------------------------------------------------- the solver
     def linear_harmonic(self, w):
         """First harmonic of the linearised periodic response (reduced states)."""
-        return self.split.resolvent_apply(1j * w, self.b * self.amp / 2j)
+        return self.resolvent(1j * w, self.b * self.amp / 2j)
 
     def _update(self, R, Fk0, X, w, H, target):
         """Newton step (equilibrium Jacobian) for harmonics 1..H and the pinned mean."""
         n = self.n
         d = np.zeros((n, X.shape[1] // 2 + 1), complex)
         s = 1j * w * np.arange(1, H + 1)
-        d[:, 1:H + 1] = self.split.resolvent_apply(s, -R[:, 1:H + 1])
+        d[:, 1:H + 1] = self.resolvent(s, -R[:, 1:H + 1])
         # the mean: A d0 = -F_0 and W^T x(0) on target, with x(0) after the harmonic update
         x0_new = X[:, 0] + 2 * np.real(d[:, 1:H + 1].sum(axis=1))
         gap = target - self.W.T @ x0_new
@@ -259,7 +273,8 @@ class PeriodicProblem:
         if not np.all(np.isfinite(X)):
             X = self._initial(w, N)   # report the linear solution, flagged not converged
         # stability of a converged orbit only (a diverged iterate can overflow the monodromy)
-        mult = self.floquet(X, w, o.floquet_points) if (o.floquet_points and converged) else None
+        mult = (self.floquet(X, w, o.floquet_points)
+                if (o.floquet_points and converged and self.delay is None) else None)
         flag = _flag(converged, mult)
         tau, theta = _output_grid(X[self.out], o.cycles, o.points_per_cycle)
         x0 = self.x_eq.copy()
@@ -315,7 +330,7 @@ class PeriodicProblem:
         applied to its residual (on the pilot within 0.5-2.2x of the coupled step on every
         harmonic, at a third of its cost: 0.25 against 0.84 ms per frequency)."""
         R, _, Xk, _, _ = self._residual(X, w, N, 2 * M)
-        d1 = self.split.resolvent_apply(np.array([1j * w]), -R[:, 1:2])[self.out, 0]
+        d1 = self.resolvent(np.array([1j * w]), -R[:, 1:2])[self.out, 0]
         return float(abs(d1) / max(abs(Xk[self.out, 1]), 1e-300))
 
     def _iterate(self, X, w, N, tol, max_iter, m, M=1, probe=None, grown=False):
