@@ -41,7 +41,7 @@ from pilotbdft.bondgraph.operations import constrain, soften
 from pilotbdft.mechanics import Ground, HingedBody, RigidBody, rotational_spring
 from pilotbdft.mechanics.bodies import Hinge, MassProperties
 from pilotbdft.mechanics.rotations import np_matrix_to_quat, np_rotvec_matrix
-from pilotbdft.physiology.delay import DELAY_FORMS, DelayLine, ReflexDelay
+from pilotbdft.physiology.delay import DELAY_FORMS, DelayLine, ReflexDelay, pade_state_space
 from pilotbdft.physiology.muscle import MuscleOptions, MuscleSpec, ReflexLaw, hill_muscle
 from pilotbdft.pilot.params import CHAIN, PilotParams, load_pilot
 from pilotbdft.pilot.symbolic import Quantities
@@ -131,6 +131,17 @@ class PilotModel:
             return None
         return DelayLine(float(o.reflex_delay), tuple(f"{m['name']}.reflex_signal" for m in self.muscles),
                          tuple(f"{m['name']}.reflex_delay" for m in self.muscles))
+
+    def pade_arguments(self, x, a0, args) -> np.ndarray:
+        """The clip arguments with the reflex delay in Pade form, a0 + C z + D s (z the
+        muscle's Pade states at state x, s = args - a0 its undelayed signal); else args."""
+        o = self.options
+        if o is None or not o.reflex_delay > 0 or o.reflex_delay_form != "pade":
+            return args
+        _, _, C, D = pade_state_space(o.reflex_delay, o.reflex_delay_pade)
+        eq, x = self.equations(), np.asarray(x, float)
+        z = [x[eq.state_slices[f"{mu['name']}.reflex_pade"]] for mu in self.muscles]
+        return np.array([a + C @ zi + D * (s - a) for a, zi, s in zip(a0, z, args)])
 
     def pade(self, order: int | None = None) -> "PilotModel":
         """This pilot with its reflex delay in Pade form (order: `reflex_delay_pade`), the

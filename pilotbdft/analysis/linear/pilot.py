@@ -80,7 +80,8 @@ class UnstableEquilibrium(ValueError):
 
 
 def reflex_arguments(pm, x, p) -> np.ndarray:
-    """The argument a0 + kp x + kv v of every muscle's clip (eq. 57) at state x.
+    """The argument a0 + kp x + kv v of every muscle's clip (eq. 57) at state x (with a
+    reflex delay in Pade form, the delayed argument the clip reads).
 
     Parameters
     ----------
@@ -118,7 +119,7 @@ def reflex_arguments(pm, x, p) -> np.ndarray:
         q, qdot = x[sl], rates[sl]
         length = np.linalg.norm(q)
         out[i] = a0[i] + kp * (length - l_op[i]) / mu["l_norm"] + kv * (q @ qdot / length) / VMAX
-    return out
+    return pm.pade_arguments(x, a0, out) if hasattr(pm, "pade_arguments") else out
 
 
 def clip_slopes(arguments, tol=KINK_TOL) -> np.ndarray:
