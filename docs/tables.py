@@ -493,6 +493,26 @@ def linear_check(runs):
                   "harmonic balance at 0.1 m/s²", "linear / nonlinear - 1", "phase difference"], rows)
 
 
+@registered("reflex-by-muscle")
+def reflex_by_muscle(runs):
+    """docs/rpc.md: each muscle's reflex alone, against the pilot without reflex."""
+    docs = {name: runs.json(name, "linearize.json")["reflex_by_muscle"]
+            for name in ("linearize_interior", "linearize_kinked")}
+    freqs = docs["linearize_interior"]["frequencies_hz"]
+    rows = []
+    for label in docs["linearize_interior"]["muscles"]:
+        cells = []
+        for doc in docs.values():
+            m = doc["muscles"][label]
+            cells += [num(m["clip_slope"])] + [ratio_pct(1 + r) for r in m["relative_change"]]
+        rows.append([label, *cells])
+    for key, label in (("gain_without_reflex", "no reflex [rad/(m/s²)]"),
+                       ("gain_with_reflex", "every muscle's reflex [rad/(m/s²)]")):
+        rows.append([label, *(c for doc in docs.values() for c in ["", *map(num, doc[key])])])
+    head = [f"{f:g} Hz" for f in freqs]
+    return table(["muscle", "slope (a0 = 0.05)", *head, "slope (13 at 0)", *head], rows)
+
+
 @registered("rpc-population")
 def rpc_population(runs):
     """docs/rpc.md: the margins over a sampled pilot population."""

@@ -179,3 +179,18 @@ def test_linearize_json_is_strict_and_carries_the_check(tmp_path):
     assert doc["check"]["verdict"] == "agrees"
     assert doc["linear_pilot"]["muscles_on_kink"] == []
     assert set(doc["a0"]) == set(build_pilot_model().muscle_labels)
+
+
+def test_reflex_split_by_muscle_is_the_jacobian_with_the_reflex_off(pm):
+    """A = A0 + sum_i s_i g_i c_i^T: removing every muscle's rank-one reflex term from the
+    rule's Jacobian must give the Jacobian generated with kp = kv = 0 and every activation
+    kept (an independent evaluation of the model), on and off the kink; with every term the
+    gain is the linear pilot's."""
+    from pilotbdft.analysis.linear.reflex import reflex_by_muscle
+    for a0 in (np.full(16, 0.05), A0_KINKED):
+        lp = linear_pilot(pm, pm.equations().param_vector({"kp": 1.25, "alpha": 1.0, "a0": a0}))
+        table = reflex_by_muscle(lp, FREQS)
+        assert table["split_residual"] < 1e-9
+        assert len(table["muscles"]) == 16
+        g_lin, _ = lp.bdft(FREQS)
+        np.testing.assert_allclose(table["gain_with_reflex"], g_lin, rtol=1e-9)

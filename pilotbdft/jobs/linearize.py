@@ -141,7 +141,11 @@ def _write(out, pm, sys, setting, a0v, origin):
     for suffix in (".npz", ".mat"):
         save_statespace(sys, out / f"pilot{suffix}", meta)
     f, z = modes(np.asarray(sys.A, float))
+    from pilotbdft.analysis.linear.pilot import CHECK_FREQS_HZ
+    from pilotbdft.analysis.linear.reflex import reflex_by_muscle
+    by_muscle = reflex_by_muscle(lp, CHECK_FREQS_HZ) if lp.pm.muscles else None
     summary = dict(meta, linear_pilot=lp.summary(), check=sys.check, states=sys.nstates,
+                   reflex_by_muscle=by_muscle,
                    inputs=list(sys.input_labels), outputs=list(sys.output_labels),
                    units=dict(getattr(sys, "units", {}), a0="1", kp="1", kv="1", alpha="1"),
                    modes=[{"frequency_hz": float(a), "damping_ratio": float(b)}
