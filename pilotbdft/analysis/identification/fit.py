@@ -1,31 +1,37 @@
 """Identification of the neuromuscular setting (kp, alpha) from a measured BDFT, with
-confidence intervals, warnings, and how well the given frequencies pin each one down.
+confidence intervals on the stated noise, model adequacy, and warnings.
 
-Residuals (stated weights; `gain_sigma`, `phase_sigma_deg` are the assumed measurement
-noise, standard deviations):
+Residuals and unknowns: `problem` (kp, ln alpha and optional nuisance parameters: a gain
+scale, a constant phase offset or a pure delay, each with its own interval). The noise
+(`NoiseModel`: gain_sigma of ln gain, default 0.05; phase_sigma_deg, default 5 deg) is
+taken as stated: chi^2 = sum r^2 is -2 ln L. A coarse grid over (kp, ln alpha) picks the
+start (the nuisance parameters solved linearly at each grid point), then bounded least
+squares (trust-region reflective) refines it.
 
-    r_gain  = (ln G_model(f) - ln G_meas(f)) / gain_sigma          (default 0.05: 5 %)
-    r_phase = wrap(phase_model - phase_meas) / phase_sigma_deg      (default 5 deg)
+Intervals (`intervals`): 95 % profile-likelihood intervals (default; `interval="wald"`
+for the quadratic ones), clipped to the search range with a note when the clipped end is
+a physical limit (kp = 0) and a warning when it is not. When the chi-square test of the
+residuals rejects the stated noise (p < 0.05) the intervals are widened by the Birge
+ratio chi^2 / dof, and the fit says so.
 
-Phase is used by default (`use_phase=False` drops it). The unknowns are (kp, ln alpha),
-bounded; a coarse grid picks the start, then bounded least squares (trust-region
-reflective) refines it. Intervals are Jacobian-based: cov = s^2 (J^T J)^-1 with the
-residual variance s^2 = SSR / (n - 2) and Student-t quantiles (alpha's interval is the
-exponential of ln alpha's). Warnings: an estimate at a bound, a search that stopped at
-its evaluation cap, and a misfit far above the stated noise (reduced chi^2 above its
-99.9 % quantile: the model cannot explain the data), and residuals at least the size of
-the stated noise that change sign along frequency too rarely or keep one sign
-(`runs_test`, `sign_test`, p below `ADEQUACY_P`): the curve is one the pilot model cannot make (a bare stick, a flat curve),
-and both parameters are then "not identifiable". Identifiability of each parameter:
-the 95 % half-width relative to its search range ("well determined" < 10 %, "weakly
-determined" < 50 %, else "not identifiable from these frequencies"), the correlation of
-the two and the singular values of the weighted Jacobian (the Fisher information's roots).
+Model adequacy before parameters (`adequacy`, rules stated before any fit): reduced chi^2
+above its 99.9 % quantile, or reduced chi^2 > 1 with residual signs along frequency that
+change too rarely (runs test) or keep one sign (sign test), p < `ADEQUACY_P`, in the gain
+or the phase series: every parameter is then "not identifiable: the model does not
+explain these data" and the intervals are declared unreliable. Other warnings: an
+estimate at a search bound that is not a physical limit, a search stopped at its cap.
+Identifiability of each parameter: the 95 % half-width relative to its search range
+("well determined" < 10 %, "weakly determined" < 50 %, else "not identifiable from these
+frequencies"), the correlation of kp and ln alpha and the singular values of the
+weighted Jacobian (the Fisher information's roots).
 
 Forward models: `LinearBDFT` (the linearised response at the static equilibrium: exact
 derivatives, fast) or `SweepBDFT` (the nonlinear sweep at the measurement amplitude).
 `identify` fits with the linear one and checks it against the nonlinear sweep at the
-estimate; where they differ by more than `model_tolerance` of the noise it refits with
-the nonlinear sweep (using the linear Jacobian) and says so.
+estimate; where they differ by more than `model_tolerance` noise standard deviations it
+refits with the nonlinear sweep (the linear model's Jacobian) and says so; the profile
+is then computed on the linear model times the (fixed) nonlinear/linear ratio at the
+estimate, which equals the sweep there.
 """
 from __future__ import annotations
 
@@ -36,6 +42,11 @@ import numpy as np
 from scipy import stats
 from scipy.optimize import least_squares
 
+from pilotbdft.analysis.identification.adequacy import (ADEQUACY_P, NOT_IDENTIFIABLE, chi2_test,
+                                                        runs_test, sign_test, structure_p)
+from pilotbdft.analysis.identification.intervals import (Q95, WIDEN_P, Interval, profile_interval,
+                                                         wald_halfwidths)
+from pilotbdft.analysis.identification.problem import Problem, Unknowns, wrap_deg
 from pilotbdft.analysis.operating import reflex_params
 from pilotbdft.analysis.sensitivity import ResponseForms, response_sensitivity
 from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
@@ -44,78 +55,6 @@ __all__ = ["LinearBDFT", "SweepBDFT", "Identification", "FitOptions", "NoiseMode
            "WELL", "WEAK", "ADEQUACY_P", "NOT_IDENTIFIABLE", "runs_test", "sign_test"]
 
 WELL, WEAK = 0.10, 0.50   # 95 % half-width / search range: identifiability classes
-# Model adequacy, stated before any fit: residuals at least the stated noise (reduced
-# chi^2 > 1) whose signs along frequency change too rarely (exact runs test) or agree too
-# often (sign test), in the gain or the phase series, p below 0.005.
-ADEQUACY_P = 0.005
-NOT_IDENTIFIABLE = "not identifiable: the model does not explain these data"
-
-
-def runs_test(residuals) -> float:
-    """One-sided p-value of the Wald-Wolfowitz runs test for too few sign runs.
-
-    Parameters
-    ----------
-    residuals : array_like
-        Residuals in the order that matters (here: by frequency); zeros are dropped.
-
-    Returns
-    -------
-    float
-        P(R <= observed runs) under random signs with the observed counts (exact); 1 when
-        every sign is the same or fewer than 2 residuals remain.
-
-    Examples
-    --------
-    >>> round(runs_test([1, 1, 1, 1, -1, -1, -1, -1]), 4)   # 2 runs of 8: 2 / C(8, 4)
-    0.0286
-    >>> runs_test([1, -1, 1, -1]) == 1.0
-    True
-    """
-    from math import comb
-    s = np.sign(np.asarray(residuals, float))
-    s = s[s != 0]
-    n1, n2 = int(np.sum(s > 0)), int(np.sum(s < 0))
-    if n1 == 0 or n2 == 0:
-        return 1.0
-    runs = 1 + int(np.sum(s[1:] != s[:-1]))
-
-    def pmf(r):
-        k = r // 2
-        if r % 2 == 0:
-            return 2 * comb(n1 - 1, k - 1) * comb(n2 - 1, k - 1)
-        return comb(n1 - 1, k) * comb(n2 - 1, k - 1) + comb(n1 - 1, k - 1) * comb(n2 - 1, k)
-    return float(sum(pmf(r) for r in range(2, runs + 1)) / comb(n1 + n2, n1))
-
-
-def sign_test(residuals) -> float:
-    """Two-sided p-value of the sign test: residuals of a model that explains the data are
-    as often above as below.
-
-    Parameters
-    ----------
-    residuals : array_like
-        Residuals; zeros are dropped.
-
-    Returns
-    -------
-    float
-        P(a count of one sign at least as lopsided) under signs +-1 with probability 1/2.
-
-    Examples
-    --------
-    >>> sign_test([1.0] * 12) == 2 * 0.5 ** 12
-    True
-    """
-    s = np.sign(np.asarray(residuals, float))
-    s = s[s != 0]
-    n, k = s.size, int(max(np.sum(s > 0), np.sum(s < 0)))
-    return float(min(1.0, 2 * stats.binom.sf(k - 1, n, 0.5))) if n else 1.0
-
-
-def _structure_p(r) -> float:
-    """The smaller of the runs and sign tests' p-values of one residual series."""
-    return min(runs_test(r), sign_test(r)) if np.size(r) else 1.0
 
 
 class LinearBDFT:
@@ -163,7 +102,12 @@ class SweepBDFT:
 
 @dataclass
 class Identification:
-    """Estimate, 95 % intervals, fit statistics, identifiability and warnings."""
+    """Estimate, 95 % intervals, fit statistics, identifiability, warnings and notes.
+
+    `intervals` holds every fitted coordinate (kp, alpha and the nuisance parameters, in
+    reported units): estimate, low, high, the Wald interval and which ends were clipped.
+    `warnings` make the command exit 1; `notes` (an interval at a physical limit, widened
+    intervals) do not."""
     kp: float
     alpha: float
     kp_interval: tuple
@@ -181,6 +125,14 @@ class Identification:
     warnings: list = field(default_factory=list)
     weights: dict = field(default_factory=dict)
     runs_test_p: float = 1.0   # model adequacy (`runs_test`), the smaller of gain and phase
+    chi2: float = float("nan")
+    dof: int = 0
+    chi2_p: float = float("nan")
+    interval_method: str = "profile"
+    interval_scale: float = 1.0
+    intervals: dict = field(default_factory=dict)
+    nuisance: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
 
     def summary(self) -> str:
         """One paragraph for reports."""
@@ -188,61 +140,33 @@ class Identification:
                  f"{self.identifiability['kp']}), alpha = {self.alpha:.4g} (95 % "
                  f"{self.alpha_interval[0]:.4g} .. {self.alpha_interval[1]:.4g}, "
                  f"{self.identifiability['alpha']}); correlation {self.correlation:+.2f}; "
-                 f"reduced chi^2 {self.reduced_chi2:.3g}; {self.evaluations} evaluations "
-                 f"({self.forward_model})"]
+                 f"chi^2 {self.chi2:.3g} on {self.dof} dof (p = {self.chi2_p:.2g}); "
+                 f"{self.evaluations} evaluations ({self.forward_model}, {self.interval_method} intervals)"]
+        lines += [f"{k} = {v['estimate']:.4g} (95 % {v['low']:.4g} .. {v['high']:.4g})"
+                  for k, v in self.intervals.items() if k in self.nuisance]
+        lines += [f"note: {w}" for w in self.notes]
         lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
 
 
-def _wrap(deg):
-    return (np.asarray(deg) + 180.0) % 360.0 - 180.0
+def _grid_start(problem, lo, hi, grid):
+    """The best grid point over (kp, ln alpha); nuisance coordinates solved linearly."""
+    best = (np.inf, None)
+    for kp in np.linspace(lo[0], hi[0], grid[0]):
+        for la in np.linspace(lo[1], hi[1], grid[1]):
+            z = np.concatenate([[kp, la], np.clip(np.zeros(lo.size - 2), lo[2:], hi[2:])])
+            if lo.size > 2:
+                J = problem.jacobian(z)[:, 2:]
+                z[2:] = np.clip(z[2:] - np.linalg.lstsq(J, problem.residuals(z), rcond=None)[0],
+                                lo[2:], hi[2:])
+            best = min(best, (problem.cost(z), tuple(z)), key=lambda b: b[0])
+    return np.array(best[1])
 
 
-class _Problem:
-    """Weighted residuals in z = (kp, ln alpha) for one forward model."""
-
-    def __init__(self, model, meas, gain_sigma, phase_sigma_deg, use_phase, jac_model=None):
-        self.model, self.jac_model = model, jac_model
-        self.f = np.asarray(meas.frequency_hz, float)
-        self.lng, self.ph = np.log(np.maximum(meas.gain, 1e-300)), np.asarray(meas.phase_deg, float)
-        self.sg, self.sp, self.use_phase = gain_sigma, phase_sigma_deg, use_phase
-        self._cache = {}
-
-    def _eval(self, z):
-        key = tuple(np.round(z, 12))
-        if key not in self._cache:
-            G, jac = self.model(float(z[0]), float(np.exp(z[1])), self.f)
-            if jac is None and self.jac_model is not None:
-                jac = self.jac_model(float(z[0]), float(np.exp(z[1])), self.f)[1]
-            self._cache[key] = (G, jac)
-        return self._cache[key]
-
-    def residuals(self, z):
-        G = self._eval(z)[0]
-        r = [(np.log(np.maximum(np.abs(G), 1e-300)) - self.lng) / self.sg]
-        if self.use_phase:
-            r.append(_wrap(np.degrees(np.angle(G)) - self.ph) / self.sp)
-        return np.concatenate(r)
-
-    def jacobian(self, z):
-        jac = self._eval(z)[1]
-        rows = [np.real(jac) / self.sg]
-        if self.use_phase:
-            rows.append(np.degrees(np.imag(jac)) / self.sp)
-        return np.vstack(rows)
-
-
-def _grid_start(problem, bounds, grid):
-    kps = np.linspace(bounds[0][0], bounds[1][0], grid[0])
-    las = np.linspace(bounds[0][1], bounds[1][1], grid[1])
-    cost = lambda z: float(np.sum(problem.residuals(z) ** 2))
-    return min((np.array([k, a]) for k in kps for a in las), key=cost)
-
-
-def _solve(problem, z0, bounds, max_evaluations):
+def _solve(problem, z0, lo, hi, max_evaluations):
     jac = problem.jacobian if (problem._eval(z0)[1] is not None) else "2-point"
-    return least_squares(problem.residuals, z0, jac=jac, bounds=bounds, method="trf",
-                         x_scale=np.array([0.1, 0.1]), max_nfev=max_evaluations,
+    return least_squares(problem.residuals, z0, jac=jac, bounds=(lo, hi), method="trf",
+                         x_scale=0.05 * (hi - lo), max_nfev=max_evaluations,
                          xtol=1e-8, ftol=1e-10, gtol=1e-10)
 
 
@@ -291,6 +215,11 @@ class FitOptions:
         than `model_tolerance` noise standard deviations).
     model_tolerance : float
         See `forward`.
+    interval : {"profile", "wald"}
+        Profile-likelihood or quadratic (Wald) intervals (`intervals`).
+    nuisance : tuple of str
+        Nuisance parameters fitted too: "gain_scale", and "phase_offset" or "delay"
+        (`problem.NUISANCE`).
 
     Examples
     --------
@@ -305,6 +234,8 @@ class FitOptions:
     max_evaluations: int = 60
     forward: str = "auto"
     model_tolerance: float = 0.25
+    interval: str = "profile"
+    nuisance: tuple = ()
 
 
 def _fit_options(options, noise, changes):
@@ -316,6 +247,17 @@ def _fit_options(options, noise, changes):
         raise TypeError(f"identify(): unexpected keyword(s) {', '.join(sorted(unknown))}")
     pick = lambda cls: {k: v for k, v in changes.items() if k in cls.__dataclass_fields__}
     return dataclasses.replace(fit, **pick(FitOptions)), dataclasses.replace(noise, **pick(NoiseModel))
+
+
+class _Corrected:
+    """The linear model times a fixed complex ratio (nonlinear / linear at the estimate)."""
+
+    def __init__(self, lin, ratio):
+        self.lin, self.ratio = lin, ratio
+
+    def __call__(self, kp, alpha, f):
+        G, jac = self.lin(kp, alpha, f)
+        return G * self.ratio, jac
 
 
 def identify(pm, meas, a0, options: FitOptions | None = None,
@@ -334,7 +276,8 @@ def identify(pm, meas, a0, options: FitOptions | None = None,
     a0 : array_like
         Activations, held fixed.
     options : FitOptions, optional
-        Bounds, kv, amplitude, start grid, cap, forward model (default `FitOptions()`).
+        Bounds, kv, amplitude, start grid, cap, forward model, intervals, nuisance
+        parameters (default `FitOptions()`).
     noise : NoiseModel, optional
         The assumed noise (default `NoiseModel()`).
     runner : SweepRunner, optional
@@ -360,37 +303,40 @@ def identify(pm, meas, a0, options: FitOptions | None = None,
     >>> est = identify(pm, meas, a0, forward="linear", grid=(2, 2), linear=lin)
     >>> round(est.kp, 3), round(est.alpha, 3)
     (0.8, 2.0)
+    >>> est.kp_interval[0] < 0.8 < est.kp_interval[1]    # the width of the stated noise
+    True
     """
     o, n = _fit_options(options, noise, changes)
-    kp_bounds, alpha_bounds, kv, amplitude, grid = (o.kp_bounds, o.alpha_bounds, o.kv,
-                                                    o.amplitude, o.grid)
-    max_evaluations, forward, model_tolerance = o.max_evaluations, o.forward, o.model_tolerance
-    gain_sigma, phase_sigma_deg, use_phase = n.gain_sigma, n.phase_sigma_deg, n.use_phase
-    if forward not in ("auto", "linear", "nonlinear"):
-        raise ValueError(f"forward must be auto, linear or nonlinear, got {forward!r}")
-    lo = np.array([kp_bounds[0], np.log(alpha_bounds[0])])
-    hi = np.array([kp_bounds[1], np.log(alpha_bounds[1])])
-    if not np.all(hi > lo):
+    if o.forward not in ("auto", "linear", "nonlinear"):
+        raise ValueError(f"forward must be auto, linear or nonlinear, got {o.forward!r}")
+    if o.interval not in ("profile", "wald"):
+        raise ValueError(f"interval must be profile or wald, got {o.interval!r}")
+    unknowns = Unknowns.of(o.kp_bounds, o.alpha_bounds, tuple(o.nuisance))
+    lo, hi = unknowns.lo, unknowns.hi
+    if not (o.kp_bounds[0] < o.kp_bounds[1] and 0 < o.alpha_bounds[0] < o.alpha_bounds[1]):
         raise ValueError("empty search range: need kp_min < kp_max and 0 < alpha_min < alpha_max")
-    lin = linear if linear is not None else LinearBDFT(pm, a0, kv)
+    lin = linear if linear is not None else LinearBDFT(pm, a0, o.kv)
     n0 = lin.evaluations
-    prob = _Problem(lin, meas, gain_sigma, phase_sigma_deg, use_phase)
-    sol = _solve(prob, _grid_start(prob, (lo, hi), grid), (lo, hi), max_evaluations)
-    name, check, evals = "linearised", {}, lin.evaluations - n0
-    if forward != "linear":
-        nl = SweepBDFT(runner or SweepRunner(pm), a0, kv, amplitude)
-        check = _model_check(lin, nl, sol.x, prob.f, amplitude)
-        if (forward == "nonlinear" or check["max_gain_diff"] > model_tolerance * gain_sigma
-                or check["max_phase_diff_deg"] > model_tolerance * phase_sigma_deg):
-            prob = _Problem(nl, meas, gain_sigma, phase_sigma_deg, use_phase, jac_model=lin)
-            sol = _solve(prob, sol.x, (lo, hi), max_evaluations)
+    prob = Problem(lin, meas, n, unknowns)
+    sol = _solve(prob, _grid_start(prob, lo, hi, o.grid), lo, hi, o.max_evaluations)
+    name, check, nl, profile_prob = "linearised", {}, None, prob
+    if o.forward != "linear":
+        nl = SweepBDFT(runner or SweepRunner(pm), a0, o.kv, o.amplitude)
+        check = _model_check(lin, nl, sol.x, prob.f, o.amplitude)
+        if (o.forward == "nonlinear" or check["max_gain_diff"] > o.model_tolerance * n.gain_sigma
+                or check["max_phase_diff_deg"] > o.model_tolerance * n.phase_sigma_deg):
+            prob = Problem(nl, meas, n, unknowns, jac_model=lin)
+            sol = _solve(prob, sol.x, lo, hi, o.max_evaluations)
             name = "nonlinear sweep (Jacobian of the linearised model)"
-        evals = lin.evaluations - n0 + nl.evaluations
-    out = _statistics(prob, sol, lo, hi)
-    out.update(evaluations=evals, forward_model=name, model_check=check,
-               weights={"gain_sigma": gain_sigma, "phase_sigma_deg": phase_sigma_deg if use_phase else None})
+            kp, alpha = float(sol.x[0]), float(np.exp(sol.x[1]))
+            profile_prob = Problem(_Corrected(lin, nl(kp, alpha, prob.f)[0] / lin(kp, alpha, prob.f)[0]),
+                                   meas, n, unknowns)
+    out = _statistics(prob, profile_prob, sol.x, unknowns, o.interval)
+    out.update(evaluations=lin.evaluations - n0 + (nl.evaluations if nl else 0), forward_model=name,
+               model_check=check, interval_method=o.interval,
+               weights={"gain_sigma": n.gain_sigma, "phase_sigma_deg": n.phase_sigma_deg if n.use_phase else None})
     if sol.status == 0:
-        out["warnings"].append(f"the search stopped at its cap of {max_evaluations} evaluations "
+        out["warnings"].append(f"the search stopped at its cap of {o.max_evaluations} evaluations "
                                "before converging: the estimate may not be the best fit")
     return Identification(**out)
 
@@ -399,66 +345,97 @@ def _model_check(lin, nl, z, f, amplitude):
     """Largest differences between the linearised and nonlinear responses at z."""
     Gl, _ = lin(float(z[0]), float(np.exp(z[1])), f)
     Gn, _ = nl(float(z[0]), float(np.exp(z[1])), f)
-    return {"amplitude_mps2": amplitude,
+    return {"amplitude_mps2": amplitude, "kp": float(z[0]), "alpha": float(np.exp(z[1])),
             "max_gain_diff": float(np.max(np.abs(np.log(np.abs(Gn) / np.abs(Gl))))),
-            "max_phase_diff_deg": float(np.max(np.abs(_wrap(np.degrees(np.angle(Gn / Gl))))))}
+            "max_phase_diff_deg": float(np.max(np.abs(wrap_deg(np.degrees(np.angle(Gn / Gl))))))}
 
 
-def _outside_range(z, half, lo, hi) -> list:
-    """Warnings for 95 % intervals that reach beyond the search range (z = kp, ln alpha)."""
-    out = []
-    for i, key in enumerate(("kp", "alpha")):
-        low, high = z[i] - half[i], z[i] + half[i]
-        show = (lambda v: v) if i == 0 else np.exp
-        if np.isfinite(half[i]) and (low < lo[i] or high > hi[i]):
-            side = f"below {show(lo[i]):.4g}" if low < lo[i] else f"above {show(hi[i]):.4g}"
-            out.append(f"the 95 % interval of {key} reaches {side}, outside its search range: "
-                       "the data may call for a value outside it")
+def _intervals(prob, z, u, method, wald, threshold):
+    """{coordinate index: Interval} by the profile likelihood or the Wald rule."""
+    out = {}
+    for i in range(z.size):
+        if method == "profile" and np.isfinite(threshold):
+            out[i] = profile_interval(prob, z, i, (u.lo, u.hi), threshold, wald[i])
+        else:
+            low, high = z[i] - wald[i], z[i] + wald[i]
+            out[i] = Interval(max(low, u.lo[i]), min(high, u.hi[i]),
+                              tuple(k for k, c in (("lower", low < u.lo[i]), ("upper", high > u.hi[i])) if c))
     return out
 
 
-def _statistics(prob, sol, lo, hi) -> dict:
-    z, r, J = sol.x, prob.residuals(sol.x), prob.jacobian(sol.x)
-    n, warnings = r.size, []
-    dof = max(n - 2, 1)
-    if n <= 2:
-        warnings.append(f"{n} residuals for 2 unknowns: no residual variance, intervals not defined")
-    s2 = float(r @ r) / dof
-    cov = s2 * np.linalg.pinv(J.T @ J)
-    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    t = float(stats.t.ppf(0.975, dof))
-    half = t * se if n > 2 else np.full(2, np.inf)
-    corr = float(cov[0, 1] / (se[0] * se[1])) if np.all(se > 0) else float("nan")
-    ident = {}
-    for i, key in enumerate(("kp", "alpha")):
-        rel = half[i] / (hi[i] - lo[i])
+def _clip_messages(u, i, iv, warnings, notes):
+    for end in iv.clipped:
+        bound = u.lo[i] if end == "lower" else u.hi[i]
+        physical = bound <= u.physical_lo[i] if end == "lower" else bound >= u.physical_hi[i]
+        side = "below" if end == "lower" else "above"
+        if physical:
+            notes.append(f"the 95 % interval of {u.label(i)} reaches its physical limit "
+                         f"{u.value(i, bound):.4g}: clipped there")
+        else:
+            warnings.append(f"the 95 % interval of {u.label(i)} reaches {side} "
+                            f"{u.value(i, bound):.4g}, outside its search range: clipped there; "
+                            "the data may call for a value outside it")
+
+
+def _statistics(prob, profile_prob, z, u, method) -> dict:
+    r, J = prob.residuals(z), prob.jacobian(z)
+    n, k, warnings, notes = r.size, z.size, [], []
+    dof = n - k
+    chi2 = float(r @ r)
+    s2 = chi2 / max(dof, 1)
+    p_chi2 = chi2_test(chi2, dof) if dof > 0 else float("nan")
+    scale = s2 if (dof > 0 and p_chi2 < WIDEN_P and s2 > 1.0) else 1.0
+    if scale > 1.0:
+        notes.append(f"the residuals exceed the stated noise (chi-square test p = {p_chi2:.2g} "
+                     f"< {WIDEN_P:g}): intervals widened by sqrt(chi^2/dof) = {np.sqrt(scale):.3g}")
+    if dof <= 0:
+        warnings.append(f"{n} residuals for {k} unknowns: no test of the model against the noise")
+    wald = wald_halfwidths(J, scale)
+    ivs = _intervals(profile_prob, z, u, method, wald, Q95 * scale)
+    ident, table = {}, {}
+    for i in range(k):
+        iv, key = ivs[i], u.label(i)
+        rel = (iv.high - iv.low) / 2 / (u.hi[i] - u.lo[i])
         ident[key] = ("well determined" if rel < WELL else "weakly determined" if rel < WEAK
                       else "not identifiable from these frequencies")
         ident[f"{key}_halfwidth_per_range"] = float(rel)
-        span = 1e-3 * (hi[i] - lo[i])
-        if z[i] - lo[i] < span or hi[i] - z[i] < span:
-            val = z[i] if i == 0 else np.exp(z[i])
-            edge = "lower" if z[i] - lo[i] < span else "upper"
-            warnings.append(f"{key} = {val:.4g} is at its {edge} bound: the data may call for a "
-                            "value outside the search range; its interval is not reliable")
+        span = 1e-3 * (u.hi[i] - u.lo[i])
+        for edge, at in (("lower", z[i] - u.lo[i] < span), ("upper", u.hi[i] - z[i] < span)):
+            phys = u.lo[i] <= u.physical_lo[i] if edge == "lower" else u.hi[i] >= u.physical_hi[i]
+            if at:
+                (notes if phys else warnings).append(
+                    f"{key} = {u.value(i, z[i]):.4g} is at its {edge} bound" +
+                    (" (a physical limit)" if phys else ": the data may call for a value outside "
+                     "the search range; its interval is not reliable"))
+        _clip_messages(u, i, iv, warnings, notes)
+        table[key] = {"estimate": u.value(i, z[i]), "low": u.value(i, iv.low), "high": u.value(i, iv.high),
+                      "clipped": list(iv.clipped), "wald_low": u.value(i, max(z[i] - wald[i], u.lo[i])),
+                      "wald_high": u.value(i, min(z[i] + wald[i], u.hi[i])), "profile_evaluations": iv.evaluations}
     ng = prob.f.size
-    p_runs = min(_structure_p(r[:ng]), _structure_p(r[ng:]) if prob.use_phase else 1.0)
-    if n > 2 and s2 > 1.0 and p_runs < ADEQUACY_P:
-        warnings.append(f"{NOT_IDENTIFIABLE} (residuals {np.sqrt(s2):.2g} x the stated noise, "
-                        f"and their signs along frequency too rarely change or too often agree: "
-                        f"runs or sign test p = {p_runs:.2g} < {ADEQUACY_P:g})")
-        ident.update(kp=NOT_IDENTIFIABLE, alpha=NOT_IDENTIFIABLE)
-    limit = float(stats.chi2.ppf(0.999, dof) / dof)
-    if n > 2 and s2 > limit:
-        warnings.append(f"{NOT_IDENTIFIABLE} (misfit far above the stated noise: reduced chi^2 "
-                        f"{s2:.3g} > {limit:.3g}, residuals {np.sqrt(s2):.2g} x the noise level)")
-        ident.update(kp=NOT_IDENTIFIABLE, alpha=NOT_IDENTIFIABLE)
-    warnings += _outside_range(z, half, lo, hi)
+    p_runs = min(structure_p(r[:ng]), structure_p(r[ng:]) if prob.use_phase else 1.0)
+    reasons = []
+    if dof > 0 and s2 > 1.0 and p_runs < ADEQUACY_P:
+        reasons.append(f"residuals {np.sqrt(s2):.2g} x the stated noise, and their signs along "
+                       f"frequency too rarely change or too often agree: runs or sign test p = "
+                       f"{p_runs:.2g} < {ADEQUACY_P:g}")
+    limit = float(stats.chi2.ppf(0.999, max(dof, 1)) / max(dof, 1))
+    if dof > 0 and s2 > limit:
+        reasons.append(f"misfit far above the stated noise: reduced chi^2 {s2:.3g} > {limit:.3g}, "
+                       f"residuals {np.sqrt(s2):.2g} x the noise level")
+    for why in reasons:
+        warnings.append(f"{NOT_IDENTIFIABLE} ({why}); the intervals are not reliable")
+    if reasons:
+        ident.update({u.label(i): NOT_IDENTIFIABLE for i in range(k)})
+    cov = scale * np.linalg.pinv(J.T @ J)
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    corr = float(cov[0, 1] / (se[0] * se[1])) if np.all(se[:2] > 0) else float("nan")
     return dict(kp=float(z[0]), alpha=float(np.exp(z[1])),
-                kp_interval=(float(z[0] - half[0]), float(z[0] + half[0])),
-                alpha_interval=(float(np.exp(z[1] - half[1])), float(np.exp(z[1] + half[1]))),
-                standard_errors={"kp": float(se[0]), "ln_alpha": float(se[1])}, correlation=corr,
+                kp_interval=(table["kp"]["low"], table["kp"]["high"]),
+                alpha_interval=(table["alpha"]["low"], table["alpha"]["high"]),
+                standard_errors={u.names[i]: float(se[i]) for i in range(k)}, correlation=corr,
                 singular_values=np.linalg.svd(J, compute_uv=False).tolist(), identifiability=ident,
                 reduced_chi2=s2, rms_gain_error=float(np.sqrt(np.mean((r[:ng] * prob.sg) ** 2))),
                 rms_phase_error_deg=float(np.sqrt(np.mean((r[ng:] * prob.sp) ** 2))) if prob.use_phase else float("nan"),
-                runs_test_p=p_runs, warnings=warnings)
+                runs_test_p=p_runs, warnings=warnings, chi2=chi2, dof=int(dof), chi2_p=p_chi2,
+                interval_scale=float(scale), intervals=table, notes=notes,
+                nuisance={u.label(i): table[u.label(i)]["estimate"] for i in range(2, k)})
