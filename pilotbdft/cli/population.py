@@ -66,6 +66,30 @@ def _report(store, out: Path):
         print(f"  pilot {p}: {msg}", file=sys.stderr)
 
 
+def interrupt_line(store: Path) -> str:
+    """The one line after Ctrl-C: the store a rerun continues from, if there is one.
+
+    Parameters
+    ----------
+    store : Path
+        The population store (``<out>/population.zarr``).
+
+    Returns
+    -------
+    str
+        The line (without the ``pilotbdft:`` lead).
+
+    Examples
+    --------
+    >>> interrupt_line(Path("/nonexistent/population.zarr"))
+    'interrupted; nothing was written'
+    """
+    if store.is_dir():
+        return (f"interrupted; every finished pilot is kept in {store}; rerun the same command "
+                "to continue")
+    return "interrupted; nothing was written"
+
+
 def run(args):
     """`pilotbdft population`: sample, run (or resume) the job, write the reports."""
     from pilotbdft.jobs._base import BasePilot
@@ -78,9 +102,12 @@ def run(args):
         store = population_job(sample, settings, freqs, out, a0=a0,
                                base=BasePilot(load_params(args), strength_law_of(args)),
                                execution=run)
+        _report(store, out)
     except (StoreMismatch, ValueError, OSError) as exc:
         raise UserError(f"population: {exc}") from None
-    _report(store, out)
+    except KeyboardInterrupt:
+        print(f"pilotbdft: {interrupt_line(out / 'population.zarr')}", file=sys.stderr)
+        return 130
     print(f"store {out / 'population.zarr'} (xarray.open_zarr), envelope_setting*.png, "
           f"envelope.nc, sensitivity.csv, top_feedthrough_setting*.csv in {out}/")
     return 0

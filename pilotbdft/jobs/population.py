@@ -12,17 +12,25 @@ inputs is refused rather than mixed.
 
 Execution: a ``dask.distributed`` LocalCluster (processes, one thread per worker, CasADi map
 threads = cores // workers, so workers x threads <= cores) unless ``scheduler`` is given: a
-scheduler address, or "inline" to run the tasks one by one in this process.
+scheduler address, or "inline" to run the tasks one by one in this process. Ctrl-C: the
+cluster's threads and workers start with SIGINT blocked, so only this process sees it; it
+closes the client and then the cluster (no worker is left, no connection-closed trace) and
+the caller names the store a rerun continues from.
 """
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
+import signal
+import threading
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
+from pilotbdft.analysis import interrupt
 from pilotbdft.analysis.population.envelopes import FACTORS, STATUS, PilotTask, n_orders, run_pilot
 from pilotbdft.analysis.steady.sweep import NUMERICS_REVISION, Setting
 from pilotbdft.io.store import inputs_hash
@@ -273,10 +281,17 @@ def population_job(sample: xr.Dataset, settings, freqs, out, *, a0=None, base=No
         threads = {None: max(1, cores // n_workers), "inline": cores}.get(run.scheduler, 1)
     todo = _tasks(store, sample, settings, freqs, a0, doc, base.strength_law, threads,
                   run.shared_model)
-    for res in _execute(todo, run.scheduler, n_workers, run.progress):
-        _write(path, res)
-        if on_result:
-            on_result(res)
+    results = _execute(todo, run.scheduler, n_workers, run.progress)
+    try:
+        for res in results:
+            _write(path, res)
+            if on_result:
+                on_result(res)
+    except KeyboardInterrupt:   # the caller reports it: the watchdog stands down
+        interrupt.reported()
+        raise
+    finally:
+        results.close()   # the cluster stops now, wherever Ctrl-C landed
     return open_population(path)
 
 
@@ -290,22 +305,22 @@ def _bar(total, progress):
 
 
 def _execute(todo, scheduler, n_workers, progress):
-    """Yield task results as they finish (inline, on a LocalCluster, or on a scheduler)."""
+    """Yield task results as they finish (inline, on a LocalCluster, or on a scheduler).
+    On Ctrl-C the progress bar closes first, then the client and the cluster."""
     if not todo:
         return
-    with _bar(len(todo), progress) as bar:
-        if scheduler == "inline":
+    if scheduler == "inline":
+        with _bar(len(todo), progress) as bar:
             for task in todo:
                 yield run_pilot(task)
                 bar.update(1)
-            return
-        from dask.distributed import Client, LocalCluster, as_completed
-        cluster = None
-        if scheduler is None:
-            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0", silence_logs=40)
-        client = Client(cluster if cluster is not None else scheduler)
-        try:
+        return
+    from dask.distributed import as_completed
+    client = cluster = None
+    try:
+        with _bar(len(todo), progress) as bar:
+            with _sigint_blocked():   # the cluster's threads and workers never see Ctrl-C
+                cluster, client = _connect(scheduler, n_workers)
             base, = client.scatter([todo[0].base], broadcast=True)  # one copy per worker
             futures = {client.submit(run_pilot, replace(t, base=None), base, pure=False,
                                      key=f"pilot-{t.pilot}-setting-{t.setting_index}-{os.getpid()}"): t
@@ -313,10 +328,62 @@ def _execute(todo, scheduler, n_workers, progress):
             for fut in as_completed(futures):
                 yield _result_of(fut, futures[fut])
                 bar.update(1)
-        finally:
-            client.close()
+    except KeyboardInterrupt:   # before the shutdown below, which takes seconds
+        interrupt.reported()
+        raise
+    finally:
+        _shutdown(client, cluster)
+
+
+@contextlib.contextmanager
+def _sigint_blocked():
+    """SIGINT blocked in this thread while the cluster starts: every thread and worker
+    process it starts inherits the mask, so a Ctrl-C of the terminal (sent to the whole
+    process group) reaches only this thread, which stops the cluster in order. A Ctrl-C
+    meanwhile stays pending and is raised when the block ends. The resource tracker starts
+    first: its start unblocks SIGINT in the thread that starts it (the cluster's loop)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    from multiprocessing import resource_tracker
+    resource_tracker.ensure_running()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _connect(scheduler, n_workers):
+    """(LocalCluster or None, Client) for the scheduler option."""
+    from dask.distributed import Client, LocalCluster
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", silence_logs=logging.CRITICAL)
+    return cluster, Client(cluster if cluster is not None else scheduler)
+
+
+CLOSE_S = 10.0   # seconds the client and the cluster get to close (then workers get SIGTERM)
+
+
+def _shutdown(client, cluster) -> None:
+    """Close the client, then the cluster (its workers, then its scheduler), each within
+    CLOSE_S; the connection-closed messages of an orderly shutdown are not shown."""
+    quiet = [logging.getLogger(n) for n in ("distributed", "tornado", "asyncio")]
+    levels = [q.level for q in quiet]
+    for q in quiet:
+        q.setLevel(logging.CRITICAL + 1)
+    try:
+        with contextlib.suppress(Exception):
+            if client is not None:
+                client.close(timeout=CLOSE_S)
+        with contextlib.suppress(Exception):
             if cluster is not None:
-                cluster.close()
+                cluster.close(timeout=CLOSE_S)
+    finally:
+        for q, level in zip(quiet, levels):
+            q.setLevel(level)
 
 
 def _result_of(fut, task: PilotTask) -> dict:
