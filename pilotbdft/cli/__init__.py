@@ -48,7 +48,7 @@ OPTION_HELP = {
 EPILOG = """examples:
   pilotbdft bdft --out results                      the main job: BDFT of the chapter's two settings
   pilotbdft bdft --kp 0,0.5 --alpha 1 --a0 0.05     fixed activations, no optimisation
-  pilotbdft bdft --no-muscles --kp 0 --a0 0         the passive arm on the stick
+  pilotbdft bdft --no-muscles --kp 0                the passive arm on the stick
   pilotbdft model export --out pilot.json           the model as versioned JSON (schema 1)
   pilotbdft muscles --model MOBL_ARMS_41.osim       muscles of an imported OpenSim model
   pilotbdft simulate --accel-amplitude 1 --accel-freq 2 --out sim
@@ -131,6 +131,8 @@ def _main(argv):
     code = 1
     try:
         with interrupt.handling(watchdog_line(args)):
+            from pilotbdft.cli._inputs import check_inputs
+            check_inputs(args)   # output path, input files, exclusive options: before any work
             code = args.fn(args)
             return code
     except KeyboardInterrupt:

@@ -11,8 +11,9 @@ import numpy as np
 __all__ = ["UserError", "floats", "load_params", "freqs_of", "progress", "a0_for",
            "write_netcdf", "model_opt", "runner_and_a0", "DEFAULT_SETTINGS", "RANGES",
            "checked", "checked_list", "out_folder", "out_file", "solver_message",
-           "POSTURE_RANGES", "report_failure", "report_interrupt", "muscles_opt", "muscles_of",
-           "command", "wrote", "settings_of", "activations_of", "LineProgress"]
+           "report_failure", "report_interrupt", "muscles_opt", "muscles_of",
+           "command", "wrote", "settings_of", "activations_of", "LineProgress",
+           "unique_freqs"]
 
 from pilotbdft.cli._progress import LineProgress  # noqa: E402,F401  (progress off a terminal)
 
@@ -38,13 +39,11 @@ RANGES = {
     "accel_amplitude": (0.0, 100.0, False, "lateral acceleration, m/s^2"),
     "accel_freq": (0.0, 100.0, True, "excitation frequency, Hz"),
     "a0": (0.0, 1.0, False, "muscle activation"),
+    "max_evaluations": (1, 100000, False, "model evaluations of the fit's refinement"),
+    "gain_sigma": (0.0, 10.0, True, "standard deviation of ln gain (0.05 = 5 %)"),
+    "phase_sigma": (0.0, 180.0, True, "standard deviation of the phase, deg"),
+    "max_hz": (0.0, 1e6, True, "highest mode kept by modal reduction, Hz"),
 }
-
-# posture angle -> (low deg, high deg): MoBL-ARMS 4.1 coordinate ranges (shoulder_elv
-# 0-180, shoulder_rot -90-120, elbow_flexion 0-130 deg; reference/opensim/MOBL_ARMS_41.osim)
-POSTURE_RANGES = {"shoulder_flexion": (-180.0, 180.0), "shoulder_adduction": (-180.0, 180.0),
-                  "humeral_internal_rotation": (-90.0, 120.0), "elbow_flexion": (0.0, 130.0)}
-
 
 class UserError(Exception):
     """A mistake in the user's input: reported as one line, exit code 2."""
@@ -102,17 +101,6 @@ def out_file(path, option="--out", suffixes=None) -> Path:
     return path
 
 
-def _check_posture(params):
-    angles = getattr(getattr(params, "posture", None), "angles", None) or {}
-    for name, (lo, hi) in POSTURE_RANGES.items():
-        if name in angles:
-            deg = math.degrees(float(angles[name]))
-            if not lo <= deg <= hi:
-                raise UserError(f"model file {params.path}: posture.{name} = {deg:g} deg lies "
-                                f"outside the anatomical range {lo:g} to {hi:g} deg (MoBL-ARMS "
-                                "4.1 coordinate ranges)")
-
-
 def load_params(args):
     """The pilot data of --model (default: the bundled pilot), with --with-deltoid applied."""
     from pilotbdft.pilot.params import PilotDataError
@@ -129,7 +117,8 @@ def load_params(args):
         raise UserError(f"--model {model}: not a UTF-8 text file") from None
     except (PilotDataError, FileNotFoundError, OSError, ValueError) as exc:
         raise UserError(f"model file {model or 'default'}: {exc}") from exc
-    _check_posture(params)
+    from pilotbdft.cli._inputs import check_model
+    check_model(params)   # posture and lengths within their sourced ranges
     return params
 
 
@@ -137,9 +126,19 @@ def freqs_of(args):
     """The --freqs option as an array of frequencies in Hz."""
     from pilotbdft.analysis.steady.marching import parse_freqs
     try:
-        return parse_freqs(args.freqs)
+        return unique_freqs(parse_freqs(args.freqs))
     except ValueError as exc:
         raise UserError(f"--freqs: {exc}") from None
+
+
+def unique_freqs(freqs, option="--freqs"):
+    """`freqs` (Hz), refused when a frequency appears twice (after parsing: 1 and 1.0 are
+    the same)."""
+    values, counts = np.unique(np.asarray(freqs, float), return_counts=True)
+    if np.any(counts > 1):
+        raise UserError(f"{option}: frequency {values[counts > 1][0]:g} Hz is given "
+                        f"{counts[counts > 1][0]} times; give each frequency once")
+    return freqs
 
 
 def progress(total, desc, unit="freq"):

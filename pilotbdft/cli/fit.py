@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 
 
-from pilotbdft.cli._common import command, UserError, floats, load_params, model_opt
+from pilotbdft.cli._common import checked, command, UserError, floats, load_params, model_opt
 
 
 def _report(task, est):
@@ -15,7 +15,7 @@ def run(args):
     """`pilotbdft fit`: parse, run the job, report; exit 1 when a fit carries warnings."""
     from pilotbdft.jobs.fit import DEFAULT_A0, run_fit
     meas = _measured_and_checked(args)
-    a0 = "optimised" if args.optimise_a0 else floats(args.a0 or str(DEFAULT_A0), "a0")
+    a0 = "optimised" if args.optimise_a0 else [checked(v, "a0") for v in floats(args.a0 or str(DEFAULT_A0), "a0")]
     ds = run_fit(meas, args.out, load_params(args), a0=a0, forward=args.forward,
              amplitude=args.amplitude, progress=_report,
              kp_bounds=(args.kp_min, args.kp_max), alpha_bounds=(args.alpha_min, args.alpha_max),
@@ -34,10 +34,14 @@ def _measured_and_checked(args):
         meas = read_measured(args.measured)
     except MeasuredDataError as exc:
         raise UserError(f"--measured: {exc}") from None
-    if not (args.kp_min < args.kp_max and 0 < args.alpha_min < args.alpha_max):
+    bounds = [checked(getattr(args, n), n.split("_")[0], "--" + n.replace("_", "-"))
+              for n in ("kp_min", "kp_max", "alpha_min", "alpha_max")]
+    if not (bounds[0] < bounds[1] and bounds[2] < bounds[3]):
         raise UserError("need --kp-min < --kp-max and 0 < --alpha-min < --alpha-max")
-    if args.gain_sigma <= 0 or args.phase_sigma <= 0 or args.grid < 2:
-        raise UserError("--gain-sigma and --phase-sigma must be > 0, --grid >= 2")
+    for name in ("gain_sigma", "phase_sigma", "amplitude", "max_evaluations"):
+        checked(getattr(args, name), name)
+    if args.grid < 2:
+        raise UserError(f"--grid {args.grid}: --grid >= 2 start points per parameter")
     return meas
 
 

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pilotbdft.cli._common import UserError, command, floats, freqs_of, load_params, model_opt, progress, wrote
+from pilotbdft.cli._inputs import at_least
+from pilotbdft.cli._common import UserError, checked, command, floats, freqs_of, load_params, model_opt, progress, wrote
 
 
 def run(args):
@@ -11,8 +12,9 @@ def run(args):
     from pilotbdft.analysis.steady.sweep import Setting
     from pilotbdft.jobs._base import Activations
     from pilotbdft.jobs.sensitivity import DEFAULT_A0, run_sensitivity
-    if args.alpha <= 0 or not np.isfinite([args.kp, args.alpha]).all():
-        raise UserError("--kp must be finite and --alpha > 0")
+    kp, alpha = checked(args.kp, "kp"), checked(args.alpha, "alpha")
+    at_least(args.top, "--top", 1, "entries in the tornado chart")
+    freqs = freqs_of(args)
     a0 = None if args.optimise_a0 else floats(args.a0 or str(DEFAULT_A0), "a0")   # None: optimised
     if a0 is not None and not all(0 <= v <= 1 for v in a0):
         raise UserError("--a0: activations must lie in [0, 1]")
@@ -22,9 +24,9 @@ def run(args):
         raise UserError(f"--a0: need {n} activations (or one for all), got {len(a0)}")
     from pilotbdft.analysis.sensitivity import datafile_entries
     with progress(len(datafile_entries(params.input_data())), "data-file entries") as bar:
-        ds = run_sensitivity(args.out, params, Setting(args.kp, alpha=args.alpha),
+        ds = run_sensitivity(args.out, params, Setting(kp, alpha=alpha),
                              activations=Activations(a0),
-                             freqs=freqs_of(args), top=args.top, progress=lambda: bar.update(1))
+                             freqs=freqs, top=args.top, progress=lambda: bar.update(1))
     print(f"linearised resonance {ds.attrs['resonance_hz']:.3f} Hz, peak gain "
           f"{ds.attrs['peak_gain']:.5f} rad/(m/s^2) (a0 {ds.attrs['a0_origin']})")
     for key in ("e_resonance", "e_peak_gain"):

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_path", "atomic_text", "json_ready", "write_json", "portable_path"]
+__all__ = ["atomic_path", "atomic_text", "json_ready", "write_json", "portable_path",
+           "InputFileError", "read_text", "read_document"]
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -133,3 +134,119 @@ def portable_path(path) -> str:
         except ValueError:
             continue
     return path.name
+
+
+class InputFileError(ValueError):
+    """An input file that cannot be used (missing, a folder, binary, not UTF-8, not valid
+    JSON/TOML, or of the wrong shape): the message is one line that names the file.
+    ``where`` names the file (with the option), ``problem`` says what is wrong."""
+
+    def __init__(self, where: str, problem: str):
+        self.where, self.problem = where, problem
+        super().__init__(f"{where}: {problem}")
+
+
+def read_text(path, what="input file", suffixes=None) -> str:
+    """The text of an input file, refused in one line when it is missing, a folder, of an
+    unknown kind, binary or not UTF-8: the one reader of every command's input files.
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    what : str
+        How the message names it (the option, e.g. ``"--vehicle"``).
+    suffixes : sequence of str, optional
+        The accepted suffixes (lower case, with the dot); None accepts any.
+
+    Returns
+    -------
+    str
+        The decoded text.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> f = pathlib.Path(tempfile.mkdtemp()) / "junk.toml"
+    >>> _ = f.write_bytes(bytes([0xf1, 0x00, 0x80]))
+    >>> try:
+    ...     read_text(f, "--vehicle")
+    ... except InputFileError as exc:
+    ...     print(str(exc).split(": ", 1)[1])
+    not a UTF-8 text file (binary bytes)
+    """
+    path = Path(path)
+    where = f"{what} {path}"
+    if path.is_dir():
+        raise InputFileError(where, "is a folder, expected a file")
+    if suffixes is not None and path.suffix.lower() not in suffixes:
+        raise InputFileError(where, f"unknown file type {path.suffix or '(no suffix)'!r}; "
+                             f"expected {', '.join(suffixes)}")
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise InputFileError(where, "no such file") from None
+    except OSError as exc:
+        raise InputFileError(where, f"cannot read ({exc.strerror or exc})") from None
+    if b"\x00" in data:
+        raise InputFileError(where, "not a UTF-8 text file (binary bytes)")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputFileError(where, f"not a UTF-8 text file (byte {exc.start} is not "
+                             "UTF-8)") from None
+
+
+def read_document(path, what="input file", keys=(), suffixes=(".json", ".toml")) -> dict:
+    """A JSON or TOML input file (by suffix) as a table: `read_text`, then parsed, then
+    checked to be a table (not ``[]``, ``null`` or a number) holding `keys`.
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    what : str
+        How the message names it (the option, e.g. ``"--model"``).
+    keys : sequence of str
+        Top-level keys the document must have.
+    suffixes : sequence of str
+        The accepted suffixes (``.json`` is parsed as JSON, any other as TOML).
+
+    Returns
+    -------
+    dict
+        The parsed document.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> f = pathlib.Path(tempfile.mkdtemp()) / "model.json"
+    >>> _ = f.write_text("[]")
+    >>> try:
+    ...     read_document(f, "--model")
+    ... except InputFileError as exc:
+    ...     print(str(exc).split(": ", 1)[1])
+    expected a JSON object (a table of keys), got a list
+    >>> _ = f.write_text('{"input": {}}')
+    >>> sorted(read_document(f, "--model", keys=("input",)))
+    ['input']
+    """
+    import json
+    import tomllib
+    path = Path(path)
+    text = read_text(path, what, suffixes)
+    kind = "JSON" if path.suffix.lower() == ".json" else "TOML"
+    try:
+        doc = json.loads(text) if kind == "JSON" else tomllib.loads(text)
+    except (ValueError, RecursionError) as exc:   # JSONDecodeError, TOMLDecodeError
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputFileError(f"{what} {path}", f"not valid {kind} ({first})") from None
+    if not isinstance(doc, dict):
+        name = "null" if doc is None else type(doc).__name__
+        raise InputFileError(f"{what} {path}", f"expected a {kind} "
+                             f"{'object' if kind == 'JSON' else 'table'} (a table of keys), "
+                             f"got a {name}")
+    missing = [k for k in keys if k not in doc]
+    if missing:
+        raise InputFileError(f"{what} {path}", f"missing key(s) {', '.join(map(repr, missing))}")
+    return doc

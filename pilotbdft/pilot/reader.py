@@ -219,6 +219,8 @@ def load_pilot(path: str | Path | None = None, overrides: Mapping | None = None)
     try:
         with open(path, "rb") as fh:
             raw = tomllib.load(fh)
+    except UnicodeDecodeError:
+        raise PilotDataError(str(path), "not a UTF-8 text file") from None
     except tomllib.TOMLDecodeError as exc:
         raise PilotDataError(str(path), f"not valid TOML: {exc}") from exc
     return load_pilot_data(raw, path, overrides)

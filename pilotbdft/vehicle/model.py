@@ -120,7 +120,9 @@ def _complex_list(values):
 
 def _from_toml(path: Path) -> Vehicle:
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError:
+        raise VehicleError(f"{path.name}: not a UTF-8 text file") from None
     except tomllib.TOMLDecodeError as exc:
         raise VehicleError(f"{path.name}: {exc}") from None
     kind, name = data.get("kind"), data.get("name", path.stem)
