@@ -91,6 +91,40 @@ def summarise(fits):
     return out
 
 
+def _command(a):
+    return f"python benchmarks/identification_coverage.py --seeds {a.seeds}" + \
+        (f" --first-seed {a.first_seed}" if a.first_seed else "")
+
+
+def _write(a, fits, noise, started):
+    """coverage.json and run.json of the seeds done so far; returns the coverage."""
+    finished = _dt.datetime.now(_dt.timezone.utc)
+    cov = summarise(fits)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {"units": {"kp": "1 (reflex gain per unit stretch)", "alpha": "1 (stiffness factor)",
+                     "frequency_hz": "Hz", "gain_sigma": "1 (s.d. of ln gain)",
+                     "phase_sigma_deg": "deg", "coverage": "1 (fraction of seeds)"},
+           "source": "benchmarks/identification_coverage.py (truths and noise drawn by it)",
+           "truth_box": {"kp": list(KP_BOX), "alpha_log_uniform": list(ALPHA_BOX)},
+           "frequency_hz": FREQS.tolist(), "a0": A0, "seeds_requested": a.seeds,
+           "noise": {"gain_sigma": noise.gain_sigma, "phase_sigma_deg": noise.phase_sigma_deg},
+           "nominal": 0.95, "coverage": cov, "fits": fits}
+    (out / "coverage.json").write_text(json.dumps(doc, indent=1) + "\n")
+    here = Path(pilotbdft.__file__).resolve().parents[1] == ROOT
+    dirty = _git("diff", "--name-only", "HEAD", "--", "pilotbdft").split() if here else []
+    meta = {"command": _command(a), "date_utc": started.strftime("%Y-%m-%d %H:%M"),
+            "finished_utc": finished.strftime("%Y-%m-%d %H:%M"),
+            "pilotbdft_commit": _git("rev-parse", "HEAD"),
+            "uncommitted_changes_in_pilotbdft": dirty,
+            "code": "the working tree" if here else "a snapshot of pilotbdft/ at pilotbdft_commit "
+                    "(git archive, on PYTHONPATH)",
+            "python": sys.version.split()[0], "files": ["coverage.json"],
+            "note": "written by the benchmark itself (not docs/tables.py --record)"}
+    (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
+    return cov
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=100)
@@ -115,42 +149,20 @@ def main(argv=None):
             row[f"{key}_profile_contains"] = bool(iv["low"] <= truth <= iv["high"])
             row[f"{key}_wald_contains"] = bool(iv["wald_low"] <= truth <= iv["wald_high"])
         fits.append(row)
+        _write(a, fits, noise, started)       # after every seed: a stopped run keeps its seeds
         print(f"seed {seed}: truth ({kp:.3f}, {alpha:.3f}) -> ({est.kp:.3f}, {est.alpha:.3f}); "
               f"kp [{row['kp_profile'][0]:.3f}, {row['kp_profile'][1]:.3f}], alpha "
               f"[{row['alpha_profile'][0]:.3f}, {row['alpha_profile'][1]:.3f}]; "
               f"{time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
-    finished = _dt.datetime.now(_dt.timezone.utc)
-    cov = summarise(fits)
-    command = f"python benchmarks/identification_coverage.py --seeds {a.seeds}" + \
-        (f" --first-seed {a.first_seed}" if a.first_seed else "")
-    print(f"{finished:%Y-%m-%d %H:%M} UTC, pilotbdft {_git('rev-parse', 'HEAD')[:10]}: {command}")
+    cov = _write(a, fits, noise, started)
+    command = _command(a)
+    print(f"{_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M} UTC, pilotbdft "
+          f"{_git('rev-parse', 'HEAD')[:10]}: {command}")
     print(f"truths kp ~ U{KP_BOX}, alpha ~ logU{ALPHA_BOX}; {FREQS.size} frequencies 0.8-8 Hz; "
           f"noise {noise.gain_sigma:g} ln gain, {noise.phase_sigma_deg:g} deg (stated = drawn)")
     for name, c in cov.items():
         print(f"{name:14s} {c['contains']:4d} / {c['seeds']} = {100 * c['coverage']:.1f} % "
               f"(binomial 95 % {100 * c['binomial_95_low']:.1f}-{100 * c['binomial_95_high']:.1f} %)")
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    doc = {"units": {"kp": "1 (reflex gain per unit stretch)", "alpha": "1 (stiffness factor)",
-                     "frequency_hz": "Hz", "gain_sigma": "1 (s.d. of ln gain)",
-                     "phase_sigma_deg": "deg", "coverage": "1 (fraction of seeds)"},
-           "source": "benchmarks/identification_coverage.py (truths and noise drawn by it)",
-           "truth_box": {"kp": list(KP_BOX), "alpha_log_uniform": list(ALPHA_BOX)},
-           "frequency_hz": FREQS.tolist(), "a0": A0,
-           "noise": {"gain_sigma": noise.gain_sigma, "phase_sigma_deg": noise.phase_sigma_deg},
-           "nominal": 0.95, "coverage": cov, "fits": fits}
-    (out / "coverage.json").write_text(json.dumps(doc, indent=1) + "\n")
-    here = Path(pilotbdft.__file__).resolve().parents[1] == ROOT
-    dirty = _git("diff", "--name-only", "HEAD", "--", "pilotbdft").split() if here else []
-    meta = {"command": command, "date_utc": started.strftime("%Y-%m-%d %H:%M"),
-            "finished_utc": finished.strftime("%Y-%m-%d %H:%M"),
-            "pilotbdft_commit": _git("rev-parse", "HEAD"),
-            "uncommitted_changes_in_pilotbdft": dirty,
-            "code": "the working tree" if here else "a snapshot of pilotbdft/ at pilotbdft_commit "
-                    "(git archive, on PYTHONPATH)",
-            "python": sys.version.split()[0], "files": ["coverage.json"],
-            "note": "written by the benchmark itself (not docs/tables.py --record)"}
-    (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
     return 0
 
 
