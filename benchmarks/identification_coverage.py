@@ -19,9 +19,9 @@ coverage.json and run.json (command, date, commit) to --out.
 
     python benchmarks/identification_coverage.py [--seeds 100] [--out DIR]
 
-With PYTHONPATH set, the package on it is used (e.g. `git archive HEAD pilotbdft` unpacked
-in a temporary folder, so the run is of the commit run.json names); otherwise the
-working tree's, and run.json lists its uncommitted files.
+With PYTHONPATH set, the package on it is used (e.g. `git archive REV pilotbdft` unpacked
+in a temporary folder, with PILOTBDFT_COMMIT=REV, so the run is of the commit run.json
+names); otherwise the working tree's at HEAD, and run.json lists its uncommitted files.
 
 About 10-30 s per seed on a loaded 2-core machine (~30 linear evaluations each).
 """
@@ -53,6 +53,7 @@ KP_BOX, ALPHA_BOX = (0.2, 1.8), (0.7, 6.0)
 FREQS = np.geomspace(0.8, 8.0, 10)
 A0 = 0.05
 DEFAULT_OUT = ROOT / "docs" / "runs" / "identification_coverage"
+COMMIT = ""   # the commit of the package run: $PILOTBDFT_COMMIT (a snapshot's), else HEAD at start
 
 
 def clopper_pearson(k, n, level=0.95):
@@ -115,7 +116,7 @@ def _write(a, fits, noise, started):
     dirty = _git("diff", "--name-only", "HEAD", "--", "pilotbdft").split() if here else []
     meta = {"command": _command(a), "date_utc": started.strftime("%Y-%m-%d %H:%M"),
             "finished_utc": finished.strftime("%Y-%m-%d %H:%M"),
-            "pilotbdft_commit": _git("rev-parse", "HEAD"),
+            "pilotbdft_commit": COMMIT,
             "uncommitted_changes_in_pilotbdft": dirty,
             "code": "the working tree" if here else "a snapshot of pilotbdft/ at pilotbdft_commit "
                     "(git archive, on PYTHONPATH)",
@@ -132,6 +133,8 @@ def main(argv=None):
     ap.add_argument("--out", default=str(DEFAULT_OUT))
     a = ap.parse_args(argv)
     started = _dt.datetime.now(_dt.timezone.utc)
+    global COMMIT
+    COMMIT = os.environ.get("PILOTBDFT_COMMIT") or _git("rev-parse", "HEAD")
     pm = build_pilot_model()
     noise = NoiseModel()
     lin = LinearBDFT(pm, np.full(16, A0))
@@ -157,7 +160,7 @@ def main(argv=None):
     cov = _write(a, fits, noise, started)
     command = _command(a)
     print(f"{_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M} UTC, pilotbdft "
-          f"{_git('rev-parse', 'HEAD')[:10]}: {command}")
+          f"{COMMIT[:10]}: {command}")
     print(f"truths kp ~ U{KP_BOX}, alpha ~ logU{ALPHA_BOX}; {FREQS.size} frequencies 0.8-8 Hz; "
           f"noise {noise.gain_sigma:g} ln gain, {noise.phase_sigma_deg:g} deg (stated = drawn)")
     for name, c in cov.items():
