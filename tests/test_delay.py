@@ -226,6 +226,34 @@ def test_delay_limits_the_reflex_gain():
     assert _growth(pade, 1.25) < 0 < _growth(pade, 20.0)
 
 
+def test_pade_root_solves_the_exact_characteristic_equation():
+    """Past the stability limit (kp = 8) the Pade model's unstable eigenvalue is a root of
+    the exact delayed characteristic equation det(lam I - A - B_d C_s (e^(-lam tau) - 1))
+    (found from it by fixed-point iteration on the eigenvalues), to 1e-4."""
+    tau, kp = reflex_latency(), 8.0
+    pm = build_pilot_model(reflex_delay=tau)
+    eq, line = pm.equations(), pm.equations().delay_line
+    op = operating_point(pm, eq.param_vector({**SETTING, "kp": kp}))
+    idx = _feedback_states(eq)
+    A, B = linearize(eq, op.x, op.p)
+    sig = ca.vertcat(*[eq.outputs[n] for n in line.outputs])
+    Cs = np.array(ca.Function("c", [eq.x, eq.p], [ca.jacobian(sig, eq.x)])(op.x, op.p))
+    A, BC = A[np.ix_(idx, idx)], B[idx][:, [eq.input_slices[n].start for n in line.inputs]] @ Cs[:, idx]
+    pade = build_pilot_model(reflex_delay=tau, reflex_delay_form="pade")
+    pe = pade.equations()
+    opp = operating_point(pade, pe.param_vector({**SETTING, "kp": kp}))
+    ip = _feedback_states(pe)
+    lp = np.linalg.eigvals(linearize(pe, opp.x, opp.p)[0][np.ix_(ip, ip)])
+    lam = lam0 = lp[np.argmax(lp.real)]
+    assert lam0.real > 0
+    for _ in range(100):
+        ev = np.linalg.eigvals(A + BC * np.expm1(-lam * tau))
+        lam, old = ev[np.argmin(np.abs(ev - lam))], lam
+        if abs(lam - old) < 1e-12:
+            break
+    assert abs(lam - lam0) < 1e-4 * abs(lam0)
+
+
 @pytest.mark.slow
 def test_pilot_harmonic_balance_matches_delay_march(delayed_pilot):
     """Three frequencies at 5 m/s^2 (the clip active, harmonics present): harmonic balance
