@@ -166,6 +166,20 @@ def test_toy_harmonic_balance_and_march_match_the_closed_form(freq):
     assert march.harmonic == pytest.approx(H, rel=1e-6)
 
 
+def test_steady_states_march_a_delayed_model_by_the_method_of_steps():
+    """The sweeps' marching entry point routes a delayed model to the delay march and
+    returns the integrator's output grid (closed form as the reference)."""
+    from pilotbdft.analysis.steady.marching import SteadyStateProblem, steady_states
+    eq, p = _delayed_oscillator()
+    problem = SteadyStateProblem(cycle_integrator(eq, axis="vertical"), np.zeros(2), p, 1.0, 0)
+    ss = steady_states(problem, [1.3])[1.3]
+    assert ss.theta.size == 4 * 64 and ss.converged
+    fit = fit_harmonic(ss.tau, ss.theta)
+    H = _closed_form(1.3)
+    assert fit.gain == pytest.approx(abs(H), rel=1e-6)
+    assert fit.phase_deg == pytest.approx(np.degrees(np.angle(H)), abs=1e-4)
+
+
 def test_toy_nonlinear_harmonic_balance_matches_march():
     eq, p = _delayed_oscillator(cubic=4e4)
     amp, freq = 3.0, 1.7

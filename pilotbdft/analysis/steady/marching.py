@@ -5,7 +5,8 @@ static equilibrium, integrated chunk by chunk (whole chunks handed to CVODES, al
 frequencies of a round batched on threads) until the response is periodic: the transient
 still left, extrapolated from how fast the cycle-to-cycle changes shrink between chunks,
 is below `tol` of the response's peak-to-peak (period-doubled responses are tested on
-cycles two apart). The first chunk is never analysed. The steady chunk is then least-squares fitted at f
+cycles two apart). A model with a reflex delay is marched by the method of steps instead
+(`delay_march`, one frequency at a time). The first chunk is never analysed. The steady chunk is then least-squares fitted at f
 (gain rad/(m/s^2), phase deg, residual, share of power outside f) and Fourier analysed for
 the full response spectrum (harmonics and sub-harmonics in steps of f / cycles).
 """
@@ -200,6 +201,8 @@ def steady_states(problem: SteadyStateProblem, freqs, options=None, io=None) -> 
                                        (options.tol, options.max_cycles, options.batch,
                                         options.threads))
     io = _io(io)
+    if getattr(problem.ci.eq, "delay_line", None) is not None:
+        return _delayed_steady_states(problem, freqs, max_cycles, io)
     on_done, progress, check = io.on_unit, io.progress, io.check
     ci, x0, pvec = problem.ci, problem.x0, problem.pvec
     amplitude, stick_index = problem.amplitude, problem.stick_index
@@ -249,6 +252,30 @@ def steady_states(problem: SteadyStateProblem, freqs, options=None, io=None) -> 
         if progress is not None:
             progress.update(len(pending) - len(nxt))
         pending = nxt
+    return done
+
+
+def _delayed_steady_states(problem, freqs, max_cycles, io) -> dict:
+    """`steady_states` of a model with a reflex delay: each frequency by the delay march
+    (`delay_march.delay_march`), its last period put on the integrator's output grid."""
+    from pilotbdft.analysis.steady.delay_march import DelayMarchOptions, delay_march
+    from pilotbdft.analysis.steady.samples import resample
+    ci, done = problem.ci, {}
+    n, k = ci.points_per_cycle, ci.cycles
+    o = DelayMarchOptions(max_cycles=int(max_cycles), axis=ci.axis)
+    for f in (float(x) for x in freqs):
+        if io.check is not None:
+            io.check()
+        r = delay_march(ci.eq, problem.x0, problem.pvec, problem.amplitude, f,
+                        problem.stick_index, o)
+        period = np.roll(resample(r.theta[None, :], n)[0], -1)   # at tau = 1/n .. 1
+        res = SteadyState(f, r.cycles - k + np.arange(1, n * k + 1) / n, np.tile(period, k),
+                          r.cycles, r.converged, r.change, None)
+        done[f] = res
+        if io.on_unit:
+            io.on_unit(res)
+        if io.progress is not None:
+            io.progress.update(1)
     return done
 
 
