@@ -221,6 +221,21 @@ def test_pade_linear_pilot_matches_exact_delay_harmonic_balance(delayed_pilot):
     assert np.max(np.abs(gain / gain0 - 1)) > 0.05     # the delay matters at this setting
 
 
+@pytest.mark.slow
+def test_state_space_export_takes_the_pade_form():
+    """`linearize_pilot` runs unchanged on the Pade model: its minimal realisation has the
+    undelayed one's states plus n dynamic states per muscle (none of them neutral)."""
+    from pilotbdft.analysis.linear.statespace import linearize_pilot
+    n = 3
+    sizes = []
+    for pm in (build_pilot_model(), build_pilot_model(reflex_delay=reflex_latency(),
+                                                      reflex_delay_form="pade", reflex_delay_pade=n)):
+        sys = linearize_pilot(pm, pm.equations().param_vector(SETTING), reduce_to="minimal",
+                              outputs=["stick_angle"])
+        sizes.append(sys.nstates)
+    assert sizes[1] == sizes[0] + 16 * n
+
+
 def _growth(pm, kp):
     """Largest real part of the non-neutral eigenvalues at the operating point."""
     eq = pm.equations()
