@@ -26,10 +26,12 @@ COMMANDS = {
                    "--freqs", "1,2", "--gearing", "1"],
     "population": ["population", "--n", "2", "--freqs", "1,2", "--a0", "0.05",
                    "--scheduler", "inline"],
+    "simulate": ["simulate", "--duration", "0.05", "--format", "netcdf"],
 }
 # every .nc each command must write
 EXPECTED_NC = {"bdft": ["bdft.nc"], "study": ["study.nc"], "rpc": ["loop.nc"],
-               "describing": ["describing.nc"], "population": ["envelope.nc"]}
+               "describing": ["describing.nc"], "population": ["envelope.nc"],
+               "simulate": ["simulation.nc"]}
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +76,7 @@ def test_netcdf_passes_cf_checker(outputs, name, tmp_path):
 def test_netcdf_provenance_and_udunits(outputs):
     import xarray as xr
     for name, path in _files(outputs, "*.nc"):
-        with xr.open_dataset(path, engine="h5netcdf") as ds:
+        with xr.open_dataset(path, engine="h5netcdf", decode_times=False) as ds:
             attrs = ds.attrs
             assert attrs["Conventions"] == "CF-1.8", path
             assert "pilotbdft" in attrs["history"] and COMMANDS[name][0] in attrs["history"], path
@@ -85,6 +87,24 @@ def test_netcdf_provenance_and_udunits(outputs):
                     assert "units" not in var.attrs, (path, var.name)
                     continue
                 cf_units.Unit(var.attrs["units"])   # raises on a unit UDUNITS cannot parse
+
+
+def test_simulation_time_is_a_cf_time_coordinate(outputs):
+    """CF 4.4: "s since <epoch>" with a calendar; decoded by a CF reader (xarray), it gives
+    back the simulated seconds (0, 5 ms, ... 50 ms: the 200 Hz output grid)."""
+    import numpy as np
+    import xarray as xr
+    path = outputs["simulate"] / "simulation.nc"
+    with xr.open_dataset(path, engine="h5netcdf", decode_times=False) as raw:
+        t = raw["time"]
+        assert (t.attrs["standard_name"], t.attrs["axis"], t.attrs["calendar"]) == ("time", "T", "standard")
+        assert cf_units.Unit(t.attrs["units"], calendar="standard").is_time_reference()
+        seconds = t.values
+    with xr.open_dataset(path, engine="h5netcdf") as decoded:
+        epoch = np.datetime64(t.attrs["units"].split(" since ")[1].replace(" ", "T"))
+        back = (decoded["time"].values - epoch) / np.timedelta64(1, "s")
+    np.testing.assert_allclose(back, seconds, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(seconds, np.linspace(0, 0.05, seconds.size), atol=1e-12)
 
 
 def _raise_constant(name):

@@ -396,8 +396,9 @@ def _encodable(ds: xr.Dataset) -> xr.Dataset:
 
 
 def read_netcdf(path) -> xr.Dataset:
-    """Read a file written by ``write_netcdf`` fully into memory (the file is closed)."""
-    with xr.open_dataset(path, engine="h5netcdf") as ds:
+    """Read a file written by ``write_netcdf`` fully into memory (the file is closed); a
+    CF time coordinate (``s since <epoch>``) stays in its numbers, with its units."""
+    with xr.open_dataset(path, engine="h5netcdf", decode_times=False) as ds:
         return ds.load()
 
 

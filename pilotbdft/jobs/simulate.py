@@ -191,7 +191,18 @@ def _write(ds, out, fmt, stick):
             _flat_csv(ds, tmp, stick)
     else:
         from pilotbdft.io.netcdf import write_netcdf
+        ds = ds.copy()
+        ds["time"].attrs.update(CF_TIME)
         write_netcdf(ds, out / "simulation.nc")
+
+
+# CF 4.4 wants a time coordinate as "<unit> since <epoch>": simulated time has no calendar
+# date, so the epoch is a fixed placeholder (xarray decodes it to datetimes from 1970-01-01;
+# open with decode_times=False for seconds)
+CF_TIME = {"units": "s since 1970-01-01 00:00:00", "calendar": "standard",
+           "standard_name": "time", "axis": "T", "long_name": "simulated time",
+           "comment": "seconds from the start of the simulation; the reference date is a "
+                      "placeholder, the simulation has no calendar date"}
 
 
 def _with_units(ds, stick):
