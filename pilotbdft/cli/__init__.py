@@ -74,6 +74,11 @@ class _Parser(argparse.ArgumentParser):
         kwargs.setdefault("formatter_class", _HelpFormatter)
         super().__init__(*args, **kwargs)
 
+    def error(self, message):
+        """A mistyped command line: one line on stderr (not the whole usage), exit 2."""
+        from pilotbdft.cli._common import one_line
+        self.exit(2, f"{self.prog}: error: {one_line(message)} (see: {self.prog} --help)\n")
+
     def add_argument(self, *args, **kwargs):
         action = super().add_argument(*args, **kwargs)
         if action.help is None and action.dest in OPTION_HELP:

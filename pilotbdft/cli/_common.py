@@ -280,8 +280,18 @@ def _lead():
     return "\n" if sys.stderr.isatty() or os.environ.get("PILOTBDFT_PROGRESS") == "1" else ""
 
 
+def one_line(text) -> str:
+    """`text` as one line: the line breaks of an echoed value (newline, form feed, U+2028,
+    ...) written as escapes."""
+    text = str(text)
+    if len(text.splitlines()) <= 1 and not text.endswith(("\n", "\r")):
+        return text
+    return "".join(repr(ch)[1:-1] if ch.splitlines() != [ch] or ch in "\n\r" else ch
+                   for ch in text)
+
+
 def _say(line):
-    print(f"{_lead()}pilotbdft: {line}", file=sys.stderr)   # below a progress bar
+    print(f"{_lead()}pilotbdft: {one_line(line)}", file=sys.stderr)   # below a progress bar
 
 
 def interrupt_line(args, exists=None) -> str:
