@@ -59,16 +59,28 @@ WELL, WEAK = 0.10, 0.50   # 95 % half-width / search range: identifiability clas
 
 class LinearBDFT:
     """Linearised BDFT at (kp, alpha) with fixed activations a0: returns the complex
-    response and d ln G / d(kp, ln alpha) (exact)."""
+    response and d ln G / d(kp, ln alpha) (exact). Results are remembered (the last
+    `MEMO` settings): the start grid's points recur across tasks and fits."""
+    MEMO = 512
 
     def __init__(self, pm, a0, kv=0.0, axis="lateral"):
         self.pm, self.eq, self.kv = pm, pm.equations(), kv
         self.a0 = np.asarray(a0, float)
         self.forms = ResponseForms(pm, axis)
         self._done = []   # ((kp, ln alpha), equilibrium configuration): warm starts
+        self._memo = {}
         self.evaluations = 0
 
     def __call__(self, kp, alpha, freqs):
+        key = (float(kp), float(alpha), np.asarray(freqs, float).tobytes())
+        if key not in self._memo:
+            if len(self._memo) >= self.MEMO:
+                self._memo.pop(next(iter(self._memo)))
+            self._memo[key] = self._evaluate(kp, alpha, freqs)
+        G, jac = self._memo[key]
+        return G.copy(), jac.copy()
+
+    def _evaluate(self, kp, alpha, freqs):
         # l_op at this setting's operating point (held fixed in the Jacobian)
         pv = reflex_params(self.pm, self.eq.param_vector({"kp": kp, "kv": self.kv,
                                                           "alpha": alpha, "a0": self.a0}))
