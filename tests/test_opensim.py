@@ -145,3 +145,82 @@ def test_imported_model_round_trips_through_json(scaled, tmp_path):
     back = load_model(write_model_json(scaled, tmp_path / "scaled.json"))
     assert_same_params(scaled, back)
     assert back.data["meta"]["opensim_import"]["model"] == "MoBL_ARMS_module5_scaled"
+
+
+def _xml_counts(path, kept):
+    """Muscles, wraps and path points counted in the XML itself (ElementTree, not the importer)."""
+    import xml.etree.ElementTree as ET
+    forces = ET.parse(path).getroot().find("Model").find("ForceSet").find("objects")
+    muscles = {f.get("name"): f for f in forces if f.find("GeometryPath") is not None
+               and f.find("max_isometric_force") is not None}
+    wraps = {n: len(list(muscles[n].iter("PathWrap"))) for n in kept}
+    points = {n: len(muscles[n].find("GeometryPath").find("PathPointSet").find("objects")) for n in kept}
+    return set(muscles), wraps, points
+
+
+@pytest.mark.parametrize("path", [UNSCALED, SCALED])
+def test_import_report_text_counts_what_the_file_holds(path):
+    import tomllib
+    from pilotbdft.io.opensim import opensim_data
+    from pilotbdft.pilot.params import DEFAULT_PILOT_FILE
+    rep = opensim_data(path)["meta"]["opensim_import"]
+    text, kept = rep["summary"], rep["kept"]["muscles"]
+    names, wraps, points = _xml_counts(path, kept)
+    with open(DEFAULT_PILOT_FILE, "rb") as fh:
+        template = tomllib.load(fh)
+    table4 = {h["mobl_name"] for m in template["muscles"] for h in m["heads"]}
+    assert set(kept) == table4 & names and set(rep["dropped"]["muscles"]) == names - table4
+    n_wrapped = sum(1 for v in wraps.values() if v)
+    assert f"wrapping surfaces of {n_wrapped} muscles ({sum(wraps.values())} wraps)" in text
+    inactive = rep["dropped"]["inactive_conditional_points"]
+    vias = sum(points[n] - 2 - len(inactive.get(n, [])) for n in kept)   # all but the two ends
+    assert f"{vias} via points" in text
+    assert f"{len(names - table4)} other muscles" in text
+    assert f"{len(kept)} muscle paths into {len(set(kept.values()))} muscles" in text
+    assert text.startswith(f"OpenSim import of {path.name}")
+
+
+def test_filled_in_quantities_are_the_templates_and_nothing_read_is_among_them(default):
+    from pilotbdft.io.opensim import opensim_data
+    data = opensim_data(UNSCALED)
+    filled = data["meta"]["opensim_import"]["filled_from_template"]
+    assert filled["file"] == "default_pilot.toml"
+    paths = set(filled["quantities"])
+    assert {f"posture.{k}" for k in ("shoulder_flexion", "shoulder_adduction",
+                                     "humeral_internal_rotation", "elbow_flexion")} <= paths
+    assert {f"joints.{j}.{k}" for j in ("shoulder", "elbow", "wrist")
+            for k in ("stiffness", "damping")} <= paths
+    assert all(p.split(".")[0] in ("posture", "stick", "joints") for p in paths)
+    # whatever the importer wrote names the OpenSim file as its source: never "filled"
+    sid = next(k for k, v in data["sources"].items() if "read by pilotbdft.io.opensim" in v)
+    read = {p for p, src in load_opensim(UNSCALED, quiet=True).source_of.items() if src.startswith(sid)}
+    assert {"joints.shoulder.position_in_parent", "bodies.humerus.mass"} <= read
+    assert not read & paths
+    assert paths <= set(default.source_of)   # the same path spelling as the data's sources
+    assert "posture (4)" in data["meta"]["opensim_import"]["summary"]
+
+
+def test_import_prints_the_report_once_and_every_export_carries_it(tmp_path, capsys, monkeypatch):
+    import json
+    import tomllib
+    import xml.etree.ElementTree as ET
+    from pilotbdft.cli import main
+    from pilotbdft.io import opensim
+    monkeypatch.setattr(opensim, "_ANNOUNCED", set())
+    model = ["--model", str(SCALED)]
+    assert main(["model", "export", *model, "--out", str(tmp_path / "m.json")]) == 0
+    err = capsys.readouterr().err
+    summary = load_opensim(SCALED, quiet=True).data["meta"]["opensim_import"]["summary"]
+    assert err.count("OpenSim import of") == 1 and f"pilotbdft: {summary}" in err
+    doc = json.loads((tmp_path / "m.json").read_text())
+    assert doc["input"]["meta"]["opensim_import"]["summary"] == summary
+    assert main(["model", "export", "--format", "mjcf", *model, "--out", str(tmp_path / "m.xml")]) == 0
+    xml = (tmp_path / "m.xml").read_text()
+    ET.fromstring(xml)   # still well-formed
+    assert summary in xml
+    out = tmp_path / "s.toml"
+    assert main(["model", "scale", *model, "--stature", "1.75", "--mass", "75", "--sex", "m",
+                 "--out", str(out)]) == 0
+    with open(out, "rb") as fh:
+        assert tomllib.load(fh)["meta"]["opensim_import"]["summary"] == summary
+    assert capsys.readouterr().err.count("OpenSim import of") == 0   # once per file and process

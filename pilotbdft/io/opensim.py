@@ -21,7 +21,10 @@ Posture, stick, joint stiffness/damping and alpha joints come from the template.
 
 Dropped, and listed in the report (``meta.opensim_import`` of the data): wrap objects, via
 points, the other muscles, girdle and phantom bodies, coordinate limit forces and
-ligaments, the Millard curve shapes and activation constants.
+ligaments, the Millard curve shapes and activation constants. The report also lists the
+quantities filled in from the template, and its short text (`io.opensim_report`, also
+``meta.opensim_import.summary``) is printed when a model is loaded; as part of the data's
+meta it travels into every export of the model (JSON, scaled TOML, MJCF comment).
 """
 from __future__ import annotations
 
@@ -33,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pilotbdft.io.opensim_report import import_report, unchanged_quantities
 from pilotbdft.pilot.params import DEFAULT_PILOT_FILE, PilotDataError, PilotParams, load_pilot_data
 
 __all__ = ["PHANTOM_MASS", "ANCHORS", "OsimModel", "read_osim", "reference_poses",
@@ -322,6 +326,11 @@ def opensim_data(path, template=None) -> dict:
     for name in ("shoulder", "elbow"):
         joints[name]["position_in_child"] = _q(np.zeros(3), "m", src(f"{name} child frame origin = joint centre"))
     _fill_muscles(data["muscles"], m, red, src, report)
+    template_name = Path(template or DEFAULT_PILOT_FILE).name
+    with open(template or DEFAULT_PILOT_FILE, "rb") as fh:
+        report["filled_from_template"] = {"file": template_name,
+                                          "quantities": unchanged_quantities(data, tomllib.load(fh))}
+    report["summary"] = import_report(report)
     data.setdefault("meta", {})
     data["meta"].update(name=f"opensim:{m.name}", description=(
         f"Anatomy from the OpenSim model '{m.name}' ({path.name}); posture, stick, joint "
@@ -384,12 +393,29 @@ def _fill_muscles(items, m, red, src, report):
     report["dropped"]["muscles"] = sorted(set(m.muscles) - used)
 
 
-def load_opensim(path, template=None, overrides=None) -> PilotParams:
-    """Pilot parameters from an OpenSim model file (see ``opensim_data``)."""
+_ANNOUNCED: set = set()
+
+
+def _announce(path: Path, text: str, stream=None) -> None:
+    """Print the report on stderr, once per file (and contents) in this process."""
+    import sys
+    key = (str(path.resolve()), path.stat().st_mtime_ns, path.stat().st_size)
+    if key in _ANNOUNCED:
+        return
+    _ANNOUNCED.add(key)
+    print("pilotbdft: " + text, file=stream or sys.stderr)
+
+
+def load_opensim(path, template=None, overrides=None, quiet=False) -> PilotParams:
+    """Pilot parameters from an OpenSim model file (see ``opensim_data``); the import
+    report (`import_report`) is printed on stderr once per file unless ``quiet``."""
     try:
         data = opensim_data(path, template)
     except (KeyError, ValueError, TypeError, AttributeError) as exc:
         if isinstance(exc, PilotDataError):
             raise
         raise PilotDataError(str(path), f"cannot import this OpenSim model ({type(exc).__name__}: {exc})") from None
-    return load_pilot_data(data, path, overrides)
+    params = load_pilot_data(data, path, overrides)
+    if not quiet:
+        _announce(Path(path), data["meta"]["opensim_import"]["summary"])
+    return params
