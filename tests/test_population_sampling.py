@@ -21,13 +21,14 @@ def test_sampled_statures_masses_and_correlation_match_ansur_ii():
     """Per sex: stature mean/SD, r(stature, ln mass) (the model's input) and r(stature, mass)
     on the raw mass scale (0.469 men, 0.534 women: a published number the log model does not
     use), within 3 standard errors: SE(mean) = SD/sqrt(n), SE(SD) ~ SD/sqrt(2n),
-    SE(r) ~ (1 - r^2)/sqrt(n - 1). 4000 LHS pilots, half of them women."""
+    SE(r) ~ (1 - r^2)/sqrt(n - 1). 4000 LHS pilots, women in ANSUR II's share (1986 of 6068)."""
     ds = sample_population(4000, seed=1)
     raw_r = {"m": 0.469, "f": 0.534}
+    share = {"f": 1986 / 6068, "m": 4082 / 6068}   # the public CSVs' counts
     for sex, a in ANSUR_II.items():
         k = ds["sex"].values == sex
         n = int(k.sum())
-        assert abs(n - 2000) <= 1  # LHS stratifies the sex column exactly
+        assert abs(n - 4000 * share[sex]) <= 1  # LHS stratifies the sex column exactly
         h, m = ds["stature"].values[k], ds["mass"].values[k]
         mu, sd = a["stature"]
         assert abs(h.mean() - mu) < 3 * sd / np.sqrt(n)
@@ -86,7 +87,9 @@ def test_scatter_goes_through_the_data_file_units(tmp_path):
 
 @pytest.mark.parametrize("kw, msg", [(dict(stiffness_cv=-0.1), "stiffness-cv must be a finite spread >= 0"),
                                      (dict(kp_cv=float("nan")), "kp-cv"),
-                                     (dict(female_share=1.5), "female-share")])
+                                     (dict(female_share=1.5), "female-share"),
+                                     (dict(female_share=-0.01), "female-share must be in \\[0, 1\\]"),
+                                     (dict(female_share=float("nan")), "female-share")])
 def test_bad_spreads_are_refused(kw, msg):
     with pytest.raises(ValueError, match=msg):
         Spread(**kw)
@@ -95,3 +98,36 @@ def test_bad_spreads_are_refused(kw, msg):
 def test_bad_population_size_is_refused():
     with pytest.raises(ValueError, match="number of pilots"):
         sample_population(0)
+
+
+@pytest.mark.parametrize("share", [0.0, 1.0])
+def test_female_share_at_its_bounds_gives_one_sex(share):
+    sexes = set(sample_population(50, seed=2, spread=Spread(female_share=share))["sex"].values)
+    assert sexes == ({"f"} if share == 1.0 else {"m"})
+
+
+def test_scaled_segment_masses_are_ratio_scaled_not_de_levas_fractions():
+    """docs/population.md: segment mass = default segment mass x (de Leva fraction(sex) x body
+    mass) / (male fraction x default body mass). So mass / (fraction x body mass) is the same
+    for every subject: the default pilot's own ratio, MoBL's segment mass over de Leva's male
+    fraction of the default subject's mass (0.93 upper arm, 1.04 forearm, 1.20 hand), not 1."""
+    import tomllib
+    from pilotbdft.pilot.params import DEFAULT_PILOT_FILE
+    from pilotbdft.pilot.scaling import DE_LEVA, Subject, default_subject, scale_pilot
+    with open(DEFAULT_PILOT_FILE, "rb") as fh:
+        base = tomllib.load(fh)
+    ref = default_subject()
+
+    def kg(raw, seg):
+        node = raw["hand"] if seg == "hand" else raw["bodies"][{"upper_arm": "humerus"}.get(seg, seg)]
+        assert node["mass"]["unit"] == "kg"
+        return float(node["mass"]["value"])
+
+    body = {seg: (lambda raw, seg=seg: kg(raw, seg)) for seg in DE_LEVA}
+    own = {seg: body[seg](base) / (DE_LEVA[seg]["m"][1] * ref.mass) for seg in DE_LEVA}
+    assert own["upper_arm"] < 0.95 and own["hand"] > 1.15   # MoBL is not de Leva's split
+    for subject in (Subject(1.62, 55.0, "f"), Subject(1.85, 95.0, "m"), Subject(1.70, 70.0, "f")):
+        raw = scale_pilot(subject).raw
+        for seg in DE_LEVA:
+            ratio = body[seg](raw) / (DE_LEVA[seg][subject.sex][1] * subject.mass)
+            assert ratio == pytest.approx(own[seg], rel=1e-9), (subject, seg)

@@ -7,7 +7,9 @@ from pilotbdft.cli._common import UserError
 __all__ = ["SAMPLE_OPTIONS", "sample_opts", "sample_given", "sample_of", "strength_law_of"]
 
 # option dest -> default (the defaults of analysis.population.sampling.Spread and sample_population)
-SAMPLE_OPTIONS = {"no_anthropometry": False, "female_share": 0.5, "stiffness_cv": 0.30,
+# female_share: ANSUR II's share of women, 1986 of 6068 (Gordon et al. 2014 public release,
+# pilot-anthropometry.md section 1; analysis.population.sampling.ANSUR_II_FEMALE_SHARE)
+SAMPLE_OPTIONS = {"no_anthropometry": False, "female_share": 1986 / (4082 + 1986), "stiffness_cv": 0.30,
                   "strength_cv": 0.20, "kp_cv": 0.0, "alpha_cv": 0.0, "sampling": "lhs", "seed": 0,
                   "strength_law": "mass^(2/3)"}
 
@@ -18,7 +20,8 @@ def sample_opts(sp, prefix=""):
     d = SAMPLE_OPTIONS
     sp.add_argument("--no-anthropometry", action="store_true", default=None,
                     help=prefix + "keep the base pilot's body (no ANSUR II stature/mass sampling)")
-    sp.add_argument("--female-share", type=float, help=prefix + f"share of women (default {d['female_share']})")
+    sp.add_argument("--female-share", type=float, help=prefix + "share of women, in [0, 1] (default "
+                    f"{d['female_share']:.3f}: ANSUR II's, 1986 of 6068)")
     sp.add_argument("--stiffness-cv", type=float,
                     help=prefix + f"log-normal sigma, joint stiffness/damping (default {d['stiffness_cv']})")
     sp.add_argument("--strength-cv", type=float,

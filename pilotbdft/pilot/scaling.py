@@ -6,9 +6,12 @@ attachment points) and de Leva's (1996) Table 4 proportions give the change with
 mass and sex (values cross-checked across codings in pilot-anthropometry.md section 3.1;
 the biobuddy (1 - x) CoM coding and the female-hand typos of section 3.3 are avoided):
 
-* segment length L = de Leva mean length (sex) * stature / reference stature (sex), or a
-  measured joint-centre length; length factor k = L / L_default;
-* segment mass m = mass fraction (sex) * body mass;
+* segment length: the default length times k = L / L_default, L = de Leva mean length
+  (sex) * stature / reference stature (sex) for the subject and the default subject; or
+  k = measured joint-centre length / the file's;
+* segment mass: the default mass times (mass fraction (sex) * body mass) / (male fraction *
+  default body mass): a ratio, so the scaled pilot keeps MoBL's split of the arm's mass
+  (0.93, 1.04 and 1.20 times de Leva's for upper arm, forearm and hand);
 * CoM moved with the segment (k) and along its axis by the change of de Leva's CoM fraction;
 * inertia about the CoM: I' = (m'/m) k^2 R I R, R = diag(radius-of-gyration ratio),
   longitudinal ratio on the body's y axis (the long axis of the MoBL humerus and ulna);

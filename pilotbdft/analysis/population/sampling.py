@@ -26,13 +26,16 @@ from scipy.stats import qmc
 from pilotbdft.pilot.params import PilotParams, load_pilot_data
 from pilotbdft.pilot.scaling import Subject, base_document, default_subject, scale_pilot
 
-__all__ = ["ANSUR_II", "INPUTS", "METHODS", "Spread", "sample_population", "build_pilot",
+__all__ = ["ANSUR_II", "ANSUR_II_FEMALE_SHARE", "INPUTS", "METHODS", "Spread", "sample_population", "build_pilot",
            "pilot_document"]
 
 # ANSUR II public release (pilot-anthropometry.md section 1, tag C): stature mean, SD [m],
 # ln(mass [kg]) mean, SD, r(ln stature, ln mass); n = 4082 men, 1986 women.
 ANSUR_II = {"m": dict(stature=(1.7562, 0.0686), ln_mass=(4.4351, 0.1654), r=0.472, n=4082),
             "f": dict(stature=(1.6285, 0.0642), ln_mass=(4.2030, 0.1605), r=0.539, n=1986)}
+# the share of women in that sample, 1986 / (4082 + 1986) = 0.327 (the default of
+# Spread.female_share: the population the statistics come from)
+ANSUR_II_FEMALE_SHARE = ANSUR_II["f"]["n"] / (ANSUR_II["f"]["n"] + ANSUR_II["m"]["n"])
 JOINTS = ("shoulder", "elbow", "wrist")
 INPUTS = ("sex", "stature", "mass", "shoulder_stiffness", "elbow_stiffness", "wrist_stiffness",
           "strength", "kp", "alpha")  # the latent uniform columns, in order
@@ -42,11 +45,12 @@ METHODS = ("lhs", "sobol", "random")
 @dataclass(frozen=True)
 class Spread:
     """Population scatter. ``anthropometry``: stature and mass from ANSUR II (else every pilot
-    keeps the base pilot's body); ``female_share`` of the pilots are women; the ``*_cv`` are
+    keeps the base pilot's body); ``female_share`` of the pilots are women (default
+    ANSUR II's, ``ANSUR_II_FEMALE_SHARE`` = 0.327; a value in [0, 1]); the ``*_cv`` are
     log-normal sigmas of factors on joint stiffness and damping (per joint), muscle strength
     f0 and the setting's kp and alpha (assumptions: no source gives these spreads)."""
     anthropometry: bool = True
-    female_share: float = 0.5
+    female_share: float = ANSUR_II_FEMALE_SHARE
     stiffness_cv: float = 0.30
     strength_cv: float = 0.20
     kp_cv: float = 0.0
@@ -57,7 +61,8 @@ class Spread:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name.replace('_', '-')} must be a finite spread >= 0, got {v}")
-        if not 0 <= self.female_share <= 1:
+        if not (isinstance(self.female_share, (int, float, np.floating, np.integer))
+                and 0 <= self.female_share <= 1):   # NaN fails the comparison too
             raise ValueError(f"female-share must be in [0, 1], got {self.female_share}")
 
 
