@@ -210,15 +210,17 @@ def test_pade_linear_pilot_matches_exact_delay_harmonic_balance(delayed_pilot):
     freqs = [1.0, 3.0, 6.0]
     lp = linear_pilot(pm.pade(), pm.pade().equations().param_vector(SETTING))
     gain, phase = lp.bdft(freqs)
-    none = linear_pilot(build_pilot_model(), build_pilot_model().equations().param_vector(SETTING))
-    gain0, _ = none.bdft(freqs)
     amp = 0.01
     prob = PeriodicProblem(eq, x, p, amp, output_index=eq.state_slices[pm.stick_state].start)
+    gain0 = []   # the same linearisation without the delay: (jw I - A)^-1 b
     for k, f in enumerate(freqs):
-        fit = fit_harmonic(*(lambda s: (s.tau, s.theta))(prob.solve(f, tol=1e-10)), amp)
+        sol = prob.solve(f, tol=1e-10)
+        fit = fit_harmonic(sol.tau, sol.theta, amp)
         assert gain[k] == pytest.approx(fit.gain, rel=1e-2)
         assert phase[k] == pytest.approx(fit.phase_deg, abs=1.0)
-    assert np.max(np.abs(gain / gain0 - 1)) > 0.05     # the delay matters at this setting
+        X1 = prob.split.resolvent_apply(2j * np.pi * f, prob.b * amp / 2j)[prob.out]
+        gain0.append(2 * abs(X1) / amp)
+    assert np.max(np.abs(gain / np.array(gain0) - 1)) > 0.05   # the delay matters here
 
 
 @pytest.mark.slow

@@ -250,7 +250,8 @@ class ModelOptions:
                              f"got {self.reflex_reference!r}")
         get_law(self.muscle_law)
         tau = self.reflex_delay
-        if not (isinstance(tau, (int, float)) and np.isfinite(tau) and tau >= 0):
+        if isinstance(tau, bool) or not (isinstance(tau, (int, float, np.integer, np.floating))
+                                         and np.isfinite(tau) and tau >= 0):
             raise ValueError(f"reflex_delay must be a finite number of seconds >= 0, got {tau!r}")
         if self.reflex_delay_form not in DELAY_FORMS:
             raise ValueError(f"reflex_delay_form must be one of {DELAY_FORMS}, "

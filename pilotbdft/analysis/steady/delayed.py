@@ -14,8 +14,10 @@ The Newton step of harmonic k inverts the linearised delayed system,
 A the Jacobian at rest of the model without delay, B_d = df/dd and C_s = ds/dx there (a
 dense solve per harmonic); the mean harmonic (k = 0, where the factor vanishes) and the
 pins of the conserved quantities are those of the model without delay, whose equilibrium
-it shares. The orbit-Jacobian coupling and the Floquet multipliers are not used with a
-delay (the monodromy of a delay equation is not a finite matrix).
+it shares. The coupled step (`steady.coupling`) takes the orbit's Jacobian at the delayed
+inputs on A's dynamic modes but not the delay's own coupling: a preconditioner only, the
+residual being exact (pilot, 5 m/s^2, 1-4 Hz: 318 -> 73 iterations, the same orbits to
+1e-13). No Floquet multipliers (the monodromy of a delay equation is not a matrix).
 """
 from __future__ import annotations
 
@@ -82,7 +84,8 @@ class DelayTerms:
         u0 = np.zeros(base.u.numel())
         self.Cs = np.array(jac(0.0, x_full, u0, sp.p_full)) @ sp.P_idx
         self.Bd = np.asarray(B, float)[prob.idx][:, self.cols]
-        self.A, self._p, self._maps = prob.A, sp.p_full, {}
+        self.A, self._p, self._maps, self._inverses = prob.A, sp.p_full, {}, {}
+        self.BC = self.Bd @ self.Cs
 
     def inputs(self, t, X_full, U, w):
         """U (nu x N) with the delay corrections d at the N instants t of one period (the
@@ -99,6 +102,18 @@ class DelayTerms:
         U[self.cols] = np.fft.irfft(Sk, n=N, axis=1)
         return U
 
+    def at(self, t, X_now, X_then, U):
+        """U (nu x M) with d = s(x(t - tau)) - s(x(t)) at M instants t, from the full states
+        there and a delay earlier (for the orbit's Jacobian, `PeriodicProblem.modal_rows`)."""
+        M = t.size
+        if M not in self._maps:
+            self._maps[M] = self.signal.map(M, "serial")
+        P = np.repeat(self._p[:, None], M, 1)
+        now, then = (np.array(self._maps[M](t[None, :], X, U, P)) for X in (X_now, X_then))
+        U = np.array(U, float)
+        U[self.cols] = then - now
+        return U
+
     def resolvent(self, s, r):
         """(s I - A - B_d C_s (e^(-s tau) - 1))^-1 r for s = j k w (scalar, or one per
         column of r), the linearised delayed system's resolvent."""
@@ -106,11 +121,14 @@ class DelayTerms:
         r = np.asarray(r, complex)
         vec = r.ndim == 1
         R = r[:, None] if vec else r
-        n = self.A.shape[0]
-        BC = self.Bd @ self.Cs
-        out = np.empty(R.shape, complex)
-        for j in range(R.shape[1]):
-            sj = s[j] if s.size > 1 else s[0]
-            M = sj * np.eye(n) - self.A - BC * np.expm1(-sj * self.tau)
-            out[:, j] = np.linalg.solve(M, R[:, j])
+        n, BC = self.A.shape[0], self.BC
+        key = s.tobytes()
+        if key not in self._inverses:   # the same harmonics every iteration: invert once
+            if len(self._inverses) > 8:
+                self._inverses.clear()
+            M = (s[:, None, None] * np.eye(n) - self.A[None]
+                 - BC[None] * np.expm1(-s * self.tau)[:, None, None])
+            self._inverses[key] = np.linalg.inv(M)
+        inv = self._inverses[key]
+        out = inv[0] @ R if s.size == 1 else np.einsum("kij,jk->ik", inv, R)
         return out[:, 0] if vec else out

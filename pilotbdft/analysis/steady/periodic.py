@@ -35,7 +35,8 @@ not listed).
 
 A model with an exact-form reflex delay (`pm.equations().delay_line`) is solved with the
 delay taken exactly, a factor e^(-j k w tau) per harmonic of the delayed signals
-(`steady.delayed.DelayTerms`; no coupled step, no Floquet multipliers).
+(`steady.delayed.DelayTerms`; the coupled step without the delay's own coupling, no
+Floquet multipliers).
 """
 from __future__ import annotations
 
@@ -151,7 +152,7 @@ class PeriodicProblem:
         self.n = n
         self.delay = delay_terms(self, B)   # None without a reflex delay
         self.pin = conserved_pin(self, pin)
-        self.coupling = HillCoupling(self, enabled=coupled and self.delay is None)
+        self.coupling = HillCoupling(self, enabled=coupled)
 
     # ------------------------------------------------------------------ evaluation
     def _mapped(self, key, fn, N):
@@ -398,8 +399,12 @@ class PeriodicProblem:
         share it."""
         tau = np.arange(points) / points
         t = tau / (w / (2 * np.pi))
-        Xm = _trig_eval(np.fft.rfft(X, axis=1) / X.shape[1], tau)
-        return (self.modes[1] @ self._full_jacobians(t, Xm, self._inputs(t, w))) @ self._space.P_idx
+        Xk = np.fft.rfft(X, axis=1) / X.shape[1]
+        Xm, U = _trig_eval(Xk, tau), self._inputs(t, w)
+        if self.delay is not None:   # the Jacobian at the delayed inputs of the orbit
+            then = _trig_eval(Xk, tau - self.delay.tau * w / (2 * np.pi))
+            U = self.delay.at(t, self._space.expand(Xm), self._space.expand(then), U)
+        return (self.modes[1] @ self._full_jacobians(t, Xm, U)) @ self._space.P_idx
 
     def _full_jacobians(self, t, X, U):
         """d(solved rates)/d(full state) at the instants t (N x n x nx): the full model's
