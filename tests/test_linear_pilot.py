@@ -80,12 +80,16 @@ def test_clip_describing_function_is_the_fourier_coefficient_by_quadrature():
     """clip_mean and clip_fundamental against the mean and first cosine coefficient of
     max(0, m + a cos t) sampled on 4096 points (the trapezoidal rule on a periodic function
     with one kink per side: error O(1/N^2))."""
-    from pilotbdft.analysis.linear.kink import clip_fundamental, clip_mean
+    from pilotbdft.analysis.linear.kink import clip_fundamental, clip_mean, saturation
     t = np.linspace(0, 2 * np.pi, 4096, endpoint=False)
     for m in (-1.5, -0.7, -0.2, 0.0, 0.3, 0.9, 1.4):
         w = np.maximum(0.0, m + np.cos(t))
         assert abs(clip_mean(m, 1.0) - w.mean()) < 1e-6
         assert abs(clip_fundamental(m, 1.0) - 2 * np.mean(w * np.cos(t))) < 1e-6
+    for b, a in ((0.5, 0.3), (0.2, 0.4), (0.9, 0.7), (0.5, 2.0), (1.0, 0.1), (-0.1, 0.05)):
+        w = np.clip(b + a * np.cos(t), 0.0, 1.0)   # the two-sided clip of eq. (57)
+        mean, gain = saturation(b, a)
+        assert abs(mean - w.mean()) < 1e-6 and abs(gain - 2 * np.mean(w * np.cos(t)) / a) < 1e-5
 
 
 def test_describing_slopes_against_a_brute_force_simulation():
@@ -96,12 +100,13 @@ def test_describing_slopes_against_a_brute_force_simulation():
     the describing function leaves out is the clip's harmonics through x2, attenuated by
     1/(2 w T) ~ 2e-3 relative and fed back with |k| = 2: well inside the 1 % asserted."""
     from scipy.integrate import solve_ivp
-    from pilotbdft.analysis.linear.kink import describing_slopes
+    from pilotbdft.analysis.linear.kink import ClipLoop, describing_slopes
     from pilotbdft.analysis.linear.modal import modal_split
     T, k, f = 20.0, -2.0, 2.0
     A = np.array([[-1.0, k, 0.0], [0.0, -1 / T, 0.0], [0.0, 0.0, -1.0]])
     g, c, b = np.array([0.0, 1 / T, 1.0]), np.array([1.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0])
-    (slope,), residual = describing_slopes(modal_split(A), b, g[:, None], c[None, :], f)
+    loop = ClipLoop(modal_split(A), b, g[:, None], c[None, :], np.zeros(1))
+    (slope,), residual = describing_slopes(loop, 1.0, f)
     assert residual < 1e-9 and 0.1 < slope < 0.5     # the mean shift lowers it below 1/2
     w = 2 * np.pi * f
     Y = np.linalg.solve(1j * w * np.eye(3) - (A + slope * np.outer(g, c)), b)[2]

@@ -141,7 +141,7 @@ def _write(out, pm, sys, setting, a0v, origin):
     for suffix in (".npz", ".mat"):
         save_statespace(sys, out / f"pilot{suffix}", meta)
     f, z = modes(np.asarray(sys.A, float))
-    from pilotbdft.analysis.linear.pilot import CHECK_FREQS_HZ
+    from pilotbdft.analysis.linear.check import CHECK_FREQS_HZ
     from pilotbdft.analysis.linear.reflex import reflex_by_muscle
     by_muscle = reflex_by_muscle(lp, CHECK_FREQS_HZ) if lp.pm.muscles else None
     summary = dict(meta, linear_pilot=lp.summary(), check=sys.check, states=sys.nstates,
@@ -176,7 +176,7 @@ def linear_check_warned(lp) -> dict:
     'agrees'
     """
     import warnings
-    from pilotbdft.analysis.linear.pilot import check_message, linear_check
+    from pilotbdft.analysis.linear.check import check_message, linear_check
     record = linear_check(lp)
     message = check_message(record)
     if message:

@@ -37,8 +37,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pilotbdft.physiology.hill import VMAX
-from pilotbdft.analysis.linear.kink import (DESCRIBING_HZ, couplings, describing_slopes,
+from pilotbdft.analysis.linear.check import (CHECK_AMPLITUDE, CHECK_FREQS_HZ, CHECK_GAIN_TOL,
+                                             check_message, linear_check)
+from pilotbdft.analysis.linear.clips import (KINK_TOL, activation_columns, argument_gradients,
+                                             clip_slopes, reflex_arguments)
+from pilotbdft.analysis.linear.kink import (DESCRIBING_HZ, ClipLoop, describing_slopes,
                                             kinked_muscles)
 from pilotbdft.analysis.operating import OperatingPoint, operating_point
 
@@ -46,10 +49,6 @@ __all__ = ["KINK_TOL", "RULE", "UnstableEquilibrium", "LinearPilot", "linear_pil
            "reflex_arguments", "clip_slopes", "rule_points", "CHECK_FREQS_HZ", "CHECK_AMPLITUDE",
            "CHECK_GAIN_TOL", "linear_check", "check_message"]
 
-# activation units. Optimised activations at a bound are exactly 0 (bounded optimiser); a
-# muscle within 1e-6 of a bound has a reflex swing kp x hundreds of times larger at the
-# smallest amplitude the tools sweep (0.1 m/s^2), so it behaves as on the kink there.
-KINK_TOL = 1e-6
 # names the rule in cache keys: results cached under another rule are not reused
 RULE = (f"static equilibrium by Newton; clips within {KINK_TOL:g} of a bound at the "
         f"small-amplitude describing-function slope (lateral, {DESCRIBING_HZ:g} Hz)")
@@ -77,75 +76,6 @@ class UnstableEquilibrium(ValueError):
         super().__init__(f"unstable equilibrium (stick at {stick_angle:+.3g} rad): eigenvalue "
                          f"{self.eigenvalue.real:+.4g}{self.eigenvalue.imag:+.4g}j 1/s; no "
                          "linear answer is given about it")
-
-
-def reflex_arguments(pm, x, p) -> np.ndarray:
-    """The argument a0 + kp x + kv v of every muscle's clip (eq. 57) at state x (with a
-    reflex delay in Pade form, the delayed argument the clip reads).
-
-    Parameters
-    ----------
-    pm : PilotModel
-        The pilot model.
-    x, p : ndarray
-        State and parameter vectors.
-
-    Returns
-    -------
-    ndarray
-        One argument per muscle (activation units); empty for a model without muscles.
-
-    Examples
-    --------
-    >>> from pilotbdft.pilot.assembly import build_pilot_model
-    >>> pm = build_pilot_model()
-    >>> eq = pm.equations()
-    >>> p = eq.param_vector({"a0": [0.05] * 16})
-    >>> x = eq.state_vector(pm.initial_state(0.0))
-    >>> reflex_arguments(pm, x, p).shape
-    (16,)
-    """
-    if not pm.muscles:
-        return np.zeros(0)
-    from pilotbdft.analysis.operating import _rates
-    eq = pm.equations()
-    x, p = np.asarray(x, float), np.asarray(p, float)
-    rates = np.array(_rates(eq)(x, p)).ravel()
-    a0, l_op = p[eq.param_slices["a0"]], p[eq.param_slices["l_op"]]
-    kp, kv = float(p[eq.param_slices["kp"]][0]), float(p[eq.param_slices["kv"]][0])
-    out = np.empty(len(pm.muscles))
-    for i, mu in enumerate(pm.muscles):
-        sl = eq.state_slices[mu["PE"].name]
-        q, qdot = x[sl], rates[sl]
-        length = np.linalg.norm(q)
-        out[i] = a0[i] + kp * (length - l_op[i]) / mu["l_norm"] + kv * (q @ qdot / length) / VMAX
-    return pm.pade_arguments(x, a0, out) if hasattr(pm, "pade_arguments") else out
-
-
-def clip_slopes(arguments, tol=KINK_TOL) -> np.ndarray:
-    """The clip slope the rule gives each muscle: 1 inside (0, 1), 1/2 within `tol` of a
-    bound (on the kink), 0 clipped beyond it.
-
-    Parameters
-    ----------
-    arguments : array_like
-        Clip arguments (`reflex_arguments`).
-    tol : float
-        Half-width of the kink band (activation units).
-
-    Returns
-    -------
-    ndarray
-        Slopes, one per muscle.
-
-    Examples
-    --------
-    >>> clip_slopes([0.0, 1e-12, -1e-12, 0.3, -0.2, 1.0])
-    array([0.5, 0.5, 0.5, 1. , 0. , 0.5])
-    """
-    s = np.asarray(arguments, float)
-    on_kink = (np.abs(s) <= tol) | (np.abs(s - 1.0) <= tol)
-    return np.where(on_kink, 0.5, np.where((s > 0) & (s < 1), 1.0, 0.0))
 
 
 @dataclass
@@ -244,39 +174,24 @@ class LinearPilot:
                 "stick_angle_rad": float(self.x[eq.state_slices[self.pm.stick_state].start]),
                 "largest_state_rate": float(self.op.rate),
                 "kink_rule": RULE,
+                "clip_slopes": {mu["label"]: float(s) for mu, s in zip(self.pm.muscles, self.slopes)},
                 "muscles_on_kink": list(self.on_kink),
                 "kink_slopes": {mu["label"]: float(s) for mu, s in zip(self.pm.muscles, self.slopes)
                                 if mu["label"] in self.on_kink},
                 "growth_rate_per_s": float(self.growth_rate)}
 
 
-def _argument_gradients(pm, x, p, index, idx) -> np.ndarray:
-    """d(clip argument)/dx of the muscles `index` along the feedback states `idx`, by
-    central differences (the argument is smooth: a length and a lengthening speed)."""
-    C = np.zeros((index.size, x.size))
-    for k in idx:
-        h = 1e-7 * max(1.0, abs(x[k]))
-        e = np.zeros(x.size)
-        e[k] = h
-        C[:, k] = (reflex_arguments(pm, x + e, p)[index] - reflex_arguments(pm, x - e, p)[index]) / (2 * h)
-    return C
-
-
 def _describing_weights(pm, x, km, freq_hz) -> np.ndarray:
-    """Each kinked clip's describing slope (the weight of its Jacobian change)."""
+    """Each kinked clip's describing slope in the limit of vanishing amplitude."""
     from pilotbdft.analysis.linear.modal import (_feedback_states, input_direction,
                                                  jacobian_function, modal_split)
     eq = pm.equations()
-    u0 = np.zeros(eq.u.numel())
-    jac = lambda q: [np.array(M) for M in jacobian_function(eq)(0.0, x, u0, q)]
-    (A_below, B_below), A_each = jac(km.below), [jac(q)[0] for q in km.each]
     idx = _feedback_states(eq)
-    C = _argument_gradients(pm, x, km.below, km.index, idx)
-    G = couplings(A_below, A_each, C)
-    split = modal_split(A_below[np.ix_(idx, idx)])
-    weights, _ = describing_slopes(split, B_below[idx] @ input_direction(eq), G[idx],
-                                   C[:, idx], freq_hz)
-    return weights
+    A, B = (np.array(M) for M in jacobian_function(eq)(0.0, x, np.zeros(eq.u.numel()), km.clipped))
+    loop = ClipLoop(modal_split(A[np.ix_(idx, idx)]), B[idx] @ input_direction(eq),
+                    activation_columns(pm, x, km.clipped, idx, km.index),
+                    argument_gradients(pm, x, km.clipped, km.index, idx)[:, idx], km.bound)
+    return describing_slopes(loop, 1.0, freq_hz)[0]
 
 
 def _growth_rate(pm, x, points, weights) -> tuple:
@@ -337,9 +252,9 @@ def rule_points(pm, x, p, tol=KINK_TOL) -> tuple:
         return (p,), np.ones(1), slopes, []
     km = kinked_muscles(eq, p, arguments, on_kink)
     w = _describing_weights(pm, np.asarray(x, float), km, DESCRIBING_HZ)
-    slopes[km.index] = np.where(km.upper, 1.0 - w, w)
+    slopes[km.index] = w
     labels = [pm.muscles[i]["label"] for i in km.index]
-    return (km.below,) + km.each, np.concatenate([[1.0 - w.sum()], w]), slopes, labels
+    return (km.clipped,) + km.each, np.concatenate([[1.0 - w.sum()], w]), slopes, labels
 
 
 def _at(pm, op, tol):
@@ -396,99 +311,3 @@ def linear_pilot(pm, p, x_start=None, *, kink_tol=KINK_TOL, require_stable=True)
     return lp
 
 
-# The check every linear answer carries: the linear BDFT against harmonic balance at a small
-# amplitude. The frequencies span the band below, at and above the pilot's resonance; the
-# amplitude is a tenth of the main job's, where the response is within the clip rule's reach.
-CHECK_FREQS_HZ = (0.8, 2.0, 4.0)
-CHECK_AMPLITUDE = 0.1      # m/s^2
-CHECK_GAIN_TOL = 0.01      # relative; stated before any run, never tuned
-
-
-def _setting_of(lp):
-    from pilotbdft.analysis.steady.sweep import Setting
-    eq, pm = lp.pm.equations(), lp.pm
-    value = lambda name: float(lp.p[eq.param_slices[name]][0]) if name in eq.param_slices else 0.0
-    a0 = lp.p[eq.param_slices["a0"]] if pm.muscles else None
-    return Setting(value("kp"), value("kv"), value("alpha") if "alpha" in eq.param_slices else 1.0,
-                   CHECK_AMPLITUDE, pm.with_pilot), a0
-
-
-def linear_check(lp, freqs=CHECK_FREQS_HZ, amplitude=CHECK_AMPLITUDE, tol=CHECK_GAIN_TOL) -> dict:
-    """The linear pilot's BDFT against the nonlinear pilot's, solved by harmonic balance at
-    a small amplitude.
-
-    Parameters
-    ----------
-    lp : LinearPilot
-        The linear pilot to check.
-    freqs : sequence of float
-        Frequencies (Hz).
-    amplitude : float
-        Acceleration amplitude of the nonlinear sweep (m/s^2).
-    tol : float
-        Largest relative gain difference for the verdict "agrees".
-
-    Returns
-    -------
-    dict
-        Plain-JSON record: the rule, frequencies, both gains and phases, the differences
-        and the verdict ("agrees", "differs", or "not evaluated" with the reason).
-
-    Examples
-    --------
-    >>> from pilotbdft.pilot.assembly import build_pilot_model
-    >>> pm = build_pilot_model(with_pilot=False)
-    >>> check = linear_check(linear_pilot(pm, pm.equations().param_vector()), freqs=[2.0])
-    >>> check["verdict"]
-    'agrees'
-    """
-    import dataclasses
-    from pilotbdft.analysis.steady.sweep import SweepRunner
-    freqs = [float(f) for f in freqs]
-    record = {"rule": f"linear gain within {100 * tol:g} % of harmonic balance at "
-                      f"{amplitude:g} m/s^2", "amplitude_mps2": float(amplitude),
-              "frequencies_hz": freqs, "units": {"gain": "rad/(m/s^2)", "phase": "deg"}}
-    if lp.pm.symbolic_paths:
-        return {**record, "verdict": "not evaluated: a model with symbolic data-file quantities"}
-    setting, a0 = _setting_of(lp)
-    ds = SweepRunner(lp.pm).run(dataclasses.replace(setting, amplitude=float(amplitude)), freqs, a0)
-    g_lin, ph_lin = lp.bdft(freqs)
-    g_nl, ph_nl, ok = ds["gain"].values, ds["phase"].values, ds["converged"].values
-    rel = g_lin / g_nl - 1.0
-    dph = (ph_lin - ph_nl + 180.0) % 360.0 - 180.0
-    worst = float(np.max(np.abs(rel)))
-    verdict = ("not evaluated: the nonlinear sweep did not converge" if not np.all(ok)
-               else "agrees" if worst <= tol else "differs")
-    return {**record, "gain_linear": g_lin.tolist(), "gain_nonlinear": g_nl.tolist(),
-            "phase_linear": ph_lin.tolist(), "phase_nonlinear": ph_nl.tolist(),
-            "gain_relative_difference": rel.tolist(), "phase_difference_deg": dph.tolist(),
-            "max_gain_relative_difference": worst, "verdict": verdict}
-
-
-def check_message(check: dict) -> str | None:
-    """One line for the user when a check did not agree (None when it did).
-
-    Parameters
-    ----------
-    check : dict
-        A `linear_check` record.
-
-    Returns
-    -------
-    str or None
-        The warning text.
-
-    Examples
-    --------
-    >>> check_message({"verdict": "agrees"}) is None
-    True
-    """
-    if check.get("verdict") == "agrees":
-        return None
-    if check.get("verdict") != "differs":
-        return f"linear pilot not checked: {check.get('verdict')}"
-    rel = np.abs(check["gain_relative_difference"])
-    k = int(np.argmax(rel))
-    return (f"the linear pilot's gain differs from harmonic balance at "
-            f"{check['amplitude_mps2']:g} m/s^2 by {100 * rel[k]:.2g} % at "
-            f"{check['frequencies_hz'][k]:g} Hz (rule: {check['rule']})")

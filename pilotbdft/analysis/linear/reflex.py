@@ -18,23 +18,6 @@ import numpy as np
 __all__ = ["reflex_by_muscle"]
 
 
-def _activation_columns(pm, lp, idx) -> np.ndarray:
-    """g_i = d(rates)/d(a0_i), each at a point where muscle i's clip passes its input."""
-    from pilotbdft.analysis.linear.kink import KINK_STEP
-    from pilotbdft.analysis.linear.pilot import reflex_arguments
-    from pilotbdft.analysis.operating import _rates
-    eq = pm.equations()
-    sl = eq.param_slices["a0"]
-    args = reflex_arguments(pm, lp.x, lp.p)
-    G = np.zeros((idx.size, len(pm.muscles)))
-    for i in range(len(pm.muscles)):
-        q = np.array(lp.p, float)
-        if not 0.0 < args[i] < 1.0:   # on or beyond a bound: just inside it
-            q[sl.start + i] += (KINK_STEP if args[i] <= 0.0 else 1.0 - KINK_STEP) - args[i]
-        G[:, i] = np.array(_rates(eq, "jac")(lp.x, q)[1])[idx, sl.start + i]
-    return G
-
-
 def reflex_by_muscle(lp, freqs=(0.8,)) -> dict:
     """Each muscle's reflex alone: the stick gain with only that muscle's reflex term.
 
@@ -66,14 +49,15 @@ def reflex_by_muscle(lp, freqs=(0.8,)) -> dict:
     """
     from pilotbdft.analysis.linear.modal import (_feedback_states, frequency_response,
                                                  input_direction, jacobian_function, modal_split)
-    from pilotbdft.analysis.linear.pilot import _argument_gradients, reflex_arguments
+    from pilotbdft.analysis.linear.clips import (activation_columns, argument_gradients,
+                                                 reflex_arguments)
     pm, eq = lp.pm, lp.pm.equations()
     idx = _feedback_states(eq)
     A, B = lp.jacobians()
     A, b = A[np.ix_(idx, idx)], B[idx] @ input_direction(eq)
     c_out = (idx == eq.state_slices[pm.stick_state].start).astype(float)
-    C = _argument_gradients(pm, lp.x, lp.p, np.arange(len(pm.muscles)), idx)[:, idx]
-    G = _activation_columns(pm, lp, idx) * lp.slopes
+    C = argument_gradients(pm, lp.x, lp.p, np.arange(len(pm.muscles)), idx)[:, idx]
+    G = activation_columns(pm, lp.x, lp.p, idx) * lp.slopes
     A0 = A - G @ C
     off = np.array(lp.p, float)   # the reflex off, every activation kept
     off[eq.param_slices["a0"]] = reflex_arguments(pm, lp.x, lp.p)
