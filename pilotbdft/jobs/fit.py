@@ -3,6 +3,10 @@
 Activations are held fixed during a fit (`a0`: a number or one per muscle; default 0.05
 for every muscle). With a0="optimised" the optimiser's a0 is computed at the first
 estimate and the fit repeated once with it (one fixed-point step, stated in the output).
+With fixed a0 and `a0_check` (default), the data are also fitted under the optimised a0
+at the estimate, and the two policies compared by AIC
+(`analysis.identification.policies`): the fit warns when the data reject the assumed a0,
+or when the other policy, not rejected, puts kp or alpha outside the intervals.
 The fitted curve in the outputs is the nonlinear sweep at the estimate (at the
 measurement amplitude), unless forward="linear".
 """
@@ -18,12 +22,13 @@ import xarray as xr
 
 from pilotbdft.analysis.identification.fit import LinearBDFT, identify
 from pilotbdft.analysis.identification.measured import comparison_table
+from pilotbdft.analysis.identification.policies import compare_policies
 from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
 from pilotbdft.io.netcdf import write_csv
 from pilotbdft.pilot.assembly import build_pilot_model
 from pilotbdft.pilot.params import load_pilot
 
-__all__ = ["run_fit", "DEFAULT_A0"]
+__all__ = ["run_fit", "run_design", "DEFAULT_A0"]
 
 DEFAULT_A0 = 0.05
 
@@ -39,8 +44,30 @@ def _fitted_curve(est, lin, runner, f, a0, amplitude, forward):
     return runner.run(Setting(est.kp, 0.0, est.alpha, amplitude, True), f, a0)
 
 
+def _optimised(pm, out, est):
+    """The optimiser's a0 (eq. 59) at the estimate, from the result store."""
+    from pilotbdft.jobs._base import open_store
+    from pilotbdft.jobs.activations import cached_activations
+    return np.asarray(cached_activations(pm, open_store(out), kp=est.kp, kv=0.0, alpha=est.alpha,
+                                         method="gradient").a0, float)
+
+
+def _check_a0(pm, m, est, out, fit):
+    """(record, warnings) of the comparison with the optimised-a0 policy at the estimate."""
+    try:
+        a0o = _optimised(pm, out, est)
+        other = identify(pm, m, a0o, linear=LinearBDFT(pm, a0o), **fit)
+    except ValueError as exc:   # a model the linearisation cannot take (stated, not hidden)
+        return {"evaluated": False, "reason": str(exc)}, [
+            f"the activation assumption could not be checked (the fit under optimised a0 "
+            f"failed: {exc})"]
+    rec, warnings = compare_policies(est, other, ("the assumed a0", "optimised a0"))
+    rec.update(evaluated=True, optimised_a0=a0o.tolist())
+    return rec, warnings
+
+
 def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0,
-        progress=None, **options) -> xr.Dataset:
+        progress=None, a0_check=True, **options) -> xr.Dataset:
     """Identify (kp, alpha) for every task of a measured BDFT.
 
     Parameters
@@ -59,6 +86,8 @@ def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0
         Acceleration amplitude of the measurement (m/s^2).
     progress : object, optional
         Has update(n).
+    a0_check : bool
+        With fixed a0: also fit under the optimised a0 and compare (module doc).
     **options
         Fit and noise settings for `analysis.identification.fit.identify` (`FitOptions`,
         `NoiseModel` fields: bounds, grid, gain_sigma, phase_sigma_deg, use_phase, ...).
@@ -77,7 +106,7 @@ def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0
     >>> truth = SweepRunner(build_pilot_model()).run(Setting(0.5, 0.0, 2.0), [1.0, 2.0, 4.0], np.full(16, 0.05))
     >>> f = truth["frequency"].values
     >>> meas = Measured(f, truth["gain"].values, truth["phase"].values, np.array(["PT"] * f.size))
-    >>> ds = run_fit(meas, tempfile.mkdtemp(), a0=0.05, forward="nonlinear")
+    >>> ds = run_fit(meas, tempfile.mkdtemp(), a0=0.05, forward="nonlinear", a0_check=False)
     >>> bool(abs(float(ds["kp"][0]) - 0.5) < 0.05)
     True
     """
@@ -93,14 +122,14 @@ def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0
     for task in meas.tasks():
         m = meas.select(task)
         lin = LinearBDFT(pm, a0v)
-        est = identify(pm, m, a0v, forward=forward, amplitude=amplitude, runner=runner,
-                       linear=lin, **options)
-        a0_used, note = a0v, f"fixed {np.unique(a0v).round(4).tolist()}"
+        fit = dict(forward=forward, amplitude=amplitude, runner=runner, **options)
+        est = identify(pm, m, a0v, linear=lin, **fit)
+        a0_used, note, policy = a0v, f"fixed {np.unique(a0v).round(4).tolist()}", None
+        if not isinstance(a0, str) and a0_check:
+            policy, extra = _check_a0(pm, m, est, out, fit)
+            est.warnings += extra
         if isinstance(a0, str) and a0 == "optimised":
-            from pilotbdft.jobs._base import open_store
-            from pilotbdft.jobs.activations import cached_activations
-            a0_used = np.asarray(cached_activations(pm, open_store(out), kp=est.kp, kv=0.0,
-                                                    alpha=est.alpha, method="gradient").a0, float)
+            a0_used = _optimised(pm, out, est)
             lin = LinearBDFT(pm, a0_used)
             est = identify(pm, m, a0_used, forward=forward, amplitude=amplitude, runner=runner,
                            linear=lin, **options)
@@ -116,8 +145,10 @@ def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0
                           "alpha_identifiability": est.identifiability["alpha"],
                           "correlation": est.correlation, "reduced_chi2": est.reduced_chi2,
                           "forward_model": est.forward_model, "a0": note,
-                          "warnings": " | ".join(est.warnings)})
-        full[task] = {**asdict(est), "a0": np.asarray(a0_used).tolist(), "a0_origin": note}
+                          "a0_preferred": policy["preferred"] if policy and policy["evaluated"] else "",
+                          "warnings": " | ".join(est.warnings), "notes": " | ".join(est.notes)})
+        full[task] = {**asdict(est), "a0": np.asarray(a0_used).tolist(), "a0_origin": note,
+                      "a0_comparison": policy}
         if progress:
             progress(task, est)
     _write(out, rows, estimates, full, curves, meas, bode)
@@ -138,3 +169,74 @@ def _write(out, rows, estimates, full, curves, meas, bode):
     bode(curves, out / "fit.png", title="Model at the fitted (kp, alpha) vs measured BDFT",
          measured=pd.DataFrame({"frequency_hz": meas.frequency_hz, "gain_rad_per_mps2": meas.gain,
                                 "phase_deg": meas.phase_deg, "task": meas.task}))
+
+
+def run_design(out, n, at=(0.5, 1.0), band=(0.5, 12.0), params=None, a0=DEFAULT_A0,
+               noise=None) -> dict:
+    """Recommend n frequencies for pinning (kp, alpha): D-optimal on the exact sensitivities.
+
+    Parameters
+    ----------
+    out : path-like
+        Output folder: design.json (the set, the expected half-widths, and the Fisher
+        information of every candidate) and design.csv (per candidate).
+    n : int
+        How many frequencies.
+    at : tuple of float
+        The planning guess (kp, alpha).
+    band : tuple of float
+        Candidate band (Hz): 40 log-spaced candidates.
+    params : PilotParams, optional
+        The pilot (default: the bundled one).
+    a0 : float or array_like
+        Fixed activations.
+    noise : NoiseModel, optional
+        The stated noise (default `NoiseModel()`).
+
+    Returns
+    -------
+    dict
+        frequencies_hz, expected 95 % half-widths of kp and alpha (relative), and the
+        same for n log-spaced frequencies in the band, for comparison.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> d = run_design(tempfile.mkdtemp(), 3)
+    >>> len(d["frequencies_hz"]), d["kp_halfwidth"] <= d["log_spaced"]["kp_halfwidth"]
+    (3, True)
+    """
+    from pilotbdft.analysis.identification.design import (d_optimal, expected_halfwidths,
+                                                          fisher_per_frequency)
+    from pilotbdft.analysis.identification.fit import NoiseModel
+    from pilotbdft.io.files import write_json
+    noise = noise or NoiseModel()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    params = params if params is not None else load_pilot()
+    pm = build_pilot_model(params)
+    a0v = np.broadcast_to(np.asarray(a0, float), (len(params.enabled_muscles),)).copy()
+    cand = np.geomspace(band[0], band[1], 40)
+    info = fisher_per_frequency(LinearBDFT(pm, a0v), at[0], at[1], cand, noise)
+    pick = d_optimal(info, n)
+    even = [int(i) for i in np.unique(np.round(np.linspace(0, cand.size - 1, n)).astype(int))]
+
+    def widths(idx):
+        h = expected_halfwidths(info, idx)
+        return {"kp_halfwidth": float(h[0]), "alpha_halfwidth_relative": float(np.expm1(h[1]))}
+    res = {"frequencies_hz": cand[pick].tolist(), **widths(pick),
+           "log_spaced": {"frequencies_hz": cand[even].tolist(), **widths(even)},
+           "at": {"kp": at[0], "alpha": at[1]}, "a0": a0v.tolist(),
+           "noise": {"gain_sigma": noise.gain_sigma, "phase_sigma_deg": noise.phase_sigma_deg,
+                     "use_phase": noise.use_phase},
+           "criterion": "D-optimal: max det of the summed Fisher information of (kp, ln alpha)",
+           "units": {"frequencies_hz": "Hz", "kp_halfwidth": "1 (kp, absolute)",
+                     "alpha_halfwidth_relative": "1 (exp(half-width of ln alpha) - 1)"}}
+    write_json(out / "design.json", {**res, "candidates_hz": cand.tolist(),
+                                     "fisher_information": info.tolist()})
+    write_csv(pd.DataFrame({"frequency_hz": cand, "I_kp_kp": info[:, 0, 0],
+                            "I_lnalpha_lnalpha": info[:, 1, 1], "I_kp_lnalpha": info[:, 0, 1],
+                            "chosen": np.isin(np.arange(cand.size), pick)}),
+              out / "design.csv", units={"frequency_hz": "Hz", "I_kp_kp": "1", "I_lnalpha_lnalpha": "1",
+                                         "I_kp_lnalpha": "1", "chosen": "1"})
+    return res
