@@ -67,7 +67,7 @@ def _check_a0(pm, m, est, out, fit):
 
 
 def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0,
-        progress=None, a0_check=True, **options) -> xr.Dataset:
+        progress=None, **options) -> xr.Dataset:
     """Identify (kp, alpha) for every task of a measured BDFT.
 
     Parameters
@@ -86,11 +86,11 @@ def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0
         Acceleration amplitude of the measurement (m/s^2).
     progress : object, optional
         Has update(n).
-    a0_check : bool
-        With fixed a0: also fit under the optimised a0 and compare (module doc).
     **options
         Fit and noise settings for `analysis.identification.fit.identify` (`FitOptions`,
-        `NoiseModel` fields: bounds, grid, gain_sigma, phase_sigma_deg, use_phase, ...).
+        `NoiseModel` fields: bounds, grid, gain_sigma, phase_sigma_deg, use_phase, ...),
+        and a0_check (default True): with fixed a0, also fit under the optimised a0 and
+        compare the policies (module doc).
 
     Returns
     -------
@@ -111,6 +111,7 @@ def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0
     True
     """
     from pilotbdft.plotting import bode
+    a0_check = options.pop("a0_check", True)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     params = params if params is not None else load_pilot()
