@@ -44,7 +44,7 @@ RUNS_DIR = ROOT / "docs" / "runs"
 NE = "not evaluated"
 # Documents with tables of job results. docs/periodic.md is kept by hand by its owner;
 # timing tables belong to benchmarks/ and are not generated.
-DOCUMENTS = ("README.md", "docs/claims.md", "docs/rpc.md", "docs/sensitivity.md",
+DOCUMENTS = ("README.md", "docs/claims.md", "docs/linear.md", "docs/rpc.md", "docs/sensitivity.md",
              "docs/population.md", "docs/results.md", "docs/interchange.md")
 
 # ----------------------------------------------------------------------------- runs
@@ -478,7 +478,7 @@ def rpc_describing_small(runs):
 
 @registered("linear-check")
 def linear_check(runs):
-    """docs/rpc.md: the linear pilot against harmonic balance at a small amplitude."""
+    """docs/linear.md: the linear pilot against harmonic balance at a small amplitude."""
     rows = []
     for name, label in (("linearize_kinked", "kp 1.25, α 1, optimised-style a0 (13 at 0)"),
                         ("linearize_interior", "kp 1.25, α 1, a0 = 0.05")):
@@ -495,7 +495,7 @@ def linear_check(runs):
 
 @registered("reflex-by-muscle")
 def reflex_by_muscle(runs):
-    """docs/rpc.md: each muscle's reflex alone, against the pilot without reflex."""
+    """docs/linear.md: each muscle's reflex alone, against the pilot without reflex."""
     docs = {name: runs.json(name, "linearize.json")["reflex_by_muscle"]
             for name in ("linearize_interior", "linearize_kinked")}
     freqs = docs["linearize_interior"]["frequencies_hz"]

@@ -25,3 +25,13 @@ def test_examples_run(doc):
     namespace = {"__name__": "__docs__"}
     for i, code in enumerate(blocks):
         exec(compile(code, f"{doc} block {i}", "exec"), namespace)
+
+
+# issue 28: docs are reference pages, not diaries; a page longer than this is split by topic
+MAX_DOC_LINES = 300
+
+
+def test_no_document_is_over_the_page_limit():
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    long = {p.name: n for p in pages if (n := len(p.read_text().splitlines())) > MAX_DOC_LINES}
+    assert not long, f"documents over {MAX_DOC_LINES} lines: {long}"
