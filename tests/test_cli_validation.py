@@ -259,3 +259,61 @@ def test_a0_json_naming_a_muscle_twice(capsys, tmp_path):
              f"--a0 {path}: muscle PECM2 is given 2 times")
     path.write_text('{"labels": ["PECM2", "PECM2"], "a0": [0.05, 0.1]}')
     _refused(capsys, ["bdft", "--a0", path, "--out", tmp_path / "o"], "muscle PECM2 is given 2 times")
+
+
+# ---------------------------------------------------------------- cost estimate before long work
+
+class _Reached(BaseException):
+    """The job was called: every check, the estimate included, has passed."""
+
+
+def _stub(*args, **kwargs):
+    raise _Reached
+
+
+def test_fit_grid_past_the_budget_is_refused_before_work(d, capsys, tmp_path, monkeypatch):
+    """--grid 100: 10000 start points at the measured cost of one evaluation is hours."""
+    import pilotbdft.jobs.fit as job
+    from pilotbdft.cli._cost import BUDGET_S, UNIT_COST_S
+    monkeypatch.setattr(job, "run_fit", _stub)
+    cost = UNIT_COST_S["fit evaluation (linear forward)"][0]
+    assert (100 ** 2 + 60) * cost > BUDGET_S > (4 ** 2 + 60) * cost
+    line = _refused(capsys, ["fit", "--measured", d / "ok.csv", "--grid", "100", "--out", tmp_path],
+                    "fit --grid 100: about", "10060 fit evaluation (linear forward)s",
+                    "past the budget of 30 min", "--yes")
+    assert "estimate" not in line
+    with pytest.raises(_Reached):   # --yes: the same command goes ahead
+        main(["fit", "--measured", str(d / "ok.csv"), "--grid", "100", "--yes", "--out", str(tmp_path)])
+
+
+def test_estimate_line_counts_every_task(tmp_path, capsys, monkeypatch):
+    """Two tasks, --grid 3, --max-evaluations 5: 2 x (9 + 5) = 28 evaluations announced."""
+    import pilotbdft.jobs.fit as job
+    monkeypatch.setattr(job, "run_fit", _stub)
+    monkeypatch.delenv("PILOTBDFT_PROGRESS")
+    csv = tmp_path / "two.csv"
+    csv.write_text("frequency_hz,gain_rad_per_mps2,phase_deg,task\n1,0.01,-10,A\n2,0.02,-20,A\n"
+                   "1,0.01,-10,B\n2,0.02,-20,B\n")
+    with pytest.raises(_Reached):
+        main(["fit", "--measured", str(csv), "--grid", "3", "--max-evaluations", "5",
+              "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert "estimate: fit --grid 3: 28 fit evaluation (linear forward)s" in err
+
+
+def test_claims_announces_its_readings(tmp_path, capsys, monkeypatch):
+    import pilotbdft.jobs.claims as job
+    monkeypatch.setattr(job, "run_claims", _stub)
+    monkeypatch.delenv("PILOTBDFT_PROGRESS")
+    with pytest.raises(_Reached):
+        main(["claims", "--readings", "default;deltoid=True", "--out", str(tmp_path)])
+    assert "estimate: claims (2 readings): 2 claims readings" in capsys.readouterr().err
+
+
+def test_rpc_population_past_the_budget_is_refused_before_work(capsys, tmp_path, monkeypatch):
+    import pilotbdft.jobs.rpc_population as job
+    monkeypatch.setattr(job, "rpc_population", _stub)
+    _refused(capsys, ["rpc", "--population", "5000", "--a0", "0.05", "--out", tmp_path],
+             "rpc --population 5000: about", "5000 rpc population pilots", "--yes")
+    with pytest.raises(_Reached):
+        main(["rpc", "--population", "5000", "--a0", "0.05", "--yes", "--out", str(tmp_path)])

@@ -4,6 +4,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from pilotbdft.cli._cost import estimate, yes_opt
 from pilotbdft.cli._common import command, UserError, load_params, out_folder, progress
 
 __all__ = ["run", "register"]
@@ -19,7 +20,9 @@ def run(args):
     if unknown:
         raise UserError(f"--readings: unknown reading '{unknown[0]}' (known: {'; '.join(names)})")
     out = out_folder(args.out)
-    run_claims(out, params=load_params(args), readings=[names[n] for n in chosen],
+    params = load_params(args)
+    estimate(args, f"claims ({len(chosen)} readings)", len(chosen), "claims reading")
+    run_claims(out, params=params, readings=[names[n] for n in chosen],
                log=lambda s: print(s, file=sys.stderr, flush=True),
                harmonics=not args.no_harmonics, progress=progress)
     print(Path(out, "claims.md").read_text())
@@ -30,7 +33,7 @@ def run(args):
 
 def register(sub):
     """Add this command's parser."""
-    c = command(sub, "claims", run, "verdicts on the chapter's findings under each reading")
+    c = command(sub, "claims", run, "verdicts on the chapter's findings under each reading", yes_opt)
     c.add_argument("--model", help="pilot data file (TOML); default: the bundled pilot")
     c.add_argument("--readings", help="';'-separated reading names (default: all), e.g. "
                    "'default;reflex=reference'")

@@ -4,6 +4,7 @@ from __future__ import annotations
 import sys
 
 
+from pilotbdft.cli._cost import estimate, yes_opt
 from pilotbdft.cli._common import checked, command, UserError, floats, load_params, model_opt
 
 
@@ -42,6 +43,11 @@ def _measured_and_checked(args):
         checked(getattr(args, name), name)
     if args.grid < 2:
         raise UserError(f"--grid {args.grid}: --grid >= 2 start points per parameter")
+    linear = args.forward != "nonlinear"
+    tasks = len(set(meas.task.tolist()))
+    estimate(args, f"fit --grid {args.grid}", tasks * (args.grid ** 2 + args.max_evaluations),
+             f"fit evaluation ({'linear' if linear else 'nonlinear'} forward)",
+             1.0 if linear else len(meas.frequency_hz) / tasks / 3)
     return meas
 
 
@@ -55,7 +61,7 @@ def _print_estimates(ds):
 
 def register(sub):
     """Add this command's parser."""
-    ft = command(sub, "fit", run, "identify kp, alpha from a measured BDFT (with intervals)", model_opt,
+    ft = command(sub, "fit", run, "identify kp, alpha from a measured BDFT (with intervals)", model_opt, yes_opt,
                  description="Identify (kp, alpha) per task with 95 %% intervals; exit code 1 "
                              "when a fit carries warnings (bound, cap, misfit).")
     ft.add_argument("--measured", required=True,

@@ -7,6 +7,7 @@ import json
 import sys
 
 from pilotbdft.cli._common import UserError, checked, checked_list, floats, progress, unique_freqs, wrote
+from pilotbdft.cli._cost import estimate, yes_opt
 from pilotbdft.cli._rpc_options import job_inputs, one_setting, setting_parser, settings_of
 from pilotbdft.cli._sample_options import sample_given, sample_of, sample_opts, strength_law_of
 
@@ -131,6 +132,8 @@ def _population(args, veh, params, out, activations):
     if not 1 <= args.population <= 10000:
         raise UserError(f"--population {args.population}: must lie in [1, 10000] pilots")
     sample = sample_of(args, args.population, "rpc --population")
+    estimate(args, f"rpc --population {args.population}", args.population,
+             "rpc population pilot" + (" (a0 per pilot)" if args.a0 == "per-pilot" else ""))
     with progress(args.population, "pilots", "pilot") as bar:
         ds = rpc_population(sample, vehicle=veh, setting=setting, activations=activations,
                             base=BasePilot(params, strength_law_of(args)), out=out, progress=bar)
@@ -180,3 +183,4 @@ def register(sub):
     p.add_argument("--gearing", help="--describing: gearing factors (x nominal) for limit cycles "
                                      "(default 1 and 1.1, 1.3 x the linear gain margin)")
     sample_opts(p, "--population: ")
+    yes_opt(p)
