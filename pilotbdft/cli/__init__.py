@@ -15,7 +15,8 @@ import sys
 __all__ = ["COMMANDS", "build_parser", "main", "UserError", "OPTION_HELP"]
 
 COMMANDS = ("bdft", "study", "reproduce", "claims", "fit", "population", "optimize", "simulate",
-            "model", "muscles", "graph", "curves", "linearize", "rpc", "sensitivity", "compile")
+            "model", "muscles", "graph", "curves", "linearize", "rpc", "sensitivity", "compile",
+            "tasks")
 
 
 def __getattr__(name):

@@ -1,0 +1,246 @@
+"""The task parameters chosen by the task: the minimiser of its cost over (kp, kv, c).
+
+The reflex gains (kp, kv) are continuous, bounded by `TaskOptions` (without a reflex delay
+the position task's optimal gains grow without bound: the bound then holds them, and says
+so). The co-contraction c is chosen on a stated grid, since each value of c needs the
+posture re-solved (a few seconds); at every grid value the gains are optimised by bounded
+L-BFGS-B on the scaled gains z = (kp / kp_max, kv / kv_max) in [0, 1]^2, with the gradient
+by central differences of step `TaskOptions.fd_step` in z (one-sided at a bound).
+
+The optimum's check (`stationarity`): for each scaled gain, |dJ/dz| <= `gtol` inside the
+bounds, or the gradient pointing out of the box at a bound (dJ/dz >= -gtol at the lower,
+<= gtol at the upper bound); for c, the optimum is either inside the grid with both
+neighbours costlier or at an end with the neighbour costlier.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+__all__ = ["TASKS", "TaskOptions", "optimize_task", "stationarity", "gradient"]
+
+TASKS = ("position", "force", "relax")
+
+
+@dataclass(frozen=True)
+class TaskOptions:
+    """How the task parameters are searched.
+
+    Parameters
+    ----------
+    kp_max : float
+        Upper bound of kp (lower bound 0). Assumption: 10, eight times the chapter's largest
+        kp (1.25): a bound the position task reaches without a reflex delay.
+    kv_max : float
+        Upper bound of kv (lower bound 0). Assumption: 2.
+    c_grid : tuple of float
+        The co-contraction values searched (activation, each the lower bound of every
+        muscle); the first is the tonic floor `cost.C_MIN`.
+    fd_step : float
+        Central-difference step in the scaled gains (dimensionless).
+    gtol : float
+        Largest |dJ/dz| accepted as stationary (dimensionless cost per unit z).
+    maxiter : int
+        L-BFGS-B iterations per grid value.
+    start : tuple of float
+        Start of the scaled gains.
+
+    Examples
+    --------
+    >>> TaskOptions().kp_max
+    10.0
+    """
+    kp_max: float = 10.0
+    kv_max: float = 2.0
+    c_grid: tuple = (0.005, 0.015, 0.045)
+    fd_step: float = 1e-4
+    gtol: float = 1e-3
+    maxiter: int = 60
+    start: tuple = (0.2, 0.2)
+
+    def to_dict(self) -> dict:
+        """Plain-JSON form.
+
+        Returns
+        -------
+        dict
+            The fields.
+
+        Examples
+        --------
+        >>> TaskOptions().to_dict()["c_grid"]
+        [0.005, 0.015, 0.045]
+        """
+        d = asdict(self)
+        return {**d, "c_grid": list(d["c_grid"]), "start": list(d["start"])}
+
+
+def _scale(o):
+    return np.array([o.kp_max, o.kv_max])
+
+
+def gradient(fun, z, step, lower=0.0, upper=1.0) -> np.ndarray:
+    """dfun/dz by central differences (one-sided where a step would leave [lower, upper]).
+
+    Parameters
+    ----------
+    fun : callable
+        z -> float.
+    z : ndarray
+        The point.
+    step : float
+        Difference step.
+    lower, upper : float
+        The box.
+
+    Returns
+    -------
+    ndarray
+        The gradient.
+
+    Examples
+    --------
+    >>> g = gradient(lambda z: float(z @ z), np.array([0.5, 0.0]), 1e-4)
+    >>> [round(float(v), 6) for v in g]   # one-sided at the lower bound: z + step
+    [1.0, 0.0001]
+    """
+    z = np.asarray(z, float)
+    g = np.empty_like(z)
+    f0 = None
+    for i in range(z.size):
+        e = np.zeros_like(z)
+        e[i] = step
+        if z[i] - step < lower:
+            f0 = fun(z) if f0 is None else f0
+            g[i] = (fun(z + e) - f0) / step
+        elif z[i] + step > upper:
+            f0 = fun(z) if f0 is None else f0
+            g[i] = (f0 - fun(z - e)) / step
+        else:
+            g[i] = (fun(z + e) - fun(z - e)) / (2 * step)
+    return g
+
+
+def stationarity(z, g, gtol, lower=0.0, upper=1.0) -> list:
+    """Per variable: "interior", "at lower bound" or "at upper bound", and whether the KKT
+    condition holds there within gtol.
+
+    Parameters
+    ----------
+    z, g : array_like
+        The point and the gradient there.
+    gtol : float
+        Tolerance on the gradient.
+    lower, upper : float
+        The box.
+
+    Returns
+    -------
+    list of dict
+        {"where", "gradient", "holds"} per variable.
+
+    Examples
+    --------
+    >>> [s["holds"] for s in stationarity([0.0, 0.5, 1.0], [0.2, 1e-5, -0.3], 1e-3)]
+    [True, True, True]
+    """
+    out = []
+    for zi, gi in zip(np.asarray(z, float), np.asarray(g, float)):
+        if zi <= lower + 1e-9:
+            where, ok = "at lower bound", gi >= -gtol
+        elif zi >= upper - 1e-9:
+            where, ok = "at upper bound", gi <= gtol
+        else:
+            where, ok = "interior", abs(gi) <= gtol
+        out.append({"where": where, "gradient": float(gi), "holds": bool(ok)})
+    return out
+
+
+def _inner(tp, task, c, o, weight, progress):
+    from scipy.optimize import minimize
+    scale = _scale(o)
+    memo = {}
+
+    def J(z):
+        z = np.clip(np.asarray(z, float), 0.0, 1.0)
+        key = tuple(np.round(z, 14))
+        if key not in memo:
+            memo[key] = tp.cost(task, (*(z * scale), c), weight)
+            if progress:
+                progress(len(memo))
+        return memo[key]
+
+    def fg(z):
+        return J(z), gradient(J, z, o.fd_step)
+    start = np.zeros(2) if task == "relax" else np.asarray(o.start, float)
+    sol = minimize(fg, start, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * 2,
+                   options={"maxiter": o.maxiter, "ftol": 1e-12, "gtol": 1e-7})
+    z = np.clip(sol.x, 0.0, 1.0)
+    z[z < 1e-6], z[z > 1 - 1e-6] = 0.0, 1.0   # L-BFGS-B stops within round-off of a bound
+    return z, J(z), gradient(J, z, o.fd_step), len(memo)
+
+
+def optimize_task(tp, task: str, options: TaskOptions | None = None, weight=None,
+                  progress=None) -> dict:
+    """The task parameters minimising the task's cost, and how the optimum was checked.
+
+    Parameters
+    ----------
+    tp : TaskPilot
+        The linear pilot as a function of theta.
+    task : {"position", "force", "relax"}
+        The task.
+    options : TaskOptions, optional
+        Bounds, grid and tolerances.
+    weight : float, optional
+        The effort weight (default: that of `tp`).
+    progress : callable, optional
+        Called with the number of evaluations at each new one.
+
+    Returns
+    -------
+    dict
+        Plain JSON: "parameters" (kp, kv, c, a0), "cost", the cost terms at the optimum,
+        "stationarity" (per gain and for c) and "grid" (the best cost at each c).
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> from pilotbdft.analysis.tasks.cost import TaskPilot
+    >>> tp = TaskPilot(build_pilot_model())
+    >>> res = optimize_task(tp, "relax", TaskOptions(c_grid=(0.005,), maxiter=5))
+    >>> res["parameters"]["kp"], res["parameters"]["kv"]
+    (0.0, 0.0)
+    """
+    from pilotbdft.analysis.tasks.cost import TASK_ERROR
+    if task not in TASK_ERROR:
+        raise ValueError(f"task must be one of {list(TASK_ERROR)}, got {task!r}")
+    o = TaskOptions() if options is None else options
+    w = tp.options.weight if weight is None else float(weight)
+    grid = []
+    for c in o.c_grid:
+        z, J, g, n = _inner(tp, task, float(c), o, w, progress)
+        grid.append({"c": float(c), "z": z, "cost": float(J), "gradient": g, "evaluations": n})
+    k = int(np.argmin([r["cost"] for r in grid]))
+    best = grid[k]
+    kp, kv = (best["z"] * _scale(o)).tolist()
+    c = best["c"]
+    costs = [r["cost"] for r in grid]
+    c_ok = all(costs[j] >= costs[k] for j in (k - 1, k + 1) if 0 <= j < len(costs))
+    c_where = ("only grid value" if len(costs) == 1 else "at lower end of the grid" if k == 0
+               else "at upper end of the grid" if k == len(costs) - 1 else "inside the grid")
+    stat = stationarity(best["z"], best["gradient"], o.gtol)
+    return {"parameters": {"kp": float(kp), "kv": float(kv), "c": float(c),
+                           "a0": [float(a) for a in tp.node(c)["a0"]],
+                           "alpha": float(tp.options.alpha)},
+            "cost": best["cost"], "effort_weight": w,
+            "terms": tp.terms((kp, kv, c)),
+            "stationarity": {"kp": stat[0], "kv": stat[1],
+                             "c": {"where": c_where, "holds": bool(c_ok)},
+                             "gradient_rule": f"central differences, step {o.fd_step:g} in "
+                                              f"z = (kp/{o.kp_max:g}, kv/{o.kv_max:g}); "
+                                              f"|dJ/dz| <= {o.gtol:g} inside, outward at a bound"},
+            "grid": [{"c": r["c"], "cost": r["cost"], "kp": float(r["z"][0] * o.kp_max),
+                      "kv": float(r["z"][1] * o.kv_max), "evaluations": r["evaluations"]}
+                     for r in grid]}

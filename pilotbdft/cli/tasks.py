@@ -1,0 +1,51 @@
+"""`pilotbdft tasks`: the position, force and relax tasks' reflex gains and co-contraction
+chosen by their costs, their BDFT and admittance, and the verdicts."""
+from __future__ import annotations
+
+from pilotbdft.cli._common import UserError, command, progress, wrote
+
+
+def _options(args):
+    import dataclasses
+    from pilotbdft.analysis.tasks.cost import CostOptions
+    from pilotbdft.jobs.tasks import TasksOptions
+    from pilotbdft.pilot.assembly import ModelOptions
+    if not (args.weight > 0):
+        raise UserError(f"--weight: must be > 0, got {args.weight:g}")
+    model = ModelOptions()
+    if args.reflex_delay is not None:
+        if not args.reflex_delay >= 0:
+            raise UserError(f"--reflex-delay: must be >= 0 s, got {args.reflex_delay:g}")
+        if "reflex_delay" not in {f.name for f in dataclasses.fields(ModelOptions)}:
+            raise UserError("--reflex-delay: this model has no reflex delay yet")
+        model = dataclasses.replace(model, reflex_delay=args.reflex_delay)
+    return TasksOptions(model=model, cost=CostOptions(weight=args.weight),
+                        check=not args.no_check)
+
+
+def run(args):
+    """`pilotbdft tasks`: parse, run the job, print the verdicts."""
+    from pilotbdft.jobs.tasks import run_tasks
+    options = _options(args)
+    doc = run_tasks(args.out, options, progress=progress)
+    for task, rec in doc["tasks"].items():
+        p = rec["parameters"]
+        print(f"{task:8s} kp={p['kp']:.3g} kv={p['kv']:.3g} c={p['c']:.3g}  "
+              f"E[stick^2]={rec['stick_angle_variance_rad2']:.3g} rad^2  "
+              f"E[F^2]={rec['grip_force_variance_N2']:.3g} N^2")
+    for v in doc["verdicts"]:
+        print(f"  {v['claim']}: {v['verdict']}")
+    return wrote(args.out, ["tasks.json", "tasks.nc", "tasks.png"])
+
+
+def register(sub):
+    """Add this command's parser."""
+    s = command(sub, "tasks", run, "reflex gains and co-contraction chosen by the position, "
+                "force and relax tasks; their BDFT, admittance and verdicts")
+    s.add_argument("--weight", type=float, default=1.0,
+                   help="effort weight w of every task's cost (dimensionless)")
+    s.add_argument("--reflex-delay", type=float, default=None, metavar="S",
+                   help="reflex latency [s] (default: the model's)")
+    s.add_argument("--no-check", action="store_true",
+                   help="skip the harmonic-balance check of each optimum")
+    s.add_argument("--out", default="results/tasks")

@@ -1,0 +1,228 @@
+"""Tasks set the nervous system: the position, force and relax tasks' reflex gains and
+co-contraction chosen by their costs on the linear pilot (`analysis.tasks`), each optimum
+checked by harmonic balance, the effort weight moved 10x either way, and the verdicts
+against the experiments' qualitative findings by rules stated before the run.
+
+Writes tasks.json, tasks.nc (CF-1.8) and tasks.png in the output folder.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from pilotbdft.analysis.tasks.cost import CostOptions
+from pilotbdft.analysis.tasks.optimize import TASKS, TaskOptions
+from pilotbdft.jobs._base import no_progress, output_dir
+
+__all__ = ["TasksOptions", "run_tasks", "TASK_LABELS"]
+
+TASK_LABELS = {"position": "PT (position)", "force": "FT (force)", "relax": "RT (relax)"}
+
+
+@dataclass(frozen=True)
+class TasksOptions:
+    """What `run_tasks` computes.
+
+    Parameters
+    ----------
+    model : ModelOptions or None
+        How the pilot is built (None: `ModelOptions()`; its reflex delay, where the model
+        has one, enters every task).
+    cost : CostOptions
+        Effort weight, disturbance and alpha.
+    search : TaskOptions
+        Bounds, co-contraction grid and tolerances of the search.
+    weight_factors : tuple of float
+        The effort weight is also run at these multiples (the outcome's sensitivity to w).
+    freqs_hz : tuple
+        (first, last, count) of the log-spaced grid of the BDFT and admittance curves (Hz).
+    check : bool
+        Check each optimum by harmonic balance.
+
+    Examples
+    --------
+    >>> TasksOptions().weight_factors
+    (0.1, 10.0)
+    """
+    model: object = None
+    cost: CostOptions = field(default_factory=CostOptions)
+    search: TaskOptions = field(default_factory=TaskOptions)
+    weight_factors: tuple = (0.1, 10.0)
+    freqs_hz: tuple = (0.1, 20.0, 121)
+    check: bool = True
+
+    def grid(self) -> np.ndarray:
+        """The curves' frequencies (Hz).
+
+        Returns
+        -------
+        ndarray
+            Log-spaced frequencies.
+
+        Examples
+        --------
+        >>> TasksOptions(freqs_hz=(1.0, 10.0, 3)).grid().tolist()
+        [1.0, 3.1622776601683795, 10.0]
+        """
+        lo, hi, n = self.freqs_hz
+        return np.geomspace(float(lo), float(hi), int(n))
+
+
+def _model_summary(pm) -> dict:
+    o = pm.options
+    return {"reflex_delay_s": float(getattr(o, "reflex_delay", 0.0) or 0.0),
+            "reflex_delay_pade_order": getattr(o, "reflex_delay_pade", None),
+            "options": {k: v for k, v in asdict(o).items() if isinstance(v, (bool, int, float, str))}}
+
+
+def _task_record(tp, res, f, curves, check):
+    t = res["terms"]
+    rec = {"parameters": res["parameters"], "cost": res["cost"],
+           "stick_angle_variance_rad2": t["stick_angle_variance_rad2"],
+           "grip_force_variance_N2": t["grip_force_variance_N2"],
+           "cost_terms": {k: v for k, v in t.items()
+                          if k not in ("stick_angle_variance_rad2", "grip_force_variance_N2")},
+           "stationarity": res["stationarity"], "grid": res["grid"],
+           "frequencies_hz": f.tolist(),
+           "bdft": {"gain_rad_per_mps2": np.abs(curves["bdft"]).tolist(),
+                    "phase_deg": np.degrees(np.angle(curves["bdft"])).tolist()},
+           "admittance": {"gain_rad_per_N": np.abs(curves["admittance"]).tolist(),
+                          "phase_deg": np.degrees(np.angle(curves["admittance"])).tolist()}}
+    if check is not None:
+        rec["harmonic_balance_check"] = check
+    return rec
+
+
+def _run_weight(tp, o, weight, f, bar):
+    from pilotbdft.analysis.tasks.optimize import optimize_task
+    results, curves = {}, {}
+    for task in TASKS:
+        results[task] = optimize_task(tp, task, o.search, weight=weight)
+        p = results[task]["parameters"]
+        curves[task] = tp.curves((p["kp"], p["kv"], p["c"]), f)
+        bar.update(1)
+    return results, curves
+
+
+def run_tasks(out, options: TasksOptions | None = None, progress=no_progress) -> dict:
+    """The three tasks' parameters, cost terms, BDFT and admittance, and the verdicts.
+
+    Parameters
+    ----------
+    out : str or Path
+        The output folder (tasks.json, tasks.nc, tasks.png).
+    options : TasksOptions, optional
+        Model, cost, search, weight factors, curve grid, check.
+    progress : callable
+        Progress-bar factory ``progress(total, desc, unit)`` (default: none).
+
+    Returns
+    -------
+    dict
+        The content of tasks.json.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> o = TasksOptions(search=TaskOptions(c_grid=(0.005,), maxiter=3), weight_factors=(),
+    ...                  freqs_hz=(0.5, 5.0, 9), check=False)
+    >>> doc = run_tasks(tempfile.mkdtemp(), o)
+    >>> sorted(doc["tasks"]), len(doc["verdicts"])
+    (['force', 'position', 'relax'], 3)
+    """
+    from pilotbdft.analysis.tasks.check import harmonic_balance_check
+    from pilotbdft.analysis.tasks.cost import TaskPilot
+    from pilotbdft.analysis.tasks.verdicts import verdicts
+    from pilotbdft.io.files import write_json
+    from pilotbdft.pilot.assembly import ModelOptions, build_pilot_model
+    o = TasksOptions() if options is None else options
+    folder = output_dir(out)
+    f = o.grid()
+    steps = len(TASKS) * (1 + len(o.weight_factors)) + (len(TASKS) if o.check else 0)
+    with progress(steps, "tasks", "step") as bar:
+        pm = build_pilot_model(options=o.model if o.model is not None else ModelOptions())
+        tp = TaskPilot(pm, o.cost)
+        results, curves = _run_weight(tp, o, o.cost.weight, f, bar)
+        checks = {}
+        if o.check:
+            from pilotbdft.analysis.steady.sweep import SweepRunner
+            runner = SweepRunner(pm)
+            for task in TASKS:
+                p = results[task]["parameters"]
+                checks[task] = harmonic_balance_check(tp, (p["kp"], p["kv"], p["c"]), runner=runner)
+                bar.update(1)
+        sensitivity = []
+        for factor in o.weight_factors:
+            w = o.cost.weight * float(factor)
+            res_w, curves_w = _run_weight(tp, o, w, f, bar)
+            sensitivity.append({
+                "weight_factor": float(factor), "effort_weight": w,
+                "parameters": {t: res_w[t]["parameters"] for t in TASKS},
+                "stick_angle_variance_rad2": {t: res_w[t]["terms"]["stick_angle_variance_rad2"] for t in TASKS},
+                "grip_force_variance_N2": {t: res_w[t]["terms"]["grip_force_variance_N2"] for t in TASKS},
+                "verdicts": [v["verdict"] for v in verdicts(f, curves_w)]})
+    doc = {"tasks": {t: _task_record(tp, results[t], f, curves[t], checks.get(t)) for t in TASKS},
+           "verdicts": verdicts(f, curves),
+           "effort_weight_sensitivity": sensitivity,
+           "setup": {"model": _model_summary(pm), "effort_weight": o.cost.weight,
+                     "effort": "E[sum_i a_i^2] = sum_i a0_i^2 (static) + sum_i Var(a_i) "
+                               "(dynamic, linear pilot); dimensionless",
+                     "cost": {"position": "E[stick^2]/E_ref[stick^2] + w E[sum a^2]/E_ref[sum a^2]",
+                              "force": "E[F_grip^2]/E_ref[F_grip^2] + w E[sum a^2]/E_ref[sum a^2]",
+                              "relax": "E[sum a^2]/E_ref[sum a^2]",
+                              "reference": "kp = kv = 0, c = the tonic floor (its posture solution)"},
+                     "reference_terms": tp.reference,
+                     "disturbance": o.cost.disturbance.to_dict(), "search": o.search.to_dict(),
+                     "units": {"kp": "1", "kv": "1", "c": "1 (activation)",
+                               "stick_angle_variance_rad2": "rad^2",
+                               "grip_force_variance_N2": "N^2"}}}
+    write_json(folder / "tasks.json", doc)
+    _write_netcdf(folder / "tasks.nc", doc, f)
+    from pilotbdft.io.files import atomic_path
+    from pilotbdft.plotting.tasks import tasks_figure
+    with atomic_path(folder / "tasks.png") as tmp:
+        tasks_figure(doc).savefig(tmp, format="png", dpi=120)
+    return doc
+
+
+def _write_netcdf(path: Path, doc, f):
+    from pilotbdft.io.netcdf import provenance, write_netcdf
+    tasks = [doc["tasks"][t] for t in TASKS]
+    var = lambda key, sub: np.array([t[key][sub] for t in tasks])
+    dims = ("task", "frequency")
+    ds = xr.Dataset(
+        {"bdft_gain": (dims, var("bdft", "gain_rad_per_mps2"),
+                       {"units": "rad/(m/s^2)", "long_name": "BDFT gain: stick angle / lateral "
+                                                            "platform acceleration (linear pilot)"}),
+         "bdft_phase": (dims, var("bdft", "phase_deg"),
+                        {"units": "degree", "long_name": "BDFT phase"}),
+         "admittance_gain": (dims, var("admittance", "gain_rad_per_N"),
+                             {"units": "rad/N", "long_name": "admittance gain: stick angle / "
+                                                            "lateral grip force (linear pilot)"}),
+         "admittance_phase": (dims, var("admittance", "phase_deg"),
+                              {"units": "degree", "long_name": "admittance phase"}),
+         "kp": ("task", [t["parameters"]["kp"] for t in tasks],
+                {"units": "1", "long_name": "reflex gain on muscle stretch chosen by the task"}),
+         "kv": ("task", [t["parameters"]["kv"] for t in tasks],
+                {"units": "1", "long_name": "reflex gain on lengthening speed chosen by the task"}),
+         "cocontraction": ("task", [t["parameters"]["c"] for t in tasks],
+                           {"units": "1", "long_name": "lower bound of every muscle activation"}),
+         "stick_angle_variance": ("task", [t["stick_angle_variance_rad2"] for t in tasks],
+                                  {"units": "rad^2", "long_name": "stick angle variance under "
+                                                                  "the stated disturbance"}),
+         "grip_force_variance": ("task", [t["grip_force_variance_N2"] for t in tasks],
+                                 {"units": "N^2", "long_name": "lateral grip force variance "
+                                                               "under the stated disturbance"}),
+         "task_name": ("task", np.array(list(TASKS), dtype=object),
+                       {"units": "1", "long_name": "task: position (PT), force (FT), relax (RT)"})},
+        coords={"task": ("task", np.arange(len(TASKS), dtype=np.int32),
+                         {"units": "1", "long_name": "task index (0 PT, 1 FT, 2 RT)"}),
+                "frequency": ("frequency", np.asarray(f, float),
+                              {"units": "Hz", "long_name": "frequency"})})
+    attrs = provenance(inputs=doc["setup"], title="pilotbdft tasks: task-chosen reflex gains "
+                       "and co-contraction, BDFT and admittance",
+                       verdicts="; ".join(f"{v['claim']}: {v['verdict']}" for v in doc["verdicts"]))
+    write_netcdf(ds, path, attrs)
