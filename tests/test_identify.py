@@ -145,8 +145,40 @@ def test_fit_command_end_to_end(tmp_path, lin, clean):
     csv = tmp_path / "m.csv"
     csv.write_text("frequency_hz,gain_rad_per_mps2,phase_deg,task\n" + "\n".join(rows) + "\n")
     rc = main(["fit", "--measured", str(csv), "--forward", "linear", "--grid", "3",
-               "--phase-sigma", "3", "--out", str(tmp_path / "o")])
+               "--phase-sigma", "3", "--no-a0-check", "--out", str(tmp_path / "o")])
     est = pd.read_csv(tmp_path / "o" / "fit_estimates.csv").set_index("task")
     assert rc == 1 and "misfit far above" in est.loc["flat", "warnings"]
     assert est.loc["noisy", "kp_low"] <= TRUTH[0] <= est.loc["noisy", "kp_high"]
     assert (tmp_path / "o" / "fit.png").exists()
+
+
+@pytest.mark.slow
+def test_exact_sweep_data_at_a0_005_lie_inside_the_default_intervals(pm):
+    """Done-when of issue 30: noise-free data from the NONLINEAR sweep at 1 m/s^2, a0 = 0.05,
+    fitted at the defaults (forward auto, stated noise 5 %, 5 deg): the 95 % intervals
+    contain the truth (before, they shrank to +-0.02 % around a linearisation bias)."""
+    from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
+    runner = SweepRunner(pm)
+    ds = runner.run(Setting(TRUTH[0], 0.0, TRUTH[1], 1.0), FREQS, A0)
+    meas = Measured(FREQS, ds["gain"].values, ds["phase"].values, np.array(["x"] * FREQS.size))
+    res = identify(pm, meas, A0, runner=runner)
+    assert all(_contains(res)), res.summary()
+    assert not res.warnings, res.summary()
+
+
+def test_design_command_prints_frequencies_and_widths(tmp_path, capsys):
+    """`fit --design 4`: four frequencies inside the band and expected half-widths, which
+    for the D-optimal set are no wider than for four log-spaced frequencies (D-optimality
+    minimises the determinant, so this is checked on the determinant's root: the product)."""
+    import json
+
+    from pilotbdft.cli import main
+    assert main(["fit", "--design", "4", "--design-band", "0.8,8", "--out", str(tmp_path / "d")]) == 0
+    out = capsys.readouterr().out
+    assert "D-optimal:" in out and "half-widths kp +-" in out
+    d = json.loads((tmp_path / "d" / "design.json").read_text())
+    assert len(d["frequencies_hz"]) == 4 and all(0.8 - 1e-9 <= f <= 8 + 1e-9 for f in d["frequencies_hz"])
+    info = np.array(d["fisher_information"])
+    pick = [d["candidates_hz"].index(f) for f in d["frequencies_hz"]]
+    even = [d["candidates_hz"].index(f) for f in d["log_spaced"]["frequencies_hz"]]
+    assert np.linalg.det(info[pick].sum(0)) >= np.linalg.det(info[even].sum(0))

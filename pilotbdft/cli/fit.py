@@ -15,6 +15,8 @@ def _report(task, est):
 def run(args):
     """`pilotbdft fit`: parse, run the job, report; exit 1 when a fit carries warnings."""
     from pilotbdft.jobs.fit import DEFAULT_A0, run_fit
+    if args.design is not None:
+        return _design(args)
     meas = _measured_and_checked(args)
     a0 = "optimised" if args.optimise_a0 else [checked(v, "a0") for v in floats(args.a0 or str(DEFAULT_A0), "a0")]
     ds = run_fit(meas, args.out, load_params(args), a0=a0, forward=args.forward,
@@ -22,15 +24,37 @@ def run(args):
              kp_bounds=(args.kp_min, args.kp_max), alpha_bounds=(args.alpha_min, args.alpha_max),
              grid=(args.grid, args.grid), gain_sigma=args.gain_sigma,
              phase_sigma_deg=args.phase_sigma, use_phase=not args.no_phase,
-             max_evaluations=args.max_evaluations)
+             max_evaluations=args.max_evaluations, interval=args.interval,
+             nuisance=tuple(k for k in ("gain_scale", "phase_offset", "delay") if getattr(args, k)),
+             a0_check=not args.no_a0_check)
     _print_estimates(ds)
     print(f"wrote fit_estimates.csv, fit.csv, fit.json and fit.png in {args.out}/")
     return 1 if any(str(w) for w in ds["warnings"].values) else 0
 
 
+def _design(args):
+    """`fit --design N`: the D-optimal frequencies and the expected interval widths."""
+    from pilotbdft.analysis.identification.fit import NoiseModel
+    from pilotbdft.jobs.fit import run_design
+    at, band = floats(args.design_at, "design-at"), floats(args.design_band, "design-band")
+    if not (1 <= args.design <= 40 and len(at) == 2 and at[0] >= 0 < at[1]
+            and len(band) == 2 and 0 < band[0] < band[1]):
+        raise UserError("need 1 <= --design <= 40, --design-at KP,ALPHA (kp >= 0, alpha > 0) "
+                        "and --design-band LO,HI (0 < LO < HI, Hz)")
+    d = run_design(args.out, args.design, tuple(at), tuple(band), load_params(args),
+                   noise=NoiseModel(args.gain_sigma, args.phase_sigma, not args.no_phase))
+    for name, r in (("D-optimal", d), ("log-spaced", d["log_spaced"])):
+        print(f"{name}: {', '.join(f'{f:.3g}' for f in r['frequencies_hz'])} Hz -> expected 95 % "
+              f"half-widths kp +-{r['kp_halfwidth']:.3g}, alpha +-{100 * r['alpha_halfwidth_relative']:.3g} %")
+    print(f"wrote design.json and design.csv in {args.out}/")
+    return 0
+
+
 def _measured_and_checked(args):
     """The measured BDFT of --measured, after checking the fit's bounds and noise options."""
     from pilotbdft.analysis.identification.measured import MeasuredDataError, read_measured
+    if not args.measured:
+        raise UserError("fit: need --measured FILE (or --design N to plan the frequencies)")
     try:
         meas = read_measured(args.measured)
     except MeasuredDataError as exc:
@@ -64,8 +88,8 @@ def register(sub):
     ft = command(sub, "fit", run, "identify kp, alpha from a measured BDFT (with intervals)", model_opt, yes_opt,
                  description="Identify (kp, alpha) per task with 95 %% intervals; exit code 1 "
                              "when a fit carries warnings (bound, cap, misfit).")
-    ft.add_argument("--measured", required=True,
-                    help="CSV: frequency_hz, gain_rad_per_mps2, phase_deg[, task]")
+    ft.add_argument("--measured", help="CSV: frequency_hz, gain_rad_per_mps2, phase_deg[, task]")
+    _identification_options(ft)
     ft.add_argument("--kp-min", type=float, default=0.0)
     ft.add_argument("--kp-max", type=float, default=2.0)
     ft.add_argument("--alpha-min", type=float, default=0.5)
@@ -83,3 +107,18 @@ def register(sub):
     ft.add_argument("--optimise-a0", action="store_true",
                     help="optimised a0 at the first estimate, then refit once")
     ft.add_argument("--out", default="results/fit")
+
+
+def _identification_options(ft):
+    """Intervals, nuisance parameters, the a0 check and the design of an experiment."""
+    ft.add_argument("--interval", choices=("profile", "wald"), default="profile",
+                    help="95 %% intervals: profile likelihood, or quadratic (Wald)")
+    ft.add_argument("--gain-scale", action="store_true", help="fit a gain scale (calibration) too")
+    ft.add_argument("--phase-offset", action="store_true", help="fit a constant phase offset too")
+    ft.add_argument("--delay", action="store_true", help="fit a pure delay too (not with --phase-offset)")
+    ft.add_argument("--no-a0-check", action="store_true",
+                    help="skip the fit under optimised a0 that tests the fixed-a0 assumption")
+    ft.add_argument("--design", type=int, metavar="N",
+                    help="recommend N frequencies (D-optimal) and their expected interval widths")
+    ft.add_argument("--design-at", default="0.5,1.0", help="--design: planning guess KP,ALPHA")
+    ft.add_argument("--design-band", default="0.5,12", help="--design: candidate band LO,HI Hz")
