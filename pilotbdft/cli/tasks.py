@@ -6,19 +6,16 @@ from pilotbdft.cli._common import UserError, command, progress, wrote
 
 
 def _options(args):
-    import dataclasses
     from pilotbdft.analysis.tasks.cost import CostOptions
     from pilotbdft.jobs.tasks import TasksOptions
     from pilotbdft.pilot.assembly import ModelOptions
     if not (args.weight > 0):
         raise UserError(f"--weight: must be > 0, got {args.weight:g}")
-    model = ModelOptions()
-    if args.reflex_delay is not None:
-        if not args.reflex_delay >= 0:
-            raise UserError(f"--reflex-delay: must be >= 0 s, got {args.reflex_delay:g}")
-        if "reflex_delay" not in {f.name for f in dataclasses.fields(ModelOptions)}:
-            raise UserError("--reflex-delay: this model has no reflex delay yet")
-        model = dataclasses.replace(model, reflex_delay=args.reflex_delay)
+    from pilotbdft.pilot.params import reflex_latency
+    tau = reflex_latency() if args.reflex_delay is None else args.reflex_delay
+    if not tau >= 0:
+        raise UserError(f"--reflex-delay: must be >= 0 s, got {tau:g}")
+    model = ModelOptions(reflex_delay=tau)
     return TasksOptions(model=model, cost=CostOptions(weight=args.weight),
                         check=not args.no_check)
 
@@ -45,7 +42,8 @@ def register(sub):
     s.add_argument("--weight", type=float, default=1.0,
                    help="effort weight w of every task's cost (dimensionless)")
     s.add_argument("--reflex-delay", type=float, default=None, metavar="S",
-                   help="reflex latency [s] (default: the model's)")
+                   help="reflex latency [s] (default: the sourced short latency, "
+                   "pilot/data/reflex.toml; 0: eq. (57) without delay)")
     s.add_argument("--no-check", action="store_true",
                    help="skip the harmonic-balance check of each optimum")
     s.add_argument("--out", default="results/tasks")

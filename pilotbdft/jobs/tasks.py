@@ -29,8 +29,9 @@ class TasksOptions:
     Parameters
     ----------
     model : ModelOptions or None
-        How the pilot is built (None: `ModelOptions()`; its reflex delay, where the model
-        has one, enters every task).
+        How the pilot is built. None: `ModelOptions()` with the sourced short-latency
+        reflex delay (`pilot.params.reflex_latency`, 25 ms); the linear pilot takes its
+        Padé form (`ModelOptions.reflex_delay_pade` order), harmonic balance the exact delay.
     cost : CostOptions
         Effort weight, disturbance and alpha.
     search : TaskOptions
@@ -71,10 +72,22 @@ class TasksOptions:
         return np.geomspace(float(lo), float(hi), int(n))
 
 
+def _model_options(model):
+    """The model's options: those given, or the default pilot with the sourced latency."""
+    from pilotbdft.pilot.assembly import ModelOptions
+    from pilotbdft.pilot.params import reflex_latency
+    return model if model is not None else ModelOptions(reflex_delay=reflex_latency())
+
+
 def _model_summary(pm) -> dict:
     o = pm.options
-    return {"reflex_delay_s": float(getattr(o, "reflex_delay", 0.0) or 0.0),
-            "reflex_delay_pade_order": getattr(o, "reflex_delay_pade", None),
+    tau = float(o.reflex_delay)
+    return {"reflex_delay_s": tau,
+            "reflex_delay_source": ("pilotbdft/pilot/data/reflex.toml (short_latency)"
+                                    if tau > 0 else "none: eq. (57) without delay"),
+            "linear_pilot": (f"Pade form of order {o.reflex_delay_pade}" if tau > 0
+                             else "no delay"),
+            "harmonic_balance": "exact delay" if tau > 0 else "no delay",
             "options": {k: v for k, v in asdict(o).items() if isinstance(v, (bool, int, float, str))}}
 
 
@@ -137,14 +150,15 @@ def run_tasks(out, options: TasksOptions | None = None, progress=no_progress) ->
     from pilotbdft.analysis.tasks.cost import TaskPilot
     from pilotbdft.analysis.tasks.verdicts import verdicts
     from pilotbdft.io.files import write_json
-    from pilotbdft.pilot.assembly import ModelOptions, build_pilot_model
+    from pilotbdft.pilot.assembly import build_pilot_model
     o = TasksOptions() if options is None else options
     folder = output_dir(out)
     f = o.grid()
     steps = len(TASKS) * (1 + len(o.weight_factors)) + (len(TASKS) if o.check else 0)
     with progress(steps, "tasks", "step") as bar:
-        pm = build_pilot_model(options=o.model if o.model is not None else ModelOptions())
-        tp = TaskPilot(pm, o.cost)
+        pm = build_pilot_model(options=_model_options(o.model))
+        delayed = pm.options.reflex_delay > 0
+        tp = TaskPilot(pm.pade() if delayed else pm, o.cost)
         results, curves = _run_weight(tp, o, o.cost.weight, f, bar)
         checks = {}
         if o.check:

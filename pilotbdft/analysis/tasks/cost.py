@@ -24,8 +24,10 @@ equation A P + P A^T + B B^T = 0 of the series system gives every output's varia
 * effort E[sum_i a_i^2] = sum_i a0_i^2 (static) + sum_i Var(a_i) (dynamic), activations
   dimensionless.
 
-A reflex delay (a pure delay or its all-pass Padé form) leaves the activation's variance
-unchanged for a given stretch signal, so the effort rows read the undelayed argument.
+With a reflex delay the linear pilot is the model's Padé form (`PilotModel.pade`), and the
+activation rows read the delayed argument the clip reads (a0 + C z + D s, affine in the
+gains: its state gradient is taken at three gain pairs). The Padé form is all-pass, so the
+delay leaves each activation's variance what the undelayed signal's would be.
 """
 from __future__ import annotations
 
@@ -124,7 +126,7 @@ class TaskPilot:
     Parameters
     ----------
     pm : PilotModel
-        The pilot model (with muscles).
+        The pilot model (with muscles); with a reflex delay, its Padé form.
     options : CostOptions, optional
         Effort weight, disturbance and alpha.
 
@@ -188,11 +190,12 @@ class TaskPilot:
             a0 = self._posture_solution(key, start, x0)
             r, op = self._posture(a0, x0)
             p = op.p.copy()
-            grads = []
-            for kp, kv in ((1.0, 0.0), (0.0, 1.0)):   # stretch part, speed part
+            grads = []   # the argument is affine in (kp, kv): its state gradient at 3 points
+            for kp, kv in ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0)):
                 q = self._params(np.zeros(n), kp, kv)
                 q[self.eq.param_slices["l_op"]] = p[self.eq.param_slices["l_op"]]
                 grads.append(self._argument_jacobian(op.x, q))
+            grads = [grads[0], grads[1] - grads[0], grads[2] - grads[0]]
             self._nodes[key] = {"a0": a0, "op": op, "grads": grads,
                                 "posture_error_deg": float(np.max(np.abs(r))) * POSTURE_SCALE_DEG}
         return self._nodes[key]
@@ -221,7 +224,8 @@ class TaskPilot:
         p = self._params(nd["a0"], kp, kv)
         lp = linear_pilot(self.pm, p, x_start=nd["op"].x)
         sys = linearize_pilot(self.pm, p, inputs=INPUT_NAMES, outputs=OUTPUT_NAMES, lp=lp)
-        Ca = lp.slopes[:, None] * (kp * nd["grads"][0] + kv * nd["grads"][1])
+        G0, Gp, Gv = nd["grads"]   # (Pade states of a delay: in G0, whatever the gains)
+        Ca = lp.slopes[:, None] * (G0 + kp * Gp + kv * Gv)
         A1, B1, C1 = minimal_part(sys.A, sys.B, np.vstack([sys.C, Ca]))
         D1 = np.vstack([sys.D, np.zeros((Ca.shape[0], sys.ninputs))])
         labels = [f"activation_{m}" for m in self.pm.muscle_labels]
@@ -229,13 +233,15 @@ class TaskPilot:
         red.linear_pilot, red.a0, red.node, red.full = lp, nd["a0"], nd, sys
         return red
 
-    def terms(self, theta) -> dict:
+    def terms(self, theta, split=True) -> dict:
         """The cost terms at theta (plain JSON).
 
         Parameters
         ----------
         theta : sequence of float
             (kp, kv, c).
+        split : bool
+            Also each disturbance's share of the variances (two more Lyapunov solves).
 
         Returns
         -------
@@ -246,16 +252,17 @@ class TaskPilot:
         """
         sys = self.system(theta)
         cov, _ = lyapunov_variances(sys, self.noise)
-        parts = [lyapunov_variances(sys, self.noise[:, [k]])[0] for k in range(2)]
         a0 = sys.a0
         static, dynamic = float(a0 @ a0), float(np.trace(cov[2:, 2:]))
-        return {"stick_angle_variance_rad2": float(cov[0, 0]),
-                "grip_force_variance_N2": float(cov[1, 1]),
-                "stick_angle_variance_from_accel_rad2": float(parts[0][0, 0]),
-                "stick_angle_variance_from_force_rad2": float(parts[1][0, 0]),
-                "grip_force_variance_from_accel_N2": float(parts[0][1, 1]),
-                "grip_force_variance_from_force_N2": float(parts[1][1, 1]),
-                "effort_static": static, "effort_dynamic": dynamic,
+        out = {"stick_angle_variance_rad2": float(cov[0, 0]),
+               "grip_force_variance_N2": float(cov[1, 1])}
+        if split:
+            parts = [lyapunov_variances(sys, self.noise[:, [k]])[0] for k in range(2)]
+            out.update({"stick_angle_variance_from_accel_rad2": float(parts[0][0, 0]),
+                        "stick_angle_variance_from_force_rad2": float(parts[1][0, 0]),
+                        "grip_force_variance_from_accel_N2": float(parts[0][1, 1]),
+                        "grip_force_variance_from_force_N2": float(parts[1][1, 1])})
+        return {**out, "effort_static": static, "effort_dynamic": dynamic,
                 "effort": static + dynamic,
                 "posture_error_deg": sys.node["posture_error_deg"],
                 "growth_rate_per_s": float(sys.linear_pilot.growth_rate)}
@@ -278,7 +285,7 @@ class TaskPilot:
         float
             The dimensionless cost.
         """
-        return cost_of(task, self.terms(theta), self.reference,
+        return cost_of(task, self.terms(theta, split=False), self.reference,
                        self.options.weight if weight is None else weight)
 
     def curves(self, theta, f_hz) -> dict:

@@ -5,7 +5,9 @@ the position task's optimal gains grow without bound: the bound then holds them,
 so). The co-contraction c is chosen on a stated grid, since each value of c needs the
 posture re-solved (a few seconds); at every grid value the gains are optimised by bounded
 L-BFGS-B on the scaled gains z = (kp / kp_max, kv / kv_max) in [0, 1]^2, with the gradient
-by central differences of step `TaskOptions.fd_step` in z (one-sided at a bound).
+by forward differences of step `TaskOptions.fd_step` in z during the search, and by central
+differences of the same step (one-sided at a bound) at the optimum's check. A gain pair
+whose equilibrium is unstable costs `UNSTABLE_COST`.
 
 The optimum's check (`stationarity`): for each scaled gain, |dJ/dz| <= `gtol` inside the
 bounds, or the gradient pointing out of the box at a bound (dJ/dz >= -gtol at the lower,
@@ -18,9 +20,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from pilotbdft.analysis.linear.pilot import UnstableEquilibrium
+
 __all__ = ["TASKS", "TaskOptions", "optimize_task", "stationarity", "gradient"]
 
 TASKS = ("position", "force", "relax")
+# dimensionless: the cost of a (kp, kv) whose equilibrium is unstable (a delayed reflex with
+# high gains), ~1000 times the reference pilot's; the search backs off from it
+UNSTABLE_COST = 1e3
 
 
 @dataclass(frozen=True)
@@ -53,7 +60,7 @@ class TaskOptions:
     """
     kp_max: float = 10.0
     kv_max: float = 2.0
-    c_grid: tuple = (0.005, 0.015, 0.045)
+    c_grid: tuple = (0.005, 0.015)
     fd_step: float = 1e-4
     gtol: float = 1e-3
     maxiter: int = 60
@@ -70,7 +77,7 @@ class TaskOptions:
         Examples
         --------
         >>> TaskOptions().to_dict()["c_grid"]
-        [0.005, 0.015, 0.045]
+        [0.005, 0.015]
         """
         d = asdict(self)
         return {**d, "c_grid": list(d["c_grid"]), "start": list(d["start"])}
@@ -80,7 +87,7 @@ def _scale(o):
     return np.array([o.kp_max, o.kv_max])
 
 
-def gradient(fun, z, step, lower=0.0, upper=1.0) -> np.ndarray:
+def gradient(fun, z, step, lower=0.0, upper=1.0, central=True) -> np.ndarray:
     """dfun/dz by central differences (one-sided where a step would leave [lower, upper]).
 
     Parameters
@@ -93,6 +100,8 @@ def gradient(fun, z, step, lower=0.0, upper=1.0) -> np.ndarray:
         Difference step.
     lower, upper : float
         The box.
+    central : bool
+        False: forward differences (backward at the upper bound), half the evaluations.
 
     Returns
     -------
@@ -111,7 +120,7 @@ def gradient(fun, z, step, lower=0.0, upper=1.0) -> np.ndarray:
     for i in range(z.size):
         e = np.zeros_like(z)
         e[i] = step
-        if z[i] - step < lower:
+        if z[i] - step < lower or (not central and z[i] + step <= upper):
             f0 = fun(z) if f0 is None else f0
             g[i] = (fun(z + e) - f0) / step
         elif z[i] + step > upper:
@@ -166,13 +175,16 @@ def _inner(tp, task, c, o, weight, progress):
         z = np.clip(np.asarray(z, float), 0.0, 1.0)
         key = tuple(np.round(z, 14))
         if key not in memo:
-            memo[key] = tp.cost(task, (*(z * scale), c), weight)
+            try:
+                memo[key] = tp.cost(task, (*(z * scale), c), weight)
+            except UnstableEquilibrium:
+                memo[key] = UNSTABLE_COST
             if progress:
                 progress(len(memo))
         return memo[key]
 
-    def fg(z):
-        return J(z), gradient(J, z, o.fd_step)
+    def fg(z):   # forward differences in the search; central ones for the final check
+        return J(z), gradient(J, z, o.fd_step, central=False)
     start = np.zeros(2) if task == "relax" else np.asarray(o.start, float)
     sol = minimize(fg, start, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * 2,
                    options={"maxiter": o.maxiter, "ftol": 1e-12, "gtol": 1e-7})
