@@ -199,3 +199,19 @@ def test_reflex_split_by_muscle_is_the_jacobian_with_the_reflex_off(pm):
         assert len(table["muscles"]) == 16
         g_lin, _ = lp.bdft(FREQS)
         np.testing.assert_allclose(table["gain_with_reflex"], g_lin, rtol=1e-9)
+
+
+def test_a_delayed_reflex_is_linearised_in_its_pade_form():
+    """A delay has no finite state space: linear_pilot on the exact-delay model is the
+    linear pilot of its Pade form (never the undelayed linearisation), and the delay
+    changes the gain."""
+    from pilotbdft.pilot.assembly import ModelOptions
+    exact = build_pilot_model(None, ModelOptions(reflex_delay=0.025))
+    p = exact.equations().param_vector({"kp": 1.25, "a0": np.full(16, 0.05)})
+    lp = linear_pilot(exact, p)
+    assert lp.pm.options.reflex_delay_form == "pade"
+    g, _ = lp.bdft(FREQS)
+    g_pade, _ = linear_pilot(exact.pade(), p).bdft(FREQS)
+    g_none, _ = linear_pilot(build_pilot_model(), p).bdft(FREQS)
+    np.testing.assert_allclose(g, g_pade, rtol=1e-12)
+    assert np.max(np.abs(g / g_none - 1)) > 1e-3

@@ -14,7 +14,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from pilotbdft.analysis.steady.marching import equilibrium, fit_harmonic, spectrum
-from pilotbdft.analysis.linear.modal import frequency_response, linear_bdft, modal_split
+from pilotbdft.analysis.linear.modal import linear_bdft, modal_split, transfer
 from pilotbdft.analysis.steady.periodic import PIN_DECAY, PeriodicProblem, periodic_sweep
 
 
@@ -235,7 +235,7 @@ def test_frequency_response_second_order_closed_form():
     A = np.array([[0.0, 1.0], [-w0 ** 2, -2 * zeta * w0]])
     f = np.geomspace(0.1, 50, 1000)
     w = 2 * np.pi * f
-    G = frequency_response(modal_split(A), np.array([0.0, 1.0]), np.array([1.0, 0.0]), f)
+    G = transfer(A, np.array([0.0, 1.0]), np.array([1.0, 0.0]), f)
     expect = 1.0 / (w0 ** 2 - w ** 2 + 2j * zeta * w0 * w)
     assert np.allclose(G, expect, rtol=1e-12, atol=0)
 

@@ -118,9 +118,9 @@ def _solves(A, b, c, omega):
 
 
 def linear_gain(A, b, c, freqs_hz) -> np.ndarray:
-    """G(j 2 pi f) = c^T (jw I - A)^-1 b for each frequency (complex)."""
-    return np.array([c @ _lu(A, 2 * np.pi * f).solve(np.asarray(b, complex))
-                     for f in np.atleast_1d(freqs_hz)])
+    """G(j 2 pi f) = c^T (jw I - A)^-1 b for each frequency (complex; `modal.transfer`)."""
+    from pilotbdft.analysis.linear.modal import transfer
+    return np.atleast_1d(transfer(A, np.ravel(b), np.ravel(c), freqs_hz))
 
 
 def _resonance(A, b, c, f_lo, f_hi, n=200):

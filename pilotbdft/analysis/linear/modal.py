@@ -8,7 +8,7 @@ import numpy as np
 import scipy.linalg as sla
 
 __all__ = ["linearize", "jacobian_function", "modes", "spurious_modes", "ModalSplit", "modal_split",
-           "frequency_response", "linear_bdft", "linear_model", "input_direction"]
+           "transfer", "linear_bdft", "linear_model", "input_direction"]
 
 
 def jacobian_function(eq) -> ca.Function:
@@ -117,12 +117,39 @@ def modal_split(A, zero_tol=1e-9) -> ModalSplit:
     return ModalSplit(A, lam, vr, vl, null, np.real_if_close(AP, tol=1e6), np.real_if_close(P, tol=1e6))
 
 
-def frequency_response(split: ModalSplit, b, c, freqs) -> np.ndarray:
-    """c^T (jw I - A)^-1 b at every frequency (Hz), vectorised over frequencies."""
-    s = 2j * np.pi * np.asarray(freqs, float)
-    rb, lb = c @ split.right, split.left.conj().T @ b
-    out = (rb * lb) @ (1.0 / (s[None, :] - split.eigvals[:, None]))
-    return out + (c @ split.P @ b) / s + (c @ split.AP @ b) / s ** 2
+def transfer(A, B, C, freqs_hz) -> np.ndarray:
+    """C (jw I - A)^-1 B at each frequency, by direct solves: the package's one linear
+    frequency response (`statespace.freqresp`, `LinearPilot.bdft` and the sensitivities'
+    resonance search use it).
+
+    Parameters
+    ----------
+    A : ndarray
+        (n, n) state matrix.
+    B, C : ndarray
+        (n, m) input and (p, n) output matrices; 1-D vectors are taken as one column / row.
+    freqs_hz : array_like
+        Frequencies (Hz), > 0 where A is singular.
+
+    Returns
+    -------
+    ndarray
+        Complex, (p, m, frequencies); (frequencies,) when B and C were vectors.
+
+    Examples
+    --------
+    >>> A = np.array([[0.0, 1.0], [-4.0, -0.4]])
+    >>> G = transfer(A, np.array([0.0, 1.0]), np.array([1.0, 0.0]), [1.0])
+    >>> bool(np.isclose(G[0], 1 / (4 - (2 * np.pi) ** 2 + 0.4j * 2 * np.pi)))
+    True
+    """
+    A = np.asarray(A, float)
+    vectors = np.ndim(B) == 1 and np.ndim(C) == 1
+    B, C = np.atleast_2d(np.asarray(B).T).T, np.atleast_2d(C)
+    f = np.atleast_1d(np.asarray(freqs_hz, float))
+    eye = np.eye(A.shape[0])
+    H = np.stack([C @ np.linalg.solve(2j * np.pi * fk * eye - A, B) for fk in f], axis=-1)
+    return H[0, 0] if vectors else H
 
 
 def linear_bdft(eq, x_eq, pvec, freqs, axis="lateral", output=None, jacobians=None):
@@ -132,8 +159,9 @@ def linear_bdft(eq, x_eq, pvec, freqs, axis="lateral", output=None, jacobians=No
     the stick angle, `stick.spring`); `jacobians`: (A, B) to use instead of those at
     (x_eq, pvec), e.g. the kink rule's (`linear_pilot.LinearPilot.jacobians`). Returns
     (gain, phase_deg) arrays."""
-    split, b, c = linear_model(eq, x_eq, pvec, axis, output, jacobians)
-    G = frequency_response(split, b, c, freqs)
+    A, B = linearize(eq, x_eq, pvec) if jacobians is None else jacobians
+    idx = _feedback_states(eq)
+    G = transfer(A[np.ix_(idx, idx)], B[idx] @ input_direction(eq, axis), _output_row(eq, idx, output), freqs)
     return np.abs(G), np.degrees(np.angle(G))
 
 
@@ -155,9 +183,14 @@ def linear_model(eq, x_eq, pvec, axis="lateral", output=None, jacobians=None):
     (`jacobians`: as in `linear_bdft`)."""
     A, B = linearize(eq, x_eq, pvec) if jacobians is None else jacobians
     idx = _feedback_states(eq)
+    return modal_split(A[np.ix_(idx, idx)]), B[idx] @ input_direction(eq, axis), _output_row(eq, idx, output)
+
+
+def _output_row(eq, idx, output=None) -> np.ndarray:
+    """Selector of the output state (default the stick angle) among the feedback states."""
     name = "stick.spring" if output is None else output
     out = eq.state_slices[name].start if isinstance(name, str) else int(name)
     c = (idx == out).astype(float)
     if not c.any():
         raise ValueError(f"output state {name} feeds back into no rate")
-    return modal_split(A[np.ix_(idx, idx)]), B[idx] @ input_direction(eq, axis), c
+    return c

@@ -272,7 +272,8 @@ def linear_pilot(pm, p, x_start=None, *, kink_tol=KINK_TOL, require_stable=True)
         The pilot (or bare-stick) model.
     p : ndarray
         Parameter vector (alpha, kp, kv, a0, ...); l_op is filled in as the model's reflex
-        reading requires.
+        reading requires. A model with a reflex delay in exact form is linearised in its
+        Pade form (order ``options.reflex_delay_pade``; the returned pilot's ``pm``).
     x_start : ndarray, optional
         Start of the equilibrium search (sets the conserved quantities); default the
         reference posture.
@@ -296,6 +297,12 @@ def linear_pilot(pm, p, x_start=None, *, kink_tol=KINK_TOL, require_stable=True)
     >>> lp.growth_rate < 0
     True
     """
+    o = getattr(pm, "options", None)
+    if o is not None and getattr(o, "reflex_delay", 0.0) > 0 and o.reflex_delay_form == "exact":
+        if x_start is not None:
+            raise ValueError("x_start belongs to the model's own states; a reflex delay is "
+                             "linearised in Pade form, whose states differ (give pm.pade())")
+        pm = pm.pade()   # a delay has no finite state space: its Pade form of stated order
     lp, lam = _at(pm, operating_point(pm, p, x_start), kink_tol)
     if lp.growth_rate > 0 and pm.muscles:   # another equilibrium: the one a free response reaches
         from pilotbdft.analysis.equilibrium import settle

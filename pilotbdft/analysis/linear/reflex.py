@@ -47,8 +47,8 @@ def reflex_by_muscle(lp, freqs=(0.8,)) -> dict:
     >>> len(table["muscles"]), table["split_residual"] < 1e-6
     (16, True)
     """
-    from pilotbdft.analysis.linear.modal import (_feedback_states, frequency_response,
-                                                 input_direction, jacobian_function, modal_split)
+    from pilotbdft.analysis.linear.modal import (_feedback_states, input_direction,
+                                                 jacobian_function, transfer)
     from pilotbdft.analysis.linear.clips import (activation_columns, argument_gradients,
                                                  reflex_arguments)
     pm, eq = lp.pm, lp.pm.equations()
@@ -63,7 +63,7 @@ def reflex_by_muscle(lp, freqs=(0.8,)) -> dict:
     off[eq.param_slices["a0"]] = reflex_arguments(pm, lp.x, lp.p)
     off[eq.param_slices["kp"]] = off[eq.param_slices["kv"]] = 0.0
     A_off = np.array(jacobian_function(eq)(0.0, lp.x, np.zeros(eq.u.numel()), off)[0])[np.ix_(idx, idx)]
-    gain = lambda M: np.abs(frequency_response(modal_split(M), b, c_out, freqs))
+    gain = lambda M: np.abs(transfer(M, b, c_out, freqs))
     g_none = gain(A0)
     rows = {}
     for i, mu in enumerate(pm.muscles):

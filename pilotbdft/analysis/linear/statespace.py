@@ -170,14 +170,10 @@ def _select(sys, inputs, outputs):
 
 
 def freqresp(sys, f_hz) -> np.ndarray:
-    """H(j 2 pi f) = C (j w I - A)^-1 B + D by direct solves; shape (outputs, inputs, freqs)."""
-    f_hz = np.atleast_1d(np.asarray(f_hz, float))
+    """H(j 2 pi f) = C (j w I - A)^-1 B + D (`modal.transfer`); shape (outputs, inputs, freqs)."""
+    from pilotbdft.analysis.linear.modal import transfer
     A, B, C, D = (np.asarray(M, float) for M in (sys.A, sys.B, sys.C, sys.D))
-    n = A.shape[0]
-    H = np.empty((C.shape[0], B.shape[1], f_hz.size), complex)
-    for k, f in enumerate(f_hz):
-        H[:, :, k] = C @ np.linalg.solve(2j * np.pi * f * np.eye(n) - A, B) + D
-    return H
+    return transfer(A, B, C, f_hz) + D[:, :, None]
 
 
 def _like(sys, A, B, C, D, states):
