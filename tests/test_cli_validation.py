@@ -317,3 +317,32 @@ def test_rpc_population_past_the_budget_is_refused_before_work(capsys, tmp_path,
              "rpc --population 5000: about", "5000 rpc population pilots", "--yes")
     with pytest.raises(_Reached):
         main(["rpc", "--population", "5000", "--a0", "0.05", "--yes", "--out", str(tmp_path)])
+
+
+# ---------------------------------------------------------------- found by the fuzzer's mutations
+
+@pytest.mark.parametrize("old,new,needle", [
+    ("[parameters]\n", "parameters = 5\n[other]\n", "[parameters]: must be a table"),
+    ("Y_v = { value = -0.037880", 'Y_v = { value = "x"', "'Y_v' value must be a finite number"),
+    ("Y_v = { value = -0.037880", "Y_v = { value = [1, 2]", "'Y_v' value must be a finite number"),
+    ("Y_v = { value = -0.037880", "Y_v = { value = nan", "got nan"),
+    ("Y_v = { value = -0.037880", "Y_v = { value = -inf", "got -inf")])
+def test_vehicle_values_of_the_wrong_kind(capsys, tmp_path, old, new, needle):
+    from pilotbdft.vehicle import example_vehicle_path
+    text = example_vehicle_path().read_text()
+    assert text.count(old) == 1
+    path = tmp_path / "vehicle.toml"
+    path.write_text(text.replace(old, new))
+    _refused(capsys, ["rpc", "--vehicle", path, "--a0", "0.05", "--out", tmp_path / "o"],
+             "--vehicle: vehicle.toml", needle)
+
+
+def test_muscle_point_far_outside_the_arm(capsys, tmp_path):
+    """An insertion 1e300 m away overflowed the model build (an internal error)."""
+    text = DEFAULT_PILOT_FILE.read_text()
+    old = "value = [0.03956, -0.28978, 0.05316]"
+    assert text.count(old) == 1
+    path = tmp_path / "far.toml"
+    path.write_text(text.replace(old, "value = [1e300, -0.28978, 0.05316]"))
+    _refused(capsys, ["model", "show", "--model", path], "ECR insertion has a coordinate of",
+             "beyond 1.5 m")

@@ -47,6 +47,11 @@ SEGMENT_RANGES_M = {
 # stick's spring and force gradient do not describe; above 1.0 m its pivot lies below the
 # cockpit floor of a seated pilot (the default 0.5 m already puts it near the floor).
 STICK_RANGE_M = (0.2, 1.0)
+# assumption: a muscle point lies within 1 m plus the stick's length of the origin of its
+# frame (the airframe origin is on the midline near the shoulder, the others are joint
+# centres, but points on the hand are given from the stick's pivot); the points of the
+# bundled pilot and of both MoBL-ARMS 4.1 imports lie within 0.52 m of theirs
+MUSCLE_POINT_M = 1.0
 
 
 def mobl_coordinates(R_humerus) -> dict:
@@ -108,6 +113,13 @@ def check_model(params):
     if not lo <= length <= hi:
         raise UserError(f"{where}: stick.length {length:g} m, outside {lo:g} to {hi:g} m "
                         "(a centre cyclic; assumption, see cli/_inputs.py)")
+    for mu in getattr(params, "muscles", ()):
+        for end in ("origin", "insertion"):
+            reach = float(np.max(np.abs(getattr(mu, end))))   # no overflow, unlike a norm
+            if not reach <= MUSCLE_POINT_M + length:
+                raise UserError(f"{where}: muscle {mu.label} {end} has a coordinate of "
+                                f"{reach:.3g} m, beyond {MUSCLE_POINT_M + length:g} m from the "
+                                "origin of its frame (assumption, see cli/_inputs.py)")
 
 
 def at_least(value, option, low, what=""):

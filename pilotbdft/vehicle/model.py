@@ -12,6 +12,7 @@ nominal control gearing. Read from data:
 """
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -99,7 +100,7 @@ def vehicle_from_parameters(values: dict, name="rotorcraft", source="") -> Vehic
                    "deg cyclic/rad stick", full, source)
 
 
-def _number(table, key, unit, where):
+def _number(table, key, unit, where, scalar=False):
     item = table.get(key)
     if not isinstance(item, dict) or "value" not in item:
         raise VehicleError(f"{where}: '{key}' must be a table {{ value, unit, source }}")
@@ -107,11 +108,25 @@ def _number(table, key, unit, where):
         raise VehicleError(f"{where}: '{key}' must be given in {unit!r}, got {item.get('unit')!r}")
     if not item.get("source"):
         raise VehicleError(f"{where}: '{key}' has no source (or 'assumption: why')")
-    return item["value"]
+    value = item["value"]
+    if not (_finite(value) and (not scalar or not isinstance(value, list))):
+        raise VehicleError(f"{where}: '{key}' value must be a finite number"
+                           f"{'' if scalar else ' or a list of them'}, got {value!r:.40}")
+    return value
+
+
+def _finite(value) -> bool:
+    """A finite real number, or a (nested) list of them."""
+    if isinstance(value, list):
+        return all(_finite(v) for v in value)
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _complex_list(values):
     """Roots as reals or [re, im] pairs (complex ones must come with their conjugates)."""
+    values = values if isinstance(values, list) else [values]
+    if any(isinstance(v, list) and len(v) != 2 for v in values):
+        raise VehicleError(f"roots are reals or [re, im] pairs, got {values!r:.60}")
     out = np.array([complex(v[0], v[1]) if isinstance(v, list) else complex(v) for v in values])
     if out.size and not np.allclose(np.sort_complex(out), np.sort_complex(np.conj(out))):
         raise VehicleError(f"complex roots must come in conjugate pairs, got {values}")
@@ -128,11 +143,13 @@ def _from_toml(path: Path) -> Vehicle:
     kind, name = data.get("kind"), data.get("name", path.stem)
     pars = data.get("parameters", {})
     where = f"{path.name} [parameters]"
+    if not isinstance(pars, dict):
+        raise VehicleError(f"{where}: must be a table of {{ value, unit, source }} entries")
     if kind == "rotorcraft_roll":
         unknown = sorted(set(pars) - set(PARAMETERS))
         if unknown:
             raise VehicleError(f"{where}: unknown parameter(s) {unknown} (known: {list(PARAMETERS)})")
-        vals = {k: float(_number(pars, k, PARAMETERS[k][0], where)) for k in pars}
+        vals = {k: float(_number(pars, k, PARAMETERS[k][0], where, scalar=True)) for k in pars}
         return vehicle_from_parameters(vals, name, str(path))
     if kind == "transfer_function":
         out = data.get("output", OUTPUTS[0])
@@ -144,7 +161,7 @@ def _from_toml(path: Path) -> Vehicle:
         else:
             z = _complex_list(_number(pars, "zeros", "rad/s", where))
             p = _complex_list(_number(pars, "poles", "rad/s", where))
-            k = float(_number(pars, "gain", unit, where))
+            k = float(_number(pars, "gain", unit, where, scalar=True))
             tf = control.tf(np.real(k * np.poly(z)), np.real(np.poly(p)))
         s = control.ss(tf)
         sys = control.ss(s.A, s.B, s.C, s.D, inputs=["stick_angle"], outputs=[out])
