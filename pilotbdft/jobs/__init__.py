@@ -24,6 +24,7 @@ _EXPORTS = {
     "population_job": "population", "open_population": "population",
     "run_sensitivity": "sensitivity", "run_fit": "fit", "run_simulation": "simulate",
     "compile_native": "compile",
+    "run_tasks": "tasks", "TasksOptions": "tasks",
 }
 
 __getattr__, __all__ = lazy_exports(__name__, _EXPORTS)
