@@ -85,7 +85,7 @@ def _unit_bandpass(band_hz, order):
     sys = control.ss(A, B, C, D)
     P = control.lyap(sys.A, sys.B @ sys.B.T)
     h2 = float(np.sqrt(np.trace(sys.C @ P @ sys.C.T)))
-    return sys, h2
+    return sys, h2, (b, a)
 
 
 def shaping_filter(dist: Disturbance) -> control.StateSpace:
@@ -108,7 +108,7 @@ def shaping_filter(dist: Disturbance) -> control.StateSpace:
     >>> F.noutputs, float(abs(F.D).max())
     (2, 0.0)
     """
-    unit, h2 = _unit_bandpass(dist.band_hz, dist.order)
+    unit, h2, _ = _unit_bandpass(dist.band_hz, dist.order)
     blocks = [control.ss(unit.A, unit.B, unit.C * (rms / h2), unit.D)
               for rms in (dist.accel_rms, dist.force_rms)]
     sys = control.append(*blocks)
@@ -138,8 +138,8 @@ def spectrum(dist: Disturbance, f_hz) -> np.ndarray:
     >>> round(float(np.sqrt(np.trapezoid(S[0], f))), 3)
     2.0
     """
-    unit, h2 = _unit_bandpass(dist.band_hz, dist.order)
-    f = np.atleast_1d(np.asarray(f_hz, float))
-    H = np.array([complex(unit(2j * np.pi * fk)) for fk in f])
+    _, h2, (b, a) = _unit_bandpass(dist.band_hz, dist.order)
+    s = 2j * np.pi * np.atleast_1d(np.asarray(f_hz, float))
+    H = np.polyval(b, s) / np.polyval(a, s)
     base = 2.0 * np.abs(H) ** 2 / h2 ** 2
     return np.vstack([base * dist.accel_rms ** 2, base * dist.force_rms ** 2])

@@ -1,0 +1,57 @@
+"""Wall time of the tasks job (`pilotbdft tasks`), against a baseline measured in the same run.
+
+Times (a) one evaluation of a task cost on the linear pilot (Lyapunov H2 of the Pade-form
+pilot with the sourced reflex delay; the median of `--repeats`), the job's unit of work,
+and (b) the whole job with its defaults (three tasks, the effort weight and 10x either way,
+the harmonic-balance checks), written to a temporary folder. Prints both, the ratio (how
+many cost evaluations' worth the job costs) and whether it stays within "a few minutes"
+(300 s). Usage:
+
+    python benchmarks/tasks.py [--repeats 5] [--no-check]
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from pilotbdft.analysis.tasks.cost import C_MIN, TaskPilot  # noqa: E402
+from pilotbdft.jobs.tasks import TasksOptions, run_tasks  # noqa: E402
+from pilotbdft.pilot.assembly import ModelOptions, build_pilot_model  # noqa: E402
+from pilotbdft.pilot.params import reflex_latency  # noqa: E402
+
+BUDGET_S = 300.0   # "a few minutes on 2 cores" (issue 27)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--no-check", action="store_true", help="job without the HB checks")
+    a = ap.parse_args(argv)
+    pm = build_pilot_model(options=ModelOptions(reflex_delay=reflex_latency()))
+    tp = TaskPilot(pm.pade())
+    tp.cost("position", (1.0, 0.5, C_MIN))   # warm: node and functions built
+    times = []
+    for k in range(a.repeats):
+        t0 = time.perf_counter()
+        tp.cost("position", (1.0 + 0.1 * k, 0.5, C_MIN))
+        times.append(time.perf_counter() - t0)
+    t_eval = statistics.median(times)
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        run_tasks(out, TasksOptions(check=not a.no_check))
+        t_job = time.perf_counter() - t0
+    print(f"one cost evaluation (Pade pilot, {tp.system((1.0, 0.5, C_MIN)).nstates} states): "
+          f"{t_eval:8.3f} s (median of {a.repeats})")
+    print(f"tasks job (defaults{', no HB check' if a.no_check else ''}):        {t_job:8.1f} s")
+    print(f"ratio job / evaluation:                  {t_job / t_eval:8.0f}")
+    print(f"within {BUDGET_S:g} s: {'yes' if t_job <= BUDGET_S else 'no'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,166 @@
+"""Tasks set the nervous system (analysis.tasks, jobs.tasks): the H2 costs against brute-force
+integration over frequency, the reduction against the full model's response, the optimum of
+each task doing its job (variances below the relaxed pilot's, a stationary or bounded
+gradient), the verdict rules on curves whose answer is known, and the outputs' layout and
+CF compliance."""
+import json
+import shutil
+import subprocess
+
+import control
+import numpy as np
+import pytest
+
+from pilotbdft.analysis.linear.statespace import freqresp
+from pilotbdft.analysis.tasks.cost import (C_MIN, REFERENCE, TaskPilot, lyapunov_variances,
+                                           minimal_part)
+from pilotbdft.analysis.tasks.disturbance import Disturbance, shaping_filter, spectrum
+from pilotbdft.analysis.tasks.optimize import (TASKS, TaskOptions, gradient, optimize_task,
+                                               stationarity)
+from pilotbdft.analysis.tasks.verdicts import peak, verdicts
+
+
+@pytest.fixture(scope="module")
+def pilot():
+    from pilotbdft.pilot.assembly import build_pilot_model
+    return TaskPilot(build_pilot_model())
+
+
+def _brute_force(sys, dist, f):
+    """int_0^inf |G(j 2 pi f)|^2 S(f) df on a dense log grid, output by output."""
+    H = freqresp(sys, f)                     # (outputs, inputs, freqs)
+    S = spectrum(dist, f)                    # (inputs, freqs), independent disturbances
+    integrand = np.einsum("oif,if->of", np.abs(H) ** 2, S)
+    return np.trapezoid(integrand, f, axis=1)
+
+
+def test_filter_variance_is_the_stated_rms():
+    """Lyapunov variance of the shaping filter alone = the stated RMS^2 (and = the
+    spectrum's integral, a second route)."""
+    dist = Disturbance(accel_rms=1.5, force_rms=0.5)
+    F = shaping_filter(dist)
+    P = control.lyap(F.A, F.B @ F.B.T)
+    var = np.diag(F.C @ P @ F.C.T)
+    np.testing.assert_allclose(var, [1.5 ** 2, 0.5 ** 2], rtol=1e-9)
+    f = np.geomspace(1e-4, 1e4, 40001)
+    np.testing.assert_allclose(np.trapezoid(spectrum(dist, f), f, axis=1), var, rtol=1e-4)
+
+
+def test_h2_cost_equals_frequency_integration(pilot):
+    """The Lyapunov variances of the stick angle, grip force and activations equal the
+    brute-force integral of |G|^2 S over frequency."""
+    theta = (2.0, 0.5, C_MIN)
+    sys = pilot.system(theta)
+    cov, _ = lyapunov_variances(sys, pilot.noise)
+    f = np.geomspace(1e-3, 1e3, 8001)
+    brute = _brute_force(sys, pilot.options.disturbance, f)
+    np.testing.assert_allclose(np.diag(cov), brute, rtol=2e-3)
+    terms = pilot.terms(theta)
+    assert terms["stick_angle_variance_rad2"] == pytest.approx(
+        terms["stick_angle_variance_from_accel_rad2"] + terms["stick_angle_variance_from_force_rad2"],
+        rel=1e-9)
+
+
+def test_minimal_part_keeps_the_response(pilot):
+    """Splitting off the neutral subspace leaves the full model's frequency response."""
+    sys = pilot.system((1.0, 0.2, C_MIN))
+    f = np.geomspace(0.05, 50.0, 30)
+    full = freqresp(sys.full, f)
+    red = freqresp(sys, f)[:2]
+    np.testing.assert_allclose(red, full, rtol=1e-6, atol=1e-12 * np.abs(full).max())
+    assert np.max(np.linalg.eigvals(sys.A).real) < 0
+
+
+def test_relax_reference_costs_one(pilot):
+    assert pilot.cost("relax", REFERENCE) == pytest.approx(1.0, rel=1e-12)
+    assert pilot.cost("position", REFERENCE) == pytest.approx(2.0, rel=1e-12)
+
+
+def test_gradient_and_kkt_rules():
+    """Finite differences against an analytic gradient; KKT classification."""
+    fun = lambda z: float((z[0] - 0.3) ** 2 + 2 * z[1])
+    g = gradient(fun, np.array([0.5, 0.0]), 1e-5)
+    np.testing.assert_allclose(g, [0.4, 2.0], atol=1e-6)
+    st = stationarity([0.3, 0.0, 1.0], [1e-5, 2.0, 0.5], 1e-3)
+    assert [s["where"] for s in st] == ["interior", "at lower bound", "at upper bound"]
+    assert [s["holds"] for s in st] == [True, True, False]
+
+
+def test_verdict_rules_on_known_curves():
+    f = np.geomspace(0.1, 10.0, 41)
+    res = lambda fn, z: 1.0 / (1 - (f / fn) ** 2 + 2j * z * f / fn)
+    curves = {"position": {"bdft": 2 * res(4.0, 0.1), "admittance": 0.5 * res(4.0, 0.3)},
+              "force": {"bdft": res(2.0, 0.2), "admittance": 3 * res(2.0, 0.3)},
+              "relax": {"bdft": res(1.0, 0.2), "admittance": res(1.0, 0.3)}}
+    assert [v["verdict"] for v in verdicts(f, curves)] == ["holds", "holds", "holds"]
+    curves["relax"]["bdft"] = res(20.0, 0.1)   # peak beyond the grid
+    assert verdicts(f, curves)[0]["verdict"].startswith("not evaluated")
+    assert np.isnan(peak(f, np.abs(res(20.0, 0.1)))[0])
+
+
+# ---------------------------------------------------------------- the tasks' optima
+@pytest.fixture(scope="module")
+def optima(pilot):
+    o = TaskOptions(c_grid=(C_MIN,))
+    return {t: optimize_task(pilot, t, o) for t in TASKS}
+
+
+@pytest.mark.slow
+def test_each_optimum_does_its_job(optima):
+    """PT holds the stick stiller than RT, FT lets less force through than RT."""
+    pt, ft, rt = (optima[t]["terms"] for t in TASKS)
+    assert pt["stick_angle_variance_rad2"] < rt["stick_angle_variance_rad2"]
+    assert ft["grip_force_variance_N2"] < rt["grip_force_variance_N2"]
+
+
+@pytest.mark.slow
+def test_each_optimum_is_stationary_or_at_a_bound(optima):
+    for task, res in optima.items():
+        for name in ("kp", "kv"):
+            assert res["stationarity"][name]["holds"], (task, name, res["stationarity"][name])
+
+
+# ---------------------------------------------------------------- the job's outputs
+@pytest.fixture(scope="module")
+def job_run(tmp_path_factory):
+    from pilotbdft.jobs.tasks import TasksOptions, run_tasks
+    from pilotbdft.pilot.assembly import ModelOptions
+    out = tmp_path_factory.mktemp("tasks")
+    o = TasksOptions(model=ModelOptions(), search=TaskOptions(c_grid=(C_MIN,), maxiter=3),
+                     weight_factors=(10.0,),
+                     freqs_hz=(0.3, 10.0, 25), check=False)
+    run_tasks(out, o)
+    return out
+
+
+def _strict(text):
+    def refuse(name):
+        raise ValueError(f"non-strict JSON constant {name}")
+    return json.loads(text, parse_constant=refuse)
+
+
+@pytest.mark.slow
+def test_tasks_json_layout(job_run):
+    doc = _strict((job_run / "tasks.json").read_text())
+    assert set(doc["tasks"]) == {"position", "force", "relax"}
+    for rec in doc["tasks"].values():
+        for key in ("parameters", "stick_angle_variance_rad2", "grip_force_variance_N2",
+                    "cost_terms", "frequencies_hz", "bdft", "admittance"):
+            assert key in rec
+        assert {"kp", "kv", "c"} <= set(rec["parameters"])
+        n = len(rec["frequencies_hz"])
+        assert len(rec["bdft"]["gain_rad_per_mps2"]) == n == len(rec["admittance"]["gain_rad_per_N"])
+        assert "effort" in rec["cost_terms"]
+    assert len(doc["verdicts"]) == 3
+    for v in doc["verdicts"]:
+        assert set(v) == {"claim", "rule", "verdict", "numbers"}
+        assert v["verdict"].split(":")[0] in ("holds", "does not hold", "not evaluated")
+    assert (job_run / "tasks.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("compliance-checker") is None, reason="no compliance-checker")
+def test_tasks_nc_passes_cf_checker(job_run):
+    res = subprocess.run(["compliance-checker", "--test=cf:1.8", str(job_run / "tasks.nc")],
+                         capture_output=True, text=True, timeout=300)
+    assert "All tests passed" in res.stdout, res.stdout[-2000:]
