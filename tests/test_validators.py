@@ -27,11 +27,16 @@ COMMANDS = {
     "population": ["population", "--n", "2", "--freqs", "1,2", "--a0", "0.05",
                    "--scheduler", "inline"],
     "simulate": ["simulate", "--duration", "0.05", "--format", "netcdf"],
+    "rpc_population": ["rpc", "--population", "2", "--a0", "0.05"],
 }
+# the other commands that write netCDF, slower (a minute or more together): under the slow marker
+SLOW_NC = {"map": (["rpc", "--map", "--a0", "0.05", "--kp", "0.5", "--alpha", "1"], "margin_map.nc"),
+           "sensitivity": (["sensitivity", "--a0", "0.05", "--freqs", "2"], "sensitivity.nc"),
+           "tasks": (["tasks"], "tasks.nc")}
 # every .nc each command must write
 EXPECTED_NC = {"bdft": ["bdft.nc"], "study": ["study.nc"], "rpc": ["loop.nc"],
                "describing": ["describing.nc"], "population": ["envelope.nc"],
-               "simulate": ["simulation.nc"]}
+               "simulate": ["simulation.nc"], "rpc_population": ["population_margins.nc"]}
 
 
 @pytest.fixture(scope="module")
@@ -71,6 +76,14 @@ def test_every_command_writes_its_netcdf(outputs):
 def test_netcdf_passes_cf_checker(outputs, name, tmp_path):
     for _, path in _files({name: outputs[name]}, "*.nc"):
         assert _cf_errors(path, tmp_path) == [], path.name
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(SLOW_NC))
+def test_netcdf_of_the_slower_commands_passes_cf_checker(name, tmp_path):
+    argv, nc = SLOW_NC[name]
+    assert main([*argv, "--out", str(tmp_path / name)]) == 0
+    assert _cf_errors(tmp_path / name / nc, tmp_path) == [], nc
 
 
 def test_netcdf_provenance_and_udunits(outputs):

@@ -120,7 +120,8 @@ def _dataset(sample, results, veh) -> xr.Dataset:
         pilot_kp=("pilot", num("kp"), {"units": "1"}), pilot_alpha=("pilot", num("alpha"), {"units": "1"}),
         seconds=("pilot", num("seconds"), {"units": "s"}),
         status=("pilot", np.array([r["status"] for r in results], dtype=str),
-                {"units": "1", "flag_meanings": "ok unreachable failed"}),
+                {"units": "1", "long_name": "ok, unreachable (the arm cannot reach the grip) or failed "
+                              "(see message)"}),   # text: no CF flags (they need numbers)
         message=("pilot", np.array([r["message"][:300] for r in results], dtype=str), {"units": "1"}))
     ds = xr.Dataset(data, coords={"pilot": ("pilot", sample["pilot"].values, {"units": "1"})})
     for k in SAMPLE_VARS:
@@ -213,6 +214,8 @@ def rpc_population(sample=20, *, vehicle=None, setting=None, activations=None, b
     ds = _dataset(sample, results, veh)
     summary = distribution(ds, quantiles)
     nominal["critical_gearing"] = nominal.get("gain_margin", np.nan) * veh.gearing
+    if nominal.get("a0") is not None:   # keyed by muscle, as every per-muscle vector in JSON
+        nominal["a0"] = dict(zip((m.label for m in params.enabled_muscles), nominal["a0"]))
     summary.update(setting={"kp": s.kp, "alpha": s.alpha, "kv": s.kv}, a0_policy=a0_policy,
                    strength_law=base.strength_law,
                    nominal=nominal, vehicle={"name": veh.name, "nominal_gearing": veh.gearing,
