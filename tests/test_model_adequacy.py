@@ -112,3 +112,25 @@ def test_the_command_exits_1_and_says_not_identifiable(tmp_path):
                         "--forward", "linear", "--out", str(tmp_path / "fit")],
                        capture_output=True, text=True)
     assert r.returncode == 1 and NOT_IDENTIFIABLE in r.stderr, r.stderr[-2000:]
+
+
+@pytest.mark.slow
+def test_a_truth_at_optimised_activations_is_contained_or_the_a0_assumption_is_flagged(tmp_path):
+    """Done-when of issue 30: data made at the optimiser's a0 (eq. 59) for (kp, alpha) =
+    (0.85, 2.6), exact, fitted by the job at its default fixed a0 = 0.05 (linear path):
+    either both intervals contain the truth, or a warning names the activation assumption
+    (rejected by AIC, or deciding the answer)."""
+    import json
+
+    from pilotbdft.analysis.activations.optimize import optimize_activations
+    from pilotbdft.jobs.fit import run_fit
+    pm = build_pilot_model()
+    a0o = np.asarray(optimize_activations(pm, kp=0.85, alpha=2.6).a0, float)
+    G, _ = LinearBDFT(pm, a0o)(0.85, 2.6, FREQS)
+    run_fit(_measured(G), tmp_path, forward="linear")
+    d = json.loads((tmp_path / "fit.json").read_text())["t"]
+    contained = d["kp_interval"][0] <= 0.85 <= d["kp_interval"][1] and \
+        d["alpha_interval"][0] <= 2.6 <= d["alpha_interval"][1]
+    flagged = any("activation" in w for w in d["warnings"])
+    assert contained or flagged, d["warnings"]
+    assert d["a0_comparison"] is not None
