@@ -34,7 +34,8 @@ EQUILIBRIUM_STEPS = 20000   # per settling round; the default pilot needs about 
 
 def _cache(obj) -> dict:
     """Functions built for a model, kept on the model's own object (freed with it)."""
-    return obj.__dict__.setdefault("_equilibrium_cache", {})
+    from pilotbdft.bondgraph.memo import memo
+    return memo(obj, "equilibrium", dict)
 
 
 def settle_tools(eq, t_settle=8.0, max_steps=EQUILIBRIUM_STEPS):

@@ -288,27 +288,13 @@ def reduction_for(eq, pvec, x_eq):
     at one setting's point and reused for the next (as before) made results depend on
     which setting came first, by 1e-12. A stand-in without an initial state keeps the
     first it finds."""
-    red = getattr(eq, "_linear_reduction", None)
-    if red is None:
-        own = getattr(eq, "x0", None) is not None     # (a stand-in may have none)
-        red = reduce_states(eq, np.asarray(eq.p_default, float), np.asarray(eq.x0, float)) \
-            if own else reduce_states(eq, pvec, x_eq)
-        _keep(eq, "_linear_reduction", red)
+    from pilotbdft.bondgraph.memo import memo
+    own = getattr(eq, "x0", None) is not None     # (a stand-in may have none)
+    red = memo(eq, "linear_reduction", lambda: reduce_states(
+        eq, np.asarray(eq.p_default, float), np.asarray(eq.x0, float)) if own
+        else reduce_states(eq, pvec, x_eq))
     point = (np.asarray(pvec, float).tobytes(), np.asarray(x_eq, float).tobytes())
-    if getattr(red, "_holds_at", None) == point or red.invariants.holds(eq, pvec, x_eq):
-        _keep(red, "_holds_at", point)    # (checked once per point: ~3 ms on the pilot)
+    # (checked once per point: ~3 ms on the pilot)
+    if memo(red, ("holds_at", point), lambda: bool(red.invariants.holds(eq, pvec, x_eq))):
         return red
-    found = getattr(eq, "_point_reductions", {})
-    if point not in found:
-        found[point] = reduce_states(eq, pvec, x_eq)
-        _keep(eq, "_point_reductions", found)
-    return found[point]
-
-
-def _keep(obj, name, value):
-    """obj.name = value, unless obj takes no attributes (a frozen or slotted stand-in:
-    found again next time)."""
-    try:
-        setattr(obj, name, value)
-    except AttributeError:
-        pass
+    return memo(eq, ("point_reduction", point), lambda: reduce_states(eq, pvec, x_eq))

@@ -175,7 +175,8 @@ class PilotModel:
         """States of a kinematically consistent pose with the stick at `stick_angle` (rad),
         at rest. The arm follows the stick with the least joint-spring energy (solved once
         per model and angle: a constrained minimisation of about 0.3 s)."""
-        cache = self.__dict__.setdefault("_poses", {})
+        from pilotbdft.bondgraph.memo import memo
+        cache = memo(self, "poses", dict)
         key = float(stick_angle)
         if key not in cache:
             cache[key] = consistent_pose(self, key)

@@ -8,6 +8,7 @@ import threading
 import casadi as ca
 import numpy as np
 
+from pilotbdft.bondgraph.memo import memo
 from pilotbdft.bondgraph.reduction import reduce_states
 from pilotbdft.analysis.compiled import free_integrator
 
@@ -32,7 +33,7 @@ def _cost_graph(pm, theta0, T, rtol, atol, criterion, weights, slot=0):
     parameter vector, so kp, kv, alpha, a0 and l_op are all inputs and one graph serves
     every setting; the derivative functions are built on first use."""
     key = (float(theta0), float(T), float(rtol), float(atol), criterion, tuple(weights), slot)
-    cache = pm.__dict__.setdefault("_cost_cache", {})
+    cache = memo(pm, "cost", dict)
     if key not in cache:
         cache[key] = _CostGraph(pm, theta0, T, rtol, atol, criterion, weights)
     return cache[key]
@@ -61,7 +62,7 @@ class _CostGraph:
         # integrate without the linear invariants (104 -> 64 states on the pilot): the same
         # trajectory, 1.4x cheaper per evaluation with adjoints; found once per model and
         # start (~0.3 s), shared by every slot (expressions only: each builds its functions)
-        cache = pm.__dict__.setdefault("_cost_cache", {})
+        cache = memo(pm, "cost", dict)
         key = ("reduction", self.x0.tobytes())
         if key not in cache:
             cache[key] = reduce_states(eq, eq.p_default, self.x0)
@@ -128,7 +129,7 @@ def _expansion(red):
 def _static_posture(pm):
     """posture(x(z, p)) at rest and its Jacobians in z and p, built once per model."""
     from pilotbdft.pilot.configuration import CONFIG_SIZE, state_map
-    cache = pm.__dict__.setdefault("_cost_cache", {})
+    cache = memo(pm, "cost", dict)
     if "static" in cache:
         return cache["static"]
     with GRAPH_LOCK:

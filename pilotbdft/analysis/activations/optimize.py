@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from pilotbdft.bondgraph.memo import memo
 from pilotbdft.analysis.equilibrium import configuration_sensitivity
 from pilotbdft.analysis.activations.graph import (GRAPH_LOCK, _cost_graph, _static_posture,
                                                   posture_vector)
@@ -130,7 +131,7 @@ def prepare(pm, slots=(0,), method="gradient", options: OptimizeOptions | None =
             cost = CostFunction(m, 0.5, 0.0, 1.0, o.cost(), slot=slot)
             for name in names:
                 cost.graph[name]
-        warmed = m.__dict__.setdefault("_operating_tools", set())
+        warmed = memo(m, "operating_tools", set)
         if start in warmed:   # built for this model already (another slot): 0.3 s saved
             continue
         op = cost.operating_point(np.zeros(cost.n))
@@ -310,12 +311,12 @@ class CostFunction:
 def smoothed(pm, width):
     """The model with its activation clip smoothed (softplus of `width`), built once per
     model and kept on it."""
-    cache = pm.__dict__.setdefault("_smoothed", {})
-    if width not in cache:
-        cache[width] = pm.rebuild(smooth_clip=width)
+    def make():
+        model = pm.rebuild(smooth_clip=width)
         # the clip does not change the geometry: share the solved initial poses
-        cache[width].__dict__["_poses"] = pm.__dict__.setdefault("_poses", {})
-    return cache[width]
+        memo(model, "poses", lambda: memo(pm, "poses", dict))
+        return model
+    return memo(pm, ("smoothed", width), make)
 
 
 def _kp_off(eq, p):

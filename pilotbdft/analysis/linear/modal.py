@@ -14,15 +14,9 @@ __all__ = ["linearize", "jacobian_function", "modes", "spurious_modes", "ModalSp
 def jacobian_function(eq) -> ca.Function:
     """(t, x, u, p) -> (df/dx, df/du), built once per Equations object (building the
     symbolic Jacobian of the pilot model takes ~0.3 s) and kept on it."""
-    fn = getattr(eq, "_jacobian_function", None)
-    if fn is None:
-        fn = ca.Function("lin", [eq.t, eq.x, eq.u, eq.p],
-                         [ca.jacobian(eq.xdot, eq.x), ca.jacobian(eq.xdot, eq.u)])
-        try:
-            eq._jacobian_function = fn
-        except AttributeError:   # a frozen or slotted stand-in: rebuild next time
-            pass
-    return fn
+    from pilotbdft.bondgraph.memo import memo
+    return memo(eq, "jacobian", lambda: ca.Function(
+        "lin", [eq.t, eq.x, eq.u, eq.p], [ca.jacobian(eq.xdot, eq.x), ca.jacobian(eq.xdot, eq.u)]))
 
 
 def linearize(eq, x, p, u=None, t=0.0):

@@ -148,12 +148,12 @@ def linearize_pilot(pm, pvec, reduce_to=None, order=None, max_hz=None, inputs=No
 def _output_jacobians(eq, keys):
     """(x, u, p) -> (dy/dx, dy/du) of the named model outputs, built once per model."""
     import casadi as ca
-    cache = eq.__dict__.setdefault("_statespace_cache", {})
-    key = tuple(keys)
-    if key not in cache:
+    from pilotbdft.bondgraph.memo import memo
+
+    def make():
         y = ca.vertcat(*[ca.reshape(eq.outputs[k], -1, 1) for k in keys])
-        cache[key] = ca.Function("Jy", [eq.x, eq.u, eq.p], [ca.jacobian(y, eq.x), ca.jacobian(y, eq.u)])
-    return cache[key]
+        return ca.Function("Jy", [eq.x, eq.u, eq.p], [ca.jacobian(y, eq.x), ca.jacobian(y, eq.u)])
+    return memo(eq, ("output_jacobians", tuple(keys)), make)
 
 
 def _select(sys, inputs, outputs):

@@ -222,12 +222,10 @@ def delay_march(eq, x_eq, pvec, amplitude, freq, stick_index,
     ratio = tau / h
     m = int(math.ceil(ratio - 1e-12)) - 1           # steps per chunk
     phi = math.ceil(ratio - 1e-12) - ratio
-    key = ("_delay_chunks", m, o.axis, o.rtol, o.atol)
-    cache = eq.__dict__.setdefault("_delay_chunks", {})
-    if key not in cache:
-        cache[key] = _Chunk(eq, line, m, get_axis(o.axis), {
-            "abstol": o.atol, "reltol": o.rtol, "max_num_steps": 200000, **SUNDIALS_QUIET})
-    ch = cache[key]
+    from pilotbdft.bondgraph.memo import memo
+    ch = memo(eq, ("delay_chunk", m, o.axis, o.rtol, o.atol), lambda: _Chunk(
+        eq, line, m, get_axis(o.axis),
+        {"abstol": o.atol, "reltol": o.rtol, "max_num_steps": 200000, **SUNDIALS_QUIET}))
     w, amp = 2 * np.pi * float(freq), float(amplitude)
     s_eq = np.array(ch.S(0.0, x_eq, np.zeros(eq.u.numel()), pvec)).ravel()
     hist_s = [s_eq] * (m + 2)                      # nodes -m-1 .. 0 (at rest before t = 0)

@@ -63,13 +63,8 @@ def _leaf_for(prob, S):
     resumed population run then differed from the uninterrupted one)."""
     count = prob.W.shape[1]
     point = (prob.pvec.tobytes(), prob.x_eq.tobytes(), count, np.sort(S).tobytes())
-    leaves = getattr(prob.eq, "_invariant_leaves", None)
-    if leaves is None:
-        leaves = {}
-        try:
-            prob.eq._invariant_leaves = leaves
-        except AttributeError:   # a frozen or slotted stand-in: found again next time
-            pass
+    from pilotbdft.bondgraph.memo import memo
+    leaves = memo(prob.eq, "invariant_leaves", dict)
     if point not in leaves:
         leaf = invariant_leaf(prob.eq, prob.pvec, prob.x_eq, states=S, count=count,
                               steps=LEAF_STEPS)

@@ -45,18 +45,10 @@ def model_jacobian(eq):
                 keep_if=lambda f: fn.class_name() == "External")
 
 
-def kept(obj, name, make, keep_if=lambda f: True):
-    """obj.name if set, else make() (kept on obj when keep_if holds and obj takes it)."""
-    found = getattr(obj, name, None)
-    if found is not None:
-        return found
-    made = make()
-    if keep_if(made):
-        try:
-            setattr(obj, name, made)
-        except AttributeError:   # a frozen or slotted stand-in
-            pass
-    return made
+def kept(obj, name, make, keep_if=None):
+    """make(), kept on obj under `name` when keep_if holds (`bondgraph.memo.memo`)."""
+    from pilotbdft.bondgraph.memo import memo
+    return memo(obj, name, make, keep_if)
 
 
 def prepare_model(eq):
