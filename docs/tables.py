@@ -45,7 +45,7 @@ NE = "not evaluated"
 # Documents with tables of job results. docs/periodic.md is kept by hand by its owner;
 # timing tables belong to benchmarks/ and are not generated.
 DOCUMENTS = ("README.md", "docs/claims.md", "docs/linear.md", "docs/rpc.md", "docs/sensitivity.md",
-             "docs/population.md", "docs/results.md", "docs/interchange.md")
+             "docs/population.md", "docs/results.md", "docs/interchange.md", "docs/tasks.md")
 
 # ----------------------------------------------------------------------------- runs
 
@@ -69,6 +69,7 @@ RUNS = {
     "linearize_interior": {"args": ["linearize", "--kp", "1.25", "--alpha", "1", "--a0", "0.05"],
                            "keep": ["linearize.json"]},
     "sensitivity": {"args": ["sensitivity"], "keep": ["sensitivity.csv"]},
+    "tasks": {"args": ["tasks"], "keep": ["tasks.json", "tasks.png"]},
     "sensitivity_optimised": {"args": ["sensitivity", "--optimise-a0"],
                               "keep": ["sensitivity.csv"]},
 }
@@ -569,6 +570,54 @@ def sensitivity_peak(runs):
 def sensitivity_optimised(runs):
     """docs/sensitivity.md: top 10 by |elasticity of the peak gain|, optimised a0 held fixed."""
     return table(SENS_HEADER, _sens(runs, "sensitivity_optimised", "e_peak_gain"))
+
+
+TASK_NAMES = (("position", "PT"), ("force", "FT"), ("relax", "RT"))
+
+
+@registered("tasks-parameters")
+def tasks_parameters(runs):
+    """docs/tasks.md: each task's parameters, cost terms, and the checks of its optimum."""
+    doc = runs.json("tasks", "tasks.json")
+    rows = []
+    for key, short in TASK_NAMES:
+        t = doc["tasks"][key]
+        p, st, hb = t["parameters"], t["stationarity"], t.get("harmonic_balance_check", {})
+        rows.append([short, num(p["kp"]), st["kp"]["where"], num(p["kv"]), st["kv"]["where"],
+                     num(p["c"]), num(t["stick_angle_variance_rad2"]),
+                     num(t["grip_force_variance_N2"]), num(t["cost_terms"]["effort"]),
+                     num(t["cost"]), hb.get("verdict", NE) + (
+                         f" ({pct(hb['max_gain_relative_difference'])})" if "verdict" in hb else "")])
+    return table(["task", "kp", "kp at", "kv", "kv at", "c", "E[stick²] [rad²]", "E[F²] [N²]",
+                  "effort E[Σa²]", "cost J", "harmonic balance (largest gain difference)"], rows)
+
+
+@registered("tasks-verdicts")
+def tasks_verdicts(runs):
+    """docs/tasks.md: the verdicts with the numbers their rules compared."""
+    doc = runs.json("tasks", "tasks.json")
+    units = ("peak frequency [Hz]", "peak gain [rad/(m/s²)]", "mean log10 of the admittance gain [rad/N]")
+    rows = []
+    for v, unit in zip(doc["verdicts"], units):
+        nums = next(val for k, val in v["numbers"].items() if isinstance(val, dict))
+        rows.append([v["claim"], v["verdict"], unit, *(num(nums.get(k)) for k, _ in TASK_NAMES)])
+    return table(["claim", "verdict", "compared", "PT", "FT", "RT"], rows)
+
+
+@registered("tasks-weight")
+def tasks_weight(runs):
+    """docs/tasks.md: the optimum and the verdicts when the effort weight moves 10x."""
+    doc = runs.json("tasks", "tasks.json")
+    base = {"weight_factor": 1.0, "effort_weight": doc["setup"]["effort_weight"],
+            "parameters": {k: doc["tasks"][k]["parameters"] for k, _ in TASK_NAMES},
+            "verdicts": [v["verdict"] for v in doc["verdicts"]]}
+    rows = []
+    for s in sorted([base, *doc["effort_weight_sensitivity"]], key=lambda s: s["effort_weight"]):
+        cells = [f"{num(s['parameters'][k]['kp'])} / {num(s['parameters'][k]['kv'])} / "
+                 f"{num(s['parameters'][k]['c'])}" for k, _ in TASK_NAMES]
+        rows.append([num(s["effort_weight"]), *cells, ", ".join(v.split(":")[0] for v in s["verdicts"])])
+    return table(["w", "PT kp / kv / c", "FT kp / kv / c", "RT kp / kv / c", "verdicts (a), (b), (c)"],
+                 rows)
 
 
 # ----------------------------------------------------------------------------- documents
