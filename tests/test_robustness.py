@@ -50,6 +50,14 @@ def _run(args, out, timeout=GUARD_S, **env):
     return p.returncode, stdout, stderr
 
 
+def _stored(out) -> int:
+    """Units in the store so far (0 before the store and its table exist)."""
+    try:
+        return _units(out) if (Path(out) / "results.sqlite").exists() else 0
+    except sqlite3.OperationalError:
+        return 0
+
+
 def _units(out, kind="bdft"):
     con = sqlite3.connect(Path(out) / "results.sqlite")
     try:
@@ -360,11 +368,16 @@ def test_far_too_stiff_model_fails_in_one_line(tmp_path):
 @pytest.mark.slow
 def test_hundred_thousand_frequencies_run_in_bounded_memory(tmp_path):
     """--freqs 0.8:8:100000 is accepted (its results fit the budget) and runs in batches:
-    the resident memory after 30 s of sweeping stays far below the 21.5 GB of the issue."""
+    once 64 frequencies (eight batches of 8) are in the store, the peak resident memory stays
+    far below the 21.5 GB of the issue. The wait is on that event; GUARD_S guards a hang."""
     args = ["bdft", "--a0", "0.05", "--kp", "0.5", "--alpha", "1", "--no-bare",
             "--freqs", "0.8:8:100000"]
     p = _start(args, tmp_path, PILOTBDFT_PROGRESS="1")
-    time.sleep(45)
+    t0 = time.monotonic()
+    while _stored(tmp_path) < 64:
+        assert p.poll() is None, p.communicate()[1][-1000:]
+        assert time.monotonic() - t0 < GUARD_S, "no 64 frequencies stored: hung?"
+        time.sleep(0.2)
     status = Path(f"/proc/{p.pid}/status").read_text()
     peak_kb = int(re.search(r"VmHWM:\s+(\d+)", status).group(1))
     p.send_signal(signal.SIGINT)

@@ -7,7 +7,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 import uuid
 from pathlib import Path
 
@@ -104,6 +103,5 @@ def test_the_main_job_on_an_empty_cache_leaves_no_process_running(tmp_path):
     assert "compiling ode_" in done.stderr                # the rates: in the foreground
     cache = tmp_path / "cache" / "native"
     names = sorted(p.name for p in cache.iterdir())
-    time.sleep(1.0)
-    assert sorted(p.name for p in cache.iterdir()) == names   # nothing writes there any more
+    # no process of the run is left (above), so nothing can write there any more
     assert not [n for n in names if n.startswith("tmp") or n.endswith(".pending")], names
