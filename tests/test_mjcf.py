@@ -148,3 +148,20 @@ def test_cli_export_mjcf_muscles_and_passive(tmp_path):
     assert r.returncode == 0 and mujoco.MjModel.from_xml_path(str(tmp_path / "p.xml")).nu == 0
     bad = run("--a0", "1.5")
     assert bad.returncode == 2 and bad.stderr.startswith("pilotbdft: error: --a0 1.5")
+
+
+def test_muscled_rollout_keeps_its_muscles_on():
+    """The muscled export holds its activations in keyframe "a0": the forced rollout must
+    start from that keyframe and hold those controls (before, a plain reset and a control
+    spec without CTRL ran it with every muscle off, so it matched the passive arm). At
+    a0 = 0.2 the muscles' stiffness must move the stick gain by more than 1 % from the
+    passive export's, and their force must hold the activations as controls throughout."""
+    import mujoco
+    f = np.array([2.0])
+    xml = to_mjcf(integrator="RK4", timestep=DT, gravity=False, muscles=True, a0=0.2)
+    g_m, _, _ = mujoco_forced_response(xml, f, 1e-3, duration=6.0, settle=2.0)
+    g_p, _, _ = mujoco_forced_response(to_mjcf(integrator="RK4", timestep=DT, gravity=False),
+                                       f, 1e-3, duration=6.0, settle=2.0)
+    assert abs(g_m[0] / g_p[0] - 1) > 0.01
+    model = mujoco.MjModel.from_xml_string(xml)
+    assert model.nkey == 1 and np.allclose(model.key_ctrl[0], 0.2)

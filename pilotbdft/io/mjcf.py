@@ -247,7 +247,8 @@ def mujoco_forced_response(xml, freqs, amplitude=1.0, axis="lateral", duration=1
                            fit_seconds=2.0, settle=5.0, threads=2):
     """Gain (rad/(m/s^2)) and phase (deg) of the stick hinge angle under a(t) =
     A sin(2 pi f t) along `axis`, by MuJoCo `rollout` of `duration` s per frequency (all
-    frequencies batched) from the static state reached after `settle` s unforced; fitted
+    frequencies batched) from the static state reached after `settle` s unforced, started
+    from the model's first keyframe (its activations held as controls throughout); fitted
     on the last whole cycles within `fit_seconds`. Returns (gain, phase_deg, seconds of
     the forced rollout)."""
     import time
@@ -261,7 +262,13 @@ def mujoco_forced_response(xml, freqs, amplitude=1.0, axis="lateral", duration=1
     data = [mujoco.MjData(model) for _ in range(max(1, threads))]
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     d0 = data[0]
-    mujoco.mj_resetData(model, d0)
+    # the exported model's first keyframe holds its activations (a0) as controls: a plain
+    # reset would start, and run, with every muscle off
+    if model.nkey:
+        mujoco.mj_resetDataKeyframe(model, d0, 0)
+    else:
+        mujoco.mj_resetData(model, d0)
+    held = d0.ctrl.copy()
     nset = int(round(settle / model.opt.timestep))
     for _ in range(nset):
         mujoco.mj_step(model, d0)
@@ -272,15 +279,20 @@ def mujoco_forced_response(xml, freqs, amplitude=1.0, axis="lateral", duration=1
     t = np.arange(1, nstep + 1) * dt                 # state after each step
     force_dir = get_axis(axis).vector()
     masses = model.body_mass.copy()
-    ctrl = np.zeros((freqs.size, nstep, model.nbody * 6))
+    # rollout sets every control of the spec each step: the held activations (mjSTATE_CTRL
+    # comes first in the state order), then the d'Alembert forces (XFRC_APPLIED)
+    nu = model.nu
+    ctrl = np.zeros((freqs.size, nstep, nu + model.nbody * 6))
+    ctrl[:, :, :nu] = held
     # the control is held over each step: sampled at the step's midpoint, the held sine has
     # no half-step delay (phase exact to O(dt^2), amplitude sinc(w dt / 2))
     a = amplitude * np.sin(2 * np.pi * freqs[:, None] * (t - 0.5 * dt)[None, :])
     for b in range(model.nbody):
-        ctrl[:, :, 6 * b:6 * b + 3] = -masses[b] * a[:, :, None] * force_dir[None, None, :]
+        ctrl[:, :, nu + 6 * b:nu + 6 * b + 3] = -masses[b] * a[:, :, None] * force_dir[None, None, :]
     t0 = time.perf_counter()
     state, _ = rollout.rollout(model, data, np.tile(x0, (freqs.size, 1)), ctrl,
-                               control_spec=mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+                               control_spec=mujoco.mjtState.mjSTATE_CTRL
+                               | mujoco.mjtState.mjSTATE_XFRC_APPLIED)
     elapsed = time.perf_counter() - t0
     qadr = model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, STICK_JOINT)]
     theta = state[:, :, 1 + qadr]                     # state = [time, qpos, qvel, ...]
