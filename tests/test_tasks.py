@@ -127,7 +127,7 @@ def job_run(tmp_path_factory):
     from pilotbdft.pilot.assembly import ModelOptions
     out = tmp_path_factory.mktemp("tasks")
     o = TasksOptions(model=ModelOptions(), search=TaskOptions(c_grid=(C_MIN,), maxiter=3),
-                     weight_factors=(10.0,),
+                     weight_factors=(10.0,), population=2,
                      freqs_hz=(0.3, 10.0, 25), check=False)
     run_tasks(out, o)
     return out
@@ -156,6 +156,15 @@ def test_tasks_json_layout(job_run):
         assert set(v) == {"claim", "rule", "verdict", "numbers"}
         assert v["verdict"].split(":")[0] in ("holds", "does not hold", "not evaluated")
     assert (job_run / "tasks.png").stat().st_size > 10_000
+    pop = doc["population"]
+    for task in ("position", "force", "relax"):
+        env = pop["envelope_bdft_gain_rad_per_mps2"][task]
+        assert np.all(np.array(env["min"]) <= np.array(env["q50"]))
+        assert np.all(np.array(env["q50"]) <= np.array(env["max"]))
+        assert len(pop["gain_margins"][task]["gain_margin"]) + sum(
+            f["task"] == task for f in pop["failed"]) == 2
+    dm = pop["design_margin"]
+    assert dm["gain_margin"] == min(min(v["gain_margin"]) for v in pop["gain_margins"].values())
 
 
 @pytest.mark.slow

@@ -16,8 +16,10 @@ def _options(args):
     if not tau >= 0:
         raise UserError(f"--reflex-delay: must be >= 0 s, got {tau:g}")
     model = ModelOptions(reflex_delay=tau)
+    if args.population < 0:
+        raise UserError(f"--population: must be >= 0, got {args.population}")
     return TasksOptions(model=model, cost=CostOptions(weight=args.weight),
-                        check=not args.no_check)
+                        check=not args.no_check, population=args.population, seed=args.seed)
 
 
 def run(args):
@@ -32,6 +34,9 @@ def run(args):
               f"E[F^2]={rec['grip_force_variance_N2']:.3g} N^2")
     for v in doc["verdicts"]:
         print(f"  {v['claim']}: {v['verdict']}")
+    dm = doc.get("population", {}).get("design_margin")
+    if dm:
+        print(f"design gain margin {dm['gain_margin']:.3g} (task {dm['task']}, pilot {dm['pilot']})")
     return wrote(args.out, ["tasks.json", "tasks.nc", "tasks.png"])
 
 
@@ -46,4 +51,7 @@ def register(sub):
                    "pilot/data/reflex.toml; 0: eq. (57) without delay)")
     s.add_argument("--no-check", action="store_true",
                    help="skip the harmonic-balance check of each optimum")
+    s.add_argument("--population", type=int, default=0, metavar="N",
+                   help="sampled pilots: BDFT envelope and PAO margin per task (0: none)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the sampled pilots")
     s.add_argument("--out", default="results/tasks")

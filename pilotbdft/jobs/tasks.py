@@ -42,6 +42,10 @@ class TasksOptions:
         (first, last, count) of the log-spaced grid of the BDFT and admittance curves (Hz).
     check : bool
         Check each optimum by harmonic balance.
+    population : int
+        Sampled pilots for the BDFT envelopes and PAO margins per task (0: none).
+    seed : int
+        Seed of the sampled pilots.
 
     Examples
     --------
@@ -54,6 +58,8 @@ class TasksOptions:
     weight_factors: tuple = (0.1, 10.0)
     freqs_hz: tuple = (0.1, 20.0, 121)
     check: bool = True
+    population: int = 0
+    seed: int = 0
 
     def grid(self) -> np.ndarray:
         """The curves' frequencies (Hz).
@@ -193,6 +199,8 @@ def run_tasks(out, options: TasksOptions | None = None, progress=no_progress) ->
                      "units": {"kp": "1", "kv": "1", "c": "1 (activation)",
                                "stick_angle_variance_rad2": "rad^2",
                                "grip_force_variance_N2": "N^2"}}}
+    if o.population:
+        doc["population"] = _population(o, pm.options, results, f, progress)
     write_json(folder / "tasks.json", doc)
     _write_netcdf(folder / "tasks.nc", doc, f)
     from pilotbdft.io.files import atomic_path
@@ -200,6 +208,52 @@ def run_tasks(out, options: TasksOptions | None = None, progress=no_progress) ->
     with atomic_path(folder / "tasks.png") as tmp:
         tasks_figure(doc).savefig(tmp, format="png", dpi=120)
     return doc
+
+
+def _population(o, model_options, results, f, progress) -> dict:
+    """Envelopes and margins over sampled pilots holding the nominal tasks' parameters."""
+    from pilotbdft.analysis.linear.pilot import UnstableEquilibrium
+    from pilotbdft.analysis.population.sampling import build_pilot, sample_population
+    from pilotbdft.analysis.tasks.cost import TaskPilot
+    from pilotbdft.analysis.tasks.population import design_margin, envelope_of, pilot_task_curves
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.vehicle import load_vehicle
+    veh, sample = load_vehicle(), sample_population(int(o.population), seed=int(o.seed))
+    per = {t: {"gains": [], "margins": [], "pilots": []} for t in TASKS}
+    failed, pilots = [], []
+    with progress(int(o.population), "tasks population", "pilot") as bar:
+        for i in range(int(o.population)):
+            row = {k: sample[k].values[i] for k in sample.data_vars if sample[k].dims == ("pilot",)}
+            pilots.append({"pilot": i, "sex": str(row["sex"]), "stature_m": float(row["stature"]),
+                           "mass_kg": float(row["mass"])})
+            pm = build_pilot_model(build_pilot(row), options=model_options)
+            tp = TaskPilot(pm.pade() if model_options.reflex_delay > 0 else pm, o.cost)
+            for t in TASKS:
+                p = results[t]["parameters"]
+                try:
+                    rec = pilot_task_curves(tp, (p["kp"], p["kv"], p["c"]), f, veh)
+                except UnstableEquilibrium as exc:
+                    failed.append({"pilot": i, "task": t, "reason": str(exc)})
+                    continue
+                per[t]["gains"].append(rec["bdft_gain"])
+                per[t]["margins"].append(rec["gain_margin"])
+                per[t]["pilots"].append(i)
+            bar.update(1)
+    margins = {t: v["margins"] for t, v in per.items() if v["margins"]}
+    dm = design_margin(margins) if margins else {}
+    if dm:   # pilot indices of the sample, not of the list of those that ran
+        for t, m in dm["per_task"].items():
+            m["pilot"] = per[t]["pilots"][m["pilot"]]
+        dm["pilot"] = dm["per_task"][dm["task"]]["pilot"]
+    return {"pilots": int(o.population), "seed": int(o.seed), "sample": pilots,
+            "assumption": "each sampled pilot holds the nominal pilot's task parameters "
+                          "(kp, kv, c; its own posture solution at c); not re-optimised",
+            "vehicle": veh.name, "frequencies_hz": f.tolist(),
+            "envelope_bdft_gain_rad_per_mps2": {t: envelope_of(v["gains"]) for t, v in per.items()
+                                                if v["gains"]},
+            "gain_margins": {t: {"pilot": v["pilots"], "gain_margin": v["margins"]}
+                             for t, v in per.items()},
+            "design_margin": dm, "failed": failed}
 
 
 def _write_netcdf(path: Path, doc, f):
