@@ -167,7 +167,9 @@ def to_mjcf(params=None, options: MjcfOptions | None = None, **changes) -> str:
     from pilotbdft.pilot.params import load_pilot
     p = params if params is not None else load_pilot()
     st, post = p.stick, p.posture
-    root = ET.Element("mujoco", model="pilot_passive" if o.with_pilot else "bare_stick")
+    name = ("pilot_muscled" if o.muscles else "pilot_passive") if o.with_pilot else "bare_stick"
+    root = ET.Element("mujoco", model=name)
+    root.append(ET.Comment(_header(o)))
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
     if o.with_pilot and o.joints == "ball":
         ET.SubElement(root, "size", nuser_jnt="6")
@@ -187,12 +189,46 @@ def to_mjcf(params=None, options: MjcfOptions | None = None, **changes) -> str:
     _inertial(stick, (1 - share) * mass, com, (1 - share) * J)
     if o.with_pilot:
         bodies = _add_arm(world, p, o.alpha, share, mass, com, J, o.joints)
+        _add_capsules({**bodies, "stick": stick}, p)
         _add_weld(root, opt, o)
         if o.muscles:
             from pilotbdft.io.mjcf_muscles import add_muscles
             add_muscles(root, {"world": world, **bodies}, p, o.a0)
     ET.indent(root)
     return ET.tostring(root, encoding="unicode")
+
+
+# m: radius of the segments' capsules, drawn only (assumption: a forearm-like 3 cm; the
+# capsules take no part in contact or inertia, which the <inertial> elements state)
+CAPSULE_RADIUS = 0.03
+
+
+def _header(o: MjcfOptions) -> str:
+    """Units, conventions, provenance and the keyframe rule, for a reader of the file."""
+    from pilotbdft import __version__
+    lines = [f" Written by pilotbdft {__version__} (io.mjcf.to_mjcf), from the pilot data file's",
+             " bodies, joints and stick. Units SI: m, kg, s, rad, N, N m/rad.",
+             " Axes: the airframe's, x forward, y up, z right; gravity along -y.",
+             " Stick hinge '" + STICK_JOINT + "': positive = grip to the right.",
+             " Capsules are drawn only (contype = conaffinity = 0); <inertial> gives the masses."]
+    if o.muscles:
+        lines += [" Muscles: one spatial tendon + MuJoCo muscle each, activation held at a0.",
+                  " Keyframe 'a0' holds those activations: apply it (mj_resetDataKeyframe(m, d, 0))",
+                  " and keep ctrl at its values (rollout: put mjSTATE_CTRL in the control spec),",
+                  " or the muscles are off."]
+    return "\n" + "\n".join(lines) + "\n"
+
+
+def _add_capsules(bodies, p):
+    """A capsule along each segment, joint to joint in the body's frame (for viewers)."""
+    j = p.joints
+    ends = {"humerus": (j["shoulder"].position_in_child, j["elbow"].position_in_parent),
+            "forearm": (j["elbow"].position_in_child, j["wrist"].position_in_parent),
+            "stick": (np.zeros(3), j["wrist"].position_in_child)}
+    for name, (a, b) in ends.items():
+        ET.SubElement(bodies[name], "geom", name=f"{name}_capsule", type="capsule",
+                      fromto=_vec(np.concatenate([a, b])), size=f"{CAPSULE_RADIUS:g}",
+                      contype="0", conaffinity="0", group="1")
 
 
 def _add_weld(root, opt, o: MjcfOptions):
