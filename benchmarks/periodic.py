@@ -18,8 +18,8 @@ One setting (kp = 0.5, kv = 0, alpha = 1, a0 = 0.05 for every muscle: fixed, no 
 * mujoco: `rollout` of the exported passive arm + stick (three hinges per spherical
   joint, plain MJCF), 20 x 10 s at 1 ms (implicitfast), all frequencies in one batch on 2
   threads: the speed baseline;
-* linear: `frequency_response` at 1000 frequencies from the modal split (and, separately,
-  linearisation + split).
+* linear: `modal.transfer` (direct solves) at 1000 frequencies (and, separately,
+  linearisation + modal split).
 
 Accuracy: gains and phases of the periodic solver against a tight time-marching reference
 (CVODES rtol 1e-9, steady to 1e-7) at 1 and 5 m/s^2; on the passive model (no muscles),
@@ -55,7 +55,7 @@ import numpy as np  # noqa: E402
 from pilotbdft.analysis.steady.marching import SteadyStateProblem, equilibrium, fit_harmonic, steady_states  # noqa: E402
 from pilotbdft.analysis.steady.sweep import SweepOptions  # noqa: E402
 from pilotbdft.analysis.compiled import cycle_integrator  # noqa: E402
-from pilotbdft.analysis.linear.modal import frequency_response, linear_model  # noqa: E402
+from pilotbdft.analysis.linear.modal import linear_model, transfer  # noqa: E402
 from pilotbdft.analysis.operating import reflex_params  # noqa: E402
 from pilotbdft.analysis.steady.periodic import PeriodicProblem, periodic_sweep  # noqa: E402
 from pilotbdft.bondgraph.reduction import reduce_states  # noqa: E402
@@ -258,14 +258,14 @@ def main(argv=None):
 
     split, b, c = linear_model(eq, x_eq, pv)
     f1000 = np.geomspace(0.1, 20, 1000)
-    t_lin, _ = timed(lambda: frequency_response(split, b, c, f1000), max(R, 5))
+    t_lin, _ = timed(lambda: transfer(split.A, b, c, f1000), max(R, 5))
     t_lin_setup, _ = timed(lambda: linear_model(eq, x_eq, pv), R)
 
     # state and stiffness economy: the exact pivot; and where one iteration's time goes
     pe, eqe, pve, xe, ie = setting(soft_pivot=False)
     t_hb_exact, (prob_e, hb_e) = timed(lambda: periodic_run(eqe, xe, pve, ie, 1.0), R)
     split_e, be, ce = linear_model(eqe, xe, pve)
-    t_lin_e, _ = timed(lambda: frequency_response(split_e, be, ce, f1000), max(R, 5))
+    t_lin_e, _ = timed(lambda: transfer(split_e.A, be, ce, f1000), max(R, 5))
     N = 16
     X = prob._initial(2 * np.pi * 2.0, N)
     t_rhs, _ = timed(lambda: prob.rates(X, np.arange(N) / N / 2.0, 2 * np.pi * 2.0), 20)
