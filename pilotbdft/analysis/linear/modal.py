@@ -1,6 +1,7 @@
 """Linearisation of the generated equations (exact CasADi Jacobians) and modal analysis."""
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -67,14 +68,24 @@ class ModalSplit:
     """A split into its distinct non-zero eigenvalues (eigvals, right/left eigenvectors with
     left^H right = I) and a zero cluster that is nilpotent of index <= 2 (the redundant
     states of a bond-graph model: conservation laws and their integrals). `left_null` is an
-    orthonormal basis of the cluster's left invariant subspace (the conserved directions)."""
+    orthonormal basis of the cluster's left invariant subspace (the conserved directions),
+    computed when first asked for (two SVDs: most uses need only the resolvent)."""
     A: np.ndarray
     eigvals: np.ndarray
     right: np.ndarray
     left: np.ndarray
-    left_null: np.ndarray
     AP: np.ndarray          # A times the projector on the zero cluster (nilpotent)
     P: np.ndarray           # that projector, I - right left^H
+
+    @functools.cached_property
+    def left_null(self) -> np.ndarray:
+        """Orthonormal real basis of the zero cluster's left invariant subspace."""
+        n = self.A.shape[0]
+        null = sla.null_space(self.right.conj().T) if self.eigvals.size else np.eye(n)
+        null = np.real_if_close(null, tol=1e6)
+        if np.iscomplexobj(null):   # a real basis of the same (conjugation-invariant) subspace
+            null = sla.orth(np.hstack([null.real, null.imag]))
+        return null
 
     def resolvent_apply(self, s, r):
         """(s I - A)^-1 r for complex s != 0 (scalar, or one per column of r)."""
@@ -104,11 +115,7 @@ def modal_split(A, zero_tol=1e-9) -> ModalSplit:
     AP = A @ P
     if np.linalg.norm(AP @ AP) > 1e-7 * norm ** 2 * max(1.0, np.linalg.norm(P)):
         raise ValueError("zero cluster of A is not nilpotent of index <= 2")
-    null = sla.null_space(vr.conj().T) if lam.size else np.eye(n)
-    null = np.real_if_close(null, tol=1e6)
-    if np.iscomplexobj(null):   # a real basis of the same (conjugation-invariant) subspace
-        null = sla.orth(np.hstack([null.real, null.imag]))
-    return ModalSplit(A, lam, vr, vl, null, np.real_if_close(AP, tol=1e6), np.real_if_close(P, tol=1e6))
+    return ModalSplit(A, lam, vr, vl, np.real_if_close(AP, tol=1e6), np.real_if_close(P, tol=1e6))
 
 
 def transfer(A, B, C, freqs_hz) -> np.ndarray:
