@@ -43,7 +43,8 @@ def test_threads_and_processes_started_in_the_block_do_not_see_ctrl_c():
             t.start()
             t.join()
             seen["child"] = _child_mask()
-            os.kill(os.getpid(), signal.SIGINT)
+            # to this thread (a signal to the process may go to any thread not blocking it)
+            signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
             seen["pending"] = signal.SIGINT in signal.sigpending()
     assert seen == {"thread": True, "child": True, "pending": True}
     assert not _thread_mask()   # the mask is restored

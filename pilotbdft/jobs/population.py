@@ -125,13 +125,17 @@ def _prepare(path: Path, sample, settings, freqs, a0, base, strength_law, n_musc
                                 "store layout; choose another --out or delete it")
         return old
     tmpl = _template(sample, settings, freqs, n_muscles, key, a0)
+    import shutil
     tmp = path.with_name(path.name + ".creating")
     if tmp.exists():
-        import shutil
         shutil.rmtree(tmp)
-    tmpl.to_zarr(tmp, mode="w", compute=True, encoding=_encoding(tmpl), zarr_format=ZARR_FORMAT,
-                 consolidated=False)
-    tmp.rename(path)  # the store appears complete or not at all
+    try:
+        tmpl.to_zarr(tmp, mode="w", compute=True, encoding=_encoding(tmpl), zarr_format=ZARR_FORMAT,
+                     consolidated=False)
+        tmp.rename(path)  # the store appears complete or not at all
+    except BaseException:   # Ctrl-C or a failed write: no half-made store is left
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     return open_population(path)
 
 
@@ -339,8 +343,9 @@ def _execute(todo, scheduler, n_workers, progress):
 def _sigint_blocked():
     """SIGINT blocked in this thread while the cluster starts: every thread and worker
     process it starts inherits the mask, so a Ctrl-C of the terminal (sent to the whole
-    process group) reaches only this thread, which stops the cluster in order. A Ctrl-C
-    meanwhile stays pending and is raised when the block ends. The resource tracker starts
+    process group) reaches only this process, which stops the cluster in order. A Ctrl-C
+    meanwhile is raised when the block ends (or, if a thread started earlier takes it, as
+    soon as Python runs its handler). The resource tracker starts
     first: its start unblocks SIGINT in the thread that starts it (the cluster's loop)."""
     if threading.current_thread() is not threading.main_thread():
         yield
