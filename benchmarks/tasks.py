@@ -12,6 +12,7 @@ many cost evaluations' worth the job costs) and whether it stays within "a few m
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -19,6 +20,9 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+# as the CLI does (cli.main): OpenBLAS threads on a shared 2-core machine spin against the
+# other processes (this benchmark with threaded BLAS: over 7x the CPU time of the CLI run)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from pilotbdft.analysis.tasks.cost import C_MIN, TaskPilot  # noqa: E402
 from pilotbdft.jobs.tasks import TasksOptions, run_tasks  # noqa: E402
