@@ -27,7 +27,9 @@ for MuJoCo. Where the two formalisms differ, and what that does:
   line of action, driven by MuJoCo's own muscle actuator at a constant a0. Its force law
   differs and the reflex loop a = clip(a0 + kp x) cannot be written as an actuator, so this
   is interchange of geometry and strength, not the same model; the passive anchor
-  (`muscles=False`, the default) is the like-for-like comparison.
+  (`muscles=False`, the default) is the like-for-like comparison. `muscles="callback"`
+  writes the tendons without actuators for our law and reflex (`io.mjcf_hill`): the
+  muscled like-for-like comparison.
 * Integration: MuJoCo steps with a fixed step (`implicitfast`: joint damping implicit);
   our reference is CVODES or harmonic balance. Its error shrinks with the step.
 
@@ -97,8 +99,10 @@ class MjcfOptions:
         Scales stiffness and damping of `params.alpha_joints`, as the model does.
     gravity : bool
         False switches gravity off (as `build_pilot_model(gravity=False)`).
-    muscles : bool
-        Add every enabled muscle as a tendon + MuJoCo muscle at activation `a0`.
+    muscles : bool or str
+        True or "mujoco": every enabled muscle as a tendon + MuJoCo muscle at activation
+        `a0`; "callback": the tendons only, for our law and reflex as a passive callback
+        (`io.mjcf_hill.HillTendons`, with `joints="ball"`); False: none.
     a0 : float
         The muscles' constant activation.
     joints : str
@@ -118,7 +122,7 @@ class MjcfOptions:
     link_share: float = 0.1
     alpha: float = 1.0
     gravity: bool = True
-    muscles: bool = False
+    muscles: bool | str = False
     a0: float = 0.05
     joints: str = "hinges"
 
@@ -137,6 +141,8 @@ class MjcfOptions:
         """
         if self.joints not in ("hinges", "ball"):
             raise ValueError(f"joints must be 'hinges' or 'ball', got {self.joints!r}")
+        if self.muscles not in (False, True, "mujoco", "callback"):
+            raise ValueError(f"muscles must be True, False, 'mujoco' or 'callback', got {self.muscles!r}")
         return self
 
 
@@ -167,7 +173,8 @@ def to_mjcf(params=None, options: MjcfOptions | None = None, **changes) -> str:
     from pilotbdft.pilot.params import load_pilot
     p = params if params is not None else load_pilot()
     st, post = p.stick, p.posture
-    name = ("pilot_muscled" if o.muscles else "pilot_passive") if o.with_pilot else "bare_stick"
+    name = ({"callback": "pilot_tendons"}.get(o.muscles, "pilot_muscled") if o.muscles
+            else "pilot_passive") if o.with_pilot else "bare_stick"
     root = ET.Element("mujoco", model=name)
     root.append(ET.Comment(_header(o)))
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
@@ -193,7 +200,7 @@ def to_mjcf(params=None, options: MjcfOptions | None = None, **changes) -> str:
         _add_weld(root, opt, o)
         if o.muscles:
             from pilotbdft.io.mjcf_muscles import add_muscles
-            add_muscles(root, {"world": world, **bodies}, p, o.a0)
+            add_muscles(root, {"world": world, **bodies}, p, o.a0, actuators=o.muscles != "callback")
     ET.indent(root)
     return ET.tostring(root, encoding="unicode")
 
@@ -211,7 +218,11 @@ def _header(o: MjcfOptions) -> str:
              " Axes: the airframe's, x forward, y up, z right; gravity along -y.",
              " Stick hinge '" + STICK_JOINT + "': positive = grip to the right.",
              " Capsules are drawn only (contype = conaffinity = 0); <inertial> gives the masses."]
-    if o.muscles:
+    if o.muscles == "callback":
+        lines += [" Muscles: one spatial tendon each, no actuator; tendon user = (f0 N, l_norm m,",
+                  " vmax m/s). Our Hill law and reflex act through a passive callback",
+                  " (pilotbdft.io.mjcf_hill.HillTendons); without it the tendons carry no force."]
+    elif o.muscles:
         lines += [" Muscles: one spatial tendon + MuJoCo muscle each, activation held at a0.",
                   " Keyframe 'a0' holds those activations: apply it (mj_resetDataKeyframe(m, d, 0))",
                   " and keep ctrl at its values (rollout: put mjSTATE_CTRL in the control spec),",
