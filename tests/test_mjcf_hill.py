@@ -129,3 +129,31 @@ def test_operating_point_matches_ours(ours):
     # resolving power: the sag that a0 holds moves the lengths far more than the bound
     reference = HillTendons(m, ReflexSetting(A0)).l_op
     assert np.max(np.abs(reference - op.l_op)) > 100 * bound
+
+
+@pytest.mark.slow
+def test_forced_gain_matches_our_harmonic_balance(ours):
+    """BDFT of the muscled arm, kp = 0.5, a0 = 0.05 for every muscle, 0.2 m/s^2 lateral at
+    0.8, 2 and 8 Hz: MuJoCo (RK4, 0.5 ms, weld time constant = the step, our joint law,
+    muscle law and reflex as callbacks, l_op our operating point) against our harmonic
+    balance of the same model (`SweepRunner`, pivot closed exactly), within the issue's
+    goal of 1e-4 in gain (relative) and 1e-4 rad in phase. Error budget of the MuJoCo side:
+    the grip weld's residual compliance ~ tc^2 (2e-6 here: a second run at 2 tc moves the
+    gain by 4x that), the transient left after 6 s (a 10 s run moves the gain by < 1.1e-7),
+    RK4 ~ (w dt)^4 / 120 < 1e-9 and the fit on whole cycles (exact for a periodic signal
+    up to its 3rd harmonic); ours is converged to ~1e-7 (harmonic balance against tight
+    marching). The sum is ~30x inside the goal."""
+    from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
+    pm = ours[0]
+    freqs = [0.8, 2.0, 8.0]
+    setting = Setting(kp=0.5, kv=0.0, alpha=1.0, amplitude=0.2)
+    a0 = np.full(len(pm.muscles), A0)
+    runner = SweepRunner(pm)
+    ds = runner.run(setting, freqs, a0)
+    assert bool(ds["converged"].values.all())
+    l_op = runner.param_vector(setting, a0)[runner.eq.param_slices["l_op"]]
+    gain, phase, _ = hill_forced_response(hill_mjcf(pm.params, timestep=5e-4),
+                                          ReflexSetting(A0, l_op, kp=0.5), freqs,
+                                          ForcedRun(amplitude=0.2, duration=6.0, settle=6.0))
+    np.testing.assert_array_less(np.abs(gain / ds["gain"].values - 1), 1e-4)
+    np.testing.assert_array_less(np.abs(phase - ds["phase"].values), np.degrees(1e-4))
