@@ -254,7 +254,8 @@ def test_simulate_csv_equals_netcdf(tmp_path, capsys):
     with (outs["csv"] / "simulation.csv").open() as fh:
         rows = list(csv.reader(fh))
     header, table = rows[0], np.array(rows[1:], float)
-    with xr.open_dataset(outs["netcdf"] / "simulation.nc") as ds:
+    # seconds as stored: the CF time units carry a placeholder epoch (see jobs/simulate.py)
+    with xr.open_dataset(outs["netcdf"] / "simulation.nc", decode_times=False) as ds:
         t = ds["time"].values
         names, cols = [], []
         for k, v in ds.data_vars.items():
