@@ -126,7 +126,9 @@ class HillTendons:
             self._rows = [(int(model.ten_J_rowadr[i]),
                            model.ten_J_colind[model.ten_J_rowadr[i]:][:model.ten_J_rownnz[i]].tolist())
                           for i in range(n)]
-        else:                                     # dense nten x nv
+        else:                                     # older MuJoCo: dense nten x nv
+            if mujoco.MjData(model).ten_J.size != n * self.nv:
+                raise ValueError("this MuJoCo's tendon Jacobian layout is not known to HillTendons")
             self._rows = [(i * self.nv, list(range(self.nv))) for i in range(n)]
         self.forcing = forcing
 
