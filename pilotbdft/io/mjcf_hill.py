@@ -133,8 +133,28 @@ class HillTendons:
         self.forcing = forcing
 
     def tensions(self, lengths, velocities) -> np.ndarray:
-        """Our tension (N, positive pulling) of each tendon at these lengths (m) and
-        lengthening speeds (m/s)."""
+        """Our tension of each tendon at given lengths and lengthening speeds.
+
+        Parameters
+        ----------
+        lengths : array_like
+            Tendon lengths (m), one per tendon.
+        velocities : array_like
+            Lengthening speeds (m/s), one per tendon.
+
+        Returns
+        -------
+        ndarray
+            Tensions (N, positive pulling A and B together).
+
+        Examples
+        --------
+        >>> import mujoco
+        >>> hill = HillTendons(mujoco.MjModel.from_xml_string(hill_mjcf()), ReflexSetting(0.0))
+        >>> t = hill.tensions(hill.l_norm, np.zeros(16))     # a = 0: the passive f3(1) f0
+        >>> bool(np.allclose(t, 1.3 * np.arctan(0.1 * 0.78 ** 10) * hill.f0))
+        True
+        """
         return np.array([_tension(*p, float(length), float(v)) for p, length, v in
                          zip(self._muscles, np.ravel(lengths), np.ravel(velocities))])
 
