@@ -70,6 +70,8 @@ RUNS = {
                            "keep": ["linearize.json"]},
     "sensitivity": {"args": ["sensitivity"], "keep": ["sensitivity.csv"]},
     "tasks": {"args": ["tasks"], "keep": ["tasks.json", "tasks.png"]},
+    "tasks_population": {"args": ["tasks", "--population", "8", "--seed", "0", "--no-check"],
+                         "keep": ["tasks.json"]},
     "sensitivity_optimised": {"args": ["sensitivity", "--optimise-a0"],
                               "keep": ["sensitivity.csv"]},
 }
@@ -618,6 +620,26 @@ def tasks_weight(runs):
         rows.append([num(s["effort_weight"]), *cells, ", ".join(v.split(":")[0] for v in s["verdicts"])])
     return table(["w", "PT kp / kv / c", "FT kp / kv / c", "RT kp / kv / c", "verdicts (a), (b), (c)"],
                  rows)
+
+
+@registered("tasks-population")
+def tasks_population(runs):
+    """docs/tasks.md: per task, the BDFT envelope's peak and the smallest PAO gain margin
+    over the sampled pilots; the design margin."""
+    pop = runs.json("tasks_population", "tasks.json")["population"]
+    dm, rows = pop["design_margin"], []
+    for key, short in TASK_NAMES:
+        env = pop["envelope_bdft_gain_rad_per_mps2"].get(key)
+        m = dm.get("per_task", {}).get(key, {})
+        rows.append([short, num(max(env["min"])) if env else NE, num(max(env["q50"])) if env else NE,
+                     num(max(env["max"])) if env else NE, num(m.get("gain_margin")),
+                     str(m.get("pilot", NE)),
+                     str(sum(f["task"] == key for f in pop["failed"]))])
+    rows.append(["design", "", "", "", num(dm.get("gain_margin")),
+                 f"{dm.get('task', NE)}, pilot {dm.get('pilot', NE)}", ""])
+    return table(["task", "peak of the min BDFT gain [rad/(m/s²)]", "peak of the median",
+                  "peak of the max",
+                  "smallest gain margin", "set by pilot", "pilots refused (unstable)"], rows)
 
 
 # ----------------------------------------------------------------------------- documents
