@@ -173,3 +173,12 @@ def test_tasks_nc_passes_cf_checker(job_run):
     res = subprocess.run(["compliance-checker", "--test=cf:1.8", str(job_run / "tasks.nc")],
                          capture_output=True, text=True, timeout=300)
     assert "All tests passed" in res.stdout, res.stdout[-2000:]
+
+
+@pytest.mark.parametrize("args", [["--weight", "-1"], ["--reflex-delay", "-0.01"],
+                                  ["--population", "-2"]])
+def test_bad_options_end_in_one_line(args, tmp_path, capsys):
+    from pilotbdft.cli import main
+    assert main(["tasks", *args, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Traceback" not in err[0], err
