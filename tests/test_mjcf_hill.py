@@ -32,14 +32,17 @@ def ours():
 def test_callback_export_has_tendons_and_no_actuators(ours):
     """muscles="callback": 16 tendons in our muscle order, carrying (f0, l_norm, vmax) as
     the model uses them, no actuator and no keyframe; the MuJoCo-muscle export keeps its
-    actuators; an unknown muscles option is refused."""
+    actuators, on which the callback refuses to act; an unknown muscles option is refused."""
     pm = ours[0]
     m = mujoco.MjModel.from_xml_string(hill_mjcf(pm.params))
     assert m.nu == 0 and m.nkey == 0 and m.ntendon == len(pm.muscles)
     assert [m.tendon(i).name for i in range(m.ntendon)] == [mu["label"] for mu in pm.muscles]
     expected = [[mu["muscle"].f0, mu["l_norm"], VMAX] for mu in pm.muscles]
     np.testing.assert_allclose(m.tendon_user[:, :3], expected, rtol=1e-9)
-    assert mujoco.MjModel.from_xml_string(to_mjcf(pm.params, muscles=True)).nu == len(pm.muscles)
+    actuated = mujoco.MjModel.from_xml_string(to_mjcf(pm.params, muscles=True, joints="ball"))
+    assert actuated.nu == len(pm.muscles)
+    with pytest.raises(ValueError, match="actuators"):     # the law would act twice
+        HillTendons(actuated, ReflexSetting(A0))
     with pytest.raises(ValueError, match="muscles"):
         to_mjcf(pm.params, muscles="opensim")
 

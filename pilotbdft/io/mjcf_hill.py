@@ -106,6 +106,9 @@ class HillTendons:
         if model.ntendon == 0 or model.nuser_tendon < 3:
             raise ValueError("the model's tendons carry no (f0, l_norm, vmax) user data: "
                              "export with to_mjcf(muscles='callback')")
+        if np.any(model.actuator_trntype == mujoco.mjtTrn.mjTRN_TENDON):
+            raise ValueError("actuators already drive these tendons (a muscles=True export): "
+                             "export with to_mjcf(muscles='callback')")
         n = model.ntendon
         self.names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_TENDON, i) for i in range(n)]
         user = np.asarray(model.tendon_user[:, :3], float)
