@@ -20,6 +20,7 @@ import importlib
 import io
 import json
 import os
+import re
 from pathlib import Path
 
 import pytest
@@ -38,6 +39,10 @@ JOBS = {"bdft": ["run_bdft"], "claims": ["run_claims"], "compile": ["compile_nat
         "simulate": ["run_simulation"], "study": ["run_study"],
         "activations": ["cached_activations"]}
 
+# besides, every function of a jobs module named like an entry point (a newer command's
+# job is stubbed without an entry here)
+ENTRY = re.compile(r"^(run_\w+|\w+_job|rpc_\w+)$")
+
 FILE_OPTIONS = {"--model", "--vehicle", "--measured", "--a0"}
 HOSTILE = ["", " ", "nan", "inf", "-inf", "-1", "0", "1e308", "-1e308", "1e-320",
            "99999999999999999999", "abc", "1,,2", "1,1", "1,2,1.0", "0.8:8:0", "1:1:3",
@@ -50,6 +55,10 @@ PLAUSIBLE = {"--stature": ["1.8", "1.6"], "--mass": ["80", "60"], "--sex": ["m",
              "--population": ["3"], "--n": ["3"], "--readings": ["default"],
              "--amplitudes": ["0.5,1"], "--gearing": ["1,1.1"], "--kp": ["0.5", "0,0.5"],
              "--alpha": ["1", "1,5"], "--a0": ["0.05"], "--duration": ["0.1"]}
+
+
+# options drawn in every command line of a command (its main input, even if optional)
+ALWAYS = {"fit": ("--measured",)}
 
 
 class ReachedWork(BaseException):
@@ -117,11 +126,15 @@ def _mutate(text: str, kind: str, where: float, junk: bytes) -> bytes:
         return "".join(lines[:i] + lines[i + 1:]).encode()
     if kind == "wrong_type":
         import re
-        numbers = list(re.finditer(r"(?<![\w.])-?\d+(\.\d+)?(e-?\d+)?(?![\w.])", text))
+        # numbers that are values (after "= ", ": ", "[", ", " or a CSV comma), not the
+        # digits inside a source string or a comment
+        numbers = list(re.finditer(r"(?:(?<== )|(?<=: )|(?<=\[)|(?<=, )|(?<=,)|(?<=^))"
+                                   r"-?\d+(\.\d+)?(e-?\d+)?(?![\w.])", text, re.M))
         if not numbers:
             return data
         m = numbers[int(where * len(numbers))]
-        return (text[:m.start()] + ['"x"', "[]", "{}", "true", "-1e999", "1e999"][at % 6]
+        return (text[:m.start()] + ['"x"', "[]", "{}", "true", "-1e999", "1e999", "nan", "0",
+                                    "-1", "1e300", "[1, 2]", "x"][at % 12]
                 + text[m.end():]).encode()
     if kind == "schema":
         return (text.replace('"schema_version": 1', '"schema_version": 99')
@@ -180,7 +193,8 @@ def command_line(draw, inputs, folder, names=None):
     prefix, parser = draw(st.sampled_from([c for c in COMMANDS if names is None or c[0][0] in names]))
     actions = [a for a in parser._actions if a.option_strings and a.dest != "help"]
     chosen = draw(st.lists(st.sampled_from(actions), max_size=4, unique_by=lambda a: a.dest))
-    chosen += [a for a in actions if a.required and a not in chosen]
+    chosen += [a for a in actions if (a.required or a.option_strings[0] in ALWAYS.get(prefix[0], ()))
+               and a not in chosen]
     argv = list(prefix)
     for action in chosen:
         if action.nargs == 0:
@@ -196,15 +210,28 @@ def command_line(draw, inputs, folder, names=None):
     return argv
 
 
+def _entry_points():
+    """(module, name) of every job entry point: JOBS, and the functions of each
+    pilotbdft.jobs module whose names match ENTRY."""
+    import inspect
+    import pkgutil
+    import pilotbdft.jobs
+    found = {(importlib.import_module(f"pilotbdft.jobs.{m}"), n) for m, names in JOBS.items()
+             for n in names}
+    for info in pkgutil.iter_modules(pilotbdft.jobs.__path__):
+        mod = importlib.import_module(f"pilotbdft.jobs.{info.name}")
+        found |= {(mod, n) for n, v in vars(mod).items() if ENTRY.match(n)
+                  and inspect.isfunction(v) and v.__module__ == mod.__name__}
+    return sorted(found, key=lambda t: (t[0].__name__, t[1]))
+
+
 @contextlib.contextmanager
 def _validation_only(folder):
     """Jobs stubbed, progress off, working folder `folder`; all restored afterwards."""
     saved, cwd = [], os.getcwd()
-    for module, names in JOBS.items():
-        mod = importlib.import_module(f"pilotbdft.jobs.{module}")
-        for name in names:
-            saved.append((mod, name, getattr(mod, name)))
-            setattr(mod, name, _stub)
+    for mod, name in _entry_points():
+        saved.append((mod, name, getattr(mod, name)))
+        setattr(mod, name, _stub)
     env = os.environ.get("PILOTBDFT_PROGRESS")
     os.environ["PILOTBDFT_PROGRESS"] = "0"
     os.chdir(folder)
