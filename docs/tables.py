@@ -642,6 +642,22 @@ def tasks_population(runs):
                   "smallest gain margin", "set by pilot", "pilots refused (unstable)"], rows)
 
 
+@registered("identification-coverage")
+def identification_coverage(runs):
+    """docs/sensitivity.md: coverage of the fit's nominal 95 % intervals over the seeds of
+    benchmarks/identification_coverage.py, with Clopper-Pearson 95 % intervals."""
+    d = runs.json("identification_coverage", "coverage.json")
+    kinds = {"profile": "profile likelihood (default)", "wald": "Wald (quadratic)"}
+    rows = []
+    for key in ("kp", "alpha"):
+        for kind, label in kinds.items():
+            c = d["coverage"][f"{key}_{kind}"]
+            rows.append([key, label, f"{c['contains']} / {c['seeds']}", pct(c["coverage"]),
+                         f"{pct(c['binomial_95_low'])} – {pct(c['binomial_95_high'])}"])
+    return table(["parameter", "95 % interval", "containing the truth", "coverage",
+                  "binomial 95 % interval of the coverage"], rows)
+
+
 # ----------------------------------------------------------------------------- documents
 
 MARK = re.compile(r"^<!-- table: (?P<name>[\w.-]+) -->\n(?P<body>.*?)^<!-- /table -->$", re.M | re.S)
