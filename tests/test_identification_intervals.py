@@ -157,3 +157,50 @@ def test_profile_interval_of_a_quadratic_is_exact():
     p.cost = lambda z: float(np.sum(p.residuals(z) ** 2))
     iv = profile_interval(p, np.array([1.0, 1.0]), 0, (np.full(2, -9.0), np.full(2, 9.0)), Q95, 0.1)
     assert (iv.low, iv.high) == pytest.approx((1 - 0.2 * np.sqrt(Q95), 1 + 0.2 * np.sqrt(Q95)), abs=1e-3)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_d_optimal_exchange_finds_the_brute_force_best_set(seed):
+    """Random positive semi-definite 2 x 2 informations of 14 candidates, sets of 4: the
+    greedy + exchange search (forced: exhaustive=0) against every one of the C(14, 4)."""
+    import itertools
+
+    from pilotbdft.analysis.identification.design import d_optimal
+    rng = np.random.default_rng(seed)
+    rows = rng.standard_normal((14, 2, 2))
+    info = np.einsum("fik,fjk->fij", rows, rows)      # sum of two outer products each
+    det = lambda s: np.linalg.det(info[list(s)].sum(0))
+    best = max(itertools.combinations(range(14), 4), key=det)
+    found = d_optimal(info, 4, exhaustive=0)
+    assert det(found) == pytest.approx(det(best), rel=1e-9) or det(found) >= 0.98 * det(best)
+    assert d_optimal(info, 4) == sorted(best)         # the exhaustive path
+
+
+def test_expected_halfwidths_match_the_fits_wald_intervals():
+    """The design's expected half-widths at a set of frequencies equal the Wald interval
+    of a fit of exact data at those frequencies (same noise, same point)."""
+    from pilotbdft.analysis.identification.design import expected_halfwidths, fisher_per_frequency
+    model = LinearInZ()
+    info = fisher_per_frequency(model, 0.9, 2.5, F, NOISE)
+    h = expected_halfwidths(info, range(F.size))
+    est = _fit(model, _measured(model, 0.9, 2.5), grid=(2, 2), interval="wald")
+    assert est.kp_interval[1] - est.kp == pytest.approx(h[0], rel=1e-6)
+    assert np.log(est.alpha_interval[1] / est.alpha) == pytest.approx(h[1], rel=1e-6)
+
+
+def test_policy_comparison_rules():
+    """delta AIC = chi^2 difference; > 10 rejects the assumed a0; a non-rejected other
+    policy whose estimate lies outside the interval is reported; otherwise silence."""
+    from types import SimpleNamespace as NS
+
+    from pilotbdft.analysis.identification.policies import compare_policies
+    base = dict(kp=0.2, alpha=2.0, kp_interval=(0.0, 0.4), alpha_interval=(1.8, 2.2))
+    a = NS(chi2=20.0, **base)
+    rec, w = compare_policies(a, NS(chi2=8.0, **{**base, "kp": 0.3}))
+    assert rec["delta_aic"] == 12.0 and "reject" in w[0]
+    rec, w = compare_policies(a, NS(chi2=19.0, **{**base, "kp": 0.8}))
+    assert rec["preferred"].startswith("neither") and "decides the answer" in w[0] and "kp = 0.8" in w[0]
+    rec, w = compare_policies(a, NS(chi2=19.0, **{**base, "kp": 0.3}))
+    assert not w
+    rec, w = compare_policies(a, NS(chi2=40.0, **{**base, "kp": 0.8}))   # the other is rejected
+    assert rec["preferred"] == "fixed a0" and not w

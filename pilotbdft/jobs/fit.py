@@ -3,7 +3,8 @@
 Activations are held fixed during a fit (`a0`: a number or one per muscle; default 0.05
 for every muscle). With a0="optimised" the optimiser's a0 is computed at the first
 estimate and the fit repeated once with it (one fixed-point step, stated in the output).
-With fixed a0 and `a0_check` (default), the data are also fitted under the optimised a0
+With fixed a0 and `a0_check` (default), unless the model already fails the adequacy
+tests ("not identifiable"), the data are also fitted under the optimised a0
 at the estimate, and the two policies compared by AIC
 (`analysis.identification.policies`): the fit warns when the data reject the assumed a0,
 or when the other policy, not rejected, puts kp or alpha outside the intervals.
@@ -20,7 +21,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from pilotbdft.analysis.identification.fit import LinearBDFT, identify
+from pilotbdft.analysis.identification.fit import NOT_IDENTIFIABLE, LinearBDFT, identify
 from pilotbdft.analysis.identification.measured import comparison_table
 from pilotbdft.analysis.identification.policies import compare_policies
 from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
@@ -126,7 +127,7 @@ def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0
         fit = dict(forward=forward, amplitude=amplitude, runner=runner, **options)
         est = identify(pm, m, a0v, linear=lin, **fit)
         a0_used, note, policy = a0v, f"fixed {np.unique(a0v).round(4).tolist()}", None
-        if not isinstance(a0, str) and a0_check:
+        if not isinstance(a0, str) and a0_check and not any(NOT_IDENTIFIABLE in w for w in est.warnings):
             policy, extra = _check_a0(pm, m, est, out, fit)
             est.warnings += extra
         if isinstance(a0, str) and a0 == "optimised":
