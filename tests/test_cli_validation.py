@@ -346,3 +346,15 @@ def test_muscle_point_far_outside_the_arm(capsys, tmp_path):
     path.write_text(text.replace(old, "value = [1e300, -0.28978, 0.05316]"))
     _refused(capsys, ["model", "show", "--model", path], "ECR insertion has a coordinate of",
              "beyond 1.5 m")
+
+
+@pytest.mark.parametrize("value", ["5", "1e308", "inf"])
+def test_population_spread_beyond_two_sigma(capsys, tmp_path, value):
+    """The 2000-draw fuzz run met an exp overflow in the sampling at --kp-cv 1e308."""
+    _refused(capsys, ["rpc", "--population", "3", "--kp-cv", value, "--a0", "0.05",
+                      "--out", tmp_path], f"--kp-cv {value}: must lie in [0, 2]")
+
+
+def test_model_file_named_once(capsys):
+    line = _refused(capsys, ["model", "show", "--model", "nan"], "model file nan: unknown model format")
+    assert line.count("nan") == 1

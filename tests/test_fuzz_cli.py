@@ -249,15 +249,21 @@ def run(argv):
     """(outcome, exit code, stderr) of one command line run in-process; outcome 'work'
     (a job was reached: every check passed), 'done' (exit 0), 'refused' (exit 2, one
     line) or 'BAD' (anything else: an internal error, a traceback, several lines)."""
+    import warnings
     err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()), \
+            warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")   # a warning is a line on a user's stderr,
+        for hidden in (DeprecationWarning, PendingDeprecationWarning, ImportWarning,
+                       ResourceWarning):   # except those Python hides by default
+            warnings.filterwarnings("ignore", category=hidden)
         try:
             code = main(argv)
         except ReachedWork:
             code = "work"
         except SystemExit as exc:   # argparse: a mistyped command line
             code = exc.code
-    text = err.getvalue()
+    text = err.getvalue() + "".join(f"{w.category.__name__}: {w.message}\n" for w in caught)
     lines = text.strip().splitlines()
     if "internal error" in text or "Traceback" in text:
         return "BAD", code, text

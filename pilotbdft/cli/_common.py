@@ -43,6 +43,8 @@ RANGES = {
     "gain_sigma": (0.0, 10.0, True, "standard deviation of ln gain (0.05 = 5 %)"),
     "phase_sigma": (0.0, 180.0, True, "standard deviation of the phase, deg"),
     "max_hz": (0.0, 1e6, True, "highest mode kept by modal reduction, Hz"),
+    "cv": (0.0, 2.0, False, "log-normal sigma; assumption: beyond 2 (a factor e^2 = 7.4 per "
+                            "standard deviation) the sampled pilots leave any physiological range"),
 }
 
 class UserError(Exception):
@@ -116,7 +118,9 @@ def load_params(args):
     except UnicodeDecodeError:
         raise UserError(f"--model {model}: not a UTF-8 text file") from None
     except (PilotDataError, FileNotFoundError, OSError, ValueError) as exc:
-        raise UserError(f"model file {model or 'default'}: {exc}") from exc
+        text = str(exc)   # named once: "model file F: F: ..." reads as a stutter
+        text = text[len(str(model)) + 2:] if model and text.startswith(f"{model}: ") else text
+        raise UserError(f"model file {model or 'default'}: {text}") from exc
     from pilotbdft.cli._inputs import check_model
     check_model(params)   # posture and lengths within their sourced ranges
     return params

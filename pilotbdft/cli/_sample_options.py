@@ -51,6 +51,10 @@ def _value(args, name):
 def sample_of(args, n, what="population"):
     """The sample of n pilots from the options (one-line UserError on a bad spread)."""
     from pilotbdft.analysis.population.sampling import Spread, sample_population
+    from pilotbdft.cli._common import checked
+    for name in ("stiffness_cv", "strength_cv", "kp_cv", "alpha_cv"):
+        if _value(args, name) > 2:   # below 0 and NaN: Spread names them
+            checked(_value(args, name), "cv", "--" + name.replace("_", "-"))
     try:
         spread = Spread(anthropometry=not _value(args, "no_anthropometry"),
                         female_share=_value(args, "female_share"),
