@@ -348,11 +348,11 @@ def test_muscle_point_far_outside_the_arm(capsys, tmp_path):
              "beyond 1.5 m")
 
 
-@pytest.mark.parametrize("value", ["5", "1e308", "inf"])
-def test_population_spread_beyond_two_sigma(capsys, tmp_path, value):
+@pytest.mark.parametrize("value,shown", [("5", "5"), ("1e308", "1e+308"), ("inf", "inf")])
+def test_population_spread_beyond_two_sigma(capsys, tmp_path, value, shown):
     """The 2000-draw fuzz run met an exp overflow in the sampling at --kp-cv 1e308."""
     _refused(capsys, ["rpc", "--population", "3", "--kp-cv", value, "--a0", "0.05",
-                      "--out", tmp_path], f"--kp-cv {value}: must lie in [0, 2]")
+                      "--out", tmp_path], f"--kp-cv {shown}: must lie in [0, 2]")
 
 
 def test_model_file_named_once(capsys):
