@@ -358,3 +358,9 @@ def test_population_spread_beyond_two_sigma(capsys, tmp_path, value, shown):
 def test_model_file_named_once(capsys):
     line = _refused(capsys, ["model", "show", "--model", "nan"], "model file nan: unknown model format")
     assert line.count("nan") == 1
+
+
+@pytest.mark.parametrize("option", ["--model", "--out"])
+def test_empty_path(capsys, option):
+    """--out '' would have written into the working folder; --model '' read as a folder."""
+    _refused(capsys, ["sensitivity", option, ""], f"{option}: empty; give a")

@@ -224,6 +224,15 @@ def _same(cell):
         return text
 
 
+def _check_empty(args):
+    """An empty path is no path: Path("") is the working folder."""
+    for opt in ("model", "vehicle", "measured", "out", "cache"):
+        value = getattr(args, opt, None)
+        if isinstance(value, str) and not value.strip():
+            raise UserError(f"--{opt}: empty; give a {'folder' if opt in ('out', 'cache') else 'file'}"
+                            " name")
+
+
 def _check_combinations(args):
     if getattr(args, "no_muscles", False) and getattr(args, "a0", None) is not None:
         raise UserError(f"--a0 {args.a0}: not with --no-muscles (the passive system has no "
@@ -253,6 +262,7 @@ def check_inputs(args):
     ...     print(exc)
     --a0 0.05: not with --no-muscles (the passive system has no muscles to activate); drop one of them
     """
+    _check_empty(args)
     _check_combinations(args)
     _check_files(args)
     _check_out(args)
