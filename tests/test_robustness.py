@@ -215,11 +215,13 @@ def test_unit_keys_follow_every_input(tmp_path):
                                      np.full(16, 0.05), Options(), 2.0)
 
 
-def test_changed_a0_is_recomputed_and_repeats_collapse(tmp_path, capsys):
-    """The issue's case: --a0 0.05, then --a0 0.3 into the same folder; and --freqs 2:2:3
-    (three times 2 Hz) gives one row and one spectrum of 129 orders, run after run."""
+def test_changed_a0_is_recomputed_and_a_repeat_is_refused(tmp_path, capsys):
+    """The issue's case: --a0 0.05 twice, then --a0 0.3 into the same folder: the rerun reads
+    its one unit back (one row, one spectrum of 129 orders), the changed a0 is computed anew.
+    A repeated frequency (--freqs 2:2:3, three times 2 Hz) is refused in one line naming it
+    (issue 32: frequencies unique after parsing), before any work."""
     out = str(tmp_path)
-    args = ["bdft", "--freqs", "2:2:3", "--no-bare", "--kp", "0.5", "--alpha", "1", "--out", out]
+    args = ["bdft", "--freqs", "2", "--no-bare", "--kp", "0.5", "--alpha", "1", "--out", out]
     for _ in range(2):
         assert main(args + ["--a0", "0.05"]) == 0
     first = (tmp_path / "bdft.csv").read_text().splitlines()
@@ -233,6 +235,12 @@ def test_changed_a0_is_recomputed_and_repeats_collapse(tmp_path, capsys):
     assert gain(second) != gain(first)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert list(summary[0]["a0"].values()) == [0.3] * 16 and summary[0]["max_swept_gain"] == gain(second)
+    capsys.readouterr()
+    repeat = ["bdft", "--freqs", "2:2:3", "--no-bare", "--a0", "0.05", "--out", str(tmp_path / "r")]
+    assert main(repeat) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "2 Hz is given 3 times" in err[0]
+    assert _units(tmp_path) == 2    # nothing computed
 
 
 # ------------------------------------------------------------------ Ctrl-C
