@@ -30,6 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pilotbdft.io.mjcf_passive import ForcedRun
+
 __all__ = ["ReflexSetting", "HillTendons", "hill_mjcf", "operating_lengths", "ForcedRun",
            "hill_forced_response"]
 
@@ -191,7 +193,7 @@ def hill_mjcf(params=None, timestep=5e-4, gravity=True) -> str:
     Returns
     -------
     str
-        The MJCF document.
+        The MJCF document (model "pilot_tendons": one spatial tendon per muscle, no actuator).
 
     Examples
     --------
@@ -210,15 +212,10 @@ def _callbacks(model, reflex):
 
 
 def _settle(model, reflex, settle):
-    import mujoco
-
-    from pilotbdft.io.mjcf_passive import passive_callback
+    from pilotbdft.io.mjcf_passive import settled_state
     springs, hill = _callbacks(model, reflex)
-    data = mujoco.MjData(model)
-    with passive_callback(springs):
-        mujoco.mj_resetData(model, data)
-        mujoco.mj_step(model, data, int(round(settle / model.opt.timestep)))
-    return springs, hill, data
+    x0, data = settled_state(model, springs, settle)
+    return springs, hill, x0, data
 
 
 def operating_lengths(model, a0=0.05, settle=6.0) -> tuple:
@@ -248,37 +245,8 @@ def operating_lengths(model, a0=0.05, settle=6.0) -> tuple:
     >>> l_op.shape
     (16,)
     """
-    _, _, data = _settle(model, ReflexSetting(a0, l_op=0.0), settle)
+    *_, data = _settle(model, ReflexSetting(a0, l_op=0.0), settle)
     return data.ten_length.copy(), float(np.max(np.abs(data.qvel))), data
-
-
-@dataclass(frozen=True)
-class ForcedRun:
-    """The forced runs of `hill_forced_response`.
-
-    Parameters
-    ----------
-    amplitude : float
-        Airframe acceleration amplitude (m/s^2).
-    axis : str
-        Excitation axis (`analysis.excitation`).
-    duration : float
-        Seconds simulated per frequency.
-    fit_seconds : float
-        The fit's window: the last whole cycles within it (s).
-    settle : float
-        Seconds of the unforced run from the reference pose first (s).
-
-    Examples
-    --------
-    >>> ForcedRun(amplitude=0.2).axis
-    'lateral'
-    """
-    amplitude: float = 1.0
-    axis: str = "lateral"
-    duration: float = 6.0
-    fit_seconds: float = 2.0
-    settle: float = 6.0
 
 
 def hill_forced_response(xml, reflex: ReflexSetting, freqs, run: ForcedRun | None = None) -> tuple:
@@ -311,39 +279,10 @@ def hill_forced_response(xml, reflex: ReflexSetting, freqs, run: ForcedRun | Non
     >>> g.shape
     (1,)
     """
-    import time
-
     import mujoco
 
-    from pilotbdft.analysis.excitation import get_axis
-    from pilotbdft.io.mjcf import STICK_JOINT
-    from pilotbdft.io.mjcf_passive import _dalembert, _fit, passive_callback
+    from pilotbdft.io.mjcf_passive import forced_runs
     r = run or ForcedRun()
     model = mujoco.MjModel.from_xml_string(xml) if isinstance(xml, str) else xml
-    springs, hill, data = _settle(model, reflex, r.settle)
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    x0 = np.empty(mujoco.mj_stateSize(model, spec))
-    mujoco.mj_getState(model, data, x0, spec)
-    load = -model.body_mass[:, None] * get_axis(r.axis).vector()[None, :]     # N per m/s^2
-    qadr = model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, STICK_JOINT)]
-    dt = model.opt.timestep
-    nstep = int(round(r.duration / dt))
-    t = np.arange(1, nstep + 1) * dt
-    gains, phases = [], []
-    t0 = time.perf_counter()
-    with passive_callback(springs):
-        for f in np.asarray(freqs, float):
-            hill.forcing = _dalembert(load, r.amplitude, 2 * np.pi * f)
-            mujoco.mj_setState(model, data, x0, spec)
-            data.time = 0.0
-            theta = np.empty(nstep)
-            for n in range(nstep):
-                mujoco.mj_step(model, data)
-                theta[n] = data.qpos[qadr]
-            k = max(1, int(np.floor(r.fit_seconds * f)))
-            keep = t > t[-1] - k / f + 0.5 * dt
-            g, ph = _fit(t[keep], theta[keep], f, r.amplitude)
-            gains.append(g)
-            phases.append(ph)
-    hill.forcing = None
-    return np.array(gains), np.array(phases), time.perf_counter() - t0
+    springs, hill, x0, data = _settle(model, reflex, r.settle)
+    return forced_runs(model, data, x0, (springs, hill), freqs, r)

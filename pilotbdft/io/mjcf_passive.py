@@ -29,9 +29,12 @@ frequencies 0.8-8 Hz (`benchmarks/periodic.py`; docs/interchange.md).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-__all__ = ["BallSprings", "passive_callback", "anchor_mjcf", "settled_state", "ball_forced_response"]
+__all__ = ["BallSprings", "passive_callback", "anchor_mjcf", "settled_state", "ForcedRun",
+           "cycle_fit", "forced_runs", "ball_forced_response"]
 
 
 def _quat_matrix(q):
@@ -175,52 +178,157 @@ def settled_state(model, springs, settle=5.0):
     return x0, data
 
 
-def ball_forced_response(xml, freqs, amplitude=1.0, axis="lateral", duration=8.0,
-                         fit_seconds=2.0, settle=5.0, progress=None):
-    """Gain (rad/(m/s^2)) and phase (deg) of the stick hinge angle of a `to_mjcf(joints=
-    "ball")` model (e.g. `anchor_mjcf()`) with our joint law (`BallSprings`) under
-    a(t) = A sin(2 pi f t) along `axis`: d'Alembert forces -m a(t) as `xfrc_applied` at
-    every body's COM, evaluated at each integrator stage's time (no hold over a step).
-    One `mj_step` loop per frequency of `duration` s from the static state reached after
-    `settle` s unforced; fitted on the last whole cycles within `fit_seconds` (constant +
-    3 harmonics). `progress(f)` is called after each frequency. Returns (gain, phase_deg,
-    seconds of the forced runs). Installs MuJoCo's (process-global) passive callback for
-    the duration of the call."""
+@dataclass(frozen=True)
+class ForcedRun:
+    """The forced runs of `ball_forced_response`, `io.mjcf_hill.hill_forced_response`
+    and `io.mjcf.stick_rollout`.
+
+    Parameters
+    ----------
+    amplitude : float
+        Airframe acceleration amplitude (m/s^2).
+    axis : str
+        Excitation axis (`analysis.excitation`).
+    duration : float
+        Seconds simulated per frequency.
+    fit_seconds : float
+        The fit's window: the last whole cycles within it (s).
+    settle : float
+        Seconds of the unforced run from the reference pose first (s).
+
+    Examples
+    --------
+    >>> ForcedRun(amplitude=0.2).axis
+    'lateral'
+    """
+    amplitude: float = 1.0
+    axis: str = "lateral"
+    duration: float = 6.0
+    fit_seconds: float = 2.0
+    settle: float = 6.0
+
+
+def cycle_fit(t, theta, freq, run: ForcedRun, end=None) -> tuple:
+    """Gain and phase of the stick angle's fundamental on the last whole cycles within
+    `run.fit_seconds` before `end` (constant + 3 harmonics, `_fit`).
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times (s), equally spaced.
+    theta : ndarray
+        The stick angle at `t` (rad).
+    freq : float
+        The excitation frequency (Hz).
+    run : ForcedRun
+        Amplitude (the gain's divisor) and the fit window.
+    end : float, optional
+        The window's end (s); default the last sample: a run of that duration.
+
+    Returns
+    -------
+    tuple
+        (gain rad/(m/s^2), phase deg of sin).
+
+    Examples
+    --------
+    >>> t = np.arange(1, 2001) * 1e-3
+    >>> g, ph = cycle_fit(t, 0.3 * np.sin(2 * np.pi * 2.0 * t + 0.1), 2.0, ForcedRun())
+    >>> round(g, 9), round(ph, 6) == round(float(np.degrees(0.1)), 6)
+    (0.3, True)
+    """
+    t, theta = np.asarray(t, float), np.asarray(theta, float)
+    dt = t[1] - t[0]
+    end = t[-1] if end is None else float(end)
+    k = max(1, int(np.floor(run.fit_seconds * freq)))
+    keep = (t > end - k / freq + 0.5 * dt) & (t <= end + 0.5 * dt)
+    return _fit(t[keep], theta[keep], freq, run.amplitude)
+
+
+def forced_runs(model, data, x0, callbacks, freqs, run: ForcedRun, progress=None) -> tuple:
+    """One `mj_step` loop per frequency of `run.duration` s from the state `x0`, with the
+    d'Alembert forces -m a(t) of a(t) = A sin(2 pi f t) along `run.axis` as `xfrc_applied`
+    at every body's COM, set at each integrator stage's time (no hold over a step) by the
+    `forcing` of `callbacks[1]`; `callbacks[0]` is installed as MuJoCo's passive callback.
+
+    Parameters
+    ----------
+    model, data : mujoco.MjModel, mujoco.MjData
+        The model and a data to run in.
+    x0 : ndarray
+        The start (mjSTATE_FULLPHYSICS), e.g. from `settled_state`.
+    callbacks : tuple
+        (root callback, the callback whose `forcing` carries the d'Alembert forces), e.g.
+        (springs, springs) or (springs, hill) for `BallSprings(model, forcing=hill)`.
+    freqs : array_like
+        Frequencies (Hz).
+    run : ForcedRun
+        Amplitude, axis, duration and fit window (`cycle_fit`).
+    progress : callable, optional
+        Called with each frequency when it is done.
+
+    Returns
+    -------
+    tuple
+        (gain rad/(m/s^2), phase deg, seconds of the forced runs).
+
+    Examples
+    --------
+    >>> import mujoco
+    >>> m = mujoco.MjModel.from_xml_string(anchor_mjcf(timestep=2e-3))
+    >>> springs = BallSprings(m)
+    >>> x0, d = settled_state(m, springs, settle=0.01)
+    >>> g, ph, s = forced_runs(m, d, x0, (springs, springs), [4.0],
+    ...                        ForcedRun(duration=0.5, fit_seconds=0.5))
+    >>> g.shape
+    (1,)
+    """
     import time
 
     import mujoco
 
     from pilotbdft.analysis.excitation import get_axis
     from pilotbdft.io.mjcf import STICK_JOINT
-    model = mujoco.MjModel.from_xml_string(xml) if isinstance(xml, str) else xml
-    springs = BallSprings(model)
-    x0, data = settled_state(model, springs, settle)
-    load = -model.body_mass[:, None] * get_axis(axis).vector()[None, :]     # N per m/s^2
+    root, host = callbacks
+    load = -model.body_mass[:, None] * get_axis(run.axis).vector()[None, :]     # N per m/s^2
     qadr = model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, STICK_JOINT)]
-    dt = model.opt.timestep
-    nstep = int(round(duration / dt))
-    t = np.arange(1, nstep + 1) * dt                   # time of the state after each step
+    nstep = int(round(run.duration / model.opt.timestep))
+    t = np.arange(1, nstep + 1) * model.opt.timestep   # time of the state after each step
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     gains, phases = [], []
     t0 = time.perf_counter()
-    with passive_callback(springs):
+    with passive_callback(root):
         for f in np.asarray(freqs, float):
-            springs.forcing = _dalembert(load, amplitude, 2 * np.pi * f)
+            host.forcing = _dalembert(load, run.amplitude, 2 * np.pi * f)
             mujoco.mj_setState(model, data, x0, spec)
             data.time = 0.0
             theta = np.empty(nstep)
             for n in range(nstep):
                 mujoco.mj_step(model, data)
                 theta[n] = data.qpos[qadr]
-            k = max(1, int(np.floor(fit_seconds * f)))
-            keep = t > t[-1] - k / f + 0.5 * dt
-            g, ph = _fit(t[keep], theta[keep], f, amplitude)
+            g, ph = cycle_fit(t, theta, f, run)
             gains.append(g)
             phases.append(ph)
             if progress is not None:
                 progress(f)
-    springs.forcing = None
+    host.forcing = None
     return np.array(gains), np.array(phases), time.perf_counter() - t0
+
+
+def ball_forced_response(xml, freqs, amplitude=1.0, axis="lateral", duration=8.0,
+                         fit_seconds=2.0, settle=5.0, progress=None):
+    """Gain (rad/(m/s^2)) and phase (deg) of the stick hinge angle of a `to_mjcf(joints=
+    "ball")` model (e.g. `anchor_mjcf()`) with our joint law (`BallSprings`) under
+    a(t) = A sin(2 pi f t) along `axis` (`forced_runs`), from the static state reached
+    after `settle` s unforced. `progress(f)` is called after each frequency. Returns
+    (gain, phase_deg, seconds of the forced runs). Installs MuJoCo's (process-global)
+    passive callback for the duration of the call."""
+    import mujoco
+    model = mujoco.MjModel.from_xml_string(xml) if isinstance(xml, str) else xml
+    springs = BallSprings(model)
+    x0, data = settled_state(model, springs, settle)
+    return forced_runs(model, data, x0, (springs, springs), freqs,
+                       ForcedRun(amplitude, axis, duration, fit_seconds, settle), progress)
 
 
 def _dalembert(load, amplitude, w):
