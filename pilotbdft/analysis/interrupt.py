@@ -76,29 +76,56 @@ while True:
     os.kill(pid, signal.SIGKILL)
     sys.exit(0)
 """
-_pipe = []
+_pipe = []   # (write end of the watchdog's pipe, its Popen) of each active handling()
+STOP_S = 5.0   # seconds the watchdog gets to end on SIGTERM before SIGKILL
 
 
 def _start_watchdog(line):
     import subprocess
     r, w = os.pipe()
     try:
-        subprocess.Popen([sys.executable, "-c", _WATCHDOG, str(os.getpid()), str(GRACE_S), line],
-                         stdin=r, stdout=subprocess.DEVNULL, close_fds=True,
-                         start_new_session=True)   # a Ctrl-C of the terminal does not reach it
+        proc = subprocess.Popen([sys.executable, "-c", _WATCHDOG, str(os.getpid()), str(GRACE_S),
+                                 line], stdin=r, stdout=subprocess.DEVNULL, close_fds=True,
+                                start_new_session=True)   # a Ctrl-C of the terminal does not reach it
     except OSError:
         os.close(r)
         os.close(w)
         return None
     os.close(r)
     os.set_blocking(w, False)
-    _pipe.append(w)
+    _pipe.append((w, proc))
     return signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+
+
+def _stop_watchdog():
+    """End the watchdog and reap it, so that no process outlives the block: its pipe is
+    closed (at EOF it would exit by itself, but a watchdog still starting up would take
+    its time) and it is terminated, killed if it has not ended within STOP_S. This process
+    reports any interrupt itself from here on, so the watchdog has nothing left to do.
+    SIGINT is held back in this thread meanwhile (delivered afterwards); a Ctrl-C that
+    another thread takes still leaves the watchdog reaped."""
+    import subprocess
+    w, proc = _pipe.pop()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        os.close(w)
+        if proc.poll() is None:
+            proc.terminate()
+        proc.wait(timeout=STOP_S)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    except BaseException:   # a Ctrl-C taken by another thread, raised here
+        proc.kill()
+        proc.wait()
+        raise
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def reported():
     """Tell the watchdog that this process reports the interrupt itself."""
-    for w in _pipe:
+    for w, _ in _pipe:
         try:
             os.write(w, b"D")
         except OSError:
@@ -120,6 +147,6 @@ def handling(watchdog_line=None):
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
-        if _pipe:
-            signal.set_wakeup_fd(old_fd if old_fd is not None else -1)
-            os.close(_pipe.pop())   # EOF: the watchdog ends
+        if old_fd is not None:
+            signal.set_wakeup_fd(old_fd)
+            _stop_watchdog()
