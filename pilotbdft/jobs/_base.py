@@ -10,6 +10,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from pilotbdft._code import source_hash
 from pilotbdft.analysis.steady.sweep import Setting
 from pilotbdft.io.store import STORE_NAME, Store, file_digest, inputs_hash
 
@@ -173,14 +174,16 @@ def open_store(folder, option="--out") -> Store:
 
 def model_identity(pm) -> str:
     """Hash of everything about a built model that can change a number: the data file's
-    bytes, the resolved values (overrides, deltoid), the build options, pilot or bare."""
+    bytes, the resolved values (overrides, deltoid), the build options, pilot or bare, and
+    the source of the code that builds it."""
     params = pm.params
     values = {k: v for k, v in params.to_dict().items() if k not in ("path",)}
     path = getattr(params, "path", None)
     digest = file_digest(path) if path and Path(path).is_file() else None
     return inputs_hash(file=digest, values=values, options=dataclasses.asdict(pm.options),
                        pilot=bool(getattr(pm, "with_pilot", True)),
-                       soft_pivot=bool(getattr(pm, "soft_pivot", True)))
+                       soft_pivot=bool(getattr(pm, "soft_pivot", True)),
+                       code=source_hash("pilotbdft.pilot.assembly"))
 
 
 def memory_budget() -> int:

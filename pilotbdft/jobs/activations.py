@@ -5,7 +5,7 @@
   row position (a CSV needs a `muscle` column; JSON may be a list, {"a0": [...],
   "labels": [...]} as `optimize` writes, or {muscle: value});
 * optimised: eq. (59) minimised by the optimiser, committed to the result store under a
-  hash of the model, the setting, the method and the optimiser's revision.
+  hash of the model, the setting, the method and the source of the code.
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from pilotbdft.analysis import interrupt
-from pilotbdft.analysis.steady.sweep import NUMERICS_REVISION
+from pilotbdft._code import source_hash
 from pilotbdft.io.store import inputs_hash
 from pilotbdft.jobs._base import JobError, model_identity, no_progress
 
@@ -108,12 +108,12 @@ def parse_a0(spec, labels):
 
 def _key(pm, settings):
     """Settings completed with the optimiser's defaults, so equal runs share one key."""
-    from pilotbdft.analysis.activations.optimize import OPTIMIZER_REVISION, optimizer_settings
+    from pilotbdft.analysis.activations.optimize import optimizer_settings
     # numbers by value: kp=1 and kp=1.0 are one setting (bools stay flags)
     settings = {k: float(v) if isinstance(v, int) and not isinstance(v, bool) else v
                 for k, v in optimizer_settings(**settings).items()}
     return inputs_hash(kind="a0", model=model_identity(pm), settings=settings,
-                       optimizer=OPTIMIZER_REVISION, numerics=NUMERICS_REVISION)
+                       code=source_hash(__name__))
 
 
 def _optimise(pm, settings, slot, bar):

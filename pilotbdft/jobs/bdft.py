@@ -6,8 +6,8 @@ temporary name and renamed.
 A unit (the equilibrium of a setting, or one frequency of one setting: fit row and spectrum
 together) is keyed by a hash of everything that determines it: the model (data file bytes,
 resolved values, build options), the setting (kp, kv, alpha, amplitude, pilot), a0, the
-frequency, the sweep options (tolerances, cycles, grid) and NUMERICS_REVISION. A rerun with
-the same inputs reuses every unit; any change recomputes exactly the units it touches.
+frequency, the sweep options (tolerances, cycles, grid) and the hash of the source that
+computes it (`pilotbdft._code`). A rerun with the same inputs and code reuses every unit; any change recomputes exactly the units it touches.
 """
 from __future__ import annotations
 
@@ -21,7 +21,8 @@ import numpy as np
 import xarray as xr
 
 from pilotbdft.analysis import interrupt
-from pilotbdft.analysis.steady.sweep import (BDFT_COLUMNS, NUMERICS_REVISION, SweepIO, SweepOptions,
+from pilotbdft._code import source_hash
+from pilotbdft.analysis.steady.sweep import (BDFT_COLUMNS, SweepIO, SweepOptions,
                               SweepRunner, freq_key,
                               sweep_memory_bytes, trend_numbers, unique_freqs)
 from pilotbdft.io.store import file_digest, inputs_hash
@@ -42,7 +43,7 @@ def _unit_key(ident, setting, a0, runner, freq=None, kind="bdft"):
     return inputs_hash(kind=kind, model=ident, setting=dataclasses.asdict(setting),
                        a0=None if a0 is None else np.asarray(a0, float),
                        sweep=runner.options if kind == "bdft" else None,
-                       freq=freq, numerics=NUMERICS_REVISION)
+                       freq=freq, code=source_hash(__name__))
 
 
 def sweep_setting(runner, store, setting, freqs, a0=None, progress=no_progress,

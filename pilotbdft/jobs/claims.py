@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pilotbdft._code import source_hash
 from pilotbdft.analysis import claims as C
 from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
 from pilotbdft.io.store import inputs_hash
@@ -28,14 +29,12 @@ __all__ = ["run_claims", "claims_numbers", "check_linear_against_sweep", "write_
            "claims_markdown", "CHECK_FREQS_HZ"]
 
 CHECK_FREQS_HZ = (0.8, 2.0, 4.0)   # the default reading's linear-vs-nonlinear check
-CACHE_REVISION = 1
 
 
 def _cached(store, kind: str, inputs: dict, compute):
     """compute()'s JSON-able result, committed to the result store under a hash of
     `inputs` (the one small function all of this job's caching goes through)."""
-    from pilotbdft.analysis.linear.pilot import RULE
-    key = inputs_hash(kind=f"claims-{kind}", revision=CACHE_REVISION, linear_rule=RULE, **inputs)
+    key = inputs_hash(kind=f"claims-{kind}", code=source_hash(__name__), **inputs)
     hit = store.get(key)
     if hit is not None:
         return hit.record

@@ -32,7 +32,8 @@ import xarray as xr
 
 from pilotbdft.analysis import interrupt
 from pilotbdft.analysis.population.envelopes import FACTORS, STATUS, PilotTask, n_orders, run_pilot
-from pilotbdft.analysis.steady.sweep import NUMERICS_REVISION, Setting
+from pilotbdft._code import source_hash
+from pilotbdft.analysis.steady.sweep import Setting
 from pilotbdft.io.store import inputs_hash
 from pilotbdft.jobs._base import BasePilot
 
@@ -48,14 +49,14 @@ LAYOUT = 3
 
 class StoreMismatch(ValueError):
     """An existing store was made with other inputs (sample, settings, frequencies, a0, data)
-    or by a pilotbdft with other numerics or another store layout."""
+    or by a pilotbdft with other source code or another store layout."""
 
 
 def _inputs_hash(sample: xr.Dataset, settings, freqs, a0, base, strength_law) -> str:
     return inputs_hash(kind="population", data=base[0], latent=sample["u"].values,
                        freqs=np.asarray(freqs, float), settings=list(settings),
                        a0=None if a0 is None else np.asarray(a0, float), strength_law=strength_law,
-                       sample=dict(sample.attrs), numerics=NUMERICS_REVISION, layout=LAYOUT)
+                       sample=dict(sample.attrs), code=source_hash(__name__), layout=LAYOUT)
 
 
 def _template(sample, settings, freqs, n_muscles, inputs_hash, a0) -> xr.Dataset:
@@ -121,7 +122,7 @@ def _prepare(path: Path, sample, settings, freqs, a0, base, strength_law, n_musc
         old = open_population(path)
         if old.attrs.get("inputs_hash") != key:
             raise StoreMismatch(f"{path} holds a population made with other inputs (sample, settings, "
-                                "frequencies, a0 or data file) or by a pilotbdft with other numerics or "
+                                "frequencies, a0 or data file) or by a pilotbdft with other source code or "
                                 "store layout; choose another --out or delete it")
         return old
     tmpl = _template(sample, settings, freqs, n_muscles, key, a0)

@@ -34,9 +34,8 @@ import xarray as xr
 from pilotbdft.analysis.loop.distribution import MARGIN_VARIABLES, QUANTILES, distribution, pilot_verdict
 from pilotbdft.io.files import json_ready
 
-__all__ = ["rpc_population", "REVISION"]
+__all__ = ["rpc_population"]
 
-REVISION = 1   # bump when a stored per-pilot unit would change meaning
 SAMPLE_VARS = ("sex", "stature", "mass", "shoulder_stiffness_factor", "elbow_stiffness_factor",
                "wrist_stiffness_factor", "strength_factor", "kp_factor", "alpha_factor")
 
@@ -56,9 +55,9 @@ def _one_pilot(params, setting, a0, veh, store, cache) -> dict:
     pm = build_pilot_model(params)
     s, key = setting, None
     if store is not None:
-        from pilotbdft.analysis.linear.pilot import RULE
+        from pilotbdft._code import source_hash
         from pilotbdft.io.store import inputs_hash
-        key = inputs_hash(kind="rpc_pilot", revision=REVISION, linear_rule=RULE,
+        key = inputs_hash(kind="rpc_pilot", code=source_hash(__name__),
                           model=model_identity(pm), kp=s.kp,
                           alpha=s.alpha, kv=s.kv,
                           a0=a0 if isinstance(a0, (str, type(None))) else list(a0),

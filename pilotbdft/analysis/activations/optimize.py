@@ -36,7 +36,7 @@ from pilotbdft.analysis.operating import (equilibrium_sensitivity, lengths_sensi
                                           operating_point)
 
 __all__ = ["METHODS", "STARTS", "COST_SCALINGS", "POSTURE_SCALE", "OptimResult", "posture_vector",
-           "cost_weights", "work_scale", "CostFunction", "optimize_activations", "OPTIMIZER_REVISION",
+           "cost_weights", "work_scale", "CostFunction", "optimize_activations",
            "prepare", "smoothed", "GRAPH_LOCK", "CostOptions", "OptimizeOptions", "optimizer_settings"]
 
 METHODS = ("gradient", "nelder-mead")
@@ -427,4 +427,3 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0,
                        cost.settings, history, parts, operating)
 
 
-OPTIMIZER_REVISION = 7  # 7: the first operating point by Levenberg-Marquardt, not a free response (a0 moves < 1e-7); 6: dense LU and native code for the adjoint solve; 5: J integrated without the linear invariants; bump when the optimiser's defaults or numerics change: invalidates caches

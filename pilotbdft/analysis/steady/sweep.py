@@ -21,19 +21,8 @@ from pilotbdft.analysis.excitation import get_axis
 from pilotbdft.analysis.operating import reflex_params
 
 __all__ = ["Setting", "SweepOptions", "SweepIO", "SweepRunner", "to_dataset", "trend_numbers", "freq_key", "unique_freqs",
-           "BDFT_COLUMNS", "NUMERICS_REVISION", "SOLVERS", "sweep_memory_bytes"]
+           "BDFT_COLUMNS", "SOLVERS", "sweep_memory_bytes"]
 
-# Bump whenever a change in the numerics (integrator, tolerances' meaning, steady-state
-# test, fit, spectrum) can change a stored number: every stored unit is then recomputed.
-# 6: harmonic balance samples the rates at M N instants while aliasing moves the output's
-# first harmonic by more than ALIAS_TOL (the carry stores M);
-# 5: the invariant leaf's states by a relative support threshold (a loosely solved
-# equilibrium no longer falls back to the drift pin), the pin reported (hb_pin_exact);
-# 4: harmonic balance's continuation start, harmonic count and coupled-step rule (stored
-# numbers move within the tolerance, harmonic counts change); 3: the invariant leaf's
-# coordinates by the annihilator, ties broken by index; 2: l_op by Gauss-Newton on the
-# configuration manifold
-NUMERICS_REVISION = 6
 SOLVERS = ("marching", "periodic")
 
 BDFT_COLUMNS = ["setting", "model", "kp", "kv", "alpha", "amplitude_mps2", "frequency_hz",

@@ -1,0 +1,153 @@
+"""Hashes of the package's own source, for cache keys.
+
+A cached result is reused only while the code that computed it is unchanged: the key of a
+job's cache holds the hash of the job module's source and of every pilotbdft module it
+imports, directly or through others (statically, including imports inside functions and the
+lazily exported modules of a package it imports). No revision number is bumped by hand.
+"""
+from __future__ import annotations
+
+import ast
+import functools
+import hashlib
+from pathlib import Path
+
+__all__ = ["source_hash", "source_closure"]
+
+_ROOT = Path(__file__).resolve().parent
+
+
+def _file(module: str, root: Path = _ROOT) -> Path | None:
+    parts = module.split(".")
+    if parts[0] != "pilotbdft":
+        return None
+    base = root.joinpath(*parts[1:])
+    for path in (base.with_suffix(".py"), base / "__init__.py"):
+        if path.is_file():
+            return path
+    return None
+
+
+def _lazy_table(tree: ast.Module, package: str) -> dict:
+    """A package's lazily exported names: {name: module}, from its dict literals of the
+    `lazy_exports` form ("module", or ("module", "attribute"); relative to the package)."""
+    table = {}
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Dict):
+            continue
+        for key, value in zip(node.keys, node.values):
+            target = value.elts[0] if isinstance(value, ast.Tuple) and value.elts else value
+            if isinstance(key, ast.Constant) and isinstance(target, ast.Constant) \
+                    and isinstance(target.value, str):
+                where = target.value
+                table[key.value] = where if where.startswith("pilotbdft") else f"{package}.{where}"
+    return table
+
+
+def _imports(tree: ast.Module, module: str, is_package: bool) -> set:
+    """(module, name) pairs that `tree` imports: name is None for a whole module (`import
+    m`, or "pilotbdft.m" named as a string outside a package's lazy table), else the name
+    taken `from` it."""
+    package = module if is_package else module.rpartition(".")[0]
+    pairs = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            pairs.update((a.name, None) for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")
+                base = ".".join(parts[: len(parts) - node.level + 1] + ([base] if base else []))
+            pairs.update((base, a.name) for a in node.names)
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str) \
+                and node.value.startswith("pilotbdft.") and not is_package:
+            pairs.add((node.value, None))
+    return pairs
+
+
+def _needed(pairs: set, root: Path) -> set:
+    """The (module, names) to read for these imports: `from p import n` needs the module
+    p.n if there is one, else p itself and, if p exports n lazily, the module behind n."""
+    needed = set()
+    for base, name in pairs:
+        if name is not None and _file(f"{base}.{name}", root):
+            needed.add((f"{base}.{name}", None))
+        elif _file(base, root):
+            needed.add((base, name))
+    return needed
+
+
+def source_closure(module: str, root: Path = _ROOT) -> list:
+    """The pilotbdft modules whose source decides what `module` computes.
+
+    A package's lazily exported modules count only for the names taken from it (all of
+    them for a plain ``import package``); a parent package that Python runs on the way to
+    a submodule does not count, as it only defines lazy names.
+
+    Parameters
+    ----------
+    module : str
+        A dotted module name under ``pilotbdft``.
+    root : pathlib.Path, optional
+        The package folder to read (default: this installed package).
+
+    Returns
+    -------
+    list of str
+        `module` and every pilotbdft module it imports, directly or transitively, sorted.
+
+    Examples
+    --------
+    >>> closure = source_closure("pilotbdft.io.store")
+    >>> "pilotbdft.io.store" in closure, "pilotbdft.jobs.bdft" in closure
+    (True, False)
+    """
+    if _file(module, root) is None:
+        raise ValueError(f"{module}: not a module of pilotbdft")
+    read, lazy_done, todo = {}, set(), [(module, None)]
+    while todo:
+        name, wanted = todo.pop()
+        path = _file(name, root)
+        if name not in read:
+            tree = ast.parse(path.read_bytes(), filename=str(path))
+            is_package = path.name == "__init__.py"
+            read[name] = _lazy_table(tree, name) if is_package else {}
+            todo.extend(_needed(_imports(tree, name, is_package), root))
+        table = read[name]
+        targets = table.values() if wanted is None else [table.get(wanted)]
+        for target in targets:
+            if target and (target, None) not in lazy_done and _file(target, root):
+                lazy_done.add((target, None))
+                todo.append((target, None))
+    return sorted(read)
+
+
+@functools.lru_cache(maxsize=None)
+def _hash(module: str, root: Path) -> str:
+    h = hashlib.sha256()
+    for name in source_closure(module, root):
+        h.update(name.encode() + b"\0" + _file(name, root).read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def source_hash(module: str, root: Path = _ROOT) -> str:
+    """SHA-256 (hex) of the source of `module` and of every pilotbdft module it imports.
+
+    Parameters
+    ----------
+    module : str
+        A dotted module name under ``pilotbdft``, usually a job's ``__name__``.
+    root : pathlib.Path, optional
+        The package folder to read (default: this installed package).
+
+    Returns
+    -------
+    str
+        64 hex digits; they change when any byte of that source changes.
+
+    Examples
+    --------
+    >>> len(source_hash("pilotbdft.io.store"))
+    64
+    """
+    return _hash(module, Path(root).resolve())
