@@ -73,7 +73,10 @@ def json_ready(obj):
 
 
 def write_json(path, obj):
-    """Write `obj` atomically as strict JSON (`json_ready`), indented.
+    """Write `obj` atomically as strict JSON (`json_ready`), indented; its ``units``
+    spelled as UDUNITS does (`io.units.udunits_map`). Inside a job (`io.provenance.recorded`)
+    a document that is a table also gets the run's ``history``, ``inputs_sha256`` and, for
+    an imported OpenSim model, ``opensim_import`` (`io.provenance.run_attrs`).
 
     Parameters
     ----------
@@ -96,7 +99,12 @@ def write_json(path, obj):
     {'x': None}
     """
     import json
-    atomic_text(path, json.dumps(json_ready(obj), indent=2, allow_nan=False))
+    from pilotbdft.io.provenance import current_record, run_attrs
+    from pilotbdft.io.units import udunits_map
+    obj = udunits_map(json_ready(obj))
+    if isinstance(obj, dict) and current_record() is not None:
+        obj = {**obj, **run_attrs()}
+    atomic_text(path, json.dumps(obj, indent=2, allow_nan=False))
 
 
 def portable_path(path) -> str:

@@ -16,15 +16,16 @@ table of tags, so ``read_csv`` recovers every unit.
 """
 from __future__ import annotations
 
-import datetime as _dt
 import json
-import re
 from pathlib import Path
 from typing import Iterable, Mapping
 
 import numpy as np
 import pandas as pd
 import xarray as xr
+
+from pilotbdft.io.provenance import current_record, provenance, record_command
+from pilotbdft.io.units import udunits
 
 __all__ = ["VARIABLES", "UNIT_TAGS", "CONVENTIONS", "describe", "provenance",
            "with_activations", "combine_settings", "write_netcdf", "read_netcdf",
@@ -33,7 +34,7 @@ __all__ = ["VARIABLES", "UNIT_TAGS", "CONVENTIONS", "describe", "provenance",
 
 CONVENTIONS = "CF-1.8"
 
-# name -> (units, long_name); units are UDUNITS-style strings.
+# name -> (units, long_name); units are keys of io.units.UNITS (the UDUNITS-checked table).
 VARIABLES: dict[str, tuple[str, str]] = {
     "frequency": ("Hz", "excitation frequency"),
     "order": ("1", "response frequency / excitation frequency (harmonic order)"),
@@ -74,7 +75,6 @@ VARIABLES: dict[str, tuple[str, str]] = {
     "time": ("s", "time"),
     "pilot_index": ("1", "virtual pilot index"),
 }
-_UDUNITS = {"deg": "degree", "-": "1", "": "1"}   # spellings UDUNITS does not parse
 _FLAGS = {"converged": ((0, 1), "not_converged converged"),
           "pilot": ((0, 1), "bare_stick pilot")}
 # CF attributes of variables: as a global attribute such a name would be misread
@@ -82,7 +82,6 @@ _CF_VARIABLE_ATTRS = {"axis": "excitation_axis", "units": "global_units",
                       "positive": "global_positive", "calendar": "global_calendar",
                       "bounds": "global_bounds", "coordinates": "global_coordinates",
                       "standard_name": "global_standard_name", "long_name": "global_long_name"}
-_COMMAND = ["pilotbdft"]
 
 # unit -> CSV suffix; "" (dimensionless) has no suffix.
 UNIT_TAGS: dict[str, str] = {
@@ -121,27 +120,6 @@ def describe(ds: xr.Dataset, extra: Mapping[str, tuple[str, str]] | None = None)
     return out
 
 
-def record_command(argv) -> None:
-    """Remember the command line that is running, for the ``history`` of every file.
-
-    Parameters
-    ----------
-    argv : sequence of str
-        The command and its arguments (``["pilotbdft", "bdft", "--out", "x"]``).
-
-    Returns
-    -------
-    None
-
-    Examples
-    --------
-    >>> record_command(["pilotbdft", "bdft", "--out", "results"])
-    >>> provenance()["history"].endswith("pilotbdft bdft --out results (pilotbdft " + __import__("pilotbdft").__version__ + ")")
-    True
-    """
-    _COMMAND[:] = [str(a) for a in argv]
-
-
 def _fixed_type(var: xr.Variable) -> xr.Variable:
     """CF 1.8 types: 64-bit integers as int32 (when they fit); flag values of the type the
     variable is stored as (booleans: int8, as xarray stores them); no units on text."""
@@ -164,7 +142,8 @@ def cf_ready(ds: xr.Dataset) -> xr.Dataset:
     """``ds`` as CF-1.8 wants it: CF types (`_fixed_type`; booleans stay, xarray stores
     them as int8), no ``_FillValue`` on
     coordinates, no global attribute named like a variable attribute (``axis`` becomes
-    ``excitation_axis``), a title and the provenance (`provenance`, with the inputs hash).
+    ``excitation_axis``), a title and the provenance (`io.provenance.provenance`: history,
+    the job's inputs hash inside a job, else the producer's or one of the file's inputs).
 
     Parameters
     ----------
@@ -195,9 +174,22 @@ def cf_ready(ds: xr.Dataset) -> xr.Dataset:
     attrs = {_CF_VARIABLE_ATTRS.get(k, k): v for k, v in out.attrs.items()}
     attrs.setdefault("title", "pilotbdft results")
     given = "inputs_sha256" in attrs   # the producer's own hash of its inputs is kept
-    out.attrs = {**provenance(inputs=None if given else _inputs_of(out, attrs)), **attrs,
-                 "Conventions": CONVENTIONS}
+    prov = provenance(inputs=None if given else _inputs_of(out, attrs))
+    merged = {**prov, **attrs, "Conventions": CONVENTIONS}
+    if current_record() is not None:   # inside a job: its inputs hash and import report
+        merged.update({k: prov[k] for k in ("inputs_sha256", "opensim_import") if k in prov})
+    merged["history"] = _history(attrs.get("history"), prov["history"])
+    out.attrs = merged
     return out
+
+
+def _history(old, line: str) -> str:
+    """CF history: the earlier lines of a file read and written again, then this run's
+    line (not repeated when the producer already put this command's line)."""
+    if not old:
+        return line
+    last = str(old).splitlines()[-1]
+    return str(old) if last.split(": ", 1)[-1] == line.split(": ", 1)[-1] else f"{old}\n{line}"
 
 
 _VOLATILE = ("date_created", "history", "inputs_sha256")
@@ -209,31 +201,6 @@ def _inputs_of(ds: xr.Dataset, attrs: Mapping) -> dict:
     return {"coords": {str(n): ds[n].values for n in ds.coords},
             "attrs": {k: _jsonable(v) if isinstance(v, np.ndarray) else v
                       for k, v in attrs.items() if k not in _VOLATILE}}
-
-
-def udunits(unit: str) -> str:
-    """``unit`` spelled as UDUNITS parses it: ``deg`` as ``degree``, ``-`` and ``""`` as
-    ``1``; the words naming what is measured (``deg cyclic/rad stick``) dropped.
-
-    Parameters
-    ----------
-    unit : str
-        A unit as the producers spell it.
-
-    Returns
-    -------
-    str
-        The UDUNITS spelling.
-
-    Examples
-    --------
-    >>> udunits("deg"), udunits("deg cyclic/rad stick"), udunits("1/s")
-    ('degree', 'degree/rad', '1/s')
-    """
-    if unit in _UDUNITS:
-        return _UDUNITS[unit]
-    unit = re.sub(r"\s+(cyclic|stick|collective|pedal)\b", "", unit)
-    return re.sub(r"\bdeg\b", "degree", unit)
 
 
 def _check_units(ds: xr.Dataset) -> None:
@@ -249,40 +216,6 @@ def _jsonable(o):
     if isinstance(o, (np.floating, np.integer, np.bool_)):
         return o.item()
     return str(o)
-
-
-def provenance(inputs=None, **extra) -> dict:
-    """Global attributes: Conventions, package version, inputs hash, creation date and the
-    CF ``history`` (UTC date, the command line of `record_command`, the version).
-
-    Parameters
-    ----------
-    inputs : object, optional
-        What the results were computed from; its SHA-256 (`io.store.inputs_hash`) becomes
-        ``inputs_sha256``.
-    **extra
-        Further attributes (None values are left out).
-
-    Returns
-    -------
-    dict
-        The global attributes.
-
-    Examples
-    --------
-    >>> sorted(provenance(inputs={"kp": 0.5}))[:4]
-    ['Conventions', 'date_created', 'history', 'inputs_sha256']
-    """
-    from pilotbdft import __version__
-    now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-    attrs = {"Conventions": CONVENTIONS, "source": f"pilotbdft {__version__}",
-             "pilotbdft_version": __version__, "date_created": now,
-             "history": f"{now}: {' '.join(_COMMAND)} (pilotbdft {__version__})"}
-    if inputs is not None:
-        from pilotbdft.io.store import inputs_hash
-        attrs["inputs_sha256"] = inputs_hash(inputs=inputs)
-    attrs.update({k: v for k, v in extra.items() if v is not None})
-    return attrs
 
 
 def with_activations(ds: xr.Dataset, a0, muscles) -> xr.Dataset:

@@ -102,20 +102,22 @@ def _max_dims(ds):
 
 
 def _json(ds, path):
-    """Strict JSON (NaN as null, `io.files.json_ready`)."""
+    """Strict JSON (NaN as null, `io.files.json_ready`); the attributes as in netCDF
+    (`io.netcdf.cf_ready`: history, inputs hash)."""
     from pilotbdft.io.files import atomic_text, json_ready
-    from pilotbdft.io.netcdf import describe
-    atomic_text(path, json.dumps(json_ready(describe(ds).to_dict(data="list")), indent=1,
-                                 default=str, allow_nan=False))
+    from pilotbdft.io.netcdf import cf_ready, describe
+    atomic_text(path, json.dumps(json_ready(cf_ready(describe(ds)).to_dict(data="list")),
+                                 indent=1, default=str, allow_nan=False))
 
 
 def _zarr(ds, path):
-    """A Zarr store is a directory: written beside, then renamed over any old one."""
+    """A Zarr store is a directory: written beside, then renamed over any old one; CF
+    attributes and provenance as in netCDF (`io.netcdf.cf_ready`)."""
     import shutil
-    from pilotbdft.io.netcdf import _encodable, describe
+    from pilotbdft.io.netcdf import _encodable, cf_ready, describe
     tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
     try:
-        _encodable(describe(ds)).to_zarr(tmp / "z", mode="w")
+        _encodable(cf_ready(describe(ds))).to_zarr(tmp / "z", mode="w")
         if path.exists():
             shutil.rmtree(path)
         os.replace(tmp / "z", path)

@@ -1,0 +1,145 @@
+"""The one table of the units pilotbdft writes into its result files (netCDF, Zarr, JSON).
+
+``UNITS`` maps each unit, spelled as UDUNITS-2 parses it, to its meaning, its expression in
+SI base units and the factor that converts one of it into that expression. The writers spell
+every ``units`` attribute (and every value of a JSON ``units`` map) through `udunits`, and
+`tests/test_units.py` parses every entry with UDUNITS (cf-units) and checks the factor;
+`tests/test_validators.py` checks that every unit found in the files the commands write is
+a key of this table.
+
+The factors are the definitions of the SI units and of the units accepted for use with
+them (BIPM, *The International System of Units*, 9th edition, 2019, Tables 2, 4 and 8):
+1 degree = pi/180 rad, 1 Hz = 1 s^-1, 1 N = 1 kg m s^-2, 1 J = 1 N m, 1 W = 1 J s^-1; the
+radian is a derived unit of value 1 (m/m), so "rad" reduces to "1" and "degree/rad" to pi/180.
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+__all__ = ["UnitEntry", "UNITS", "ALIASES", "SOURCE", "udunits", "udunits_map"]
+
+SOURCE = ("BIPM, The International System of Units (SI Brochure), 9th ed. 2019, Tables 2, "
+          "4 and 8; spellings as UDUNITS-2 parses them")
+
+
+@dataclass(frozen=True)
+class UnitEntry:
+    """One unit of the table.
+
+    Parameters
+    ----------
+    meaning : str
+        What it measures in pilotbdft's files.
+    si : str
+        The same quantity in SI base units (UDUNITS spelling; "1" for a pure number).
+    factor : float
+        How many ``si`` one of this unit is (unitless; SI definitions, see `SOURCE`).
+
+    Examples
+    --------
+    >>> UNITS["degree"].factor == math.pi / 180
+    True
+    """
+    meaning: str
+    si: str
+    factor: float = 1.0
+
+
+UNITS: dict[str, UnitEntry] = {
+    "1": UnitEntry("a pure number: ratio, gain factor, share, count, index or flag", "1"),
+    "%": UnitEntry("percent (harmonic distortion, of the fundamental)", "1", 0.01),
+    "s": UnitEntry("second: time, delay margin, wall time", "s"),
+    "s since 1970-01-01 00:00:00": UnitEntry("second since the Unix epoch: the CF time "
+                                             "coordinate of a simulation (t = 0 at the epoch)", "s"),
+    "Hz": UnitEntry("hertz: excitation, resonance or crossover frequency", "s-1"),
+    "1/s": UnitEntry("per second: growth rate (real part of a pole)", "s-1"),
+    "m": UnitEntry("metre: length, stature, seat height", "m"),
+    "m/s": UnitEntry("metre per second: velocity", "m s-1"),
+    "m/s^2": UnitEntry("metre per second squared: airframe acceleration amplitude", "m s-2"),
+    "rad": UnitEntry("radian: stick angle, joint angle, RMS residual, spectrum amplitude", "1"),
+    "degree": UnitEntry("degree of arc: phase, phase margin", "rad", math.pi / 180),
+    "degree/rad": UnitEntry("degree of cyclic per radian of stick: stick gearing", "1",
+                            math.pi / 180),
+    "rad/s": UnitEntry("radian per second: angular velocity", "s-1"),
+    "rad/(m/s^2)": UnitEntry("radian of stick per metre per second squared of lateral "
+                             "acceleration: the BDFT gain", "s2 m-1"),
+    "kg": UnitEntry("kilogram: mass", "kg"),
+    "kg*m^2": UnitEntry("kilogram metre squared: moment of inertia", "kg m2"),
+    "kg*m/s": UnitEntry("kilogram metre per second: momentum", "kg m s-1"),
+    "N": UnitEntry("newton: force, muscle tension", "kg m s-2"),
+    "N/m": UnitEntry("newton per metre: translational stiffness", "kg s-2"),
+    "N*s/m": UnitEntry("newton second per metre: translational damping", "kg s-1"),
+    "N*m": UnitEntry("newton metre: torque", "kg m2 s-2"),
+    "N*m/rad": UnitEntry("newton metre per radian: rotational stiffness", "kg m2 s-2"),
+    "N*m*s/rad": UnitEntry("newton metre second per radian: rotational damping", "kg m2 s-1"),
+    "N*m*s": UnitEntry("newton metre second: angular momentum", "kg m2 s-1"),
+    "J": UnitEntry("joule: energy, muscle work", "kg m2 s-2"),
+    "W": UnitEntry("watt: power", "kg m2 s-3"),
+}
+
+# spellings the producers use that UDUNITS does not parse -> the table's spelling
+ALIASES: dict[str, str] = {"deg": "degree", "-": "1", "": "1"}
+_WORDS = re.compile(r"\s+(cyclic|stick|collective|pedal)\b")
+
+
+def udunits(unit: str) -> str:
+    """``unit`` spelled as UDUNITS parses it (and as `UNITS` lists it): ``deg`` as
+    ``degree``, ``-`` and ``""`` as ``1``; the words naming what is measured
+    (``deg cyclic/rad stick``) dropped. Other spellings are returned as they are.
+
+    Parameters
+    ----------
+    unit : str
+        A unit as the producers spell it.
+
+    Returns
+    -------
+    str
+        The UDUNITS spelling.
+
+    Examples
+    --------
+    >>> udunits("deg"), udunits("deg cyclic/rad stick"), udunits("1/s")
+    ('degree', 'degree/rad', '1/s')
+    """
+    if unit in ALIASES:
+        return ALIASES[unit]
+    unit = _WORDS.sub("", unit)
+    return re.sub(r"\bdeg\b", "degree", unit)
+
+
+def udunits_map(doc):
+    """``doc`` (a JSON document) with the values of every ``units`` entry, a unit or a map
+    of units, spelled by `udunits`; other values are left as they are.
+
+    Parameters
+    ----------
+    doc : object
+        Nested dicts and lists.
+
+    Returns
+    -------
+    object
+        A copy with the units respelled.
+
+    Examples
+    --------
+    >>> udunits_map({"phase_deg": 3.0, "units": {"phase_deg": "deg"}})
+    {'phase_deg': 3.0, 'units': {'phase_deg': 'degree'}}
+    """
+    if isinstance(doc, dict):
+        out = {}
+        for k, v in doc.items():
+            if k == "units" and isinstance(v, str):
+                out[k] = udunits(v)
+            elif k == "units" and isinstance(v, dict):
+                out[k] = {n: udunits(u) if isinstance(u, str) else udunits_map(u)
+                          for n, u in v.items()}
+            else:
+                out[k] = udunits_map(v)
+        return out
+    if isinstance(doc, (list, tuple)):
+        return [udunits_map(v) for v in doc]
+    return doc
