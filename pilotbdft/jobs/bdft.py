@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from pilotbdft.io.provenance import recorded
 from pilotbdft.analysis import interrupt
 from pilotbdft._code import source_hash
 from pilotbdft.analysis.steady.sweep import (BDFT_COLUMNS, SweepIO, SweepOptions,
@@ -207,6 +208,7 @@ def _bare(setting):
     return dataclasses.replace(setting, kp=0.0, kv=0.0, alpha=1.0)
 
 
+@recorded("run_bdft")
 def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model=None, sweep=None,
              activations=None, progress=no_progress) -> xr.Dataset:
     """BDFT of every setting, resumable through the result store of the output folder.

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pilotbdft.io.provenance import recorded
 from pilotbdft._code import source_hash
 from pilotbdft.analysis import claims as C
 from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
@@ -113,6 +114,7 @@ def _flat(entry) -> dict:
     return row
 
 
+@recorded("run_claims")
 def run_claims(out, params=None, readings=None, log=print, harmonics=True,
                check_linear=True, store=None, progress=no_progress) -> list:
     """Run the claims study: every reading of the chapter, its findings' verdicts.

@@ -11,6 +11,7 @@ import io
 import numpy as np
 import xarray as xr
 
+from pilotbdft.io.provenance import recorded
 from pilotbdft.io.files import atomic_text
 from pilotbdft.jobs._base import Activations, Outputs, no_progress, open_store
 from pilotbdft.jobs.activations import prefetch
@@ -27,6 +28,7 @@ def _case(pm, act, a0_store, setting, progress):
     return s.label, pm, values
 
 
+@recorded("run_linear_bdft")
 def run_linear_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model=None,
                     activations=None, progress=no_progress, check=True) -> xr.Dataset:
     """Gain and phase of the linear pilot of every setting (and the bare stick).

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pilotbdft.io.provenance import recorded
+
 __all__ = ["run_linearize", "pilot_statespace", "StateSpaceOptions", "LOOP_PILOT",
            "linear_check_warned", "LinearCheckWarning"]
 
@@ -73,6 +75,7 @@ def pilot_statespace(pm, setting, activations=None, store_dir=None, options=None
     return linearize_pilot(pm, eq.param_vector(values), **kw), a0v, origin
 
 
+@recorded("run_linearize")
 def run_linearize(params=None, setting=None, *, activations=None, options=None, model=None,
                   out=None, check=True):
     """The pilot linearised at the static equilibrium of a setting (python-control).

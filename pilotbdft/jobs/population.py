@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from pilotbdft.io.provenance import recorded, run_attrs
 from pilotbdft.analysis import interrupt
 from pilotbdft.analysis.population.envelopes import FACTORS, STATUS, PilotTask, n_orders, run_pilot
 from pilotbdft._code import source_hash
@@ -67,7 +68,7 @@ def _template(sample, settings, freqs, n_muscles, inputs_hash, a0) -> xr.Dataset
     ds["sex"] = ds["sex"].astype("<U1")
     results = {
         "gain": (dims3, nan(P, S, F), {"units": "rad/(m/s^2)"}),
-        "phase": (dims3, nan(P, S, F), {"units": "deg"}),
+        "phase": (dims3, nan(P, S, F), {"units": "degree"}),
         "converged": (dims3, np.zeros((P, S, F), "i1")),
         "cycles_used": (dims3, nan(P, S, F)),
         "hb_pin_exact": (dims3, nan(P, S, F), {"units": "1", "long_name": (
@@ -82,7 +83,7 @@ def _template(sample, settings, freqs, n_muscles, inputs_hash, a0) -> xr.Dataset
                    {"flag_values": list(STATUS.values()), "flag_meanings": " ".join(STATUS)}),
         "message": (("pilot", "setting"), np.full((P, S), "", f"<U{MESSAGE_LEN}")),
         "nominal_gain": (("setting", "frequency"), nan(S, F), {"units": "rad/(m/s^2)"}),
-        "nominal_phase": (("setting", "frequency"), nan(S, F), {"units": "deg"}),
+        "nominal_phase": (("setting", "frequency"), nan(S, F), {"units": "degree"}),
         "nominal_converged": (("setting", "frequency"), np.zeros((S, F), "i1")),
         "nominal_hb_pin_exact": (("setting", "frequency"), nan(S, F), {"units": "1"}),
         "nominal_status": ("setting", np.zeros(S, "i1")),
@@ -99,7 +100,7 @@ def _template(sample, settings, freqs, n_muscles, inputs_hash, a0) -> xr.Dataset
         setting_kp=("setting", [float(s.kp) for s in settings]), setting_kv=("setting", [float(s.kv) for s in settings]),
         setting_alpha=("setting", [float(s.alpha) for s in settings]),
         setting_amplitude=("setting", [float(s.amplitude) for s in settings], {"units": "m/s^2"}))
-    ds.attrs.update(inputs_hash=inputs_hash, title="pilotbdft population BDFT",
+    ds.attrs.update(run_attrs(), inputs_hash=inputs_hash, title="pilotbdft population BDFT",
                     a0_origin="optimised per pilot and setting" if a0 is None else "fixed")
     return ds
 
@@ -224,6 +225,7 @@ class Execution:
     progress: object = True
 
 
+@recorded("population_job")
 def population_job(sample: xr.Dataset, settings, freqs, out, *, a0=None, base=None,
                    execution=None, on_result=None) -> xr.Dataset:
     """Run (or resume) the population BDFT into ``out``/population.zarr.

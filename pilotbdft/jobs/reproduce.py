@@ -3,6 +3,7 @@ with every optimiser result and every sweep unit committed to the result store i
 an interrupted run continues where it stopped and a rerun only redraws."""
 from __future__ import annotations
 
+from pilotbdft.io.provenance import recorded
 from pilotbdft.jobs._base import no_progress, open_store
 from pilotbdft.jobs.activations import cached_activations
 from pilotbdft.jobs.bdft import sweep_setting
@@ -10,6 +11,7 @@ from pilotbdft.jobs.bdft import sweep_setting
 __all__ = ["run_reproduce"]
 
 
+@recorded("run_reproduce")
 def run_reproduce(out, freqs, params=None, log=print, progress=no_progress, claims=True):
     """The chapter's figure analogs and report.md, resumable through the result store.
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from pilotbdft.io.provenance import recorded
 from pilotbdft.io.netcdf import udunits
 from pilotbdft.jobs._base import PILOT_SETTINGS, Activations, Outputs
 
@@ -79,6 +80,7 @@ class MarginOptions:
     check: bool = True
 
 
+@recorded("run_rpc")
 def run_rpc(params=None, *, vehicle=None, settings=PILOT_SETTINGS, activations=None,
             options=None, out=None, progress=None) -> xr.Dataset:
     """Margins of the pilot-vehicle loop for each setting (sign convention and definitions:
@@ -234,6 +236,7 @@ def _write(out, rows, info, ds, veh, plots):
                                 nominal=veh.parameters.get("seat_height"))
 
 
+@recorded("rpc_map")
 def rpc_map(params=None, *, vehicle=None, kps=(0.0, 0.5, 1.25), alphas=(1.0, 3.0, 5.0), kv=0.0,
             activations=None, out=None, progress=None) -> xr.Dataset:
     """The designer's view: gain margin (all modes and PAO band), critical gearing and

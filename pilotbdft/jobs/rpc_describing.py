@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from pilotbdft.io.provenance import recorded
 from pilotbdft.io.files import json_ready
 from pilotbdft.jobs._base import Outputs
 
@@ -66,6 +67,7 @@ class DescribingOptions:
     departure: float = 0.01
 
 
+@recorded("rpc_describing")
 def rpc_describing(params=None, *, vehicle=None, setting=None, activations=None, options=None,
                    out=None, progress=None) -> xr.Dataset:
     """Amplitude dependence of the pilot-vehicle loop at one setting.
@@ -156,11 +158,11 @@ def _balance(df, setting, veh, m, gearings, departure, origin):
 
 
 def _write(out, df, summary, plots):
-    from pilotbdft.io.files import atomic_text
+    from pilotbdft.io.files import write_json
     from pilotbdft.io.writers import write
     out.mkdir(parents=True, exist_ok=True)
     write(df, out / "describing.nc")
-    atomic_text(out / "limit_cycles.json", json.dumps(json_ready(summary), indent=2, allow_nan=False))
+    write_json(out / "limit_cycles.json", summary)   # strict; history, inputs hash (io.provenance)
     if plots:
         from pilotbdft.plotting.describing import balance_gearing
         balance_gearing(df, out / "describing.png")

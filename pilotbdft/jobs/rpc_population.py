@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from pilotbdft.io.provenance import recorded
 from pilotbdft.analysis.loop.distribution import MARGIN_VARIABLES, QUANTILES, distribution, pilot_verdict
 from pilotbdft.io.files import json_ready
 
@@ -139,6 +140,7 @@ def _bar(progress, total):
     return progress
 
 
+@recorded("rpc_population")
 def rpc_population(sample=20, *, vehicle=None, setting=None, activations=None, base=None,
                    out=None, progress=None, quantiles=QUANTILES) -> xr.Dataset:
     """PAO margins of every pilot of a sampled population at one setting.
@@ -239,15 +241,14 @@ def _a0_policy(a0, params, setting, cache):
 
 def _write(out: Path, ds: xr.Dataset, summary: dict, plots: bool):
     from pilotbdft.io.writers import write
-    from pilotbdft.io.files import atomic_path, atomic_text
+    from pilotbdft.io.files import atomic_path, write_json
     out.mkdir(parents=True, exist_ok=True)
     write(ds, out / "population_margins.nc")
     with atomic_path(out / "population_margins.csv") as tmp:   # columns as margins.csv, plus the pilot
         frame = ds.drop_vars("message").to_dataframe()
         frame.insert(frame.columns.get_loc("critical_gearing") + 1, "gearing_unit", ds.attrs["gearing_unit"])
         frame.to_csv(tmp)
-    atomic_text(out / "population_margins.json",
-                json.dumps(json_ready(summary), indent=2, allow_nan=False))
+    write_json(out / "population_margins.json", summary)   # strict; history, inputs hash
     if plots:
         from pilotbdft.plotting.population_margins import population_margins
         population_margins(ds, out / "population_margins.png")

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
+from pilotbdft.io.provenance import recorded
 from pilotbdft.analysis.operating import reflex_params
 from pilotbdft.analysis.sensitivity import datafile_chain, response_sensitivity
 from pilotbdft.io.netcdf import write_csv
@@ -52,6 +53,7 @@ def _setting_columns(eq, pvec, kp, alpha):
     return names, np.column_stack(cols)
 
 
+@recorded("run_sensitivity")
 def run_sensitivity(out, params=None, setting=None, *, activations=FIXED_A0, freqs=None,
                     top=15, progress=None) -> xr.Dataset:
     """Elasticities of resonance, peak gain, gain and phase to every data-file entry.

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from pilotbdft.io.provenance import recorded
 from pilotbdft.analysis.steady.sweep import Setting
 from pilotbdft.io.files import atomic_path
 from pilotbdft.jobs._base import Activations, JobError, Outputs, check_memory, no_progress
@@ -66,6 +67,7 @@ AT_REST = Setting(kp=0.0)   # the default setting: no reflex
 GIVEN_A0 = Activations(a0=DEFAULT_A0)
 
 
+@recorded("run_simulation")
 def run_simulation(out, params=None, *, scenario=FREE_RESPONSE, setting=AT_REST,
                    activations=GIVEN_A0, model=None, fmt="csv",
                    progress=no_progress) -> xr.Dataset:

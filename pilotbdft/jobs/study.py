@@ -8,6 +8,7 @@ import csv
 import numpy as np
 import xarray as xr
 
+from pilotbdft.io.provenance import recorded
 from pilotbdft.analysis.steady.sweep import Setting, trend_numbers
 from pilotbdft.io.files import atomic_path
 from pilotbdft.jobs._base import Activations, JobError, Outputs, no_progress
@@ -35,6 +36,7 @@ def grid(kps, alphas, kv=0.0, amplitude=1.0) -> list:
     return [Setting(float(k), float(kv), float(a), float(amplitude)) for k in kps for a in alphas]
 
 
+@recorded("run_study")
 def run_study(out, freqs, settings, *, params=None, model=None, sweep=None, activations=None,
               progress=no_progress) -> xr.Dataset:
     """BDFT over a grid of settings with their trends, resumable through the result store.

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from pilotbdft.io.provenance import recorded
 from pilotbdft.analysis.tasks.cost import CostOptions
 from pilotbdft.analysis.tasks.optimize import TASKS, TaskOptions
 from pilotbdft.jobs._base import no_progress, output_dir
@@ -126,6 +127,7 @@ def _run_weight(tp, o, weight, f, bar):
     return results, curves
 
 
+@recorded("run_tasks")
 def run_tasks(out, options: TasksOptions | None = None, progress=no_progress) -> dict:
     """The three tasks' parameters, cost terms, BDFT and admittance, and the verdicts.
 
