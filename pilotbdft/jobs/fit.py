@@ -26,6 +26,7 @@ from pilotbdft.analysis.identification.measured import comparison_table
 from pilotbdft.analysis.identification.policies import compare_policies
 from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
 from pilotbdft.io.netcdf import write_csv
+from pilotbdft.io.provenance import recorded
 from pilotbdft.pilot.assembly import build_pilot_model
 from pilotbdft.pilot.params import load_pilot
 
@@ -67,6 +68,7 @@ def _check_a0(pm, m, est, out, fit):
     return rec, warnings
 
 
+@recorded("run_fit")
 def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0,
         progress=None, **options) -> xr.Dataset:
     """Identify (kp, alpha) for every task of a measured BDFT.
@@ -173,6 +175,7 @@ def _write(out, rows, estimates, full, curves, meas, bode):
                                 "phase_deg": meas.phase_deg, "task": meas.task}))
 
 
+@recorded("run_design")
 def run_design(out, n, at=(0.5, 1.0), band=(0.5, 12.0), params=None, a0=DEFAULT_A0,
                noise=None) -> dict:
     """Recommend n frequencies for pinning (kp, alpha): D-optimal on the exact sensitivities.
