@@ -268,11 +268,104 @@ def pilot():
     return SimpleNamespace(pm=pm, runner=runner, eq=eq, pv=pv, x_eq=x_eq, setting=setting)
 
 
+def _counts(pm) -> SimpleNamespace:
+    """The pilot's state counts, derived from its parts (the assembled model's handles
+    pm.bodies, pm.joint_springs, pm.muscles, pm.soft_pivot), not from its equations nor
+    from the reduction and the leaf that the tests check (issue 33).
+
+    Parts: F free bodies (humerus, forearm: `RigidBody`), H bodies hinged to the airframe
+    about a fixed axis (the stick: `HingedBody`), J spherical joints with a rotational
+    spring (shoulder, elbow, wrist), the soft pivot (a 3-D deflection) and M muscles.
+
+    * nx: a free body has its angular momentum (3), attitude quaternion (4) and centre-of-
+      mass position (3); a hinged body its momentum about the axis (1), hinge angle (1) and
+      position (3); a joint spring its relative rotation as a quaternion (4); the pivot its
+      deflection (3); a muscle its path vector (3) and work integrator (1):
+      nx = 10 F + 5 H + 4 J + 3 + 4 M.
+    * feedback: every state but those no rate reads, the body positions and the work
+      integrators: nx - 3 (F + H) - M.
+    * linear invariants: the "position-like" states -- body positions, the pivot
+      deflection and the muscle path vectors, 3 (F + H + 1 + M) -- have rates that are
+      differences of velocities of body-fixed points. The velocity of a point r of a free
+      body is v_parent + dR/dt (r - r_joint): affine in r, with the nine entries of dR/dt
+      as new functions of the state; of a body hinged about a fixed axis a, dR/dt =
+      th' (-sin th (I - a a^T) + cos th [a x]): two new functions. So the rates span at
+      most 9 F + 2 H functions, and exactly that many when the attachment points are in
+      general position (each free body carries three points not coplanar with its
+      proximal joint, the stick a point off its axis); every further position-like state
+      is a constant combination of others: 3 (F + H + 1 + M) - (9 F + 2 H) invariants.
+      Among the fed-back ones (pivot and muscles, the body positions excluded):
+      3 (1 + M) - (9 F + 2 H).
+    * reduced unknowns: feedback minus the fed-back linear invariants.
+    * leaf (nonlinear invariants of kinematic form): the 9 F + 2 H position-like states
+      left are functions of the attitudes, and the rotational states exceed the 3 F + H
+      rotational degrees of freedom by 4 F + H + 4 J - (3 F + H) = F + 4 J (quaternion
+      norms, joint rotations tied to the body attitudes): 10 F + 2 H + 4 J.
+    * a second count of the reduced unknowns: the leaf plus a coordinate and a momentum
+      per degree of freedom, 2 (3 F + H) + leaf (the muscles have no state of their own
+      that feeds back: activation is eq. 57's algebraic clip).
+    """
+    from pilotbdft.mechanics.bodies import HingedBody, RigidBody
+    F = sum(isinstance(b, RigidBody) for b in pm.bodies.values())
+    H = sum(isinstance(b, HingedBody) for b in pm.bodies.values())
+    J, M = len(pm.joint_springs), len(pm.muscles)
+    assert pm.soft_pivot   # the counts below include its deflection
+    nx = 10 * F + 5 * H + 4 * J + 3 + 4 * M
+    feedback = nx - 3 * (F + H) - M
+    span = 9 * F + 2 * H
+    linear = 3 * (F + H + 1 + M) - span
+    reduced = feedback - (3 * (1 + M) - span)
+    leaf = 10 * F + 2 * H + 4 * J
+    return SimpleNamespace(F=F, H=H, J=J, M=M, nx=nx, feedback=feedback, linear=linear,
+                           reduced=reduced, leaf=leaf, dof=3 * F + H)
+
+
+def test_state_counts_follow_from_the_parts(pilot):
+    """The pilot's equations, its linear-invariant reduction and its invariant leaf have
+    the sizes `_counts` derives from its bodies, joints, pivot and muscles (104 states, 79
+    fed back, 40 linear invariants, 48 reduced unknowns, 34 leaf invariants for 2 free
+    bodies, the hinged stick, 3 joints and 16 muscles), and the two counts of the reduced
+    unknowns agree with each other."""
+    c = _counts(pilot.pm)
+    assert (c.F, c.H, c.J, c.M) == (2, 1, 3, 16)   # the parts named in pilot/assembly.py
+    assert c.reduced == 2 * c.dof + c.leaf          # the two derivations agree
+    eq = pilot.eq
+    assert eq.nx == c.nx
+    prob = PeriodicProblem(eq, pilot.x_eq, pilot.pv, 1.0,
+                           output_index=eq.state_slices["stick.spring"].start)
+    assert prob.reduction.invariants.count == c.linear
+    assert prob.n == c.reduced
+    assert prob.pin.leaf.count == prob.W.shape[1] == c.leaf
+
+
+def test_state_counts_follow_the_parts_of_another_model():
+    """The same derivation predicts the 19-muscle pilot (the three deltoid bundles added:
+    116 states, 49 linear invariants; the reduced unknowns and the leaf do not change,
+    as a muscle adds a path vector but no degree of freedom), so the formulas are not
+    fitted to the 16-muscle model. Found at the initial pose (the reduction and the leaf
+    are properties of the equations, not of the equilibrium)."""
+    from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
+    from pilotbdft.pilot.assembly import build_pilot_model
+    from pilotbdft.pilot.params import load_pilot
+    params = load_pilot().with_changes({"muscles": {k: {"enabled": True}
+                                                    for k in ("DELT1", "DELT2", "DELT3")}})
+    pm = build_pilot_model(params)
+    c = _counts(pm)
+    assert c.M == 19 and c.reduced == 2 * c.dof + c.leaf
+    eq = pm.equations()
+    pv = SweepRunner(pm).param_vector(Setting(0.5, 0.0, 1.0, 1.0), np.full(c.M, 0.05))
+    prob = PeriodicProblem(eq, eq.state_vector(pm.initial_state(0.0)), pv, 1.0,
+                           output_index=eq.state_slices["stick.spring"].start)
+    assert (eq.nx, prob.reduction.invariants.count, prob.n, prob.pin.leaf.count) == \
+        (c.nx, c.linear, c.reduced, c.leaf)
+
+
 def test_linear_bdft_equals_direct_solve_and_small_amplitude_nonlinear(pilot):
     """linear_bdft (modal split of the 79 feedback states) against a dense complex solve
-    of the full 104-state linearisation, and against harmonic balance of the nonlinear
-    model at 1e-3 m/s^2 (nonlinear terms ~1e-3 relative smaller than at 1 m/s^2, where the
-    sweep differs from the linearisation by ~1e-3: expect ~1e-6)."""
+    of the full 104-state linearisation (both counts derived in `_counts`), and against
+    harmonic balance of the nonlinear model at 1e-3 m/s^2 (nonlinear terms ~1e-3 relative
+    smaller than at 1 m/s^2, where the sweep differs from the linearisation by ~1e-3:
+    expect ~1e-6)."""
     from pilotbdft.analysis.linear.modal import linearize
     eq, f = pilot.eq, np.geomspace(0.8, 8, 7)
     gain, phase = linear_bdft(eq, pilot.x_eq, pilot.pv, f)
@@ -344,13 +437,11 @@ def test_reduced_and_full_equations_give_the_same_orbit(pilot):
         prob = PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 1.0, output_index=i, reduce=reduce)
         fed = prob.idx
         sols[reduce] = prob.solve(2.0, floquet_points=0)
-        # feedback states: all but those no rate reads, i.e. each body's COM position
-        # (3 per body: stick, humerus, forearm) and each muscle's work integrator (1)
-        feedback = pilot.eq.nx - 3 * (len(pilot.pm.bodies) - 1) - len(pilot.pm.muscles)
-        if not reduce:
-            assert prob.n == feedback
-        else:   # what the linear-invariant reduction leaves: still a bare number (issue 33)
-            assert prob.n == 48
+        # the unknowns: the feedback states (all but the body positions and the muscles'
+        # work integrators), and what the linear-invariant reduction leaves of them
+        # (derived from the model's parts in `_counts`)
+        counts = _counts(pilot.pm)
+        assert prob.n == (counts.reduced if reduce else counts.feedback)
     h = {k: fit_harmonic(v.tau, v.theta, 1.0) for k, v in sols.items()}
     assert h[True].gain == pytest.approx(h[False].gain, rel=1e-8)
     assert h[True].phase_deg == pytest.approx(h[False].phase_deg, abs=1e-6)
@@ -465,7 +556,8 @@ def test_pilot_leaf_holds_along_a_forced_march(pilot):
     drifts by the second-order amount the exact pin removes."""
     prob = PeriodicProblem(pilot.eq, pilot.x_eq, pilot.pv, 5.0, output_index=pilot.eq.state_slices[
         "stick.spring"].start)
-    assert type(prob.pin).__name__ == "LeafPin" and prob.pin.leaf.count == prob.W.shape[1] == 34
+    assert type(prob.pin).__name__ == "LeafPin"
+    assert prob.pin.leaf.count == prob.W.shape[1] == _counts(pilot.pm).leaf   # 34, see _counts
     eq = prob.eq
     x, t = ca.SX.sym("x", eq.nx), ca.SX.sym("t")
     u = ca.DM(prob.u_dir) * 5.0 * ca.sin(2 * ca.pi * 2.0 * t)
