@@ -5,9 +5,11 @@ pilot with the sourced reflex delay; the median of `--repeats`), the job's unit 
 and (b) the whole job with its defaults (three tasks, the effort weight and 10x either way,
 the harmonic-balance checks), written to a temporary folder. Prints both, the ratio (how
 many cost evaluations' worth the job costs) and whether it stays within "a few minutes"
-(300 s). Usage:
+(300 s). With `--gradients` it times instead the three tasks' searches at the tonic floor
+(`optimize_task`, one c) with the exact adjoint gradient and with finite differences (the
+former method), and prints the speed-up and how far apart the optima are. Usage:
 
-    python benchmarks/tasks.py [--repeats 5] [--no-check]
+    python benchmarks/tasks.py [--repeats 5] [--no-check] [--gradients]
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from pilotbdft.analysis.tasks.cost import C_MIN, TaskPilot  # noqa: E402
+from pilotbdft.analysis.tasks.optimize import TASKS, TaskOptions, optimize_task  # noqa: E402
 from pilotbdft.jobs.tasks import TasksOptions, run_tasks  # noqa: E402
 from pilotbdft.pilot.assembly import ModelOptions, build_pilot_model  # noqa: E402
 from pilotbdft.pilot.params import reflex_latency  # noqa: E402
@@ -36,9 +39,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--no-check", action="store_true", help="job without the HB checks")
+    ap.add_argument("--gradients", action="store_true",
+                    help="time the searches with exact against finite-difference gradients")
     a = ap.parse_args(argv)
     pm = build_pilot_model(options=ModelOptions(reflex_delay=reflex_latency()))
     tp = TaskPilot(pm.pade())
+    if a.gradients:
+        return _gradients(tp)
     tp.cost("position", (1.0, 0.5, C_MIN))   # warm: node and functions built
     times = []
     for k in range(a.repeats):
@@ -55,6 +62,29 @@ def main(argv=None):
     print(f"tasks job (defaults{', no HB check' if a.no_check else ''}):        {t_job:8.1f} s")
     print(f"ratio job / evaluation:                  {t_job / t_eval:8.0f}")
     print(f"within {BUDGET_S:g} s: {'yes' if t_job <= BUDGET_S else 'no'}")
+
+
+def _gradients(tp):
+    """The three searches at c = C_MIN, each gradient method, timed; the optima compared."""
+    tp.node(C_MIN)   # the posture solution, shared by both
+    found, total = {}, {}
+    for mode in ("differences", "exact"):
+        total[mode] = 0.0
+        for task in TASKS:
+            t0 = time.perf_counter()
+            res = optimize_task(tp, task, TaskOptions(c_grid=(C_MIN,), gradient=mode))
+            dt = time.perf_counter() - t0
+            total[mode] += dt
+            p = res["parameters"]
+            found[mode, task] = (p["kp"], p["kv"], res["cost"])
+            print(f"{mode:11s} {task:8s} {dt:7.2f} s  {res['grid'][0]['evaluations']:4d} "
+                  f"evaluations  kp={p['kp']:.5f} kv={p['kv']:.5f} J={res['cost']:.9f}  "
+                  f"dJ/dz={[round(res['stationarity'][k]['gradient'], 6) for k in ('kp', 'kv')]}")
+    print(f"speed-up of the searches (differences / exact): "
+          f"{total['differences'] / total['exact']:.2f}")
+    for task in TASKS:
+        d = [abs(x - y) for x, y in zip(found["exact", task], found["differences", task])]
+        print(f"{task:8s} |d kp| = {d[0]:.2e}  |d kv| = {d[1]:.2e}  |d J| = {d[2]:.2e}")
 
 
 if __name__ == "__main__":

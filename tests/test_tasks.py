@@ -84,6 +84,71 @@ def test_gradient_and_kkt_rules():
     assert [s["holds"] for s in st] == [True, True, False]
 
 
+@pytest.fixture(scope="module")
+def delayed():
+    """The default job's pilot: the sourced reflex delay, in Pade form."""
+    from pilotbdft.pilot.assembly import ModelOptions, build_pilot_model
+    from pilotbdft.pilot.params import reflex_latency
+    pm = build_pilot_model(options=ModelOptions(reflex_delay=reflex_latency()))
+    return TaskPilot(pm.pade())
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_exact_gradient_matches_central_differences(delayed, task):
+    """The adjoint-Lyapunov gradient against central differences of the cost (each
+    difference re-solves the equilibrium and the reduction). Step 1e-2 in the gains: the
+    truncation error (~h^2/6 times the third derivative) and the cost's evaluation noise
+    (~1e-7, the equilibrium solve's tolerance) over 2h both stay below the tolerance."""
+    theta, h = (2.0, 0.7, C_MIN), 1e-2
+    J, g = delayed.cost_and_gradient(task, theta)
+    assert J == pytest.approx(delayed.cost(task, theta), rel=1e-6)
+    fd = []
+    for i in range(2):
+        up, down = list(theta), list(theta)
+        up[i] += h
+        down[i] -= h
+        fd.append((delayed.cost(task, up) - delayed.cost(task, down)) / (2 * h))
+    np.testing.assert_allclose(g, fd, rtol=1e-3, atol=5e-5)
+
+
+def test_jacobians_are_affine_in_the_gains(delayed):
+    """The premise of the exact derivative: at a fixed state the full pilot's matrices are
+    affine in (kp, kv), so a unit difference is the derivative."""
+    (A, B, C, D), dirs, _ = delayed.gain_directions((1.0, 0.3, C_MIN))
+    (A3, B3, C3, D3), _, _ = delayed.gain_directions((3.0, 0.3, C_MIN))
+    np.testing.assert_allclose(A3 - A, 2.0 * dirs[0][0], atol=1e-7 * np.abs(dirs[0][0]).max())
+    np.testing.assert_allclose(C3 - C, 2.0 * dirs[0][2], atol=1e-7 * np.abs(dirs[0][2]).max())
+
+
+def test_reduced_derivatives_against_differences():
+    """First-order change of the non-neutral part (Schur + Sylvester decoupling) in its
+    transfer function, against differences of `minimal_part`, on a random system whose
+    neutral block is driven by the rest (the coupling the decoupling removes)."""
+    from pilotbdft.analysis.tasks.gradient import reduced_derivatives
+    rng = np.random.default_rng(3)
+    n1, n0 = 5, 3
+    A = rng.normal(size=(n1 + n0, n1 + n0))
+    A[:n1, :n1] -= 6 * np.eye(n1)
+    A[:n1, n1:] = 0.0   # the neutral block (eigenvalues 0), driven by the rest
+    A[n1:, n1:] = 0.0
+    T = rng.normal(size=A.shape) + 3 * np.eye(n1 + n0)
+    Ti = np.linalg.inv(T)
+    B, C = rng.normal(size=(n1 + n0, 2)), rng.normal(size=(3, n1 + n0))
+    dB, dC = rng.normal(size=B.shape), rng.normal(size=C.shape)
+    dA = rng.normal(size=A.shape)
+    dA[n1:, n1:] = 0.0   # the neutral block stays neutral
+    A, dA = T @ A @ Ti, T @ dA @ Ti
+    (A1, B1, C1), [(dA1, dB1, dC1)] = reduced_derivatives(A, B, C, [(dA, dB, dC)])
+    assert A1.shape == (n1, n1)
+    s, h = 0.7j, 1e-6
+    tf = lambda a, b, c: c @ np.linalg.solve(s * np.eye(a.shape[0]) - a, b)
+    up = tf(*minimal_part(A + h * dA, B + h * dB, C + h * dC))
+    down = tf(*minimal_part(A - h * dA, B - h * dB, C - h * dC))
+    R = np.linalg.inv(s * np.eye(A1.shape[0]) - A1)
+    exact = dC1 @ R @ B1 + C1 @ R @ dA1 @ R @ B1 + C1 @ R @ dB1
+    np.testing.assert_allclose(exact, (up - down) / (2 * h), rtol=1e-6, atol=1e-8)
+
+
 def test_verdict_rules_on_known_curves():
     f = np.geomspace(0.1, 10.0, 41)
     res = lambda fn, z: 1.0 / (1 - (f / fn) ** 2 + 2j * z * f / fn)

@@ -205,6 +205,16 @@ class TaskPilot:
         return np.array([(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(x.size)]).T
 
     # --- the linear pilot at theta
+    def _full(self, theta) -> tuple:
+        """The linear pilot at theta before reduction: (lp, pilot io system, activation rows)."""
+        kp, kv, c = (float(v) for v in theta)
+        nd = self.node(c)
+        p = self._params(nd["a0"], kp, kv)
+        lp = linear_pilot(self.pm, p, x_start=nd["op"].x)
+        sys = linearize_pilot(self.pm, p, inputs=INPUT_NAMES, outputs=OUTPUT_NAMES, lp=lp)
+        G0, Gp, Gv = nd["grads"]   # (Pade states of a delay: in G0, whatever the gains)
+        return lp, sys, lp.slopes[:, None] * (G0 + kp * Gp + kv * Gv), nd
+
     def system(self, theta) -> control.StateSpace:
         """The minimal linear pilot at theta with inputs `INPUT_NAMES` and outputs
         `OUTPUT_NAMES` + one activation deviation per muscle.
@@ -219,19 +229,81 @@ class TaskPilot:
         control.StateSpace
             With `.linear_pilot`, `.a0` and `.node`.
         """
-        kp, kv, c = (float(v) for v in theta)
-        nd = self.node(c)
-        p = self._params(nd["a0"], kp, kv)
-        lp = linear_pilot(self.pm, p, x_start=nd["op"].x)
-        sys = linearize_pilot(self.pm, p, inputs=INPUT_NAMES, outputs=OUTPUT_NAMES, lp=lp)
-        G0, Gp, Gv = nd["grads"]   # (Pade states of a delay: in G0, whatever the gains)
-        Ca = lp.slopes[:, None] * (G0 + kp * Gp + kv * Gv)
+        lp, sys, Ca, nd = self._full(theta)
         A1, B1, C1 = minimal_part(sys.A, sys.B, np.vstack([sys.C, Ca]))
         D1 = np.vstack([sys.D, np.zeros((Ca.shape[0], sys.ninputs))])
         labels = [f"activation_{m}" for m in self.pm.muscle_labels]
         red = control.ss(A1, B1, C1, D1, inputs=INPUT_NAMES, outputs=OUTPUT_NAMES + labels)
         red.linear_pilot, red.a0, red.node, red.full = lp, nd["a0"], nd, sys
         return red
+
+    def gain_directions(self, theta) -> tuple:
+        """The full pilot at theta and its derivatives in (kp, kv), activation rows included.
+
+        At a fixed state the Jacobians are affine in the gains, so each derivative is the
+        difference of the model's Jacobians at gain + 1 and at gain, same state
+        (`analysis.tasks.gradient`).
+
+        Parameters
+        ----------
+        theta : sequence of float
+            (kp, kv, c).
+
+        Returns
+        -------
+        tuple
+            ((A, B, C, D), [(dA, dB, dC, dD) for kp, kv], nd): C and D with the
+            activation rows, nd the posture node.
+        """
+        import dataclasses
+        lp, sys, Ca, nd = self._full(theta)
+        zeros = np.zeros((Ca.shape[0], sys.ninputs))
+        full = (sys.A, sys.B, np.vstack([sys.C, Ca]), np.vstack([sys.D, zeros]))
+        dirs = []
+        for name, G in (("kp", nd["grads"][1]), ("kv", nd["grads"][2])):
+            points = []
+            for q in lp.points:
+                q = np.array(q, float)
+                q[self.eq.param_slices[name]] += 1.0
+                points.append(q)
+            s1 = linearize_pilot(self.pm, lp.p, inputs=INPUT_NAMES, outputs=OUTPUT_NAMES,
+                                 lp=dataclasses.replace(lp, points=tuple(points)))
+            dirs.append((s1.A - sys.A, s1.B - sys.B,
+                         np.vstack([s1.C - sys.C, lp.slopes[:, None] * G]),
+                         np.vstack([s1.D - sys.D, zeros])))
+        return full, dirs, nd
+
+    def cost_and_gradient(self, task: str, theta, weight=None) -> tuple:
+        """J of a task at theta and its exact gradient in (kp, kv) (adjoint Lyapunov
+        equation, `analysis.tasks.gradient`).
+
+        Parameters
+        ----------
+        task : {"position", "force", "relax"}
+            The task.
+        theta : sequence of float
+            (kp, kv, c).
+        weight : float, optional
+            The effort weight (default `CostOptions.weight`).
+
+        Returns
+        -------
+        tuple
+            (J, ndarray [dJ/dkp, dJ/dkv]).
+        """
+        from pilotbdft.analysis.tasks.gradient import (h2_gradient, output_weights,
+                                                       reduced_derivatives)
+        if task not in TASK_ERROR:
+            raise ValueError(f"task must be one of {list(TASK_ERROR)}, got {task!r}")
+        w = self.options.weight if weight is None else float(weight)
+        (A, B, C, D), dirs, nd = self.gain_directions(theta)
+        (A1, B1, C1), red = reduced_derivatives(A, B, C, [d[:3] for d in dirs], NEUTRAL_TOL)
+        W = output_weights(task, self.reference, w, len(self.pm.muscles))
+        J, g = h2_gradient((A1, B1, C1, D), self.noise, W,
+                           [(*r, d[3]) for r, d in zip(red, dirs)])
+        a0 = nd["a0"]
+        static = (1.0 if task == "relax" else w) * float(a0 @ a0) / self.reference["effort"]
+        return J + static, g
 
     def terms(self, theta, split=True) -> dict:
         """The cost terms at theta (plain JSON).
@@ -330,9 +402,10 @@ def minimal_part(A, B, C, tol=NEUTRAL_TOL) -> tuple:
     >>> A1.shape, round(float(A1[0, 0]), 6)
     ((1, 1), -2.0)
     """
+    from pilotbdft.analysis.tasks.gradient import triangular_sylvester
     A, B, C = (np.asarray(M, float) for M in (A, B, C))
     T, Z, k = sla.schur(A, output="real", sort=lambda re, im: np.hypot(re, im) > tol)
-    X = sla.solve_sylvester(T[:k, :k], -T[k:, k:], -T[:k, k:])
+    X = triangular_sylvester(T[:k, :k], T[k:, k:], -T[:k, k:])
     Bz, Cz = Z.T @ B, C @ Z
     return T[:k, :k], Bz[:k] - X @ Bz[k:], Cz[:, :k]
 

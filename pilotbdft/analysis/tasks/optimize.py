@@ -4,10 +4,12 @@ The reflex gains (kp, kv) are continuous, bounded by `TaskOptions` (without a re
 the position task's optimal gains grow without bound: the bound then holds them, and says
 so). The co-contraction c is chosen on a stated grid, since each value of c needs the
 posture re-solved (a few seconds); at every grid value the gains are optimised by bounded
-L-BFGS-B on the scaled gains z = (kp / kp_max, kv / kv_max) in [0, 1]^2, with the gradient
-by forward differences of step `TaskOptions.fd_step` in z during the search, and by central
-differences of the same step (one-sided at a bound) at the optimum's check. A gain pair
-whose equilibrium is unstable costs `UNSTABLE_COST`.
+L-BFGS-B on the scaled gains z = (kp / kp_max, kv / kv_max) in [0, 1]^2, with the exact
+gradient (`TaskOptions.gradient = "exact"`: the adjoint Lyapunov equation of
+`analysis.tasks.gradient`, `TaskPilot.cost_and_gradient`) both in the search and at the
+optimum's check; `"differences"` takes forward differences of step `TaskOptions.fd_step`
+in z in the search and central ones (one-sided at a bound) at the check, the former
+method. A gain pair whose equilibrium is unstable costs `UNSTABLE_COST` (gradient 0).
 
 The optimum's check (`stationarity`): for each scaled gain, |dJ/dz| <= `gtol` inside the
 bounds, or the gradient pointing out of the box at a bound (dJ/dz >= -gtol at the lower,
@@ -28,6 +30,9 @@ TASKS = ("position", "force", "relax")
 # dimensionless: the cost of a (kp, kv) whose equilibrium is unstable (a delayed reflex with
 # high gains), ~1000 times the reference pilot's; the search backs off from it
 UNSTABLE_COST = 1e3
+GRADIENTS = ("exact", "differences")
+_RULE = {"exact": "exact gradient (adjoint Lyapunov equation)",
+         "differences": "central differences, step {step:g}"}
 
 
 @dataclass(frozen=True)
@@ -44,8 +49,10 @@ class TaskOptions:
     c_grid : tuple of float
         The co-contraction values searched (activation, each the lower bound of every
         muscle); the first is the tonic floor `cost.C_MIN`.
+    gradient : {"exact", "differences"}
+        How dJ/dz is computed: the adjoint Lyapunov equation, or finite differences.
     fd_step : float
-        Central-difference step in the scaled gains (dimensionless).
+        Difference step in the scaled gains (dimensionless; "differences" only).
     gtol : float
         Largest |dJ/dz| accepted as stationary (dimensionless cost per unit z).
     maxiter : int
@@ -61,10 +68,15 @@ class TaskOptions:
     kp_max: float = 10.0
     kv_max: float = 2.0
     c_grid: tuple = (0.005, 0.015)
+    gradient: str = "exact"
     fd_step: float = 1e-4
     gtol: float = 1e-3
     maxiter: int = 60
     start: tuple = (0.2, 0.2)
+
+    def __post_init__(self):
+        if self.gradient not in GRADIENTS:
+            raise ValueError(f"gradient must be one of {list(GRADIENTS)}, got {self.gradient!r}")
 
     def to_dict(self) -> dict:
         """Plain-JSON form.
@@ -171,26 +183,38 @@ def _inner(tp, task, c, o, weight, progress):
     scale = _scale(o)
     memo = {}
 
-    def J(z):
+    def evaluate(z, with_gradient):
         z = np.clip(np.asarray(z, float), 0.0, 1.0)
-        key = tuple(np.round(z, 14))
+        key = (tuple(np.round(z, 14)), with_gradient)
+        if not with_gradient and (key[0], True) in memo:
+            return memo[(key[0], True)]
         if key not in memo:
+            theta = (*(z * scale), c)
             try:
-                memo[key] = tp.cost(task, (*(z * scale), c), weight)
+                if with_gradient:
+                    J, g = tp.cost_and_gradient(task, theta, weight)
+                    memo[key] = (J, g * scale)   # dJ/dz = dJ/dk * k_max
+                else:
+                    memo[key] = (tp.cost(task, theta, weight), None)
             except UnstableEquilibrium:
-                memo[key] = UNSTABLE_COST
+                memo[key] = (UNSTABLE_COST, np.zeros(2))
             if progress:
                 progress(len(memo))
         return memo[key]
 
-    def fg(z):   # forward differences in the search; central ones for the final check
-        return J(z), gradient(J, z, o.fd_step, central=False)
+    J = lambda z: evaluate(z, False)[0]
+    if o.gradient == "exact":
+        fg = lambda z: evaluate(z, True)
+        final = lambda z: evaluate(z, True)[1]
+    else:   # forward differences in the search; central ones for the final check
+        fg = lambda z: (J(z), gradient(J, z, o.fd_step, central=False))
+        final = lambda z: gradient(J, z, o.fd_step)
     start = np.zeros(2) if task == "relax" else np.asarray(o.start, float)
     sol = minimize(fg, start, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * 2,
                    options={"maxiter": o.maxiter, "ftol": 1e-12, "gtol": 1e-7})
     z = np.clip(sol.x, 0.0, 1.0)
     z[z < 1e-6], z[z > 1 - 1e-6] = 0.0, 1.0   # L-BFGS-B stops within round-off of a bound
-    return z, J(z), gradient(J, z, o.fd_step), len(memo)
+    return z, J(z), final(z), len(memo)
 
 
 def optimize_task(tp, task: str, options: TaskOptions | None = None, weight=None,
@@ -250,7 +274,7 @@ def optimize_task(tp, task: str, options: TaskOptions | None = None, weight=None
             "terms": tp.terms((kp, kv, c)),
             "stationarity": {"kp": stat[0], "kv": stat[1],
                              "c": {"where": c_where, "holds": bool(c_ok)},
-                             "gradient_rule": f"central differences, step {o.fd_step:g} in "
+                             "gradient_rule": f"{_RULE[o.gradient].format(step=o.fd_step)} in "
                                               f"z = (kp/{o.kp_max:g}, kv/{o.kv_max:g}); "
                                               f"|dJ/dz| <= {o.gtol:g} inside, outward at a bound"},
             "grid": [{"c": r["c"], "cost": r["cost"], "kp": float(r["z"][0] * o.kp_max),
