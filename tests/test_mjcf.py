@@ -1,8 +1,8 @@
 """MJCF export (io/mjcf.py): the exported model loads in MuJoCo with the same masses and
 joints, and MuJoCo's forced response (a second engine and formalism) agrees with our
 linearised BDFT of the same passive model within bounds set by the physics of the
-differences: the zero-order hold of the forcing over a step, RK4's error and the weld's
-compliance."""
+differences: RK4's error and the weld's compliance (the zero-order hold of the forcing over
+a step is compensated by the rollout)."""
 from __future__ import annotations
 
 import numpy as np
@@ -46,14 +46,16 @@ def test_export_loads_with_the_same_bodies_and_joints():
 
 
 def test_bare_stick_gain_matches():
-    """The bare stick is one hinge in both engines. RK4 at 1 ms errs by O((w dt)^4); the
-    control held over a step (sampled at its midpoint) scales the sine by
-    sinc(w dt / 2) = 1 - (w dt)^2 / 24: bound 2 (w dt)^2 / 24 + 1e-6 relative, 0.01 deg."""
+    """The bare stick is one hinge in both engines. RK4 at 1 ms errs by O((w dt)^4). The
+    control held over a step (sampled at its midpoint) has the fundamental
+    sinc(w dt / 2) A = (1 - (w dt)^2 / 24) A, which the rollout divides out: bound
+    (w dt)^4 + 1e-6 relative (the 1e-6 for the nonlinear stick at 1e-3 m/s^2 against the
+    linear BDFT), 0.01 deg. At 8 Hz that is 15x below the uncompensated hold's 1.05e-4."""
     f = np.array([0.8, 2.5, 8.0])
     gain, phase = _ours(False, True, f)
     g, ph, _ = mujoco_forced_response(to_mjcf(with_pilot=False, integrator="RK4", timestep=DT),
                                       f, 1e-3, duration=12.0)
-    bound = 2 * (2 * np.pi * f * DT) ** 2 / 24 + 1e-6
+    bound = (2 * np.pi * f * DT) ** 4 + 1e-6
     assert np.all(np.abs(g / gain - 1) < bound)
     assert np.all(np.abs(ph - phase) < 0.01)
 

@@ -297,7 +297,9 @@ def stick_rollout(xml, freqs, run=None, threads=2) -> tuple:
     state reached after `run.settle` s unforced, started from the model's first keyframe
     (its activations held as controls throughout: a plain reset would start, and run,
     with every muscle off). The d'Alembert forces -m a(t) at every body's COM are open-loop
-    controls (`xfrc_applied`), held over each step at the step's midpoint value.
+    controls (`xfrc_applied`), held over each step at the step's midpoint value and scaled
+    by 1 / sinc(w dt / 2), so that the held forcing's fundamental is A sin(w t) exactly (the
+    hold's own error of ~(w dt)^2 / 24 would otherwise dominate RK4's).
 
     Parameters
     ----------
@@ -354,8 +356,10 @@ def stick_rollout(xml, freqs, run=None, threads=2) -> tuple:
     ctrl = np.zeros((freqs.size, nstep, nu + model.nbody * 6))
     ctrl[:, :, :nu] = held
     # the control is held over each step: sampled at the step's midpoint, the held sine has
-    # no half-step delay (phase exact to O(dt^2), amplitude sinc(w dt / 2))
-    a = r.amplitude * np.sin(2 * np.pi * freqs[:, None] * (t - 0.5 * dt)[None, :])
+    # no half-step delay, and its fundamental is A sinc(w dt / 2) (the hold's Fourier
+    # factor, exact; its images lie at 1/dt -+ f): scaled by 1 / sinc, the fundamental is A
+    w = 2 * np.pi * freqs[:, None]
+    a = (r.amplitude / np.sinc(w * dt / (2 * np.pi))) * np.sin(w * (t - 0.5 * dt)[None, :])
     for b, mass in enumerate(model.body_mass):
         ctrl[:, :, nu + 6 * b:nu + 6 * b + 3] = -mass * a[:, :, None] * force_dir[None, None, :]
     t0 = time.perf_counter()
