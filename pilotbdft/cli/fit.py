@@ -76,9 +76,15 @@ def _measured_and_checked(args):
 
 
 def _print_estimates(ds):
-    """kp and alpha per task with their 95 % intervals."""
+    """kp and alpha per task with their 95 % intervals, or one line when the stick alone
+    explains the data as well (`analysis.identification.null`)."""
+    from pilotbdft.analysis.identification.null import AIC_MARGIN, NO_PILOT
     for task in ds["task"].values:
         r = ds.sel(task=task)
+        if str(r.pilot_detected.values) == "no":
+            print(f"{task}: {NO_PILOT} (delta AIC {float(r.stick_alone_delta_aic):.3g}, not above "
+                  f"{AIC_MARGIN:g}); exit code 1")
+            continue
         print(f"{task}: kp = {float(r.kp):.3f} [{float(r.kp_low):.3f}, {float(r.kp_high):.3f}], "
               f"alpha = {float(r.alpha):.3f} [{float(r.alpha_low):.3f}, {float(r.alpha_high):.3f}] (95 %)")
 
@@ -87,7 +93,9 @@ def register(sub):
     """Add this command's parser."""
     ft = command(sub, "fit", run, "identify kp, alpha from a measured BDFT (with intervals)", model_opt, yes_opt,
                  description="Identify (kp, alpha) per task with 95 %% intervals; exit code 1 "
-                             "when a fit carries warnings (bound, cap, misfit).")
+                             "when a fit carries warnings (bound, cap, misfit), among them "
+                             "'not identifiable': the model does not explain the data, or "
+                             "the stick alone (no pilot) explains them as well by AIC.")
     ft.add_argument("--measured", help="CSV: frequency_hz, gain_rad_per_mps2, phase_deg[, task]")
     _identification_options(ft)
     ft.add_argument("--kp-min", type=float, default=0.0)

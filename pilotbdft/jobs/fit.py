@@ -3,8 +3,11 @@
 Activations are held fixed during a fit (`a0`: a number or one per muscle; default 0.05
 for every muscle). With a0="optimised" the optimiser's a0 is computed at the first
 estimate and the fit repeated once with it (one fixed-point step, stated in the output).
+Every fit is compared with the stick alone, no pilot (`analysis.identification.null`):
+when that null model explains the data as well by AIC, kp and alpha are "not
+identifiable from these data" (a warning; fit_estimates.csv: pilot_detected = no).
 With fixed a0 and `a0_check` (default), unless the model already fails the adequacy
-tests ("not identifiable"), the data are also fitted under the optimised a0
+tests or the null model ("not identifiable"), the data are also fitted under the optimised a0
 at the estimate, and the two policies compared by AIC
 (`analysis.identification.policies`): the fit warns when the data reject the assumed a0,
 or when the other policy, not rejected, puts kp or alpha outside the intervals.
@@ -21,7 +24,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from pilotbdft.analysis.identification.fit import NOT_IDENTIFIABLE, LinearBDFT, identify
+from pilotbdft.analysis.identification.fit import NO_PILOT, NOT_IDENTIFIABLE, LinearBDFT, identify
 from pilotbdft.analysis.identification.measured import comparison_table
 from pilotbdft.analysis.identification.policies import compare_policies
 from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
@@ -66,6 +69,16 @@ def _check_a0(pm, m, est, out, fit):
     rec, warnings = compare_policies(est, other, ("the assumed a0", "optimised a0"))
     rec.update(evaluated=True, optimised_a0=a0o.tolist())
     return rec, warnings
+
+
+def _not_identifiable(est):
+    """Whether the adequacy tests or the stick-alone null model end the fit."""
+    return any(NOT_IDENTIFIABLE in w or w.startswith(NO_PILOT) for w in est.warnings)
+
+
+def _detected(est):
+    """"yes"/"no": the null model's verdict (`analysis.identification.null`); "" if not run."""
+    return "" if not est.stick_alone else "yes" if est.stick_alone["pilot_detected"] else "no"
 
 
 @recorded("run_fit")
@@ -129,7 +142,7 @@ def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0
         fit = dict(forward=forward, amplitude=amplitude, runner=runner, **options)
         est = identify(pm, m, a0v, linear=lin, **fit)
         a0_used, note, policy = a0v, f"fixed {np.unique(a0v).round(4).tolist()}", None
-        if not isinstance(a0, str) and a0_check and not any(NOT_IDENTIFIABLE in w for w in est.warnings):
+        if not isinstance(a0, str) and a0_check and not _not_identifiable(est):
             policy, extra = _check_a0(pm, m, est, out, fit)
             est.warnings += extra
         if isinstance(a0, str) and a0 == "optimised":
@@ -150,6 +163,8 @@ def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0
                           "correlation": est.correlation, "reduced_chi2": est.reduced_chi2,
                           "forward_model": est.forward_model, "a0": note,
                           "a0_preferred": policy["preferred"] if policy and policy["evaluated"] else "",
+                          "pilot_detected": _detected(est),
+                          "stick_alone_delta_aic": est.stick_alone["delta_aic"] if est.stick_alone else np.nan,
                           "warnings": " | ".join(est.warnings), "notes": " | ".join(est.notes)})
         full[task] = {**asdict(est), "a0": np.asarray(a0_used).tolist(), "a0_origin": note,
                       "a0_comparison": policy}
@@ -167,7 +182,7 @@ def _write(out, rows, estimates, full, curves, meas, bode):
     write_csv(pd.DataFrame(rows), out / "fit.csv", units=units)
     write_csv(pd.DataFrame(estimates), out / "fit_estimates.csv", units={
         k: "1" for k in ("kp", "kp_low", "kp_high", "alpha", "alpha_low", "alpha_high",
-                         "correlation", "reduced_chi2")})
+                         "correlation", "reduced_chi2", "stick_alone_delta_aic")})
     from pilotbdft.io.files import write_json
     write_json(out / "fit.json", json.loads(json.dumps(full, default=float)))   # strict
     bode(curves, out / "fit.png", title="Model at the fitted (kp, alpha) vs measured BDFT",

@@ -44,6 +44,8 @@ from scipy.optimize import least_squares
 
 from pilotbdft.analysis.identification.adequacy import (ADEQUACY_P, NOT_IDENTIFIABLE, chi2_test,
                                                         runs_test, sign_test, structure_p)
+from pilotbdft.analysis.identification.null import (NO_PILOT, StickAlone, compare_with_stick,
+                                                    stick_chi2)
 from pilotbdft.analysis.identification.intervals import (Q95, WIDEN_P, Interval, profile_interval,
                                                          wald_halfwidths)
 from pilotbdft.analysis.identification.problem import Problem, Unknowns, wrap_deg
@@ -52,7 +54,7 @@ from pilotbdft.analysis.sensitivity import ResponseForms, response_sensitivity
 from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
 
 __all__ = ["LinearBDFT", "SweepBDFT", "Identification", "FitOptions", "NoiseModel", "identify",
-           "WELL", "WEAK", "ADEQUACY_P", "NOT_IDENTIFIABLE", "runs_test", "sign_test"]
+           "WELL", "WEAK", "ADEQUACY_P", "NOT_IDENTIFIABLE", "NO_PILOT", "runs_test", "sign_test"]
 
 WELL, WEAK = 0.10, 0.50   # 95 % half-width / search range: identifiability classes
 
@@ -145,6 +147,7 @@ class Identification:
     intervals: dict = field(default_factory=dict)
     nuisance: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
+    stick_alone: dict = None   # the null model's comparison (`null.compare_with_stick`)
 
     def summary(self) -> str:
         """One paragraph for reports."""
@@ -232,6 +235,9 @@ class FitOptions:
     nuisance : tuple of str
         Nuisance parameters fitted too: "gain_scale", and "phase_offset" or "delay"
         (`problem.NUISANCE`).
+    null_model : bool
+        Compare with the stick alone, no pilot (`null`; needs a pilot model): when it
+        explains the data as well, kp and alpha are "not identifiable from these data".
 
     Examples
     --------
@@ -248,6 +254,7 @@ class FitOptions:
     model_tolerance: float = 0.25
     interval: str = "profile"
     nuisance: tuple = ()
+    null_model: bool = True
 
 
 def _fit_options(options, noise, changes):
@@ -347,10 +354,24 @@ def identify(pm, meas, a0, options: FitOptions | None = None,
     out.update(evaluations=lin.evaluations - n0 + (nl.evaluations if nl else 0), forward_model=name,
                model_check=check, interval_method=o.interval,
                weights={"gain_sigma": n.gain_sigma, "phase_sigma_deg": n.phase_sigma_deg if n.use_phase else None})
+    if o.null_model and getattr(pm, "with_pilot", False):
+        _against_the_stick(out, pm, meas, n, unknowns, o)
     if sol.status == 0:
         out["warnings"].append(f"the search stopped at its cap of {o.max_evaluations} evaluations "
                                "before converging: the estimate may not be the best fit")
     return Identification(**out)
+
+
+def _against_the_stick(out, pm, meas, noise, unknowns, o):
+    """The null model (`null`): the stick alone; flags kp and alpha when it explains the data."""
+    stick = StickAlone(pm.params, "linear" if o.forward == "linear" else "nonlinear", o.amplitude)
+    chi2, nuis, k0 = stick_chi2(stick(np.asarray(meas.frequency_hz, float)), meas, noise, unknowns)
+    rec, warning = compare_with_stick(out["chi2"], unknowns.lo.size, chi2, k0)
+    out["stick_alone"] = {**rec, "nuisance": nuis, "forward": stick.forward}
+    if warning:
+        out["warnings"].insert(0, warning)
+        out["identifiability"].update(kp=NO_PILOT, alpha=NO_PILOT)
+    out["evaluations"] += stick.evaluations
 
 
 def _model_check(lin, nl, z, f, amplitude):
