@@ -81,11 +81,17 @@ def inputs_hash(**inputs) -> str:
 
 
 def file_digest(path) -> str:
-    """SHA-256 (hex) of a file's bytes: data files enter keys by content, not by name."""
+    """SHA-256 (hex) of a file's bytes: data files enter keys by content, not by name. A
+    folder (a Zarr store) by the relative names and bytes of every file in it."""
     h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
+    path = Path(path)
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    for f in files:
+        if f != path:
+            h.update(f.relative_to(path).as_posix().encode() + b"\0")
+        with open(f, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
     return h.hexdigest()
 
 
