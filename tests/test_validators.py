@@ -1,8 +1,9 @@
 """Every file the commands write passes the field's own validators: each netCDF file passes
 the CF-1.8 compliance checker (IOOS compliance-checker, its bundled standard-name table, no
-network) with no error and carries history and the inputs hash; every unit parses in
-UDUNITS (cf-units); every JSON file is strict, holds no absolute path and keys its vectors
-by muscle name; every export of a `bdft` run has the same file mode (issue 29)."""
+network) with no error and carries history and the inputs hash (so does every Zarr store
+and JSON table); every unit written is in the one table `io.units.UNITS`, whose entries
+parse in UDUNITS (cf-units) with their SI value; every JSON file is strict, holds no
+absolute path and keys its vectors by muscle name; every export of a `bdft` run has the same file mode (issue 29)."""
 from __future__ import annotations
 
 import json
@@ -100,6 +101,109 @@ def test_netcdf_provenance_and_udunits(outputs):
                     assert "units" not in var.attrs, (path, var.name)
                     continue
                 cf_units.Unit(var.attrs["units"])   # raises on a unit UDUNITS cannot parse
+
+
+# ------------------------------------------------------------------- the units table
+def test_every_unit_of_the_table_is_udunits_and_its_si_value():
+    """Each unit parses in UDUNITS and is the stated multiple of its SI base expression
+    (the SI definitions: degree = pi/180 rad, N = kg m s^-2, ...), so a unit that UDUNITS
+    reads differently from the table fails here."""
+    from pilotbdft.io.units import ALIASES, UNITS, udunits
+    for unit, entry in UNITS.items():
+        u, si = cf_units.Unit(unit), cf_units.Unit(entry.si)
+        if " since " in unit:
+            assert cf_units.Unit(unit, calendar="standard").is_time_reference(), unit
+            assert unit.split(" since ")[0] == entry.si, unit
+            continue
+        assert u.is_convertible(si), (unit, entry.si)
+        assert u.convert(1.0, si) == pytest.approx(entry.factor, rel=1e-12), unit
+        assert udunits(unit) == unit, unit
+    assert set(ALIASES.values()) <= set(UNITS)
+    assert udunits("deg cyclic/rad stick") in UNITS
+
+
+def test_the_producers_units_are_in_the_table():
+    """The units the writers fill in (netCDF variables, CSV tags, the bdft summary)."""
+    from pilotbdft.io.netcdf import UNIT_TAGS, VARIABLES
+    from pilotbdft.io.units import UNITS, udunits
+    from pilotbdft.jobs.bdft import SUMMARY_UNITS
+    written = [u for u, _ in VARIABLES.values()] + list(UNIT_TAGS) + list(SUMMARY_UNITS.values())
+    assert sorted({udunits(u) for u in written} - set(UNITS)) == []
+
+
+def _json_units(obj, found, where=""):
+    """Every value of a ``units`` map or a ``unit`` entry of a JSON document."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            if k in ("units", "unit") and isinstance(v, str):
+                found.append((where, v))
+            elif k == "units" and isinstance(v, dict):
+                found.extend((f"{where}.{n}", u) for n, u in v.items() if isinstance(u, str))
+            else:
+                _json_units(v, found, f"{where}.{k}")
+    elif isinstance(obj, list):
+        for v in obj:
+            _json_units(v, found, f"{where}[]")
+
+
+def _results(folder) -> list:
+    """The result files of a folder: netCDF, JSON and Zarr stores (not the files inside)."""
+    return [p for p in sorted(folder.rglob("*"))
+            if p.suffix in (".nc", ".json", ".zarr") and not any(q.endswith(".zarr") for q in p.parent.parts)]
+
+
+def _written_units(outputs) -> list:
+    import xarray as xr
+    found = []
+    for name, folder in outputs.items():
+        for path in _results(folder):
+            if path.suffix == ".nc":
+                with xr.open_dataset(path, engine="h5netcdf", decode_times=False) as ds:
+                    found += [(f"{path.name}:{n}", v.attrs["units"]) for n, v in ds.variables.items()
+                              if "units" in v.attrs]
+            elif path.suffix == ".zarr":
+                ds = xr.open_zarr(path, consolidated=False, decode_times=False)
+                found += [(f"{path.name}:{n}", v.attrs["units"]) for n, v in ds.variables.items()
+                          if "units" in v.attrs]
+            elif path.suffix == ".json":
+                _json_units(json.loads(path.read_text()), found, f"{name}/{path.name}")
+    return found
+
+
+def test_every_unit_written_is_in_the_table(outputs):
+    """Each unit in a netCDF, Zarr or JSON file the commands wrote is a key of the table
+    (and so parses in UDUNITS, by the test above)."""
+    from pilotbdft.io.units import UNITS
+    found = _written_units(outputs)
+    assert len(found) > 50 and {u for _, u in found} >= {"Hz", "rad/(m/s^2)", "degree", "1"}
+    assert [(w, u) for w, u in found if u not in UNITS] == []
+
+
+def test_every_result_file_names_its_run(outputs):
+    """history (the command, this version) and the inputs hash in the attributes of every
+    netCDF file and Zarr store and in every JSON document that is a table; the population
+    store's hash is that of the job, and envelope.nc (written after it) carries it too."""
+    import xarray as xr
+    from pilotbdft import __version__
+    seen = {}
+    for name, folder in outputs.items():
+        for path in _results(folder):
+            if path.suffix == ".zarr":
+                attrs = dict(xr.open_zarr(path, consolidated=False).attrs)
+            elif path.suffix == ".json":
+                attrs = json.loads(path.read_text())
+                if isinstance(attrs, list):   # summary.json: a list of rows, no place for them
+                    continue
+            else:
+                with xr.open_dataset(path, engine="h5netcdf", decode_times=False) as ds:
+                    attrs = dict(ds.attrs)
+            line = attrs["history"].splitlines()[-1]
+            assert f"pilotbdft {COMMANDS[name][0]} " in line and f"(pilotbdft {__version__})" in line, path
+            assert len(attrs["inputs_sha256"]) == 64, path
+            seen.setdefault(name, {})[path.name] = attrs["inputs_sha256"]
+    assert seen["population"]["population.zarr"] == seen["population"]["envelope.nc"]
+    for name in ("rpc", "describing", "rpc_population"):   # one job: one hash in all its files
+        assert len(set(seen[name].values())) == 1, seen[name]
 
 
 def test_simulation_time_is_a_cf_time_coordinate(outputs):

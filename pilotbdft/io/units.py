@@ -111,8 +111,9 @@ def udunits(unit: str) -> str:
 
 
 def udunits_map(doc):
-    """``doc`` (a JSON document) with the values of every ``units`` entry, a unit or a map
-    of units, spelled by `udunits`; other values are left as they are.
+    """``doc`` (a JSON document) with the values of every ``units`` entry (a unit or a
+    map of units) and of every ``unit`` entry spelled by `udunits`; other values (such as
+    a ``gearing_unit`` that describes the gearing in words) are left as they are.
 
     Parameters
     ----------
@@ -132,7 +133,7 @@ def udunits_map(doc):
     if isinstance(doc, dict):
         out = {}
         for k, v in doc.items():
-            if k == "units" and isinstance(v, str):
+            if k in ("units", "unit") and isinstance(v, str):
                 out[k] = udunits(v)
             elif k == "units" and isinstance(v, dict):
                 out[k] = {n: udunits(u) if isinstance(u, str) else udunits_map(u)
