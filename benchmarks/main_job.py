@@ -1,17 +1,23 @@
 """The README's timings: the main job cold and rerun, as a user runs it.
 
-    python benchmarks/main_job.py [--repeats 3]
+    python benchmarks/main_job.py [--repeats 3] [--empty-cache 1]
 
 Runs `pilotbdft bdft --out DIR` (two settings with activations from eq. (59), the bare
-stick, 20 frequencies, plots) as a subprocess in a fresh folder (cold: nothing stored, no
-process-level caches), then the same command again in the same folder (rerun: every unit
-from the result store), and the linear preview (`--linear`) in a fresh folder. Prints a
-table of each figure (median over repeats, with the spread) against its goal from issue
-"Periodic steady state at the physical limit" (cold <= 10 s, rerun <= 2 s on 2 cores; the
-linear preview has no stated goal), the ratios cold / rerun and cold / linear, where the
-cold run's optimiser time went (from the store), and the load average before and after,
-with the date. Machines are noisy, and other work shares this one: read the load average
-with the seconds.
+stick, 20 frequencies, plots) as a subprocess in a fresh folder (cold: a new process,
+nothing stored, the native cache as the machine has it), then the same command again in the
+same folder (rerun: every unit from the result store), and the linear preview (`--linear`)
+in a fresh folder. With `--empty-cache N` (default 1; 0 skips it) also, N times, the first
+run on an empty native cache: a fresh XDG_CACHE_HOME in a temporary folder
+(PILOTBDFT_CACHE_DIR unset), so every native function the job needs compiles, then a second
+cold run on the cache that run left (fresh result store): later runs must not depend on the
+first. After each empty-cache run, any process still running whose command line names that
+temporary folder (a compiler left behind) is counted and reported. Prints a table of each
+figure (median over repeats, with the spread) against its goal (issue "Periodic steady state
+at the physical limit": cold <= 10 s, rerun <= 2 s on 2 cores; issue 31: an empty-cache run
+<= 15 s on an idle 2-core machine; the linear preview has no stated goal), the ratios,
+where the cold run's optimiser time went (from the store), and the load average before and
+after, with the date. Machines are noisy, and other work shares this one: read the load
+average with the seconds.
 """
 from __future__ import annotations
 
@@ -29,10 +35,13 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-GOALS = {"cold": 10.0, "rerun": 2.0, "linear": None}   # s, issue "Periodic steady state ..."
+# s: issue "Periodic steady state ..." (cold, rerun) and issue 31 (empty native cache)
+GOALS = {"cold": 10.0, "rerun": 2.0, "linear": None, "empty": 15.0, "after_empty": 10.0}
 LABELS = {"cold": "pilotbdft bdft, cold (a0 optimised, 3 sweeps)",
           "rerun": "pilotbdft bdft, rerun (all from the store)",
-          "linear": "pilotbdft bdft --linear, cold"}
+          "linear": "pilotbdft bdft --linear, cold",
+          "empty": "pilotbdft bdft, empty native cache (compiles)",
+          "after_empty": "  then cold on the cache it left"}
 
 
 def _cpu() -> float:
@@ -40,9 +49,13 @@ def _cpu() -> float:
     return use.ru_utime + use.ru_stime
 
 
-def _run(args, cpu=None) -> float:
-    """Wall time of one run (its CPU time, user + system, appended to `cpu`)."""
+def _run(args, cpu=None, cache=None) -> float:
+    """Wall time of one run (its CPU time, user + system, appended to `cpu`); `cache`: a
+    folder to use as XDG_CACHE_HOME (PILOTBDFT_CACHE_DIR unset), i.e. its own native cache."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    if cache is not None:
+        env.pop("PILOTBDFT_CACHE_DIR", None)
+        env["XDG_CACHE_HOME"] = str(cache)
     t0, c0 = time.perf_counter(), _cpu()
     done = subprocess.run([sys.executable, "-m", "pilotbdft", *args], cwd=ROOT, env=env,
                           capture_output=True, text=True)
@@ -62,9 +75,42 @@ def _optimiser_times(folder):
              r["wall_time_s"]) for r in rows]
 
 
+def _left_behind(folder) -> int:
+    """Processes still running whose command line names `folder` (none should)."""
+    n = 0
+    for proc in Path("/proc").iterdir():
+        try:
+            n += (proc.name.isdigit() and int(proc.name) != os.getpid()
+                  and str(folder).encode() in (proc / "cmdline").read_bytes())
+        except OSError:
+            continue
+    return n
+
+
+def _libraries(cache) -> int:
+    """Compiled libraries in the native cache below `cache`."""
+    return sum(1 for f in Path(cache).rglob("*") if f.suffix in (".so", ".dylib", ".dll"))
+
+
+def measure_empty(repeats):
+    """The empty-cache run and the cold run after it: ({figure: [s]}, {CPU s, left-behind
+    processes, libraries in the cache after each run})."""
+    times, extra = {"empty": [], "after_empty": []}, {"empty_cpu": [], "after_cpu": [],
+                                                     "left_behind": [], "libraries": []}
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as d:
+            times["empty"].append(_run(["bdft", "--out", d], extra["empty_cpu"], cache=cache))
+            extra["left_behind"].append(_left_behind(cache))
+            n_first = _libraries(cache)
+            with tempfile.TemporaryDirectory() as d2:
+                times["after_empty"].append(_run(["bdft", "--out", d2], extra["after_cpu"], cache=cache))
+            extra["libraries"].append((n_first, _libraries(cache)))
+    return times, extra
+
+
 def measure(repeats):
     """Wall times {figure: [s, ...]}, the optimiser's share of each cold run, load averages."""
-    times = {k: [] for k in GOALS}
+    times = {k: [] for k in ("cold", "rerun", "linear")}
     optimiser, loads, times["cold_cpu"] = [], [os.getloadavg()], []
     for _ in range(repeats):
         with tempfile.TemporaryDirectory() as d:
@@ -79,21 +125,31 @@ def measure(repeats):
 
 def report(times, optimiser, loads, repeats):
     """The table of figures against goals, the ratios and the optimiser's share."""
-    med = {k: statistics.median(v) for k, v in times.items()}
-    print(f"main job, {datetime.date.today()}, {os.cpu_count()} cores, median of {repeats}; "
+    med = {k: statistics.median(v) for k, v in times.items() if k in LABELS and v}
+    now = datetime.datetime.now(datetime.timezone.utc)
+    print(f"main job, {now:%Y-%m-%d %H:%M} UTC, {os.cpu_count()} cores, median of {repeats}; "
           f"load average (1 min) {loads[0][0]:.2f} before, "
           f"{max(lo[0] for lo in loads[1:]):.2f} at most after a repeat")
     print(f"{'figure':<46} {'median [s]':>10} {'range [s]':>13} {'goal':>8}  verdict")
     for k, label in LABELS.items():
+        if not times.get(k):
+            continue
         goal, v = GOALS[k], times[k]
         verdict = "no goal stated" if goal is None else ("PASS" if med[k] <= goal else "FAIL")
         print(f"{label:<46} {med[k]:>10.2f} {min(v):>6.2f}-{max(v):<6.2f} "
               f"{'' if goal is None else f'<= {goal:g}':>8}  {verdict}")
-    cpu = times["cold_cpu"]
-    print(f"{'  cold run, CPU time (user + system)':<46} {statistics.median(cpu):>10.2f} "
-          f"{min(cpu):>6.2f}-{max(cpu):<6.2f}  (on a shared machine CPU varies less than wall)")
+    for key, label in (("cold_cpu", "  cold run"), ("empty_cpu", "  empty-cache run"),
+                       ("after_cpu", "  the cold run after it")):
+        if cpu := times.get(key):
+            print(f"{label + ', CPU time (user + system)':<46} {statistics.median(cpu):>10.2f} "
+                  f"{min(cpu):>6.2f}-{max(cpu):<6.2f}  (on a shared machine CPU varies less than wall)")
+    if "left_behind" in times:
+        print(f"  processes left running after an empty-cache run (naming its cache): "
+              f"{times['left_behind']}; libraries in that cache after it and after the next "
+              f"run: {times['libraries']}")
     print(f"ratios: cold / rerun {med['cold'] / med['rerun']:.1f}x, "
-          f"cold / linear preview {med['cold'] / med['linear']:.1f}x")
+          f"cold / linear preview {med['cold'] / med['linear']:.1f}x"
+          + (f", empty cache / cold {med['empty'] / med['cold']:.1f}x" if "empty" in med else ""))
     for label in dict.fromkeys(lab for run in optimiser for lab, _, _ in run):
         evals = [e for run in optimiser for lab, e, _ in run if lab == label]
         walls = [w for run in optimiser for lab, _, w in run if lab == label]
@@ -104,8 +160,16 @@ def report(times, optimiser, loads, repeats):
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--empty-cache", type=int, default=1, metavar="N",
+                   help="empty-native-cache runs (each compiles; 0: none)")
     a = p.parse_args(argv)
-    report(*measure(a.repeats), a.repeats)
+    times, optimiser, loads = measure(a.repeats)
+    if a.empty_cache > 0:
+        empty, extra = measure_empty(a.empty_cache)
+        times.update(empty)
+        times.update(extra)
+        loads.append(os.getloadavg())
+    report(times, optimiser, loads, a.repeats)
 
 
 if __name__ == "__main__":
