@@ -150,6 +150,10 @@ def test_cli_export_mjcf_muscles_and_passive(tmp_path):
     assert r.returncode == 0 and mujoco.MjModel.from_xml_path(str(tmp_path / "p.xml")).nu == 0
     bad = run("--a0", "1.5")
     assert bad.returncode == 2 and bad.stderr.startswith("pilotbdft: error: --a0 1.5")
+    r = run("--z-up", "--out", str(tmp_path / "z.xml"))
+    assert r.returncode == 0, r.stderr
+    m = mujoco.MjModel.from_xml_path(str(tmp_path / "z.xml"))
+    assert m.opt.gravity[2] < 0 and m.opt.gravity[1] == 0 and "z up" in (tmp_path / "z.xml").read_text()
 
 
 def test_muscled_rollout_keeps_its_muscles_on():
@@ -167,3 +171,47 @@ def test_muscled_rollout_keeps_its_muscles_on():
     assert abs(g_m[0] / g_p[0] - 1) > 0.01
     model = mujoco.MjModel.from_xml_string(xml)
     assert model.nkey == 1 and np.allclose(model.key_ctrl[0], 0.2)
+
+
+# --------------------------------------------------------------- z up (MuJoCo's convention)
+def test_z_up_export_is_the_y_up_arm_rotated():
+    """The z-up file is the same arm seen in world axes rotated by Z_UP: at the keyframe the
+    joint-space mass matrix, the gravity + passive bias forces and the tendon lengths are
+    those of the y-up file (joint coordinates are relative, so they must not change), every
+    body's world position is Z_UP times its y-up one, and gravity points along -z."""
+    from pilotbdft.io.mjcf import Z_UP
+    out = []
+    for z_up in (False, True):
+        m = mujoco.MjModel.from_xml_string(to_mjcf(muscles=True, a0=0.1, z_up=z_up))
+        d = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+        d.qpos[:] += 0.05                                    # off the rest pose as well
+        mujoco.mj_forward(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        pos = {n: d.xpos[m.body(n).id].copy() for n in ("humerus", "forearm", "wrist_link", "stick")}
+        out.append((m, M, d.qfrc_bias.copy(), d.ten_length.copy(), d.actuator_force.copy(), pos))
+    (my, My, by, ly, fy, py), (mz, Mz, bz, lz, fz, pz) = out
+    np.testing.assert_allclose(mz.opt.gravity, [0, 0, -np.linalg.norm(my.opt.gravity)], atol=1e-12)
+    np.testing.assert_allclose(Mz, My, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(bz, by, rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(lz, ly, rtol=1e-12)
+    np.testing.assert_allclose(fz, fy, rtol=1e-9)
+    for name in py:
+        np.testing.assert_allclose(pz[name], Z_UP @ py[name], atol=1e-12)
+
+
+def test_z_up_export_has_the_same_forced_response():
+    """Forced along the airframe's lateral axis (rotated into world axes by the rollout and by
+    the passive-callback runs), the z-up export's stick gain and phase are the y-up one's."""
+    from pilotbdft.io.mjcf_passive import anchor_mjcf, ball_forced_response
+    f = np.array([2.0, 5.0])
+    kw = dict(integrator="RK4", timestep=2e-3, muscles=True, a0=0.05)
+    gy, py, _ = mujoco_forced_response(to_mjcf(**kw), f, 1.0, duration=1.5, settle=0.5)
+    gz, pz, _ = mujoco_forced_response(to_mjcf(z_up=True, **kw), f, 1.0, duration=1.5, settle=0.5)
+    np.testing.assert_allclose(gz, gy, rtol=1e-8)
+    np.testing.assert_allclose(pz, py, atol=1e-6)
+    xml, xml_z = anchor_mjcf(timestep=2e-3), anchor_mjcf(timestep=2e-3, z_up=True)
+    gb, pb, _ = ball_forced_response(xml, f[:1], 1.0, duration=1.0, settle=0.2)
+    gbz, pbz, _ = ball_forced_response(xml_z, f[:1], 1.0, duration=1.0, settle=0.2)
+    np.testing.assert_allclose(gbz, gb, rtol=1e-8)

@@ -53,15 +53,16 @@ def _print_mechanics(params):
 def run_export(args):
     """`pilotbdft model export`: the model as a pilot-model JSON document (schema 1), or
     the arm + stick as MuJoCo MJCF (`--format mjcf`; muscles as tendons unless --no-muscles)."""
-    if args.format != "mjcf" and (args.no_muscles or args.a0 is not None):
-        raise UserError("--no-muscles and --a0 apply to --format mjcf only")
+    if args.format != "mjcf" and (args.no_muscles or args.a0 is not None or args.z_up):
+        raise UserError("--no-muscles, --a0 and --z-up apply to --format mjcf only")
     if args.format == "mjcf":
         from pilotbdft.io.mjcf import to_mjcf
         out = out_file(args.out, "--out", (".xml", ".mjcf")) if args.out else None
         a0 = checked(args.a0 if args.a0 is not None else "0.05", "a0")
         from pilotbdft.io.opensim_report import with_import_comment
         params = load_params(args)   # an OpenSim model's import report goes in as a comment
-        text = with_import_comment(to_mjcf(params, muscles=not args.no_muscles, a0=a0), params)
+        text = with_import_comment(to_mjcf(params, muscles=not args.no_muscles, a0=a0,
+                                           z_up=args.z_up), params)
     else:
         from pilotbdft.io.model_json import export_model
         out = out_file(args.out, "--out", (".json",)) if args.out else None
@@ -107,6 +108,8 @@ def _export_parser(msub):
                     "mjcf: the arm + stick for MuJoCo, muscles as spatial tendons with MuJoCo's "
                     "muscle actuator (its own force law, no reflex; see io/mjcf_muscles.py)")
     me.add_argument("--a0", help="mjcf: the muscles' activation, stored as keyframe 'a0' (default 0.05)")
+    me.add_argument("--z-up", action="store_true", help="mjcf: MuJoCo's convention, z up (the "
+                    "airframe rotated +90 deg about x, stated in the file's header; default: y up)")
     me.add_argument("--out", metavar="FILE", help="output file (default: standard output)")
 
 

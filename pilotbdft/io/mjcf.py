@@ -45,9 +45,12 @@ from xml.etree import ElementTree as ET
 import numpy as np
 
 __all__ = ["MjcfOptions", "to_mjcf", "write_mjcf", "stick_rollout", "mujoco_forced_response",
-           "STICK_JOINT"]
+           "airframe_rotation", "STICK_JOINT", "Z_UP"]
 
 STICK_JOINT = "stick"
+# the z-up export's rotation, airframe -> world (x forward, y left, z up): +90 deg about x
+Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+AIRFRAME_BODY = "airframe"
 
 
 def _vec(v):
@@ -110,6 +113,10 @@ class MjcfOptions:
         "hinges": three hinges per spherical joint, each with its MJCF spring and damper
         (plain MuJoCo); "ball": ball joints whose spring-damper `io.mjcf_passive` applies
         (the like-for-like anchor).
+    z_up : bool
+        MuJoCo's convention, z up: the whole model inside a static body "airframe" rotated
+        by `Z_UP` (+90 deg about x: world x = our x forward, y = -our z (left), z = our y
+        (up)); gravity along -z. False: our axes (y up), the world frame is the airframe's.
 
     Examples
     --------
@@ -126,6 +133,7 @@ class MjcfOptions:
     muscles: bool | str = False
     a0: float = 0.05
     joints: str = "hinges"
+    z_up: bool = False
 
     def checked(self) -> "MjcfOptions":
         """The options, validated.
@@ -181,9 +189,12 @@ def to_mjcf(params=None, options: MjcfOptions | None = None, **changes) -> str:
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
     if o.with_pilot and o.joints == "ball":
         ET.SubElement(root, "size", nuser_jnt="6")
-    opt = ET.SubElement(root, "option", timestep=f"{o.timestep:.10g}",
-                        gravity=_vec(p.gravity if o.gravity else np.zeros(3)), integrator=o.integrator)
+    rot = Z_UP if o.z_up else np.eye(3)
+    opt = ET.SubElement(root, "option", timestep=f"{o.timestep:.10g}", integrator=o.integrator,
+                        gravity=_vec(rot @ np.asarray(p.gravity if o.gravity else np.zeros(3), float)))
     world = ET.SubElement(root, "worldbody")
+    if o.z_up:     # a static body (no joint, no mass) whose frame is the airframe's
+        world = ET.SubElement(world, "body", name=AIRFRAME_BODY, quat=_quat(Z_UP))
     share = float(o.link_share) if o.with_pilot else 0.0
     if o.with_pilot:
         sb = p.bodies["stick"]
@@ -216,7 +227,11 @@ def _header(o: MjcfOptions) -> str:
     from pilotbdft import __version__
     lines = [f" Written by pilotbdft {__version__} (io.mjcf.to_mjcf), from the pilot data file's",
              " bodies, joints and stick. Units SI: m, kg, s, rad, N, N m/rad.",
-             " Axes: the airframe's, x forward, y up, z right; gravity along -y.",
+             *([" Axes: z up (MuJoCo's convention). Everything sits in the static body",
+                " '" + AIRFRAME_BODY + "', whose frame is the airframe's (x forward, y up, z right),",
+                " rotated +90 deg about x: world x = airframe x (forward), world y = -airframe z",
+                " (left), world z = airframe y (up); quat 0.7071068 0.7071068 0 0. Gravity -z."]
+               if o.z_up else [" Axes: the airframe's, x forward, y up, z right; gravity along -y."]),
              " Stick hinge '" + STICK_JOINT + "': positive = grip to the right.",
              " Capsules are drawn only (contype = conaffinity = 0); <inertial> gives the masses."]
     if o.muscles == "callback":
@@ -280,6 +295,36 @@ def _add_arm(world, p, alpha, share, stick_mass, stick_com, stick_J, joint_type)
     _inertial(link, share * stick_mass, np.asarray(stick_com) - np.asarray(j.position_in_child),
               share * np.asarray(stick_J))
     return {**bodies, "wrist_link": link}
+
+
+def airframe_rotation(model) -> np.ndarray:
+    """The rotation from our airframe axes to the model's world axes: `Z_UP` for a z-up
+    export (the static body "airframe"), else the identity.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        An exported model.
+
+    Returns
+    -------
+    ndarray
+        3 x 3 rotation matrix (world = R airframe).
+
+    Examples
+    --------
+    >>> import mujoco
+    >>> m = mujoco.MjModel.from_xml_string(to_mjcf(with_pilot=False, z_up=True))
+    >>> bool(np.allclose(airframe_rotation(m), Z_UP))
+    True
+    """
+    import mujoco
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, AIRFRAME_BODY)
+    if body < 0:
+        return np.eye(3)
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, model.body_quat[body])
+    return R.reshape(3, 3)
 
 
 def write_mjcf(path, params=None, **options) -> Path:
@@ -349,7 +394,7 @@ def stick_rollout(xml, freqs, run=None, threads=2) -> tuple:
     freqs = np.asarray(freqs, float)
     dt, nstep = model.opt.timestep, int(round(r.duration / model.opt.timestep))
     t = np.arange(1, nstep + 1) * dt                 # state after each step
-    force_dir = get_axis(r.axis).vector()
+    force_dir = airframe_rotation(model) @ get_axis(r.axis).vector()    # in world axes
     # rollout sets every control of the spec each step: the held activations (mjSTATE_CTRL
     # comes first in the state order), then the d'Alembert forces (XFRC_APPLIED)
     nu = model.nu

@@ -153,15 +153,15 @@ def _fit(t, y, f, amplitude, harmonics=3):
     return float(np.hypot(c[1], c[2]) / amplitude), float(np.degrees(np.arctan2(c[1], c[2])))
 
 
-def anchor_mjcf(params=None, timestep=2.5e-4, gravity=True) -> str:
+def anchor_mjcf(params=None, timestep=2.5e-4, gravity=True, z_up=False) -> str:
     """The passive arm + stick for the like-for-like anchor: ball joints (our law applied
     by `BallSprings`), RK4 at `timestep` (s), the grip weld's time constant equal to the
     step (MuJoCo's 2-step floor lifted) and the stick's inertia split half-half between
     the arm's last link and the hinged stick (the weld's residual compliance ~ (1 - d)
-    tc^2 / m of the pair: smallest for equal halves)."""
+    tc^2 / m of the pair: smallest for equal halves); `z_up` as `MjcfOptions.z_up`."""
     from pilotbdft.io.mjcf import to_mjcf
     return to_mjcf(params, joints="ball", integrator="RK4", timestep=timestep,
-                   weld_timeconst=timestep, link_share=0.5, gravity=gravity)
+                   weld_timeconst=timestep, link_share=0.5, gravity=gravity, z_up=z_up)
 
 
 def settled_state(model, springs, settle=5.0):
@@ -288,9 +288,10 @@ def forced_runs(model, data, x0, callbacks, freqs, run: ForcedRun, progress=None
     import mujoco
 
     from pilotbdft.analysis.excitation import get_axis
-    from pilotbdft.io.mjcf import STICK_JOINT
+    from pilotbdft.io.mjcf import STICK_JOINT, airframe_rotation
     root, host = callbacks
-    load = -model.body_mass[:, None] * get_axis(run.axis).vector()[None, :]     # N per m/s^2
+    direction = airframe_rotation(model) @ get_axis(run.axis).vector()          # world axes
+    load = -model.body_mass[:, None] * direction[None, :]                       # N per m/s^2
     qadr = model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, STICK_JOINT)]
     nstep = int(round(run.duration / model.opt.timestep))
     t = np.arange(1, nstep + 1) * model.opt.timestep   # time of the state after each step
