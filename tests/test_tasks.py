@@ -149,6 +149,90 @@ def test_reduced_derivatives_against_differences():
     np.testing.assert_allclose(exact, (up - down) / (2 * h), rtol=1e-6, atol=1e-8)
 
 
+# ---------------------------------------------------------------- per-group gains
+def test_muscle_groups_file_covers_every_muscle_once():
+    """Every muscle of the default pilot in exactly one group, each grouping stated as an
+    assumption."""
+    import tomllib
+    from pilotbdft.analysis.tasks.groups import GROUPS_FILE, load_groups
+    from pilotbdft.pilot.assembly import build_pilot_model
+    M = load_groups().matrix(build_pilot_model().muscle_labels)
+    assert M.shape == (16, 6) and np.all(M.sum(axis=1) == 1)
+    for row in tomllib.loads(GROUPS_FILE.read_text())["groups"]:
+        assert row["reasoning"].startswith("assumption:")
+
+
+def test_per_muscle_split_against_the_activation_parameter(pilot):
+    """Without a delay a = clip(a0 + s), so each muscle's column u_i of the split (from
+    the gain derivative) must equal df/da0_i, the model's derivative in that muscle's
+    a0: a second route through the equations (CasADi, symbolic)."""
+    import casadi as ca
+    from pilotbdft.analysis.tasks.groups import GroupedTaskPilot, load_groups
+    gp = GroupedTaskPilot(pilot.pm, load_groups(), pilot.options, pilot.reference)
+    gp._nodes = pilot._nodes
+    sp = gp.split(C_MIN)
+    eq = pilot.eq
+    xdot = ca.substitute(eq.xdot, ca.vertcat(eq.t, eq.u), ca.SX.zeros(1 + eq.u.numel()))
+    dfdp = ca.Function("dfdp", [eq.x, eq.p], [ca.jacobian(xdot, eq.p)])
+    nd = pilot.node(C_MIN)
+    p = pilot._params(nd["a0"])
+    p[eq.param_slices["l_op"]] = nd["op"].p[eq.param_slices["l_op"]]
+    da0 = np.array(dfdp(nd["op"].x, p))[:, eq.param_slices["a0"]]
+    U = sp["U"][:sp["n"]]
+    np.testing.assert_allclose(U, da0, atol=1e-6 * np.abs(da0).max())
+
+
+def test_equal_group_gains_are_the_global_pilot(delayed):
+    """Every group at one pair: the split's pilot has the model's own linearisation's
+    frequency response, cost and gradient (summed over the groups)."""
+    from pilotbdft.analysis.tasks.groups import GroupedTaskPilot, load_groups
+    gp = GroupedTaskPilot(delayed.pm, load_groups(), delayed.options, delayed.reference)
+    gp._nodes = delayed._nodes
+    theta = (2.0, 0.7, C_MIN)
+    f = np.geomspace(0.1, 20.0, 15)
+    a, b = delayed.curves(theta, f), gp.curves(theta, f)
+    np.testing.assert_allclose(b["bdft"], a["bdft"], rtol=1e-7)
+    np.testing.assert_allclose(b["admittance"], a["admittance"], rtol=1e-7)
+    J, g = delayed.cost_and_gradient("force", theta)
+    Jg, gg = gp.cost_and_gradient("force", (*[2.0] * 6, *[0.7] * 6, C_MIN))
+    assert Jg == pytest.approx(J, rel=1e-7)
+    np.testing.assert_allclose([gg[:6].sum(), gg[6:].sum()], g, rtol=1e-6)
+
+
+def test_group_gradient_matches_central_differences(delayed):
+    """The exact gradient in 12 group gains against central differences (as above)."""
+    from pilotbdft.analysis.tasks.groups import GroupedTaskPilot, load_groups
+    gp = GroupedTaskPilot(delayed.pm, load_groups(), delayed.options, delayed.reference)
+    gp._nodes = delayed._nodes
+    rng = np.random.default_rng(0)
+    theta = [*rng.uniform(0.5, 3.0, 6), *rng.uniform(0.1, 1.0, 6), C_MIN]
+    J, g = gp.cost_and_gradient("position", theta)
+    h, fd = 1e-2, []
+    for i in range(12):
+        up, down = list(theta), list(theta)
+        up[i] += h
+        down[i] -= h
+        fd.append((gp.cost("position", up) - gp.cost("position", down)) / (2 * h))
+    np.testing.assert_allclose(g, fd, rtol=1e-3, atol=5e-5)
+
+
+def test_alpha_grid_takes_the_cheapest_and_one_reference(pilot):
+    """Over an alpha grid the optimum is the grid's cheapest (brute force over the grid),
+    every pilot divides by the reference at the default alpha, and the check of alpha is
+    the neighbours' rule."""
+    from pilotbdft.analysis.tasks.cost import CostOptions
+    from pilotbdft.analysis.tasks.groups import task_pilots
+    pilots = task_pilots(pilot.pm, CostOptions(), TaskOptions(alpha_grid=(1.0, 2.0)))
+    pilots[1.0]._nodes = pilot._nodes
+    assert pilots[2.0].reference == pilots[1.0].reference
+    res = optimize_task(pilots, "relax", TaskOptions(c_grid=(C_MIN,), alpha_grid=(1.0, 2.0),
+                                                     maxiter=3))
+    brute = {a: tp.cost("relax", (0.0, 0.0, C_MIN)) for a, tp in pilots.items()}
+    assert res["parameters"]["alpha"] == min(brute, key=brute.get)
+    assert res["cost"] == pytest.approx(min(brute.values()), rel=1e-9)
+    assert res["stationarity"]["alpha"]["holds"]
+
+
 def test_verdict_rules_on_known_curves():
     f = np.geomspace(0.1, 10.0, 41)
     res = lambda fn, z: 1.0 / (1 - (f / fn) ** 2 + 2j * z * f / fn)
@@ -231,7 +315,9 @@ def test_tasks_json_layout(job_run):
 
 
 @pytest.mark.parametrize("args", [["--weight", "-1"], ["--reflex-delay", "-0.01"],
-                                  ["--population", "-2"]])
+                                  ["--population", "-2"], ["--alpha-grid", "1,x"],
+                                  ["--alpha-grid", "0,1"], ["--alpha-grid", "1,1"],
+                                  ["--population", "2", "--gain-groups"]])
 def test_bad_options_end_in_one_line(args, tmp_path, capsys):
     from pilotbdft.cli import main
     assert main(["tasks", *args, "--out", str(tmp_path / "o")]) == 2

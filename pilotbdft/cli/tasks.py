@@ -18,8 +18,24 @@ def _options(args):
     model = ModelOptions(reflex_delay=tau)
     if args.population < 0:
         raise UserError(f"--population: must be >= 0, got {args.population}")
-    return TasksOptions(model=model, cost=CostOptions(weight=args.weight),
+    if args.population and args.gain_groups:
+        raise UserError("--population: takes the global gains only, not --gain-groups")
+    from pilotbdft.analysis.tasks.optimize import TaskOptions
+    search = TaskOptions(gain_groups=args.gain_groups, alpha_grid=_alphas(args.alpha_grid))
+    return TasksOptions(model=model, cost=CostOptions(weight=args.weight), search=search,
                         check=not args.no_check, population=args.population, seed=args.seed)
+
+
+def _alphas(text):
+    if text is None:
+        return ()
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError as exc:
+        raise UserError(f"--alpha-grid: comma-separated numbers, got {text!r}") from exc
+    if not all(0 < v < float("inf") for v in values) or len(set(values)) != len(values):
+        raise UserError(f"--alpha-grid: distinct finite values > 0, got {text!r}")
+    return tuple(sorted(values))
 
 
 def run(args):
@@ -51,6 +67,11 @@ def register(sub):
                    "pilot/data/reflex.toml; 0: eq. (57) without delay)")
     s.add_argument("--no-check", action="store_true",
                    help="skip the harmonic-balance check of each optimum")
+    s.add_argument("--gain-groups", action="store_true",
+                   help="one (kp, kv) per muscle group of pilot/data/muscle_groups.toml "
+                   "(linear pilot only: no harmonic-balance check)")
+    s.add_argument("--alpha-grid", default=None, metavar="A,B,...",
+                   help="alpha values the tasks choose from (default: alpha = 1 fixed)")
     s.add_argument("--population", type=int, default=0, metavar="N",
                    help="sampled pilots: BDFT envelope and PAO margin per task (0: none)")
     s.add_argument("--seed", type=int, default=0, help="seed of the sampled pilots")

@@ -7,7 +7,7 @@ Writes tasks.json, tasks.nc (CF-1.8) and tasks.png in the output folder.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -116,13 +116,13 @@ def _task_record(tp, res, f, curves, check):
     return rec
 
 
-def _run_weight(tp, o, weight, f, bar):
+def _run_weight(pilots, o, weight, f, bar):
     from pilotbdft.analysis.tasks.optimize import optimize_task
     results, curves = {}, {}
     for task in TASKS:
-        results[task] = optimize_task(tp, task, o.search, weight=weight)
+        results[task] = optimize_task(pilots, task, o.search, weight=weight)
         p = results[task]["parameters"]
-        curves[task] = tp.curves((p["kp"], p["kv"], p["c"]), f)
+        curves[task] = pilots[p["alpha"]].curves(p["theta"], f)
         bar.update(1)
     return results, curves
 
@@ -155,31 +155,35 @@ def run_tasks(out, options: TasksOptions | None = None, progress=no_progress) ->
     (['force', 'position', 'relax'], 3)
     """
     from pilotbdft.analysis.tasks.check import harmonic_balance_check
-    from pilotbdft.analysis.tasks.cost import TaskPilot
+    from pilotbdft.analysis.tasks.groups import load_groups, task_pilots
     from pilotbdft.analysis.tasks.verdicts import verdicts
     from pilotbdft.io.files import write_json
     from pilotbdft.pilot.assembly import build_pilot_model
     o = TasksOptions() if options is None else options
+    if o.population and o.search.gain_groups:
+        raise ValueError("tasks: --population takes the global gains only (the PAO margins "
+                         "need the model's own linearisation, which has one (kp, kv))")
     folder = output_dir(out)
     f = o.grid()
     steps = len(TASKS) * (1 + len(o.weight_factors)) + (len(TASKS) if o.check else 0)
     with progress(steps, "tasks", "step") as bar:
         pm = build_pilot_model(options=_model_options(o.model))
         delayed = pm.options.reflex_delay > 0
-        tp = TaskPilot(pm.pade() if delayed else pm, o.cost)
-        results, curves = _run_weight(tp, o, o.cost.weight, f, bar)
+        pilots = task_pilots(pm.pade() if delayed else pm, o.cost, o.search)
+        tp = pilots[min(pilots, key=lambda a: abs(a - o.cost.alpha))]
+        results, curves = _run_weight(pilots, o, o.cost.weight, f, bar)
         checks = {}
         if o.check:
             from pilotbdft.analysis.steady.sweep import SweepRunner
             runner = SweepRunner(pm)
             for task in TASKS:
                 p = results[task]["parameters"]
-                checks[task] = harmonic_balance_check(tp, (p["kp"], p["kv"], p["c"]), runner=runner)
+                checks[task] = harmonic_balance_check(pilots[p["alpha"]], p["theta"], runner=runner)
                 bar.update(1)
         sensitivity = []
         for factor in o.weight_factors:
             w = o.cost.weight * float(factor)
-            res_w, curves_w = _run_weight(tp, o, w, f, bar)
+            res_w, curves_w = _run_weight(pilots, o, w, f, bar)
             sensitivity.append({
                 "weight_factor": float(factor), "effort_weight": w,
                 "parameters": {t: res_w[t]["parameters"] for t in TASKS},
@@ -197,8 +201,12 @@ def run_tasks(out, options: TasksOptions | None = None, progress=no_progress) ->
                               "relax": "E[sum a^2]/E_ref[sum a^2]",
                               "reference": "kp = kv = 0, c = the tonic floor (its posture solution)"},
                      "reference_terms": tp.reference,
+                     "gain_groups": (load_groups().to_dict() if o.search.gain_groups
+                                     else "none: one global (kp, kv) for all 16 muscles"),
                      "disturbance": o.cost.disturbance.to_dict(), "search": o.search.to_dict(),
-                     "units": {"kp": "1", "kv": "1", "c": "1 (activation)",
+                     "units": {"kp": "1 (per-group gains: the mean over the 16 muscles)",
+                               "kv": "1 (per-group gains: the mean over the 16 muscles)",
+                               "alpha": "1", "c": "1 (activation)",
                                "stick_angle_variance_rad2": "rad^2",
                                "grip_force_variance_N2": "N^2"}}}
     if o.population:
@@ -232,8 +240,10 @@ def _population(o, model_options, results, f, progress) -> dict:
             tp = TaskPilot(pm.pade() if model_options.reflex_delay > 0 else pm, o.cost)
             for t in TASKS:
                 p = results[t]["parameters"]
+                tp_t = tp if p["alpha"] == o.cost.alpha else TaskPilot(
+                    tp.pm, replace(o.cost, alpha=p["alpha"]), tp.reference)
                 try:
-                    rec = pilot_task_curves(tp, (p["kp"], p["kv"], p["c"]), f, veh)
+                    rec = pilot_task_curves(tp_t, p["theta"], f, veh)
                 except UnstableEquilibrium as exc:
                     failed.append({"pilot": i, "task": t, "reason": str(exc)})
                     continue
@@ -278,6 +288,9 @@ def _write_netcdf(path: Path, doc, f):
                 {"units": "1", "long_name": "reflex gain on muscle stretch chosen by the task"}),
          "kv": ("task", [t["parameters"]["kv"] for t in tasks],
                 {"units": "1", "long_name": "reflex gain on lengthening speed chosen by the task"}),
+         "alpha": ("task", [t["parameters"]["alpha"] for t in tasks],
+                   {"units": "1", "long_name": "factor on the passive stiffness and damping of "
+                                               "the shoulder and wrist chosen by the task"}),
          "cocontraction": ("task", [t["parameters"]["c"] for t in tasks],
                            {"units": "1", "long_name": "lower bound of every muscle activation"}),
          "stick_angle_variance": ("task", [t["stick_angle_variance_rad2"] for t in tasks],

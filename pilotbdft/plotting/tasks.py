@@ -17,7 +17,10 @@ _LABELS = {"position": "PT (position)", "force": "FT (force)", "relax": "RT (rel
 
 def _label(task, rec):
     p = rec["parameters"]
-    return f"{_LABELS.get(task, task)}: kp={p['kp']:.3g}, kv={p['kv']:.3g}, c={p['c']:.3g}"
+    mean = " (group means)" if len(p.get("gains", {})) > 2 else ""
+    alpha = f", alpha={p['alpha']:.3g}" if p.get("alpha", 1.0) != 1.0 else ""
+    return (f"{_LABELS.get(task, task)}: kp={p['kp']:.3g}, kv={p['kv']:.3g}{mean}, "
+            f"c={p['c']:.3g}{alpha}")
 
 
 def tasks_figure(doc: dict, path=None, *, ax=None):

@@ -43,6 +43,10 @@ def harmonic_balance_check(tp, theta, freqs=CHECK_FREQS_HZ, amplitude=CHECK_AMPL
     'agrees'
     """
     from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
+    if len(theta) != 3:
+        return {"rule": f"linear gain within {100 * CHECK_GAIN_TOL:g} % of harmonic balance",
+                "verdict": "not evaluated: per-group gains exist in the linear pilot only "
+                           "(the nonlinear pilot has one global kp, kv)"}
     kp, kv, c = (float(v) for v in theta)
     freqs = [float(f) for f in freqs]
     runner = SweepRunner(tp.pm) if runner is None else runner

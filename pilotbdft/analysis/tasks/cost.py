@@ -129,6 +129,9 @@ class TaskPilot:
         The pilot model (with muscles); with a reflex delay, its Padé form.
     options : CostOptions, optional
         Effort weight, disturbance and alpha.
+    reference : dict, optional
+        The reference pilot's terms, which every cost is divided by (default: this
+        pilot's at `REFERENCE`; pilots at other alpha take the default alpha's).
 
     Examples
     --------
@@ -139,12 +142,12 @@ class TaskPilot:
     (True, 1.0)
     """
 
-    def __init__(self, pm, options: CostOptions | None = None):
+    def __init__(self, pm, options: CostOptions | None = None, reference: dict | None = None):
         self.pm, self.options = pm, CostOptions() if options is None else options
         self.eq = pm.equations()
         self.noise = shaping_filter(self.options.disturbance)
         self._nodes = {}
-        self.reference = self.terms(REFERENCE)
+        self.reference = self.terms(REFERENCE) if reference is None else dict(reference)
 
     # --- the posture solution at each co-contraction
     def _params(self, a0, kp=0.0, kv=0.0):
@@ -204,9 +207,19 @@ class TaskPilot:
         f = lambda xx: reflex_arguments(self.pm, xx, p)
         return np.array([(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(x.size)]).T
 
+    @property
+    def gain_names(self) -> list:
+        """Names of the gains in theta's order (theta = gains + (c,))."""
+        return ["kp", "kv"]
+
     # --- the linear pilot at theta
     def _full(self, theta) -> tuple:
-        """The linear pilot at theta before reduction: (lp, pilot io system, activation rows)."""
+        """The linear pilot at theta before reduction: (lp, pilot io system, activation
+        rows, node); a subclass may build it otherwise (`groups.GroupedTaskPilot`)."""
+        return self._model_full(theta)
+
+    def _model_full(self, theta) -> tuple:
+        """`_full` from the model's own linearisation at the global gains of theta."""
         kp, kv, c = (float(v) for v in theta)
         nd = self.node(c)
         p = self._params(nd["a0"], kp, kv)
@@ -238,6 +251,22 @@ class TaskPilot:
         return red
 
     def gain_directions(self, theta) -> tuple:
+        """The full pilot at theta and its derivatives in (kp, kv), activation rows included
+        (see `_model_directions`).
+
+        Parameters
+        ----------
+        theta : sequence of float
+            (kp, kv, c).
+
+        Returns
+        -------
+        tuple
+            ((A, B, C, D), [(dA, dB, dC, dD) for kp, kv], nd).
+        """
+        return self._model_directions(theta)
+
+    def _model_directions(self, theta) -> tuple:
         """The full pilot at theta and its derivatives in (kp, kv), activation rows included.
 
         At a fixed state the Jacobians are affine in the gains, so each derivative is the
@@ -256,7 +285,7 @@ class TaskPilot:
             activation rows, nd the posture node.
         """
         import dataclasses
-        lp, sys, Ca, nd = self._full(theta)
+        lp, sys, Ca, nd = self._model_full(theta)
         zeros = np.zeros((Ca.shape[0], sys.ninputs))
         full = (sys.A, sys.B, np.vstack([sys.C, Ca]), np.vstack([sys.D, zeros]))
         dirs = []

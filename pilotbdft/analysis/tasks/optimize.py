@@ -57,6 +57,13 @@ class TaskOptions:
         Largest |dJ/dz| accepted as stationary (dimensionless cost per unit z).
     maxiter : int
         L-BFGS-B iterations per grid value.
+    gain_groups : bool
+        One (kp, kv) pair per muscle group of pilotbdft/pilot/data/muscle_groups.toml
+        (`groups.GroupedTaskPilot`; the linear pilot only) instead of one global pair.
+    alpha_grid : tuple of float
+        The alpha values searched (factor on the passive stiffness and damping of
+        `params.alpha_joints`; each needs the posture re-solved, so a grid as for c).
+        Empty: alpha stays at `CostOptions.alpha`.
     start : tuple of float
         Start of the scaled gains.
 
@@ -73,6 +80,8 @@ class TaskOptions:
     gtol: float = 1e-3
     maxiter: int = 60
     start: tuple = (0.2, 0.2)
+    gain_groups: bool = False
+    alpha_grid: tuple = ()
 
     def __post_init__(self):
         if self.gradient not in GRADIENTS:
@@ -92,11 +101,17 @@ class TaskOptions:
         [0.005, 0.015]
         """
         d = asdict(self)
-        return {**d, "c_grid": list(d["c_grid"]), "start": list(d["start"])}
+        return {**d, "c_grid": list(d["c_grid"]), "start": list(d["start"]),
+                "alpha_grid": list(d["alpha_grid"])}
 
 
-def _scale(o):
-    return np.array([o.kp_max, o.kv_max])
+def _scale(o, names=("kp", "kv")):
+    return np.array([o.kp_max if n.startswith("kp") else o.kv_max for n in names])
+
+
+def _grid_where(k, n):
+    return ("only grid value" if n == 1 else "at lower end of the grid" if k == 0
+            else "at upper end of the grid" if k == n - 1 else "inside the grid")
 
 
 def gradient(fun, z, step, lower=0.0, upper=1.0, central=True) -> np.ndarray:
@@ -180,7 +195,8 @@ def stationarity(z, g, gtol, lower=0.0, upper=1.0) -> list:
 
 def _inner(tp, task, c, o, weight, progress):
     from scipy.optimize import minimize
-    scale = _scale(o)
+    names = getattr(tp, "gain_names", ["kp", "kv"])
+    scale = _scale(o, names)
     memo = {}
 
     def evaluate(z, with_gradient):
@@ -197,7 +213,7 @@ def _inner(tp, task, c, o, weight, progress):
                 else:
                     memo[key] = (tp.cost(task, theta, weight), None)
             except UnstableEquilibrium:
-                memo[key] = (UNSTABLE_COST, np.zeros(2))
+                memo[key] = (UNSTABLE_COST, np.zeros(len(names)))
             if progress:
                 progress(len(memo))
         return memo[key]
@@ -209,12 +225,28 @@ def _inner(tp, task, c, o, weight, progress):
     else:   # forward differences in the search; central ones for the final check
         fg = lambda z: (J(z), gradient(J, z, o.fd_step, central=False))
         final = lambda z: gradient(J, z, o.fd_step)
-    start = np.zeros(2) if task == "relax" else np.asarray(o.start, float)
-    sol = minimize(fg, start, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * 2,
+    start = (np.zeros(len(names)) if task == "relax"
+             else np.array([o.start[0] if n.startswith("kp") else o.start[1] for n in names]))
+    sol = minimize(fg, start, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(names),
                    options={"maxiter": o.maxiter, "ftol": 1e-12, "gtol": 1e-7})
     z = np.clip(sol.x, 0.0, 1.0)
     z[z < 1e-6], z[z > 1 - 1e-6] = 0.0, 1.0   # L-BFGS-B stops within round-off of a bound
     return z, J(z), final(z), len(memo)
+
+
+def _parameters(tp, names, gains, c):
+    """The plain-JSON parameters: kp and kv (for per-group gains, their means over the
+    muscles), every gain by name, c, alpha, a0 and theta."""
+    G = len(names) // 2
+    if G == 1:
+        kp, kv = gains
+    else:
+        M = tp.membership
+        kp, kv = (float(np.mean(M @ np.asarray(gains[k * G:(k + 1) * G]))) for k in (0, 1))
+    return {"kp": float(kp), "kv": float(kv), "c": float(c),
+            "a0": [float(a) for a in tp.node(c)["a0"]], "alpha": float(tp.options.alpha),
+            "gains": {n: float(v) for n, v in zip(names, gains)},
+            "theta": [float(v) for v in gains] + [float(c)]}
 
 
 def optimize_task(tp, task: str, options: TaskOptions | None = None, weight=None,
@@ -223,22 +255,24 @@ def optimize_task(tp, task: str, options: TaskOptions | None = None, weight=None
 
     Parameters
     ----------
-    tp : TaskPilot
-        The linear pilot as a function of theta.
+    tp : TaskPilot or dict
+        The linear pilot as a function of theta, or alpha -> such a pilot (the alpha grid;
+        all with one reference).
     task : {"position", "force", "relax"}
         The task.
     options : TaskOptions, optional
         Bounds, grid and tolerances.
     weight : float, optional
-        The effort weight (default: that of `tp`).
+        The effort weight (default: that of the pilot).
     progress : callable, optional
         Called with the number of evaluations at each new one.
 
     Returns
     -------
     dict
-        Plain JSON: "parameters" (kp, kv, c, a0), "cost", the cost terms at the optimum,
-        "stationarity" (per gain and for c) and "grid" (the best cost at each c).
+        Plain JSON: "parameters" (kp, kv, c, alpha, a0, every gain by name, and theta),
+        "cost", the cost terms at the optimum, "stationarity" (per gain, for c and for
+        alpha) and "grid" (the best cost at each alpha and c).
 
     Examples
     --------
@@ -253,30 +287,36 @@ def optimize_task(tp, task: str, options: TaskOptions | None = None, weight=None
     if task not in TASK_ERROR:
         raise ValueError(f"task must be one of {list(TASK_ERROR)}, got {task!r}")
     o = TaskOptions() if options is None else options
-    w = tp.options.weight if weight is None else float(weight)
+    pilots = tp if isinstance(tp, dict) else {float(tp.options.alpha): tp}
+    alphas = sorted(pilots)
+    first = pilots[alphas[0]]
+    names = getattr(first, "gain_names", ["kp", "kv"])
+    w = first.options.weight if weight is None else float(weight)
     grid = []
-    for c in o.c_grid:
-        z, J, g, n = _inner(tp, task, float(c), o, w, progress)
-        grid.append({"c": float(c), "z": z, "cost": float(J), "gradient": g, "evaluations": n})
-    k = int(np.argmin([r["cost"] for r in grid]))
-    best = grid[k]
-    kp, kv = (best["z"] * _scale(o)).tolist()
+    for a in alphas:
+        for c in o.c_grid:
+            z, J, g, n = _inner(pilots[a], task, float(c), o, w, progress)
+            grid.append({"alpha": a, "c": float(c), "z": z, "cost": float(J), "gradient": g,
+                         "evaluations": n})
+    costs = np.array([r["cost"] for r in grid]).reshape(len(alphas), len(o.c_grid))
+    i, j = np.unravel_index(int(np.argmin(costs)), costs.shape)
+    best = grid[i * len(o.c_grid) + j]
+    c_ok = all(costs[i, jj] >= costs[i, j] for jj in (j - 1, j + 1) if 0 <= jj < costs.shape[1])
+    a_ok = all(costs[ii, j] >= costs[i, j] for ii in (i - 1, i + 1) if 0 <= ii < costs.shape[0])
+    best_tp = pilots[best["alpha"]]
+    gains = (best["z"] * _scale(o, names)).tolist()
     c = best["c"]
-    costs = [r["cost"] for r in grid]
-    c_ok = all(costs[j] >= costs[k] for j in (k - 1, k + 1) if 0 <= j < len(costs))
-    c_where = ("only grid value" if len(costs) == 1 else "at lower end of the grid" if k == 0
-               else "at upper end of the grid" if k == len(costs) - 1 else "inside the grid")
     stat = stationarity(best["z"], best["gradient"], o.gtol)
-    return {"parameters": {"kp": float(kp), "kv": float(kv), "c": float(c),
-                           "a0": [float(a) for a in tp.node(c)["a0"]],
-                           "alpha": float(tp.options.alpha)},
+    return {"parameters": _parameters(best_tp, names, gains, c),
             "cost": best["cost"], "effort_weight": w,
-            "terms": tp.terms((kp, kv, c)),
-            "stationarity": {"kp": stat[0], "kv": stat[1],
-                             "c": {"where": c_where, "holds": bool(c_ok)},
+            "terms": best_tp.terms((*gains, c)),
+            "stationarity": {**dict(zip(names, stat)),
+                             "c": {"where": _grid_where(j, costs.shape[1]), "holds": bool(c_ok)},
+                             "alpha": {"where": _grid_where(i, costs.shape[0]),
+                                       "holds": bool(a_ok)},
                              "gradient_rule": f"{_RULE[o.gradient].format(step=o.fd_step)} in "
                                               f"z = (kp/{o.kp_max:g}, kv/{o.kv_max:g}); "
                                               f"|dJ/dz| <= {o.gtol:g} inside, outward at a bound"},
-            "grid": [{"c": r["c"], "cost": r["cost"], "kp": float(r["z"][0] * o.kp_max),
-                      "kv": float(r["z"][1] * o.kv_max), "evaluations": r["evaluations"]}
-                     for r in grid]}
+            "grid": [{"alpha": r["alpha"], "c": r["c"], "cost": r["cost"],
+                      **{n: float(v) for n, v in zip(names, r["z"] * _scale(o, names))},
+                      "evaluations": r["evaluations"]} for r in grid]}
