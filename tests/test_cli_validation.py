@@ -319,6 +319,38 @@ def test_rpc_population_past_the_budget_is_refused_before_work(capsys, tmp_path,
         main(["rpc", "--population", "5000", "--a0", "0.05", "--yes", "--out", str(tmp_path)])
 
 
+def test_population_past_the_budget_is_refused_before_work(capsys, tmp_path, monkeypatch):
+    """--n 2000 with a0 optimised per pilot: 2001 tasks at the measured task cost, on
+    at most 2 workers, is hours; --yes goes ahead, and nothing is written before."""
+    import pilotbdft.jobs.population as job
+    from pilotbdft.cli._cost import BUDGET_S, UNIT_COST_S
+    monkeypatch.setattr(job, "population_job", _stub)
+    assert 2001 * UNIT_COST_S["population task (a0 optimised)"][0] / 2 > BUDGET_S
+    out = tmp_path / "o"
+    _refused(capsys, ["population", "--n", "2000", "--workers", "2", "--out", out],
+             "population --n 2000 (1 setting, 12 frequencies): about",
+             "2001 population task (a0 optimised)s", "/ 2 workers", "--yes")
+    assert not out.exists()
+    with pytest.raises(_Reached):
+        main(["population", "--n", "2000", "--workers", "2", "--yes", "--out", str(out)])
+
+
+def test_population_estimate_counts_tasks_frequencies_and_workers(capsys, tmp_path, monkeypatch):
+    """3 pilots and the nominal one at 2 settings: 8 tasks; with fixed a0 a task is the
+    measured sweep scaled from its 12 frequencies to 3; inline, one at a time."""
+    import pilotbdft.jobs.population as job
+    from pilotbdft.cli._cost import UNIT_COST_S
+    monkeypatch.setattr(job, "population_job", _stub)
+    monkeypatch.delenv("PILOTBDFT_PROGRESS")
+    with pytest.raises(_Reached):
+        main(["population", "--n", "3", "--kp", "0.5,1", "--freqs", "1,2,4", "--a0", "0.05",
+              "--scheduler", "inline", "--out", str(tmp_path / "o")])
+    sweep = UNIT_COST_S["population task (fixed a0)"][0] * 3 / 12
+    err = capsys.readouterr().err
+    assert (f"estimate: population --n 3 (2 settings, 3 frequencies): 8 population task "
+            f"(fixed a0)s x {sweep:.3g} s = about {8 * sweep:.0f} s") in err, err
+
+
 # ---------------------------------------------------------------- found by the fuzzer's mutations
 
 @pytest.mark.parametrize("old,new,needle", [

@@ -84,7 +84,11 @@ def test_ctrl_c_after_a_stored_pilot_exits_130_with_one_line(tmp_path, monkeypat
     assert main(argv) == 130
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln and "progress:" not in ln]
     store = out / "population.zarr"
-    assert err == [f"pilotbdft: {interrupt_line(store)}"] and store.is_dir()
+    # the cost estimate before the work (1 pilot + the nominal one), then the one line
+    assert len(err) == 2 and err[0].startswith(
+        "pilotbdft: estimate: population --n 1 (1 setting, 1 frequency): 2 population task "
+        "(fixed a0)s x "), err
+    assert err[1:] == [f"pilotbdft: {interrupt_line(store)}"] and store.is_dir()
     done = job.open_population(store)
     assert (done["nominal_status"].values == STATUS["ok"]).sum() + (done["status"].values == STATUS["ok"]).sum() == 1
     monkeypatch.setattr(job, "_write", write)
@@ -116,9 +120,10 @@ def test_ctrl_c_of_the_terminal_stops_the_cluster_and_the_rerun_finishes(tmp_pat
     # a session of its own: SIGINT to its group is what Ctrl-C in a terminal does
     proc = subprocess.Popen(argv, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
-    kids, total = set(), None
+    kids, total, before = set(), None, []
     try:
         for line in proc.stderr:   # wait for the first stored task, then press Ctrl-C
+            before.append(line)
             kids |= _descendants(proc.pid)
             m = re.search(r"(\d+)/(\d+) task", line)
             if m and int(m.group(1)) >= 1:
@@ -131,6 +136,12 @@ def test_ctrl_c_of_the_terminal_stops_the_cluster_and_the_rerun_finishes(tmp_pat
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 130   # not -9: no watchdog SIGKILL
+    # the cost estimate came first: 3 pilots + the nominal one, on the 2 workers
+    est = [ln for ln in before if "estimate:" in ln]
+    assert len(est) == 1 and est[0].startswith(
+        "pilotbdft: estimate: population --n 3 (1 setting, 1 frequency): 4 population task "
+        "(fixed a0)s x "), before[:3]
+    assert " / 2 workers = about " in est[0]
     assert "Traceback" not in stdout + rest and "Error" not in stdout + rest
     lines = [ln for ln in rest.splitlines()   # but progress and a worker's compile notice
              if ln and not re.match(r"pilotbdft: (progress|compiling) ", ln)]

@@ -8,7 +8,7 @@ import sys
 
 from pilotbdft.cli._common import UserError
 
-__all__ = ["UNIT_COST_S", "BUDGET_S", "estimate", "yes_opt"]
+__all__ = ["UNIT_COST_S", "BUDGET_S", "estimate", "population_estimate", "yes_opt"]
 
 # assumption: 30 min, above the default `claims` run (~7 min, the longest default command
 # recorded in docs/runs) with room to spare, below what a user waits for without asking
@@ -31,7 +31,16 @@ UNIT_COST_S = {
     "rpc population pilot (a0 per pilot)": (
         10.5, "measured: `rpc --population 2 --seed 0 --a0 per-pilot` (30.3 s) minus "
               "`--population 1` (19.8 s)"),
+    # one (pilot, setting) task of `population` at its default 12 frequencies, one thread;
+    # the fixed-a0 task is the sweep alone, which scales with the frequencies
+    "population task (a0 optimised)": (
+        77.5, "measured: `python benchmarks/population_unit.py` 2026-12-23 22:56 UTC, median "
+              "of 3 pilots at 12 frequencies, 1 thread, load average 0.7 before and 7.1 "
+              "after on 2 cores"),
+    "population task (fixed a0)": (
+        13.6, "measured: the same run, the same pilots with a0 = 0.05"),
 }
+POPULATION_FREQS = 12   # the frequencies of the population tasks measured above
 
 
 def _duration(seconds) -> str:
@@ -39,7 +48,7 @@ def _duration(seconds) -> str:
         else f"{seconds / 3600:.1f} h"
 
 
-def estimate(args, what, units, unit, per_unit=1.0):
+def estimate(args, what, units, unit, per_unit=1.0, parallel=1):
     """Print the expected work of `what` (one line on stderr) and refuse it past BUDGET_S
     unless --yes.
 
@@ -55,6 +64,8 @@ def estimate(args, what, units, unit, per_unit=1.0):
         A key of UNIT_COST_S.
     per_unit : float
         Units of UNIT_COST_S in one unit counted here (e.g. frequencies per evaluation).
+    parallel : int
+        Units that run at the same time (worker processes); assumption: ideal scaling.
 
     Returns
     -------
@@ -70,17 +81,62 @@ def estimate(args, what, units, unit, per_unit=1.0):
     >>> del os.environ["PILOTBDFT_PROGRESS"]
     """
     cost, source = UNIT_COST_S[unit]
-    seconds = units * per_unit * cost
-    line = (f"estimate: {what}: {units} {unit}s x {per_unit * cost:.3g} s = about "
-            f"{_duration(seconds)} ({source})")
+    parallel = max(1, int(parallel))
+    seconds = units * per_unit * cost / parallel
+    work = f"{units} {unit}s x {per_unit * cost:.3g} s" + (f" / {parallel} workers" if parallel > 1
+                                                          else "")
+    line = f"estimate: {what}: {work} = about {_duration(seconds)} ({source})"
     if seconds > BUDGET_S and not getattr(args, "yes", False):
-        raise UserError(f"{what}: about {_duration(seconds)} ({units} {unit}s x "
-                        f"{per_unit * cost:.3g} s), past the budget of {_duration(BUDGET_S)}; "
-                        "ask for less, or add --yes to run it")
+        raise UserError(f"{what}: about {_duration(seconds)} ({work}), past the budget of "
+                        f"{_duration(BUDGET_S)}; ask for less, or add --yes to run it")
     import os
     if os.environ.get("PILOTBDFT_PROGRESS") != "0":
         print(f"pilotbdft: {line}", file=sys.stderr)
     return seconds
+
+
+def population_estimate(args, n_settings, n_freqs):
+    """The estimate of `population` (see `estimate`): (n + 1) tasks per setting (every
+    pilot and the nominal one), each the measured task scaled with the frequencies (the
+    sweep's share; the optimisation of a0 does not depend on them), on the local cluster's
+    workers at once (inline and on a remote scheduler of unknown size: one at a time).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line (its ``n``, ``a0``, ``workers``, ``scheduler`` and ``yes``).
+    n_settings : int
+        Settings every pilot is swept at.
+    n_freqs : int
+        Frequencies of each sweep.
+
+    Returns
+    -------
+    float
+        The expected time, s.
+
+    Examples
+    --------
+    >>> import argparse, os
+    >>> os.environ["PILOTBDFT_PROGRESS"] = "0"
+    >>> args = argparse.Namespace(n=9, a0="0.05", workers=1, scheduler=None, yes=False)
+    >>> sweep = UNIT_COST_S["population task (fixed a0)"][0]
+    >>> abs(population_estimate(args, 1, 2 * POPULATION_FREQS) - 10 * 2 * sweep) < 1e-9
+    True
+    >>> del os.environ["PILOTBDFT_PROGRESS"]
+    """
+    import os
+    fixed = UNIT_COST_S["population task (fixed a0)"][0]
+    unit = "population task (fixed a0)" if getattr(args, "a0", None) else \
+        "population task (a0 optimised)"
+    cost = UNIT_COST_S[unit][0]
+    per_task = cost - fixed + fixed * n_freqs / POPULATION_FREQS   # optimisation + sweep
+    tasks = (args.n + 1) * n_settings
+    local = getattr(args, "scheduler", None) is None
+    workers = (getattr(args, "workers", None) or os.cpu_count() or 1) if local else 1
+    return estimate(args, f"population --n {args.n} ({n_settings} setting"
+                    f"{'s' if n_settings > 1 else ''}, {n_freqs} frequenc{'ies' if n_freqs > 1 else 'y'})", tasks, unit,
+                    per_task / cost, min(workers, tasks))
 
 
 def yes_opt(sp):

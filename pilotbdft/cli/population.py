@@ -7,6 +7,7 @@ from pathlib import Path
 
 from pilotbdft.cli._common import (command, UserError, floats, freqs_of, load_params, model_opt,
                                    progress)
+from pilotbdft.cli._cost import population_estimate, yes_opt
 from pilotbdft.cli._sample_options import sample_of, sample_opts, strength_law_of
 from pilotbdft.io.files import atomic_path
 
@@ -95,6 +96,7 @@ def run(args):
     from pilotbdft.jobs._base import BasePilot
     from pilotbdft.jobs.population import Execution, StoreMismatch, population_job
     sample, settings, freqs, a0 = _inputs(args)
+    population_estimate(args, len(settings), len(freqs))   # refused past the budget
     out = Path(args.out)
     run = Execution(workers=args.workers, scheduler=args.scheduler,
                     shared_model=not args.per_pilot_model, progress=progress)
@@ -129,3 +131,4 @@ def register(sub):
     po.add_argument("--per-pilot-model", action="store_true",
                     help="build and compile one model per pilot (default: one shared symbolic model)")
     po.add_argument("--out", default="results/population", help="output folder (the store, figures, tables)")
+    yes_opt(po)
