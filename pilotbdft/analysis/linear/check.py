@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["CHECK_FREQS_HZ", "CHECK_AMPLITUDE", "CHECK_GAIN_TOL", "linear_check", "check_message"]
+__all__ = ["CHECK_FREQS_HZ", "CHECK_AMPLITUDE", "CHECK_GAIN_TOL", "linear_check", "check_message",
+           "compare_with_sweep"]
 
 # The check every linear answer carries: the linear BDFT against harmonic balance at a small
 # amplitude. The frequencies span the band below, at and above the pilot's resonance; the
@@ -64,13 +65,45 @@ def linear_check(lp, freqs=CHECK_FREQS_HZ, amplitude=CHECK_AMPLITUDE, tol=CHECK_
     setting, a0 = _setting_of(lp)
     ds = SweepRunner(lp.pm).run(dataclasses.replace(setting, amplitude=float(amplitude)), freqs, a0)
     g_lin, ph_lin = lp.bdft(freqs)
+    return {**record, **compare_with_sweep(g_lin, ph_lin, ds, tol)}
+
+
+def compare_with_sweep(g_lin, ph_lin, ds, tol=CHECK_GAIN_TOL) -> dict:
+    """A linear BDFT against a harmonic-balance sweep at the same frequencies: the
+    differences and the verdict of the check's rule.
+
+    Parameters
+    ----------
+    g_lin, ph_lin : array_like
+        Linear gain (rad/(m/s^2)) and phase (deg) per frequency.
+    ds : xarray.Dataset
+        The sweep (`SweepRunner.run`): "gain", "phase" and "converged" per frequency.
+    tol : float
+        Largest relative gain difference for the verdict "agrees".
+
+    Returns
+    -------
+    dict
+        Both gains and phases, their differences, the largest relative gain difference
+        and the verdict ("agrees", "differs" or "not evaluated: ...").
+
+    Examples
+    --------
+    >>> import xarray as xr
+    >>> ds = xr.Dataset({"gain": ("f", [2.0]), "phase": ("f", [10.0]),
+    ...                  "converged": ("f", [True])})
+    >>> rec = compare_with_sweep(np.array([2.01]), np.array([-350.0]), ds)
+    >>> rec["verdict"], rec["phase_difference_deg"]
+    ('agrees', [0.0])
+    """
+    g_lin, ph_lin = np.asarray(g_lin, float), np.asarray(ph_lin, float)
     g_nl, ph_nl, ok = ds["gain"].values, ds["phase"].values, ds["converged"].values
     rel = g_lin / g_nl - 1.0
     dph = (ph_lin - ph_nl + 180.0) % 360.0 - 180.0
     worst = float(np.max(np.abs(rel)))
     verdict = ("not evaluated: the nonlinear sweep did not converge" if not np.all(ok)
                else "agrees" if worst <= tol else "differs")
-    return {**record, "gain_linear": g_lin.tolist(), "gain_nonlinear": g_nl.tolist(),
+    return {"gain_linear": g_lin.tolist(), "gain_nonlinear": g_nl.tolist(),
             "phase_linear": ph_lin.tolist(), "phase_nonlinear": ph_nl.tolist(),
             "gain_relative_difference": rel.tolist(), "phase_difference_deg": dph.tolist(),
             "max_gain_relative_difference": worst, "verdict": verdict}
