@@ -134,9 +134,9 @@ def population_estimate(args, n_settings, n_freqs):
     tasks = (args.n + 1) * n_settings
     local = getattr(args, "scheduler", None) is None
     workers = (getattr(args, "workers", None) or os.cpu_count() or 1) if local else 1
-    return estimate(args, f"population --n {args.n} ({n_settings} setting"
-                    f"{'s' if n_settings > 1 else ''}, {n_freqs} frequenc{'ies' if n_freqs > 1 else 'y'})", tasks, unit,
-                    per_task / cost, min(workers, tasks))
+    what = (f"population --n {args.n} ({n_settings} setting{'s' if n_settings > 1 else ''}, "
+            f"{n_freqs} frequenc{'ies' if n_freqs > 1 else 'y'})")
+    return estimate(args, what, tasks, unit, per_task / cost, min(workers, tasks))
 
 
 def yes_opt(sp):
