@@ -3,6 +3,15 @@ fixed a0 = 0.05 (no per-pilot optimisation), the cycle-integrator sweep as it is
 
     python benchmarks/population.py                 # 4 pilots; ~5-10 min on 2 busy cores
     python benchmarks/population.py --pilots 2 --freqs 8
+    python benchmarks/population.py --only-marginal  # the marginal cost alone, ~2-5 min
+
+Part 0, the marginal cost of one more pilot (issue 31: <= 3x one sweep, and 1000 pilots x
+20 frequencies at fixed a0 in <= 15 min on 2 cores): the job inline (`scheduler="inline"`,
+one CasADi thread, as one of 2 workers on 2 cores runs it) with n1 and n2 pilots (--marginal,
+default 2,6; each + the nominal pilot) after a warm-up job that compiles the shared model;
+marginal = (t(n2) - t(n1)) / (n2 - n1), median over --repeats, against one sweep of the
+nominal pilot at the same setting (`SweepRunner.run` on its own model, built and compiled
+before timing, one thread); and 1000 x marginal / 2 for 2 cores.
 
 Part 1 (one process, inline): per pilot, the shared model (one compiled model whose data-file
 quantities are symbolic parameters; compiled once) against the baseline of today's approach,
@@ -16,6 +25,8 @@ Machines are noisy (other jobs share the cores): compare ratios, run twice.
 from __future__ import annotations
 
 import argparse
+import datetime
+import os
 import shutil
 import statistics
 import sys
@@ -66,6 +77,48 @@ def part1(sample, freqs):
     return med["shared"]
 
 
+def _inline_job(n, freqs):
+    """Wall seconds of the inline population job on n sampled pilots (+ the nominal)."""
+    out = Path(tempfile.mkdtemp(prefix=f"popmarg{n}_"))
+    try:
+        t0 = time.perf_counter()
+        population_job(sample_population(n, seed=1), [SETTING], freqs, out, a0=A0,
+                       execution=Execution(scheduler="inline", threads=1, progress=False))
+        return time.perf_counter() - t0
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+
+
+def part0(freqs, sizes, repeats):
+    """The marginal cost per pilot against one sweep; prints it with the date and load."""
+    from pilotbdft.analysis.steady.sweep import SweepOptions, SweepRunner
+    from pilotbdft.pilot.assembly import build_pilot_model
+    load0 = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    _inline_job(1, freqs)                                        # compiles the shared model
+    warm = time.perf_counter() - t0
+    runner = SweepRunner(build_pilot_model(), SweepOptions(threads=1))
+    runner.run(SETTING, list(freqs), A0)                         # compiles, not timed
+    sweeps, marginal = [], []
+    n1, n2 = sizes
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        runner.run(SETTING, list(freqs), A0)
+        sweeps.append(time.perf_counter() - t0)
+        t1, t2 = _inline_job(n1, freqs), _inline_job(n2, freqs)
+        marginal.append((t2 - t1) / (n2 - n1))
+    sweep, marg = statistics.median(sweeps), statistics.median(marginal)
+    print(f"part 0, {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, load average "
+          f"{load0:.2f} before, {os.getloadavg()[0]:.2f} after; {len(freqs)} frequencies, a0 fixed, "
+          f"inline, 1 thread; medians of {repeats}:")
+    print(f"  warm-up job (1 pilot + nominal, shared model compiled): {warm:.1f} s")
+    print(f"  one sweep of the nominal pilot: {sweep:.2f} s ({min(sweeps):.2f}-{max(sweeps):.2f})")
+    print(f"  marginal cost per pilot, (t({n2}) - t({n1})) / {n2 - n1}: {marg:.2f} s "
+          f"({min(marginal):.2f}-{max(marginal):.2f}) = {marg / sweep:.1f}x one sweep (goal <= 3x)")
+    print(f"  1000 pilots on 2 cores at that cost: {1000 * marg / 2 / 60:.1f} min (goal <= 15 min)")
+    return marg, sweep
+
+
 def part2(sample, freqs, workers_list):
     walls, tasks = {}, {}
     for w in workers_list:
@@ -89,8 +142,17 @@ def main(argv=None):
     ap.add_argument("--freqs", type=int, default=20)
     ap.add_argument("--workers", default="1,2")
     ap.add_argument("--skip-part1", action="store_true")
+    ap.add_argument("--marginal", default="2,6", help="n1,n2 pilots of part 0")
+    ap.add_argument("--repeats", type=int, default=3, help="of part 0")
+    ap.add_argument("--only-marginal", action="store_true", help="part 0 alone")
     args = ap.parse_args(argv)
     freqs = np.geomspace(0.8, 8.0, args.freqs)
+    sizes = tuple(int(n) for n in args.marginal.split(","))
+    if len(sizes) != 2 or not 0 < sizes[0] < sizes[1]:
+        ap.error("--marginal takes n1,n2 with 0 < n1 < n2")
+    part0(freqs, sizes, max(1, args.repeats))
+    if args.only_marginal:
+        return
     sample = sample_population(args.pilots, seed=0)
     if not args.skip_part1:
         part1(sample, freqs)
