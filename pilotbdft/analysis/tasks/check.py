@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["CHECK_FREQS_HZ", "CHECK_AMPLITUDE", "CHECK_GAIN_TOL", "harmonic_balance_check"]
+# the rule of every linear answer's check (frequencies below, near and above the pilot's
+# resonance; a small amplitude; the gain tolerance stated before any run)
+from pilotbdft.analysis.linear.check import (CHECK_AMPLITUDE, CHECK_FREQS_HZ, CHECK_GAIN_TOL,
+                                             compare_with_sweep)
 
-CHECK_FREQS_HZ = (0.8, 2.0, 4.0)   # below, near and above the pilot's resonance
-CHECK_AMPLITUDE = 0.1              # m/s^2: small, where the linear pilot should hold
-CHECK_GAIN_TOL = 0.01              # relative; stated before any run, never tuned
+__all__ = ["CHECK_FREQS_HZ", "CHECK_AMPLITUDE", "CHECK_GAIN_TOL", "harmonic_balance_check"]
 
 
 def harmonic_balance_check(tp, theta, freqs=CHECK_FREQS_HZ, amplitude=CHECK_AMPLITUDE,
@@ -32,7 +33,8 @@ def harmonic_balance_check(tp, theta, freqs=CHECK_FREQS_HZ, amplitude=CHECK_AMPL
     -------
     dict
         Plain JSON: both gains (rad/(m/s^2)) and phases (deg), their differences and the
-        verdict ("agrees", "differs", or "not evaluated: ..." when a sweep did not converge).
+        verdict (`linear.check.compare_with_sweep`: "agrees", "differs", or "not
+        evaluated: ..." when a sweep did not converge or the gains are per group).
 
     Examples
     --------
@@ -53,16 +55,7 @@ def harmonic_balance_check(tp, theta, freqs=CHECK_FREQS_HZ, amplitude=CHECK_AMPL
     a0 = tp.node(c)["a0"]
     ds = runner.run(Setting(kp, kv, tp.options.alpha, float(amplitude), True), freqs, a0)
     H = tp.curves(theta, freqs)["bdft"]
-    g_lin, ph_lin = np.abs(H), np.degrees(np.angle(H))
-    g_nl, ph_nl, ok = ds["gain"].values, ds["phase"].values, ds["converged"].values
-    rel = g_lin / g_nl - 1.0
-    dph = (ph_lin - ph_nl + 180.0) % 360.0 - 180.0
-    worst = float(np.max(np.abs(rel)))
-    verdict = ("not evaluated: the nonlinear sweep did not converge" if not np.all(ok)
-               else "agrees" if worst <= CHECK_GAIN_TOL else "differs")
     return {"rule": f"linear gain within {100 * CHECK_GAIN_TOL:g} % of harmonic balance at "
                     f"{amplitude:g} m/s^2", "amplitude_mps2": float(amplitude),
-            "frequencies_hz": freqs, "gain_linear": g_lin.tolist(), "gain_nonlinear": g_nl.tolist(),
-            "phase_linear_deg": ph_lin.tolist(), "phase_nonlinear_deg": ph_nl.tolist(),
-            "gain_relative_difference": rel.tolist(), "phase_difference_deg": dph.tolist(),
-            "max_gain_relative_difference": worst, "verdict": verdict}
+            "frequencies_hz": freqs, "units": {"gain": "rad/(m/s^2)", "phase": "deg"},
+            **compare_with_sweep(np.abs(H), np.degrees(np.angle(H)), ds, CHECK_GAIN_TOL)}

@@ -267,23 +267,9 @@ class TaskPilot:
         return self._model_directions(theta)
 
     def _model_directions(self, theta) -> tuple:
-        """The full pilot at theta and its derivatives in (kp, kv), activation rows included.
-
-        At a fixed state the Jacobians are affine in the gains, so each derivative is the
-        difference of the model's Jacobians at gain + 1 and at gain, same state
-        (`analysis.tasks.gradient`).
-
-        Parameters
-        ----------
-        theta : sequence of float
-            (kp, kv, c).
-
-        Returns
-        -------
-        tuple
-            ((A, B, C, D), [(dA, dB, dC, dD) for kp, kv], nd): C and D with the
-            activation rows, nd the posture node.
-        """
+        """`gain_directions` from the model: at a fixed state its Jacobians are affine in
+        the gains, so each derivative is the difference of the Jacobians at gain + 1 and at
+        gain, same state (`analysis.tasks.gradient`); C and D carry the activation rows."""
         import dataclasses
         lp, sys, Ca, nd = self._model_full(theta)
         zeros = np.zeros((Ca.shape[0], sys.ninputs))
