@@ -33,6 +33,11 @@ for MuJoCo. Where the two formalisms differ, and what that does:
 * Integration: MuJoCo steps with a fixed step (`implicitfast`: joint damping implicit);
   our reference is CVODES or harmonic balance. Its error shrinks with the step.
 
+* Axes: ours (the airframe's: x forward, y up, z right, gravity -y) by default; `z_up=True`
+  puts everything in a static body "airframe" rotated by `Z_UP` (+90 deg about x), MuJoCo's
+  z-up convention. Joint coordinates are relative, so only world-frame quantities rotate
+  (gravity, the d'Alembert forces: `airframe_rotation`).
+
 `with_pilot=False` writes the bare stick (one hinge body), which MuJoCo represents exactly.
 """
 from __future__ import annotations
