@@ -13,7 +13,8 @@ from pilotbdft.io.files import atomic_path
 
 
 def _inputs(args):
-    """Validated sample, settings, frequencies and a0 from the options."""
+    """Validated sample, settings, frequencies and a0 from the options; the cost estimate
+    (refused past the budget unless --yes) before the sample is drawn."""
     from pilotbdft.analysis.steady.sweep import Setting
     if args.n < 1:
         raise UserError(f"--n must be >= 1, got {args.n}")
@@ -33,8 +34,10 @@ def _inputs(args):
             raise UserError("--a0: activations must lie in [0, 1]")
         if len(a0) == 1:  # one value for every muscle
             a0 = a0 * len(load_params(args).enabled_muscles)
-    sample = sample_of(args, args.n)
-    return sample, settings, freqs_of(args), a0
+    freqs = freqs_of(args)
+    sample_of(args, 1)   # the sample's options checked on one pilot (cheap), then the cost
+    population_estimate(args, len(settings), len(freqs))   # refused past the budget
+    return sample_of(args, args.n), settings, freqs, a0
 
 
 def _csv(frame, path):
@@ -96,7 +99,6 @@ def run(args):
     from pilotbdft.jobs._base import BasePilot
     from pilotbdft.jobs.population import Execution, StoreMismatch, population_job
     sample, settings, freqs, a0 = _inputs(args)
-    population_estimate(args, len(settings), len(freqs))   # refused past the budget
     out = Path(args.out)
     run = Execution(workers=args.workers, scheduler=args.scheduler,
                     shared_model=not args.per_pilot_model, progress=progress)
