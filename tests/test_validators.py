@@ -82,9 +82,12 @@ def test_netcdf_passes_cf_checker(outputs, name, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(SLOW_NC))
 def test_netcdf_of_the_slower_commands_passes_cf_checker(name, tmp_path):
+    from pilotbdft.io.units import UNITS
     argv, nc = SLOW_NC[name]
     assert main([*argv, "--out", str(tmp_path / name)]) == 0
     assert _cf_errors(tmp_path / name / nc, tmp_path) == [], nc
+    found = [(w, u) for w, u in _written_units({name: tmp_path / name}) if w.startswith(nc)]
+    assert found and [(w, u) for w, u in found if u not in UNITS] == []
 
 
 def test_netcdf_provenance_and_udunits(outputs):
