@@ -22,9 +22,16 @@ def _vehicle(args):
         raise UserError(f"--vehicle: {exc}") from None
 
 
+_CLOSED_HELP = ("--describing: solve each limit cycle again with the loop closed on every harmonic, "
+                "and check it on the coupled time simulation")
+_REST_HELP = ("--describing --closed-loop: also simulate the coupled loop S seconds from rest "
+              "(stick displaced 0.01 rad) and report where it goes")
+
+
 def _check_mode_options(args):
     """Options that belong to one mode are refused in the others (not silently ignored)."""
-    given = [(o, "describing") for o in ("amplitudes", "freqs", "gearing") if getattr(args, o) is not None]
+    given = [(o, "describing") for o in ("amplitudes", "freqs", "gearing", "from_rest")
+             if getattr(args, o) is not None] + [("closed_loop", "describing")] * bool(args.closed_loop)
     given += [(o[2:], "population") for o in sample_given(args)]
     for opt, mode in given:
         if not (args.describing if mode == "describing" else args.population is not None):
@@ -75,12 +82,19 @@ def _describing(args, veh, params, out, activations):
         if args.amplitudes else list(AMPLITUDES)
     freqs = _freqs(args.freqs)
     gearings = _positive(args.gearing, "gearing") if args.gearing else None
+    rest = args.from_rest or 0.0
+    if rest and not args.closed_loop:
+        raise UserError("--from-rest: needs --closed-loop")
+    if not (0 <= rest <= 3600):
+        raise UserError(f"--from-rest: seconds in [0, 3600], got {rest:g}")
     n = len(amps) * (len(freqs) if freqs is not None else 9)
     with progress(n, "nonlinear sweeps", "sweep") as bar:
         try:
             df = rpc_describing(params, vehicle=veh, setting=setting, activations=activations,
-                                options=DescribingOptions(amps, freqs, gearings), out=out,
-                                progress=bar)
+                                options=DescribingOptions(amps, freqs, gearings,
+                                                          closed_loop=args.closed_loop,
+                                                          from_rest_s=rest),
+                                out=out, progress=bar)
         except ValueError as exc:
             raise UserError(f"rpc --describing: {exc}") from None
     _report_describing(json.loads(df.attrs["summary"]))
@@ -123,6 +137,16 @@ def _report_describing(s):
                            f"{c['amplitude_mps2']:.3g} m/s^2, stick {c['stick_amplitude_rad']:.3g} rad, "
                            f"{c['frequency_hz']:.3g} Hz" for c in g["limit_cycles"]) or "no limit cycle in the swept amplitudes"
         print(f"gearing x{g['gearing_factor']:.3g}: {cycles}")
+        for c in g.get("closed_loop", []):
+            chk = c["coupled_check"]
+            print(f"  closed loop: A = {c['amplitude_mps2']:.4g} m/s^2, stick {c['stick_amplitude_rad']:.4g} "
+                  f"rad, {c['frequency_hz']:.4g} Hz{'' if c['converged'] else ' (not converged)'}; "
+                  f"coupled simulation on it over {chk['periods']} periods: "
+                  f"{100 * chk['relative_change']:+.2f} %")
+            if "from_rest" in c:
+                r = c["from_rest"]
+                print(f"  from rest ({r['duration_s']:g} s): A = {r['amplitude_mean_mps2']:.4g} m/s^2 "
+                      f"over the last quarter, spread {100 * r['relative_spread']:.1f} %")
 
 
 def _population(args, veh, params, out, activations):
@@ -182,5 +206,7 @@ def register(sub):
                                    "over 0.75-1.25 x the linear critical frequency)")
     p.add_argument("--gearing", help="--describing: gearing factors (x nominal) for limit cycles "
                                      "(default 1 and 1.1, 1.3 x the linear gain margin)")
+    p.add_argument("--closed-loop", action="store_true", help=_CLOSED_HELP)
+    p.add_argument("--from-rest", type=float, metavar="S", help=_REST_HELP)
     sample_opts(p, "--population: ")
     yes_opt(p)

@@ -55,6 +55,16 @@ class DescribingOptions:
     departure : float
         Relative difference of the balance gearing from the linear one that marks the
         amplitude where the linear margin stops holding.
+    closed_loop : bool
+        Also solve each predicted limit cycle by harmonic balance of the closed loop
+        (`analysis.loop.closed`: the vehicle feeds back the stick's mean and harmonics too),
+        and check it on the coupled time simulation started on its orbit.
+    coupled_periods : int
+        Periods of that check.
+    from_rest_s : float
+        With `closed_loop`, also simulate the coupled loop this long (s) from the
+        equilibrium with the stick displaced by 0.01 rad, and report where it goes
+        (0: not run).
 
     Examples
     --------
@@ -65,6 +75,9 @@ class DescribingOptions:
     freqs: tuple | None = None
     gearings: tuple | None = None
     departure: float = 0.01
+    closed_loop: bool = False
+    coupled_periods: int = 20
+    from_rest_s: float = 0.0
 
 
 @recorded("rpc_describing")
@@ -87,7 +100,8 @@ def rpc_describing(params=None, *, vehicle=None, setting=None, activations=None,
     out : str, Path or Outputs, optional
         Folder for the files (`Outputs.plots` off: no figure); default none written.
     progress : object, optional
-        Has update(); one step per (amplitude, frequency).
+        Has update(); one step per (amplitude, frequency); its set_postfix, if any, names
+        the closed-loop limit cycle being solved.
 
     Returns
     -------
@@ -122,6 +136,9 @@ def rpc_describing(params=None, *, vehicle=None, setting=None, activations=None,
         gearings = (1.0,) + ((1.1 * m.gain_margin, 1.3 * m.gain_margin) if np.isfinite(m.gain_margin) else ())
     df = describing_function(SweepRunner(pm), s, a0v, freqs, list(opt.amplitudes), progress=progress)
     summary = _balance(df, s, veh, m, gearings, opt.departure, origin)
+    if opt.closed_loop:
+        _closed_loop(pm, s, a0v, veh, summary, opt, progress)
+        df.attrs["summary"] = json.dumps(json_ready(summary))
     if outputs is not None:
         _write(Path(outputs.folder), df, summary, outputs.plots)
     return df
@@ -155,6 +172,40 @@ def _balance(df, setting, veh, m, gearings, departure, origin):
                     channel="lateral specific force only")
     df.attrs["summary"] = json.dumps(json_ready(summary))
     return summary
+
+
+def _closed_loop(pm, setting, a0v, veh, summary, opt, progress):
+    """Each first-harmonic limit cycle solved again with the loop closed on every harmonic,
+    checked on the coupled simulation; into `summary` (per gearing, "closed_loop")."""
+    from dataclasses import asdict
+
+    from pilotbdft.analysis.linear.modal import input_direction
+    from pilotbdft.analysis.linear.pilot import linear_pilot
+    from pilotbdft.analysis.loop import closed
+    from pilotbdft.pilot.assembly import build_pilot_model
+    eq = pm.equations()
+    values = {"alpha": setting.alpha, "kp": setting.kp, "kv": setting.kv}
+    if a0v is not None:
+        values["a0"] = a0v
+    lp = linear_pilot(pm, eq.param_vector(values))
+    i = eq.state_slices[pm.stick_state].start
+    build = lambda: build_pilot_model(pm.params, pm.options)
+    for g in summary["gearings"]:
+        loop = closed.HarmonicLoop(lambda f: veh.freqresp(f)[0], g["gearing_factor"], i, lp.x[i],
+                                   input_direction(eq))
+        g["closed_loop"] = []
+        for c in g["limit_cycles"]:
+            if progress is not None and hasattr(progress, "set_postfix"):
+                progress.set_postfix(closed_loop=f"gearing x{g['gearing_factor']:.3g}")
+            lc = closed.limit_cycle(pm, lp, loop, c["amplitude_mps2"], c["frequency_hz"])
+            _, sol = closed.closed_loop_response(pm, lp, loop, lc.amplitude_mps2, lc.frequency_hz)
+            row = {**asdict(lc), "first_harmonic_only_amplitude_mps2": c["amplitude_mps2"],
+                   "coupled_check": closed.check_on_coupled(build, veh.sys, lc, sol, lp, i,
+                                                            opt.coupled_periods)}
+            if opt.from_rest_s > 0:
+                row["from_rest"] = closed.from_rest(build, veh.sys, lc.gain, lp, i,
+                                                    lc.frequency_hz, opt.from_rest_s)
+            g["closed_loop"].append(row)
 
 
 def _write(out, df, summary, plots):

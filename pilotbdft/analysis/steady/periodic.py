@@ -153,6 +153,9 @@ class PeriodicProblem:
         self.delay = delay_terms(self, B)   # None without a reflex delay
         self.pin = conserved_pin(self, pin)
         self.coupling = HillCoupling(self, enabled=coupled)
+        # extra inputs from the solution itself, (t, full states, w) -> inputs: a loop
+        # closed on some harmonics (`analysis.loop.closed`); None for the open pilot
+        self.feedback = None
 
     # ------------------------------------------------------------------ evaluation
     def _mapped(self, key, fn, N):
@@ -172,6 +175,8 @@ class PeriodicProblem:
         model's (native) rates at the expanded states."""
         sp, N = self._space, t.size
         Xf, U = sp.expand(X), self._inputs(t, w)
+        if self.feedback is not None:
+            U = U + self.feedback(t, Xf, w)
         if self.delay is not None:   # the delayed signals from the samples' harmonics
             U = self.delay.inputs(t, Xf, U, w)
         F = self._mapped(("f", N), sp.rates, N)(t[None, :], Xf, U, None)[0]

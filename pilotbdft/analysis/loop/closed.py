@@ -1,0 +1,388 @@
+"""Limit cycles of the pilot-vehicle loop by harmonic balance of the closed loop.
+
+The describing function (`analysis.loop.describing`) drives the pilot with a pure sinusoid
+and closes the loop on the first harmonic only. In the loop the vehicle also feeds back
+the stick's mean and its higher harmonics, and through the clips those move the pilot's
+first harmonic by a few per cent; the balance gearing k_A changes slowly with the
+amplitude, so the limit-cycle amplitude moves by far more. `pilotbdft rpc --describing
+--closed-loop` reports both (docs/rpc.md has the measured case).
+
+Here the pilot's harmonic balance is solved with the loop closed on every harmonic but the
+first: its input is the imposed first harmonic A sin(w t) of the lateral specific force
+plus k V(j h w) Theta_h for the stick's mean (h = 0) and harmonics h >= 2, where V is the
+vehicle's lateral channel and k the gearing factor. A limit cycle at gearing k is then an
+(A, w) at which the first harmonic balances too: k N(A, w) V(j w) = 1, solved by Newton's
+method on (log A, w). Only the lateral channel is closed (the example vehicle's vertical
+channel is zero).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["HarmonicLoop", "LimitCycle", "closed_loop_response", "limit_cycle", "coupled_run",
+           "check_on_coupled", "from_rest"]
+
+
+@dataclass
+class HarmonicLoop:
+    """The vehicle closing the loop on the stick's mean and its harmonics h >= 2: the
+    extra input of `PeriodicProblem.feedback`.
+
+    Parameters
+    ----------
+    response : callable
+        f (Hz, array) -> the vehicle's lateral channel, complex (m/s^2)/rad.
+    gain : float
+        Gearing factor k (x the vehicle's nominal gearing).
+    stick_index : int
+        The stick angle's index in the full state vector.
+    theta_trim : float
+        The stick angle the vehicle is trimmed at, rad.
+    direction : ndarray
+        The lateral excitation's input vector (`linear.modal.input_direction`).
+
+    Returns
+    -------
+    HarmonicLoop
+        Called as ``loop(t, X_full, w)``: the inputs (n_inputs x t.size).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> loop = HarmonicLoop(lambda f: np.ones_like(f, complex), 2.0, 0, 0.0, np.array([1.0]))
+    >>> t = np.arange(8) / 8.0
+    >>> X = np.vstack([np.sin(2 * np.pi * t) + 0.1 * np.cos(4 * np.pi * t)])
+    >>> [round(float(v), 6) + 0.0 for v in loop(t, X, 2 * np.pi)[0, :3]]   # 2nd harmonic x kV = 2
+    [0.2, 0.0, -0.2]
+    """
+    response: object
+    gain: float
+    stick_index: int
+    theta_trim: float
+    direction: np.ndarray
+
+    def __call__(self, t, X, w):
+        theta = np.asarray(X[self.stick_index], float) - self.theta_trim
+        n = theta.size
+        Th = np.fft.rfft(theta) / n
+        h = np.arange(Th.size)
+        Y = self.gain * np.asarray(self.response(h * w / (2 * np.pi)), complex) * Th
+        Y[1] = 0.0                      # the first harmonic is the imposed input
+        if n % 2 == 0:
+            Y[-1] = 0.0                 # the Nyquist term has no phase to keep
+        a = np.fft.irfft(Y * n, n=n)
+        return np.asarray(self.direction, float)[:, None] * a[None, :]
+
+
+@dataclass(frozen=True)
+class LimitCycle:
+    """A limit cycle of the closed loop at one gearing.
+
+    Parameters
+    ----------
+    gain : float
+        Gearing factor k (x nominal).
+    amplitude_mps2 : float
+        First-harmonic amplitude of the lateral specific force at the pilot, m/s^2.
+    stick_amplitude_rad : float
+        First-harmonic amplitude of the stick angle, rad.
+    frequency_hz : float
+        Frequency, Hz.
+    stick_mean_rad : float
+        Mean stick angle minus trim, rad.
+    converged : bool
+        Newton met its tolerance on the first-harmonic balance.
+
+    Returns
+    -------
+    LimitCycle
+        The record.
+
+    Examples
+    --------
+    >>> LimitCycle(1.8, 8.0, 0.15, 1.47, 0.01, True).converged
+    True
+    """
+    gain: float
+    amplitude_mps2: float
+    stick_amplitude_rad: float
+    frequency_hz: float
+    stick_mean_rad: float
+    converged: bool
+
+
+def _problem(pm, point, loop):
+    """The pilot's harmonic balance with the loop's feedback, built once (the amplitude is
+    set per solve: it enters only the imposed input)."""
+    from pilotbdft.analysis.steady.periodic import PeriodicProblem
+    prob = PeriodicProblem(pm.equations(), point.x, point.p, 1.0, output_index=loop.stick_index)
+    prob.feedback = loop
+    return prob
+
+
+def closed_loop_response(pm, point, loop, amplitude, freq, start=None, problem=None):
+    """The pilot's first-harmonic response with the loop closed on the other harmonics.
+
+    Parameters
+    ----------
+    pm : PilotModel
+        The pilot model (not coupled to the vehicle).
+    point : LinearPilot
+        Its static equilibrium ``x`` and parameter vector ``p`` (`linear.pilot.linear_pilot`).
+    loop : HarmonicLoop
+        The vehicle and gearing.
+    amplitude : float
+        First-harmonic amplitude A of the lateral specific force, m/s^2.
+    freq : float
+        Frequency, Hz.
+    start : PeriodicSolution, optional
+        A nearby solution to start from.
+    problem : PeriodicProblem, optional
+        The problem of an earlier call with the same model and loop (saves its setup).
+
+    Returns
+    -------
+    tuple
+        (N complex rad/(m/s^2): stick first harmonic per unit A sin(w t); the solution).
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> from pilotbdft.analysis.steady.marching import SteadyStateProblem
+    >>> from pilotbdft.analysis.linear.modal import input_direction
+    >>> pm = build_pilot_model(with_pilot=False)
+    >>> at = SteadyStateProblem.at_rest(pm, 0.1)
+    >>> open_loop = HarmonicLoop(lambda f: 0 * f, 1.0, at.stick_index, 0.0,
+    ...                          input_direction(pm.equations()))
+    >>> from types import SimpleNamespace
+    >>> N, sol = closed_loop_response(pm, SimpleNamespace(x=at.x0, p=at.pvec), open_loop, 0.1, 2.0)
+    >>> bool(sol.converged), abs(N) > 0
+    (True, True)
+    """
+    prob = problem if problem is not None else _problem(pm, point, loop)
+    prob.amp = float(amplitude)
+    sol = prob.solve(float(freq), start=None if start is None else start.states)
+    th = np.asarray(sol.theta, float)
+    tau = np.asarray(sol.tau, float)
+    c = 2.0 * np.mean(th * np.exp(-2j * np.pi * tau))      # th ~ Re(c e^{j 2 pi tau})
+    return complex(c / (-1j * amplitude)), sol
+
+
+def limit_cycle(pm, point, loop, amplitude, freq, tol=1e-6, max_iter=12) -> LimitCycle:
+    """The limit cycle at the loop's gearing, from a starting amplitude and frequency.
+
+    Newton's method on (log A, w) for k N(A, w) V(j w) = 1, with the Jacobian by forward
+    differences (each evaluation one closed-loop harmonic balance).
+
+    Parameters
+    ----------
+    pm : PilotModel
+        The pilot model (not coupled to the vehicle).
+    point : LinearPilot
+        Its static equilibrium ``x`` and parameter vector ``p``.
+    loop : HarmonicLoop
+        The vehicle and gearing.
+    amplitude, freq : float
+        Starting amplitude (m/s^2) and frequency (Hz), e.g. from the describing function.
+    tol : float
+        Tolerance on |k N V - 1|.
+    max_iter : int
+        Newton iterations at most.
+
+    Returns
+    -------
+    LimitCycle
+        The cycle, with ``converged`` False when Newton did not meet `tol`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> from pilotbdft.analysis.linear.pilot import linear_pilot
+    >>> from pilotbdft.analysis.linear.modal import input_direction
+    >>> from pilotbdft.vehicle import load_vehicle
+    >>> pm = build_pilot_model(); eq = pm.equations(); veh = load_vehicle()
+    >>> lp = linear_pilot(pm, eq.param_vector({"kp": 0.5, "a0": np.full(16, 0.02)}))
+    >>> i = eq.state_slices[pm.stick_state].start
+    >>> loop = HarmonicLoop(lambda f: veh.freqresp(f)[0], 1.79, i, lp.x[i], input_direction(eq))
+    >>> lc = limit_cycle(pm, lp, loop, 8.0, 1.47)   # doctest: +SKIP
+    """
+    V = lambda f: complex(np.asarray(loop.response(np.array([f])), complex).ravel()[0])
+    z = np.array([np.log(float(amplitude)), 2 * np.pi * float(freq)])
+    start, converged, prob = None, False, _problem(pm, point, loop)
+
+    def residual(z, start):
+        N, sol = closed_loop_response(pm, point, loop, np.exp(z[0]), z[1] / (2 * np.pi), start, prob)
+        r = loop.gain * N * V(z[1] / (2 * np.pi)) - 1.0
+        return np.array([r.real, r.imag]), N, sol
+
+    r, N, sol = residual(z, start)
+    for _ in range(max_iter):
+        if np.max(np.abs(r)) < tol:
+            converged = True
+            break
+        J = np.empty((2, 2))
+        for j, step in enumerate((1e-4, 1e-4 * z[1])):
+            dz = z.copy()
+            dz[j] += step
+            J[:, j] = (residual(dz, sol)[0] - r) / step
+        z = z - np.linalg.solve(J, r)
+        r, N, sol = residual(z, sol)
+    th = np.asarray(sol.theta, float)
+    return LimitCycle(float(loop.gain), float(np.exp(z[0])), float(abs(N) * np.exp(z[0])),
+                      float(z[1] / (2 * np.pi)), float(th.mean() - loop.theta_trim),
+                      converged or bool(np.max(np.abs(r)) < tol))
+
+
+def _vehicle_state(vehicle, gain, theta, w):
+    """The vehicle's state at tau = 0 on the periodic orbit driven by k (theta - trim), from
+    the stick's samples over one period (the steady response of each harmonic)."""
+    A, B = np.asarray(vehicle.A, float), np.asarray(vehicle.B, float).ravel()
+    Th = np.fft.rfft(theta) / theta.size
+    I = np.eye(A.shape[0])
+    x = np.zeros(A.shape[0])
+    for h in range(Th.size - (theta.size % 2 == 0)):
+        term = np.linalg.solve(1j * h * w * I - A, B) * gain * Th[h]
+        x += term.real if h == 0 else 2.0 * term.real
+    return x
+
+
+def _windows(t, y, f, periods=2):
+    """First-harmonic amplitude of y at f (Hz) over consecutive windows of `periods`."""
+    win = periods / f
+    out = []
+    for t0 in np.arange(t[0], t[-1] - win + 1e-9, win):
+        s = (t >= t0) & (t < t0 + win)
+        M = np.column_stack([np.ones(s.sum()), np.cos(2 * np.pi * f * t[s]), np.sin(2 * np.pi * f * t[s])])
+        c, *_ = np.linalg.lstsq(M, y[s], rcond=None)
+        out.append(float(np.hypot(c[1], c[2])))
+    return np.array(out)
+
+
+def coupled_run(build, vehicle, gain, point, stick_index, x0, duration):
+    """The nonlinear pilot coupled to the vehicle (`loop.coupled.couple_vehicle`), free
+    from x0: time, stick minus trim and the lateral specific force at the pilot.
+
+    Parameters
+    ----------
+    build : callable
+        Returns a fresh, not yet generated pilot model.
+    vehicle : control.StateSpace
+        The vehicle (stick angle -> specific forces, one named specific_force_lateral).
+    gain : float
+        Gearing factor k.
+    point : LinearPilot
+        The pilot's static equilibrium ``x`` and parameter vector ``p``.
+    stick_index : int
+        The stick angle's index in the pilot's state vector.
+    x0 : ndarray
+        Start: the pilot's state followed by the vehicle's.
+    duration : float
+        Seconds.
+
+    Returns
+    -------
+    tuple of ndarray
+        (t s, stick minus trim rad, lateral specific force m/s^2), 200 samples per second.
+
+    Examples
+    --------
+    >>> coupled_run  # doctest: +ELLIPSIS
+    <function coupled_run at ...>
+    """
+    from pilotbdft.analysis.compiled import free_integrator
+    from pilotbdft.analysis.loop.coupled import couple_vehicle
+    x_eq = point.x
+    pm = couple_vehicle(build(), vehicle, gain, x_eq[stick_index])
+    eq = pm.equations()
+    t = np.linspace(0.0, float(duration), int(200 * duration) + 1)
+    X = np.array(free_integrator(eq, t, rtol=1e-8, atol=1e-10)(x0=x0, p=point.p)["xf"])
+    X = np.concatenate([np.asarray(x0, float)[:, None], X], axis=1)
+    xv = X[eq.state_slices["vehicle.x"]]
+    row = list(vehicle.output_labels).index("specific_force_lateral")
+    C, D = np.asarray(vehicle.C, float)[row], float(np.asarray(vehicle.D, float)[row, 0])
+    theta = X[stick_index] - x_eq[stick_index]
+    return t, theta, C @ xv + D * gain * theta
+
+
+def check_on_coupled(build, vehicle, lc: LimitCycle, sol, point, stick_index, periods=20):
+    """The limit cycle's orbit as the start of the coupled time simulation: the lateral
+    specific force's first-harmonic amplitude over the last two of `periods` periods,
+    relative to the cycle's, and its largest relative spread over the run.
+
+    Parameters
+    ----------
+    build, vehicle : as in `coupled_run`
+    lc : LimitCycle
+        The cycle (`limit_cycle`).
+    sol : PeriodicSolution
+        Its closed-loop harmonic balance (`closed_loop_response` at the cycle).
+    point : LinearPilot
+        The pilot's static equilibrium ``x`` and parameter vector ``p``.
+    stick_index : int
+        The stick angle's index in the pilot's state vector.
+    periods : int
+        Periods simulated.
+
+    Returns
+    -------
+    dict
+        ``amplitude_end_mps2``, ``relative_change`` (end against the cycle) and
+        ``relative_spread`` (largest minus smallest windowed amplitude, over the cycle's).
+
+    Examples
+    --------
+    >>> check_on_coupled  # doctest: +ELLIPSIS
+    <function check_on_coupled at ...>
+    """
+    tau, th = np.asarray(sol.tau, float), np.asarray(sol.theta, float) - point.x[stick_index]
+    one = th[tau < 1.0 - 1e-12]
+    w = 2 * np.pi * lc.frequency_hz
+    x0 = np.concatenate([sol.x_final, _vehicle_state(vehicle, lc.gain, one, w)])
+    t, _, ay = coupled_run(build, vehicle, lc.gain, point, stick_index, x0, periods / lc.frequency_hz)
+    amp = _windows(t, ay, lc.frequency_hz)
+    return {"periods": int(periods), "amplitude_end_mps2": float(amp[-1]),
+            "relative_change": float(amp[-1] / lc.amplitude_mps2 - 1.0),
+            "relative_spread": float((amp.max() - amp.min()) / lc.amplitude_mps2)}
+
+
+def from_rest(build, vehicle, gain, point, stick_index, freq, duration=60.0, kick=0.01):
+    """Where the coupled time simulation goes from the equilibrium with the stick displaced
+    by `kick` rad: the lateral specific force's first-harmonic amplitude at `freq`, in
+    windows of two periods over the last quarter of the run.
+
+    Parameters
+    ----------
+    build, vehicle, gain : as in `coupled_run`
+    point : LinearPilot
+        The pilot's static equilibrium ``x`` and parameter vector ``p``.
+    stick_index : int
+        The stick angle's index in the pilot's state vector.
+    freq : float
+        Frequency of the windows, Hz (the expected oscillation's).
+    duration : float
+        Seconds simulated.
+    kick : float
+        Initial stick displacement, rad.
+
+    Returns
+    -------
+    dict
+        ``duration_s``, ``amplitude_mean_mps2`` and ``relative_spread`` (largest minus
+        smallest windowed amplitude over their mean) of the last quarter.
+
+    Examples
+    --------
+    >>> from_rest  # doctest: +ELLIPSIS
+    <function from_rest at ...>
+    """
+    x0 = np.concatenate([np.asarray(point.x, float), np.zeros(np.asarray(vehicle.A).shape[0])])
+    x0[stick_index] += kick
+    t, _, ay = coupled_run(build, vehicle, gain, point, stick_index, x0, duration)
+    tail = t >= 0.75 * t[-1]
+    amp = _windows(t[tail], ay[tail], freq)
+    return {"duration_s": float(duration), "kick_rad": float(kick),
+            "amplitude_mean_mps2": float(amp.mean()),
+            "relative_spread": float((amp.max() - amp.min()) / amp.mean())}
