@@ -3,7 +3,6 @@ state-space model, written as `.npz` and MATLAB `.mat` with a JSON summary."""
 from __future__ import annotations
 
 import dataclasses
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -57,8 +56,8 @@ def pilot_statespace(pm, setting, activations=None, store_dir=None, options=None
     """(StateSpace, a0, a0 origin) of the pilot at the equilibrium of a `Setting`.
 
     `activations` (`Activations`, default: optimised by eq. 59) are kept in the result
-    store of `activations.cache`, else of `store_dir` (default: a folder in the temporary
-    directory); `options`: `StateSpaceOptions` (default: every state and channel)."""
+    store of `activations.cache`, else of `store_dir` (default: ``activations`` in the
+    documented cache, beside the native code: `analysis.native.cache_dir`); `options`: `StateSpaceOptions` (default: every state and channel)."""
     from pilotbdft.analysis.linear.statespace import linearize_pilot
     from pilotbdft.jobs._base import Activations
     activations = activations or Activations()
@@ -66,7 +65,8 @@ def pilot_statespace(pm, setting, activations=None, store_dir=None, options=None
     values = {"alpha": setting.alpha}
     a0v, origin = None, "none (no muscles)"
     if pm.muscles:
-        where = store_dir or Path(tempfile.gettempdir()) / "pilotbdft-a0"
+        from pilotbdft.analysis.native import cache_dir
+        where = store_dir or cache_dir().parent / "activations"
         a0v, res = activations.resolve(pm, where, setting)
         origin = "given" if res is None else f"optimised (eq. 59, J = {res.J:.4g})"
         values.update(kp=setting.kp, kv=setting.kv, a0=a0v)
