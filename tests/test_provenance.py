@@ -30,14 +30,14 @@ HISTORY = re.compile(r"^(\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00): (.+) \(pilotbdf
 
 def _attrs(path: Path) -> dict:
     """Global attributes of a netCDF file or Zarr store, or the provenance keys of a JSON
-    document (an xarray dict form keeps them under ``attrs``)."""
+    document (an xarray dict form keeps them under ``attrs``); None for a JSON list."""
     if path.suffix == ".nc":
         with xr.open_dataset(path, engine="h5netcdf", decode_times=False) as ds:
             return dict(ds.attrs)
     if path.suffix == ".zarr":
         return dict(xr.open_zarr(path, consolidated=False, decode_times=False).attrs)
     doc = json.loads(path.read_text())
-    return doc.get("attrs", doc) if isinstance(doc, dict) else {}
+    return doc.get("attrs", doc) if isinstance(doc, dict) else None
 
 
 def _check_history(text: str, job: str):
@@ -62,12 +62,24 @@ def bdft_run(tmp_path_factory):
     return out, run_bdft.inputs_hash(out, [2.0], PILOT_SETTINGS[:1], activations=A0)
 
 
+def _check_folder(folder: Path, job: str, expected: str, must=()) -> dict:
+    """Every netCDF, Zarr and JSON file of `folder` names the job and has its hash (a JSON
+    list has no place for them: only bdft's summary.json is one)."""
+    files = {p.name: _attrs(p) for p in _result_files(folder)}
+    assert set(must) <= set(files), sorted(files)
+    for name, attrs in files.items():
+        if attrs is None:
+            assert name == "summary.json", name
+            continue
+        _check_history(attrs["history"], job)
+        assert attrs["inputs_sha256"] == expected, name
+    return files
+
+
 def test_bdft_files_carry_history_and_the_jobs_hash(bdft_run):
     out, expected = bdft_run
-    files = {p.name: _attrs(p) for p in _result_files(out)}
-    assert {"bdft.nc", "extra.zarr", "extra.json"} <= set(files), sorted(files)
+    files = _check_folder(out, "run_bdft", expected, ("bdft.nc", "extra.zarr", "extra.json"))
     for name in ("bdft.nc", "extra.zarr", "extra.json"):
-        _check_history(files[name]["history"], "run_bdft")
         assert files[name]["inputs_sha256"] == expected, name
         assert "opensim_import" not in files[name], name
 
@@ -85,20 +97,17 @@ def test_linearize_json(tmp_path):
     """A job whose result is a JSON document (io.files.write_json)."""
     lin = dict(setting=PILOT_SETTINGS[0], activations=A0, options=StateSpaceOptions(), check=False)
     run_linearize(out=tmp_path / "lin", **lin)
-    doc = json.loads((tmp_path / "lin" / "linearize.json").read_text())
-    _check_history(doc["history"], "run_linearize")
-    assert doc["inputs_sha256"] == run_linearize.inputs_hash(out=tmp_path / "other", **lin)
-    assert doc["inputs_sha256"] != run_linearize.inputs_hash(out=tmp_path, **{
-        **lin, "setting": PILOT_SETTINGS[1]})
+    expected = run_linearize.inputs_hash(out=tmp_path / "other", **lin)
+    _check_folder(tmp_path / "lin", "run_linearize", expected, ("linearize.json",))
+    assert expected != run_linearize.inputs_hash(out=tmp_path, **{**lin, "setting": PILOT_SETTINGS[1]})
 
 
 def test_simulation_nc(tmp_path):
     """A job that writes its own netCDF (io.netcdf.write_netcdf)."""
     sim = dict(scenario=Scenario(duration=0.05), fmt="netcdf")
     run_simulation(Outputs(tmp_path / "sim", plots=False), **sim)
-    attrs = _attrs(tmp_path / "sim" / "simulation.nc")
-    _check_history(attrs["history"], "run_simulation")
-    assert attrs["inputs_sha256"] == run_simulation.inputs_hash(tmp_path, **sim)
+    _check_folder(tmp_path / "sim", "run_simulation", run_simulation.inputs_hash(tmp_path, **sim),
+                  ("simulation.nc",))
 
 
 def test_outside_a_job_files_name_no_job(tmp_path):
