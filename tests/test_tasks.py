@@ -312,6 +312,12 @@ def test_tasks_json_layout(job_run):
             f["task"] == task for f in pop["failed"]) == 2
     dm = pop["design_margin"]
     assert dm["gain_margin"] == min(min(v["gain_margin"]) for v in pop["gain_margins"].values())
+    for task, recs in pop["parameters"].items():   # re-optimised: never worse than the nominal
+        assert len(recs) == len(pop["gain_margins"][task]["gain_margin"])
+        for r in recs:
+            assert r["reoptimised"]
+            if r["cost_at_nominal_parameters"] is not None:
+                assert r["cost"] <= r["cost_at_nominal_parameters"] * (1 + 1e-12)
 
 
 @pytest.mark.parametrize("args", [["--weight", "-1"], ["--reflex-delay", "-0.01"],

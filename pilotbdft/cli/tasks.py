@@ -23,7 +23,8 @@ def _options(args):
     from pilotbdft.analysis.tasks.optimize import TaskOptions
     search = TaskOptions(gain_groups=args.gain_groups, alpha_grid=_alphas(args.alpha_grid))
     return TasksOptions(model=model, cost=CostOptions(weight=args.weight), search=search,
-                        check=not args.no_check, population=args.population, seed=args.seed)
+                        check=not args.no_check, population=args.population, seed=args.seed,
+                        population_nominal=args.population_nominal)
 
 
 def _alphas(text):
@@ -74,5 +75,8 @@ def register(sub):
                    help="alpha values the tasks choose from (default: alpha = 1 fixed)")
     s.add_argument("--population", type=int, default=0, metavar="N",
                    help="sampled pilots: BDFT envelope and PAO margin per task (0: none)")
+    s.add_argument("--population-nominal", action="store_true",
+                   help="hold each sampled pilot at the nominal pilot's task parameters "
+                   "(default: each task re-optimised for each pilot)")
     s.add_argument("--seed", type=int, default=0, help="seed of the sampled pilots")
     s.add_argument("--out", default="results/tasks")

@@ -45,6 +45,9 @@ class TasksOptions:
         Check each optimum by harmonic balance.
     population : int
         Sampled pilots for the BDFT envelopes and PAO margins per task (0: none).
+    population_nominal : bool
+        Hold every sampled pilot at the nominal pilot's task parameters (the former
+        method) instead of re-optimising each task for each pilot (default).
     seed : int
         Seed of the sampled pilots.
 
@@ -60,6 +63,7 @@ class TasksOptions:
     freqs_hz: tuple = (0.1, 20.0, 121)
     check: bool = True
     population: int = 0
+    population_nominal: bool = False
     seed: int = 0
 
     def grid(self) -> np.ndarray:
@@ -221,36 +225,41 @@ def run_tasks(out, options: TasksOptions | None = None, progress=no_progress) ->
 
 
 def _population(o, model_options, results, f, progress) -> dict:
-    """Envelopes and margins over sampled pilots holding the nominal tasks' parameters."""
+    """Envelopes and margins over sampled pilots, each task re-optimised per pilot (or,
+    with `population_nominal`, held at the nominal pilot's parameters)."""
     from pilotbdft.analysis.linear.pilot import UnstableEquilibrium
     from pilotbdft.analysis.population.sampling import build_pilot, sample_population
-    from pilotbdft.analysis.tasks.cost import TaskPilot
+    from pilotbdft.analysis.tasks.groups import task_pilots
+    from pilotbdft.analysis.tasks.optimize import optimize_task
     from pilotbdft.analysis.tasks.population import design_margin, envelope_of, pilot_task_curves
     from pilotbdft.pilot.assembly import build_pilot_model
     from pilotbdft.vehicle import load_vehicle
     veh, sample = load_vehicle(), sample_population(int(o.population), seed=int(o.seed))
-    per = {t: {"gains": [], "margins": [], "pilots": []} for t in TASKS}
+    per = {t: {"gains": [], "margins": [], "pilots": [], "parameters": []} for t in TASKS}
     failed, pilots = [], []
-    with progress(int(o.population), "tasks population", "pilot") as bar:
+    desc = "tasks population (" + ("nominal parameters" if o.population_nominal
+                                   else "re-optimising each task") + ")"
+    with progress(int(o.population) * len(TASKS), desc, "task") as bar:
         for i in range(int(o.population)):
             row = {k: sample[k].values[i] for k in sample.data_vars if sample[k].dims == ("pilot",)}
             pilots.append({"pilot": i, "sex": str(row["sex"]), "stature_m": float(row["stature"]),
                            "mass_kg": float(row["mass"])})
             pm = build_pilot_model(build_pilot(row), options=model_options)
-            tp = TaskPilot(pm.pade() if model_options.reflex_delay > 0 else pm, o.cost)
+            tps = task_pilots(pm.pade() if model_options.reflex_delay > 0 else pm, o.cost,
+                              o.search)
             for t in TASKS:
-                p = results[t]["parameters"]
-                tp_t = tp if p["alpha"] == o.cost.alpha else TaskPilot(
-                    tp.pm, replace(o.cost, alpha=p["alpha"]), tp.reference)
                 try:
-                    rec = pilot_task_curves(tp_t, p["theta"], f, veh)
+                    p, rec = _pilot_task(tps, t, results[t], o, optimize_task)
+                    rec.update(pilot_task_curves(tps[p["alpha"]], p["theta"], f, veh))
                 except UnstableEquilibrium as exc:
                     failed.append({"pilot": i, "task": t, "reason": str(exc)})
+                    bar.update(1)
                     continue
-                per[t]["gains"].append(rec["bdft_gain"])
+                per[t]["gains"].append(rec.pop("bdft_gain"))
                 per[t]["margins"].append(rec["gain_margin"])
                 per[t]["pilots"].append(i)
-            bar.update(1)
+                per[t]["parameters"].append({"pilot": i, **rec})
+                bar.update(1)
     margins = {t: v["margins"] for t, v in per.items() if v["margins"]}
     dm = design_margin(margins) if margins else {}
     if dm:   # pilot indices of the sample, not of the list of those that ran
@@ -258,14 +267,42 @@ def _population(o, model_options, results, f, progress) -> dict:
             m["pilot"] = per[t]["pilots"][m["pilot"]]
         dm["pilot"] = dm["per_task"][dm["task"]]["pilot"]
     return {"pilots": int(o.population), "seed": int(o.seed), "sample": pilots,
-            "assumption": "each sampled pilot holds the nominal pilot's task parameters "
-                          "(kp, kv, c; its own posture solution at c); not re-optimised",
+            "assumption": ("each sampled pilot holds the nominal pilot's task parameters "
+                           "(kp, kv, c, alpha; its own posture solution at c); not re-optimised"
+                           if o.population_nominal else
+                           "each task re-optimised for each sampled pilot (same cost, weight, "
+                           "bounds and grids; each pilot's costs divided by its own reference "
+                           "pilot's), started from the nominal optimum"),
             "vehicle": veh.name, "frequencies_hz": f.tolist(),
             "envelope_bdft_gain_rad_per_mps2": {t: envelope_of(v["gains"]) for t, v in per.items()
                                                 if v["gains"]},
             "gain_margins": {t: {"pilot": v["pilots"], "gain_margin": v["margins"]}
                              for t, v in per.items()},
+            "parameters": {t: v["parameters"] for t, v in per.items()},
             "design_margin": dm, "failed": failed}
+
+
+def _pilot_task(tps, task, nominal, o, optimize_task):
+    """One sampled pilot's parameters in one task: the nominal ones, or re-optimised from
+    them. Returns (parameters, record of the parameters, cost and stationarity)."""
+    p = nominal["parameters"]
+    if o.population_nominal:
+        tp = tps[p["alpha"]]
+        return p, {"kp": p["kp"], "kv": p["kv"], "c": p["c"], "alpha": p["alpha"],
+                   "cost": tp.cost(task, p["theta"]), "reoptimised": False}
+    from pilotbdft.analysis.linear.pilot import UnstableEquilibrium
+    try:   # what re-optimising buys: the nominal parameters' cost for this pilot
+        at_nominal = tps[p["alpha"]].cost(task, p["theta"])
+    except UnstableEquilibrium:
+        at_nominal = None   # unstable at the nominal parameters
+    s = o.search
+    start = (min(p["kp"] / s.kp_max, 1.0), min(p["kv"] / s.kv_max, 1.0))
+    res = optimize_task(tps, task, replace(s, start=start), weight=o.cost.weight)
+    q = res["parameters"]
+    gains = [v for k, v in res["stationarity"].items() if isinstance(v, dict) and "gradient" in v]
+    return q, {"kp": q["kp"], "kv": q["kv"], "c": q["c"], "alpha": q["alpha"],
+               "cost": res["cost"], "cost_at_nominal_parameters": at_nominal, "reoptimised": True,
+               "stationary": bool(all(g["holds"] for g in gains))}
 
 
 def _write_netcdf(path: Path, doc, f):
