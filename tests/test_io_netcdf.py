@@ -150,3 +150,23 @@ def test_netcdf_write_plain_and_chunked(tmp_path):
         ds.to_netcdf(path, engine="h5netcdf")
         with xr.open_dataset(path, engine="h5netcdf") as back:
             assert back["a"].values.tolist() == [0.0, 1.0, 2.0, 3.0]
+
+
+def test_a_file_written_again_keeps_its_history_and_appends_a_line(combined, tmp_path):
+    """CF 2.6.2: history is an audit trail, one line per program that wrote the file; a
+    dataset read back and written again by another command keeps the earlier line."""
+    from pilotbdft.io.provenance import record_command
+    try:
+        record_command(["pilotbdft", "bdft", "--out", str(tmp_path / "a")])
+        first = read_netcdf(write_netcdf(combined, tmp_path / "a.nc"))
+        record_command(["pilotbdft", "study", "--out", str(tmp_path / "b")])
+        second = read_netcdf(write_netcdf(first, tmp_path / "b.nc"))
+    finally:
+        record_command(None)
+    from pilotbdft.io.files import portable_path
+    lines = second.attrs["history"].splitlines()
+    assert lines[0] == first.attrs["history"]
+    assert [line.split(": ", 1)[1] for line in lines] == [
+        f"pilotbdft bdft --out {portable_path(tmp_path / 'a')} (pilotbdft {__version__})",
+        f"pilotbdft study --out {portable_path(tmp_path / 'b')} (pilotbdft {__version__})"]
+    assert str(tmp_path) not in second.attrs["history"]   # no machine folders
