@@ -35,10 +35,12 @@ UNIT_COST_S = {
     # the fixed-a0 task is the sweep alone, which scales with the frequencies
     "population task (a0 optimised)": (
         77.5, "measured: `python benchmarks/population_unit.py` 2026-12-23 22:56 UTC, median "
-              "of 3 pilots at 12 frequencies, 1 thread, load average 0.7 before and 7.1 "
-              "after on 2 cores"),
+              "of 3 pilots (40.6, 77.5, 299 s) at 12 frequencies, 1 thread, load average 0.7 "
+              "before and 7.1 after on 2 cores; a second run at load 6.8-8.9 (23:04 UTC, "
+              "`--pilots 5`) took 192 s"),
     "population task (fixed a0)": (
-        13.6, "measured: the same run, the same pilots with a0 = 0.05"),
+        13.6, "measured: the same run, the same pilots with a0 = 0.05 (6.6, 13.6, 18.1 s; "
+              "the loaded second run: 31.1 s)"),
 }
 POPULATION_FREQS = 12   # the frequencies of the population tasks measured above
 
