@@ -7,7 +7,8 @@ Zarr through `io.netcdf.cf_ready`, JSON through `io.files.write_json` and the ``
 writer) takes these attributes from `run_attrs`, so no job passes them itself. The job's
 inputs hash is the SHA-256 (`io.store.inputs_hash`) of its arguments in a canonical form
 (`call_inputs`): data files by their bytes, a pilot by its values, option objects by their
-fields; where the results go (output folder, progress, logging) does not enter it.
+fields, functions by their qualified names; where the results go (output folder, cache,
+progress, logging: `WHERE_NOT_WHAT`) does not enter it.
 ``job.inputs_hash(*args, **kwargs)`` gives the hash a call would record.
 """
 from __future__ import annotations
@@ -171,8 +172,9 @@ def _canon(value, reports, depth=0):
     if isinstance(value, (list, tuple, set, frozenset)):
         items = [deeper(v) for v in value]
         return sorted(items, key=repr) if isinstance(value, (set, frozenset)) else items
-    if callable(value) and not dataclasses.is_dataclass(value):
-        return None   # a callback shows or receives results; it does not make them
+    if callable(value) and not dataclasses.is_dataclass(value):   # a law, a function
+        return {"callable": f"{getattr(value, '__module__', '')}."
+                            f"{getattr(value, '__qualname__', type(value).__qualname__)}"}
     if hasattr(value, "data_vars") and hasattr(value, "attrs"):   # an xarray Dataset
         return {"variables": {str(k): v.values for k, v in value.variables.items()},
                 "attrs": deeper(dict(value.attrs))}
