@@ -39,8 +39,10 @@ UNIT_COST_S = {
               "before and 7.1 after on 2 cores; a second run at load 6.8-8.9 (23:04 UTC, "
               "`--pilots 5`) took 192 s"),
     "population task (fixed a0)": (
-        13.6, "measured: the same run, the same pilots with a0 = 0.05 (6.6, 13.6, 18.1 s; "
-              "the loaded second run: 31.1 s)"),
+        13.6, "measured: `python benchmarks/population_unit.py` 2026-12-23 22:56 UTC, median "
+              "of 3 pilots (6.6, 13.6, 18.1 s) with a0 = 0.05 at 12 frequencies, 1 thread, "
+              "load average 0.7 before and 7.1 after on 2 cores; the second run at load "
+              "6.8-8.9: 31.1 s"),
 }
 POPULATION_FREQS = 12   # the frequencies of the population tasks measured above
 
