@@ -136,7 +136,8 @@ def reported():
 def handling(watchdog_line=None):
     """Install the SIGINT handler for the duration of the block (main thread only). With
     `watchdog_line`, a watchdog process prints it and ends this process if a Ctrl-C is not
-    honoured within GRACE_S seconds (a long C++ call)."""
+    honoured within GRACE_S seconds (a long C++ call); it is ended and reaped when the
+    block ends, however it ends, so no process outlives the block."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
