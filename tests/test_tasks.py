@@ -233,6 +233,22 @@ def test_alpha_grid_takes_the_cheapest_and_one_reference(pilot):
     assert res["stationarity"]["alpha"]["holds"]
 
 
+@pytest.mark.slow
+def test_population_search_leaves_an_unstable_nominal_start(delayed):
+    """A sampled pilot for whom the nominal parameters are unstable is re-optimised from
+    no reflex: its optimum is stable and costs no more than the reference pilot."""
+    from pilotbdft.analysis.linear.pilot import UnstableEquilibrium
+    from pilotbdft.jobs.tasks import TasksOptions, _pilot_task
+    with pytest.raises(UnstableEquilibrium):   # the premise: high stretch gain, no damping
+        delayed.cost("position", (10.0, 0.0, C_MIN))
+    nominal = {"parameters": {"kp": 10.0, "kv": 0.0, "c": C_MIN, "alpha": 1.0,
+                              "theta": [10.0, 0.0, C_MIN]}}
+    o = TasksOptions(search=TaskOptions(c_grid=(C_MIN,), maxiter=10))
+    p, rec = _pilot_task({1.0: delayed}, "position", nominal, o, optimize_task)
+    assert rec["cost_at_nominal_parameters"] is None and rec["reoptimised"]
+    assert rec["cost"] <= delayed.cost("position", REFERENCE)
+
+
 def test_verdict_rules_on_known_curves():
     f = np.geomspace(0.1, 10.0, 41)
     res = lambda fn, z: 1.0 / (1 - (f / fn) ** 2 + 2j * z * f / fn)

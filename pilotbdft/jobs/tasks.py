@@ -284,7 +284,9 @@ def _population(o, model_options, results, f, progress) -> dict:
 
 def _pilot_task(tps, task, nominal, o, optimize_task):
     """One sampled pilot's parameters in one task: the nominal ones, or re-optimised from
-    them. Returns (parameters, record of the parameters, cost and stationarity)."""
+    them (from no reflex where they are unstable for this pilot: an unstable start costs
+    `UNSTABLE_COST` with a zero gradient, where the search would stop). Returns
+    (parameters, record of the parameters, cost and stationarity)."""
     p = nominal["parameters"]
     if o.population_nominal:
         tp = tps[p["alpha"]]
@@ -295,8 +297,9 @@ def _pilot_task(tps, task, nominal, o, optimize_task):
         at_nominal = tps[p["alpha"]].cost(task, p["theta"])
     except UnstableEquilibrium:
         at_nominal = None   # unstable at the nominal parameters
-    s = o.search
-    start = (min(p["kp"] / s.kp_max, 1.0), min(p["kv"] / s.kv_max, 1.0))
+    s = o.search   # from the nominal optimum; from no reflex if that is unstable here
+    start = ((0.0, 0.0) if at_nominal is None
+             else (min(p["kp"] / s.kp_max, 1.0), min(p["kv"] / s.kv_max, 1.0)))
     res = optimize_task(tps, task, replace(s, start=start), weight=o.cost.weight)
     q = res["parameters"]
     gains = [v for k, v in res["stationarity"].items() if isinstance(v, dict) and "gradient" in v]

@@ -200,7 +200,19 @@ class GroupedTaskPilot(TaskPilot):
         return self.membership @ kp, self.membership @ kv, theta[-1]
 
     def split(self, c) -> dict:
-        """The zero-gain pilot of the node at c and the per-muscle columns u_i (cached)."""
+        """The zero-gain pilot of the node at c and the per-muscle columns u_i (cached).
+
+        Parameters
+        ----------
+        c : float
+            The co-contraction.
+
+        Returns
+        -------
+        dict
+            "A", "B", "C", "D" of the io pilot at zero gains, "U" (rows of A then C, one
+            column per muscle), the clip slopes, the state and the split's residual.
+        """
         key = float(c)
         if key not in self._splits:
             (A, B, C, D), dirs, nd = self._model_directions((0.0, 0.0, key))
