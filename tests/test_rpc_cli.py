@@ -89,7 +89,9 @@ def test_margin_map_agrees_with_the_per_setting_job(tmp_path):
                                   ["--describing", "--gearing", "-1"], ["--population", "2", "--alpha", "1,5"],
                                   ["--map", "--kp", "x"], ["--closed-loop"],
                                   ["--describing", "--from-rest", "10"],
-                                  ["--describing", "--closed-loop", "--from-rest", "-1"]])
+                                  ["--describing", "--closed-loop", "--from-rest", "-1"],
+                                  ["--amplitude", "2", "--describing"], ["--amplitude", "-1"],
+                                  ["--amplitude", "2", "--gearing", "2"]])
 def test_rpc_mode_errors_are_one_line_before_any_work(args, capsys, tmp_path):
     from pilotbdft.cli import main
     assert main(["rpc", *args, "--out", str(tmp_path)]) == 2

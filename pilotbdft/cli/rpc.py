@@ -22,19 +22,31 @@ def _vehicle(args):
         raise UserError(f"--vehicle: {exc}") from None
 
 
+_AMPLITUDE_HELP = ("the gain margin at lateral specific-force amplitude A (m/s^2): the gearing at which "
+                   "an oscillation of that amplitude is sustained, from harmonic balance")
 _CLOSED_HELP = ("--describing: solve each limit cycle again with the loop closed on every harmonic, "
                 "and check it on the coupled time simulation")
 _REST_HELP = ("--describing --closed-loop: also simulate the coupled loop S seconds from rest "
               "(stick displaced 0.01 rad) and report where it goes")
 
 
+def _closed_loop_opts(p):
+    p.add_argument("--amplitude", type=float, metavar="A", help=_AMPLITUDE_HELP)
+    p.add_argument("--closed-loop", action="store_true", help=_CLOSED_HELP)
+    p.add_argument("--from-rest", type=float, metavar="S", help=_REST_HELP)
+
+
 def _check_mode_options(args):
     """Options that belong to one mode are refused in the others (not silently ignored)."""
+    if args.amplitude is not None and (args.describing or args.map or args.population is not None):
+        raise UserError("--amplitude is a mode of its own (the margin at that amplitude); for "
+                        "several amplitudes use --describing --amplitudes")
     given = [(o, "describing") for o in ("amplitudes", "freqs", "gearing", "from_rest")
              if getattr(args, o) is not None] + [("closed_loop", "describing")] * bool(args.closed_loop)
     given += [(o[2:], "population") for o in sample_given(args)]
     for opt, mode in given:
-        if not (args.describing if mode == "describing" else args.population is not None):
+        if not ((args.describing or (args.amplitude is not None and opt == "freqs"))
+                if mode == "describing" else args.population is not None):
             raise UserError(f"--{opt.replace('_', '-')} belongs to --{mode}")
 
 
@@ -77,11 +89,15 @@ def _grid(text, name, default):
 
 def _describing(args, veh, params, out, activations):
     from pilotbdft.jobs.rpc_describing import AMPLITUDES, DescribingOptions, rpc_describing
-    setting = one_setting(args, "rpc --describing")
-    amps = [checked(a, "amplitude", "--amplitudes") for a in floats(args.amplitudes, "amplitudes")] \
-        if args.amplitudes else list(AMPLITUDES)
+    named = args.amplitude is not None   # rpc --amplitude A: the margin at that amplitude
+    setting = one_setting(args, "rpc --amplitude" if named else "rpc --describing")
+    if named:
+        amps, gearings = [checked(args.amplitude, "amplitude", "--amplitude")], []
+    else:
+        amps = [checked(a, "amplitude", "--amplitudes") for a in floats(args.amplitudes, "amplitudes")] \
+            if args.amplitudes else list(AMPLITUDES)
+        gearings = _positive(args.gearing, "gearing") if args.gearing else None
     freqs = _freqs(args.freqs)
-    gearings = _positive(args.gearing, "gearing") if args.gearing else None
     rest = args.from_rest or 0.0
     if rest and not args.closed_loop:
         raise UserError("--from-rest: needs --closed-loop")
@@ -92,7 +108,7 @@ def _describing(args, veh, params, out, activations):
         try:
             df = rpc_describing(params, vehicle=veh, setting=setting, activations=activations,
                                 options=DescribingOptions(amps, freqs, gearings,
-                                                          closed_loop=args.closed_loop,
+                                                          closed_loop=args.closed_loop or named,
                                                           from_rest_s=rest),
                                 out=out, progress=bar)
         except ValueError as exc:
@@ -128,6 +144,10 @@ def _report_describing(s):
     for b in s["balance"]:
         print(f"A = {b['amplitude_mps2']:g} m/s^2: balance at gearing x{_num(b['gearing_factor'])}, "
               f"{_num(b['frequency_hz'], '.3g')} Hz, stick {_num(b['stick_amplitude_rad'], '.3g')} rad")
+        if b.get("closed_loop"):
+            c = b["closed_loop"]
+            print(f"  closed loop: gearing x{_num(c['gearing_factor'])} (gain margin at this amplitude), "
+                  f"{_num(c['frequency_hz'], '.4g')} Hz{'' if c['converged'] else ' (not converged)'}")
     d = s["departure"]
     print("balance gearing within the rule of the linear one over the swept amplitudes" if d is None else
           f"from A = {d['amplitude_mps2']:g} m/s^2 (stick {_num(d['stick_amplitude_rad'], '.3g')} rad) "
@@ -176,7 +196,7 @@ def run(args):
     _check_mode_options(args)
     veh = _vehicle(args)
     params, out, activations = job_inputs(args)
-    mode = _map if args.map else _describing if args.describing else \
+    mode = _map if args.map else _describing if args.describing or args.amplitude is not None else \
         _population if args.population is not None else _margins
     return wrote(out, mode(args, veh, params, out, activations))
 
@@ -206,7 +226,6 @@ def register(sub):
                                    "over 0.75-1.25 x the linear critical frequency)")
     p.add_argument("--gearing", help="--describing: gearing factors (x nominal) for limit cycles "
                                      "(default 1 and 1.1, 1.3 x the linear gain margin)")
-    p.add_argument("--closed-loop", action="store_true", help=_CLOSED_HELP)
-    p.add_argument("--from-rest", type=float, metavar="S", help=_REST_HELP)
+    _closed_loop_opts(p)
     sample_opts(p, "--population: ")
     yes_opt(p)

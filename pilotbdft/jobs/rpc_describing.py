@@ -56,9 +56,10 @@ class DescribingOptions:
         Relative difference of the balance gearing from the linear one that marks the
         amplitude where the linear margin stops holding.
     closed_loop : bool
-        Also solve each predicted limit cycle by harmonic balance of the closed loop
-        (`analysis.loop.closed`: the vehicle feeds back the stick's mean and harmonics too),
-        and check it on the coupled time simulation started on its orbit.
+        Also solve, by harmonic balance of the closed loop (`analysis.loop.closed`: the
+        vehicle feeds back the stick's mean and harmonics too), the balance gearing at each
+        amplitude and each predicted limit cycle, and check each cycle on the coupled time
+        simulation started on its orbit.
     coupled_periods : int
         Periods of that check.
     from_rest_s : float
@@ -190,9 +191,19 @@ def _closed_loop(pm, setting, a0v, veh, summary, opt, progress):
     lp = linear_pilot(pm, eq.param_vector(values))
     i = eq.state_slices[pm.stick_state].start
     build = lambda: build_pilot_model(pm.params, pm.options)
+    lateral = lambda f: veh.freqresp(f)[0]
+    for b in summary["balance"]:   # the margin at each amplitude, the loop closed on every harmonic
+        if not (np.isfinite(b["gearing_factor"]) and np.isfinite(b["frequency_hz"])):
+            b["closed_loop"] = None
+            continue
+        if progress is not None and hasattr(progress, "set_postfix"):
+            progress.set_postfix(closed_loop=f"A {b['amplitude_mps2']:g} m/s^2")
+        loop = closed.HarmonicLoop(lateral, b["gearing_factor"], i, lp.x[i], input_direction(eq))
+        at = closed.balance_at(pm, lp, loop, b["amplitude_mps2"], b["frequency_hz"])
+        b["closed_loop"] = {"gearing_factor": at.gain, "frequency_hz": at.frequency_hz,
+                            "stick_amplitude_rad": at.stick_amplitude_rad, "converged": at.converged}
     for g in summary["gearings"]:
-        loop = closed.HarmonicLoop(lambda f: veh.freqresp(f)[0], g["gearing_factor"], i, lp.x[i],
-                                   input_direction(eq))
+        loop = closed.HarmonicLoop(lateral, g["gearing_factor"], i, lp.x[i], input_direction(eq))
         g["closed_loop"] = []
         for c in g["limit_cycles"]:
             if progress is not None and hasattr(progress, "set_postfix"):

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["HarmonicLoop", "LimitCycle", "closed_loop_response", "limit_cycle", "coupled_run",
-           "check_on_coupled", "from_rest"]
+           "check_on_coupled", "from_rest", "balance_at"]
 
 
 @dataclass
@@ -386,3 +386,65 @@ def from_rest(build, vehicle, gain, point, stick_index, freq, duration=60.0, kic
     return {"duration_s": float(duration), "kick_rad": float(kick),
             "amplitude_mean_mps2": float(amp.mean()),
             "relative_spread": float((amp.max() - amp.min()) / amp.mean())}
+
+
+def balance_at(pm, point, loop, amplitude, freq, tol=1e-6, max_iter=12) -> LimitCycle:
+    """The gearing and frequency at which the closed loop sustains an oscillation of a named
+    amplitude: Newton's method on (log k, w) for k N(A, w; k) V(j w) = 1, the loop closed
+    on every harmonic but the first at the gearing being solved for.
+
+    Parameters
+    ----------
+    pm : PilotModel
+        The pilot model (not coupled to the vehicle).
+    point : LinearPilot
+        Its static equilibrium ``x`` and parameter vector ``p``.
+    loop : HarmonicLoop
+        The vehicle; its ``gain`` is the starting gearing (e.g. the describing function's k_A).
+    amplitude : float
+        First-harmonic amplitude of the lateral specific force, m/s^2.
+    freq : float
+        Starting frequency, Hz.
+    tol : float
+        Tolerance on |k N V - 1|.
+    max_iter : int
+        Newton iterations at most.
+
+    Returns
+    -------
+    LimitCycle
+        ``gain`` is the balance gearing factor at that amplitude (the margin at that
+        vibration level), ``converged`` False when Newton did not meet `tol`.
+
+    Examples
+    --------
+    >>> balance_at  # doctest: +ELLIPSIS
+    <function balance_at at ...>
+    """
+    from dataclasses import replace
+    V = lambda f: complex(np.asarray(loop.response(np.array([f])), complex).ravel()[0])
+    z = np.array([np.log(float(loop.gain)), 2 * np.pi * float(freq)])
+    prob = _problem(pm, point, loop)
+
+    def residual(z, start):
+        prob.feedback = replace(loop, gain=float(np.exp(z[0])))
+        N, sol = closed_loop_response(pm, point, prob.feedback, amplitude, z[1] / (2 * np.pi),
+                                      start, prob)
+        r = np.exp(z[0]) * N * V(z[1] / (2 * np.pi)) - 1.0
+        return np.array([r.real, r.imag]), N, sol
+
+    r, N, sol = residual(z, None)
+    for _ in range(max_iter):
+        if np.max(np.abs(r)) < tol:
+            break
+        J = np.empty((2, 2))
+        for j, step in enumerate((1e-4, 1e-4 * z[1])):
+            dz = z.copy()
+            dz[j] += step
+            J[:, j] = (residual(dz, sol)[0] - r) / step
+        z = z - np.linalg.solve(J, r)
+        r, N, sol = residual(z, sol)
+    th = np.asarray(sol.theta, float)
+    return LimitCycle(float(np.exp(z[0])), float(amplitude), float(abs(N) * amplitude),
+                      float(z[1] / (2 * np.pi)), float(th.mean() - loop.theta_trim),
+                      bool(np.max(np.abs(r)) < tol))
