@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pilotbdft.analysis.steady.marching import equilibrium
-from pilotbdft.analysis.identification.fit import LinearBDFT, identify
+from pilotbdft.analysis.identification.fit import NO_PILOT, LinearBDFT, identify
 from pilotbdft.analysis.linear.modal import linearize
 from pilotbdft.analysis.sensitivity import linear_gain
 from pilotbdft.analysis.identification.measured import Measured
@@ -79,7 +79,10 @@ def test_flat_curve_and_bare_stick_curve_are_flagged(pm, lin):
     """A made-up flat curve (5 %, 3 deg stated noise) and the exact bare-stick curve (stated
     as precise to 1 % and 1 deg, as a noise-free curve is) are misfits the fit reports.
     (At 5 % and 3 deg the bare-stick curve is within the pilot model's reach with these
-    data and a0: see docs/sensitivity.md.)"""
+    data and a0: see docs/sensitivity.md.) The bare-stick curve is built here from the
+    state-space matrices (a second formalism): the fit's stick-alone null model
+    (`null.StickAlone`, from the linear pilot's modal form) reproduces it, so it is
+    rejected as "not identifiable from these data" too."""
     flat = Measured(FREQS, np.full(FREQS.size, 0.01), np.zeros(FREQS.size), np.array(["flat"] * 8))
     res = identify(pm, flat, A0, **OPTS, linear=lin)
     assert any("misfit far above" in w for w in res.warnings), res.summary()
@@ -95,6 +98,8 @@ def test_flat_curve_and_bare_stick_curve_are_flagged(pm, lin):
     res = identify(pm, meas, A0, **{**OPTS, "gain_sigma": 0.01, "phase_sigma_deg": 1.0},
                    linear=lin)
     assert any("misfit far above" in w for w in res.warnings), res.summary()
+    assert res.stick_alone["chi2_stick"] < 1e-6 and not res.stick_alone["pilot_detected"]
+    assert any(w.startswith(NO_PILOT) for w in res.warnings), res.summary()
 
 
 def test_capped_search_is_reported(pm, lin, clean):
