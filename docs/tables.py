@@ -61,6 +61,9 @@ RUNS = {
                              "keep": ["limit_cycles.json"]},
     "rpc_describing_kp0": {"args": ["rpc", "--describing", "--kp", "0", "--alpha", "1",
                                     "--amplitudes", "0.01"], "keep": ["limit_cycles.json"]},
+    "rpc_closed_loop": {"args": ["rpc", "--describing", "--closed-loop", "--a0", "0.02", "--amplitudes",
+                                 "4,8", "--freqs", "1.3:1.7:5", "--gearing", "1.79", "--from-rest", "240"],
+                        "keep": ["limit_cycles.json"]},
     "rpc_population": {"args": ["rpc", "--population", "20", "--seed", "0"],
                        "keep": ["population_margins.json"]},
     "linearize_kinked": {"args": ["linearize", "--kp", "1.25", "--alpha", "1", "--a0",
@@ -477,6 +480,32 @@ def rpc_describing_small(runs):
                          NE if missing(k) or missing(lin) else ratio_pct(k / lin)])
     return table(["setting", "amplitude A [m/s²]", "stick amplitude [rad]", "k_A", "linear gain margin",
                   "k_A / linear - 1"], rows)
+
+
+@registered("rpc-closed-loop")
+def rpc_closed_loop(runs):
+    """docs/rpc.md: one limit cycle by the first-harmonic describing function, by harmonic
+    balance of the closed loop, and by the coupled time simulation."""
+    doc = runs.json("rpc_closed_loop", "limit_cycles.json")
+    rows = []
+    for g in doc["gearings"]:
+        for dfc, c in zip(g["limit_cycles"], g.get("closed_loop", [])):
+            rest = c.get("from_rest")
+            ref = rest["amplitude_mean_mps2"] if rest else None
+            rel = lambda a: NE if ref is None else ratio_pct(a / ref)
+            on = c["coupled_check"]
+            rows += [
+                [f"first harmonic only (gearing ×{num(g['gearing_factor'])})", num(dfc["amplitude_mps2"]),
+                 num(dfc["stick_amplitude_rad"]), num(dfc["frequency_hz"]), rel(dfc["amplitude_mps2"])],
+                ["harmonic balance of the closed loop", num(c["amplitude_mps2"]),
+                 num(c["stick_amplitude_rad"]), num(c["frequency_hz"]), rel(c["amplitude_mps2"])],
+                [f"coupled simulation started on that orbit, after {on['periods']} periods",
+                 num(on["amplitude_end_mps2"]), "", "", rel(on["amplitude_end_mps2"])],
+                [NE if rest is None else f"coupled simulation from rest, last quarter of "
+                 f"{num(rest['duration_s'])} s (spread {pct(rest['relative_spread'])})",
+                 NE if ref is None else num(ref), "", "", NE if ref is None else "reference"]]
+    return table(["method", "lateral specific force A [m/s²]", "stick amplitude [rad]", "frequency [Hz]",
+                  "A against the simulation from rest"], rows)
 
 
 @registered("linear-check")
