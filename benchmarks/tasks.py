@@ -85,6 +85,20 @@ def _gradients(tp):
     for task in TASKS:
         d = [abs(x - y) for x, y in zip(found["exact", task], found["differences", task])]
         print(f"{task:8s} |d kp| = {d[0]:.2e}  |d kv| = {d[1]:.2e}  |d J| = {d[2]:.2e}")
+    from pilotbdft.analysis.tasks.groups import GroupedTaskPilot, load_groups
+    gp = GroupedTaskPilot(tp.pm, load_groups(), tp.options, tp.reference)
+    gp._nodes = tp._nodes
+    for label, pilot, theta in (("global (2 gains)", tp, (2.0, 0.7, C_MIN)),
+                                ("per group (12 gains)", gp, (2.0,) * 6 + (0.7,) * 6 + (C_MIN,))):
+        t0 = time.perf_counter()
+        pilot.cost_and_gradient("position", theta)
+        t_exact = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        pilot.cost("position", theta)
+        t_cost = time.perf_counter() - t0
+        n = len(theta) - 1
+        print(f"{label:21s} cost + exact gradient {t_exact:.3f} s; cost {t_cost:.3f} s; "
+              f"forward differences ({n + 1} costs) / exact: {(n + 1) * t_cost / t_exact:.1f}")
 
 
 if __name__ == "__main__":
