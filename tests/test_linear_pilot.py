@@ -215,3 +215,18 @@ def test_a_delayed_reflex_is_linearised_in_its_pade_form():
     g_none, _ = linear_pilot(build_pilot_model(), p).bdft(FREQS)
     np.testing.assert_allclose(g, g_pade, rtol=1e-12)
     assert np.max(np.abs(g / g_none - 1)) > 1e-3
+
+
+@pytest.mark.slow
+def test_linearize_amplitude_writes_the_describing_function_pilot(tmp_path, capsys):
+    """At a vanishing amplitude and an interior a0 (no clip at a bound) the describing
+    function is the linear pilot: every frequency agrees within the 1 % rule, and the
+    file holds the same numbers as linearize.json."""
+    import json
+    from pilotbdft.cli import main
+    assert main(["linearize", "--a0", "0.05", "--amplitude", "0.01", "--out", str(tmp_path)]) == 0
+    rec = json.loads((tmp_path / "linearize.json").read_text())["describing_function"]
+    assert rec["verdict"] == "agrees" and len(rec["frequencies_hz"]) == 13
+    npz = np.load(tmp_path / "pilot_describing.npz")
+    assert np.allclose(np.abs(npz["response"]), rec["gain_nonlinear"], rtol=1e-12)
+    assert "describing-function pilot at 0.01 m/s^2" in capsys.readouterr().out

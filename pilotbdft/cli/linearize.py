@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import sys
 
+from pilotbdft.analysis.linear.check import CHECK_GAIN_TOL
 from pilotbdft.cli._common import UserError, checked, wrote
 from pilotbdft.cli._rpc_options import job_inputs, one_setting, setting_parser
 
@@ -13,17 +14,27 @@ def run(args):
     setting = one_setting(args, "linearize")
     params, out, activations = job_inputs(args)
     options = _reduction(args, params)
+    amplitude = None if args.amplitude is None else checked(args.amplitude, "amplitude", "--amplitude")
     if sys.stderr.isatty():
         print(f"linearising kp={setting.kp:g}, alpha={setting.alpha:g} ...", file=sys.stderr)
     try:
-        sys_ = run_linearize(params, setting, activations=activations, options=options, out=out)
+        sys_ = run_linearize(params, setting, activations=activations, options=options, out=out,
+                             amplitude=amplitude)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     red = getattr(sys_, "reduction", None)
     _kept_what_was_asked(args, sys_, out)
     note = f", {red.method}: error bound {red.error_bound:.3g}, measured {red.error_measured:.3g}" if red else ""
     print(f"{sys_.nstates} states, {sys_.ninputs} inputs, {sys_.noutputs} outputs{note}")
-    return wrote(out, ["pilot.npz", "pilot.mat", "linearize.json"])
+    if sys_.describing is not None:
+        d = sys_.describing
+        worst = d.get("max_gain_relative_difference")
+        print(f"describing-function pilot at {amplitude:g} m/s^2: "
+              + (d["verdict"] if worst is None else
+                 f"the linear pilot's gain {d['verdict']} (within {100 * CHECK_GAIN_TOL:g} %?), "
+                 f"largest difference {100 * worst:.2g} %"))
+    return wrote(out, ["pilot.npz", "pilot.mat", "linearize.json"]
+                 + ["pilot_describing.npz"] * (sys_.describing_frd is not None))
 
 
 def _reduction(args, params):
@@ -73,3 +84,6 @@ def register(sub):
                    help="model reduction (minimal: drops the neutral redundant coordinates)")
     p.add_argument("--order", type=int, help="balanced truncation: states kept")
     p.add_argument("--max-hz", type=float, help="modal: keep modes below this frequency (default 50 Hz)")
+    p.add_argument("--amplitude", type=float, metavar="A",
+                   help="also the describing-function pilot at lateral amplitude A (m/s^2), by harmonic "
+                        "balance at 13 frequencies 0.5-8 Hz: pilot_describing.npz and linearize.json")

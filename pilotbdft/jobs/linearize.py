@@ -11,7 +11,7 @@ import numpy as np
 from pilotbdft.io.provenance import recorded
 
 __all__ = ["run_linearize", "pilot_statespace", "StateSpaceOptions", "LOOP_PILOT",
-           "linear_check_warned", "LinearCheckWarning"]
+           "linear_check_warned", "LinearCheckWarning", "describing_pilot", "DESCRIBING_FREQS_HZ"]
 
 
 @dataclass(frozen=True)
@@ -75,9 +75,54 @@ def pilot_statespace(pm, setting, activations=None, store_dir=None, options=None
     return linearize_pilot(pm, eq.param_vector(values), **kw), a0v, origin
 
 
+DESCRIBING_FREQS_HZ = (0.5, 0.8, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
+
+
+def describing_pilot(lp, amplitude, freqs=DESCRIBING_FREQS_HZ) -> tuple:
+    """The describing-function pilot at a lateral amplitude: the stick's first harmonic per
+    unit lateral specific force, from harmonic balance of the nonlinear pilot at each
+    frequency, beside the linear pilot's at the same frequencies.
+
+    Parameters
+    ----------
+    lp : LinearPilot
+        The linear pilot (its model, operating point and setting).
+    amplitude : float
+        Lateral specific-force amplitude A, m/s^2.
+    freqs : sequence of float
+        Frequencies, Hz.
+
+    Returns
+    -------
+    tuple
+        (record: the `linear_check` record at that amplitude, whose ``gain_nonlinear`` and
+        ``phase_nonlinear`` are the describing function; control.FrequencyResponseData of
+        the describing function, stick angle per lateral specific force, rad/(m/s^2)).
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> from pilotbdft.analysis.linear.pilot import linear_pilot
+    >>> pm = build_pilot_model(with_pilot=False)
+    >>> record, frd = describing_pilot(linear_pilot(pm, pm.equations().param_vector()), 1.0, [2.0])
+    >>> record["verdict"], frd.ninputs
+    ('agrees', 1)
+    """
+    import control
+    from pilotbdft.analysis.linear.check import linear_check
+    freqs = [float(f) for f in freqs]
+    record = linear_check(lp, freqs=freqs, amplitude=float(amplitude))
+    record["rule"] = record["rule"].replace("linear gain within", "amplitude effect: linear gain within")
+    if "gain_nonlinear" not in record:
+        return record, None
+    N = np.asarray(record["gain_nonlinear"]) * np.exp(1j * np.radians(record["phase_nonlinear"]))
+    return record, control.frd(N, 2 * np.pi * np.asarray(freqs), inputs="accel_lateral",
+                               outputs="stick_angle")
+
+
 @recorded("run_linearize")
 def run_linearize(params=None, setting=None, *, activations=None, options=None, model=None,
-                  out=None, check=True):
+                  out=None, check=True, amplitude=None):
     """The pilot linearised at the static equilibrium of a setting (python-control).
 
     With `out`, writes `pilot.npz`, `pilot.mat` and `linearize.json` (setting, a0 and its
@@ -102,6 +147,10 @@ def run_linearize(params=None, setting=None, *, activations=None, options=None, 
     check : bool
         Compare the linear pilot with harmonic balance at a small amplitude (warned about
         when it differs); the record is ``sys.check``.
+    amplitude : float, optional
+        Also the describing-function pilot at this lateral amplitude, m/s^2
+        (`describing_pilot`): ``sys.describing`` (its record, in linearize.json, and
+        ``pilot_describing.npz``) and ``sys.describing_frd``.
 
     Returns
     -------
@@ -125,6 +174,8 @@ def run_linearize(params=None, setting=None, *, activations=None, options=None, 
     sys, a0v, origin = pilot_statespace(pm, setting, activations, out, options)
     lp = sys.linear_pilot
     sys.check = linear_check_warned(lp) if check else {"verdict": "not evaluated: not asked for"}
+    sys.describing, sys.describing_frd = (None, None) if amplitude is None else \
+        describing_pilot(lp, amplitude)
     if out is not None:
         _write(out, pm, sys, setting, a0v, origin)
     return sys
@@ -153,8 +204,14 @@ def _write(out, pm, sys, setting, a0v, origin):
                    units=dict(getattr(sys, "units", {}), a0="1", kp="1", kv="1", alpha="1"),
                    modes=[{"frequency_hz": float(a), "damping_ratio": float(b)}
                           for a, b in zip(f, z)],
-                   reduction=sys.reduction.to_dict() if getattr(sys, "reduction", None) else None)
+                   reduction=sys.reduction.to_dict() if getattr(sys, "reduction", None) else None,
+                   describing_function=sys.describing)
     write_json(out / "linearize.json", summary)
+    if sys.describing_frd is not None:
+        frd = sys.describing_frd
+        np.savez(out / "pilot_describing.npz", frequency_hz=frd.omega / (2 * np.pi),
+                 response=np.asarray(frd.fresp).ravel(), amplitude_mps2=sys.describing["amplitude_mps2"],
+                 units="frequency Hz; response rad/(m/s^2), stick angle per lateral specific force")
 
 
 def linear_check_warned(lp) -> dict:
