@@ -208,9 +208,10 @@ def _write(out, pm, sys, setting, a0v, origin):
                    describing_function=sys.describing)
     write_json(out / "linearize.json", summary)
     if sys.describing_frd is not None:
-        frd = sys.describing_frd
-        np.savez(out / "pilot_describing.npz", frequency_hz=frd.omega / (2 * np.pi),
-                 response=np.asarray(frd.fresp).ravel(), amplitude_mps2=sys.describing["amplitude_mps2"],
+        d = sys.describing
+        response = np.asarray(d["gain_nonlinear"]) * np.exp(1j * np.radians(d["phase_nonlinear"]))
+        np.savez(out / "pilot_describing.npz", frequency_hz=np.asarray(d["frequencies_hz"]),
+                 response=response, amplitude_mps2=d["amplitude_mps2"],
                  units="frequency Hz; response rad/(m/s^2), stick angle per lateral specific force")
 
 
