@@ -173,7 +173,7 @@ def test_multibond_point_mass_on_anisotropic_spring(rotated):
     m.bond(j, m.add(I("m", mass, size=3)))
     m.bond(j, m.add(C("spring", K, size=3, init=x0)))
     eq = generate(m)
-    assert eq.nx == 6
+    assert eq.nx == 2 * 3      # one state per component of the I's momentum and the C's displacement
     t = np.linspace(0.0, 4.0, 201)
     ds = simulate(eq, t_grid=t, rtol=1e-11, atol=1e-13, outputs=["spring.q", "m.p", "spring.energy"])
     X = ds["spring.q"].values                  # (time, 3)
