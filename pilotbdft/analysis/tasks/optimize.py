@@ -86,6 +86,9 @@ class TaskOptions:
     def __post_init__(self):
         if self.gradient not in GRADIENTS:
             raise ValueError(f"gradient must be one of {list(GRADIENTS)}, got {self.gradient!r}")
+        alphas = [float(a) for a in self.alpha_grid]
+        if not all(0 < a < np.inf for a in alphas) or len(set(alphas)) != len(alphas):
+            raise ValueError(f"alpha_grid: distinct finite values > 0, got {self.alpha_grid!r}")
 
     def to_dict(self) -> dict:
         """Plain-JSON form.
