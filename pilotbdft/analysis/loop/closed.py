@@ -209,31 +209,42 @@ def limit_cycle(pm, point, loop, amplitude, freq, tol=1e-6, max_iter=12) -> Limi
     >>> loop = HarmonicLoop(lambda f: veh.freqresp(f)[0], 1.79, i, lp.x[i], input_direction(eq))
     >>> lc = limit_cycle(pm, lp, loop, 8.0, 1.47)   # doctest: +SKIP
     """
-    V = lambda f: complex(np.asarray(loop.response(np.array([f])), complex).ravel()[0])
-    z = np.array([np.log(float(amplitude)), 2 * np.pi * float(freq)])
-    start, converged, prob = None, False, _problem(pm, point, loop)
+    prob = _problem(pm, point, loop)
 
     def residual(z, start):
         N, sol = closed_loop_response(pm, point, loop, np.exp(z[0]), z[1] / (2 * np.pi), start, prob)
-        r = loop.gain * N * V(z[1] / (2 * np.pi)) - 1.0
-        return np.array([r.real, r.imag]), N, sol
+        return loop.gain * N * _lateral(loop, z[1] / (2 * np.pi)) - 1.0, N, sol
 
-    r, N, sol = residual(z, start)
+    z0 = np.array([np.log(float(amplitude)), 2 * np.pi * float(freq)])
+    z, N, sol, ok = _newton(residual, z0, tol, max_iter)
+    th = np.asarray(sol.theta, float)
+    return LimitCycle(float(loop.gain), float(np.exp(z[0])), float(abs(N) * np.exp(z[0])),
+                      float(z[1] / (2 * np.pi)), float(th.mean() - loop.theta_trim), ok)
+
+
+def _lateral(loop, f):
+    """The vehicle's lateral channel at one frequency (Hz), complex."""
+    return complex(np.asarray(loop.response(np.array([f])), complex).ravel()[0])
+
+
+def _newton(residual, z, tol, max_iter):
+    """Newton's method on two real unknowns for one complex equation residual(z, start) =
+    (r, N, solution) = 0, the Jacobian by forward differences (steps 1e-4 in the first
+    unknown, 1e-4 relative in the second, an angular frequency), each evaluation started
+    from the last solution. Returns (z, N, solution, converged)."""
+    r, N, sol = residual(z, None)
     for _ in range(max_iter):
-        if np.max(np.abs(r)) < tol:
-            converged = True
+        if abs(r) < tol:
             break
         J = np.empty((2, 2))
         for j, step in enumerate((1e-4, 1e-4 * z[1])):
             dz = z.copy()
             dz[j] += step
-            J[:, j] = (residual(dz, sol)[0] - r) / step
-        z = z - np.linalg.solve(J, r)
+            d = (residual(dz, sol)[0] - r) / step
+            J[:, j] = d.real, d.imag
+        z = z - np.linalg.solve(J, [r.real, r.imag])
         r, N, sol = residual(z, sol)
-    th = np.asarray(sol.theta, float)
-    return LimitCycle(float(loop.gain), float(np.exp(z[0])), float(abs(N) * np.exp(z[0])),
-                      float(z[1] / (2 * np.pi)), float(th.mean() - loop.theta_trim),
-                      converged or bool(np.max(np.abs(r)) < tol))
+    return z, N, sol, bool(abs(r) < tol)
 
 
 def _vehicle_state(vehicle, gain, theta, w):
@@ -422,29 +433,16 @@ def balance_at(pm, point, loop, amplitude, freq, tol=1e-6, max_iter=12) -> Limit
     <function balance_at at ...>
     """
     from dataclasses import replace
-    V = lambda f: complex(np.asarray(loop.response(np.array([f])), complex).ravel()[0])
-    z = np.array([np.log(float(loop.gain)), 2 * np.pi * float(freq)])
     prob = _problem(pm, point, loop)
 
     def residual(z, start):
         prob.feedback = replace(loop, gain=float(np.exp(z[0])))
         N, sol = closed_loop_response(pm, point, prob.feedback, amplitude, z[1] / (2 * np.pi),
                                       start, prob)
-        r = np.exp(z[0]) * N * V(z[1] / (2 * np.pi)) - 1.0
-        return np.array([r.real, r.imag]), N, sol
+        return np.exp(z[0]) * N * _lateral(loop, z[1] / (2 * np.pi)) - 1.0, N, sol
 
-    r, N, sol = residual(z, None)
-    for _ in range(max_iter):
-        if np.max(np.abs(r)) < tol:
-            break
-        J = np.empty((2, 2))
-        for j, step in enumerate((1e-4, 1e-4 * z[1])):
-            dz = z.copy()
-            dz[j] += step
-            J[:, j] = (residual(dz, sol)[0] - r) / step
-        z = z - np.linalg.solve(J, r)
-        r, N, sol = residual(z, sol)
+    z0 = np.array([np.log(float(loop.gain)), 2 * np.pi * float(freq)])
+    z, N, sol, ok = _newton(residual, z0, tol, max_iter)
     th = np.asarray(sol.theta, float)
     return LimitCycle(float(np.exp(z[0])), float(amplitude), float(abs(N) * amplitude),
-                      float(z[1] / (2 * np.pi)), float(th.mean() - loop.theta_trim),
-                      bool(np.max(np.abs(r)) < tol))
+                      float(z[1] / (2 * np.pi)), float(th.mean() - loop.theta_trim), ok)
