@@ -15,8 +15,9 @@ __all__ = ["balance_gearing"]
 
 def balance_gearing(df, path=None, *, ax=None):
     """k_A against the lateral specific-force amplitude (log axis; the stick amplitude of
-    each point as a label), the linear gain margin (dashed), each reported gearing (dotted)
-    and its limit cycles (filled: stable, open: unstable)."""
+    each point as a label), the closed loop's balance gearing where solved (squares), the
+    linear gain margin (dashed), each reported gearing (dotted) and its limit cycles (filled:
+    stable, open: unstable; stars: solved with the loop closed on every harmonic)."""
     fig, (a,) = figure_and_axes(ax, figsize=(7, 4.2))
     A, k = df["amplitude"].values, df["balance_gearing"].values
     stick = df["balance_stick_amplitude"].values
@@ -25,10 +26,14 @@ def balance_gearing(df, path=None, *, ax=None):
         if np.isfinite(y):
             a.annotate(f"{th:.2g} rad", (x, y), textcoords="offset points", xytext=(0, 7),
                        ha="center", fontsize=7, color="C0")
+    summary = json.loads(df.attrs.get("summary", "{}"))
+    closed = [(b["amplitude_mps2"], b["closed_loop"]["gearing_factor"])
+              for b in summary.get("balance", []) if b.get("closed_loop")]
+    if closed:
+        a.plot(*zip(*closed), "s--", color="C3", ms=5, label="balance gearing (loop closed on every harmonic)")
     gm = float(df.attrs.get("linear_gain_margin", np.nan))
     if np.isfinite(gm):
         a.axhline(gm, color="k", ls="--", lw=1, label=f"linear gain margin {gm:.4g}")
-    summary = json.loads(df.attrs.get("summary", "{}"))
     for i, g in enumerate(summary.get("gearings", [])):
         c = f"C{(i + 1) % 10}"
         if g.get("gearing_factor") is None:
@@ -39,8 +44,16 @@ def balance_gearing(df, path=None, *, ax=None):
                    mfc=c if lc["stable"] else "none",
                    label=f"{'stable' if lc['stable'] else 'unstable'} limit cycle, "
                          f"{lc['stick_amplitude_rad']:.2g} rad at {lc['frequency_hz']:.3g} Hz")
+        for lc in g.get("closed_loop", []):
+            a.plot([lc["amplitude_mps2"]], [g["gearing_factor"]], "*", ms=12, color=c, mec="k", mew=0.5,
+                   label=f"closed-loop limit cycle, {lc['stick_amplitude_rad']:.2g} rad at "
+                         f"{lc['frequency_hz']:.3g} Hz")
+    a.margins(y=0.12)   # room for the stick-amplitude labels above the points
     a.set_xscale("log")
-    a.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    plain = FuncFormatter(lambda v, _: f"{v:g}")
+    a.xaxis.set_major_formatter(plain)
+    if np.nanmax(A) / np.nanmin(A) < 30:   # under a decade and a half: label the minor ticks too
+        a.xaxis.set_minor_formatter(plain)
     a.set_xlabel("lateral specific-force amplitude A [m/s²]")
     a.set_ylabel("gearing factor (× nominal gearing)")
     st = summary.get("setting", {})
