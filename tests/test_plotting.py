@@ -183,3 +183,26 @@ def test_bode_says_when_the_grid_is_too_coarse_for_a_peak(sets):
     coarse = [s.isel(frequency=slice(0, None, 3)) for s in sets[:1]]
     legend = [t.get_text() for t in bode(coarse).axes[0].get_legend().get_texts()]
     assert "largest sample: grid too coarse to locate the peak" in legend[0]
+
+
+def test_balance_gearing_draws_the_closed_loop_points_it_is_given(tmp_path):
+    """The closed loop's balance gearing is drawn at the amplitudes and values of the
+    summary, and each closed-loop limit cycle at its amplitude on its gearing."""
+    import json
+    from pilotbdft.plotting.describing import balance_gearing
+    A = np.array([1.0, 4.0, 8.0])
+    summary = {"balance": [{"amplitude_mps2": a, "closed_loop": {"gearing_factor": k}}
+                           for a, k in zip(A, (1.733, 1.750, 1.794))],
+               "gearings": [{"gearing_factor": 1.79, "limit_cycles": [],
+                             "closed_loop": [{"amplitude_mps2": 7.73, "stick_amplitude_rad": 0.148,
+                                              "frequency_hz": 1.48}]}]}
+    df = xr.Dataset({"balance_gearing": ("amplitude", [1.735, 1.762, 1.831]),
+                     "balance_stick_amplitude": ("amplitude", [0.02, 0.077, 0.15])},
+                    coords={"amplitude": A}, attrs={"summary": json.dumps(summary)})
+    fig = balance_gearing(df, tmp_path / "d.png")
+    lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
+    closed = lines["balance gearing (loop closed on every harmonic)"]
+    assert np.allclose(closed.get_xdata(), A) and np.allclose(closed.get_ydata(), [1.733, 1.750, 1.794])
+    star = next(ln for label, ln in lines.items() if label.startswith("closed-loop limit cycle"))
+    assert np.allclose([star.get_xdata()[0], star.get_ydata()[0]], [7.73, 1.79])
+    assert (tmp_path / "d.png").stat().st_size > 0
