@@ -15,6 +15,7 @@ import gc
 import signal
 import subprocess
 import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -60,7 +61,13 @@ def _run(argv, monkeypatch, tmp_path, body=None):
     seen = set()
     if body is not None:
         def run(args):
-            seen.update(_watchdogs(_children()))
+            # the child's /proc entry can lag its start under load: look again for a while
+            # (a guard against a hang, not a deadline the check depends on)
+            for _ in range(100):
+                seen.update(_watchdogs(_children()))
+                if seen:
+                    break
+                time.sleep(0.05)
             return body(args)
         monkeypatch.setattr(muscles_cli, "run", run)
     before = _children()
