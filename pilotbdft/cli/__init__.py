@@ -152,6 +152,7 @@ def _main(argv):
         code = report_failure(exc, args)
         return code
     finally:
+        record_command(None)   # the command's history ends with it (main() may be called again)
         if code:
             _remove_empty(created)
 
