@@ -19,8 +19,8 @@ _ROOT = Path(__file__).resolve().parent
 
 def _file(module: str, root: Path = _ROOT) -> Path | None:
     parts = module.split(".")
-    if parts[0] != "pilotbdft":
-        return None
+    if parts[0] != "pilotbdft" or not all(part.isidentifier() for part in parts):
+        return None   # not a module name ("pilotbdft.jobs." in an f-string, a path)
     base = root.joinpath(*parts[1:])
     for path in (base.with_suffix(".py"), base / "__init__.py"):
         if path.is_file():

@@ -143,10 +143,9 @@ def test_per_pilot_activations_of_base_pilots_equal_the_shared_base_optimum(tmp_
     assert json.loads(each.attrs["summary"])["a0_policy"].startswith("optimised per pilot")
 
 
-def test_a_stored_pilot_is_not_reused_under_another_linearisation_rule(tmp_path, monkeypatch):
-    """The per-pilot unit is keyed by the linear pilot's rule: a store written under another
-    rule (an older linearisation) is recomputed, not read back."""
-    import pilotbdft.analysis.linear.pilot as lin
+def test_a_stored_pilot_is_not_reused_by_other_code(tmp_path, monkeypatch):
+    """The per-pilot unit is keyed by the source of the code that computes it: a store
+    written by other code (an older linearisation rule) is recomputed, not read back."""
     import pilotbdft.jobs.linearize as jl
     from pilotbdft.analysis.steady.sweep import Setting
     from pilotbdft.jobs._base import open_store
@@ -158,6 +157,6 @@ def test_a_stored_pilot_is_not_reused_under_another_linearisation_rule(tmp_path,
     store, args = open_store(tmp_path), (load_pilot(), Setting(0.5, alpha=1.0), "0.02", load_vehicle())
     first = _one_pilot(*args, store, None)
     assert _one_pilot(*args, store, None) == first and len(calls) == 1   # read back
-    monkeypatch.setattr(lin, "RULE", lin.RULE + " (another rule)")
+    monkeypatch.setattr("pilotbdft._code.source_hash", lambda module: "0" * 64)   # other code
     _one_pilot(*args, store, None)
     assert len(calls) == 2                                                # recomputed
