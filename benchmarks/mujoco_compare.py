@@ -57,7 +57,8 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from pilotbdft.analysis.operating import reflex_params  # noqa: E402
-from pilotbdft.analysis.steady.marching import equilibrium, fit_harmonic  # noqa: E402
+from pilotbdft.analysis.equilibrium import settle  # noqa: E402
+from pilotbdft.analysis.steady.marching import fit_harmonic  # noqa: E402
 from pilotbdft.analysis.steady.periodic import PeriodicProblem, periodic_sweep  # noqa: E402
 from pilotbdft.io.mjcf import stick_rollout, to_mjcf  # noqa: E402
 from pilotbdft.io.mjcf_passive import ForcedRun, cycle_fit  # noqa: E402
@@ -75,7 +76,7 @@ def ours():
     eq = pm.equations()
     pv = reflex_params(pm, eq.param_vector({"alpha": 1.0, "kp": 0.0, "kv": 0.0,
                                             "a0": np.full(len(pm.muscles), A0)}))
-    x_eq, _ = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)), tol=1e-10, max_rounds=8)
+    x_eq, _ = settle(eq, pv, eq.state_vector(pm.initial_state(0.0)), tol=1e-10, max_rounds=8)
     t_eq = time.perf_counter() - t0
     i = eq.state_slices[pm.stick_state].start
 

@@ -52,7 +52,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from pilotbdft.analysis.steady.marching import SteadyStateProblem, equilibrium, fit_harmonic, steady_states  # noqa: E402
+from pilotbdft.analysis.equilibrium import settle  # noqa: E402
+from pilotbdft.analysis.steady.marching import SteadyStateProblem, fit_harmonic, steady_states  # noqa: E402
 from pilotbdft.analysis.steady.sweep import SweepOptions  # noqa: E402
 from pilotbdft.analysis.compiled import cycle_integrator  # noqa: E402
 from pilotbdft.analysis.linear.modal import linear_model, transfer  # noqa: E402
@@ -98,7 +99,7 @@ def setting(soft_pivot=True, muscles=True):
     if muscles:
         values.update(kp=KP, kv=0.0, a0=np.full(len(pm.muscles), A0))
     pv = reflex_params(pm, eq.param_vector(values))      # l_op as the model's reading requires
-    x_eq, _ = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)), tol=1e-10, max_rounds=8)
+    x_eq, _ = settle(eq, pv, eq.state_vector(pm.initial_state(0.0)), tol=1e-10, max_rounds=8)
     return pm, eq, pv, x_eq, eq.state_slices[pm.stick_state].start
 
 
@@ -296,7 +297,7 @@ def main(argv=None):
         pz = build_pilot_model(muscles=False, gravity=False)
         eqz = pz.equations()
         pvz = eqz.param_vector({})
-        xz, _ = equilibrium(eqz, pvz, eqz.state_vector(pz.initial_state(0.0)), tol=1e-10, max_rounds=8)
+        xz, _ = settle(eqz, pvz, eqz.state_vector(pz.initial_state(0.0)), tol=1e-10, max_rounds=8)
         iz = eqz.state_slices[pz.stick_state].start
         solz = periodic_sweep(PeriodicProblem(eqz, xz, pvz, 1.0, output_index=iz), FREQS[::5])
         gz, _ = gains(solz, 1.0)

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import pilotbdft.analysis.steady.sweep as sweep_mod
-from pilotbdft.analysis.steady.marching import equilibrium, fit_harmonic, parse_freqs, spectrum
+from pilotbdft.analysis.equilibrium import settle
+from pilotbdft.analysis.steady.marching import fit_harmonic, parse_freqs, spectrum
 from pilotbdft.analysis.steady.sweep import Setting, SweepIO, SweepOptions, SweepRunner
 from pilotbdft.bondgraph import simulate
 from pilotbdft.pilot.assembly import build_pilot_model
@@ -125,7 +126,7 @@ def pilot_linear():
     eq = pm.equations()
     runner = SweepRunner(pm)
     pv = runner.param_vector(SET_LIN, A0_LIN)
-    x_eq, rate = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)))
+    x_eq, rate = settle(eq, pv, eq.state_vector(pm.initial_state(0.0)))
     u0 = np.zeros(eq.u.numel())
     A = np.array(ca.Function("A", [eq.x, eq.u, eq.p], [ca.jacobian(eq.xdot, eq.x)])(x_eq, u0, pv))
     Bu = np.array(ca.Function("B", [eq.x, eq.u, eq.p], [ca.jacobian(eq.xdot, eq.u)])(x_eq, u0, pv))

@@ -102,14 +102,14 @@ def test_model_without_invariants_is_left_alone():
 
 @pytest.fixture(scope="module")
 def pilot():
-    from pilotbdft.analysis.steady.marching import equilibrium
+    from pilotbdft.analysis.equilibrium import settle
     from pilotbdft.analysis.operating import reflex_params
     from pilotbdft.pilot.assembly import build_pilot_model
     pm = build_pilot_model()
     eq = pm.equations()
     values = dict(alpha=1.0, kp=0.5, kv=0.0, a0=np.full(len(pm.muscles), 0.05))
     pv = reflex_params(pm, eq.param_vector(values))
-    x_eq, _ = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)), tol=1e-10, max_rounds=8)
+    x_eq, _ = settle(eq, pv, eq.state_vector(pm.initial_state(0.0)), tol=1e-10, max_rounds=8)
     return pm, eq, pv, x_eq
 
 

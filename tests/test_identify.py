@@ -6,7 +6,7 @@ the same levels stated to the fit."""
 import numpy as np
 import pytest
 
-from pilotbdft.analysis.steady.marching import equilibrium
+from pilotbdft.analysis.equilibrium import settle
 from pilotbdft.analysis.identification.fit import NO_PILOT, LinearBDFT, identify
 from pilotbdft.analysis.linear.modal import linearize
 from pilotbdft.analysis.sensitivity import linear_gain
@@ -89,7 +89,7 @@ def test_flat_curve_and_bare_stick_curve_are_flagged(pm, lin):
     bare = build_pilot_model(with_pilot=False)
     eq = bare.equations()
     p = eq.param_vector()
-    x, _ = equilibrium(eq, p, eq.state_vector(bare.initial_state(0.0)))
+    x, _ = settle(eq, p, eq.state_vector(bare.initial_state(0.0)))
     A, B = linearize(eq, x, p)
     c = np.zeros(eq.nx)
     c[eq.state_slices[bare.stick_state].start] = 1.0

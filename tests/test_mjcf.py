@@ -10,7 +10,7 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from pilotbdft.analysis.steady.marching import equilibrium  # noqa: E402
+from pilotbdft.analysis.equilibrium import settle  # noqa: E402
 from pilotbdft.analysis.linear.modal import linear_bdft  # noqa: E402
 from pilotbdft.io.mjcf import STICK_JOINT, mujoco_forced_response, to_mjcf  # noqa: E402
 from pilotbdft.pilot.assembly import build_pilot_model  # noqa: E402
@@ -25,7 +25,7 @@ def _ours(with_pilot, gravity, freqs):
     pm = build_pilot_model(with_pilot=with_pilot, muscles=False, soft_pivot=False, gravity=gravity)
     eq = pm.equations()
     pv = eq.param_vector({})
-    x_eq, _ = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)), tol=1e-10, max_rounds=8)
+    x_eq, _ = settle(eq, pv, eq.state_vector(pm.initial_state(0.0)), tol=1e-10, max_rounds=8)
     return linear_bdft(eq, x_eq, pv, freqs)
 
 

@@ -9,7 +9,8 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from pilotbdft.analysis.steady.marching import equilibrium, fit_harmonic  # noqa: E402
+from pilotbdft.analysis.equilibrium import settle  # noqa: E402
+from pilotbdft.analysis.steady.marching import fit_harmonic  # noqa: E402
 from pilotbdft.analysis.steady.periodic import PeriodicProblem, periodic_sweep  # noqa: E402
 from pilotbdft.io.mjcf import STICK_JOINT  # noqa: E402
 from pilotbdft.io.mjcf_passive import (BallSprings, anchor_mjcf, ball_forced_response,  # noqa: E402
@@ -141,7 +142,7 @@ def _ours_passive():
     pm = build_pilot_model(muscles=False, soft_pivot=False)
     eq = pm.equations()
     pv = eq.param_vector({"alpha": 1.0})
-    x_eq, _ = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)), tol=1e-10, max_rounds=8)
+    x_eq, _ = settle(eq, pv, eq.state_vector(pm.initial_state(0.0)), tol=1e-10, max_rounds=8)
     return pm, eq, pv, x_eq
 
 

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from pilotbdft.analysis.steady.marching import equilibrium, fit_harmonic, spectrum
+from pilotbdft.analysis.equilibrium import settle
+from pilotbdft.analysis.steady.marching import fit_harmonic, spectrum
 from pilotbdft.analysis.linear.modal import linear_bdft, modal_split, transfer
 from pilotbdft.analysis.steady.periodic import PIN_DECAY, PeriodicProblem, periodic_sweep
 
@@ -264,7 +265,7 @@ def pilot():
     eq = pm.equations()
     setting = Setting(kp=0.5, kv=0.0, alpha=1.0, amplitude=1.0)
     pv = runner.param_vector(setting, np.full(16, 0.05))
-    x_eq, _ = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)), tol=1e-10, max_rounds=8)
+    x_eq, _ = settle(eq, pv, eq.state_vector(pm.initial_state(0.0)), tol=1e-10, max_rounds=8)
     return SimpleNamespace(pm=pm, runner=runner, eq=eq, pv=pv, x_eq=x_eq, setting=setting)
 
 
@@ -503,7 +504,7 @@ def test_cli_bdft_linear_preview(tmp_path, pilot):
     assert r.returncode == 0, r.stderr
     rows = list(csv.DictReader((tmp_path / "linear_bdft.csv").open()))
     assert [row["setting"] for row in rows] == ["kp=0.5, alpha=1"] * 2
-    x_eq, _ = equilibrium(pilot.eq, pilot.pv, pilot.eq.state_vector(pilot.pm.initial_state(0.0)))
+    x_eq, _ = settle(pilot.eq, pilot.pv, pilot.eq.state_vector(pilot.pm.initial_state(0.0)))
     gain, phase = linear_bdft(pilot.eq, x_eq, pilot.pv, [1.0, 3.0])
     assert np.allclose([float(row["gain_rad_per_mps2"]) for row in rows], gain, rtol=1e-7)
     assert np.allclose([float(row["phase_deg"]) for row in rows], phase, atol=1e-5)

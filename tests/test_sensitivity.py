@@ -56,7 +56,8 @@ def test_unknown_symbolic_path_is_an_error():
 
 # ------------------------------------------------------------------ equilibrium and AD
 
-from pilotbdft.analysis.steady.marching import SteadyStateProblem, equilibrium, fit_harmonic, steady_states  # noqa: E402
+from pilotbdft.analysis.equilibrium import settle  # noqa: E402
+from pilotbdft.analysis.steady.marching import SteadyStateProblem, fit_harmonic, steady_states  # noqa: E402
 from pilotbdft.analysis.steady.sweep import SweepOptions  # noqa: E402
 from pilotbdft.analysis.compiled import cycle_integrator  # noqa: E402
 from pilotbdft.analysis.sensitivity import (datafile_chain, response_sensitivity,  # noqa: E402
@@ -77,7 +78,7 @@ def test_configuration_map_gives_the_initial_pose_and_the_free_response_equilibr
     x0 = eq.state_vector(pm.initial_state(0.0))
     assert np.allclose(np.array(state_map(pm)(configuration_of(pm, x0), pv)).ravel(), x0,
                        rtol=0, atol=1e-12)
-    xe, rate = equilibrium(eq, pv, x0)
+    xe, rate = settle(eq, pv, x0)
     z, x, resid = static_equilibrium(pm, pv)
     keep = np.ones(eq.nx, bool)
     for name in eq.state_names:

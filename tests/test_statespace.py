@@ -146,7 +146,7 @@ def test_muscles_on_the_kink_are_exactly_the_non_differentiable_muscles():
     f(x+hd) + f(x-hd) - 2 f(x) of the generated rates along muscle 1's length scales with
     h (a kink), not h^2 (smooth), as it does when no muscle is flagged."""
     import casadi as ca
-    from pilotbdft.analysis.steady.marching import equilibrium
+    from pilotbdft.analysis.equilibrium import settle
     from pilotbdft.analysis.linear.pilot import rule_points
     pm = build_pilot_model()
     eq = pm.equations()
@@ -158,7 +158,7 @@ def test_muscles_on_the_kink_are_exactly_the_non_differentiable_muscles():
         a0 = np.full(len(labels), 0.02)
         a0[zeros] = 0.0
         pv = reflex_params(pm, eq.param_vector({"kp": 0.5, "alpha": 1.0, "a0": a0}))
-        x = equilibrium(eq, pv, eq.state_vector(pm.initial_state(0.0)))[0]
+        x = settle(eq, pv, eq.state_vector(pm.initial_state(0.0)))[0]
         assert rule_points(pm, x, pv)[3] == [labels[i] for i in zeros]
         f0 = np.array(f(x, pv)).ravel()
         d = np.zeros(eq.x.numel())

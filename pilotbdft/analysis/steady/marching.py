@@ -16,12 +16,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pilotbdft.analysis.equilibrium import (EQUILIBRIUM_STEPS, settle as equilibrium)   # kept here for its callers
+from pilotbdft.analysis.equilibrium import EQUILIBRIUM_STEPS, settle
 from pilotbdft.analysis.solver_errors import (SolverError, solver_call as _solver_call)   # SolverError: for callers
 
 __all__ = ["HarmonicFit", "fit_harmonic", "spectrum", "SteadyState", "SolverError", "steady_states",
            "SteadyStateProblem",
-           "equilibrium", "parse_freqs", "CLEAR_DECAY", "EQUILIBRIUM_STEPS"]
+           "parse_freqs", "CLEAR_DECAY", "EQUILIBRIUM_STEPS"]
 
 
 @dataclass
@@ -152,7 +152,7 @@ class SteadyStateProblem:
         from pilotbdft.analysis.compiled import cycle_integrator
         eq = pm.equations()
         pvec = eq.p_default if pvec is None else pvec
-        x_eq, _ = equilibrium(eq, pvec, eq.state_vector(pm.initial_state(0.0)))
+        x_eq, _ = settle(eq, pvec, eq.state_vector(pm.initial_state(0.0)))
         return cls(cycle_integrator(eq), x_eq, pvec, amplitude, eq.state_slices[pm.stick_state].start)
 
 

@@ -47,12 +47,12 @@ def periodic_sweep(problem, freqs, on_done=None, progress=None, carry=None,
 
     Examples
     --------
-    >>> from pilotbdft.analysis.steady.marching import equilibrium
+    >>> from pilotbdft.analysis.equilibrium import settle
     >>> from pilotbdft.analysis.steady.periodic import PeriodicProblem
     >>> from pilotbdft.pilot.assembly import build_pilot_model
     >>> pm = build_pilot_model(with_pilot=False)
     >>> eq = pm.equations()
-    >>> x_eq, _ = equilibrium(eq, eq.p_default, eq.state_vector(pm.initial_state(0.0)))
+    >>> x_eq, _ = settle(eq, eq.p_default, eq.state_vector(pm.initial_state(0.0)))
     >>> prob = PeriodicProblem(eq, x_eq, eq.p_default, 0.1,
     ...                        output_index=eq.state_slices[pm.stick_state].start)
     >>> sols = periodic_sweep(prob, [1.0, 2.0], floquet_points=0)

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from pilotbdft.analysis.steady.marching import (SteadyStateProblem, equilibrium, fit_harmonic,
+from pilotbdft.analysis.equilibrium import settle
+from pilotbdft.analysis.steady.marching import (SteadyStateProblem, fit_harmonic,
                                                 spectrum, steady_states)
 from pilotbdft.analysis.compiled import cycle_integrator
 from pilotbdft.analysis.excitation import get_axis
@@ -251,7 +252,7 @@ class SweepRunner:
         setting.check()
         pv = self.param_vector(setting, a0, extra, initial_state)
         x0 = self.pm.initial_state(0.0) if initial_state is None else initial_state
-        return equilibrium(self.eq, pv, self.eq.state_vector(x0), check=check)
+        return settle(self.eq, pv, self.eq.state_vector(x0), check=check)
 
     def run(self, setting: Setting, freqs, a0=None, io: SweepIO | None = None,
             model_name="default", start=None, pilot=None) -> xr.Dataset:
