@@ -35,7 +35,19 @@ def _child_mask() -> bool:
     return _blocked(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stdout)
 
 
-def test_threads_and_processes_started_in_the_block_do_not_see_ctrl_c():
+@pytest.fixture
+def plain_sigint():
+    """SIGINT as a fresh interpreter has it (Python's default handler, not blocked), for
+    the test's length: in the full suite an earlier test left it otherwise, and then the
+    pending Ctrl-C was not raised."""
+    handler = signal.signal(signal.SIGINT, signal.default_int_handler)
+    mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    yield
+    signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+    signal.signal(signal.SIGINT, handler)
+
+
+def test_threads_and_processes_started_in_the_block_do_not_see_ctrl_c(plain_sigint):
     seen = {}
     with pytest.raises(KeyboardInterrupt):   # the pending Ctrl-C is raised as the block ends
         with job._sigint_blocked():
