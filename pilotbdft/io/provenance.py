@@ -207,6 +207,8 @@ def _canon_path(value, reports):
         if path.is_dir():
             return None
     except (OSError, ValueError):
+        # a string that only looks like a path (a name too long, a file it cannot read or
+        # parse) counts as its text; the job itself reports a file it cannot use
         pass
     return text
 
