@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["HarmonicLoop", "LimitCycle", "closed_loop_response", "limit_cycle", "coupled_run",
-           "check_on_coupled", "from_rest", "balance_at"]
+__all__ = ["HarmonicLoop", "LimitCycle", "NewtonOptions", "closed_loop_response", "limit_cycle",
+           "coupled_run", "check_on_coupled", "from_rest", "balance_at"]
 
 
 @dataclass
@@ -170,7 +170,28 @@ def closed_loop_response(pm, point, loop, amplitude, freq, start=None, problem=N
     return complex(c / (-1j * amplitude)), sol
 
 
-def limit_cycle(pm, point, loop, amplitude, freq, tol=1e-6, max_iter=12) -> LimitCycle:
+@dataclass(frozen=True)
+class NewtonOptions:
+    """How `limit_cycle` and `balance_at` run Newton's method on the first-harmonic balance.
+
+    Parameters
+    ----------
+    tol : float
+        Tolerance on |k N V - 1|.
+    max_iter : int
+        Newton iterations at most (each three closed-loop harmonic balances: the residual
+        and its two differences).
+
+    Examples
+    --------
+    >>> NewtonOptions(tol=1e-8).max_iter
+    12
+    """
+    tol: float = 1e-6
+    max_iter: int = 12
+
+
+def limit_cycle(pm, point, loop, amplitude, freq, newton=NewtonOptions()) -> LimitCycle:
     """The limit cycle at the loop's gearing, from a starting amplitude and frequency.
 
     Newton's method on (log A, w) for k N(A, w) V(j w) = 1, with the Jacobian by forward
@@ -186,15 +207,13 @@ def limit_cycle(pm, point, loop, amplitude, freq, tol=1e-6, max_iter=12) -> Limi
         The vehicle and gearing.
     amplitude, freq : float
         Starting amplitude (m/s^2) and frequency (Hz), e.g. from the describing function.
-    tol : float
-        Tolerance on |k N V - 1|.
-    max_iter : int
-        Newton iterations at most.
+    newton : NewtonOptions
+        Tolerance and iterations of Newton's method.
 
     Returns
     -------
     LimitCycle
-        The cycle, with ``converged`` False when Newton did not meet `tol`.
+        The cycle, with ``converged`` False when Newton did not meet ``newton.tol``.
 
     Examples
     --------
@@ -215,11 +234,16 @@ def limit_cycle(pm, point, loop, amplitude, freq, tol=1e-6, max_iter=12) -> Limi
         N, sol = closed_loop_response(pm, point, loop, np.exp(z[0]), z[1] / (2 * np.pi), start, prob)
         return loop.gain * N * _lateral(loop, z[1] / (2 * np.pi)) - 1.0, N, sol
 
-    z0 = np.array([np.log(float(amplitude)), 2 * np.pi * float(freq)])
-    z, N, sol, ok = _newton(residual, z0, tol, max_iter)
+    z, N, sol, ok = _newton(residual, [np.log(float(amplitude)), 2 * np.pi * float(freq)], newton)
+    return _cycle(loop, loop.gain, np.exp(z[0]), z[1], N, sol, ok)
+
+
+def _cycle(loop, gain, amplitude, w, N, sol, converged) -> LimitCycle:
+    """The LimitCycle of a balanced closed loop: gearing, first-harmonic amplitude A of
+    the specific force, the stick's (|N| A), frequency and mean of the solution `sol`."""
     th = np.asarray(sol.theta, float)
-    return LimitCycle(float(loop.gain), float(np.exp(z[0])), float(abs(N) * np.exp(z[0])),
-                      float(z[1] / (2 * np.pi)), float(th.mean() - loop.theta_trim), ok)
+    return LimitCycle(float(gain), float(amplitude), float(abs(N) * amplitude),
+                      float(w / (2 * np.pi)), float(th.mean() - loop.theta_trim), converged)
 
 
 def _lateral(loop, f):
@@ -227,14 +251,15 @@ def _lateral(loop, f):
     return complex(np.asarray(loop.response(np.array([f])), complex).ravel()[0])
 
 
-def _newton(residual, z, tol, max_iter):
+def _newton(residual, z, newton):
     """Newton's method on two real unknowns for one complex equation residual(z, start) =
     (r, N, solution) = 0, the Jacobian by forward differences (steps 1e-4 in the first
     unknown, 1e-4 relative in the second, an angular frequency), each evaluation started
-    from the last solution. Returns (z, N, solution, converged)."""
+    from the last solution; `newton` a NewtonOptions. Returns (z, N, solution, converged)."""
+    z = np.asarray(z, float)
     r, N, sol = residual(z, None)
-    for _ in range(max_iter):
-        if abs(r) < tol:
+    for _ in range(newton.max_iter):
+        if abs(r) < newton.tol:
             break
         J = np.empty((2, 2))
         for j, step in enumerate((1e-4, 1e-4 * z[1])):
@@ -244,7 +269,7 @@ def _newton(residual, z, tol, max_iter):
             J[:, j] = d.real, d.imag
         z = z - np.linalg.solve(J, [r.real, r.imag])
         r, N, sol = residual(z, sol)
-    return z, N, sol, bool(abs(r) < tol)
+    return z, N, sol, bool(abs(r) < newton.tol)
 
 
 def _vehicle_state(vehicle, gain, theta, w):
@@ -399,7 +424,7 @@ def from_rest(build, vehicle, gain, point, stick_index, freq, duration=60.0, kic
             "relative_spread": float((amp.max() - amp.min()) / amp.mean())}
 
 
-def balance_at(pm, point, loop, amplitude, freq, tol=1e-6, max_iter=12) -> LimitCycle:
+def balance_at(pm, point, loop, amplitude, freq, newton=NewtonOptions()) -> LimitCycle:
     """The gearing and frequency at which the closed loop sustains an oscillation of a named
     amplitude: Newton's method on (log k, w) for k N(A, w; k) V(j w) = 1, the loop closed
     on every harmonic but the first at the gearing being solved for.
@@ -416,16 +441,14 @@ def balance_at(pm, point, loop, amplitude, freq, tol=1e-6, max_iter=12) -> Limit
         First-harmonic amplitude of the lateral specific force, m/s^2.
     freq : float
         Starting frequency, Hz.
-    tol : float
-        Tolerance on |k N V - 1|.
-    max_iter : int
-        Newton iterations at most.
+    newton : NewtonOptions
+        Tolerance and iterations of Newton's method.
 
     Returns
     -------
     LimitCycle
         ``gain`` is the balance gearing factor at that amplitude (the margin at that
-        vibration level), ``converged`` False when Newton did not meet `tol`.
+        vibration level), ``converged`` False when Newton did not meet ``newton.tol``.
 
     Examples
     --------
@@ -441,8 +464,5 @@ def balance_at(pm, point, loop, amplitude, freq, tol=1e-6, max_iter=12) -> Limit
                                       start, prob)
         return np.exp(z[0]) * N * _lateral(loop, z[1] / (2 * np.pi)) - 1.0, N, sol
 
-    z0 = np.array([np.log(float(loop.gain)), 2 * np.pi * float(freq)])
-    z, N, sol, ok = _newton(residual, z0, tol, max_iter)
-    th = np.asarray(sol.theta, float)
-    return LimitCycle(float(np.exp(z[0])), float(amplitude), float(abs(N) * amplitude),
-                      float(z[1] / (2 * np.pi)), float(th.mean() - loop.theta_trim), ok)
+    z, N, sol, ok = _newton(residual, [np.log(float(loop.gain)), 2 * np.pi * float(freq)], newton)
+    return _cycle(loop, np.exp(z[0]), amplitude, z[1], N, sol, ok)
