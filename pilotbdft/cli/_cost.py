@@ -78,11 +78,9 @@ def estimate(args, what, units, unit, per_unit=1.0, parallel=1):
 
     Examples
     --------
-    >>> import argparse, os
-    >>> os.environ["PILOTBDFT_PROGRESS"] = "0"
+    >>> import argparse
     >>> round(estimate(argparse.Namespace(yes=False), "demo", 10, "claims reading"))
     525
-    >>> del os.environ["PILOTBDFT_PROGRESS"]
     """
     cost, source = UNIT_COST_S[unit]
     parallel = max(1, int(parallel))
@@ -121,13 +119,11 @@ def population_estimate(args, n_settings, n_freqs):
 
     Examples
     --------
-    >>> import argparse, os
-    >>> os.environ["PILOTBDFT_PROGRESS"] = "0"
+    >>> import argparse
     >>> args = argparse.Namespace(n=9, a0="0.05", workers=1, scheduler=None, yes=False)
     >>> sweep = UNIT_COST_S["population task (fixed a0)"][0]
     >>> abs(population_estimate(args, 1, 2 * POPULATION_FREQS) - 10 * 2 * sweep) < 1e-9
     True
-    >>> del os.environ["PILOTBDFT_PROGRESS"]
     """
     import os
     fixed = UNIT_COST_S["population task (fixed a0)"][0]
