@@ -33,6 +33,18 @@ def driven():
     return m
 
 
+def junction(sources=(), loads=(), node=None):
+    """A model of one junction (a 1-junction "j" unless `node` is given), each source bonded
+    into it and each load out of it."""
+    m = Model()
+    j = m.add(One("j") if node is None else node)
+    for src in sources:
+        m.bond(m.add(src), j)
+    for load in loads:
+        m.bond(j, m.add(load))
+    return m
+
+
 @pytest.fixture(scope="module")
 def eq():
     return generate(msd())
@@ -50,15 +62,6 @@ def test_unconnected_port():
     m = msd()
     m.add(C("loose_spring", 1.0))
     with pytest.raises(BondGraphError, match="loose_spring.*not connected"):
-        generate(m)
-
-
-def test_unconnected_signal_input():
-    m = Model()
-    j = m.add(One("j"))
-    m.bond(m.add(MSe("push", lambda s: s["u"], signal_inputs=("u",))), j)
-    m.bond(j, m.add(I("mass", 1.0)))
-    with pytest.raises(BondGraphError, match="push.*'u'.*not connected"):
         generate(m)
 
 
@@ -92,39 +95,44 @@ def test_duplicate_element_name():
         m.add(I("spring", 1.0))
 
 
-@pytest.mark.parametrize("where", ["stiffness", "law"])
-def test_undeclared_symbol_is_an_unknown_parameter(where):
-    kk = ca.SX.sym("k_undeclared")
-    m = Model()
-    j = m.add(One("j"))
-    spring = C("spring", kk) if where == "stiffness" else C("spring", effort=lambda q, s: kk * q)
-    m.bond(j, m.add(spring))
-    m.bond(j, m.add(I("mass", 1.0)))
-    with pytest.raises(BondGraphError, match="k_undeclared"):
-        generate(m)
+K_UNDECLARED = ca.SX.sym("k_undeclared")   # a symbol no m.param declared
+
+# graphs `generate` refuses, each built fresh by its own call: (sources, loads, node) and
+# the culprit the error names
+REFUSED = {
+    "unconnected signal input": (
+        lambda: ([MSe("push", lambda s: s["u"], signal_inputs=("u",))], [I("mass", 1.0)], None),
+        "push.*'u'.*not connected"),
+    "undeclared symbol in a stiffness": (
+        lambda: ([], [C("spring", K_UNDECLARED), I("mass", 1.0)], None), "k_undeclared"),
+    "undeclared symbol in a law": (
+        lambda: ([], [C("spring", effort=lambda q, s: K_UNDECLARED * q), I("mass", 1.0)], None),
+        "k_undeclared"),
+    "causal conflict: two effort sources on a 0-junction": (
+        lambda: ([Se("battery1", 1.0), Se("battery2", 2.0)], [R("r", 1.0)], Zero("node")),
+        "causal conflict.*battery"),
+    "failing law": (
+        lambda: ([], [C("spring", effort=lambda q, s: q[5]), I("mass", 1.0)], None), "spring"),
+    "law of the wrong size": (
+        lambda: ([], [C("spring", effort=lambda q, s: ca.vertcat(q, q)), I("mass", 1.0)], None),
+        "spring"),
+}
+
+
+@pytest.mark.parametrize("case", list(REFUSED))
+def test_refused_graph_names_the_culprit(case):
+    build, culprit = REFUSED[case]
+    with pytest.raises(BondGraphError, match=culprit):
+        generate(junction(*build()))
 
 
 def test_causal_conflict_two_flow_sources_on_one_junction():
-    m = Model()
-    j = m.add(One("j"))
-    m.bond(m.add(Sf("pusher", 1.0)), j)
-    m.bond(m.add(Sf("puller", -1.0)), j)
-    m.bond(j, m.add(R("r", 1.0)))
+    m = junction([Sf("pusher", 1.0), Sf("puller", -1.0)], [R("r", 1.0)])
     with pytest.raises(BondGraphError, match="causal conflict") as info:
         generate(m)
     msg = str(info.value)
     assert "puller" in msg or "pusher" in msg
     assert "j." in msg or "'j'" in msg or "j:" in msg
-
-
-def test_causal_conflict_two_effort_sources_on_one_zero_junction():
-    m = Model()
-    z = m.add(Zero("node"))
-    m.bond(m.add(Se("battery1", 1.0)), z)
-    m.bond(m.add(Se("battery2", 2.0)), z)
-    m.bond(z, m.add(R("r", 1.0)))
-    with pytest.raises(BondGraphError, match="causal conflict.*battery"):
-        generate(m)
 
 
 def test_singular_junction_structure():
@@ -137,24 +145,6 @@ def test_singular_junction_structure():
     m.bond(b, m.add(C("c", 1.0, init=0.5)))
     m.bond(b, m.add(Se("src", 1.0)))
     with pytest.raises(BondGraphError, match="singular.*bond"):
-        generate(m)
-
-
-def test_failing_law_names_the_element():
-    m = Model()
-    j = m.add(One("j"))
-    m.bond(j, m.add(C("spring", effort=lambda q, s: q[5])))
-    m.bond(j, m.add(I("mass", 1.0)))
-    with pytest.raises(BondGraphError, match="spring"):
-        generate(m)
-
-
-def test_law_of_wrong_size_names_the_element():
-    m = Model()
-    j = m.add(One("j"))
-    m.bond(j, m.add(C("spring", effort=lambda q, s: ca.vertcat(q, q))))
-    m.bond(j, m.add(I("mass", 1.0)))
-    with pytest.raises(BondGraphError, match="spring"):
         generate(m)
 
 
