@@ -69,13 +69,14 @@ def test_sourced_latency_is_a_few_tens_of_ms():
     assert 0.01 <= reflex_latency() <= 0.05
 
 
-def test_latency_file_needs_unit_and_source(tmp_path):
+@pytest.mark.parametrize("text, problem", [
+    ('[reflex]\nshort_latency = { value = 25.0, unit = "min", source = "x" }\n', "unit"),
+    ('[sources]\nR1 = "a"\n[reflex]\nshort_latency = { value = 25.0, unit = "ms", source = "nowhere" }\n',
+     "source")], ids=["unit", "source"])
+def test_latency_file_needs_unit_and_source(tmp_path, text, problem):
     bad = tmp_path / "r.toml"
-    bad.write_text('[reflex]\nshort_latency = { value = 25.0, unit = "min", source = "x" }\n')
-    with pytest.raises(PilotDataError, match="unit"):
-        reflex_latency(bad)
-    bad.write_text('[sources]\nR1 = "a"\n[reflex]\nshort_latency = { value = 25.0, unit = "ms", source = "nowhere" }\n')
-    with pytest.raises(PilotDataError, match="source"):
+    bad.write_text(text)
+    with pytest.raises(PilotDataError, match=problem):
         reflex_latency(bad)
 
 

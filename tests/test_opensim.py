@@ -120,13 +120,13 @@ def test_scaled_model_differs_plausibly(unscaled, scaled):
     assert np.linalg.norm(scaled.stick.pivot - unscaled.stick.pivot) > 0.005
 
 
-def test_not_an_opensim_model(tmp_path):
+@pytest.mark.parametrize("text, problem", [
+    ("<OpenSimDocument><Nothing/></OpenSimDocument>", "not an OpenSim 4 model"),
+    ("<OpenSimDocument", "not valid OpenSim XML")], ids=["no model", "not XML"])
+def test_not_an_opensim_model(tmp_path, text, problem):
     bad = tmp_path / "x.osim"
-    bad.write_text("<OpenSimDocument><Nothing/></OpenSimDocument>")
-    with pytest.raises(PilotDataError, match="not an OpenSim 4 model"):
-        load_model(bad)
-    bad.write_text("<OpenSimDocument")
-    with pytest.raises(PilotDataError, match="not valid OpenSim XML"):
+    bad.write_text(text)
+    with pytest.raises(PilotDataError, match=problem):
         load_model(bad)
 
 
