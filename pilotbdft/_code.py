@@ -4,12 +4,22 @@ A cached result is reused only while the code that computed it is unchanged: the
 job's cache holds the hash of the job module's source and of every pilotbdft module it
 imports, directly or through others (statically, including imports inside functions and the
 lazily exported modules of a package it imports). No revision number is bumped by hand.
+
+What each file imports is read from its syntax tree once per process, and kept between
+processes in the documented cache (``analysis.native.cache_dir().parent / "code"``, one
+JSON file keyed by the sha256 of each file's name and bytes), so that a new process reads
+the ~130 files and hashes them instead of parsing them (0.44 s -> ~0.02 s, measured with
+benchmarks/cold_process.py); a file whose bytes change is parsed again.
 """
 from __future__ import annotations
 
 import ast
 import functools
 import hashlib
+import json
+import os
+import tempfile
+import threading
 from pathlib import Path
 
 __all__ = ["source_hash", "source_closure"]
@@ -65,16 +75,74 @@ def _imports(tree: ast.Module, module: str, is_package: bool) -> set:
     return pairs
 
 
-def _needed(pairs: set, root: Path) -> set:
+def _needed(pairs: set, find) -> set:
     """The (module, names) to read for these imports: `from p import n` needs the module
-    p.n if there is one, else p itself and, if p exports n lazily, the module behind n."""
+    p.n if there is one, else p itself and, if p exports n lazily, the module behind n.
+    `find(module)` is its file or None."""
     needed = set()
     for base, name in pairs:
-        if name is not None and _file(f"{base}.{name}", root):
+        if name is not None and find(f"{base}.{name}"):
             needed.add((f"{base}.{name}", None))
-        elif _file(base, root):
+        elif find(base):
             needed.add((base, name))
     return needed
+
+
+# {sha256 of name and bytes: (imports, lazy table)}: read from the cache file when first
+# needed, written back (atomically) when a closure parsed a file not in it
+_PARSED: dict = {}
+_STATE = {"loaded": False, "new": False}
+_LOCK = threading.Lock()
+_CACHE_VERSION = "1"   # bump when _imports or _lazy_table change what they return
+_CACHE_MAX = 4000      # entries kept; beyond, only those of this process
+
+
+def _cache_file() -> Path:
+    from pilotbdft.analysis.native import cache_dir
+    return cache_dir().parent / "code" / f"imports-v{_CACHE_VERSION}.json"
+
+
+def _load_cache():
+    if _STATE["loaded"]:
+        return
+    _STATE["loaded"] = True
+    try:
+        stored = json.loads(_cache_file().read_text())
+    except (OSError, ValueError):
+        return   # no cache yet, or one cut short: parsed again and rewritten
+    for digest, (pairs, table) in stored.items() if isinstance(stored, dict) else ():
+        _PARSED.setdefault(digest, ({(b, n) for b, n in pairs}, dict(table)))
+
+
+def _save_cache(used):
+    if not _STATE["new"]:
+        return
+    _STATE["new"] = False
+    entries = _PARSED if len(_PARSED) <= _CACHE_MAX else {k: _PARSED[k] for k in used}
+    text = json.dumps({k: [sorted(p, key=str), t] for k, (p, t) in entries.items()})
+    path = _cache_file()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".imports-", suffix=".part")
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except OSError:
+        pass   # a cache that cannot be written costs the parse again, nothing else
+
+
+def _parse(name: str, path: Path, data: bytes, used: set) -> tuple:
+    """(imports, lazy table) of module `name` whose file holds `data`."""
+    is_package = path.name == "__init__.py"
+    digest = hashlib.sha256(f"{name}\0{is_package}\0".encode() + data).hexdigest()
+    used.add(digest)
+    hit = _PARSED.get(digest)
+    if hit is None:
+        tree = ast.parse(data, filename=str(path))
+        hit = _PARSED[digest] = (_imports(tree, name, is_package),
+                                 _lazy_table(tree, name) if is_package else {})
+        _STATE["new"] = True
+    return hit
 
 
 def source_closure(module: str, root: Path = _ROOT) -> list:
@@ -104,22 +172,29 @@ def source_closure(module: str, root: Path = _ROOT) -> list:
     """
     if _file(module, root) is None:
         raise ValueError(f"{module}: not a module of pilotbdft")
-    read, lazy_done, todo = {}, set(), [(module, None)]
+    with _LOCK:
+        _load_cache()
+        read, used = _closure(module, root)
+        _save_cache(used)
+    return sorted(read)
+
+
+def _closure(module, root):
+    read, lazy_done, todo, used = {}, set(), [(module, None)], set()
+    find = functools.lru_cache(maxsize=None)(lambda name: _file(name, root))   # this walk's
     while todo:
         name, wanted = todo.pop()
-        path = _file(name, root)
+        path = find(name)
         if name not in read:
-            tree = ast.parse(path.read_bytes(), filename=str(path))
-            is_package = path.name == "__init__.py"
-            read[name] = _lazy_table(tree, name) if is_package else {}
-            todo.extend(_needed(_imports(tree, name, is_package), root))
+            pairs, read[name] = _parse(name, path, path.read_bytes(), used)
+            todo.extend(_needed(pairs, find))
         table = read[name]
         targets = table.values() if wanted is None else [table.get(wanted)]
         for target in targets:
-            if target and (target, None) not in lazy_done and _file(target, root):
+            if target and (target, None) not in lazy_done and find(target):
                 lazy_done.add((target, None))
                 todo.append((target, None))
-    return sorted(read)
+    return read, used
 
 
 @functools.lru_cache(maxsize=None)

@@ -110,3 +110,47 @@ def test_keys_change_with_the_code(monkeypatch):
     first = _base.model_identity(pm)
     monkeypatch.setattr(_base, "source_hash", lambda module: "0" * 64)
     assert _base.model_identity(pm) != first
+
+
+def _cold(monkeypatch, cache):
+    """_code as in a new process whose cache folder is `cache`."""
+    from pilotbdft import _code
+    monkeypatch.setenv("PILOTBDFT_CACHE_DIR", str(cache))
+    monkeypatch.setattr(_code, "_PARSED", {})
+    monkeypatch.setattr(_code, "_STATE", {"loaded": False, "new": False})
+    _code._hash.cache_clear()
+    return _code
+
+
+def test_cached_imports_give_the_closure_parsed_from_scratch(tmp_path, monkeypatch):
+    """The per-file import lists kept between processes: a second process reads them back
+    (parsing nothing) and gets the closure and hash a parse of every file gives."""
+    import ast
+    copy = tmp_path / "pkg" / "pilotbdft"   # a copy: others may edit the working tree meanwhile
+    shutil.copytree(PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__", "*.so"))
+    _code = _cold(monkeypatch, tmp_path)
+    first = source_closure("pilotbdft.jobs.bdft", copy), source_hash("pilotbdft.jobs.bdft", copy)
+    cache = tmp_path / "code" / f"imports-v{_code._CACHE_VERSION}.json"
+    assert cache.is_file() and len(json.loads(cache.read_text())) == len(first[0])
+    _cold(monkeypatch, tmp_path)
+    monkeypatch.setattr(ast, "parse", lambda *a, **k: pytest.fail("parsed a cached file"))
+    assert (source_closure("pilotbdft.jobs.bdft", copy),
+            source_hash("pilotbdft.jobs.bdft", copy)) == first
+
+
+def test_a_damaged_or_stale_cache_is_not_trusted(tmp_path, monkeypatch):
+    """Cut-short JSON is parsed again; an edited file has a new key, so its old entry is
+    never used (the entry of a file now importing one more module)."""
+    copy = tmp_path / "pkg" / "pilotbdft"
+    shutil.copytree(PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__", "*.so"))
+    _code = _cold(monkeypatch, tmp_path / "cache")
+    before = source_closure("pilotbdft.io.store", copy)
+    assert "pilotbdft.bondgraph.memo" not in before
+    cache = tmp_path / "cache" / "code" / f"imports-v{_code._CACHE_VERSION}.json"
+    cache.write_text(cache.read_text()[:100])
+    _cold(monkeypatch, tmp_path / "cache")
+    assert source_closure("pilotbdft.io.store", copy) == before
+    store = copy / "io" / "store.py"
+    store.write_text(store.read_text() + "\ndef _f():\n    import pilotbdft.bondgraph.memo\n")
+    _cold(monkeypatch, tmp_path / "cache")
+    assert "pilotbdft.bondgraph.memo" in source_closure("pilotbdft.io.store", copy)
