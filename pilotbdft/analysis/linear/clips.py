@@ -92,8 +92,9 @@ def clip_slopes(arguments, tol=KINK_TOL) -> np.ndarray:
 
 
 def argument_gradients(pm, x, p, index, idx) -> np.ndarray:
-    """d(clip argument)/dx of some muscles, by central differences (the argument is smooth:
-    a length and a lengthening speed).
+    """d(clip argument)/dx of some muscles, by central differences of step 1e-7 (relative
+    where a state exceeds 1 in magnitude); the argument is smooth: a length and a
+    lengthening speed.
 
     Parameters
     ----------

@@ -14,9 +14,10 @@ The task parameters are theta = (kp, kv, c):
 At each theta the linear pilot (`linear_pilot`, `linearize_pilot`: the static equilibrium
 by Newton and the kink rule) is augmented with the muscles' activation deviations as
 outputs (clip slope of the rule times the Jacobian of the clip argument a0 + kp x + kv v
-in the state, by central differences, step `FD_STATE_STEP`), reduced to its minimal part
-and put in series with the disturbance's shaping filter (`disturbance`). The Lyapunov
-equation A P + P A^T + B B^T = 0 of the series system gives every output's variance:
+in the state, by central differences: `linear.clips.argument_gradients`), reduced to its
+minimal part and put in series with the disturbance's shaping filter (`disturbance`). The
+Lyapunov equation A P + P A^T + B B^T = 0 of the series system gives every output's
+variance:
 
 * ``stick_angle_variance_rad2``: E[theta_stick^2];
 * ``grip_force_variance_N2``: E[F^2] of the lateral force of the forearm on hand + stick
@@ -38,15 +39,15 @@ import numpy as np
 import scipy.linalg as sla
 
 from pilotbdft.analysis.activations.graph import posture_vector
-from pilotbdft.analysis.linear.pilot import linear_pilot, reflex_arguments
+from pilotbdft.analysis.linear.clips import argument_gradients
+from pilotbdft.analysis.linear.pilot import linear_pilot
 from pilotbdft.analysis.linear.statespace import freqresp, linearize_pilot
 from pilotbdft.analysis.operating import operating_point
 from pilotbdft.analysis.tasks.disturbance import Disturbance, shaping_filter
 
 __all__ = ["CostOptions", "TaskPilot", "lyapunov_variances", "minimal_part", "cost_of",
-           "FD_STATE_STEP", "INPUT_NAMES", "OUTPUT_NAMES", "C_MIN", "REFERENCE", "TASK_ERROR"]
+           "INPUT_NAMES", "OUTPUT_NAMES", "C_MIN", "REFERENCE", "TASK_ERROR"]
 
-FD_STATE_STEP = 1e-7        # state units: central differences of the clip argument
 POSTURE_SCALE_DEG = 1.0     # deg: residual scale of the posture least squares
 NEUTRAL_TOL = 1e-4          # 1/s: modes below this are the redundant coordinates' (as reduce)
 # the co-contraction's lower end: a tonic floor of 0.5 % activation on every muscle.
@@ -197,15 +198,12 @@ class TaskPilot:
             for kp, kv in ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0)):
                 q = self._params(np.zeros(n), kp, kv)
                 q[self.eq.param_slices["l_op"]] = p[self.eq.param_slices["l_op"]]
-                grads.append(self._argument_jacobian(op.x, q))
+                grads.append(argument_gradients(self.pm, op.x, q, np.arange(n),
+                                                np.arange(op.x.size)))
             grads = [grads[0], grads[1] - grads[0], grads[2] - grads[0]]
             self._nodes[key] = {"a0": a0, "op": op, "grads": grads,
                                 "posture_error_deg": float(np.max(np.abs(r))) * POSTURE_SCALE_DEG}
         return self._nodes[key]
-
-    def _argument_jacobian(self, x, p, h=FD_STATE_STEP):
-        f = lambda xx: reflex_arguments(self.pm, xx, p)
-        return np.array([(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(x.size)]).T
 
     @property
     def gain_names(self) -> list:
