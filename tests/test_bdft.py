@@ -265,7 +265,7 @@ def test_warm_up_builds_what_the_sweep_then_uses():
     runner = SweepRunner(build_pilot_model(params, with_pilot=False))
     runner.warm_up()
     eq = runner.eq
-    # the native Jacobian is kept once its library exists (compiled in the background)
+    # the native Jacobian is kept when there is native code (compiled on first need)
     kept = eq.__dict__["_memo"]
     built = (settle_tools(eq), kept["jacobian"], kept["_native_rates"], kept.get("_native_jacobian"))
     ds = runner.run(Setting(pilot=False, amplitude=0.1), [1.0, 3.0])

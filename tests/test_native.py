@@ -25,8 +25,8 @@ def _fn(scale=1.0):
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("PILOTBDFT_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(nat, "_LOADED", {})
-    monkeypatch.setattr(nat, "_PATHS", {})
+    for name, empty in (("_LOADED", {}), ("_PATHS", {}), ("_BUILDING", {}), ("_FAILED", set())):
+        monkeypatch.setattr(nat, name, empty)
     return tmp_path
 
 
@@ -94,24 +94,39 @@ def test_reduced_rates_through_a_full_function_equal_the_reduced_function():
             np.testing.assert_allclose(np.array(a), np.array(b), rtol=1e-13, atol=1e-13)
 
 
-@pytest.mark.skipif(nat._compiler() is None, reason="no C compiler")
-def test_wait_false_uses_the_cache_only_and_compiling_builds_it_now(cache, monkeypatch):
-    """wait=False outside `compiling()`: the function itself, nothing started or written
-    (no background process); inside it, compiled at once; later calls load the file."""
+def _levels_started(monkeypatch):
+    """A spy on the compiler runs: the optimisation level of each, in order."""
     started = []
     real_popen = nat.subprocess.Popen
-    monkeypatch.setattr(nat.subprocess, "Popen", lambda *a, **k: started.append(a) or real_popen(*a, **k))
+    monkeypatch.setattr(nat.subprocess, "Popen", lambda cmd, *a, **k: started.append(
+        next(c for c in cmd if c.startswith("-O"))) or real_popen(cmd, *a, **k))
+    return started
+
+
+@pytest.mark.skipif(nat._compiler() is None, reason="no C compiler")
+def test_a_large_source_compiles_quick_first_and_compiling_upgrades_it(cache, monkeypatch):
+    """First need: compiled at once (no VM fallback), a large source at -O0; inside
+    `compiling()`, rebuilt at -O1; a later process loads the -O1 file without compiling;
+    a small source compiles at -O1 directly. Every library equals the VM's numbers."""
+    started = _levels_started(monkeypatch)
+    monkeypatch.setattr(nat, "LARGE_SOURCE_BYTES", 100)       # the toy's C counts as large
     f = _fn(scale=3.0)
-    assert nat.native(f, wait=False) is f
-    assert nat.native_library("toy_lib", "later", lambda: [f], wait=False) is None
-    assert started == [] and not list(cache.glob("native/*.so"))
-    with nat.compiling():
-        g = nat.native(f, wait=False)
-        path = nat.native_library("toy_lib", "later", lambda: [f], wait=False)
-    assert g.class_name() == "External" and path is not None and len(started) == 2
-    np.testing.assert_array_equal(np.array(g(np.ones(3), np.ones(2))), np.array(f(np.ones(3), np.ones(2))))
-    monkeypatch.setattr(nat, "_LOADED", {})                    # as in a later process
-    assert nat.native(f, wait=False).class_name() == "External" and len(started) == 2
+    x, p = np.ones(3), np.ones(2)
+    g = nat.native(f)
+    assert g.class_name() == "External" and started == ["-O0"]
+    path = nat.native_library("toy_lib", "later", lambda: [f])
+    assert path is not None and started == ["-O0", "-O0"]
+    with nat.compiling():                                      # as `pilotbdft compile` does
+        g1 = nat.native(f)
+        path1 = nat.native_library("toy_lib", "later", lambda: [f])
+    assert started == ["-O0", "-O0", "-O1", "-O1"] and path1 != path
+    for fn in (g, g1, ca.external("toy_rates", path), ca.external("toy_rates", path1)):
+        np.testing.assert_array_equal(np.array(fn(x, p)), np.array(f(x, p)))
+    monkeypatch.setattr(nat, "_PATHS", {})                     # as in a later process
+    assert nat.native_library("toy_lib", "later", lambda: [f]) == path1 and len(started) == 4
+    monkeypatch.setattr(nat, "LARGE_SOURCE_BYTES", 10 ** 9)
+    nat.native(_fn(scale=4.0))
+    assert started[-1] == "-O1" and len(started) == 5
     assert {p.name.rsplit("_", 1)[0] for p in nat.libraries()} == {"toy_rates", "toy_lib"}
 
 
@@ -128,7 +143,7 @@ def test_a_library_of_several_functions_loads_each_by_name(cache, monkeypatch):
     x, p, yv = rng.standard_normal(3), rng.standard_normal(2), rng.standard_normal(2)
     np.testing.assert_array_equal(np.array(ca.external("toy_rates", path)(x, p)), np.array(f(x, p)))
     np.testing.assert_array_equal(np.array(ca.external("toy_other", path)(yv)), np.array(g(yv)))
-    monkeypatch.setattr(nat, "_LOADED", {})                    # as in a later process
+    monkeypatch.setattr(nat, "_PATHS", {})                     # as in a later process
     assert nat.native_library("toy_lib", "toy key", lambda: built.append(2) or [f, g]) == path
     assert built == [1]
     monkeypatch.setenv("PILOTBDFT_NATIVE", "0")
@@ -238,9 +253,9 @@ def _toy_pendulum():
 
 @pytest.mark.skipif(nat._compiler() is None, reason="no C compiler")
 def test_native_integrator_equals_the_vm_one_and_its_gradient_the_differences(cache):
-    """free_integrator(native=True): without the library in the cache the oracle is
-    CasADi's VM one; inside `compiling()` the oracle and the functions CVODES derives from
-    it are compiled into one library; once it exists every function CVODES calls (forward and adjoint) is native, and J and
+    """free_integrator(native=True): the oracle and the functions CVODES derives from it
+    are compiled into one library on first need; every function CVODES calls (forward
+    and adjoint) is then native, and J and
     its adjoint gradient equal the VM's to round-off; the gradient equals fourth-order
     central differences of J (h = 1e-2: truncation ~h^4 J^(5) / 30 ~ 1e-9; J's error at
     rtol 1e-10, over h, ~1e-8: 1e-6 of the largest component allows both)."""
@@ -254,12 +269,9 @@ def test_native_integrator_equals_the_vm_one_and_its_gradient_the_differences(ca
         J = ca.sum1(F(x0=[0.8, 0.0], p=p)["qf"])
         return ca.Function("fg", [p], [J, ca.gradient(J, p)])
     vm = cost(False)
-    first = cost(True)                                        # nothing compiled yet: the VM
-    assert "External" not in {f.class_name() for f in first.find_functions()}
-    with nat.compiling():                                     # as `pilotbdft compile` does
-        cost(True)
-    assert list((cache / "native").glob("cvodes_dae_*.so"))
+    assert "External" not in {f.class_name() for f in vm.find_functions()}
     fast = cost(True)
+    assert list((cache / "native").glob("cvodes_dae_*.so"))
     kinds = {f.name(): f.class_name() for f in fast.find_functions()}
     for name in ("dae", "daeF", "jacF", "quadF", "daeB", "quadB", "adj1_dae"):
         assert kinds[name] == "External", name
@@ -316,3 +328,29 @@ def test_compile_command_fills_the_cache_the_main_job_reads(tmp_path):
     lines = later.stdout.strip().splitlines()
     assert lines[-1] == "External" and lines[-2] == "['cvodes_dae', 'lin', 'ode']", lines
     assert "compiling" not in later.stderr, later.stderr
+
+
+@pytest.mark.skipif(nat._compiler() is None, reason="no C compiler")
+def test_beside_compiles_libraries_at_the_same_time_and_waits_for_them(cache, tmp_path, monkeypatch):
+    """Two new functions under `beside`: their compiler runs overlap in time (a wrapper
+    around the real compiler logs start and end), `native` inside the block waits for
+    its library, and when the block ends no compile thread is left; numbers as the VM's."""
+    log = tmp_path / "runs"
+    cc = tmp_path / "cc.sh"
+    cc.write_text(f"#!/bin/sh\necho start $(date +%s.%N) >> {log}\nsleep 1\n"
+                  f"{nat._compiler()} \"$@\"\nrc=$?\necho end $(date +%s.%N) >> {log}\nexit $rc\n")
+    cc.chmod(0o755)
+    monkeypatch.setenv("CC", str(cc))
+    f, g = _fn(scale=5.0), _fn(scale=6.0)
+    with nat.beside([f, g]):
+        h = nat.native(f)                                     # waits for f's compiler
+        assert h.class_name() == "External"
+    assert not [t for t in threading.enumerate() if t.name.startswith("compile ")]
+    events = [line.split() for line in log.read_text().splitlines()]
+    starts = sorted(float(t) for kind, t in events if kind == "start")
+    ends = sorted(float(t) for kind, t in events if kind == "end")
+    assert len(starts) == len(ends) == 2 and starts[1] < ends[0]   # they overlapped
+    x, p = np.ones(3), np.ones(2)
+    for fn in (f, g):
+        np.testing.assert_array_equal(np.array(nat.native(fn)(x, p)), np.array(fn(x, p)))
+    assert len(starts) == 2                                   # loaded, not compiled again

@@ -186,11 +186,9 @@ def test_side_work_runs_beside_the_optimisations(tmp_path, pilot):
 @pytest.mark.slow
 def test_native_cost_equals_the_vm_cost(cost, monkeypatch):
     """J and dJ/dp with the reduced equations' right-hand side and the functions CVODES
-    derives from it as native code (compiled here, ~35 s, if this machine has no library
-    yet) equal those of CasADi's VM to round-off: the same operations in the same order."""
-    from pilotbdft.analysis import compiled, native
-    monkeypatch.setattr(compiled, "native_library",
-                        lambda *a, **k: native.native_library(*a, **{**k, "wait": True}))
+    derives from it as native code (compiled here, ~8 s at -O0, if this machine has no
+    library yet) equal those of CasADi's VM to round-off: the same operations in the same order."""
+    from pilotbdft.analysis import native
 
     def fg(on_native):
         p, sol = cost.graph._integrate(native=on_native)

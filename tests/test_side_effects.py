@@ -88,7 +88,7 @@ def _processes_with(marker):
 @pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="needs /proc")
 def test_the_main_job_on_an_empty_cache_leaves_no_process_running(tmp_path):
     """`pilotbdft bdft` with nothing compiled yet: it compiles what it needs in the
-    foreground (one line on stderr each) and, once it has exited, nothing it started
+    foreground (lines on stderr for each), the large Jacobian too, and, once it has exited, nothing it started
     (compiler, cc1, Python helpers) is still running or still writing to the cache."""
     marker = f"PILOTBDFT_TEST_RUN={uuid.uuid4().hex}"
     key, value = marker.split("=")
@@ -101,6 +101,7 @@ def test_the_main_job_on_an_empty_cache_leaves_no_process_running(tmp_path):
     left = _processes_with(marker)
     assert not left, left
     assert "compiling ode_" in done.stderr                # the rates: in the foreground
+    assert "compiling lin_" in done.stderr                # and the Jacobian: no VM left for later
     cache = tmp_path / "cache" / "native"
     names = sorted(p.name for p in cache.iterdir())
     # no process of the run is left (above), so nothing can write there any more

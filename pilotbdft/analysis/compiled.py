@@ -176,14 +176,14 @@ def native_oracle(oracle: ca.Function, opts: dict) -> ca.Function:
     """The DAE `oracle` of a CVODES integrator as native code, with the functions CVODES
     derives from it for a solve with adjoint sensitivities (daeF, jacF, quadF, daeB,
     quadB, adj1_dae) in the same library, where the integrator finds them by name:
-    the same operations as CasADi's VM, ~3x faster on the pilot. Used when the library is
-    in the cache: `pilotbdft compile` builds it (about 35 s for the pilot at -O1);
-    `oracle` itself until then or without a compiler."""
+    the same operations as CasADi's VM, ~3x faster on the pilot. Compiled on first need
+    (`analysis.native`: 7.5 s for the pilot at -O0; `pilotbdft compile` builds it at -O1,
+    about 28 s); `oracle` itself without a compiler."""
     def derived():
         F = ca.integrator("free", "cvodes", oracle, 0.0, [1.0], opts)
         fns = [*F.find_functions(), *F.reverse(1).find_functions()]
         return list({f.name(): f for f in fns if f.class_name() == "SXFunction"}.values())
     # the derived functions follow from the oracle (and CasADi's version, in the key)
     lib = native_library("cvodes_" + oracle.name(), "cvodes adjoint\n" + oracle.serialize(),
-                         derived, wait=False)
+                         derived)
     return oracle if lib is None else ca.external(oracle.name(), lib)

@@ -5,22 +5,26 @@ the same function compiled by the system C compiler (-O1) takes ~0.5 ms, with id
 results (the same operations in the same order; benchmarks/periodic.py). Compiling takes a
 few seconds, so the shared library is kept in the user's cache folder
 (`PILOTBDFT_CACHE_DIR`, else `$XDG_CACHE_HOME/pilotbdft`, else `~/.cache/pilotbdft`), named
-by a hash of the function's serialized form, CasADi's version, the compiler and its
-flags: a later process that needs the same function loads it in milliseconds, and any
+by a hash of the function's serialized form, CasADi's version, the compiler and the
+optimisation level: a later process that needs the same function loads it in milliseconds, and any
 change to the model gives another file. Without a C compiler, if compiling fails, or with
 `PILOTBDFT_NATIVE=0`, the function itself is returned: slower, never different.
 
-Compilation runs in the calling process, never in the background: one line on stderr
-says what is compiled and where it is kept. The compiler runs in a process group of its
+Compilation runs in the calling process when a function is first needed, never in the
+background: a line on stderr says what is compiled and where it is kept, another every
+10 s while it runs and one when it is done. The compiler runs in a process group of its
 own, killed as a whole (gcc and cc1) on a timeout, Ctrl-C or any error. Processes that
 need the same library at the same time take turns on a lock file (`fcntl.flock`, released
-by the kernel if a holder dies): one compiles, the others then load its file.
+by the kernel if a holder dies): one compiles, the others then load its file. Threads of
+one process that need different libraries compile them at the same time.
 
-`wait=False` is for functions whose compilation costs more than a first run saves (the
-pilot's full Jacobian: 13.7 s at -O1; the CVODES adjoint library of the optimiser: about
-35 s and 580 MB of compiler memory): their library is used if it is in the cache, else
-the function itself. `pilotbdft compile` (`jobs.compile`) builds them ahead of time,
-inside `compiling()`, where `wait=False` compiles too.
+Two optimisation levels. A generated source over 1 MB (the pilot's full Jacobian, 2.4 MB;
+the optimiser's CVODES adjoint library, 4.5 MB) is compiled at -O0 on first need: on this
+2-core machine 4.1 s and 7.5 s, against 10.4 s and 27.5 s at -O1, for a main job about
+2.5 s slower per run than with both at -O1 (2026-12-24, idle; benchmarks/README.md).
+Smaller sources compile at -O1. `pilotbdft compile` (`jobs.compile`, inside `compiling()`)
+builds every library at -O1; a process loads the -O1 file when there is one, else the
+-O0 file. So a first run finishes what it starts, and no later run stays on CasADi's VM.
 
 `native_library` puts several functions into one library, where `ca.external(name, path)`
 finds each by name: an integrator built on an external oracle asks it (by name) for the
@@ -29,6 +33,7 @@ functions it derives, so the oracle's derivatives can be native too.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import logging
 import os
@@ -45,14 +50,20 @@ import casadi as ca
 
 from pilotbdft.analysis import interrupt
 
-__all__ = ["native", "native_library", "cache_dir", "compiling", "libraries"]
+__all__ = ["native", "native_library", "beside", "cache_dir", "compiling", "libraries"]
 
-FLAGS = ("-O1", "-shared", "-fPIC")
+OPTIMISED = ("-O1",)   # small functions, and everything `pilotbdft compile` builds
+QUICK = ("-O0",)       # large sources compiled on first need (see the module docstring)
+SHARED = ("-shared", "-fPIC")
+LARGE_SOURCE_BYTES = 1_000_000
 TIMEOUT_S = 600
+PROGRESS_S = 10.0
 _LOCK = threading.RLock()
-_LOADED: dict = {}
-_PATHS: dict = {}   # key -> the library file loaded for it
-_EAGER = [0]   # > 0 inside compiling(): wait=False compiles as well
+_LOADED: dict = {}     # library file -> the external function loaded from it
+_PATHS: dict = {}      # file name -> the library file in use
+_BUILDING: dict = {}   # library file -> the lock of the threads that need it
+_FAILED: set = set()   # libraries whose compilation failed in this process
+_EAGER = [0]   # > 0 inside compiling(): build the optimised level of every library
 _log = logging.getLogger(__name__)
 _FAILURES = (OSError, RuntimeError, subprocess.SubprocessError)
 
@@ -72,8 +83,8 @@ def _compiler():
 
 @contextlib.contextmanager
 def compiling():
-    """Compile every native function requested in the block, also those asked for with
-    ``wait=False`` (which are otherwise used only when already in the cache).
+    """Compile every native function requested in the block at the optimised level, also
+    those whose large source a first need compiled at the quick level.
 
     Returns
     -------
@@ -85,8 +96,8 @@ def compiling():
     >>> import casadi as ca
     >>> from pilotbdft.analysis import native
     >>> x = ca.SX.sym("x")
-    >>> with native.compiling():   # compiled now (or found), kept in cache_dir()
-    ...     g = native.native(ca.Function("square", [x], [x * x]), wait=False)
+    >>> with native.compiling():   # at the optimised level, kept in cache_dir()
+    ...     g = native.native(ca.Function("square", [x], [x * x]))
     >>> float(g(3.0))
     9.0
     """
@@ -117,62 +128,186 @@ def libraries() -> list:
         return list(_PATHS.values())
 
 
-def _key(text, cc):
-    return hashlib.sha256("\n".join([text, ca.__version__, cc, *FLAGS]).encode()).hexdigest()[:24]
+def _key(text, cc, level):
+    return hashlib.sha256("\n".join([text, ca.__version__, cc, *level, *SHARED]).encode()).hexdigest()[:24]
 
 
-def native(fn: ca.Function, wait=True) -> ca.Function:
-    """fn as native code (see the module docstring), or fn itself when that is not
-    possible (or, with wait=False outside `compiling()`, not in the cache). Thread-safe:
-    concurrent callers share one compilation."""
-    cc = _compiler()
-    if os.environ.get("PILOTBDFT_NATIVE", "1") == "0" or cc is None:
-        return fn
-    key = _key(fn.serialize(), cc)
+def _paths(name, text, cc):
+    """The library files of `name` at the optimised and at the quick level, in that order."""
+    return [cache_dir() / f"{name}_{_key(text, cc, level)}.so" for level in (OPTIMISED, QUICK)]
+
+
+def _thread_lock(path):
     with _LOCK:
-        if key in _LOADED:
-            return _LOADED[key]
-        lib = cache_dir() / f"{fn.name()}_{key}.so"
-        if not lib.exists() and not (wait or _EAGER[0]):
-            _log.info("%s runs on CasADi's VM: `pilotbdft compile` makes it native", fn.name())
-            return fn
-        try:
-            if not lib.exists():
-                _compile([fn], lib, cc)
-            _LOADED[key] = ca.external(fn.name(), str(lib))
-            _PATHS[key] = lib
-        except _FAILURES as exc:
-            _warn(fn.name(), exc)
-            _LOADED[key] = fn
-        return _LOADED[key]
+        return _BUILDING.setdefault(path, threading.Lock())
 
 
-def native_library(name: str, key: str, functions, wait=True):
-    """The path of a shared library holding the CasADi functions `functions()` returns
-    (each under its own name), or None when that is not possible (or, with wait=False
-    outside `compiling()`, not in the cache). `key`: text that determines the functions
-    (e.g. the serialized function they all derive from); the file is named by its hash
-    with CasADi's version, the compiler and its flags, and kept like `native`'s.
-    `functions` is called only when the library is compiled."""
+def _library(name, text, functions, later=None):
+    """The cached library of `name` (keyed by `text`), compiled now if missing (or, inside
+    `compiling()`, if it exists only at the quick level); None when native code is off or
+    compiling fails. Threads of a process share each library; different libraries compile
+    concurrently. With a list `later`, the source is generated now but compiled on a
+    thread appended to it, and None is returned: a later request waits for that thread."""
     cc = _compiler()
     if os.environ.get("PILOTBDFT_NATIVE", "1") == "0" or cc is None:
         return None
-    digest = _key(key, cc)
-    with _LOCK:
-        if digest in _LOADED:
-            return _LOADED[digest]
-        lib = cache_dir() / f"{name}_{digest}.so"
-        if not lib.exists() and not (wait or _EAGER[0]):
-            _log.info("%s runs on CasADi's VM: `pilotbdft compile` makes it native", name)
+    best, quick = _paths(name, text, cc)
+    upgrade = bool(_EAGER[0])
+    lock = _thread_lock(best)
+    lock.acquire()
+    try:
+        hit = next((f for f in ((best,) if upgrade else (best, quick)) if f in _PATHS.values()), None)
+        if hit is not None or best in _FAILED:
+            return hit
+        with contextlib.ExitStack() as held:   # the lock file and the temporary folder
+            build = _generate(held, functions, best, quick, cc, upgrade)
+            if isinstance(build, Path):   # found, compiled by another process
+                return _found(build)
+            if later is None:
+                return _found(build())
+            thread = threading.Thread(target=_build_then_release, name=f"compile {name}",
+                                      args=(build, held.pop_all(), lock, name, best))
+            later.append(thread)
+            lock = None   # released by the thread
+            thread.start()
             return None
-        try:
-            if not lib.exists():
-                _compile(functions, lib, cc)
-            _LOADED[digest], _PATHS[digest] = str(lib), lib
-        except _FAILURES as exc:
-            _warn(name, exc)
-            _LOADED[digest] = None
-        return _LOADED[digest]
+    except _FAILURES as exc:
+        _failed(name, best, exc)
+        return None
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _found(lib):
+    with _LOCK:
+        _PATHS[lib.name] = lib
+    return lib
+
+
+def _failed(name, best, exc):
+    _warn(name, exc)
+    _FAILED.add(best)   # not tried again in this process
+
+
+def _build_then_release(build, held, lock, name, best):
+    """A compiler run on a thread of its own (`beside`); a Ctrl-C ends it quietly (the
+    main thread reports it)."""
+    try:
+        _found(build())
+    except _FAILURES as exc:
+        _failed(name, best, exc)
+    except KeyboardInterrupt:
+        _FAILED.add(best)
+    finally:
+        held.close()
+        lock.release()
+
+
+@contextlib.contextmanager
+def beside(functions):
+    """Compile those of `functions` that are not in the cache on threads of this process
+    while the block runs: their C sources are generated at once, in this thread, and the
+    compiler runs beside the block's work. `native(f)` waits for f's compiler; the end of
+    the block waits for all of them, so none outlives it (a Ctrl-C ends them at once).
+
+    Parameters
+    ----------
+    functions : sequence of casadi.Function
+        Functions the block (or what follows it) will ask `native` for.
+
+    Returns
+    -------
+    context manager
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> from pilotbdft.analysis import native
+    >>> x = ca.SX.sym("x")
+    >>> f = ca.Function("fourth", [x], [x ** 4])
+    >>> with native.beside([f]):
+    ...     pass                      # other work, while f compiles
+    >>> float(native.native(f)(2.0))
+    16.0
+    """
+    threads = []
+    for fn in functions:
+        _library(fn.name(), fn.serialize(), lambda fn=fn: [fn], later=threads)
+    try:
+        yield
+    finally:
+        for thread in threads:
+            thread.join()
+
+
+def native(fn: ca.Function) -> ca.Function:
+    """`fn` as native code (see the module docstring): loaded from the cache, compiled
+    first if it is not there; `fn` itself when native code is off or compiling fails.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        An SX function (its serialized form names the library).
+
+    Returns
+    -------
+    casadi.Function
+        An external function with the same inputs and outputs, or `fn`.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> from pilotbdft.analysis import native
+    >>> x = ca.SX.sym("x")
+    >>> g = native.native(ca.Function("cube", [x], [x ** 3]))
+    >>> float(g(2.0))
+    8.0
+    """
+    text = fn.serialize()
+    lib = _library(fn.name(), text, lambda: [fn])
+    if lib is None:
+        return fn
+    with _LOCK:
+        loaded = _LOADED.get(lib)
+        if loaded is None:
+            loaded = _LOADED[lib] = ca.external(fn.name(), str(lib))
+        return loaded
+
+
+def native_library(name: str, key: str, functions):
+    """The path of a shared library holding the CasADi functions `functions()` returns
+    (each under its own name, for `casadi.external(name, path)`), compiled first if it is
+    not in the cache.
+
+    Parameters
+    ----------
+    name : str
+        The library's name (the start of its file name).
+    key : str
+        Text that determines the functions (e.g. the serialized function they all derive
+        from); the file is named by its hash with CasADi's version, the compiler and the
+        optimisation level.
+    functions : callable
+        Returns the functions; called only when the library is compiled.
+
+    Returns
+    -------
+    str or None
+        The library's path; None when native code is off or compiling fails.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> from pilotbdft.analysis import native
+    >>> x = ca.SX.sym("x")
+    >>> path = native.native_library("pair", "x^2 and x^3", lambda: [
+    ...     ca.Function("sq", [x], [x ** 2]), ca.Function("cu", [x], [x ** 3])])
+    >>> float(ca.external("cu", path)(2.0)) if path else 8.0
+    8.0
+    """
+    lib = _library(name, key, functions)
+    return None if lib is None else str(lib)
 
 
 def _warn(name, exc):
@@ -198,28 +333,39 @@ def _file_lock(path: Path):
         os.close(fd)   # closing releases the lock
 
 
-def _compile(fns, lib: Path, cc):
-    """Unless another process has meanwhile: C source by CasADi's code generator, compiled
-    in a temporary folder and moved into place atomically (a reader finds either no file
-    or a whole one). `fns`: a list of functions, or a callable that returns them."""
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    with _file_lock(lib.with_suffix(".lock")):
-        if lib.exists():   # compiled by another process while this one waited
-            return
-        fns = list(fns() if callable(fns) else fns)
-        print(f"pilotbdft: compiling {lib.name} (native code, once per machine; kept in "
-              f"{lib.parent})", file=sys.stderr, flush=True)
-        with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-            gen = ca.CodeGenerator(f"{lib.stem.rsplit('_', 1)[0]}.c", {"with_header": False})
-            for f in fns:
-                gen.add(f)
-            src = gen.generate(tmp + os.sep)
-            out = Path(tmp) / lib.name
-            _run_compiler([cc, *FLAGS, src, "-o", str(out)])
-            os.replace(out, lib)
+def _generate(held, fns, best: Path, quick: Path, cc, upgrade=False):
+    """Under the lock file of `best` (entered on `held`): the file to load, when `best`
+    (optimised) or, unless `upgrade`, `quick` exists (another process may have compiled it
+    while this one waited); else a callable that compiles the C source generated now by
+    CasADi's code generator (in a temporary folder on `held`) into the file to load."""
+    best.parent.mkdir(parents=True, exist_ok=True)
+    held.enter_context(_file_lock(best.with_suffix(".lock")))
+    if best.exists() or (quick.exists() and not upgrade):
+        return best if best.exists() else quick
+    tmp = held.enter_context(tempfile.TemporaryDirectory(dir=best.parent))
+    gen = ca.CodeGenerator(f"{best.stem.rsplit('_', 1)[0]}.c", {"with_header": False})
+    for f in fns():
+        gen.add(f)
+    src = gen.generate(tmp + os.sep)
+    size = os.path.getsize(src)
+    lib, level = (quick, QUICK) if size > LARGE_SOURCE_BYTES and not upgrade else (best, OPTIMISED)
+    print(f"pilotbdft: compiling {lib.name} ({size / 1e6:.1f} MB of C at {level[0]}; native "
+          f"code, once per machine; kept in {lib.parent})", file=sys.stderr, flush=True)
+    return functools.partial(_compile, [cc, *level, *SHARED, src], Path(tmp) / lib.name, lib)
 
 
-def _run_compiler(cmd, timeout=TIMEOUT_S):
+def _compile(cmd, out: Path, lib: Path) -> Path:
+    """Run the compiler into `out`, then move it into place atomically (a reader finds
+    either no file or a whole one)."""
+    started = time.monotonic()
+    _run_compiler([*cmd, "-o", str(out)], label=lib.name)
+    os.replace(out, lib)
+    print(f"pilotbdft: compiled {lib.name} in {time.monotonic() - started:.1f} s",
+          file=sys.stderr, flush=True)
+    return lib
+
+
+def _run_compiler(cmd, timeout=TIMEOUT_S, label=None):
     """Run the compiler command `cmd` in a process group of its own and wait for it. On
     a timeout, a pending Ctrl-C (`interrupt.check`, also on another thread) or any other
     exception while waiting, the whole group (the driver gcc and its cc1, as) is killed
@@ -228,7 +374,7 @@ def _run_compiler(cmd, timeout=TIMEOUT_S):
         proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                 stderr=err, process_group=0)
         try:
-            _wait(proc, cmd, timeout)
+            _wait(proc, cmd, timeout, label)
         except BaseException:
             _kill_group(proc)
             raise
@@ -238,15 +384,22 @@ def _run_compiler(cmd, timeout=TIMEOUT_S):
                                                 stderr=err.read().decode(errors="replace"))
 
 
-def _wait(proc, cmd, timeout):
-    """Wait for proc, looking at the clock and for Ctrl-C ten times a second."""
-    deadline = time.monotonic() + timeout
+def _wait(proc, cmd, timeout, label=None):
+    """Wait for proc, looking at the clock and for Ctrl-C ten times a second; a progress
+    line on stderr every PROGRESS_S while it runs (for `label`)."""
+    start = time.monotonic()
+    deadline, said = start + timeout, start
     while True:
         try:
             return proc.wait(timeout=0.1)
         except subprocess.TimeoutExpired:
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if now > deadline:
                 raise subprocess.TimeoutExpired(cmd, timeout) from None
+            if label and now - said >= PROGRESS_S:
+                said = now
+                print(f"pilotbdft: still compiling {label}, {now - start:.0f} s",
+                      file=sys.stderr, flush=True)
             interrupt.check()
 
 

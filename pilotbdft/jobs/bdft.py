@@ -21,7 +21,8 @@ import numpy as np
 import xarray as xr
 
 from pilotbdft.io.provenance import recorded
-from pilotbdft.analysis import interrupt
+from pilotbdft.analysis import interrupt, native
+from pilotbdft.analysis.steady.space import native_functions
 from pilotbdft._code import source_hash
 from pilotbdft.analysis.steady.sweep import (BDFT_COLUMNS, SweepIO, SweepOptions,
                               SweepRunner, freq_key,
@@ -281,8 +282,10 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model=None, 
     def sweep_found(i, res):   # a setting's units, while the others are still optimised
         sweep_setting(sweeps.runner, sweeps.store, pilots[i], sweeps.freqs,
                       np.asarray(res.a0, float), progress, name)
-    prefetch(pm, sweeps.a0_store, act.a0, _gains(pilots), act.method, progress,
-             side=bare_sweep if bares else None, then=sweep_found)
+    # a first run compiles the sweep's Jacobian beside the optimiser's adjoint library
+    with native.beside(native_functions(sweeps.runner.eq) if optimising else ()):
+        prefetch(pm, sweeps.a0_store, act.a0, _gains(pilots), act.method, progress,
+                 side=bare_sweep if bares else None, then=sweep_found)
     results, summary = [], []
     for i, s in enumerate(settings):
         if s.pilot:

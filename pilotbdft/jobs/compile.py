@@ -1,11 +1,10 @@
-"""The native code of the main job's models, compiled ahead of time into the cache.
+"""The native code of the main job's models, compiled ahead of time at -O1 into the cache.
 
-`pilotbdft bdft` compiles the small functions it needs in the foreground (the right-hand
-sides: seconds) and uses CasADi's VM for the two large ones unless they are cached: the
-full model's Jacobian (harmonic balance's Floquet and coupled steps) and the optimiser's
-CVODES adjoint library (about 50 s of compiling in all and ~580 MB of compiler memory,
-more than a first run saves). This job builds those, once per machine and model
-(`analysis.native`); later runs load them in milliseconds.
+`pilotbdft bdft` compiles what it needs when it first needs it, the two large libraries
+(the full model's Jacobian, for harmonic balance's Floquet and coupled steps, and the
+optimiser's CVODES adjoint library) at -O0, which builds 2.5-3.7x faster (`analysis.native`).
+This job builds every library of those models at -O1 (about 40 s and ~580 MB of compiler
+memory on an empty cache), which later runs load instead: a main job about 2.5 s faster.
 """
 from __future__ import annotations
 

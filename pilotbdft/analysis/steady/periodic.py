@@ -189,8 +189,8 @@ class PeriodicProblem:
         return self.split.resolvent_apply(s, r)
 
     def jacobian_fn(self):
-        """(t, x, u, p) -> (df/dx, df/du) of the model: native code once compiled (ahead
-        of time, by `pilotbdft compile`: `native(wait=False)`), else CasADi's VM."""
+        """(t, x, u, p) -> (df/dx, df/du) of the model: native code (`analysis.native`),
+        else CasADi's VM."""
         return model_jacobian(self.eq)
 
     # ----------------------------------------------------------------- the solver

@@ -9,7 +9,7 @@ from pilotbdft.bondgraph.reduction import ReducedEquations
 from pilotbdft.analysis.linear.modal import jacobian_function
 from pilotbdft.analysis.native import native
 
-__all__ = ["FullSpace", "kept", "model_jacobian", "prepare_model"]
+__all__ = ["FullSpace", "kept", "model_jacobian", "prepare_model", "native_functions"]
 
 
 class FullSpace:
@@ -35,9 +35,9 @@ class FullSpace:
 
 
 def model_jacobian(eq):
-    """The model's Jacobian function, native when its library exists (see jacobian_fn)."""
+    """The model's Jacobian function, native unless native code is off (see jacobian_fn)."""
     base = eq.full if isinstance(eq, ReducedEquations) else eq
-    fn = kept(base, "_native_jacobian", lambda: native(jacobian_function(base), wait=False),
+    fn = kept(base, "_native_jacobian", lambda: native(jacobian_function(base)),
               keep_if=lambda f: f.class_name() == "External")
     if base is eq:
         return fn
@@ -56,3 +56,26 @@ def prepare_model(eq):
     evaluates, so that one set up later, on any thread, only evaluates (~0.5 s, pilot)."""
     model_jacobian(eq)   # with the symbolic Jacobian behind it
     kept(eq, "_native_rates", lambda: native(eq.function()))
+
+
+def native_functions(eq) -> list:
+    """The functions `prepare_model` makes native for eq (the full model's Jacobian and
+    eq's rates), for `analysis.native.beside` to compile them ahead of their first use.
+
+    Parameters
+    ----------
+    eq : Equations or ReducedEquations
+        The model.
+
+    Returns
+    -------
+    list of casadi.Function
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> [f.name() for f in native_functions(build_pilot_model(with_pilot=False).equations())]
+    ['lin', 'ode']
+    """
+    base = eq.full if isinstance(eq, ReducedEquations) else eq
+    return [jacobian_function(base), eq.function()]
