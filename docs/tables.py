@@ -246,6 +246,8 @@ def registered(name):
 
 def _claims(runs):
     entries = runs.json("claims", "claims.json")
+    if isinstance(entries, dict):   # since issue 29 an object: entries, units, history
+        entries = entries["entries"]
     nums = runs.json("claims", "claims_numbers.json")
     return entries, nums
 

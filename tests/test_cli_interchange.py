@@ -123,4 +123,4 @@ def test_bdft_no_muscles_writes_a_self_describing_netcdf(tmp_path):
     ds = read_netcdf(out / "bdft.nc")
     assert ds["pilot"].values.tolist() == [1, 0] and ds["kp"].dtype.kind == "f"
     assert ds["gain"].attrs["units"] == "rad/(m/s^2)" and "a0" not in ds
-    assert json.loads((out / "summary.json").read_text())[0]["a0"] is None
+    assert json.loads((out / "summary.json").read_text())["settings"][0]["a0"] is None

@@ -63,14 +63,12 @@ def bdft_run(tmp_path_factory):
 
 
 def _check_folder(folder: Path, job: str, expected: str, must=()) -> dict:
-    """Every netCDF, Zarr and JSON file of `folder` names the job and has its hash (a JSON
-    list has no place for them: only bdft's summary.json is one)."""
+    """Every netCDF, Zarr and JSON file of `folder` names the job and has its hash (every
+    JSON file is an object, summary.json too)."""
     files = {p.name: _attrs(p) for p in _result_files(folder)}
     assert set(must) <= set(files), sorted(files)
     for name, attrs in files.items():
-        if attrs is None:
-            assert name == "summary.json", name
-            continue
+        assert attrs is not None, name
         _check_history(attrs["history"], job)
         assert attrs["inputs_sha256"] == expected, name
     return files

@@ -48,7 +48,8 @@ def test_rerun_keeps_intact_exports_and_rewrites_altered_ones(tmp_path):
     assert main(ARGS + ["--out", str(out)]) == 0   # a missing and an altered file: rewritten
     again = _stamps(out)
     assert set(again) == set(first)
-    assert json.loads((out / "summary.json").read_text()) == summary
+    rewritten = json.loads((out / "summary.json").read_text())   # by a later run: its history
+    assert {**rewritten, "history": None} == {**summary, "history": None}
     assert again["bdft.csv"][1] == first["bdft.csv"][1]   # the same results, the same table
 
 

@@ -25,8 +25,9 @@ from pilotbdft.pilot.params import DEFAULT_PILOT_FILE
 ROOT = Path(__file__).resolve().parents[1]
 BDFT = ["bdft", "--a0", "0.05", "--kp", "0.5", "--alpha", "1", "--freqs", "1,2,3,5"]
 STUDY = ["study", "--a0", "0.05", "--kp", "0,0.5", "--alpha", "1", "--freqs", "1,3"]
-EXPORTS = {"bdft": ("bdft.csv", "spectra.csv", "summary.json"),
-           "study": ("bdft.csv", "spectra.csv", "trends.csv")}
+EXPORTS = {"bdft": ("bdft.csv", "spectra.csv"), "study": ("bdft.csv", "spectra.csv", "trends.csv")}
+# JSON exports: identical but for their history line (the date and the command that wrote them)
+JSON_EXPORTS = {"bdft": ("summary.json",), "study": ()}
 
 
 GUARD_S = 1800   # waits end on events; this guard only turns a hang into a failure
@@ -67,10 +68,15 @@ def _units(out, kind="bdft"):
 
 
 def _same_outputs(a, b, command):
-    """Every export byte-identical; the netCDF identical in data and in every attribute
-    but its creation date."""
+    """Every export byte-identical; the JSON identical in every entry and the netCDF in
+    data and every attribute but the history line and creation date of the run that
+    wrote it."""
     for name in EXPORTS[command]:
         assert (Path(a) / name).read_bytes() == (Path(b) / name).read_bytes(), name
+    for name in JSON_EXPORTS[command]:
+        x, y = (json.loads((Path(p) / name).read_text()) for p in (a, b))
+        assert {k: v for k, v in x.items() if k != "history"} == \
+            {k: v for k, v in y.items() if k != "history"}, name
     nc = "bdft.nc" if command == "bdft" else "study.nc"
     with xr.open_dataset(Path(a) / nc) as x, xr.open_dataset(Path(b) / nc) as y:
         assert x.identical(y.assign_attrs(date_created=x.attrs["date_created"], history=x.attrs["history"]))
@@ -233,7 +239,7 @@ def test_changed_a0_is_recomputed_and_a_repeat_is_refused(tmp_path, capsys):
     assert len(second) == 2 and _units(tmp_path) == 2
     gain = lambda lines: float(lines[1].split(",")[8])
     assert gain(second) != gain(first)
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary = json.loads((tmp_path / "summary.json").read_text())["settings"]
     assert list(summary[0]["a0"].values()) == [0.3] * 16 and summary[0]["max_swept_gain"] == gain(second)
     capsys.readouterr()
     repeat = ["bdft", "--freqs", "2:2:3", "--no-bare", "--a0", "0.05", "--out", str(tmp_path / "r")]

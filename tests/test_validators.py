@@ -194,9 +194,7 @@ def test_every_result_file_names_its_run(outputs):
             if path.suffix == ".zarr":
                 attrs = dict(xr.open_zarr(path, consolidated=False).attrs)
             elif path.suffix == ".json":
-                attrs = json.loads(path.read_text())
-                if isinstance(attrs, list):   # summary.json: a list of rows, no place for them
-                    continue
+                attrs = json.loads(path.read_text())   # every JSON a command writes is an object
             else:
                 with xr.open_dataset(path, engine="h5netcdf", decode_times=False) as ds:
                     attrs = dict(ds.attrs)

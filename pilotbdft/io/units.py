@@ -18,7 +18,8 @@ import math
 import re
 from dataclasses import dataclass
 
-__all__ = ["UnitEntry", "UNITS", "ALIASES", "SOURCE", "udunits", "udunits_map"]
+__all__ = ["UnitEntry", "UNITS", "ALIASES", "SOURCE", "COST_UNITS", "KEY_SUFFIXES",
+           "udunits", "udunits_map", "key_unit"]
 
 SOURCE = ("BIPM, The International System of Units (SI Brochure), 9th ed. 2019, Tables 2, "
           "4 and 8; spellings as UDUNITS-2 parses them")
@@ -66,6 +67,8 @@ UNITS: dict[str, UnitEntry] = {
     "rad/(m/s^2)": UnitEntry("radian of stick per metre per second squared of lateral "
                              "acceleration: the BDFT gain", "s2 m-1"),
     "rad^2": UnitEntry("radian squared: variance of the stick angle", "1"),
+    "rad^2*s": UnitEntry("radian squared second: the activation cost J of eq. (59) and its "
+                         "two terms with the SI weights (`COST_UNITS`)", "s"),
     "rad/N": UnitEntry("radian of stick per newton of grip force: admittance gain",
                        "kg-1 m-1 s2"),
     "kg": UnitEntry("kilogram: mass", "kg"),
@@ -82,6 +85,19 @@ UNITS: dict[str, UnitEntry] = {
     "J": UnitEntry("joule: energy, muscle work", "kg m2 s-2"),
     "W": UnitEntry("watt: power", "kg m2 s-3"),
 }
+
+# the unit of the activation cost J of eq. (59), J = int |x - x_d|^2 + (sum_i W_i)^2 dt, and
+# of its weighted terms, per cost scaling (analysis.activations.optimize.cost_weights).
+# "si": the posture term is in rad^2 s; assumption: the chapter's "weights set to 1" gives
+# q = 1 and p = 1 rad^2 J^-2, so the work term (J^2 s) is counted in the posture term's unit.
+# "normalised": each term divided by the square of its scale (rad, J), so J is in seconds.
+COST_UNITS: dict[str, str] = {"si": "rad^2*s", "normalised": "s"}
+
+# the unit a JSON key names by its ending (results.md: "by key name"), longest ending first
+KEY_SUFFIXES: dict[str, str] = {
+    "_rad_per_mps2": "rad/(m/s^2)", "_rad_per_N": "rad/N", "_per_s": "1/s",
+    "_mps2": "m/s^2", "_rad2": "rad^2", "_N2": "N^2", "_hz": "Hz", "_pct": "%",
+    "_deg": "degree", "_rad": "rad", "_kg": "kg", "_N": "N", "_m": "m", "_s": "s"}
 
 # spellings the producers use that UDUNITS does not parse -> the table's spelling
 ALIASES: dict[str, str] = {"deg": "degree", "-": "1", "": "1"}
@@ -148,3 +164,30 @@ def udunits_map(doc):
     if isinstance(doc, (list, tuple)):
         return [udunits_map(v) for v in doc]
     return doc
+
+
+def key_unit(key: str) -> str | None:
+    """The unit a JSON key names by its ending (`KEY_SUFFIXES`: ``peak_hz`` in Hz,
+    ``phase_deg`` in degree), or None when its ending names none.
+
+    Parameters
+    ----------
+    key : str
+        A key of a JSON document.
+
+    Returns
+    -------
+    str or None
+        The unit (a key of `UNITS`).
+
+    Examples
+    --------
+    >>> key_unit("frequency_hz"), key_unit("gain_rad_per_mps2"), key_unit("growth_rate_per_s")
+    ('Hz', 'rad/(m/s^2)', '1/s')
+    >>> key_unit("cost") is None
+    True
+    """
+    for suffix, unit in KEY_SUFFIXES.items():
+        if key.endswith(suffix):
+            return unit
+    return None

@@ -291,22 +291,21 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model=None, 
         if s.pilot:
             ds, a, opt = pilot_setting(sweeps, s, act, progress, name)
             summary.append({"setting": s.label, **trend_numbers(ds), "a0": _named(ds, a),
-                            "J": opt.J if opt else None, "a0_source": ds.attrs["a0_origin"],
-                            "units": SUMMARY_UNITS})
+                            "J": opt.J if opt else None, "a0_source": ds.attrs["a0_origin"]})
         else:
             ds = bare_ds[i]
             ds.attrs["model"] = name
-            summary.append({"setting": ds.attrs["setting"], **trend_numbers(ds),
-                            "units": SUMMARY_UNITS})
+            summary.append({"setting": ds.attrs["setting"], **trend_numbers(ds)})
         results.append(ds)
     return export_all(results, summary, sweeps.store, outputs)
 
 
-# the unit of every number of a summary row (summary.json); a0 is keyed by muscle label
+# the unit of every number of a summary row (summary.json's "units", UDUNITS spellings of
+# io.units.UNITS); a0 is keyed by muscle label; J is eq. (59) with the SI weights (io.units.COST_UNITS)
 SUMMARY_UNITS = {"resonance_hz": "Hz", "peak_gain": "rad/(m/s^2)", "max_swept_gain": "rad/(m/s^2)",
                  "phase90_hz": "Hz", "peak_to_plateau": "1", "low_freq_hz": "Hz",
                  "low_freq_gain": "rad/(m/s^2)", "hd2_pct_below_1hz": "%",
-                 "hd3_pct_below_1hz": "%", "a0": "1", "J": "1"}
+                 "hd3_pct_below_1hz": "%", "a0": "1", "J": "rad^2*s"}
 
 
 def _named(ds, a0):
@@ -362,7 +361,8 @@ def export_all(results, summary, store, outputs=None):
         return combined
     export_tables(results, folder)
     combined = export_netcdf(results, folder / "bdft.nc", {"model": model_name})
-    write_json(folder / "summary.json", summary)   # strict: NaN (not evaluated) as null
+    # strict (NaN, not evaluated, as null); an object, so it carries history and inputs hash
+    write_json(folder / "summary.json", {"settings": summary, "units": SUMMARY_UNITS})
     if outputs.plots:
         from pilotbdft.plotting import bode, spectrogram
         _plot(bode, folder / "bdft.png", results)

@@ -66,7 +66,8 @@ def _sweep(pm, store, kp, alpha, a0, freqs, amplitude=1.0):
 def claims_numbers(reading, base, bare, store, log=print, harmonics=True,
                    progress=no_progress) -> dict:
     """All numbers of one reading: per setting, the bare stick, and the harmonic sweeps."""
-    nums = {"reading": reading.name, "settings": {}, "harmonics": {}, "bare": bare}
+    nums = {"reading": reading.name, "cost_scaling": reading.cost_scaling, "settings": {},
+            "harmonics": {}, "bare": bare}
     models = {}
     for kp, alpha in C.SETTINGS:
         key = C.setting_key(kp, alpha)
@@ -185,16 +186,62 @@ def write_claims(out, entries, all_nums, check=()) -> None:
     out.mkdir(parents=True, exist_ok=True)
     from pilotbdft.io.files import atomic_path, atomic_text, write_json
     plain = lambda obj: json.loads(json.dumps(obj, default=_plain))   # noqa: E731
-    write_json(out / "claims.json", plain(entries))   # strict JSON: NaN as null
-    write_json(out / "claims_numbers.json", plain(
-        {"readings": all_nums, "linear_check": check,
-         "units": {"gain": "rad/(m/s^2)", "frequency": "Hz", "J": "SI (rad^2 s + J^2 s) or "
-                   "normalised (s)", "a0": "1", "hd": "% of the fundamental"}}))
+    entries = plain(entries)
+    # objects (so they carry history and inputs hash, io.provenance); strict: NaN as null
+    write_json(out / "claims.json", {"entries": entries, "units": _entry_units(entries)})
+    write_json(out / "claims_numbers.json", {
+        "readings": {name: _named_numbers(nums) for name, nums in plain(all_nums).items()},
+        "linear_check": plain(list(check)),
+        "units": {"gain_linear_rad_per_mps2": "rad/(m/s^2)",
+                  "gain_sweep_rad_per_mps2": "rad/(m/s^2)", "relative_difference": "1"}})
     with atomic_path(out / "claims.csv") as tmp, tmp.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=["claim", "key", "reading", "verdict", "rule", "numbers"])
         w.writeheader()
         w.writerows(_flat(e) for e in entries)
     atomic_text(out / "claims.md", claims_markdown(entries, all_nums, check))
+
+
+# the unit of every number of a reading (claims_numbers.json), J's by the cost scaling
+_NUMBER_UNITS = {"kp": "1", "alpha": "1", "a0": "1", "sum_a0": "1", "share_14_16": "1",
+                 "share_active": "1", "posture_share": "1", "lin_mode_damping": "1",
+                 "lin_peak_gain": "rad/(m/s^2)", "lin_low_freq_gain": "rad/(m/s^2)",
+                 "lin_band_max_gain": "rad/(m/s^2)", "lin_peak_to_plateau": "1",
+                 "gain": "rad/(m/s^2)", "hd2_pct": "%", "hd3_pct": "%",
+                 # assumption: as in bdft.nc, a largest rate over states of several units
+                 "equilibrium_max_rate": "1"}
+
+
+def _named_numbers(nums: dict) -> dict:
+    """A reading's numbers as written: a0 keyed by muscle label, and their units."""
+    from pilotbdft.io.units import COST_UNITS
+    settings = {}
+    for key, s in nums["settings"].items():
+        s = dict(s)
+        if isinstance(s.get("a0"), list) and len(s.get("labels") or ()) == len(s["a0"]):
+            s["a0"] = dict(zip(s["labels"], s["a0"]))
+        settings[key] = s
+    cost = COST_UNITS[nums.get("cost_scaling", "si")]
+    return {**nums, "settings": settings,
+            "units": {**_NUMBER_UNITS, "J": cost, "J_posture": cost, "J_work": cost}}
+
+
+def _entry_unit(name: str):
+    """The unit of a number of a verdict entry, by its name (analysis.claims.verdicts)."""
+    if "ratio" in name or name.startswith(("share_", "sum_a0")) or "plateau" in name:
+        return "1"
+    if "_pct" in name:
+        return "%"
+    if "resonance_hz" in name or name == "frequency_hz":
+        return "Hz"
+    if "gain_" in name or name.startswith("peak_"):
+        return "rad/(m/s^2)"
+    return None
+
+
+def _entry_units(entries) -> dict:
+    """The units of the numbers of the verdict entries (claims.json's ``units``)."""
+    names = {k for e in entries for k, v in e["numbers"].items() if not isinstance(v, str)}
+    return {k: _entry_unit(k) for k in sorted(names) if _entry_unit(k) is not None}
 
 
 def claims_markdown(entries, all_nums, check) -> str:
@@ -209,9 +256,12 @@ def claims_markdown(entries, all_nums, check) -> str:
           "gain at 0.8 Hz | dominant mode [Hz] | peak-to-plateau |", "|---|---|---|---|---|---|---|---|---|"]
     for name, nums in all_nums.items():
         for key, s in nums["settings"].items():
-            L.append(f"| {name} | {key} | {100 * s['share_active']:.0f} % | {s['sum_a0']:.3f} | "
-                     f"{s['J']:.4g} | {100 * s['posture_share']:.1f} % | {s['lin_low_freq_gain']:.4f} | "
-                     f"{s['lin_mode_hz']:.2f} | {s['lin_peak_to_plateau']:.2f} |")
+            v = {k: float("nan") if s.get(k) is None else s[k] for k in (   # null: not evaluated
+                "share_active", "sum_a0", "J", "posture_share", "lin_low_freq_gain",
+                "lin_mode_hz", "lin_peak_to_plateau")}
+            L.append(f"| {name} | {key} | {100 * v['share_active']:.0f} % | {v['sum_a0']:.3f} | "
+                     f"{v['J']:.4g} | {100 * v['posture_share']:.1f} % | {v['lin_low_freq_gain']:.4f} | "
+                     f"{v['lin_mode_hz']:.2f} | {v['lin_peak_to_plateau']:.2f} |")
     if check:
         L += ["", "## Linearised gain against the nonlinear sweep (default reading, 1 m/s^2)", "",
               "| setting | f [Hz] | linear | sweep | difference |", "|---|---|---|---|---|"]

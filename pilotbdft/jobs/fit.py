@@ -246,12 +246,18 @@ def run_design(out, n, at=(0.5, 1.0), band=(0.5, 12.0), params=None, a0=DEFAULT_
         return {"kp_halfwidth": float(h[0]), "alpha_halfwidth_relative": float(np.expm1(h[1]))}
     res = {"frequencies_hz": cand[pick].tolist(), **widths(pick),
            "log_spaced": {"frequencies_hz": cand[even].tolist(), **widths(even)},
-           "at": {"kp": at[0], "alpha": at[1]}, "a0": a0v.tolist(),
+           "at": {"kp": at[0], "alpha": at[1]},
+           "a0": dict(zip((m.label for m in params.enabled_muscles), a0v.tolist())),
            "noise": {"gain_sigma": noise.gain_sigma, "phase_sigma_deg": noise.phase_sigma_deg,
                      "use_phase": noise.use_phase},
            "criterion": "D-optimal: max det of the summed Fisher information of (kp, ln alpha)",
-           "units": {"frequencies_hz": "Hz", "kp_halfwidth": "1 (kp, absolute)",
-                     "alpha_halfwidth_relative": "1 (exp(half-width of ln alpha) - 1)"}}
+           "meaning": {"kp_halfwidth": "expected 95 % half-width of kp (absolute)",
+                       "alpha_halfwidth_relative": "exp(expected 95 % half-width of ln alpha) - 1",
+                       "gain_sigma": "standard deviation of ln gain",
+                       "fisher_information": "per candidate: the 2 x 2 Fisher information of "
+                                             "(kp, ln alpha), both dimensionless"},
+           "units": {"kp_halfwidth": "1", "alpha_halfwidth_relative": "1", "kp": "1",
+                     "alpha": "1", "a0": "1", "gain_sigma": "1", "fisher_information": "1"}}
     write_json(out / "design.json", {**res, "candidates_hz": cand.tolist(),
                                      "fisher_information": info.tolist()})
     write_csv(pd.DataFrame({"frequency_hz": cand, "I_kp_kp": info[:, 0, 0],

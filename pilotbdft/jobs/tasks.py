@@ -161,7 +161,7 @@ def run_tasks(out, options: TasksOptions | None = None, progress=no_progress) ->
     from pilotbdft.analysis.tasks.check import harmonic_balance_check
     from pilotbdft.analysis.tasks.groups import load_groups, task_pilots
     from pilotbdft.analysis.tasks.verdicts import verdicts
-    from pilotbdft.io.files import write_json
+    from pilotbdft.io.files import json_ready, write_json
     from pilotbdft.pilot.assembly import build_pilot_model
     o = TasksOptions() if options is None else options
     if o.population and o.search.gain_groups:
@@ -208,19 +208,44 @@ def run_tasks(out, options: TasksOptions | None = None, progress=no_progress) ->
                      "gain_groups": (load_groups().to_dict() if o.search.gain_groups
                                      else "none: one global (kp, kv) for all 16 muscles"),
                      "disturbance": o.cost.disturbance.to_dict(), "search": o.search.to_dict(),
-                     "units": {"kp": "1 (per-group gains: the mean over the 16 muscles)",
-                               "kv": "1 (per-group gains: the mean over the 16 muscles)",
-                               "alpha": "1", "c": "1 (activation)",
-                               "stick_angle_variance_rad2": "rad^2",
-                               "grip_force_variance_N2": "N^2"}}}
+                     "meaning": {"kp, kv": "per-group gains: the mean over the 16 muscles",
+                                 "c": "activation floor", "theta": "the searched parameters",
+                                 "gradient": "d cost / d z, z = (kp/10, kv/2)",
+                                 "cost, effort": "relative to the reference pilot's"}},
+           "units": TASKS_UNITS}
     if o.population:
         doc["population"] = _population(o, pm.options, results, f, progress)
-    write_json(folder / "tasks.json", doc)
+    # a0 keyed by muscle label in the file (the figure and tasks.nc read the lists)
+    write_json(folder / "tasks.json",
+               _keyed(json_ready(doc), [m.label for m in pm.params.enabled_muscles]))
     _write_netcdf(folder / "tasks.nc", doc, f)
     from pilotbdft.io.files import atomic_path
     from pilotbdft.plotting.tasks import tasks_figure
     with atomic_path(folder / "tasks.png") as tmp:
         tasks_figure(doc).savefig(tmp, format="png", dpi=120)
+    return doc
+
+
+# the unit of every number of tasks.json that its key does not name (io.units.key_unit)
+TASKS_UNITS = {**{k: "1" for k in (
+    "kp", "kv", "alpha", "c", "a0", "theta", "gains", "cost", "cost_at_nominal_parameters",
+    "effort", "effort_static", "effort_dynamic", "effort_weight", "weight_factor",
+    "evaluations", "gradient", "gain_relative_difference", "max_gain_relative_difference",
+    "gain_margin", "band_gain_margin", "pilot", "pilots", "seed", "butterworth_order",
+    "reflex_delay_pade", "kp_max", "kv_max", "c_grid", "fd_step", "gtol", "maxiter", "start",
+    "grid_points_in_band")},
+    "gain_linear": "rad/(m/s^2)", "gain_nonlinear": "rad/(m/s^2)", "phase_linear": "degree",
+    "phase_nonlinear": "degree", "reflex_delay": "s",
+    "stick_angle_variance_rad2": "rad^2", "grip_force_variance_N2": "N^2"}
+
+
+def _keyed(doc, labels):
+    """`doc` with every ``a0`` list of one value per muscle keyed by muscle label."""
+    if isinstance(doc, dict):
+        return {k: dict(zip(labels, v)) if k == "a0" and isinstance(v, list)
+                and len(v) == len(labels) else _keyed(v, labels) for k, v in doc.items()}
+    if isinstance(doc, list):
+        return [_keyed(v, labels) for v in doc]
     return doc
 
 

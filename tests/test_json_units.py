@@ -1,0 +1,198 @@
+"""Every number in the JSON of bdft (summary.json), claims (claims.json,
+claims_numbers.json), fit --design (design.json) and tasks (tasks.json) has its unit, by
+its key's ending (`io.units.key_unit`) or in a ``units`` map of an enclosing object; every
+such unit parses in UDUNITS (cf-units, an independent parser) and is in `io.units.UNITS`;
+per-muscle vectors are keyed by muscle label; each file is a JSON object carrying the
+run's ``history`` and inputs hash (issue 29)."""
+from __future__ import annotations
+
+import importlib.util
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+cf_units = pytest.importorskip("cf_units", reason="cf-units comes with compliance-checker")
+
+ROOT = Path(__file__).resolve().parents[1]
+RUNS = ROOT / "docs" / "runs"
+SKIP = {"units", "history", "inputs_sha256"}
+
+
+def _raise(name):
+    raise ValueError(f"not strict JSON: {name}")
+
+
+def _load(path):
+    return json.loads(Path(path).read_text(), parse_constant=_raise)
+
+
+def unitless(obj, scope=None, keys=(), found=None):
+    """(paths of the numbers without a unit, units found): a number's unit is that of the
+    innermost key on its path that an enclosing ``units`` map lists or whose ending
+    names one (so a vector keyed by muscle takes the unit of the key holding it)."""
+    from pilotbdft.io.units import key_unit
+    found = ([], []) if found is None else found
+    scope = scope or {}
+    if isinstance(obj, dict):
+        if isinstance(obj.get("units"), dict):
+            scope = {**scope, **{k: v for k, v in obj["units"].items() if isinstance(v, str)}}
+            found[1].extend(obj["units"].values())
+        for k, v in obj.items():
+            if k not in SKIP:
+                unitless(v, scope, keys + (k,), found)
+    elif isinstance(obj, list):
+        for v in obj:
+            unitless(v, scope, keys, found)
+    elif isinstance(obj, (int, float)) and not isinstance(obj, bool):
+        for k in reversed(keys):
+            unit = scope.get(k) or key_unit(k)
+            if unit:
+                found[1].append(unit)
+                break
+        else:
+            found[0].append(".".join(keys))
+    return found
+
+
+def _unnamed_vectors(obj, where="", n=16):
+    """Paths of lists of `n` numbers (one per muscle) not keyed by muscle."""
+    out = []
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            out += _unnamed_vectors(v, f"{where}.{k}", n)
+    elif isinstance(obj, list):
+        if len(obj) == n and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in obj):
+            out.append(where)
+        for v in obj:
+            out += _unnamed_vectors(v, where, n)
+    return out
+
+
+def check_document(doc, labels, job=None):
+    """The checks of this module on one document."""
+    from pilotbdft.io.units import UNITS
+    missing, units = unitless(doc)
+    assert missing == [], sorted(set(missing))
+    assert units, "no unit at all"
+    assert sorted({u for u in units if u not in UNITS}) == []
+    for u in set(units):
+        cf_units.Unit(u)   # raises on a unit UDUNITS cannot parse
+    assert _unnamed_vectors(doc) == []
+    assert isinstance(doc, dict) and "pilotbdft" in doc["history"]
+    assert len(doc["inputs_sha256"]) == 64
+    if job is not None:
+        assert f"pilotbdft.jobs.{job} " in doc["history"], doc["history"]
+
+
+def _labels():
+    from pilotbdft.pilot.params import load_pilot
+    return [m.label for m in load_pilot().enabled_muscles]
+
+
+def test_the_checker_finds_a_number_without_unit():
+    """The walk itself: a unit by key ending, by a map, inherited by a muscle-keyed vector;
+    a bare number and an unnamed vector are found."""
+    doc = {"peak_hz": 1.0, "units": {"a0": "1"}, "a0": {"BIC": 0.1}, "x": {"cost": 2.0},
+           "v": list(range(16))}
+    missing, units = unitless(doc)
+    assert missing == ["x.cost"] + ["v"] * 16 and sorted(set(units)) == ["1", "Hz"]
+    assert _unnamed_vectors(doc) == [".v"]
+
+
+def test_summary_json_is_an_object_with_history_units_and_named_a0(tmp_path):
+    """One pilot setting at one frequency, a0 fixed: summary.json is an object whose
+    settings hold the trend numbers, units for every number, a0 by muscle; its largest
+    swept gain is the gain bdft.nc holds (a second file)."""
+    import xarray as xr
+    from pilotbdft.jobs._base import PILOT_SETTINGS, Activations, Outputs
+    from pilotbdft.jobs.bdft import run_bdft
+    args = ([2.0], PILOT_SETTINGS[:1])
+    run_bdft(Outputs(tmp_path, plots=False), *args, activations=Activations(a0=0.05))
+    doc = _load(tmp_path / "summary.json")
+    check_document(doc, _labels(), "run_bdft")
+    assert doc["inputs_sha256"] == run_bdft.inputs_hash(tmp_path, *args,
+                                                        activations=Activations(a0=0.05))
+    (row,) = doc["settings"]
+    assert row["a0"] == dict.fromkeys(_labels(), 0.05) and row["J"] is None
+    with xr.open_dataset(tmp_path / "bdft.nc", engine="h5netcdf") as ds:
+        assert row["max_swept_gain"] == float(ds["gain"].max())
+        assert ds.attrs["inputs_sha256"] == doc["inputs_sha256"]
+
+
+def _tables():
+    spec = importlib.util.spec_from_file_location("docs_tables", ROOT / "docs" / "tables.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_claims_files_from_the_recorded_numbers(tmp_path):
+    """write_claims fed the recorded claims run's entries and numbers (the format before
+    issue 29: a list, a0 as a list beside its labels): both files are objects with units
+    for every number (J's by each reading's cost scaling) and a0 by muscle, and
+    docs/tables.py renders every table from them exactly as from the recorded files."""
+    from pilotbdft.analysis import claims as C
+    from pilotbdft.io.provenance import recorded
+    from pilotbdft.io.units import COST_UNITS
+    from pilotbdft.jobs.claims import write_claims
+    old = RUNS / "claims"
+    entries = _load(old / "claims.json")
+    nums = _load(old / "claims_numbers.json")
+    scaling = {r.name: r.cost_scaling for r in C.READINGS}
+    readings = {name: {**n, "cost_scaling": scaling[name]} for name, n in nums["readings"].items()}
+    assert "normalised" in scaling.values() and set(readings) <= set(scaling)
+    runs = tmp_path / "runs"
+    for d in RUNS.iterdir():
+        if d.is_dir():
+            shutil.copytree(d, runs / d.name)
+    recorded("write_claims")(write_claims)(runs / "claims", entries, readings,
+                                           nums["linear_check"])
+    new_entries, new_nums = _load(runs / "claims" / "claims.json"), _load(runs / "claims" / "claims_numbers.json")
+    for doc in (new_entries, new_nums):
+        check_document(doc, _labels(), "write_claims")
+    assert new_entries["entries"] == entries
+    for name, n in new_nums["readings"].items():
+        assert n["units"]["J"] == COST_UNITS[scaling[name]]
+        for key, s in n["settings"].items():
+            old_s = nums["readings"][name]["settings"][key]
+            assert s["a0"] == dict(zip(old_s["labels"], old_s["a0"]))
+    T = _tables()
+    for table, render in T.TABLES.items():
+        was, now = T.Runs(RUNS), T.Runs(runs)
+        assert render(now) == render(was), table
+
+
+def test_design_json(tmp_path):
+    """fit --design: frequencies, half-widths, noise and Fisher information with units."""
+    from pilotbdft.jobs.fit import run_design
+    d = run_design(tmp_path, 3)
+    doc = _load(tmp_path / "design.json")
+    check_document(doc, _labels(), "run_design")
+    assert doc["a0"] == dict.fromkeys(_labels(), d["a0"]["BIC"])
+    info = np.array(doc["fisher_information"])
+    assert info.shape == (len(doc["candidates_hz"]), 2, 2)
+    np.testing.assert_allclose(info, info.transpose(0, 2, 1))   # symmetric, as Fisher is
+
+
+def test_tasks_json(tmp_path):
+    """tasks (a small search): every number with a unit, a0 by muscle; the variances the
+    file holds per task are those of the netCDF file beside it."""
+    import xarray as xr
+    from pilotbdft.analysis.tasks.optimize import TaskOptions
+    from pilotbdft.jobs.tasks import TasksOptions, run_tasks
+    o = TasksOptions(search=TaskOptions(c_grid=(0.005,), maxiter=3), weight_factors=(),
+                     freqs_hz=(0.5, 5.0, 9), check=False)
+    run_tasks(tmp_path, o)
+    doc = _load(tmp_path / "tasks.json")
+    check_document(doc, _labels(), "run_tasks")
+    for task, rec in doc["tasks"].items():
+        assert sorted(rec["parameters"]["a0"]) == sorted(_labels()), task
+    with xr.open_dataset(tmp_path / "tasks.nc", engine="h5netcdf") as ds:
+        names = [str(n) for n in ds["task_name"].values]
+        for key, var in (("stick_angle_variance_rad2", "stick_angle_variance"),
+                         ("grip_force_variance_N2", "grip_force_variance")):
+            assert [doc["tasks"][t][key] for t in names] == ds[var].values.tolist()
+            assert cf_units.Unit(ds[var].attrs["units"]) == cf_units.Unit(doc["units"][key])
