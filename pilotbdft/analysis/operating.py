@@ -51,7 +51,7 @@ def equilibrium(pm, p, x0, tol=1e-6):
     return x, z
 
 __all__ = ["OperatingPoint", "operating_point", "equilibrium_sensitivity", "activations_at",
-           "reflex_params", "complete_params", "lengths_sensitivity"]
+           "reflex_params", "reflex_point", "complete_params", "lengths_sensitivity"]
 
 
 @dataclass
@@ -182,9 +182,39 @@ def reflex_params(pm, p, x_start=None) -> np.ndarray:
     """p with l_op at the operating point when the model's reading asks for it (else p
     unchanged): the hook every consumer that builds a parameter vector calls. `x_start` as
     in `operating_point` (another pilot's pose when p holds its symbolic quantities)."""
+    return reflex_point(pm, p, x_start)[0]
+
+
+def reflex_point(pm, p, x_start=None) -> tuple:
+    """`reflex_params` with the operating point it solved, if it solved one.
+
+    Parameters
+    ----------
+    pm : PilotModel
+        The model.
+    p : ndarray
+        Parameter vector.
+    x_start : ndarray, optional
+        Start of the search, as in `operating_point`.
+
+    Returns
+    -------
+    tuple
+        (p with l_op as the reading requires, the `OperatingPoint` or None when the
+        reading needs none: its x is then the static equilibrium of that p).
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> pm = build_pilot_model()
+    >>> p, op = reflex_point(pm, pm.equations().param_vector({"a0": [0.05] * 16, "kp": 1.0}))
+    >>> bool(op.rate < 1e-6), bool((p == op.p).all())
+    (True, True)
+    """
     if not pm.muscles or pm.reflex_reference != "operating_point":
-        return np.asarray(p, float)
-    return operating_point(pm, p, x_start).p
+        return np.asarray(p, float), None
+    op = operating_point(pm, p, x_start)
+    return op.p, op
 
 
 def complete_params(pm, values: dict, x_start=None) -> tuple:

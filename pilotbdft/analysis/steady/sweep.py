@@ -19,12 +19,14 @@ from pilotbdft.analysis.steady.marching import (SteadyStateProblem, fit_harmonic
                                                 spectrum, steady_states)
 from pilotbdft.analysis.compiled import cycle_integrator
 from pilotbdft.analysis.excitation import get_axis
-from pilotbdft.analysis.operating import reflex_params
+from pilotbdft.analysis import interrupt
+from pilotbdft.analysis.operating import reflex_point
 
 __all__ = ["Setting", "SweepOptions", "SweepIO", "SweepRunner", "to_dataset", "trend_numbers", "freq_key", "unique_freqs",
            "BDFT_COLUMNS", "SOLVERS", "sweep_memory_bytes"]
 
 SOLVERS = ("marching", "periodic")
+SETTLE_TOL = 1e-6   # largest state rate of an equilibrium (the default of `settle`)
 
 BDFT_COLUMNS = ["setting", "model", "kp", "kv", "alpha", "amplitude_mps2", "frequency_hz",
                 "gain_rad_per_mps2", "phase_deg", "residual_rms_rad", "outside_power_share",
@@ -242,17 +244,28 @@ class SweepRunner:
         key = repr((setting, sorted((k, np.asarray(v, float).tolist()) for k, v in values.items()),
                     None if x_start is None else x_start.tolist()))
         last = self._last_params
-        if last is None or last[0] != key:
-            last = self._last_params = (key, reflex_params(self.pm, self.eq.param_vector(values),
-                                                           x_start))   # l_op for the reading
+        if last is None or last[0] != key:   # l_op for the reading, and its operating point
+            last = self._last_params = (key, *reflex_point(self.pm, self.eq.param_vector(values),
+                                                           x_start))
         return last[1].copy()
 
     def equilibrium(self, setting: Setting, a0=None, check=None, extra=None, initial_state=None):
-        """Static equilibrium of the setting: (state vector, largest remaining rate)."""
+        """Static equilibrium of the setting: (state vector, largest remaining rate).
+
+        With the reflex read about the operating point, that point's Newton solution is
+        the equilibrium (every rate < 1e-6, the settling tolerance): it is returned as it
+        is, without the free response (~0.3 s with building its integrator), which would
+        end at the same configuration, rates ~1e-8 off, with the work integrals (which
+        nothing depends on) grown by what the muscles did while settling. Else, or when
+        Newton did not converge, the free response from the initial pose (`settle`)."""
         setting.check()
         pv = self.param_vector(setting, a0, extra, initial_state)
+        op = self._last_params[2]
+        if op is not None and op.rate < SETTLE_TOL:
+            (check or interrupt.check)()
+            return op.x.copy(), op.rate
         x0 = self.pm.initial_state(0.0) if initial_state is None else initial_state
-        return settle(self.eq, pv, self.eq.state_vector(x0), check=check)
+        return settle(self.eq, pv, self.eq.state_vector(x0), tol=SETTLE_TOL, check=check)
 
     def run(self, setting: Setting, freqs, a0=None, io: SweepIO | None = None,
             model_name="default", start=None, pilot=None) -> xr.Dataset:

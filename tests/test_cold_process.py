@@ -1,0 +1,49 @@
+"""The shortcuts of a cold process (issue 31, part 2) give what the long way gives.
+
+The sweep's equilibrium is the operating point's Newton solution, not a free response from
+the initial pose: checked against that free response (time integration, a second method).
+"""
+import numpy as np
+import pytest
+
+from pilotbdft.analysis.equilibrium import settle
+from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
+from pilotbdft.pilot.assembly import build_pilot_model
+
+
+@pytest.fixture(scope="module")
+def pilot():
+    return build_pilot_model()
+
+
+@pytest.mark.parametrize("kp", [0.0, 1.25])
+def test_sweep_equilibrium_is_the_free_response_end(pilot, kp):
+    """Same configuration as 8+ s of free response from the pose (to its own tolerance),
+    every rate below the settling tolerance; only the work integrals (what the muscles did
+    while settling, which no rate depends on) differ."""
+    runner, setting = SweepRunner(pilot), Setting(kp, 0.0, 1.0)
+    a0 = np.full(len(pilot.muscles), 0.05)
+    x, rate = runner.equilibrium(setting, a0)
+    eq = pilot.equations()
+    pv = runner.param_vector(setting, a0)
+    x_free, rate_free = settle(eq, pv, eq.state_vector(pilot.initial_state(0.0)))
+    assert rate < 1e-6 and rate_free < 1e-6
+    work = np.zeros(eq.nx, bool)
+    for name, sl in eq.state_slices.items():
+        work[sl] = name.endswith(".work")
+    assert work.sum() == len(pilot.muscles)
+    # the free response stops at rates < 1e-6: within 1e-6 x its slowest time constant (< 10 s)
+    assert np.max(np.abs(x[~work] - x_free[~work])) < 1e-5
+    assert np.all(x[work] == 0.0)   # the operating point solves statics: no work done
+
+
+def test_sweep_equilibrium_without_muscles_still_settles():
+    """The bare stick has no operating point: the free response, as before."""
+    pm = build_pilot_model(with_pilot=False)
+    runner = SweepRunner(pm)
+    x, rate = runner.equilibrium(Setting(pilot=False))
+    eq = pm.equations()
+    assert (x, rate)[1] < 1e-6
+    x_free, _ = settle(eq, runner.param_vector(Setting(pilot=False)),
+                       eq.state_vector(pm.initial_state(0.0)))
+    np.testing.assert_array_equal(x, x_free)
