@@ -306,9 +306,8 @@ class TaskPilot:
         """
         from pilotbdft.analysis.tasks.gradient import (h2_gradient, output_weights,
                                                        reduced_derivatives)
-        if task not in TASK_ERROR:
-            raise ValueError(f"task must be one of {list(TASK_ERROR)}, got {task!r}")
-        w = self.options.weight if weight is None else float(weight)
+        _error_key(task)   # an unknown task is refused before any work
+        w = self._weight(weight)
         (A, B, C, D), dirs, nd = self.gain_directions(theta)
         (A1, B1, C1), red = reduced_derivatives(A, B, C, [d[:3] for d in dirs], NEUTRAL_TOL)
         W = output_weights(task, self.reference, w, len(self.pm.muscles))
@@ -370,8 +369,11 @@ class TaskPilot:
         float
             The dimensionless cost.
         """
-        return cost_of(task, self.terms(theta, split=False), self.reference,
-                       self.options.weight if weight is None else weight)
+        return cost_of(task, self.terms(theta, split=False), self.reference, self._weight(weight))
+
+    def _weight(self, weight) -> float:
+        """The effort weight of a call: `weight`, or the options' when None."""
+        return self.options.weight if weight is None else float(weight)
 
     def curves(self, theta, f_hz) -> dict:
         """BDFT (stick angle per lateral acceleration, rad/(m/s^2)) and admittance (stick
@@ -427,6 +429,14 @@ TASK_ERROR = {"position": "stick_angle_variance_rad2", "force": "grip_force_vari
               "relax": None}
 
 
+def _error_key(task):
+    """The `terms` key of a task's error (None: relax has none); ValueError for an unknown
+    task."""
+    if task not in TASK_ERROR:
+        raise ValueError(f"task must be one of {list(TASK_ERROR)}, got {task!r}")
+    return TASK_ERROR[task]
+
+
 def cost_of(task, terms, reference, weight) -> float:
     """The dimensionless cost of `task` from its terms and the reference pilot's.
 
@@ -450,9 +460,7 @@ def cost_of(task, terms, reference, weight) -> float:
     >>> cost_of("position", {"stick_angle_variance_rad2": 1.0, "effort": 1.0}, ref, 1.0)
     2.5
     """
-    if task not in TASK_ERROR:
-        raise ValueError(f"task must be one of {list(TASK_ERROR)}, got {task!r}")
-    key = TASK_ERROR[task]
+    key = _error_key(task)
     effort = terms["effort"] / reference["effort"]
     if key is None:
         return float(effort)
