@@ -77,3 +77,26 @@ def test_closed_loop_limit_cycle_is_where_the_coupled_simulation_goes():
     rest = closed.from_rest(build_pilot_model, veh.sys, 1.79, lp, i, lc.frequency_hz, 120.0)
     assert abs(rest["amplitude_mean_mps2"] / lc.amplitude_mps2 - 1) < 0.05
     assert rest["relative_spread"] < 0.05
+
+
+@pytest.mark.slow
+def test_balance_at_the_cycle_amplitude_gives_back_its_gearing():
+    """The two Newton problems on one balance k N(A, w; k) V(j w) = 1: `limit_cycle`
+    solves (A, w) at gearing 1.79, `balance_at` (k, w) at that A, started 5 % off in k
+    and 2 % off in w and with a tolerance 100 times tighter; both must name the same
+    (k, A, w)."""
+    from dataclasses import replace
+    pm = build_pilot_model()
+    eq = pm.equations()
+    veh = load_vehicle()
+    lp = linear_pilot(pm, eq.param_vector({"kp": 0.5, "alpha": 1.0, "a0": np.full(16, 0.02)}))
+    i = eq.state_slices[pm.stick_state].start
+    loop = closed.HarmonicLoop(lambda f: veh.freqresp(f)[0], 1.79, i, lp.x[i], input_direction(eq))
+    lc = closed.limit_cycle(pm, lp, loop, 5.3, 1.48)
+    assert lc.converged
+    at = closed.balance_at(pm, lp, replace(loop, gain=0.95 * 1.79), lc.amplitude_mps2,
+                           1.02 * lc.frequency_hz, closed.NewtonOptions(tol=1e-8))
+    assert at.converged
+    assert at.gain == pytest.approx(1.79, rel=1e-4)
+    assert at.frequency_hz == pytest.approx(lc.frequency_hz, rel=1e-4)
+    assert at.stick_amplitude_rad == pytest.approx(lc.stick_amplitude_rad, rel=1e-4)
