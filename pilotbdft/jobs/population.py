@@ -1,4 +1,4 @@
-"""Population job: one task per (pilot, setting) on Dask, results in a resumable Zarr store.
+"""Population job: (pilot, setting) tasks on Dask, results in a resumable Zarr store.
 
 The store (``population.zarr``, Zarr format 2, opens with ``xarray.open_zarr``) holds the
 sample (sex, stature, mass, scatter factors, latent uniforms, seed), and over
@@ -12,7 +12,9 @@ inputs is refused rather than mixed.
 
 Execution: a ``dask.distributed`` LocalCluster (processes, one thread per worker, CasADi map
 threads = cores // workers, so workers x threads <= cores) unless ``scheduler`` is given: a
-scheduler address, or "inline" to run the tasks one by one in this process. Ctrl-C: the
+scheduler address, or "inline" to run the tasks one by one in this process. On Dask, a
+Dask task runs several consecutive pilots of one setting (``Execution.batch``) through the
+worker's one shared model, and each pilot's result is stored as it arrives. Ctrl-C: the
 cluster's threads and workers start with SIGINT blocked, so only this process sees it; it
 closes the client and then the cluster (no worker is left, no connection-closed trace) and
 the caller names the store a rerun continues from.
@@ -32,7 +34,8 @@ import xarray as xr
 
 from pilotbdft.io.provenance import recorded, run_attrs
 from pilotbdft.analysis import interrupt
-from pilotbdft.analysis.population.envelopes import FACTORS, STATUS, PilotTask, n_orders, run_pilot
+from pilotbdft.analysis.population.envelopes import (FACTORS, STATUS, PilotTask, n_orders, run_pilot,
+                                                     run_pilots)
 from pilotbdft._code import source_hash
 from pilotbdft.analysis.steady.sweep import Setting
 from pilotbdft.io.store import inputs_hash
@@ -142,40 +145,32 @@ def _prepare(path: Path, sample, settings, freqs, a0, base, strength_law, n_musc
 
 
 def _write(path: Path, res: dict) -> None:
-    """Write one finished task's region; the status goes last (it marks the region done)."""
+    """Write one finished task's region; the status goes last (it marks the region done).
+    Straight into the store's Zarr arrays (their dtypes and chunks are the template's):
+    xarray's region write costs ~0.3 s a task under load, this a tenth of that."""
+    import zarr
+    g = zarr.open_group(str(path), mode="r+", zarr_format=ZARR_FORMAT)
     p, s, status = res["pilot"], res["setting"], STATUS[res["status"]]
     msg = np.array(res.get("message", "")[:MESSAGE_LEN], f"<U{MESSAGE_LEN}")
     if p is None:  # the nominal pilot
-        region = {"setting": slice(s, s + 1)}
-        data = {"nominal_message": (("setting",), msg[None])}
+        g["nominal_message"][s] = msg
         if status == STATUS["ok"]:
-            sf = ("setting", "frequency")
-            data.update(nominal_gain=(sf, res["gain"][None]), nominal_phase=(sf, res["phase"][None]),
-                        nominal_converged=(sf, np.asarray(res["converged"], "i1")[None]),
-                        nominal_hb_pin_exact=(sf, np.asarray(res["hb_pin_exact"], float)[None]))
-        xr.Dataset(data).to_zarr(path, region=region, consolidated=False)
-        xr.Dataset({"nominal_status": (("setting",), np.array([status], "i1"))}).to_zarr(
-            path, region=region, consolidated=False)
+            g["nominal_gain"][s] = np.asarray(res["gain"], float)
+            g["nominal_phase"][s] = np.asarray(res["phase"], float)
+            g["nominal_converged"][s] = np.asarray(res["converged"], "i1")
+            g["nominal_hb_pin_exact"][s] = np.asarray(res["hb_pin_exact"], float)
+        g["nominal_status"][s] = status
         return
-    region = {"pilot": slice(p, p + 1), "setting": slice(s, s + 1)}
-    two = lambda v, dt=float: np.array(v, dt).reshape(1, 1, *np.shape(v))
-    data = {"message": (("pilot", "setting"), msg[None, None]),
-            "seconds": (("pilot", "setting"), two(res["seconds"]))}
+    g["message"][p, s] = msg
+    g["seconds"][p, s] = float(res["seconds"])
     for f, v in res.get("factors", {}).items():
-        data[f] = (("pilot", "setting"), two(v))
+        g[f][p, s] = float(v)
     if status == STATUS["ok"]:
-        dims3 = ("pilot", "setting", "frequency")
-        data.update(gain=(dims3, two(res["gain"])), phase=(dims3, two(res["phase"])),
-                    converged=(dims3, two(res["converged"], "i1")),
-                    cycles_used=(dims3, two(res["cycles_used"])),
-                    hb_pin_exact=(dims3, two(res["hb_pin_exact"])),
-                    spectrum=((*dims3, "order"), two(res["spectrum"])),
-                    a0=(("pilot", "setting", "muscle"), two(res["a0"])),
-                    pilot_kp=(("pilot", "setting"), two(res["kp"])),
-                    pilot_alpha=(("pilot", "setting"), two(res["alpha"])))
-    xr.Dataset(data).to_zarr(path, region=region, consolidated=False)
-    xr.Dataset({"status": (("pilot", "setting"), np.array([[status]], "i1"))}).to_zarr(
-        path, region=region, consolidated=False)
+        for name in ("gain", "phase", "cycles_used", "hb_pin_exact", "spectrum", "a0"):
+            g[name][p, s] = np.asarray(res[name], float)
+        g["converged"][p, s] = np.asarray(res["converged"], "i1")
+        g["pilot_kp"][p, s], g["pilot_alpha"][p, s] = float(res["kp"]), float(res["alpha"])
+    g["status"][p, s] = status
 
 
 def _tasks(store: xr.Dataset, sample, settings, freqs, a0, base, strength_law, threads, shared):
@@ -209,6 +204,10 @@ class Execution:
     shared_model : bool
         One compiled model with symbolic data-file quantities per worker (else one model
         per pilot).
+    batch : int, optional
+        Pilots per Dask task, of one setting and consecutive (default: about four tasks
+        per worker, at most BATCH_MAX pilots each). Inline, the tasks run one by one
+        either way.
     progress : bool or callable
         A tqdm bar on stderr (True), none (False), or a factory ``progress(total, desc,
         unit)`` of progress objects (the CLI's: a bar on a terminal, plain lines otherwise).
@@ -223,6 +222,7 @@ class Execution:
     threads: int | None = None
     shared_model: bool = True
     progress: object = True
+    batch: int | None = None
 
 
 @recorded("population_job")
@@ -272,6 +272,8 @@ def population_job(sample: xr.Dataset, settings, freqs, out, *, a0=None, base=No
     cores = os.cpu_count() or 1
     if run.workers is not None and (not isinstance(run.workers, int) or run.workers < 1):
         raise ValueError(f"workers must be an integer >= 1, got {run.workers!r}")
+    if run.batch is not None and (not isinstance(run.batch, int) or run.batch < 1):
+        raise ValueError(f"batch must be an integer >= 1, got {run.batch!r}")
     base = base or BasePilot()
     params = base.load()
     n_muscles = len(params.enabled_muscles)
@@ -288,7 +290,7 @@ def population_job(sample: xr.Dataset, settings, freqs, out, *, a0=None, base=No
         threads = {None: max(1, cores // n_workers), "inline": cores}.get(run.scheduler, 1)
     todo = _tasks(store, sample, settings, freqs, a0, doc, base.strength_law, threads,
                   run.shared_model)
-    results = _execute(todo, run.scheduler, n_workers, run.progress)
+    results = _execute(todo, run.scheduler, n_workers, run.progress, run.batch)
     try:
         for res in results:
             _write(path, res)
@@ -311,9 +313,30 @@ def _bar(total, progress):
                 disable=not progress)
 
 
-def _execute(todo, scheduler, n_workers, progress):
-    """Yield task results as they finish (inline, on a LocalCluster, or on a scheduler).
-    On Ctrl-C the progress bar closes first, then the client and the cluster."""
+BATCH_MAX = 16   # pilots per Dask task at most (a killed worker loses at most these)
+
+
+def _batches(todo, n_workers, size=None) -> list:
+    """The tasks in groups for the Dask tasks: the nominal pilot's alone, the sampled
+    pilots' of one setting in runs of consecutive pilots of at most `size` (default:
+    about four groups per worker, at most BATCH_MAX), so a worker runs many pilots per
+    Dask task on its one shared model and the groups still balance over the workers."""
+    if size is None:
+        size = int(np.clip(np.ceil(len(todo) / (4 * n_workers)), 1, BATCH_MAX))
+    groups, runs = [[t] for t in todo if t.pilot is None], {}
+    for t in sorted((t for t in todo if t.pilot is not None), key=lambda t: (t.setting_index, t.pilot)):
+        run = runs.get(t.setting_index)
+        if run is None or len(run) == size or run[-1].pilot != t.pilot - 1:
+            run = runs[t.setting_index] = []
+            groups.append(run)
+        run.append(t)
+    return groups
+
+
+def _execute(todo, scheduler, n_workers, progress, batch=None):
+    """Yield task results as they finish (inline, on a LocalCluster, or on a scheduler:
+    there many pilots per Dask task, `_batches`). On Ctrl-C the progress bar closes
+    first, then the client and the cluster."""
     if not todo:
         return
     if scheduler == "inline":
@@ -329,12 +352,16 @@ def _execute(todo, scheduler, n_workers, progress):
             with _sigint_blocked():   # the cluster's threads and workers never see Ctrl-C
                 cluster, client = _connect(scheduler, n_workers)
             base, = client.scatter([todo[0].base], broadcast=True)  # one copy per worker
-            futures = {client.submit(run_pilot, replace(t, base=None), base, pure=False,
-                                     key=f"pilot-{t.pilot}-setting-{t.setting_index}-{os.getpid()}"): t
-                       for t in todo}
+            futures = {}
+            for group in _batches(todo, n_workers, batch):
+                t = group[0]
+                key = f"pilots-{t.pilot}-{len(group)}-setting-{t.setting_index}-{os.getpid()}"
+                futures[client.submit(run_pilots, [replace(g, base=None) for g in group], base,
+                                      pure=False, key=key)] = group
             for fut in as_completed(futures):
-                yield _result_of(fut, futures[fut])
-                bar.update(1)
+                for res in _results_of(fut, futures[fut]):
+                    yield res
+                    bar.update(1)
     except KeyboardInterrupt:   # before the shutdown below, which takes seconds
         interrupt.reported()
         raise
@@ -394,10 +421,11 @@ def _shutdown(client, cluster) -> None:
             q.setLevel(level)
 
 
-def _result_of(fut, task: PilotTask) -> dict:
-    """A future's result, or a 'failed' record if the worker itself died."""
+def _results_of(fut, group) -> list:
+    """A future's results, or a 'failed' record per task if the worker itself died."""
     try:
         return fut.result()
-    except Exception as exc:  # worker crash, lost task: report for this pilot only
-        return {"pilot": task.pilot, "setting": task.setting_index, "status": "failed",
-                "message": f"worker error: {type(exc).__name__}: {exc}", "seconds": float("nan")}
+    except Exception as exc:  # worker crash, lost task: report for these pilots only
+        return [{"pilot": t.pilot, "setting": t.setting_index, "status": "failed",
+                 "message": f"worker error: {type(exc).__name__}: {exc}", "seconds": float("nan")}
+                for t in group]

@@ -19,8 +19,8 @@ import xarray as xr
 from pilotbdft.analysis.population.sampling import INPUTS, JOINTS
 from pilotbdft.analysis.steady.sweep import Setting
 
-__all__ = ["STATUS", "FACTORS", "PilotTask", "run_pilot", "shared_runner", "envelope",
-           "sensitivity", "top_feedthrough", "n_orders"]
+__all__ = ["STATUS", "FACTORS", "PilotTask", "run_pilot", "run_pilots", "shared_runner",
+           "envelope", "sensitivity", "top_feedthrough", "n_orders"]
 
 STATUS = {"pending": 0, "ok": 1, "unreachable": 2, "failed": 3}
 FACTORS = ("upper_arm_length_factor", "forearm_length_factor", "hand_length_factor",
@@ -85,7 +85,8 @@ def _factors(params, factors: dict) -> dict:
 def run_pilot(task: PilotTask, base=None) -> dict:
     """BDFT of one (pilot, setting). Returns a dict with ``status`` (a STATUS key),
     ``message`` and, when ok, gain [rad/(m/s^2)], phase [deg], converged, cycles_used, hb_pin_exact and
-    spectrum over the frequencies, the activations a0, the scaling factors and the time.
+    spectrum over the frequencies, the activations a0, the scaling factors, the time and
+    ``model`` ("shared": the process's one symbolic model; "own": a model of this pilot).
     ``base`` replaces ``task.base`` (a scheduler ships the base document once, not per task)."""
     from dataclasses import replace
     from pilotbdft.pilot.scaling import UnreachableGrip
@@ -103,6 +104,33 @@ def run_pilot(task: PilotTask, base=None) -> dict:
         out.update(status="failed", message=f"{type(exc).__name__}: {exc}")
     out["seconds"] = time.perf_counter() - t0
     return out
+
+
+def run_pilots(tasks, base=None) -> list:
+    """BDFT of several (pilot, setting) tasks, one after the other in this process: one
+    unit of scheduled work, so that a worker runs many pilots per Dask task through the
+    one shared model of its process (`shared_runner`: built and compiled at the first
+    task, then only evaluated).
+
+    Parameters
+    ----------
+    tasks : sequence of PilotTask
+        The tasks, run in order.
+    base : tuple or str, optional
+        Replaces every task's ``base`` (as in `run_pilot`).
+
+    Returns
+    -------
+    list of dict
+        One `run_pilot` result per task, in the tasks' order (a failing pilot is a
+        status in its own result; the others still run).
+
+    Examples
+    --------
+    >>> run_pilots([])
+    []
+    """
+    return [run_pilot(task, base) for task in tasks]
 
 
 _SHARED: dict = {}  # per worker process: (base, threads) -> runner of the symbolic model
@@ -143,8 +171,10 @@ def _sweep(params, task: PilotTask) -> dict:
     # the "reference" reflex reading's l_op defaults are such numbers, so it runs per pilot
     shareable = runner is not None and runner.pm.reflex_reference == "operating_point"
     if shareable and set(values) == set(runner.pm.symbolic_paths):
+        model = "shared"
         ds = runner.run(setting, list(task.freqs), a0, pilot=(values, pm.initial_state(0.0)))
     else:  # per-pilot model (or a pilot whose quantities differ from the shared model's)
+        model = "own"
         runner = SweepRunner(pm, SweepOptions(cycles=CYCLES, points_per_cycle=POINTS_PER_CYCLE, threads=task.threads))
         ds = runner.run(setting, list(task.freqs), a0)
     order = np.argsort(np.argsort(task.freqs))  # the sweep sorts; return in the task's order
@@ -154,7 +184,8 @@ def _sweep(params, task: PilotTask) -> dict:
     return {"gain": ds["gain"].values[order], "phase": ds["phase"].values[order],
             "converged": ds["converged"].values[order], "cycles_used": ds["cycles_used"].values[order],
             "hb_pin_exact": ds["hb_pin_exact"].values[order],
-            "spectrum": spec, "a0": np.asarray(a0, float), "kp": setting.kp, "alpha": setting.alpha}
+            "spectrum": spec, "a0": np.asarray(a0, float), "kp": setting.kp, "alpha": setting.alpha,
+            "model": model}
 
 
 # ---------------------------------------------------------------------------- statistics
