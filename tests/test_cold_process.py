@@ -47,3 +47,30 @@ def test_sweep_equilibrium_without_muscles_still_settles():
     x_free, _ = settle(eq, runner.param_vector(Setting(pilot=False)),
                        eq.state_vector(pm.initial_state(0.0)))
     np.testing.assert_array_equal(x, x_free)
+
+
+def test_a_kept_operating_point_is_the_solved_one_or_none(pilot, tmp_path, monkeypatch):
+    """Kept between processes: the same bits as a fresh solve; a file cut short, or one
+    whose state is no longer an equilibrium, is solved again (and rewritten)."""
+    from pilotbdft.analysis.operating import operating_point, stored_operating_point
+    monkeypatch.setenv("PILOTBDFT_CACHE_DIR", str(tmp_path))
+    p = pilot.equations().param_vector({"a0": np.full(len(pilot.muscles), 0.07), "kp": 0.5})
+    fresh = operating_point(pilot, p)
+    first = stored_operating_point(pilot, p)
+    files = list((tmp_path / "operating").glob("*.npz"))
+    assert len(files) == 1
+    kept = stored_operating_point(pilot, p)
+    for op in (first, kept):
+        np.testing.assert_array_equal(op.x, fresh.x)
+        np.testing.assert_array_equal(op.p, fresh.p)
+        np.testing.assert_array_equal(op.z, fresh.z)
+    files[0].write_bytes(files[0].read_bytes()[:200])
+    np.testing.assert_array_equal(stored_operating_point(pilot, p).x, fresh.x)
+    with np.load(files[0]) as f:
+        wrong = {k: f[k] for k in f.files}
+    wrong["x"] = wrong["x"] + 1e-3   # the right key, a state that is no equilibrium
+    np.savez(files[0], **wrong)
+    np.testing.assert_array_equal(stored_operating_point(pilot, p).x, fresh.x)
+    other = pilot.equations().param_vector({"a0": np.full(len(pilot.muscles), 0.08), "kp": 0.5})
+    assert not np.array_equal(stored_operating_point(pilot, other).x, fresh.x)
+    assert len(list((tmp_path / "operating").glob("*.npz"))) == 2

@@ -51,7 +51,8 @@ def equilibrium(pm, p, x0, tol=1e-6):
     return x, z
 
 __all__ = ["OperatingPoint", "operating_point", "equilibrium_sensitivity", "activations_at",
-           "reflex_params", "reflex_point", "complete_params", "lengths_sensitivity"]
+           "reflex_params", "reflex_point", "stored_operating_point", "complete_params",
+           "lengths_sensitivity"]
 
 
 @dataclass
@@ -185,7 +186,7 @@ def reflex_params(pm, p, x_start=None) -> np.ndarray:
     return reflex_point(pm, p, x_start)[0]
 
 
-def reflex_point(pm, p, x_start=None) -> tuple:
+def reflex_point(pm, p, x_start=None, reuse=False) -> tuple:
     """`reflex_params` with the operating point it solved, if it solved one.
 
     Parameters
@@ -196,6 +197,9 @@ def reflex_point(pm, p, x_start=None) -> tuple:
         Parameter vector.
     x_start : ndarray, optional
         Start of the search, as in `operating_point`.
+    reuse : bool
+        Keep the point from the reference pose (`x_start` None) in the cache folder, and
+        take it from there when kept (`stored_operating_point`).
 
     Returns
     -------
@@ -213,8 +217,86 @@ def reflex_point(pm, p, x_start=None) -> tuple:
     """
     if not pm.muscles or pm.reflex_reference != "operating_point":
         return np.asarray(p, float), None
-    op = operating_point(pm, p, x_start)
+    op = (stored_operating_point(pm, p) if reuse and x_start is None
+          else operating_point(pm, p, x_start))
     return op.p, op
+
+
+_KEPT = ("x", "p", "l_op", "activations", "rate", "reading", "z")
+
+
+def _stored_key(pm, p, tol) -> str:
+    """What decides the operating point from the reference pose: the rate equations (their
+    serialized form, every number in them), p, tol, the reading, the data (which also set
+    the pose) and the source of the code that solves it and builds the pose."""
+    import hashlib
+    import json
+    from pilotbdft._code import source_hash
+    h = hashlib.sha256(_rates(pm.equations()).serialize().encode())
+    h.update(np.ascontiguousarray(p, float).tobytes())
+    h.update(json.dumps([tol, pm.reflex_reference, pm.params.to_dict(),
+                         source_hash(__name__), source_hash("pilotbdft.pilot.assembly")],
+                        sort_keys=True, default=repr).encode())
+    return h.hexdigest()
+
+
+def stored_operating_point(pm, p, tol=1e-6) -> OperatingPoint:
+    """`operating_point` from the reference pose, kept between processes: in the cache
+    folder (``analysis.native.cache_dir().parent / "operating"``), one file per key of
+    everything that decides it (`_stored_key`); a kept point is used only if its rates are
+    still below tol. Saves a cold process the pose (SLSQP, with scipy.optimize's import)
+    and the Newton solve: ~0.7 s (benchmarks/cold_process.py).
+
+    Parameters
+    ----------
+    pm : PilotModel
+        The model.
+    p : ndarray
+        Parameter vector.
+    tol : float
+        As in `operating_point`.
+
+    Returns
+    -------
+    OperatingPoint
+        The point `operating_point(pm, p, tol=tol)` gives (the same bits when kept).
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> pm = build_pilot_model()
+    >>> p = pm.equations().param_vector({"a0": [0.05] * 16})
+    >>> bool((stored_operating_point(pm, p).x == operating_point(pm, p).x).all())
+    True
+    """
+    import os
+    import tempfile
+    import zipfile
+    from pilotbdft.analysis.native import cache_dir
+    key = _stored_key(pm, p, tol)
+    path = cache_dir().parent / "operating" / f"{key[:40]}.npz"
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            kept = {k: f[k] for k in (*_KEPT, "key")}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        kept = None   # not kept yet, or a file cut short: solved again and rewritten
+    if kept is not None and str(kept["key"]) == key:
+        op = OperatingPoint(kept["x"], kept["p"], kept["l_op"], kept["activations"],
+                            float(kept["rate"]), str(kept["reading"]),
+                            kept["z"] if kept["z"].size else None)
+        if float(np.max(np.abs(np.array(_rates(pm.equations())(op.x, op.p))))) < tol:
+            return op
+    op = operating_point(pm, p, tol=tol)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".op-", suffix=".npz")
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, key=key, **{k: np.asarray(getattr(op, k) if k != "z" or op.z is not None
+                                                   else np.zeros(0)) for k in _KEPT})
+        os.replace(tmp, path)
+    except OSError:
+        pass   # a cache that cannot be written costs the solve next time, nothing else
+    return op
 
 
 def complete_params(pm, values: dict, x_start=None) -> tuple:

@@ -246,7 +246,7 @@ class SweepRunner:
         last = self._last_params
         if last is None or last[0] != key:   # l_op for the reading, and its operating point
             last = self._last_params = (key, *reflex_point(self.pm, self.eq.param_vector(values),
-                                                           x_start))
+                                                           x_start, reuse=True))
         return last[1].copy()
 
     def equilibrium(self, setting: Setting, a0=None, check=None, extra=None, initial_state=None):
