@@ -57,12 +57,11 @@ def test_vehicle_state_is_the_steady_response_of_each_harmonic():
     assert np.allclose(run.y[:, -1], x0, atol=1e-7 * max(1.0, np.max(np.abs(x0))))
 
 
-@pytest.mark.slow
-def test_closed_loop_limit_cycle_is_where_the_coupled_simulation_goes():
+@pytest.fixture(scope="module")
+def cycle():
     """kp 0.5, a0 0.02, gearing 1.79 x nominal (3.4 % above the linear margin 1.732): the
     cycle by closed-loop harmonic balance, started from the first-harmonic describing
-    function's estimate, is an orbit of the coupled time simulation (20 periods on it move
-    its amplitude by < 1 %), and the simulation from rest reaches its amplitude within 5 %."""
+    function's estimate; with the model, vehicle, linear pilot, stick index and loop."""
     pm = build_pilot_model()
     eq = pm.equations()
     veh = load_vehicle()
@@ -70,32 +69,35 @@ def test_closed_loop_limit_cycle_is_where_the_coupled_simulation_goes():
     i = eq.state_slices[pm.stick_state].start
     loop = closed.HarmonicLoop(lambda f: veh.freqresp(f)[0], 1.79, i, lp.x[i], input_direction(eq))
     lc = closed.limit_cycle(pm, lp, loop, 5.3, 1.48)
+    return SimpleNamespace(pm=pm, veh=veh, lp=lp, i=i, loop=loop, lc=lc)
+
+
+@pytest.mark.slow
+def test_closed_loop_limit_cycle_is_where_the_coupled_simulation_goes(cycle):
+    """The cycle (`cycle`) is an orbit of the coupled time simulation (20 periods on it
+    move its amplitude by < 1 %), and the simulation from rest reaches its amplitude within
+    5 %."""
+    c, lc = cycle, cycle.lc
     assert lc.converged
-    _, sol = closed.closed_loop_response(pm, lp, loop, lc.amplitude_mps2, lc.frequency_hz)
-    on = closed.check_on_coupled(build_pilot_model, veh.sys, lc, sol, lp, i, periods=20)
+    _, sol = closed.closed_loop_response(c.pm, c.lp, c.loop, lc.amplitude_mps2, lc.frequency_hz)
+    on = closed.check_on_coupled(build_pilot_model, c.veh.sys, lc, sol, c.lp, c.i, periods=20)
     assert abs(on["relative_change"]) < 0.01 and on["relative_spread"] < 0.01
-    rest = closed.from_rest(build_pilot_model, veh.sys, 1.79, lp, i, lc.frequency_hz, 120.0)
+    rest = closed.from_rest(build_pilot_model, c.veh.sys, 1.79, c.lp, c.i, lc.frequency_hz, 120.0)
     assert abs(rest["amplitude_mean_mps2"] / lc.amplitude_mps2 - 1) < 0.05
     assert rest["relative_spread"] < 0.05
 
 
 @pytest.mark.slow
-def test_balance_at_the_cycle_amplitude_gives_back_its_gearing():
+def test_balance_at_the_cycle_amplitude_gives_back_its_gearing(cycle):
     """The two Newton problems on one balance k N(A, w; k) V(j w) = 1: `limit_cycle`
-    solves (A, w) at gearing 1.79, `balance_at` (k, w) at that A, started 5 % off in k
-    and 2 % off in w and with a tolerance 100 times tighter; both must name the same
-    (k, A, w)."""
+    solved (A, w) at gearing 1.79 (`cycle`), `balance_at` solves (k, w) at that A, started
+    5 % off in k and 2 % off in w and with a tolerance 100 times tighter; both must name
+    the same (k, A, w)."""
     from dataclasses import replace
-    pm = build_pilot_model()
-    eq = pm.equations()
-    veh = load_vehicle()
-    lp = linear_pilot(pm, eq.param_vector({"kp": 0.5, "alpha": 1.0, "a0": np.full(16, 0.02)}))
-    i = eq.state_slices[pm.stick_state].start
-    loop = closed.HarmonicLoop(lambda f: veh.freqresp(f)[0], 1.79, i, lp.x[i], input_direction(eq))
-    lc = closed.limit_cycle(pm, lp, loop, 5.3, 1.48)
+    lc = cycle.lc
     assert lc.converged
-    at = closed.balance_at(pm, lp, replace(loop, gain=0.95 * 1.79), lc.amplitude_mps2,
-                           1.02 * lc.frequency_hz, closed.NewtonOptions(tol=1e-8))
+    at = closed.balance_at(cycle.pm, cycle.lp, replace(cycle.loop, gain=0.95 * 1.79),
+                           lc.amplitude_mps2, 1.02 * lc.frequency_hz, closed.NewtonOptions(tol=1e-8))
     assert at.converged
     assert at.gain == pytest.approx(1.79, rel=1e-4)
     assert at.frequency_hz == pytest.approx(lc.frequency_hz, rel=1e-4)
