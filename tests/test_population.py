@@ -182,7 +182,7 @@ def test_local_cluster_gives_the_inline_results(tmp_path):
     sample = _small(2, seed=6)
     a = population_job(sample, SETTINGS, [2.0], tmp_path / "a", a0=A0, execution=INLINE).load()
     b = population_job(sample, SETTINGS, [2.0], tmp_path / "b", a0=A0,
-                       execution=Execution(workers=1, progress=False)).load()
+                       execution=Execution(workers=1, progress=False, batch=2)).load()   # one Dask task
     xr.testing.assert_allclose(a.drop_vars(["seconds", "message"]), b.drop_vars(["seconds", "message"]),
                                rtol=1e-9)
 
