@@ -10,7 +10,7 @@ in a fresh folder. With `--empty-cache N` (default 1; 0 skips it) also, N times,
 run on an empty native cache: a fresh XDG_CACHE_HOME in a temporary folder
 (PILOTBDFT_CACHE_DIR unset), so every native function the job needs compiles, then a second
 cold run on the cache that run left (fresh result store): later runs must not depend on the
-first. After each empty-cache run, any process still running whose command line names that
+first; then `pilotbdft compile` on that cache (every library at -O1) and a cold run on it. After each empty-cache run, any process still running whose command line names that
 temporary folder (a compiler left behind) is counted and reported. Prints a table of each
 figure (median over repeats, with the spread) against its goal (issue "Periodic steady state
 at the physical limit": cold <= 10 s, rerun <= 2 s on 2 cores; issue 31: an empty-cache run
@@ -36,12 +36,15 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 # s: issue "Periodic steady state ..." (cold, rerun) and issue 31 (empty native cache)
-GOALS = {"cold": 10.0, "rerun": 2.0, "linear": None, "empty": 15.0, "after_empty": 10.0}
+GOALS = {"cold": 10.0, "rerun": 2.0, "linear": None, "empty": 15.0, "after_empty": 10.0,
+         "compile": None, "after_compile": 10.0}
 LABELS = {"cold": "pilotbdft bdft, cold (a0 optimised, 3 sweeps)",
           "rerun": "pilotbdft bdft, rerun (all from the store)",
           "linear": "pilotbdft bdft --linear, cold",
           "empty": "pilotbdft bdft, empty native cache (compiles)",
-          "after_empty": "  then cold on the cache it left"}
+          "after_empty": "  then cold on the cache it left",
+          "compile": "  then pilotbdft compile (-O1 of everything)",
+          "after_compile": "  then cold on the -O1 cache"}
 
 
 def _cpu() -> float:
@@ -95,8 +98,8 @@ def _libraries(cache) -> int:
 def measure_empty(repeats):
     """The empty-cache run and the cold run after it: ({figure: [s]}, {CPU s, left-behind
     processes, libraries in the cache after each run})."""
-    times, extra = {"empty": [], "after_empty": []}, {"empty_cpu": [], "after_cpu": [],
-                                                     "left_behind": [], "libraries": []}
+    times = {"empty": [], "after_empty": [], "compile": [], "after_compile": []}
+    extra = {"empty_cpu": [], "after_cpu": [], "left_behind": [], "libraries": []}
     for _ in range(repeats):
         with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as d:
             times["empty"].append(_run(["bdft", "--out", d], extra["empty_cpu"], cache=cache))
@@ -105,6 +108,9 @@ def measure_empty(repeats):
             with tempfile.TemporaryDirectory() as d2:
                 times["after_empty"].append(_run(["bdft", "--out", d2], extra["after_cpu"], cache=cache))
             extra["libraries"].append((n_first, _libraries(cache)))
+            times["compile"].append(_run(["compile"], cache=cache))
+            with tempfile.TemporaryDirectory() as d3:
+                times["after_compile"].append(_run(["bdft", "--out", d3], cache=cache))
     return times, extra
 
 
