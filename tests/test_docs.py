@@ -32,6 +32,7 @@ MAX_DOC_LINES = 300
 
 
 def test_no_document_is_over_the_page_limit():
-    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
-    long = {p.name: n for p in pages if (n := len(p.read_text().splitlines())) > MAX_DOC_LINES}
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")),
+             *sorted((ROOT / "benchmarks").glob("*.md"))]
+    long = {str(p.relative_to(ROOT)): n for p in pages if (n := len(p.read_text().splitlines())) > MAX_DOC_LINES}
     assert not long, f"documents over {MAX_DOC_LINES} lines: {long}"
