@@ -51,6 +51,10 @@ def test_a_batched_pilot_through_the_shared_model_equals_its_own_model(tmp_path,
     res = run_pilots([PilotTask(i, 0, rows[i], SETTING, FREQS, A0, threads=1) for i in range(2)])
     assert [r["status"] for r in res] == ["ok", "ok"], [r["message"] for r in res]
     assert [r["model"] for r in res] == ["shared", "shared"]   # not the per-pilot fallback
+    # nothing of one pilot's point stays on the shared model (~8 MB a pilot otherwise)
+    from pilotbdft.analysis.population.envelopes import shared_runner
+    kept = shared_runner(None, 1).eq.__dict__.get("_memo", {})
+    assert not [k for k in kept if isinstance(k, tuple) and k[0] == "point_reduction"]
     # the reference on CasADi's VM: its new numbers would otherwise compile their own
     # native code (the same operations in the same order: identical results either way)
     monkeypatch.setenv("PILOTBDFT_NATIVE", "0")

@@ -9,6 +9,7 @@ store live in ``jobs.population``.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass
@@ -154,6 +155,23 @@ def shared_runner(base=None, threads: int = 1):
     return _SHARED[key]
 
 
+@contextlib.contextmanager
+def _forgetting_points(eq):
+    """Drop, after the block, what it kept on the shared model's equations for one point
+    (parameters, equilibrium) only: the pilot's own linear-invariant reduction
+    (`bondgraph.reduction.reduction_for` keeps it under a ("point_reduction", point) key
+    of `bondgraph.memo`). No later pilot has that point, and each kept ~8 MB: 500 pilots
+    per worker would have held 4 GB. The model's own functions (string keys) stay."""
+    store = eq.__dict__.setdefault("_memo", {}) if hasattr(eq, "__dict__") else {}
+    before = set(store)
+    try:
+        yield
+    finally:
+        for key in set(store) - before:
+            if isinstance(key, tuple):
+                del store[key]
+
+
 def _sweep(params, task: PilotTask) -> dict:
     from pilotbdft.pilot.assembly import build_pilot_model
     from pilotbdft.pilot.symbolic import model_quantities
@@ -172,7 +190,8 @@ def _sweep(params, task: PilotTask) -> dict:
     shareable = runner is not None and runner.pm.reflex_reference == "operating_point"
     if shareable and set(values) == set(runner.pm.symbolic_paths):
         model = "shared"
-        ds = runner.run(setting, list(task.freqs), a0, pilot=(values, pm.initial_state(0.0)))
+        with _forgetting_points(runner.eq):
+            ds = runner.run(setting, list(task.freqs), a0, pilot=(values, pm.initial_state(0.0)))
     else:  # per-pilot model (or a pilot whose quantities differ from the shared model's)
         model = "own"
         runner = SweepRunner(pm, SweepOptions(cycles=CYCLES, points_per_cycle=POINTS_PER_CYCLE, threads=task.threads))
