@@ -8,7 +8,10 @@ Then compiles each source over the size threshold (`native.LARGE_SOURCE_BYTES`) 
 at -O1, one compiler at a time, and prints the size, the median wall time and the peak
 compiler memory of each, with the date and the load average. The run-time cost of the
 quick level shows in `benchmarks/main_job.py` (the cold run on the cache an empty-cache run
-left, against the one after `pilotbdft compile`).
+left, against the one after `pilotbdft compile`). Also the pilot's full Jacobian built
+with CasADi's common-subexpression elimination (`cse`), one of the issue's ways to shrink the
+generated code: instructions, source size, compile time at -O0 and evaluation time against
+the Jacobian without it.
 """
 from __future__ import annotations
 
@@ -74,7 +77,37 @@ def main(argv=None):
             t1, peak = time_compile(cc, src, "-O1", a.repeats)
             print(f"{src.name:<22} {src.stat().st_size / 1e6:>5.1f} {t0:>8.1f} {t1:>8.1f} "
                   f"{t1 / t0:>5.1f}x  {peak:.0f} MB")
+    cse_report(a.repeats)
     print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+def cse_report(repeats):
+    """The pilot's Jacobian with and without CasADi's `cse`: size, -O0 compile, evaluation."""
+    import casadi as ca
+    import numpy as np
+    from pilotbdft.analysis import native
+    from pilotbdft.pilot.assembly import build_pilot_model
+    eq = build_pilot_model().equations()
+    args = [0.0, np.asarray(eq.x0, float), np.zeros(eq.u.numel()), np.asarray(eq.p_default, float)]
+    print(f"{'full Jacobian':<22} {'instr.':>7} {'MB':>5} {'-O0 [s]':>8} {'eval [ms]':>10}")
+    for cse in (False, True):
+        fn = ca.Function("lin", [eq.t, eq.x, eq.u, eq.p],
+                         [ca.jacobian(eq.xdot, eq.x), ca.jacobian(eq.xdot, eq.u)], {"cse": cse})
+        with tempfile.TemporaryDirectory() as tmp:
+            gen = ca.CodeGenerator("lin.c", {"with_header": False})
+            gen.add(fn)
+            src = Path(gen.generate(tmp + os.sep))
+            wall, _ = time_compile(native._compiler(), src, "-O0", repeats)
+            subprocess.run([native._compiler(), "-O0", "-shared", "-fPIC", str(src), "-o",
+                            f"{tmp}/lin.so"], check=True)
+            lib = ca.external("lin", f"{tmp}/lin.so")
+            lib(*args)
+            t0 = time.perf_counter()
+            for _ in range(200):
+                lib(*args)
+            ms = (time.perf_counter() - t0) / 200 * 1e3
+            print(f"{'cse ' + ('on' if cse else 'off'):<22} {fn.n_instructions():>7} "
+                  f"{src.stat().st_size / 1e6:>5.2f} {wall:>8.1f} {ms:>10.3f}")
 
 
 if __name__ == "__main__":
