@@ -93,6 +93,31 @@ def test_model_scale_out_of_an_unknown_kind(d, capsys, tmp_path):
                       "--out", tmp_path / "pilot.txt"], "unsupported file type '.txt'", ".toml")
 
 
+@pytest.mark.parametrize("stature", [1.45, 1.9, 2.2, 2.45])
+def test_model_scale_writes_only_files_that_model_accepts(stature, capsys, tmp_path):
+    """Brute force over statures from the survey's range to past it: `model scale` writes a
+    file exactly when `--model` (its range checks) accepts that pilot, and refuses in one
+    line otherwise; the written file is then read and checked again on its own."""
+    from pilotbdft.cli._common import UserError
+    from pilotbdft.cli._inputs import check_model
+    from pilotbdft.pilot.params import load_pilot
+    from pilotbdft.pilot.scaling import Subject, scale_pilot
+    try:
+        check_model(scale_pilot(Subject(stature, 80.0, "m")).params)
+        accepted = True
+    except UserError:
+        accepted = False
+    out = tmp_path / "p.toml"
+    code = main(["model", "scale", "--stature", str(stature), "--mass", "80", "--sex", "m",
+                 "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert (code == 0) == accepted == out.exists(), (stature, code, err)
+    if accepted:
+        check_model(load_pilot(out))
+    else:
+        assert len(err) == 1 and f"--stature {stature:g}" in err[0] and "outside" in err[0]
+
+
 def test_fit_repeated_frequency(d, capsys, tmp_path):
     _refused(capsys, ["fit", "--measured", d / "repeat.csv", "--out", tmp_path],
              f"--measured {d / 'repeat.csv'}", "line 3 repeats the frequency 1.0 of line 2")

@@ -6,6 +6,7 @@ import json
 import numpy as np
 
 from pilotbdft.io.files import atomic_text
+from pilotbdft.cli._inputs import check_model
 from pilotbdft.cli._common import UserError, checked, command, load_params, out_file, model_opt, muscles_opt, muscles_of
 
 
@@ -83,6 +84,11 @@ def run_scale(args):
         sp = scale_pilot(subject, load_params(args), strength_law=args.strength_law)
     except (ValueError, OSError) as exc:  # PilotDataError (unreachable grip) is a ValueError
         raise UserError(f"model scale: {exc}") from None
+    try:   # the ranges every --model file is held to: no file that --model would refuse
+        check_model(sp.params)
+    except UserError as exc:
+        detail = str(exc).split(": ", 1)[-1]
+        raise UserError(f"model scale --stature {args.stature:g}: {detail}") from None
     path = write_pilot(sp.raw, args.out)
     f = sp.factors
     print(f"wrote {path}: upper arm x{f['upper_arm_length_factor']:.3f}, forearm "
