@@ -7,9 +7,14 @@ The command (issue 31, part 2): ``pilotbdft bdft --a0 0.05 --kp 0 --alpha 1 --fr
 (nothing stored), the native cache as the machine has it (run the command once before if
 it is empty: an empty-cache first run is `benchmarks/main_job.py --empty-cache`'s figure).
 
-Measured, each a median over --repeats fresh processes:
+Two variants, each a median over --repeats fresh processes: "kept", the machine's cache as
+it is (a repeated cold run: the operating point of this setting and the import lists of the
+code hash kept in it, `analysis.operating.stored_operating_point`, `_code`); and "first"
+(skip it with --no-first), a fresh cache folder whose native/ links the machine's native
+cache: compiled code kept, nothing else. Measured for each:
 
-* **whole**: wall seconds of the plain command (``python -m pilotbdft ...``), from outside;
+* **whole**: wall seconds of the plain command (``python -m pilotbdft ...``), from outside,
+  and its CPU seconds (user + system; under load the wall time grows, the CPU time less);
 * **interpreter**: wall seconds of ``python -c pass`` (interpreter and site);
 * **parts**: the same command run by this script's ``--child`` driver in a fresh process,
   which first imports what the command imports at start (timed: **imports**) and then wraps
@@ -39,9 +44,11 @@ accuracy (RK4, 2 ms). The date (UTC) and the load average are printed: the machi
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -120,33 +127,57 @@ def _child(out, report):
 # ----------------------------------------------------------------------------- the parent
 
 
-def _run(cmd):
-    """Wall seconds of `cmd` in a fresh process (fails loudly)."""
-    t0 = time.perf_counter()
-    done = subprocess.run(cmd, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)},
+def _cpu():
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _run(cmd, env, cpu=None):
+    """Wall seconds of `cmd` in a fresh process with `env` added (fails loudly); its CPU
+    seconds (user + system, the process and its children) appended to the list `cpu`."""
+    c0, t0 = _cpu(), time.perf_counter()
+    done = subprocess.run(cmd, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT), **env},
                           capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    if cpu is not None:
+        cpu.append(_cpu() - c0)
     if done.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed:\n{done.stderr[-2000:]}")
     return wall
 
 
-def _whole():
+def _whole(env, cpu):
     with tempfile.TemporaryDirectory() as d:
-        return _run([sys.executable, "-m", "pilotbdft", *ARGS, "--out", d])
+        return _run([sys.executable, "-m", "pilotbdft", *ARGS, "--out", d], env, cpu)
 
 
-def _parts():
+def _parts(env):
     """(child wall seconds, {part: seconds}) of one instrumented process."""
     with tempfile.TemporaryDirectory() as d:
         report = Path(d) / "parts.json"
-        wall = _run([sys.executable, __file__, "--child", str(Path(d) / "out"), str(report)])
+        wall = _run([sys.executable, __file__, "--child", str(Path(d) / "out"), str(report)], env)
         got = json.loads(report.read_text())
     if got["code"] != 0:
         raise SystemExit(f"the instrumented command exited with {got['code']}")
     parts = got["parts"]
     parts["start and exit"] = wall - parts.pop("in process")   # interpreter, driver, shutdown
     return wall, parts
+
+
+@contextlib.contextmanager
+def _cache(first):
+    """The environment of a process: the machine's cache as it is, or (`first`) a fresh
+    cache folder whose native/ is the machine's native cache (compiled code kept; no kept
+    operating point, no import lists of the code hash: a first run of this setting)."""
+    if not first:
+        yield {}
+        return
+    from pilotbdft.analysis.native import cache_dir
+    native = cache_dir()
+    native.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as d:
+        os.symlink(native, Path(d) / "native")
+        yield {"PILOTBDFT_CACHE_DIR": d}
 
 
 def _mujoco(duration, settle):
@@ -166,12 +197,44 @@ def _med(values):
     return statistics.median(values), min(values), max(values)
 
 
+def _fmt(m):
+    return f"{m[0]:6.3f} ({m[1]:.3f}-{m[2]:.3f})"
+
+
+def _measure(repeats, variants, mujoco):
+    """{variant: {figure: [seconds]}}, the variants and MuJoCo alternating."""
+    got = {v: {k: [] for k in ("whole", "cpu", "interpreter", "child", "overhead", *PARTS)}
+           for v in variants}
+    got["mujoco"] = {k: [] for k in mujoco}
+    for _ in range(repeats):
+        for v in variants:
+            t = got[v]
+            with _cache(v == "first") as env:
+                t["whole"].append(_whole(env, t["cpu"]))
+            t["interpreter"].append(_run([sys.executable, "-c", "pass"], {}))
+            with _cache(v == "first") as env:
+                wall, parts = _parts(env)
+            t["child"].append(wall)
+            for k in PARTS:
+                t[k].append(parts.get(k, 0.0))
+            t["overhead"].append(wall - sum(parts.get(k, 0.0) for k in WORK))
+        for label, fn in mujoco.items():
+            got["mujoco"][label].append(fn())
+    return got
+
+
+TITLES = {"kept": "the machine's cache as it is (a repeated cold run of this setting)",
+          "first": "a first run of this setting (native code kept; no operating point, no "
+                   "import lists kept)"}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--duration", type=float, default=4.0, help="MuJoCo's forced seconds per frequency")
     ap.add_argument("--settle", type=float, default=1.0, help="MuJoCo's unforced seconds first (not timed)")
     ap.add_argument("--no-mujoco", action="store_true", help="skip MuJoCo's rollout")
+    ap.add_argument("--no-first", action="store_true", help="skip the first-run variant")
     ap.add_argument("--child", nargs=2, metavar=("OUT", "REPORT"), help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child:
@@ -184,37 +247,27 @@ def main(argv=None):
     mujoco = {} if a.no_mujoco else _mujoco(a.duration, a.settle)
     for fn in mujoco.values():   # untimed: MuJoCo's first rollout loads the model's plugin
         fn()
-    times = {"whole": [], "interpreter": [], "child": [], **{k: [] for k in mujoco}}
-    parts = {k: [] for k in PARTS}
-    for _ in range(R):
-        times["whole"].append(_whole())
-        times["interpreter"].append(_run([sys.executable, "-c", "pass"]))
-        wall, got = _parts()
-        times["child"].append(wall)
+    variants = ("kept",) if a.no_first else ("kept", "first")
+    got = _measure(R, variants, mujoco)
+    mj = {label: _med(v) for label, v in got["mujoco"].items()}
+    for v in variants:
+        m = {k: _med(x) for k, x in got[v].items()}
+        print(f"{v}: {TITLES[v]}; parts of the instrumented process (exclusive; seconds, "
+              f"median (min-max)):")
+        print(f"  {'interpreter (python -c pass)':32s} {_fmt(m['interpreter'])}")
         for k in PARTS:
-            parts[k].append(got.get(k, 0.0))
-        overhead = wall - sum(got.get(k, 0.0) for k in WORK)
-        parts.setdefault("overhead", []).append(overhead)
-        for label, fn in mujoco.items():
-            times[label].append(fn())
-    m = {k: _med(v) for k, v in times.items()}
-    p = {k: _med(v) for k, v in parts.items()}
-    print("parts of the instrumented process (exclusive; seconds, median (min-max)):")
-    print(f"  {'interpreter (python -c pass)':32s} {m['interpreter'][0]:6.3f} "
-          f"({m['interpreter'][1]:.3f}-{m['interpreter'][2]:.3f})")
-    for k in PARTS:
-        print(f"  {k:32s} {p[k][0]:6.3f} ({p[k][1]:.3f}-{p[k][2]:.3f})")
-    print(f"  {'instrumented process, wall':32s} {m['child'][0]:6.3f} ({m['child'][1]:.3f}-{m['child'][2]:.3f})")
-    print(f"overhead (wall less equilibrium, sweep, exports, plots): {p['overhead'][0]:.3f} s "
-          f"({p['overhead'][1]:.3f}-{p['overhead'][2]:.3f}); goal <= 1 s: "
-          f"{'PASS' if p['overhead'][0] <= 1.0 else 'FAIL'}")
-    print(f"whole process `python -m pilotbdft ...`: {m['whole'][0]:.3f} s "
-          f"({m['whole'][1]:.3f}-{m['whole'][2]:.3f})")
-    for label in mujoco:
-        ratio = m["whole"][0] / m[label][0]
-        print(f"MuJoCo {label}, 20 x {a.duration:g} s (settle {a.settle:g} s apart): "
-              f"{m[label][0]:.3f} s ({m[label][1]:.3f}-{m[label][2]:.3f}); whole process / MuJoCo "
-              f"{ratio:.2f}; goal < 1: {'PASS' if ratio < 1 else 'FAIL'}")
+            print(f"  {k:32s} {_fmt(m[k])}")
+        print(f"  {'instrumented process, wall':32s} {_fmt(m['child'])}")
+        print(f"  overhead (wall less equilibrium, sweep, exports, plots): {_fmt(m['overhead'])}; "
+              f"goal <= 1 s: {'PASS' if m['overhead'][0] <= 1.0 else 'FAIL'}")
+        print(f"  whole process `python -m pilotbdft ...`: {_fmt(m['whole'])}; CPU (user + "
+              f"system) {m['cpu'][0]:.3f} s")
+        for label, t in mj.items():
+            ratio = m["whole"][0] / t[0]
+            print(f"  whole process / MuJoCo {label}: {ratio:.2f}; goal < 1: "
+                  f"{'PASS' if ratio < 1 else 'FAIL'}")
+    for label, t in mj.items():
+        print(f"MuJoCo {label}, 20 x {a.duration:g} s (settle {a.settle:g} s apart): {_fmt(t)}")
     load1 = os.getloadavg()
     print(f"load average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
 
