@@ -71,6 +71,21 @@ def _unnamed_vectors(obj, where="", n=16):
     return out
 
 
+def _absolute_paths(obj, where=""):
+    """Paths of strings that hold an absolute path (a word "/folder/..." or the home or
+    working folder of this machine)."""
+    import os
+    import re
+    if isinstance(obj, dict):
+        return [p for k, v in obj.items() for p in _absolute_paths(v, f"{where}.{k}")]
+    if isinstance(obj, list):
+        return [p for v in obj for p in _absolute_paths(v, where)]
+    if isinstance(obj, str) and (re.search(r"(^|[\s'\"(=])/[\w.-]+/", obj)
+                                 or str(Path.home()) in obj or os.getcwd() in obj):
+        return [where]
+    return []
+
+
 def check_document(doc, labels, job=None):
     """The checks of this module on one document."""
     from pilotbdft.io.units import UNITS
@@ -81,6 +96,7 @@ def check_document(doc, labels, job=None):
     for u in set(units):
         cf_units.Unit(u)   # raises on a unit UDUNITS cannot parse
     assert _unnamed_vectors(doc) == []
+    assert _absolute_paths(doc) == []
     assert isinstance(doc, dict) and "pilotbdft" in doc["history"]
     assert len(doc["inputs_sha256"]) == 64
     if job is not None:
@@ -96,10 +112,11 @@ def test_the_checker_finds_a_number_without_unit():
     """The walk itself: a unit by key ending, by a map, inherited by a muscle-keyed vector;
     a bare number and an unnamed vector are found."""
     doc = {"peak_hz": 1.0, "units": {"a0": "1"}, "a0": {"BIC": 0.1}, "x": {"cost": 2.0},
-           "v": list(range(16))}
+           "v": list(range(16)), "rule": "|dJ/dz| <= 1e-3, kp/10", "file": "in /tmp/x/a.toml"}
     missing, units = unitless(doc)
     assert missing == ["x.cost"] + ["v"] * 16 and sorted(set(units)) == ["1", "Hz"]
     assert _unnamed_vectors(doc) == [".v"]
+    assert _absolute_paths(doc) == [".file"]
 
 
 def test_summary_json_is_an_object_with_history_units_and_named_a0(tmp_path):
@@ -196,3 +213,33 @@ def test_tasks_json(tmp_path):
                          ("grip_force_variance_N2", "grip_force_variance")):
             assert [doc["tasks"][t][key] for t in names] == ds[var].values.tolist()
             assert cf_units.Unit(ds[var].attrs["units"]) == cf_units.Unit(doc["units"][key])
+
+
+def test_fit_json(tmp_path):
+    """fit (linear forward model, exact data from the linear pilot at kp = 0.5, alpha = 2):
+    every number with a unit, a0 by muscle, and the estimate back at the truth."""
+    from pilotbdft.analysis.identification.fit import LinearBDFT
+    from pilotbdft.analysis.identification.measured import Measured
+    from pilotbdft.jobs.fit import run_fit
+    from pilotbdft.pilot.assembly import build_pilot_model
+    f = np.array([0.8, 2.0, 4.0, 6.0])
+    G, _ = LinearBDFT(build_pilot_model(), np.full(16, 0.05))(0.5, 2.0, f)
+    meas = Measured(f, np.abs(G), np.degrees(np.angle(G)), np.array(["PT"] * f.size))
+    run_fit(meas, tmp_path, a0=0.05, forward="linear", a0_check=False)
+    doc = _load(tmp_path / "fit.json")
+    check_document(doc, _labels(), "run_fit")
+    assert doc["PT"]["a0"] == dict.fromkeys(_labels(), 0.05)
+    assert doc["PT"]["kp"] == pytest.approx(0.5, abs=1e-6)
+    assert doc["PT"]["alpha"] == pytest.approx(2.0, rel=1e-6)
+
+
+def test_linear_bdft_summary_json(tmp_path):
+    """bdft --linear: the linear pilot's summary and its harmonic-balance check, with units."""
+    from pilotbdft.jobs._base import PILOT_SETTINGS, Activations
+    from pilotbdft.jobs.linear_bdft import run_linear_bdft
+    run_linear_bdft(tmp_path, [1.0, 2.0], PILOT_SETTINGS[:1], activations=Activations(a0=0.05))
+    doc = _load(tmp_path / "summary.json")
+    check_document(doc, _labels(), "run_linear_bdft")
+    (row,) = doc["settings"].values()
+    assert sorted(row["linear_pilot"]["clip_slopes"]) == sorted(_labels())
+    assert len(row["check"]["gain_linear"]) == len(row["check"]["frequencies_hz"])

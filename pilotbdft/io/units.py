@@ -19,6 +19,7 @@ import re
 from dataclasses import dataclass
 
 __all__ = ["UnitEntry", "UNITS", "ALIASES", "SOURCE", "COST_UNITS", "KEY_SUFFIXES",
+           "LINEAR_PILOT_UNITS",
            "udunits", "udunits_map", "key_unit"]
 
 SOURCE = ("BIPM, The International System of Units (SI Brochure), 9th ed. 2019, Tables 2, "
@@ -52,6 +53,7 @@ UNITS: dict[str, UnitEntry] = {
     "1": UnitEntry("a pure number: ratio, gain factor, share, count, index or flag", "1"),
     "%": UnitEntry("percent (harmonic distortion, of the fundamental)", "1", 0.01),
     "s": UnitEntry("second: time, delay margin, wall time", "s"),
+    "ms": UnitEntry("millisecond: a fitted measurement delay", "s", 1e-3),
     "s since 1970-01-01 00:00:00": UnitEntry("second since the Unix epoch: the CF time "
                                              "coordinate of a simulation (t = 0 at the epoch)", "s"),
     "Hz": UnitEntry("hertz: excitation, resonance or crossover frequency", "s-1"),
@@ -93,11 +95,22 @@ UNITS: dict[str, UnitEntry] = {
 # "normalised": each term divided by the square of its scale (rad, J), so J is in seconds.
 COST_UNITS: dict[str, str] = {"si": "rad^2*s", "normalised": "s"}
 
+# the numbers of a linear pilot's summary and of its check against harmonic balance
+# (analysis.linear.pilot), for a JSON ``units`` map; the clip and kink slopes are
+# d(clipped a)/d(a), a pure number; the largest state rate is, as in bdft.nc's
+# equilibrium_max_rate, over states of several units (assumption: stated as "1")
+LINEAR_PILOT_UNITS: dict[str, str] = {
+    "gain_linear": "rad/(m/s^2)", "gain_nonlinear": "rad/(m/s^2)", "phase_linear": "degree",
+    "phase_nonlinear": "degree", "gain_relative_difference": "1",
+    "max_gain_relative_difference": "1", "clip_slopes": "1", "kink_slopes": "1",
+    "largest_state_rate": "1"}
+
 # the unit a JSON key names by its ending (results.md: "by key name"), longest ending first
 KEY_SUFFIXES: dict[str, str] = {
     "_rad_per_mps2": "rad/(m/s^2)", "_rad_per_N": "rad/N", "_per_s": "1/s",
     "_mps2": "m/s^2", "_rad2": "rad^2", "_N2": "N^2", "_hz": "Hz", "_pct": "%",
-    "_deg": "degree", "_rad": "rad", "_kg": "kg", "_N": "N", "_m": "m", "_s": "s"}
+    "_deg": "degree", "_rad": "rad", "_kg": "kg", "_N": "N", "_ms": "ms", "_m": "m",
+    "_s": "s"}
 
 # spellings the producers use that UDUNITS does not parse -> the table's spelling
 ALIASES: dict[str, str] = {"deg": "degree", "-": "1", "": "1"}

@@ -170,12 +170,12 @@ def run_fit(meas, out, params=None, a0=DEFAULT_A0, forward="auto", amplitude=1.0
                       "a0_comparison": policy}
         if progress:
             progress(task, est)
-    _write(out, rows, estimates, full, curves, meas, bode)
+    _write(out, rows, estimates, full, curves, meas, bode, [m.label for m in params.enabled_muscles])
     table = pd.DataFrame(estimates).set_index("task")
     return xr.Dataset.from_dataframe(table)
 
 
-def _write(out, rows, estimates, full, curves, meas, bode):
+def _write(out, rows, estimates, full, curves, meas, bode, labels):
     units = {"frequency_hz": "Hz", "measured_gain": "rad/(m/s^2)", "model_gain": "rad/(m/s^2)",
              "gain_error_pct": "1", "measured_phase_deg": "deg", "model_phase_deg": "deg",
              "phase_error_deg": "deg"}
@@ -184,10 +184,33 @@ def _write(out, rows, estimates, full, curves, meas, bode):
         k: "1" for k in ("kp", "kp_low", "kp_high", "alpha", "alpha_low", "alpha_high",
                          "correlation", "reduced_chi2", "stick_alone_delta_aic")})
     from pilotbdft.io.files import write_json
-    write_json(out / "fit.json", json.loads(json.dumps(full, default=float)))   # strict
+    write_json(out / "fit.json", {**_keyed(json.loads(json.dumps(full, default=float)), labels),
+                                  "units": FIT_UNITS})   # strict; a0 by muscle
     bode(curves, out / "fit.png", title="Model at the fitted (kp, alpha) vs measured BDFT",
          measured=pd.DataFrame({"frequency_hz": meas.frequency_hz, "gain_rad_per_mps2": meas.gain,
                                 "phase_deg": meas.phase_deg, "task": meas.task}))
+
+
+# the unit of every number of fit.json that its key does not name (io.units.key_unit): the
+# estimates and their statistics are pure numbers; the nuisance parameters are reported as
+# ln gain scale, phase offset (degree) and delay (ms) (analysis.identification.problem)
+FIT_UNITS = {**{k: "1" for k in (
+    "kp", "alpha", "kp_interval", "alpha_interval", "standard_errors", "correlation",
+    "singular_values", "identifiability", "reduced_chi2", "rms_gain_error", "evaluations",
+    "weights", "runs_test_p", "chi2", "dof", "chi2_p", "interval_scale", "stick_alone",
+    "profile_evaluations", "a0", "optimised_a0", "gain_scale", "ln_gain_scale")},
+    "phase_offset": "degree", "delay": "ms"}
+
+
+def _keyed(doc, labels):
+    """`doc` with every list of one value per muscle under ``a0`` or ``optimised_a0`` keyed
+    by muscle label."""
+    if isinstance(doc, dict):
+        return {k: dict(zip(labels, v)) if k in ("a0", "optimised_a0") and isinstance(v, list)
+                and len(v) == len(labels) else _keyed(v, labels) for k, v in doc.items()}
+    if isinstance(doc, list):
+        return [_keyed(v, labels) for v in doc]
+    return doc
 
 
 @recorded("run_design")

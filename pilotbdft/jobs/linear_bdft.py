@@ -108,5 +108,7 @@ def run_linear_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model
     w.writerows([s, f"{f:.9g}", f"{g:.9g}", f"{p:.9g}"] for s, gs, ps in zip(labels, gains, phases)
                 for f, g, p in zip(freqs, gs, ps))
     atomic_text(store.path.parent / "linear_bdft.csv", buf.getvalue())
-    write_json(store.path.parent / "summary.json", {"settings": summary})
+    from pilotbdft.io.units import LINEAR_PILOT_UNITS
+    write_json(store.path.parent / "summary.json", {"settings": summary,
+                                                    "units": LINEAR_PILOT_UNITS})
     return ds

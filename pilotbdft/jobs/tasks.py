@@ -14,6 +14,7 @@ import numpy as np
 import xarray as xr
 
 from pilotbdft.io.provenance import recorded
+from pilotbdft.io.units import LINEAR_PILOT_UNITS
 from pilotbdft.analysis.tasks.cost import CostOptions
 from pilotbdft.analysis.tasks.optimize import TASKS, TaskOptions
 from pilotbdft.jobs._base import no_progress, output_dir
@@ -230,12 +231,10 @@ def run_tasks(out, options: TasksOptions | None = None, progress=no_progress) ->
 TASKS_UNITS = {**{k: "1" for k in (
     "kp", "kv", "alpha", "c", "a0", "theta", "gains", "cost", "cost_at_nominal_parameters",
     "effort", "effort_static", "effort_dynamic", "effort_weight", "weight_factor",
-    "evaluations", "gradient", "gain_relative_difference", "max_gain_relative_difference",
-    "gain_margin", "band_gain_margin", "pilot", "pilots", "seed", "butterworth_order",
+    "evaluations", "gradient", "gain_margin", "band_gain_margin", "pilot", "pilots", "seed", "butterworth_order",
     "reflex_delay_pade", "kp_max", "kv_max", "c_grid", "fd_step", "gtol", "maxiter", "start",
     "grid_points_in_band")},
-    "gain_linear": "rad/(m/s^2)", "gain_nonlinear": "rad/(m/s^2)", "phase_linear": "degree",
-    "phase_nonlinear": "degree", "reflex_delay": "s",
+    **LINEAR_PILOT_UNITS, "reflex_delay": "s",
     "stick_angle_variance_rad2": "rad^2", "grip_force_variance_N2": "N^2"}
 
 
