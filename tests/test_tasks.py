@@ -233,6 +233,19 @@ def test_alpha_grid_takes_the_cheapest_and_one_reference(pilot):
     assert res["stationarity"]["alpha"]["holds"]
 
 
+def test_unknown_task_is_refused_before_any_work(pilot):
+    """optimize_task and TaskPilot.cost_and_gradient refuse a task name outside TASK_ERROR
+    with the one message of the cost module, before any posture is solved."""
+    from pilotbdft.analysis.tasks.cost import TASK_ERROR
+    assert set(TASKS) == set(TASK_ERROR)
+    nodes = dict(pilot._nodes)
+    for call in (lambda: optimize_task(pilot, "hover"),
+                 lambda: pilot.cost_and_gradient("hover", REFERENCE)):
+        with pytest.raises(ValueError, match=r"task must be one of \['position', 'force', 'relax'\]"):
+            call()
+    assert pilot._nodes == nodes
+
+
 @pytest.mark.slow
 def test_population_search_leaves_an_unstable_nominal_start(delayed):
     """A sampled pilot for whom the nominal parameters are unstable is re-optimised from

@@ -286,15 +286,14 @@ def optimize_task(tp, task: str, options: TaskOptions | None = None, weight=None
     >>> res["parameters"]["kp"], res["parameters"]["kv"]
     (0.0, 0.0)
     """
-    from pilotbdft.analysis.tasks.cost import TASK_ERROR
-    if task not in TASK_ERROR:
-        raise ValueError(f"task must be one of {list(TASK_ERROR)}, got {task!r}")
+    from pilotbdft.analysis.tasks.cost import _error_key
+    _error_key(task)   # an unknown task is refused before any work
     o = TaskOptions() if options is None else options
     pilots = tp if isinstance(tp, dict) else {float(tp.options.alpha): tp}
     alphas = sorted(pilots)
     first = pilots[alphas[0]]
     names = getattr(first, "gain_names", ["kp", "kv"])
-    w = first.options.weight if weight is None else float(weight)
+    w = first._weight(weight)
     grid = []
     for a in alphas:
         for c in o.c_grid:
