@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from pilotbdft.analysis.linear.modal import _feedback_states
-from pilotbdft.analysis.linear.pilot import (KINK_TOL, UnstableEquilibrium, clip_slopes,
-                                             linear_check, linear_pilot, reflex_arguments)
+from pilotbdft.analysis.linear.clips import KINK_TOL, ClipLinearisation, clip_slopes
+from pilotbdft.analysis.linear.pilot import UnstableEquilibrium, linear_check, linear_pilot
 from pilotbdft.analysis.linear.statespace import freqresp, linearize_pilot
 from pilotbdft.pilot.assembly import build_pilot_model
 
@@ -165,7 +165,7 @@ def test_reflex_arguments_are_a0_at_the_operating_point(pm):
     """Under the operating-point reading the stretch is zero at the equilibrium, so the
     clip's argument is a0 itself."""
     lp = linear_pilot(pm, pm.equations().param_vector({"kp": 1.25, "a0": A0_KINKED}))
-    np.testing.assert_allclose(reflex_arguments(pm, lp.x, lp.p), A0_KINKED, atol=1e-12)
+    np.testing.assert_allclose(ClipLinearisation(pm, lp.x, lp.p).arguments, A0_KINKED, atol=1e-12)
 
 
 def test_linearize_json_is_strict_and_carries_the_check(tmp_path):

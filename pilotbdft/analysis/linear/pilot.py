@@ -39,14 +39,13 @@ import numpy as np
 
 from pilotbdft.analysis.linear.check import (CHECK_AMPLITUDE, CHECK_FREQS_HZ, CHECK_GAIN_TOL,
                                              check_message, linear_check)
-from pilotbdft.analysis.linear.clips import (KINK_TOL, activation_columns, argument_gradients,
-                                             clip_slopes, reflex_arguments)
+from pilotbdft.analysis.linear.clips import KINK_TOL, ClipLinearisation
 from pilotbdft.analysis.linear.kink import (DESCRIBING_HZ, ClipLoop, describing_slopes,
                                             kinked_muscles)
 from pilotbdft.analysis.operating import OperatingPoint, operating_point
 
 __all__ = ["KINK_TOL", "RULE", "UnstableEquilibrium", "LinearPilot", "linear_pilot",
-           "reflex_arguments", "clip_slopes", "rule_points", "CHECK_FREQS_HZ", "CHECK_AMPLITUDE",
+           "rule_points", "CHECK_FREQS_HZ", "CHECK_AMPLITUDE",
            "CHECK_GAIN_TOL", "linear_check", "check_message"]
 
 # names the rule in cache keys: results cached under another rule are not reused
@@ -188,9 +187,9 @@ def _describing_weights(pm, x, km, freq_hz) -> np.ndarray:
     eq = pm.equations()
     idx = _feedback_states(eq)
     A, B = (np.array(M) for M in jacobian_function(eq)(0.0, x, np.zeros(eq.u.numel()), km.clipped))
+    clips = ClipLinearisation(pm, x, km.clipped, idx, km.index)
     loop = ClipLoop(modal_split(A[np.ix_(idx, idx)]), B[idx] @ input_direction(eq),
-                    activation_columns(pm, x, km.clipped, idx, km.index),
-                    argument_gradients(pm, x, km.clipped, km.index, idx)[:, idx], km.bound)
+                    clips.columns, clips.gradients, km.bound)
     return describing_slopes(loop, 1.0, freq_hz)[0]
 
 
@@ -245,12 +244,12 @@ def rule_points(pm, x, p, tol=KINK_TOL) -> tuple:
     gains = [float(p[eq.param_slices[k]][0]) for k in ("kp", "kv")]
     if not any(gains) or pm.options.smooth_clip is not None:
         tol = -1.0   # no reflex (its clip slope multiplies nothing) or no kink: none on the kink
-    arguments = reflex_arguments(pm, x, p)
-    slopes = clip_slopes(arguments, tol)
+    clips = ClipLinearisation(pm, x, p)
+    slopes = clips.slopes(tol)
     on_kink = slopes == 0.5
     if not on_kink.any():
         return (p,), np.ones(1), slopes, []
-    km = kinked_muscles(eq, p, arguments, on_kink)
+    km = kinked_muscles(eq, p, clips.arguments, on_kink)
     w = _describing_weights(pm, np.asarray(x, float), km, DESCRIBING_HZ)
     slopes[km.index] = w
     labels = [pm.muscles[i]["label"] for i in km.index]

@@ -49,18 +49,17 @@ def reflex_by_muscle(lp, freqs=(0.8,)) -> dict:
     """
     from pilotbdft.analysis.linear.modal import (_feedback_states, input_direction,
                                                  jacobian_function, transfer)
-    from pilotbdft.analysis.linear.clips import (activation_columns, argument_gradients,
-                                                 reflex_arguments)
+    from pilotbdft.analysis.linear.clips import ClipLinearisation
     pm, eq = lp.pm, lp.pm.equations()
     idx = _feedback_states(eq)
     A, B = lp.jacobians()
     A, b = A[np.ix_(idx, idx)], B[idx] @ input_direction(eq)
     c_out = (idx == eq.state_slices[pm.stick_state].start).astype(float)
-    C = argument_gradients(pm, lp.x, lp.p, np.arange(len(pm.muscles)), idx)[:, idx]
-    G = activation_columns(pm, lp.x, lp.p, idx) * lp.slopes
+    clips = ClipLinearisation(pm, lp.x, lp.p, states=idx)
+    C, G = clips.gradients, clips.columns * lp.slopes
     A0 = A - G @ C
     off = np.array(lp.p, float)   # the reflex off, every activation kept
-    off[eq.param_slices["a0"]] = reflex_arguments(pm, lp.x, lp.p)
+    off[eq.param_slices["a0"]] = clips.arguments
     off[eq.param_slices["kp"]] = off[eq.param_slices["kv"]] = 0.0
     A_off = np.array(jacobian_function(eq)(0.0, lp.x, np.zeros(eq.u.numel()), off)[0])[np.ix_(idx, idx)]
     gain = lambda M: np.abs(transfer(M, b, c_out, freqs))

@@ -14,7 +14,7 @@ The task parameters are theta = (kp, kv, c):
 At each theta the linear pilot (`linear_pilot`, `linearize_pilot`: the static equilibrium
 by Newton and the kink rule) is augmented with the muscles' activation deviations as
 outputs (clip slope of the rule times the Jacobian of the clip argument a0 + kp x + kv v
-in the state, by central differences: `linear.clips.argument_gradients`), reduced to its
+in the state, by central differences: `linear.clips.ClipLinearisation`), reduced to its
 minimal part and put in series with the disturbance's shaping filter (`disturbance`). The
 Lyapunov equation A P + P A^T + B B^T = 0 of the series system gives every output's
 variance:
@@ -39,7 +39,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from pilotbdft.analysis.activations.graph import posture_vector
-from pilotbdft.analysis.linear.clips import argument_gradients
+from pilotbdft.analysis.linear.clips import ClipLinearisation
 from pilotbdft.analysis.linear.pilot import linear_pilot
 from pilotbdft.analysis.linear.statespace import freqresp, linearize_pilot
 from pilotbdft.analysis.operating import operating_point
@@ -198,8 +198,7 @@ class TaskPilot:
             for kp, kv in ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0)):
                 q = self._params(np.zeros(n), kp, kv)
                 q[self.eq.param_slices["l_op"]] = p[self.eq.param_slices["l_op"]]
-                grads.append(argument_gradients(self.pm, op.x, q, np.arange(n),
-                                                np.arange(op.x.size)))
+                grads.append(ClipLinearisation(self.pm, op.x, q).gradients)
             grads = [grads[0], grads[1] - grads[0], grads[2] - grads[0]]
             self._nodes[key] = {"a0": a0, "op": op, "grads": grads,
                                 "posture_error_deg": float(np.max(np.abs(r))) * POSTURE_SCALE_DEG}
