@@ -271,6 +271,17 @@ def test_bdft_exports_share_one_mode(outputs):
     assert set(modes.values()) == {0o666 & ~umask}, modes
 
 
+def test_every_file_of_every_command_has_the_mode_of_an_ordinary_file(outputs):
+    """0666 under the umask: every file each command wrote (its exports, the result store,
+    the files inside a Zarr store), none left at mkstemp's 0600."""
+    umask = os.umask(0)
+    os.umask(umask)
+    modes = {f"{name}/{p.relative_to(folder)}": stat.S_IMODE(p.stat().st_mode)
+             for name, folder in outputs.items() for p in folder.rglob("*") if p.is_file()}
+    assert len(modes) > 30
+    assert {k: oct(m) for k, m in modes.items() if m != 0o666 & ~umask} == {}
+
+
 @pytest.mark.slow
 def test_claims_json_is_strict(tmp_path):
     """claims writes no netCDF; its JSON (about a minute of optimisation) is strict too."""
@@ -281,3 +292,5 @@ def test_claims_json_is_strict(tmp_path):
     for path in files:
         doc = json.loads(path.read_text(), parse_constant=_raise_constant)
         _no_absolute_path(doc, path.name)
+        _vectors_keyed(doc, path.name)
+        assert len(doc["inputs_sha256"]) == 64 and "pilotbdft claims " in doc["history"], path.name

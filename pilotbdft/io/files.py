@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_path", "atomic_text", "json_ready", "write_json", "portable_path",
+__all__ = ["atomic_path", "atomic_text", "json_ready", "muscle_keyed", "write_json", "portable_path",
            "InputFileError", "read_text", "read_document"]
 
 _UMASK = os.umask(0)
@@ -70,6 +70,38 @@ def json_ready(obj):
     if isinstance(obj, (float, np.floating)):
         return float(obj) if np.isfinite(obj) else None
     return obj
+
+
+def muscle_keyed(doc, labels, keys=("a0",)):
+    """`doc` with every list of one value per muscle under one of `keys` keyed by muscle
+    label (JSON results key their per-muscle vectors by name).
+
+    Parameters
+    ----------
+    doc : object
+        Nested dicts and lists (`json_ready` form).
+    labels : sequence of str
+        The muscle labels, in the order of the vectors.
+    keys : sequence of str
+        The keys whose lists are per-muscle vectors.
+
+    Returns
+    -------
+    object
+        A copy with those lists as ``{label: value}``.
+
+    Examples
+    --------
+    >>> muscle_keyed({"x": [{"a0": [0.1, 0.2]}], "b": [1, 2]}, ["BIC", "PT"])
+    {'x': [{'a0': {'BIC': 0.1, 'PT': 0.2}}], 'b': [1, 2]}
+    """
+    if isinstance(doc, dict):
+        return {k: dict(zip(labels, v)) if k in keys and isinstance(v, list)
+                and len(v) == len(labels) else muscle_keyed(v, labels, keys)
+                for k, v in doc.items()}
+    if isinstance(doc, list):
+        return [muscle_keyed(v, labels, keys) for v in doc]
+    return doc
 
 
 def write_json(path, obj):

@@ -183,8 +183,9 @@ def _write(out, rows, estimates, full, curves, meas, bode, labels):
     write_csv(pd.DataFrame(estimates), out / "fit_estimates.csv", units={
         k: "1" for k in ("kp", "kp_low", "kp_high", "alpha", "alpha_low", "alpha_high",
                          "correlation", "reduced_chi2", "stick_alone_delta_aic")})
-    from pilotbdft.io.files import write_json
-    write_json(out / "fit.json", {**_keyed(json.loads(json.dumps(full, default=float)), labels),
+    from pilotbdft.io.files import muscle_keyed, write_json
+    write_json(out / "fit.json", {**muscle_keyed(json.loads(json.dumps(full, default=float)),
+                                                 labels, ("a0", "optimised_a0")),
                                   "units": FIT_UNITS})   # strict; a0 by muscle
     bode(curves, out / "fit.png", title="Model at the fitted (kp, alpha) vs measured BDFT",
          measured=pd.DataFrame({"frequency_hz": meas.frequency_hz, "gain_rad_per_mps2": meas.gain,
@@ -200,17 +201,6 @@ FIT_UNITS = {**{k: "1" for k in (
     "weights", "runs_test_p", "chi2", "dof", "chi2_p", "interval_scale", "stick_alone",
     "profile_evaluations", "a0", "optimised_a0", "gain_scale", "ln_gain_scale")},
     "phase_offset": "degree", "delay": "ms"}
-
-
-def _keyed(doc, labels):
-    """`doc` with every list of one value per muscle under ``a0`` or ``optimised_a0`` keyed
-    by muscle label."""
-    if isinstance(doc, dict):
-        return {k: dict(zip(labels, v)) if k in ("a0", "optimised_a0") and isinstance(v, list)
-                and len(v) == len(labels) else _keyed(v, labels) for k, v in doc.items()}
-    if isinstance(doc, list):
-        return [_keyed(v, labels) for v in doc]
-    return doc
 
 
 @recorded("run_design")

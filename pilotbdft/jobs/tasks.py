@@ -162,7 +162,7 @@ def run_tasks(out, options: TasksOptions | None = None, progress=no_progress) ->
     from pilotbdft.analysis.tasks.check import harmonic_balance_check
     from pilotbdft.analysis.tasks.groups import load_groups, task_pilots
     from pilotbdft.analysis.tasks.verdicts import verdicts
-    from pilotbdft.io.files import json_ready, write_json
+    from pilotbdft.io.files import json_ready, muscle_keyed, write_json
     from pilotbdft.pilot.assembly import build_pilot_model
     o = TasksOptions() if options is None else options
     if o.population and o.search.gain_groups:
@@ -218,7 +218,7 @@ def run_tasks(out, options: TasksOptions | None = None, progress=no_progress) ->
         doc["population"] = _population(o, pm.options, results, f, progress)
     # a0 keyed by muscle label in the file (the figure and tasks.nc read the lists)
     write_json(folder / "tasks.json",
-               _keyed(json_ready(doc), [m.label for m in pm.params.enabled_muscles]))
+               muscle_keyed(json_ready(doc), [m.label for m in pm.params.enabled_muscles]))
     _write_netcdf(folder / "tasks.nc", doc, f)
     from pilotbdft.io.files import atomic_path
     from pilotbdft.plotting.tasks import tasks_figure
@@ -236,16 +236,6 @@ TASKS_UNITS = {**{k: "1" for k in (
     "grid_points_in_band")},
     **LINEAR_PILOT_UNITS, "reflex_delay": "s",
     "stick_angle_variance_rad2": "rad^2", "grip_force_variance_N2": "N^2"}
-
-
-def _keyed(doc, labels):
-    """`doc` with every ``a0`` list of one value per muscle keyed by muscle label."""
-    if isinstance(doc, dict):
-        return {k: dict(zip(labels, v)) if k == "a0" and isinstance(v, list)
-                and len(v) == len(labels) else _keyed(v, labels) for k, v in doc.items()}
-    if isinstance(doc, list):
-        return [_keyed(v, labels) for v in doc]
-    return doc
 
 
 def _population(o, model_options, results, f, progress) -> dict:
