@@ -25,6 +25,7 @@ def test_model_scale_writes_a_data_file_with_units_and_sources(tmp_path, capsys)
     (["population", "--female-share", "-0.1"], "female-share must be in [0, 1]"),
     (["population", "--female-share", "nan"], "female-share must be in [0, 1], got nan"),
     (["population", "--alpha", "-1"], "alpha must be > 0"),
+    (["population", "--batch", "0"], "--batch must be >= 1, got 0"),
     (["model", "scale", "--stature", "175", "--mass", "80", "--sex", "m", "--out", "x.toml"], "stature must be between"),
     (["model", "scale", "--stature", "1.75", "--mass", "80", "--sex", "x", "--out", "x.toml"], "sex must be 'm' or 'f'"),
     (["model", "scale", "--stature", "1.3", "--mass", "40", "--sex", "f", "--out", "x.toml"], "cannot reach the grip"),

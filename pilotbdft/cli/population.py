@@ -20,6 +20,8 @@ def _inputs(args):
         raise UserError(f"--n must be >= 1, got {args.n}")
     if args.workers is not None and args.workers < 1:
         raise UserError(f"--workers must be >= 1, got {args.workers}")
+    if args.batch is not None and args.batch < 1:
+        raise UserError(f"--batch must be >= 1, got {args.batch}")
     try:
         settings = [Setting(kp, args.kv, alpha) for kp in floats(args.kp, "kp")
                     for alpha in floats(args.alpha, "alpha")]
@@ -100,7 +102,7 @@ def run(args):
     from pilotbdft.jobs.population import Execution, StoreMismatch, population_job
     sample, settings, freqs, a0 = _inputs(args)
     out = Path(args.out)
-    run = Execution(workers=args.workers, scheduler=args.scheduler,
+    run = Execution(workers=args.workers, scheduler=args.scheduler, batch=args.batch,
                     shared_model=not args.per_pilot_model, progress=progress)
     try:
         store = population_job(sample, settings, freqs, out, a0=a0,
@@ -130,6 +132,8 @@ def register(sub):
     sample_opts(po)
     po.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core)")
     po.add_argument("--scheduler", help="Dask scheduler address, or 'inline' (no Dask)")
+    po.add_argument("--batch", type=int, help="pilots per Dask task (default: about four tasks "
+                    "per worker, at most 16)")
     po.add_argument("--per-pilot-model", action="store_true",
                     help="build and compile one model per pilot (default: one shared symbolic model)")
     po.add_argument("--out", default="results/population", help="output folder (the store, figures, tables)")
