@@ -243,3 +243,18 @@ def test_linear_bdft_summary_json(tmp_path):
     (row,) = doc["settings"].values()
     assert sorted(row["linear_pilot"]["clip_slopes"]) == sorted(_labels())
     assert len(row["check"]["gain_linear"]) == len(row["check"]["frequencies_hz"])
+
+
+def test_tasks_units_cover_the_recorded_population_run():
+    """The population part of tasks.json (too slow to run here): every number of the
+    recorded `tasks --population 8` run has a unit under `TASKS_UNITS` and key endings."""
+    from pilotbdft.io.files import muscle_keyed
+    from pilotbdft.jobs.tasks import TASKS_UNITS
+    doc = _load(RUNS / "tasks_population" / "tasks.json")
+    assert doc["population"]["pilots"] == 8
+    doc["setup"].pop("units", None)   # the free-text map of the format before issue 29
+    from pilotbdft.io.units import UNITS
+    missing, units = unitless(muscle_keyed({**doc, "units": TASKS_UNITS}, _labels()))
+    assert missing == [] and set(units) <= set(UNITS)
+    for u in set(units):
+        cf_units.Unit(u)
