@@ -34,15 +34,15 @@ UNIT_COST_S = {
     # one (pilot, setting) task of `population` at its default 12 frequencies, one thread;
     # the fixed-a0 task is the sweep alone, which scales with the frequencies
     "population task (a0 optimised)": (
-        77.5, "measured: `python benchmarks/population_unit.py` 2026-12-23 22:56 UTC, median "
-              "of 3 pilots (40.6, 77.5, 299 s) at 12 frequencies, 1 thread, load average 0.7 "
-              "before and 7.1 after on 2 cores; a second run at load 6.8-8.9 (23:04 UTC, "
-              "`--pilots 5`) took 192 s"),
+        57.5, "measured: `python benchmarks/population_unit.py` 2026-12-24 02:08 UTC, median "
+              "of 3 pilots (20.4, 57.5, 111 s) at 12 frequencies, 1 thread, load average 4.5 "
+              "before and 3.8 after on 2 cores; each includes compiling the pilot's own "
+              "CVODES adjoint library (7-21 s)"),
     "population task (fixed a0)": (
-        13.6, "measured: `python benchmarks/population_unit.py` 2026-12-23 22:56 UTC, median "
-              "of 3 pilots (6.6, 13.6, 18.1 s) with a0 = 0.05 at 12 frequencies, 1 thread, "
-              "load average 0.7 before and 7.1 after on 2 cores; the second run at load "
-              "6.8-8.9: 31.1 s"),
+        2.8, "measured: `python benchmarks/population_unit.py` 2026-12-24 02:08 UTC, median "
+             "of 3 pilots (0.8, 2.8, 3.3 s) with a0 = 0.05 at 12 frequencies, 1 thread, load "
+             "average 4.5 before and 3.8 after on 2 cores (the shared model's native "
+             "Jacobian in the cache)"),
 }
 POPULATION_FREQS = 12   # the frequencies of the population tasks measured above
 
