@@ -11,7 +11,9 @@ one CasADi thread, as one of 2 workers on 2 cores runs it) with n1 and n2 pilots
 default 2,6; each + the nominal pilot) after a warm-up job that compiles the shared model;
 marginal = (t(n2) - t(n1)) / (n2 - n1), median over --repeats, against one sweep of the
 nominal pilot at the same setting (`SweepRunner.run` on its own model, built and compiled
-before timing, one thread); and 1000 x marginal / 2 for 2 cores.
+before timing, one thread; repeated, so its operating point is the kept one: also printed
+with it searched anew); and 1000 x marginal / 2 for 2 cores. Then the marginal pilot's
+time by part (equilibrium, harmonic-balance setup and frequencies, store writes, ...).
 
 Part 1 (one process, inline): per pilot, the shared model (one compiled model whose data-file
 quantities are symbolic parameters; compiled once) against the baseline of today's approach,
@@ -77,14 +79,56 @@ def part1(sample, freqs):
     return med["shared"]
 
 
+# where a task's time goes: (label, module, owner, attribute); the equilibrium includes
+# the operating point's first search (param_vector), the HB setup the pilot's reduction
+PARTS = (("data document and scaling", "pilotbdft.analysis.population.envelopes", None, "_params"),
+         ("equilibrium (operating point, settle)", "pilotbdft.analysis.steady.sweep", "SweepRunner", "equilibrium"),
+         ("harmonic balance: setup per pilot", "pilotbdft.analysis.steady.periodic", "PeriodicProblem", "__init__"),
+         ("harmonic balance: the frequencies", "pilotbdft.analysis.steady.periodic", "PeriodicProblem", "solve"),
+         ("marched frequencies", "pilotbdft.analysis.steady.marching", None, "steady_states"),
+         ("store writes", "pilotbdft.jobs.population", None, "_write"))
+
+
+class _Parts:
+    """Seconds spent in each of PARTS while open (wrappers around them, ~1 us a call)."""
+
+    def __init__(self):
+        self.seconds = dict.fromkeys([p[0] for p in PARTS], 0.0)
+
+    def __enter__(self):
+        import functools
+        import importlib
+        self._undo = []
+        for label, mod, owner, attr in PARTS:
+            obj = importlib.import_module(mod)
+            obj = getattr(obj, owner) if owner else obj
+            f = getattr(obj, attr)
+
+            def timed(*a, _f=f, _label=label, **k):
+                t0 = time.perf_counter()
+                try:
+                    return _f(*a, **k)
+                finally:
+                    self.seconds[_label] += time.perf_counter() - t0
+            setattr(obj, attr, functools.wraps(f)(timed))
+            self._undo.append((obj, attr, f))
+        return self
+
+    def __exit__(self, *exc):
+        for obj, attr, f in reversed(self._undo):
+            setattr(obj, attr, f)
+
+
 def _inline_job(n, freqs):
-    """Wall seconds of the inline population job on n sampled pilots (+ the nominal)."""
+    """(wall seconds, CPU seconds, wall seconds per part) of the inline population job on
+    n sampled pilots (+ the nominal)."""
     out = Path(tempfile.mkdtemp(prefix=f"popmarg{n}_"))
     try:
-        t0 = time.perf_counter()
-        population_job(sample_population(n, seed=1), [SETTING], freqs, out, a0=A0,
-                       execution=Execution(scheduler="inline", threads=1, progress=False))
-        return time.perf_counter() - t0
+        with _Parts() as parts:
+            t0, c0 = time.perf_counter(), time.process_time()
+            population_job(sample_population(n, seed=1), [SETTING], freqs, out, a0=A0,
+                           execution=Execution(scheduler="inline", threads=1, progress=False))
+            return time.perf_counter() - t0, time.process_time() - c0, parts.seconds
     finally:
         shutil.rmtree(out, ignore_errors=True)
 
@@ -99,23 +143,40 @@ def part0(freqs, sizes, repeats):
     warm = time.perf_counter() - t0
     runner = SweepRunner(build_pilot_model(), SweepOptions(threads=1))
     runner.run(SETTING, list(freqs), A0)                         # compiles, not timed
-    sweeps, marginal = [], []
+    sweeps, fresh, marginal, parts, cpu_sweeps, cpu_marginal = [], [], [], [], [], []
     n1, n2 = sizes
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         runner.run(SETTING, list(freqs), A0)
         sweeps.append(time.perf_counter() - t0)
-        t1, t2 = _inline_job(n1, freqs), _inline_job(n2, freqs)
+        cpu_sweeps.append(time.process_time() - c0)
+        runner._last_params = None   # the operating point searched anew, as a task does
+        t0 = time.perf_counter()
+        runner.run(SETTING, list(freqs), A0)
+        fresh.append(time.perf_counter() - t0)
+        (t1, c1, p1), (t2, c2, p2) = _inline_job(n1, freqs), _inline_job(n2, freqs)
         marginal.append((t2 - t1) / (n2 - n1))
+        cpu_marginal.append((c2 - c1) / (n2 - n1))
+        parts.append({k: (p2[k] - p1[k]) / (n2 - n1) for k in p1})
     sweep, marg = statistics.median(sweeps), statistics.median(marginal)
+    cpu_sweep, cpu_marg = statistics.median(cpu_sweeps), statistics.median(cpu_marginal)
     print(f"part 0, {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, load average "
           f"{load0:.2f} before, {os.getloadavg()[0]:.2f} after; {len(freqs)} frequencies, a0 fixed, "
           f"inline, 1 thread; medians of {repeats}:")
     print(f"  warm-up job (1 pilot + nominal, shared model compiled): {warm:.1f} s")
-    print(f"  one sweep of the nominal pilot: {sweep:.2f} s ({min(sweeps):.2f}-{max(sweeps):.2f})")
+    print(f"  one sweep of the nominal pilot: {sweep:.2f} s ({min(sweeps):.2f}-{max(sweeps):.2f}); "
+          f"with its operating point searched anew: {statistics.median(fresh):.2f} s")
     print(f"  marginal cost per pilot, (t({n2}) - t({n1})) / {n2 - n1}: {marg:.2f} s "
           f"({min(marginal):.2f}-{max(marginal):.2f}) = {marg / sweep:.1f}x one sweep (goal <= 3x)")
     print(f"  1000 pilots on 2 cores at that cost: {1000 * marg / 2 / 60:.1f} min (goal <= 15 min)")
+    print(f"  in CPU time (less sensitive to the load): sweep {cpu_sweep:.2f} s, marginal pilot "
+          f"{cpu_marg:.2f} s = {cpu_marg / cpu_sweep:.1f}x; 1000 pilots on 2 idle cores "
+          f"{1000 * cpu_marg / 2 / 60:.1f} min")
+    print("  where the marginal pilot's time goes (median over repeats, s):")
+    for k in parts[0]:
+        print(f"    {k:40s} {statistics.median(p[k] for p in parts):6.2f}")
+    rest = statistics.median(m - sum(p.values()) for m, p in zip(marginal, parts))
+    print(f"    {'the rest (pose, bookkeeping)':40s} {rest:6.2f}")
     return marg, sweep
 
 
