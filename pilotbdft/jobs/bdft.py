@@ -22,7 +22,6 @@ import xarray as xr
 
 from pilotbdft.io.provenance import recorded
 from pilotbdft.analysis import interrupt, native
-from pilotbdft.analysis.steady.space import native_functions
 from pilotbdft._code import source_hash
 from pilotbdft.analysis.steady.sweep import (BDFT_COLUMNS, SweepIO, SweepOptions,
                               SweepRunner, freq_key,
@@ -209,6 +208,13 @@ def _bare(setting):
     return dataclasses.replace(setting, kp=0.0, kv=0.0, alpha=1.0)
 
 
+def _compiled_beside(runner):
+    """The sweep's functions, which a first run compiles beside the optimiser's adjoint
+    library (imported here: a rerun from the store needs neither, nor scipy.linalg)."""
+    from pilotbdft.analysis.steady.space import native_functions
+    return native_functions(runner.eq)
+
+
 @recorded("run_bdft")
 def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model=None, sweep=None,
              activations=None, progress=no_progress) -> xr.Dataset:
@@ -282,8 +288,7 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model=None, 
     def sweep_found(i, res):   # a setting's units, while the others are still optimised
         sweep_setting(sweeps.runner, sweeps.store, pilots[i], sweeps.freqs,
                       np.asarray(res.a0, float), progress, name)
-    # a first run compiles the sweep's Jacobian beside the optimiser's adjoint library
-    with native.beside(native_functions(sweeps.runner.eq) if optimising else ()):
+    with native.beside(_compiled_beside(sweeps.runner) if optimising else ()):
         prefetch(pm, sweeps.a0_store, act.a0, _gains(pilots), act.method, progress,
                  side=bare_sweep if bares else None, then=sweep_found)
     results, summary = [], []
