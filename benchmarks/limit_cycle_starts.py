@@ -16,7 +16,6 @@ import time
 
 import numpy as np
 
-from pilotbdft.analysis.linear.modal import input_direction
 from pilotbdft.analysis.linear.pilot import linear_pilot
 from pilotbdft.analysis.linear.statespace import linearize_pilot
 from pilotbdft.analysis.loop import closed
@@ -54,9 +53,9 @@ def main(argv=None):
     eq = pm.equations()
     veh = load_vehicle()
     lp = linear_pilot(pm, eq.param_vector({"kp": KP, "alpha": 1.0, "a0": np.full(16, A0)}))
-    i = eq.state_slices[pm.stick_state].start
-    loop = closed.HarmonicLoop(lambda f: veh.freqresp(f)[0], GAIN, i, lp.x[i], input_direction(eq))
-    lc = closed.limit_cycle(pm, lp, loop, 5.3, 1.48)
+    loop = closed.ClosedLoop(pm, lp, lambda f: veh.freqresp(f)[0])
+    i = loop.stick_index
+    lc = loop.limit_cycle(GAIN, 5.3, 1.48)
     print(f"closed-loop harmonic balance: A = {lc.amplitude_mps2:.4g} m/s^2, {lc.frequency_hz:.4g} Hz"
           f"{'' if lc.converged else ' (not converged)'}")
     rest = np.concatenate([lp.x, np.zeros(veh.sys.nstates)])

@@ -5,7 +5,6 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from pilotbdft.analysis.linear.modal import input_direction
 from pilotbdft.analysis.linear.pilot import linear_pilot
 from pilotbdft.analysis.loop import closed
 from pilotbdft.analysis.steady.marching import SteadyStateProblem
@@ -35,9 +34,9 @@ def test_open_loop_is_the_plain_harmonic_balance():
     pm = build_pilot_model(with_pilot=False)
     at = SteadyStateProblem.at_rest(pm, 0.1)
     eq = pm.equations()
-    loop = closed.HarmonicLoop(lambda f: 0 * np.asarray(f, complex), 1.0, at.stick_index, 0.0,
-                               input_direction(eq))
-    N, _ = closed.closed_loop_response(pm, SimpleNamespace(x=at.x0, p=at.pvec), loop, 0.1, 2.0)
+    open_loop = closed.ClosedLoop(pm, SimpleNamespace(x=at.x0, p=at.pvec),
+                                  lambda f: 0 * np.asarray(f, complex))
+    N, _ = open_loop.response(1.0, 0.1, 2.0)
     sol = PeriodicProblem(eq, at.x0, at.pvec, 0.1, output_index=at.stick_index).solve(2.0)
     c = 2.0 * np.mean(np.asarray(sol.theta) * np.exp(-2j * np.pi * np.asarray(sol.tau)))
     assert N == pytest.approx(c / (-1j * 0.1), rel=1e-9)
@@ -61,15 +60,14 @@ def test_vehicle_state_is_the_steady_response_of_each_harmonic():
 def cycle():
     """kp 0.5, a0 0.02, gearing 1.79 x nominal (3.4 % above the linear margin 1.732): the
     cycle by closed-loop harmonic balance, started from the first-harmonic describing
-    function's estimate; with the model, vehicle, linear pilot, stick index and loop."""
+    function's estimate; with the vehicle, linear pilot, stick index and closed loop."""
     pm = build_pilot_model()
     eq = pm.equations()
     veh = load_vehicle()
     lp = linear_pilot(pm, eq.param_vector({"kp": 0.5, "alpha": 1.0, "a0": np.full(16, 0.02)}))
-    i = eq.state_slices[pm.stick_state].start
-    loop = closed.HarmonicLoop(lambda f: veh.freqresp(f)[0], 1.79, i, lp.x[i], input_direction(eq))
-    lc = closed.limit_cycle(pm, lp, loop, 5.3, 1.48)
-    return SimpleNamespace(pm=pm, veh=veh, lp=lp, i=i, loop=loop, lc=lc)
+    loop = closed.ClosedLoop(pm, lp, lambda f: veh.freqresp(f)[0])
+    lc = loop.limit_cycle(1.79, 5.3, 1.48)
+    return SimpleNamespace(veh=veh, lp=lp, i=loop.stick_index, loop=loop, lc=lc)
 
 
 @pytest.mark.slow
@@ -79,7 +77,7 @@ def test_closed_loop_limit_cycle_is_where_the_coupled_simulation_goes(cycle):
     5 %."""
     c, lc = cycle, cycle.lc
     assert lc.converged
-    _, sol = closed.closed_loop_response(c.pm, c.lp, c.loop, lc.amplitude_mps2, lc.frequency_hz)
+    _, sol = c.loop.response(lc.gain, lc.amplitude_mps2, lc.frequency_hz)
     on = closed.check_on_coupled(build_pilot_model, c.veh.sys, lc, sol, c.lp, c.i, periods=20)
     assert abs(on["relative_change"]) < 0.01 and on["relative_spread"] < 0.01
     rest = closed.from_rest(build_pilot_model, c.veh.sys, 1.79, c.lp, c.i, lc.frequency_hz, 120.0)
@@ -93,11 +91,10 @@ def test_balance_at_the_cycle_amplitude_gives_back_its_gearing(cycle):
     solved (A, w) at gearing 1.79 (`cycle`), `balance_at` solves (k, w) at that A, started
     5 % off in k and 2 % off in w and with a tolerance 100 times tighter; both must name
     the same (k, A, w)."""
-    from dataclasses import replace
     lc = cycle.lc
     assert lc.converged
-    at = closed.balance_at(cycle.pm, cycle.lp, replace(cycle.loop, gain=0.95 * 1.79),
-                           lc.amplitude_mps2, 1.02 * lc.frequency_hz, closed.NewtonOptions(tol=1e-8))
+    at = cycle.loop.balance_at(0.95 * 1.79, lc.amplitude_mps2, 1.02 * lc.frequency_hz,
+                               closed.NewtonOptions(tol=1e-8))
     assert at.converged
     assert at.gain == pytest.approx(1.79, rel=1e-4)
     assert at.frequency_hz == pytest.approx(lc.frequency_hz, rel=1e-4)

@@ -180,7 +180,6 @@ def _closed_loop(pm, setting, a0v, veh, summary, opt, progress):
     checked on the coupled simulation; into `summary` (per gearing, "closed_loop")."""
     from dataclasses import asdict
 
-    from pilotbdft.analysis.linear.modal import input_direction
     from pilotbdft.analysis.linear.pilot import linear_pilot
     from pilotbdft.analysis.loop import closed
     from pilotbdft.pilot.assembly import build_pilot_model
@@ -189,27 +188,25 @@ def _closed_loop(pm, setting, a0v, veh, summary, opt, progress):
     if a0v is not None:
         values["a0"] = a0v
     lp = linear_pilot(pm, eq.param_vector(values))
-    i = eq.state_slices[pm.stick_state].start
+    cl = closed.ClosedLoop(pm, lp, lambda f: veh.freqresp(f)[0])
+    i = cl.stick_index
     build = lambda: build_pilot_model(pm.params, pm.options)
-    lateral = lambda f: veh.freqresp(f)[0]
     for b in summary["balance"]:   # the margin at each amplitude, the loop closed on every harmonic
         if not (np.isfinite(b["gearing_factor"]) and np.isfinite(b["frequency_hz"])):
             b["closed_loop"] = None
             continue
         if progress is not None and hasattr(progress, "set_postfix"):
             progress.set_postfix(closed_loop=f"A {b['amplitude_mps2']:g} m/s^2")
-        loop = closed.HarmonicLoop(lateral, b["gearing_factor"], i, lp.x[i], input_direction(eq))
-        at = closed.balance_at(pm, lp, loop, b["amplitude_mps2"], b["frequency_hz"])
+        at = cl.balance_at(b["gearing_factor"], b["amplitude_mps2"], b["frequency_hz"])
         b["closed_loop"] = {"gearing_factor": at.gain, "frequency_hz": at.frequency_hz,
                             "stick_amplitude_rad": at.stick_amplitude_rad, "converged": at.converged}
     for g in summary["gearings"]:
-        loop = closed.HarmonicLoop(lateral, g["gearing_factor"], i, lp.x[i], input_direction(eq))
         g["closed_loop"] = []
         for c in g["limit_cycles"]:
             if progress is not None and hasattr(progress, "set_postfix"):
                 progress.set_postfix(closed_loop=f"gearing x{g['gearing_factor']:.3g}")
-            lc = closed.limit_cycle(pm, lp, loop, c["amplitude_mps2"], c["frequency_hz"])
-            _, sol = closed.closed_loop_response(pm, lp, loop, lc.amplitude_mps2, lc.frequency_hz)
+            lc = cl.limit_cycle(g["gearing_factor"], c["amplitude_mps2"], c["frequency_hz"])
+            _, sol = cl.response(lc.gain, lc.amplitude_mps2, lc.frequency_hz)
             row = {**asdict(lc), "first_harmonic_only_amplitude_mps2": c["amplitude_mps2"],
                    "coupled_check": closed.check_on_coupled(build, veh.sys, lc, sol, lp, i,
                                                             opt.coupled_periods)}

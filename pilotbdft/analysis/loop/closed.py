@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["HarmonicLoop", "LimitCycle", "NewtonOptions", "closed_loop_response", "limit_cycle",
-           "coupled_run", "check_on_coupled", "from_rest", "balance_at"]
+__all__ = ["HarmonicLoop", "LimitCycle", "NewtonOptions", "ClosedLoop", "coupled_run",
+           "check_on_coupled", "from_rest"]
 
 
 @dataclass
@@ -113,66 +113,10 @@ class LimitCycle:
     converged: bool
 
 
-def _problem(pm, point, loop):
-    """The pilot's harmonic balance with the loop's feedback, built once (the amplitude is
-    set per solve: it enters only the imposed input)."""
-    from pilotbdft.analysis.steady.periodic import PeriodicProblem
-    prob = PeriodicProblem(pm.equations(), point.x, point.p, 1.0, output_index=loop.stick_index)
-    prob.feedback = loop
-    return prob
-
-
-def closed_loop_response(pm, point, loop, amplitude, freq, start=None, problem=None):
-    """The pilot's first-harmonic response with the loop closed on the other harmonics.
-
-    Parameters
-    ----------
-    pm : PilotModel
-        The pilot model (not coupled to the vehicle).
-    point : LinearPilot
-        Its static equilibrium ``x`` and parameter vector ``p`` (`linear.pilot.linear_pilot`).
-    loop : HarmonicLoop
-        The vehicle and gearing.
-    amplitude : float
-        First-harmonic amplitude A of the lateral specific force, m/s^2.
-    freq : float
-        Frequency, Hz.
-    start : PeriodicSolution, optional
-        A nearby solution to start from.
-    problem : PeriodicProblem, optional
-        The problem of an earlier call with the same model and loop (saves its setup).
-
-    Returns
-    -------
-    tuple
-        (N complex rad/(m/s^2): stick first harmonic per unit A sin(w t); the solution).
-
-    Examples
-    --------
-    >>> from pilotbdft.pilot.assembly import build_pilot_model
-    >>> from pilotbdft.analysis.steady.marching import SteadyStateProblem
-    >>> from pilotbdft.analysis.linear.modal import input_direction
-    >>> pm = build_pilot_model(with_pilot=False)
-    >>> at = SteadyStateProblem.at_rest(pm, 0.1)
-    >>> open_loop = HarmonicLoop(lambda f: 0 * f, 1.0, at.stick_index, 0.0,
-    ...                          input_direction(pm.equations()))
-    >>> from types import SimpleNamespace
-    >>> N, sol = closed_loop_response(pm, SimpleNamespace(x=at.x0, p=at.pvec), open_loop, 0.1, 2.0)
-    >>> bool(sol.converged), abs(N) > 0
-    (True, True)
-    """
-    prob = problem if problem is not None else _problem(pm, point, loop)
-    prob.amp = float(amplitude)
-    sol = prob.solve(float(freq), start=None if start is None else start.states)
-    th = np.asarray(sol.theta, float)
-    tau = np.asarray(sol.tau, float)
-    c = 2.0 * np.mean(th * np.exp(-2j * np.pi * tau))      # th ~ Re(c e^{j 2 pi tau})
-    return complex(c / (-1j * amplitude)), sol
-
-
 @dataclass(frozen=True)
 class NewtonOptions:
-    """How `limit_cycle` and `balance_at` run Newton's method on the first-harmonic balance.
+    """How `ClosedLoop.limit_cycle` and `ClosedLoop.balance_at` run Newton's method on the
+    first-harmonic balance.
 
     Parameters
     ----------
@@ -191,51 +135,173 @@ class NewtonOptions:
     max_iter: int = 12
 
 
-def limit_cycle(pm, point, loop, amplitude, freq, newton=NewtonOptions()) -> LimitCycle:
-    """The limit cycle at the loop's gearing, from a starting amplitude and frequency.
+def _solve(prob, amplitude, freq, start):
+    """One closed-loop harmonic balance of `prob` (its feedback set) at amplitude A (m/s^2)
+    and freq (Hz), from the solution `start` if given: (N, solution), N the stick's first
+    harmonic per unit A sin(w t), rad/(m/s^2)."""
+    prob.amp = float(amplitude)
+    sol = prob.solve(float(freq), start=None if start is None else start.states)
+    th = np.asarray(sol.theta, float)
+    tau = np.asarray(sol.tau, float)
+    c = 2.0 * np.mean(th * np.exp(-2j * np.pi * tau))      # th ~ Re(c e^{j 2 pi tau})
+    return complex(c / (-1j * amplitude)), sol
 
-    Newton's method on (log A, w) for k N(A, w) V(j w) = 1, with the Jacobian by forward
-    differences (each evaluation one closed-loop harmonic balance).
+
+@dataclass(frozen=True, eq=False)
+class ClosedLoop:
+    """The pilot at its static equilibrium with the vehicle's lateral channel closing the
+    loop on the stick's mean and every harmonic but the first, at any gearing: the pilot's
+    closed-loop response, its limit cycles and the balance gearing at an amplitude.
+
+    Built once per pilot, point and vehicle; each method takes the gearing factor first,
+    then the amplitude and frequency, and builds its own harmonic-balance problem.
 
     Parameters
     ----------
     pm : PilotModel
         The pilot model (not coupled to the vehicle).
     point : LinearPilot
-        Its static equilibrium ``x`` and parameter vector ``p``.
-    loop : HarmonicLoop
-        The vehicle and gearing.
-    amplitude, freq : float
-        Starting amplitude (m/s^2) and frequency (Hz), e.g. from the describing function.
-    newton : NewtonOptions
-        Tolerance and iterations of Newton's method.
-
-    Returns
-    -------
-    LimitCycle
-        The cycle, with ``converged`` False when Newton did not meet ``newton.tol``.
+        Its static equilibrium ``x`` and parameter vector ``p`` (`linear.pilot.linear_pilot`);
+        the vehicle is trimmed at its stick angle.
+    lateral : callable
+        f (Hz, array) -> the vehicle's lateral channel, complex (m/s^2)/rad.
 
     Examples
     --------
-    >>> import numpy as np
+    With a vehicle that feeds back nothing, the response is the pilot's own harmonic balance:
+
+    >>> from types import SimpleNamespace
     >>> from pilotbdft.pilot.assembly import build_pilot_model
-    >>> from pilotbdft.analysis.linear.pilot import linear_pilot
-    >>> from pilotbdft.analysis.linear.modal import input_direction
-    >>> from pilotbdft.vehicle import load_vehicle
-    >>> pm = build_pilot_model(); eq = pm.equations(); veh = load_vehicle()
-    >>> lp = linear_pilot(pm, eq.param_vector({"kp": 0.5, "a0": np.full(16, 0.02)}))
-    >>> i = eq.state_slices[pm.stick_state].start
-    >>> loop = HarmonicLoop(lambda f: veh.freqresp(f)[0], 1.79, i, lp.x[i], input_direction(eq))
-    >>> lc = limit_cycle(pm, lp, loop, 8.0, 1.47)   # doctest: +SKIP
+    >>> from pilotbdft.analysis.steady.marching import SteadyStateProblem
+    >>> pm = build_pilot_model(with_pilot=False)
+    >>> at = SteadyStateProblem.at_rest(pm, 0.1)
+    >>> open_loop = ClosedLoop(pm, SimpleNamespace(x=at.x0, p=at.pvec), lambda f: 0 * f)
+    >>> open_loop.stick_index == at.stick_index
+    True
+    >>> N, sol = open_loop.response(1.0, 0.1, 2.0)
+    >>> bool(sol.converged), abs(N) > 0
+    (True, True)
     """
-    prob = _problem(pm, point, loop)
+    pm: object
+    point: object
+    lateral: object
 
-    def residual(z, start):
-        N, sol = closed_loop_response(pm, point, loop, np.exp(z[0]), z[1] / (2 * np.pi), start, prob)
-        return loop.gain * N * _lateral(loop, z[1] / (2 * np.pi)) - 1.0, N, sol
+    @property
+    def stick_index(self) -> int:
+        """The stick angle's index in the pilot's state vector."""
+        return self.pm.equations().state_slices[self.pm.stick_state].start
 
-    z, N, sol, ok = _newton(residual, [np.log(float(amplitude)), 2 * np.pi * float(freq)], newton)
-    return _cycle(loop, loop.gain, np.exp(z[0]), z[1], N, sol, ok)
+    def harmonic_loop(self, gain) -> HarmonicLoop:
+        """The vehicle's feedback at a gearing, trimmed at the point's stick angle.
+
+        Parameters
+        ----------
+        gain : float
+            Gearing factor k (x the vehicle's nominal gearing).
+
+        Returns
+        -------
+        HarmonicLoop
+            The extra input of the pilot's harmonic balance.
+        """
+        from pilotbdft.analysis.linear.modal import input_direction
+        i = self.stick_index
+        return HarmonicLoop(self.lateral, float(gain), i, self.point.x[i],
+                            input_direction(self.pm.equations()))
+
+    def _problem(self, gain):
+        """The pilot's harmonic balance with the loop's feedback at `gain`, built once per
+        call of a method (the amplitude is set per solve: it enters only the imposed input)."""
+        from pilotbdft.analysis.steady.periodic import PeriodicProblem
+        prob = PeriodicProblem(self.pm.equations(), self.point.x, self.point.p, 1.0,
+                               output_index=self.stick_index)
+        prob.feedback = self.harmonic_loop(gain)
+        return prob
+
+    def response(self, gain, amplitude, freq, start=None) -> tuple:
+        """The pilot's first-harmonic response with the loop closed on the other harmonics.
+
+        Parameters
+        ----------
+        gain : float
+            Gearing factor k.
+        amplitude : float
+            First-harmonic amplitude A of the lateral specific force, m/s^2.
+        freq : float
+            Frequency, Hz.
+        start : PeriodicSolution, optional
+            A nearby solution to start from.
+
+        Returns
+        -------
+        tuple
+            (N complex rad/(m/s^2): stick first harmonic per unit A sin(w t); the solution).
+        """
+        return _solve(self._problem(gain), amplitude, freq, start)
+
+    def limit_cycle(self, gain, amplitude, freq, newton=NewtonOptions()) -> LimitCycle:
+        """The limit cycle at a gearing, from a starting amplitude and frequency: Newton's
+        method on (log A, w) for k N(A, w) V(j w) = 1, the Jacobian by forward differences
+        (each evaluation one closed-loop harmonic balance).
+
+        Parameters
+        ----------
+        gain : float
+            Gearing factor k, held.
+        amplitude, freq : float
+            Starting amplitude (m/s^2) and frequency (Hz), e.g. from the describing function.
+        newton : NewtonOptions
+            Tolerance and iterations of Newton's method.
+
+        Returns
+        -------
+        LimitCycle
+            The cycle, with ``converged`` False when Newton did not meet ``newton.tol``.
+        """
+        prob = self._problem(gain)
+        loop = prob.feedback
+
+        def residual(z, start):
+            N, sol = _solve(prob, np.exp(z[0]), z[1] / (2 * np.pi), start)
+            return loop.gain * N * _lateral(loop, z[1] / (2 * np.pi)) - 1.0, N, sol
+
+        z, N, sol, ok = _newton(residual, [np.log(float(amplitude)), 2 * np.pi * float(freq)],
+                                newton)
+        return _cycle(loop, loop.gain, np.exp(z[0]), z[1], N, sol, ok)
+
+    def balance_at(self, gain, amplitude, freq, newton=NewtonOptions()) -> LimitCycle:
+        """The gearing and frequency at which the closed loop sustains an oscillation of a
+        named amplitude: Newton's method on (log k, w) for k N(A, w; k) V(j w) = 1, the loop
+        closed on every harmonic but the first at the gearing being solved for.
+
+        Parameters
+        ----------
+        gain : float
+            Starting gearing factor (e.g. the describing function's k_A).
+        amplitude : float
+            First-harmonic amplitude A of the lateral specific force, m/s^2, held.
+        freq : float
+            Starting frequency, Hz.
+        newton : NewtonOptions
+            Tolerance and iterations of Newton's method.
+
+        Returns
+        -------
+        LimitCycle
+            ``gain`` is the balance gearing factor at that amplitude (the margin at that
+            vibration level), ``converged`` False when Newton did not meet ``newton.tol``.
+        """
+        from dataclasses import replace
+        prob = self._problem(gain)
+        loop = prob.feedback
+
+        def residual(z, start):
+            prob.feedback = replace(loop, gain=float(np.exp(z[0])))
+            N, sol = _solve(prob, amplitude, z[1] / (2 * np.pi), start)
+            return np.exp(z[0]) * N * _lateral(loop, z[1] / (2 * np.pi)) - 1.0, N, sol
+
+        z, N, sol, ok = _newton(residual, [np.log(float(gain)), 2 * np.pi * float(freq)], newton)
+        return _cycle(loop, np.exp(z[0]), amplitude, z[1], N, sol, ok)
 
 
 def _cycle(loop, gain, amplitude, w, N, sol, converged) -> LimitCycle:
@@ -352,9 +418,9 @@ def check_on_coupled(build, vehicle, lc: LimitCycle, sol, point, stick_index, pe
     ----------
     build, vehicle : as in `coupled_run`
     lc : LimitCycle
-        The cycle (`limit_cycle`).
+        The cycle (`ClosedLoop.limit_cycle`).
     sol : PeriodicSolution
-        Its closed-loop harmonic balance (`closed_loop_response` at the cycle).
+        Its closed-loop harmonic balance (`ClosedLoop.response` at the cycle).
     point : LinearPilot
         The pilot's static equilibrium ``x`` and parameter vector ``p``.
     stick_index : int
@@ -422,47 +488,3 @@ def from_rest(build, vehicle, gain, point, stick_index, freq, duration=60.0, kic
     return {"duration_s": float(duration), "kick_rad": float(kick),
             "amplitude_mean_mps2": float(amp.mean()),
             "relative_spread": float((amp.max() - amp.min()) / amp.mean())}
-
-
-def balance_at(pm, point, loop, amplitude, freq, newton=NewtonOptions()) -> LimitCycle:
-    """The gearing and frequency at which the closed loop sustains an oscillation of a named
-    amplitude: Newton's method on (log k, w) for k N(A, w; k) V(j w) = 1, the loop closed
-    on every harmonic but the first at the gearing being solved for.
-
-    Parameters
-    ----------
-    pm : PilotModel
-        The pilot model (not coupled to the vehicle).
-    point : LinearPilot
-        Its static equilibrium ``x`` and parameter vector ``p``.
-    loop : HarmonicLoop
-        The vehicle; its ``gain`` is the starting gearing (e.g. the describing function's k_A).
-    amplitude : float
-        First-harmonic amplitude of the lateral specific force, m/s^2.
-    freq : float
-        Starting frequency, Hz.
-    newton : NewtonOptions
-        Tolerance and iterations of Newton's method.
-
-    Returns
-    -------
-    LimitCycle
-        ``gain`` is the balance gearing factor at that amplitude (the margin at that
-        vibration level), ``converged`` False when Newton did not meet ``newton.tol``.
-
-    Examples
-    --------
-    >>> balance_at  # doctest: +ELLIPSIS
-    <function balance_at at ...>
-    """
-    from dataclasses import replace
-    prob = _problem(pm, point, loop)
-
-    def residual(z, start):
-        prob.feedback = replace(loop, gain=float(np.exp(z[0])))
-        N, sol = closed_loop_response(pm, point, prob.feedback, amplitude, z[1] / (2 * np.pi),
-                                      start, prob)
-        return np.exp(z[0]) * N * _lateral(loop, z[1] / (2 * np.pi)) - 1.0, N, sol
-
-    z, N, sol, ok = _newton(residual, [np.log(float(loop.gain)), 2 * np.pi * float(freq)], newton)
-    return _cycle(loop, np.exp(z[0]), amplitude, z[1], N, sol, ok)
