@@ -215,3 +215,19 @@ def test_z_up_export_has_the_same_forced_response():
     gb, pb, _ = ball_forced_response(xml, f[:1], 1.0, duration=1.0, settle=0.2)
     gbz, pbz, _ = ball_forced_response(xml_z, f[:1], 1.0, duration=1.0, settle=0.2)
     np.testing.assert_allclose(gbz, gb, rtol=1e-8)
+
+
+def test_an_unstable_rollout_logs_its_warning_and_writes_no_file(tmp_path, monkeypatch, caplog):
+    """A time step far beyond the bare stick's stability limit: MuJoCo warns (NaN in qacc).
+    The warning reaches the log, not MUJOCO_LOG.TXT in the working directory (where MuJoCo
+    writes it by default), and MuJoCo's previous handler is back afterwards."""
+    from pilotbdft.io.mjcf import stick_rollout
+    from pilotbdft.io.mjcf_passive import ForcedRun
+    monkeypatch.chdir(tmp_path)
+    before = mujoco.get_mju_user_warning()
+    xml = to_mjcf(with_pilot=False, timestep=5.0)   # the stick's period is ~0.4 s
+    with caplog.at_level("WARNING"):
+        stick_rollout(xml, [2.0], ForcedRun(duration=50.0, settle=10.0), threads=1)
+    assert "MuJoCo:" in caplog.text and "unstable" in caplog.text, caplog.text
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    assert mujoco.get_mju_user_warning() is before

@@ -376,6 +376,13 @@ def stick_rollout(xml, freqs, run=None, threads=2) -> tuple:
     >>> t.shape, theta.shape
     ((500,), (1, 500))
     """
+    from pilotbdft.io.mjcf_passive import mujoco_warnings_logged
+    with mujoco_warnings_logged():   # not into MUJOCO_LOG.TXT in the working directory
+        return _stick_rollout(xml, freqs, run, threads)
+
+
+def _stick_rollout(xml, freqs, run, threads):
+    """`stick_rollout`'s work."""
     import time
 
     import mujoco

@@ -29,12 +29,16 @@ frequencies 0.8-8 Hz (`benchmarks/periodic.py`; docs/interchange.md).
 """
 from __future__ import annotations
 
+import contextlib
+import logging
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BallSprings", "passive_callback", "anchor_mjcf", "settled_state", "ForcedRun",
-           "cycle_fit", "forced_runs", "ball_forced_response"]
+_log = logging.getLogger(__name__)
+
+__all__ = ["BallSprings", "passive_callback", "mujoco_warnings_logged", "anchor_mjcf",
+           "settled_state", "ForcedRun", "cycle_fit", "forced_runs", "ball_forced_response"]
 
 
 def _quat_matrix(q):
@@ -125,13 +129,15 @@ class BallSprings:
 
 class passive_callback:
     """Context manager: `with passive_callback(fn): ...` installs fn as MuJoCo's passive
-    callback (global to the process) and restores the previous one on exit."""
+    callback (global to the process) and restores the previous one on exit; MuJoCo's
+    warnings go to this module's log meanwhile (`mujoco_warnings_logged`)."""
 
     def __init__(self, fn):
-        self.fn, self.previous = fn, None
+        self.fn, self.previous, self.warnings = fn, None, mujoco_warnings_logged()
 
     def __enter__(self):
         import mujoco
+        self.warnings.__enter__()
         self.previous = mujoco.get_mjcb_passive()
         mujoco.set_mjcb_passive(self.fn)
         return self.fn
@@ -139,7 +145,34 @@ class passive_callback:
     def __exit__(self, *exc):
         import mujoco
         mujoco.set_mjcb_passive(self.previous)
+        self.warnings.__exit__(*exc)
         return False
+
+
+@contextlib.contextmanager
+def mujoco_warnings_logged():
+    """MuJoCo's warnings (an unstable step, say) as warnings on this module's logger while
+    the block runs, the previous handler restored after it. Without a handler MuJoCo
+    appends them to MUJOCO_LOG.TXT in the working directory, outside the output folder.
+
+    Returns
+    -------
+    context manager
+
+    Examples
+    --------
+    >>> import mujoco
+    >>> with mujoco_warnings_logged():
+    ...     mujoco.get_mju_user_warning() is not None
+    True
+    """
+    import mujoco
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda text: _log.warning("MuJoCo: %s", text))
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 def _fit(t, y, f, amplitude, harmonics=3):
