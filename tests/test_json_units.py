@@ -258,3 +258,23 @@ def test_tasks_units_cover_the_recorded_population_run():
     assert missing == [] and set(units) <= set(UNITS)
     for u in set(units):
         cf_units.Unit(u)
+
+
+@pytest.mark.slow
+def test_linearize_json(tmp_path):
+    """linearize on the kink (three muscles active, kp = 1.25: most clips on their lower
+    bound), minimal, with the check: every number with a unit, a0 by muscle; the modes the
+    file lists are those of the A matrix pilot.npz holds (a second file, eigenvalues)."""
+    from pilotbdft.analysis.steady.sweep import Setting
+    from pilotbdft.jobs._base import Activations
+    from pilotbdft.jobs.linearize import StateSpaceOptions, run_linearize
+    a0 = dict.fromkeys(_labels(), 0.0) | {"PECM1": 0.048, "FCU": 0.052, "PT": 0.033}
+    run_linearize(setting=Setting(1.25, alpha=1.0), activations=Activations(a0=list(a0.values())),
+                  options=StateSpaceOptions("minimal"), out=tmp_path)
+    doc = _load(tmp_path / "linearize.json")
+    check_document(doc, _labels(), "run_linearize")
+    assert doc["linear_pilot"]["kink_slopes"] and doc["a0"] == a0
+    lam = np.linalg.eigvals(np.load(tmp_path / "pilot.npz")["A"])
+    wn_hz = np.abs(lam[lam.imag > 0]) / (2 * np.pi)
+    np.testing.assert_allclose([m["frequency_hz"] for m in doc["modes"]],
+                               sorted(wn_hz[wn_hz > 1e-3]), rtol=1e-9)

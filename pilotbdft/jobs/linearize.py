@@ -11,7 +11,20 @@ import numpy as np
 from pilotbdft.io.provenance import recorded
 
 __all__ = ["run_linearize", "pilot_statespace", "StateSpaceOptions", "LOOP_PILOT",
-           "linear_check_warned", "LinearCheckWarning", "describing_pilot", "DESCRIBING_FREQS_HZ"]
+           "linear_check_warned", "LinearCheckWarning", "describing_pilot", "DESCRIBING_FREQS_HZ",
+           "LINEARIZE_UNITS"]
+
+# the unit of every number of linearize.json that its key does not name (io.units.key_unit),
+# beside the channels' units: the setting, a0, slopes, damping ratios and state counts are
+# pure numbers; the per-muscle reflex split's gains are stick angle per lateral specific
+# force (analysis.linear.reflex). The reduction's error (bound and measured, max |H - H_r|)
+# and Hankel singular values are over channels of several units (assumption: stated as
+# "1", as bdft.nc's equilibrium_max_rate); the reflex split's residual is a relative norm.
+LINEARIZE_UNITS = {"a0": "1", "kp": "1", "kv": "1", "alpha": "1", "states": "1",
+                   "damping_ratio": "1", "full_order": "1", "order": "1", "error_bound": "1",
+                   "error_measured": "1", "hankel_singular_values": "1", "clip_slope": "1",
+                   "gain_with_reflex": "rad/(m/s^2)", "gain_without_reflex": "rad/(m/s^2)",
+                   "split_residual": "1"}
 
 
 @dataclass(frozen=True)
@@ -185,6 +198,7 @@ def _write(out, pm, sys, setting, a0v, origin):
     """pilot.npz, pilot.mat and linearize.json."""
     from pilotbdft.analysis.linear.modal import modes
     from pilotbdft.io.files import write_json
+    from pilotbdft.io.units import LINEAR_PILOT_UNITS
     from pilotbdft.vehicle import save_statespace
     lp = sys.linear_pilot
     meta = {"kp": setting.kp, "alpha": setting.alpha, "kv": setting.kv, "a0_origin": origin,
@@ -201,7 +215,7 @@ def _write(out, pm, sys, setting, a0v, origin):
     summary = dict(meta, linear_pilot=lp.summary(), check=sys.check, states=sys.nstates,
                    reflex_by_muscle=by_muscle,
                    inputs=list(sys.input_labels), outputs=list(sys.output_labels),
-                   units=dict(getattr(sys, "units", {}), a0="1", kp="1", kv="1", alpha="1"),
+                   units={**getattr(sys, "units", {}), **LINEAR_PILOT_UNITS, **LINEARIZE_UNITS},
                    modes=[{"frequency_hz": float(a), "damping_ratio": float(b)}
                           for a, b in zip(f, z)],
                    reduction=sys.reduction.to_dict() if getattr(sys, "reduction", None) else None,
