@@ -66,6 +66,16 @@ UNITS: dict[str, UnitEntry] = {
     "degree/rad": UnitEntry("degree of cyclic per radian of stick: stick gearing", "1",
                             math.pi / 180),
     "rad/s": UnitEntry("radian per second: angular velocity", "s-1"),
+    # the units of the parametric vehicle's data file (vehicle.rotorcraft.PARAMETERS) that
+    # margins.json repeats; 1 in = 0.0254 m (international inch, 1959; vehicle.rotorcraft.INCH)
+    "rad/(s*m)": UnitEntry("radian per second per metre: roll acceleration per lateral "
+                           "speed (L_v)", "m-1 s-1"),
+    "rad/s^2/degree": UnitEntry("radian per second squared per degree of cyclic: roll "
+                                "control derivative (L_delta)", "s-2", 180 / math.pi),
+    "m/s^2/degree": UnitEntry("metre per second squared per degree of cyclic: side-force "
+                              "control derivative (Y_delta)", "m s-2", 180 / math.pi),
+    "degree/in": UnitEntry("degree of cyclic per inch of stick travel: stick gearing",
+                           "m-1", math.pi / 180 / 0.0254),
     "rad/(m/s^2)": UnitEntry("radian of stick per metre per second squared of lateral "
                              "acceleration: the BDFT gain", "s2 m-1"),
     "rad^2": UnitEntry("radian squared: variance of the stick angle", "1"),
