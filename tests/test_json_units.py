@@ -278,3 +278,30 @@ def test_linearize_json(tmp_path):
     wn_hz = np.abs(lam[lam.imag > 0]) / (2 * np.pi)
     np.testing.assert_allclose([m["frequency_hz"] for m in doc["modes"]],
                                sorted(wn_hz[wn_hz > 1e-3]), rtol=1e-9)
+
+
+def test_margins_json(tmp_path):
+    """rpc, one setting at fixed a0, with the linear check: every number with a unit
+    (gearings in the vehicle's gearing unit), and the vehicle's parameters carry the units
+    of its data file (read here with tomllib, a second reader)."""
+    import tomllib
+    from pilotbdft.analysis.steady.sweep import Setting
+    from pilotbdft.jobs._base import Activations, Outputs
+    from pilotbdft.jobs.rpc import MarginOptions, run_rpc
+    from pilotbdft.io.units import udunits
+    from pilotbdft.vehicle.model import load_vehicle
+    run_rpc(settings=[Setting(0.5, alpha=1.0)], activations=Activations(a0=0.05),
+            options=MarginOptions(freqs=(1.0, 2.0), seat_heights=None),
+            out=Outputs(tmp_path, plots=False))
+    doc = _load(tmp_path / "margins.json")
+    check_document(doc, _labels(), "run_rpc")
+    data = tomllib.loads(Path(load_vehicle().source).read_text())["parameters"]
+    veh = doc["vehicle"]
+    assert set(veh["units"]) == set(veh["parameters"]) > set(data)
+    for name, entry in data.items():
+        assert veh["parameters"][name] == entry["value"]
+        assert veh["units"][name] == udunits(entry["unit"]), name
+    assert doc["units"]["critical_gearing"] == udunits(veh["gearing_unit"])
+    (s,) = doc["settings"]
+    assert s["least_damped_pole"]["real_per_s"] == s["growth_rate_per_s"]
+    assert s["check"]["verdict"] == "agrees"

@@ -14,7 +14,7 @@ from pilotbdft.io.provenance import recorded
 from pilotbdft.io.netcdf import udunits
 from pilotbdft.jobs._base import PILOT_SETTINGS, Activations, Outputs
 
-__all__ = ["run_rpc", "rpc_map", "MarginOptions", "MARGIN_COLUMNS", "SEAT_HEIGHTS"]
+__all__ = ["run_rpc", "rpc_map", "MarginOptions", "MARGIN_COLUMNS", "SEAT_HEIGHTS", "margin_units"]
 
 MARGIN_COLUMNS = ["setting", "kp", "alpha", "kv", "stable", "gain_margin", "critical_gearing",
                   "gearing_unit", "nominal_gearing", "critical_frequency_hz", "delay_margin_s",
@@ -46,6 +46,36 @@ def _row(setting, m, vehicle, opposite, kinks=(), check="not evaluated"):
             "band_critical_frequency_hz": m.band_critical_frequency_hz,
             "gain_margin_opposite_sign": opposite.gain_margin,
             "muscles_on_kink": len(kinks), "linear_check": check}
+
+
+def margin_units(gearing_unit: str) -> dict:
+    """The units map of margins.json: the unit of every number whose key does not name one
+    (`io.units.key_unit`). Margins, gearing factors, the setting and counts are pure numbers;
+    gearings are in the vehicle's gearing unit ("x nominal", a factor: "1"); the linear
+    pilot and its check as `io.units.LINEAR_PILOT_UNITS`.
+
+    Parameters
+    ----------
+    gearing_unit : str
+        The vehicle's `gearing_unit`.
+
+    Returns
+    -------
+    dict
+        Key -> unit (UDUNITS spelling, `io.units.udunits`).
+
+    Examples
+    --------
+    >>> margin_units("deg cyclic/rad stick")["critical_gearing"], margin_units("x nominal")["nominal_gearing"]
+    ('degree/rad', '1')
+    """
+    from pilotbdft.io.units import LINEAR_PILOT_UNITS
+    gearing = "1" if gearing_unit == "x nominal" else udunits(gearing_unit)
+    return {**LINEAR_PILOT_UNITS,
+            **dict.fromkeys(("gain_margin", "band_gain_margin", "gain_margin_opposite_sign",
+                             "gearing_factor", "kp", "alpha", "kv", "muscles_on_kink"), "1"),
+            **dict.fromkeys(("critical_gearing", "band_critical_gearing", "nominal_gearing"),
+                            gearing)}
 
 
 def _opposite(L):
@@ -135,8 +165,10 @@ def run_rpc(params=None, *, vehicle=None, settings=PILOT_SETTINGS, activations=N
         lp = P.linear_pilot
         chk = linear_check_warned(lp) if opt.check else {"verdict": "not evaluated: not asked for"}
         rows.append(_row(s, m, veh, margins(_opposite(L)), lp.on_kink, chk["verdict"]))
-        info.append(dict(rows[-1], a0_origin=origin, boundaries=m.boundaries,
-                         least_damped_pole=[m.least_damped_pole.real, m.least_damped_pole.imag],
+        info.append(dict(rows[-1], a0_origin=origin,
+                         boundaries=[{"gearing_factor": k, "frequency_hz": f} for k, f in m.boundaries],
+                         least_damped_pole={"real_per_s": m.least_damped_pole.real,
+                                            "imag_per_s": m.least_damped_pole.imag},
                          linear_pilot=lp.summary(), check=chk))
         loops.append(loop_frequency_response(L, freqs))
         if veh.parameters and seat_heights is not None and len(seat_heights):
@@ -200,18 +232,17 @@ def _dataset(rows, loops, freqs, heights, seat_heights, veh) -> xr.Dataset:
 
 def _write(out, rows, info, ds, veh, plots):
     from pilotbdft.io.files import atomic_path, portable_path, write_json
+    from pilotbdft.vehicle.rotorcraft import PARAMETERS
     out.mkdir(parents=True, exist_ok=True)
     doc = {"vehicle": {"name": veh.name, "source": portable_path(veh.source),
                        "nominal_gearing": veh.gearing,
-                       "gearing_unit": veh.gearing_unit, "parameters": veh.parameters},
+                       "gearing_unit": veh.gearing_unit, "parameters": veh.parameters,
+                       "units": {k: PARAMETERS[k][0] for k in veh.parameters if k in PARAMETERS}},
            "conventions": ds.attrs["sign_convention"] + "; gain_margin < 1: unstable at nominal "
                           "gearing (the factor it must shrink by); phase margin negative: a phase "
                           "lead of that size reaches -1",
            "sign_assumption": SIGN_ASSUMPTION,
-           "units": {"gain_margin": "1", "critical_gearing": veh.gearing_unit,
-                     "nominal_gearing": veh.gearing_unit, "critical_frequency_hz": "Hz",
-                     "delay_margin_s": "s", "band_phase_margin_deg": "deg",
-                     "phase_margin_all_crossovers_deg": "deg", "growth_rate_per_s": "1/s"},
+           "units": margin_units(veh.gearing_unit),
            "phase_margin_note": "phase_margin_all_crossovers_deg includes the crossover at the "
                                 "vehicle's slow hover mode; band_phase_margin_deg counts "
                                 "crossovers in 0.5-30 Hz (the PAO band) only",
