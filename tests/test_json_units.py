@@ -305,3 +305,33 @@ def test_margins_json(tmp_path):
     (s,) = doc["settings"]
     assert s["least_damped_pole"]["real_per_s"] == s["growth_rate_per_s"]
     assert s["check"]["verdict"] == "agrees"
+
+
+def test_limit_cycles_json(tmp_path):
+    """rpc --describing at one small amplitude: every number with a unit; at 0.05 m/s^2 the
+    balance gearing is the linear gain margin (the describing function tends to the linear
+    pilot), and the gearings are their factors times the nominal gearing."""
+    from pilotbdft.jobs._base import Activations, Outputs
+    from pilotbdft.jobs.rpc_describing import DescribingOptions, rpc_describing
+    rpc_describing(activations=Activations(a0=0.02), out=Outputs(tmp_path, plots=False),
+                   options=DescribingOptions(amplitudes=(0.05,), freqs=(1.35, 1.5, 1.65)))
+    doc = _load(tmp_path / "limit_cycles.json")
+    check_document(doc, _labels(), "rpc_describing")
+    (b,) = doc["balance"]
+    assert b["gearing_factor"] == pytest.approx(doc["linear"]["gain_margin"], rel=2e-3)
+    for g in doc["gearings"]:
+        assert g["gearing"] == pytest.approx(g["gearing_factor"] * doc["nominal_gearing"])
+
+
+def test_limit_cycles_units_cover_the_recorded_closed_loop_run():
+    """The closed-loop part of limit_cycles.json (too slow to run here): every number of
+    the recorded `rpc --describing --closed-loop` run has a unit under the map the job
+    writes now."""
+    from pilotbdft.io.units import UNITS
+    from pilotbdft.jobs.rpc_describing import _units
+    doc = _load(RUNS / "rpc_closed_loop" / "limit_cycles.json")
+    assert any(g.get("closed_loop") for g in doc["gearings"])
+    missing, units = unitless({**doc, "units": _units(doc["gearing_unit"])})
+    assert missing == [] and set(units) <= set(UNITS)
+    for u in set(units):
+        cf_units.Unit(u)

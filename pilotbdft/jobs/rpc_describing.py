@@ -216,12 +216,25 @@ def _closed_loop(pm, setting, a0v, veh, summary, opt, progress):
             g["closed_loop"].append(row)
 
 
+def _units(gearing_unit):
+    """The units map of limit_cycles.json: the unit of every number whose key names none
+    (io.units.key_unit). The setting, the gearing factors (x nominal, also the closed
+    loop's "gain"), margins, period counts and relative changes are pure numbers; gearings
+    are in the vehicle's gearing unit."""
+    from pilotbdft.jobs.rpc import margin_units
+    gearing = margin_units(gearing_unit)["nominal_gearing"]
+    return {**dict.fromkeys(("kp", "alpha", "kv", "gearing_factor", "gain", "gain_margin",
+                             "periods", "relative_change", "relative_spread"), "1"),
+            "gearing": gearing, "nominal_gearing": gearing}
+
+
 def _write(out, df, summary, plots):
     from pilotbdft.io.files import write_json
     from pilotbdft.io.writers import write
     out.mkdir(parents=True, exist_ok=True)
     write(df, out / "describing.nc")
-    write_json(out / "limit_cycles.json", summary)   # strict; history, inputs hash (io.provenance)
+    write_json(out / "limit_cycles.json", {**summary, "units": _units(summary["gearing_unit"])})
+    # strict; history, inputs hash (io.provenance)
     if plots:
         from pilotbdft.plotting.describing import balance_gearing
         balance_gearing(df, out / "describing.png")
