@@ -11,7 +11,8 @@ Two variants, each a median over --repeats fresh processes: "kept", the machine'
 it is (a repeated cold run: the operating point of this setting and the import lists of the
 code hash kept in it, `analysis.operating.stored_operating_point`, `_code`); and "first"
 (skip it with --no-first), a fresh cache folder whose native/ links the machine's native
-cache: compiled code kept, nothing else. Measured for each:
+cache: compiled code kept, nothing else; with --baseline DIR also the package in DIR
+(e.g. ``git archive COMMIT | tar -x -C DIR``), the machine's cache. Measured for each:
 
 * **whole**: wall seconds of the plain command (``python -m pilotbdft ...``), from outside,
   and its CPU seconds (user + system; under load the wall time grows, the CPU time less);
@@ -136,7 +137,8 @@ def _run(cmd, env, cpu=None):
     """Wall seconds of `cmd` in a fresh process with `env` added (fails loudly); its CPU
     seconds (user + system, the process and its children) appended to the list `cpu`."""
     c0, t0 = _cpu(), time.perf_counter()
-    done = subprocess.run(cmd, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT), **env},
+    root = env.get("PYTHONPATH", str(ROOT))
+    done = subprocess.run(cmd, cwd=root, env={**os.environ, "PYTHONPATH": root, **env},
                           capture_output=True, text=True)
     wall = time.perf_counter() - t0
     if cpu is not None:
@@ -165,12 +167,13 @@ def _parts(env):
 
 
 @contextlib.contextmanager
-def _cache(first):
-    """The environment of a process: the machine's cache as it is, or (`first`) a fresh
-    cache folder whose native/ is the machine's native cache (compiled code kept; no kept
-    operating point, no import lists of the code hash: a first run of this setting)."""
-    if not first:
-        yield {}
+def _cache(variant, baseline=None):
+    """The environment of a process: the machine's cache as it is ("kept"), or ("first")
+    a fresh cache folder whose native/ is the machine's native cache (compiled code kept;
+    no kept operating point, no import lists of the code hash: a first run of this
+    setting); "baseline": the package in the folder `baseline`, with the machine's cache."""
+    if variant != "first":
+        yield {"PYTHONPATH": str(baseline)} if variant == "baseline" else {}
         return
     from pilotbdft.analysis.native import cache_dir
     native = cache_dir()
@@ -201,18 +204,21 @@ def _fmt(m):
     return f"{m[0]:6.3f} ({m[1]:.3f}-{m[2]:.3f})"
 
 
-def _measure(repeats, variants, mujoco):
+def _measure(repeats, variants, mujoco, baseline=None):
     """{variant: {figure: [seconds]}}, the variants and MuJoCo alternating."""
     got = {v: {k: [] for k in ("whole", "cpu", "interpreter", "child", "overhead", *PARTS)}
            for v in variants}
     got["mujoco"] = {k: [] for k in mujoco}
+    for v in variants:   # untimed: a native library this code lacks compiles here, not below
+        with _cache(v, baseline) as env:
+            _whole(env, None)
     for _ in range(repeats):
         for v in variants:
             t = got[v]
-            with _cache(v == "first") as env:
+            with _cache(v, baseline) as env:
                 t["whole"].append(_whole(env, t["cpu"]))
             t["interpreter"].append(_run([sys.executable, "-c", "pass"], {}))
-            with _cache(v == "first") as env:
+            with _cache(v, baseline) as env:
                 wall, parts = _parts(env)
             t["child"].append(wall)
             for k in PARTS:
@@ -225,7 +231,8 @@ def _measure(repeats, variants, mujoco):
 
 TITLES = {"kept": "the machine's cache as it is (a repeated cold run of this setting)",
           "first": "a first run of this setting (native code kept; no operating point, no "
-                   "import lists kept)"}
+                   "import lists kept)",
+          "baseline": "the package of --baseline (e.g. an earlier commit, `git archive`d)"}
 
 
 def main(argv=None):
@@ -235,6 +242,8 @@ def main(argv=None):
     ap.add_argument("--settle", type=float, default=1.0, help="MuJoCo's unforced seconds first (not timed)")
     ap.add_argument("--no-mujoco", action="store_true", help="skip MuJoCo's rollout")
     ap.add_argument("--no-first", action="store_true", help="skip the first-run variant")
+    ap.add_argument("--baseline", type=Path, help="also time the package in this folder "
+                    "(a checkout of an earlier commit), alternating")
     ap.add_argument("--child", nargs=2, metavar=("OUT", "REPORT"), help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child:
@@ -248,7 +257,8 @@ def main(argv=None):
     for fn in mujoco.values():   # untimed: MuJoCo's first rollout loads the model's plugin
         fn()
     variants = ("kept",) if a.no_first else ("kept", "first")
-    got = _measure(R, variants, mujoco)
+    variants += ("baseline",) if a.baseline else ()
+    got = _measure(R, variants, mujoco, a.baseline)
     mj = {label: _med(v) for label, v in got["mujoco"].items()}
     for v in variants:
         m = {k: _med(x) for k, x in got[v].items()}

@@ -12,7 +12,7 @@ import importlib
 import os
 import sys
 
-__all__ = ["COMMANDS", "build_parser", "main", "UserError", "OPTION_HELP"]
+__all__ = ["COMMANDS", "build_parser", "main", "UserError", "OPTION_HELP", "quick_exit"]
 
 COMMANDS = ("bdft", "study", "reproduce", "claims", "fit", "population", "optimize", "simulate",
             "model", "muscles", "graph", "curves", "linearize", "rpc", "sensitivity", "compile",
@@ -155,6 +155,42 @@ def _main(argv):
         record_command(None)   # the command's history ends with it (main() may be called again)
         if code:
             _remove_empty(created)
+
+
+_QUICK_EXIT = []
+
+
+def quick_exit() -> None:
+    """End this process without the interpreter's collections over what is still alive.
+
+    At exit (registered once, run before the other exit handlers): one collection of what
+    is unreachable then (a job's result store, files and figures are finalized as usual:
+    the store's connection closes and its write-ahead log is merged), then everything still
+    alive is frozen (`gc.freeze`), so the interpreter's teardown frees it by reference
+    count only instead of collecting it generation by generation. After a bdft run those
+    collections took 0.4-1.5 s, more than the sweep; the collection here ~0.12 s
+    (benchmarks/cold_process.py, "start and exit"). Call it when a command is done.
+
+    Returns
+    -------
+    None
+
+    Examples
+    --------
+    >>> quick_exit(); quick_exit()   # the second call registers nothing more
+    >>> len(_QUICK_EXIT)
+    1
+    """
+    if _QUICK_EXIT:
+        return
+    import atexit
+    import gc
+
+    def collect_then_freeze():
+        gc.collect()
+        gc.freeze()
+    atexit.register(collect_then_freeze)
+    _QUICK_EXIT.append(collect_then_freeze)
 
 
 def _missing_folders(out) -> list:

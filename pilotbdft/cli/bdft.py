@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from pilotbdft.cli import quick_exit
 from pilotbdft.cli._common import (activations_of, checked, command, exports_of, freqs_of, load_params,
                       model_opt, muscles_of, muscles_opt, out_folder, progress, settings_of,
                       sweep_opts)
@@ -31,6 +32,7 @@ def run(args):
                       model_name=str(args.model or "default"))
     ds = run_bdft(outputs, freqs, settings, params=load_params(args), model=_model(args),
                   sweep=sweep, activations=activations_of(args), progress=progress)
+    quick_exit()   # the teardown's collections cost more than the sweep
     _report(ds, cycles)
     print(f"Results in {out}/: bdft.csv, spectra.csv, bdft.nc, summary.json; plots bdft.png and "
           "spectrogram.png; finished units in results.sqlite (a rerun reuses them)")
