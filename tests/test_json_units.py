@@ -335,3 +335,23 @@ def test_limit_cycles_units_cover_the_recorded_closed_loop_run():
     assert missing == [] and set(units) <= set(UNITS)
     for u in set(units):
         cf_units.Unit(u)
+
+
+def test_population_margins_json(tmp_path):
+    """rpc --population, two sampled pilots at fixed a0: every number with a unit (each
+    margin's quantiles in that margin's unit, not the probabilities'), a0 by muscle; the
+    quantiles of the gain margin are those of the per-pilot netCDF file beside it
+    (numpy's quantile, a second computation)."""
+    import xarray as xr
+    from pilotbdft.analysis.population.sampling import sample_population
+    from pilotbdft.jobs._base import Activations, Outputs
+    from pilotbdft.jobs.rpc_population import rpc_population
+    rpc_population(sample_population(2, seed=0), activations=Activations("0.02"),
+                   out=Outputs(tmp_path, plots=False))
+    doc = _load(tmp_path / "population_margins.json")
+    check_document(doc, _labels(), "rpc_population")
+    assert doc["status_counts"] == {"ok": 2} and doc["nominal"]["a0"] == dict.fromkeys(_labels(), 0.02)
+    assert doc["units"]["quantiles"] == "1" and doc["critical_frequency"]["units"]["quantiles"] == "Hz"
+    with xr.open_dataset(tmp_path / "population_margins.nc", engine="h5netcdf") as ds:
+        gm = ds["gain_margin"].values[ds["status"].values == "ok"]
+        np.testing.assert_allclose(doc["gain_margin"]["quantiles"], np.quantile(gm, doc["quantiles"]))

@@ -239,6 +239,28 @@ def _a0_policy(a0, params, setting, cache):
     return a0, f"fixed: {a0}"
 
 
+def _with_units(summary: dict) -> dict:
+    """`summary` with the unit of every number whose key names none: a units map of the
+    counts, fractions, quantile probabilities, the setting and the base pilot's margins, and
+    in each margin's distribution (which keeps its ``unit``) a map for its quantiles, min
+    and max (so that they do not take the quantile probabilities' unit)."""
+    from pilotbdft.io.units import udunits
+    from pilotbdft.jobs.rpc import margin_units
+    gearing = margin_units(summary["vehicle"]["gearing_unit"])["nominal_gearing"]
+    units = {**dict.fromkeys(("n_pilots", "n_evaluated", "ok", "unreachable", "failed", "n",
+                              "unstable", "fraction", "ci_low", "ci_high", "confidence",
+                              "quantiles", "n_finite", "kp", "alpha", "kv", "a0"), "1"),
+             "nominal_gearing": gearing, "critical_gearing": gearing,
+             "phase_margin": "degree", "seconds": "s"}
+    doc = dict(summary)
+    for name in MARGIN_VARIABLES:
+        if isinstance(doc.get(name), dict):
+            unit = gearing if name == "critical_gearing" else udunits(doc[name]["unit"] or "1")
+            units[name] = unit
+            doc[name] = {**doc[name], "unit": unit, "units": dict.fromkeys(("quantiles", "min", "max"), unit)}
+    return {**doc, "units": units}
+
+
 def _write(out: Path, ds: xr.Dataset, summary: dict, plots: bool):
     from pilotbdft.io.writers import write
     from pilotbdft.io.files import atomic_path, write_json
@@ -248,7 +270,7 @@ def _write(out: Path, ds: xr.Dataset, summary: dict, plots: bool):
         frame = ds.drop_vars("message").to_dataframe()
         frame.insert(frame.columns.get_loc("critical_gearing") + 1, "gearing_unit", ds.attrs["gearing_unit"])
         frame.to_csv(tmp)
-    write_json(out / "population_margins.json", summary)   # strict; history, inputs hash
+    write_json(out / "population_margins.json", _with_units(summary))   # strict; history, inputs hash
     if plots:
         from pilotbdft.plotting.population_margins import population_margins
         population_margins(ds, out / "population_margins.png")
