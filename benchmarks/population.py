@@ -4,6 +4,7 @@ fixed a0 = 0.05 (no per-pilot optimisation), the cycle-integrator sweep as it is
     python benchmarks/population.py                 # 4 pilots; ~5-10 min on 2 busy cores
     python benchmarks/population.py --pilots 2 --freqs 8
     python benchmarks/population.py --only-marginal  # the marginal cost alone, ~2-5 min
+    python benchmarks/population.py --cluster 4,44   # 1000 pilots on 2 workers, measured
 
 Part 0, the marginal cost of one more pilot (issue 31: <= 3x one sweep, and 1000 pilots x
 20 frequencies at fixed a0 in <= 15 min on 2 cores): the job inline (`scheduler="inline"`,
@@ -11,8 +12,9 @@ one CasADi thread, as one of 2 workers on 2 cores runs it) with n1 and n2 pilots
 default 2,6; each + the nominal pilot) after a warm-up job that compiles the shared model;
 marginal = (t(n2) - t(n1)) / (n2 - n1), median over --repeats, against one sweep of the
 nominal pilot at the same setting (`SweepRunner.run` on its own model, built and compiled
-before timing, one thread; repeated, so its operating point is the kept one: also printed
-with it searched anew); and 1000 x marginal / 2 for 2 cores. Then the marginal pilot's
+before timing, one thread; repeated, so what depends on its point is kept; and at a new
+point, a0 moved by 1e-3, where its operating point, reduction and leaf are found anew, as for
+a new pilot); and 1000 x marginal / 2 for 2 cores. Then the marginal pilot's
 time by part (equilibrium, harmonic-balance setup and frequencies, store writes, ...).
 
 Part 1 (one process, inline): per pilot, the shared model (one compiled model whose data-file
@@ -36,7 +38,8 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # as the CLI sets before NumPy loads
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from pilotbdft.analysis.population.envelopes import PilotTask, run_pilot, shared_runner  # noqa: E402
@@ -150,9 +153,10 @@ def part0(freqs, sizes, repeats):
         runner.run(SETTING, list(freqs), A0)
         sweeps.append(time.perf_counter() - t0)
         cpu_sweeps.append(time.process_time() - c0)
-        runner._last_params = None   # the operating point searched anew, as a task does
+        # the same sweep at a point of its own, as a new pilot's: a0 moved by 1e-3 per
+        # repeat, so its operating point, reduction and leaf are found anew (nothing kept)
         t0 = time.perf_counter()
-        runner.run(SETTING, list(freqs), A0)
+        runner.run(SETTING, list(freqs), [A0[0] + 1e-3 * (len(fresh) + 1)] * len(A0))
         fresh.append(time.perf_counter() - t0)
         (t1, c1, p1), (t2, c2, p2) = _inline_job(n1, freqs), _inline_job(n2, freqs)
         marginal.append((t2 - t1) / (n2 - n1))
@@ -164,10 +168,13 @@ def part0(freqs, sizes, repeats):
           f"{load0:.2f} before, {os.getloadavg()[0]:.2f} after; {len(freqs)} frequencies, a0 fixed, "
           f"inline, 1 thread; medians of {repeats}:")
     print(f"  warm-up job (1 pilot + nominal, shared model compiled): {warm:.1f} s")
-    print(f"  one sweep of the nominal pilot: {sweep:.2f} s ({min(sweeps):.2f}-{max(sweeps):.2f}); "
-          f"with its operating point searched anew: {statistics.median(fresh):.2f} s")
+    new = statistics.median(fresh)
+    print(f"  one sweep of the nominal pilot: {sweep:.2f} s ({min(sweeps):.2f}-{max(sweeps):.2f}) "
+          f"repeated (its point kept); at a new point (a0 + k 1e-3): {new:.2f} s "
+          f"({min(fresh):.2f}-{max(fresh):.2f})")
     print(f"  marginal cost per pilot, (t({n2}) - t({n1})) / {n2 - n1}: {marg:.2f} s "
-          f"({min(marginal):.2f}-{max(marginal):.2f}) = {marg / sweep:.1f}x one sweep (goal <= 3x)")
+          f"({min(marginal):.2f}-{max(marginal):.2f}) = {marg / sweep:.1f}x the repeated sweep, "
+          f"{marg / new:.1f}x the sweep at a new point (goal <= 3x)")
     print(f"  1000 pilots on 2 cores at that cost: {1000 * marg / 2 / 60:.1f} min (goal <= 15 min)")
     print(f"  in CPU time (less sensitive to the load): sweep {cpu_sweep:.2f} s, marginal pilot "
           f"{cpu_marg:.2f} s = {cpu_marg / cpu_sweep:.1f}x; 1000 pilots on 2 idle cores "
@@ -178,6 +185,32 @@ def part0(freqs, sizes, repeats):
     rest = statistics.median(m - sum(p.values()) for m, p in zip(marginal, parts))
     print(f"    {'the rest (pose, bookkeeping)':40s} {rest:6.2f}")
     return marg, sweep
+
+
+def part3(freqs, sizes, workers):
+    """1000 pilots on a LocalCluster, measured: the job at n1 and n2 pilots (+ nominal) on
+    `workers` workers, one CasADi thread each; per added pilot (t(n2) - t(n1)) / (n2 - n1)
+    (cluster start and the per-worker model cancel), times 1000."""
+    load0 = os.getloadavg()[0]
+    walls = {}
+    for n in sizes:
+        out = Path(tempfile.mkdtemp(prefix=f"popcluster{n}_"))
+        try:
+            t0 = time.perf_counter()
+            ds = population_job(sample_population(n, seed=1), [SETTING], freqs, out, a0=A0,
+                                execution=Execution(workers=workers, threads=1, progress=False))
+            walls[n] = time.perf_counter() - t0
+            ok = int((ds["status"].values == 1).sum())
+        finally:
+            shutil.rmtree(out, ignore_errors=True)
+        print(f"part 3: LocalCluster of {workers} workers, {n} pilots + nominal ({ok} ok): "
+              f"{walls[n]:.1f} s wall")
+    n1, n2 = sizes
+    per = (walls[n2] - walls[n1]) / (n2 - n1)
+    print(f"  {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, load average "
+          f"{load0:.2f} before, {os.getloadavg()[0]:.2f} after: {per:.2f} s wall per added pilot; "
+          f"1000 pilots x {len(freqs)} frequencies: {(walls[n1] + (1000 - n1) * per) / 60:.1f} min "
+          f"(goal <= 15 min)")
 
 
 def part2(sample, freqs, workers_list):
@@ -206,11 +239,17 @@ def main(argv=None):
     ap.add_argument("--marginal", default="2,6", help="n1,n2 pilots of part 0")
     ap.add_argument("--repeats", type=int, default=3, help="of part 0")
     ap.add_argument("--only-marginal", action="store_true", help="part 0 alone")
+    ap.add_argument("--cluster", help="n1,n2: part 3 alone, 1000 pilots measured on a "
+                    "LocalCluster of --cluster-workers (default 2) workers")
+    ap.add_argument("--cluster-workers", type=int, default=2)
     args = ap.parse_args(argv)
     freqs = np.geomspace(0.8, 8.0, args.freqs)
     sizes = tuple(int(n) for n in args.marginal.split(","))
     if len(sizes) != 2 or not 0 < sizes[0] < sizes[1]:
         ap.error("--marginal takes n1,n2 with 0 < n1 < n2")
+    if args.cluster:
+        part3(freqs, tuple(int(n) for n in args.cluster.split(",")), args.cluster_workers)
+        return
     part0(freqs, sizes, max(1, args.repeats))
     if args.only_marginal:
         return
