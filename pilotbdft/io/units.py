@@ -81,6 +81,9 @@ UNITS: dict[str, UnitEntry] = {
     "rad^2": UnitEntry("radian squared: variance of the stick angle", "1"),
     "rad^2*s": UnitEntry("radian squared second: the activation cost J of eq. (59) and its "
                          "two terms with the SI weights (`COST_UNITS`)", "s"),
+    "rad^2/J^2": UnitEntry("radian squared per joule squared: the weight p of the work "
+                           "term of J in the SI scaling (assumption, as `COST_UNITS`)",
+                           "kg-2 m-4 s4"),
     "rad/N": UnitEntry("radian of stick per newton of grip force: admittance gain",
                        "kg-1 m-1 s2"),
     "kg": UnitEntry("kilogram: mass", "kg"),
