@@ -355,3 +355,24 @@ def test_population_margins_json(tmp_path):
     with xr.open_dataset(tmp_path / "population_margins.nc", engine="h5netcdf") as ds:
         gm = ds["gain_margin"].values[ds["status"].values == "ok"]
         np.testing.assert_allclose(doc["gain_margin"]["quantiles"], np.quantile(gm, doc["quantiles"]))
+
+
+def test_optimize_json(tmp_path, capsys):
+    """pilotbdft optimize on a short horizon: every number with a unit (J in the cost
+    scaling's), a0 and the operating point by muscle, the optimiser's evaluations under a
+    key of their own (``history`` is the run's provenance line); J is the sum of its two
+    terms, and the CSV beside it holds the same a0."""
+    import csv
+    from pilotbdft.cli import main
+    from pilotbdft.io.units import COST_UNITS
+    assert main(["optimize", "--kp", "0", "--duration", "0.5", "--out", str(tmp_path)]) == 0
+    capsys.readouterr()
+    doc = _load(tmp_path / "a0_kp0_alpha1_gradient.json")
+    check_document(doc, _labels())
+    assert "pilotbdft optimize --kp 0" in doc["history"] and isinstance(doc["J_per_evaluation"], list)
+    assert doc["units"]["J"] == COST_UNITS[doc["settings"]["cost_scaling"]]
+    b = doc["breakdown"]
+    assert b["J"] == pytest.approx(b["J_posture"] + b["J_work"], rel=1e-12)
+    rows = list(csv.DictReader((tmp_path / "a0_kp0_alpha1_gradient.csv").open()))
+    assert {r["muscle"]: float(r["a0"]) for r in rows} == pytest.approx(doc["a0"], abs=5e-7)
+    assert sorted(doc["operating"]["activations"]) == sorted(_labels())

@@ -1,9 +1,12 @@
 """Initial activations a0 by minimising eq. (59)."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from pilotbdft.io.files import atomic_path, atomic_text
+from pilotbdft.io.provenance import recorded
 from pilotbdft.cli._common import command, checked, checked_list, load_params, model_opt, out_folder, progress
 
 __all__ = ["run", "register"]
@@ -11,33 +14,58 @@ __all__ = ["run", "register"]
 
 def run(args):
     """`pilotbdft optimize`: check every option, optimise each setting, write, report."""
-    from pilotbdft.plotting import activation_bars
-    from pilotbdft.jobs._base import open_store
-    from pilotbdft.jobs.activations import cached_activations
-    from pilotbdft.pilot.assembly import build_pilot_model
     kps, alphas, kv = checked_list(args.kp, "kp"), checked_list(args.alpha, "alpha"), checked(args.kv, "kv")
     T, starts = checked(args.duration, "horizon", "--duration"), checked(args.starts, "starts")
     out = out_folder(args.out)
-    pm, store, results = build_pilot_model(load_params(args)), open_store(out), []
-    for kp in kps:
-        for alpha in alphas:
-            r = cached_activations(pm, store, progress, method=args.method, kp=kp, kv=kv, alpha=alpha,
-                                   T=T, criterion=args.criterion, starts=starts)
-            results.append(r)
-            _write(out / f"a0_kp{kp:g}_alpha{alpha:g}_{args.method}", r)
-            print(f"kp={kp:g} alpha={alpha:g} {args.method}: J={r.J:.6g}, {r.iterations} iterations, "
-                  f"{r.evaluations} evaluations, {r.wall_time_s:.1f} s, final posture error "
-                  f"{r.posture_error_rad:.4f} rad")
-            top = np.argsort(r.a0)[::-1][:3]
-            print("  largest a0: " + ", ".join(f"{int(i) + 1} {r.labels[i]} {r.a0[i]:.3f}" for i in top))
-    with atomic_path(out / "activations.png") as tmp:
-        activation_bars(results, tmp)
+    search = _Search(tuple(kps), tuple(alphas), kv, args.method, T, args.criterion, starts)
+    for r in _optimise(load_params(args), search, out, progress):
+        s = r.settings
+        print(f"kp={s['kp']:g} alpha={s['alpha']:g} {args.method}: J={r.J:.6g}, {r.iterations} "
+              f"iterations, {r.evaluations} evaluations, {r.wall_time_s:.1f} s, final posture "
+              f"error {r.posture_error_rad:.4f} rad")
+        top = np.argsort(r.a0)[::-1][:3]
+        print("  largest a0: " + ", ".join(f"{int(i) + 1} {r.labels[i]} {r.a0[i]:.3f}" for i in top))
     print(f"wrote a0 CSV/JSON and activations.png in {out}/ (results cached in results.sqlite)")
     return 0
 
 
+@dataclass(frozen=True)
+class _Search:
+    """The settings optimised (every kp with every alpha) and how."""
+    kps: tuple
+    alphas: tuple
+    kv: float
+    method: str
+    T: float
+    criterion: str
+    starts: int
+
+
+@recorded("optimize")
+def _optimise(params, search, out, progress=None) -> list:
+    """Optimise a0 for each setting of `search`, writing its JSON and CSV and the bar chart
+    into `out`; the JSON files carry the run's history and inputs hash (io.provenance)."""
+    from pilotbdft.plotting import activation_bars
+    from pilotbdft.jobs._base import open_store
+    from pilotbdft.jobs.activations import cached_activations
+    from pilotbdft.pilot.assembly import build_pilot_model
+    pm, store, results = build_pilot_model(params), open_store(out), []
+    for kp in search.kps:
+        for alpha in search.alphas:
+            r = cached_activations(pm, store, progress, method=search.method, kp=kp, kv=search.kv,
+                                   alpha=alpha, T=search.T, criterion=search.criterion,
+                                   starts=search.starts)
+            results.append(r)
+            _write(out / f"a0_kp{kp:g}_alpha{alpha:g}_{search.method}", r)
+    with atomic_path(out / "activations.png") as tmp:
+        activation_bars(results, tmp)
+    return results
+
+
 def _write(stem, r):
-    atomic_text(stem.parent / f"{stem.name}.json", r.to_json())
+    import json
+    from pilotbdft.io.files import write_json
+    write_json(stem.parent / f"{stem.name}.json", json.loads(r.to_json()))   # strict, units, history
     atomic_text(stem.parent / f"{stem.name}.csv", "number,muscle,a0\n" + "".join(
         f"{i + 1},{lab},{v:.6f}\n" for i, (lab, v) in enumerate(zip(r.labels, r.a0))))
 

@@ -63,7 +63,46 @@ class OptimResult:
     operating: dict = field(default_factory=dict)   # l_op, activations, share_active
 
     def to_json(self) -> str:
-        return json.dumps(asdict(self), indent=2)
+        """This result as strict JSON text: a0 and the per-muscle operating point keyed by
+        muscle label, J at each evaluation under ``J_per_evaluation`` (the object's
+        `history`; a file's ``history`` is the run's provenance line), and a ``units``
+        map of every number whose key does not name its unit.
+
+        J and its terms are in `io.units.COST_UNITS` of the cost scaling; the weights q, p
+        are pure numbers but p of the SI scaling (rad^2/J^2, the same assumption). With
+        the "stress" criterion the effort term is likewise counted in the posture term's
+        unit (assumption). Tolerances, the clip smoothing, counts and shares are pure
+        numbers; the largest state rate is over states of several units (assumption: "1",
+        as bdft.nc's equilibrium_max_rate).
+
+        Returns
+        -------
+        str
+            The document (NaN and Infinity written as null).
+
+        Examples
+        --------
+        >>> r = OptimResult([0.1], ["BIC"], 0.5, "gradient", 3, 4, 1.0, 0.01,
+        ...                 {"kp": 0.5, "cost_scaling": "si"}, [0.7, 0.5])
+        >>> doc = json.loads(r.to_json())
+        >>> doc["a0"], doc["J_per_evaluation"], doc["units"]["J"], "history" in doc
+        ({'BIC': 0.1}, [0.7, 0.5], 'rad^2*s', False)
+        """
+        from pilotbdft.io.files import json_ready, muscle_keyed
+        from pilotbdft.io.units import COST_UNITS
+        scaling = self.settings.get("cost_scaling", "si")
+        doc = asdict(self)
+        doc["J_per_evaluation"] = doc.pop("history")
+        units = {**dict.fromkeys(("a0", "kp", "kv", "alpha", "q", "rtol", "atol", "starts",
+                                  "maxiter", "seed", "smooth_clip", "iterations", "evaluations",
+                                  "posture_share", "activations", "share_active",
+                                  "equilibrium_max_rate"), "1"),
+                 **dict.fromkeys(("J", "J_posture", "J_work", "J_per_evaluation"),
+                                 COST_UNITS[scaling]),
+                 "p": "rad^2/J^2" if scaling == "si" else "1", "theta0": "rad", "T": "s"}
+        doc = muscle_keyed(json_ready({**doc, "units": units}), list(self.labels),
+                           ("a0", "activations", "l_op_m"))
+        return json.dumps(doc, indent=2, allow_nan=False)
 
 
 def cost_weights(pm, cost_scaling="si", q=1.0, p=1.0, posture_scale=POSTURE_SCALE):
