@@ -1,5 +1,7 @@
 """Every number in the JSON of bdft (summary.json), claims (claims.json,
-claims_numbers.json), fit --design (design.json) and tasks (tasks.json) has its unit, by
+claims_numbers.json), fit --design (design.json), tasks (tasks.json), linearize
+(linearize.json), rpc (margins.json, limit_cycles.json, population_margins.json) and
+optimize (a0_*.json) has its unit, by
 its key's ending (`io.units.key_unit`) or in a ``units`` map of an enclosing object; every
 such unit parses in UDUNITS (cf-units, an independent parser) and is in `io.units.UNITS`;
 per-muscle vectors are keyed by muscle label; each file is a JSON object carrying the
