@@ -174,6 +174,8 @@ def test_killed_run_resumed_equals_an_uninterrupted_run(tmp_path):
     full = open_population(tmp_path / "full" / "population.zarr").load()
     resumed = open_population(store).load()
     assert (resumed["status"].values != 0).all() and (resumed["nominal_status"].values != 0).all()
+    for ds in (full, resumed):   # when each store was created: seconds apart by design
+        ds.attrs.pop("history")
     xr.testing.assert_identical(full.drop_vars("seconds"), resumed.drop_vars("seconds"))
 
 

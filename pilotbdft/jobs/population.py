@@ -147,7 +147,7 @@ def _prepare(path: Path, sample, settings, freqs, a0, base, strength_law, n_musc
 def _write(path: Path, res: dict) -> None:
     """Write one finished task's region; the status goes last (it marks the region done).
     Straight into the store's Zarr arrays (their dtypes and chunks are the template's):
-    xarray's region write costs ~0.3 s a task under load, this a tenth of that."""
+    xarray's region writes took 0.1-0.3 s a task at load 3-4, these 0.07 s."""
     import zarr
     g = zarr.open_group(str(path), mode="r+", zarr_format=ZARR_FORMAT)
     p, s, status = res["pilot"], res["setting"], STATUS[res["status"]]
