@@ -262,7 +262,6 @@ def test_tasks_units_cover_the_recorded_population_run():
         cf_units.Unit(u)
 
 
-@pytest.mark.slow
 def test_linearize_json(tmp_path):
     """linearize on the kink (three muscles active, kp = 1.25: most clips on their lower
     bound), minimal, with the check: every number with a unit, a0 by muscle; the modes the
