@@ -160,3 +160,14 @@ def test_a_stored_pilot_is_not_reused_by_other_code(tmp_path, monkeypatch):
     monkeypatch.setattr("pilotbdft._code.source_hash", lambda module: "0" * 64)   # other code
     _one_pilot(*args, store, None)
     assert len(calls) == 2                                                # recomputed
+
+
+def test_a0_as_a_number_is_the_same_as_its_text(tmp_path):
+    """Activations(a0=0.02) (a number, as every other job takes it) gives the pilots the
+    margins Activations("0.02") gives them; it used to fail every pilot."""
+    from pilotbdft.jobs.rpc_population import rpc_population
+    sample = sample_population(1, spread=SAME)
+    ds = [rpc_population(sample, activations=Activations(a0), out=tmp_path / str(i))
+          for i, a0 in enumerate((0.02, "0.02"))]
+    assert [list(d["status"].values) for d in ds] == [["ok"], ["ok"]]
+    assert float(ds[0]["gain_margin"][0]) == float(ds[1]["gain_margin"][0])

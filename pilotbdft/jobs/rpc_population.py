@@ -61,7 +61,7 @@ def _one_pilot(params, setting, a0, veh, store, cache) -> dict:
         key = inputs_hash(kind="rpc_pilot", code=source_hash(__name__),
                           model=model_identity(pm), kp=s.kp,
                           alpha=s.alpha, kv=s.kv,
-                          a0=a0 if isinstance(a0, (str, type(None))) else list(a0),
+                          a0=a0 if isinstance(a0, (str, float, int, type(None))) else list(a0),
                           vehicle=_vehicle_identity(veh))
         hit = store.get(key)
         if hit is not None:
