@@ -17,8 +17,6 @@ import ast
 import functools
 import hashlib
 import json
-import os
-import tempfile
 import threading
 from pathlib import Path
 
@@ -120,13 +118,9 @@ def _save_cache(used):
     _STATE["new"] = False
     entries = _PARSED if len(_PARSED) <= _CACHE_MAX else {k: _PARSED[k] for k in used}
     text = json.dumps({k: [sorted(p, key=str), t] for k, (p, t) in entries.items()})
-    path = _cache_file()
+    from pilotbdft.io.files import atomic_text
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".imports-", suffix=".part")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
+        atomic_text(_cache_file(), text)   # renamed into place; removed if cut short
     except OSError:
         pass   # a cache that cannot be written costs the parse again, nothing else
 

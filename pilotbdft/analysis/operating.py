@@ -269,10 +269,9 @@ def stored_operating_point(pm, p, tol=1e-6) -> OperatingPoint:
     >>> bool((stored_operating_point(pm, p).x == operating_point(pm, p).x).all())
     True
     """
-    import os
-    import tempfile
     import zipfile
     from pilotbdft.analysis.native import cache_dir
+    from pilotbdft.io.files import atomic_path
     key = _stored_key(pm, p, tol)
     path = cache_dir().parent / "operating" / f"{key[:40]}.npz"
     try:
@@ -288,12 +287,9 @@ def stored_operating_point(pm, p, tol=1e-6) -> OperatingPoint:
             return op
     op = operating_point(pm, p, tol=tol)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".op-", suffix=".npz")
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, key=key, **{k: np.asarray(getattr(op, k) if k != "z" or op.z is not None
-                                                   else np.zeros(0)) for k in _KEPT})
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:   # renamed into place; removed if cut short
+            np.savez(tmp, key=key, **{k: np.asarray(getattr(op, k) if k != "z" or op.z is not None
+                                                    else np.zeros(0)) for k in _KEPT})
     except OSError:
         pass   # a cache that cannot be written costs the solve next time, nothing else
     return op
