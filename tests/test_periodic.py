@@ -631,15 +631,16 @@ def test_a_settings_orbit_does_not_depend_on_the_setting_solved_before():
 
 
 def test_leaf_is_found_at_an_equilibrium_solved_to_the_sweeps_tolerance(pilot):
-    """The sweep's own equilibrium of the fixture's setting (solved to its tolerance, not
-    the fixture's 1e-10) leaves round-off of ~1e-8 in the left null space on states no
+    """An equilibrium settled to the sweep's tolerance (not the fixture's 1e-10) leaves round-off of ~1e-8 in the left null space on states no
     invariant involves. The leaf must still be found: an absolute support threshold of
     1e-8 took those states in, no leaf fitted, and the problem fell back to the drift pin
     without saying so (2e-3 in gain at 5 m/s^2 without a march). The orbit then agrees
     with the tight equilibrium's within the accuracy goal (1e-4 in gain, 0.01 deg), and
     the solution says its conserved quantities were held exactly."""
     out = pilot.eq.state_slices["stick.spring"].start
-    x_loose, _ = pilot.runner.equilibrium(pilot.setting, np.full(16, 0.05))
+    # settled by free response to the sweep's default tolerance (the runner itself now
+    # returns the operating point's tight Newton solution when it has one)
+    x_loose, _ = settle(pilot.eq, pilot.pv, pilot.eq.state_vector(pilot.pm.initial_state(0.0)))
     f = np.array(pilot.eq.function()(0.0, x_loose, np.zeros(pilot.eq.u.numel()), pilot.pv))
     assert np.max(np.abs(f)) > 1e-8        # the case in question: a loose equilibrium
     h = {}
