@@ -49,7 +49,6 @@ import contextlib
 import datetime
 import json
 import os
-import resource
 import statistics
 import subprocess
 import sys
@@ -58,6 +57,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from _proc import run_timed  # noqa: E402  (a sibling of this script)
 ARGS = ["bdft", "--a0", "0.05", "--kp", "0", "--alpha", "1", "--freqs", "0.8:8:20", "--no-bare"]
 PARTS = ("imports", "model build", "native cache", "source hash", "store", "equilibrium",
          "sweep", "exports", "plots", "rest", "start and exit")
@@ -128,24 +129,11 @@ def _child(out, report):
 # ----------------------------------------------------------------------------- the parent
 
 
-def _cpu():
-    r = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return r.ru_utime + r.ru_stime
-
-
 def _run(cmd, env, cpu=None):
     """Wall seconds of `cmd` in a fresh process with `env` added (fails loudly); its CPU
     seconds (user + system, the process and its children) appended to the list `cpu`."""
-    c0, t0 = _cpu(), time.perf_counter()
     root = env.get("PYTHONPATH", str(ROOT))
-    done = subprocess.run(cmd, cwd=root, env={**os.environ, "PYTHONPATH": root, **env},
-                          capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    if cpu is not None:
-        cpu.append(_cpu() - c0)
-    if done.returncode != 0:
-        raise SystemExit(f"{' '.join(cmd)} failed:\n{done.stderr[-2000:]}")
-    return wall
+    return run_timed(cmd, root, {**os.environ, "PYTHONPATH": root, **env}, cpu)
 
 
 def _whole(env, cpu):

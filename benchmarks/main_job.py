@@ -25,7 +25,6 @@ import argparse
 import datetime
 import json
 import os
-import resource
 import sqlite3
 import statistics
 import subprocess
@@ -35,6 +34,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _proc import run_timed  # noqa: E402  (a sibling of this script)
 # s: issue "Periodic steady state ..." (cold, rerun) and issue 31 (empty native cache)
 GOALS = {"cold": 10.0, "rerun": 2.0, "linear": None, "empty": 15.0, "after_empty": 10.0,
          "compile": None, "after_compile": 10.0}
@@ -47,11 +48,6 @@ LABELS = {"cold": "pilotbdft bdft, cold (a0 optimised, 3 sweeps)",
           "after_compile": "  then cold on the -O1 cache"}
 
 
-def _cpu() -> float:
-    use = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return use.ru_utime + use.ru_stime
-
-
 def _run(args, cpu=None, cache=None) -> float:
     """Wall time of one run (its CPU time, user + system, appended to `cpu`); `cache`: a
     folder to use as XDG_CACHE_HOME (PILOTBDFT_CACHE_DIR unset), i.e. its own native cache."""
@@ -59,15 +55,7 @@ def _run(args, cpu=None, cache=None) -> float:
     if cache is not None:
         env.pop("PILOTBDFT_CACHE_DIR", None)
         env["XDG_CACHE_HOME"] = str(cache)
-    t0, c0 = time.perf_counter(), _cpu()
-    done = subprocess.run([sys.executable, "-m", "pilotbdft", *args], cwd=ROOT, env=env,
-                          capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    if cpu is not None:
-        cpu.append(_cpu() - c0)
-    if done.returncode != 0:
-        raise SystemExit(f"pilotbdft {' '.join(args)} failed:\n{done.stderr[-2000:]}")
-    return wall
+    return run_timed([sys.executable, "-m", "pilotbdft", *args], ROOT, env, cpu)
 
 
 def _optimiser_times(folder):
