@@ -116,6 +116,13 @@ def _descendants(pid) -> set:
         return set()
 
 
+def _cmdline(pid) -> str:
+    try:
+        return " ".join(psutil.Process(pid).cmdline())[:200]
+    except psutil.NoSuchProcess:
+        return f"{pid} (gone)"
+
+
 def _alive(pid) -> bool:
     try:
         return psutil.Process(pid).status() != psutil.STATUS_ZOMBIE
@@ -161,7 +168,8 @@ def test_ctrl_c_of_the_terminal_stops_the_cluster_and_the_rerun_finishes(tmp_pat
     assert lines == [f"pilotbdft: interrupted; every finished pilot is kept in {store}; "
                      "rerun the same command to continue"]
     assert store.is_dir()
-    assert kids and not [k for k in kids if _alive(k)]   # workers, tracker, watchdog: all gone
+    alive = [k for k in kids if _alive(k)]
+    assert kids and not alive, [_cmdline(k) for k in alive]   # workers, tracker, watchdog: all gone
     again = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stderr
     left = {int(n) for n in re.findall(r"\d+/(\d+) task", again.stderr)}

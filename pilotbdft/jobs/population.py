@@ -346,7 +346,9 @@ def _execute(todo, scheduler, n_workers, progress, batch=None):
                 bar.update(1)
         return
     from dask.distributed import as_completed
+    from multiprocessing import resource_tracker
     client = cluster = None
+    ours = getattr(resource_tracker._resource_tracker, "_fd", 0) is None   # started below
     try:
         with _bar(len(todo), progress) as bar:
             with _sigint_blocked():   # the cluster's threads and workers never see Ctrl-C
@@ -367,6 +369,15 @@ def _execute(todo, scheduler, n_workers, progress, batch=None):
         raise
     finally:
         _shutdown(client, cluster)
+        if ours:   # the tracker `_sigint_blocked` started ends with the job, not after it
+            _stop_tracker(resource_tracker)
+
+
+def _stop_tracker(resource_tracker) -> None:
+    """Stop multiprocessing's resource tracker and wait for it (it would otherwise see
+    this process end and exit a moment after it: a process outliving the job)."""
+    with contextlib.suppress(Exception):
+        resource_tracker._resource_tracker._stop()
 
 
 @contextlib.contextmanager
