@@ -58,6 +58,7 @@ SHARED = ("-shared", "-fPIC")
 LARGE_SOURCE_BYTES = 1_000_000
 TIMEOUT_S = 600
 PROGRESS_S = 10.0
+BESIDE_NICENESS = 10   # compilers started by `beside` yield the CPU to the work they run beside
 _LOCK = threading.RLock()
 _LOADED: dict = {}     # library file -> the external function loaded from it
 _PATHS: dict = {}      # file name -> the library file in use
@@ -191,10 +192,11 @@ def _failed(name, best, exc):
 
 
 def _build_then_release(build, held, lock, name, best):
-    """A compiler run on a thread of its own (`beside`); a Ctrl-C ends it quietly (the
-    main thread reports it)."""
+    """A compiler run on a thread of its own (`beside`), at a lower CPU priority, so that
+    the work beside it keeps its cores; a Ctrl-C ends it quietly (the main thread reports
+    it)."""
     try:
-        _found(build())
+        _found(build(nice=BESIDE_NICENESS))
     except _FAILURES as exc:
         _failed(name, best, exc)
     except KeyboardInterrupt:
@@ -354,11 +356,12 @@ def _generate(held, fns, best: Path, quick: Path, cc, upgrade=False):
     return functools.partial(_compile, [cc, *level, *SHARED, src], Path(tmp) / lib.name, lib)
 
 
-def _compile(cmd, out: Path, lib: Path) -> Path:
-    """Run the compiler into `out`, then move it into place atomically (a reader finds
-    either no file or a whole one)."""
+def _compile(cmd, out: Path, lib: Path, nice=0) -> Path:
+    """Run the compiler into `out` (under `nice` when it is > 0 and nice(1) exists), then
+    move it into place atomically (a reader finds either no file or a whole one)."""
     started = time.monotonic()
-    _run_compiler([*cmd, "-o", str(out)], label=lib.name)
+    prefix = ["nice", "-n", str(nice)] if nice > 0 and shutil.which("nice") else []
+    _run_compiler([*prefix, *cmd, "-o", str(out)], label=lib.name)
     os.replace(out, lib)
     print(f"pilotbdft: compiled {lib.name} in {time.monotonic() - started:.1f} s",
           file=sys.stderr, flush=True)
