@@ -37,12 +37,12 @@ class FullSpace:
 def model_jacobian(eq):
     """The model's Jacobian function, native unless native code is off (see jacobian_fn)."""
     base = eq.full if isinstance(eq, ReducedEquations) else eq
-    fn = kept(base, "_native_jacobian", lambda: native(jacobian_function(base)),
-              keep_if=lambda f: f.class_name() == "External")
+    # kept whatever native() returns: it compiles on first need, and does not try again
+    # in this process after a failure (serialising the 2.4 MB function costs ~0.1 s)
+    fn = kept(base, "_native_jacobian", lambda: native(jacobian_function(base)))
     if base is eq:
         return fn
-    return kept(eq, "_jacobian_through", lambda: eq.jacobian_through(fn),
-                keep_if=lambda f: fn.class_name() == "External")
+    return kept(eq, "_jacobian_through", lambda: eq.jacobian_through(fn))
 
 
 def kept(obj, name, make, keep_if=None):
