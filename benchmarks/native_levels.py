@@ -1,6 +1,6 @@
 """Compile time of the main job's native libraries at -O0 and -O1 (analysis.native).
 
-    python benchmarks/native_levels.py [--repeats 2]
+    python benchmarks/native_levels.py [--repeats 2] [--cse-only]
 
 Fills an empty native cache (a temporary PILOTBDFT_CACHE_DIR) as `pilotbdft compile` does,
 through a compiler wrapper (the CC variable) that keeps a copy of every generated C source.
@@ -62,7 +62,11 @@ def time_compile(cc, src: Path, level: str, repeats: int):
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--cse-only", action="store_true", help="only the full Jacobian with and without cse")
     a = p.parse_args(argv)
+    if a.cse_only:
+        cse_report(a.repeats)
+        return
     from pilotbdft.analysis import native
     with tempfile.TemporaryDirectory() as tmp:
         sources, cc = collect_sources(Path(tmp))
@@ -89,10 +93,12 @@ def cse_report(repeats):
     from pilotbdft.pilot.assembly import build_pilot_model
     eq = build_pilot_model().equations()
     args = [0.0, np.asarray(eq.x0, float), np.zeros(eq.u.numel()), np.asarray(eq.p_default, float)]
-    print(f"{'full Jacobian':<22} {'instr.':>7} {'MB':>5} {'-O0 [s]':>8} {'eval [ms]':>10}")
+    print(f"{'full Jacobian':<22} {'instr.':>7} {'MB':>5} {'build [s]':>9} {'-O0 [s]':>8} {'eval [ms]':>10}")
     for cse in (False, True):
+        t0 = time.perf_counter()
         fn = ca.Function("lin", [eq.t, eq.x, eq.u, eq.p],
                          [ca.jacobian(eq.xdot, eq.x), ca.jacobian(eq.xdot, eq.u)], {"cse": cse})
+        build = time.perf_counter() - t0
         with tempfile.TemporaryDirectory() as tmp:
             gen = ca.CodeGenerator("lin.c", {"with_header": False})
             gen.add(fn)
@@ -107,7 +113,7 @@ def cse_report(repeats):
                 lib(*args)
             ms = (time.perf_counter() - t0) / 200 * 1e3
             print(f"{'cse ' + ('on' if cse else 'off'):<22} {fn.n_instructions():>7} "
-                  f"{src.stat().st_size / 1e6:>5.2f} {wall:>8.1f} {ms:>10.3f}")
+                  f"{src.stat().st_size / 1e6:>5.2f} {build:>9.2f} {wall:>8.1f} {ms:>10.3f}")
 
 
 if __name__ == "__main__":
