@@ -177,8 +177,8 @@ def native_oracle(oracle: ca.Function, opts: dict) -> ca.Function:
     derives from it for a solve with adjoint sensitivities (daeF, jacF, quadF, daeB,
     quadB, adj1_dae) in the same library, where the integrator finds them by name:
     the same operations as CasADi's VM, ~3x faster on the pilot. Compiled on first need
-    (`analysis.native`: 7.5 s for the pilot at -O0; `pilotbdft compile` builds it at -O1,
-    about 28 s); `oracle` itself without a compiler."""
+    (`analysis.native`: 7.7 s for the pilot at -O0; `pilotbdft compile` builds it at -O1,
+    24.7 s; benchmarks/README.md); `oracle` itself without a compiler."""
     def derived():
         F = ca.integrator("free", "cvodes", oracle, 0.0, [1.0], opts)
         fns = [*F.find_functions(), *F.reverse(1).find_functions()]

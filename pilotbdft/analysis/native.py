@@ -19,9 +19,9 @@ by the kernel if a holder dies): one compiles, the others then load its file. Th
 one process that need different libraries compile them at the same time.
 
 Two optimisation levels. A generated source over 1 MB (the pilot's full Jacobian, 2.4 MB;
-the optimiser's CVODES adjoint library, 4.5 MB) is compiled at -O0 on first need: on this
-2-core machine 4.1 s and 7.5 s, against 10.4 s and 27.5 s at -O1, for a main job about
-2.5 s slower per run than with both at -O1 (2026-12-24, idle; benchmarks/README.md).
+the optimiser's CVODES adjoint library, 4.5 MB) is compiled at -O0 on first need: 4.1 s and
+7.7 s on a 2-core machine, against 9.5 s and 24.7 s at -O1, for a main job of 9.7 s
+against 8.3 s with every library at -O1 (benchmarks/README.md, 2026-12-24, idle).
 Smaller sources compile at -O1. `pilotbdft compile` (`jobs.compile`, inside `compiling()`)
 builds every library at -O1; a process loads the -O1 file when there is one, else the
 -O0 file. So a first run finishes what it starts, and no later run stays on CasADi's VM.
