@@ -15,6 +15,9 @@ from matplotlib.image import imread
 from pilotbdft.cli import main
 from pilotbdft.pilot.params import DEFAULT_PILOT_FILE, load_pilot
 
+# analysis.native's lines: compiling ..., still compiling ..., compiled ... in N s
+COMPILE_NOTE = re.compile(r"pilotbdft: (compiling|still compiling|compiled) \S+\.so\b")
+
 
 def _png_ok(path):
     img = imread(path)
@@ -30,7 +33,10 @@ def _raw_toml():
 
 
 def _one_error_line(capsys, *must_contain):
-    err = capsys.readouterr().err.strip().splitlines()
+    """One error line on stderr, besides the native compiler's notes (a first test on a
+    worker with an empty cache compiles the model's code)."""
+    err = [line for line in capsys.readouterr().err.strip().splitlines()
+           if not COMPILE_NOTE.match(line)]
     assert len(err) == 1, err
     assert err[0].startswith("pilotbdft: error: "), err
     for text in must_contain:
