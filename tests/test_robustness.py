@@ -22,6 +22,9 @@ import xarray as xr
 from pilotbdft.cli import main
 from pilotbdft.pilot.params import DEFAULT_PILOT_FILE
 
+# analysis.native's lines: compiling ..., still compiling ..., compiled ... in N s
+COMPILE_NOTE = re.compile(r"pilotbdft: (compiling|still compiling|compiled) \S+\.so\b")
+
 ROOT = Path(__file__).resolve().parents[1]
 BDFT = ["bdft", "--a0", "0.05", "--kp", "0.5", "--alpha", "1", "--freqs", "1,2,3,5"]
 STUDY = ["study", "--a0", "0.05", "--kp", "0,0.5", "--alpha", "1", "--freqs", "1,3"]
@@ -373,7 +376,8 @@ def test_far_too_stiff_model_fails_in_one_line(tmp_path):
     rc, _, err = _run(["bdft", "--a0", "0.05", "--freqs", "2", "--no-bare", "--model",
                        str(model)], tmp_path / "o")
     assert rc == 2, err
-    lines = [x for x in err.strip().splitlines() if not x.startswith("pilotbdft: progress:")]
+    lines = [x for x in err.strip().splitlines()   # less progress and compiler notes
+             if not x.startswith("pilotbdft: progress:") and not COMPILE_NOTE.match(x)]
     assert len(lines) == 1, err
     assert lines[0].startswith("pilotbdft: error: solver failed in the equilibrium")
     assert "shoulder stiffness 1e+12 N m/rad" in lines[0]
@@ -401,7 +405,7 @@ def test_hundred_thousand_frequencies_run_in_bounded_memory(tmp_path):
 
 
 def _one_error_line(capsys, needle):
-    err = capsys.readouterr().err.strip().splitlines()
+    err = [x for x in capsys.readouterr().err.strip().splitlines() if not COMPILE_NOTE.match(x)]
     assert len(err) == 1, err
     assert err[0].startswith("pilotbdft: error: "), err
     assert needle in err[0], err
