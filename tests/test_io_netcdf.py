@@ -170,3 +170,56 @@ def test_a_file_written_again_keeps_its_history_and_appends_a_line(combined, tmp
         f"pilotbdft bdft --out {portable_path(tmp_path / 'a')} (pilotbdft {__version__})",
         f"pilotbdft study --out {portable_path(tmp_path / 'b')} (pilotbdft {__version__})"]
     assert str(tmp_path) not in second.attrs["history"]   # no machine folders
+
+
+def _raw(path):
+    """A netCDF file as stored (no CF decoding), read fully into memory."""
+    with xr.open_dataset(path, engine="h5netcdf", decode_cf=False) as ds:
+        return ds.load()
+
+
+def test_own_store_writes_what_to_netcdf_writes(combined, tmp_path):
+    """write_netcdf fills xarray's h5netcdf store itself (no dask scheduler question); the
+    file holds what xarray's own ``to_netcdf`` writes from the same prepared dataset: the
+    same variables, encoded values, dtypes and attributes, as stored and as decoded."""
+    from pilotbdft.io.netcdf import _encodable, _to_h5netcdf, cf_ready, describe
+    ds = _encodable(cf_ready(describe(combined)))
+    ds.to_netcdf(tmp_path / "ref.nc", engine="h5netcdf", invalid_netcdf=False)
+    _to_h5netcdf(ds, tmp_path / "own.nc")
+    ref, own = _raw(tmp_path / "ref.nc"), _raw(tmp_path / "own.nc")
+    assert own.identical(ref)
+    assert {k: v.dtype for k, v in own.variables.items()} == {k: v.dtype for k, v in ref.variables.items()}
+    assert read_netcdf(tmp_path / "own.nc").identical(read_netcdf(tmp_path / "ref.nc"))
+
+
+def test_write_netcdf_of_chunked_data_uses_xarrays_writer(tmp_path):
+    """Dask-backed data goes through ``to_netcdf`` (its writer computes the chunks)."""
+    pytest.importorskip("dask")
+    ds = xr.Dataset({"a": ("x", np.arange(4.0), {"units": "m"})},
+                    coords={"x": ("x", np.arange(4.0), {"units": "s"})}).chunk({"x": 2})
+    back = read_netcdf(write_netcdf(ds, tmp_path / "c.nc"))
+    assert back["a"].values.tolist() == [0.0, 1.0, 2.0, 3.0]
+
+
+def test_writing_results_imports_no_dask_distributed(tmp_path):
+    """The BDFT results made and written as netCDF in a fresh process import neither
+    dask.distributed (xarray's scheduler question of ``to_netcdf``, ~0.3 s) nor
+    dask.array for the datasets themselves (xarray's duck-array question of each new
+    Variable, ~0.45 s)."""
+    import subprocess
+    import sys
+    code = f"""
+import sys
+from pilotbdft.analysis.steady.sweep import Setting, to_dataset
+from pilotbdft.io.netcdf import combine_settings, write_netcdf
+rows = {{0.8: {{"gain_rad_per_mps2": 0.01, "converged": "True"}}}}
+ds = combine_settings([to_dataset(Setting(0.5, 0.0, 1.0, 1.0), [0.8], rows, {{0.8: [0.0, 1.0]}}, 4)])
+made = "dask.array" in sys.modules
+write_netcdf(ds, {str(tmp_path / 'r.nc')!r})
+print(made, "distributed" in sys.modules)
+"""
+    from pathlib import Path
+    root = str(Path(__file__).resolve().parents[1])
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=root, env={**__import__("os").environ, "PYTHONPATH": root})
+    assert out.stdout.split() == ["False", "False"], out.stderr

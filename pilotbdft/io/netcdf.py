@@ -27,7 +27,7 @@ import xarray as xr
 from pilotbdft.io.provenance import current_record, provenance, record_command
 from pilotbdft.io.units import udunits
 
-__all__ = ["VARIABLES", "UNIT_TAGS", "CONVENTIONS", "describe", "provenance",
+__all__ = ["VARIABLES", "UNIT_TAGS", "CONVENTIONS", "describe", "provenance", "variable",
            "with_activations", "combine_settings", "write_netcdf", "read_netcdf",
            "csv_column", "parse_column", "write_csv", "read_csv", "MissingUnitsError",
            "cf_ready", "record_command", "udunits"]
@@ -98,6 +98,45 @@ class MissingUnitsError(ValueError):
     """A variable or coordinate has no ``units`` attribute and none is known for its name."""
 
 
+def variable(dims, data, attrs=None) -> xr.Variable:
+    """A Variable of plain numpy data, made without xarray's duck-array discovery.
+
+    ``xr.Variable(dims, data)`` asks, for each new array, whether it is a dask array, and
+    the first such question imports dask.array (~0.5 s) when dask is installed. For data
+    already a numeric, boolean or text numpy array (not object, datetime or masked: those
+    xarray converts) the result is the same Variable (``fastpath``, which takes the array
+    as it is), so the BDFT job builds its datasets from these.
+
+    Parameters
+    ----------
+    dims : str or tuple of str
+        The dimension names.
+    data : array_like
+        The values; converted with ``np.asarray`` (a list of strings becomes a ``<U``
+        array, as xarray makes it).
+    attrs : dict, optional
+        The attributes.
+
+    Returns
+    -------
+    xarray.Variable
+
+    Examples
+    --------
+    >>> v = variable("frequency", [1.0, 2.0], {"units": "Hz"})
+    >>> v.identical(xr.Variable("frequency", [1.0, 2.0], {"units": "Hz"}))
+    True
+    >>> variable("muscle", ["DELT1", "TRIlong"]).dtype
+    dtype('<U7')
+    """
+    if isinstance(data, np.ma.MaskedArray):
+        return xr.Variable(dims, data, attrs)   # xarray's conversions apply
+    data = np.asarray(data)
+    if data.dtype.kind in "OMm":
+        return xr.Variable(dims, data, attrs)
+    return xr.Variable(dims, data, attrs, fastpath=True)
+
+
 # ------------------------------------------------------------------------ annotation
 def describe(ds: xr.Dataset, extra: Mapping[str, tuple[str, str]] | None = None) -> xr.Dataset:
     """A copy of ``ds`` with units and long names filled in from ``VARIABLES`` (and
@@ -124,10 +163,10 @@ def _fixed_type(var: xr.Variable) -> xr.Variable:
     """CF 1.8 types: 64-bit integers as int32 (when they fit); flag values of the type the
     variable is stored as (booleans: int8, as xarray stores them); no units on text."""
     var = var.copy(deep=False)
-    if var.dtype.kind in "iu" and var.dtype.itemsize == 8:
+    if var.dtype.kind in "iu" and var.dtype.itemsize == 8 and var.chunks is None:
         values = var.values
-        if values.size == 0 or np.abs(values).max() < 2 ** 31:
-            var = var.astype(np.int32)
+        if values.size == 0 or np.abs(values).max() < 2 ** 31:   # as var.astype(np.int32)
+            var = variable(var.dims, values.astype(np.int32), var.attrs)
     attrs = dict(var.attrs)
     if "flag_values" in attrs and var.dtype.kind in "biu":
         stored = np.int8 if var.dtype.kind == "b" else var.dtype
@@ -226,13 +265,13 @@ def with_activations(ds: xr.Dataset, a0, muscles) -> xr.Dataset:
     if a0.size != len(muscles):
         raise ValueError(f"{a0.size} activations for {len(muscles)} muscles")
     out = ds.assign_coords(
-        muscle=("muscle", np.array([int(m.number) for m in muscles]), dict(zip(
+        muscle=variable("muscle", np.array([int(m.number) for m in muscles]), dict(zip(
             ("units", "long_name"), VARIABLES["muscle"]))),
-        muscle_label=("muscle", [str(m.label) for m in muscles], {"units": "1",
-                                                                  "long_name": VARIABLES["muscle_label"][1]}),
-        muscle_name=("muscle", [str(m.name) for m in muscles], {"units": "1",
-                                                                "long_name": VARIABLES["muscle_name"][1]}))
-    return out.assign(a0=("muscle", a0, {"units": "1", "long_name": VARIABLES["a0"][1]}))
+        muscle_label=variable("muscle", [str(m.label) for m in muscles], {
+            "units": "1", "long_name": VARIABLES["muscle_label"][1]}),
+        muscle_name=variable("muscle", [str(m.name) for m in muscles], {
+            "units": "1", "long_name": VARIABLES["muscle_name"][1]}))
+    return out.assign(a0=variable("muscle", a0, {"units": "1", "long_name": VARIABLES["a0"][1]}))
 
 
 _SETTING_ATTRS = {"kp": "kp", "kv": "kv", "alpha": "alpha", "amplitude_mps2": "amplitude",
@@ -258,11 +297,11 @@ def combine_settings(datasets: Iterable[xr.Dataset]) -> xr.Dataset:
         name = _SETTING_ATTRS.get(key, "setting_label" if key == "setting" else key)
         vals = [d.attrs.get(key) for d in datasets]
         if all(isinstance(v, (int, float, np.number)) and not isinstance(v, bool) for v in vals):
-            coords[name] = ("setting", np.asarray(vals, int if name == "pilot" else float))
+            coords[name] = variable("setting", np.asarray(vals, int if name == "pilot" else float))
         else:
-            coords[name] = ("setting", ["" if v is None else str(v) for v in vals])
+            coords[name] = variable("setting", ["" if v is None else str(v) for v in vals])
     for key, name in _SETTING_ATTRS.items():   # the setting's numbers, always present
-        coords.setdefault(name, ("setting", np.full(len(datasets), np.nan)))
+        coords.setdefault(name, variable("setting", np.full(len(datasets), np.nan)))
     parts, muscle_coords = [], {}
     for i, d in enumerate(datasets):
         d = d.copy()
@@ -306,8 +345,27 @@ def write_netcdf(ds: xr.Dataset, path, attrs: Mapping | None = None) -> Path:
     _check_units(ds)
     ds = _encodable(cf_ready(ds))
     with atomic_path(path) as tmp:
-        ds.to_netcdf(tmp, engine="h5netcdf", invalid_netcdf=False)
+        if any(v.chunks is not None for v in ds.variables.values()):   # dask: its writer
+            ds.to_netcdf(tmp, engine="h5netcdf", invalid_netcdf=False)
+        else:
+            _to_h5netcdf(ds, tmp)
     return path
+
+
+def _to_h5netcdf(ds: xr.Dataset, path) -> None:
+    """``ds.to_netcdf(path, engine="h5netcdf", invalid_netcdf=False)`` for in-memory (not
+    chunked) data, without its question which dask scheduler is active (which imports
+    dask.distributed, ~0.3 s, when dask is installed): the same store, opened with
+    xarray's HDF5 lock (the lock of a threaded or absent scheduler), filled by the same
+    `dump_to_store` and closed."""
+    from xarray.backends import H5NetCDFStore
+    from xarray.backends.locks import HDF5_LOCK
+    store = H5NetCDFStore.open(str(path), mode="w", format="NETCDF4", lock=HDF5_LOCK,
+                               invalid_netcdf=False)
+    try:
+        ds.dump_to_store(store)
+    finally:
+        store.close()
 
 
 def _encodable(ds: xr.Dataset) -> xr.Dataset:

@@ -21,6 +21,7 @@ from pilotbdft.analysis.compiled import cycle_integrator
 from pilotbdft.analysis.excitation import get_axis
 from pilotbdft.analysis import interrupt
 from pilotbdft.analysis.operating import reflex_point
+from pilotbdft.io.netcdf import variable
 
 __all__ = ["Setting", "SweepOptions", "SweepIO", "SweepRunner", "to_dataset", "trend_numbers", "freq_key", "unique_freqs",
            "BDFT_COLUMNS", "SOLVERS", "sweep_memory_bytes"]
@@ -394,22 +395,24 @@ def to_dataset(setting, freqs, rows, spectra, cycles, eq_rate=np.nan) -> xr.Data
     for i, k in enumerate(keys):
         if k in spectra:
             spec[i, :len(spectra[k])] = spectra[k]
-    ds = xr.Dataset(
-        {"gain": ("frequency", get("gain_rad_per_mps2"), {"units": "rad/(m/s^2)"}),
-         "phase": ("frequency", get("phase_deg"), {"units": "deg"}),
-         "residual_rms": ("frequency", get("residual_rms_rad"), {"units": "rad"}),
-         "outside_power_share": ("frequency", get("outside_power_share"), {"units": "1"}),
-         "cycles_used": ("frequency", get("cycles_used")),
-         "converged": ("frequency", conv),
-         "hb_residual": ("frequency", get("hb_residual"), {"units": "1"}),
-         "harmonics": ("frequency", get("harmonics")),
-         "floquet_max": ("frequency", get("floquet_max"), {"units": "1"}),
-         "hb_pin_exact": ("frequency", get("hb_pin_exact"), {"units": "1"}),
-         "hb_oversample": ("frequency", get("hb_oversample"), {"units": "1"}),
-         "spectrum": (("frequency", "order"), spec, {"units": "rad"})},
-        coords={"frequency": ("frequency", freqs, {"units": "Hz"}),
-                "order": ("order", np.arange(n_ord) / cycles,
-                          {"units": "1", "long_name": "response / excitation frequency"})})
+    data = {"gain": ("frequency", get("gain_rad_per_mps2"), {"units": "rad/(m/s^2)"}),
+            "phase": ("frequency", get("phase_deg"), {"units": "deg"}),
+            "residual_rms": ("frequency", get("residual_rms_rad"), {"units": "rad"}),
+            "outside_power_share": ("frequency", get("outside_power_share"), {"units": "1"}),
+            "cycles_used": ("frequency", get("cycles_used")),
+            "converged": ("frequency", conv),
+            "hb_residual": ("frequency", get("hb_residual"), {"units": "1"}),
+            "harmonics": ("frequency", get("harmonics")),
+            "floquet_max": ("frequency", get("floquet_max"), {"units": "1"}),
+            "hb_pin_exact": ("frequency", get("hb_pin_exact"), {"units": "1"}),
+            "hb_oversample": ("frequency", get("hb_oversample"), {"units": "1"}),
+            "spectrum": (("frequency", "order"), spec, {"units": "rad"})}
+    coords = {"frequency": ("frequency", freqs, {"units": "Hz"}),
+              "order": ("order", np.arange(n_ord) / cycles,
+                        {"units": "1", "long_name": "response / excitation frequency"})}
+    # numpy Variables made directly (io.netcdf.variable): no dask import on the way
+    ds = xr.Dataset({k: variable(*v) for k, v in data.items()},
+                    coords={k: variable(*v) for k, v in coords.items()})
     ds.attrs.update(setting=setting.label, kp=setting.kp, kv=setting.kv, alpha=setting.alpha,
                     amplitude_mps2=setting.amplitude, pilot=int(setting.pilot),
                     equilibrium_max_rate=float(eq_rate))
