@@ -12,7 +12,7 @@ from pilotbdft.bondgraph.memo import memo
 from pilotbdft.bondgraph.reduction import reduce_states
 from pilotbdft.analysis.compiled import free_integrator
 
-__all__ = ["posture_vector", "GRAPH_LOCK", "SOLVER"]
+__all__ = ["posture_vector", "cost_terms", "GRAPH_LOCK", "SOLVER"]
 
 
 def posture_vector(pm, x):
@@ -25,6 +25,41 @@ def posture_vector(pm, x):
         parts.append(2 * q[1:4])
     parts.append(x[eq.state_slices[pm.stick_state]])
     return ca.vertcat(*parts) if isinstance(x, (ca.SX, ca.MX)) else np.concatenate(parts)
+
+
+def cost_terms(pm, criterion="work"):
+    """The integrands of J's two terms in the model's states: posture |x - x_d|^2 and
+    effort, (sum of muscle work)^2 (eq. 59) or the sum of squared muscle stress.
+
+    Parameters
+    ----------
+    pm : PilotModel
+        The model (with muscles).
+    criterion : {"work", "stress"}
+        The effort term.
+
+    Returns
+    -------
+    casadi.SX
+        (posture, effort), in the model's states (and outputs' parameters).
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> cost_terms(build_pilot_model()).shape
+    (2, 1)
+    """
+    eq = pm.equations()
+    x = eq.x
+    work = ca.vertcat(*[x[eq.state_slices[mu["work"].name]] for mu in pm.muscles])
+    if criterion == "work":      # eq. (59)
+        effort = ca.sum1(work) ** 2
+    elif criterion == "stress":  # muscle stress ~ tension / f0 (f0 ~ PCSA x specific tension)
+        effort = ca.sum1(ca.vertcat(*[(eq.outputs[f"{mu['name']}.tension"] / mu["muscle"].f0) ** 2
+                                      for mu in pm.muscles]))
+    else:
+        raise ValueError(f"criterion must be 'work' or 'stress', got {criterion!r}")
+    return ca.vertcat(ca.sumsqr(posture_vector(pm, x)), effort)  # posture, effort
 
 
 def _cost_graph(pm, theta0, T, rtol, atol, criterion, weights, slot=0):
@@ -45,16 +80,7 @@ class _CostGraph:
 
     def __init__(self, pm, theta0, T, rtol, atol, criterion, weights):
         eq = pm.equations()
-        x = eq.x
-        work = ca.vertcat(*[x[eq.state_slices[mu["work"].name]] for mu in pm.muscles])
-        if criterion == "work":      # eq. (59)
-            effort = ca.sum1(work) ** 2
-        elif criterion == "stress":  # muscle stress ~ tension / f0 (f0 ~ PCSA x specific tension)
-            effort = ca.sum1(ca.vertcat(*[(eq.outputs[f"{mu['name']}.tension"] / mu["muscle"].f0) ** 2
-                                          for mu in pm.muscles]))
-        else:
-            raise ValueError(f"criterion must be 'work' or 'stress', got {criterion!r}")
-        terms = ca.vertcat(ca.sumsqr(posture_vector(pm, x)), effort)  # posture, effort
+        terms = cost_terms(pm, criterion)
         self.eq, self.T, self.rtol, self.atol = eq, float(T), rtol, atol
         self.x0 = eq.state_vector(pm.initial_state(theta0))
         self.w = ca.DM(np.asarray(weights, float))

@@ -204,6 +204,10 @@ class CostFunction:
     slot : int
         Which independent copy of the functions to use (one per thread evaluating at
         the same time).
+    pilot : PilotModel, optional
+        Another pilot, when pm's data-file quantities are symbolic (a population's shared
+        model): its own numeric model, for its quantities, poses and weights; J's
+        functions are then pm's, shared by every pilot (`activations.shared`).
     **changes
         Fields of `cost` to replace, e.g. ``T=2.0``.
 
@@ -216,7 +220,7 @@ class CostFunction:
     """
 
     def __init__(self, pm, kp=0.0, kv=0.0, alpha=1.0, cost: CostOptions | None = None, slot=0,
-                 **changes):
+                 pilot=None, **changes):
         c = with_changes(CostOptions() if cost is None else cost, changes, "CostFunction()")
         theta0, T, q, p, criterion, cost_scaling = (c.theta0, c.T, c.q, c.p, c.criterion,
                                                     c.cost_scaling)
@@ -225,17 +229,26 @@ class CostFunction:
         self.n = len(pm.muscles)
         if self.n == 0:
             raise ValueError("the model has no muscles to optimise")
-        self.weights = np.array(cost_weights(pm, cost_scaling, q, p))
-        self.graph = _cost_graph(pm, theta0, T, c.rtol, c.atol, criterion, self.weights, slot)
+        self.weights = np.array(cost_weights(pm if pilot is None else pilot, cost_scaling, q, p))
+        values, self._x_eq = {}, None
+        if pilot is None:
+            self.graph = _cost_graph(pm, theta0, T, c.rtol, c.atol, criterion, self.weights, slot)
+        else:   # one graph for every pilot; this pilot's numbers bound to it
+            from pilotbdft.analysis.activations.shared import pilot_values, shared_cost_graph
+            values = pilot_values(pm, pilot)
+            self._x_eq = eq.state_vector(pilot.initial_state(0.0))   # its operating point's start
+            self.graph = shared_cost_graph(pm, theta0, T, c.rtol, c.atol, criterion,
+                                           (self.weights, slot)).bind(
+                (eq.param_vector(values), eq.state_vector(pilot.initial_state(theta0))))
         self.x0 = self.graph.x0
-        self.base = eq.param_vector({"kp": kp, "kv": kv, "alpha": alpha})
+        self.base = eq.param_vector({"kp": kp, "kv": kv, "alpha": alpha, **values})
         if not self.graph.holds(self.base):
             raise ValueError("the model's linear invariants do not hold at these settings")
         self.sa, self.sl = eq.param_slices["a0"], eq.param_slices["l_op"]
         self.l_default = eq.p_default[self.sl].copy()
         # with kp = kv = 0 the reflex is off and l_op has no effect: no solve needed
         self._reflex_about_op = pm.reflex_reference == "operating_point" and (kp != 0 or kv != 0)
-        self._x_eq, self._last = None, None
+        self._last = None
         self.evaluations = 0
         self.adjoint_failures = 0
         self.settings = dict(kp=kp, kv=kv, alpha=alpha, theta0=theta0, T=T, q=q, p=p,
@@ -408,6 +421,13 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0,
     """
     o = with_changes(OptimizeOptions() if options is None else options, changes,
                      "optimize_activations()")
+    return _optimize(pm, method, (kp, kv, alpha), o, callback)
+
+
+def _optimize(pm, method, reflex, o: OptimizeOptions, callback=None, pilot=None):
+    """`optimize_activations` (reflex: kp, kv, alpha), or with `pilot` another pilot on
+    the symbolic model pm (`activations.shared.optimize_pilot`)."""
+    kp, kv, alpha = reflex
     starts, maxiter, seed, smooth_clip, start, slot = (o.starts, o.maxiter, o.seed,
                                                         o.smooth_clip, o.start, o.slot)
     from scipy.optimize import (minimize)   # here: a rerun reading a0 from the store needs none of it
@@ -418,7 +438,7 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0,
     pm_given = pm
     if method == "gradient" and smooth_clip and pm.options.smooth_clip is None:
         pm = smoothed(pm, smooth_clip)
-    cost = CostFunction(pm, kp, kv, alpha, o.cost(), slot=slot)
+    cost = CostFunction(pm, kp, kv, alpha, o.cost(), slot=slot, pilot=pilot)
     tic = time.perf_counter()
     history = []
     if method == "nelder-mead":
@@ -453,7 +473,7 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0,
             if sol.fun < J:
                 best, J = np.clip(sol.x, 0, 1), float(sol.fun)
     if method == "gradient" and cost.pm is not pm_given:
-        cost_final = CostFunction(pm_given, kp, kv, alpha, o.cost(), slot=slot)
+        cost_final = CostFunction(pm_given, kp, kv, alpha, o.cost(), slot=slot, pilot=pilot)
     else:
         cost_final = cost
     parts = cost_final.breakdown(best)

@@ -51,6 +51,7 @@ class PilotTask:
     strength_law: str = "mass^(2/3)"
     threads: int = 1
     shared_model: bool = True
+    optimize: object = None  # OptimizeOptions of a0's optimisation (None: the defaults)
 
 
 def _pilot_setting(task: PilotTask) -> Setting:
@@ -176,19 +177,24 @@ def _sweep(params, task: PilotTask) -> dict:
     from pilotbdft.pilot.assembly import build_pilot_model
     from pilotbdft.pilot.symbolic import model_quantities
     from pilotbdft.analysis.activations.optimize import optimize_activations
+    from pilotbdft.analysis.activations.shared import optimize_pilot
     from pilotbdft.analysis.steady.sweep import SweepOptions, SweepRunner
     setting = _pilot_setting(task)
-    pm = build_pilot_model(params)  # numeric: initial pose (and activations) of this pilot
-    a0 = task.a0
-    if a0 is None:
-        a0 = optimize_activations(pm, "gradient", kp=setting.kp, kv=setting.kv, alpha=setting.alpha).a0
-    a0 = np.asarray(a0, float)
+    pm = build_pilot_model(params)  # numeric: this pilot's poses (and its own model's fallback)
     runner = shared_runner(task.base, task.threads) if task.shared_model else None
     values = model_quantities(params)
     # the shared model holds the base pilot's numbers wherever a quantity is not symbolic:
     # the "reference" reflex reading's l_op defaults are such numbers, so it runs per pilot
-    shareable = runner is not None and runner.pm.reflex_reference == "operating_point"
-    if shareable and set(values) == set(runner.pm.symbolic_paths):
+    shareable = (runner is not None and runner.pm.reflex_reference == "operating_point"
+                 and set(values) == set(runner.pm.symbolic_paths))
+    a0 = task.a0
+    reflex = dict(kp=setting.kp, kv=setting.kv, alpha=setting.alpha, options=task.optimize)
+    if a0 is None and shareable:   # eq. (59) on the shared model: one compiled J for all
+        a0 = optimize_pilot(runner.pm, pm, "gradient", **reflex).a0
+    elif a0 is None:
+        a0 = optimize_activations(pm, "gradient", **reflex).a0
+    a0 = np.asarray(a0, float)
+    if shareable:
         model = "shared"
         with _forgetting_points(runner.eq):
             ds = runner.run(setting, list(task.freqs), a0, pilot=(values, pm.initial_state(0.0)))
