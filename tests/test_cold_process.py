@@ -74,3 +74,31 @@ def test_a_kept_operating_point_is_the_solved_one_or_none(pilot, tmp_path, monke
     other = pilot.equations().param_vector({"a0": np.full(len(pilot.muscles), 0.08), "kp": 0.5})
     assert not np.array_equal(stored_operating_point(pilot, other).x, fresh.x)
     assert len(list((tmp_path / "operating").glob("*.npz"))) == 2
+
+
+def test_the_kept_jacobian_text_is_the_symbolic_jacobians(tmp_path, monkeypatch):
+    """`steady.space.jacobian_text` (the name of the Jacobian's native library, kept so a
+    new process builds no symbolic Jacobian): the symbolic function's own serialization,
+    read back without building it; a damaged file is made again; the native Jacobian
+    loaded by that name evaluates as the symbolic one."""
+    import casadi as ca
+    from pilotbdft.analysis.linear.modal import jacobian_function
+    from pilotbdft.analysis.steady import space
+    monkeypatch.setenv("PILOTBDFT_CACHE_DIR", str(tmp_path))
+    eq = build_pilot_model(with_pilot=False).equations()
+    symbolic = jacobian_function(eq)
+    assert space.jacobian_text(eq) == symbolic.serialize()
+    (kept,) = (tmp_path / "jacobian").glob("*.txt")
+
+    def unbuilt(_):
+        raise AssertionError("the symbolic Jacobian was built")
+    monkeypatch.setattr(space, "jacobian_function", unbuilt)
+    assert space.jacobian_text(eq) == symbolic.serialize()
+    kept.write_text(kept.read_text()[:-10] + "damaged!!!")
+    monkeypatch.setattr(space, "jacobian_function", jacobian_function)
+    assert space.jacobian_text(eq) == symbolic.serialize()
+    fn = space.model_jacobian(eq)
+    x = np.linspace(0.1, 0.4, eq.nx)
+    args = (0.0, x, np.zeros(eq.u.numel()), eq.param_vector(None))
+    for got, want in zip(fn(*args), symbolic(*args)):
+        np.testing.assert_allclose(np.array(ca.DM(got)), np.array(ca.DM(want)), rtol=1e-14, atol=0)

@@ -9,7 +9,8 @@ from pilotbdft.bondgraph.reduction import ReducedEquations
 from pilotbdft.analysis.linear.modal import jacobian_function
 from pilotbdft.analysis.native import native
 
-__all__ = ["FullSpace", "kept", "model_jacobian", "prepare_model", "native_functions"]
+__all__ = ["FullSpace", "kept", "model_jacobian", "prepare_model", "native_functions",
+           "jacobian_text"]
 
 
 class FullSpace:
@@ -38,11 +39,81 @@ def model_jacobian(eq):
     """The model's Jacobian function, native unless native code is off (see jacobian_fn)."""
     base = eq.full if isinstance(eq, ReducedEquations) else eq
     # kept whatever native() returns: it compiles on first need, and does not try again
-    # in this process after a failure (serialising the 2.4 MB function costs ~0.1 s)
-    fn = kept(base, "_native_jacobian", lambda: native(jacobian_function(base)))
+    # in this process after a failure
+    fn = kept(base, "_native_jacobian", lambda: _native_jacobian(base))
     if base is eq:
         return fn
     return kept(eq, "_jacobian_through", lambda: eq.jacobian_through(fn))
+
+
+def _native_jacobian(base):
+    """``native(jacobian_function(base))``, without building the symbolic Jacobian when
+    its serialized form is kept (`jacobian_text`): the same library (named by that text),
+    loaded. Building it and serialising it for the library's name cost ~0.25 s each on
+    the pilot, a new process's largest setup cost."""
+    import casadi as ca
+
+    from pilotbdft.analysis.native import native_library
+    text = jacobian_text(base)
+    path = native_library("lin", text, lambda: [jacobian_function(base)])
+    return ca.external("lin", path) if path else jacobian_function(base)
+
+
+def _jacobian_key(base) -> str:
+    """What determines base's Jacobian function: its rates (the serialized `ode`
+    function), CasADi's version and the code that builds it (`pilotbdft._code`)."""
+    import hashlib
+
+    import casadi as ca
+
+    from pilotbdft._code import source_hash
+    return hashlib.sha256("\n".join([base.function().serialize(), ca.__version__,
+                                     source_hash("pilotbdft.analysis.linear.modal")]).encode()
+                          ).hexdigest()[:40]
+
+
+def jacobian_text(base) -> str:
+    """The serialized form of ``jacobian_function(base)`` (the name of its native
+    library), kept in the documented cache (``analysis.native.cache_dir().parent /
+    "jacobian"``, one file per `_jacobian_key`, with the text's sha256 checked on reading)
+    so that a later process needs neither the symbolic Jacobian nor its serialisation;
+    made, and kept, when missing.
+
+    Parameters
+    ----------
+    base : Equations
+        The full model.
+
+    Returns
+    -------
+    str
+        ``jacobian_function(base).serialize()``.
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> from pilotbdft.analysis.linear.modal import jacobian_function
+    >>> eq = build_pilot_model(with_pilot=False).equations()
+    >>> jacobian_text(eq) == jacobian_function(eq).serialize()
+    True
+    """
+    import hashlib
+
+    from pilotbdft.analysis.native import cache_dir
+    from pilotbdft.io.files import atomic_text
+    path = cache_dir().parent / "jacobian" / f"{_jacobian_key(base)}.txt"
+    try:
+        digest, text = path.read_text().split("\n", 1)
+        if hashlib.sha256(text.encode()).hexdigest() == digest:
+            return text
+    except (OSError, ValueError):
+        pass   # not kept yet (or unreadable): made and kept again
+    text = jacobian_function(base).serialize()
+    try:
+        atomic_text(path, f"{hashlib.sha256(text.encode()).hexdigest()}\n{text}")
+    except OSError:
+        pass   # a cache that cannot be written costs the Jacobian next time, nothing else
+    return text
 
 
 def kept(obj, name, make, keep_if=None):
