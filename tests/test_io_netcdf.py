@@ -183,13 +183,59 @@ def test_own_store_writes_what_to_netcdf_writes(combined, tmp_path):
     file holds what xarray's own ``to_netcdf`` writes from the same prepared dataset: the
     same variables, encoded values, dtypes and attributes, as stored and as decoded."""
     from pilotbdft.io.netcdf import _encodable, _to_h5netcdf, cf_ready, describe
+    from pilotbdft.io.netcdf_plain import write_plain
     ds = _encodable(cf_ready(describe(combined)))
     ds.to_netcdf(tmp_path / "ref.nc", engine="h5netcdf", invalid_netcdf=False)
-    _to_h5netcdf(ds, tmp_path / "own.nc")
-    ref, own = _raw(tmp_path / "ref.nc"), _raw(tmp_path / "own.nc")
-    assert own.identical(ref)
-    assert {k: v.dtype for k, v in own.variables.items()} == {k: v.dtype for k, v in ref.variables.items()}
-    assert read_netcdf(tmp_path / "own.nc").identical(read_netcdf(tmp_path / "ref.nc"))
+    _to_h5netcdf(ds, tmp_path / "store.nc")
+    assert write_plain(ds, tmp_path / "plain.nc")
+    ref = _raw(tmp_path / "ref.nc")
+    for own in ("store.nc", "plain.nc"):
+        got = _raw(tmp_path / own)
+        assert got.identical(ref), own
+        assert list(got.variables) == list(ref.variables)
+        assert {k: (v.dtype, v.encoding.get("_FillValue", "none")) for k, v in got.variables.items()} \
+            == {k: (v.dtype, v.encoding.get("_FillValue", "none")) for k, v in ref.variables.items()}
+        assert read_netcdf(tmp_path / own).identical(read_netcdf(tmp_path / "ref.nc"))
+    _same_hdf5(tmp_path / "plain.nc", tmp_path / "ref.nc")
+
+
+def _same_hdf5(a, b):
+    """Two HDF5 files with the same objects, types, values and attributes (dimension
+    lists and references compared by the names they point to; h5netcdf's own version
+    attribute left out)."""
+    import h5py
+
+    def table(path):
+        out = {}
+        with h5py.File(path, "r") as f:
+            def visit(name, obj):
+                attrs = {}
+                for k, v in obj.attrs.items():
+                    if k in ("DIMENSION_LIST", "REFERENCE_LIST"):
+                        v = sorted(str(f[r[0] if k == "REFERENCE_LIST" else r].name) for r in
+                                   (v if k == "REFERENCE_LIST" else [x for row in v for x in row]))
+                    attrs[k] = np.asarray(v).tolist() if not isinstance(v, list) else v
+                out[name] = (str(obj.dtype), obj.shape, np.asarray(obj[()]).tolist(), attrs)
+            f.visititems(visit)
+            out["/"] = {k: np.asarray(v).tolist() for k, v in f.attrs.items() if k != "_NCProperties"}
+        return out
+    ta, tb = table(a), table(b)
+    assert ta.keys() == tb.keys()
+    for k in ta:
+        assert repr(ta[k]) == repr(tb[k]), k
+
+
+def test_plain_writer_leaves_other_datasets_to_xarray(tmp_path):
+    """Encodings, object data and a coordinate no data variable lists go to xarray."""
+    from pilotbdft.io.netcdf_plain import write_plain
+    base = xr.Dataset({"a": ("x", np.arange(3.0))}, coords={"x": ("x", np.arange(3.0))})
+    zipped = base.copy()
+    zipped["a"].encoding["zlib"] = True
+    lonely = base.assign_coords(c=("y", np.arange(2.0)))
+    text = base.assign(s=("x", np.array(["a", None, "c"], dtype=object)))
+    for ds in (zipped, lonely, text):
+        assert not write_plain(ds, tmp_path / "x.nc")
+    assert not (tmp_path / "x.nc").exists()
 
 
 def test_write_netcdf_of_chunked_data_uses_xarrays_writer(tmp_path):
@@ -201,11 +247,10 @@ def test_write_netcdf_of_chunked_data_uses_xarrays_writer(tmp_path):
     assert back["a"].values.tolist() == [0.0, 1.0, 2.0, 3.0]
 
 
-def test_writing_results_imports_no_dask_distributed(tmp_path):
+def test_writing_results_imports_no_dask(tmp_path):
     """The BDFT results made and written as netCDF in a fresh process import neither
     dask.distributed (xarray's scheduler question of ``to_netcdf``, ~0.3 s) nor
-    dask.array for the datasets themselves (xarray's duck-array question of each new
-    Variable, ~0.45 s)."""
+    dask.array (xarray's duck-array question of each new Variable, ~0.45 s)."""
     import subprocess
     import sys
     code = f"""
@@ -214,9 +259,8 @@ from pilotbdft.analysis.steady.sweep import Setting, to_dataset
 from pilotbdft.io.netcdf import combine_settings, write_netcdf
 rows = {{0.8: {{"gain_rad_per_mps2": 0.01, "converged": "True"}}}}
 ds = combine_settings([to_dataset(Setting(0.5, 0.0, 1.0, 1.0), [0.8], rows, {{0.8: [0.0, 1.0]}}, 4)])
-made = "dask.array" in sys.modules
 write_netcdf(ds, {str(tmp_path / 'r.nc')!r})
-print(made, "distributed" in sys.modules)
+print("dask.array" in sys.modules, "distributed" in sys.modules)
 """
     from pathlib import Path
     root = str(Path(__file__).resolve().parents[1])

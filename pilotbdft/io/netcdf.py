@@ -25,6 +25,7 @@ import pandas as pd
 import xarray as xr
 
 from pilotbdft.io.provenance import current_record, provenance, record_command
+from pilotbdft.io.netcdf_plain import write_plain
 from pilotbdft.io.units import udunits
 
 __all__ = ["VARIABLES", "UNIT_TAGS", "CONVENTIONS", "describe", "provenance", "variable",
@@ -347,7 +348,7 @@ def write_netcdf(ds: xr.Dataset, path, attrs: Mapping | None = None) -> Path:
     with atomic_path(path) as tmp:
         if any(v.chunks is not None for v in ds.variables.values()):   # dask: its writer
             ds.to_netcdf(tmp, engine="h5netcdf", invalid_netcdf=False)
-        else:
+        elif not write_plain(ds, tmp):   # numpy data, encoded by xarray's rules (no dask)
             _to_h5netcdf(ds, tmp)
     return path
 
