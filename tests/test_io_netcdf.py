@@ -250,7 +250,8 @@ def test_write_netcdf_of_chunked_data_uses_xarrays_writer(tmp_path):
 def test_writing_results_imports_no_dask(tmp_path):
     """The BDFT results made and written as netCDF in a fresh process import neither
     dask.distributed (xarray's scheduler question of ``to_netcdf``, ~0.3 s) nor
-    dask.array (xarray's duck-array question of each new Variable, ~0.45 s)."""
+    dask.array (xarray's duck-array question of each new Variable, ~0.45 s), nor dask
+    itself (its chunked-array question of each new pandas index, ~0.16 s)."""
     import subprocess
     import sys
     code = f"""
@@ -258,12 +259,16 @@ import sys
 from pilotbdft.analysis.steady.sweep import Setting, to_dataset
 from pilotbdft.io.netcdf import combine_settings, write_netcdf
 rows = {{0.8: {{"gain_rad_per_mps2": 0.01, "converged": "True"}}}}
-ds = combine_settings([to_dataset(Setting(0.5, 0.0, 1.0, 1.0), [0.8], rows, {{0.8: [0.0, 1.0]}}, 4)])
+from pilotbdft.io.netcdf import with_activations
+from pilotbdft.pilot.params import load_pilot
+one = to_dataset(Setting(0.5, 0.0, 1.0, 1.0), [0.8], rows, {{0.8: [0.0, 1.0]}}, 4)
+muscles = load_pilot().enabled_muscles
+ds = combine_settings([with_activations(one, [0.05] * len(muscles), muscles)])
 write_netcdf(ds, {str(tmp_path / 'r.nc')!r})
-print("dask.array" in sys.modules, "distributed" in sys.modules)
+print("dask" in sys.modules, "dask.array" in sys.modules, "distributed" in sys.modules)
 """
     from pathlib import Path
     root = str(Path(__file__).resolve().parents[1])
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=root, env={**__import__("os").environ, "PYTHONPATH": root})
-    assert out.stdout.split() == ["False", "False"], out.stderr
+    assert out.stdout.split() == ["False", "False", "False"], out.stderr

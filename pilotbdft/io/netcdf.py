@@ -28,7 +28,7 @@ from pilotbdft.io.provenance import current_record, provenance, record_command
 from pilotbdft.io.netcdf_plain import write_plain
 from pilotbdft.io.units import udunits
 
-__all__ = ["VARIABLES", "UNIT_TAGS", "CONVENTIONS", "describe", "provenance", "variable",
+__all__ = ["VARIABLES", "UNIT_TAGS", "CONVENTIONS", "describe", "provenance", "variable", "index_variable",
            "with_activations", "combine_settings", "write_netcdf", "read_netcdf",
            "csv_column", "parse_column", "write_csv", "read_csv", "MissingUnitsError",
            "cf_ready", "record_command", "udunits"]
@@ -138,6 +138,38 @@ def variable(dims, data, attrs=None) -> xr.Variable:
     return xr.Variable(dims, data, attrs, fastpath=True)
 
 
+def index_variable(dim, values, attrs=None) -> xr.IndexVariable:
+    """A dimension coordinate of numeric values, made without xarray's chunked-array check.
+
+    xarray makes a dimension coordinate's pandas index from its array after asking whether
+    the array is a dask collection, and that question imports dask (~0.16 s). Given the
+    pandas index itself it asks nothing; the coordinate is the same.
+
+    Parameters
+    ----------
+    dim : str
+        The dimension (and the coordinate's name).
+    values : array_like
+        Numeric values, one per position along `dim`.
+    attrs : dict, optional
+        The attributes.
+
+    Returns
+    -------
+    xarray.IndexVariable
+
+    Examples
+    --------
+    >>> v = index_variable("frequency", [1.0, 2.0], {"units": "Hz"})
+    >>> v.identical(xr.IndexVariable("frequency", [1.0, 2.0], {"units": "Hz"})), v.dtype
+    (True, dtype('float64'))
+    """
+    values = np.asarray(values)
+    if values.dtype.kind not in "fiu" or values.ndim != 1:
+        return xr.IndexVariable(dim, values, attrs)
+    return xr.IndexVariable(dim, pd.Index(values), attrs, fastpath=True)
+
+
 # ------------------------------------------------------------------------ annotation
 def describe(ds: xr.Dataset, extra: Mapping[str, tuple[str, str]] | None = None) -> xr.Dataset:
     """A copy of ``ds`` with units and long names filled in from ``VARIABLES`` (and
@@ -167,7 +199,9 @@ def _fixed_type(var: xr.Variable) -> xr.Variable:
     if var.dtype.kind in "iu" and var.dtype.itemsize == 8 and var.chunks is None:
         values = var.values
         if values.size == 0 or np.abs(values).max() < 2 ** 31:   # as var.astype(np.int32)
-            var = variable(var.dims, values.astype(np.int32), var.attrs)
+            var = (index_variable(var.dims[0], values.astype(np.int32), var.attrs)
+                   if isinstance(var, xr.IndexVariable) else
+                   variable(var.dims, values.astype(np.int32), var.attrs))
     attrs = dict(var.attrs)
     if "flag_values" in attrs and var.dtype.kind in "biu":
         stored = np.int8 if var.dtype.kind == "b" else var.dtype
@@ -266,7 +300,7 @@ def with_activations(ds: xr.Dataset, a0, muscles) -> xr.Dataset:
     if a0.size != len(muscles):
         raise ValueError(f"{a0.size} activations for {len(muscles)} muscles")
     out = ds.assign_coords(
-        muscle=variable("muscle", np.array([int(m.number) for m in muscles]), dict(zip(
+        muscle=index_variable("muscle", np.array([int(m.number) for m in muscles]), dict(zip(
             ("units", "long_name"), VARIABLES["muscle"]))),
         muscle_label=variable("muscle", [str(m.label) for m in muscles], {
             "units": "1", "long_name": VARIABLES["muscle_label"][1]}),

@@ -21,7 +21,7 @@ from pilotbdft.analysis.compiled import cycle_integrator
 from pilotbdft.analysis.excitation import get_axis
 from pilotbdft.analysis import interrupt
 from pilotbdft.analysis.operating import reflex_point
-from pilotbdft.io.netcdf import variable
+from pilotbdft.io.netcdf import index_variable, variable
 
 __all__ = ["Setting", "SweepOptions", "SweepIO", "SweepRunner", "to_dataset", "trend_numbers", "freq_key", "unique_freqs",
            "BDFT_COLUMNS", "SOLVERS", "sweep_memory_bytes"]
@@ -410,9 +410,9 @@ def to_dataset(setting, freqs, rows, spectra, cycles, eq_rate=np.nan) -> xr.Data
     coords = {"frequency": ("frequency", freqs, {"units": "Hz"}),
               "order": ("order", np.arange(n_ord) / cycles,
                         {"units": "1", "long_name": "response / excitation frequency"})}
-    # numpy Variables made directly (io.netcdf.variable): no dask import on the way
+    # numpy Variables and pandas indexes made directly (io.netcdf): no dask import on the way
     ds = xr.Dataset({k: variable(*v) for k, v in data.items()},
-                    coords={k: variable(*v) for k, v in coords.items()})
+                    coords={k: index_variable(*v) for k, v in coords.items()})
     ds.attrs.update(setting=setting.label, kp=setting.kp, kv=setting.kv, alpha=setting.alpha,
                     amplitude_mps2=setting.amplitude, pilot=int(setting.pilot),
                     equilibrium_max_rate=float(eq_rate))
