@@ -102,3 +102,35 @@ def test_the_kept_jacobian_text_is_the_symbolic_jacobians(tmp_path, monkeypatch)
     args = (0.0, x, np.zeros(eq.u.numel()), eq.param_vector(None))
     for got, want in zip(fn(*args), symbolic(*args)):
         np.testing.assert_allclose(np.array(ca.DM(got)), np.array(ca.DM(want)), rtol=1e-14, atol=0)
+
+
+def test_a_kept_problem_setup_is_the_derived_one(pilot, tmp_path, monkeypatch):
+    """`steady.setup_cache`: a second harmonic-balance problem at the same point reads its
+    linearisation and its invariant leaf back instead of deriving them (the derivations
+    are made to fail), with the same bits, and solves to the same bits; another point
+    derives its own."""
+    from pilotbdft.analysis.steady import periodic, pin
+    monkeypatch.setenv("PILOTBDFT_CACHE_DIR", str(tmp_path))
+    runner, setting = SweepRunner(pilot), Setting(0.0, 0.0, 1.0)
+    a0 = np.full(len(pilot.muscles), 0.05)
+    x, _ = runner.equilibrium(setting, a0)
+    pv = runner.param_vector(setting, a0)
+    eq, out = pilot.equations(), runner.stick_index
+
+    def problem(x_eq):
+        return periodic.PeriodicProblem(eq, x_eq, pv, 1.0, output_index=out)
+    first = problem(x)
+    assert first.pin.kind == "leaf"
+    assert len(list((tmp_path / "steady").glob("*.npz"))) == 2
+    for name, module in (("linearize", periodic), ("invariant_leaf", pin)):
+        monkeypatch.setattr(module, name, lambda *a, **k: 1 / 0)
+    first.eq.__dict__["_memo"].pop("invariant_leaves")   # the leaf kept in this process, forgotten
+    again = problem(x)
+    np.testing.assert_array_equal(again.A, first.A)
+    np.testing.assert_array_equal(again.b, first.b)
+    for f in ("states", "eliminated", "kept", "x_ref"):
+        np.testing.assert_array_equal(getattr(again.pin.leaf, f), getattr(first.pin.leaf, f))
+    a, b = first.solve(2.0), again.solve(2.0)
+    np.testing.assert_array_equal(a.theta, b.theta)
+    with pytest.raises(ZeroDivisionError):
+        problem(x + 1e-9)

@@ -54,6 +54,7 @@ from pilotbdft.analysis.steady.coupling import HillCoupling
 from pilotbdft.analysis.steady.delayed import delay_terms
 from pilotbdft.analysis.steady.options import HarmonicBalanceOptions, hb_options
 from pilotbdft.analysis.steady.pin import conserved_pin
+from pilotbdft.analysis.steady.setup_cache import kept_arrays, point_key
 from pilotbdft.analysis.steady.samples import (flag as _flag, follow_first_harmonic as _follow,
                                                harmonic_tail as _harmonic_tail, harmonics_needed as
                                                _harmonics_needed, output_grid as _output_grid,
@@ -112,6 +113,8 @@ class PeriodicProblem:
                  threads=None, pin="auto", reduce=True, coupled=True):
         out = 0 if output_index is None else int(output_index)
         self.full_eq, self.reduction = eq, None
+        # what the point determines (A, B, the pin's leaf) is kept between processes
+        self.point_key = point_key(eq, pvec, x_eq, bool(reduce), out)
         if reduce:   # solve on the equations without their linear invariants
             self.reduction = reduction_for(eq, pvec, x_eq)
             if out in self.reduction.invariants.eliminated:   # the output must stay a state
@@ -127,7 +130,9 @@ class PeriodicProblem:
         if hit.size == 0:
             raise ValueError(f"output state {out} feeds back into no rate; nothing to solve")
         self.out = int(hit[0])
-        A, B = linearize(eq, self.x_eq, self.pvec)
+        AB = kept_arrays("linear", self.point_key,
+                         lambda: dict(zip("AB", linearize(eq, self.x_eq, self.pvec))))
+        A, B = AB["A"], AB["B"]
         self.A = A[np.ix_(self.idx, self.idx)]
         self.b = B[self.idx] @ self.u_dir
         self.split: ModalSplit = modal_split(self.A)

@@ -66,10 +66,33 @@ def _leaf_for(prob, S):
     from pilotbdft.bondgraph.memo import memo
     leaves = memo(prob.eq, "invariant_leaves", dict)
     if point not in leaves:
-        leaf = invariant_leaf(prob.eq, prob.pvec, prob.x_eq, states=S, count=count,
-                              steps=LEAF_STEPS)
+        leaf = _kept_leaf(prob, S, count)
         leaves[point] = dataclasses.replace(leaf, function=native(leaf.function))
     return leaves[point]
+
+
+def _kept_leaf(prob, S, count):
+    """`invariant_leaf` of prob's point, kept between processes (`steady.setup_cache`,
+    keyed by the problem's point and S): its gap function as its serialized form (finding
+    the leaf builds two Jacobians of the reduced model, ~0.25 s on the pilot; reading it
+    back ~0.05 s)."""
+    from pilotbdft.analysis.steady.setup_cache import kept_arrays
+    from pilotbdft.bondgraph.invariant_leaf import InvariantLeaf
+    key = getattr(prob, "point_key", None)
+
+    def find():
+        leaf = invariant_leaf(prob.eq, prob.pvec, prob.x_eq, states=S, count=count,
+                              steps=LEAF_STEPS)
+        return {"states": leaf.states, "eliminated": leaf.eliminated, "kept": leaf.kept,
+                "x_ref": leaf.x_ref, "steps": leaf.steps,   # the text as UTF-8 bytes
+                "function": np.frombuffer(leaf.function.serialize().encode(), np.uint8)}
+    if key is None:   # a problem without a point key: found here, not kept
+        got = find()
+    else:
+        got = kept_arrays("leaf", f"{key} {np.sort(S).tolist()} {count} {LEAF_STEPS}", find)
+    return InvariantLeaf(np.asarray(got["states"], int), np.asarray(got["eliminated"], int),
+                         np.asarray(got["kept"], int), np.asarray(got["x_ref"], float),
+                         int(got["steps"]), ca.Function.deserialize(got["function"].tobytes().decode()))
 
 
 class LeafPin:
