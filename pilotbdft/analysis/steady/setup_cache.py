@@ -106,7 +106,9 @@ def kept_arrays(kind: str, key: str, make) -> dict:
     made = {k: np.asarray(v) for k, v in make().items()}
     try:
         with atomic_path(path) as tmp:
-            np.savez(tmp, _key=np.asarray(key), **made)
+            # compressed: a leaf's function text is ~0.9 MB, 61 kB so (13 ms to write, 4 ms
+            # to read), and a population keeps one per pilot
+            np.savez_compressed(tmp, _key=np.asarray(key), **made)
     except OSError:
         pass
     return made
