@@ -152,6 +152,11 @@ def export_netcdf(results, path, attrs=None):
 
 
 def _plot(fn, path, *args, **kw):
+    """Draw the figure `fn` (a plotting function, or its name in `pilotbdft.plotting`,
+    imported here with matplotlib) to `path`, renamed into place."""
+    if isinstance(fn, str):
+        import pilotbdft.plotting
+        fn = getattr(pilotbdft.plotting, fn)
     with atomic_path(path) as tmp:
         fn(*args, tmp, **kw)
 
@@ -368,10 +373,9 @@ def export_all(results, summary, store, outputs=None):
     combined = export_netcdf(results, folder / "bdft.nc", {"model": model_name})
     # strict (NaN, not evaluated, as null); an object, so it carries history and inputs hash
     write_json(folder / "summary.json", {"settings": summary, "units": SUMMARY_UNITS})
-    if outputs.plots:
-        from pilotbdft.plotting import bode, spectrogram
-        _plot(bode, folder / "bdft.png", results)
-        _plot(spectrogram, folder / "spectrogram.png", [r for r in results if int(r.attrs["pilot"])])
+    if outputs.plots:   # matplotlib imported on the first figure
+        _plot("bode", folder / "bdft.png", results)
+        _plot("spectrogram", folder / "spectrogram.png", [r for r in results if int(r.attrs["pilot"])])
     combined.attrs["summary"] = json.dumps(summary, default=float)
     for path in exports:
         write(combined, path)
