@@ -25,7 +25,8 @@ def _fn(scale=1.0):
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("PILOTBDFT_CACHE_DIR", str(tmp_path))
-    for name, empty in (("_LOADED", {}), ("_PATHS", {}), ("_BUILDING", {}), ("_FAILED", set())):
+    for name, empty in (("_LOADED", {}), ("_PATHS", {}), ("_BUILDING", {}), ("_FAILED", set()),
+                        ("_BESIDE", set())):
         monkeypatch.setattr(nat, name, empty)
     return tmp_path
 
@@ -98,8 +99,8 @@ def _levels_started(monkeypatch):
     """A spy on the compiler runs: the optimisation level of each, in order."""
     started = []
     real_popen = nat.subprocess.Popen
-    monkeypatch.setattr(nat.subprocess, "Popen", lambda cmd, *a, **k: started.append(
-        next(c for c in cmd if c.startswith("-O"))) or real_popen(cmd, *a, **k))
+    monkeypatch.setattr(nat.subprocess, "Popen", lambda cmd, *a, **k: started.extend(
+        c for c in cmd if c.startswith("-O")) or real_popen(cmd, *a, **k))
     return started
 
 
@@ -148,6 +149,50 @@ def test_a_library_of_several_functions_loads_each_by_name(cache, monkeypatch):
     assert built == [1]
     monkeypatch.setenv("PILOTBDFT_NATIVE", "0")
     assert nat.native_library("toy_lib", "other key", lambda: [f]) is None
+
+
+def _two_functions():
+    y = ca.SX.sym("y", 2)
+    return [_fn(), ca.Function("toy_other", [y], [ca.vertcat(y[0] * y[1], ca.cos(y[1]))])]
+
+
+@pytest.mark.skipif(nat._compiler() is None or not os.path.isdir("/proc"), reason="no C compiler")
+def test_a_library_compiles_its_functions_side_by_side_and_a_failure_stops_them_all(
+        cache, tmp_path, monkeypatch, caplog):
+    """Two functions in one library: a translation unit each, compiled at the same time
+    (a wrapper logs the start and end of each `-c` run), then linked; each loads by name
+    with the VM's numbers. When one unit fails, the other's compiler (and its child) is
+    killed at once and the library falls back to the VM with a warning, no file left."""
+    monkeypatch.setattr(nat.os, "cpu_count", lambda: 2)
+    log = tmp_path / "runs"
+    cc = tmp_path / "cc.sh"
+    cc.write_text(f'#!/bin/sh\ncase "$*" in *" -c "*) echo start $(date +%s.%N) >> {log}; '
+                  f'sleep 1;; esac\n{nat._compiler()} "$@"\nrc=$?\ncase "$*" in *" -c "*) '
+                  f'echo end $(date +%s.%N) >> {log};; esac\nexit $rc\n')
+    cc.chmod(0o755)
+    monkeypatch.setenv("CC", str(cc))
+    f, g = _two_functions()
+    path = nat.native_library("toy_pair", "two units", lambda: [f, g])
+    events = [line.split() for line in log.read_text().splitlines()]
+    starts = sorted(float(t) for kind, t in events if kind == "start")
+    ends = sorted(float(t) for kind, t in events if kind == "end")
+    assert len(starts) == len(ends) == 2 and starts[1] < ends[0]   # they overlapped
+    x, p, yv = np.ones(3), np.ones(2), np.array([0.3, -1.2])
+    np.testing.assert_array_equal(np.array(ca.external("toy_rates", path)(x, p)), np.array(f(x, p)))
+    np.testing.assert_array_equal(np.array(ca.external("toy_other", path)(yv)), np.array(g(yv)))
+    pids = tmp_path / "pids"             # now: unit 0 fails after 0.5 s, unit 1 would take 60 s
+    bad = tmp_path / "bad_cc.sh"
+    bad.write_text(f'#!/bin/sh\ncase "$*" in *_0.c*) sleep 0.5; exit 1;; esac\n'
+                   f'sleep 60 &\necho $$ $! > {pids}\nwait\n')
+    bad.chmod(0o755)
+    monkeypatch.setenv("CC", str(bad))
+    started = time.monotonic()
+    with caplog.at_level("WARNING"):
+        assert nat.native_library("toy_pair", "failing units", lambda: [f, g]) is None
+    assert time.monotonic() - started < 30 and "using CasADi's VM" in caplog.text
+    driver, child = _wait_for(pids)
+    _wait_until(lambda: _gone(driver) and _gone(child), "the other unit's compiler killed")
+    assert len(list((cache / "native").glob("toy_pair_*.so"))) == 1   # only the first library
 
 
 _RACE = """
@@ -333,8 +378,9 @@ def test_compile_command_fills_the_cache_the_main_job_reads(tmp_path):
 @pytest.mark.skipif(nat._compiler() is None, reason="no C compiler")
 def test_beside_compiles_libraries_at_the_same_time_and_waits_for_them(cache, tmp_path, monkeypatch):
     """Two new functions under `beside`: their compiler runs overlap in time (a wrapper
-    around the real compiler logs start and end), `native` inside the block waits for
-    its library, and when the block ends no compile thread is left; numbers as the VM's."""
+    around the real compiler logs start and end), `native` inside the block does not
+    wait for a compiler still running (the function itself), and when the block ends no
+    compile thread is left and both libraries load; numbers as the VM's."""
     log = tmp_path / "runs"
     cc = tmp_path / "cc.sh"
     cc.write_text(f"#!/bin/sh\necho start $(date +%s.%N) >> {log}\nsleep 1\n"
@@ -343,8 +389,7 @@ def test_beside_compiles_libraries_at_the_same_time_and_waits_for_them(cache, tm
     monkeypatch.setenv("CC", str(cc))
     f, g = _fn(scale=5.0), _fn(scale=6.0)
     with nat.beside([f, g]):
-        h = nat.native(f)                                     # waits for f's compiler
-        assert h.class_name() == "External"
+        assert nat.native(f) is f                             # its compiler sleeps 1 s first
     assert not [t for t in threading.enumerate() if t.name.startswith("compile ")]
     events = [line.split() for line in log.read_text().splitlines()]
     starts = sorted(float(t) for kind, t in events if kind == "start")
@@ -352,5 +397,6 @@ def test_beside_compiles_libraries_at_the_same_time_and_waits_for_them(cache, tm
     assert len(starts) == len(ends) == 2 and starts[1] < ends[0]   # they overlapped
     x, p = np.ones(3), np.ones(2)
     for fn in (f, g):
+        assert nat.native(fn).class_name() == "External"
         np.testing.assert_array_equal(np.array(nat.native(fn)(x, p)), np.array(fn(x, p)))
-    assert len(starts) == 2                                   # loaded, not compiled again
+    assert len(log.read_text().splitlines()) == 4             # loaded, not compiled again

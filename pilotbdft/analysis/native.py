@@ -28,7 +28,16 @@ builds every library at -O1; a process loads the -O1 file when there is one, els
 
 `native_library` puts several functions into one library, where `ca.external(name, path)`
 finds each by name: an integrator built on an external oracle asks it (by name) for the
-functions it derives, so the oracle's derivatives can be native too.
+functions it derives, so the oracle's derivatives can be native too. Each function of such
+a library is a C file of its own, compiled (`-c`) at the same time as the others, up to
+one compiler per core, largest first, and the objects are linked into the one library.
+The adjoint library's largest function, the Jacobian `jacF` (2.7 of its 4.5 MB), bounds
+that compile; CVODES needs it native (without it CasADi derives it from the adjoint
+function: slower, and the optimiser ends elsewhere; `benchmarks/native_levels.py`).
+
+`beside(functions)` compiles functions on threads beside other work; a request for one
+of them before its compiler ends gets the function itself (CasADi's VM, same numbers)
+instead of waiting, and the end of the block waits for the compilers.
 """
 from __future__ import annotations
 
@@ -64,6 +73,7 @@ _LOADED: dict = {}     # library file -> the external function loaded from it
 _PATHS: dict = {}      # file name -> the library file in use
 _BUILDING: dict = {}   # library file -> the lock of the threads that need it
 _FAILED: set = set()   # libraries whose compilation failed in this process
+_BESIDE: set = set()   # libraries compiling on a thread of `beside`
 _EAGER = [0]   # > 0 inside compiling(): build the optimised level of every library
 _log = logging.getLogger(__name__)
 _FAILURES = (OSError, RuntimeError, subprocess.SubprocessError)
@@ -148,14 +158,16 @@ def _library(name, text, functions, later=None):
     `compiling()`, if it exists only at the quick level); None when native code is off or
     compiling fails. Threads of a process share each library; different libraries compile
     concurrently. With a list `later`, the source is generated now but compiled on a
-    thread appended to it, and None is returned: a later request waits for that thread."""
+    thread appended to it, and None is returned; so is it to a request while that thread
+    runs (the caller uses the function itself: the same numbers, on CasADi's VM)."""
     cc = _compiler()
     if os.environ.get("PILOTBDFT_NATIVE", "1") == "0" or cc is None:
         return None
     best, quick = _paths(name, text, cc)
     upgrade = bool(_EAGER[0])
     lock = _thread_lock(best)
-    lock.acquire()
+    if not lock.acquire(blocking=later is not None or best not in _BESIDE):
+        return None   # compiled by `beside`: this process uses the function itself
     try:
         hit = next((f for f in ((best,) if upgrade else (best, quick)) if f in _PATHS.values()), None)
         if hit is not None or best in _FAILED:
@@ -169,6 +181,8 @@ def _library(name, text, functions, later=None):
             thread = threading.Thread(target=_build_then_release, name=f"compile {name}",
                                       args=(build, held.pop_all(), lock, name, best))
             later.append(thread)
+            with _LOCK:
+                _BESIDE.add(best)
             lock = None   # released by the thread
             thread.start()
             return None
@@ -203,6 +217,8 @@ def _build_then_release(build, held, lock, name, best):
         _FAILED.add(best)
     finally:
         held.close()
+        with _LOCK:
+            _BESIDE.discard(best)
         lock.release()
 
 
@@ -210,8 +226,11 @@ def _build_then_release(build, held, lock, name, best):
 def beside(functions):
     """Compile those of `functions` that are not in the cache on threads of this process
     while the block runs: their C sources are generated at once, in this thread, and the
-    compiler runs beside the block's work. `native(f)` waits for f's compiler; the end of
-    the block waits for all of them, so none outlives it (a Ctrl-C ends them at once).
+    compiler runs beside the block's work, at a lower CPU priority. `native(f)` while f's
+    compiler runs does not wait for it: it returns f itself (the same numbers on CasADi's
+    VM; on the pilot's sweep that costs ~0.5 s, the compile 4-5 s of CPU). The end of the
+    block waits for every compiler, so none outlives it (a Ctrl-C ends them at once), and
+    later processes load the libraries.
 
     Parameters
     ----------
@@ -338,30 +357,59 @@ def _file_lock(path: Path):
 def _generate(held, fns, best: Path, quick: Path, cc, upgrade=False):
     """Under the lock file of `best` (entered on `held`): the file to load, when `best`
     (optimised) or, unless `upgrade`, `quick` exists (another process may have compiled it
-    while this one waited); else a callable that compiles the C source generated now by
+    while this one waited); else a callable that compiles the C sources generated now by
     CasADi's code generator (in a temporary folder on `held`) into the file to load."""
     best.parent.mkdir(parents=True, exist_ok=True)
     held.enter_context(_file_lock(best.with_suffix(".lock")))
     if best.exists() or (quick.exists() and not upgrade):
         return best if best.exists() else quick
     tmp = held.enter_context(tempfile.TemporaryDirectory(dir=best.parent))
-    gen = ca.CodeGenerator(f"{best.stem.rsplit('_', 1)[0]}.c", {"with_header": False})
-    for f in fns():
-        gen.add(f)
-    src = gen.generate(tmp + os.sep)
-    size = os.path.getsize(src)
+    srcs = _sources(list(fns()), best.stem.rsplit("_", 1)[0], tmp)
+    size = sum(os.path.getsize(src) for src in srcs)
     lib, level = (quick, QUICK) if size > LARGE_SOURCE_BYTES and not upgrade else (best, OPTIMISED)
-    print(f"pilotbdft: compiling {lib.name} ({size / 1e6:.1f} MB of C at {level[0]}; native "
-          f"code, once per machine; kept in {lib.parent})", file=sys.stderr, flush=True)
-    return functools.partial(_compile, [cc, *level, *SHARED, src], Path(tmp) / lib.name, lib)
+    files = f" in {len(srcs)} files" if len(srcs) > 1 else ""
+    print(f"pilotbdft: compiling {lib.name} ({size / 1e6:.1f} MB of C{files} at {level[0]}; "
+          f"native code, once per machine; kept in {lib.parent})", file=sys.stderr, flush=True)
+    return functools.partial(_compile, _commands(cc, level, srcs, Path(tmp) / lib.name),
+                             Path(tmp) / lib.name, lib)
 
 
-def _compile(cmd, out: Path, lib: Path, nice=0) -> Path:
-    """Run the compiler into `out` (under `nice` when it is > 0 and nice(1) exists), then
-    move it into place atomically (a reader finds either no file or a whole one)."""
+def _sources(fns, stem, folder):
+    """The C sources of `fns`, largest first: one file for one function, else one file
+    per function (translation units compiled at the same time and linked into one
+    library, where each function keeps its exported name; CasADi's helpers and the
+    functions' bodies are `static`, private to their file)."""
+    groups = [fns] if len(fns) == 1 else [[f] for f in fns]
+    srcs = []
+    for i, group in enumerate(groups):
+        gen = ca.CodeGenerator(stem if len(groups) == 1 else f"{stem}_{i}", {"with_header": False})
+        for f in group:
+            gen.add(f)
+        srcs.append(gen.generate(folder + os.sep))
+    return sorted(srcs, key=os.path.getsize, reverse=True)
+
+
+def _commands(cc, level, srcs, out: Path):
+    """The compiler runs that build `out` from `srcs`: one (compile and link) for one
+    source; else one `-c` per source, to run at the same time, and the link."""
+    if len(srcs) == 1:
+        return [[cc, *level, *SHARED, srcs[0], "-o", str(out)]]
+    objs = [os.path.splitext(src)[0] + ".o" for src in srcs]
+    return [*([cc, *level, "-fPIC", "-c", src, "-o", obj] for src, obj in zip(srcs, objs)),
+            [cc, *SHARED, *objs, "-o", str(out)]]
+
+
+def _compile(cmds, out: Path, lib: Path, nice=0) -> Path:
+    """Run the compiler commands `cmds` (under `nice` when it is > 0 and nice(1) exists):
+    all but the last at the same time (up to one per core), then the last (the link,
+    or the only command); then move `out` into place atomically (a reader finds either no
+    file or a whole one)."""
     started = time.monotonic()
     prefix = ["nice", "-n", str(nice)] if nice > 0 and shutil.which("nice") else []
-    _run_compiler([*prefix, *cmd, "-o", str(out)], label=lib.name)
+    *parts, last = [[*prefix, *cmd] for cmd in cmds]
+    if parts:
+        _run_compilers(parts, jobs=os.cpu_count() or 1, label=lib.name)
+    _run_compiler(last, label=lib.name)
     os.replace(out, lib)
     print(f"pilotbdft: compiled {lib.name} in {time.monotonic() - started:.1f} s",
           file=sys.stderr, flush=True)
@@ -369,41 +417,51 @@ def _compile(cmd, out: Path, lib: Path, nice=0) -> Path:
 
 
 def _run_compiler(cmd, timeout=TIMEOUT_S, label=None):
-    """Run the compiler command `cmd` in a process group of its own and wait for it. On
-    a timeout, a pending Ctrl-C (`interrupt.check`, also on another thread) or any other
-    exception while waiting, the whole group (the driver gcc and its cc1, as) is killed
-    before the error is raised. Its messages go to a file: a pipe could fill and stall it."""
-    with tempfile.TemporaryFile() as err:
-        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                stderr=err, process_group=0)
-        try:
-            _wait(proc, cmd, timeout, label)
-        except BaseException:
-            _kill_group(proc)
-            raise
-        if proc.returncode:
-            err.seek(0)
-            raise subprocess.CalledProcessError(proc.returncode, cmd,
-                                                stderr=err.read().decode(errors="replace"))
+    """Run the compiler command `cmd` and wait for it (`_run_compilers`)."""
+    _run_compilers([cmd], 1, timeout, label)
 
 
-def _wait(proc, cmd, timeout, label=None):
-    """Wait for proc, looking at the clock and for Ctrl-C ten times a second; a progress
-    line on stderr every PROGRESS_S while it runs (for `label`)."""
+def _run_compilers(cmds, jobs=1, timeout=TIMEOUT_S, label=None):
+    """Run the compiler commands `cmds`, up to `jobs` at once in the given order, each in
+    a process group of its own, and wait for them all. On a timeout (of the whole), a
+    failed command, a pending Ctrl-C (`interrupt.check`, also on another thread) or any
+    other exception while waiting, every group still running (the driver gcc and its
+    cc1, as) is killed before the error is raised. Their messages go to files: a pipe
+    could fill and stall them. A progress line on stderr every PROGRESS_S (for `label`)."""
+    pending, running = list(cmds), []
     start = time.monotonic()
-    deadline, said = start + timeout, start
-    while True:
+    said = start
+    with contextlib.ExitStack() as files:
         try:
-            return proc.wait(timeout=0.1)
-        except subprocess.TimeoutExpired:
-            now = time.monotonic()
-            if now > deadline:
-                raise subprocess.TimeoutExpired(cmd, timeout) from None
-            if label and now - said >= PROGRESS_S:
-                said = now
-                print(f"pilotbdft: still compiling {label}, {now - start:.0f} s",
-                      file=sys.stderr, flush=True)
-            interrupt.check()
+            while pending or running:
+                while pending and len(running) < max(1, jobs):
+                    cmd, err = pending.pop(0), files.enter_context(tempfile.TemporaryFile())
+                    running.append((subprocess.Popen(cmd, stdin=subprocess.DEVNULL,
+                                                     stdout=subprocess.DEVNULL, stderr=err,
+                                                     process_group=0), cmd, err))
+                try:
+                    running[0][0].wait(timeout=0.1)
+                except subprocess.TimeoutExpired:
+                    pass
+                for item in [r for r in running if r[0].poll() is not None]:
+                    running.remove(item)
+                    proc, cmd, err = item
+                    if proc.returncode:
+                        err.seek(0)
+                        raise subprocess.CalledProcessError(
+                            proc.returncode, cmd, stderr=err.read().decode(errors="replace"))
+                now = time.monotonic()
+                if (pending or running) and now > start + timeout:
+                    raise subprocess.TimeoutExpired(cmds[0], timeout)
+                if label and now - said >= PROGRESS_S:
+                    said = now
+                    print(f"pilotbdft: still compiling {label}, {now - start:.0f} s",
+                          file=sys.stderr, flush=True)
+                interrupt.check()
+        except BaseException:
+            for proc, _, _ in running:
+                _kill_group(proc)
+            raise
 
 
 def _kill_group(proc):
