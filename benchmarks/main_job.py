@@ -1,6 +1,7 @@
 """The README's timings: the main job cold and rerun, as a user runs it.
 
     python benchmarks/main_job.py [--repeats 3] [--empty-cache 1]
+    python benchmarks/main_job.py --timeline
 
 Runs `pilotbdft bdft --out DIR` (two settings with activations from eq. (59), the bare
 stick, 20 frequencies, plots) as a subprocess in a fresh folder (cold: a new process,
@@ -17,7 +18,9 @@ at the physical limit": cold <= 10 s, rerun <= 2 s on 2 cores; issue 31: an empt
 <= 15 s on an idle 2-core machine; the linear preview has no stated goal), the ratios,
 where the cold run's optimiser time went (from the store), and the load average before and
 after, with the date. Machines are noisy, and other work shares this one: read the load
-average with the seconds.
+average with the seconds. `--timeline` runs only one empty-cache job and prints each of its
+stderr lines (compiles started and done, progress) with the time, the CPU of its process
+tree so far and the cores it used since the line before, then the CPU by process name.
 """
 from __future__ import annotations
 
@@ -35,7 +38,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _proc import run_timed  # noqa: E402  (a sibling of this script)
+from _proc import children_cpu, run_timed  # noqa: E402  (a sibling of this script)
 # s: issue "Periodic steady state ..." (cold, rerun) and issue 31 (empty native cache)
 GOALS = {"cold": 10.0, "rerun": 2.0, "linear": None, "empty": 15.0, "after_empty": 10.0,
          "compile": None, "after_compile": 10.0}
@@ -102,6 +105,76 @@ def measure_empty(repeats):
     return times, extra
 
 
+TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def _tree_cpu(root: int, seen: dict) -> None:
+    """Update `seen` {pid: (command name, CPU s)} with every live descendant of `root`
+    (and root itself), from /proc (user + system of each process's own threads)."""
+    parents, stats = {}, {}
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            text = (proc / "stat").read_text()
+        except OSError:
+            continue
+        name, rest = text[text.index("(") + 1:text.rindex(")")], text[text.rindex(")") + 2:].split()
+        parents[int(proc.name)] = int(rest[1])
+        stats[int(proc.name)] = (name, (int(rest[11]) + int(rest[12])) / TICK)
+    for pid in stats:
+        up = pid
+        while up not in (root, 0, 1) and up in parents:
+            up = parents[up]
+        if up == root:
+            seen[pid] = stats[pid]
+
+
+def timeline(args=("bdft",)) -> None:
+    """One empty-cache main job: each stderr line (compiles started and done, progress)
+    with its time, the CPU of the job's process tree so far (the Python process and its
+    compilers, sampled every 0.2 s from /proc) and the cores in use since the line
+    before; then the CPU by process name."""
+    import threading
+    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as d:
+        env = {**os.environ, "PYTHONPATH": str(ROOT), "XDG_CACHE_HOME": cache}
+        env.pop("PILOTBDFT_CACHE_DIR", None)
+        load, c0 = os.getloadavg()[0], children_cpu()
+        t0 = time.perf_counter()
+        proc = subprocess.Popen([sys.executable, "-m", "pilotbdft", *args, "--out", d], cwd=ROOT,
+                                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        seen, lines = {}, []
+
+        def sample():
+            while proc.poll() is None:
+                _tree_cpu(proc.pid, seen)
+                time.sleep(0.2)
+        sampler = threading.Thread(target=sample, daemon=True)
+        sampler.start()
+        for line in proc.stderr:
+            lines.append((time.perf_counter() - t0, sum(c for _, c in seen.values()), line.rstrip()))
+        proc.wait()
+        sampler.join()
+        wall = time.perf_counter() - t0
+        total = children_cpu() - c0
+    now = datetime.datetime.now(datetime.timezone.utc)
+    print(f"empty-cache timeline, {now:%Y-%m-%d %H:%M} UTC, {os.cpu_count()} cores, load "
+          f"average {load:.2f} before, {os.getloadavg()[0]:.2f} after")
+    print(f"{'t [s]':>6} {'CPU [s]':>7} {'cores':>5}  line")
+    t_prev, c_prev = 0.0, 0.0
+    for t, c, line in lines:
+        if ": 0 eval" in line or " 0/" in line:
+            continue
+        cores = (c - c_prev) / (t - t_prev) if t > t_prev else 0.0
+        print(f"{t:>6.2f} {c:>7.1f} {cores:>5.2f}  {line.replace('pilotbdft: ', '')[:110]}")
+        t_prev, c_prev = t, c
+    by_name = {}
+    for name, c in seen.values():
+        by_name[name] = by_name.get(name, 0.0) + c
+    print(f"wall {wall:.2f} s, CPU {total:.1f} s (user + system, from the kernel); sampled by "
+          "process: " + ", ".join(f"{k} {v:.1f} s" for k, v in sorted(by_name.items(), key=lambda kv: -kv[1])))
+
+
 def measure(repeats):
     """Wall times {figure: [s, ...]}, the optimiser's share of each cold run, load averages."""
     times = {k: [] for k in ("cold", "rerun", "linear")}
@@ -156,7 +229,12 @@ def main(argv=None):
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--empty-cache", type=int, default=1, metavar="N",
                    help="empty-native-cache runs (each compiles; 0: none)")
+    p.add_argument("--timeline", action="store_true",
+                   help="only one empty-cache run, line by line with the CPU in use")
     a = p.parse_args(argv)
+    if a.timeline:
+        timeline()
+        return
     times, optimiser, loads = measure(a.repeats)
     if a.empty_cache > 0:
         empty, extra = measure_empty(a.empty_cache)
