@@ -16,7 +16,7 @@ __all__ = ["COMMANDS", "build_parser", "main", "UserError", "OPTION_HELP", "quic
 
 COMMANDS = ("bdft", "study", "reproduce", "claims", "fit", "population", "optimize", "simulate",
             "model", "muscles", "graph", "curves", "linearize", "rpc", "sensitivity", "compile",
-            "tasks")
+            "cache", "tasks")
 
 
 def __getattr__(name):
@@ -121,9 +121,40 @@ def _one_blas_thread():
 
 def main(argv=None) -> int:
     """Run the command line; returns the exit code (0 done, 2 user error or solver
-    failure, 130 interrupted, 1 internal error with the trace saved to a file)."""
+    failure, 130 interrupted, 1 internal error with the trace saved to a file). From the
+    command line (``argv`` None) a command that asked for `quick_exit` ends the process
+    here (`_end_now`)."""
     with _one_blas_thread():
-        return _main(argv)
+        code = _main(argv)
+    if argv is None and _QUICK_EXIT:
+        _end_now(code)
+    return code
+
+
+def _end_now(code: int) -> None:
+    """End the process with `code` after the exit handlers, without the interpreter's
+    teardown (~0.2 s after a bdft run: freeing every module and model object one by one,
+    which the operating system does at once). Only with no other non-daemon thread alive
+    (else the usual exit joins it); the handlers run as at any exit (`quick_exit`'s
+    collection, which closes the result store and merges its log; temporary folders;
+    child processes; logging), the standard streams are flushed."""
+    import threading
+    main_thread = threading.main_thread()
+    if any(t is not main_thread and not t.daemon for t in threading.enumerate()):
+        return
+    import atexit
+    _flush()
+    atexit._run_exitfuncs()
+    _flush()
+    os._exit(code)
+
+
+def _flush():
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError, AttributeError):
+            pass   # closed (a pipe read by `head`), or no stream
 
 
 def _main(argv):
@@ -169,7 +200,9 @@ def quick_exit() -> None:
     alive is frozen (`gc.freeze`), so the interpreter's teardown frees it by reference
     count only instead of collecting it generation by generation. After a bdft run those
     collections took 0.4-1.5 s, more than the sweep; the collection here ~0.12 s
-    (benchmarks/cold_process.py, "start and exit"). Call it when a command is done.
+    (benchmarks/cold_process.py, "start and exit"). Call it when a command is done. From
+    the command line `main` then ends the process after the exit handlers, without the
+    interpreter's teardown (`_end_now`).
 
     Returns
     -------
