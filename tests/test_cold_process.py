@@ -134,3 +134,29 @@ def test_a_kept_problem_setup_is_the_derived_one(pilot, tmp_path, monkeypatch):
     np.testing.assert_array_equal(a.theta, b.theta)
     with pytest.raises(ZeroDivisionError):
         problem(x + 1e-9)
+
+
+def test_the_command_ends_without_teardown_and_leaves_a_closed_store(tmp_path):
+    """`pilotbdft bdft` from the command line ends after the exit handlers without the
+    interpreter's teardown (`cli._end_now`): its exit code and output arrive, the result
+    store was closed (no write-ahead log left beside it) and holds its units, and a rerun
+    reads them all."""
+    import os
+    import sqlite3
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = str(Path(__file__).resolve().parents[1])
+    cmd = [sys.executable, "-m", "pilotbdft", "bdft", "--a0", "0.05", "--kp", "0", "--alpha", "1",
+           "--freqs", "2", "--no-bare", "--out", str(tmp_path / "out")]
+    env = {**os.environ, "PYTHONPATH": root}
+    run = subprocess.run(cmd, capture_output=True, text=True, cwd=root, env=env, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert "Results in" in run.stdout.splitlines()[-1]
+    out = tmp_path / "out"
+    assert not list(out.glob("results.sqlite-*")), sorted(p.name for p in out.iterdir())
+    with sqlite3.connect(out / "results.sqlite") as db:
+        kinds = sorted(k for (k,) in db.execute("SELECT kind FROM units"))
+    assert kinds == ["bdft", "equilibrium", "exports"]
+    again = subprocess.run(cmd, capture_output=True, text=True, cwd=root, env=env, timeout=300)
+    assert again.returncode == 0 and again.stdout == run.stdout

@@ -272,3 +272,23 @@ print("dask" in sys.modules, "dask.array" in sys.modules, "distributed" in sys.m
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=root, env={**__import__("os").environ, "PYTHONPATH": root})
     assert out.stdout.split() == ["False", "False", "False"], out.stderr
+
+
+def test_plain_writer_matches_xarray_on_every_kind_it_takes(tmp_path):
+    """Text, boolean, integer and float data variables (NaN included), a scalar, text and
+    numeric coordinates off the dimensions, a dimension without a coordinate: the plain
+    writer's file is xarray's, object by object."""
+    from pilotbdft.io.netcdf_plain import write_plain
+    ds = xr.Dataset(
+        {"g": (("s", "f"), [[0.1, np.nan], [0.3, 0.4]], {"units": "1"}),
+         "ok": ("f", [True, False]), "n": ("s", np.array([3, 4], np.int32)),
+         "note": ("s", ["first", "second"]), "scalar": ((), 2.5), "free": ("k", [1.0, 2.0, 3.0])},
+        coords={"f": ("f", [1.0, 2.0]), "s": ("s", np.array([0, 1], np.int32)),
+                "label": ("s", ["a", "bc"]), "kp": ("s", [0.5, 1.0])},
+        attrs={"title": "t", "n": 3, "x": 1.5})
+    for name in ds.coords:
+        ds[name].encoding["_FillValue"] = None
+    ds.to_netcdf(tmp_path / "ref.nc", engine="h5netcdf", invalid_netcdf=False)
+    assert write_plain(ds, tmp_path / "plain.nc")
+    assert _raw(tmp_path / "plain.nc").identical(_raw(tmp_path / "ref.nc"))
+    _same_hdf5(tmp_path / "plain.nc", tmp_path / "ref.nc")
