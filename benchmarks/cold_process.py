@@ -29,8 +29,10 @@ cache: compiled code kept, nothing else; with --baseline DIR also the package in
   exports (`jobs.bdft.export_all` less its plots), plots (`jobs.bdft._plot`, with
   matplotlib's import), and the rest (argument parsing, provenance, progress, lazy imports
   outside the parts) as the child's in-process total less the parts, and start and exit
-  (the interpreter, this driver's own import, the shutdown) as the child's wall time less
-  its in-process total.
+  (the interpreter, this driver's own import, the exit handlers and the end) as the
+  child's wall time less its in-process total. The child runs the command as the command
+  line does (``cli.main()`` on its ``sys.argv``), so it ends as the command ends
+  (`cli._end_now`), its report written just before.
 
 Overhead (the issue's "imports, model build, loading the cache, the store"; goal <= 1 s) is
 the child's wall time, interpreter included, less the work: equilibrium, sweep, exports and
@@ -119,11 +121,20 @@ def _child(out, report):
     job.export_all = w("exports", job.export_all)
     job._plot = w("plots", job._plot)
     t0 = time.perf_counter()
-    code = pilotbdft.cli.main([*ARGS, "--out", str(out)])
-    parts = dict(timers.total, imports=t_imports)
-    parts["rest"] = time.perf_counter() - t0 - sum(timers.total.values())
-    parts["in process"] = time.perf_counter() - t_start
-    Path(report).write_text(json.dumps({"code": code, "parts": parts}))
+
+    def write_report(code):
+        parts = dict(timers.total, imports=t_imports)
+        parts["rest"] = time.perf_counter() - t0 - sum(timers.total.values())
+        parts["in process"] = time.perf_counter() - t_start
+        Path(report).write_text(json.dumps({"code": code, "parts": parts}))
+    end_now = pilotbdft.cli._end_now
+
+    def report_then_end(code):   # as the command ends: after the exit handlers, no teardown
+        write_report(code)
+        end_now(code)
+    pilotbdft.cli._end_now = report_then_end
+    sys.argv = ["pilotbdft", *ARGS, "--out", str(out)]
+    write_report(pilotbdft.cli.main())   # reached only when the command did not end itself
 
 
 # ----------------------------------------------------------------------------- the parent
