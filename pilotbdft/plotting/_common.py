@@ -5,9 +5,10 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
-from matplotlib.ticker import FuncFormatter, NullFormatter
+from matplotlib.ticker import FuncFormatter, LogFormatter, NullFormatter
 
-__all__ = ["figure_and_axes", "finish", "hz_axis", "as_list", "setting_label", "DPI"]
+__all__ = ["figure_and_axes", "finish", "hz_axis", "as_list", "setting_label", "DPI",
+           "plain_log_labels"]
 
 DPI = 120
 _HZ = FuncFormatter(lambda v, _: f"{v:g}")
@@ -54,6 +55,38 @@ def hz_axis(ax, f):
     ax.set_xticks(ticks)
     ax.xaxis.set_major_formatter(_HZ)
     ax.xaxis.set_minor_formatter(NullFormatter())
+
+
+class _PlainLog(LogFormatter):
+    """matplotlib's log-axis labels (the same ticks labelled) as plain numbers, 0.01."""
+
+    def _num_to_string(self, x, vmin, vmax):
+        return f"{x:g}"
+
+
+def plain_log_labels(axis):
+    """Label a log axis (an Axis: ``ax.yaxis``) with plain numbers (0.01, 0.1, 1) where
+    matplotlib writes 10^-2 in mathtext: the same ticks, and no mathtext parser, whose
+    first use costs ~0.15 s of a cold process.
+
+    Parameters
+    ----------
+    axis : matplotlib.axis.Axis
+        An axis on a log scale.
+
+    Returns
+    -------
+    None
+
+    Examples
+    --------
+    >>> ax = Figure().subplots()
+    >>> ax.set_yscale("log"); plain_log_labels(ax.yaxis)
+    >>> ax.yaxis.get_major_formatter()(0.01), ax.yaxis.get_major_formatter()(100.0)
+    ('0.01', '100')
+    """
+    axis.set_major_formatter(_PlainLog(10.0))
+    axis.set_minor_formatter(_PlainLog(10.0, labelOnlyBase=False))
 
 
 def as_list(data):

@@ -6,7 +6,7 @@ import numpy as np
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from pilotbdft.plotting._common import (as_list, figure_and_axes, finish, hz_axis, is_bare,
-                                        setting_label)
+                                        plain_log_labels, setting_label)
 
 __all__ = ["bode", "DEG_PER_G"]
 
@@ -56,6 +56,8 @@ def bode(datasets, path=None, *, ax=None, measured=None, ratio=True, annotate=Tr
         hz_axis(a, allf)
         a.grid(True, which="both", alpha=0.3)
     sec = g_ax.secondary_yaxis("right", functions=(lambda x: x * DEG_PER_G, lambda x: x / DEG_PER_G))
+    for axis in (g_ax.yaxis, sec.yaxis):   # 0.01, not 10^-2 in mathtext (its parser: ~0.15 s)
+        plain_log_labels(axis)
     sec.set_ylabel("gain [deg/g]")
     g_ax.set_ylabel("gain [rad/(m/s²)]")
     p_ax.set_ylabel("phase [deg]")
