@@ -128,13 +128,15 @@ def register(sub):
     po.add_argument("--alpha", default="1.0", help="joint stiffness factor(s), comma list")
     po.add_argument("--kv", type=float, default=0.0, help="reflex gain on lengthening speed")
     po.add_argument("--freqs", default="0.8:8:12", help="frequencies [Hz]: lo:hi:n (log-spaced) or a list")
-    po.add_argument("--a0", help="fixed activations for every pilot (default: optimise each)")
+    po.add_argument("--a0", help="fixed activations for every pilot (default: optimise each, "
+                    "eq. 59, on the shared model)")
     sample_opts(po)
     po.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core)")
     po.add_argument("--scheduler", help="Dask scheduler address, or 'inline' (no Dask)")
     po.add_argument("--batch", type=int, help="pilots per Dask task (default: about four tasks "
                     "per worker, at most 16)")
     po.add_argument("--per-pilot-model", action="store_true",
-                    help="build and compile one model per pilot (default: one shared symbolic model)")
+                    help="build and compile one model per pilot, for its a0 and its sweep "
+                    "(default: one shared symbolic model)")
     po.add_argument("--out", default="results/population", help="output folder (the store, figures, tables)")
     yes_opt(po)

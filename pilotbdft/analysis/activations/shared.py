@@ -28,11 +28,15 @@ from pilotbdft.bondgraph.reduction import linear_invariants
 from pilotbdft.analysis.compiled import free_integrator
 from pilotbdft.analysis.activations.graph import GRAPH_LOCK, SOLVER, cost_terms
 
-__all__ = ["optimize_pilot", "shared_cost_graph", "pilot_values", "M_NOISE"]
+__all__ = ["optimize_pilot", "shared_cost_graph", "pilot_values", "NotShareable", "M_NOISE"]
 
 # entries of a fitted M below this are the fit's round-off: measured at most 7e-11 on
 # sampled pilots (probe of 4 ANSUR pilots, 2026-12-24), real entries at least 4e-6
 M_NOISE = 1e-8
+
+
+class NotShareable(ValueError):
+    """This pilot, or this cost, cannot run on the shared model (its own model can)."""
 
 
 def optimize_pilot(pm, pilot, method="gradient", kp=0.0, kv=0.0, alpha=1.0, options=None):
@@ -101,10 +105,10 @@ def pilot_values(pm, pilot) -> dict:
     from pilotbdft.pilot.symbolic import model_quantities
     values = model_quantities(pilot.params)
     if set(values) != set(pm.symbolic_paths):
-        raise ValueError("the pilot's data-file quantities are not the symbolic parameters of "
+        raise NotShareable("the pilot's data-file quantities are not the symbolic parameters of "
                          "the shared model (build it with symbolic='all')")
     if pm.reflex_reference != "operating_point":
-        raise ValueError("a shared model needs the reflex read about the operating point "
+        raise NotShareable("a shared model needs the reflex read about the operating point "
                          "(the other reading's l_op are the base pilot's numbers)")
     return values
 
@@ -114,7 +118,7 @@ def shared_cost_graph(pm, theta0, T, rtol, atol, criterion, weights_slot):
     kept on the model (`weights_slot`: (weights, slot) as in `graph._cost_graph`)."""
     weights, slot = weights_slot
     if criterion != "work":   # the stress criterion divides by the base pilot's f0 numbers
-        raise ValueError("a shared model's J takes the work criterion only")
+        raise NotShareable("a shared model's J takes the work criterion only")
     key = ("shared", float(theta0), float(T), float(rtol), float(atol), criterion,
            tuple(weights), slot)
     cache = memo(pm, "cost", dict)
@@ -163,10 +167,10 @@ class PilotCost:
         inv = linear_invariants(self.eq, p_data, x0)
         off = np.abs(inv.M).copy()
         if not (np.array_equal(inv.kept, self.kept) and np.array_equal(inv.eliminated, self.elim)):
-            raise ValueError("the pilot's linear invariants differ from the shared model's")
+            raise NotShareable("the pilot's linear invariants differ from the shared model's")
         off[self.rows, self.cols] = 0.0
         if off.max(initial=0.0) > M_NOISE:
-            raise ValueError("the pilot's reduction has entries off the shared model's pattern")
+            raise NotShareable("the pilot's reduction has entries off the shared model's pattern")
         return BoundCost(self, inv, x0)
 
     def __getitem__(self, name):
@@ -199,7 +203,24 @@ class PilotCost:
             return ca.Function("J", [p, x0, m], [J, sol["qf"], xf])
         if name == "fg":
             return ca.Function("J_grad", [p, x0, m], [J, ca.gradient(J, p)])
-        return ca.Function("J_grad_fwd", [p, x0, m], [J, ca.jacobian(J, p).T])
+        return self._forward(F, (p, x0, m), (x0_k, c))
+
+    def _forward(self, F, inputs, start):
+        """(J, dJ/dp) by forward sensitivities in the directions of a0 and l_op only, the
+        entries of the gradient `CostFunction` reads (zero elsewhere): the shared model has
+        every data-file quantity among its parameters, 273 directions for the pilot's own
+        model's 75."""
+        p, x0, m = inputs
+        sl = [self.eq.param_slices[k] for k in ("a0", "l_op")]
+        sel = np.concatenate([np.arange(s.start, s.stop) for s in sl])
+        E = ca.DM(ca.Sparsity.triplet(self.eq.p.numel(), sel.size, sel.tolist(),
+                                      list(range(sel.size))), 1.0)
+        q = ca.MX.sym("q", sel.size)
+        sol = F(x0=start[0], p=ca.vertcat(p + ca.mtimes(E, q), start[1], m))
+        J = ca.dot(self.w, sol["qf"])
+        inner = ca.Function("J_grad_fwd_q", [p, x0, m, q],
+                            [J, ca.mtimes(E, ca.jacobian(J, q).T)])
+        return ca.Function("J_grad_fwd", [p, x0, m], inner(p, x0, m, ca.DM.zeros(sel.size)))
 
 
 class BoundCost:

@@ -177,7 +177,7 @@ def _sweep(params, task: PilotTask) -> dict:
     from pilotbdft.pilot.assembly import build_pilot_model
     from pilotbdft.pilot.symbolic import model_quantities
     from pilotbdft.analysis.activations.optimize import optimize_activations
-    from pilotbdft.analysis.activations.shared import optimize_pilot
+    from pilotbdft.analysis.activations.shared import NotShareable, optimize_pilot
     from pilotbdft.analysis.steady.sweep import SweepOptions, SweepRunner
     setting = _pilot_setting(task)
     pm = build_pilot_model(params)  # numeric: this pilot's poses (and its own model's fallback)
@@ -190,8 +190,9 @@ def _sweep(params, task: PilotTask) -> dict:
     a0 = task.a0
     reflex = dict(kp=setting.kp, kv=setting.kv, alpha=setting.alpha, options=task.optimize)
     if a0 is None and shareable:   # eq. (59) on the shared model: one compiled J for all
-        a0 = optimize_pilot(runner.pm, pm, "gradient", **reflex).a0
-    elif a0 is None:
+        with contextlib.suppress(NotShareable):   # (else on its own model, below)
+            a0 = optimize_pilot(runner.pm, pm, "gradient", **reflex).a0
+    if a0 is None:
         a0 = optimize_activations(pm, "gradient", **reflex).a0
     a0 = np.asarray(a0, float)
     if shareable:
