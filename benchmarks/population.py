@@ -5,6 +5,7 @@ fixed a0 = 0.05 (no per-pilot optimisation), the cycle-integrator sweep as it is
     python benchmarks/population.py --pilots 2 --freqs 8
     python benchmarks/population.py --only-marginal  # the marginal cost alone, ~2-5 min
     python benchmarks/population.py --cluster 4,44   # 1000 pilots on 2 workers, measured
+    python benchmarks/population.py --only-marginal --a0 optimised --marginal 1,3 --repeats 1
 
 Part 0, the marginal cost of one more pilot (issue 31: <= 3x one sweep, and 1000 pilots x
 20 frequencies at fixed a0 in <= 15 min on 2 cores): the job inline (`scheduler="inline"`,
@@ -16,6 +17,9 @@ before timing, one thread; repeated, so what depends on its point is kept; and a
 point, a0 moved by 1e-3, where its operating point, reduction and leaf are found anew, as for
 a new pilot); and 1000 x marginal / 2 for 2 cores. Then the marginal pilot's
 time by part (equilibrium, harmonic-balance setup and frequencies, store writes, ...).
+With `--a0 optimised` the jobs optimise a0 per pilot (eq. 59, the gradient method at its
+defaults) on the shared model's one J graph and native library (compiled by the warm-up
+job), and the parts include that optimisation.
 
 Part 1 (one process, inline): per pilot, the shared model (one compiled model whose data-file
 quantities are symbolic parameters; compiled once) against the baseline of today's approach,
@@ -89,7 +93,9 @@ PARTS = (("data document and scaling", "pilotbdft.analysis.population.envelopes"
          ("harmonic balance: setup per pilot", "pilotbdft.analysis.steady.periodic", "PeriodicProblem", "__init__"),
          ("harmonic balance: the frequencies", "pilotbdft.analysis.steady.periodic", "PeriodicProblem", "solve"),
          ("marched frequencies", "pilotbdft.analysis.steady.marching", None, "steady_states"),
-         ("store writes", "pilotbdft.jobs.population", None, "_write"))
+         ("store writes", "pilotbdft.jobs.population", None, "_write"),
+         ("a0 optimisation (shared model)", "pilotbdft.analysis.activations.shared", None,
+          "optimize_pilot"))
 
 
 class _Parts:
@@ -122,27 +128,28 @@ class _Parts:
             setattr(obj, attr, f)
 
 
-def _inline_job(n, freqs):
+def _inline_job(n, freqs, a0=A0):
     """(wall seconds, CPU seconds, wall seconds per part) of the inline population job on
-    n sampled pilots (+ the nominal)."""
+    n sampled pilots (+ the nominal); a0 None: optimised per pilot."""
     out = Path(tempfile.mkdtemp(prefix=f"popmarg{n}_"))
     try:
         with _Parts() as parts:
             t0, c0 = time.perf_counter(), time.process_time()
-            population_job(sample_population(n, seed=1), [SETTING], freqs, out, a0=A0,
+            population_job(sample_population(n, seed=1), [SETTING], freqs, out, a0=a0,
                            execution=Execution(scheduler="inline", threads=1, progress=False))
             return time.perf_counter() - t0, time.process_time() - c0, parts.seconds
     finally:
         shutil.rmtree(out, ignore_errors=True)
 
 
-def part0(freqs, sizes, repeats):
-    """The marginal cost per pilot against one sweep; prints it with the date and load."""
+def part0(freqs, sizes, repeats, a0=A0):
+    """The marginal cost per pilot against one sweep; prints it with the date and load
+    (a0 None: optimised per pilot in the jobs)."""
     from pilotbdft.analysis.steady.sweep import SweepOptions, SweepRunner
     from pilotbdft.pilot.assembly import build_pilot_model
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
-    _inline_job(1, freqs)                                        # compiles the shared model
+    _inline_job(1, freqs, a0)                                    # compiles the shared model
     warm = time.perf_counter() - t0
     runner = SweepRunner(build_pilot_model(), SweepOptions(threads=1))
     runner.run(SETTING, list(freqs), A0)                         # compiles, not timed
@@ -158,14 +165,15 @@ def part0(freqs, sizes, repeats):
         t0 = time.perf_counter()
         runner.run(SETTING, list(freqs), [A0[0] + 1e-3 * (len(fresh) + 1)] * len(A0))
         fresh.append(time.perf_counter() - t0)
-        (t1, c1, p1), (t2, c2, p2) = _inline_job(n1, freqs), _inline_job(n2, freqs)
+        (t1, c1, p1), (t2, c2, p2) = _inline_job(n1, freqs, a0), _inline_job(n2, freqs, a0)
         marginal.append((t2 - t1) / (n2 - n1))
         cpu_marginal.append((c2 - c1) / (n2 - n1))
         parts.append({k: (p2[k] - p1[k]) / (n2 - n1) for k in p1})
     sweep, marg = statistics.median(sweeps), statistics.median(marginal)
     cpu_sweep, cpu_marg = statistics.median(cpu_sweeps), statistics.median(cpu_marginal)
     print(f"part 0, {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, load average "
-          f"{load0:.2f} before, {os.getloadavg()[0]:.2f} after; {len(freqs)} frequencies, a0 fixed, "
+          f"{load0:.2f} before, {os.getloadavg()[0]:.2f} after; {len(freqs)} frequencies, "
+          f"{'a0 fixed' if a0 is not None else 'a0 optimised per pilot (shared model)'}, "
           f"inline, 1 thread; medians of {repeats}:")
     print(f"  warm-up job (1 pilot + nominal, shared model compiled): {warm:.1f} s")
     new = statistics.median(fresh)
@@ -174,8 +182,9 @@ def part0(freqs, sizes, repeats):
           f"({min(fresh):.2f}-{max(fresh):.2f})")
     print(f"  marginal cost per pilot, (t({n2}) - t({n1})) / {n2 - n1}: {marg:.2f} s "
           f"({min(marginal):.2f}-{max(marginal):.2f}) = {marg / sweep:.1f}x the repeated sweep, "
-          f"{marg / new:.1f}x the sweep at a new point (goal <= 3x)")
-    print(f"  1000 pilots on 2 cores at that cost: {1000 * marg / 2 / 60:.1f} min (goal <= 15 min)")
+          f"{marg / new:.1f}x the sweep at a new point" + (" (goal <= 3x)" if a0 is not None else ""))
+    print(f"  1000 pilots on 2 cores at that cost: {1000 * marg / 2 / 60:.1f} min"
+          + (" (goal <= 15 min)" if a0 is not None else " (issue 31: measure and report)"))
     print(f"  in CPU time (less sensitive to the load): sweep {cpu_sweep:.2f} s, marginal pilot "
           f"{cpu_marg:.2f} s = {cpu_marg / cpu_sweep:.1f}x; 1000 pilots on 2 idle cores "
           f"{1000 * cpu_marg / 2 / 60:.1f} min")
@@ -239,6 +248,8 @@ def main(argv=None):
     ap.add_argument("--marginal", default="2,6", help="n1,n2 pilots of part 0")
     ap.add_argument("--repeats", type=int, default=3, help="of part 0")
     ap.add_argument("--only-marginal", action="store_true", help="part 0 alone")
+    ap.add_argument("--a0", choices=("fixed", "optimised"), default="fixed",
+                    help="part 0: a0 = 0.05 for every pilot, or optimised per pilot")
     ap.add_argument("--cluster", help="n1,n2: part 3 alone, 1000 pilots measured on a "
                     "LocalCluster of --cluster-workers (default 2) workers")
     ap.add_argument("--cluster-workers", type=int, default=2)
@@ -250,7 +261,7 @@ def main(argv=None):
     if args.cluster:
         part3(freqs, tuple(int(n) for n in args.cluster.split(",")), args.cluster_workers)
         return
-    part0(freqs, sizes, max(1, args.repeats))
+    part0(freqs, sizes, max(1, args.repeats), A0 if args.a0 == "fixed" else None)
     if args.only_marginal:
         return
     sample = sample_population(args.pilots, seed=0)
