@@ -127,7 +127,10 @@ def _child(out, report):
         parts["rest"] = time.perf_counter() - t0 - sum(timers.total.values())
         parts["in process"] = time.perf_counter() - t_start
         Path(report).write_text(json.dumps({"code": code, "parts": parts}))
-    end_now = pilotbdft.cli._end_now
+    end_now = getattr(pilotbdft.cli, "_end_now", None)   # none in a --baseline before it
+    if end_now is None:
+        write_report(pilotbdft.cli.main([*ARGS, "--out", str(out)]))
+        return
 
     def report_then_end(code):   # as the command ends: after the exit handlers, no teardown
         write_report(code)
