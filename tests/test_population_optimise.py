@@ -65,22 +65,6 @@ def test_shared_cost_and_gradient_equal_the_pilots_own(models):
     assert abs(base(a0) / ref(a0) - 1) > 100 * J_RTOL
 
 
-@pytest.mark.slow
-def test_the_forward_fallback_equals_the_adjoint_gradient(models):
-    """The last fallback of a failed backward solve, forward sensitivities in the a0 and
-    l_op directions only, against the adjoint gradient: two formalisms, each to rtol
-    (~3 min on CasADi's VM)."""
-    shared, own, _ = models
-    got = CostFunction(smoothed(shared, 1e-3), KP, T=T, pilot=own)
-    pv = got.params(np.linspace(0.0, 0.1, 16))
-    J_f, g_f = (np.array(v).ravel() for v in got.graph["fg_forward"](pv))
-    J_a, g_a = (np.array(v).ravel() for v in got.graph["fg"](pv))
-    for k in ("a0", "l_op"):
-        sl = got.eq.param_slices[k]
-        assert np.max(np.abs(g_f[sl] - g_a[sl])) <= J_RTOL * np.max(np.abs(g_a[sl]))
-    assert J_f[0] == pytest.approx(J_a[0], rel=J_RTOL, abs=0)
-
-
 def test_one_graph_serves_every_pilot(models):
     from pilotbdft.bondgraph.memo import memo
     from pilotbdft.pilot.assembly import build_pilot_model

@@ -203,24 +203,10 @@ class PilotCost:
             return ca.Function("J", [p, x0, m], [J, sol["qf"], xf])
         if name == "fg":
             return ca.Function("J_grad", [p, x0, m], [J, ca.gradient(J, p)])
-        return self._forward(F, (p, x0, m), (x0_k, c))
-
-    def _forward(self, F, inputs, start):
-        """(J, dJ/dp) by forward sensitivities in the directions of a0 and l_op only, the
-        entries of the gradient `CostFunction` reads (zero elsewhere): the shared model has
-        every data-file quantity among its parameters, 273 directions for the pilot's own
-        model's 75."""
-        p, x0, m = inputs
-        sl = [self.eq.param_slices[k] for k in ("a0", "l_op")]
-        sel = np.concatenate([np.arange(s.start, s.stop) for s in sl])
-        E = ca.DM(ca.Sparsity.triplet(self.eq.p.numel(), sel.size, sel.tolist(),
-                                      list(range(sel.size))), 1.0)
-        q = ca.MX.sym("q", sel.size)
-        sol = F(x0=start[0], p=ca.vertcat(p + ca.mtimes(E, q), start[1], m))
-        J = ca.dot(self.w, sol["qf"])
-        inner = ca.Function("J_grad_fwd_q", [p, x0, m, q],
-                            [J, ca.mtimes(E, ca.jacobian(J, q).T)])
-        return ca.Function("J_grad_fwd", [p, x0, m], inner(p, x0, m, ca.DM.zeros(sel.size)))
+        # forward sensitivities over all of p, as the pilot's own graph (also tried: only
+        # the a0 and l_op directions the gradient needs, 32 of 273: not faster on CasADi's
+        # VM, 158 against 115 s at T = 0.5, probe of 2026-12-24 05:00 UTC, load 4)
+        return ca.Function("J_grad_fwd", [p, x0, m], [J, ca.jacobian(J, p).T])
 
 
 class BoundCost:
