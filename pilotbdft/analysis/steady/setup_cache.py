@@ -87,12 +87,14 @@ def kept_arrays(kind: str, key: str, make) -> dict:
     Examples
     --------
     >>> import os, tempfile
+    >>> before = os.environ.get("PILOTBDFT_CACHE_DIR")
     >>> os.environ["PILOTBDFT_CACHE_DIR"] = tempfile.mkdtemp()
     >>> kept_arrays("demo", "k1", lambda: {"a": np.arange(3.0)})["a"].tolist()
     [0.0, 1.0, 2.0]
     >>> kept_arrays("demo", "k1", lambda: 1 / 0)["a"].tolist()   # read back, not made
     [0.0, 1.0, 2.0]
-    >>> del os.environ["PILOTBDFT_CACHE_DIR"]
+    >>> _ = os.environ.pop("PILOTBDFT_CACHE_DIR") if before is None else os.environ.update(
+    ...     PILOTBDFT_CACHE_DIR=before)
     """
     from pilotbdft.analysis.native import cache_dir
     from pilotbdft.io.files import atomic_path
