@@ -13,7 +13,8 @@ with CasADi's common-subexpression elimination (`cse`), one of the issue's ways 
 generated code: instructions, source size, compile time at -O0 and evaluation time against
 the Jacobian without it. `--runtime`: the run-time cost of the levels, one a0 optimisation
 with the optimiser's CVODES adjoint library built from the units a first run compiles, at
--O0, at -O1, at -O1 but its Jacobian jacF, and without jacF (CasADi then derives it).
+-O0, at -O1, at -O1 but its Jacobian jacF, at -O1 for its functions under 0.3 MB only, and
+without jacF (CasADi then derives it).
 """
 from __future__ import annotations
 
@@ -139,8 +140,9 @@ if sys.argv[1:] == ["optimise"]:
 def runtime_report(repeats):
     """One a0 optimisation (kp = 1.25, alpha = 5: the main job's longer one) with the
     adjoint library's units at -O0 (as a first run builds it), at -O1 (as `pilotbdft
-    compile` does), all -O1 but the Jacobian jacF, and without jacF (CVODES then gets it
-    from CasADi, through the adjoint function): CPU seconds, J and evaluations."""
+    compile` does), all -O1 but the Jacobian jacF, -O1 for the functions under 0.3 MB of C
+    only, and without jacF (CVODES then gets it from CasADi, through the adjoint
+    function): CPU seconds, J and evaluations."""
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         real = __import__("pilotbdft.analysis.native", fromlist=["_compiler"])._compiler()
@@ -157,6 +159,8 @@ def runtime_report(repeats):
         variants = {"-O0 (first run)": {u: "-O0" for u in units},
                     "-O1 (pilotbdft compile)": {u: "-O1" for u in units},
                     "-O1 but jacF at -O0": {u: "-O0" if u == jac else "-O1" for u in units},
+                    "-O1 under 0.3 MB, else -O0": {u: "-O1" if u.stat().st_size < 300_000 else "-O0"
+                                                   for u in units},
                     "-O0 without jacF": {u: "-O0" for u in units if u != jac}}
         for i, (name, levels) in enumerate(variants.items()):
             folder = tmp / f"variant{i}" / "native"

@@ -108,8 +108,7 @@ def _levels_started(monkeypatch):
 def test_a_large_source_compiles_quick_first_and_compiling_upgrades_it(cache, monkeypatch):
     """First need: compiled at once (no VM fallback), a large source at -O0; inside
     `compiling()`, rebuilt at -O1; a later process loads the -O1 file without compiling;
-    a small source compiles at -O1 directly; one function's C over `LARGE_UNIT_BYTES`
-    stays at -O0 even inside `compiling()`. Every library equals the VM's numbers."""
+    a small source compiles at -O1 directly. Every library equals the VM's numbers."""
     started = _levels_started(monkeypatch)
     monkeypatch.setattr(nat, "LARGE_SOURCE_BYTES", 100)       # the toy's C counts as large
     f = _fn(scale=3.0)
@@ -129,11 +128,6 @@ def test_a_large_source_compiles_quick_first_and_compiling_upgrades_it(cache, mo
     monkeypatch.setattr(nat, "LARGE_SOURCE_BYTES", 10 ** 9)
     nat.native(_fn(scale=4.0))
     assert started[-1] == "-O1" and len(started) == 5
-    monkeypatch.setattr(nat, "LARGE_UNIT_BYTES", 100)         # one function over it: -O0 always
-    with nat.compiling():
-        g2 = nat.native(_fn(scale=7.0))
-    assert started[-1] == "-O0" and len(started) == 6
-    np.testing.assert_array_equal(np.array(g2(x, p)), np.array(_fn(scale=7.0)(x, p)))
     assert {p.name.rsplit("_", 1)[0] for p in nat.libraries()} == {"toy_rates", "toy_lib"}
 
 

@@ -21,14 +21,11 @@ one process that need different libraries compile them at the same time.
 Two optimisation levels. A library whose generated source is over 1 MB (the pilot's full
 Jacobian, 2.4 MB; the optimiser's CVODES adjoint library, 4.5 MB) is compiled at -O0 on
 first need: 4.1 s and 7.7 s on a 2-core machine, against 9.5 s and 24.7 s at -O1
-(benchmarks/README.md, 2026-12-24, idle). Smaller ones compile at -O1. `pilotbdft compile`
-(`jobs.compile`, inside `compiling()`) builds every library at the optimised level: each
-C file at -O1, except a single function over 1 MB (`LARGE_UNIT_BYTES`), which stays at
--O0: -O1 costs 2-3x the compile and hardly speeds up where these are used (the adjoint
-library's Jacobian jacF: one optimisation 5.9 s of CPU against 6.1 s with jacF at -O1,
-and 8.6 s with every function at -O0, `benchmarks/native_levels.py --runtime`; the
-sweep's Jacobian: well under 0.1 s over a main job, benchmarks/README.md). A process
-loads the optimised file when there is one, else the -O0 file. So a first run finishes
+(benchmarks/README.md, 2026-12-24, idle). Smaller ones compile at -O1. -O0 costs run time:
+one a0 optimisation takes ~1.6x the CPU with the adjoint library at -O0 as at -O1, and
+~1.4x with only its Jacobian jacF at -O0 (`benchmarks/native_levels.py --runtime`).
+`pilotbdft compile` (`jobs.compile`, inside `compiling()`) builds every library at -O1; a
+process loads the -O1 file when there is one, else the -O0 file. So a first run finishes
 what it starts, and no later run stays on CasADi's VM.
 
 `native_library` puts several functions into one library, where `ca.external(name, path)`
@@ -70,7 +67,6 @@ OPTIMISED = ("-O1",)   # small functions, and everything `pilotbdft compile` bui
 QUICK = ("-O0",)       # large sources compiled on first need (see the module docstring)
 SHARED = ("-shared", "-fPIC")
 LARGE_SOURCE_BYTES = 1_000_000   # a library over this compiles at -O0 on first need
-LARGE_UNIT_BYTES = 1_000_000     # a function's C file over this compiles at -O0 always
 TIMEOUT_S = 600
 PROGRESS_S = 10.0
 BESIDE_NICENESS = 10   # compilers started by `beside` yield the CPU to the work they run beside
@@ -373,13 +369,10 @@ def _generate(held, fns, best: Path, quick: Path, cc, upgrade=False):
     srcs = _sources(list(fns()), best.stem.rsplit("_", 1)[0], tmp)
     size = sum(os.path.getsize(src) for src in srcs)
     lib, level = (quick, QUICK) if size > LARGE_SOURCE_BYTES and not upgrade else (best, OPTIMISED)
-    levels = [QUICK if os.path.getsize(src) > LARGE_UNIT_BYTES else level for src in srcs]
-    quick_part = sum(os.path.getsize(src) for src, lv in zip(srcs, levels) if lv != level)
-    how = f"{level[0]}" + (f", {quick_part / 1e6:.1f} MB of it at {QUICK[0]}" if quick_part else "")
     files = f" in {len(srcs)} files" if len(srcs) > 1 else ""
-    print(f"pilotbdft: compiling {lib.name} ({size / 1e6:.1f} MB of C{files} at {how}; "
+    print(f"pilotbdft: compiling {lib.name} ({size / 1e6:.1f} MB of C{files} at {level[0]}; "
           f"native code, once per machine; kept in {lib.parent})", file=sys.stderr, flush=True)
-    return functools.partial(_compile, _commands(cc, levels, srcs, Path(tmp) / lib.name),
+    return functools.partial(_compile, _commands(cc, level, srcs, Path(tmp) / lib.name),
                              Path(tmp) / lib.name, lib)
 
 
@@ -398,14 +391,13 @@ def _sources(fns, stem, folder):
     return sorted(srcs, key=os.path.getsize, reverse=True)
 
 
-def _commands(cc, levels, srcs, out: Path):
-    """The compiler runs that build `out` from `srcs` (each at its level of `levels`):
-    one (compile and link) for one source; else one `-c` per source, to run at the same
-    time, and the link."""
+def _commands(cc, level, srcs, out: Path):
+    """The compiler runs that build `out` from `srcs` at `level`: one (compile and link)
+    for one source; else one `-c` per source, to run at the same time, and the link."""
     if len(srcs) == 1:
-        return [[cc, *levels[0], *SHARED, srcs[0], "-o", str(out)]]
+        return [[cc, *level, *SHARED, srcs[0], "-o", str(out)]]
     objs = [os.path.splitext(src)[0] + ".o" for src in srcs]
-    return [*([cc, *lv, "-fPIC", "-c", src, "-o", obj] for lv, src, obj in zip(levels, srcs, objs)),
+    return [*([cc, *level, "-fPIC", "-c", src, "-o", obj] for src, obj in zip(srcs, objs)),
             [cc, *SHARED, *objs, "-o", str(out)]]
 
 

@@ -3,9 +3,9 @@
 `pilotbdft bdft` compiles what it needs when it first needs it, the two large libraries
 (the full model's Jacobian, for harmonic balance's Floquet and coupled steps, and the
 optimiser's CVODES adjoint library) at -O0, which builds 2.3-3.2x faster (`analysis.native`).
-This job builds every library of those models at the optimised level: -O1, but for a
-single function over 1 MB of C (those two Jacobians), which -O1 hardly speeds up where it
-is used (`analysis.native`); later runs load these libraries instead (benchmarks/README.md).
+This job builds every library of those models at -O1 (each library's functions as C files
+compiled at the same time), which later runs load instead: -O0 costs the optimiser ~1.6x
+its CPU (`benchmarks/native_levels.py --runtime`; benchmarks/README.md).
 """
 from __future__ import annotations
 
