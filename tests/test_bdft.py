@@ -265,11 +265,12 @@ def test_warm_up_builds_what_the_sweep_then_uses():
     runner = SweepRunner(build_pilot_model(params, with_pilot=False))
     runner.warm_up()
     eq = runner.eq
-    # the Jacobian as native code (compiled on first need), or the VM's without it: kept
+    # the Jacobian as native code (compiled on first need), or the VM's without it: kept;
+    # the symbolic one is built only when its serialized form is not kept (steady.space)
     kept = eq.__dict__["_memo"]
-    built = (settle_tools(eq), kept["jacobian"], kept["_native_rates"], kept["_native_jacobian"])
+    built = (settle_tools(eq), kept.get("jacobian"), kept["_native_rates"], kept["_native_jacobian"])
     ds = runner.run(Setting(pilot=False, amplitude=0.1), [1.0, 3.0])
-    assert built[0] is settle_tools(eq) and built[1] is kept["jacobian"]
+    assert built[0] is settle_tools(eq) and built[1] is kept.get("jacobian")
     assert built[2] is kept["_native_rates"]
     assert built[3] is kept["_native_jacobian"]
     G, _ = _bare_closed_form(params, [1.0, 3.0])

@@ -124,8 +124,9 @@ def kept(obj, name, make, keep_if=None):
 
 def prepare_model(eq):
     """Build (kept on eq) the Jacobian and the native rates every `PeriodicProblem` of eq
-    evaluates, so that one set up later, on any thread, only evaluates (~0.5 s, pilot)."""
-    model_jacobian(eq)   # with the symbolic Jacobian behind it
+    evaluates, so that one set up later, on any thread, only evaluates (~0.5 s, pilot,
+    when the Jacobian's serialized form is not kept yet: `jacobian_text`)."""
+    model_jacobian(eq)
     kept(eq, "_native_rates", lambda: native(eq.function()))
 
 
