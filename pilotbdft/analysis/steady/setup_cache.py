@@ -18,13 +18,32 @@ import zipfile
 
 import numpy as np
 
-__all__ = ["point_key", "kept_arrays"]
+__all__ = ["point_key", "kept_arrays", "rates_digest"]
 
 _UNREADABLE = (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile)
 
 
-def _rates_digest(eq) -> str:
-    """sha256 of the model's serialized rates, once per Equations object."""
+def rates_digest(eq) -> str:
+    """sha256 of the model's serialized rates (its ``ode`` function), once per Equations
+    object (serialising the pilot's takes ~0.02 s).
+
+    Parameters
+    ----------
+    eq : Equations
+        The model.
+
+    Returns
+    -------
+    str
+        64 hex digits.
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> eq = build_pilot_model(with_pilot=False).equations()
+    >>> rates_digest(eq) == hashlib.sha256(eq.function().serialize().encode()).hexdigest()
+    True
+    """
     from pilotbdft.bondgraph.memo import memo
     return memo(eq, "_rates_sha256",
                 lambda: hashlib.sha256(eq.function().serialize().encode()).hexdigest())
@@ -59,7 +78,7 @@ def point_key(eq, pvec, x_eq, *options) -> str:
 
     from pilotbdft._code import source_hash
     h = hashlib.sha256()
-    for part in (_rates_digest(eq), ca.__version__, source_hash("pilotbdft.analysis.steady.periodic"),
+    for part in (rates_digest(eq), ca.__version__, source_hash("pilotbdft.analysis.steady.periodic"),
                  *map(repr, options)):
         h.update(part.encode() + b"\0")
     for a in (pvec, x_eq):

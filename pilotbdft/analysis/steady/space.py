@@ -67,7 +67,8 @@ def _jacobian_key(base) -> str:
     import casadi as ca
 
     from pilotbdft._code import source_hash
-    return hashlib.sha256("\n".join([base.function().serialize(), ca.__version__,
+    from pilotbdft.analysis.steady.setup_cache import rates_digest
+    return hashlib.sha256("\n".join([rates_digest(base), ca.__version__,
                                      source_hash("pilotbdft.analysis.linear.modal")]).encode()
                           ).hexdigest()[:40]
 
