@@ -123,3 +123,25 @@ def test_a_batch_optimises_every_pilot_on_the_one_shared_model():
     ref = optimize_pilot(shared_runner(None, 1).pm, build_pilot_model(build_pilot(rows[1])),
                          kp=KP * rows[1]["kp_factor"], options=opts)
     np.testing.assert_allclose(res[1]["a0"], ref.a0, rtol=1e-12, atol=0)
+
+
+@pytest.mark.slow
+def test_the_last_fallback_runs_on_the_pilots_own_graph(models):
+    """Forward sensitivities (both backward solves failed) on the pilot's own graph: the
+    same function at the same numbers (the shared parameter vector's kp, kv, alpha, a0 and
+    l_op), so the same J and gradient, bit for bit, mapped onto the shared model's
+    parameters (zero elsewhere)."""
+    shared, own, _ = models
+    t = 0.05   # the shortest free response: forward sensitivities are slow on the VM
+    got = CostFunction(smoothed(shared, 1e-3), KP, T=t, pilot=own)
+    ref = CostFunction(smoothed(own, 1e-3), KP, T=t)
+    pv = got.params(np.linspace(0.0, 0.1, 16))
+    p_own = ref.params(np.zeros(16))
+    for k, sl in ref.eq.param_slices.items():
+        p_own[sl] = pv[got.eq.param_slices[k]]
+    J, g = got.graph["fg_forward"](pv)
+    J_ref, g_ref = (np.array(v).ravel() for v in ref.graph["fg_forward"](p_own))
+    assert float(J) == float(J_ref[0])
+    for k, sl in ref.eq.param_slices.items():
+        np.testing.assert_array_equal(g[got.eq.param_slices[k]], g_ref[sl])
+    assert np.count_nonzero(g) <= g_ref.size

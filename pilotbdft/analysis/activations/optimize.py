@@ -237,9 +237,11 @@ class CostFunction:
             from pilotbdft.analysis.activations.shared import pilot_values, shared_cost_graph
             values = pilot_values(pm, pilot)
             self._x_eq = eq.state_vector(pilot.initial_state(0.0))   # its operating point's start
+            own = pilot if pm.options.smooth_clip is None else smoothed(pilot, pm.options.smooth_clip)
             self.graph = shared_cost_graph(pm, theta0, T, c.rtol, c.atol, criterion,
                                            (self.weights, slot)).bind(
-                (eq.param_vector(values), eq.state_vector(pilot.initial_state(theta0))))
+                (eq.param_vector(values), eq.state_vector(pilot.initial_state(theta0))),
+                lambda: _cost_graph(own, theta0, T, c.rtol, c.atol, criterion, self.weights, slot))
         self.x0 = self.graph.x0
         self.base = eq.param_vector({"kp": kp, "kv": kv, "alpha": alpha, **values})
         if not self.graph.holds(self.base):

@@ -160,9 +160,10 @@ class PilotCost:
         self.terms = terms
         self._fns = {}
 
-    def bind(self, values_pose) -> "BoundCost":
+    def bind(self, values_pose, own=None) -> "BoundCost":
         """The graph of one pilot: (p_data, x0) its data-file parameter vector (kp, kv,
-        alpha, a0 at their defaults) and its start state."""
+        alpha, a0 at their defaults) and its start state; `own()` its own model's graph
+        (`graph._cost_graph`), for the last fallback only."""
         p_data, x0 = (np.asarray(v, float) for v in values_pose)
         inv = linear_invariants(self.eq, p_data, x0)
         off = np.abs(inv.M).copy()
@@ -171,7 +172,7 @@ class PilotCost:
         off[self.rows, self.cols] = 0.0
         if off.max(initial=0.0) > M_NOISE:
             raise NotShareable("the pilot's reduction has entries off the shared model's pattern")
-        return BoundCost(self, inv, x0)
+        return BoundCost(self, inv, x0, own)
 
     def __getitem__(self, name):
         """As `graph._CostGraph`, with (p, x0, m) for p."""
@@ -212,8 +213,8 @@ class PilotCost:
 class BoundCost:
     """One pilot's J functions on the shared graph: ``graph[name](p)`` as on its own."""
 
-    def __init__(self, shared, invariants, x0):
-        self.shared, self.invariants, self.x0 = shared, invariants, x0
+    def __init__(self, shared, invariants, x0, own=None):
+        self.shared, self.invariants, self.x0, self._own = shared, invariants, x0, own
         self.m = invariants.M[shared.rows, shared.cols]
 
     def holds(self, pvec) -> bool:
@@ -221,5 +222,25 @@ class BoundCost:
         return self.invariants.holds(self.shared.eq, pvec, self.x0)
 
     def __getitem__(self, name):
+        if name == "fg_forward" and self._own is not None:
+            return self._forward_on_own
         fn = self.shared[name]
         return lambda p: fn(p, self.x0, self.m)
+
+    def _forward_on_own(self, p):
+        """(J, dJ/dp) by forward sensitivities on the pilot's own graph (the last fallback
+        when both backward solves fail): its parameters (kp, kv, alpha, a0, l_op) are 35
+        directions, the shared model's 273, and on CasADi's VM that made it 2.5x faster
+        (47 against 115 s at T = 0.5, probe of 2026-12-24 05:00 UTC, load 4). The same
+        function as on the pilot's own model; the gradient is zero outside them."""
+        graph = self._own()
+        eq_s, eq_o = self.shared.eq, graph.eq
+        p = np.asarray(p, float).ravel()
+        p_own = np.array(eq_o.p_default, float).ravel()
+        for k, sl in eq_o.param_slices.items():
+            p_own[sl] = p[eq_s.param_slices[k]]
+        J, g_own = graph["fg_forward"](p_own)
+        g_own, g = np.array(g_own).ravel(), np.zeros(p.size)
+        for k, sl in eq_o.param_slices.items():
+            g[eq_s.param_slices[k]] = g_own[sl]
+        return J, g
