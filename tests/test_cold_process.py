@@ -76,32 +76,39 @@ def test_a_kept_operating_point_is_the_solved_one_or_none(pilot, tmp_path, monke
     assert len(list((tmp_path / "operating").glob("*.npz"))) == 2
 
 
-def test_the_kept_jacobian_text_is_the_symbolic_jacobians(tmp_path, monkeypatch):
-    """`steady.space.jacobian_text` (the name of the Jacobian's native library, kept so a
-    new process builds no symbolic Jacobian): the symbolic function's own serialization,
-    read back without building it; a damaged file is made again; the native Jacobian
-    loaded by that name evaluates as the symbolic one."""
+def test_the_jacobian_library_compiled_beside_is_the_one_loaded(tmp_path, monkeypatch):
+    """`steady.space`: the Jacobian's native library compiled by `native.beside` (as the
+    main job does) is the file a later model object loads, with no symbolic Jacobian built
+    and nothing compiled again; it evaluates as CasADi's VM on the symbolic Jacobian; and
+    another model's Jacobian gets another key."""
     import casadi as ca
+    from pilotbdft.analysis import native
     from pilotbdft.analysis.linear.modal import jacobian_function
     from pilotbdft.analysis.steady import space
     monkeypatch.setenv("PILOTBDFT_CACHE_DIR", str(tmp_path))
+    with native.beside(space.native_functions(build_pilot_model(with_pilot=False).equations())):
+        pass
+    compiled = sorted((tmp_path / "native").glob("*.so"))
+    assert [f.name.split("_")[0] for f in compiled] == ["lin", "ode"]
+
     eq = build_pilot_model(with_pilot=False).equations()
     symbolic = jacobian_function(eq)
-    assert space.jacobian_text(eq) == symbolic.serialize()
-    (kept,) = (tmp_path / "jacobian").glob("*.txt")
 
     def unbuilt(_):
         raise AssertionError("the symbolic Jacobian was built")
     monkeypatch.setattr(space, "jacobian_function", unbuilt)
-    assert space.jacobian_text(eq) == symbolic.serialize()
-    kept.write_text(kept.read_text()[:-10] + "damaged!!!")
-    monkeypatch.setattr(space, "jacobian_function", jacobian_function)
-    assert space.jacobian_text(eq) == symbolic.serialize()
-    fn = space.model_jacobian(eq)
-    x = np.linspace(0.1, 0.4, eq.nx)
-    args = (0.0, x, np.zeros(eq.u.numel()), eq.param_vector(None))
-    for got, want in zip(fn(*args), symbolic(*args)):
-        np.testing.assert_allclose(np.array(ca.DM(got)), np.array(ca.DM(want)), rtol=1e-14, atol=0)
+    fresh = build_pilot_model(with_pilot=False).equations()
+    fn = space.model_jacobian(fresh)
+    assert sorted((tmp_path / "native").glob("*.so")) == compiled
+    assert isinstance(fn, ca.Function) and fn.name() == "lin"
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        args = (0.0, rng.uniform(-0.5, 0.5, eq.nx), np.zeros(eq.u.numel()), eq.param_vector(None))
+        for got, want in zip(fn(*args), symbolic(*args)):
+            np.testing.assert_allclose(np.array(ca.DM(got)), np.array(ca.DM(want)),
+                                       rtol=1e-13, atol=1e-13)
+    assert space.jacobian_library(eq).key != space.jacobian_library(
+        build_pilot_model().equations()).key
 
 
 def test_a_kept_problem_setup_is_the_derived_one(pilot, tmp_path, monkeypatch):

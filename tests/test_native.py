@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from pilotbdft.analysis import native as nat
+from pilotbdft.analysis import _compilers
 
 
 def _fn(scale=1.0):
@@ -266,7 +267,7 @@ def test_a_timeout_kills_the_compiler_and_its_children(tmp_path):
     its child (gcc's cc1), not only the driver."""
     cc, pids = _sleepy_compiler(tmp_path)
     with pytest.raises(subprocess.TimeoutExpired):
-        nat._run_compiler([cc], timeout=1.0)
+        _compilers.run_compiler([cc], timeout=1.0)
     driver, child = _wait_for(pids)
     _wait_until(lambda: _gone(driver) and _gone(child), "compiler group killed")
 
@@ -283,7 +284,7 @@ def test_ctrl_c_while_compiling_kills_the_compiler_group(tmp_path, monkeypatch):
     # timeout, and no KeyboardInterrupt would be raised
     threading.Thread(target=lambda: (_wait_for(pids), interrupt._event.set()), daemon=True).start()
     with pytest.raises(KeyboardInterrupt):
-        nat._run_compiler([cc], timeout=GUARD_S)
+        _compilers.run_compiler([cc], timeout=GUARD_S)
     driver, child = _wait_for(pids)
     _wait_until(lambda: _gone(driver) and _gone(child), "compiler group killed")
 

@@ -37,8 +37,9 @@ The adjoint library's largest function, the Jacobian `jacF` (2.7 of its 4.5 MB),
 that compile; CVODES needs it native (without it CasADi derives it from the adjoint
 function: slower, and the optimiser ends elsewhere; `benchmarks/native_levels.py`).
 
-`beside(functions)` compiles functions on threads beside other work; a request for one
-of them before its compiler ends gets the function itself (CasADi's VM, same numbers)
+`beside(libraries)` compiles functions (or `Library` specs, named and keyed as
+`native_library` names and keys them) on threads beside other work; a request for one of
+them before its compiler ends gets the function itself (CasADi's VM, same numbers)
 instead of waiting, and the end of the block waits for the compilers.
 """
 from __future__ import annotations
@@ -49,26 +50,22 @@ import hashlib
 import logging
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
 import threading
-import time
 from pathlib import Path
+from typing import Callable, NamedTuple
 
 import casadi as ca
 
-from pilotbdft.analysis import interrupt
+from pilotbdft.analysis._compilers import SHARED, commands, compile_library
 
-__all__ = ["native", "native_library", "beside", "cache_dir", "compiling", "libraries"]
+__all__ = ["native", "native_library", "Library", "beside", "cache_dir", "compiling", "libraries"]
 
 OPTIMISED = ("-O1",)   # small functions, and everything `pilotbdft compile` builds
 QUICK = ("-O0",)       # large sources compiled on first need (see the module docstring)
-SHARED = ("-shared", "-fPIC")
 LARGE_SOURCE_BYTES = 1_000_000   # a library over this compiles at -O0 on first need
-TIMEOUT_S = 600
-PROGRESS_S = 10.0
 BESIDE_NICENESS = 10   # compilers started by `beside` yield the CPU to the work they run beside
 _LOCK = threading.RLock()
 _LOADED: dict = {}     # library file -> the external function loaded from it
@@ -88,6 +85,52 @@ def cache_dir() -> Path:
         base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
         root = os.path.join(base, "pilotbdft")
     return Path(root) / "native"
+
+
+class Library(NamedTuple):
+    """A native library to build: what `native_library` takes, as one value.
+
+    Attributes
+    ----------
+    name : str
+        The library's name (the start of its file name).
+    key : str
+        Text that determines its functions (hashed into the file name).
+    functions : callable
+        Returns the functions; called only when the library is compiled.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> x = ca.SX.sym("x")
+    >>> f = ca.Function("twice", [x], [2 * x])
+    >>> Library.of(f).name, Library.of(f).key == f.serialize()
+    ('twice', True)
+    """
+    name: str
+    key: str
+    functions: Callable[[], list]
+
+    @classmethod
+    def of(cls, fn: ca.Function) -> "Library":
+        """The library of one function, keyed by its serialized form (as `native` keys it).
+
+        Parameters
+        ----------
+        fn : casadi.Function
+
+        Returns
+        -------
+        Library
+
+        Examples
+        --------
+        >>> import casadi as ca
+        >>> x = ca.SX.sym("x")
+        >>> Library.of(ca.Function("neg", [x], [-x])).name
+        'neg'
+        """
+        return cls(fn.name(), fn.serialize(), lambda: [fn])
 
 
 def _compiler():
@@ -225,8 +268,8 @@ def _build_then_release(build, held, lock, name, best):
 
 
 @contextlib.contextmanager
-def beside(functions):
-    """Compile those of `functions` that are not in the cache on threads of this process
+def beside(libraries):
+    """Compile those of `libraries` that are not in the cache on threads of this process
     while the block runs: their C sources are generated at once, in this thread, and the
     compiler runs beside the block's work, at a lower CPU priority. `native(f)` while f's
     compiler runs does not wait for it: it returns f itself (the same numbers on CasADi's
@@ -236,8 +279,9 @@ def beside(functions):
 
     Parameters
     ----------
-    functions : sequence of casadi.Function
-        Functions the block (or what follows it) will ask `native` for.
+    libraries : sequence of casadi.Function or Library
+        Functions the block (or what follows it) will ask `native` for, or libraries it
+        will ask `native_library` for.
 
     Returns
     -------
@@ -255,8 +299,9 @@ def beside(functions):
     16.0
     """
     threads = []
-    for fn in functions:
-        _library(fn.name(), fn.serialize(), lambda fn=fn: [fn], later=threads)
+    for lib in libraries:
+        lib = lib if isinstance(lib, Library) else Library.of(lib)
+        _library(lib.name, lib.key, lib.functions, later=threads)
     try:
         yield
     finally:
@@ -287,8 +332,7 @@ def native(fn: ca.Function) -> ca.Function:
     >>> float(g(2.0))
     8.0
     """
-    text = fn.serialize()
-    lib = _library(fn.name(), text, lambda: [fn])
+    lib = _library(*Library.of(fn))
     if lib is None:
         return fn
     with _LOCK:
@@ -372,7 +416,7 @@ def _generate(held, fns, best: Path, quick: Path, cc, upgrade=False):
     files = f" in {len(srcs)} files" if len(srcs) > 1 else ""
     print(f"pilotbdft: compiling {lib.name} ({size / 1e6:.1f} MB of C{files} at {level[0]}; "
           f"native code, once per machine; kept in {lib.parent})", file=sys.stderr, flush=True)
-    return functools.partial(_compile, _commands(cc, level, srcs, Path(tmp) / lib.name),
+    return functools.partial(compile_library, commands(cc, level, srcs, Path(tmp) / lib.name),
                              Path(tmp) / lib.name, lib)
 
 
@@ -389,87 +433,3 @@ def _sources(fns, stem, folder):
             gen.add(f)
         srcs.append(gen.generate(folder + os.sep))
     return sorted(srcs, key=os.path.getsize, reverse=True)
-
-
-def _commands(cc, level, srcs, out: Path):
-    """The compiler runs that build `out` from `srcs` at `level`: one (compile and link)
-    for one source; else one `-c` per source, to run at the same time, and the link."""
-    if len(srcs) == 1:
-        return [[cc, *level, *SHARED, srcs[0], "-o", str(out)]]
-    objs = [os.path.splitext(src)[0] + ".o" for src in srcs]
-    return [*([cc, *level, "-fPIC", "-c", src, "-o", obj] for src, obj in zip(srcs, objs)),
-            [cc, *SHARED, *objs, "-o", str(out)]]
-
-
-def _compile(cmds, out: Path, lib: Path, nice=0) -> Path:
-    """Run the compiler commands `cmds` (under `nice` when it is > 0 and nice(1) exists):
-    all but the last at the same time (up to one per core), then the last (the link,
-    or the only command); then move `out` into place atomically (a reader finds either no
-    file or a whole one)."""
-    started = time.monotonic()
-    prefix = ["nice", "-n", str(nice)] if nice > 0 and shutil.which("nice") else []
-    *parts, last = [[*prefix, *cmd] for cmd in cmds]
-    if parts:
-        _run_compilers(parts, jobs=os.cpu_count() or 1, label=lib.name)
-    _run_compiler(last, label=lib.name)
-    os.replace(out, lib)
-    print(f"pilotbdft: compiled {lib.name} in {time.monotonic() - started:.1f} s",
-          file=sys.stderr, flush=True)
-    return lib
-
-
-def _run_compiler(cmd, timeout=TIMEOUT_S, label=None):
-    """Run the compiler command `cmd` and wait for it (`_run_compilers`)."""
-    _run_compilers([cmd], 1, timeout, label)
-
-
-def _run_compilers(cmds, jobs=1, timeout=TIMEOUT_S, label=None):
-    """Run the compiler commands `cmds`, up to `jobs` at once in the given order, each in
-    a process group of its own, and wait for them all. On a timeout (of the whole), a
-    failed command, a pending Ctrl-C (`interrupt.check`, also on another thread) or any
-    other exception while waiting, every group still running (the driver gcc and its
-    cc1, as) is killed before the error is raised. Their messages go to files: a pipe
-    could fill and stall them. A progress line on stderr every PROGRESS_S (for `label`)."""
-    pending, running = list(cmds), []
-    start = time.monotonic()
-    said = start
-    with contextlib.ExitStack() as files:
-        try:
-            while pending or running:
-                while pending and len(running) < max(1, jobs):
-                    cmd, err = pending.pop(0), files.enter_context(tempfile.TemporaryFile())
-                    running.append((subprocess.Popen(cmd, stdin=subprocess.DEVNULL,
-                                                     stdout=subprocess.DEVNULL, stderr=err,
-                                                     process_group=0), cmd, err))
-                try:
-                    running[0][0].wait(timeout=0.1)
-                except subprocess.TimeoutExpired:
-                    pass
-                for item in [r for r in running if r[0].poll() is not None]:
-                    running.remove(item)
-                    proc, cmd, err = item
-                    if proc.returncode:
-                        err.seek(0)
-                        raise subprocess.CalledProcessError(
-                            proc.returncode, cmd, stderr=err.read().decode(errors="replace"))
-                now = time.monotonic()
-                if (pending or running) and now > start + timeout:
-                    raise subprocess.TimeoutExpired(cmds[0], timeout)
-                if label and now - said >= PROGRESS_S:
-                    said = now
-                    print(f"pilotbdft: still compiling {label}, {now - start:.0f} s",
-                          file=sys.stderr, flush=True)
-                interrupt.check()
-        except BaseException:
-            for proc, _, _ in running:
-                _kill_group(proc)
-            raise
-
-
-def _kill_group(proc):
-    """SIGKILL to the compiler's process group (what is left of it), then reap the driver."""
-    try:
-        os.killpg(proc.pid, signal.SIGKILL)
-    except (ProcessLookupError, PermissionError):
-        pass
-    proc.wait()

@@ -21,7 +21,6 @@ FOLDERS = {
               "`pilotbdft compile` builds them ahead of time",
     "code": "import lists behind the code hashes in the cache's and store's keys (_code)",
     "operating": "operating points of sweeps from the reference pose (analysis.operating)",
-    "jacobian": "serialized symbolic Jacobians of the models (analysis.steady.space)",
     "steady": "harmonic balance's set-up at a point: A, B and the invariant leaf "
               "(analysis.steady.setup_cache)",
     "activations": "optimised a0 of runs without an output folder (jobs.linearize)",

@@ -10,7 +10,7 @@ from pilotbdft.analysis.linear.modal import jacobian_function
 from pilotbdft.analysis.native import native
 
 __all__ = ["FullSpace", "kept", "model_jacobian", "prepare_model", "native_functions",
-           "jacobian_text"]
+           "jacobian_library"]
 
 
 class FullSpace:
@@ -48,37 +48,21 @@ def model_jacobian(eq):
 
 def _native_jacobian(base):
     """``native(jacobian_function(base))``, without building the symbolic Jacobian when
-    its serialized form is kept (`jacobian_text`): the same library (named by that text),
-    loaded. Building it and serialising it for the library's name cost ~0.25 s each on
-    the pilot, a new process's largest setup cost."""
+    its library is in the cache: the library is keyed by what determines the function
+    (`jacobian_library`), not by its serialized form, whose building and serialising cost
+    ~0.25 s each on the pilot, a new process's largest setup cost."""
     import casadi as ca
 
     from pilotbdft.analysis.native import native_library
-    text = jacobian_text(base)
-    path = native_library("lin", text, lambda: [jacobian_function(base)])
+    path = native_library(*jacobian_library(base))
     return ca.external("lin", path) if path else jacobian_function(base)
 
 
-def _jacobian_key(base) -> str:
-    """What determines base's Jacobian function: its rates (the serialized `ode`
-    function), CasADi's version and the code that builds it (`pilotbdft._code`)."""
-    import hashlib
-
-    import casadi as ca
-
-    from pilotbdft._code import source_hash
-    from pilotbdft.analysis.steady.setup_cache import rates_digest
-    return hashlib.sha256("\n".join([rates_digest(base), ca.__version__,
-                                     source_hash("pilotbdft.analysis.linear.modal")]).encode()
-                          ).hexdigest()[:40]
-
-
-def jacobian_text(base) -> str:
-    """The serialized form of ``jacobian_function(base)`` (the name of its native
-    library), kept in the documented cache (``analysis.native.cache_dir().parent /
-    "jacobian"``, one file per `_jacobian_key`, with the text's sha256 checked on reading)
-    so that a later process needs neither the symbolic Jacobian nor its serialisation;
-    made, and kept, when missing.
+def jacobian_library(base):
+    """The native library of base's Jacobian function (`analysis.linear.modal
+    .jacobian_function`), keyed by what determines it: the model's rates (the sha256 of
+    its serialized ``ode`` function), CasADi's version and the source hash of the code
+    that builds it (`pilotbdft._code`).
 
     Parameters
     ----------
@@ -87,34 +71,27 @@ def jacobian_text(base) -> str:
 
     Returns
     -------
-    str
-        ``jacobian_function(base).serialize()``.
+    analysis.native.Library
+        Named "lin"; its functions are built only when it is compiled.
 
     Examples
     --------
     >>> from pilotbdft.pilot.assembly import build_pilot_model
-    >>> from pilotbdft.analysis.linear.modal import jacobian_function
     >>> eq = build_pilot_model(with_pilot=False).equations()
-    >>> jacobian_text(eq) == jacobian_function(eq).serialize()
-    True
+    >>> lib = jacobian_library(eq)
+    >>> lib.name, len(lib.key), lib.key == jacobian_library(eq).key
+    ('lin', 64, True)
     """
     import hashlib
 
-    from pilotbdft.analysis.native import cache_dir
-    from pilotbdft.io.files import atomic_text
-    path = cache_dir().parent / "jacobian" / f"{_jacobian_key(base)}.txt"
-    try:
-        digest, text = path.read_text().split("\n", 1)
-        if hashlib.sha256(text.encode()).hexdigest() == digest:
-            return text
-    except (OSError, ValueError):
-        pass   # not kept yet (or unreadable): made and kept again
-    text = jacobian_function(base).serialize()
-    try:
-        atomic_text(path, f"{hashlib.sha256(text.encode()).hexdigest()}\n{text}")
-    except OSError:
-        pass   # a cache that cannot be written costs the Jacobian next time, nothing else
-    return text
+    import casadi as ca
+
+    from pilotbdft._code import source_hash
+    from pilotbdft.analysis.native import Library
+    from pilotbdft.analysis.steady.setup_cache import rates_digest
+    key = hashlib.sha256("\n".join([rates_digest(base), ca.__version__,
+                                    source_hash("pilotbdft.analysis.linear.modal")]).encode())
+    return Library("lin", key.hexdigest(), lambda: [jacobian_function(base)])
 
 
 def kept(obj, name, make, keep_if=None):
@@ -126,14 +103,15 @@ def kept(obj, name, make, keep_if=None):
 def prepare_model(eq):
     """Build (kept on eq) the Jacobian and the native rates every `PeriodicProblem` of eq
     evaluates, so that one set up later, on any thread, only evaluates (~0.5 s, pilot,
-    when the Jacobian's serialized form is not kept yet: `jacobian_text`)."""
+    when the Jacobian's library is not in the cache yet: `jacobian_library`)."""
     model_jacobian(eq)
     kept(eq, "_native_rates", lambda: native(eq.function()))
 
 
 def native_functions(eq) -> list:
-    """The functions `prepare_model` makes native for eq (the full model's Jacobian and
-    eq's rates), for `analysis.native.beside` to compile them ahead of their first use.
+    """The libraries `prepare_model` loads for eq (the full model's Jacobian and eq's
+    rates), named and keyed as it asks for them, for `analysis.native.beside` to compile
+    them ahead of their first use.
 
     Parameters
     ----------
@@ -142,13 +120,14 @@ def native_functions(eq) -> list:
 
     Returns
     -------
-    list of casadi.Function
+    list of analysis.native.Library
 
     Examples
     --------
     >>> from pilotbdft.pilot.assembly import build_pilot_model
-    >>> [f.name() for f in native_functions(build_pilot_model(with_pilot=False).equations())]
+    >>> [lib.name for lib in native_functions(build_pilot_model(with_pilot=False).equations())]
     ['lin', 'ode']
     """
+    from pilotbdft.analysis.native import Library
     base = eq.full if isinstance(eq, ReducedEquations) else eq
-    return [jacobian_function(base), eq.function()]
+    return [jacobian_library(base), Library.of(eq.function())]
