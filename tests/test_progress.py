@@ -17,6 +17,9 @@ LINE = re.compile(r"^pilotbdft: progress: .+: \d+(/\d+)? \w+.*, \d+ s")
 def test_bdft_with_stderr_to_a_file_prints_progress_lines(tmp_path):
     log = tmp_path / "log"
     env = {k: v for k, v in os.environ.items() if k != "PILOTBDFT_PROGRESS"}
+    # On a warm cache the job ends in ~3 s, under the default 5 s interval, and a short run
+    # prints nothing by design; a short interval makes this run a long one for the bar.
+    env["PILOTBDFT_PROGRESS_SECONDS"] = "0.2"
     start = time.monotonic()
     with log.open("w") as err:
         proc = subprocess.Popen([sys.executable, "-m", "pilotbdft", "bdft", "--a0", "0.05",
