@@ -20,7 +20,8 @@ from pilotbdft.analysis.excitation import Axis, get_axis
 from pilotbdft.analysis.native import native_library
 from pilotbdft.analysis.solver_errors import SUNDIALS_QUIET
 
-__all__ = ["CycleIntegrator", "cycle_integrator", "CvodesOptions", "free_integrator", "native_oracle"]
+__all__ = ["CycleIntegrator", "cycle_integrator", "CvodesOptions", "free_integrator", "native_oracle",
+           "with_adjoint"]
 
 
 
@@ -170,6 +171,44 @@ def free_integrator(eq, t_grid, rtol=1e-7, atol=1e-9, quadrature=None,
     if o.native:
         oracle = native_oracle(oracle, opts)
     return ca.integrator("free", "cvodes", oracle, float(t_grid[0]), list(t_grid[1:]), opts)
+
+
+def with_adjoint(F: ca.Function) -> ca.Function:
+    """The integrator F with one adjoint direction: one call solves forward and backward.
+
+    CasADi builds this integrator for F's reverse mode (`F.reverse(1)` calls it), so its
+    adjoint outputs are the gradient an MX graph of F would give. Called directly, from
+    Python, a failed solve raises without CasADi printing the failing inner call's inputs
+    on stderr, which its nested-call path does (tens of kB per failure for the pilot). Its
+    forward solve is not F's step for step (the pilot's cost: 216 against 227 steps, qf
+    1e-6 apart at rtol 1e-6), so a value to compare with F's comes from F.
+
+    Parameters
+    ----------
+    F : casadi.Function
+        A CVODES integrator, as from `free_integrator`.
+
+    Returns
+    -------
+    casadi.Function
+        (x0, p, adj_xf, adj_qf, ...) -> (xf, qf, adj_x0, adj_p, ...): F's outputs, and
+        the adjoint sensitivities of ``adj_xf . xf + adj_qf . qf`` in x0 and p.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> t, x, u, p = ca.SX.sym("t"), ca.SX.sym("x"), ca.SX.sym("u"), ca.SX.sym("p")
+    >>> eq = SimpleNamespace(t=t, x=x, u=u, p=p, xdot=-p * x)
+    >>> A = with_adjoint(free_integrator(eq, [0.0, 1.0], 1e-10, 1e-12))
+    >>> out = A(x0=1.0, p=2.0, adj_xf=1.0)   # d/dp exp(-p) at p = 2: -exp(-2)
+    >>> round(float(out["adj_p"]), 8)
+    -0.13533528
+    """
+    found = [f for f in F.reverse(1).find_functions() if f.class_name() == F.class_name()]
+    if len(found) != 1:
+        raise RuntimeError(f"with_adjoint(): {F.name()}'s reverse mode holds {len(found)} "
+                           f"integrators of its class, not one")
+    return found[0]
 
 
 def native_oracle(oracle: ca.Function, opts: dict) -> ca.Function:

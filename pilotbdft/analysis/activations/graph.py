@@ -10,7 +10,7 @@ import numpy as np
 
 from pilotbdft.bondgraph.memo import memo
 from pilotbdft.bondgraph.reduction import reduce_states
-from pilotbdft.analysis.compiled import free_integrator
+from pilotbdft.analysis.compiled import free_integrator, with_adjoint
 
 __all__ = ["posture_vector", "cost_terms", "GRAPH_LOCK", "SOLVER"]
 
@@ -101,18 +101,23 @@ class _CostGraph:
         """Whether the eliminated relations hold at the parameter vector pvec."""
         return self.reduction.invariants.holds(self.eq, pvec, self.x0)
 
-    def _integrate(self, forward_ad=False, interpolation=None, native=False):
+    def _integrator(self, forward_ad=False, interpolation=None, native=False):
+        """CVODES on the reduced model, its start and the invariants' values c."""
         red = self.reduction
         F = free_integrator(red, np.array([0.0, self.T]), self.rtol, self.atol,
                             quadrature=self.terms, forward_ad=forward_ad,
                             interpolation=interpolation, native=native, **SOLVER)
+        return F, red.reduce_state(self.x0), ca.DM(red.invariants.values(self.x0))
+
+    def _integrate(self, forward_ad=False, interpolation=None, native=False):
+        F, x0, c = self._integrator(forward_ad, interpolation, native)
         p = ca.MX.sym("p", self.eq.p.numel())
-        c = ca.DM(red.invariants.values(self.x0))
-        sol = F(x0=red.reduce_state(self.x0), p=ca.vertcat(p, c))
+        sol = F(x0=x0, p=ca.vertcat(p, c))
         return p, {"qf": sol["qf"], "xf": self._expand(sol["xf"], c)}
 
     def __getitem__(self, name):
-        """"f": p -> (J, terms, x(T)); "fg": p -> (J, dJ/dp) by adjoint sensitivities;
+        """"f": p -> (J, terms, x(T)); "fg": p -> (J, dJ/dp) by adjoint sensitivities
+        (`adjoint_cost`);
         "fg_polynomial": the same with the forward trajectory interpolated by polynomials in
         the backward solve; "fg_forward": the same by forward sensitivities."""
         fn = self._fns.get(name)   # built: no lock (another thread may hold it for long)
@@ -124,15 +129,33 @@ class _CostGraph:
         return fn
 
     def _build(self, name):
+        if name in ("fg", "fg_polynomial"):
+            F, x0, c = self._integrator(interpolation="polynomial" if name == "fg_polynomial"
+                                        else None, native=True)
+            return adjoint_cost(F, self.w, self.eq.p.numel(), lambda p: (x0, ca.vertcat(p, c)))
         p, sol = self._integrate(forward_ad=name == "fg_forward",
                                  interpolation="polynomial" if name == "fg_polynomial" else None,
                                  native=name in ("fg", "fg_polynomial"))
         J = ca.dot(self.w, sol["qf"])
         if name == "f":
             return ca.Function("J", [p], [J, sol["qf"], sol["xf"]])
-        if name == "fg":
-            return ca.Function("J_grad", [p], [J, ca.gradient(J, p)])
         return ca.Function("J_grad_fwd", [p], [J, ca.jacobian(J, p).T])
+
+
+def adjoint_cost(F, w, n_p, arguments):
+    """p -> (J, dJ/dp), J = w . qf of the integrator F and its gradient by F's adjoint
+    integrator (`compiled.with_adjoint`), each called from Python at ``x0, p_F =
+    arguments(p)``; p is the first n_p entries of F's parameters, and the rest do not
+    depend on p. The same numbers as an MX graph of F and its gradient, which solves F,
+    then calls the adjoint integrator inside its reverse node; but a failed solve raises
+    without CasADi printing that inner call's inputs on stderr."""
+    A = with_adjoint(F)
+
+    def J_grad(*p):
+        x0, p_F = arguments(*p)
+        J = ca.dot(w, F(x0=x0, p=p_F)["qf"])
+        return J, A(x0=x0, p=p_F, adj_qf=w)["adj_p"][:n_p]
+    return J_grad
 
 
 GRAPH_LOCK = threading.RLock()   # held while CasADi graphs are built (never on two threads)

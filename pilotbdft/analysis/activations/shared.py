@@ -26,7 +26,7 @@ import numpy as np
 from pilotbdft.bondgraph.memo import memo
 from pilotbdft.bondgraph.reduction import linear_invariants
 from pilotbdft.analysis.compiled import free_integrator
-from pilotbdft.analysis.activations.graph import GRAPH_LOCK, SOLVER, cost_terms
+from pilotbdft.analysis.activations.graph import GRAPH_LOCK, SOLVER, adjoint_cost, cost_terms
 
 __all__ = ["optimize_pilot", "shared_cost_graph", "pilot_values", "NotShareable", "M_NOISE"]
 
@@ -195,6 +195,9 @@ class PilotCost:
         M = ca.MX(self.sparsity, m)
         x0_k = x0[self.kept.tolist()]
         c = x0[self.elim.tolist()] + ca.mtimes(M, x0_k)
+        if name in ("fg", "fg_polynomial"):   # the integrator's arguments, then one call
+            arguments = ca.Function("J_arguments", [p, x0, m], [x0_k, ca.vertcat(p, c, m)])
+            return adjoint_cost(F, self.w, self.eq.p.numel(), arguments)
         sol = F(x0=x0_k, p=ca.vertcat(p, c, m))
         J = ca.dot(self.w, sol["qf"])
         if name == "f":
@@ -202,8 +205,6 @@ class PilotCost:
             xf[self.kept.tolist()] = sol["xf"]
             xf[self.elim.tolist()] = c - ca.mtimes(M, sol["xf"])
             return ca.Function("J", [p, x0, m], [J, sol["qf"], xf])
-        if name == "fg":
-            return ca.Function("J_grad", [p, x0, m], [J, ca.gradient(J, p)])
         # forward sensitivities over all of p, as the pilot's own graph (also tried: only
         # the a0 and l_op directions the gradient needs, 32 of 273: not faster on CasADi's
         # VM, 158 against 115 s at T = 0.5, probe of 2026-12-24 05:00 UTC, load 4)
