@@ -15,7 +15,9 @@ marginal = (t(n2) - t(n1)) / (n2 - n1), median over --repeats, against one sweep
 nominal pilot at the same setting (`SweepRunner.run` on its own model, built and compiled
 before timing, one thread; repeated, so what depends on its point is kept; and at a new
 point, a0 moved by 1e-3, where its operating point, reduction and leaf are found anew, as for
-a new pilot); and 1000 x marginal / 2 for 2 cores. Then the marginal pilot's
+a new pilot); and 1000 x marginal / 2 for 2 cores. The jobs and the new-point sweep run on a
+fresh cache folder with the machine's native code linked in (`_nothing_kept`): the same
+pilots recur in each repeat, and no point of an earlier one is kept. Then the marginal pilot's
 time by part (equilibrium, harmonic-balance setup and frequencies, store writes, ...).
 With `--a0 optimised` the jobs optimise a0 per pilot (eq. 59, the gradient method at its
 defaults) on the shared model's one J graph and native library (compiled by the warm-up
@@ -33,6 +35,7 @@ Machines are noisy (other jobs share the cores): compare ratios, run twice.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import os
 import shutil
@@ -128,12 +131,34 @@ class _Parts:
             setattr(obj, attr, f)
 
 
+@contextlib.contextmanager
+def _nothing_kept():
+    """A fresh cache folder, its native/ the machine's: compiled code stays (it is per
+    machine), but no operating point, A, B or leaf of an earlier run is kept, so every
+    pilot's point is solved as in a first population run (the same pilots recur in every
+    repeat and in every run of this script: `sample_population(n, seed=1)`)."""
+    from pilotbdft.analysis.native import cache_dir
+    native = cache_dir()
+    native.mkdir(parents=True, exist_ok=True)
+    before = os.environ.get("PILOTBDFT_CACHE_DIR")
+    with tempfile.TemporaryDirectory(prefix="popcache_") as d:
+        os.symlink(native, Path(d) / "native")
+        os.environ["PILOTBDFT_CACHE_DIR"] = d
+        try:
+            yield
+        finally:
+            if before is None:
+                os.environ.pop("PILOTBDFT_CACHE_DIR", None)
+            else:
+                os.environ["PILOTBDFT_CACHE_DIR"] = before
+
+
 def _inline_job(n, freqs, a0=A0):
     """(wall seconds, CPU seconds, wall seconds per part) of the inline population job on
     n sampled pilots (+ the nominal); a0 None: optimised per pilot."""
     out = Path(tempfile.mkdtemp(prefix=f"popmarg{n}_"))
     try:
-        with _Parts() as parts:
+        with _nothing_kept(), _Parts() as parts:
             t0, c0 = time.perf_counter(), time.process_time()
             population_job(sample_population(n, seed=1), [SETTING], freqs, out, a0=a0,
                            execution=Execution(scheduler="inline", threads=1, progress=False))
@@ -162,9 +187,10 @@ def part0(freqs, sizes, repeats, a0=A0):
         cpu_sweeps.append(time.process_time() - c0)
         # the same sweep at a point of its own, as a new pilot's: a0 moved by 1e-3 per
         # repeat, so its operating point, reduction and leaf are found anew (nothing kept)
-        t0 = time.perf_counter()
-        runner.run(SETTING, list(freqs), [A0[0] + 1e-3 * (len(fresh) + 1)] * len(A0))
-        fresh.append(time.perf_counter() - t0)
+        with _nothing_kept():
+            t0 = time.perf_counter()
+            runner.run(SETTING, list(freqs), [A0[0] + 1e-3 * (len(fresh) + 1)] * len(A0))
+            fresh.append(time.perf_counter() - t0)
         (t1, c1, p1), (t2, c2, p2) = _inline_job(n1, freqs, a0), _inline_job(n2, freqs, a0)
         marginal.append((t2 - t1) / (n2 - n1))
         cpu_marginal.append((c2 - c1) / (n2 - n1))
@@ -205,10 +231,11 @@ def part3(freqs, sizes, workers):
     for n in sizes:
         out = Path(tempfile.mkdtemp(prefix=f"popcluster{n}_"))
         try:
-            t0 = time.perf_counter()
-            ds = population_job(sample_population(n, seed=1), [SETTING], freqs, out, a0=A0,
-                                execution=Execution(workers=workers, threads=1, progress=False))
-            walls[n] = time.perf_counter() - t0
+            with _nothing_kept():   # set before the workers start: they inherit it
+                t0 = time.perf_counter()
+                ds = population_job(sample_population(n, seed=1), [SETTING], freqs, out, a0=A0,
+                                    execution=Execution(workers=workers, threads=1, progress=False))
+                walls[n] = time.perf_counter() - t0
             ok = int((ds["status"].values == 1).sum())
         finally:
             shutil.rmtree(out, ignore_errors=True)
