@@ -97,7 +97,7 @@ PARTS = (("data document and scaling", "pilotbdft.analysis.population.envelopes"
          ("harmonic balance: the frequencies", "pilotbdft.analysis.steady.periodic", "PeriodicProblem", "solve"),
          ("marched frequencies", "pilotbdft.analysis.steady.marching", None, "steady_states"),
          ("store writes", "pilotbdft.jobs.population", None, "_write"),
-         ("a0 optimisation (shared model)", "pilotbdft.analysis.activations.shared", None,
+         ("a0 optimisation (shared model)", "pilotbdft.analysis.activations.optimize", None,
           "optimize_pilot"))
 
 

@@ -21,7 +21,7 @@ import pytest
 
 from pilotbdft.analysis.activations.optimize import CostFunction, optimize_activations, smoothed
 from pilotbdft.analysis.activations.options import OptimizeOptions
-from pilotbdft.analysis.activations.shared import optimize_pilot
+from pilotbdft.analysis.activations.optimize import optimize_pilot
 from pilotbdft.analysis.population.sampling import Spread, pilot_document, sample_population
 
 RTOL = 1e-6                       # CostOptions().rtol, CVODES' relative tolerance of J

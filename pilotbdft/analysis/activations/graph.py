@@ -12,7 +12,8 @@ from pilotbdft.bondgraph.memo import memo
 from pilotbdft.bondgraph.reduction import reduce_states
 from pilotbdft.analysis.compiled import free_integrator, with_adjoint
 
-__all__ = ["posture_vector", "cost_terms", "GRAPH_LOCK", "SOLVER"]
+__all__ = ["posture_vector", "cost_terms", "cost_weights", "work_scale", "smoothed",
+           "adjoint_cost", "COST_SCALINGS", "POSTURE_SCALE", "GRAPH_LOCK", "SOLVER"]
 
 
 def posture_vector(pm, x):
@@ -143,12 +144,41 @@ class _CostGraph:
 
 
 def adjoint_cost(F, w, n_p, arguments):
-    """p -> (J, dJ/dp), J = w . qf of the integrator F and its gradient by F's adjoint
-    integrator (`compiled.with_adjoint`), each called from Python at ``x0, p_F =
-    arguments(p)``; p is the first n_p entries of F's parameters, and the rest do not
-    depend on p. The same numbers as an MX graph of F and its gradient, which solves F,
-    then calls the adjoint integrator inside its reverse node; but a failed solve raises
-    without CasADi printing that inner call's inputs on stderr."""
+    """p -> (J, dJ/dp): J = w . qf of the integrator F, its gradient by F's adjoint
+    integrator (`compiled.with_adjoint`), each called from Python.
+
+    The same numbers as an MX graph of F and its gradient, which solves F, then calls the
+    adjoint integrator inside its reverse node; but a failed solve raises without CasADi
+    printing that inner call's inputs on stderr.
+
+    Parameters
+    ----------
+    F : casadi.Function
+        A CVODES integrator with a quadrature (`compiled.free_integrator`).
+    w : casadi.DM
+        The weights of the quadratures in J.
+    n_p : int
+        How many of F's parameters, from the first, are the p of the gradient; the rest
+        must not depend on p.
+    arguments : callable
+        ``arguments(*p) -> (x0, p_F)``: F's start and parameters.
+
+    Returns
+    -------
+    callable
+        ``J_grad(*p) -> (J, dJ/dp)``, as casadi.DM.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> from pilotbdft.analysis.compiled import free_integrator
+    >>> t, x, u, k = ca.SX.sym("t"), ca.SX.sym("x"), ca.SX.sym("u"), ca.SX.sym("k")
+    >>> eq = SimpleNamespace(t=t, x=x, u=u, p=k, xdot=-k * x)
+    >>> F = free_integrator(eq, [0.0, 1.0], 1e-10, 1e-12, quadrature=x)
+    >>> J, g = adjoint_cost(F, ca.DM(1.0), 1, lambda k: (1.0, k))(1.0)   # (1 - e^-k) / k
+    >>> round(float(J), 6), round(float(g), 6)                          # and its slope
+    (0.632121, -0.264241)
+    """
     A = with_adjoint(F)
 
     def J_grad(*p):
@@ -156,6 +186,104 @@ def adjoint_cost(F, w, n_p, arguments):
         J = ca.dot(w, F(x0=x0, p=p_F)["qf"])
         return J, A(x0=x0, p=p_F, adj_qf=w)["adj_p"][:n_p]
     return J_grad
+
+
+COST_SCALINGS = ("si", "normalised")
+POSTURE_SCALE = np.radians(1.0)   # rad; assumption: a 1 deg posture error is "noticeable"
+
+
+def cost_weights(pm, cost_scaling="si", q=1.0, p=1.0, posture_scale=POSTURE_SCALE):
+    """Weights (posture, work) of J.
+
+    "si": eq. (59) as printed, q and p on the SI terms. "normalised": each term divided by
+    the square of a stated scale, so that a posture error of `posture_scale` (rad) costs as
+    much as a total muscle work equal to the work of lifting the arm's weight through that
+    angle, W_s = (m_humerus + m_forearm) g |shoulder-wrist| posture_scale (J).
+
+    Parameters
+    ----------
+    pm : PilotModel
+        The model (its masses and posture, for "normalised").
+    cost_scaling : {"si", "normalised"}
+        The scaling of the two terms.
+    q, p : float
+        Eq. (58)'s weights on posture and work.
+    posture_scale : float
+        The posture error of the normalised scaling, rad.
+
+    Returns
+    -------
+    tuple of float
+        (posture weight, work weight).
+
+    Examples
+    --------
+    >>> cost_weights(None, "si", q=2.0)
+    (2.0, 1.0)
+    """
+    if cost_scaling == "si":
+        return float(q), float(p)
+    if cost_scaling != "normalised":
+        raise ValueError(f"cost_scaling must be one of {COST_SCALINGS}, got {cost_scaling!r}")
+    return float(q) / posture_scale ** 2, float(p) / work_scale(pm, posture_scale) ** 2
+
+
+def work_scale(pm, posture_scale=POSTURE_SCALE) -> float:
+    """W_s of the normalised cost: the arm's weight lifted through posture_scale.
+
+    Parameters
+    ----------
+    pm : PilotModel
+        The model (humerus and forearm masses, shoulder and wrist).
+    posture_scale : float
+        The angle, rad.
+
+    Returns
+    -------
+    float
+        W_s, J.
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> round(work_scale(build_pilot_model()), 3)   # 3.34 kg, 9.81 m/s^2, 0.453 m, 1 deg
+    0.259
+    """
+    par = pm.params
+    mass = par.bodies["humerus"].mass + par.bodies["forearm"].mass
+    reach = float(np.linalg.norm(np.asarray(par.posture.wrist) - np.asarray(par.posture.shoulder)))
+    return float(mass * np.linalg.norm(par.gravity) * reach * posture_scale)
+
+
+def smoothed(pm, width):
+    """The model with its activation clip smoothed (softplus of `width`), built once per
+    model and kept on it.
+
+    Parameters
+    ----------
+    pm : PilotModel
+        The model.
+    width : float
+        The softplus width of the smoothed clip.
+
+    Returns
+    -------
+    PilotModel
+        The smoothed copy (the same one on every call).
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> pm = build_pilot_model()
+    >>> smoothed(pm, 1e-3) is smoothed(pm, 1e-3)
+    True
+    """
+    def make():
+        model = pm.rebuild(smooth_clip=width)
+        # the clip does not change the geometry: share the solved initial poses
+        memo(model, "poses", lambda: memo(pm, "poses", dict))
+        return model
+    return memo(pm, ("smoothed", width), make)
 
 
 GRAPH_LOCK = threading.RLock()   # held while CasADi graphs are built (never on two threads)

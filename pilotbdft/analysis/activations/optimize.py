@@ -28,8 +28,9 @@ import numpy as np
 
 from pilotbdft.bondgraph.memo import memo
 from pilotbdft.analysis.equilibrium import configuration_sensitivity
-from pilotbdft.analysis.activations.graph import (GRAPH_LOCK, _cost_graph, _static_posture,
-                                                  posture_vector)
+from pilotbdft.analysis.activations.graph import (COST_SCALINGS, GRAPH_LOCK, POSTURE_SCALE,
+                                                  _cost_graph, _static_posture, cost_weights,
+                                                  posture_vector, smoothed, work_scale)
 from pilotbdft.analysis.activations.options import (CostOptions, OptimizeOptions,
                                                     optimizer_settings, with_changes)
 from pilotbdft.analysis.operating import (equilibrium_sensitivity, lengths_sensitivity,
@@ -37,12 +38,11 @@ from pilotbdft.analysis.operating import (equilibrium_sensitivity, lengths_sensi
 
 __all__ = ["METHODS", "STARTS", "COST_SCALINGS", "POSTURE_SCALE", "OptimResult", "posture_vector",
            "cost_weights", "work_scale", "CostFunction", "optimize_activations",
-           "prepare", "smoothed", "GRAPH_LOCK", "CostOptions", "OptimizeOptions", "optimizer_settings"]
+           "optimize_pilot", "prepare", "smoothed", "GRAPH_LOCK", "CostOptions", "OptimizeOptions",
+           "optimizer_settings"]
 
 METHODS = ("gradient", "nelder-mead")
 STARTS = ("zero", "static")
-COST_SCALINGS = ("si", "normalised")
-POSTURE_SCALE = np.radians(1.0)   # rad; assumption: a 1 deg posture error is "noticeable"
 
 
 @dataclass
@@ -103,27 +103,6 @@ class OptimResult:
         doc = muscle_keyed(json_ready({**doc, "units": units}), list(self.labels),
                            ("a0", "activations", "l_op_m"))
         return json.dumps(doc, indent=2, allow_nan=False)
-
-
-def cost_weights(pm, cost_scaling="si", q=1.0, p=1.0, posture_scale=POSTURE_SCALE):
-    """Weights (posture, work) of J. "si": eq. (59) as printed, q and p on the SI terms.
-    "normalised": each term divided by the square of a stated scale, so that a posture
-    error of `posture_scale` (rad) costs as much as a total muscle work equal to the work
-    of lifting the arm's weight through that angle, W_s = (m_humerus + m_forearm) g
-    |shoulder-wrist| posture_scale (J)."""
-    if cost_scaling == "si":
-        return float(q), float(p)
-    if cost_scaling != "normalised":
-        raise ValueError(f"cost_scaling must be one of {COST_SCALINGS}, got {cost_scaling!r}")
-    return float(q) / posture_scale ** 2, float(p) / work_scale(pm, posture_scale) ** 2
-
-
-def work_scale(pm, posture_scale=POSTURE_SCALE) -> float:
-    """W_s (J) of the normalised cost: the arm's weight lifted through posture_scale."""
-    par = pm.params
-    mass = par.bodies["humerus"].mass + par.bodies["forearm"].mass
-    reach = float(np.linalg.norm(np.asarray(par.posture.wrist) - np.asarray(par.posture.shoulder)))
-    return mass * float(np.linalg.norm(par.gravity)) * reach * posture_scale
 
 
 def prepare(pm, slots=(0,), method="gradient", options: OptimizeOptions | None = None,
@@ -362,17 +341,6 @@ class CostFunction:
         return float(np.linalg.norm(posture_vector(self.pm, xT)))
 
 
-def smoothed(pm, width):
-    """The model with its activation clip smoothed (softplus of `width`), built once per
-    model and kept on it."""
-    def make():
-        model = pm.rebuild(smooth_clip=width)
-        # the clip does not change the geometry: share the solved initial poses
-        memo(model, "poses", lambda: memo(pm, "poses", dict))
-        return model
-    return memo(pm, ("smoothed", width), make)
-
-
 def _kp_off(eq, p):
     p = np.array(p, float)
     for k in ("kp", "kv"):
@@ -426,9 +394,47 @@ def optimize_activations(pm, method="gradient", kp=0.0, kv=0.0, alpha=1.0,
     return _optimize(pm, method, (kp, kv, alpha), o, callback)
 
 
+def optimize_pilot(pm, pilot, method="gradient", kp=0.0, kv=0.0, alpha=1.0, options=None):
+    """Minimise J of eq. (59) over a0 for another pilot on the symbolic model pm.
+
+    As `optimize_activations` on the pilot's own model, but J's functions are
+    pm's (and those of its smoothed copy), built and compiled once for every pilot.
+
+    Parameters
+    ----------
+    pm : PilotModel
+        A model whose data-file quantities are symbolic (``symbolic="all"``), with the
+        reflex read about the operating point.
+    pilot : PilotModel
+        The pilot's own numeric model (its quantities, poses and cost weights).
+    method : {"gradient", "nelder-mead"}
+        As in `optimize_activations`.
+    kp, kv : float
+        Reflex gains (eq. 57).
+    alpha : float
+        Factor on the passive stiffness and damping of the alpha joints.
+    options : OptimizeOptions, optional
+        As in `optimize_activations` (the "work" criterion only).
+
+    Returns
+    -------
+    OptimResult
+        The pilot's optimised a0, J and its breakdown.
+
+    Examples
+    --------
+    >>> from pilotbdft.pilot.assembly import build_pilot_model
+    >>> res = optimize_pilot(build_pilot_model(symbolic="all"), build_pilot_model(), kp=0.5,
+    ...                      options=OptimizeOptions(T=0.2, maxiter=1))
+    >>> len(res.a0), all(0 <= a <= 1 for a in res.a0)
+    (16, True)
+    """
+    return _optimize(pm, method, (kp, kv, alpha), options or OptimizeOptions(), pilot=pilot)
+
+
 def _optimize(pm, method, reflex, o: OptimizeOptions, callback=None, pilot=None):
     """`optimize_activations` (reflex: kp, kv, alpha), or with `pilot` another pilot on
-    the symbolic model pm (`activations.shared.optimize_pilot`)."""
+    the symbolic model pm (`optimize_pilot`)."""
     kp, kv, alpha = reflex
     starts, maxiter, seed, smooth_clip, start, slot = (o.starts, o.maxiter, o.seed,
                                                         o.smooth_clip, o.start, o.slot)

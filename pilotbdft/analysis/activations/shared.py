@@ -28,7 +28,7 @@ from pilotbdft.bondgraph.reduction import linear_invariants
 from pilotbdft.analysis.compiled import free_integrator
 from pilotbdft.analysis.activations.graph import GRAPH_LOCK, SOLVER, adjoint_cost, cost_terms
 
-__all__ = ["optimize_pilot", "shared_cost_graph", "pilot_values", "NotShareable", "M_NOISE"]
+__all__ = ["shared_cost_graph", "pilot_values", "NotShareable", "M_NOISE"]
 
 # entries of a fitted M below this are the fit's round-off: measured at most 7e-11 on
 # sampled pilots (probe of 4 ANSUR pilots, 2026-12-24), real entries at least 4e-6
@@ -37,47 +37,6 @@ M_NOISE = 1e-8
 
 class NotShareable(ValueError):
     """This pilot, or this cost, cannot run on the shared model (its own model can)."""
-
-
-def optimize_pilot(pm, pilot, method="gradient", kp=0.0, kv=0.0, alpha=1.0, options=None):
-    """Minimise J of eq. (59) over a0 for another pilot on the symbolic model pm.
-
-    As `optimize.optimize_activations` on the pilot's own model, but J's functions are
-    pm's (and those of its smoothed copy), built and compiled once for every pilot.
-
-    Parameters
-    ----------
-    pm : PilotModel
-        A model whose data-file quantities are symbolic (``symbolic="all"``), with the
-        reflex read about the operating point.
-    pilot : PilotModel
-        The pilot's own numeric model (its quantities, poses and cost weights).
-    method : {"gradient", "nelder-mead"}
-        As in `optimize_activations`.
-    kp, kv : float
-        Reflex gains (eq. 57).
-    alpha : float
-        Factor on the passive stiffness and damping of the alpha joints.
-    options : OptimizeOptions, optional
-        As in `optimize_activations` (the "work" criterion only).
-
-    Returns
-    -------
-    OptimResult
-        The pilot's optimised a0, J and its breakdown.
-
-    Examples
-    --------
-    >>> from pilotbdft.pilot.assembly import build_pilot_model
-    >>> from pilotbdft.analysis.activations.options import OptimizeOptions
-    >>> res = optimize_pilot(build_pilot_model(symbolic="all"), build_pilot_model(), kp=0.5,
-    ...                      options=OptimizeOptions(T=0.2, maxiter=1))
-    >>> len(res.a0), all(0 <= a <= 1 for a in res.a0)
-    (16, True)
-    """
-    from pilotbdft.analysis.activations.optimize import _optimize
-    from pilotbdft.analysis.activations.options import OptimizeOptions
-    return _optimize(pm, method, (kp, kv, alpha), options or OptimizeOptions(), pilot=pilot)
 
 
 def pilot_values(pm, pilot) -> dict:

@@ -177,7 +177,8 @@ def _sweep(params, task: PilotTask) -> dict:
     from pilotbdft.pilot.assembly import build_pilot_model
     from pilotbdft.pilot.symbolic import model_quantities
     from pilotbdft.analysis.activations.optimize import optimize_activations
-    from pilotbdft.analysis.activations.shared import NotShareable, optimize_pilot
+    from pilotbdft.analysis.activations.optimize import optimize_pilot
+    from pilotbdft.analysis.activations.shared import NotShareable
     from pilotbdft.analysis.steady.sweep import SweepOptions, SweepRunner
     setting = _pilot_setting(task)
     pm = build_pilot_model(params)  # numeric: this pilot's poses (and its own model's fallback)
