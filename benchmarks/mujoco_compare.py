@@ -59,7 +59,8 @@ import numpy as np  # noqa: E402
 from pilotbdft.analysis.operating import reflex_params  # noqa: E402
 from pilotbdft.analysis.equilibrium import settle  # noqa: E402
 from pilotbdft.analysis.steady.marching import fit_harmonic  # noqa: E402
-from pilotbdft.analysis.steady.periodic import PeriodicProblem, periodic_sweep  # noqa: E402
+from pilotbdft.analysis.steady.periodic import PeriodicProblem  # noqa: E402
+from pilotbdft.analysis.steady.solve import periodic_sweep  # noqa: E402
 from pilotbdft.io.mjcf import stick_rollout, to_mjcf  # noqa: E402
 from pilotbdft.io.mjcf_passive import ForcedRun, cycle_fit  # noqa: E402
 from pilotbdft.pilot.assembly import build_pilot_model  # noqa: E402

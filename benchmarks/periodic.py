@@ -58,7 +58,8 @@ from pilotbdft.analysis.steady.sweep import SweepOptions  # noqa: E402
 from pilotbdft.analysis.compiled import cycle_integrator  # noqa: E402
 from pilotbdft.analysis.linear.modal import linear_model, transfer  # noqa: E402
 from pilotbdft.analysis.operating import reflex_params  # noqa: E402
-from pilotbdft.analysis.steady.periodic import PeriodicProblem, periodic_sweep  # noqa: E402
+from pilotbdft.analysis.steady.periodic import PeriodicProblem  # noqa: E402
+from pilotbdft.analysis.steady.solve import periodic_sweep  # noqa: E402
 from pilotbdft.bondgraph.reduction import reduce_states  # noqa: E402
 from pilotbdft.pilot.assembly import build_pilot_model  # noqa: E402
 

@@ -11,7 +11,8 @@ mujoco = pytest.importorskip("mujoco")
 
 from pilotbdft.analysis.equilibrium import settle  # noqa: E402
 from pilotbdft.analysis.steady.marching import fit_harmonic  # noqa: E402
-from pilotbdft.analysis.steady.periodic import PeriodicProblem, periodic_sweep  # noqa: E402
+from pilotbdft.analysis.steady.periodic import PeriodicProblem  # noqa: E402
+from pilotbdft.analysis.steady.solve import periodic_sweep  # noqa: E402
 from pilotbdft.io.mjcf import STICK_JOINT  # noqa: E402
 from pilotbdft.io.mjcf_passive import (BallSprings, anchor_mjcf, ball_forced_response,  # noqa: E402
                                        settled_state)

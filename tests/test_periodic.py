@@ -16,7 +16,8 @@ from scipy.integrate import solve_ivp
 from pilotbdft.analysis.equilibrium import settle
 from pilotbdft.analysis.steady.marching import fit_harmonic, spectrum
 from pilotbdft.analysis.linear.modal import linear_bdft, modal_split, transfer
-from pilotbdft.analysis.steady.periodic import PIN_DECAY, PeriodicProblem, periodic_sweep
+from pilotbdft.analysis.steady.periodic import PIN_DECAY, PeriodicProblem
+from pilotbdft.analysis.steady.solve import periodic_sweep
 
 
 def _toy(xdot_fn, nx, params=()):

@@ -23,7 +23,7 @@ from pilotbdft._lazy import lazy_exports
 _EXPORTS = {
     "parse_freqs": "steady.marching", "fit_harmonic": "steady.marching", "spectrum": "steady.marching", "steady_states": "steady.marching",
     "Setting": "steady.sweep", "SweepRunner": "steady.sweep",
-    "periodic_steady_states": "steady.periodic",
+    "periodic_steady_states": "steady.solve",
     "operating_point": "operating", "reflex_params": "operating",
     "linearize": "linear.modal", "modes": "linear.modal", "linear_bdft": "linear.modal",
     "linearize_pilot": "linear.statespace",

@@ -20,7 +20,7 @@ from pilotbdft.analysis.equilibrium import EQUILIBRIUM_STEPS, settle
 from pilotbdft.analysis.solver_errors import (SolverError, solver_call as _solver_call)   # SolverError: for callers
 
 __all__ = ["HarmonicFit", "fit_harmonic", "spectrum", "SteadyState", "SolverError", "steady_states",
-           "SteadyStateProblem",
+           "SteadyStateProblem", "SweepIO",
            "parse_freqs", "CLEAR_DECAY", "EQUILIBRIUM_STEPS"]
 
 
@@ -112,7 +112,7 @@ def _remaining(changes, previous, cycles_per_chunk):
 @dataclass(frozen=True)
 class SteadyStateProblem:
     """One setting's forced response, as `steady_states` and
-    `periodic.periodic_steady_states` solve it at every frequency.
+    `solve.periodic_steady_states` solve it at every frequency.
 
     Parameters
     ----------
@@ -156,12 +156,35 @@ class SteadyStateProblem:
         return cls(cycle_integrator(eq), x_eq, pvec, amplitude, eq.state_slices[pm.stick_state].start)
 
 
+@dataclass(frozen=True)
+class SweepIO:
+    """Where a sweep's units come from and go, and how it reports.
+
+    Parameters
+    ----------
+    done : dict or None
+        freq_key -> (row, spectrum[, carry]) of units already computed.
+    on_unit : callable or None
+        Called as on_unit(row, spectrum, carry) for each new unit as soon as it is finished.
+    progress : object or None
+        Has update(n); one step per frequency.
+    check : callable or None
+        Called between chunks; it may raise to stop.
+
+    Examples
+    --------
+    >>> SweepIO().done is None
+    True
+    """
+    done: dict | None = None
+    on_unit: object = None
+    progress: object = None
+    check: object = None
+
+
 def _io(io):
     """io, or an empty SweepIO."""
-    if io is None:
-        from pilotbdft.analysis.steady.sweep import SweepIO   # here: sweep imports this module
-        io = SweepIO()
-    return io
+    return SweepIO() if io is None else io
 
 
 def steady_states(problem: SteadyStateProblem, freqs, options=None, io=None) -> dict:

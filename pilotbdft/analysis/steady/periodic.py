@@ -61,11 +61,10 @@ from pilotbdft.analysis.steady.samples import (flag as _flag, follow_first_harmo
                                                resample as _resample, trig_eval as _trig_eval,
                                                upsample as _upsample)
 from pilotbdft.analysis.steady.space import FullSpace, kept, model_jacobian, prepare_model
-from pilotbdft.analysis.steady.solve import periodic_steady_states, periodic_sweep
 from pilotbdft.analysis.steady.tolerances import HB_TOL, PIN_DECAY
 
-__all__ = ["HB_TOL", "PIN_DECAY", "PeriodicSolution", "PeriodicProblem", "periodic_sweep", "periodic_steady_states",
-           "reduction_for", "prepare_model", "HarmonicBalanceOptions"]
+__all__ = ["HB_TOL", "PIN_DECAY", "PeriodicSolution", "PeriodicProblem", "reduction_for",
+           "prepare_model", "HarmonicBalanceOptions"]
 
 
 @dataclass

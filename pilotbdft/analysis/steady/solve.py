@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import dataclasses
 
+from pilotbdft.analysis.steady.marching import _io, steady_states
 from pilotbdft.analysis.steady.options import HarmonicBalanceOptions, hb_options
+from pilotbdft.analysis.steady.periodic import PeriodicProblem
 from pilotbdft.analysis.steady.samples import (harmonic_tail as _harmonic_tail, harmonics_needed as
                                                _harmonics_needed)
 from pilotbdft.analysis.steady.tolerances import PIN_DECAY
@@ -122,8 +124,6 @@ def periodic_steady_states(problem, freqs, options=None, io=None, carry=None,
     >>> out[2.0].cycles_used, out[2.0].theta.size
     (0, 256)
     """
-    from pilotbdft.analysis.steady.marching import _io, steady_states
-    from pilotbdft.analysis.steady.periodic import (PeriodicProblem)   # here: periodic imports this module
     ci, io = problem.ci, _io(io)
     prob = PeriodicProblem(ci.eq, problem.x0, problem.pvec, problem.amplitude, axis=ci.axis,
                            output_index=problem.stick_index,

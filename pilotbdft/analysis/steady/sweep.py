@@ -15,7 +15,7 @@ import numpy as np
 import xarray as xr
 
 from pilotbdft.analysis.equilibrium import settle
-from pilotbdft.analysis.steady.marching import (SteadyStateProblem, fit_harmonic,
+from pilotbdft.analysis.steady.marching import (SteadyStateProblem, SweepIO, fit_harmonic,
                                                 spectrum, steady_states)
 from pilotbdft.analysis.compiled import cycle_integrator
 from pilotbdft.analysis.excitation import get_axis
@@ -143,32 +143,6 @@ class SweepOptions:
     def __post_init__(self):
         if self.solver not in SOLVERS:
             raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
-
-
-@dataclass(frozen=True)
-class SweepIO:
-    """Where a sweep's units come from and go, and how it reports.
-
-    Parameters
-    ----------
-    done : dict or None
-        freq_key -> (row, spectrum[, carry]) of units already computed.
-    on_unit : callable or None
-        Called as on_unit(row, spectrum, carry) for each new unit as soon as it is finished.
-    progress : object or None
-        Has update(n); one step per frequency.
-    check : callable or None
-        Called between chunks; it may raise to stop.
-
-    Examples
-    --------
-    >>> SweepIO().done is None
-    True
-    """
-    done: dict | None = None
-    on_unit: object = None
-    progress: object = None
-    check: object = None
 
 
 class SweepRunner:
@@ -331,7 +305,7 @@ class SweepRunner:
                                  threads=self.threads)
             unit_io = SweepIO(on_unit=record, progress=progress, check=check)
             if self.solver == "periodic":   # imported here: scipy.linalg and the rest cost 0.5 s
-                from pilotbdft.analysis.steady.periodic import periodic_steady_states as solve
+                from pilotbdft.analysis.steady.solve import periodic_steady_states as solve
                 for block, carry in _blocks(freqs, todo, carries):   # each continued as before
                     solve(problem, block, march, unit_io, carry)
             else:
