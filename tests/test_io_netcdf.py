@@ -163,7 +163,7 @@ def test_a_file_written_again_keeps_its_history_and_appends_a_line(combined, tmp
         second = read_netcdf(write_netcdf(first, tmp_path / "b.nc"))
     finally:
         record_command(None)
-    from pilotbdft.io.files import portable_path
+    from pilotbdft.io.provenance import portable_path
     lines = second.attrs["history"].splitlines()
     assert lines[0] == first.attrs["history"]
     assert [line.split(": ", 1)[1] for line in lines] == [

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_path", "atomic_text", "json_ready", "muscle_keyed", "write_json", "portable_path",
+__all__ = ["atomic_path", "atomic_text", "json_ready", "muscle_keyed", "write_json",
            "InputFileError", "read_text", "read_document"]
 
 _UMASK = os.umask(0)
@@ -137,43 +137,6 @@ def write_json(path, obj):
     if isinstance(obj, dict) and current_record() is not None:
         obj = {**obj, **run_attrs()}
     atomic_text(path, json.dumps(obj, indent=2, allow_nan=False))
-
-
-def portable_path(path) -> str:
-    """`path` without the machine's folders: a file shipped with the package as
-    ``pilotbdft/...``, a file under the working folder relative to it, any other by its
-    name only (exports hold no absolute path).
-
-    Parameters
-    ----------
-    path : path-like or None
-        A file the results were computed from.
-
-    Returns
-    -------
-    str or None
-        The portable spelling (None stays None).
-
-    Examples
-    --------
-    >>> import pilotbdft, pathlib
-    >>> portable_path(pathlib.Path(pilotbdft.__file__).parent / "vehicle" / "x.toml")
-    'pilotbdft/vehicle/x.toml'
-    >>> portable_path("/somewhere/else/vehicle.toml")
-    'vehicle.toml'
-    """
-    if path is None:
-        return None
-    path = Path(path)
-    if not path.is_absolute():
-        return path.as_posix()
-    package = Path(__file__).resolve().parents[1]
-    for root, prefix in ((package, "pilotbdft"), (Path.cwd().resolve(), ".")):
-        try:
-            return (Path(prefix) / path.resolve().relative_to(root)).as_posix()
-        except ValueError:
-            continue
-    return path.name
 
 
 class InputFileError(ValueError):

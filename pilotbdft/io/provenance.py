@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["record_command", "recorded", "run_attrs", "provenance", "call_inputs",
-           "current_record", "WHERE_NOT_WHAT"]
+           "current_record", "portable_path", "WHERE_NOT_WHAT"]
 
 CONVENTIONS = "CF-1.8"
 # arguments that say where results go or how the run is shown, not what is computed
@@ -59,7 +59,6 @@ def record_command(argv) -> None:
 
 def _portable_arg(arg: str) -> str:
     """A command-line argument without the machine's folders (``--out=/tmp/x`` too)."""
-    from pilotbdft.io.files import portable_path
     key, eq, value = arg.partition("=") if arg.startswith("--") else ("", "", arg)
     if os.path.isabs(value):
         value = portable_path(value)
@@ -297,3 +296,40 @@ def recorded(job: str):
         run.inputs_hash = inputs_hash
         return run
     return wrap
+
+
+def portable_path(path) -> str:
+    """`path` without the machine's folders: a file shipped with the package as
+    ``pilotbdft/...``, a file under the working folder relative to it, any other by its
+    name only (exports hold no absolute path).
+
+    Parameters
+    ----------
+    path : path-like or None
+        A file the results were computed from.
+
+    Returns
+    -------
+    str or None
+        The portable spelling (None stays None).
+
+    Examples
+    --------
+    >>> import pilotbdft, pathlib
+    >>> portable_path(pathlib.Path(pilotbdft.__file__).parent / "vehicle" / "x.toml")
+    'pilotbdft/vehicle/x.toml'
+    >>> portable_path("/somewhere/else/vehicle.toml")
+    'vehicle.toml'
+    """
+    if path is None:
+        return None
+    path = Path(path)
+    if not path.is_absolute():
+        return path.as_posix()
+    package = Path(__file__).resolve().parents[1]
+    for root, prefix in ((package, "pilotbdft"), (Path.cwd().resolve(), ".")):
+        try:
+            return (Path(prefix) / path.resolve().relative_to(root)).as_posix()
+        except ValueError:
+            continue
+    return path.name

@@ -231,7 +231,8 @@ def _dataset(rows, loops, freqs, heights, seat_heights, veh) -> xr.Dataset:
 
 
 def _write(out, rows, info, ds, veh, plots):
-    from pilotbdft.io.files import atomic_path, portable_path, write_json
+    from pilotbdft.io.files import atomic_path, write_json
+    from pilotbdft.io.provenance import portable_path
     from pilotbdft.vehicle.rotorcraft import PARAMETERS
     out.mkdir(parents=True, exist_ok=True)
     doc = {"vehicle": {"name": veh.name, "source": portable_path(veh.source),
