@@ -38,7 +38,7 @@ class Reading:
     reflex: str = "operating_point"          # pilot.assembly.REFLEX_REFERENCES
     normalisation: str = "reference"         # pilot.assembly.NORMALISATIONS
     alpha_joints: tuple = ("shoulder", "wrist")
-    cost_scaling: str = "si"                 # analysis.activations.optimize.COST_SCALINGS
+    cost_scaling: str = "si"                 # analysis.activations.graph.COST_SCALINGS
     deltoid: bool = False
 
     @property

@@ -102,7 +102,7 @@ UNITS: dict[str, UnitEntry] = {
 }
 
 # the unit of the activation cost J of eq. (59), J = int |x - x_d|^2 + (sum_i W_i)^2 dt, and
-# of its weighted terms, per cost scaling (analysis.activations.optimize.cost_weights).
+# of its weighted terms, per cost scaling (analysis.activations.graph.cost_weights).
 # "si": the posture term is in rad^2 s; assumption: the chapter's "weights set to 1" gives
 # q = 1 and p = 1 rad^2 J^-2, so the work term (J^2 s) is counted in the posture term's unit.
 # "normalised": each term divided by the square of its scale (rad, J), so J is in seconds.

@@ -32,7 +32,7 @@ class CostOptions:
         Effort term: (sum of muscle work)^2 (eq. 59) or the sum of squared muscle stress.
     cost_scaling : {"si", "normalised"}
         The weights on the SI terms, or on each term divided by a stated scale
-        (`optimize.cost_weights`).
+        (`graph.cost_weights`).
 
     Examples
     --------

@@ -203,7 +203,7 @@ def steady_states(problem: SteadyStateProblem, freqs, options=None, io=None) -> 
     options : sweep.SweepOptions, optional
         Its `tol` (steady-state tolerance), `max_cycles`, `batch` and `threads`; default
         tol 1e-3, 400 cycles, every frequency in one batch, one thread per core.
-    io : sweep.SweepIO, optional
+    io : SweepIO, optional
         ``on_unit(steady_state)`` for each frequency as soon as it is finished,
         ``progress.update(n)``, ``check()`` between chunks (``done`` is not read).
 
