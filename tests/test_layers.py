@@ -92,3 +92,73 @@ def test_no_long_argument_lists():
                 if n > limit:
                     long[f"{path.relative_to(PKG)}:{node.name}"] = n
     assert not long, f"functions over the parameter limit: {long}"
+
+
+# Loops of imports within a layer that remain (each through an import inside a function);
+# this list only shrinks: a loop not listed here fails, and so does one listed but gone.
+KNOWN_LOOPS = {
+    frozenset({"pilotbdft.cli._common", "pilotbdft.cli._inputs"}),
+    frozenset({"pilotbdft.io.mjcf", "pilotbdft.io.mjcf_passive"}),
+    frozenset({"pilotbdft.jobs._base", "pilotbdft.jobs.activations"}),
+    frozenset({"pilotbdft.pilot.kinematics", "pilotbdft.pilot.reader", "pilotbdft.pilot.schema",
+               "pilotbdft.pilot.units"}),
+}
+
+
+def _import_graph():
+    """module -> the package's modules it imports (a package's __init__, which only hands
+    names on, is no node: an import of it is not followed)."""
+    files = dict((module, path) for path, module in _modules())
+    packages = {m for m, p in files.items() if p.name == "__init__.py"}
+    graph = {}
+    for module, path in files.items():
+        if module in packages:
+            continue
+        targets = set()
+        for _, target in _imports(path, module):
+            if target in files and target not in packages:
+                targets.add(target)
+        graph[module] = targets
+    return graph
+
+
+def _loops(graph):
+    """The strongly connected components of more than one module (Tarjan)."""
+    index, low, stack, on, out, counter = {}, {}, [], set(), [], [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = set()
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.add(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(frozenset(comp))
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return set(out)
+
+
+def test_no_new_import_loops():
+    """Lint: modules that import each other (imports inside functions included) are a
+    design to undo, not to add to; the loops left are KNOWN_LOOPS."""
+    assert _loops({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == {frozenset("abc")}
+    loops = _loops(_import_graph())
+    new = [sorted(c) for c in loops - KNOWN_LOOPS]
+    gone = [sorted(c) for c in KNOWN_LOOPS - loops]
+    assert not new, f"new import loops: {new}"
+    assert not gone, f"loops undone (remove them from KNOWN_LOOPS): {gone}"
