@@ -47,7 +47,7 @@ _API = {
     # settings, sweeps and activations
     "Setting": ("pilotbdft.analysis.steady.sweep", "Setting"),
     "SweepOptions": ("pilotbdft.analysis.steady.sweep", "SweepOptions"),
-    "Activations": ("pilotbdft.jobs._base", "Activations"),
+    "Activations": ("pilotbdft.jobs.activations", "Activations"),
     "Outputs": ("pilotbdft.jobs._base", "Outputs"),
     "OptimizeOptions": ("pilotbdft.analysis.activations.options", "OptimizeOptions"),
     "SweepRunner": ("pilotbdft.analysis.steady.sweep", "SweepRunner"),

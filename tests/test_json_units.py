@@ -126,7 +126,8 @@ def test_summary_json_is_an_object_with_history_units_and_named_a0(tmp_path):
     settings hold the trend numbers, units for every number, a0 by muscle; its largest
     swept gain is the gain bdft.nc holds (a second file)."""
     import xarray as xr
-    from pilotbdft.jobs._base import PILOT_SETTINGS, Activations, Outputs
+    from pilotbdft.jobs._base import PILOT_SETTINGS, Outputs
+    from pilotbdft.jobs.activations import Activations
     from pilotbdft.jobs.bdft import run_bdft
     args = ([2.0], PILOT_SETTINGS[:1])
     run_bdft(Outputs(tmp_path, plots=False), *args, activations=Activations(a0=0.05))
@@ -237,7 +238,8 @@ def test_fit_json(tmp_path):
 
 def test_linear_bdft_summary_json(tmp_path):
     """bdft --linear: the linear pilot's summary and its harmonic-balance check, with units."""
-    from pilotbdft.jobs._base import PILOT_SETTINGS, Activations
+    from pilotbdft.jobs._base import PILOT_SETTINGS
+    from pilotbdft.jobs.activations import Activations
     from pilotbdft.jobs.linear_bdft import run_linear_bdft
     run_linear_bdft(tmp_path, [1.0, 2.0], PILOT_SETTINGS[:1], activations=Activations(a0=0.05))
     doc = _load(tmp_path / "summary.json")
@@ -267,7 +269,7 @@ def test_linearize_json(tmp_path):
     bound), minimal, with the check: every number with a unit, a0 by muscle; the modes the
     file lists are those of the A matrix pilot.npz holds (a second file, eigenvalues)."""
     from pilotbdft.analysis.steady.sweep import Setting
-    from pilotbdft.jobs._base import Activations
+    from pilotbdft.jobs.activations import Activations
     from pilotbdft.jobs.linearize import StateSpaceOptions, run_linearize
     a0 = dict.fromkeys(_labels(), 0.0) | {"PECM1": 0.048, "FCU": 0.052, "PT": 0.033}
     run_linearize(setting=Setting(1.25, alpha=1.0), activations=Activations(a0=list(a0.values())),
@@ -287,7 +289,8 @@ def test_margins_json(tmp_path):
     of its data file (read here with tomllib, a second reader)."""
     import tomllib
     from pilotbdft.analysis.steady.sweep import Setting
-    from pilotbdft.jobs._base import Activations, Outputs
+    from pilotbdft.jobs._base import Outputs
+    from pilotbdft.jobs.activations import Activations
     from pilotbdft.jobs.rpc import MarginOptions, run_rpc
     from pilotbdft.io.units import udunits
     from pilotbdft.vehicle.model import load_vehicle
@@ -312,7 +315,8 @@ def test_limit_cycles_json(tmp_path):
     """rpc --describing at one small amplitude: every number with a unit; at 0.05 m/s^2 the
     balance gearing is the linear gain margin (the describing function tends to the linear
     pilot), and the gearings are their factors times the nominal gearing."""
-    from pilotbdft.jobs._base import Activations, Outputs
+    from pilotbdft.jobs._base import Outputs
+    from pilotbdft.jobs.activations import Activations
     from pilotbdft.jobs.rpc_describing import DescribingOptions, rpc_describing
     rpc_describing(activations=Activations(a0=0.02), out=Outputs(tmp_path, plots=False),
                    options=DescribingOptions(amplitudes=(0.05,), freqs=(1.35, 1.5, 1.65)))
@@ -345,7 +349,8 @@ def test_population_margins_json(tmp_path):
     (numpy's quantile, a second computation)."""
     import xarray as xr
     from pilotbdft.analysis.population.sampling import sample_population
-    from pilotbdft.jobs._base import Activations, Outputs
+    from pilotbdft.jobs._base import Outputs
+    from pilotbdft.jobs.activations import Activations
     from pilotbdft.jobs.rpc_population import rpc_population
     rpc_population(sample_population(2, seed=0), activations=Activations("0.02"),
                    out=Outputs(tmp_path, plots=False))

@@ -99,7 +99,6 @@ def test_no_long_argument_lists():
 KNOWN_LOOPS = {
     frozenset({"pilotbdft.cli._common", "pilotbdft.cli._inputs"}),
     frozenset({"pilotbdft.io.mjcf", "pilotbdft.io.mjcf_passive"}),
-    frozenset({"pilotbdft.jobs._base", "pilotbdft.jobs.activations"}),
     frozenset({"pilotbdft.pilot.kinematics", "pilotbdft.pilot.reader", "pilotbdft.pilot.schema",
                "pilotbdft.pilot.units"}),
 }

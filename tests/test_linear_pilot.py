@@ -176,7 +176,7 @@ def test_linearize_json_is_strict_and_carries_the_check(tmp_path):
             raise ValueError(f"non-strict JSON constant {c}")
         return json.loads(text, parse_constant=refuse)
     from pilotbdft.analysis.steady.sweep import Setting
-    from pilotbdft.jobs._base import Activations
+    from pilotbdft.jobs.activations import Activations
     from pilotbdft.jobs.linearize import StateSpaceOptions
     run_linearize(setting=Setting(0.5, alpha=1.0), activations=Activations("0.05"),
                   options=StateSpaceOptions("minimal"), out=tmp_path)

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from pilotbdft.analysis.steady.sweep import Setting
-from pilotbdft.jobs._base import Activations, Outputs
+from pilotbdft.jobs._base import Outputs
+from pilotbdft.jobs.activations import Activations
 from pilotbdft.jobs.rpc import MarginOptions
 from pilotbdft.vehicle import load_statespace
 

@@ -12,7 +12,8 @@ from pilotbdft.analysis.loop.distribution import (pilot_verdict, quantiles_with_
                                                     unstable_fraction)
 from pilotbdft.analysis.population.sampling import Spread, sample_population
 from pilotbdft.analysis.steady.sweep import Setting
-from pilotbdft.jobs._base import Activations, Outputs
+from pilotbdft.jobs._base import Outputs
+from pilotbdft.jobs.activations import Activations
 
 from test_rpc import _analytic_case, _routh_critical
 

@@ -194,7 +194,7 @@ def settings_of(args, default=DEFAULT_SETTINGS, amplitude=1.0):
 
 def activations_of(args, default=None):
     """The a0 policy of --a0 (`default` when not given), --method and --cache."""
-    from pilotbdft.jobs._base import Activations
+    from pilotbdft.jobs.activations import Activations
     cache = getattr(args, "cache", None)
     return Activations(a0=default if getattr(args, "a0", None) is None else args.a0,
                        method=getattr(args, "method", None) or "gradient",

@@ -14,7 +14,7 @@ _EXPORTS = {
     "run_study": "study", "run_reproduce": "reproduce", "run_claims": "claims",
     "cached_activations": "activations", "parse_a0": "activations",
     "JobError": "_base", "open_store": "_base", "output_dir": "_base",
-    "Activations": "_base", "Outputs": "_base", "BasePilot": "_base",
+    "Activations": "activations", "Outputs": "_base", "BasePilot": "_base",
     "PILOT_SETTINGS": "_base", "BARE_STICK": "_base", "grid": "study", "Scenario": "simulate",
     "StateSpaceOptions": "linearize", "MarginOptions": "rpc", "DescribingOptions": "rpc_describing",
     "Execution": "population",

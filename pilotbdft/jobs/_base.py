@@ -1,5 +1,5 @@
-"""Plumbing every job shares: the option objects of their signatures (`Activations`,
-`Outputs`, `BasePilot`, the chapter's settings), the output folder, its result store, the
+"""Plumbing every job shares: the option objects of their signatures (`Outputs`,
+`BasePilot`, the chapter's settings; `Activations` is in `jobs.activations`), the output folder, its result store, the
 model's identity for unit keys, the memory budget, and a no-op progress bar."""
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from pilotbdft._code import source_hash
 from pilotbdft.analysis.steady.sweep import Setting
 from pilotbdft.io.store import STORE_NAME, Store, file_digest, inputs_hash
 
-__all__ = ["JobError", "Activations", "Outputs", "BasePilot", "PILOT_SETTINGS", "BARE_STICK",
+__all__ = ["JobError", "Outputs", "BasePilot", "PILOT_SETTINGS", "BARE_STICK",
            "output_dir", "open_store", "model_identity", "check_memory", "memory_budget",
            "no_progress", "GiB"]
 
@@ -27,47 +27,6 @@ BARE_STICK = Setting(0.0, 0.0, 1.0, 1.0, False)
 class JobError(ValueError):
     """A job cannot run as asked (bad input, unusable folder, beyond the memory budget):
     the message is one line for the user."""
-
-
-@dataclass(frozen=True)
-class Activations:
-    """How the muscle activations a0 of each setting are found.
-
-    Parameters
-    ----------
-    a0 : None, float, sequence of float or str
-        None: optimised by eq. (59) per setting and kept in a result store; else fixed:
-        one value for every muscle, one per muscle, a comma list, or a JSON/CSV file
-        (`jobs.activations`).
-    method : {"gradient", "nelder-mead"}
-        The optimiser, when a0 is optimised.
-    cache : str or Path, optional
-        Folder whose result store keeps optimised a0 (default: the job's output folder).
-
-    Examples
-    --------
-    >>> Activations(a0=0.05).method
-    'gradient'
-    """
-    a0: object = None
-    method: str = "gradient"
-    cache: object = None
-
-    def store(self, default) -> Store:
-        """The result store that keeps optimised a0: that of `cache`, else `default` (a
-        Store, or a folder whose store is opened)."""
-        if self.cache:
-            return open_store(self.cache, "--cache")
-        return default if isinstance(default, Store) else open_store(default)
-
-    def resolve(self, pm, store, setting, progress=None):
-        """(a0, OptimResult or None) of `setting` for model `pm`; optimised ones through
-        `self.store(store)`, opened only then (fixed a0 leave no result store behind)."""
-        from pilotbdft.jobs.activations import activations, parse_a0
-        if parse_a0(self.a0, pm.muscle_labels) is None:
-            store = self.store(store)
-        return activations(pm, self.a0, store, setting.kp, setting.kv, setting.alpha,
-                           self.method, progress or no_progress)
 
 
 @dataclass(frozen=True)

@@ -16,17 +16,58 @@ import io
 import json
 import os
 from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from pilotbdft.analysis import interrupt
 from pilotbdft._code import source_hash
-from pilotbdft.io.store import inputs_hash
-from pilotbdft.jobs._base import JobError, model_identity, no_progress
+from pilotbdft.io.store import Store, inputs_hash
+from pilotbdft.jobs._base import JobError, model_identity, no_progress, open_store
 
-__all__ = ["parse_a0", "read_a0_file", "activations", "cached_activations", "prefetch_activations",
-           "prefetch", "pending"]
+__all__ = ["Activations", "parse_a0", "read_a0_file", "activations", "cached_activations",
+           "prefetch_activations", "prefetch", "pending"]
+
+
+@dataclass(frozen=True)
+class Activations:
+    """How the muscle activations a0 of each setting are found.
+
+    Parameters
+    ----------
+    a0 : None, float, sequence of float or str
+        None: optimised by eq. (59) per setting and kept in a result store; else fixed:
+        one value for every muscle, one per muscle, a comma list, or a JSON/CSV file
+        (`parse_a0`).
+    method : {"gradient", "nelder-mead"}
+        The optimiser, when a0 is optimised.
+    cache : str or Path, optional
+        Folder whose result store keeps optimised a0 (default: the job's output folder).
+
+    Examples
+    --------
+    >>> Activations(a0=0.05).method
+    'gradient'
+    """
+    a0: object = None
+    method: str = "gradient"
+    cache: object = None
+
+    def store(self, default) -> Store:
+        """The result store that keeps optimised a0: that of `cache`, else `default` (a
+        Store, or a folder whose store is opened)."""
+        if self.cache:
+            return open_store(self.cache, "--cache")
+        return default if isinstance(default, Store) else open_store(default)
+
+    def resolve(self, pm, store, setting, progress=None):
+        """(a0, OptimResult or None) of `setting` for model `pm`; optimised ones through
+        `self.store(store)`, opened only then (fixed a0 leave no result store behind)."""
+        if parse_a0(self.a0, pm.muscle_labels) is None:
+            store = self.store(store)
+        return activations(pm, self.a0, store, setting.kp, setting.kv, setting.alpha,
+                           self.method, progress or no_progress)
 
 
 def _checked(vals, labels, origin):

@@ -29,9 +29,9 @@ from pilotbdft.analysis.steady.sweep import (BDFT_COLUMNS, SweepIO, SweepOptions
 from pilotbdft.io.store import file_digest, inputs_hash
 from pilotbdft.io.writers import write
 from pilotbdft.io.files import atomic_path, write_json
-from pilotbdft.jobs._base import (BARE_STICK, PILOT_SETTINGS, Activations, Outputs, check_memory,
-                    model_identity, no_progress, open_store)
-from pilotbdft.jobs.activations import pending, prefetch
+from pilotbdft.jobs._base import (BARE_STICK, PILOT_SETTINGS, Outputs, check_memory,
+                                  model_identity, no_progress, open_store)
+from pilotbdft.jobs.activations import Activations, pending, prefetch
 
 __all__ = ["run_bdft", "sweep_setting", "check_sweep_memory", "export_tables", "export_netcdf",
            "DEFAULT_SETTINGS", "PILOT_SETTINGS", "BARE_STICK", "prefetch", "prepare_sweeps",
@@ -262,7 +262,8 @@ def run_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model=None, 
     Examples
     --------
     >>> import tempfile
-    >>> from pilotbdft.jobs._base import Activations, PILOT_SETTINGS
+    >>> from pilotbdft.jobs._base import PILOT_SETTINGS
+    >>> from pilotbdft.jobs.activations import Activations
     >>> ds = run_bdft(tempfile.mkdtemp(), [2.0], PILOT_SETTINGS[:1],
     ...               activations=Activations(a0=0.05))
     >>> ds["gain"].dims

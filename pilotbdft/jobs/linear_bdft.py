@@ -13,7 +13,8 @@ import xarray as xr
 
 from pilotbdft.io.provenance import recorded
 from pilotbdft.io.files import atomic_text
-from pilotbdft.jobs._base import Activations, Outputs, no_progress, open_store
+from pilotbdft.jobs._base import Outputs, no_progress, open_store
+from pilotbdft.jobs.activations import Activations
 from pilotbdft.jobs.activations import prefetch
 from pilotbdft.jobs.bdft import DEFAULT_SETTINGS
 
@@ -67,7 +68,8 @@ def run_linear_bdft(out, freqs, settings=DEFAULT_SETTINGS, *, params=None, model
     Examples
     --------
     >>> import tempfile
-    >>> from pilotbdft.jobs._base import Activations, PILOT_SETTINGS
+    >>> from pilotbdft.jobs._base import PILOT_SETTINGS
+    >>> from pilotbdft.jobs.activations import Activations
     >>> ds = run_linear_bdft(tempfile.mkdtemp(), [1.0, 2.0], PILOT_SETTINGS[:1],
     ...                      activations=Activations(a0=0.05), check=False)
     >>> ds["gain"].dims

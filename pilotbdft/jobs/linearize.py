@@ -72,7 +72,7 @@ def pilot_statespace(pm, setting, activations=None, store_dir=None, options=None
     store of `activations.cache`, else of `store_dir` (default: ``activations`` in the
     documented cache, beside the native code: `analysis.native.cache_dir`); `options`: `StateSpaceOptions` (default: every state and channel)."""
     from pilotbdft.analysis.linear.statespace import linearize_pilot
-    from pilotbdft.jobs._base import Activations
+    from pilotbdft.jobs.activations import Activations
     activations = activations or Activations()
     eq = pm.equations()
     values = {"alpha": setting.alpha}
@@ -172,7 +172,7 @@ def run_linearize(params=None, setting=None, *, activations=None, options=None, 
 
     Examples
     --------
-    >>> from pilotbdft.jobs._base import Activations
+    >>> from pilotbdft.jobs.activations import Activations
     >>> sys = run_linearize(activations=Activations(a0=0.05),
     ...                     options=StateSpaceOptions(reduce_to="minimal"), check=False)
     >>> sys.ninputs > 0 and sys.noutputs > 0

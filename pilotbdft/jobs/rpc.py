@@ -12,7 +12,8 @@ import xarray as xr
 
 from pilotbdft.io.provenance import recorded
 from pilotbdft.io.netcdf import udunits
-from pilotbdft.jobs._base import PILOT_SETTINGS, Activations, Outputs
+from pilotbdft.jobs._base import PILOT_SETTINGS, Outputs
+from pilotbdft.jobs.activations import Activations
 
 __all__ = ["run_rpc", "rpc_map", "MarginOptions", "MARGIN_COLUMNS", "SEAT_HEIGHTS", "margin_units"]
 
@@ -143,7 +144,7 @@ def run_rpc(params=None, *, vehicle=None, settings=PILOT_SETTINGS, activations=N
 
     Examples
     --------
-    >>> from pilotbdft.jobs._base import Activations
+    >>> from pilotbdft.jobs.activations import Activations
     >>> ds = run_rpc(settings=PILOT_SETTINGS[:1], activations=Activations(a0=0.05),
     ...              options=MarginOptions(freqs=(1.0, 2.0), seat_heights=None, check=False))
     >>> ds["gain_margin"].dims
@@ -296,7 +297,7 @@ def rpc_map(params=None, *, vehicle=None, kps=(0.0, 0.5, 1.25), alphas=(1.0, 3.0
 
     Examples
     --------
-    >>> from pilotbdft.jobs._base import Activations
+    >>> from pilotbdft.jobs.activations import Activations
     >>> ds = rpc_map(kps=(0.5,), alphas=(1.0,), activations=Activations(a0=0.05))
     >>> ds["gain_margin"].dims
     ('kp', 'alpha')

@@ -112,7 +112,7 @@ def rpc_describing(params=None, *, vehicle=None, setting=None, activations=None,
 
     Examples
     --------
-    >>> from pilotbdft.jobs._base import Activations
+    >>> from pilotbdft.jobs.activations import Activations
     >>> df = rpc_describing(activations=Activations(a0=0.05),
     ...                     options=DescribingOptions(amplitudes=(1.0,), freqs=(2.0,)))
     >>> df["balance_gearing"].dims

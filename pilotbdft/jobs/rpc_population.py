@@ -51,7 +51,8 @@ def _one_pilot(params, setting, a0, veh, store, cache) -> dict:
     """Margins and verdict of one pilot (cached in `store` when given)."""
     from pilotbdft.analysis.loop.margins import loop_transfer
     from pilotbdft.pilot.assembly import build_pilot_model
-    from pilotbdft.jobs._base import Activations, model_identity
+    from pilotbdft.jobs._base import model_identity
+    from pilotbdft.jobs.activations import Activations
     from pilotbdft.jobs.linearize import LOOP_PILOT, pilot_statespace
     pm = build_pilot_model(params)
     s, key = setting, None
@@ -182,7 +183,7 @@ def rpc_population(sample=20, *, vehicle=None, setting=None, activations=None, b
 
     Examples
     --------
-    >>> from pilotbdft.jobs._base import Activations
+    >>> from pilotbdft.jobs.activations import Activations
     >>> ds = rpc_population(2, activations=Activations(a0=0.05))
     >>> ds.sizes["pilot"]
     2
@@ -190,7 +191,8 @@ def rpc_population(sample=20, *, vehicle=None, setting=None, activations=None, b
     from pilotbdft.analysis.population.sampling import sample_population
     from pilotbdft.analysis.steady.sweep import Setting
     from pilotbdft.vehicle import Vehicle, load_vehicle
-    from pilotbdft.jobs._base import Activations, BasePilot, Outputs, open_store
+    from pilotbdft.jobs._base import BasePilot, Outputs, open_store
+    from pilotbdft.jobs.activations import Activations
     s = setting or Setting()
     s = Setting(float(s.kp), float(s.kv), float(s.alpha))   # 1 and 1.0: one cache key
     act, base, outputs = activations or Activations(), base or BasePilot(), Outputs.of(out)

@@ -24,7 +24,7 @@ from pilotbdft.io.netcdf import write_csv
 from pilotbdft.io.writers import write
 from pilotbdft.pilot.assembly import build_pilot_model
 from pilotbdft.pilot.params import load_pilot
-from pilotbdft.jobs._base import Activations
+from pilotbdft.jobs.activations import Activations
 
 __all__ = ["run_sensitivity", "DEFAULT_A0"]
 

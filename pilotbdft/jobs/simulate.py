@@ -18,7 +18,8 @@ import xarray as xr
 from pilotbdft.io.provenance import recorded
 from pilotbdft.analysis.steady.sweep import Setting
 from pilotbdft.io.files import atomic_path
-from pilotbdft.jobs._base import Activations, JobError, Outputs, check_memory, no_progress
+from pilotbdft.jobs._base import JobError, Outputs, check_memory, no_progress
+from pilotbdft.jobs.activations import Activations
 
 __all__ = ["run_simulation", "Scenario", "FORMATS", "DEFAULT_A0"]
 

@@ -11,7 +11,8 @@ import xarray as xr
 from pilotbdft.io.provenance import recorded
 from pilotbdft.analysis.steady.sweep import Setting, trend_numbers
 from pilotbdft.io.files import atomic_path
-from pilotbdft.jobs._base import Activations, JobError, Outputs, no_progress
+from pilotbdft.jobs._base import JobError, Outputs, no_progress
+from pilotbdft.jobs.activations import Activations
 from pilotbdft.io.netcdf import combine_settings, write_netcdf
 from pilotbdft.jobs.bdft import _plot, export_tables, pilot_setting, prepare_sweeps
 
@@ -74,7 +75,7 @@ def run_study(out, freqs, settings, *, params=None, model=None, sweep=None, acti
     Examples
     --------
     >>> import tempfile
-    >>> from pilotbdft.jobs._base import Activations
+    >>> from pilotbdft.jobs.activations import Activations
     >>> ds = run_study(tempfile.mkdtemp(), [1.0, 2.0], grid([0.5], [1.0]),
     ...                activations=Activations(a0=0.05))
     >>> ds["peak_gain"].dims
