@@ -190,7 +190,7 @@ def _mujoco(duration, settle):
     sys.path.insert(0, str(ROOT / "benchmarks"))
     sys.path.insert(0, str(ROOT))
     from mujoco_compare import FREQS, xml_of
-    from pilotbdft.io.mjcf import stick_rollout
+    from pilotbdft.io.mjcf_passive import stick_rollout
     from pilotbdft.io.mjcf_passive import ForcedRun
     run = ForcedRun(duration=duration, settle=settle)
     xmls = {"implicitfast 0.5 ms (as exported)": xml_of("implicitfast", 5e-4),

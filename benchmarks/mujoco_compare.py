@@ -11,7 +11,7 @@ keyframe, controls held, settled unforced), which is computed once and timed apa
   multipliers included), default options. It has no duration: the periodic orbit is solved
   for directly. Its convergence is checked by re-solving with tol 1e-10 and harmonic_tol
   1e-8 (the change is printed); its error against tight time marching is docs/periodic.md's.
-* MuJoCo: `io.mjcf.stick_rollout` of `to_mjcf(muscles=True, a0=0.05)` (MuJoCo's muscle
+* MuJoCo: `io.mjcf_passive.stick_rollout` of `to_mjcf(muscles=True, a0=0.05)` (MuJoCo's muscle
   actuators at a0, the keyframe applied, its controls held; `rollout`, all frequencies in one
   batch, 2 threads). Two configurations:
   - "as exported": the file's integrator and step (implicitfast, 0.5 ms);
@@ -61,7 +61,8 @@ from pilotbdft.analysis.equilibrium import settle  # noqa: E402
 from pilotbdft.analysis.steady.marching import fit_harmonic  # noqa: E402
 from pilotbdft.analysis.steady.periodic import PeriodicProblem  # noqa: E402
 from pilotbdft.analysis.steady.solve import periodic_sweep  # noqa: E402
-from pilotbdft.io.mjcf import stick_rollout, to_mjcf  # noqa: E402
+from pilotbdft.io.mjcf import to_mjcf  # noqa: E402
+from pilotbdft.io.mjcf_passive import stick_rollout  # noqa: E402
 from pilotbdft.io.mjcf_passive import ForcedRun, cycle_fit  # noqa: E402
 from pilotbdft.pilot.assembly import build_pilot_model  # noqa: E402
 

@@ -277,7 +277,8 @@ def main(argv=None):
 
     mj = None
     if not args.quick:
-        from pilotbdft.io.mjcf import mujoco_forced_response, to_mjcf
+        from pilotbdft.io.mjcf import to_mjcf
+        from pilotbdft.io.mjcf_passive import mujoco_forced_response
         xml = to_mjcf(pm.params, timestep=1e-3, integrator="implicitfast")
         mj_times = []
         for _ in range(R):

@@ -98,7 +98,6 @@ def test_no_long_argument_lists():
 # this list only shrinks: a loop not listed here fails, and so does one listed but gone.
 KNOWN_LOOPS = {
     frozenset({"pilotbdft.cli._common", "pilotbdft.cli._inputs"}),
-    frozenset({"pilotbdft.io.mjcf", "pilotbdft.io.mjcf_passive"}),
     frozenset({"pilotbdft.pilot.kinematics", "pilotbdft.pilot.reader", "pilotbdft.pilot.schema",
                "pilotbdft.pilot.units"}),
 }

@@ -12,7 +12,8 @@ mujoco = pytest.importorskip("mujoco")
 
 from pilotbdft.analysis.equilibrium import settle  # noqa: E402
 from pilotbdft.analysis.linear.modal import linear_bdft  # noqa: E402
-from pilotbdft.io.mjcf import STICK_JOINT, mujoco_forced_response, to_mjcf  # noqa: E402
+from pilotbdft.io.mjcf import STICK_JOINT, to_mjcf  # noqa: E402
+from pilotbdft.io.mjcf_passive import mujoco_forced_response  # noqa: E402
 from pilotbdft.pilot.assembly import build_pilot_model  # noqa: E402
 from pilotbdft.pilot.params import load_pilot  # noqa: E402
 
@@ -221,7 +222,7 @@ def test_an_unstable_rollout_logs_its_warning_and_writes_no_file(tmp_path, monke
     """A time step far beyond the bare stick's stability limit: MuJoCo warns (NaN in qacc).
     The warning reaches the log, not MUJOCO_LOG.TXT in the working directory (where MuJoCo
     writes it by default), and MuJoCo's previous handler is back afterwards."""
-    from pilotbdft.io.mjcf import stick_rollout
+    from pilotbdft.io.mjcf_passive import stick_rollout
     from pilotbdft.io.mjcf_passive import ForcedRun
     monkeypatch.chdir(tmp_path)
     before = mujoco.get_mju_user_warning()

@@ -35,10 +35,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pilotbdft.io.mjcf import STICK_JOINT, airframe_rotation
+
 _log = logging.getLogger(__name__)
 
 __all__ = ["BallSprings", "passive_callback", "mujoco_warnings_logged", "anchor_mjcf",
-           "settled_state", "ForcedRun", "cycle_fit", "forced_runs", "ball_forced_response"]
+           "settled_state", "ForcedRun", "cycle_fit", "forced_runs", "ball_forced_response",
+           "stick_rollout", "mujoco_forced_response"]
 
 
 def _quat_matrix(q):
@@ -214,7 +217,7 @@ def settled_state(model, springs, settle=5.0):
 @dataclass(frozen=True)
 class ForcedRun:
     """The forced runs of `ball_forced_response`, `io.mjcf_hill.hill_forced_response`
-    and `io.mjcf.stick_rollout`.
+    and `stick_rollout`.
 
     Parameters
     ----------
@@ -321,7 +324,6 @@ def forced_runs(model, data, x0, callbacks, freqs, run: ForcedRun, progress=None
     import mujoco
 
     from pilotbdft.analysis.excitation import get_axis
-    from pilotbdft.io.mjcf import STICK_JOINT, airframe_rotation
     root, host = callbacks
     direction = airframe_rotation(model) @ get_axis(run.axis).vector()          # world axes
     load = -model.body_mass[:, None] * direction[None, :]                       # N per m/s^2
@@ -369,3 +371,101 @@ def _dalembert(load, amplitude, w):
     def forcing(model, data):
         data.xfrc_applied[:, :3] = (amplitude * np.sin(w * data.time)) * load
     return forcing
+
+
+def stick_rollout(xml, freqs, run=None, threads=2) -> tuple:
+    """The stick hinge angle under a(t) = A sin(2 pi f t) along `run.axis`, by MuJoCo
+    `rollout` of `run.duration` s per frequency (all frequencies batched), from the static
+    state reached after `run.settle` s unforced, started from the model's first keyframe
+    (its activations held as controls throughout: a plain reset would start, and run,
+    with every muscle off). The d'Alembert forces -m a(t) at every body's COM are open-loop
+    controls (`xfrc_applied`), held over each step at the step's midpoint value and scaled
+    by 1 / sinc(w dt / 2), so that the held forcing's fundamental is A sin(w t) exactly (the
+    hold's own error of ~(w dt)^2 / 24 would otherwise dominate RK4's).
+
+    Parameters
+    ----------
+    xml : str or mujoco.MjModel
+        The model (`to_mjcf`).
+    freqs : array_like
+        Frequencies (Hz).
+    run : ForcedRun, optional
+        Amplitude, axis, duration and settle (default ForcedRun()).
+    threads : int
+        Threads of `rollout`.
+
+    Returns
+    -------
+    tuple
+        (t s, after each step; theta rad, one row per frequency; seconds of the forced
+        rollout, the settle not included).
+
+    Examples
+    --------
+    >>> from pilotbdft.io.mjcf import to_mjcf
+    >>> t, theta, s = stick_rollout(to_mjcf(with_pilot=False, timestep=1e-3), [2.0],
+    ...                             ForcedRun(duration=0.5, settle=0.0), threads=1)
+    >>> t.shape, theta.shape
+    ((500,), (1, 500))
+    """
+    with mujoco_warnings_logged():   # not into MUJOCO_LOG.TXT in the working directory
+        return _stick_rollout(xml, freqs, run, threads)
+
+
+def _stick_rollout(xml, freqs, run, threads):
+    """`stick_rollout`'s work."""
+    import time
+
+    import mujoco
+    from mujoco import rollout
+
+    from pilotbdft.analysis.excitation import get_axis
+    r = run or ForcedRun()
+    model = mujoco.MjModel.from_xml_string(xml) if isinstance(xml, str) else xml
+    data = [mujoco.MjData(model) for _ in range(max(1, threads))]
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    d0 = data[0]
+    if model.nkey:
+        mujoco.mj_resetDataKeyframe(model, d0, 0)
+    else:
+        mujoco.mj_resetData(model, d0)
+    held = d0.ctrl.copy()
+    mujoco.mj_step(model, d0, int(round(r.settle / model.opt.timestep)))
+    x0 = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, d0, x0, spec)
+    freqs = np.asarray(freqs, float)
+    dt, nstep = model.opt.timestep, int(round(r.duration / model.opt.timestep))
+    t = np.arange(1, nstep + 1) * dt                 # state after each step
+    force_dir = airframe_rotation(model) @ get_axis(r.axis).vector()    # in world axes
+    # rollout sets every control of the spec each step: the held activations (mjSTATE_CTRL
+    # comes first in the state order), then the d'Alembert forces (XFRC_APPLIED)
+    nu = model.nu
+    ctrl = np.zeros((freqs.size, nstep, nu + model.nbody * 6))
+    ctrl[:, :, :nu] = held
+    # the control is held over each step: sampled at the step's midpoint, the held sine has
+    # no half-step delay, and its fundamental is A sinc(w dt / 2) (the hold's Fourier
+    # factor, exact; its images lie at 1/dt -+ f): scaled by 1 / sinc, the fundamental is A
+    w = 2 * np.pi * freqs[:, None]
+    a = (r.amplitude / np.sinc(w * dt / (2 * np.pi))) * np.sin(w * (t - 0.5 * dt)[None, :])
+    for b, mass in enumerate(model.body_mass):
+        ctrl[:, :, nu + 6 * b:nu + 6 * b + 3] = -mass * a[:, :, None] * force_dir[None, None, :]
+    t0 = time.perf_counter()
+    state, _ = rollout.rollout(model, data, np.tile(x0, (freqs.size, 1)), ctrl,
+                               control_spec=mujoco.mjtState.mjSTATE_CTRL
+                               | mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+    elapsed = time.perf_counter() - t0
+    qadr = model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, STICK_JOINT)]
+    return t, state[:, :, 1 + qadr], elapsed          # state = [time, qpos, qvel, ...]
+
+
+def mujoco_forced_response(xml, freqs, amplitude=1.0, axis="lateral", duration=10.0,
+                           fit_seconds=2.0, settle=5.0, threads=2):
+    """Gain (rad/(m/s^2)) and phase (deg) of the stick hinge angle under a(t) =
+    A sin(2 pi f t) along `axis`: `stick_rollout` of `duration` s per frequency after
+    `settle` s unforced from the first keyframe, fitted on the last whole cycles within
+    `fit_seconds` (`cycle_fit`). Returns (gain, phase_deg, seconds of the
+    forced rollout)."""
+    run = ForcedRun(amplitude, axis, duration, fit_seconds, settle)
+    t, theta, elapsed = stick_rollout(xml, freqs, run, threads)
+    fits = [cycle_fit(t, th, f, run) for f, th in zip(np.asarray(freqs, float), theta)]
+    return np.array([g for g, _ in fits]), np.array([ph for _, ph in fits]), elapsed
