@@ -262,7 +262,8 @@ def smoothed(pm, width):
     Parameters
     ----------
     pm : PilotModel
-        The model.
+        The model; its copy has every other model option of pm (`PilotModel.rebuild`) and
+        shares its solved initial poses, since the clip does not change the geometry.
     width : float
         The softplus width of the smoothed clip.
 
