@@ -17,13 +17,14 @@ LINE = re.compile(r"^pilotbdft: progress: .+: \d+(/\d+)? \w+.*, \d+ s")
 def test_bdft_with_stderr_to_a_file_prints_progress_lines(tmp_path):
     log = tmp_path / "log"
     env = {k: v for k, v in os.environ.items() if k != "PILOTBDFT_PROGRESS"}
-    # On a warm cache the job ends in ~3 s, under the default 5 s interval, and a short run
-    # prints nothing by design; a short interval makes this run a long one for the bar.
-    env["PILOTBDFT_PROGRESS_SECONDS"] = "0.2"
+    # On a warm cache the job ends in ~1.5 s, under the default 5 s interval, and a short
+    # run prints nothing by design; with the shortest interval (0.1 s) and a sweep of 40
+    # frequencies (~0.5 s on an idle 2-core machine) the sweep spans several heartbeats.
+    env["PILOTBDFT_PROGRESS_SECONDS"] = "0.1"
     start = time.monotonic()
     with log.open("w") as err:
         proc = subprocess.Popen([sys.executable, "-m", "pilotbdft", "bdft", "--a0", "0.05",
-                                 "--freqs", "1,2,4", "--no-bare", "--out", str(tmp_path / "X")],
+                                 "--freqs", "0.5:10:40", "--no-bare", "--out", str(tmp_path / "X")],
                                 stdout=subprocess.DEVNULL, stderr=err, env=env)
         first = None
         while proc.poll() is None and first is None:
