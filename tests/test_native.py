@@ -157,7 +157,8 @@ def _two_functions():
     return [_fn(), ca.Function("toy_other", [y], [ca.vertcat(y[0] * y[1], ca.cos(y[1]))])]
 
 
-@pytest.mark.skipif(nat._compiler() is None or not os.path.isdir("/proc"), reason="no C compiler")
+@pytest.mark.skipif(nat._compiler() is None, reason="no C compiler")
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc (whether the killed compilers are gone)")
 def test_a_library_compiles_its_functions_side_by_side_and_a_failure_stops_them_all(
         cache, tmp_path, monkeypatch, caplog):
     """Two functions in one library: a translation unit each, compiled at the same time
