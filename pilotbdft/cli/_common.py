@@ -1,12 +1,17 @@
-"""Shared pieces of the command line: the user-error type, option checks with stated
-ranges, loaders, progress bars, and the one-line reports of failures."""
+"""Shared pieces of the command line: loaders of the inputs, progress bars, the writing of
+results and the one-line reports of failures. The checks of single options are in
+`_checks` (re-exported here), those of whole inputs in `_inputs`."""
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
+
+from pilotbdft.cli._checks import (RANGES, UserError, checked, checked_list, floats,
+                                   out_file, out_folder)
+from pilotbdft.cli._inputs import check_model
+from pilotbdft.cli._progress import LineProgress
 
 __all__ = ["UserError", "floats", "load_params", "freqs_of", "progress", "a0_for",
            "write_netcdf", "model_opt", "runner_and_a0", "DEFAULT_SETTINGS", "RANGES",
@@ -15,97 +20,12 @@ __all__ = ["UserError", "floats", "load_params", "freqs_of", "progress", "a0_for
            "command", "wrote", "settings_of", "activations_of", "LineProgress",
            "unique_freqs"]
 
-from pilotbdft.cli._progress import LineProgress  # noqa: E402,F401  (progress off a terminal)
-
 DEFAULT_SETTINGS = [(0.5, 1.0), (1.25, 5.0)]   # the chapter's (kp, alpha) pairs of Fig. 3-17
-
-# option -> (low, high, low open?, why the bounds); every number a user gives is checked
-RANGES = {
-    "kp": (0.0, 20.0, False, "reflex gain on stretch (eq. 57): the chapter's tasks use 0-1.25; "
-                             "beyond 20 the reflex loop is too stiff to integrate"),
-    "kv": (0.0, 20.0, False, "reflex gain on lengthening speed (eq. 57), as kp"),
-    "alpha": (0.0, 100.0, True, "factor on joint stiffness and damping: the chapter uses 1-5"),
-    "amplitude": (0.0, 100.0, True, "lateral acceleration, m/s^2 (100 m/s^2 is about 10 g)"),
-    "tol": (1e-6, 0.5, False, "steady-state tolerance: below 1e-6 the integrator's own "
-                              "relative error (1e-6) cannot meet it"),
-    "duration": (0.0, 1e9, True, "simulated time, s; long runs are also held to the memory "
-                                 "budget"),
-    "horizon": (0.0, 60.0, True, "free-response horizon T of eq. (59), s: the chapter's "
-                                 "optimiser uses a few seconds"),
-    "starts": (1, 50, False, "optimiser starts"),
-    "max_cycles": (8, 20000, False, "excitation cycles per frequency before giving up on a "
-                                    "steady state (the first 8 are never analysed)"),
-    "stick_angle0": (-0.5, 0.5, False, "initial stick angle, rad (about +-29 deg)"),
-    "accel_amplitude": (0.0, 100.0, False, "lateral acceleration, m/s^2"),
-    "accel_freq": (0.0, 100.0, True, "excitation frequency, Hz"),
-    "a0": (0.0, 1.0, False, "muscle activation"),
-    "max_evaluations": (1, 100000, False, "model evaluations of the fit's refinement"),
-    "gain_sigma": (0.0, 10.0, True, "standard deviation of ln gain (0.05 = 5 %)"),
-    "phase_sigma": (0.0, 180.0, True, "standard deviation of the phase, deg"),
-    "max_hz": (0.0, 1e6, True, "highest mode kept by modal reduction, Hz"),
-    "cv": (0.0, 2.0, False, "log-normal sigma; assumption: beyond 2 (a factor e^2 = 7.4 per "
-                            "standard deviation) the sampled pilots leave any physiological range"),
-}
-
-class UserError(Exception):
-    """A mistake in the user's input: reported as one line, exit code 2."""
-
-
-def checked(value, name, option=None):
-    """value if it is a finite number within RANGES[name], else a one-line UserError."""
-    lo, hi, lo_open, why = RANGES[name]
-    opt = option or "--" + name.replace("_", "-")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise UserError(f"{opt}: expected a number, got '{value}'") from None
-    if not math.isfinite(v) or v > hi or v < lo or (lo_open and v == lo):
-        bracket = "(" if lo_open else "["
-        shown = value if isinstance(value, str) else f"{v:g}"
-        raise UserError(f"{opt} {shown}: must lie in {bracket}{lo:g}, {hi:g}] ({why})")
-    return type(lo)(v) if isinstance(lo, int) else v
-
-
-def floats(text, name):
-    """Parse "0.5" or "0,0.5,1.25" into finite floats, naming the option on error."""
-    try:
-        vals = [float(v) for v in str(text).split(",") if v.strip()]
-    except ValueError:
-        raise UserError(f"--{name}: expected a number or a comma list, got '{text}'") from None
-    if not vals or not all(np.isfinite(vals)):
-        raise UserError(f"--{name}: expected finite numbers, got '{text}'")
-    return vals
-
-
-def checked_list(text, name):
-    """A comma list of numbers, each within RANGES[name]."""
-    return [checked(v, name) for v in floats(text, name)]
-
-
-def out_folder(path, option="--out") -> Path:
-    """The output folder, refused at once (not after minutes of work) if unusable."""
-    from pilotbdft.jobs._base import JobError, output_dir
-    try:
-        return output_dir(path, option)
-    except JobError as exc:
-        raise UserError(str(exc)) from None
-
-
-def out_file(path, option="--out", suffixes=None) -> Path:
-    """An output file path: not a folder, a known suffix, a writable parent folder."""
-    path = Path(path)
-    if path.is_dir():
-        raise UserError(f"{option} {path}: is a folder; give a file name")
-    if suffixes and path.suffix.lower() not in suffixes:
-        raise UserError(f"{option} {path}: unsupported file type '{path.suffix}' "
-                        f"(use {', '.join(suffixes)})")
-    out_folder(path.parent if str(path.parent) else ".", option)
-    return path
 
 
 def load_params(args):
     """The pilot data of --model (default: the bundled pilot), with --with-deltoid applied."""
-    from pilotbdft.pilot.params import PilotDataError
+    from pilotbdft.pilot.params import PilotDataError, with_overrides
     model = getattr(args, "model", None)
     if model is not None and Path(model).is_dir():
         raise UserError(f"--model {model}: is a folder, expected a model file (.toml, .json or .osim)")
@@ -113,7 +33,7 @@ def load_params(args):
         from pilotbdft.io import load_model
         params = load_model(model)
         if getattr(args, "with_deltoid", False):
-            params = params.with_changes({"muscles": {k: {"enabled": True}
+            params = with_overrides(params, {"muscles": {k: {"enabled": True}
                                                       for k in ("DELT1", "DELT2", "DELT3")}})
     except UnicodeDecodeError:
         raise UserError(f"--model {model}: not a UTF-8 text file") from None
@@ -121,7 +41,6 @@ def load_params(args):
         text = str(exc)   # named once: "model file F: F: ..." reads as a stutter
         text = text[len(str(model)) + 2:] if model and text.startswith(f"{model}: ") else text
         raise UserError(f"model file {model or 'default'}: {text}") from exc
-    from pilotbdft.cli._inputs import check_model
     check_model(params)   # posture and lengths within their sourced ranges
     return params
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pilotbdft.cli._common import UserError, out_file, out_folder
+from pilotbdft.cli._checks import UserError, out_file, out_folder
 
 __all__ = ["check_inputs", "check_model", "MOBL_RANGES_DEG", "SEGMENT_RANGES_M",
            "STICK_RANGE_M", "at_least", "mobl_coordinates"]
