@@ -15,7 +15,7 @@ from pilotbdft.analysis.steady.marching import fit_harmonic, parse_freqs, spectr
 from pilotbdft.analysis.steady.sweep import Setting, SweepIO, SweepOptions, SweepRunner
 from pilotbdft.bondgraph import simulate
 from pilotbdft.pilot.assembly import build_pilot_model
-from pilotbdft.pilot.params import load_pilot
+from pilotbdft.pilot.params import load_pilot, with_overrides
 
 N_PER_CYCLE, CYCLES = 64, 4            # the grid steady_states hands to fit_harmonic
 TAU = np.arange(1, N_PER_CYCLE * CYCLES + 1) / N_PER_CYCLE
@@ -283,7 +283,7 @@ LIGHT_FREQS = np.array([1.0, 2.0, 3.0, 5.0])
 @pytest.fixture(scope="module")
 def light_and_default():
     base = load_pilot()
-    light = base.with_changes({"stick": {"damping_ratio": base.stick.damping_ratio / 10}})
+    light = with_overrides(base, {"stick": {"damping_ratio": base.stick.damping_ratio / 10}})
     # time marching: the cycle counts are what these tests check
     return (base, light, _bare_sweep(base, LIGHT_FREQS, solver="marching"),
             _bare_sweep(light, LIGHT_FREQS, solver="marching"))
@@ -308,7 +308,7 @@ def test_light_damping_resonance_gain_within_half_percent():
     stopped after 52 cycles, converged = True, with the gain 0.91 % off; the detector now
     extrapolates the geometric tail of the cycle-to-cycle changes.)"""
     base = load_pilot()
-    light = base.with_changes({"stick": {"damping_ratio": base.stick.damping_ratio / 10}})
+    light = with_overrides(base, {"stick": {"damping_ratio": base.stick.damping_ratio / 10}})
     _, fn = _bare_closed_form(light, [1.0])
     G, _ = _bare_closed_form(light, [fn])
     ds = _bare_sweep(light, [fn])

@@ -95,12 +95,8 @@ def test_no_long_argument_lists():
 
 
 # Loops of imports within a layer that remain (each through an import inside a function);
-# this list only shrinks: a loop not listed here fails, and so does one listed but gone.
-KNOWN_LOOPS = {
-    frozenset({"pilotbdft.cli._common", "pilotbdft.cli._inputs"}),
-    frozenset({"pilotbdft.pilot.kinematics", "pilotbdft.pilot.reader", "pilotbdft.pilot.schema",
-               "pilotbdft.pilot.units"}),
-}
+# this set only shrinks: a loop not listed here fails, and so does one listed but gone.
+KNOWN_LOOPS: set = set()
 
 
 def _import_graph():

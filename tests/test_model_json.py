@@ -12,7 +12,8 @@ from pilotbdft.io import load_model
 from pilotbdft.io.model_json import (CONVENTIONS, SCHEMA_VERSION, export_model, load_model_json,
                                      schema, write_model_json)
 from pilotbdft.pilot.assembly import build_pilot_model
-from pilotbdft.pilot.params import DEFAULT_PILOT_FILE, PilotDataError, load_pilot, rotation_x
+from pilotbdft.pilot.params import (DEFAULT_PILOT_FILE, PilotDataError, load_pilot, rotation_x,
+                                    with_overrides)
 
 _SKIP = {"path", "data", "overrides"}
 
@@ -57,7 +58,7 @@ def test_round_trip_gives_identical_params(pilot, exported):
     assert_same_params(pilot, back)
     assert back.data == pilot.data           # the input data itself survives JSON
     # the reloaded model is a full citizen: overrides rebuild from its own data, not a TOML
-    q = back.with_changes({"stick": {"length": 0.55}})
+    q = with_overrides(back, {"stick": {"length": 0.55}})
     assert q.stick.length == 0.55 and q.bodies["humerus"].mass == pilot.bodies["humerus"].mass
 
 

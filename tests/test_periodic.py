@@ -348,8 +348,8 @@ def test_state_counts_follow_the_parts_of_another_model():
     are properties of the equations, not of the equilibrium)."""
     from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
     from pilotbdft.pilot.assembly import build_pilot_model
-    from pilotbdft.pilot.params import load_pilot
-    params = load_pilot().with_changes({"muscles": {k: {"enabled": True}
+    from pilotbdft.pilot.params import load_pilot, with_overrides
+    params = with_overrides(load_pilot(), {"muscles": {k: {"enabled": True}
                                                     for k in ("DELT1", "DELT2", "DELT3")}})
     pm = build_pilot_model(params)
     c = _counts(pm)

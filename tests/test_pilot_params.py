@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pilotbdft.pilot.params import (
-    DEFAULT_PILOT_FILE, PilotDataError, load_pilot, muscle_geometry_at_reference,
+    DEFAULT_PILOT_FILE, PilotDataError, load_pilot, muscle_geometry_at_reference, with_overrides,
 )
 
 TABLE4 = ["PECM2", "PECM1", "PECM3", "LAT1", "LAT2", "LAT3", "FCR", "FCU", "ECR", "ECU",
@@ -224,7 +224,7 @@ def test_overrides_and_sources(pilot):
     assert math.isclose(p.posture.angles["elbow_flexion"], math.radians(70))
     assert np.allclose(p.stick.pivot + p.stick.grip_in_stick, p.posture.wrist)
     assert p.alpha_joints == ("shoulder", "elbow", "wrist")
-    q = p.with_changes({"stick": {"length": 0.6}})
+    q = with_overrides(p, {"stick": {"length": 0.6}})
     assert math.isclose(q.stick.length, 0.6) and np.allclose(q.joints["wrist"].stiffness, [3, 3, 5])
     assert pilot.source_of["bodies.humerus.mass"].startswith("S1")
     assert all(s for s in pilot.source_of.values())

@@ -20,7 +20,7 @@ import pytest
 import xarray as xr
 
 from pilotbdft.cli import main
-from pilotbdft.pilot.params import DEFAULT_PILOT_FILE
+from pilotbdft.pilot.params import DEFAULT_PILOT_FILE, with_overrides
 
 # analysis.native's lines: compiling ..., still compiling ..., compiled ... in N s
 COMPILE_NOTE = re.compile(r"pilotbdft: (compiling|still compiling|compiled) \S+\.so\b")
@@ -209,7 +209,7 @@ def test_unit_keys_follow_every_input(tmp_path):
         "model": (load_pilot(edited), "stretch", Setting(0.5, 0, 1, 1.0), 0.05, Options()),
         "reflex": (base, "length", Setting(0.5, 0, 1, 1.0), 0.05, Options()),
         "tol": (base, "stretch", Setting(0.5, 0, 1, 1.0), 0.05, Options(1e-4)),
-        "deltoid": (base.with_changes({"muscles": {k: {"enabled": True} for k in
+        "deltoid": (with_overrides(base, {"muscles": {k: {"enabled": True} for k in
                                                    ("DELT1", "DELT2", "DELT3")}}),
                     "stretch", Setting(0.5, 0, 1, 1.0), 0.05, Options()),
     }

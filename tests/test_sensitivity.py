@@ -4,6 +4,7 @@ import pytest
 
 from pilotbdft.analysis.linear.modal import linearize
 from pilotbdft.pilot.assembly import build_pilot_model
+from pilotbdft.pilot.reader import input_data, with_overrides
 
 
 def _setting(eq):
@@ -38,7 +39,7 @@ def test_symbolic_parameter_changes_what_a_rebuilt_model_changes():
     es = ps.equations()
     assert set(es.param_names) >= {"joints.shoulder.stiffness", "bodies.forearm.mass",
                                    "bodies.forearm.com", "bodies.forearm.inertia"}
-    pr = build_pilot_model(ps.params.with_changes({"joints": {"shoulder": {"stiffness": k}},
+    pr = build_pilot_model(with_overrides(ps.params, {"joints": {"shoulder": {"stiffness": k}},
                                                    "bodies": {"forearm": {"mass": 1.5}}}))
     er = pr.equations()
     x = er.state_vector(pr.initial_state(0.0)) + 1e-3
@@ -164,7 +165,7 @@ def test_datafile_elasticity_matches_rebuilt_models():
     e_ad = res.d_log_peak @ T[:, 0]
     peaks = []
     for s in (1, -1):
-        raw = pm.params.input_data()
+        raw = input_data(pm.params)
         raw["stick"]["length"]["value"] *= 1 + s * 1e-4
         from pilotbdft.pilot.reader import load_pilot_data
         p2 = build_pilot_model(load_pilot_data(raw, pm.params.path))
@@ -193,7 +194,7 @@ def test_sensitivity_job_ranks_every_datafile_entry(tmp_path):
     from pilotbdft.jobs.sensitivity import run_sensitivity
     ds = run_sensitivity(tmp_path, freqs=np.geomspace(0.8, 8, 6))
     table = pd.read_csv(tmp_path / "sensitivity.csv")
-    n = len(datafile_entries(build_pilot_model().params.input_data()))
+    n = len(datafile_entries(input_data(build_pilot_model().params)))
     assert len(table) == n + 2 and ds.sizes["parameter"] == n + 2
     rank = np.maximum(table["e_resonance"].abs(), table["e_peak_gain"].abs()).values
     assert np.all(np.diff(rank) <= 0)
@@ -215,7 +216,7 @@ def test_sensitivity_job_ranks_every_datafile_entry(tmp_path):
     l_op = pv0[nominal.equations().param_slices["l_op"]]
     peaks = []
     for sign in (1, -1):
-        raw = nominal.params.input_data()
+        raw = input_data(nominal.params)
         raw["stick"]["length"]["value"] *= 1 + sign * 1e-4
         p2 = build_pilot_model(load_pilot_data(raw, nominal.params.path))
         pv2 = p2.equations().param_vector({**setting, "l_op": l_op})

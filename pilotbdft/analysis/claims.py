@@ -21,6 +21,7 @@ import numpy as np
 from pilotbdft.analysis.linear.pilot import UnstableEquilibrium, linear_pilot
 from pilotbdft.analysis.metrics import LOW_FREQ_HZ, harmonic_distortion, linear_metrics
 from pilotbdft.analysis.operating import operating_point
+from pilotbdft.pilot.reader import with_overrides
 
 __all__ = ["Reading", "DEFAULT", "READINGS", "SETTINGS", "HARMONIC_FREQ_HZ", "Claim", "CLAIMS",
            "setting_key", "setting_numbers", "bare_numbers", "linear_numbers", "harmonic_numbers", "verdicts",
@@ -66,7 +67,7 @@ class Reading:
             changes["alpha_joints"] = list(self.alpha_joints)
         if self.deltoid:
             changes["muscles"] = {k: {"enabled": True} for k in ("DELT1", "DELT2", "DELT3")}
-        return base.with_changes(changes) if changes else base
+        return with_overrides(base, changes) if changes else base
 
     def model(self, base, **options):
         """The pilot model of this reading."""

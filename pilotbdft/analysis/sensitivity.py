@@ -30,6 +30,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from pilotbdft.pilot.configuration import state_map
+from pilotbdft.pilot.reader import input_data, load_pilot_data
 from pilotbdft.analysis.equilibrium import static_equilibrium
 from pilotbdft.analysis.excitation import get_axis
 from pilotbdft.analysis.linear.pilot import rule_points
@@ -208,9 +209,8 @@ def _scaled_quantities(params, path, factor):
     import copy
     import warnings
 
-    from pilotbdft.pilot.reader import load_pilot_data
     from pilotbdft.pilot.symbolic import model_quantities
-    raw = params.input_data()
+    raw = input_data(params)
     node = dict(datafile_entries(raw))[path]
     node["value"] = (np.asarray(node["value"], float) * factor).tolist()
     with warnings.catch_warnings():
@@ -225,7 +225,7 @@ def datafile_chain(params, eq, step=1e-5, progress=None, paths=None):
     kinematics, frame changes) are differentiated by central differences of the loader
     (plain NumPy, smooth): relative error ~1e-9. `paths`: a subset (default all).
     Returns (paths, T, failed paths)."""
-    paths = [p for p, _ in datafile_entries(params.input_data())] if paths is None else list(paths)
+    paths = [p for p, _ in datafile_entries(input_data(params))] if paths is None else list(paths)
     T = np.zeros((eq.p.numel(), len(paths)))
     failed = []
     for j, path in enumerate(paths):

@@ -23,7 +23,8 @@ def run(args):
     if a0 is not None and len(a0) not in (1, n):
         raise UserError(f"--a0: need {n} activations (or one for all), got {len(a0)}")
     from pilotbdft.analysis.sensitivity import datafile_entries
-    with progress(len(datafile_entries(params.input_data())), "data-file entries") as bar:
+    from pilotbdft.pilot.reader import input_data
+    with progress(len(datafile_entries(input_data(params))), "data-file entries") as bar:
         ds = run_sensitivity(args.out, params, Setting(kp, alpha=alpha),
                              activations=Activations(a0),
                              freqs=freqs, top=args.top, progress=lambda: bar.update(1))

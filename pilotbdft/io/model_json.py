@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pilotbdft.pilot.params import PilotDataError, PilotParams, load_pilot_data
+from pilotbdft.pilot.params import PilotDataError, PilotParams, input_data, load_pilot_data
 
 __all__ = ["SCHEMA_NAME", "SCHEMA_VERSION", "CONVENTIONS", "schema", "export_model",
            "write_model_json", "load_model_json", "validate"]
@@ -114,7 +114,7 @@ def export_model(params: PilotParams) -> dict:
     d = params.to_dict()
     return {"schema": SCHEMA_NAME, "schema_version": SCHEMA_VERSION,
             "generator": f"pilotbdft {__version__}", "origin": Path(params.path).name,
-            "conventions": dict(CONVENTIONS), "input": params.input_data(),
+            "conventions": dict(CONVENTIONS), "input": input_data(params),
             "resolved": {"units": d["units"], **{k: d[k] for k in _RESOLVED}}}
 
 

@@ -40,6 +40,7 @@ from pilotbdft._code import source_hash
 from pilotbdft.analysis.steady.sweep import Setting
 from pilotbdft.io.store import inputs_hash
 from pilotbdft.jobs._base import BasePilot
+from pilotbdft.pilot.reader import input_data
 
 __all__ = ["population_job", "Execution", "open_population", "StoreMismatch"]
 
@@ -277,7 +278,7 @@ def population_job(sample: xr.Dataset, settings, freqs, out, *, a0=None, base=No
     base = base or BasePilot()
     params = base.load()
     n_muscles = len(params.enabled_muscles)
-    doc = (params.input_data(), str(params.path))
+    doc = (input_data(params), str(params.path))
     if a0 is not None and len(a0) != n_muscles:
         raise ValueError(f"a0 needs {n_muscles} activations, got {len(a0)}")
     out = Path(out)

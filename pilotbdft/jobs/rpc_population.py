@@ -34,6 +34,7 @@ import xarray as xr
 from pilotbdft.io.provenance import recorded
 from pilotbdft.analysis.loop.distribution import MARGIN_VARIABLES, QUANTILES, distribution, pilot_verdict
 from pilotbdft.io.files import json_ready
+from pilotbdft.pilot.reader import input_data
 
 __all__ = ["rpc_population"]
 
@@ -200,7 +201,7 @@ def rpc_population(sample=20, *, vehicle=None, setting=None, activations=None, b
     if not isinstance(sample, xr.Dataset):
         sample = sample_population(sample, seed=0)
     params = base.load()
-    base_doc = (params.input_data(), str(params.path))
+    base_doc = (input_data(params), str(params.path))
     cache = act.cache or (None if outputs is None else outputs.folder)
     store = open_store(cache) if cache is not None else None
     spec, a0_policy = _a0_policy(act.a0, params, s, cache)

@@ -2,7 +2,8 @@
 
 Every number is an inline table ``{ value, unit, source }``; unknown keys, wrong units,
 untraceable sources, bad inertias and unreachable grips are reported by key path
-(`PilotDataError`). Overrides merge SI numbers by key path before validation.
+(`PilotDataError`). Overrides merge SI numbers by key path before validation
+(`overrides`).
 """
 from __future__ import annotations
 
@@ -18,75 +19,18 @@ from typing import Any, Mapping
 import numpy as np
 
 from pilotbdft.pilot.kinematics import arm_joint_centres, check_inertia, lever_inertia, stick_body
+from pilotbdft.pilot.overrides import apply_overrides, deep_merge
 from pilotbdft.pilot.schema import (CHAIN, DEFAULT_PILOT_FILE, FRAMES, POSTURE_ANGLES, Body, Joint,
-                                    Muscle, PilotDataError, PilotParams, Posture, Stick, _frozen,
-                                    _plain)
-from pilotbdft.pilot.units import KIND, si_unit, unit_factor
+                                    Muscle, PilotDataError, PilotParams, Posture, Stick, _frozen)
+from pilotbdft.pilot.units import KIND, unit_factor
 
-__all__ = ["load_pilot", "load_pilot_data", "deep_merge", "apply_overrides"]
+__all__ = ["load_pilot", "load_pilot_data", "with_overrides", "input_data"]
 
 GRIP_TOLERANCE = 1e-3  # m, explicit pivot vs forward kinematics
 S7_OBJECTIONABLE_MASS = 2.3  # kg, lower end of the S7 objectionable stick inertia
 _SOURCE_ID = re.compile(r"\bS\d+\b")
 _QUANTITY_KEYS = {"value", "unit", "source", "frame", "order", "note"}
 _DOC_KEYS = {"note", "notes", "reasoning", "description", "convention", "frame"}
-
-
-def deep_merge(dst: dict, src: Mapping) -> None:
-    """Merge nested mapping src into dst in place (copies of src's leaves)."""
-    for k, v in src.items():
-        if isinstance(v, Mapping) and isinstance(dst.get(k), dict):
-            deep_merge(dst[k], v)
-        else:
-            dst[k] = copy.deepcopy(v)
-
-
-def _matches(item: Any, key: Any) -> bool:
-    """An element of a TOML array of tables addressed by number, label or mobl_name."""
-    return isinstance(item, dict) and str(key) in {
-        str(item.get(f)) for f in ("number", "label", "mobl_name") if f in item}
-
-
-def _override_value(old: Any, key: str, value: Any) -> Any:
-    """An override leaf: plain SI numbers become {value, unit=SI, source='override'}."""
-    if isinstance(value, Mapping) and "value" in value:
-        new = dict(value)
-        if key in KIND:
-            new.setdefault("unit", si_unit(key))
-        new.setdefault("source", "override")
-        return new
-    is_number = isinstance(value, (int, float, list, tuple, np.ndarray)) and not isinstance(value, bool)
-    if is_number and (isinstance(old, dict) or key in KIND):
-        new = {"value": _plain(value), "unit": si_unit(key), "source": "override"}
-        if isinstance(old, dict) and "frame" in old:
-            new["frame"] = old["frame"]
-        return new
-    return copy.deepcopy(value)
-
-
-def _apply_overrides(node: dict, overrides: Mapping, path: str) -> None:
-    for key, value in overrides.items():
-        kp = f"{path}.{key}" if path else str(key)
-        old = node.get(key)
-        if isinstance(old, list) and isinstance(value, Mapping):
-            _override_items(old, value, kp)
-        elif isinstance(value, Mapping) and "value" not in value:
-            if old is None:
-                node[key] = old = {}
-            if not isinstance(old, dict) or "value" in old:
-                raise PilotDataError(kp, "override is a table but the data file has a value here")
-            _apply_overrides(old, value, kp)
-        else:
-            node[key] = _override_value(old, key, value)
-
-
-def _override_items(items: list, overrides: Mapping, path: str) -> None:
-    for ident, value in overrides.items():
-        hit = [it for it in items if _matches(it, ident)]
-        if len(hit) != 1 or not isinstance(value, Mapping):
-            raise PilotDataError(f"{path}[{ident}]", "override must address exactly one entry "
-                                                     "(by number, label or mobl_name) with a table")
-        _apply_overrides(hit[0], value, f"{path}[{ident}]")
 
 
 class _Table:
@@ -232,14 +176,64 @@ def load_pilot_data(data: Mapping, path: str | Path = "<data>",
     JSON export or an OpenSim import); ``path`` names where the data came from."""
     raw = copy.deepcopy(dict(data))
     overrides = copy.deepcopy(dict(overrides or {}))
-    _apply_overrides(raw, overrides, "")
+    apply_overrides(raw, overrides)
     params = _build(raw, Path(path), overrides)
     return dataclasses.replace(params, data=copy.deepcopy(dict(data)))
 
 
-def apply_overrides(raw: dict, overrides: Mapping) -> None:
-    """Merge SI overrides into input data in place (as ``load_pilot`` does)."""
-    _apply_overrides(raw, overrides, "")
+def with_overrides(params: PilotParams, overrides: Mapping) -> PilotParams:
+    """The pilot rebuilt from the same input data, with further SI overrides merged on top
+    of its own.
+
+    Parameters
+    ----------
+    params : PilotParams
+        A pilot built by this reader (`load_pilot` or `load_pilot_data`).
+    overrides : Mapping
+        Nested SI overrides, addressed as in `load_pilot`.
+
+    Returns
+    -------
+    PilotParams
+        The new pilot; `params` is unchanged.
+
+    Examples
+    --------
+    >>> longer = with_overrides(load_pilot(), {"stick": {"length": 0.6}})
+    >>> longer.stick.length, load_pilot().stick.length
+    (0.6, 0.5)
+    """
+    merged = copy.deepcopy(params.overrides)
+    deep_merge(merged, overrides)
+    if params.data is None:
+        return load_pilot(params.path, merged)
+    return load_pilot_data(params.data, params.path, merged)
+
+
+def input_data(params: PilotParams) -> dict:
+    """The input data of a pilot (the data file's structure) with its overrides applied.
+
+    Parameters
+    ----------
+    params : PilotParams
+        A pilot built by this reader.
+
+    Returns
+    -------
+    dict
+        A copy of the input data; ``load_pilot_data`` of it gives the same pilot.
+
+    Examples
+    --------
+    >>> raw = input_data(with_overrides(load_pilot(), {"stick": {"length": 0.6}}))
+    >>> load_pilot_data(raw).stick.length
+    0.6
+    """
+    if params.data is None:
+        raise ValueError("these PilotParams were not built by a reader and carry no input data")
+    raw = copy.deepcopy(params.data)
+    apply_overrides(raw, copy.deepcopy(params.overrides))
+    return raw
 
 
 def _build(raw: dict, path: Path, overrides: dict) -> PilotParams:

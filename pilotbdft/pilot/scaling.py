@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pilotbdft.pilot.params import (DEFAULT_PILOT_FILE, POSTURE_ANGLES, PilotDataError,
+from pilotbdft.pilot.params import (DEFAULT_PILOT_FILE, POSTURE_ANGLES, PilotDataError, input_data,
                                     PilotParams, load_pilot_data, rotation_x, rotation_y,
                                     rotation_z)
 from pilotbdft.pilot.units import KIND, unit_factor
@@ -190,7 +190,7 @@ def base_document(base=None) -> tuple[dict, Path]:
     if base is None:
         return _read(DEFAULT_PILOT_FILE), DEFAULT_PILOT_FILE
     if isinstance(base, PilotParams):
-        return base.input_data(), Path(base.path)
+        return input_data(base), Path(base.path)
     if isinstance(base, tuple):
         return copy.deepcopy(base[0]), Path(base[1])
     return _read(base), Path(base)

@@ -7,12 +7,10 @@ Pure numpy; nothing here knows about bond graphs or CasADi.
 """
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
@@ -182,25 +180,6 @@ class PilotParams:
             if str(key) in (str(m.number), m.label):
                 return m
         raise KeyError(key)
-
-    def with_changes(self, overrides: Mapping) -> "PilotParams":
-        """Rebuild from the same input data with further SI overrides merged on top of the
-        current ones."""
-        from pilotbdft.pilot.reader import (deep_merge, load_pilot, load_pilot_data)  # the reader builds PilotParams
-        merged = copy.deepcopy(self.overrides)
-        deep_merge(merged, overrides)
-        if self.data is None:
-            return load_pilot(self.path, merged)
-        return load_pilot_data(self.data, self.path, merged)
-
-    def input_data(self) -> dict:
-        """The input data (the data file's structure) with the overrides applied."""
-        from pilotbdft.pilot.reader import apply_overrides
-        if self.data is None:
-            raise ValueError("these PilotParams were not built by a reader and carry no input data")
-        raw = copy.deepcopy(self.data)
-        apply_overrides(raw, copy.deepcopy(self.overrides))
-        return raw
 
     def to_dict(self) -> dict:
         """Plain JSON-serialisable dict (SI units; frames named in each body/point)."""
