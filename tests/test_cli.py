@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
+from _stderr import error_line
 from pilotbdft.cli import main
 from pilotbdft.pilot.params import DEFAULT_PILOT_FILE, load_pilot
 
 # analysis.native's lines: compiling ..., still compiling ..., compiled ... in N s
-COMPILE_NOTE = re.compile(r"pilotbdft: (compiling|still compiling|compiled) \S+\.so\b")
 
 
 def _png_ok(path):
@@ -30,18 +30,6 @@ def _png_ok(path):
 def _raw_toml():
     with open(DEFAULT_PILOT_FILE, "rb") as fh:
         return tomllib.load(fh)
-
-
-def _one_error_line(capsys, *must_contain):
-    """One error line on stderr, besides the native compiler's notes (a first test on a
-    worker with an empty cache compiles the model's code)."""
-    err = [line for line in capsys.readouterr().err.strip().splitlines()
-           if not COMPILE_NOTE.match(line)]
-    assert len(err) == 1, err
-    assert err[0].startswith("pilotbdft: error: "), err
-    for text in must_contain:
-        assert text in err[0], err
-    return err[0]
 
 
 # ----------------------------------------------------------------------------- bdft
@@ -97,7 +85,7 @@ def test_bdft_end_to_end(tmp_path, capsys):
 def test_bdft_bad_input_before_any_work(tmp_path, capsys, argv, needle):
     assert main(["bdft", "--a0", "0.05", "--freqs", "1", "--out", str(tmp_path / "o")]
                 + argv) == 2
-    _one_error_line(capsys, needle)
+    error_line(capsys.readouterr().err, needle)
     assert not (tmp_path / "o" / "bdft.csv").exists()
 
 
@@ -117,7 +105,7 @@ def test_bdft_bad_activations(tmp_path, capsys, spec):
     a0 = _a0_file(tmp_path, *spec) if isinstance(spec, tuple) else spec
     assert main(["bdft", "--a0", a0, "--freqs", "1", "--no-bare",
                  "--out", str(tmp_path / "o")]) == 2
-    _one_error_line(capsys, "--a0")
+    error_line(capsys.readouterr().err, "--a0")
 
 
 def test_a0_files_reach_the_model(tmp_path, capsys):
@@ -142,7 +130,7 @@ def test_a0_files_reach_the_model(tmp_path, capsys):
     # and a list of the wrong length is a user error
     bad = _a0_file(tmp_path, "short.json", json.dumps([0.1] * 15))
     assert main(["simulate", "--duration", "0.05", "--a0", bad, "--out", str(tmp_path / "x")]) == 2
-    _one_error_line(capsys, "--a0")
+    error_line(capsys.readouterr().err, "--a0")
 
 
 # ----------------------------------------------------------------------------- model

@@ -5,18 +5,17 @@ the YXY shoulder angles checked by rebuilding the rotation)."""
 from __future__ import annotations
 
 import math
-import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from _stderr import error_line
 from pilotbdft.cli import main
 from pilotbdft.pilot.params import DEFAULT_PILOT_FILE
 
 # analysis.native's lines: compiling ..., still compiling ..., compiled ... in N s
-COMPILE_NOTE = re.compile(r"pilotbdft: (compiling|still compiling|compiled) \S+\.so\b")
 
 OSIM = Path(__file__).resolve().parent / "data" / "opensim" / "MOBL_ARMS_41.osim"
 
@@ -54,13 +53,7 @@ def _refused(capsys, argv, *needles):
     the native compiler's notes of a check that needs the model's code (the first test
     on a worker with an empty cache compiles it)."""
     assert main([str(a) for a in argv]) == 2
-    err = [line for line in capsys.readouterr().err.strip().splitlines()
-           if not COMPILE_NOTE.match(line)]
-    assert len(err) == 1, err
-    assert err[0].startswith("pilotbdft: error: "), err
-    for needle in needles:
-        assert needle in err[0], err
-    return err[0]
+    return error_line(capsys.readouterr().err, *needles)
 
 
 # ---------------------------------------------------------------- internal errors on bad input

@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from _stderr import error_line
 from pilotbdft.cli import main
 from pilotbdft.pilot.params import DEFAULT_PILOT_FILE, with_overrides
 
 # analysis.native's lines: compiling ..., still compiling ..., compiled ... in N s
-COMPILE_NOTE = re.compile(r"pilotbdft: (compiling|still compiling|compiled) \S+\.so\b")
 
 ROOT = Path(__file__).resolve().parents[1]
 BDFT = ["bdft", "--a0", "0.05", "--kp", "0.5", "--alpha", "1", "--freqs", "1,2,3,5"]
@@ -376,11 +376,8 @@ def test_far_too_stiff_model_fails_in_one_line(tmp_path):
     rc, _, err = _run(["bdft", "--a0", "0.05", "--freqs", "2", "--no-bare", "--model",
                        str(model)], tmp_path / "o")
     assert rc == 2, err
-    lines = [x for x in err.strip().splitlines()   # less progress and compiler notes
-             if not x.startswith("pilotbdft: progress:") and not COMPILE_NOTE.match(x)]
-    assert len(lines) == 1, err
-    assert lines[0].startswith("pilotbdft: error: solver failed in the equilibrium")
-    assert "shoulder stiffness 1e+12 N m/rad" in lines[0]
+    line = error_line(err, "shoulder stiffness 1e+12 N m/rad", progress=True)
+    assert line.startswith("pilotbdft: error: solver failed in the equilibrium"), line
 
 
 @pytest.mark.slow
@@ -404,22 +401,14 @@ def test_hundred_thousand_frequencies_run_in_bounded_memory(tmp_path):
     assert peak_kb < 1.5e6, f"peak resident memory {peak_kb / 1e6:.2f} GB"
 
 
-def _one_error_line(capsys, needle):
-    err = [x for x in capsys.readouterr().err.strip().splitlines() if not COMPILE_NOTE.match(x)]
-    assert len(err) == 1, err
-    assert err[0].startswith("pilotbdft: error: "), err
-    assert needle in err[0], err
-    return err[0]
-
-
 def test_memory_budget_refuses_before_work(tmp_path, capsys, monkeypatch):
     assert main(["bdft", "--a0", "0.05", "--freqs", "0.8:8:10000000", "--out", str(tmp_path)]) == 2
-    _one_error_line(capsys, "GiB budget")
+    error_line(capsys.readouterr().err, "GiB budget")
     assert main(["simulate", "--duration", "1e7", "--out", str(tmp_path)]) == 2
-    _one_error_line(capsys, "simulate a shorter duration")
+    error_line(capsys.readouterr().err, "simulate a shorter duration")
     monkeypatch.setenv("PILOTBDFT_MEMORY_GB", "0.01")
     assert main(["bdft", "--a0", "0.05", "--freqs", "0.8:8:20000", "--out", str(tmp_path)]) == 2
-    _one_error_line(capsys, "0.0 GiB budget")
+    error_line(capsys.readouterr().err, "0.0 GiB budget")
     assert not (tmp_path / "bdft.csv").exists()
 
 
@@ -488,7 +477,7 @@ def test_user_error_is_one_line(files, tmp_path, capsys, argv, needle):
     if "--out" not in argv and argv[0] not in ("model", "curves", "graph"):
         argv += ["--out", str(tmp_path / "o")]
     assert main(argv) == 2
-    _one_error_line(capsys, needle.format(d=files))
+    error_line(capsys.readouterr().err, needle.format(d=files))
 
 
 def test_a0_csv_is_matched_by_name(files):
