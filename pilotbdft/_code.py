@@ -6,7 +6,7 @@ imports, directly or through others (statically, including imports inside functi
 lazily exported modules of a package it imports). No revision number is bumped by hand.
 
 What each file imports is read from its syntax tree once per process, and kept between
-processes in the documented cache (``analysis.native.cache_dir().parent / "code"``, one
+processes in the documented cache (``_cache.cache_folder("code")``, one
 JSON file keyed by the sha256 of each file's name and bytes), so that a new process reads
 the ~130 files and hashes them instead of parsing them (0.44 s -> ~0.02 s, measured with
 benchmarks/cold_process.py); a file whose bytes change is parsed again.
@@ -19,6 +19,8 @@ import hashlib
 import json
 import threading
 from pathlib import Path
+
+from pilotbdft._cache import cache_folder
 
 __all__ = ["source_hash", "source_closure"]
 
@@ -96,8 +98,7 @@ _CACHE_MAX = 4000      # entries kept; beyond, only those of this process
 
 
 def _cache_file() -> Path:
-    from pilotbdft.analysis.native import cache_dir
-    return cache_dir().parent / "code" / f"imports-v{_CACHE_VERSION}.json"
+    return cache_folder("code") / f"imports-v{_CACHE_VERSION}.json"
 
 
 def _load_cache():

@@ -6,7 +6,7 @@ import csv
 import numpy as np
 import pytest
 
-from pilotbdft.analysis.excitation import Axis, _AXES, register_axis
+from pilotbdft.vehicle.excitation import Axis, _AXES, register_axis
 from pilotbdft.cli import main
 from pilotbdft.io import writers
 from pilotbdft.physiology import MuscleLaw, register_law

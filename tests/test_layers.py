@@ -4,13 +4,19 @@ import ast
 from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "pilotbdft"
-LAYER = {"bondgraph": 1, "mechanics": 2, "physiology": 2, "pilot": 3, "vehicle": 3,
-         "analysis": 4, "io": 4, "plotting": 5, "jobs": 6, "cli": 7}
+LAYER = {"bondgraph": 1, "mechanics": 2, "physiology": 2, "pilot": 3, "vehicle": 3, "io": 4,
+         "analysis": 5, "plotting": 6, "jobs": 7, "cli": 8}
+# the package's own top-level helpers: the cache's folders, the registry and the lazy exports
+# below every layer; the code hashes beside io (they write their cache through io.files).
+# `pilotbdft/__init__.py`, the public API, stands above them all.
+HELPERS = {"_cache": 0, "_lazy": 0, "_registry": 0, "_code": 4}
 
 
 def _layer_of(module: str):
     parts = module.split(".")
-    return LAYER.get(parts[1]) if len(parts) > 1 and parts[0] == "pilotbdft" else None
+    if len(parts) < 2 or parts[0] != "pilotbdft":
+        return None
+    return HELPERS[parts[1]] if parts[1] in HELPERS else LAYER.get(parts[1])
 
 
 def _imports(path: Path, module: str):
@@ -52,6 +58,8 @@ def test_no_import_points_up():
 def test_every_package_has_a_layer():
     packages = {p.parent.name for p in PKG.glob("*/__init__.py")}
     assert packages <= set(LAYER), f"packages without a layer: {packages - set(LAYER)}"
+    helpers = {p.stem for p in PKG.glob("_*.py")} - {"__init__", "__main__"}
+    assert helpers <= set(HELPERS), f"top-level modules without a layer: {helpers - set(HELPERS)}"
 
 
 # the size limits of the layout (issue "One room per change"): one concept per module

@@ -11,8 +11,7 @@ several modules:
 
 Single modules: the operating point and equilibria (`operating`, `equilibrium`), trend
 metrics and the chapter's claims (`metrics`, `claims`, `report`), sensitivities
-(`sensitivity`), excitation axes (`excitation`), compiled and native code (`compiled`,
-`native`, `buffered`) and interrupts and solver errors (`interrupt`, `solver_errors`).
+(`sensitivity`), compiled and native code (`compiled`, `native`, `buffered`) and interrupts and solver errors (`interrupt`, `solver_errors`).
 
 The names below are imported on first use, so `import pilotbdft.analysis` stays cheap.
 """
@@ -32,7 +31,6 @@ _EXPORTS = {
     "response_sensitivity": "sensitivity", "identify": "identification.fit",
     "sample_population": "population.sampling",
     "margins": "loop.margins", "loop_transfer": "loop.margins",
-    "Axis": "excitation", "register_axis": "excitation", "get_axis": "excitation",
 }
 
 __getattr__, __all__ = lazy_exports(__name__, _EXPORTS)

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from pilotbdft.analysis.excitation import Axis, get_axis
+from pilotbdft.vehicle.excitation import Axis, get_axis
 from pilotbdft.analysis.native import native_library
 from pilotbdft.analysis.solver_errors import SUNDIALS_QUIET
 

@@ -59,6 +59,7 @@ from typing import Callable, NamedTuple
 
 import casadi as ca
 
+from pilotbdft._cache import cache_folder
 from pilotbdft.analysis._compilers import SHARED, commands, compile_library
 
 __all__ = ["native", "native_library", "Library", "beside", "cache_dir", "compiling", "libraries"]
@@ -79,12 +80,8 @@ _FAILURES = (OSError, RuntimeError, subprocess.SubprocessError)
 
 
 def cache_dir() -> Path:
-    """Where compiled functions are kept (created on first use)."""
-    root = os.environ.get("PILOTBDFT_CACHE_DIR")
-    if not root:
-        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-        root = os.path.join(base, "pilotbdft")
-    return Path(root) / "native"
+    """Where compiled functions are kept (created on first use): the cache's ``native``."""
+    return cache_folder("native")
 
 
 class Library(NamedTuple):

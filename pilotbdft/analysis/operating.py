@@ -242,7 +242,7 @@ def _stored_key(pm, p, tol) -> str:
 
 def stored_operating_point(pm, p, tol=1e-6) -> OperatingPoint:
     """`operating_point` from the reference pose, kept between processes: in the cache
-    folder (``analysis.native.cache_dir().parent / "operating"``), one file per key of
+    folder (``_cache.cache_folder("operating")``), one file per key of
     everything that decides it (`_stored_key`); a kept point is used only if its rates are
     still below tol. Saves a cold process the pose (SLSQP, with scipy.optimize's import)
     and the Newton solve: ~0.7 s (benchmarks/cold_process.py).
@@ -270,10 +270,10 @@ def stored_operating_point(pm, p, tol=1e-6) -> OperatingPoint:
     True
     """
     import zipfile
-    from pilotbdft.analysis.native import cache_dir
+    from pilotbdft._cache import cache_folder
     from pilotbdft.io.files import atomic_path
     key = _stored_key(pm, p, tol)
-    path = cache_dir().parent / "operating" / f"{key[:40]}.npz"
+    path = cache_folder("operating") / f"{key[:40]}.npz"
     try:
         with np.load(path, allow_pickle=False) as f:
             kept = {k: f[k] for k in (*_KEPT, "key")}

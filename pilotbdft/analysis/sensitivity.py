@@ -32,7 +32,7 @@ from scipy.sparse.linalg import splu
 from pilotbdft.pilot.configuration import state_map
 from pilotbdft.pilot.reader import input_data, load_pilot_data
 from pilotbdft.analysis.equilibrium import static_equilibrium
-from pilotbdft.analysis.excitation import get_axis
+from pilotbdft.vehicle.excitation import get_axis
 from pilotbdft.analysis.linear.pilot import rule_points
 
 __all__ = ["ResponseSensitivity", "response_sensitivity", "linear_gain", "datafile_entries",

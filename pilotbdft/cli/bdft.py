@@ -92,7 +92,7 @@ def _linear(args, out, freqs, settings):
 
 def register(sub):
     """Add this command's parser."""
-    from pilotbdft.analysis.excitation import axis_names
+    from pilotbdft.vehicle.excitation import axis_names
     from pilotbdft.io.writers import suffixes
     from pilotbdft.physiology import law_names
     b = command(sub, "bdft", run, "lateral BDFT of the pilot (main job)", model_opt, muscles_opt)
@@ -115,7 +115,7 @@ def register(sub):
     b.add_argument("--muscle-law", default="chapter", choices=law_names(),
                    help="Hill force law of every muscle (physiology.laws; chapter: eqs. 38-40)")
     b.add_argument("--axis", default="lateral", choices=axis_names(),
-                   help="excitation axis of the airframe acceleration (analysis.excitation)")
+                   help="excitation axis of the airframe acceleration (vehicle.excitation)")
     b.add_argument("--export", action="append", default=[], metavar="FILE",
                    help="also write the combined result to FILE, format by suffix "
                         f"({', '.join(suffixes())}); repeatable")

@@ -32,7 +32,7 @@ def run(args):
 
 def register(sub):
     """Add this command's parser."""
-    from pilotbdft.analysis.excitation import axis_names
+    from pilotbdft.vehicle.excitation import axis_names
     s = command(sub, "simulate", run, "time histories of the arm + stick", model_opt, muscles_opt)
     s.add_argument("--duration", default="3.0")
     s.add_argument("--stick-angle0", default="0.02", help="initial stick angle [rad]")
@@ -40,7 +40,7 @@ def register(sub):
                    help="airframe acceleration amplitude [m/s^2] (0: free response)")
     s.add_argument("--accel-freq", default="2.0", help="acceleration frequency [Hz]")
     s.add_argument("--axis", default="lateral", choices=axis_names(),
-                   help="direction of the airframe acceleration (analysis.excitation)")
+                   help="direction of the airframe acceleration (vehicle.excitation)")
     s.add_argument("--a0", help="activations (value, list or file); default 0.05 each")
     s.add_argument("--optimize", action="store_true", help="optimise a0 first")
     s.add_argument("--kp", default="0.0")

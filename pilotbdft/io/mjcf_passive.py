@@ -224,7 +224,7 @@ class ForcedRun:
     amplitude : float
         Airframe acceleration amplitude (m/s^2).
     axis : str
-        Excitation axis (`analysis.excitation`).
+        Excitation axis (`vehicle.excitation`).
     duration : float
         Seconds simulated per frequency.
     fit_seconds : float
@@ -323,7 +323,7 @@ def forced_runs(model, data, x0, callbacks, freqs, run: ForcedRun, progress=None
 
     import mujoco
 
-    from pilotbdft.analysis.excitation import get_axis
+    from pilotbdft.vehicle.excitation import get_axis
     root, host = callbacks
     direction = airframe_rotation(model) @ get_axis(run.axis).vector()          # world axes
     load = -model.body_mass[:, None] * direction[None, :]                       # N per m/s^2
@@ -419,7 +419,7 @@ def _stick_rollout(xml, freqs, run, threads):
     import mujoco
     from mujoco import rollout
 
-    from pilotbdft.analysis.excitation import get_axis
+    from pilotbdft.vehicle.excitation import get_axis
     r = run or ForcedRun()
     model = mujoco.MjModel.from_xml_string(xml) if isinstance(xml, str) else xml
     data = [mujoco.MjData(model) for _ in range(max(1, threads))]

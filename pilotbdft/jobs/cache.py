@@ -1,11 +1,9 @@
 """The documented cache: what each of its folders holds, how large it is, and clearing it.
 
-Everything pilotbdft keeps outside an output folder lives below one root
-(`$PILOTBDFT_CACHE_DIR`, else `$XDG_CACHE_HOME/pilotbdft`, else ``~/.cache/pilotbdft``;
-`analysis.native.cache_dir().parent`), one folder per kind (`FOLDERS`). Every entry is named
-by a hash of what determines it, so clearing a folder costs the next run only the time to
-derive its entries again. Only the folders named in `FOLDERS` are ever removed: a root that
-points at a folder holding other things (a mistyped `PILOTBDFT_CACHE_DIR`) loses nothing else.
+Everything pilotbdft keeps outside an output folder lives below one root, one folder per
+kind (`pilotbdft._cache`: `cache_root`, `FOLDERS`). Only the folders named in `FOLDERS` are
+ever removed: a root that points at a folder holding other things (a mistyped
+`PILOTBDFT_CACHE_DIR`) loses nothing else.
 """
 from __future__ import annotations
 
@@ -13,19 +11,9 @@ import dataclasses
 import shutil
 from pathlib import Path
 
+from pilotbdft._cache import FOLDERS, cache_root
+
 __all__ = ["FOLDERS", "CacheFolder", "cache_root", "run_cache"]
-
-# folder -> what it holds (and which module keeps it)
-FOLDERS = {
-    "native": "compiled C libraries of the model's functions (analysis.native); "
-              "`pilotbdft compile` builds them ahead of time",
-    "code": "import lists behind the code hashes in the cache's and store's keys (_code)",
-    "operating": "operating points of sweeps from the reference pose (analysis.operating)",
-    "steady": "harmonic balance's set-up at a point: A, B and the invariant leaf "
-              "(analysis.steady.setup_cache)",
-    "activations": "optimised a0 of runs without an output folder (jobs.linearize)",
-}
-
 
 @dataclasses.dataclass(frozen=True)
 class CacheFolder:
@@ -49,26 +37,6 @@ class CacheFolder:
     files: int
     bytes: int
     holds: str
-
-
-def cache_root() -> Path:
-    """The root of the cache (created by the first library that keeps something in it).
-
-    Returns
-    -------
-    pathlib.Path
-        `$PILOTBDFT_CACHE_DIR`, else `$XDG_CACHE_HOME/pilotbdft`, else ``~/.cache/pilotbdft``.
-
-    Examples
-    --------
-    >>> import os
-    >>> os.environ["PILOTBDFT_CACHE_DIR"] = "/tmp/pilotbdft-example-cache"
-    >>> str(cache_root())
-    '/tmp/pilotbdft-example-cache'
-    >>> del os.environ["PILOTBDFT_CACHE_DIR"]
-    """
-    from pilotbdft.analysis.native import cache_dir
-    return cache_dir().parent
 
 
 def _folder(path: Path) -> CacheFolder:

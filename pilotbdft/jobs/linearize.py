@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pilotbdft._cache import cache_folder
 from pilotbdft.io.provenance import recorded
 
 __all__ = ["run_linearize", "pilot_statespace", "StateSpaceOptions", "LOOP_PILOT",
@@ -70,7 +71,7 @@ def pilot_statespace(pm, setting, activations=None, store_dir=None, options=None
 
     `activations` (`Activations`, default: optimised by eq. 59) are kept in the result
     store of `activations.cache`, else of `store_dir` (default: ``activations`` in the
-    documented cache, beside the native code: `analysis.native.cache_dir`); `options`: `StateSpaceOptions` (default: every state and channel)."""
+    documented cache: `_cache.cache_folder`); `options`: `StateSpaceOptions` (default: every state and channel)."""
     from pilotbdft.analysis.linear.statespace import linearize_pilot
     from pilotbdft.jobs.activations import Activations
     activations = activations or Activations()
@@ -78,8 +79,7 @@ def pilot_statespace(pm, setting, activations=None, store_dir=None, options=None
     values = {"alpha": setting.alpha}
     a0v, origin = None, "none (no muscles)"
     if pm.muscles:
-        from pilotbdft.analysis.native import cache_dir
-        where = store_dir or cache_dir().parent / "activations"
+        where = store_dir or cache_folder("activations")
         a0v, res = activations.resolve(pm, where, setting)
         origin = "given" if res is None else f"optimised (eq. 59, J = {res.J:.4g})"
         values.update(kp=setting.kp, kv=setting.kv, a0=a0v)

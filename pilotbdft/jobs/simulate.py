@@ -49,7 +49,7 @@ class Scenario:
     accel_freq : float
         Excitation frequency, Hz.
     axis : str
-        A registered excitation axis (`analysis.excitation`).
+        A registered excitation axis (`vehicle.excitation`).
 
     Examples
     --------
@@ -172,7 +172,7 @@ def _params_and_start(pm, out, activations, setting, stick_angle0, progress):
 
 def _inputs(scenario):
     import casadi as ca
-    from pilotbdft.analysis.excitation import get_axis
+    from pilotbdft.vehicle.excitation import get_axis
     amplitude, freq = scenario.accel_amplitude, scenario.accel_freq
     d = ca.DM(get_axis(scenario.axis).vector())
     return {"airframe_accel": (lambda t: amplitude * ca.sin(2 * ca.pi * freq * t) * d)} if amplitude else {}

@@ -171,7 +171,7 @@ def input_direction(eq, axis="lateral") -> np.ndarray:
     `airframe_accel` input, or (models without that input) the unit input number `axis`."""
     d = np.zeros(eq.u.numel())
     if "airframe_accel" in eq.input_slices:
-        from pilotbdft.analysis.excitation import get_axis
+        from pilotbdft.vehicle.excitation import get_axis
         sl = eq.input_slices["airframe_accel"]
         d[sl] = get_axis(axis).vector()
     else:

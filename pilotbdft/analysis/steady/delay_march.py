@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from pilotbdft.analysis.excitation import get_axis
+from pilotbdft.vehicle.excitation import get_axis
 from pilotbdft.analysis.solver_errors import SUNDIALS_QUIET
 
 __all__ = ["DelayMarchOptions", "DelayedResponse", "delay_march", "hermite"]
@@ -46,7 +46,7 @@ class DelayMarchOptions:
     max_cycles, min_cycles : int
         Periods marched at most and at least.
     axis : str
-        Excitation axis (`analysis.excitation`).
+        Excitation axis (`vehicle.excitation`).
 
     Examples
     --------

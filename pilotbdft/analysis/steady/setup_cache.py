@@ -4,7 +4,7 @@ Setting up a `PeriodicProblem` builds symbolic Jacobians of the reduced model tw
 linearise it at the equilibrium (A, B) and to find the invariant leaf of the pin. On the
 pilot that is ~0.45 s of a cold process's first sweep, for numbers fixed by the point:
 the model, the parameters, the equilibrium and the code. They are kept in the documented
-cache (``analysis.native.cache_dir().parent / "steady"``, one ``.npz`` per point and kind),
+cache (``_cache.cache_folder("steady")``, one ``.npz`` per point and kind),
 keyed by the sha256 of the full model's serialized rates, the parameter and state vectors'
 bytes, the problem's options, CasADi's version and the source hash of the harmonic-balance
 code and everything it imports (`pilotbdft._code`): any change gives another key. A file
@@ -115,9 +115,9 @@ def kept_arrays(kind: str, key: str, make) -> dict:
     >>> _ = os.environ.pop("PILOTBDFT_CACHE_DIR") if before is None else os.environ.update(
     ...     PILOTBDFT_CACHE_DIR=before)
     """
-    from pilotbdft.analysis.native import cache_dir
+    from pilotbdft._cache import cache_folder
     from pilotbdft.io.files import atomic_path
-    path = cache_dir().parent / "steady" / f"{kind}_{hashlib.sha256(key.encode()).hexdigest()[:40]}.npz"
+    path = cache_folder("steady") / f"{kind}_{hashlib.sha256(key.encode()).hexdigest()[:40]}.npz"
     try:
         with np.load(path, allow_pickle=False) as f:
             if str(f["_key"]) == key:

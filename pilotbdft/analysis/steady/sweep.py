@@ -18,7 +18,7 @@ from pilotbdft.analysis.equilibrium import settle
 from pilotbdft.analysis.steady.marching import (SteadyStateProblem, SweepIO, fit_harmonic,
                                                 spectrum, steady_states)
 from pilotbdft.analysis.compiled import cycle_integrator
-from pilotbdft.analysis.excitation import get_axis
+from pilotbdft.vehicle.excitation import get_axis
 from pilotbdft.analysis import interrupt
 from pilotbdft.analysis.operating import reflex_point
 from pilotbdft.io.netcdf import index_variable, variable
@@ -122,7 +122,7 @@ class SweepOptions:
     threads : int or None
         CasADi map threads per batch (None: one per core).
     axis : str
-        A registered excitation axis (`analysis.excitation`).
+        A registered excitation axis (`vehicle.excitation`).
 
     Examples
     --------
@@ -167,7 +167,7 @@ class SweepRunner:
     def __init__(self, pm, options: SweepOptions | None = None):
         o = SweepOptions() if options is None else options
         self.pm, self.eq, self.sweep_options = pm, pm.equations(), o
-        self.axis = get_axis(o.axis)   # the excitation direction (analysis.excitation)
+        self.axis = get_axis(o.axis)   # the excitation direction (vehicle.excitation)
         self._ci = None   # the compiled cycle integrator, built on first use (`ci`)
         self._last_params = None   # (key, parameter vector) of the last param_vector call
         self.tol, self.max_cycles, self.batch, self.threads = o.tol, o.max_cycles, o.batch, o.threads
