@@ -14,7 +14,8 @@ def _report(task, est):
 
 def run(args):
     """`pilotbdft fit`: parse, run the job, report; exit 1 when a fit carries warnings."""
-    from pilotbdft.jobs.fit import DEFAULT_A0, run_fit
+    from pilotbdft.jobs.activations import DEFAULT_A0
+    from pilotbdft.jobs.fit import run_fit
     if args.design is not None:
         return _design(args)
     meas = _measured_and_checked(args)

@@ -59,7 +59,8 @@ def run_export(args):
     if args.format == "mjcf":
         from pilotbdft.io.mjcf import to_mjcf
         out = out_file(args.out, "--out", (".xml", ".mjcf")) if args.out else None
-        a0 = checked(args.a0 if args.a0 is not None else "0.05", "a0")
+        from pilotbdft.jobs.activations import DEFAULT_A0
+        a0 = checked(args.a0 if args.a0 is not None else DEFAULT_A0, "a0")
         from pilotbdft.io.opensim_report import with_import_comment
         params = load_params(args)   # an OpenSim model's import report goes in as a comment
         text = with_import_comment(to_mjcf(params, muscles=not args.no_muscles, a0=a0,

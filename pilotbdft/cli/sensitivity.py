@@ -10,8 +10,8 @@ from pilotbdft.cli._common import UserError, checked, command, floats, freqs_of,
 def run(args):
     """`pilotbdft sensitivity`: parse, run the job, report the top entries."""
     from pilotbdft.analysis.steady.sweep import Setting
-    from pilotbdft.jobs.activations import Activations
-    from pilotbdft.jobs.sensitivity import DEFAULT_A0, run_sensitivity
+    from pilotbdft.jobs.activations import DEFAULT_A0, Activations
+    from pilotbdft.jobs.sensitivity import run_sensitivity
     kp, alpha = checked(args.kp, "kp"), checked(args.alpha, "alpha")
     at_least(args.top, "--top", 1, "entries in the tornado chart")
     freqs = freqs_of(args)

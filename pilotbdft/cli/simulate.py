@@ -10,7 +10,8 @@ __all__ = ["run", "register"]
 def run(args):
     """`pilotbdft simulate`: check every option, run the simulation job, report."""
     from pilotbdft.analysis.steady.sweep import Setting
-    from pilotbdft.jobs.simulate import DEFAULT_A0, Scenario, run_simulation
+    from pilotbdft.jobs.activations import DEFAULT_A0
+    from pilotbdft.jobs.simulate import Scenario, run_simulation
     from pilotbdft.pilot.assembly import ModelOptions
     for name in ("duration", "stick_angle0", "accel_amplitude", "accel_freq", "kp", "kv", "alpha"):
         setattr(args, name, checked(getattr(args, name), name))

@@ -26,7 +26,7 @@ from pilotbdft._code import source_hash
 from pilotbdft.io.store import Store, inputs_hash
 from pilotbdft.jobs._base import JobError, model_identity, no_progress, open_store
 
-__all__ = ["Activations", "parse_a0", "read_a0_file", "activations", "cached_activations",
+__all__ = ["DEFAULT_A0", "FIXED_A0", "Activations", "parse_a0", "read_a0_file", "activations", "cached_activations",
            "prefetch_activations", "prefetch", "pending"]
 
 
@@ -68,6 +68,13 @@ class Activations:
             store = self.store(store)
         return activations(pm, self.a0, store, setting.kp, setting.kv, setting.alpha,
                            self.method, progress or no_progress)
+
+
+# assumption: a light, uniform co-contraction of every muscle, the activation of the jobs
+# that hold a0 fixed unless told otherwise (simulate, sensitivity, fit, the MJCF export);
+# the jobs that optimise a0 by eq. (59) by default do not use it
+DEFAULT_A0 = 0.05
+FIXED_A0 = Activations(a0=DEFAULT_A0)
 
 
 def _checked(vals, labels, origin):

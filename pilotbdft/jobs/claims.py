@@ -21,15 +21,14 @@ import numpy as np
 from pilotbdft.io.provenance import recorded
 from pilotbdft._code import source_hash
 from pilotbdft.analysis import claims as C
+from pilotbdft.analysis.linear.check import CHECK_FREQS_HZ
 from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
 from pilotbdft.io.store import inputs_hash
 from pilotbdft.jobs._base import model_identity, no_progress, open_store
 from pilotbdft.jobs.activations import cached_activations
 
 __all__ = ["run_claims", "claims_numbers", "check_linear_against_sweep", "write_claims",
-           "claims_markdown", "CHECK_FREQS_HZ"]
-
-CHECK_FREQS_HZ = (0.8, 2.0, 4.0)   # the default reading's linear-vs-nonlinear check
+           "claims_markdown"]
 
 
 def _cached(store, kind: str, inputs: dict, compute):

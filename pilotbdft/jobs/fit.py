@@ -30,12 +30,11 @@ from pilotbdft.analysis.identification.policies import compare_policies
 from pilotbdft.analysis.steady.sweep import Setting, SweepRunner
 from pilotbdft.io.netcdf import write_csv
 from pilotbdft.io.provenance import recorded
+from pilotbdft.jobs.activations import DEFAULT_A0
 from pilotbdft.pilot.assembly import build_pilot_model
 from pilotbdft.pilot.params import load_pilot
 
-__all__ = ["run_fit", "run_design", "DEFAULT_A0"]
-
-DEFAULT_A0 = 0.05
+__all__ = ["run_fit", "run_design"]
 
 
 def _fitted_curve(est, lin, runner, f, a0, amplitude, forward):

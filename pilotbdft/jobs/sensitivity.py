@@ -24,12 +24,9 @@ from pilotbdft.io.netcdf import write_csv
 from pilotbdft.io.writers import write
 from pilotbdft.pilot.assembly import build_pilot_model
 from pilotbdft.pilot.params import load_pilot
-from pilotbdft.jobs.activations import Activations
+from pilotbdft.jobs.activations import FIXED_A0
 
-__all__ = ["run_sensitivity", "DEFAULT_A0"]
-
-DEFAULT_A0 = 0.05   # fixed activation of every muscle unless given or optimised
-FIXED_A0 = Activations(a0=DEFAULT_A0)
+__all__ = ["run_sensitivity"]
 
 
 def _activations(params, activations, setting, out):

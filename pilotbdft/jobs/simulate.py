@@ -19,12 +19,11 @@ from pilotbdft.io.provenance import recorded
 from pilotbdft.analysis.steady.sweep import Setting
 from pilotbdft.io.files import atomic_path
 from pilotbdft.jobs._base import JobError, Outputs, check_memory, no_progress
-from pilotbdft.jobs.activations import Activations
+from pilotbdft.jobs.activations import FIXED_A0
 
-__all__ = ["run_simulation", "Scenario", "FORMATS", "DEFAULT_A0"]
+__all__ = ["run_simulation", "Scenario", "FORMATS"]
 
 FORMATS = ("csv", "netcdf")
-DEFAULT_A0 = 0.05   # assumption: a light, uniform co-contraction when no a0 is given
 SAMPLES_PER_S = 200
 
 # unit of a simulation variable by the last part of its name (states and outputs)
@@ -65,12 +64,11 @@ class Scenario:
 
 FREE_RESPONSE = Scenario()
 AT_REST = Setting(kp=0.0)   # the default setting: no reflex
-GIVEN_A0 = Activations(a0=DEFAULT_A0)
 
 
 @recorded("run_simulation")
 def run_simulation(out, params=None, *, scenario=FREE_RESPONSE, setting=AT_REST,
-                   activations=GIVEN_A0, model=None, fmt="csv",
+                   activations=FIXED_A0, model=None, fmt="csv",
                    progress=no_progress) -> xr.Dataset:
     """Simulate the arm + stick and write the time histories in the output folder.
 
@@ -90,7 +88,7 @@ def run_simulation(out, params=None, *, scenario=FREE_RESPONSE, setting=AT_REST,
         Reflex gains kp, kv and alpha (its amplitude is not used: the excitation is the
         scenario's). Default: kp = kv = 0, alpha = 1.
     activations : Activations
-        a0, fixed (default DEFAULT_A0 for every muscle) or, with ``a0=None``, optimised
+        a0, fixed (default `jobs.activations.DEFAULT_A0` for every muscle) or, with ``a0=None``, optimised
         by eq. (59) and kept in the output folder's result store.
     model : ModelOptions, optional
         How the model is built (with_pilot, gravity, soft_pivot, activation_dynamics,
