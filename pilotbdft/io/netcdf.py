@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from pilotbdft.io.provenance import current_record, provenance, record_command
+from pilotbdft.io.provenance import CONVENTIONS, current_record, provenance, record_command
 from pilotbdft.io.netcdf_plain import write_plain
 from pilotbdft.io.units import udunits
 
@@ -32,8 +32,6 @@ __all__ = ["VARIABLES", "UNIT_TAGS", "CONVENTIONS", "describe", "provenance", "v
            "with_activations", "combine_settings", "write_netcdf", "read_netcdf",
            "csv_column", "parse_column", "write_csv", "read_csv", "MissingUnitsError",
            "cf_ready", "record_command", "udunits"]
-
-CONVENTIONS = "CF-1.8"
 
 # name -> (units, long_name); units are keys of io.units.UNITS (the UDUNITS-checked table).
 VARIABLES: dict[str, tuple[str, str]] = {

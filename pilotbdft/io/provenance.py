@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["record_command", "recorded", "run_attrs", "provenance", "call_inputs",
-           "current_record", "portable_path", "WHERE_NOT_WHAT"]
+           "current_record", "portable_path", "WHERE_NOT_WHAT", "CONVENTIONS"]
 
-CONVENTIONS = "CF-1.8"
+CONVENTIONS = "CF-1.8"   # the metadata conventions every netCDF file of pilotbdft follows
 # arguments that say where results go or how the run is shown, not what is computed
 WHERE_NOT_WHAT = frozenset({"out", "outputs", "folder", "progress", "log", "on_result",
                             "execution", "store", "workers", "cache"})
