@@ -202,8 +202,11 @@ def test_a0_file_with_a_repeated_muscle(d, capsys, tmp_path):
 
 @pytest.mark.parametrize("command", [["bdft"], ["sensitivity"]])
 def test_repeated_frequency_after_parsing(capsys, tmp_path, command):
-    """1 and 1.0 are one frequency; so are the points of 2:2:3."""
+    """1 and 1.0 are one frequency, and so are 1 and 1 + 1e-12 (the sweep keys its units
+    to 9 decimals, so it would merge them); so are the points of 2:2:3."""
     _refused(capsys, command + ["--freqs", "1,2,1.0", "--out", tmp_path],
+             "--freqs: frequency 1 Hz is given 2 times")
+    _refused(capsys, command + ["--freqs", "1,1.000000000001", "--out", tmp_path],
              "--freqs: frequency 1 Hz is given 2 times")
     _refused(capsys, command + ["--freqs", "2:2:3", "--out", tmp_path],
              "--freqs: frequency 2 Hz is given 3 times")

@@ -18,7 +18,7 @@ __all__ = ["UserError", "floats", "load_params", "freqs_of", "progress", "a0_for
            "checked", "checked_list", "out_folder", "out_file", "solver_message",
            "report_failure", "report_interrupt", "muscles_opt", "muscles_of",
            "command", "wrote", "settings_of", "activations_of", "LineProgress",
-           "unique_freqs"]
+           "refuse_repeats"]
 
 DEFAULT_SETTINGS = [(0.5, 1.0), (1.25, 5.0)]   # the chapter's (kp, alpha) pairs of Fig. 3-17
 
@@ -49,15 +49,16 @@ def freqs_of(args):
     """The --freqs option as an array of frequencies in Hz."""
     from pilotbdft.analysis.steady.marching import parse_freqs
     try:
-        return unique_freqs(parse_freqs(args.freqs))
+        return refuse_repeats(parse_freqs(args.freqs))
     except ValueError as exc:
         raise UserError(f"--freqs: {exc}") from None
 
 
-def unique_freqs(freqs, option="--freqs"):
-    """`freqs` (Hz), refused when a frequency appears twice (after parsing: 1 and 1.0 are
-    the same)."""
-    values, counts = np.unique(np.asarray(freqs, float), return_counts=True)
+def refuse_repeats(freqs, option="--freqs"):
+    """`freqs` (Hz), refused when a frequency appears twice as the sweep keys its units
+    (`freq_key`: after parsing, so 1 and 1.0 are one, and so are 1 and 1 + 1e-12)."""
+    from pilotbdft.analysis.steady.sweep import freq_key
+    values, counts = np.unique([freq_key(f) for f in freqs], return_counts=True)
     if np.any(counts > 1):
         raise UserError(f"{option}: frequency {values[counts > 1][0]:g} Hz is given "
                         f"{counts[counts > 1][0]} times; give each frequency once")

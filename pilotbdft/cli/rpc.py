@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import sys
 
-from pilotbdft.cli._common import UserError, checked, checked_list, floats, progress, unique_freqs, wrote
+from pilotbdft.cli._common import UserError, checked, checked_list, floats, progress, refuse_repeats, wrote
 from pilotbdft.cli._cost import estimate, yes_opt
 from pilotbdft.cli._rpc_options import job_inputs, one_setting, setting_parser, settings_of
 from pilotbdft.cli._sample_options import sample_given, sample_of, sample_opts, strength_law_of
@@ -122,7 +122,7 @@ def _freqs(text):
         return None
     from pilotbdft.analysis.steady.marching import parse_freqs
     try:
-        return unique_freqs(parse_freqs(text))
+        return refuse_repeats(parse_freqs(text))
     except ValueError as exc:
         raise UserError(f"--freqs: {exc}") from None
 
