@@ -35,6 +35,15 @@ def _raw_toml():
 # ----------------------------------------------------------------------------- bdft
 
 
+def test_the_command_lines_default_settings_are_the_jobs():
+    """The parser's copy of the chapter's two settings (kept free of job imports) is the
+    jobs' PILOT_SETTINGS."""
+    from pilotbdft.cli._common import DEFAULT_SETTINGS
+    from pilotbdft.jobs import PILOT_SETTINGS
+    assert DEFAULT_SETTINGS == [(s.kp, s.alpha) for s in PILOT_SETTINGS]
+    assert all(s.kv == 0.0 for s in PILOT_SETTINGS)
+
+
 def test_bdft_end_to_end(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["bdft", "--a0", "0.05", "--freqs", "1,3", "--out", str(out)]) == 0

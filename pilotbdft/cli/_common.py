@@ -20,7 +20,9 @@ __all__ = ["UserError", "floats", "load_params", "freqs_of", "progress", "a0_for
            "command", "wrote", "settings_of", "activations_of", "LineProgress",
            "refuse_repeats"]
 
-DEFAULT_SETTINGS = [(0.5, 1.0), (1.25, 5.0)]   # the chapter's (kp, alpha) pairs of Fig. 3-17
+# the chapter's (kp, alpha) pairs of Fig. 3-17: jobs.PILOT_SETTINGS, written out here so that
+# building the parser imports no job (tests/test_cli.py holds the two equal)
+DEFAULT_SETTINGS = [(0.5, 1.0), (1.25, 5.0)]
 
 
 def load_params(args):
