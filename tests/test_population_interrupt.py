@@ -14,7 +14,7 @@ import pytest
 
 from pilotbdft.analysis.population.envelopes import STATUS
 from pilotbdft.cli import main
-from pilotbdft.cli.population import interrupt_line
+from pilotbdft.cli._common import interrupt_line
 from pilotbdft.jobs import population as job
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -75,9 +75,9 @@ def test_local_cluster_workers_do_not_see_ctrl_c():
 
 def test_interrupt_line_names_the_store_only_if_it_exists(tmp_path):
     store = tmp_path / "population.zarr"
-    assert interrupt_line(store) == "interrupted; nothing was written"
+    assert interrupt_line(store, what="pilot") == "interrupted; nothing was written"
     store.mkdir()
-    line = interrupt_line(store)
+    line = interrupt_line(store, what="pilot")
     assert str(store) in line and "rerun the same command" in line
 
 
@@ -100,7 +100,7 @@ def test_ctrl_c_after_a_stored_pilot_exits_130_with_one_line(tmp_path, monkeypat
     assert len(err) == 2 and err[0].startswith(
         "pilotbdft: estimate: population --n 1 (1 setting, 1 frequency): 2 population task "
         "(fixed a0)s x "), err
-    assert err[1:] == [f"pilotbdft: {interrupt_line(store)}"] and store.is_dir()
+    assert err[1:] == [f"pilotbdft: {interrupt_line(store, what='pilot')}"] and store.is_dir()
     done = job.open_population(store)
     assert (done["nominal_status"].values == STATUS["ok"]).sum() + (done["status"].values == STATUS["ok"]).sum() == 1
     monkeypatch.setattr(job, "_write", write)

@@ -16,7 +16,7 @@ from pilotbdft.cli._progress import LineProgress
 __all__ = ["UserError", "floats", "load_params", "freqs_of", "progress", "a0_for",
            "write_netcdf", "model_opt", "runner_and_a0", "DEFAULT_SETTINGS", "RANGES",
            "checked", "checked_list", "out_folder", "out_file", "solver_message",
-           "report_failure", "report_interrupt", "muscles_opt", "muscles_of",
+           "report_failure", "report_interrupt", "interrupt_line", "muscles_opt", "muscles_of",
            "command", "wrote", "settings_of", "activations_of", "LineProgress",
            "refuse_repeats"]
 
@@ -220,24 +220,49 @@ def _say(line):
     print(f"{_lead()}pilotbdft: {one_line(line)}", file=sys.stderr)   # below a progress bar
 
 
-def interrupt_line(args, exists=None) -> str:
-    """The line that reports Ctrl-C: what was kept and how to continue."""
+def interrupt_line(store, kept=None, what="unit") -> str:
+    """The line that reports Ctrl-C: what was kept and how to continue.
+
+    Parameters
+    ----------
+    store : Path or None
+        Where the finished work is kept (None: the command has no output folder).
+    kept : bool, optional
+        Whether anything is kept there (default: whether `store` exists).
+    what : str
+        What one finished piece of work is ("unit", "pilot").
+
+    Returns
+    -------
+    str
+        The line, without the ``pilotbdft:`` lead.
+
+    Examples
+    --------
+    >>> interrupt_line(Path("/nonexistent/population.zarr"), what="pilot")
+    'interrupted; nothing was written'
+    """
+    if store is not None and (store.exists() if kept is None else kept):
+        return (f"interrupted; every finished {what} is kept in {store}; rerun the same "
+                "command to continue")
+    return "interrupted; nothing was written"
+
+
+def _store_of(args):
+    """The result store of the command's --out, or None without one."""
     from pilotbdft.io.store import STORE_NAME
     out = getattr(args, "out", None)
-    store = Path(out or ".") / STORE_NAME
-    if (store.exists() if exists is None else exists) and out:
-        return f"interrupted; every finished unit is kept in {store}; rerun the same command to continue"
-    return "interrupted; nothing was written"
+    return Path(out) / STORE_NAME if out else None
 
 
 def watchdog_line(args) -> str:
     """The same line, for the watchdog that ends a process stuck in a long C++ call."""
-    return f"{_lead()}pilotbdft: {interrupt_line(args, exists=bool(getattr(args, 'out', None)))}"
+    return f"{_lead()}pilotbdft: {interrupt_line(_store_of(args), kept=True)}"
 
 
 def report_interrupt(args) -> int:
     """One line after Ctrl-C: what was kept and how to continue."""
-    _say(interrupt_line(args))
+    _say(interrupt_line(_store_of(args)))
     return 130
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from pilotbdft.cli._common import (command, UserError, floats, freqs_of, load_params, model_opt,
-                                   progress)
+from pilotbdft.cli._common import (command, UserError, floats, freqs_of, interrupt_line,
+                                   load_params, model_opt, progress)
 from pilotbdft.cli._cost import population_estimate, yes_opt
 from pilotbdft.cli._sample_options import sample_of, sample_opts, strength_law_of
 from pilotbdft.io.files import atomic_path
@@ -72,30 +72,6 @@ def _report(store, out: Path):
         print(f"  pilot {p}: {msg}", file=sys.stderr)
 
 
-def interrupt_line(store: Path) -> str:
-    """The one line after Ctrl-C: the store a rerun continues from, if there is one.
-
-    Parameters
-    ----------
-    store : Path
-        The population store (``<out>/population.zarr``).
-
-    Returns
-    -------
-    str
-        The line (without the ``pilotbdft:`` lead).
-
-    Examples
-    --------
-    >>> interrupt_line(Path("/nonexistent/population.zarr"))
-    'interrupted; nothing was written'
-    """
-    if store.is_dir():
-        return (f"interrupted; every finished pilot is kept in {store}; rerun the same command "
-                "to continue")
-    return "interrupted; nothing was written"
-
-
 def run(args):
     """`pilotbdft population`: sample, run (or resume) the job, write the reports."""
     from pilotbdft.jobs._base import BasePilot
@@ -112,7 +88,7 @@ def run(args):
     except (StoreMismatch, ValueError, OSError) as exc:
         raise UserError(f"population: {exc}") from None
     except KeyboardInterrupt:
-        print(f"pilotbdft: {interrupt_line(out / 'population.zarr')}", file=sys.stderr)
+        print(f"pilotbdft: {interrupt_line(out / 'population.zarr', what='pilot')}", file=sys.stderr)
         return 130
     print(f"store {out / 'population.zarr'} (xarray.open_zarr), envelope_setting*.png, "
           f"envelope.nc, sensitivity.csv, top_feedthrough_setting*.csv in {out}/")
