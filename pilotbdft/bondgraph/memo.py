@@ -8,7 +8,9 @@ anew each time.
 """
 from __future__ import annotations
 
-__all__ = ["memo"]
+import contextlib
+
+__all__ = ["memo", "forgetting"]
 
 _MISSING = object()
 
@@ -52,3 +54,41 @@ def memo(obj, key, make, keep_if=None):
     if keep_if is None or keep_if(made):
         store[key] = made
     return made
+
+
+@contextlib.contextmanager
+def forgetting(obj, drop):
+    """A block after which the values it kept on `obj` under keys that `drop` accepts are
+    dropped again (values kept before the block stay).
+
+    Parameters
+    ----------
+    obj : object
+        The model object.
+    drop : callable
+        Takes a key; True: a value kept under it in the block is dropped after it.
+
+    Yields
+    ------
+    None
+
+    Examples
+    --------
+    >>> class Model: pass
+    >>> m = Model()
+    >>> with forgetting(m, drop=lambda key: isinstance(key, tuple)):
+    ...     memo(m, ("point", 1), lambda: "kept for the block")
+    ...     memo(m, "rates", lambda: "kept for good")
+    'kept for the block'
+    'kept for good'
+    >>> memo(m, ("point", 1), lambda: "made again"), memo(m, "rates", lambda: "made again")
+    ('made again', 'kept for good')
+    """
+    store = obj.__dict__.setdefault("_memo", {}) if hasattr(obj, "__dict__") else {}
+    before = set(store)
+    try:
+        yield
+    finally:
+        for key in set(store) - before:
+            if drop(key):
+                del store[key]

@@ -18,6 +18,7 @@ import numpy as np
 import xarray as xr
 
 from pilotbdft.analysis.population.sampling import INPUTS, JOINTS
+from pilotbdft.bondgraph.memo import forgetting
 from pilotbdft.analysis.steady.sweep import Setting
 
 __all__ = ["STATUS", "FACTORS", "PilotTask", "run_pilot", "run_pilots", "shared_runner",
@@ -156,23 +157,6 @@ def shared_runner(base=None, threads: int = 1):
     return _SHARED[key]
 
 
-@contextlib.contextmanager
-def _forgetting_points(eq):
-    """Drop, after the block, what it kept on the shared model's equations for one point
-    (parameters, equilibrium) only: the pilot's own linear-invariant reduction
-    (`bondgraph.reduction.reduction_for` keeps it under a ("point_reduction", point) key
-    of `bondgraph.memo`). No later pilot has that point, and each kept ~8 MB: 500 pilots
-    per worker would have held 4 GB. The model's own functions (string keys) stay."""
-    store = eq.__dict__.setdefault("_memo", {}) if hasattr(eq, "__dict__") else {}
-    before = set(store)
-    try:
-        yield
-    finally:
-        for key in set(store) - before:
-            if isinstance(key, tuple):
-                del store[key]
-
-
 def _sweep(params, task: PilotTask) -> dict:
     from pilotbdft.pilot.assembly import build_pilot_model
     from pilotbdft.pilot.symbolic import model_quantities
@@ -198,7 +182,10 @@ def _sweep(params, task: PilotTask) -> dict:
     a0 = np.asarray(a0, float)
     if shareable:
         model = "shared"
-        with _forgetting_points(runner.eq):
+        # drop what the block kept for this pilot's point only: its linear-invariant
+        # reduction (`reduction_for`, ~8 MB under a tuple key); no later pilot has that
+        # point, and 500 pilots per worker would have held 4 GB
+        with forgetting(runner.eq, drop=lambda key: isinstance(key, tuple)):
             ds = runner.run(setting, list(task.freqs), a0, pilot=(values, pm.initial_state(0.0)))
     else:  # per-pilot model (or a pilot whose quantities differ from the shared model's)
         model = "own"
