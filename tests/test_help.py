@@ -58,3 +58,17 @@ def test_bdft_kp_and_alpha_state_their_defaults():
     for option in ("--kp", "--alpha", "--kv", "--freqs", "--out"):
         assert "default" in blocks[option], (option, blocks[option])
     assert "kp=0.5, alpha=1" in blocks["--kp"] and "kp=1.25, alpha=5" in blocks["--kp"]
+
+
+def test_the_a0_default_in_help_is_the_jobs_default():
+    """The help of --a0 writes the fixed activation out (the parser imports no job); each
+    such number is `jobs.activations.DEFAULT_A0`."""
+    from pilotbdft.jobs.activations import DEFAULT_A0
+    stated = {}
+    for name, parser in _commands().items():
+        found = re.search(r"\bdefault:? (\d+(?:\.\d+)?)", _option_blocks(parser.format_help())
+                          .get("--a0", ""))
+        if found:
+            stated[name] = float(found.group(1))
+    assert {"fit", "model export", "sensitivity", "simulate"} <= set(stated), stated
+    assert all(v == DEFAULT_A0 for v in stated.values()), stated
