@@ -112,10 +112,10 @@ def test_the_jacobian_library_compiled_beside_is_the_one_loaded(tmp_path, monkey
 
 
 def test_a_kept_problem_setup_is_the_derived_one(pilot, tmp_path, monkeypatch):
-    """`steady.setup_cache`: a second harmonic-balance problem at the same point reads its
-    linearisation and its invariant leaf back instead of deriving them (the derivations
-    are made to fail), with the same bits, and solves to the same bits; another point
-    derives its own."""
+    """`io.kept` with `steady.setup_cache`'s keys: a second harmonic-balance problem at the
+    same point reads its linearisation and its invariant leaf back instead of deriving them
+    (the derivations are made to fail), with the same bits, and solves to the same bits;
+    another point derives its own."""
     from pilotbdft.analysis.steady import periodic, pin
     monkeypatch.setenv("PILOTBDFT_CACHE_DIR", str(tmp_path))
     runner, setting = SweepRunner(pilot), Setting(0.0, 0.0, 1.0)

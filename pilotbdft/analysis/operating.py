@@ -241,11 +241,11 @@ def _stored_key(pm, p, tol) -> str:
 
 
 def stored_operating_point(pm, p, tol=1e-6) -> OperatingPoint:
-    """`operating_point` from the reference pose, kept between processes: in the cache
-    folder (``_cache.cache_folder("operating")``), one file per key of
-    everything that decides it (`_stored_key`); a kept point is used only if its rates are
-    still below tol. Saves a cold process the pose (SLSQP, with scipy.optimize's import)
-    and the Newton solve: ~0.7 s (benchmarks/cold_process.py).
+    """`operating_point` from the reference pose, kept between processes (`io.kept`): in the
+    cache folder ``operating``, one file per key of everything that decides it
+    (`_stored_key`); a kept point is used only if its rates are still below tol. Saves a
+    cold process the pose (SLSQP, with scipy.optimize's import) and the Newton solve:
+    ~0.7 s (benchmarks/cold_process.py).
 
     Parameters
     ----------
@@ -269,30 +269,19 @@ def stored_operating_point(pm, p, tol=1e-6) -> OperatingPoint:
     >>> bool((stored_operating_point(pm, p).x == operating_point(pm, p).x).all())
     True
     """
-    import zipfile
-    from pilotbdft._cache import cache_folder
-    from pilotbdft.io.files import atomic_path
-    key = _stored_key(pm, p, tol)
-    path = cache_folder("operating") / f"{key[:40]}.npz"
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            kept = {k: f[k] for k in (*_KEPT, "key")}
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
-        kept = None   # not kept yet, or a file cut short: solved again and rewritten
-    if kept is not None and str(kept["key"]) == key:
-        op = OperatingPoint(kept["x"], kept["p"], kept["l_op"], kept["activations"],
-                            float(kept["rate"]), str(kept["reading"]),
-                            kept["z"] if kept["z"].size else None)
-        if float(np.max(np.abs(np.array(_rates(pm.equations())(op.x, op.p))))) < tol:
-            return op
-    op = operating_point(pm, p, tol=tol)
-    try:
-        with atomic_path(path) as tmp:   # renamed into place; removed if cut short
-            np.savez(tmp, key=key, **{k: np.asarray(getattr(op, k) if k != "z" or op.z is not None
-                                                    else np.zeros(0)) for k in _KEPT})
-    except OSError:
-        pass   # a cache that cannot be written costs the solve next time, nothing else
-    return op
+    from pilotbdft.io.kept import kept_arrays
+    rates = _rates(pm.equations())
+
+    def solved():
+        op = operating_point(pm, p, tol=tol)
+        return {k: np.zeros(0) if k == "z" and op.z is None else getattr(op, k) for k in _KEPT}
+
+    def still_at_rest(kept):   # rates below tol at the kept point
+        return float(np.max(np.abs(np.array(rates(kept["x"], kept["p"]))))) < tol
+    kept = kept_arrays("operating", "point", _stored_key(pm, p, tol), solved, accept=still_at_rest)
+    return OperatingPoint(kept["x"], kept["p"], kept["l_op"], kept["activations"],
+                          float(kept["rate"]), str(kept["reading"]),
+                          kept["z"] if kept["z"].size else None)
 
 
 def complete_params(pm, values: dict, x_start=None) -> tuple:

@@ -40,7 +40,6 @@ Floquet multipliers).
 """
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -54,7 +53,8 @@ from pilotbdft.analysis.steady.coupling import HillCoupling
 from pilotbdft.analysis.steady.delayed import delay_terms
 from pilotbdft.analysis.steady.options import HarmonicBalanceOptions, hb_options
 from pilotbdft.analysis.steady.pin import conserved_pin
-from pilotbdft.analysis.steady.setup_cache import kept_arrays, point_key
+from pilotbdft.analysis.steady.setup_cache import point_key
+from pilotbdft.io.kept import kept_arrays
 from pilotbdft.analysis.steady.samples import (flag as _flag, follow_first_harmonic as _follow,
                                                harmonic_tail as _harmonic_tail, harmonics_needed as
                                                _harmonics_needed, output_grid as _output_grid,
@@ -129,7 +129,7 @@ class PeriodicProblem:
         if hit.size == 0:
             raise ValueError(f"output state {out} feeds back into no rate; nothing to solve")
         self.out = int(hit[0])
-        AB = kept_arrays("linear", self.point_key,
+        AB = kept_arrays("steady", "linear", self.point_key,
                          lambda: dict(zip("AB", linearize(eq, self.x_eq, self.pvec))))
         A, B = AB["A"], AB["B"]
         self.A = A[np.ix_(self.idx, self.idx)]

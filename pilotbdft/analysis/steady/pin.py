@@ -72,11 +72,11 @@ def _leaf_for(prob, S):
 
 
 def _kept_leaf(prob, S, count):
-    """`invariant_leaf` of prob's point, kept between processes (`steady.setup_cache`,
+    """`invariant_leaf` of prob's point, kept between processes (`io.kept`,
     keyed by the problem's point and S): its gap function as its serialized form (finding
     the leaf builds two Jacobians of the reduced model, ~0.25 s on the pilot; reading it
     back ~0.05 s)."""
-    from pilotbdft.analysis.steady.setup_cache import kept_arrays
+    from pilotbdft.io.kept import kept_arrays
     from pilotbdft.bondgraph.invariant_leaf import InvariantLeaf
     key = getattr(prob, "point_key", None)
 
@@ -89,7 +89,7 @@ def _kept_leaf(prob, S, count):
     if key is None:   # a problem without a point key: found here, not kept
         got = find()
     else:
-        got = kept_arrays("leaf", f"{key} {np.sort(S).tolist()} {count} {LEAF_STEPS}", find)
+        got = kept_arrays("steady", "leaf", f"{key} {np.sort(S).tolist()} {count} {LEAF_STEPS}", find)
     return InvariantLeaf(np.asarray(got["states"], int), np.asarray(got["eliminated"], int),
                          np.asarray(got["kept"], int), np.asarray(got["x_ref"], float),
                          int(got["steps"]), ca.Function.deserialize(got["function"].tobytes().decode()))
