@@ -13,7 +13,7 @@ from pilotbdft.bondgraph.reduction import reduce_states
 from pilotbdft.analysis.compiled import free_integrator, with_adjoint
 
 __all__ = ["posture_vector", "cost_terms", "cost_weights", "work_scale", "smoothed",
-           "adjoint_cost", "COST_SCALINGS", "POSTURE_SCALE", "GRAPH_LOCK", "SOLVER"]
+           "adjoint_cost", "COST_SCALINGS", "POSTURE_SCALE", "GRAPH_LOCK", "SOLVER", "built_once"]
 
 
 def posture_vector(pm, x):
@@ -121,13 +121,7 @@ class _CostGraph:
         (`adjoint_cost`);
         "fg_polynomial": the same with the forward trajectory interpolated by polynomials in
         the backward solve; "fg_forward": the same by forward sensitivities."""
-        fn = self._fns.get(name)   # built: no lock (another thread may hold it for long)
-        if fn is None:
-            with GRAPH_LOCK:   # CasADi graphs must not be built on two threads at once
-                if name not in self._fns:
-                    self._fns[name] = self._build(name)
-                fn = self._fns[name]
-        return fn
+        return built_once(self._fns, name, lambda: self._build(name))
 
     def _build(self, name):
         if name in ("fg", "fg_polynomial"):
@@ -288,6 +282,41 @@ def smoothed(pm, width):
 
 
 GRAPH_LOCK = threading.RLock()   # held while CasADi graphs are built (never on two threads)
+
+
+def built_once(store: dict, key, build):
+    """``store[key]``, made by ``build()`` under GRAPH_LOCK the first time it is asked for.
+
+    CasADi graphs must not be built on two threads at once; a value already built is read
+    without the lock, which another thread may hold for long.
+
+    Parameters
+    ----------
+    store : dict
+        Where built values are kept.
+    key : hashable
+        The value's name in `store`.
+    build : callable
+        Makes the value (called at most once per key and store).
+
+    Returns
+    -------
+    object
+        The kept value.
+
+    Examples
+    --------
+    >>> kept = {}
+    >>> built_once(kept, "f", lambda: "graph"), built_once(kept, "f", lambda: 1 / 0)
+    ('graph', 'graph')
+    """
+    value = store.get(key)
+    if value is None:
+        with GRAPH_LOCK:
+            if key not in store:
+                store[key] = build()
+            value = store[key]
+    return value
 # CVODES for J: dense LU at 64 states (1.1-1.5x faster per evaluation with adjoints than
 # sparse LU; J as before to 1e-12, dJ/da0 to 2e-6, below the integrator's own error)
 SOLVER = {"linear_solver": "lapacklu"}
@@ -307,14 +336,11 @@ def _expansion(red):
 def _static_posture(pm):
     """posture(x(z, p)) at rest and its Jacobians in z and p, built once per model."""
     from pilotbdft.pilot.configuration import CONFIG_SIZE, state_map
-    cache = memo(pm, "cost", dict)
-    if "static" in cache:
-        return cache["static"]
-    with GRAPH_LOCK:
-        if "static" not in cache:
-            eq = pm.equations()
-            z = ca.SX.sym("z", CONFIG_SIZE)
-            r = posture_vector(pm, state_map(pm)(z, eq.p))
-            cache["static"] = ca.Function("static_posture", [z, eq.p],
-                                          [r, ca.jacobian(r, z), ca.jacobian(r, eq.p)])
-    return cache["static"]
+
+    def build():
+        eq = pm.equations()
+        z = ca.SX.sym("z", CONFIG_SIZE)
+        r = posture_vector(pm, state_map(pm)(z, eq.p))
+        return ca.Function("static_posture", [z, eq.p],
+                           [r, ca.jacobian(r, z), ca.jacobian(r, eq.p)])
+    return built_once(memo(pm, "cost", dict), "static", build)

@@ -26,7 +26,7 @@ import numpy as np
 from pilotbdft.bondgraph.memo import memo
 from pilotbdft.bondgraph.reduction import linear_invariants
 from pilotbdft.analysis.compiled import free_integrator
-from pilotbdft.analysis.activations.graph import GRAPH_LOCK, SOLVER, adjoint_cost, cost_terms
+from pilotbdft.analysis.activations.graph import SOLVER, adjoint_cost, built_once, cost_terms
 
 __all__ = ["shared_cost_graph", "pilot_values", "NotShareable", "M_NOISE"]
 
@@ -135,13 +135,7 @@ class PilotCost:
 
     def __getitem__(self, name):
         """As `graph._CostGraph`, with (p, x0, m) for p."""
-        fn = self._fns.get(name)
-        if fn is None:
-            with GRAPH_LOCK:
-                if name not in self._fns:
-                    self._fns[name] = self._build(name)
-                fn = self._fns[name]
-        return fn
+        return built_once(self._fns, name, lambda: self._build(name))
 
     def _build(self, name):
         F = free_integrator(self.reduced, np.array([0.0, self.T]), self.rtol, self.atol,
