@@ -18,9 +18,10 @@ FOLDERS = {
     "native": "compiled C libraries of the model's functions (analysis.native); "
               "`pilotbdft compile` builds them ahead of time",
     "code": "import lists behind the code hashes in the cache's and store's keys (_code)",
-    "operating": "operating points of sweeps from the reference pose (analysis.operating)",
+    "operating": "operating points of sweeps from the reference pose (analysis.operating, "
+                 "through io.kept)",
     "steady": "harmonic balance's set-up at a point: A, B and the invariant leaf "
-              "(analysis.steady.setup_cache)",
+              "(analysis.steady, through io.kept)",
     "activations": "optimised a0 of runs without an output folder (jobs.linearize)",
 }
 
@@ -36,10 +37,12 @@ def cache_root() -> Path:
     Examples
     --------
     >>> import os
+    >>> before = os.environ.get("PILOTBDFT_CACHE_DIR")
     >>> os.environ["PILOTBDFT_CACHE_DIR"] = "/tmp/pilotbdft-example-cache"
     >>> str(cache_root())
     '/tmp/pilotbdft-example-cache'
-    >>> del os.environ["PILOTBDFT_CACHE_DIR"]
+    >>> _ = os.environ.pop("PILOTBDFT_CACHE_DIR") if before is None else os.environ.update(
+    ...     PILOTBDFT_CACHE_DIR=before)
     """
     root = os.environ.get("PILOTBDFT_CACHE_DIR")
     if not root:

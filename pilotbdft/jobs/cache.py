@@ -75,6 +75,7 @@ def run_cache(clear=()) -> list:
     Examples
     --------
     >>> import os, tempfile
+    >>> before = os.environ.get("PILOTBDFT_CACHE_DIR")
     >>> os.environ["PILOTBDFT_CACHE_DIR"] = tempfile.mkdtemp()
     >>> (cache_root() / "steady").mkdir()
     >>> _ = (cache_root() / "steady" / "a.npz").write_bytes(b"12345")
@@ -82,7 +83,8 @@ def run_cache(clear=()) -> list:
     [(1, 5)]
     >>> [(f.files, f.bytes) for f in run_cache(["steady"]) if f.name == "steady"]
     [(0, 0)]
-    >>> del os.environ["PILOTBDFT_CACHE_DIR"]
+    >>> _ = os.environ.pop("PILOTBDFT_CACHE_DIR") if before is None else os.environ.update(
+    ...     PILOTBDFT_CACHE_DIR=before)
     """
     names = list(FOLDERS) if "all" in clear else list(clear)
     unknown = [n for n in names if n not in FOLDERS]
